@@ -1,0 +1,11 @@
+# The executed candidate. header.stamp is the start of execution.
+std_msgs/Header header
+string cell_id
+uint64 attempt_id                    # unique per cell, increasing
+builtin_interfaces/Time scene_stamp  # capture stamp of the scene the pick was planned on
+string policy                        # policy that chose the candidate (standard, random, ...)
+pickeval_msgs/PickCandidate candidate
+# Geometry of the gripper in its own frame (m): x along the wrist axis, y across it.
+float32[] cup_x
+float32[] cup_y
+float32 cup_radius
