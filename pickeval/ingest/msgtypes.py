@@ -1,0 +1,197 @@
+"""Message types of a log: normalised names, definitions resolved in order of trust, decoding.
+
+Resolution order for a type: the definition embedded in the log (the writer's own truth), then
+``pickeval_msgs`` (:mod:`pickeval.schemas.typestore`), then the ROS distribution stores shipped with
+rosbags. A type that none of them defines is not an error for the whole log: its messages are handed
+on as raw bytes and the reason is kept, so a log with one exotic topic still reads.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from typing import TYPE_CHECKING, Any, cast
+
+from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg, get_typestore
+from rosbags.typesys.base import Nodetype
+
+from pickeval.ingest.raw import CODEC_CDR, CODEC_JSON, CODEC_ROS1, Definition
+from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
+
+if TYPE_CHECKING:
+    from rosbags.interfaces.typing import FieldDesc, Typesdict
+    from rosbags.typesys.store import Typestore
+
+_IDL_SEPARATOR = "=" * 80 + "\n"
+_SERVICE_EVENT = re.compile(r"^(?P<pkg>[^/]+)/srv/(?P<name>[^/]+)_Event$")
+_SERVICE_EVENT_INFO = "service_msgs/msg/ServiceEventInfo"
+# ROS 2 stores tried after pickeval's own (Humble); newer ones add e.g. service_msgs for service events.
+_ROS2_FALLBACKS = (Stores.ROS2_JAZZY, Stores.ROS2_KILTED, Stores.ROS2_IRON, Stores.ROS2_FOXY)
+
+
+def normalise_msgtype(name: str) -> str:
+    """``sensor_msgs/Image``, ``sensor_msgs::msg::dds_::Image_`` -> ``sensor_msgs/msg/Image``."""
+    name = name.strip()
+    if "::" in name:  # DDS type name, as some MCAP writers record it
+        parts = [p for p in name.split("::") if p and p != "dds_"]
+        if parts and parts[-1].endswith("_"):
+            parts[-1] = parts[-1][:-1]
+    else:
+        parts = [p for p in name.split("/") if p]
+    if len(parts) == 2:
+        return f"{parts[0]}/msg/{parts[1]}"
+    return "/".join(parts)
+
+
+def _referenced_types(desc: FieldDesc) -> list[str]:
+    kind, detail = desc
+    if kind == Nodetype.NAME:
+        return [str(detail)]
+    if kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+        element = cast("FieldDesc", detail[0])  # arrays nest one element description
+        return _referenced_types(element)
+    return []
+
+
+def dependencies(fielddefs: Typesdict, name: str) -> list[str]:
+    """Type names used by ``name``'s fields (direct only)."""
+    _, fields = fielddefs[name]
+    return [ref for _, desc in fields for ref in _referenced_types(desc)]
+
+
+def _service_event_types(msgtype: str, text: str) -> Typesdict:
+    """Types of a ``pkg/srv/Name_Event`` whose embedded definition is the ``.srv`` text.
+
+    rosbag2 records service events with the service's request/response definition, not the event's
+    own; the event wraps them as ``ServiceEventInfo info, Request[<=1] request, Response[<=1] response``.
+    """
+    match = _SERVICE_EVENT.match(msgtype)
+    if not match:
+        return {}
+    pkg, name = match["pkg"], match["name"]
+    main, _, deps = text.partition(_IDL_SEPARATOR)
+    lines = main.splitlines()
+    if "---" not in (line.strip() for line in lines):
+        return {}
+    cut = next(i for i, line in enumerate(lines) if line.strip() == "---")
+    dep_text = (_IDL_SEPARATOR + deps) if deps else ""
+    typs: Typesdict = {}
+    for part, body in (("Request", lines[:cut]), ("Response", lines[cut + 1 :])):
+        # rosbags rewrites ``pkg/srv/X`` names to ``pkg/srv/msg/X``: parse under a msg name, then rename.
+        placeholder = f"{pkg}/msg/{name}_{part}"
+        parsed = get_types_from_msg("\n".join(body) + "\n" + dep_text, placeholder)
+        typs.update({k: v for k, v in parsed.items() if k != placeholder})
+        typs[f"{pkg}/srv/{name}_{part}"] = parsed[placeholder]
+    typs[msgtype] = (
+        [],
+        [
+            ("info", (Nodetype.NAME, _SERVICE_EVENT_INFO)),
+            ("request", (Nodetype.SEQUENCE, ((Nodetype.NAME, f"{pkg}/srv/{name}_Request"), 1))),
+            ("response", (Nodetype.SEQUENCE, ((Nodetype.NAME, f"{pkg}/srv/{name}_Response"), 1))),
+        ],
+    )
+    return typs
+
+
+def parse_definition(msgtype: str, definition: Definition) -> Typesdict:
+    """Types defined by an embedded definition; raises ``TypesysError``/``ValueError`` if unparsable."""
+    if definition.format == "msg":
+        if _SERVICE_EVENT.match(msgtype) and (event := _service_event_types(msgtype, definition.text)):
+            return event
+        return get_types_from_msg(definition.text, msgtype)
+    if definition.format == "idl":
+        text = definition.text
+        if text.startswith(f"{_IDL_SEPARATOR}IDL: "):
+            typs: Typesdict = {}
+            for section in text.split(_IDL_SEPARATOR)[1:]:
+                _, idl = section.split("\n", 1)
+                typs.update(get_types_from_idl(idl))
+            return typs
+        return get_types_from_idl(text)
+    return {}
+
+
+class TypeResolver:
+    """Builds one typestore for a log from its embedded definitions and the fallback stores."""
+
+    def __init__(self, ros_version: int) -> None:
+        self.ros_version = ros_version
+        self.store: Typestore = get_typestore(Stores.EMPTY)
+        self.unresolved: dict[str, str] = {}  # msgtype -> why its messages cannot be decoded
+        self._resolved: set[str] = set()
+        self._embedded_errors: dict[str, str] = {}
+
+    def _fallbacks(self) -> list[Typestore]:
+        if self.ros_version == 1:
+            return [ros1_typestore()]
+        return [ros2_typestore(), *(get_typestore(s) for s in _ROS2_FALLBACKS)]
+
+    def add_definition(self, msgtype: str, definition: Definition) -> None:
+        """Register the types of an embedded definition; a broken one is remembered, not raised."""
+        if definition.format == "none" or msgtype in self.store.fielddefs:
+            return
+        try:
+            typs = parse_definition(msgtype, definition)
+        except (TypesysError, ValueError, KeyError, IndexError) as err:
+            self._embedded_errors[msgtype] = f"embedded {definition.format} definition does not parse: {err}"
+            return
+        # Types already known keep their first definition (several connections embed the same deps).
+        fresh = {k: v for k, v in typs.items() if k not in self.store.fielddefs}
+        try:
+            self.store.register(fresh)
+        except TypesysError as err:
+            self._embedded_errors[msgtype] = f"embedded definition conflicts with another: {err}"
+
+    def _fill_from_fallbacks(self, name: str) -> bool:
+        for fallback in self._fallbacks():
+            if name not in fallback.fielddefs:
+                continue
+            todo, typs = [name], {}
+            while todo:
+                current = todo.pop()
+                if current in typs or current in self.store.fielddefs:
+                    continue
+                if current not in fallback.fielddefs:
+                    break
+                typs[current] = fallback.fielddefs[current]
+                todo.extend(dependencies(fallback.fielddefs, current))
+            else:
+                self.store.register(typs)
+                return True
+        return False
+
+    def resolve(self, msgtype: str) -> str | None:
+        """Make ``msgtype`` decodable; None when it is, else the reason it is not."""
+        if msgtype in self._resolved:
+            return None
+        if msgtype in self.unresolved:
+            return self.unresolved[msgtype]
+        todo, seen = [msgtype], set()
+        while todo:
+            name = todo.pop()
+            if name in seen:
+                continue
+            seen.add(name)
+            if name not in self.store.fielddefs and not self._fill_from_fallbacks(name):
+                where = "" if name == msgtype else f" (used by {msgtype})"
+                embedded = self._embedded_errors.get(msgtype)
+                reason = (
+                    f"no definition of {name}{where}: not embedded in the log"
+                    + (f" ({embedded})" if embedded else "")
+                    + ", not in pickeval_msgs nor in the ROS distribution stores"
+                )
+                self.unresolved[msgtype] = reason
+                return reason
+            todo.extend(dependencies(self.store.fielddefs, name))
+        self._resolved.add(msgtype)
+        return None
+
+    def decode(self, data: bytes | memoryview, msgtype: str, codec: str) -> Any:
+        """Deserialise one payload; raises on a payload that does not fit its type."""
+        if codec == CODEC_CDR:
+            return self.store.deserialize_cdr(data, msgtype)
+        if codec == CODEC_ROS1:
+            return self.store.deserialize_ros1(data, msgtype)
+        if codec == CODEC_JSON:
+            return json.loads(bytes(data))
+        return bytes(data)

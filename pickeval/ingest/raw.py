@@ -1,0 +1,89 @@
+"""The storage layer's vocabulary: undecoded messages, channels and recorded losses.
+
+Every storage backend (rosbags readers, the streaming MCAP reader, the ROS 1 record scanner) speaks in
+these terms; :mod:`pickeval.ingest.reader` merges the backends and decodes the payloads.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
+
+if TYPE_CHECKING:
+    from collections.abc import Collection, Iterator
+    from pathlib import Path
+
+# Payload codecs: how the bytes of a message are to be decoded.
+CODEC_CDR = "cdr"  # ROS 2 serialisation
+CODEC_ROS1 = "ros1"  # ROS 1 serialisation
+CODEC_JSON = "json"
+CODEC_RAW = "raw"  # no decoder: the bytes are handed on as they are
+
+
+@dataclass
+class ReadLoss:
+    """Something that could not be read, or a count that disagrees with the file's own metadata.
+
+    kinds: ``truncated`` (file ends inside a record), ``unreadable_chunk``, ``undecodable`` (a message
+    whose payload does not deserialise), ``count_mismatch`` (read count differs from metadata/summary),
+    ``metadata`` (bag metadata unusable or disagreeing with the storage files), ``unreadable_file``.
+    """
+
+    kind: str
+    reason: str
+    offset: int | None = None
+    messages_lost: int | None = None
+    topic: str | None = None
+    file: Path | None = None
+
+
+@dataclass(frozen=True)
+class Definition:
+    """A message type definition as embedded in a log: ``format`` is ``msg``, ``idl`` or ``none``."""
+
+    format: str
+    text: str
+
+
+NO_DEFINITION = Definition("none", "")
+
+
+@dataclass(frozen=True)
+class ChannelInfo:
+    """One channel (connection) of a storage file."""
+
+    topic: str
+    msgtype: str  # as written in the file; normalised by the reader
+    codec: str
+    encoding: str  # the file's own name for the message encoding (cdr, ros1, json, protobuf, ...)
+    definition: Definition
+    expected_count: int | None  # from the file's index or summary, None if it has none
+
+
+@dataclass(frozen=True, slots=True)
+class RawMessage:
+    topic: str
+    msgtype: str
+    log_time_ns: int
+    data: bytes | memoryview
+    offset: int | None
+    codec: str
+
+
+class StoragePart(Protocol):
+    """One readable unit: a storage file, or a set of files a single reader handles."""
+
+    path: Path
+    channels: list[ChannelInfo]
+    compression: str | None
+    start_ns: int | None
+    end_ns: int | None
+    losses: list[ReadLoss]  # found when opening; losses found while reading go to the caller's list
+
+    def raw_messages(
+        self, topics: Collection[str] | None, start_ns: int | None, end_ns: int | None, losses: list[ReadLoss]
+    ) -> Iterator[RawMessage]:
+        """Messages of ``topics`` (all if None) with ``start_ns <= log time < end_ns``."""
+        ...
+
+    def close(self) -> None: ...

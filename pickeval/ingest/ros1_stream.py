@@ -1,0 +1,290 @@
+"""Reading ROS 1 bags record by record, without their index: for truncated or unindexed bags.
+
+rosbags' reader needs the index at the end of the file; a bag cut short by a crash or a failed copy
+has none. This scanner walks the records from the start, keeps every complete chunk, and records where
+and why it stopped. Format: http://wiki.ros.org/Bags/Format/2.0
+"""
+
+from __future__ import annotations
+
+import bz2
+import struct
+from dataclasses import dataclass, field
+from io import BytesIO
+from typing import TYPE_CHECKING, BinaryIO
+
+import lz4.frame
+
+from pickeval.ingest.formats import MAGIC_ROS1
+from pickeval.ingest.msgtypes import normalise_msgtype
+from pickeval.ingest.ordering import Block, in_time_order
+from pickeval.ingest.raw import CODEC_ROS1, ChannelInfo, Definition, RawMessage, ReadLoss
+
+if TYPE_CHECKING:
+    from collections.abc import Collection, Iterator
+    from pathlib import Path
+
+OP_MSGDATA, OP_BAGHEADER, OP_INDEXDATA, OP_CHUNK, OP_CHUNKINFO, OP_CONNECTION = 2, 3, 4, 5, 6, 7
+_UINT32 = struct.Struct("<I")
+
+
+class Truncated(Exception):
+    def __init__(self, offset: int, detail: str) -> None:
+        super().__init__(detail)
+        self.offset = offset
+
+
+class CorruptRecord(Exception):
+    pass
+
+
+@dataclass
+class Record:
+    op: int
+    fields: dict[str, bytes]
+    data: bytes
+    offset: int
+
+
+def parse_fields(buf: bytes) -> dict[str, bytes]:
+    fields: dict[str, bytes] = {}
+    pos = 0
+    while pos < len(buf):
+        if pos + 4 > len(buf):
+            raise CorruptRecord("header field length runs past the header")
+        (size,) = _UINT32.unpack_from(buf, pos)
+        pos += 4
+        if pos + size > len(buf):
+            raise CorruptRecord("header field runs past the header")
+        name, sep, value = buf[pos : pos + size].partition(b"=")
+        if not sep:
+            raise CorruptRecord("header field without '='")
+        fields[name.decode(errors="replace")] = value
+        pos += size
+    return fields
+
+
+def _read_exact(f: BinaryIO, size: int, offset: int, what: str) -> bytes:
+    data = f.read(size)
+    if len(data) < size:
+        raise Truncated(offset, f"file ends inside the {what} of the record at byte {offset}")
+    return data
+
+
+def iter_records(f: BinaryIO, base: int = 0) -> Iterator[Record]:
+    """Records from the current position of ``f`` to its end; offsets are ``base`` + position."""
+    while True:
+        offset = base + f.tell()
+        head = f.read(4)
+        if not head:
+            return
+        if len(head) < 4:
+            raise Truncated(offset, f"file ends inside the header length of the record at byte {offset}")
+        (header_len,) = _UINT32.unpack(head)
+        header = _read_exact(f, header_len, offset, "header")
+        (data_len,) = _UINT32.unpack(_read_exact(f, 4, offset, "data length"))
+        data = _read_exact(f, data_len, offset, "data")
+        fields = parse_fields(header)
+        if "op" not in fields or len(fields["op"]) != 1:
+            raise CorruptRecord(f"record at byte {offset} has no valid op field")
+        yield Record(fields["op"][0], fields, data, offset)
+
+
+def _uint32(fields: dict[str, bytes], name: str) -> int:
+    return int(_UINT32.unpack(fields[name][:4])[0])
+
+
+def _uint64(fields: dict[str, bytes], name: str) -> int:
+    return int(struct.unpack("<Q", fields[name][:8])[0])
+
+
+def _time_ns(fields: dict[str, bytes]) -> int:
+    sec, nsec = struct.unpack("<II", fields["time"][:8])
+    return int(sec) * 1_000_000_000 + int(nsec)
+
+
+def decompress_chunk(record: Record) -> bytes:
+    compression = record.fields.get("compression", b"none").decode()
+    if compression == "none":
+        return record.data
+    if compression == "bz2":
+        return bz2.decompress(record.data)
+    if compression == "lz4":
+        return bytes(lz4.frame.decompress(record.data))
+    raise CorruptRecord(f"chunk compression {compression!r} is not supported (none, bz2, lz4)")
+
+
+@dataclass
+class _Connection:
+    topic: str
+    msgtype: str
+    definition: str
+    count: int = 0
+
+
+@dataclass
+class Ros1ScanPart:
+    """A ROS 1 bag read by scanning its records. Messages come out in log-time order."""
+
+    path: Path
+    channels: list[ChannelInfo] = field(default_factory=list)
+    compression: str | None = None
+    start_ns: int | None = None
+    end_ns: int | None = None
+    losses: list[ReadLoss] = field(default_factory=list)
+    _connections: dict[int, _Connection] = field(default_factory=dict)
+    _blocks: list[Block] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self._prescan()
+
+    def _add_connection(self, record: Record) -> None:
+        conn_id = _uint32(record.fields, "conn")
+        if conn_id in self._connections:
+            return
+        info = parse_fields(record.data)
+        topic = record.fields.get("topic", info.get("topic", b"")).decode(errors="replace")
+        msgtype = normalise_msgtype(info.get("type", b"").decode(errors="replace"))
+        definition = info.get("message_definition", b"").decode(errors="replace")
+        self._connections[conn_id] = _Connection(topic, msgtype, definition)
+
+    def _block_messages(self, records: Iterator[Record], offset: int) -> list[tuple[int, int, bytes]]:
+        """``(time, conn, data)`` of the message records in a chunk; connections are registered."""
+        out = []
+        for record in records:
+            if record.op == OP_CONNECTION:
+                self._add_connection(record)
+            elif record.op == OP_MSGDATA:
+                out.append((_time_ns(record.fields), _uint32(record.fields, "conn"), record.data))
+        return out
+
+    def _prescan(self) -> None:
+        compressions: set[str] = set()
+        index_pos = chunk_count = 0
+        chunks_read = 0
+        times: list[int] = []
+        with self.path.open("rb") as f:
+            if f.read(len(MAGIC_ROS1)) != MAGIC_ROS1:
+                raise CorruptRecord("not a ROS 1 V2.0 bag (bad magic)")
+            records = iter_records(f)
+            try:
+                for record in records:
+                    if record.op == OP_BAGHEADER:
+                        index_pos = _uint64(record.fields, "index_pos")
+                        chunk_count = _uint32(record.fields, "chunk_count")
+                    elif record.op == OP_CONNECTION:
+                        self._add_connection(record)
+                    elif record.op in (OP_CHUNK, OP_MSGDATA):
+                        if record.offset >= index_pos > 0:
+                            continue  # past the index: not expected, but never read twice
+                        try:
+                            messages = self._load(record)
+                        except (CorruptRecord, OSError, ValueError, RuntimeError) as err:
+                            self.losses.append(
+                                ReadLoss(
+                                    "unreadable_chunk",
+                                    f"chunk at byte {record.offset}: {err}",
+                                    offset=record.offset,
+                                    file=self.path,
+                                )
+                            )
+                            continue
+                        chunks_read += record.op == OP_CHUNK
+                        if record.op == OP_CHUNK:
+                            compressions.add(record.fields.get("compression", b"none").decode())
+                        if messages:
+                            first, last = min(m[0] for m in messages), max(m[0] for m in messages)
+                            self._blocks.append(Block(first, last, record.offset))
+                            times += [first, last]
+                            for _, conn, _ in messages:
+                                if conn in self._connections:
+                                    self._connections[conn].count += 1
+            except Truncated as err:
+                total = f" of {chunk_count}" if chunk_count else ""
+                self.losses.append(
+                    ReadLoss(
+                        "truncated",
+                        f"{err}; recovered the {chunks_read}{total} chunks before it",
+                        offset=err.offset,
+                        file=self.path,
+                    )
+                )
+            except CorruptRecord as err:
+                self.losses.append(
+                    ReadLoss("unreadable_chunk", f"{err}; stopped reading there", file=self.path)
+                )
+        if index_pos == 0 and not any(loss.kind == "truncated" for loss in self.losses):
+            self.losses.append(
+                ReadLoss(
+                    "unindexed",
+                    "bag has no index (the recording was not closed); read by scanning its records, "
+                    "messages written after the last complete chunk are missing",
+                    file=self.path,
+                )
+            )
+        named = sorted(c for c in compressions if c != "none")
+        self.compression = ",".join(named) or None
+        if times:
+            self.start_ns, self.end_ns = min(times), max(times)
+        self.channels = [
+            ChannelInfo(c.topic, c.msgtype, CODEC_ROS1, "ros1", Definition("msg", c.definition), None)
+            for c in self._connections.values()
+        ]
+
+    def _load(self, record: Record) -> list[tuple[int, int, bytes]]:
+        if record.op == OP_MSGDATA:
+            return [(_time_ns(record.fields), _uint32(record.fields, "conn"), record.data)]
+        data = decompress_chunk(record)
+        try:
+            return self._block_messages(iter_records(BytesIO(data)), record.offset)
+        except Truncated as err:
+            raise CorruptRecord(f"chunk contents end inside a record ({err})") from err
+
+    def raw_messages(
+        self, topics: Collection[str] | None, start_ns: int | None, end_ns: int | None, losses: list[ReadLoss]
+    ) -> Iterator[RawMessage]:
+        f = self.path.open("rb")
+
+        def load(block: Block) -> list[RawMessage]:
+            f.seek(block.key)
+            record = next(iter_records(f, 0))
+            out = []
+            for time, conn_id, data in self._load(record):
+                conn = self._connections.get(conn_id)
+                if conn is None:
+                    losses.append(
+                        ReadLoss(
+                            "undecodable",
+                            f"message of unknown connection {conn_id}",
+                            offset=block.key,
+                            messages_lost=1,
+                            file=self.path,
+                        )
+                    )
+                    continue
+                if topics is not None and conn.topic not in topics:
+                    continue
+                if (start_ns is not None and time < start_ns) or (end_ns is not None and time >= end_ns):
+                    continue
+                out.append(RawMessage(conn.topic, conn.msgtype, time, data, block.key, CODEC_ROS1))
+            return out
+
+        with f:
+            yield from in_time_order(self._blocks, load, lambda m: m.log_time_ns)
+
+    def close(self) -> None:
+        """Nothing is held open between reads."""
+
+
+def chunk_compressions(path: Path, positions: Collection[int]) -> set[str]:
+    """Compression names of the chunks at ``positions`` (from a bag's index)."""
+    names = set()
+    with path.open("rb") as f:
+        for pos in positions:
+            f.seek(pos)
+            try:
+                record = next(iter_records(f, 0))
+            except (StopIteration, Truncated, CorruptRecord):
+                continue
+            names.add(record.fields.get("compression", b"none").decode())
+    return names
