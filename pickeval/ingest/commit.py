@@ -1,0 +1,238 @@
+"""Committing one source's staged part files into the lake.
+
+Order of a commit, chosen so that an ingest killed at any point leaves a lake the next run completes:
+
+1. rows of an earlier version of the same path (a changed source) are deleted, its manifest row
+   marked superseded (the manifest is not saved yet: a kill here only loses rows the rerun rewrites);
+2. scenes and picks another committed source already holds are cut from the staged files and
+   quarantined as ``duplicate_scene`` / ``duplicate_pick`` (the first committed source keeps them);
+3. the staged files move into place with ``os.replace`` (each file appears whole or not at all);
+4. the manifest row is written, atomically: from here on the source counts as ingested.
+
+Part files of sources the manifest does not list are leftovers of a killed run: `remove_leftovers`
+deletes them before a run starts, and the run re-ingests their sources.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import shutil
+from dataclasses import replace
+from typing import TYPE_CHECKING, Any
+
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from pickeval.ingest import quarantine as q
+from pickeval.ingest.lake import (
+    STAGING,
+    filter_file,
+    part_files,
+    part_name,
+    partition_path,
+    read_file,
+    read_table,
+    source_of,
+    write_table_file,
+)
+from pickeval.ingest.manifest import COMMITTED, FAILED, ManifestEntry
+from pickeval.schemas.lake import TABLES, file_schema
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from pickeval.ingest.manifest import Manifest
+    from pickeval.ingest.pipeline import SourceResult
+
+_SCENE_TABLES = ("scenes", "scene_images", "segments", "candidates")
+_PICK_TABLES = ("picks", "sim_truth")
+
+
+def _pickeval_version() -> str:
+    try:
+        return importlib.metadata.version("pickeval")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
+
+
+class LakeCommitter:
+    """Commits finished sources into ``lake`` and keeps its manifest; one per ingest run."""
+
+    def __init__(self, lake: Path, manifest: Manifest) -> None:
+        self.lake = lake
+        self.manifest = manifest
+        self._scene_owner: dict[str, str] | None = None
+        self._pick_owner: dict[str, str] | None = None
+        self._committed_now: dict[str, str] = {}  # source id -> path, committed in this run
+
+    def remove_leftovers(self) -> None:
+        """Delete staging folders and part files of sources the manifest does not list as ingested."""
+        shutil.rmtree(self.lake / STAGING, ignore_errors=True)
+        committed = self.manifest.committed_ids()
+        for table in TABLES:
+            for path in part_files(self.lake, table):
+                if source_of(path) not in committed:
+                    path.unlink()
+            for tmp in (self.lake / table).glob("cell_id=*/date=*/.part-*.tmp"):
+                tmp.unlink()
+
+    # --- ownership of scenes and picks, for de-duplication ------------------------------------------
+    def _owners(self) -> tuple[dict[str, str], dict[str, str]]:
+        if self._scene_owner is None or self._pick_owner is None:
+            committed = self.manifest.committed_ids()
+            scenes = read_table(self.lake, "scenes", columns=["scene_id", "source_id"], sources=committed)
+            picks = read_table(self.lake, "picks", columns=["pick_id", "source_id"], sources=committed)
+            self._scene_owner = dict(zip(*(scenes[c].to_pylist() for c in scenes.column_names), strict=True))
+            self._pick_owner = dict(zip(*(picks[c].to_pylist() for c in picks.column_names), strict=True))
+        return self._scene_owner, self._pick_owner
+
+    def _forget(self, source_id: str) -> None:
+        for owners in (self._scene_owner, self._pick_owner):
+            if owners is not None:
+                for key in [k for k, v in owners.items() if v == source_id]:
+                    del owners[key]
+
+    def _delete_source(self, source_id: str, *, keep: frozenset[Path] = frozenset()) -> None:
+        for table in TABLES:
+            for path in part_files(self.lake, table):
+                if source_of(path) == source_id and path.relative_to(self.lake) not in keep:
+                    path.unlink()
+
+    # --- commit -------------------------------------------------------------------------------------
+    def commit(self, result: SourceResult) -> SourceResult:
+        """Move a finished source into the lake and record it; returns the result as committed."""
+        if result.status == FAILED:
+            if result.source_id is not None:
+                self._record(result)
+            return result
+        if result.staging is None or result.source_id is None:
+            return result  # skipped: already in the lake
+        sid, staging = result.source_id, result.staging
+        try:
+            if sid in self._committed_now:
+                message = f"same bytes as {self._committed_now[sid]}, ingested in this run"
+                return replace(result, status="skipped", message=message, files=())
+            for earlier in self.manifest.committed_at(result.name):
+                if earlier.source_id != sid:
+                    self._delete_source(earlier.source_id)
+                    self._forget(earlier.source_id)
+                    self.manifest.supersede(earlier.source_id, by=sid)
+            result = self._drop_duplicates(result)
+            self._delete_source(sid, keep=frozenset(result.files))
+            for relative in result.files:
+                target = self.lake / relative
+                target.parent.mkdir(parents=True, exist_ok=True)
+                (staging / relative).replace(target)
+            self._record(result)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+        scene_owner, pick_owner = self._owners()
+        scene_owner.update(dict.fromkeys(result.scene_ids, sid))
+        pick_owner.update(dict.fromkeys(result.pick_ids, sid))
+        self._committed_now[sid] = result.name
+        return result
+
+    def _record(self, result: SourceResult) -> None:
+        assert result.source_id is not None
+        entry = ManifestEntry(
+            source_id=result.source_id,
+            path=result.name,
+            size=result.size,
+            reader=result.reader,
+            status=result.status,
+            counts=result.counts,
+            message=result.message,
+            pickeval_version=_pickeval_version(),
+        )
+        self.manifest.record(entry)
+        self.manifest.save(self.lake)
+
+    def _drop_duplicates(self, result: SourceResult) -> SourceResult:
+        """Cut scenes and picks that another source holds from the staged files; quarantine them."""
+        assert result.staging is not None and result.source_id is not None
+        scene_owner, pick_owner = self._owners()
+        sid = result.source_id
+        dup_scenes = {s: scene_owner[s] for s in result.scene_ids if scene_owner.get(s, sid) != sid}
+        dup_picks = {p: pick_owner[p] for p in result.pick_ids if pick_owner.get(p, sid) != sid}
+        if not dup_scenes and not dup_picks:
+            return result
+        records: list[dict[str, Any]] = []
+        files = list(result.files)
+        rows = dict(result.counts.get("rows", {}))
+        for relative in list(files):
+            table = relative.parts[0]
+            path = result.staging / relative
+            if table in _SCENE_TABLES and dup_scenes:
+                key, dups = "scene_id", dup_scenes
+            elif table in _PICK_TABLES and dup_picks:
+                key, dups = "pick_id", dup_picks
+            else:
+                continue
+            staged = read_file(path)
+            drop = pc.is_in(staged[key], pa.array(sorted(dups), pa.string()))
+            if table in ("scenes", "picks"):
+                records += self._duplicate_records(result, relative, staged.filter(drop), dups)
+            rows[table] = rows.get(table, 0) - filter_file(path, table, pc.invert(drop))
+            if not path.exists():
+                files.remove(relative)
+        files = self._add_quarantine(result, files, records)
+        kinds = dict(result.counts.get("quarantine", {}))
+        for record in records:
+            kinds[record["kind"]] = kinds.get(record["kind"], 0) + 1
+        rows["quarantine"] = rows.get("quarantine", 0) + len(records)
+        counts = {**result.counts, "rows": rows, "quarantine": kinds}
+        kept_scenes = tuple(s for s in result.scene_ids if s not in dup_scenes)
+        kept_picks = tuple(p for p in result.pick_ids if p not in dup_picks)
+        return replace(result, files=tuple(files), counts=counts, scene_ids=kept_scenes, pick_ids=kept_picks)
+
+    def _duplicate_records(
+        self, result: SourceResult, relative: Path, dropped: pa.Table, owners: dict[str, str]
+    ) -> list[dict[str, Any]]:
+        cell = relative.parts[1].removeprefix("cell_id=")
+        date = relative.parts[2].removeprefix("date=")
+        out = []
+        is_scene = relative.parts[0] == "scenes"
+        for row in dropped.to_pylist():
+            key = row["scene_id"] if is_scene else row["pick_id"]
+            owner = owners[key]
+            owner_path = self._committed_now.get(owner) or next(
+                (e.path for e in self.manifest.entries if e.source_id == owner and e.status in COMMITTED), "?"
+            )
+            what = (
+                f"scene {key} (stamp {row['stamp_ns']})"
+                if is_scene
+                else f"pick {key} (attempt {row['attempt_id']})"
+            )
+            record = q.QuarantineRecord(
+                q.DUPLICATE_SCENE if is_scene else q.DUPLICATE_PICK,
+                f"{what} of cell {cell} is already in the lake from {owner_path}; this copy is not ingested",
+                stamp_ns=row["stamp_ns"] if is_scene else None,
+            )
+            assert result.source_id is not None
+            quarantined = q.quarantine_row(
+                record, source_id=result.source_id, source_path=result.name, cell_id=cell, fallback_date=date
+            )
+            out.append(quarantined)
+        return out
+
+    def _add_quarantine(
+        self, result: SourceResult, files: list[Path], records: list[dict[str, Any]]
+    ) -> list[Path]:
+        """Append quarantine rows to the staged quarantine files, one per partition."""
+        assert result.staging is not None and result.source_id is not None
+        schema = file_schema("quarantine")
+        by_partition: dict[tuple[str, str], list[dict[str, Any]]] = {}
+        for record in records:
+            by_partition.setdefault((record["cell_id"], record["date"]), []).append(record)
+        for (cell, date), rows in by_partition.items():
+            partition = ("quarantine", f"cell_id={cell}", f"date={date}")
+            relative = next((f for f in files if f.parts[:3] == partition), None)
+            new = pa.Table.from_pylist(rows, schema=schema)
+            if relative is None:
+                relative = partition_path("quarantine", cell, date) / part_name(result.source_id)
+                files.append(relative)
+                table = new
+            else:
+                table = pa.concat_tables([read_file(result.staging / relative).cast(schema), new])
+            write_table_file(result.staging / relative, "quarantine", table)
+        return files

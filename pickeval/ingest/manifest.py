@@ -1,0 +1,147 @@
+"""The manifest: one row per ingested source, keyed by the sha256 of its bytes.
+
+It is the commit record of the lake. A source's part files are moved into place first and its manifest
+row is written after them (atomically, temporary file then ``os.replace``), so a source is ingested
+exactly when the manifest says so; part files of sources it does not list are leftovers of an
+interrupted ingest and are removed by the next one.
+
+Statuses: ``ok``; ``partial`` (read with losses, e.g. a truncated file; what was read is in the lake
+and the losses are in quarantine); ``failed`` (nothing could be read; no rows); ``superseded`` (the same
+path now holds other bytes, whose rows replaced these).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field, replace
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from pickeval.schemas.lake import MANIFEST, with_format_version
+from pickeval.schemas.version import FORMAT_VERSION_KEY, check_format_version
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+MANIFEST_FILE = "manifest.parquet"
+OK, PARTIAL, FAILED, SUPERSEDED = "ok", "partial", "failed", "superseded"
+COMMITTED = (OK, PARTIAL)
+_CHUNK = 1 << 20
+
+
+def source_files(path: Path) -> list[Path]:
+    """The files whose bytes make up a source: the file itself, or every file of a bag directory."""
+    if path.is_dir():
+        return sorted(p for p in path.rglob("*") if p.is_file())
+    return [path]
+
+
+def content_hash(paths: Sequence[Path]) -> tuple[str, int]:
+    """``(sha256 hex, total bytes)`` over the files of ``paths`` in order.
+
+    For a directory the relative name of each file is hashed with its bytes, so renaming a file inside
+    a bag changes the source id but moving the whole bag elsewhere does not.
+    """
+    digest = hashlib.sha256()
+    size = 0
+    for path in paths:
+        for file in source_files(path):
+            if path.is_dir():
+                digest.update(str(file.relative_to(path)).encode() + b"\0")
+            with file.open("rb") as handle:
+                while chunk := handle.read(_CHUNK):
+                    digest.update(chunk)
+                    size += len(chunk)
+    return digest.hexdigest(), size
+
+
+@dataclass(frozen=True)
+class ManifestEntry:
+    """One ingested (or failed) source."""
+
+    source_id: str
+    path: str
+    size: int
+    reader: str | None
+    status: str
+    counts: dict[str, Any] = field(default_factory=dict)
+    message: str = ""
+    ingested_at: datetime = field(default_factory=lambda: datetime.now(UTC))
+    pickeval_version: str = ""
+
+    def __post_init__(self) -> None:
+        if self.status not in (*COMMITTED, FAILED, SUPERSEDED):
+            msg = f"manifest status must be ok, partial, failed or superseded, got {self.status!r}"
+            raise ValueError(msg)
+
+    def row(self) -> dict[str, Any]:
+        return {
+            "source_id": self.source_id,
+            "path": self.path,
+            "size": self.size,
+            "reader": self.reader,
+            "status": self.status,
+            "counts": json.dumps(self.counts, sort_keys=True),
+            "message": self.message,
+            "ingested_at": self.ingested_at,
+            "pickeval_version": self.pickeval_version,
+        }
+
+
+class Manifest:
+    """The manifest of one lake; load, change, then :meth:`save`."""
+
+    def __init__(self, entries: Sequence[ManifestEntry] = ()) -> None:
+        self.entries: list[ManifestEntry] = list(entries)
+
+    @classmethod
+    def load(cls, lake: Path) -> Manifest:
+        path = Path(lake) / MANIFEST_FILE
+        if not path.exists():
+            return cls()
+        table = pq.read_table(path)
+        check_format_version((table.schema.metadata or {}).get(FORMAT_VERSION_KEY), where=str(path))
+        entries = []
+        for row in table.to_pylist():
+            row["counts"] = json.loads(row["counts"] or "{}")
+            entries.append(ManifestEntry(**row))
+        return cls(entries)
+
+    def save(self, lake: Path) -> None:
+        """Write the manifest atomically."""
+        path = Path(lake) / MANIFEST_FILE
+        tmp = path.with_name(f".{MANIFEST_FILE}.tmp")
+        schema = with_format_version(MANIFEST)
+        pq.write_table(pa.Table.from_pylist([e.row() for e in self.entries], schema=schema), tmp)
+        tmp.replace(path)
+
+    def committed_ids(self) -> set[str]:
+        """Source ids whose rows are in the lake."""
+        return {e.source_id for e in self.entries if e.status in COMMITTED}
+
+    def committed(self, source_id: str) -> ManifestEntry | None:
+        return next((e for e in self.entries if e.source_id == source_id and e.status in COMMITTED), None)
+
+    def committed_at(self, path: str) -> list[ManifestEntry]:
+        """Committed entries recorded under ``path`` (more than one only for identical copies)."""
+        return [e for e in self.entries if e.path == path and e.status in COMMITTED]
+
+    def record(self, entry: ManifestEntry) -> None:
+        """Add ``entry``, replacing an earlier row of the same source (a re-ingest or a retried failure)."""
+        self.entries = [
+            e for e in self.entries if not (e.source_id == entry.source_id and e.status != SUPERSEDED)
+        ]
+        self.entries.append(entry)
+
+    def supersede(self, source_id: str, *, by: str) -> None:
+        self.entries = [
+            replace(e, status=SUPERSEDED, message=f"replaced by source {by}")
+            if e.source_id == source_id and e.status in COMMITTED
+            else e
+            for e in self.entries
+        ]

@@ -1,0 +1,367 @@
+"""Ingest logs into the lake: one task per source, run in parallel, committed one by one.
+
+A *source* is one log (a ROS 1 bag, a ROS 2 bag directory, an MCAP file) or the numbered pieces of a
+ROS 1 bag split at a size limit (``name_0.bag``, ``name_1.bag``, ...), read as one stream so that a
+scene and its pick on either side of a split stay together.
+
+:func:`ingest_source` (the task; runs in a worker) hashes the source, reads it once through the reader
+layer, associates scenes and picks and writes its part files into a staging folder. :func:`ingest_sources`
+(the orchestrator) runs the tasks on an engine and commits each finished source in input order, so the
+outcome is the same for any number of workers: stale rows of a changed source are removed, rows whose
+scene or pick another source already holds are quarantined as duplicates (the first source to be
+committed keeps them), the files move into place and the manifest records the source.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import re
+import shutil
+import time
+import uuid
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from pickeval.ingest import executors
+from pickeval.ingest import quarantine as q
+from pickeval.ingest.association import SceneAssembler
+from pickeval.ingest.commit import LakeCommitter
+from pickeval.ingest.lake import STAGING, PartWriter
+from pickeval.ingest.manifest import FAILED, OK, PARTIAL, Manifest, content_hash
+from pickeval.ingest.reader import LogReadError, LogSource, find_logs, open_log
+from pickeval.ingest.topic_map import ATTEMPT, CANDIDATES, OUTCOME, SEGMENTS, TopicMap, default_topic_map
+from pickeval.schemas.images import CODECS, DEFAULT_CODEC
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Iterator, Sequence
+
+SKIPPED = "skipped"
+_ROS1_SPLIT = re.compile(r"^(?P<prefix>.+)_(?P<index>\d+)\.bag$")
+_CELL_ROLES = (CANDIDATES, SEGMENTS, ATTEMPT, OUTCOME)
+
+
+@dataclass(frozen=True)
+class IngestOptions:
+    """How to ingest: the topic map, the engine and its workers, and whether to redo known sources."""
+
+    topic_map: TopicMap = field(default_factory=default_topic_map)
+    workers: int = 1
+    engine: str = "local"
+    force: bool = False
+    codec: str = DEFAULT_CODEC
+
+    def __post_init__(self) -> None:
+        if self.workers < 1:
+            msg = f"workers must be at least 1, got {self.workers}"
+            raise ValueError(msg)
+        if self.engine not in executors.ENGINES:
+            msg = f"engine must be one of {', '.join(executors.ENGINES)}, got {self.engine!r}"
+            raise ValueError(msg)
+        if self.codec not in CODECS:
+            msg = f"codec must be one of {', '.join(CODECS)}, got {self.codec!r}"
+            raise ValueError(msg)
+
+
+@dataclass(frozen=True)
+class SourceTask:
+    index: int
+    paths: tuple[Path, ...]
+    name: str  # the source's path as recorded in the manifest
+    staging: Path
+    topic_map: TopicMap
+    codec: str
+    known_ids: frozenset[str]  # committed source ids to skip (empty with --force)
+
+
+@dataclass(frozen=True)
+class SourceResult:
+    """What a task did; ``files`` are relative to ``staging`` and to the lake."""
+
+    index: int
+    name: str
+    status: str  # ok, partial, failed, skipped
+    message: str = ""
+    source_id: str | None = None
+    size: int = 0
+    reader: str | None = None
+    cell_id: str | None = None
+    staging: Path | None = None
+    files: tuple[Path, ...] = ()
+    scene_ids: tuple[str, ...] = ()
+    pick_ids: tuple[str, ...] = ()
+    counts: dict[str, Any] = field(default_factory=dict)
+    seconds: float = 0.0
+
+
+def group_sources(logs: Sequence[Path]) -> list[tuple[Path, ...]]:
+    """Group the numbered pieces of split ROS 1 bags; every other log is a source of its own."""
+    groups: dict[tuple[Path, str], list[Path]] = {}
+    order: list[tuple[Path, str]] = []
+    for log in logs:
+        match = _ROS1_SPLIT.match(log.name) if log.is_file() else None
+        key = (log.parent, match["prefix"]) if match else (log, "")
+        if key not in groups:
+            groups[key] = []
+            order.append(key)
+        groups[key].append(log)
+    out = []
+    for key in order:
+        members = groups[key]
+        if key[1]:
+            members.sort(key=lambda p: int(_ROS1_SPLIT.match(p.name)["index"]))  # type: ignore[index]
+        out.append(tuple(members))
+    return out
+
+
+def source_name(paths: tuple[Path, ...]) -> str:
+    if len(paths) == 1:
+        return str(paths[0])
+    match = _ROS1_SPLIT.match(paths[0].name)
+    assert match is not None
+    return str(paths[0].parent / f"{match['prefix']}_*.bag")
+
+
+# --- the per-source task ----------------------------------------------------------------------------
+def ingest_source(task: SourceTask, *, progress: Callable[[int, int], None] | None = None) -> SourceResult:
+    """Read one source into part files under ``task.staging``; never raises for a bad log."""
+    started = time.perf_counter()
+    try:
+        source_id, size = content_hash(task.paths)
+    except OSError as err:
+        return SourceResult(
+            task.index, task.name, FAILED, f"{task.name}: cannot be read ({err.strerror or err})"
+        )
+    if source_id in task.known_ids:
+        return SourceResult(task.index, task.name, SKIPPED, "already ingested", source_id, size)
+    staging = task.staging / f"{source_id}-{uuid.uuid4().hex[:8]}"
+    try:
+        result = _read_source(task, source_id, size, staging, progress)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return _with_time(result, time.perf_counter() - started)
+
+
+def _with_time(result: SourceResult, seconds: float) -> SourceResult:
+    return SourceResult(**{**result.__dict__, "seconds": seconds})
+
+
+def _read_source(
+    task: SourceTask, source_id: str, size: int, staging: Path, progress: Callable[[int, int], None] | None
+) -> SourceResult:
+    tmap = task.topic_map
+    sources: list[LogSource] = []
+    failures: list[str] = []
+    try:
+        for path in task.paths:
+            try:
+                sources.append(open_log(path))
+            except LogReadError as err:
+                failures.append(str(err))
+        if not sources:
+            return SourceResult(task.index, task.name, FAILED, "; ".join(failures), source_id, size)
+        readers = ",".join(sorted({s.format for s in sources}))
+        contract = {t for s in sources for t in s.topics if tmap.role_of(t) is not None}
+        if not contract:
+            present = sorted({t for s in sources for t in s.topics})
+            reason = (
+                f"{task.name}: none of the topics of topic map {tmap.name!r} is in this log "
+                f"(it has {', '.join(present) or 'no topics'}); pass --topic-map for this cell"
+            )
+            return SourceResult(task.index, task.name, FAILED, reason, source_id, size, readers)
+        cell_id = _cell_id(sources, tmap, task.paths[0])
+        writer = PartWriter(staging, source_id=source_id)
+        assembler = SceneAssembler(
+            tmap, cell_id=cell_id, source_id=source_id, sink=writer.add, codec=task.codec
+        )
+        records: list[q.QuarantineRecord] = [*(q.QuarantineRecord("unreadable_file", f) for f in failures)]
+        topic_counts: Counter[str] = Counter()
+        wanted = _wanted_topics(sources, tmap, records)
+        total = sum(s.topics[t].expected_count or 0 for s in sources for t in wanted if t in s.topics)
+        done = 0
+        for source in sources:
+            try:
+                for item in source.messages(wanted):
+                    binding = tmap.role_of(item.topic)
+                    assert binding is not None  # only contract topics were asked for
+                    assembler.add(binding.role, item)
+                    topic_counts[item.topic] += 1
+                    done += 1
+                    if progress is not None:
+                        progress(done, max(total, done))
+            except LogReadError as err:
+                records.append(q.QuarantineRecord("unreadable_file", str(err)))
+            records.extend(_losses(source))
+        summary = assembler.finish()
+        records = summary.quarantined + records
+        fallback_date = q.utc_date(summary.first_stamp_ns) if summary.first_stamp_ns is not None else None
+        for record in records:
+            writer.add(
+                "quarantine",
+                q.quarantine_row(
+                    record,
+                    source_id=source_id,
+                    source_path=task.name,
+                    cell_id=cell_id,
+                    fallback_date=fallback_date,
+                ),
+            )
+        files = writer.close()
+        for source in sources:
+            for topic, info in source.topics.items():
+                if topic not in wanted:  # counted from the log's index, never read
+                    topic_counts[topic] += info.expected_count or 0
+        losses = [r for r in records if r.kind not in summary_kinds()]
+        status = PARTIAL if (losses or failures) else OK
+        counts = {
+            "rows": {**summary.rows, "quarantine": len(records)},
+            "topics": dict(sorted(topic_counts.items())),
+            "quarantine": dict(Counter(r.kind for r in records)),
+        }
+        message = "; ".join(r.reason for r in losses[:3])
+        return SourceResult(
+            task.index, task.name, status, message, source_id, size, readers, cell_id, staging,
+            tuple(files), tuple(summary.scene_ids), tuple(summary.pick_ids), counts,
+        )  # fmt: skip
+    finally:
+        for source in sources:
+            source.close()
+
+
+def summary_kinds() -> frozenset[str]:
+    """Quarantine kinds that come from the data itself, not from a damaged log."""
+    return frozenset(
+        {
+            q.ORPHAN_ATTEMPT, q.ORPHAN_OUTCOME, q.MISSING_OUTCOME, q.ORPHAN_SIM_TRUTH, q.DUPLICATE,
+            q.DUPLICATE_SCENE, q.DUPLICATE_PICK, q.LATE_MESSAGE, q.BAD_IMAGE, q.BAD_MESSAGE, q.BAD_OUTCOME,
+            q.WRONG_TYPE, q.CELL_MISMATCH,
+        }
+    )  # fmt: skip
+
+
+def _wanted_topics(sources: list[LogSource], tmap: TopicMap, records: list[q.QuarantineRecord]) -> set[str]:
+    """Contract topics to read; a topic of another type than the map expects is quarantined whole."""
+    wanted = set()
+    for source in sources:
+        for topic, info in source.topics.items():
+            binding = tmap.role_of(topic)
+            if binding is None:
+                continue
+            if info.msgtype != binding.msgtype:
+                reason = (
+                    f"{topic} holds {info.expected_count or 'some'} {info.msgtype} messages; topic map "
+                    f"{tmap.name!r} expects {binding.msgtype} for role {binding.role}; fix the map"
+                )
+                records.append(q.QuarantineRecord(q.WRONG_TYPE, reason, topic))
+                continue
+            wanted.add(topic)
+    return wanted
+
+
+def _losses(source: LogSource) -> Iterator[q.QuarantineRecord]:
+    for loss in source.losses:
+        lost = f" ({loss.messages_lost} messages lost)" if loss.messages_lost else ""
+        where = f"{loss.file}: " if loss.file is not None else ""
+        yield q.QuarantineRecord(loss.kind, f"{where}{loss.reason}{lost}", loss.topic, None, loss.offset)
+
+
+def _cell_id(sources: list[LogSource], tmap: TopicMap, first_path: Path) -> str:
+    """The map's override, else the first ``cell_id`` in the messages, else the log's folder name."""
+    if tmap.cell_id is not None:
+        return tmap.cell_id
+    for role in _CELL_ROLES:
+        binding = tmap.binding(role)
+        if binding is None:
+            continue
+        for source in sources:
+            if binding.topic not in source.topics:
+                continue
+            for item in source.messages([binding.topic]):
+                message = item.message
+                cell = (
+                    message.get("cell_id") if isinstance(message, dict) else getattr(message, "cell_id", None)
+                )
+                if cell:
+                    return str(cell)
+                break
+    return first_path.resolve().parent.name or q.UNKNOWN_CELL
+
+
+# --- orchestration ----------------------------------------------------------------------------------
+@dataclass
+class IngestReport:
+    results: list[SourceResult] = field(default_factory=list)
+
+    def by_status(self, status: str) -> list[SourceResult]:
+        return [r for r in self.results if r.status == status]
+
+    @property
+    def nothing_read(self) -> bool:
+        """True when no source could be read (none ingested, none already in the lake)."""
+        return not any(r.status != FAILED for r in self.results)
+
+
+class Progress:
+    """Callbacks of :func:`ingest_sources`; the CLI draws bars with them. Defaults do nothing."""
+
+    def start(self, sources: Sequence[SourceTask]) -> None:
+        """Called once with every task before any runs."""
+
+    def advance(self, index: int, done: int, total: int) -> None:
+        """Messages read so far of task ``index``."""
+
+    def finish(self, result: SourceResult) -> None:
+        """Task ``result.index`` is committed (or skipped, or failed)."""
+
+
+def ingest_sources(
+    paths: Sequence[Path | str],
+    lake: Path | str,
+    *,
+    options: IngestOptions | None = None,
+    progress: Progress | None = None,
+) -> IngestReport:
+    """Ingest every log under ``paths`` into ``lake``; see the module docstring."""
+    options = options or IngestOptions()
+    progress = progress or Progress()
+    lake = Path(lake)
+    lake.mkdir(parents=True, exist_ok=True)
+    report = IngestReport()
+    with (lake / ".ingest.lock").open("w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError as err:
+            msg = f"{lake}: another `pickeval ingest` is writing this lake; wait for it to finish"
+            raise RuntimeError(msg) from err
+        committer = LakeCommitter(lake, Manifest.load(lake))
+        committer.remove_leftovers()
+        staging = lake / STAGING
+        known = frozenset() if options.force else frozenset(committer.manifest.committed_ids())
+        groups = group_sources(find_logs([Path(p) for p in paths]))
+        tasks = [
+            SourceTask(i, group, source_name(group), staging, options.topic_map, options.codec, known)
+            for i, group in enumerate(groups)
+        ]
+        progress.start(tasks)
+        finished: dict[int, SourceResult] = {}
+        next_index = 0
+        for index, result in executors.run_tasks(
+            ingest_source,
+            tasks,
+            workers=options.workers,
+            engine=options.engine,
+            on_progress=progress.advance,
+            preload=("pickeval.ingest.pipeline",),
+        ):
+            finished[index] = result
+            # Commit in input order, whatever order the workers finish in, so that which of two
+            # sources holding the same scene keeps it does not depend on timing.
+            while next_index in finished:
+                committed = committer.commit(finished.pop(next_index))
+                report.results.append(committed)
+                progress.finish(committed)
+                next_index += 1
+        shutil.rmtree(staging, ignore_errors=True)
+    return report
