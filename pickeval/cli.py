@@ -30,6 +30,54 @@ def _root() -> None:
 # --- ingest -----------------------------------------------------------------------------------------
 # (commands `inspect`, `ingest`, `export`)
 
+
+@app.command()
+def ingest(
+    paths: Annotated[
+        list[Path], typer.Argument(help="Log files, bag directories, or folders searched for logs.")
+    ],
+    lake: Annotated[Path, typer.Option("--lake", help="The lake folder (created if missing).")],
+    topic_map: Annotated[
+        Path | None,
+        typer.Option("--topic-map", help="TOML topic map of the cell; default: the synthetic cell."),
+    ] = None,
+    workers: Annotated[int, typer.Option("--workers", min=1, help="Sources read in parallel.")] = 2,
+    engine: Annotated[str, typer.Option("--engine", help="local (process pool) or ray.")] = "local",
+    force: Annotated[bool, typer.Option("--force", help="Re-ingest sources already in the lake.")] = False,
+) -> None:
+    """Ingest pick-cell logs into the Parquet lake (idempotent: known sources are skipped)."""
+    from rich.console import Console
+
+    from pickeval.ingest.console import RichProgress, print_report
+    from pickeval.ingest.executors import EngineError
+    from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+    from pickeval.ingest.topic_map import TopicMapError, default_topic_map, load_topic_map
+
+    console = Console(stderr=True)
+    try:
+        tmap = load_topic_map(topic_map) if topic_map is not None else default_topic_map()
+        options = IngestOptions(topic_map=tmap, workers=workers, engine=engine, force=force)
+    except (TopicMapError, ValueError) as err:
+        console.print(f"error: {err}", highlight=False, markup=False)
+        raise typer.Exit(EXIT_USAGE) from err
+    progress = RichProgress(console)
+    try:
+        report = ingest_sources(paths, lake, options=options, progress=progress)
+    except (EngineError, RuntimeError) as err:
+        console.print(f"error: {err}", highlight=False, markup=False)
+        raise typer.Exit(EXIT_USAGE) from err
+    finally:
+        progress.stop()
+    print_report(report, console)
+    if not report.results:
+        console.print(
+            f"error: no logs found under {', '.join(map(str, paths))}", highlight=False, markup=False
+        )
+        raise typer.Exit(EXIT_FAILED)
+    if report.nothing_read:
+        raise typer.Exit(EXIT_FAILED)
+
+
 # --- features ---------------------------------------------------------------------------------------
 # (command `features`)
 
