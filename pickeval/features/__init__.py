@@ -1,0 +1,63 @@
+"""Expert features, crops, the pick-location image and crop augmentation.
+
+Reads the lake's ``scenes``, ``scene_images``, ``segments`` and ``picks`` tables (never ``sim_truth``)
+and writes two tables beside them, hive-partitioned like ``picks``:
+
+- ``features``: one row per executed pick, the expert features of :data:`FEATURES` (see
+  :mod:`pickeval.features.registry` for names, units and meanings) and ``nan_reason``.
+- ``crops``: one row per pick and crop setting (see :mod:`pickeval.features.crop_table`).
+
+Depth conventions for models are in :mod:`pickeval.features.depth`, crop geometry in
+:mod:`pickeval.features.crops`, augmentation in :mod:`pickeval.features.augment`.
+"""
+
+from __future__ import annotations
+
+from pickeval.features.augment import CropAugmentation, augment_window, augmented_crops
+from pickeval.features.config import FeatureConfig, FeatureConfigError
+from pickeval.features.crop_table import CROPS_SCHEMA, native_sample
+from pickeval.features.crops import (
+    CROP_SET_VERSION,
+    CropSet,
+    CropWindow,
+    NativeSample,
+    global_window,
+    make_crops,
+    square_window,
+)
+from pickeval.features.depth import normalise_depth
+from pickeval.features.lake import LakeReadError
+from pickeval.features.pipeline import FeatureRunReport, run_features
+from pickeval.features.registry import (
+    FEATURE_NAMES,
+    FEATURE_SET_VERSION,
+    FEATURES,
+    FEATURES_SCHEMA,
+    Feature,
+)
+
+__all__ = [
+    "CROPS_SCHEMA",
+    "CROP_SET_VERSION",
+    "FEATURES",
+    "FEATURES_SCHEMA",
+    "FEATURE_NAMES",
+    "FEATURE_SET_VERSION",
+    "CropAugmentation",
+    "CropSet",
+    "CropWindow",
+    "Feature",
+    "FeatureConfig",
+    "FeatureConfigError",
+    "FeatureRunReport",
+    "LakeReadError",
+    "NativeSample",
+    "augment_window",
+    "augmented_crops",
+    "global_window",
+    "make_crops",
+    "native_sample",
+    "normalise_depth",
+    "run_features",
+    "square_window",
+]

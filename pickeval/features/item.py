@@ -1,0 +1,143 @@
+"""Item and placement features of the target segment: shape, class, height, occlusion, neighbours.
+
+Everything after locating the target works on a window around its bounding box, so the cost grows
+with the item, not with the image.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+
+if TYPE_CHECKING:
+    from pickeval.features.config import FeatureConfig
+    from pickeval.features.scene import Intrinsics, Pick, SceneContext, SceneObservation
+
+NAN = float("nan")
+
+
+@dataclass(frozen=True)
+class TargetRegion:
+    """The target's bounding box ``[x0, x1) x [y0, y1)`` at native resolution and its local mask."""
+
+    x0: int
+    y0: int
+    x1: int
+    y1: int
+    mask: np.ndarray  # uint8 0/1 over the bounding box
+
+    @property
+    def area(self) -> int:
+        return int(np.count_nonzero(self.mask))
+
+
+def locate_target(instances: np.ndarray, target: int) -> TargetRegion | None:
+    """The target's bounding box and mask; ``None`` when the instance image has no such pixel."""
+    full = (instances == target).view(np.uint8)
+    x, y, w, h = cv2.boundingRect(full)
+    if w == 0 or h == 0:
+        return None
+    return TargetRegion(x0=x, y0=y, x1=x + w, y1=y + h, mask=full[y : y + h, x : x + w].copy())
+
+
+def shape_features(region: TargetRegion, pick: Pick, intr: Intrinsics) -> dict[str, float]:
+    mask = region.mask
+    area = region.area
+    points = cv2.findNonZero(mask)
+    (_, _), (side_a, side_b), _ = cv2.minAreaRect(points)
+    # minAreaRect spans pixel centres: a w x h block of pixels gives (w - 1, h - 1).
+    long_side, short_side = max(side_a, side_b) + 1.0, min(side_a, side_b) + 1.0
+    hull = cv2.convexHull(points)
+    hull_mask = np.zeros_like(mask)
+    cv2.fillConvexPoly(hull_mask, hull, 1)
+    components, _ = cv2.connectedComponents(mask, connectivity=8)
+    moments = cv2.moments(mask, binaryImage=True)
+    cx = region.x0 + moments["m10"] / moments["m00"]
+    cy = region.y0 + moments["m01"] / moments["m00"]
+    distance = float(np.hypot(pick.pixel_u - cx, pick.pixel_v - cy))
+    out = {
+        "segment_area_px": float(area),
+        "bbox_width_px": float(region.x1 - region.x0),
+        "bbox_height_px": float(region.y1 - region.y0),
+        "aspect_ratio": float(long_side / short_side),
+        "solidity": float(min(area / max(int(np.count_nonzero(hull_mask)), 1), 1.0)),
+        "segment_components": float(components - 1),
+        "centroid_distance_px": distance,
+        "centroid_distance_norm": distance / float(np.sqrt(area / np.pi)),
+    }
+    if pick.z > 0:
+        pixel_cm2 = (pick.z * 100.0 / intr.fx) * (pick.z * 100.0 / intr.fy)
+        out["segment_area_cm2"] = float(area * pixel_cm2)
+    return out
+
+
+def class_features(obs: SceneObservation, target: int) -> dict[str, float]:
+    """Semantic class and confidence; empty when the segments table does not know the target."""
+    if target not in obs.segment_class:
+        return {}
+    return {
+        "semantic_class": float(obs.segment_class[target]),
+        "segment_confidence": float(obs.segment_confidence.get(target, NAN)),
+    }
+
+
+def height_features(region: TargetRegion, ctx: SceneContext, target: int) -> dict[str, float]:
+    """Valid-depth share, median height and height rank of the target."""
+    assert ctx.heights is not None
+    local = ctx.heights[region.y0 : region.y1, region.x0 : region.x1]
+    on_target = region.mask.astype(bool)
+    heights = local[on_target]
+    valid = np.isfinite(heights)
+    out = {"segment_valid_depth_share": float(valid.mean())}
+    if valid.any():
+        out["segment_height_m"] = float(np.median(heights[valid]))
+    rank = ctx.height_rank(target)
+    out["height_rank"] = rank
+    count = ctx.item_count
+    if np.isfinite(rank):
+        out["height_rank_norm"] = float((rank - 1.0) / (count - 1.0)) if count > 1 else 0.0
+    return out
+
+
+def occlusion_share(
+    region: TargetRegion, instances: np.ndarray, ctx: SceneContext, target: int, config: FeatureConfig
+) -> float:
+    """Share of the ring outside the target that lies on items higher than the adjacent target."""
+    assert ctx.heights is not None
+    ring_px = config.occlusion_ring_px
+    height, width = instances.shape
+    x0, y0 = max(region.x0 - ring_px, 0), max(region.y0 - ring_px, 0)
+    x1, y1 = min(region.x1 + ring_px, width), min(region.y1 + ring_px, height)
+    labels = instances[y0:y1, x0:x1]
+    heights = ctx.heights[y0:y1, x0:x1]
+    on_target = labels == target
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * ring_px + 1, 2 * ring_px + 1))
+    ring = cv2.dilate(on_target.view(np.uint8), kernel).astype(bool) & ~on_target
+    # The target's highest surface within the ring width of each ring pixel is what it is compared to.
+    target_heights = np.where(on_target & np.isfinite(heights), heights, -np.inf).astype(np.float32)
+    reference = cv2.dilate(target_heights, kernel)
+    comparable = ring & np.isfinite(reference)
+    total = int(np.count_nonzero(comparable))
+    if total == 0:
+        return NAN
+    margin_m = config.occlusion_margin_mm / 1000.0
+    with np.errstate(invalid="ignore"):
+        higher = comparable & (labels != 0) & (heights > reference + margin_m)
+    return float(np.count_nonzero(higher) / total)
+
+
+def neighbours_in_radius(instances: np.ndarray, pick: Pick, intr: Intrinsics, config: FeatureConfig) -> float:
+    """Distinct other segments with a pixel within ``neighbour_radius_m`` of the pick point."""
+    radius = config.neighbour_radius_m * intr.fx / pick.z
+    height, width = instances.shape
+    r = int(np.ceil(radius))
+    cu, cv = round(pick.pixel_u), round(pick.pixel_v)
+    u0, u1 = max(cu - r, 0), min(cu + r + 1, width)
+    v0, v1 = max(cv - r, 0), min(cv + r + 1, height)
+    rows, cols = np.ogrid[v0:v1, u0:u1]
+    disk = (cols - pick.pixel_u) ** 2 + (rows - pick.pixel_v) ** 2 <= radius * radius
+    ids = np.unique(instances[v0:v1, u0:u1][disk])
+    return float(np.count_nonzero((ids != 0) & (ids != pick.target_instance_id)))

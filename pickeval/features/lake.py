@@ -1,0 +1,178 @@
+"""Reading the lake tables the features need, and writing the features' own tables atomically.
+
+Layout: ``LAKE/<table>/cell_id=<id>/date=<YYYY-MM-DD>/*.parquet``. Files whose name starts with ``.`` or
+``_`` are ignored (as pyarrow and Spark do), so a writer's temporary file is never read half-written.
+The features write into folders named exactly like the picks partition they come from.
+"""
+
+from __future__ import annotations
+
+import uuid
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+from urllib.parse import unquote
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable, Sequence
+    from pathlib import Path
+
+PICK_COLUMNS: tuple[str, ...] = (
+    "pick_id",
+    "scene_id",
+    "target_instance_id",
+    "pixel_u",
+    "pixel_v",
+    "z",
+    "approach_x",
+    "approach_y",
+    "approach_z",
+    "wrist_rotation",
+    "cup_mask",
+    "cup_count",
+    "score",
+    "cup_x",
+    "cup_y",
+    "cup_radius",
+)
+SCENE_COLUMNS: tuple[str, ...] = ("scene_id", "fx", "fy", "cx", "cy", "width", "height")
+SEGMENT_COLUMNS: tuple[str, ...] = ("scene_id", "instance_id", "semantic_class", "confidence")
+IMAGE_COLUMNS: tuple[str, ...] = ("scene_id", "rgb", "depth", "instances")
+
+
+class LakeReadError(RuntimeError):
+    """A lake file lacks what the features need."""
+
+
+@dataclass(frozen=True)
+class Partition:
+    """One ``cell_id=<id>/date=<day>`` folder of a table."""
+
+    cell_dir: str  # folder name as on disk, e.g. "cell_id=cell-a"
+    date_dir: str
+
+    @property
+    def cell_id(self) -> str:
+        return unquote(self.cell_dir.partition("=")[2])
+
+    @property
+    def date(self) -> str:
+        return unquote(self.date_dir.partition("=")[2])
+
+    def path(self, lake: Path, table: str) -> Path:
+        return lake / table / self.cell_dir / self.date_dir
+
+
+def partitions(lake: Path, table: str) -> list[Partition]:
+    """The table's partitions, sorted; empty when the table folder does not exist."""
+    root = lake / table
+    if not root.is_dir():
+        return []
+    found = []
+    for cell in sorted(root.iterdir()):
+        if not (cell.is_dir() and cell.name.startswith("cell_id=")):
+            continue
+        found += [
+            Partition(cell.name, day.name)
+            for day in sorted(cell.iterdir())
+            if day.is_dir() and day.name.startswith("date=")
+        ]
+    return found
+
+
+def data_files(folder: Path) -> list[Path]:
+    """The Parquet files of a partition folder, hidden and temporary files excluded."""
+    if not folder.is_dir():
+        return []
+    return sorted(p for p in folder.iterdir() if p.suffix == ".parquet" and not p.name.startswith((".", "_")))
+
+
+def read_files(files: Sequence[Path], columns: Sequence[str], *, table: str) -> pa.Table:
+    """``columns`` of every file, concatenated; names the file and column when one is missing."""
+    parts = []
+    for path in files:
+        schema = pq.read_schema(path)
+        missing = [c for c in columns if c not in schema.names]
+        if missing:
+            msg = (
+                f"{path}: table {table!r} lacks column(s) {', '.join(missing)} that the features need; "
+                "re-ingest the source with a pickeval that writes the current lake schema"
+            )
+            raise LakeReadError(msg)
+        parts.append(pq.read_table(path, columns=list(columns)))
+    if not parts:
+        return pa.table({c: pa.array([], pa.null()) for c in columns})
+    return pa.concat_tables(parts, promote_options="permissive")
+
+
+def read_partition(lake: Path, table: str, part: Partition, columns: Sequence[str]) -> pa.Table:
+    return read_files(data_files(part.path(lake, table)), columns, table=table)
+
+
+def existing_values(
+    lake: Path, table: str, part: Partition, columns: Sequence[str]
+) -> list[tuple[object, ...]]:
+    """Rows of ``columns`` already in ``table`` for ``part``; files lacking a column are skipped (they
+    were written by an older feature set and do not count as done)."""
+    rows: list[tuple[object, ...]] = []
+    for path in data_files(part.path(lake, table)):
+        if not set(columns) <= set(pq.read_schema(path).names):
+            continue
+        data = pq.read_table(path, columns=list(columns)).to_pydict()
+        rows += list(zip(*(data[c] for c in columns), strict=True))
+    return rows
+
+
+@dataclass(frozen=True)
+class ImageLocation:
+    path: Path
+    row_group: int
+
+
+def index_scene_images(files: Iterable[Path]) -> dict[str, ImageLocation]:
+    """Where each scene's image row lives: reads only the ``scene_id`` column of each row group."""
+    index: dict[str, ImageLocation] = {}
+    for path in files:
+        reader = pq.ParquetFile(path)
+        if "scene_id" not in reader.schema_arrow.names:
+            msg = f"{path}: table 'scene_images' has no scene_id column; re-ingest the source"
+            raise LakeReadError(msg)
+        for group in range(reader.num_row_groups):
+            ids = reader.read_row_group(group, columns=["scene_id"]).column(0).to_pylist()
+            for scene_id in ids:
+                index.setdefault(scene_id, ImageLocation(path, group))
+    return index
+
+
+def read_scene_images(locations: dict[str, ImageLocation]) -> dict[str, dict[str, bytes | None]]:
+    """The encoded blobs of the given scenes, reading only the row groups that hold them."""
+    by_file: dict[Path, set[int]] = {}
+    for loc in locations.values():
+        by_file.setdefault(loc.path, set()).add(loc.row_group)
+    wanted = set(locations)
+    blobs: dict[str, dict[str, bytes | None]] = {}
+    for path, groups in by_file.items():
+        reader = pq.ParquetFile(path)
+        names = reader.schema_arrow.names
+        columns = [c for c in IMAGE_COLUMNS if c in names]
+        data = reader.read_row_groups(sorted(groups), columns=columns).to_pydict()
+        for i, scene_id in enumerate(data["scene_id"]):
+            if scene_id in wanted and scene_id not in blobs:
+                blobs[scene_id] = {c: data[c][i] if c in data else None for c in IMAGE_COLUMNS[1:]}
+    return blobs
+
+
+def write_atomic(
+    table: pa.Table, path: Path, *, row_group_size: int | None = None, compression: str = "zstd"
+) -> None:
+    """Write ``table`` to ``path`` through a hidden temporary file and a rename: readers see the whole
+    file or none of it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
+    try:
+        pq.write_table(table, tmp, row_group_size=row_group_size, compression=compression)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)

@@ -1,0 +1,256 @@
+"""``pickeval features``: compute what is missing for every picks partition of a lake.
+
+Incremental: a pick is computed only when the ``features`` table has no row for it with the current
+``FEATURE_SET_VERSION`` (crops: no row with the current ``CROP_SET_VERSION``, ``crop_size`` and
+``padding_px``). Changing another setting of :class:`FeatureConfig` does not recompute existing rows;
+remove the ``features`` (or ``crops``) folder of the lake to recompute them.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import cv2
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+from pickeval.features.crops import CROP_SET_VERSION
+from pickeval.features.lake import (
+    PICK_COLUMNS,
+    SCENE_COLUMNS,
+    SEGMENT_COLUMNS,
+    ImageLocation,
+    LakeReadError,
+    Partition,
+    data_files,
+    existing_values,
+    index_scene_images,
+    partitions,
+    read_partition,
+)
+from pickeval.features.registry import FEATURE_SET_VERSION
+from pickeval.features.scene import Intrinsics
+from pickeval.features.tasks import Task, TaskResult, pick_from_row, run_task
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Iterator
+    from pathlib import Path
+
+    import pyarrow as pa
+
+    from pickeval.features.config import FeatureConfig
+    from pickeval.features.scene import Pick
+
+
+@dataclass
+class FeatureRunReport:
+    """What a run found and did."""
+
+    partitions: int = 0
+    picks: int = 0
+    features_up_to_date: int = 0
+    crops_up_to_date: int = 0
+    result: TaskResult = field(default_factory=TaskResult)
+    seconds: float = 0.0
+
+    def lines(self) -> list[str]:
+        res = self.result
+        rate = (res.features + res.crops) / self.seconds if self.seconds > 0 else 0.0
+        out = [
+            f"partitions: {self.partitions}, picks: {self.picks}",
+            f"features: {res.features} computed, {self.features_up_to_date} up to date "
+            f"(feature set v{FEATURE_SET_VERSION})",
+            f"crops: {res.crops} computed, {self.crops_up_to_date} up to date (crop set v{CROP_SET_VERSION})",
+            f"files written: {len(res.files)}, {self.seconds:.1f} s ({rate:.0f} rows/s)",
+        ]
+        for title, reasons in (("features", res.feature_reasons), ("crops", res.crop_reasons)):
+            if reasons:
+                items = ", ".join(f"{k} {v}" for k, v in sorted(reasons.items()))
+                out.append(f"{title} with NaN or null values: {items}")
+        return out
+
+
+def _intrinsics(row: dict[str, object]) -> Intrinsics | None:
+    values = [row.get(k) for k in ("fx", "fy", "cx", "cy")]
+    if any(v is None for v in values):
+        return None
+    fx, fy, cx, cy = (float(v) for v in values)  # type: ignore[arg-type]
+    if fx <= 0 or fy <= 0:
+        return None
+    width, height = row.get("width"), row.get("height")
+    return Intrinsics(fx, fy, cx, cy, int(width or 0), int(height or 0))  # type: ignore[call-overload]
+
+
+def _segments(table: pa.Table) -> dict[str, tuple[dict[int, int], dict[int, float]]]:
+    out: dict[str, tuple[dict[int, int], dict[int, float]]] = {}
+    data = table.to_pydict()
+    for scene_id, instance_id, cls, conf in zip(*(data[c] for c in SEGMENT_COLUMNS), strict=True):
+        classes, confidences = out.setdefault(scene_id, ({}, {}))
+        if instance_id is None or cls is None:
+            continue
+        classes[int(instance_id)] = int(cls)
+        confidences[int(instance_id)] = float("nan") if conf is None else float(conf)
+    return out
+
+
+class _SceneSources:
+    """Scenes rows, segments and image locations of one cell, read partition by partition on demand.
+
+    A pick's scene is looked up in its own partition first; scenes captured on another day (a pick just
+    after midnight) are found in the cell's other partitions."""
+
+    def __init__(self, lake: Path, cell_dir: str) -> None:
+        self.lake = lake
+        self.cell_dir = cell_dir
+        self.loaded: set[str] = set()
+        self.intrinsics: dict[str, Intrinsics | None] = {}
+        self.segments: dict[str, tuple[dict[int, int], dict[int, float]]] = {}
+        self.images: dict[str, ImageLocation] = {}
+
+    def load(self, date_dir: str) -> None:
+        if date_dir in self.loaded:
+            return
+        self.loaded.add(date_dir)
+        part = Partition(self.cell_dir, date_dir)
+        for row in read_partition(self.lake, "scenes", part, SCENE_COLUMNS).to_pylist():
+            self.intrinsics.setdefault(row["scene_id"], _intrinsics(row))
+        for scene_id, segs in _segments(read_partition(self.lake, "segments", part, SEGMENT_COLUMNS)).items():
+            self.segments.setdefault(scene_id, segs)
+        for scene_id, loc in index_scene_images(data_files(part.path(self.lake, "scene_images"))).items():
+            self.images.setdefault(scene_id, loc)
+
+    def resolve(self, scene_ids: set[str], date_dir: str) -> None:
+        self.load(date_dir)
+        if scene_ids <= (self.intrinsics.keys() & self.images.keys()):
+            return
+        for other in sorted(
+            p.date_dir for p in partitions(self.lake, "scenes") if p.cell_dir == self.cell_dir
+        ):
+            self.load(other)
+
+
+def plan(lake: Path, config: FeatureConfig) -> tuple[FeatureRunReport, list[Task]]:
+    """The tasks that bring the lake's ``features`` and ``crops`` up to date."""
+    report = FeatureRunReport()
+    tasks: list[Task] = []
+    sources: dict[str, _SceneSources] = {}
+    crop_key = (CROP_SET_VERSION, config.crop_size, config.padding_px)
+    for part in partitions(lake, "picks"):
+        report.partitions += 1
+        picks_table = read_partition(lake, "picks", part, PICK_COLUMNS)
+        picks = [pick_from_row(row) for row in picks_table.to_pylist()]
+        report.picks += len(picks)
+        ids = {p.pick_id for p in picks}
+        done_features = {
+            pid
+            for pid, version in existing_values(lake, "features", part, ("pick_id", "feature_set_version"))
+            if version == FEATURE_SET_VERSION
+        } & ids
+        done_crops: set[str] = set()
+        if config.compute_crops:
+            columns = ("pick_id", "crop_set_version", "crop_size", "padding_px")
+            done_crops = {
+                str(row[0])
+                for row in existing_values(lake, "crops", part, columns)
+                if tuple(row[1:]) == crop_key
+            } & ids
+        report.features_up_to_date += len(done_features)
+        report.crops_up_to_date += len(done_crops)
+        want_features = ids - done_features
+        want_crops = (ids - done_crops) if config.compute_crops else set()
+        todo = [p for p in picks if p.pick_id in want_features or p.pick_id in want_crops]
+        if not todo:
+            continue
+        src = sources.setdefault(part.cell_dir, _SceneSources(lake, part.cell_dir))
+        src.resolve({p.scene_id for p in todo}, part.date_dir)
+        for batch in _batches(todo, config.batch_picks):
+            scene_ids = {p.scene_id for p in batch}
+            batch_ids = {p.pick_id for p in batch}
+            tasks.append(
+                Task(
+                    lake=lake,
+                    partition=part,
+                    picks=batch,
+                    intrinsics={s: src.intrinsics[s] for s in scene_ids if s in src.intrinsics},
+                    segments={s: src.segments[s] for s in scene_ids if s in src.segments},
+                    images={s: src.images[s] for s in scene_ids if s in src.images},
+                    want_features=frozenset(want_features & batch_ids),
+                    want_crops=frozenset(want_crops & batch_ids),
+                    config=config,
+                )
+            )
+    return report, tasks
+
+
+def _batches(picks: list[Pick], size: int) -> Iterator[list[Pick]]:
+    """Batches of about ``size`` picks that never split a scene (its images are decoded once)."""
+    by_scene: dict[str, list[Pick]] = {}
+    for pick in picks:
+        by_scene.setdefault(pick.scene_id, []).append(pick)
+    batch: list[Pick] = []
+    for scene_picks in by_scene.values():
+        if batch and len(batch) + len(scene_picks) > size:
+            yield batch
+            batch = []
+        batch += scene_picks
+    if batch:
+        yield batch
+
+
+def _init_worker() -> None:
+    # One process per core: OpenCV's own threads would only compete with the other workers.
+    cv2.setNumThreads(1)
+
+
+def run_features(
+    lake: Path,
+    config: FeatureConfig,
+    *,
+    progress: bool = False,
+    on_task: Callable[[TaskResult], None] | None = None,
+) -> FeatureRunReport:
+    """Bring ``features`` and ``crops`` of ``lake`` up to date; see the module docstring."""
+    if not (lake / "picks").is_dir():
+        msg = (
+            f"{lake}: no picks table (expected {lake / 'picks'}); run `pickeval ingest` into this lake first"
+        )
+        raise LakeReadError(msg)
+    start = time.perf_counter()
+    report, tasks = plan(lake, config)
+    total = sum(len(t.picks) for t in tasks)
+    columns = (
+        TextColumn("features"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+    )
+    with Progress(*columns, disable=not progress or total == 0, transient=True) as bar:
+        job = bar.add_task("picks", total=total)
+        for result, picks in _execute(tasks, config.workers):
+            report.result.add(result)
+            bar.advance(job, picks)
+            if on_task is not None:
+                on_task(result)
+    report.seconds = time.perf_counter() - start
+    return report
+
+
+def _execute(tasks: list[Task], workers: int) -> Iterator[tuple[TaskResult, int]]:
+    if workers <= 1 or len(tasks) <= 1:
+        threads = cv2.getNumThreads()
+        _init_worker()
+        try:
+            for task in tasks:
+                yield run_task(task), len(task.picks)
+        finally:
+            cv2.setNumThreads(threads)
+        return
+    # spawn: pyarrow's and OpenCV's thread pools do not survive fork() reliably.
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker) as pool:
+        futures = {pool.submit(run_task, task): len(task.picks) for task in tasks}
+        for future in as_completed(futures):
+            yield future.result(), futures[future]

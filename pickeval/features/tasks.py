@@ -1,0 +1,156 @@
+"""One unit of feature work: a batch of picks of one partition, computed and written in one process.
+
+A task carries everything small (pick rows, intrinsics, segments, where the images lie) so that a
+worker process opens only the row groups of ``scene_images`` that hold its scenes. Scenes are decoded
+one at a time, so a worker holds one scene's images at once.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from pickeval.features.crop_table import crop_row, crops_table
+from pickeval.features.crops import CROP_SET_VERSION
+from pickeval.features.expert import features_table, pick_features
+from pickeval.features.lake import ImageLocation, Partition, read_scene_images, write_atomic
+from pickeval.features.registry import FEATURE_SET_VERSION
+from pickeval.features.scene import Intrinsics, Pick, SceneContext, SceneObservation
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    import pyarrow as pa
+
+    from pickeval.features.config import FeatureConfig
+
+NAN = float("nan")
+
+
+@dataclass(frozen=True)
+class Task:
+    lake: Path
+    partition: Partition
+    picks: list[Pick]
+    intrinsics: dict[str, Intrinsics | None]  # scene_id -> intrinsics; a missing key: no scenes row
+    segments: dict[str, tuple[dict[int, int], dict[int, float]]]
+    images: dict[str, ImageLocation]
+    want_features: frozenset[str]
+    want_crops: frozenset[str]
+    config: FeatureConfig
+
+
+@dataclass
+class TaskResult:
+    features: int = 0
+    crops: int = 0
+    feature_reasons: Counter[str] = field(default_factory=Counter)
+    crop_reasons: Counter[str] = field(default_factory=Counter)
+    files: list[Path] = field(default_factory=list)
+
+    def add(self, other: TaskResult) -> None:
+        self.features += other.features
+        self.crops += other.crops
+        self.feature_reasons.update(other.feature_reasons)
+        self.crop_reasons.update(other.crop_reasons)
+        self.files += other.files
+
+
+def pick_from_row(row: dict[str, Any]) -> Pick:
+    """A ``Pick`` from a ``picks`` row; nulls become NaN or empty geometry."""
+
+    def num(name: str) -> float:
+        value = row.get(name)
+        return NAN if value is None else float(value)
+
+    cup_x = np.asarray(row.get("cup_x") or [], dtype=np.float64)
+    cup_y = np.asarray(row.get("cup_y") or [], dtype=np.float64)
+    cup_count = row.get("cup_count")
+    return Pick(
+        pick_id=str(row["pick_id"]),
+        scene_id=str(row["scene_id"]),
+        target_instance_id=int(row.get("target_instance_id") or 0),
+        pixel_u=num("pixel_u"),
+        pixel_v=num("pixel_v"),
+        z=num("z"),
+        approach=(num("approach_x"), num("approach_y"), num("approach_z")),
+        wrist_rotation=num("wrist_rotation"),
+        cup_mask=int(row.get("cup_mask") or 0),
+        cup_count=int(cup_count) if cup_count is not None else len(cup_x),
+        cup_x=cup_x,
+        cup_y=cup_y,
+        cup_radius=num("cup_radius"),
+        score=num("score"),
+    )
+
+
+def batch_digest(pick_ids: list[str]) -> str:
+    """Deterministic file name part of a batch: rerunning the same batch overwrites, never duplicates."""
+    return hashlib.blake2b("\n".join(sorted(pick_ids)).encode(), digest_size=8).hexdigest()
+
+
+def _with_params(table: pa.Table, key: bytes, params: dict[str, Any]) -> pa.Table:
+    """``table`` with the settings it was computed with in its file metadata."""
+    meta = dict(table.schema.metadata or {})
+    meta[key] = json.dumps(params, sort_keys=True).encode()
+    return table.replace_schema_metadata(meta)
+
+
+def run_task(task: Task) -> TaskResult:
+    """Compute and write the task's features and crops; returns what was written."""
+    config = task.config
+    blobs = read_scene_images(task.images)
+    by_scene: dict[str, list[Pick]] = {}
+    for pick in task.picks:
+        by_scene.setdefault(pick.scene_id, []).append(pick)
+    feature_rows = []
+    crop_rows = []
+    for scene_id, picks in by_scene.items():
+        obs: SceneObservation | None = None
+        ctx: SceneContext | None = None
+        if scene_id in task.intrinsics and scene_id in blobs:
+            obs = SceneObservation.from_blobs(
+                scene_id,
+                blobs.pop(scene_id),
+                task.intrinsics[scene_id],
+                task.segments.get(scene_id, ({}, {})),
+            )
+            ctx = SceneContext.from_observation(obs, config)
+        for pick in picks:
+            if pick.pick_id in task.want_features:
+                feature_rows.append(pick_features(pick, obs, ctx, config))
+            if pick.pick_id in task.want_crops:
+                crop_rows.append(crop_row(pick, obs, ctx, config))
+
+    result = TaskResult()
+    part = task.partition
+    if feature_rows:
+        table = _with_params(
+            features_table(feature_rows), b"pickeval.feature_params", config.feature_params()
+        )
+        digest = batch_digest([r.pick.pick_id for r in feature_rows])
+        path = part.path(task.lake, "features") / f"part-f{FEATURE_SET_VERSION}-{digest}.parquet"
+        write_atomic(table, path)
+        result.features = len(feature_rows)
+        result.feature_reasons.update(
+            reason for r in feature_rows for reason in (r.nan_reason or "").split(";") if reason
+        )
+        result.files.append(path)
+    if crop_rows:
+        table = _with_params(crops_table(crop_rows, config), b"pickeval.crop_params", config.crop_params())
+        digest = batch_digest([r.pick_id for r in crop_rows])
+        name = f"part-c{CROP_SET_VERSION}-s{config.crop_size}-p{config.padding_px}-{digest}.parquet"
+        path = part.path(task.lake, "crops") / name
+        # Blobs are compressed already; small row groups let a loader fetch a few crops at a time.
+        write_atomic(table, path, row_group_size=config.crop_row_group_rows, compression="none")
+        result.crops = len(crop_rows)
+        result.crop_reasons.update(
+            reason for r in crop_rows for reason in (r.reason or "").split(";") if reason
+        )
+        result.files.append(path)
+    return result

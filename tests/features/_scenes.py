@@ -1,0 +1,278 @@
+"""Hand-built pick scenes with known geometry, written as a small lake of Parquet tables.
+
+The camera looks straight down at a tote: the floor is at ``FLOOR_MM``, a rim of ``RIM_PX`` pixels along
+the image border stands ``RIM_HEIGHT_MM`` above it (background, like the tote walls), and boxes are flat
+tops at a given height, painted in order so that later boxes lie on earlier ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from pickeval.schemas.images import encode_image
+from pickeval.schemas.lake import file_schema, pick_key, scene_key
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+WIDTH, HEIGHT = 612, 512
+FX = FY = 600.0
+CX, CY = (WIDTH - 1) / 2.0, (HEIGHT - 1) / 2.0
+FLOOR_MM = 1000
+RIM_PX = 12
+RIM_HEIGHT_MM = 250
+CELL_ID = "cell-test"
+DATE = "2026-03-02"
+BASE_STAMP_NS = 1_772_400_000_000_000_000
+
+# A 2 x 2 gripper: cups 2 cm from the pick point along both axes, 8 mm radius. At 0.9 m depth and
+# fx = 600 a cup centre is 13.3 px from the pick point along each axis and its footprint 5.3 px wide.
+CUP_X = (0.02, 0.02, -0.02, -0.02)
+CUP_Y = (0.02, -0.02, 0.02, -0.02)
+CUP_RADIUS = 0.008
+ALL_CUPS = 0b1111
+CODEC = "png"  # the blob codec of the fixture images
+
+
+@dataclass
+class PickSpec:
+    target: int
+    u: float
+    v: float
+    z_m: float
+    cup_mask: int = ALL_CUPS
+    wrist_rotation: float = 0.0
+    score: float = 0.5
+    outcome: int = 0
+
+
+@dataclass
+class SceneSpec:
+    name: str
+    index: int
+    rgb: np.ndarray
+    depth: np.ndarray
+    instances: np.ndarray
+    segments: list[tuple[int, int, float]]  # (instance_id, semantic_class, confidence)
+    picks: list[PickSpec] = field(default_factory=list)
+    with_depth: bool = True
+
+    @property
+    def stamp_ns(self) -> int:
+        return BASE_STAMP_NS + self.index * 1_000_000_000
+
+    @property
+    def scene_id(self) -> str:
+        return scene_key(CELL_ID, self.stamp_ns)
+
+    def pick_id(self, k: int) -> str:
+        return pick_key(CELL_ID, self.attempt_id(k))
+
+    def attempt_id(self, k: int) -> int:
+        return self.index * 100 + k
+
+
+class SceneBuilder:
+    def __init__(self, name: str, index: int) -> None:
+        self.spec = SceneSpec(
+            name=name,
+            index=index,
+            rgb=np.full((HEIGHT, WIDTH, 3), 90, np.uint8),
+            depth=np.full((HEIGHT, WIDTH), FLOOR_MM, np.uint16),
+            instances=np.zeros((HEIGHT, WIDTH), np.uint16),
+            segments=[],
+        )
+        rim = np.ones((HEIGHT, WIDTH), bool)
+        rim[RIM_PX:-RIM_PX, RIM_PX:-RIM_PX] = False
+        self.spec.depth[rim] = FLOOR_MM - RIM_HEIGHT_MM
+
+    def box(
+        self, instance_id: int, u0: int, v0: int, u1: int, v1: int, *, height_mm: int, cls: int = 0
+    ) -> SceneBuilder:
+        """A flat box top over columns ``u0..u1-1`` and rows ``v0..v1-1``, on top of what is there."""
+        s = self.spec
+        s.depth[v0:v1, u0:u1] = FLOOR_MM - height_mm
+        s.instances[v0:v1, u0:u1] = instance_id
+        s.rgb[v0:v1, u0:u1] = (40 * instance_id % 255, 200, 255 - 30 * instance_id % 255)
+        s.segments.append((instance_id, cls, 0.9))
+        return self
+
+    def pick(self, target: int, u: float, v: float, **options: float) -> SceneBuilder:
+        """A pick at pixel ``(u, v)``; its z is the depth there."""
+        z_m = float(self.spec.depth[round(v), round(u)]) / 1000.0
+        self.spec.picks.append(PickSpec(target=target, u=u, v=v, z_m=z_m, **options))  # type: ignore[arg-type]
+        return self
+
+    def without_depth(self) -> SceneBuilder:
+        self.spec.with_depth = False
+        return self
+
+    def build(self) -> SceneSpec:
+        return self.spec
+
+
+def flat_box(index: int = 0) -> SceneSpec:
+    """One 120 x 80 px box 100 mm high in the middle of the tote, picked at its centre."""
+    return (
+        SceneBuilder("flat_box", index)
+        .box(1, 246, 216, 366, 296, height_mm=100)
+        .pick(1, 305.5, 255.5)
+        .build()
+    )
+
+
+def adjacent_boxes(index: int = 1) -> SceneSpec:
+    """Box 1 (100 mm) beside box 2 (120 mm), picked 4 px from the shared edge: two cups on each box."""
+    return (
+        SceneBuilder("adjacent_boxes", index)
+        .box(1, 200, 200, 300, 300, height_mm=100)
+        .box(2, 300, 200, 400, 300, height_mm=120, cls=5)
+        .pick(1, 296.0, 250.0)
+        .build()
+    )
+
+
+def edge_box(index: int = 2) -> SceneSpec:
+    """A box picked 10 px from its right edge: the right cups hang over the floor."""
+    return (
+        SceneBuilder("edge_box", index)
+        .box(1, 250, 200, 350, 300, height_mm=100)
+        .pick(1, 340.0, 250.0)
+        .build()
+    )
+
+
+def stacked_boxes(index: int = 3) -> SceneSpec:
+    """Box 1 (60 mm) partly under box 2 (140 mm); one pick on each."""
+    return (
+        SceneBuilder("stacked_boxes", index)
+        .box(1, 200, 200, 360, 320, height_mm=60)
+        .box(2, 300, 240, 420, 300, height_mm=140, cls=3)
+        .pick(1, 250.0, 260.0)
+        .pick(2, 360.0, 270.0)
+        .build()
+    )
+
+
+def no_depth(index: int = 4) -> SceneSpec:
+    """The flat box scene, logged without a depth image."""
+    spec = flat_box(index)
+    spec.name = "no_depth"
+    spec.with_depth = False
+    return spec
+
+
+def empty_segment(index: int = 5) -> SceneSpec:
+    """A pick whose target instance does not appear in the instance image."""
+    spec = SceneBuilder("empty_segment", index).box(1, 246, 216, 366, 296, height_mm=100).build()
+    spec.picks.append(PickSpec(target=7, u=305.5, v=255.5, z_m=0.9))
+    return spec
+
+
+def standard_scenes() -> list[SceneSpec]:
+    return [flat_box(), adjacent_boxes(), edge_box(), stacked_boxes(), no_depth(), empty_segment()]
+
+
+def _table(name: str, rows: list[dict[str, object]]) -> pa.Table:
+    schema = file_schema(name)
+    return pa.Table.from_pylist(rows, schema=schema)
+
+
+def write_lake(root: Path, scenes: list[SceneSpec], *, tag: str = "a", date: str = DATE) -> Path:
+    """Write the scenes' tables into ``root`` (one file per table, named ``part-<tag>.parquet``)."""
+    tables: dict[str, list[dict[str, object]]] = {
+        "scenes": [],
+        "scene_images": [],
+        "segments": [],
+        "picks": [],
+    }
+    source_id = f"test-source-{tag}"
+    for s in scenes:
+        stamp = datetime.fromtimestamp(s.stamp_ns / 1e9, tz=UTC)
+        tables["scenes"].append(
+            {
+                "scene_id": s.scene_id,
+                "stamp": stamp,
+                "stamp_ns": s.stamp_ns,
+                "source_id": source_id,
+                "width": WIDTH,
+                "height": HEIGHT,
+                "fx": FX,
+                "fy": FY,
+                "cx": CX,
+                "cy": CY,
+                "has_rgb": True,
+                "has_depth": s.with_depth,
+                "has_instances": True,
+                "segment_count": len(s.segments),
+                "candidate_count": len(s.picks),
+            }
+        )
+        tables["scene_images"].append(
+            {
+                "scene_id": s.scene_id,
+                "codec": CODEC,
+                "width": WIDTH,
+                "height": HEIGHT,
+                "rgb": encode_image(s.rgb, codec=CODEC),
+                "depth": encode_image(s.depth, codec=CODEC) if s.with_depth else None,
+                "instances": encode_image(s.instances, codec=CODEC),
+            }
+        )
+        for instance_id, cls, conf in s.segments:
+            tables["segments"].append(
+                {
+                    "scene_id": s.scene_id,
+                    "instance_id": instance_id,
+                    "semantic_class": cls,
+                    "class_name": None,
+                    "confidence": conf,
+                    "pixel_count": int(np.count_nonzero(s.instances == instance_id)),
+                }
+            )
+        for k, p in enumerate(s.picks):
+            tables["picks"].append(
+                {
+                    "pick_id": s.pick_id(k),
+                    "scene_id": s.scene_id,
+                    "attempt_id": s.attempt_id(k),
+                    "attempt_stamp": stamp,
+                    "outcome_stamp": stamp,
+                    "policy": "standard",
+                    "candidate_index": k,
+                    "target_instance_id": p.target,
+                    "pixel_u": p.u,
+                    "pixel_v": p.v,
+                    "x": (p.u - CX) * p.z_m / FX,
+                    "y": (p.v - CY) * p.z_m / FY,
+                    "z": p.z_m,
+                    "approach_x": 0.0,
+                    "approach_y": 0.0,
+                    "approach_z": 1.0,
+                    "wrist_rotation": p.wrist_rotation,
+                    "cup_mask": p.cup_mask,
+                    "cup_count": len(CUP_X),
+                    "score": p.score,
+                    "cup_x": list(CUP_X),
+                    "cup_y": list(CUP_Y),
+                    "cup_radius": CUP_RADIUS,
+                    "outcome": p.outcome,
+                    "outcome_code": "success" if p.outcome == 0 else "no_pick",
+                    "label": p.outcome == 0,
+                    "lifted_instance_ids": [p.target] if p.outcome == 0 else [],
+                    "duration": 4.0,
+                    "source_id": source_id,
+                }
+            )
+    for name, rows in tables.items():
+        folder = root / name / f"cell_id={CELL_ID}" / f"date={date}"
+        folder.mkdir(parents=True, exist_ok=True)
+        row_group = 2 if name == "scene_images" else None
+        pq.write_table(_table(name, rows), folder / f"part-{tag}.parquet", row_group_size=row_group)
+    return root
