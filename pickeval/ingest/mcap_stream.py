@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from io import BytesIO
 from typing import TYPE_CHECKING, BinaryIO
 
+import lz4.frame
+import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
@@ -51,9 +53,13 @@ _DECODE_ERRORS = (McapError, ValueError, RuntimeError, EOFError, struct.error, K
 
 
 class Truncated(Exception):
-    def __init__(self, offset: int, detail: str) -> None:
+    """The file ends inside a record; ``partial`` holds the bytes of that record that are there."""
+
+    def __init__(self, offset: int, detail: str, opcode: int | None = None, partial: bytes = b"") -> None:
         super().__init__(detail)
         self.offset = offset
+        self.opcode = opcode
+        self.partial = partial
 
 
 def iter_top_records(f: BinaryIO) -> Iterator[tuple[int, int, bytes]]:
@@ -74,10 +80,46 @@ def iter_top_records(f: BinaryIO) -> Iterator[tuple[int, int, bytes]]:
                 offset,
                 f"file ends inside the {_opcode_name(opcode)} record at byte {offset} "
                 f"({len(body)} of {length} bytes)",
+                opcode,
+                body,
             )
         yield offset, opcode, body
         if opcode == Opcode.FOOTER:
             return
+
+
+def _partial_chunk_records(body: bytes) -> list[McapRecord]:
+    """The complete records at the start of a chunk whose end is missing.
+
+    Chunk layout: start u64, end u64, uncompressed size u64, crc u32, compression (u32 + text),
+    records length u64, records. zstd and lz4 frames decompress incrementally, so the records
+    before the cut survive.
+    """
+    if len(body) < 32:
+        return []
+    (size,) = struct.unpack_from("<I", body, 28)
+    compression = body[32 : 32 + size].decode(errors="replace")
+    data = body[32 + size + 8 :]
+    out: bytes
+    if compression == "zstd":
+        out = zstandard.ZstdDecompressor().decompressobj().decompress(data)
+    elif compression == "lz4":
+        out = lz4.frame.LZ4FrameDecompressor().decompress(data)
+    elif compression == "":
+        out = data
+    else:
+        return []
+    records: list[McapRecord] = []
+    pos = 0
+    while pos + _RECORD_HEAD.size <= len(out):
+        opcode, length = _RECORD_HEAD.unpack_from(out, pos)
+        end = pos + _RECORD_HEAD.size + length
+        if end > len(out):
+            break
+        if (record := _parse(opcode, out[pos + _RECORD_HEAD.size : end])) is not None:
+            records.append(record)
+        pos = end
+    return records
 
 
 def _opcode_name(opcode: int) -> str:
@@ -159,9 +201,11 @@ class McapStreamPart:
         times: list[int] = []
         seen = Counter[int]()
         chunks_read = 0
+        data_complete = False  # the DataEnd record was reached: every message is before it
         with self.path.open("rb") as f:
             try:
                 for offset, opcode, body in iter_top_records(f):
+                    data_complete = data_complete or opcode == Opcode.DATA_END
                     messages = self._read_block(offset, opcode, body, self.losses)
                     if messages is None:
                         continue
@@ -174,14 +218,22 @@ class McapStreamPart:
                         times += [lo, hi]
                         seen.update(m.channel_id for m in messages)
             except Truncated as err:
-                self.losses.append(
-                    ReadLoss(
-                        "truncated",
-                        f"{err}; recovered the {chunks_read} complete chunks and "
-                        f"{sum(seen.values())} messages before it",
-                        offset=err.offset,
-                        file=self.path,
+                recovered = ""
+                if err.opcode == Opcode.CHUNK and (partial := self._partial_block(err.partial)):
+                    self._blocks.append(Block(partial[0].log_time, partial[-1].log_time, err.offset))
+                    times += [m.log_time for m in partial]
+                    seen.update(m.channel_id for m in partial)
+                    recovered = f" and {len(partial)} messages of the cut chunk"
+                if data_complete:
+                    reason = f"{err}, in the summary section; every message of the data section was read"
+                else:
+                    reason = (
+                        f"{err}; recovered the {chunks_read} complete chunks{recovered}, "
+                        f"{sum(seen.values())} messages in all"
                     )
+                lost = 0 if data_complete else None
+                self.losses.append(
+                    ReadLoss("truncated", reason, offset=err.offset, messages_lost=lost, file=self.path)
                 )
             except McapError as err:
                 self.losses.append(ReadLoss("unreadable_file", str(err), offset=0, file=self.path))
@@ -218,6 +270,15 @@ class McapStreamPart:
         messages = [m for m in inner if isinstance(m, Message)]
         return messages if (messages or opcode == Opcode.CHUNK) else None
 
+    def _partial_block(self, body: bytes) -> list[Message]:
+        try:
+            records = _partial_chunk_records(body)
+        except _DECODE_ERRORS:
+            return []
+        for record in records:
+            self._note(record)
+        return sorted((r for r in records if isinstance(r, Message)), key=lambda m: m.log_time)
+
     def _make_channels(self, counts: dict[int, int | None]) -> None:
         infos = []
         for cid, channel in sorted(self._channels.items()):
@@ -250,7 +311,10 @@ class McapStreamPart:
             f.seek(block.key)
             opcode, length = _RECORD_HEAD.unpack(f.read(_RECORD_HEAD.size))
             body = f.read(length)
-            messages = self._read_block(block.key, opcode, body, losses) or []
+            if len(body) < length:  # the chunk cut by a truncation: its complete records only
+                messages = self._partial_block(body)
+            else:
+                messages = self._read_block(block.key, opcode, body, losses) or []
             out = []
             for m in messages:
                 info = self._channel_infos.get(m.channel_id)

@@ -36,6 +36,8 @@ if TYPE_CHECKING:
     from collections.abc import Collection, Iterator
     from types import TracebackType
 
+    from rosbags.typesys.store import Typestore
+
 __all__ = [
     "LogMessage",
     "LogReadError",
@@ -164,12 +166,14 @@ class LogSource:
     def _topics(self, metadata: BagMetadata | None) -> dict[str, TopicInfo]:
         types: dict[str, str] = {}
         encodings: dict[str, str] = {}
+        self._codecs: dict[str, str] = {}
         counts: dict[str, int | None] = {}
         reasons: dict[str, str] = {}
         for part in self._parts:
             for channel in part.channels:
                 types.setdefault(channel.topic, channel.msgtype)
                 encodings.setdefault(channel.topic, channel.encoding)
+                self._codecs.setdefault(channel.topic, channel.codec)
                 previous = counts.get(channel.topic, 0)
                 counts[channel.topic] = (
                     None
@@ -207,6 +211,14 @@ class LogSource:
             topic: TopicInfo(topic, types[topic], counts.get(topic), encodings[topic], reasons.get(topic))
             for topic in sorted(types)
         }
+
+    def typestore_for(self, topic: str) -> Typestore | None:
+        """The typestore holding ``topic``'s type definition; None when its messages are not ROS data."""
+        info = self.topics[topic]
+        codec = self._codecs.get(topic, CODEC_CDR)  # topics only in metadata.yaml are ROS 2 data
+        if info.undecoded_reason or codec not in self._resolvers:
+            return None
+        return self._resolvers[codec].store
 
     def _extend_losses(self, new: list[ReadLoss]) -> None:
         for loss in new:

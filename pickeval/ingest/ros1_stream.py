@@ -8,6 +8,7 @@ and why it stopped. Format: http://wiki.ros.org/Bags/Format/2.0
 from __future__ import annotations
 
 import bz2
+import contextlib
 import struct
 from dataclasses import dataclass, field
 from io import BytesIO
@@ -29,9 +30,12 @@ _UINT32 = struct.Struct("<I")
 
 
 class Truncated(Exception):
-    def __init__(self, offset: int, detail: str) -> None:
+    """The file ends inside a record; ``partial`` is the cut record when its header was complete."""
+
+    def __init__(self, offset: int, detail: str, partial: Record | None = None) -> None:
         super().__init__(detail)
         self.offset = offset
+        self.partial = partial
 
 
 class CorruptRecord(Exception):
@@ -83,11 +87,38 @@ def iter_records(f: BinaryIO, base: int = 0) -> Iterator[Record]:
         (header_len,) = _UINT32.unpack(head)
         header = _read_exact(f, header_len, offset, "header")
         (data_len,) = _UINT32.unpack(_read_exact(f, 4, offset, "data length"))
-        data = _read_exact(f, data_len, offset, "data")
         fields = parse_fields(header)
         if "op" not in fields or len(fields["op"]) != 1:
             raise CorruptRecord(f"record at byte {offset} has no valid op field")
-        yield Record(fields["op"][0], fields, data, offset)
+        data = f.read(data_len)
+        record = Record(fields["op"][0], fields, data, offset)
+        if len(data) < data_len:
+            detail = (
+                f"file ends inside the data of the record at byte {offset} ({len(data)} of {data_len} bytes)"
+            )
+            raise Truncated(offset, detail, record)
+        yield record
+
+
+def _partial_chunk_data(record: Record) -> bytes:
+    """What decompresses of a chunk whose end is missing (lz4 and bz2 decode block by block)."""
+    compression = record.fields.get("compression", b"none").decode()
+    if compression == "none":
+        return record.data
+    if compression == "lz4":
+        return bytes(lz4.frame.LZ4FrameDecompressor().decompress(record.data))
+    if compression == "bz2":
+        return bz2.BZ2Decompressor().decompress(record.data)
+    return b""
+
+
+def complete_records(data: bytes) -> list[Record]:
+    """The records of ``data`` up to the first incomplete one."""
+    records: list[Record] = []
+    with contextlib.suppress(Truncated, CorruptRecord):
+        for record in iter_records(BytesIO(data)):
+            records.append(record)
+    return records
 
 
 def _uint32(fields: dict[str, bytes], name: str) -> int:
@@ -148,7 +179,7 @@ class Ros1ScanPart:
         definition = info.get("message_definition", b"").decode(errors="replace")
         self._connections[conn_id] = _Connection(topic, msgtype, definition)
 
-    def _block_messages(self, records: Iterator[Record], offset: int) -> list[tuple[int, int, bytes]]:
+    def _block_messages(self, records: Iterator[Record]) -> list[tuple[int, int, bytes]]:
         """``(time, conn, data)`` of the message records in a chunk; connections are registered."""
         out = []
         for record in records:
@@ -201,11 +232,29 @@ class Ros1ScanPart:
                                     self._connections[conn].count += 1
             except Truncated as err:
                 total = f" of {chunk_count}" if chunk_count else ""
+                recovered = ""
+                if (
+                    err.partial is not None
+                    and err.partial.op == OP_CHUNK
+                    and (partial := self._cut(err.partial))
+                ):
+                    times += [m[0] for m in partial]
+                    self._blocks.append(Block(min(times[-len(partial) :]), max(times), err.offset))
+                    for _, conn, _ in partial:
+                        if conn in self._connections:
+                            self._connections[conn].count += 1
+                    recovered = f" and {len(partial)} messages of the cut chunk"
+                every_chunk = chunk_count > 0 and chunks_read == chunk_count
+                if every_chunk:
+                    reason = f"{err}, in the index section; all {chunk_count} chunks were read"
+                else:
+                    reason = f"{err}; recovered the {chunks_read}{total} complete chunks before it{recovered}"
                 self.losses.append(
                     ReadLoss(
                         "truncated",
-                        f"{err}; recovered the {chunks_read}{total} chunks before it",
+                        reason,
                         offset=err.offset,
+                        messages_lost=0 if every_chunk else None,
                         file=self.path,
                     )
                 )
@@ -231,14 +280,23 @@ class Ros1ScanPart:
             for c in self._connections.values()
         ]
 
-    def _load(self, record: Record) -> list[tuple[int, int, bytes]]:
+    def _load(self, record: Record, *, cut: bool = False) -> list[tuple[int, int, bytes]]:
+        """Messages of a chunk or message record; ``cut``: the chunk is the one a truncation ended."""
         if record.op == OP_MSGDATA:
             return [(_time_ns(record.fields), _uint32(record.fields, "conn"), record.data)]
+        if cut:
+            return self._block_messages(iter(complete_records(_partial_chunk_data(record))))
         data = decompress_chunk(record)
         try:
-            return self._block_messages(iter_records(BytesIO(data)), record.offset)
+            return self._block_messages(iter_records(BytesIO(data)))
         except Truncated as err:
             raise CorruptRecord(f"chunk contents end inside a record ({err})") from err
+
+    def _cut(self, record: Record) -> list[tuple[int, int, bytes]]:
+        try:
+            return self._load(record, cut=True)
+        except (CorruptRecord, OSError, ValueError, RuntimeError, EOFError):
+            return []
 
     def raw_messages(
         self, topics: Collection[str] | None, start_ns: int | None, end_ns: int | None, losses: list[ReadLoss]
@@ -247,9 +305,12 @@ class Ros1ScanPart:
 
         def load(block: Block) -> list[RawMessage]:
             f.seek(block.key)
-            record = next(iter_records(f, 0))
+            try:
+                messages = self._load(next(iter_records(f, 0)))
+            except Truncated as err:
+                messages = self._cut(err.partial) if err.partial else []
             out = []
-            for time, conn_id, data in self._load(record):
+            for time, conn_id, data in messages:
                 conn = self._connections.get(conn_id)
                 if conn is None:
                     losses.append(
