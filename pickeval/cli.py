@@ -31,6 +31,70 @@ def _root() -> None:
 # (commands `inspect`, `ingest`, `export`)
 
 
+@app.command("inspect")
+def inspect_command(
+    paths: Annotated[
+        list[Path],
+        typer.Argument(help="Log files (.bag, .db3, .mcap), bag directories, or folders to search."),
+    ],
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output on stdout.")] = False,
+    decode: Annotated[
+        bool, typer.Option("--decode", help="Also deserialise every message (slower; finds bad payloads).")
+    ] = False,
+) -> None:
+    """Format, compression, duration, topics, types and counts of logs, checked against their metadata."""
+    import json
+
+    from rich.console import Console
+
+    from pickeval.ingest.inspect import inspect_paths, render_reports, report_to_json
+
+    reports, errors = inspect_paths(paths, decode=decode)
+    if as_json:
+        typer.echo(json.dumps([report_to_json(r) for r in reports], indent=2))
+    else:
+        render_reports(reports, Console())
+    for err in errors:
+        typer.echo(str(err), err=True)
+    if errors:
+        raise typer.Exit(EXIT_FAILED)
+
+
+@app.command("export")
+def export_command(
+    paths: Annotated[list[Path], typer.Argument(help="Log files, bag directories, or folders to search.")],
+    topics: Annotated[
+        list[str], typer.Option("--topics", help="Topics to export (repeat the option or list them).")
+    ],
+    out: Annotated[Path, typer.Option("--out", help="Folder for the Parquet tables (one per topic).")],
+    start: Annotated[
+        str | None, typer.Option("--start", help="ISO 8601 start (inclusive, naive = UTC).")
+    ] = None,
+    end: Annotated[str | None, typer.Option("--end", help="ISO 8601 end (exclusive, naive = UTC).")] = None,
+) -> None:
+    """Export topics of logs to typed Parquet tables; several logs get one subfolder each."""
+    from pickeval.ingest.export import export_paths, parse_time
+
+    try:
+        start_ns = parse_time(start) if start else None
+        end_ns = parse_time(end) if end else None
+    except ValueError as err:
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(EXIT_USAGE) from err
+    results, errors = export_paths(paths, topics, out, start_ns=start_ns, end_ns=end_ns)
+    for result in results:
+        for table in result.tables:
+            typer.echo(f"{table.path}: {table.rows} rows of {table.topic}")
+        for topic in result.missing_topics:
+            errors.append(f"{result.source}: topic {topic} is not in the log")
+        for loss in result.losses:
+            typer.echo(f"{result.source}: {loss.kind}: {loss.reason}", err=True)
+    for line in errors:
+        typer.echo(str(line), err=True)
+    if errors:
+        raise typer.Exit(EXIT_FAILED)
+
+
 @app.command()
 def ingest(
     paths: Annotated[

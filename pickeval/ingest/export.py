@@ -21,7 +21,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from rosbags.typesys.base import Nodetype
 
-from pickeval.ingest.reader import LogSource, ReadLoss, open_log
+from pickeval.ingest.reader import LogReadError, LogSource, ReadLoss, find_logs, open_log
 from pickeval.schemas.lake import with_format_version
 
 if TYPE_CHECKING:
@@ -235,3 +235,41 @@ def _messages(
 ) -> Iterator[Any]:
     if topics:
         yield from source.messages(topics, start_ns=start_ns, end_ns=end_ns)
+
+
+def export_paths(
+    paths: Iterable[Path],
+    topics: Iterable[str],
+    out_dir: Path,
+    *,
+    start_ns: int | None = None,
+    end_ns: int | None = None,
+) -> tuple[list[LogExport], list[str]]:
+    """Export every log under ``paths``: into ``out_dir`` for one log, ``out_dir/<log name>/`` for several.
+
+    Returns the exports and one line (``path: reason``) per log that could not be read.
+    """
+    paths = list(paths)
+    topics = list(topics)
+    errors = [
+        f"{p}: no .bag, .db3 or .mcap logs and no rosbag2 directory under it"
+        for p in paths
+        if p.is_dir() and not find_logs([p])
+    ]
+    logs = find_logs(paths)
+    results: list[LogExport] = []
+    used: set[str] = set()
+    for log in logs:
+        target = out_dir
+        if len(logs) > 1:
+            name = log.name
+            suffix = 2
+            while name in used:  # two bags of the same name in different folders
+                name, suffix = f"{log.name}_{suffix}", suffix + 1
+            used.add(name)
+            target = out_dir / name
+        try:
+            results.append(export_log(log, topics, target, start_ns=start_ns, end_ns=end_ns))
+        except LogReadError as err:
+            errors.append(str(err))
+    return results, errors

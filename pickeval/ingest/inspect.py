@@ -1,0 +1,189 @@
+"""What a log holds and whether it reads completely (``pickeval inspect``).
+
+For each log: format, storage files, compression, time range, topics with types and counts, and
+whether the counts read agree with the file's own metadata/summary/index. Counting reads every message
+(undecoded, so it is fast); ``decode=True`` also deserialises each one, which finds payloads that do
+not fit their type.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import TYPE_CHECKING, Any
+
+from pickeval.ingest.reader import LogReadError, ReadLoss, find_logs, open_log
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+    from pathlib import Path
+
+    from rich.console import Console
+
+
+@dataclass(frozen=True)
+class TopicReport:
+    topic: str
+    msgtype: str
+    encoding: str
+    expected: int | None  # from the log's metadata/summary/index
+    read: int
+    undecoded_reason: str | None
+
+    @property
+    def agrees(self) -> bool | None:
+        """None when the log lists no count for the topic."""
+        return None if self.expected is None else self.expected == self.read
+
+
+@dataclass
+class LogReport:
+    path: Path
+    format: str
+    storage_files: list[Path]
+    compression: str | None
+    start_ns: int | None
+    end_ns: int | None
+    count_source: str | None
+    topics: list[TopicReport]
+    losses: list[ReadLoss] = field(default_factory=list)
+
+    @property
+    def messages_read(self) -> int:
+        return sum(t.read for t in self.topics)
+
+    @property
+    def duration_s(self) -> float | None:
+        if self.start_ns is None or self.end_ns is None:
+            return None
+        return (self.end_ns - self.start_ns) / 1e9
+
+    @property
+    def counts_agree(self) -> bool | None:
+        """True when every listed count matches, False when one does not, None when none are listed."""
+        verdicts = [t.agrees for t in self.topics if t.agrees is not None]
+        return all(verdicts) if verdicts else None
+
+
+def inspect_log(path: Path, *, decode: bool = False) -> LogReport:
+    """Read ``path`` completely and report on it; raises :class:`LogReadError` if it cannot be read."""
+    with open_log(path) as source:
+        for _ in source.messages(decode=decode):
+            pass
+        read = source.read_counts()
+        topics = [
+            TopicReport(
+                t.topic, t.msgtype, t.encoding, t.expected_count, read.get(t.topic, 0), t.undecoded_reason
+            )
+            for t in source.topics.values()
+        ]
+        return LogReport(
+            path=source.path,
+            format=source.format,
+            storage_files=list(source.storage_files),
+            compression=source.compression,
+            start_ns=source.start_ns,
+            end_ns=source.end_ns,
+            count_source=source.count_source,
+            topics=topics,
+            losses=list(source.losses),
+        )
+
+
+def inspect_paths(
+    paths: Iterable[Path], *, decode: bool = False
+) -> tuple[list[LogReport], list[LogReadError]]:
+    """Reports of every log found under ``paths`` and the errors of those that cannot be read."""
+    reports: list[LogReport] = []
+    errors: list[LogReadError] = []
+    paths = list(paths)
+    for path in paths:
+        if path.is_dir() and not find_logs([path]):
+            errors.append(LogReadError(path, "no .bag, .db3 or .mcap logs and no rosbag2 directory under it"))
+    for log in find_logs(paths):
+        try:
+            reports.append(inspect_log(log, decode=decode))
+        except LogReadError as err:
+            errors.append(err)
+    return reports, errors
+
+
+def _iso(ns: int | None) -> str | None:
+    if ns is None:
+        return None
+    return datetime.fromtimestamp(ns / 1e9, tz=UTC).isoformat()
+
+
+def report_to_json(report: LogReport) -> dict[str, Any]:
+    return {
+        "path": str(report.path),
+        "format": report.format,
+        "storage_files": [str(p) for p in report.storage_files],
+        "compression": report.compression,
+        "start": _iso(report.start_ns),
+        "end": _iso(report.end_ns),
+        "start_ns": report.start_ns,
+        "end_ns": report.end_ns,
+        "duration_s": report.duration_s,
+        "count_source": report.count_source,
+        "messages_read": report.messages_read,
+        "counts_agree": report.counts_agree,
+        "topics": [
+            {
+                "topic": t.topic,
+                "type": t.msgtype,
+                "encoding": t.encoding,
+                "expected_count": t.expected,
+                "read_count": t.read,
+                "agrees": t.agrees,
+                "decoded": t.undecoded_reason is None,
+                "undecoded_reason": t.undecoded_reason,
+            }
+            for t in report.topics
+        ],
+        "losses": [
+            {
+                "kind": loss.kind,
+                "reason": loss.reason,
+                "offset": loss.offset,
+                "messages_lost": loss.messages_lost,
+                "topic": loss.topic,
+                "file": str(loss.file) if loss.file else None,
+            }
+            for loss in report.losses
+        ],
+    }
+
+
+def _mark(agrees: bool | None) -> str:
+    return {True: "[green]yes[/]", False: "[red]NO[/]", None: "[dim]-[/]"}[agrees]
+
+
+def render_reports(reports: list[LogReport], console: Console) -> None:
+    """Rich tables, one per log, then its losses."""
+    from rich.table import Table
+
+    for report in reports:
+        duration = f"{report.duration_s:.3f} s" if report.duration_s is not None else "-"
+        title = (
+            f"{report.path}\n{report.format}, {len(report.storage_files)} storage file(s), "
+            f"compression {report.compression or 'none'}, {duration}, {report.messages_read} messages"
+        )
+        table = Table(title=title, title_justify="left")
+        table.add_column("topic")
+        table.add_column("type")
+        table.add_column("read", justify="right")
+        table.add_column(f"listed ({report.count_source or 'no counts'})", justify="right")
+        table.add_column("agree")
+        for t in report.topics:
+            type_text = t.msgtype if t.undecoded_reason is None else f"{t.msgtype} [yellow](raw bytes)[/]"
+            expected = "-" if t.expected is None else str(t.expected)
+            table.add_row(t.topic, type_text, str(t.read), expected, _mark(t.agrees))
+        console.print(table)
+        for t in report.topics:
+            if t.undecoded_reason:
+                console.print(f"  [yellow]{t.topic}: handed on as raw bytes: {t.undecoded_reason}[/]")
+        for loss in report.losses:
+            where = f" at byte {loss.offset}" if loss.offset is not None else ""
+            lost = f", {loss.messages_lost} messages lost" if loss.messages_lost else ""
+            console.print(f"  [red]{loss.kind}[/]{where}{lost}: {loss.reason}")
