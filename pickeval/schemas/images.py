@@ -20,6 +20,8 @@ _DTYPE_CODES = {v: k for k, v in _DTYPES.items()}
 CODECS = ("zstd1", "png")
 DEFAULT_CODEC = "zstd1"
 
+_CODEC_OF_MAGIC = {name.encode().ljust(4, b"\0")[:4]: name for name in CODECS}
+
 _compressor = zstandard.ZstdCompressor(level=1)
 _decompressor = zstandard.ZstdDecompressor()
 
@@ -64,7 +66,8 @@ def decode_image(blob: bytes) -> np.ndarray:
         msg = f"image blob of {len(blob)} bytes is shorter than its header"
         raise ImageCodecError(msg)
     magic, dtype_code, channels, height, width = _HEADER.unpack_from(blob)
-    codec = magic.rstrip(b"\0").decode()
+    # The 4-byte magic holds a codec name cut to 4 characters ("zstd1" is stored as "zstd").
+    codec = _CODEC_OF_MAGIC.get(magic, magic.rstrip(b"\0").decode())
     if dtype_code not in _DTYPES:
         msg = f"image blob has unknown dtype code {dtype_code}"
         raise ImageCodecError(msg)
