@@ -8,7 +8,7 @@ returns what it wrote, so tests compare the lake against it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import cv2
@@ -17,6 +17,7 @@ from rosbags.rosbag1 import Writer as Ros1Writer
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Ros2Writer
 
+from pickeval.ingest.topic_map import TopicMap, default_topic_map
 from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
 
 if TYPE_CHECKING:
@@ -221,7 +222,7 @@ def write_cell_log(
         )
         log.candidates += len(candidates)
 
-        attempt_id = 100 + i
+        attempt_id = 100 + i + (start_ns - START_NS) // PERIOD_NS  # increasing per cell, as in a real cell
         scene_stamp = stamp + 1_000_000_000 if faults.orphan_attempt and i == 0 else stamp
         put(
             stamp + 500_000_000,
@@ -328,3 +329,8 @@ def _write(path: Path, fmt: str, m: _Messages, records: list[tuple[int, str, str
             if topic not in conns:
                 conns[topic] = writer.add_connection(topic, msgtype, typestore=m.store)
             writer.write(conns[topic], ns, m.serialize(msg))
+
+
+def any_size_map() -> TopicMap:
+    """The synthetic cell's map without its 612x512 image size, for the small images of these logs."""
+    return replace(default_topic_map(), image_width=None, image_height=None)

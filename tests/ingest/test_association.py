@@ -44,10 +44,16 @@ class Run:
         self.offset += 100
         self.assembler.add(role, Item(TOPICS[role], log_ns, message, self.offset))
 
-    def images(self, stamp: int, *, color_at: int = 0, depth_at: int = 0, size: tuple[int, int] = (W, H)) -> None:
+    def images(
+        self, stamp: int, *, color_at: int = 0, depth_at: int = 0, size: tuple[int, int] = (W, H)
+    ) -> None:
         rgb = np.full((size[1], size[0], 3), 7, np.uint8)
         self.add("color", M.image(stamp + color_at, rgb, "rgb8"), stamp + 10 * MS)
-        self.add("depth", M.image(stamp + depth_at, np.full((size[1], size[0]), 800, np.uint16), "16UC1"), stamp + 12 * MS)
+        self.add(
+            "depth",
+            M.image(stamp + depth_at, np.full((size[1], size[0]), 800, np.uint16), "16UC1"),
+            stamp + 12 * MS,
+        )
         self.add("camera_info", M.camera_info(stamp, W, H), stamp + 13 * MS)
 
     def attempt(self, attempt_id: int, scene_stamp: int, log_ns: int) -> None:

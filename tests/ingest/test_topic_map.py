@@ -62,7 +62,10 @@ def test_a_foreign_map_reads_topics_encodings_and_settings(tmp_path: Path) -> No
         (FOREIGN.replace('encoding = "jpeg"', 'encoding = "jpeg"\nquality = 90'), "roles.color.quality"),
         (FOREIGN.replace('"32FC1"', '"32FC3"'), "roles.depth.encoding must be one of 16UC1, 32FC1"),
         (FOREIGN + '\n[roles.outcome]\ntopic = "/pick/attempt"\n', "bound to both 'attempt' and 'outcome'"),
-        (FOREIGN.replace('topic = "/pick/attempt"', 'topic = "/pick/attempt"\nencoding = "rgb8"'), "takes no"),
+        (
+            FOREIGN.replace('topic = "/pick/attempt"', 'topic = "/pick/attempt"\nencoding = "rgb8"'),
+            "takes no",
+        ),
         ("name = 'x'\n", "missing [roles.<role>]"),
         ("[roles.color\n", "not valid TOML"),
     ],

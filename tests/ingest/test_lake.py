@@ -1,0 +1,108 @@
+from __future__ import annotations
+
+import datetime
+import time
+from typing import TYPE_CHECKING
+
+import duckdb
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from _cell_logs import any_size_map, write_cell_log
+
+from pickeval.ingest.lake import PartWriter, load_scene_images, part_files, read_table
+from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from pickeval.schemas.images import encode_image
+from pickeval.schemas.lake import file_schema, scene_key
+from pickeval.schemas.version import FORMAT_VERSION, FORMAT_VERSION_KEY, FormatVersionError
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+
+def _image_row(i: int) -> dict[str, object]:
+    blob = encode_image(np.full((4, 5), i, np.uint16))
+    return {"scene_id": f"{i:016x}", "codec": "zstd1", "width": 5, "height": 4, "rgb": None,
+            "depth": blob, "instances": blob, "cell_id": "c", "date": "2026-01-01"}  # fmt: skip
+
+
+def test_scene_images_are_written_in_small_row_groups_with_the_format_version(tmp_path: Path) -> None:
+    writer = PartWriter(tmp_path, source_id="ab12")
+    for i in range(20):
+        writer.add("scene_images", _image_row(i))
+    (relative,) = writer.close()
+    assert str(relative) == "scene_images/cell_id=c/date=2026-01-01/part-ab12.parquet"
+    meta = pq.ParquetFile(tmp_path / relative).metadata
+    assert [meta.row_group(i).num_rows for i in range(meta.num_row_groups)] == [8, 8, 4]
+    assert meta.metadata[FORMAT_VERSION_KEY] == str(FORMAT_VERSION).encode()
+    names = [meta.row_group(0).column(j).path_in_schema for j in range(meta.num_columns)]
+    depth = meta.row_group(0).column(names.index("depth"))
+    assert depth.compression == "UNCOMPRESSED"  # blobs are compressed already
+    assert not depth.is_stats_set  # no megabyte min/max in the footer
+    assert (
+        pq.read_schema(tmp_path / relative).names == file_schema("scene_images").names
+    )  # no partition columns
+
+
+@pytest.fixture(scope="module")
+def lake(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[int, dict[str, np.ndarray]]]:
+    root = tmp_path_factory.mktemp("lake")
+    log = write_cell_log(root / "logs" / "cell-a" / "bag", scenes=20, width=612, height=512)
+    ingest_sources([root / "logs"], root / "lake", options=IngestOptions(topic_map=any_size_map()))
+    return root / "lake", log.images
+
+
+def test_load_scene_images_returns_the_logged_arrays_quickly(lake: tuple[Path, dict]) -> None:
+    path, images = lake
+    stamp = sorted(images)[13]
+    scene_id = scene_key("cell-t", stamp)
+    started = time.perf_counter()
+    loaded = load_scene_images(path, [scene_id])
+    elapsed = time.perf_counter() - started
+    scene = loaded[scene_id]
+    assert np.array_equal(scene.rgb, images[stamp]["color"])  # type: ignore[arg-type]
+    assert np.array_equal(scene.depth, images[stamp]["depth"])  # type: ignore[arg-type]
+    assert np.array_equal(scene.instances, images[stamp]["instances"])  # type: ignore[arg-type]
+    assert elapsed < 0.25, f"one scene took {elapsed * 1e3:.0f} ms to load"
+    assert load_scene_images(path, ["0" * 16]) == {}
+
+
+def test_read_table_adds_partition_columns_and_skips_uncommitted_files(lake: tuple[Path, dict]) -> None:
+    path, images = lake
+    scenes = read_table(path, "scenes")
+    assert scenes.num_rows == len(images)
+    assert set(scenes["cell_id"].to_pylist()) == {"cell-t"}
+    assert set(scenes["date"].to_pylist()) == {"2026-01-01"}
+    assert read_table(path, "picks", columns=["pick_id", "label"]).column_names == ["pick_id", "label"]
+    assert read_table(path, "scenes", sources=[]).num_rows == 0
+
+
+def test_duckdb_reads_the_lake_without_pickeval(lake: tuple[Path, dict]) -> None:
+    path, images = lake
+    rows = duckdb.sql(
+        f"SELECT cell_id, date, count(*) AS n, sum(CASE WHEN label THEN 1 ELSE 0 END) AS ok "
+        f"FROM read_parquet('{path}/picks/**/*.parquet', hive_partitioning = true) GROUP BY ALL"
+    ).fetchall()
+    # attempt i has outcome code i % 7; 0 is success. DuckDB types the date partition itself.
+    expected = (
+        "cell-t",
+        datetime.date(2026, 1, 1),
+        len(images),
+        sum(1 for i in range(len(images)) if i % 7 == 0),
+    )
+    assert rows == [expected]
+
+
+def test_a_file_of_another_format_version_is_refused(lake: tuple[Path, dict], tmp_path: Path) -> None:
+    path, _ = lake
+    (picks,) = part_files(path, "picks")
+    table = pq.read_table(picks)
+    meta = {**table.schema.metadata, FORMAT_VERSION_KEY: b"99"}
+    pq.write_table(table.replace_schema_metadata(meta), tmp_path / "x.parquet")
+    original = picks.read_bytes()
+    try:
+        picks.write_bytes((tmp_path / "x.parquet").read_bytes())
+        with pytest.raises(FormatVersionError, match="format_version 99"):
+            read_table(path, "picks")
+    finally:
+        picks.write_bytes(original)
