@@ -1,17 +1,19 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pytest
 from _cell_logs import _Messages
 
-from pickeval.ingest import quarantine as q
 from pickeval.ingest.association import SceneAssembler
 from pickeval.ingest.topic_map import default_topic_map
 from pickeval.schemas.images import decode_image
 from pickeval.schemas.lake import pick_key, scene_key
+
+if TYPE_CHECKING:
+    from pickeval.ingest import quarantine as q
 
 M = _Messages(2)
 TOPICS = {b.role: b.topic for b in default_topic_map().bindings}

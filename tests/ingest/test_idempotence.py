@@ -76,6 +76,7 @@ def test_a_changed_source_replaces_its_own_rows(tmp_path: Path) -> None:
     scenes = read_table(lake, "scenes").to_pylist()
     from_bag = {s["scene_id"] for s in scenes if s["source_id"] != other_sid}
     assert from_bag == {scene_key("cell-t", s) for s in new.scene_stamps}
+    assert not from_bag & {scene_key("cell-t", s) for s in old.scene_stamps}
     assert _count(lake, "scenes") == 3 + 2
     assert _count(lake, "picks") == 3 + 2
     assert not [p for p in lake.rglob(f"part-{old_sid}.parquet")]  # the old version's files are gone
