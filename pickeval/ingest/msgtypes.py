@@ -8,14 +8,13 @@ on as raw bytes and the reason is kept, so a log with one exotic topic still rea
 
 from __future__ import annotations
 
-import json
 import re
 from typing import TYPE_CHECKING, Any, cast
 
 from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.base import Nodetype
 
-from pickeval.ingest.raw import CODEC_CDR, CODEC_JSON, CODEC_ROS1, Definition
+from pickeval.ingest.raw import CODEC_CDR, CODEC_ROS1, Definition
 from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
 
 if TYPE_CHECKING:
@@ -192,6 +191,5 @@ class TypeResolver:
             return self.store.deserialize_cdr(data, msgtype)
         if codec == CODEC_ROS1:
             return self.store.deserialize_ros1(data, msgtype)
-        if codec == CODEC_JSON:
-            return json.loads(bytes(data))
-        return bytes(data)
+        msg = f"codec {codec!r} is not ROS data; the typestore decodes only {CODEC_CDR!r} and {CODEC_ROS1!r}"
+        raise ValueError(msg)

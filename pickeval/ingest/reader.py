@@ -15,6 +15,7 @@ undecodable message is a :class:`ReadLoss`.
 from __future__ import annotations
 
 import heapq
+import json
 import shutil
 import tempfile
 from collections import Counter
@@ -28,7 +29,7 @@ from pickeval.ingest.formats import DetectedLog, FormatError, detect, mcap_profi
 from pickeval.ingest.formats import find_logs as find_logs
 from pickeval.ingest.mcap_stream import McapStreamPart
 from pickeval.ingest.msgtypes import TypeResolver
-from pickeval.ingest.raw import CODEC_CDR, CODEC_ROS1, ReadLoss, StoragePart
+from pickeval.ingest.raw import CODEC_CDR, CODEC_JSON, CODEC_ROS1, ReadLoss, StoragePart
 from pickeval.ingest.ros1_stream import CorruptRecord, Ros1ScanPart
 from pickeval.ingest.rosbags_stream import RosbagsPart
 
@@ -183,7 +184,7 @@ class LogSource:
                 resolver = self._resolvers.get(channel.codec)
                 if resolver is not None:
                     resolver.add_definition(channel.msgtype, channel.definition)
-                else:
+                elif channel.codec != CODEC_JSON:
                     reasons.setdefault(channel.topic, f"no decoder for message encoding {channel.encoding!r}")
         for part in self._parts:
             for channel in part.channels:
@@ -248,11 +249,16 @@ class LogSource:
                 counts[raw.topic] += 1
                 info = self.topics.get(raw.topic)
                 resolver = self._resolvers.get(raw.codec)
-                if not decode or resolver is None or (info is not None and info.undecoded_reason):
+                if not decode or (info is not None and info.undecoded_reason):
                     message: Any = bytes(raw.data)
                 else:
                     try:
-                        message = resolver.decode(raw.data, raw.msgtype, raw.codec)
+                        if resolver is not None:
+                            message = resolver.decode(raw.data, raw.msgtype, raw.codec)
+                        elif raw.codec == CODEC_JSON:
+                            message = json.loads(bytes(raw.data))
+                        else:
+                            message = bytes(raw.data)
                     except Exception as err:  # one bad payload must not end the read
                         found.append(
                             ReadLoss(

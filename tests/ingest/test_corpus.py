@@ -1,0 +1,89 @@
+"""Every entry of the shared corpus of real logs (written by rosbag, rosbag2, libmcap, rosbag.js).
+
+The corpus lives beside the checkout (``../shared/corpus``, in CI too) and is never copied into the
+repository. ``corpus.json`` gives, per entry, the topics, types and counts reference readers report.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pyarrow.parquet as pq
+import pytest
+
+from pickeval.ingest.export import LOG_TIME_COLUMN, export_log
+from pickeval.ingest.inspect import inspect_log
+from pickeval.ingest.reader import LogReadError
+
+CORPUS = Path(__file__).resolve().parents[2].parent / "shared" / "corpus"
+ENTRIES: list[dict[str, Any]] = (
+    json.loads((CORPUS / "corpus.json").read_text()) if (CORPUS / "corpus.json").is_file() else []
+)
+pytestmark = pytest.mark.skipif(not ENTRIES, reason=f"shared corpus not found at {CORPUS}")
+
+# example.bag records /rosout on 3 connections and /tf on 2; the reference count kept one connection
+# per topic (1 and 1344). The bag's own chunk index, and the bz2 and lz4 copies of the same recording
+# in the corpus, hold 10 and 2688: pickeval reads those.
+CORRECTED_COUNTS = {"cruise-automation__rosbag.js/fixtures/example.bag": {"/rosout": 10, "/tf": 2688}}
+
+
+def _expected(entry: dict[str, Any]) -> dict[str, tuple[str, int]]:
+    counts = {t: (v["type"], v["count"]) for t, v in entry["expected_topics"].items()}
+    for topic, count in CORRECTED_COUNTS.get(entry["path"], {}).items():
+        counts[topic] = (counts[topic][0], count)
+    return counts
+
+
+def _ids(entry: dict[str, Any]) -> str:
+    return str(entry["path"])
+
+
+READABLE = [e for e in ENTRIES if e["readable_by_reference_readers"]]
+UNREADABLE = [e for e in ENTRIES if not e["readable_by_reference_readers"]]
+
+
+@pytest.mark.parametrize("entry", READABLE, ids=_ids)
+def test_inspect_reports_the_reference_topics_types_and_counts(entry: dict[str, Any]) -> None:
+    report = inspect_log(CORPUS / entry["path"], decode=True)  # decode: every message must deserialise
+    got = {t.topic: (t.msgtype, t.read) for t in report.topics}
+    assert got == _expected(entry)
+    assert report.messages_read == sum(c for _, c in _expected(entry).values())
+    assert report.counts_agree is not False
+    assert report.losses == []
+    assert all(t.undecoded_reason is None for t in report.topics)
+
+
+@pytest.mark.parametrize("entry", UNREADABLE, ids=_ids)
+def test_unreadable_entries_are_refused_in_one_line(entry: dict[str, Any]) -> None:
+    path = CORPUS / entry["path"]
+    with pytest.raises(LogReadError) as info:
+        inspect_log(path)
+    assert str(info.value).startswith(f"{path}: ")
+    assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("entry", [e for e in READABLE if e["expected_topics"]], ids=_ids)
+def test_export_writes_one_table_per_topic_with_the_reference_rows(
+    entry: dict[str, Any], tmp_path: Path
+) -> None:
+    expected = _expected(entry)
+    result = export_log(CORPUS / entry["path"], list(expected), tmp_path)
+    assert result.missing_topics == []
+    rows = {t.topic: pq.read_metadata(t.path).num_rows for t in result.tables}
+    assert rows == {topic: count for topic, (_, count) in expected.items()}
+    for table in result.tables:
+        schema = pq.read_schema(table.path)
+        assert schema.names[0] in (LOG_TIME_COLUMN, f"_{LOG_TIME_COLUMN}")
+        assert schema.metadata[b"pickeval.msgtype"].decode() == expected[table.topic][0]
+
+
+def test_the_correction_agrees_with_the_other_copies_of_the_recording() -> None:
+    by_path = {e["path"]: e for e in ENTRIES}
+    for copy in (
+        "cruise-automation__rosbag.js/fixtures/example-bz2.bag",
+        "cruise-automation__rosbag.js/fixtures/example-lz4.bag",
+    ):
+        for topic, count in CORRECTED_COUNTS["cruise-automation__rosbag.js/fixtures/example.bag"].items():
+            assert by_path[copy]["expected_topics"][topic]["count"] == count
