@@ -61,9 +61,14 @@ def print_report(report: IngestReport, console: Console) -> None:
     """One line per source that failed or read with losses, then the totals."""
     for result in report.results:
         if result.status == FAILED:
-            console.print(f"[red]failed[/] {result.message}", markup=True, highlight=False)
+            console.print(f"[red]failed[/] {result.message}", markup=True, highlight=False, soft_wrap=True)
         elif result.status == "partial":
-            console.print(f"[yellow]partial[/] {result.name}: {result.message}", markup=True, highlight=False)
+            console.print(
+                f"[yellow]partial[/] {result.name}: {result.message}",
+                markup=True,
+                highlight=False,
+                soft_wrap=True,
+            )
     statuses = Counter(r.status for r in report.results)
     rows: Counter[str] = Counter()
     for result in report.results:
@@ -75,4 +80,5 @@ def print_report(report: IngestReport, console: Console) -> None:
         f"{statuses[FAILED]} failed; "
         f"{rows['scenes']} scenes, {rows['picks']} picks, {rows['quarantine']} rows quarantined",
         highlight=False,
+        soft_wrap=True,
     )

@@ -175,7 +175,9 @@ def read_table(
             continue
         pf = pq.ParquetFile(path)
         check_format_version((pf.schema_arrow.metadata or {}).get(FORMAT_VERSION_KEY), where=str(path))
-        file_columns = [c for c in (columns or pf.schema_arrow.names) if c not in PARTITION_COLUMNS]
+        file_columns = [
+            c for c in (pf.schema_arrow.names if columns is None else columns) if c not in PARTITION_COLUMNS
+        ]
         part = pf.read(columns=file_columns)
         cell = path.parent.parent.name.removeprefix("cell_id=")
         date = path.parent.name.removeprefix("date=")
@@ -185,7 +187,7 @@ def read_table(
                     schema.field(column), pa.array([value] * part.num_rows, pa.string())
                 )
         tables.append(part)
-    wanted = columns or schema.names
+    wanted = schema.names if columns is None else columns
     target = pa.schema([schema.field(c) for c in wanted])
     if not tables:
         return target.empty_table()
