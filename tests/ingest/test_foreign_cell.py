@@ -19,9 +19,15 @@ if TYPE_CHECKING:
     from pathlib import Path
 
 FOREIGN_TOPICS = Topics(
-    color="/rgb/compressed", depth="/depth/metres", camera_info="/rgb/info", instances="/seg/ids",
-    segments="/seg/segments", candidates="/grasp/candidates", attempt="/grasp/attempt", outcome="/grasp/result",
-)  # fmt: skip
+    color="/rgb/compressed",
+    depth="/depth/metres",
+    camera_info="/rgb/info",
+    instances="/seg/ids",
+    segments="/seg/segments",
+    candidates="/grasp/candidates",
+    attempt="/grasp/attempt",
+    outcome="/grasp/result",
+)
 
 MAP = """
 name = "cell-b"
