@@ -161,6 +161,7 @@ class McapStreamPart:
     start_ns: int | None = None
     end_ns: int | None = None
     losses: list[ReadLoss] = field(default_factory=list)
+    message_compression: bool = False  # rosbag2 "message" compression: each payload is a zstd frame
     indexed: bool = False  # True when the summary's chunk index drove the read
     _schemas: dict[int, Schema] = field(default_factory=dict)
     _channels: dict[int, Channel] = field(default_factory=dict)
@@ -335,7 +336,8 @@ class McapStreamPart:
                     end_ns is not None and m.log_time >= end_ns
                 ):
                     continue
-                out.append(RawMessage(info.topic, info.msgtype, m.log_time, m.data, block.key, info.codec))
+                data = zstandard.decompress(m.data) if self.message_compression else m.data
+                out.append(RawMessage(info.topic, info.msgtype, m.log_time, data, block.key, info.codec))
             return out
 
         with f:

@@ -99,13 +99,13 @@ def _ros1_part(path: Path) -> StoragePart:
     return part
 
 
-def _mcap_part(path: Path) -> StoragePart:
+def _mcap_part(path: Path, *, message_compression: bool) -> StoragePart:
     if mcap_profile(path) == "ros2":
         try:
-            return RosbagsPart(path)
+            return RosbagsPart(path, message_compression=message_compression)
         except Exception:  # rosbags needs an intact summary; the stream reader does not
             pass
-    return McapStreamPart(path)
+    return McapStreamPart(path, message_compression=message_compression)
 
 
 def _open_storage(path: Path, *, message_compression: bool = False) -> StoragePart:
@@ -113,7 +113,7 @@ def _open_storage(path: Path, *, message_compression: bool = False) -> StoragePa
     if path.suffix == ".bag":
         return _ros1_part(path)
     if path.suffix == ".mcap":
-        return _mcap_part(path)
+        return _mcap_part(path, message_compression=message_compression)
     try:
         return RosbagsPart(path, message_compression=message_compression)
     except Exception as err:

@@ -108,13 +108,19 @@ def write_ros2_bag(
     height: int = 24,
     start_ns: int = START_NS,
     garbage_attempts: int = 0,
+    compression_mode: str | None = None,
 ) -> WrittenLog:
-    """A rosbag2 directory; ``garbage_attempts`` extra attempt messages whose bytes are not CDR."""
+    """A rosbag2 directory; ``garbage_attempts`` extra attempt messages whose bytes are not CDR.
+
+    ``zstd``: zstd MCAP chunks; ``compression_mode``: rosbag2's ``file`` or ``message`` compression.
+    """
     store = ros2_typestore()
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     writer = Ros2Writer(path, version=9, storage_plugin=plugin)
     if zstd:
         writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    elif compression_mode is not None:
+        writer.set_compression(CompressionMode[compression_mode.upper()], CompressionFormat.ZSTD)
     log = WrittenLog(path, {}, {ATTEMPT: "pickeval_msgs/msg/PickAttempt", IMAGE: "sensor_msgs/msg/Image"})
     with writer:
         attempt_conn = writer.add_connection(ATTEMPT, "pickeval_msgs/msg/PickAttempt", typestore=store)

@@ -17,6 +17,7 @@ from _logs import (
     write_ros1_bag,
     write_ros2_bag,
 )
+from rosbags.rosbag2 import Reader as Ros2Reader
 
 from pickeval.ingest.msgtypes import normalise_msgtype
 from pickeval.ingest.reader import LogReadError, find_logs, open_log
@@ -103,6 +104,47 @@ def test_undecodable_payload_is_a_recorded_loss_not_an_abort(tmp_path: Path) -> 
     assert len(messages) == log.total - 2
     assert len(undecodable) == 2
     assert all(loss.topic == ATTEMPT and loss.messages_lost == 1 for loss in undecodable)
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+@pytest.mark.parametrize("mode", ["file", "message"])
+def test_rosbag2_file_and_message_compression(tmp_path: Path, storage: str, mode: str) -> None:
+    log = write_ros2_bag(tmp_path / "bag", storage=storage, compression_mode=mode)
+    with open_log(log.path) as src:
+        assert src.compression == f"zstd ({mode})"
+        attempts = [m.message.attempt_id for m in src.messages([ATTEMPT])]
+        assert src.read_counts() == log.counts
+        assert src.losses == []
+    assert attempts == log.payloads[ATTEMPT]
+
+
+def test_metadata_qos_that_matches_nothing_does_not_hide_messages(tmp_path: Path) -> None:
+    # rosbags' directory reader matches storage connections on QoS too; a differing profile in
+    # metadata.yaml would make it skip every message of the topic.
+    log = write_ros2_bag(tmp_path / "bag")
+    metadata = log.path / "metadata.yaml"
+    text = metadata.read_text()
+    profile = "\n".join(
+        [
+            "offered_qos_profiles:",
+            "        - history: keep_last",
+            "          depth: 99",
+            "          reliability: reliable",
+            "          durability: volatile",
+            "          deadline: {sec: 0, nsec: 0}",
+            "          lifespan: {sec: 0, nsec: 0}",
+            "          liveliness: automatic",
+            "          liveliness_lease_duration: {sec: 0, nsec: 0}",
+            "          avoid_ros_namespace_conventions: false",
+        ]
+    )
+    assert "offered_qos_profiles: []" in text
+    metadata.write_text(text.replace("offered_qos_profiles: []", profile))
+    with Ros2Reader(log.path) as reference:  # the failure this guards against
+        assert sum(1 for _ in reference.messages()) == 0
+    with open_log(log.path) as src:
+        assert src.read_counts() == log.counts
+        assert src.losses == []
 
 
 def test_metadata_naming_a_missing_file_falls_back_to_the_storage_files(tmp_path: Path) -> None:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import pytest
 from _logs import ATTEMPT, IMAGE, storage_file, truncated_copy, write_ros1_bag, write_ros2_bag
@@ -13,7 +13,7 @@ if TYPE_CHECKING:
     from pathlib import Path
 
 # 320x240 RGB frames are ~230 kB: 12 of them span three 1 MiB MCAP chunks and many small ROS 1 chunks.
-BIG = {"images": 12, "width": 320, "height": 240}
+BIG: dict[str, Any] = {"images": 12, "width": 320, "height": 240}
 
 
 def _read(path: Path) -> tuple[int, list]:
