@@ -24,6 +24,8 @@ from operator import attrgetter
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import zstandard
+
 from pickeval.ingest.bagdir import BagMetadata, MetadataError, compare_files, read_metadata
 from pickeval.ingest.formats import DetectedLog, FormatError, detect, mcap_profile
 from pickeval.ingest.formats import find_logs as find_logs
@@ -329,16 +331,9 @@ class LogSource:
 
 def _decompress_file(path: Path, workdir: Path) -> Path:
     """A file-compressed split (``x.mcap.zstd``) decompressed into ``workdir``."""
-    import sys
-
-    if sys.version_info >= (3, 14):
-        from compression import zstd
-    else:
-        from backports import zstd
-
     target = workdir / path.name.removesuffix(".zstd")
-    with path.open("rb") as raw, zstd.open(raw, "rb") as src, target.open("wb") as dst:
-        shutil.copyfileobj(src, dst)
+    with path.open("rb") as src, target.open("wb") as dst:
+        zstandard.ZstdDecompressor().copy_stream(src, dst)
     return target
 
 
@@ -382,7 +377,7 @@ def _open_directory(detected: DetectedLog) -> LogSource:
     if not parts:
         reasons = "; ".join(f"{loss.file.name if loss.file else ''}: {loss.reason}" for loss in losses)
         raise LogReadError(path, f"no storage file of the bag can be read ({reasons})")
-    kinds = {"mcap" if p.suffix in (".mcap", ".zstd") and ".mcap" in p.name else "sqlite3" for p in files}
+    kinds = {"mcap" if ".mcap" in p.suffixes else "sqlite3" for p in files}
     fmt = "ros2-mcap" if kinds == {"mcap"} else "ros2-sqlite3" if kinds == {"sqlite3"} else "ros2-mixed"
     return LogSource(path, fmt, parts, storage_files=files, losses=losses, metadata=metadata, workdir=workdir)
 
