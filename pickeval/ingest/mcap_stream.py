@@ -336,7 +336,11 @@ class McapStreamPart:
                     end_ns is not None and m.log_time >= end_ns
                 ):
                     continue
-                data = zstandard.decompress(m.data) if self.message_compression else m.data
+                data = (
+                    zstandard.ZstdDecompressor().decompressobj().decompress(m.data)
+                    if self.message_compression
+                    else m.data
+                )
                 out.append(RawMessage(info.topic, info.msgtype, m.log_time, data, block.key, info.codec))
             return out
 

@@ -7,9 +7,10 @@ filtering what the storage holds.
 
 from __future__ import annotations
 
-import sys
 from collections import Counter
 from typing import TYPE_CHECKING, Any
+
+import zstandard
 
 from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag1 import Reader as Ros1Reader
@@ -28,11 +29,6 @@ from pickeval.ingest.raw import (
 )
 from pickeval.ingest.ros1_stream import chunk_compressions
 
-if sys.version_info >= (3, 14):
-    from compression import zstd
-else:
-    from backports import zstd
-
 if TYPE_CHECKING:
     from collections.abc import Collection, Iterator
     from pathlib import Path
@@ -41,6 +37,11 @@ if TYPE_CHECKING:
 
 _NO_MESSAGES_START = 2**63 - 1
 _DEFINITION_FORMATS = {MessageDefinitionFormat.MSG: "msg", MessageDefinitionFormat.IDL: "idl"}
+
+
+def _unzstd(data: bytes | memoryview) -> bytes:
+    # A streaming decompressor: rosbag2 writers do not always record the content size in the frame.
+    return zstandard.ZstdDecompressor().decompressobj().decompress(data)
 
 
 def _definition(connection: Connection) -> Definition:
@@ -103,7 +104,7 @@ class RosbagsPart:
             for connection, timestamp, data in self._reader.messages(
                 connections=connections, start=start_ns, stop=end_ns
             ):
-                payload = zstd.decompress(data) if self._message_compression else data
+                payload = _unzstd(data) if self._message_compression else data
                 yield RawMessage(connection.topic, types[connection.id], timestamp, payload, None, codec)
         except Exception as err:  # a damaged file ends this file's read, not the log's
             losses.append(
