@@ -33,6 +33,7 @@ from pickeval.ingest.lake import (
     read_file,
     read_table,
     source_of,
+    staged,
     write_table_file,
 )
 from pickeval.ingest.manifest import COMMITTED, FAILED, ManifestEntry
@@ -122,7 +123,7 @@ class LakeCommitter:
             for relative in result.files:
                 target = self.lake / relative
                 target.parent.mkdir(parents=True, exist_ok=True)
-                (staging / relative).replace(target)
+                staged(staging, relative).replace(target)
             self._record(result)
         finally:
             shutil.rmtree(staging, ignore_errors=True)
@@ -161,17 +162,17 @@ class LakeCommitter:
         rows = dict(result.counts.get("rows", {}))
         for relative in list(files):
             table = relative.parts[0]
-            path = result.staging / relative
+            path = staged(result.staging, relative)
             if table in _SCENE_TABLES and dup_scenes:
                 key, dups = "scene_id", dup_scenes
             elif table in _PICK_TABLES and dup_picks:
                 key, dups = "pick_id", dup_picks
             else:
                 continue
-            staged = read_file(path)
-            drop = pc.is_in(staged[key], pa.array(sorted(dups), pa.string()))
+            rows_of_file = read_file(path)
+            drop = pc.is_in(rows_of_file[key], pa.array(sorted(dups), pa.string()))
             if table in ("scenes", "picks"):
-                records += self._duplicate_records(result, relative, staged.filter(drop), dups)
+                records += self._duplicate_records(result, relative, rows_of_file.filter(drop), dups)
             rows[table] = rows.get(table, 0) - filter_file(path, table, pc.invert(drop))
             if not path.exists():
                 files.remove(relative)
@@ -233,6 +234,6 @@ class LakeCommitter:
                 files.append(relative)
                 table = new
             else:
-                table = pa.concat_tables([read_file(result.staging / relative).cast(schema), new])
-            write_table_file(result.staging / relative, "quarantine", table)
+                table = pa.concat_tables([read_file(staged(result.staging, relative)).cast(schema), new])
+            write_table_file(staged(result.staging, relative), "quarantine", table)
         return files

@@ -49,6 +49,15 @@ def partition_path(table: str, cell_id: str, date: str) -> Path:
     return Path(table) / f"cell_id={cell_id}" / f"date={date}"
 
 
+def staged(staging: Path, relative: Path) -> Path:
+    """Where the part file ``relative`` (lake-relative) waits in a source's staging folder.
+
+    Flat names: a staging folder holds no partition tree, so removing it after the commit is one
+    directory, not dozens (directory removal dominated small commits).
+    """
+    return staging / "~".join(relative.parts)
+
+
 def source_of(path: Path) -> str | None:
     """The source id a part file belongs to, from its name; None for other files."""
     match = PART_PATTERN.match(path.name)
@@ -107,14 +116,15 @@ class PartWriter:
         writer = self._writers.get(key)
         if writer is None:
             relative = partition_path(*key) / part_name(self._source_id)
-            (self._staging / relative).parent.mkdir(parents=True, exist_ok=True)
-            writer = pq.ParquetWriter(self._staging / relative, file_schema(table), **_writer_options(table))
+            self._staging.mkdir(parents=True, exist_ok=True)
+            target = staged(self._staging, relative)
+            writer = pq.ParquetWriter(target, file_schema(table), **_writer_options(table))
             self._writers[key] = writer
             self.files.append(relative)
         writer.write_table(pa.Table.from_pylist(rows, schema=file_schema(table)))
 
     def close(self) -> list[Path]:
-        """Write what is buffered, close every file and return their paths relative to the staging folder."""
+        """Write what is buffered, close every file and return their lake-relative paths (see `staged`)."""
         for key in list(self._buffers):
             self._write(key)
         for writer in self._writers.values():

@@ -77,7 +77,7 @@ class SourceTask:
 
 @dataclass(frozen=True)
 class SourceResult:
-    """What a task did; ``files`` are relative to ``staging`` and to the lake."""
+    """What a task did; ``files`` are lake-relative, waiting in ``staging`` (see `lake.staged`)."""
 
     index: int
     name: str

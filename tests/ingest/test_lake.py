@@ -10,7 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 from _cell_logs import any_size_map, write_cell_log
 
-from pickeval.ingest.lake import PartWriter, load_scene_images, part_files, read_table
+from pickeval.ingest.lake import PartWriter, load_scene_images, part_files, read_table, staged
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
 from pickeval.schemas.images import encode_image
 from pickeval.schemas.lake import file_schema, scene_key
@@ -32,16 +32,16 @@ def test_scene_images_are_written_in_small_row_groups_with_the_format_version(tm
         writer.add("scene_images", _image_row(i))
     (relative,) = writer.close()
     assert str(relative) == "scene_images/cell_id=c/date=2026-01-01/part-ab12.parquet"
-    meta = pq.ParquetFile(tmp_path / relative).metadata
+    path = staged(tmp_path, relative)
+    assert path.parent == tmp_path  # staged flat, moved into its partition at commit
+    meta = pq.ParquetFile(path).metadata
     assert [meta.row_group(i).num_rows for i in range(meta.num_row_groups)] == [8, 8, 4]
     assert meta.metadata[FORMAT_VERSION_KEY] == str(FORMAT_VERSION).encode()
     names = [meta.row_group(0).column(j).path_in_schema for j in range(meta.num_columns)]
     depth = meta.row_group(0).column(names.index("depth"))
     assert depth.compression == "UNCOMPRESSED"  # blobs are compressed already
     assert not depth.is_stats_set  # no megabyte min/max in the footer
-    assert (
-        pq.read_schema(tmp_path / relative).names == file_schema("scene_images").names
-    )  # no partition columns
+    assert pq.read_schema(path).names == file_schema("scene_images").names  # no partition columns
 
 
 @pytest.fixture(scope="module")
