@@ -14,6 +14,7 @@ from rosbags.highlevel import AnyReader
 
 from pickeval.ingest.executors import ray_available
 from pickeval.ingest.lake import load_scene_images, read_table
+from pickeval.ingest.manifest import Manifest
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
 from pickeval.ingest.reader import find_logs
 from pickeval.schemas.lake import pick_key, scene_key
@@ -162,3 +163,26 @@ def test_the_synthetic_cell_round_trips(tmp_path: Path, fmt: str) -> None:
     assert read_table(lake, "sim_truth").num_rows == picks.num_rows
     quarantine = read_table(lake, "quarantine")
     assert quarantine.num_rows == 0, quarantine.to_pylist()[:3]
+
+
+def test_a_truncated_log_is_ingested_as_far_as_it_reads_and_the_loss_recorded(tmp_path: Path) -> None:
+    bag = tmp_path / "logs" / "cell-a" / "log"
+    write_cell_log(bag, scenes=10, cell_id="cell-a", width=200, height=150)
+    (storage,) = bag.glob("*.mcap")
+    data = storage.read_bytes()
+    storage.write_bytes(data[: len(data) * 6 // 10])  # the recorder died mid-write
+    report = ingest_sources(
+        [tmp_path / "logs"], tmp_path / "lake", options=IngestOptions(topic_map=any_size_map())
+    )
+    (result,) = report.results
+    assert result.status == "partial"
+    scenes = read_table(tmp_path / "lake", "scenes").num_rows
+    assert 0 < scenes < 10
+    quarantine = read_table(tmp_path / "lake", "quarantine").to_pylist()
+    losses = [
+        q for q in quarantine if q["kind"] not in ("missing_outcome", "orphan_attempt", "orphan_outcome")
+    ]
+    assert losses, quarantine
+    assert all(q["source_path"] == str(bag) for q in quarantine)
+    entry = Manifest.load(tmp_path / "lake").entries[0]
+    assert (entry.status, entry.counts["rows"]["scenes"]) == ("partial", scenes)
