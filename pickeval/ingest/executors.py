@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import multiprocessing
 import queue as queue_module
+import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import TYPE_CHECKING, Any
@@ -32,27 +33,30 @@ def run_tasks(
     workers: int,
     engine: str = "local",
     on_progress: Callable[[int, int, int], None] | None = None,
-    preload: Sequence[str] = (),
+    on_started: Callable[[], None] | None = None,
 ) -> Iterator[tuple[int, Any]]:
     """Run ``fn(task, progress=...)`` for every task; yield ``(task.index, result)`` as they finish.
 
     ``local`` with one worker runs in this process (no start-up cost, plain tracebacks); with more, a
-    process pool whose workers are forked from a server that has imported ``preload`` once.
+    process pool. ``on_started`` is called once the workers exist: a caller that runs threads of its
+    own (a progress display) starts them there, after the pool has forked.
     """
+    started = on_started or (lambda: None)
     if workers < 1:
         msg = f"workers must be at least 1, got {workers}"
         raise ValueError(msg)
     if engine == "ray":
-        yield from _run_ray(fn, tasks, workers=workers)
+        yield from _run_ray(fn, tasks, workers=workers, on_started=started)
     elif engine != "local":
         msg = f"unknown engine {engine!r}; engines: {', '.join(ENGINES)}"
         raise ValueError(msg)
     elif workers == 1 or len(tasks) <= 1:
+        started()
         for task in tasks:
             report = _throttled(task.index, on_progress)
             yield task.index, fn(task, progress=report)
     else:
-        yield from _run_pool(fn, tasks, workers=workers, on_progress=on_progress, preload=preload)
+        yield from _run_pool(fn, tasks, workers=workers, on_progress=on_progress, on_started=started)
 
 
 def _throttled(
@@ -96,13 +100,9 @@ def _run_pool(
     *,
     workers: int,
     on_progress: Callable[[int, int, int], None] | None,
-    preload: Sequence[str],
+    on_started: Callable[[], None],
 ) -> Iterator[tuple[int, Any]]:
-    # forkserver: workers start from a clean, single-threaded server (the caller may run a progress
-    # thread, which fork would copy mid-lock), yet import pyarrow, OpenCV and rosbags only once.
-    ctx = multiprocessing.get_context("forkserver")
-    if preload:
-        ctx.set_forkserver_preload(list(preload))
+    ctx = multiprocessing.get_context(start_method())
     progress_queue = ctx.Queue()
     futures: dict[Future[Any], int] = {}
     with ProcessPoolExecutor(
@@ -112,7 +112,8 @@ def _run_pool(
         initargs=(progress_queue,),
     ) as pool:
         for task in tasks:
-            futures[pool.submit(_pool_call, fn, task)] = task.index
+            futures[pool.submit(_pool_call, fn, task)] = task.index  # the first submit forks the workers
+        on_started()
         pending = set(futures)
         while pending:
             done, pending = wait(pending, timeout=PROGRESS_INTERVAL_S, return_when=FIRST_COMPLETED)
@@ -120,6 +121,18 @@ def _run_pool(
             for future in done:
                 yield futures[future], future.result()
         _drain(progress_queue, on_progress)
+
+
+def start_method() -> str:
+    """``fork`` on Linux, ``spawn`` elsewhere.
+
+    Forked workers inherit the imported pyarrow, OpenCV and rosbags: two start in 0.02 s, against
+    0.8 s for a forkserver or spawn that imports them again, which on small ingests cost more than
+    the parallelism gained. Forking is safe here because the pool forks before the caller starts
+    threads of its own (``on_started``), workers use no lock of the parent, and Arrow re-creates its
+    thread pools after a fork. macOS and Windows do not fork safely, so they spawn.
+    """
+    return "fork" if sys.platform == "linux" else "spawn"
 
 
 def _drain(progress_queue: Any, on_progress: Callable[[int, int, int], None] | None) -> None:
@@ -141,7 +154,9 @@ def ray_available() -> bool:
     return True
 
 
-def _run_ray(fn: Callable[..., Any], tasks: Sequence[Any], *, workers: int) -> Iterator[tuple[int, Any]]:
+def _run_ray(
+    fn: Callable[..., Any], tasks: Sequence[Any], *, workers: int, on_started: Callable[[], None]
+) -> Iterator[tuple[int, Any]]:
     try:
         import ray
     except ImportError as err:
@@ -154,6 +169,7 @@ def _run_ray(fn: Callable[..., Any], tasks: Sequence[Any], *, workers: int) -> I
     try:
         remote = ray.remote(num_cpus=1)(_ray_call)
         refs = {remote.remote(fn, task): task.index for task in tasks}
+        on_started()
         pending = list(refs)
         while pending:
             done, pending = ray.wait(pending, num_returns=1)

@@ -344,7 +344,6 @@ def ingest_sources(
             SourceTask(i, group, source_name(group), staging, options.topic_map, options.codec, known)
             for i, group in enumerate(groups)
         ]
-        progress.start(tasks)
         finished: dict[int, SourceResult] = {}
         next_index = 0
         for index, result in executors.run_tasks(
@@ -353,7 +352,7 @@ def ingest_sources(
             workers=options.workers,
             engine=options.engine,
             on_progress=progress.advance,
-            preload=("pickeval.ingest.pipeline",),
+            on_started=lambda: progress.start(tasks),
         ):
             finished[index] = result
             # Commit in input order, whatever order the workers finish in, so that which of two
