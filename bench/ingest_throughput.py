@@ -27,7 +27,7 @@ from pathlib import Path
 
 from rosbags.highlevel import AnyReader
 
-from pickeval.ingest.lake import load_scene_images, read_table
+from pickeval.ingest.lake import SceneImageIndex, load_scene_images, read_table
 from pickeval.ingest.manifest import source_files
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
 from pickeval.ingest.reader import find_logs
@@ -111,10 +111,14 @@ def codec_table(lake: Path) -> list[tuple[str, float, float, int]]:
     return rows
 
 
-def scene_load_ms(lake: Path, samples: int = 20) -> float:
+def scene_load_ms(lake: Path, samples: int = 20) -> tuple[float, float]:
+    """Median ms to load one scene's images: cold (``load_scene_images``) and with a kept index."""
     ids = read_table(lake, "scenes", columns=["scene_id"])["scene_id"].to_pylist()
-    step = max(len(ids) // samples, 1)
-    return statistics.median(timed(load_scene_images, lake, [i])[0] for i in ids[::step]) * 1e3
+    picked = ids[:: max(len(ids) // samples, 1)]
+    cold = statistics.median(timed(load_scene_images, lake, [i])[0] for i in picked)
+    index = SceneImageIndex(lake)
+    warm = statistics.median(timed(index.load, [i])[0] for i in picked)
+    return cold * 1e3, warm * 1e3
 
 
 def _spin(_: int) -> float:
@@ -176,7 +180,11 @@ def main() -> None:
         print("\nimages of one scene    encode ms  decode ms     bytes")
         for codec, enc, dec, size in codec_table(work / "lake1"):
             print(f"{codec:<22}{enc:>10.1f}{dec:>11.1f}{size:>10}")
-        print(f"one scene's images from the lake: {scene_load_ms(work / 'lake1'):.1f} ms (median)")
+        cold, warm = scene_load_ms(work / "lake1")
+        print(
+            f"one scene's images from the lake: {cold:.1f} ms cold, "
+            f"{warm:.1f} ms with a SceneImageIndex (medians)"
+        )
         if profile:
             print("\nprofile of (b), by own time:\n" + profile)
     finally:

@@ -214,45 +214,59 @@ class SceneImages:
     instances: np.ndarray | None
 
 
-def load_scene_images(lake: Path | str, scene_ids: Iterable[str]) -> dict[str, SceneImages]:
-    """Decode the images of ``scene_ids``; reads only the row groups that hold them.
+class SceneImageIndex:
+    """Where the images of every scene of a lake are: part file and row group.
 
-    The scenes table says which source and partition holds each scene; within that part file the
-    ``scene_id`` column says which row group. Missing scenes are absent from the result.
+    Built once from the scenes table (one read), then each :meth:`load` reads only the row groups that
+    hold the scenes asked for. A reader that loads scenes one at a time (training, crops) keeps one.
     """
-    lake = Path(lake)
-    wanted = set(scene_ids)
-    if not wanted:
-        return {}
-    scenes = read_table(lake, "scenes", columns=["scene_id", "source_id", "cell_id", "date"])
-    scenes = scenes.filter(pc.is_in(scenes["scene_id"], pa.array(sorted(wanted), pa.string())))
-    by_file: dict[Path, set[str]] = {}
-    for row in scenes.to_pylist():
-        path = (
-            lake / partition_path("scene_images", row["cell_id"], row["date"]) / part_name(row["source_id"])
-        )
-        by_file.setdefault(path, set()).add(row["scene_id"])
-    out: dict[str, SceneImages] = {}
-    for path, ids in by_file.items():
-        if not path.exists():
-            continue
-        pf = pq.ParquetFile(path)
-        check_format_version((pf.schema_arrow.metadata or {}).get(FORMAT_VERSION_KEY), where=str(path))
-        groups = _row_groups_holding(pf, ids)
-        rows = pf.read_row_groups(groups, columns=["scene_id", *_BLOB_COLUMNS])
-        for row in rows.filter(pc.is_in(rows["scene_id"], pa.array(sorted(ids)))).to_pylist():
-            blobs = {c: decode_image(row[c]) if row[c] is not None else None for c in _BLOB_COLUMNS}
-            out[row["scene_id"]] = SceneImages(row["scene_id"], **blobs)
-    return out
+
+    def __init__(self, lake: Path | str) -> None:
+        self.lake = Path(lake)
+        scenes = read_table(self.lake, "scenes", columns=["scene_id", "source_id", "cell_id", "date"])
+        self._file_of: dict[str, Path] = {}
+        for row in scenes.to_pylist():
+            folder = partition_path("scene_images", row["cell_id"], row["date"])
+            self._file_of[row["scene_id"]] = self.lake / folder / part_name(row["source_id"])
+        self._files: dict[Path, tuple[pq.ParquetFile, dict[str, int]]] = {}
+
+    def __contains__(self, scene_id: object) -> bool:
+        return scene_id in self._file_of
+
+    def _open(self, path: Path) -> tuple[pq.ParquetFile, dict[str, int]]:
+        if path not in self._files:
+            pf = pq.ParquetFile(path)
+            check_format_version((pf.schema_arrow.metadata or {}).get(FORMAT_VERSION_KEY), where=str(path))
+            keys = pf.read(columns=["scene_id"])["scene_id"].to_pylist()  # one read of the key column
+            group_of, start = {}, 0
+            for group in range(pf.num_row_groups):
+                end = start + pf.metadata.row_group(group).num_rows
+                group_of.update(dict.fromkeys(keys[start:end], group))
+                start = end
+            self._files[path] = (pf, group_of)
+        return self._files[path]
+
+    def load(self, scene_ids: Iterable[str]) -> dict[str, SceneImages]:
+        """Decoded images of ``scene_ids``; scenes without images in the lake are absent."""
+        by_file: dict[Path, set[str]] = {}
+        for scene_id in scene_ids:
+            path = self._file_of.get(scene_id)
+            if path is not None and path.exists():
+                by_file.setdefault(path, set()).add(scene_id)
+        out: dict[str, SceneImages] = {}
+        for path, ids in by_file.items():
+            pf, group_of = self._open(path)
+            groups = sorted({group_of[i] for i in ids if i in group_of})
+            rows = pf.read_row_groups(groups, columns=["scene_id", *_BLOB_COLUMNS])
+            for row in rows.filter(
+                pc.is_in(rows["scene_id"], pa.array(sorted(ids), pa.string()))
+            ).to_pylist():
+                blobs = {c: decode_image(row[c]) if row[c] is not None else None for c in _BLOB_COLUMNS}
+                out[row["scene_id"]] = SceneImages(row["scene_id"], **blobs)
+        return out
 
 
-def _row_groups_holding(pf: pq.ParquetFile, ids: set[str]) -> list[int]:
-    """Indices of the row groups of ``pf`` that hold any of ``ids`` (one read of the key column)."""
-    keys = pf.read(columns=["scene_id"])["scene_id"].to_pylist()
-    groups, start = [], 0
-    for i in range(pf.num_row_groups):
-        end = start + pf.metadata.row_group(i).num_rows
-        if any(k in ids for k in keys[start:end]):
-            groups.append(i)
-        start = end
-    return groups
+def load_scene_images(lake: Path | str, scene_ids: Iterable[str]) -> dict[str, SceneImages]:
+    """Decode the images of ``scene_ids`` (see `SceneImageIndex` to load many scenes one by one)."""
+    wanted = list(scene_ids)
+    return SceneImageIndex(lake).load(wanted) if wanted else {}

@@ -10,7 +10,14 @@ import pyarrow.parquet as pq
 import pytest
 from _cell_logs import any_size_map, write_cell_log
 
-from pickeval.ingest.lake import PartWriter, load_scene_images, part_files, read_table, staged
+from pickeval.ingest.lake import (
+    PartWriter,
+    SceneImageIndex,
+    load_scene_images,
+    part_files,
+    read_table,
+    staged,
+)
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
 from pickeval.schemas.images import encode_image
 from pickeval.schemas.lake import file_schema, scene_key
@@ -106,3 +113,15 @@ def test_a_file_of_another_format_version_is_refused(lake: tuple[Path, dict], tm
             read_table(path, "picks")
     finally:
         picks.write_bytes(original)
+
+
+def test_a_scene_image_index_loads_scenes_one_by_one(lake: tuple[Path, dict]) -> None:
+    path, images = lake
+    index = SceneImageIndex(path)
+    assert "0" * 16 not in index
+    for stamp in sorted(images)[::7]:
+        scene_id = scene_key("cell-t", stamp)
+        assert scene_id in index
+        (scene,) = index.load([scene_id]).values()
+        assert np.array_equal(scene.depth, images[stamp]["depth"])  # type: ignore[arg-type]
+    assert len(index.load([scene_key("cell-t", s) for s in images])) == len(images)
