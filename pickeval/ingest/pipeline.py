@@ -163,8 +163,7 @@ def _read_source(
         if not sources:
             return SourceResult(task.index, task.name, FAILED, "; ".join(failures), source_id, size)
         readers = ",".join(sorted({s.format for s in sources}))
-        contract = {t for s in sources for t in s.topics if tmap.role_of(t) is not None}
-        if not contract:
+        if not any(tmap.role_of(t) is not None for s in sources for t in s.topics):
             present = sorted({t for s in sources for t in s.topics})
             reason = (
                 f"{task.name}: none of the topics of topic map {tmap.name!r} is in this log "
@@ -176,69 +175,69 @@ def _read_source(
         assembler = SceneAssembler(
             tmap, cell_id=cell_id, source_id=source_id, sink=writer.add, codec=task.codec
         )
-        records: list[q.QuarantineRecord] = [*(q.QuarantineRecord("unreadable_file", f) for f in failures)]
-        topic_counts: Counter[str] = Counter()
-        wanted = _wanted_topics(sources, tmap, records)
-        total = sum(s.topics[t].expected_count or 0 for s in sources for t in wanted if t in s.topics)
-        done = 0
-        for source in sources:
-            try:
-                for item in source.messages(wanted):
-                    binding = tmap.role_of(item.topic)
-                    assert binding is not None  # only contract topics were asked for
-                    assembler.add(binding.role, item)
-                    topic_counts[item.topic] += 1
-                    done += 1
-                    if progress is not None:
-                        progress(done, max(total, done))
-            except LogReadError as err:
-                records.append(q.QuarantineRecord("unreadable_file", str(err)))
-            records.extend(_losses(source))
+        records = [q.QuarantineRecord(q.UNREADABLE_FILE, f) for f in failures]
+        topic_counts = _stream(sources, tmap, assembler, records, progress)
         summary = assembler.finish()
         records = summary.quarantined + records
         fallback_date = q.utc_date(summary.first_stamp_ns) if summary.first_stamp_ns is not None else None
         for record in records:
-            writer.add(
-                "quarantine",
-                q.quarantine_row(
-                    record,
-                    source_id=source_id,
-                    source_path=task.name,
-                    cell_id=cell_id,
-                    fallback_date=fallback_date,
-                ),
+            row = q.quarantine_row(
+                record,
+                source_id=source_id,
+                source_path=task.name,
+                cell_id=cell_id,
+                fallback_date=fallback_date,
             )
+            writer.add("quarantine", row)
         files = writer.close()
-        for source in sources:
-            for topic, info in source.topics.items():
-                if topic not in wanted:  # counted from the log's index, never read
-                    topic_counts[topic] += info.expected_count or 0
-        losses = [r for r in records if r.kind not in summary_kinds()]
-        status = PARTIAL if (losses or failures) else OK
+        losses = [r for r in records if r.kind not in q.DATA_KINDS]
         counts = {
             "rows": {**summary.rows, "quarantine": len(records)},
             "topics": dict(sorted(topic_counts.items())),
             "quarantine": dict(Counter(r.kind for r in records)),
         }
-        message = "; ".join(r.reason for r in losses[:3])
         return SourceResult(
-            task.index, task.name, status, message, source_id, size, readers, cell_id, staging,
-            tuple(files), tuple(summary.scene_ids), tuple(summary.pick_ids), counts,
+            task.index, task.name, PARTIAL if losses else OK, "; ".join(r.reason for r in losses[:3]),
+            source_id, size, readers, cell_id, staging, tuple(files), tuple(summary.scene_ids),
+            tuple(summary.pick_ids), counts,
         )  # fmt: skip
     finally:
         for source in sources:
             source.close()
 
 
-def summary_kinds() -> frozenset[str]:
-    """Quarantine kinds that come from the data itself, not from a damaged log."""
-    return frozenset(
-        {
-            q.ORPHAN_ATTEMPT, q.ORPHAN_OUTCOME, q.MISSING_OUTCOME, q.ORPHAN_SIM_TRUTH, q.DUPLICATE,
-            q.DUPLICATE_SCENE, q.DUPLICATE_PICK, q.LATE_MESSAGE, q.BAD_IMAGE, q.BAD_MESSAGE, q.BAD_OUTCOME,
-            q.WRONG_TYPE, q.CELL_MISMATCH,
-        }
-    )  # fmt: skip
+def _stream(
+    sources: list[LogSource],
+    tmap: TopicMap,
+    assembler: SceneAssembler,
+    records: list[q.QuarantineRecord],
+    progress: Callable[[int, int], None] | None,
+) -> Counter[str]:
+    """Feed the contract topics of every log to ``assembler``; return messages per topic.
+
+    Topics outside the contract are never read: their counts come from the logs' own indexes.
+    """
+    counts: Counter[str] = Counter()
+    wanted = _wanted_topics(sources, tmap, records)
+    total = sum(s.topics[t].expected_count or 0 for s in sources for t in wanted if t in s.topics)
+    done = 0
+    for source in sources:
+        try:
+            for item in source.messages(wanted):
+                binding = tmap.role_of(item.topic)
+                assert binding is not None  # only contract topics were asked for
+                assembler.add(binding.role, item)
+                counts[item.topic] += 1
+                done += 1
+                if progress is not None:
+                    progress(done, max(total, done))
+        except LogReadError as err:
+            records.append(q.QuarantineRecord(q.UNREADABLE_FILE, str(err)))
+        records.extend(_losses(source))
+        for topic, info in source.topics.items():
+            if topic not in wanted:
+                counts[topic] += info.expected_count or 0
+    return counts
 
 
 def _wanted_topics(sources: list[LogSource], tmap: TopicMap, records: list[q.QuarantineRecord]) -> set[str]:
@@ -331,8 +330,10 @@ def ingest_sources(
     report = IngestReport()
     with (lake / ".ingest.lock").open("w") as lock:
         try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError as err:
+            # A POSIX record lock belongs to this process alone: forked workers do not inherit it, so
+            # a killed ingest's lock goes with it even while its workers are still winding down.
+            fcntl.lockf(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as err:
             msg = f"{lake}: another `pickeval ingest` is writing this lake; wait for it to finish"
             raise RuntimeError(msg) from err
         committer = LakeCommitter(lake, Manifest.load(lake))

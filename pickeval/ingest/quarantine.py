@@ -25,6 +25,16 @@ BAD_MESSAGE = "bad_message"  # a message whose fields could not be read
 BAD_OUTCOME = "bad_outcome"  # an outcome code outside the known codes
 WRONG_TYPE = "wrong_type"  # a contract topic with another message type than the topic map expects
 CELL_MISMATCH = "cell_mismatch"  # a message of another cell than the source's
+UNREADABLE_FILE = "unreadable_file"  # a file of the source that could not be opened or read on
+# Reader losses keep the reader's own kinds: truncated, unreadable_chunk, undecodable, count_mismatch, ...
+
+DATA_KINDS = frozenset(
+    {
+        ORPHAN_ATTEMPT, ORPHAN_OUTCOME, MISSING_OUTCOME, ORPHAN_SIM_TRUTH, DUPLICATE, DUPLICATE_SCENE,
+        DUPLICATE_PICK, LATE_MESSAGE, BAD_IMAGE, BAD_MESSAGE, BAD_OUTCOME, WRONG_TYPE, CELL_MISMATCH,
+    }
+)  # fmt: skip
+"""Kinds that come from the data itself; any other kind is a damaged log (the source is ``partial``)."""
 
 UNKNOWN_CELL = "unknown"
 UNKNOWN_DATE = "unknown"

@@ -77,6 +77,12 @@ def _kill_when(process: subprocess.Popen[bytes], ready: Callable[[], bool], *, t
         time.sleep(0.002)
     os.killpg(process.pid, signal.SIGKILL)  # the ingest and its workers, as a power cut would
     process.wait()
+    while True:  # until the workers are gone too: the rerun must not race a dying worker's writes
+        try:
+            os.killpg(process.pid, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.01)
 
 
 def _staged(lake: Path) -> bool:
