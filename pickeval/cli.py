@@ -146,6 +146,67 @@ def ingest(
 # (command `features`)
 
 
+@app.command("features")
+def features_command(
+    lake: Annotated[
+        Path | None, typer.Option("--lake", help="The lake folder that `pickeval ingest` wrote.")
+    ] = None,
+    crop_size: Annotated[
+        int | None, typer.Option("--crop-size", help="Side of the square crops in px (default 224).")
+    ] = None,
+    padding: Annotated[
+        int | None,
+        typer.Option("--padding", help="Px around the target's box, native resolution (default 50)."),
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option("--workers", min=1, help="Processes computing in parallel (default 1).")
+    ] = None,
+    config: Annotated[
+        Path | None, typer.Option("--config", help="TOML file of feature settings; options given here win.")
+    ] = None,
+    crops: Annotated[
+        bool | None, typer.Option("--crops/--no-crops", help="Compute the crops table too (default: crops).")
+    ] = None,
+    global_view: Annotated[
+        bool | None, typer.Option("--global-view", help="Also crop the whole scene, for the ablation.")
+    ] = None,
+    list_features: Annotated[
+        bool, typer.Option("--list", help="Print the expert features (name, unit, meaning) and exit.")
+    ] = False,
+) -> None:
+    """Expert features and crops of every executed pick not yet computed (incremental)."""
+    from pickeval.features import FeatureConfig, FeatureConfigError, LakeReadError, run_features
+    from pickeval.features.registry import feature_table_markdown
+    from pickeval.schemas import FormatVersionError
+
+    if list_features:
+        typer.echo(feature_table_markdown())
+        return
+    if lake is None:
+        typer.echo("error: --lake is required: the lake folder that `pickeval ingest` wrote", err=True)
+        raise typer.Exit(EXIT_USAGE)
+    options = {
+        "crop_size": crop_size,
+        "padding_px": padding,
+        "workers": workers,
+        "compute_crops": crops,
+        "global_view": global_view,
+    }
+    try:
+        base = FeatureConfig.from_toml(config) if config is not None else FeatureConfig()
+        settings = base.with_options(**options)
+    except FeatureConfigError as err:
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(EXIT_USAGE) from err
+    try:
+        report = run_features(lake, settings, progress=True)
+    except (LakeReadError, FormatVersionError) as err:
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(EXIT_FAILED) from err
+    for line in report.lines():
+        typer.echo(line)
+
+
 @app.command()
 def version() -> None:
     """Print pickeval's version and the lake format version."""

@@ -29,7 +29,7 @@ class FeatureConfig:
     # --- crops -----------------------------------------------------------------------------------
     crop_size: int = 224  # side of the square crops in pixels (96 or 128 for CPU work)
     padding_px: int = 50  # added around the target's bounding box at native resolution
-    global_view: bool = True  # also store the whole scene, letterboxed to a square, per pick
+    global_view: bool = False  # also store the whole scene (variant 'global'), for the ablation
     pick_square_px: int = 5  # side of the pick-location square, in crop pixels
     pick_image_cups: bool = False  # draw the active cups' footprints (value 128) in the pick image
     compute_crops: bool = True

@@ -1,12 +1,14 @@
-"""Rows of the ``crops`` table: one per pick and crop setting, blobs encoded losslessly.
+"""Rows of the ``crops`` table: one per pick, crop variant and crop setting, blobs encoded losslessly.
 
-Columns: ``pick_id``, ``scene_id``, ``crop_set_version``, ``crop_size``, ``padding_px``; the local window
-at native resolution (``window_x0``, ``window_y0``, ``window_side``; see :mod:`pickeval.features.crops`
-for the mapping); ``floor_depth_mm`` (for :func:`pickeval.features.depth.normalise_depth`); the blobs
-``rgb``, ``depth``, ``semantic``, ``pick_location`` (decode with
-:func:`pickeval.schemas.images.decode_image`); the global variant's window and blobs (``global_*``,
-null when ``global_view`` is off); ``crop_reason``: why blobs are null (e.g. ``missing_rgb``), or null.
-A data loader selects rows by ``crop_size`` and ``padding_px``.
+Columns: ``pick_id``, ``scene_id``, ``crop_set_version``; ``variant`` (``local``: the target's window,
+``global``: the whole scene letterboxed to a square, for the ablation); ``crop_size``; ``padding_px``
+(``0`` for global rows, where it does not apply); the window at native resolution (``window_x0``,
+``window_y0``, ``window_side``; see :mod:`pickeval.features.crops` for the mapping); ``floor_depth_mm``
+(for :func:`pickeval.features.depth.normalise_depth`); the blobs ``rgb``, ``depth``, ``semantic``,
+``pick_location`` (decode with :func:`pickeval.schemas.images.decode_image`); ``crop_reason``: why
+blobs are null (e.g. ``missing_rgb``), or null. A data loader selects rows by ``variant``,
+``crop_size`` and ``padding_px``; a row is unique per ``(pick_id, crop_set_version, variant,
+crop_size, padding_px)``.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import pyarrow as pa
 from pickeval.features import cups, item
 from pickeval.features.crops import (
     CROP_SET_VERSION,
-    CropSet,
+    CropWindow,
     NativeSample,
     global_window,
     make_crops,
@@ -37,20 +39,23 @@ if TYPE_CHECKING:
 
 CROP_SET_VERSION_KEY = b"pickeval.crop_set_version"
 MODALITIES: tuple[str, ...] = ("rgb", "depth", "semantic", "pick_location")
+LOCAL, GLOBAL = "local", "global"
+VARIANTS: tuple[str, ...] = (LOCAL, GLOBAL)
+KEY_COLUMNS: tuple[str, ...] = ("pick_id", "crop_set_version", "variant", "crop_size", "padding_px")
 
-_WINDOW_FIELDS = ("window_x0", "window_y0", "window_side")
 CROPS_FILE_SCHEMA: pa.Schema = pa.schema(
     [
         pa.field("pick_id", pa.string(), nullable=False),
         pa.field("scene_id", pa.string(), nullable=False),
         pa.field("crop_set_version", pa.int32(), nullable=False),
+        pa.field("variant", pa.string(), nullable=False),
         pa.field("crop_size", pa.int32(), nullable=False),
         pa.field("padding_px", pa.int32(), nullable=False),
-        *(pa.field(name, pa.int32()) for name in _WINDOW_FIELDS),
+        pa.field("window_x0", pa.int32()),
+        pa.field("window_y0", pa.int32()),
+        pa.field("window_side", pa.int32()),
         pa.field("floor_depth_mm", pa.float32()),
         *(pa.field(name, pa.binary()) for name in MODALITIES),
-        *(pa.field(f"global_{name}", pa.int32()) for name in _WINDOW_FIELDS),
-        *(pa.field(f"global_{name}", pa.binary()) for name in MODALITIES),
         pa.field("crop_reason", pa.string()),
     ]
 )
@@ -70,11 +75,26 @@ CROPS_SCHEMA: pa.Schema = pa.schema(
 )
 
 
+def crop_key(variant: str, config: FeatureConfig) -> tuple[int, str, int, int]:
+    """``(crop_set_version, variant, crop_size, padding_px)`` of the rows ``config`` writes."""
+    padding = config.padding_px if variant == LOCAL else 0
+    return (CROP_SET_VERSION, variant, config.crop_size, padding)
+
+
+def wanted_variants(config: FeatureConfig) -> tuple[str, ...]:
+    if not config.compute_crops:
+        return ()
+    return (LOCAL, GLOBAL) if config.global_view else (LOCAL,)
+
+
 @dataclass(frozen=True)
 class CropRow:
     pick_id: str
     scene_id: str
-    values: dict[str, Any]
+    variant: str
+    window: CropWindow | None
+    blobs: dict[str, bytes | None]
+    floor_depth_mm: float
     reason: str | None
 
 
@@ -104,37 +124,31 @@ def native_sample(pick: Pick, obs: SceneObservation) -> NativeSample | str:
     )
 
 
-def _encoded(crops: CropSet, prefix: str, codec: str) -> dict[str, Any]:
-    out: dict[str, Any] = {
-        f"{prefix}window_x0": crops.window.x0,
-        f"{prefix}window_y0": crops.window.y0,
-        f"{prefix}window_side": crops.window.side,
-    }
-    for name in MODALITIES:
-        array = getattr(crops, name)
-        out[f"{prefix}{name}"] = encode_image(array, codec=codec) if array is not None else None
-    return out
-
-
-def crop_row(
-    pick: Pick, obs: SceneObservation | None, ctx: SceneContext | None, config: FeatureConfig
-) -> CropRow:
-    """The crops of one pick; null blobs and a reason when the scene cannot be cropped."""
+def crop_rows(
+    pick: Pick,
+    obs: SceneObservation | None,
+    ctx: SceneContext | None,
+    variants: Sequence[str],
+    config: FeatureConfig,
+) -> list[CropRow]:
+    """The crops of one pick, one row per variant; null blobs and a reason where it cannot be cropped."""
+    nan = float("nan")
     if obs is None or ctx is None:
-        return CropRow(pick.pick_id, pick.scene_id, {}, "missing_scene")
+        return [CropRow(pick.pick_id, pick.scene_id, v, None, {}, nan, "missing_scene") for v in variants]
     sample = native_sample(pick, obs)
     if isinstance(sample, str):
-        return CropRow(pick.pick_id, pick.scene_id, {}, sample)
+        return [CropRow(pick.pick_id, pick.scene_id, v, None, {}, ctx.floor_mm, sample) for v in variants]
     reasons = list(obs.problems)
     reasons += [
         f"missing_{name}" for name, image in (("rgb", obs.rgb), ("depth", obs.depth_mm)) if image is None
     ]
-    windows = [("", square_window(sample.target_box, padding_px=config.padding_px))]
-    if config.global_view:
-        height, width = sample.instances.shape
-        windows.append(("global_", global_window(width, height)))
-    values: dict[str, Any] = {}
-    for prefix, window in windows:
+    rows = []
+    for variant in variants:
+        if variant == LOCAL:
+            window = square_window(sample.target_box, padding_px=config.padding_px)
+        else:
+            height, width = sample.instances.shape
+            window = global_window(width, height)
         crops = make_crops(
             sample,
             window,
@@ -142,22 +156,37 @@ def crop_row(
             pick_square_px=config.pick_square_px,
             draw_cups=config.pick_image_cups,
         )
-        values.update(_encoded(crops, prefix, config.codec))
-    values["floor_depth_mm"] = ctx.floor_mm
-    return CropRow(pick.pick_id, pick.scene_id, values, ";".join(reasons) or None)
+        blobs = {}
+        for name in MODALITIES:
+            array = getattr(crops, name)
+            blobs[name] = encode_image(array, codec=config.codec) if array is not None else None
+        rows.append(
+            CropRow(
+                pick.pick_id, pick.scene_id, variant, window, blobs, ctx.floor_mm, ";".join(reasons) or None
+            )
+        )
+    return rows
 
 
 def crops_table(rows: Sequence[CropRow], config: FeatureConfig) -> pa.Table:
     """The rows as a table of the ``crops`` file schema."""
-    names = CROPS_FILE_SCHEMA.names
-    columns: dict[str, list[Any]] = {name: [] for name in names}
+    columns: dict[str, list[Any]] = {name: [] for name in CROPS_FILE_SCHEMA.names}
     for row in rows:
-        columns["pick_id"].append(row.pick_id)
-        columns["scene_id"].append(row.scene_id)
-        columns["crop_set_version"].append(CROP_SET_VERSION)
-        columns["crop_size"].append(config.crop_size)
-        columns["padding_px"].append(config.padding_px)
-        columns["crop_reason"].append(row.reason)
-        for name in names[5:-1]:
-            columns[name].append(row.values.get(name))
+        version, variant, size, padding = crop_key(row.variant, config)
+        values = {
+            "pick_id": row.pick_id,
+            "scene_id": row.scene_id,
+            "crop_set_version": version,
+            "variant": variant,
+            "crop_size": size,
+            "padding_px": padding,
+            "window_x0": row.window.x0 if row.window else None,
+            "window_y0": row.window.y0 if row.window else None,
+            "window_side": row.window.side if row.window else None,
+            "floor_depth_mm": row.floor_depth_mm,
+            "crop_reason": row.reason,
+            **{name: row.blobs.get(name) for name in MODALITIES},
+        }
+        for name, value in values.items():
+            columns[name].append(value)
     return pa.Table.from_pydict(columns, schema=CROPS_FILE_SCHEMA)

@@ -3,10 +3,11 @@
 Geometry. A crop window is a square ``[x0, x0 + side) x [y0, y0 + side)`` at native resolution, which
 may reach beyond the image; it is resized to ``crop_size x crop_size``. Crop pixel ``j`` (column or row)
 shows native pixel ``x0 + floor((j + 0.5) * side / crop_size)`` for depth, semantic map and instances
-(nearest neighbour, so depth values stay real measurements and ids stay ids); RGB is area-averaged over
-the same footprint. A native point ``u`` (pixel centres at integers) lands at crop coordinate
-``(u - x0 + 0.5) * crop_size / side - 0.5`` (:meth:`CropWindow.to_crop`; :meth:`CropWindow.to_native`
-maps back). Outside the image every modality is ``0``: black RGB, invalid depth, background.
+(nearest neighbour, so depth values stay real measurements and ids stay ids); RGB is resampled over the
+same footprint (bilinear, or area-averaged where the window is at least twice the crop size). A native
+point ``u`` (pixel centres at integers) lands at crop coordinate ``(u - x0 + 0.5) * crop_size / side -
+0.5`` (:meth:`CropWindow.to_crop`; :meth:`CropWindow.to_native` maps back). Outside the image every
+modality is ``0``: black RGB, invalid depth, background.
 
 Modalities (all ``crop_size x crop_size``):
 
@@ -100,9 +101,11 @@ def crop_nearest(image: np.ndarray, window: CropWindow, crop_size: int) -> np.nd
     height, width = image.shape[:2]
     rows, rows_in = _sample_indices(window.y0, window.side, crop_size, height)
     cols, cols_in = _sample_indices(window.x0, window.side, crop_size, width)
-    out = image[rows[:, None], cols[None, :]]
-    if not (rows_in.all() and cols_in.all()):
-        out[~(rows_in[:, None] & cols_in[None, :])] = 0
+    out = image[rows][:, cols]  # rows first, then columns: two cheap gathers instead of one 2-D one
+    if not rows_in.all():
+        out[~rows_in] = 0
+    if not cols_in.all():
+        out[:, ~cols_in] = 0
     return out
 
 
@@ -119,7 +122,9 @@ def crop_area(image: np.ndarray, window: CropWindow, crop_size: int) -> np.ndarr
             region[iy0 - window.y0 : iy1 - window.y0, ix0 - window.x0 : ix1 - window.x0] = image[
                 iy0:iy1, ix0:ix1
             ]
-    interpolation = cv2.INTER_AREA if window.side >= crop_size else cv2.INTER_LINEAR
+    # Area averaging where the window shrinks by 2x or more (against aliasing); bilinear below, where
+    # it looks the same and costs a fifth.
+    interpolation = cv2.INTER_AREA if window.side >= 2 * crop_size else cv2.INTER_LINEAR
     return cv2.resize(region, (crop_size, crop_size), interpolation=interpolation)
 
 

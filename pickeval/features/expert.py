@@ -133,9 +133,9 @@ def _with_pick_depth(pick: Pick, depth: np.ndarray | None, intr: Intrinsics) -> 
 
 
 def _placement(pick: Pick, ctx: SceneContext, intr: Intrinsics) -> dict[str, float]:
-    assert ctx.heights is not None and ctx.tote is not None
+    assert ctx.tote is not None
     cu, cv = round(pick.pixel_u), round(pick.pixel_v)
-    window = ctx.heights[max(cv - 1, 0) : cv + 2, max(cu - 1, 0) : cu + 2]
+    window = ctx.heights(max(cv - 1, 0), cv + 2, max(cu - 1, 0), cu + 2)
     valid = window[np.isfinite(window)]
     # Where the depth has a hole at the pick pixel, the picker's own z still says how high it is.
     pick_height = float(np.median(valid)) if valid.size else (ctx.floor_mm / 1000.0 - pick.z)

@@ -46,11 +46,12 @@ def locate_target(instances: np.ndarray, target: int) -> TargetRegion | None:
 def shape_features(region: TargetRegion, pick: Pick, intr: Intrinsics) -> dict[str, float]:
     mask = region.mask
     area = region.area
-    points = cv2.findNonZero(mask)
-    (_, _), (side_a, side_b), _ = cv2.minAreaRect(points)
+    # The outer contours hold every extreme pixel: hull and min-area rectangle need no more.
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    hull = cv2.convexHull(np.concatenate(contours))
+    (_, _), (side_a, side_b), _ = cv2.minAreaRect(hull)
     # minAreaRect spans pixel centres: a w x h block of pixels gives (w - 1, h - 1).
     long_side, short_side = max(side_a, side_b) + 1.0, min(side_a, side_b) + 1.0
-    hull = cv2.convexHull(points)
     hull_mask = np.zeros_like(mask)
     cv2.fillConvexPoly(hull_mask, hull, 1)
     components, _ = cv2.connectedComponents(mask, connectivity=8)
@@ -86,15 +87,16 @@ def class_features(obs: SceneObservation, target: int) -> dict[str, float]:
 
 def height_features(region: TargetRegion, ctx: SceneContext, target: int) -> dict[str, float]:
     """Valid-depth share, median height and height rank of the target."""
-    assert ctx.heights is not None
-    local = ctx.heights[region.y0 : region.y1, region.x0 : region.x1]
-    on_target = region.mask.astype(bool)
-    heights = local[on_target]
+    local = ctx.heights(region.y0, region.y1, region.x0, region.x1)
+    heights = local[region.mask.astype(bool)]
     valid = np.isfinite(heights)
     out = {"segment_valid_depth_share": float(valid.mean())}
+    mean = NAN
     if valid.any():
         out["segment_height_m"] = float(np.median(heights[valid]))
-    rank = ctx.height_rank(target)
+        mean = float(heights[valid].mean())
+    # The target's own mean uses all its pixels: a small target may fall between the grid samples.
+    rank = ctx.height_rank(target, mean)
     out["height_rank"] = rank
     count = ctx.item_count
     if np.isfinite(rank):
@@ -106,13 +108,12 @@ def occlusion_share(
     region: TargetRegion, instances: np.ndarray, ctx: SceneContext, target: int, config: FeatureConfig
 ) -> float:
     """Share of the ring outside the target that lies on items higher than the adjacent target."""
-    assert ctx.heights is not None
     ring_px = config.occlusion_ring_px
     height, width = instances.shape
     x0, y0 = max(region.x0 - ring_px, 0), max(region.y0 - ring_px, 0)
     x1, y1 = min(region.x1 + ring_px, width), min(region.y1 + ring_px, height)
     labels = instances[y0:y1, x0:x1]
-    heights = ctx.heights[y0:y1, x0:x1]
+    heights = ctx.heights(y0, y1, x0, x1)
     on_target = labels == target
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * ring_px + 1, 2 * ring_px + 1))
     ring = cv2.dilate(on_target.view(np.uint8), kernel).astype(bool) & ~on_target

@@ -16,7 +16,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 if TYPE_CHECKING:
-    from collections.abc import Iterable, Sequence
+    from collections.abc import Iterable, Iterator, Sequence
     from pathlib import Path
 
 PICK_COLUMNS: tuple[str, ...] = (
@@ -146,22 +146,32 @@ def index_scene_images(files: Iterable[Path]) -> dict[str, ImageLocation]:
     return index
 
 
-def read_scene_images(locations: dict[str, ImageLocation]) -> dict[str, dict[str, bytes | None]]:
-    """The encoded blobs of the given scenes, reading only the row groups that hold them."""
+def iter_scene_images(
+    locations: dict[str, ImageLocation], *, columns: Sequence[str] = IMAGE_COLUMNS[1:]
+) -> Iterator[tuple[str, dict[str, pa.Buffer | None]]]:
+    """``(scene_id, blobs)`` of the given scenes, one row group at a time in file order.
+
+    ``blobs`` maps each of ``columns`` (rgb, depth, instances) to its encoded blob, null when the row or
+    the file has none. Only the row groups holding the scenes are read, and only one at a time: a
+    worker holds a few scenes' blobs at once, and memory freed by one row group serves the next.
+    """
     by_file: dict[Path, set[int]] = {}
     for loc in locations.values():
         by_file.setdefault(loc.path, set()).add(loc.row_group)
     wanted = set(locations)
-    blobs: dict[str, dict[str, bytes | None]] = {}
-    for path, groups in by_file.items():
-        reader = pq.ParquetFile(path)
-        names = reader.schema_arrow.names
-        columns = [c for c in IMAGE_COLUMNS if c in names]
-        data = reader.read_row_groups(sorted(groups), columns=columns).to_pydict()
-        for i, scene_id in enumerate(data["scene_id"]):
-            if scene_id in wanted and scene_id not in blobs:
-                blobs[scene_id] = {c: data[c][i] if c in data else None for c in IMAGE_COLUMNS[1:]}
-    return blobs
+    for path in sorted(by_file):
+        reader = pq.ParquetFile(path, memory_map=True)
+        present = [c for c in columns if c in reader.schema_arrow.names]
+        for group in sorted(by_file[path]):
+            data = reader.read_row_group(group, columns=["scene_id", *present], use_threads=False)
+            for i, scene_id in enumerate(data.column("scene_id").to_pylist()):
+                if scene_id in wanted:
+                    wanted.discard(scene_id)
+                    # Buffers, not bytes: blobs are decoded straight from Arrow memory, without a copy.
+                    yield (
+                        scene_id,
+                        {c: data.column(c)[i].as_buffer() if c in present else None for c in columns},
+                    )
 
 
 def write_atomic(

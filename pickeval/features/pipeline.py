@@ -1,9 +1,9 @@
 """``pickeval features``: compute what is missing for every picks partition of a lake.
 
 Incremental: a pick is computed only when the ``features`` table has no row for it with the current
-``FEATURE_SET_VERSION`` (crops: no row with the current ``CROP_SET_VERSION``, ``crop_size`` and
-``padding_px``). Changing another setting of :class:`FeatureConfig` does not recompute existing rows;
-remove the ``features`` (or ``crops``) folder of the lake to recompute them.
+``FEATURE_SET_VERSION`` (crops: no row of the variant with the current ``CROP_SET_VERSION``,
+``crop_size`` and ``padding_px``). Changing another setting of :class:`FeatureConfig` does not
+recompute existing rows; remove the ``features`` (or ``crops``) folder of the lake to recompute them.
 """
 
 from __future__ import annotations
@@ -12,11 +12,13 @@ import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import cv2
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+from pickeval.features.crop_table import KEY_COLUMNS, crop_key, wanted_variants
 from pickeval.features.crops import CROP_SET_VERSION
 from pickeval.features.lake import (
     PICK_COLUMNS,
@@ -37,7 +39,6 @@ from pickeval.features.tasks import Task, TaskResult, pick_from_row, run_task
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterator
-    from pathlib import Path
 
     import pyarrow as pa
 
@@ -137,7 +138,6 @@ def plan(lake: Path, config: FeatureConfig) -> tuple[FeatureRunReport, list[Task
     report = FeatureRunReport()
     tasks: list[Task] = []
     sources: dict[str, _SceneSources] = {}
-    crop_key = (CROP_SET_VERSION, config.crop_size, config.padding_px)
     for part in partitions(lake, "picks"):
         report.partitions += 1
         picks_table = read_partition(lake, "picks", part, PICK_COLUMNS)
@@ -149,24 +149,37 @@ def plan(lake: Path, config: FeatureConfig) -> tuple[FeatureRunReport, list[Task
             for pid, version in existing_values(lake, "features", part, ("pick_id", "feature_set_version"))
             if version == FEATURE_SET_VERSION
         } & ids
-        done_crops: set[str] = set()
-        if config.compute_crops:
-            columns = ("pick_id", "crop_set_version", "crop_size", "padding_px")
+        variants = wanted_variants(config)
+        keys: dict[tuple[object, ...], str] = {crop_key(v, config): v for v in variants}
+        done_crops: set[tuple[str, str]] = set()
+        if variants:
             done_crops = {
-                str(row[0])
-                for row in existing_values(lake, "crops", part, columns)
-                if tuple(row[1:]) == crop_key
-            } & ids
+                (str(row[0]), keys[row[1:]])
+                for row in existing_values(lake, "crops", part, KEY_COLUMNS)
+                if row[1:] in keys and row[0] in ids
+            }
         report.features_up_to_date += len(done_features)
         report.crops_up_to_date += len(done_crops)
         want_features = ids - done_features
-        want_crops = (ids - done_crops) if config.compute_crops else set()
+        want_crops = {
+            pid: todo_variants
+            for pid in ids
+            if (todo_variants := tuple(v for v in variants if (pid, v) not in done_crops))
+        }
         todo = [p for p in picks if p.pick_id in want_features or p.pick_id in want_crops]
         if not todo:
             continue
         src = sources.setdefault(part.cell_dir, _SceneSources(lake, part.cell_dir))
         src.resolve({p.scene_id for p in todo}, part.date_dir)
-        for batch in _batches(todo, config.batch_picks):
+        # In image order, so that a batch reads whole row groups of scene_images.
+        far = ImageLocation(Path("\uffff"), 0)  # scenes without images sort last
+        todo.sort(
+            key=lambda p: (
+                str(src.images.get(p.scene_id, far).path),
+                src.images.get(p.scene_id, far).row_group,
+            )
+        )
+        for batch in _batches(todo, _batch_size(len(todo), config)):
             scene_ids = {p.scene_id for p in batch}
             batch_ids = {p.pick_id for p in batch}
             tasks.append(
@@ -178,11 +191,19 @@ def plan(lake: Path, config: FeatureConfig) -> tuple[FeatureRunReport, list[Task
                     segments={s: src.segments[s] for s in scene_ids if s in src.segments},
                     images={s: src.images[s] for s in scene_ids if s in src.images},
                     want_features=frozenset(want_features & batch_ids),
-                    want_crops=frozenset(want_crops & batch_ids),
+                    want_crops={pid: want_crops[pid] for pid in batch_ids if pid in want_crops},
                     config=config,
                 )
             )
     return report, tasks
+
+
+def _batch_size(todo: int, config: FeatureConfig) -> int:
+    """``batch_picks``, or less so that every worker gets a few tasks of a small partition (but no
+    fewer than 32 picks a task: each writes its own files)."""
+    if config.workers <= 1:
+        return config.batch_picks
+    return max(min(config.batch_picks, 32), min(config.batch_picks, -(-todo // (4 * config.workers))))
 
 
 def _batches(picks: list[Pick], size: int) -> Iterator[list[Pick]]:
@@ -248,8 +269,10 @@ def _execute(tasks: list[Task], workers: int) -> Iterator[tuple[TaskResult, int]
         finally:
             cv2.setNumThreads(threads)
         return
-    # spawn: pyarrow's and OpenCV's thread pools do not survive fork() reliably.
-    context = multiprocessing.get_context("spawn")
+    # forkserver: workers fork from a clean server process that has imported the features once, so
+    # they start fast, and no thread pool of pyarrow or OpenCV is forked mid-flight.
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(["pickeval.features.tasks"])
     with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker) as pool:
         futures = {pool.submit(run_task, task): len(task.picks) for task in tasks}
         for future in as_completed(futures):

@@ -21,9 +21,13 @@ from pickeval.features.depth import (
 from pickeval.schemas.images import ImageCodecError, decode_image
 
 if TYPE_CHECKING:
+    from collections.abc import Mapping
+
+    import pyarrow as pa
+
     from pickeval.features.config import FeatureConfig
 
-_RANK_SUBSAMPLE = 2  # mean heights for the height rank from every 2nd row and column
+_RANK_GRID = 4  # mean heights of the other segments, for the height rank, from a 4-px grid
 
 
 @dataclass(frozen=True)
@@ -73,7 +77,7 @@ class SceneObservation:
     def from_blobs(
         cls,
         scene_id: str,
-        blobs: dict[str, bytes | None],
+        blobs: Mapping[str, bytes | pa.Buffer | None],
         intrinsics: Intrinsics | None,
         segments: tuple[dict[int, int], dict[int, float]],
     ) -> SceneObservation:
@@ -140,54 +144,49 @@ class SceneContext:
 
     floor_mm: float  # NaN without depth
     tote: ToteRect | None  # None without depth
-    heights: np.ndarray | None  # float32 metres above the floor, NaN invalid; None without depth
-    instance_pixels: np.ndarray | None  # pixel count per instance id (index = id); None without instances
-    instance_mean_height: np.ndarray | None  # mean height per instance id, NaN where unknown
+    depth_mm: np.ndarray | None
+    item_count: int  # segments with pixels on a 2-px grid of the instance image
+    instance_mean_height: np.ndarray | None  # metres per instance id, from a 4-px grid; NaN unknown
 
-    @property
-    def item_count(self) -> int:
-        if self.instance_pixels is None:
-            return 0
-        return int(np.count_nonzero(self.instance_pixels[1:]))
+    def heights(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
+        """Heights above the floor in metres over a window (NaN invalid); needs depth."""
+        assert self.depth_mm is not None
+        return height_m(self.depth_mm[y0:y1, x0:x1], self.floor_mm)
 
-    def height_rank(self, instance_id: int) -> float:
-        """1 = highest segment; NaN when the target's mean height is unknown."""
+    def height_rank(self, instance_id: int, mean_height: float) -> float:
+        """Rank of a segment of ``mean_height`` among the others, 1 = highest; NaN when unknown."""
         means = self.instance_mean_height
-        if means is None or instance_id >= means.size or not np.isfinite(means[instance_id]):
+        if means is None or not np.isfinite(mean_height):
             return float("nan")
-        present = means[1:]
-        present = present[np.isfinite(present)]
-        return float(1 + np.count_nonzero(present > means[instance_id]))
+        others = np.delete(means, [0, instance_id]) if instance_id < means.size else means[1:]
+        return float(1 + np.count_nonzero(others[np.isfinite(others)] > mean_height))
 
     @classmethod
     def from_observation(cls, obs: SceneObservation, config: FeatureConfig) -> SceneContext:
+        depth, instances = obs.depth_mm, obs.instances
         floor_mm = float("nan")
         tote: ToteRect | None = None
-        heights: np.ndarray | None = None
-        if obs.depth_mm is not None:
-            floor_mm = estimate_floor_mm(obs.depth_mm, percentile=config.floor_percentile)
-            tote = estimate_tote_rect(
-                obs.depth_mm, obs.instances, floor_mm, tolerance_mm=config.floor_tolerance_mm
-            )
-            heights = height_m(obs.depth_mm, floor_mm)
-        pixels: np.ndarray | None = None
+        if depth is not None:
+            floor_mm = estimate_floor_mm(depth, percentile=config.floor_percentile)
+            tote = estimate_tote_rect(depth, instances, floor_mm, tolerance_mm=config.floor_tolerance_mm)
+        item_count = 0
         mean_height: np.ndarray | None = None
-        if obs.instances is not None:
-            flat = obs.instances.ravel()
-            pixels = np.bincount(flat, minlength=2)
-            if heights is not None and obs.instances.shape == heights.shape:
-                step = _RANK_SUBSAMPLE
-                ids = obs.instances[::step, ::step].ravel()
-                sub = heights[::step, ::step].ravel()
-                valid = np.isfinite(sub)
-                sums = np.bincount(ids[valid], weights=sub[valid], minlength=pixels.size)
-                counts = np.bincount(ids[valid], minlength=pixels.size)
+        if instances is not None:
+            top = int(instances.max()) + 1
+            item_count = int(np.count_nonzero(np.bincount(instances[::2, ::2].ravel(), minlength=top)[1:]))
+            if depth is not None and depth.shape == instances.shape:
+                ids = instances[::_RANK_GRID, ::_RANK_GRID].ravel()
+                sample = depth[::_RANK_GRID, ::_RANK_GRID].ravel()
+                valid = sample != 0
+                sums = np.bincount(ids[valid], weights=sample[valid], minlength=top)
+                counts = np.bincount(ids[valid], minlength=top)
                 with np.errstate(invalid="ignore", divide="ignore"):
-                    mean_height = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+                    mean_depth = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+                mean_height = (floor_mm - mean_depth) / 1000.0
         return cls(
             floor_mm=floor_mm,
             tote=tote,
-            heights=heights,
-            instance_pixels=pixels,
+            depth_mm=depth,
+            item_count=item_count,
             instance_mean_height=mean_height,
         )

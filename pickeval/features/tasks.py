@@ -15,10 +15,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pickeval.features.crop_table import crop_row, crops_table
+from pickeval.features.crop_table import crop_rows, crops_table
 from pickeval.features.crops import CROP_SET_VERSION
-from pickeval.features.expert import features_table, pick_features
-from pickeval.features.lake import ImageLocation, Partition, read_scene_images, write_atomic
+from pickeval.features.expert import FeatureRow, features_table, pick_features
+from pickeval.features.lake import ImageLocation, Partition, iter_scene_images, write_atomic
 from pickeval.features.registry import FEATURE_SET_VERSION
 from pickeval.features.scene import Intrinsics, Pick, SceneContext, SceneObservation
 
@@ -28,6 +28,7 @@ if TYPE_CHECKING:
     import pyarrow as pa
 
     from pickeval.features.config import FeatureConfig
+    from pickeval.features.crop_table import CropRow
 
 NAN = float("nan")
 
@@ -41,7 +42,7 @@ class Task:
     segments: dict[str, tuple[dict[int, int], dict[int, float]]]
     images: dict[str, ImageLocation]
     want_features: frozenset[str]
-    want_crops: frozenset[str]
+    want_crops: dict[str, tuple[str, ...]]  # pick_id -> crop variants to compute
     config: FeatureConfig
 
 
@@ -104,28 +105,37 @@ def _with_params(table: pa.Table, key: bytes, params: dict[str, Any]) -> pa.Tabl
 def run_task(task: Task) -> TaskResult:
     """Compute and write the task's features and crops; returns what was written."""
     config = task.config
-    blobs = read_scene_images(task.images)
+    # Expert features never look at colour: a features-only task skips reading and decoding RGB.
+    columns = ("rgb", "depth", "instances") if task.want_crops else ("depth", "instances")
     by_scene: dict[str, list[Pick]] = {}
     for pick in task.picks:
         by_scene.setdefault(pick.scene_id, []).append(pick)
-    feature_rows = []
-    crop_rows = []
-    for scene_id, picks in by_scene.items():
-        obs: SceneObservation | None = None
-        ctx: SceneContext | None = None
-        if scene_id in task.intrinsics and scene_id in blobs:
-            obs = SceneObservation.from_blobs(
-                scene_id,
-                blobs.pop(scene_id),
-                task.intrinsics[scene_id],
-                task.segments.get(scene_id, ({}, {})),
-            )
-            ctx = SceneContext.from_observation(obs, config)
+    feature_rows: list[FeatureRow] = []
+    crops: list[CropRow] = []
+
+    def compute(picks: list[Pick], obs: SceneObservation | None) -> None:
+        ctx = SceneContext.from_observation(obs, config) if obs is not None else None
         for pick in picks:
             if pick.pick_id in task.want_features:
                 feature_rows.append(pick_features(pick, obs, ctx, config))
-            if pick.pick_id in task.want_crops:
-                crop_rows.append(crop_row(pick, obs, ctx, config))
+            variants = task.want_crops.get(pick.pick_id)
+            if variants:
+                crops.extend(crop_rows(pick, obs, ctx, variants, config))
+
+    for scene_id, picks in by_scene.items():
+        if scene_id not in task.intrinsics or scene_id not in task.images:
+            compute(picks, None)
+    located = {s: loc for s, loc in task.images.items() if s in task.intrinsics and s in by_scene}
+    found = set()
+    for scene_id, blobs in iter_scene_images(located, columns=columns):
+        found.add(scene_id)
+        segments = task.segments.get(scene_id, ({}, {}))
+        compute(
+            by_scene[scene_id],
+            SceneObservation.from_blobs(scene_id, blobs, task.intrinsics[scene_id], segments),
+        )
+    for scene_id in located.keys() - found:  # the index pointed at a row group that no longer holds it
+        compute(by_scene[scene_id], None)
 
     result = TaskResult()
     part = task.partition
@@ -141,16 +151,14 @@ def run_task(task: Task) -> TaskResult:
             reason for r in feature_rows for reason in (r.nan_reason or "").split(";") if reason
         )
         result.files.append(path)
-    if crop_rows:
-        table = _with_params(crops_table(crop_rows, config), b"pickeval.crop_params", config.crop_params())
-        digest = batch_digest([r.pick_id for r in crop_rows])
+    if crops:
+        table = _with_params(crops_table(crops, config), b"pickeval.crop_params", config.crop_params())
+        digest = batch_digest([f"{r.pick_id}/{r.variant}" for r in crops])
         name = f"part-c{CROP_SET_VERSION}-s{config.crop_size}-p{config.padding_px}-{digest}.parquet"
         path = part.path(task.lake, "crops") / name
         # Blobs are compressed already; small row groups let a loader fetch a few crops at a time.
         write_atomic(table, path, row_group_size=config.crop_row_group_rows, compression="none")
-        result.crops = len(crop_rows)
-        result.crop_reasons.update(
-            reason for r in crop_rows for reason in (r.reason or "").split(";") if reason
-        )
+        result.crops = len(crops)
+        result.crop_reasons.update(reason for r in crops for reason in (r.reason or "").split(";") if reason)
         result.files.append(path)
     return result

@@ -15,8 +15,12 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pickeval.schemas.images import encode_image
+from pickeval.features.config import FeatureConfig
+from pickeval.features.expert import FeatureRow, pick_features
+from pickeval.features.scene import Intrinsics, Pick, SceneContext, SceneObservation
+from pickeval.schemas.images import DEFAULT_CODEC, encode_image
 from pickeval.schemas.lake import file_schema, pick_key, scene_key
+from pickeval.schemas.outcomes import Outcome
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -37,7 +41,7 @@ CUP_X = (0.02, 0.02, -0.02, -0.02)
 CUP_Y = (0.02, -0.02, 0.02, -0.02)
 CUP_RADIUS = 0.008
 ALL_CUPS = 0b1111
-CODEC = "png"  # the blob codec of the fixture images
+CODEC = DEFAULT_CODEC  # the blob codec of the fixture images
 
 
 @dataclass
@@ -93,11 +97,22 @@ class SceneBuilder:
         self.spec.depth[rim] = FLOOR_MM - RIM_HEIGHT_MM
 
     def box(
-        self, instance_id: int, u0: int, v0: int, u1: int, v1: int, *, height_mm: int, cls: int = 0
+        self,
+        instance_id: int,
+        u0: int,
+        v0: int,
+        u1: int,
+        v1: int,
+        *,
+        height_mm: int,
+        cls: int = 0,
+        slope_mm_per_px: float = 0.0,
     ) -> SceneBuilder:
-        """A flat box top over columns ``u0..u1-1`` and rows ``v0..v1-1``, on top of what is there."""
+        """A box top over columns ``u0..u1-1`` and rows ``v0..v1-1``, on top of what is there; flat, or
+        rising by ``slope_mm_per_px`` per column from ``height_mm`` at its centre column."""
         s = self.spec
-        s.depth[v0:v1, u0:u1] = FLOOR_MM - height_mm
+        ramp = slope_mm_per_px * (np.arange(u0, u1) - (u0 + u1 - 1) / 2.0)
+        s.depth[v0:v1, u0:u1] = np.rint(FLOOR_MM - height_mm - ramp).astype(np.uint16)[None, :]
         s.instances[v0:v1, u0:u1] = instance_id
         s.rgb[v0:v1, u0:u1] = (40 * instance_id % 255, 200, 255 - 30 * instance_id % 255)
         s.segments.append((instance_id, cls, 0.9))
@@ -173,6 +188,46 @@ def empty_segment(index: int = 5) -> SceneSpec:
     spec = SceneBuilder("empty_segment", index).box(1, 246, 216, 366, 296, height_mm=100).build()
     spec.picks.append(PickSpec(target=7, u=305.5, v=255.5, z_m=0.9))
     return spec
+
+
+def observation(spec: SceneSpec) -> SceneObservation:
+    """The scene as the features see it, without a round trip through Parquet."""
+    return SceneObservation(
+        scene_id=spec.scene_id,
+        intrinsics=Intrinsics(FX, FY, CX, CY, WIDTH, HEIGHT),
+        rgb=spec.rgb,
+        depth_mm=spec.depth if spec.with_depth else None,
+        instances=spec.instances,
+        segment_class={i: c for i, c, _ in spec.segments},
+        segment_confidence={i: conf for i, _, conf in spec.segments},
+    )
+
+
+def pick(spec: SceneSpec, k: int = 0) -> Pick:
+    p = spec.picks[k]
+    return Pick(
+        pick_id=spec.pick_id(k),
+        scene_id=spec.scene_id,
+        target_instance_id=p.target,
+        pixel_u=p.u,
+        pixel_v=p.v,
+        z=p.z_m,
+        approach=(0.0, 0.0, 1.0),
+        wrist_rotation=p.wrist_rotation,
+        cup_mask=p.cup_mask,
+        cup_count=len(CUP_X),
+        cup_x=np.array(CUP_X),
+        cup_y=np.array(CUP_Y),
+        cup_radius=CUP_RADIUS,
+        score=p.score,
+    )
+
+
+def features_of(spec: SceneSpec, k: int = 0, config: FeatureConfig | None = None) -> FeatureRow:
+    """The expert features of pick ``k`` of ``spec``."""
+    config = config or FeatureConfig()
+    obs = observation(spec)
+    return pick_features(pick(spec, k), obs, SceneContext.from_observation(obs, config), config)
 
 
 def standard_scenes() -> list[SceneSpec]:
@@ -263,7 +318,7 @@ def write_lake(root: Path, scenes: list[SceneSpec], *, tag: str = "a", date: str
                     "cup_y": list(CUP_Y),
                     "cup_radius": CUP_RADIUS,
                     "outcome": p.outcome,
-                    "outcome_code": "success" if p.outcome == 0 else "no_pick",
+                    "outcome_code": Outcome(p.outcome).code_name,
                     "label": p.outcome == 0,
                     "lifted_instance_ids": [p.target] if p.outcome == 0 else [],
                     "duration": 4.0,

@@ -1,0 +1,196 @@
+"""Throughput of ``pickeval features``: picks/s for expert features and for crops, 1 and 2 workers.
+
+Builds a lake of cluttered synthetic scenes (612 x 512, 8..16 boxes dropped on a tote floor, depth noise
+and holes), then times ``run_features`` end to end (planning, reading, decoding, computing, writing):
+
+1. features only (``compute_crops = False``);
+2. crops at 96 px on the lake of step 1 (features up to date, so only crops are computed);
+3. crops at 224 px likewise.
+
+Run: ``python bench/features_throughput.py [--scenes 600]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import tempfile
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from pickeval.features import FeatureConfig, run_features
+from pickeval.schemas.images import DEFAULT_CODEC, encode_image
+from pickeval.schemas.lake import file_schema, pick_key, scene_key
+
+WIDTH, HEIGHT = 612, 512
+FX = FY = 560.0
+FLOOR_MM = 1100
+CELL = "cell-bench"
+DATE = "2026-03-02"
+CUP_X = [0.025, 0.025, -0.025, -0.025, 0.0]
+CUP_Y = [0.02, -0.02, 0.02, -0.02, 0.0]
+
+
+def _scene(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[int, int]]]:
+    depth = np.full((HEIGHT, WIDTH), FLOOR_MM, np.float32)
+    depth[:20], depth[-20:], depth[:, :20], depth[:, -20:] = 850, 850, 850, 850  # tote rim
+    instances = np.zeros((HEIGHT, WIDTH), np.uint16)
+    rgb = np.full((HEIGHT, WIDTH, 3), 70, np.uint8)
+    segments = []
+    for instance_id in range(1, int(rng.integers(8, 17)) + 1):
+        w, h = (int(x) for x in rng.integers(40, 160, size=2))
+        u0, v0 = int(rng.integers(25, WIDTH - 25 - w)), int(rng.integers(25, HEIGHT - 25 - h))
+        under = depth[v0 : v0 + h, u0 : u0 + w]
+        top = float(under.min()) - float(rng.uniform(20, 120))  # rests on what lies below
+        tilt_u, tilt_v = rng.normal(0.0, 0.15, size=2)
+        uu, vv = np.meshgrid(np.arange(w), np.arange(h))
+        depth[v0 : v0 + h, u0 : u0 + w] = top + tilt_u * (uu - w / 2) + tilt_v * (vv - h / 2)
+        instances[v0 : v0 + h, u0 : u0 + w] = instance_id
+        rgb[v0 : v0 + h, u0 : u0 + w] = rng.integers(0, 255, size=3)
+        segments.append((instance_id, int(rng.integers(0, 9))))
+    depth += rng.normal(0.0, 0.8, size=depth.shape).astype(np.float32)
+    depth_mm = np.clip(depth, 0, 65535).astype(np.uint16)
+    edges = np.zeros_like(instances, bool)
+    edges[:, 1:] |= instances[:, 1:] != instances[:, :-1]
+    depth_mm[edges & (rng.random(edges.shape) < 0.5)] = 0  # holes at edges
+    rgb = np.clip(rgb.astype(np.int16) + rng.integers(-12, 12, size=rgb.shape), 0, 255).astype(np.uint8)
+    return rgb, depth_mm, instances, segments
+
+
+def build_lake(root: Path, scenes: int, *, seed: int = 0) -> None:
+    rng = np.random.default_rng(seed)
+    codec = DEFAULT_CODEC
+    rows: dict[str, list[dict[str, object]]] = {"scenes": [], "scene_images": [], "segments": [], "picks": []}
+    for i in range(scenes):
+        rgb, depth, instances, segments = _scene(rng)
+        stamp_ns = 1_772_400_000_000_000_000 + i * 10**9
+        scene_id = scene_key(CELL, stamp_ns)
+        common = {"scene_id": scene_id, "width": WIDTH, "height": HEIGHT}
+        rows["scenes"].append(
+            {
+                **common,
+                "stamp": datetime.fromtimestamp(stamp_ns / 1e9, tz=UTC),
+                "stamp_ns": stamp_ns,
+                "source_id": "bench",
+                "fx": FX,
+                "fy": FY,
+                "cx": WIDTH / 2,
+                "cy": HEIGHT / 2,
+            }
+        )
+        rows["scene_images"].append(
+            {
+                **common,
+                "codec": codec,
+                "rgb": encode_image(rgb, codec=codec),
+                "depth": encode_image(depth, codec=codec),
+                "instances": encode_image(instances, codec=codec),
+            }
+        )
+        rows["segments"] += [
+            {"scene_id": scene_id, "instance_id": k, "semantic_class": c, "confidence": 0.9}
+            for k, c in segments
+        ]
+        visible = [k for k, _ in segments if np.any(instances == k)]
+        target = int(rng.choice(visible))
+        vs, us = np.nonzero(instances == target)
+        j = int(rng.integers(0, len(us)))
+        z = float(depth[vs[j], us[j]] or FLOOR_MM) / 1000.0
+        rows["picks"].append(
+            {
+                "pick_id": pick_key(CELL, i),
+                "scene_id": scene_id,
+                "attempt_id": i,
+                "source_id": "bench",
+                "candidate_index": 0,
+                "target_instance_id": target,
+                "pixel_u": float(us[j]),
+                "pixel_v": float(vs[j]),
+                "z": z,
+                "approach_x": 0.0,
+                "approach_y": 0.0,
+                "approach_z": 1.0,
+                "wrist_rotation": float(rng.uniform(-np.pi, np.pi)),
+                "cup_mask": int(rng.integers(1, 32)),
+                "cup_count": len(CUP_X),
+                "score": float(rng.random()),
+                "cup_x": CUP_X,
+                "cup_y": CUP_Y,
+                "cup_radius": 0.01,
+            }
+        )
+    for table, data in rows.items():
+        folder = root / table / f"cell_id={CELL}" / f"date={DATE}"
+        folder.mkdir(parents=True, exist_ok=True)
+        out = pa.Table.from_pylist(data, schema=file_schema(table))
+        if table == "scene_images":  # as the ingest writes it: blobs uncompressed, 8 scenes per row group
+            blobs = dict.fromkeys(("rgb", "depth", "instances"), "none")
+            pq.write_table(out, folder / "part-bench.parquet", row_group_size=8, compression=blobs)
+        else:
+            pq.write_table(out, folder / "part-bench.parquet")
+
+
+def _rate(source: Path, work: Path, steps: list[tuple[str, FeatureConfig]], picks: int) -> dict[str, float]:
+    """picks/s of each step, run one after the other on a fresh copy of ``source``."""
+    if work.exists():
+        shutil.rmtree(work)
+    shutil.copytree(source, work)
+    rates = {}
+    for name, config in steps:
+        start = time.perf_counter()
+        report = run_features(work, config)
+        seconds = time.perf_counter() - start
+        done = max(report.result.features, report.result.crops)
+        if done != picks:
+            msg = f"{name}: expected {picks} picks computed, got {done}"
+            raise RuntimeError(msg)
+        rates[name] = picks / seconds
+    return rates
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--scenes", type=int, default=800)
+    args = parser.parse_args()
+    n = args.scenes
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        build_lake(root / "source", n)
+        build_lake(root / "warmup", 40, seed=1)
+        # Warm-up: imports and the allocator's first touch of memory are not throughput.
+        run_features(root / "warmup", FeatureConfig(crop_size=224))
+        results: dict[str, dict[int, float]] = {}
+        for workers in (1, 2):
+            base = FeatureConfig(workers=workers)
+            runs = [
+                [
+                    ("features", base.with_options(compute_crops=False)),
+                    ("crops 96 (features done)", base.with_options(crop_size=96)),
+                    ("crops 224 (features done)", base.with_options(crop_size=224)),
+                ],
+                [("features + crops 96", base.with_options(crop_size=96))],
+                [("features + crops 224", base.with_options(crop_size=224))],
+            ]
+            for steps in runs:
+                for name, rate in _rate(root / "source", root / "work", steps, n).items():
+                    results.setdefault(name, {})[workers] = rate
+    cpus = os.cpu_count()
+    print(f"\n{n} picks (one per scene) at {WIDTH}x{HEIGHT}, {cpus} CPUs; picks/s end to end")
+    print("(plan, read, decode, compute, encode, write; 2 workers include starting the process pool)\n")
+    print(f"| {'step':<26} | {'1 worker':>9} | {'2 workers':>9} | {'ratio':>5} |")
+    print(f"|{'-' * 28}|{'-' * 10}:|{'-' * 10}:|{'-' * 6}:|")
+    for name, by_workers in results.items():
+        one, two = by_workers[1], by_workers[2]
+        print(f"| {name:<26} | {one:>9.0f} | {two:>9.0f} | {two / one:>5.2f} |")
+
+
+if __name__ == "__main__":
+    main()

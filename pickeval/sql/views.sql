@@ -1,0 +1,31 @@
+-- Views that join the lake's tables for analysts. Installed by pickeval.sql.install_views after the
+-- base views (scenes, segments, candidates, picks, features_all, crops_all) exist.
+
+-- Expert features of the newest feature set present for each pick.
+CREATE OR REPLACE VIEW features AS
+SELECT *
+FROM features_all
+QUALIFY row_number() OVER (PARTITION BY pick_id ORDER BY feature_set_version DESC) = 1;
+
+-- Crop rows without their blobs: which picks have crops of which variant and size, and where.
+CREATE OR REPLACE VIEW crop_windows AS
+SELECT * EXCLUDE (rgb, depth, semantic, pick_location)
+FROM crops_all;
+
+-- One row per executed pick: the pick, its outcome, and its expert features (NULLs where none yet).
+CREATE OR REPLACE VIEW pick_features AS
+SELECT
+    p.*,
+    c.class_name AS target_class,
+    f.* EXCLUDE (pick_id, scene_id, cell_id, date)
+FROM picks AS p
+LEFT JOIN features AS f USING (pick_id)
+LEFT JOIN semantic_classes AS c ON c.semantic_class = f.semantic_class;
+
+-- One row per pick and crop: the pick's outcome beside its crop window (no blobs).
+CREATE OR REPLACE VIEW pick_crops AS
+SELECT
+    p.pick_id, p.scene_id, p.cell_id, p.date, p.outcome_code, p.label,
+    w.* EXCLUDE (pick_id, scene_id, cell_id, date)
+FROM picks AS p
+JOIN crop_windows AS w USING (pick_id);

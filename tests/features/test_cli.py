@@ -1,0 +1,57 @@
+"""``pickeval features``: options reach the pipeline, counts are printed, errors exit non-zero."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import pyarrow.dataset as ds
+from typer.testing import CliRunner
+
+from pickeval.cli import EXIT_FAILED, EXIT_USAGE, app
+
+from ._scenes import standard_scenes, write_lake
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+runner = CliRunner()
+
+
+def test_features_command_computes_then_skips(tmp_path: Path) -> None:
+    lake = write_lake(tmp_path / "lake", standard_scenes())
+    result = runner.invoke(app, ["features", "--lake", str(lake), "--crop-size", "96", "--padding", "30"])
+    assert result.exit_code == 0, result.output
+    assert "features: 7 computed, 0 up to date" in result.output
+    assert "missing_depth 1" in result.output
+    crops = ds.dataset(lake / "crops", format="parquet", partitioning="hive").to_table()
+    assert set(crops["crop_size"].to_pylist()) == {96}
+    assert set(crops["padding_px"].to_pylist()) == {30}
+    again = runner.invoke(app, ["features", "--lake", str(lake), "--crop-size", "96", "--padding", "30"])
+    assert "features: 0 computed, 7 up to date" in again.output
+    assert "crops: 0 computed, 7 up to date" in again.output
+
+
+def test_config_file_and_options(tmp_path: Path) -> None:
+    lake = write_lake(tmp_path / "lake", standard_scenes())
+    config = tmp_path / "features.toml"
+    config.write_text("[features]\ncrop_size = 64\ncompute_crops = false\n")
+    result = runner.invoke(app, ["features", "--lake", str(lake), "--config", str(config)])
+    assert result.exit_code == 0, result.output
+    assert "crops: 0 computed" in result.output
+    assert not (lake / "crops").exists()
+
+
+def test_errors_exit_non_zero(tmp_path: Path) -> None:
+    bad = runner.invoke(app, ["features", "--lake", str(tmp_path), "--crop-size", "3"])
+    assert bad.exit_code == EXIT_USAGE
+    assert "crop_size" in bad.output
+    missing = runner.invoke(app, ["features", "--lake", str(tmp_path / "nowhere")])
+    assert missing.exit_code == EXIT_FAILED
+    assert "no picks table" in missing.output
+    assert runner.invoke(app, ["features"]).exit_code == EXIT_USAGE
+
+
+def test_list_prints_the_registry() -> None:
+    result = runner.invoke(app, ["features", "--list"])
+    assert result.exit_code == 0
+    assert "`cup_planarity_max_mm` | mm" in result.output

@@ -1,0 +1,191 @@
+"""``run_features`` on a lake: one row per pick, idempotent, incremental, parallel, atomic."""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.dataset as ds
+import pyarrow.parquet as pq
+import pytest
+
+from pickeval.features import pipeline
+from pickeval.features.config import FeatureConfig
+from pickeval.features.lake import LakeReadError
+from pickeval.features.pipeline import plan, run_features
+from pickeval.features.registry import FEATURE_NAMES, FEATURE_SET_VERSION, FEATURE_SET_VERSION_KEY
+from pickeval.schemas.images import decode_image
+
+from ._scenes import CELL_ID, DATE, adjacent_boxes, edge_box, flat_box, standard_scenes, write_lake
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+CONFIG = FeatureConfig(crop_size=96)
+
+
+def _table(lake: Path, name: str) -> pa.Table:
+    return ds.dataset(lake / name, format="parquet", partitioning="hive").to_table()
+
+
+def _files(lake: Path) -> dict[str, float]:
+    return {str(p): p.stat().st_mtime_ns for p in lake.rglob("*") if p.is_file()}
+
+
+@pytest.fixture
+def lake(tmp_path: Path) -> Path:
+    return write_lake(tmp_path / "lake", standard_scenes())
+
+
+def test_one_row_per_pick_with_reasons(lake: Path) -> None:
+    report = run_features(lake, CONFIG)
+    picks = _table(lake, "picks")
+    features = _table(lake, "features")
+    assert sorted(features["pick_id"].to_pylist()) == sorted(picks["pick_id"].to_pylist())
+    assert report.result.features == report.result.crops == picks.num_rows == 7
+    assert report.result.feature_reasons == {"missing_depth": 1, "empty_segment": 1, "unknown_segment": 1}
+    assert set(features["cell_id"].to_pylist()) == {CELL_ID}
+    assert set(features["feature_set_version"].to_pylist()) == {FEATURE_SET_VERSION}
+    by_pick = {row["pick_id"]: row for row in features.to_pylist()}
+    flat = by_pick[flat_box().pick_id(0)]
+    assert flat["nan_reason"] is None and flat["cups_on_target"] == 4
+    assert all(math.isfinite(flat[name]) for name in FEATURE_NAMES)
+
+
+def test_crops_table_rows_decode(lake: Path) -> None:
+    run_features(lake, CONFIG)
+    crops = _table(lake, "crops")
+    assert crops.num_rows == 7
+    rows = {r["pick_id"]: r for r in crops.to_pylist()}
+    row = rows[flat_box().pick_id(0)]
+    assert (row["variant"], row["crop_size"], row["padding_px"]) == ("local", 96, 50)
+    assert (row["window_x0"], row["window_y0"], row["window_side"]) == (196, 146, 220)
+    for name, shape, dtype in (
+        ("rgb", (96, 96, 3), np.uint8),
+        ("depth", (96, 96), np.uint16),
+        ("semantic", (96, 96), np.uint8),
+        ("pick_location", (96, 96), np.uint8),
+    ):
+        image = decode_image(row[name])
+        assert image.shape == shape and image.dtype == dtype, name
+    no_depth = [r for r in rows.values() if r["crop_reason"] == "missing_depth"]
+    assert len(no_depth) == 1 and no_depth[0]["depth"] is None and no_depth[0]["rgb"] is not None
+    # Small row groups: a loader reads a few crops at a time.
+    for path in (lake / "crops").rglob("*.parquet"):
+        assert pq.ParquetFile(path).metadata.row_group(0).num_rows <= CONFIG.crop_row_group_rows
+
+
+def test_second_run_changes_nothing(lake: Path) -> None:
+    run_features(lake, CONFIG)
+    before = _files(lake)
+    report = run_features(lake, CONFIG)
+    assert (report.result.features, report.result.crops, len(report.result.files)) == (0, 0, 0)
+    assert (report.features_up_to_date, report.crops_up_to_date) == (7, 7)
+    assert _files(lake) == before
+
+
+def test_new_picks_only_are_computed(lake: Path) -> None:
+    run_features(lake, CONFIG)
+    first = _table(lake, "features")
+    write_lake(lake, [flat_box(20), adjacent_boxes(21), edge_box(22)], tag="b")
+    report = run_features(lake, CONFIG)
+    assert (report.result.features, report.result.crops) == (3, 3)
+    assert report.features_up_to_date == 7
+    features = _table(lake, "features")
+    assert features.num_rows == 10
+    assert len(set(features["pick_id"].to_pylist())) == 10
+    # The rows of the first run are untouched.
+    old = {r["pick_id"]: r for r in first.to_pylist()}
+    now = {r["pick_id"]: r for r in features.to_pylist()}
+    for pick_id, row in old.items():
+        assert row["cups_on_target"] == now[pick_id]["cups_on_target"] or math.isnan(row["cups_on_target"])
+
+
+def test_another_crop_size_adds_only_crops(lake: Path) -> None:
+    run_features(lake, CONFIG)
+    report = run_features(lake, CONFIG.with_options(crop_size=128, global_view=True))
+    assert report.result.features == 0
+    assert report.result.crops == 14  # local and global rows at 128
+    crops = _table(lake, "crops")
+    keys = {(r["variant"], r["crop_size"]) for r in crops.select(["variant", "crop_size"]).to_pylist()}
+    assert keys == {("local", 96), ("local", 128), ("global", 128)}
+
+
+def test_a_new_feature_set_version_recomputes(lake: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    run_features(lake, CONFIG)
+    _, tasks = plan(lake, CONFIG)
+    assert tasks == []
+    monkeypatch.setattr(pipeline, "FEATURE_SET_VERSION", FEATURE_SET_VERSION + 1)
+    _, tasks = plan(lake, CONFIG)
+    assert sum(len(t.want_features) for t in tasks) == 7
+    assert sum(len(t.want_crops) for t in tasks) == 0
+
+
+def test_metadata_records_versions_and_settings(lake: Path) -> None:
+    run_features(lake, CONFIG)
+    (path,) = (lake / "features").rglob("*.parquet")
+    meta = pq.read_schema(path).metadata
+    assert meta[FEATURE_SET_VERSION_KEY] == str(FEATURE_SET_VERSION).encode()
+    assert json.loads(meta[b"pickeval.feature_params"])["floor_percentile"] == CONFIG.floor_percentile
+
+
+def test_two_workers_give_the_same_rows(tmp_path: Path) -> None:
+    one = write_lake(tmp_path / "one", standard_scenes())
+    two = write_lake(tmp_path / "two", standard_scenes())
+    run_features(one, CONFIG.with_options(compute_crops=False))
+    report = run_features(two, CONFIG.with_options(compute_crops=False, workers=2, batch_picks=2))
+    assert len(report.result.files) > 1  # the work was split into several tasks
+    a = _table(one, "features").sort_by("pick_id")
+    b = _table(two, "features").sort_by("pick_id")
+    for name in ("pick_id", "nan_reason"):
+        assert a[name].to_pylist() == b[name].to_pylist()
+    for name in FEATURE_NAMES:
+        np.testing.assert_array_equal(a[name].to_numpy(), b[name].to_numpy(), err_msg=name)
+
+
+def test_scene_in_another_date_partition_is_found(tmp_path: Path) -> None:
+    lake = write_lake(tmp_path / "lake", [flat_box()], date="2026-03-01")
+    picks = lake / "picks" / f"cell_id={CELL_ID}"
+    (picks / "date=2026-03-01").rename(picks / "date=2026-03-02")
+    run_features(lake, CONFIG)
+    (row,) = _table(lake, "features").to_pylist()
+    assert row["date"] == "2026-03-02"
+    assert row["nan_reason"] is None
+
+
+def test_pick_without_scene_is_recorded_not_fatal(tmp_path: Path) -> None:
+    lake = write_lake(tmp_path / "lake", [flat_box()])
+    for table in ("scenes", "scene_images", "segments"):
+        for path in (lake / table).rglob("*.parquet"):
+            path.unlink()
+    report = run_features(lake, CONFIG)
+    assert report.result.feature_reasons == {"missing_scene": 1}
+    assert report.result.crop_reasons == {"missing_scene": 1}
+
+
+def test_failed_write_leaves_no_file(lake: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    real = pq.write_table
+
+    def write_then_fail(table: pa.Table, where: object, **kwargs: object) -> None:
+        real(table, where, **kwargs)
+        raise OSError("disk full")
+
+    monkeypatch.setattr("pickeval.features.lake.pq.write_table", write_then_fail)
+    with pytest.raises(OSError, match="disk full"):
+        run_features(lake, CONFIG.with_options(compute_crops=False))
+    assert not (lake / "features").exists() or not any(p.is_file() for p in (lake / "features").rglob("*"))
+
+
+def test_lake_without_picks_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(LakeReadError, match="no picks table"):
+        run_features(tmp_path, CONFIG)
+
+
+def test_partition_columns_come_from_the_path(lake: Path) -> None:
+    run_features(lake, CONFIG)
+    files = list((lake / "features").rglob("*.parquet"))
+    assert all(p.parent.name == f"date={DATE}" for p in files)
+    assert "cell_id" not in pq.read_schema(files[0]).names

@@ -1,0 +1,28 @@
+"""The feature registry and the features table schema agree."""
+
+from __future__ import annotations
+
+from pickeval.features.registry import (
+    FEATURE_NAMES,
+    FEATURE_SET_VERSION,
+    FEATURE_SET_VERSION_KEY,
+    FEATURES,
+    FEATURES_FILE_SCHEMA,
+    feature_table_markdown,
+)
+from pickeval.schemas.version import FORMAT_VERSION, FORMAT_VERSION_KEY
+
+
+def test_names_are_unique_and_documented() -> None:
+    assert len(set(FEATURE_NAMES)) == len(FEATURE_NAMES)
+    for feature in FEATURES:
+        assert feature.description and feature.unit, feature.name
+    table = feature_table_markdown()
+    assert all(f"`{name}`" in table for name in FEATURE_NAMES)
+
+
+def test_schema_follows_the_registry_and_records_versions() -> None:
+    assert FEATURES_FILE_SCHEMA.names[4:] == list(FEATURE_NAMES)
+    meta = FEATURES_FILE_SCHEMA.metadata
+    assert meta[FEATURE_SET_VERSION_KEY] == str(FEATURE_SET_VERSION).encode()
+    assert meta[FORMAT_VERSION_KEY] == str(FORMAT_VERSION).encode()
