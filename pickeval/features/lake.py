@@ -2,7 +2,10 @@
 
 Layout: ``LAKE/<table>/cell_id=<id>/date=<YYYY-MM-DD>/*.parquet``. Files whose name starts with ``.`` or
 ``_`` are ignored (as pyarrow and Spark do), so a writer's temporary file is never read half-written.
-The features write into folders named exactly like the picks partition they come from.
+Where the lake has a manifest (``pickeval ingest`` writes one), only the part files of the sources it
+lists as committed are read: other part files are leftovers of an interrupted ingest. Every file read
+must carry pickeval's format version. The features write into folders named exactly like the picks
+partition they come from.
 """
 
 from __future__ import annotations
@@ -14,6 +17,10 @@ from urllib.parse import unquote
 
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+from pickeval.ingest.lake import source_of
+from pickeval.ingest.manifest import MANIFEST_FILE, Manifest
+from pickeval.schemas.version import FORMAT_VERSION_KEY, check_format_version
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Iterator, Sequence
@@ -82,11 +89,24 @@ def partitions(lake: Path, table: str) -> list[Partition]:
     return found
 
 
-def data_files(folder: Path) -> list[Path]:
-    """The Parquet files of a partition folder, hidden and temporary files excluded."""
+def committed_sources(lake: Path) -> set[str] | None:
+    """Source ids the lake's manifest lists as committed; ``None`` for a lake without a manifest."""
+    if not (lake / MANIFEST_FILE).exists():
+        return None
+    return Manifest.load(lake).committed_ids()
+
+
+def data_files(folder: Path, *, committed: set[str] | None = None) -> list[Path]:
+    """The Parquet files of a partition folder, hidden and temporary files excluded; with
+    ``committed``, only the part files of those sources."""
     if not folder.is_dir():
         return []
-    return sorted(p for p in folder.iterdir() if p.suffix == ".parquet" and not p.name.startswith((".", "_")))
+    found = sorted(
+        p for p in folder.iterdir() if p.suffix == ".parquet" and not p.name.startswith((".", "_"))
+    )
+    if committed is None:
+        return found
+    return [p for p in found if source_of(p) in committed]
 
 
 def read_files(files: Sequence[Path], columns: Sequence[str], *, table: str) -> pa.Table:
@@ -94,6 +114,7 @@ def read_files(files: Sequence[Path], columns: Sequence[str], *, table: str) -> 
     parts = []
     for path in files:
         schema = pq.read_schema(path)
+        check_format_version((schema.metadata or {}).get(FORMAT_VERSION_KEY), where=str(path))
         missing = [c for c in columns if c not in schema.names]
         if missing:
             msg = (
@@ -107,8 +128,11 @@ def read_files(files: Sequence[Path], columns: Sequence[str], *, table: str) -> 
     return pa.concat_tables(parts, promote_options="permissive")
 
 
-def read_partition(lake: Path, table: str, part: Partition, columns: Sequence[str]) -> pa.Table:
-    return read_files(data_files(part.path(lake, table)), columns, table=table)
+def read_partition(
+    lake: Path, table: str, part: Partition, columns: Sequence[str], *, committed: set[str] | None
+) -> pa.Table:
+    """``columns`` of one partition of an ingested table (committed sources only, see the module)."""
+    return read_files(data_files(part.path(lake, table), committed=committed), columns, table=table)
 
 
 def existing_values(
@@ -136,6 +160,8 @@ def index_scene_images(files: Iterable[Path]) -> dict[str, ImageLocation]:
     index: dict[str, ImageLocation] = {}
     for path in files:
         reader = pq.ParquetFile(path)
+        meta = reader.schema_arrow.metadata or {}
+        check_format_version(meta.get(FORMAT_VERSION_KEY), where=str(path))
         if "scene_id" not in reader.schema_arrow.names:
             msg = f"{path}: table 'scene_images' has no scene_id column; re-ingest the source"
             raise LakeReadError(msg)

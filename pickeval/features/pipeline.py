@@ -27,6 +27,7 @@ from pickeval.features.lake import (
     ImageLocation,
     LakeReadError,
     Partition,
+    committed_sources,
     data_files,
     existing_values,
     index_scene_images,
@@ -103,8 +104,9 @@ class _SceneSources:
     A pick's scene is looked up in its own partition first; scenes captured on another day (a pick just
     after midnight) are found in the cell's other partitions."""
 
-    def __init__(self, lake: Path, cell_dir: str) -> None:
+    def __init__(self, lake: Path, cell_dir: str, committed: set[str] | None) -> None:
         self.lake = lake
+        self.committed = committed
         self.cell_dir = cell_dir
         self.loaded: set[str] = set()
         self.intrinsics: dict[str, Intrinsics | None] = {}
@@ -116,11 +118,14 @@ class _SceneSources:
             return
         self.loaded.add(date_dir)
         part = Partition(self.cell_dir, date_dir)
-        for row in read_partition(self.lake, "scenes", part, SCENE_COLUMNS).to_pylist():
+        committed = self.committed
+        for row in read_partition(self.lake, "scenes", part, SCENE_COLUMNS, committed=committed).to_pylist():
             self.intrinsics.setdefault(row["scene_id"], _intrinsics(row))
-        for scene_id, segs in _segments(read_partition(self.lake, "segments", part, SEGMENT_COLUMNS)).items():
+        segments = read_partition(self.lake, "segments", part, SEGMENT_COLUMNS, committed=committed)
+        for scene_id, segs in _segments(segments).items():
             self.segments.setdefault(scene_id, segs)
-        for scene_id, loc in index_scene_images(data_files(part.path(self.lake, "scene_images"))).items():
+        image_files = data_files(part.path(self.lake, "scene_images"), committed=committed)
+        for scene_id, loc in index_scene_images(image_files).items():
             self.images.setdefault(scene_id, loc)
 
     def resolve(self, scene_ids: set[str], date_dir: str) -> None:
@@ -138,9 +143,10 @@ def plan(lake: Path, config: FeatureConfig) -> tuple[FeatureRunReport, list[Task
     report = FeatureRunReport()
     tasks: list[Task] = []
     sources: dict[str, _SceneSources] = {}
+    committed = committed_sources(lake)
     for part in partitions(lake, "picks"):
         report.partitions += 1
-        picks_table = read_partition(lake, "picks", part, PICK_COLUMNS)
+        picks_table = read_partition(lake, "picks", part, PICK_COLUMNS, committed=committed)
         picks = [pick_from_row(row) for row in picks_table.to_pylist()]
         report.picks += len(picks)
         ids = {p.pick_id for p in picks}
@@ -169,7 +175,7 @@ def plan(lake: Path, config: FeatureConfig) -> tuple[FeatureRunReport, list[Task
         todo = [p for p in picks if p.pick_id in want_features or p.pick_id in want_crops]
         if not todo:
             continue
-        src = sources.setdefault(part.cell_dir, _SceneSources(lake, part.cell_dir))
+        src = sources.setdefault(part.cell_dir, _SceneSources(lake, part.cell_dir, committed))
         src.resolve({p.scene_id for p in todo}, part.date_dir)
         # In image order, so that a batch reads whole row groups of scene_images.
         far = ImageLocation(Path("\uffff"), 0)  # scenes without images sort last

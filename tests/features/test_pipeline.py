@@ -189,3 +189,14 @@ def test_partition_columns_come_from_the_path(lake: Path) -> None:
     files = list((lake / "features").rglob("*.parquet"))
     assert all(p.parent.name == f"date={DATE}" for p in files)
     assert "cell_id" not in pq.read_schema(files[0]).names
+
+
+def test_only_committed_sources_are_read(tmp_path: Path) -> None:
+    from pickeval.ingest.manifest import Manifest, ManifestEntry
+
+    lake = write_lake(tmp_path / "lake", standard_scenes(), tag="a")
+    write_lake(lake, [flat_box(30), edge_box(31)], tag="b")  # part files of an interrupted ingest
+    Manifest([ManifestEntry(source_id="a", path="a.mcap", size=1, reader="mcap", status="ok")]).save(lake)
+    report = run_features(lake, CONFIG)
+    assert report.picks == 7
+    assert _table(lake, "features").num_rows == 7
