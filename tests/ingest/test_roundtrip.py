@@ -109,24 +109,28 @@ def _simulator() -> bool:
 
 
 def _bare(paths: list[Path]) -> dict[str, Any]:
-    """What the logs hold, read with rosbags alone: capture stamps, candidates, attempts and outcomes."""
-    stamps: set[tuple[str, int]] = set()
+    """What one cell's log holds, read with rosbags alone: capture stamps, candidates, attempts, outcomes."""
+    stamps: set[int] = set()
+    cells: set[str] = set()
     candidates, attempts, outcomes = 0, {}, {}
     with AnyReader(paths, default_typestore=ros2_typestore()) as reader:
-        topics = ("/picking/candidates", "/picking/attempt", "/picking/outcome")
+        topics = ("/camera/color/image_raw", "/picking/candidates", "/picking/attempt", "/picking/outcome")
         wanted = [c for c in reader.connections if c.topic in topics]
         for connection, _, raw in reader.messages(connections=wanted):
             msg = reader.deserialize(raw, connection.msgtype)
-            if connection.topic == "/picking/candidates":
+            if connection.topic == "/camera/color/image_raw":
+                stamps.add(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+            elif connection.topic == "/picking/candidates":
                 candidates += len(msg.candidates)
-                stamps.add((msg.cell_id, msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec))
+                cells.add(msg.cell_id)
             elif connection.topic == "/picking/attempt":
                 attempts[(msg.cell_id, msg.attempt_id)] = (
                     msg.scene_stamp.sec * 10**9 + msg.scene_stamp.nanosec
                 )
             elif connection.topic == "/picking/outcome":
                 outcomes[(msg.cell_id, msg.attempt_id)] = msg.code
-    return {"stamps": stamps, "candidates": candidates, "attempts": attempts, "outcomes": outcomes}
+    (cell,) = cells  # one cell per log
+    return {"scenes": {scene_key(cell, s) for s in stamps}, "candidates": candidates, "outcomes": outcomes}
 
 
 @pytest.mark.slow
@@ -143,9 +147,8 @@ def test_the_synthetic_cell_round_trips(tmp_path: Path, fmt: str) -> None:
     assert {r.status for r in report.results} == {"ok"}, [r.message for r in report.results]
     lake = tmp_path / "lake"
 
-    stamps = set().union(*(b["stamps"] for b in bare))
     scenes = read_table(lake, "scenes")
-    assert sorted(scenes["scene_id"].to_pylist()) == sorted(scene_key(c, s) for c, s in stamps)
+    assert sorted(scenes["scene_id"].to_pylist()) == sorted(set().union(*(b["scenes"] for b in bare)))
     assert read_table(lake, "candidates").num_rows == sum(b["candidates"] for b in bare)
     outcomes = {k: v for b in bare for k, v in b["outcomes"].items()}
     picks = read_table(lake, "picks")
