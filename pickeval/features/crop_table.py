@@ -98,13 +98,15 @@ class CropRow:
     reason: str | None
 
 
-def native_sample(pick: Pick, obs: SceneObservation) -> NativeSample | str:
-    """The pick's native inputs, or the reason why it cannot be cropped."""
+def native_sample(pick: Pick, obs: SceneObservation, ctx: SceneContext | None = None) -> NativeSample | str:
+    """The pick's native inputs, or the reason why it cannot be cropped (``ctx`` shares the located
+    target with the features)."""
     if obs.intrinsics is None:
         return "missing_intrinsics"
     if obs.instances is None:
         return "missing_instances"
-    region = item.locate_target(obs.instances, pick.target_instance_id)
+    target = pick.target_instance_id
+    region = ctx.target_region(target) if ctx is not None else item.locate_target(obs.instances, target)
     if region is None:
         return "empty_segment"
     cups_uv: tuple[np.ndarray, np.ndarray] | None = None
@@ -135,7 +137,7 @@ def crop_rows(
     nan = float("nan")
     if obs is None or ctx is None:
         return [CropRow(pick.pick_id, pick.scene_id, v, None, {}, nan, "missing_scene") for v in variants]
-    sample = native_sample(pick, obs)
+    sample = native_sample(pick, obs, ctx)
     if isinstance(sample, str):
         return [CropRow(pick.pick_id, pick.scene_id, v, None, {}, ctx.floor_mm, sample) for v in variants]
     reasons = list(obs.problems)

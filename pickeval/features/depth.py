@@ -62,12 +62,14 @@ def depth_to_mm(depth: np.ndarray) -> np.ndarray:
 
 
 def estimate_floor_mm(depth_mm: np.ndarray, *, percentile: float) -> float:
-    """Depth of the tote floor in mm (``NaN`` when the image has no valid depth)."""
+    """Depth of the tote floor in mm (``NaN`` when the image has no valid depth): the nearest-rank
+    ``percentile`` of the valid depth on a 3-px grid."""
     sample = depth_mm[::_FLOOR_SUBSAMPLE, ::_FLOOR_SUBSAMPLE]
     valid = sample[sample != INVALID_DEPTH]
     if valid.size == 0:
         return float("nan")
-    return float(np.percentile(valid, percentile))
+    rank = round(percentile / 100.0 * (valid.size - 1))
+    return float(np.partition(valid, rank)[rank])
 
 
 def estimate_tote_rect(
@@ -79,8 +81,9 @@ def estimate_tote_rect(
     if not np.isfinite(floor_mm):
         return frame
     step = _FLOOR_SUBSAMPLE
-    sample = depth_mm[::step, ::step].astype(np.float32)
-    inside = (sample != INVALID_DEPTH) & (np.abs(sample - floor_mm) <= tolerance_mm)
+    sample = depth_mm[::step, ::step]
+    low, high = max(floor_mm - tolerance_mm, 1.0), floor_mm + tolerance_mm  # 0 (invalid) stays out
+    inside = (sample >= low) & (sample <= high)
     if instances is not None:
         inside |= instances[::step, ::step] != 0
     cols = np.flatnonzero(inside.mean(axis=0) >= TOTE_LINE_SHARE)

@@ -93,7 +93,7 @@ def pick_features(
         row.fail("unknown_segment")
     row.update({"floor_depth_m": ctx.floor_mm / 1000.0, "item_count": float(ctx.item_count)})
 
-    region = item.locate_target(instances, target) if instances is not None else None
+    region = ctx.target_region(target)
     if instances is not None and region is None:
         row.fail("empty_segment")
     pick = _with_pick_depth(pick, depth, intr)

@@ -18,6 +18,7 @@ from pickeval.features.depth import (
     estimate_tote_rect,
     height_m,
 )
+from pickeval.features.item import locate_target
 from pickeval.schemas.images import ImageCodecError, decode_image
 
 if TYPE_CHECKING:
@@ -26,6 +27,7 @@ if TYPE_CHECKING:
     import pyarrow as pa
 
     from pickeval.features.config import FeatureConfig
+    from pickeval.features.item import TargetRegion
 
 _RANK_GRID = 4  # mean heights of the other segments, for the height rank, from a 4-px grid
 
@@ -147,6 +149,16 @@ class SceneContext:
     depth_mm: np.ndarray | None
     item_count: int  # segments with pixels on a 2-px grid of the instance image
     instance_mean_height: np.ndarray | None  # metres per instance id, from a 4-px grid; NaN unknown
+    instances: np.ndarray | None = None
+    _regions: dict[int, TargetRegion | None] = field(default_factory=dict, repr=False)
+
+    def target_region(self, instance_id: int) -> TargetRegion | None:
+        """The segment's bounding box and mask (``None`` when absent), located once per scene: the
+        features and the crops of a pick both need it."""
+        if instance_id not in self._regions:
+            found = locate_target(self.instances, instance_id) if self.instances is not None else None
+            self._regions[instance_id] = found
+        return self._regions[instance_id]
 
     def heights(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
         """Heights above the floor in metres over a window (NaN invalid); needs depth."""
@@ -189,4 +201,5 @@ class SceneContext:
             depth_mm=depth,
             item_count=item_count,
             instance_mean_height=mean_height,
+            instances=instances,
         )
