@@ -15,6 +15,7 @@ reason is recorded (``nan_reason``, semicolon-separated), the rest is still comp
 | ``invalid_pick_depth`` | neither the pick's z nor the depth at its pixel is positive | cups, surface |
 | ``pick_outside_image`` | the pick pixel lies outside the image | all but picker and item |
 | ``no_active_cups`` | ``cup_mask`` activates no cup (or no cup geometry was logged) | cup shares, ring |
+| ``error:<exception>`` | the computation failed in an unforeseen way (a bug to report) | all |
 """
 
 from __future__ import annotations

@@ -8,6 +8,7 @@ recompute existing rows; remove the ``features`` (or ``crops``) folder of the la
 
 from __future__ import annotations
 
+import datetime
 import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -98,52 +99,79 @@ def _segments(table: pa.Table) -> dict[str, tuple[dict[int, int], dict[int, floa
     return out
 
 
+@dataclass
 class _SceneSources:
-    """Scenes rows, segments and image locations of one cell, read partition by partition on demand.
+    """Scenes rows, segments and image locations of the scenes of one partition."""
 
-    A pick's scene is looked up in its own partition first; scenes captured on another day (a pick just
-    after midnight) are found in the cell's other partitions."""
+    intrinsics: dict[str, Intrinsics | None] = field(default_factory=dict)
+    segments: dict[str, tuple[dict[int, int], dict[int, float]]] = field(default_factory=dict)
+    images: dict[str, ImageLocation] = field(default_factory=dict)
 
-    def __init__(self, lake: Path, cell_dir: str, committed: set[str] | None) -> None:
+    def covers(self, scene_ids: set[str]) -> bool:
+        return scene_ids <= (self.intrinsics.keys() & self.images.keys())
+
+    def merged(self, other: _SceneSources) -> _SceneSources:
+        """These sources, completed by ``other`` where they lack a scene."""
+        return _SceneSources(
+            {**other.intrinsics, **self.intrinsics},
+            {**other.segments, **self.segments},
+            {**other.images, **self.images},
+        )
+
+
+class _SceneReader:
+    """Reads the scene tables of a partition, and of the days before and after it when a pick's scene
+    was captured on another day (a pick just after midnight). Keeps the last few days read."""
+
+    def __init__(self, lake: Path, committed: set[str] | None) -> None:
         self.lake = lake
         self.committed = committed
-        self.cell_dir = cell_dir
-        self.loaded: set[str] = set()
-        self.intrinsics: dict[str, Intrinsics | None] = {}
-        self.segments: dict[str, tuple[dict[int, int], dict[int, float]]] = {}
-        self.images: dict[str, ImageLocation] = {}
+        self.cache: dict[Partition, _SceneSources] = {}
 
-    def load(self, date_dir: str) -> None:
-        if date_dir in self.loaded:
-            return
-        self.loaded.add(date_dir)
-        part = Partition(self.cell_dir, date_dir)
-        committed = self.committed
-        for row in read_partition(self.lake, "scenes", part, SCENE_COLUMNS, committed=committed).to_pylist():
-            self.intrinsics.setdefault(row["scene_id"], _intrinsics(row))
-        segments = read_partition(self.lake, "segments", part, SEGMENT_COLUMNS, committed=committed)
-        for scene_id, segs in _segments(segments).items():
-            self.segments.setdefault(scene_id, segs)
-        image_files = data_files(part.path(self.lake, "scene_images"), committed=committed)
-        for scene_id, loc in index_scene_images(image_files).items():
-            self.images.setdefault(scene_id, loc)
+    def _read(self, part: Partition) -> _SceneSources:
+        if part not in self.cache:
+            if len(self.cache) >= _CACHED_DAYS:
+                self.cache.pop(next(iter(self.cache)))
+            lake, committed = self.lake, self.committed
+            src = _SceneSources()
+            for row in read_partition(lake, "scenes", part, SCENE_COLUMNS, committed=committed).to_pylist():
+                src.intrinsics.setdefault(row["scene_id"], _intrinsics(row))
+            segments = read_partition(lake, "segments", part, SEGMENT_COLUMNS, committed=committed)
+            src.segments = _segments(segments)
+            files = data_files(part.path(lake, "scene_images"), committed=committed)
+            src.images = index_scene_images(files)
+            self.cache[part] = src
+        return self.cache[part]
 
-    def resolve(self, scene_ids: set[str], date_dir: str) -> None:
-        self.load(date_dir)
-        if scene_ids <= (self.intrinsics.keys() & self.images.keys()):
-            return
-        for other in sorted(
-            p.date_dir for p in partitions(self.lake, "scenes") if p.cell_dir == self.cell_dir
-        ):
-            self.load(other)
+    def sources(self, part: Partition, scene_ids: set[str]) -> _SceneSources:
+        src = self._read(part)
+        if src.covers(scene_ids):
+            return src
+        for day in _neighbour_days(part):
+            if day.path(self.lake, "scenes").is_dir():
+                src = src.merged(self._read(day))
+        return src
+
+
+_CACHED_DAYS = 4
+
+
+def _neighbour_days(part: Partition) -> list[Partition]:
+    """The partitions of the same cell one day before and after; none for a date that is not ISO."""
+    try:
+        day = datetime.date.fromisoformat(part.date)
+    except ValueError:
+        return []
+    one = datetime.timedelta(days=1)
+    return [Partition(part.cell_dir, f"date={(day + d).isoformat()}") for d in (-one, one)]
 
 
 def plan(lake: Path, config: FeatureConfig) -> tuple[FeatureRunReport, list[Task]]:
     """The tasks that bring the lake's ``features`` and ``crops`` up to date."""
     report = FeatureRunReport()
     tasks: list[Task] = []
-    sources: dict[str, _SceneSources] = {}
     committed = committed_sources(lake)
+    reader = _SceneReader(lake, committed)
     for part in partitions(lake, "picks"):
         report.partitions += 1
         picks_table = read_partition(lake, "picks", part, PICK_COLUMNS, committed=committed)
@@ -175,8 +203,7 @@ def plan(lake: Path, config: FeatureConfig) -> tuple[FeatureRunReport, list[Task
         todo = [p for p in picks if p.pick_id in want_features or p.pick_id in want_crops]
         if not todo:
             continue
-        src = sources.setdefault(part.cell_dir, _SceneSources(lake, part.cell_dir, committed))
-        src.resolve({p.scene_id for p in todo}, part.date_dir)
+        src = reader.sources(part, {p.scene_id for p in todo})
         # In image order, so that a batch reads whole row groups of scene_images.
         far = ImageLocation(Path("\uffff"), 0)  # scenes without images sort last
         todo.sort(

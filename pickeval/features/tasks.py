@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pickeval.features.crop_table import crop_rows, crops_table
+from pickeval.features.crop_table import CropRow, crop_rows, crops_table
 from pickeval.features.crops import CROP_SET_VERSION
 from pickeval.features.expert import FeatureRow, features_table, pick_features
 from pickeval.features.lake import ImageLocation, Partition, iter_scene_images, write_atomic
@@ -28,7 +28,6 @@ if TYPE_CHECKING:
     import pyarrow as pa
 
     from pickeval.features.config import FeatureConfig
-    from pickeval.features.crop_table import CropRow
 
 NAN = float("nan")
 
@@ -102,6 +101,44 @@ def _with_params(table: pa.Table, key: bytes, params: dict[str, Any]) -> pa.Tabl
     return table.replace_schema_metadata(meta)
 
 
+def _error_reason(err: Exception) -> str:
+    return f"error:{type(err).__name__}"
+
+
+def _guarded_features(
+    pick: Pick,
+    obs: SceneObservation | None,
+    ctx: SceneContext | None,
+    config: FeatureConfig,
+    failed: str | None,
+) -> FeatureRow:
+    if failed is None:
+        try:
+            return pick_features(pick, obs, ctx, config)
+        except Exception as err:
+            failed = _error_reason(err)
+    row = FeatureRow(pick)
+    row.fail(failed)
+    return row
+
+
+def _guarded_crops(
+    pick: Pick,
+    obs: SceneObservation | None,
+    ctx: SceneContext | None,
+    variants: tuple[str, ...],
+    config: FeatureConfig,
+    failed: str | None,
+) -> list[CropRow]:
+    if failed is None:
+        try:
+            return crop_rows(pick, obs, ctx, variants, config)
+        except Exception as err:
+            failed = _error_reason(err)
+    nan = float("nan")
+    return [CropRow(pick.pick_id, pick.scene_id, v, None, {}, nan, failed) for v in variants]
+
+
 def run_task(task: Task) -> TaskResult:
     """Compute and write the task's features and crops; returns what was written."""
     config = task.config
@@ -114,13 +151,20 @@ def run_task(task: Task) -> TaskResult:
     crops: list[CropRow] = []
 
     def compute(picks: list[Pick], obs: SceneObservation | None) -> None:
-        ctx = SceneContext.from_observation(obs, config) if obs is not None else None
+        # A scene or pick that breaks the computation in an unforeseen way gets NaN features and an
+        # "error:<exception>" reason: one bad input must not stop the run over a whole lake.
+        ctx: SceneContext | None = None
+        failed: str | None = None
+        try:
+            ctx = SceneContext.from_observation(obs, config) if obs is not None else None
+        except Exception as err:
+            failed = _error_reason(err)
         for pick in picks:
             if pick.pick_id in task.want_features:
-                feature_rows.append(pick_features(pick, obs, ctx, config))
+                feature_rows.append(_guarded_features(pick, obs, ctx, config, failed))
             variants = task.want_crops.get(pick.pick_id)
             if variants:
-                crops.extend(crop_rows(pick, obs, ctx, variants, config))
+                crops.extend(_guarded_crops(pick, obs, ctx, variants, config, failed))
 
     for scene_id, picks in by_scene.items():
         if scene_id not in task.intrinsics or scene_id not in task.images:

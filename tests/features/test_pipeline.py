@@ -200,3 +200,22 @@ def test_only_committed_sources_are_read(tmp_path: Path) -> None:
     report = run_features(lake, CONFIG)
     assert report.picks == 7
     assert _table(lake, "features").num_rows == 7
+
+
+def test_an_unforeseen_failure_is_recorded_per_pick(lake: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from pickeval.features import tasks
+
+    real = tasks.pick_features
+
+    def fails_on_the_flat_box(pick, obs, ctx, config):  # type: ignore[no-untyped-def]
+        if pick.pick_id == flat_box().pick_id(0):
+            raise ZeroDivisionError
+        return real(pick, obs, ctx, config)
+
+    monkeypatch.setattr(tasks, "pick_features", fails_on_the_flat_box)
+    report = run_features(lake, CONFIG)
+    assert report.result.features == 7
+    assert report.result.feature_reasons["error:ZeroDivisionError"] == 1
+    rows = {r["pick_id"]: r for r in _table(lake, "features").to_pylist()}
+    assert rows[flat_box().pick_id(0)]["nan_reason"] == "error:ZeroDivisionError"
+    assert math.isnan(rows[flat_box().pick_id(0)]["cups_on_target"])
