@@ -10,16 +10,20 @@ reason is recorded (``nan_reason``, semicolon-separated), the rest is still comp
 | ``missing_depth`` | the scene has no depth image | cup ring, surface, heights, occlusion, wall |
 | ``missing_instances`` | the scene has no instance image | cup shares, item, placement |
 | ``bad_image:<field>`` | a blob could not be decoded, or its shape disagrees | as missing |
-| ``empty_segment`` | the target instance has no pixel in the instance image | item, placement |
+| ``empty_segment`` | the target instance has no pixel in the instance image | item, placement, surface |
 | ``unknown_segment`` | the segments table has no row for the target | semantic class, confidence |
 | ``invalid_pick_depth`` | neither the pick's z nor the depth at its pixel is positive | cups, surface |
 | ``pick_outside_image`` | the pick pixel lies outside the image | all but picker and item |
 | ``no_active_cups`` | ``cup_mask`` activates no cup (or no cup geometry was logged) | cup shares, ring |
+| ``no_depth_on_segment`` | no pixel of the target has valid depth (transparent, dark) | heights, occlusion |
+| ``no_surface_at_pick`` | too few target pixels with valid depth around the pick point | normal, curvature |
+| ``no_ring_depth`` | no cup ring has enough valid depth for a plane | cup planarity and tilt |
 | ``error:<exception>`` | the computation failed in an unforeseen way (a bug to report) | all |
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
@@ -103,6 +107,8 @@ def pick_features(
         if depth is not None:
             row.update(item.height_features(region, ctx, target))
             row.update({"occlusion_share": item.occlusion_share(region, instances, ctx, target, config)})
+            if math.isnan(row.values["segment_height_m"]):
+                row.fail("no_depth_on_segment")
 
     if not (0 <= pick.pixel_u < intr.width and 0 <= pick.pixel_v < intr.height):
         row.fail("pick_outside_image")
@@ -114,6 +120,8 @@ def pick_features(
         row.update({"neighbours_in_radius": item.neighbours_in_radius(instances, pick, intr, config)})
     if depth is not None:
         row.update(surface.surface_features(depth, instances, pick, intr, config))
+        if region is not None and math.isnan(row.values["surface_normal_angle_deg"]):
+            row.fail("no_surface_at_pick")
         row.update(_placement(pick, ctx, intr))
     _cup_features(row, pick, depth, instances, intr, config)
     return row
@@ -164,6 +172,8 @@ def _cup_features(
         row.update(cups.footprint_features(instances, u, v, radius_px, pick.target_instance_id, config))
     if depth is not None:
         row.update(cups.ring_features(depth, u, v, radius_px, pick.approach, intr, config))
+        if math.isnan(row.values["cup_planarity_mean_mm"]):
+            row.fail("no_ring_depth")
 
 
 def features_table(rows: Sequence[FeatureRow]) -> pa.Table:

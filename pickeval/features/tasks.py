@@ -167,8 +167,12 @@ def run_task(task: Task) -> TaskResult:
                 crops.extend(_guarded_crops(pick, obs, ctx, variants, config, failed))
 
     for scene_id, picks in by_scene.items():
-        if scene_id not in task.intrinsics or scene_id not in task.images:
-            compute(picks, None)
+        if scene_id not in task.intrinsics:
+            compute(picks, None)  # no scenes row: "missing_scene"
+        elif scene_id not in task.images:
+            # A scenes row without images (the ingest quarantined them): what the segments say remains.
+            segments = task.segments.get(scene_id, ({}, {}))
+            compute(picks, SceneObservation.from_blobs(scene_id, {}, task.intrinsics[scene_id], segments))
     located = {s: loc for s, loc in task.images.items() if s in task.intrinsics and s in by_scene}
     found = set()
     for scene_id, blobs in iter_scene_images(located, columns=columns):

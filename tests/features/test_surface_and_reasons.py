@@ -106,3 +106,15 @@ def test_pick_depth_falls_back_to_the_depth_image() -> None:
     v = features_of(spec).values
     assert v["cups_on_target"] == 4  # cups projected at the 0.9 m read from the depth image
     assert v["segment_area_cm2"] == pytest.approx(216.0, rel=1e-3)
+
+
+def test_no_depth_around_the_pick_is_recorded() -> None:
+    spec = flat_box()
+    spec.depth[216:296, 246:366] = 0  # a transparent box: segmented, but no depth on it
+    row = features_of(spec)
+    assert row.nan_reason is not None
+    reasons = set(row.nan_reason.split(";"))
+    assert {"no_depth_on_segment", "no_surface_at_pick", "no_ring_depth"} <= reasons
+    assert row.values["segment_valid_depth_share"] == 0.0
+    assert row.values["cup_ring_valid_share"] == 0.0
+    assert row.values["cups_on_target"] == 4

@@ -1,0 +1,67 @@
+"""Features on a lake written by ``pickeval ingest``: one row per pick, idempotent, incremental."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import pyarrow.dataset as ds
+import pytest
+
+from pickeval.features import FeatureConfig, run_features
+from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+
+if TYPE_CHECKING:
+    from types import ModuleType
+
+CONFIG = FeatureConfig(crop_size=64, padding_px=10)
+
+
+def _cell_logs() -> ModuleType:
+    """The ingest tests' log writer (a sibling test folder, not an importable package)."""
+    name = "_ingest_cell_logs"
+    if name not in sys.modules:
+        path = Path(__file__).parents[1] / "ingest" / "_cell_logs.py"
+        if not path.exists():
+            pytest.skip(f"{path} (the ingest tests' log writer) is not there")
+        spec = importlib.util.spec_from_file_location(name, path)
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+def _rows(lake: Path, table: str) -> list[dict[str, object]]:
+    return ds.dataset(lake / table, format="parquet", partitioning="hive").to_table().to_pylist()
+
+
+def test_features_follow_the_ingested_picks(tmp_path: Path) -> None:
+    logs = _cell_logs()
+    first = logs.write_cell_log(tmp_path / "logs" / "a.mcap", scenes=4, width=160, height=128)
+    lake = tmp_path / "lake"
+    options = IngestOptions(topic_map=logs.any_size_map(), workers=1)  # logs of 160 x 128 images
+    ingest_sources([first.path], lake, options=options)
+    report = run_features(lake, CONFIG)
+    picks = _rows(lake, "picks")
+    features = _rows(lake, "features")
+    assert len(picks) == 4
+    assert sorted(r["pick_id"] for r in features) == sorted(r["pick_id"] for r in picks)
+    assert report.result.crops == 4
+    # The ingested scenes have every image: nothing is missing.
+    assert not {k for k in report.result.feature_reasons if k.startswith(("missing", "bad_image"))}
+
+    # Ingesting the same log again changes nothing, so neither does a second features run.
+    ingest_sources([first.path], lake, options=options)
+    again = run_features(lake, CONFIG)
+    assert (again.result.features, again.result.crops) == (0, 0)
+
+    second = logs.write_cell_log(
+        tmp_path / "logs" / "b.mcap", scenes=3, width=160, height=128, start_ns=logs.START_NS + 10**12
+    )
+    ingest_sources([second.path], lake, options=options)
+    more = run_features(lake, CONFIG)
+    assert (more.result.features, more.result.crops) == (3, 3)
+    assert len({r["pick_id"] for r in _rows(lake, "features")}) == len(_rows(lake, "features")) == 7
