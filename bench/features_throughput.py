@@ -5,9 +5,11 @@ and holes), then times ``run_features`` end to end (planning, reading, decoding,
 
 1. features only (``compute_crops = False``);
 2. crops at 96 px on the lake of step 1 (features up to date, so only crops are computed);
-3. crops at 224 px likewise.
+3. crops at 224 px likewise;
+4. features and crops (96, then 224) in one run, decoding each scene once.
 
-Run: ``python bench/features_throughput.py [--scenes 600]``.
+Each step runs ``--repeat`` times from an empty ``features`` and ``crops`` table and the fastest run
+counts (the machine may be shared). Run: ``python bench/features_throughput.py [--scenes 500]``.
 """
 
 from __future__ import annotations
@@ -136,15 +138,14 @@ def build_lake(root: Path, scenes: int, *, seed: int = 0) -> None:
             pq.write_table(out, folder / "part-bench.parquet")
 
 
-def _rate(source: Path, work: Path, steps: list[tuple[str, FeatureConfig]], picks: int) -> dict[str, float]:
-    """picks/s of each step, run one after the other on a fresh copy of ``source``."""
-    if work.exists():
-        shutil.rmtree(work)
-    shutil.copytree(source, work)
+def _rates(lake: Path, steps: list[tuple[str, FeatureConfig]], picks: int) -> dict[str, float]:
+    """picks/s of each step, run one after the other on ``lake`` from no features and no crops."""
+    for table in ("features", "crops"):
+        shutil.rmtree(lake / table, ignore_errors=True)
     rates = {}
     for name, config in steps:
         start = time.perf_counter()
-        report = run_features(work, config)
+        report = run_features(lake, config)
         seconds = time.perf_counter() - start
         done = max(report.result.features, report.result.crops)
         if done != picks:
@@ -158,32 +159,39 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--scenes", type=int, default=800)
+    parser.add_argument("--scenes", type=int, default=500)
+    parser.add_argument("--repeat", type=int, default=3, help="runs per step; the fastest counts")
     args = parser.parse_args()
     n = args.scenes
     with tempfile.TemporaryDirectory() as tmp:
-        root = Path(tmp)
-        build_lake(root / "source", n)
-        build_lake(root / "warmup", 40, seed=1)
+        lake = Path(tmp) / "lake"
+        build_lake(lake, n)
+        warmup = Path(tmp) / "warmup"
+        build_lake(warmup, 40, seed=1)
         # Warm-up: imports and the allocator's first touch of memory are not throughput.
-        run_features(root / "warmup", FeatureConfig(crop_size=224))
+        run_features(warmup, FeatureConfig(crop_size=224))
         results: dict[str, dict[int, float]] = {}
-        for workers in (1, 2):
-            base = FeatureConfig(workers=workers)
-            runs = [
-                [
-                    ("features", base.with_options(compute_crops=False)),
-                    ("crops 96 (features done)", base.with_options(crop_size=96)),
-                    ("crops 224 (features done)", base.with_options(crop_size=224)),
-                ],
-                [("features + crops 96", base.with_options(crop_size=96))],
-                [("features + crops 224", base.with_options(crop_size=224))],
-            ]
-            for steps in runs:
-                for name, rate in _rate(root / "source", root / "work", steps, n).items():
-                    results.setdefault(name, {})[workers] = rate
+        for _ in range(args.repeat):
+            for workers in (1, 2):
+                base = FeatureConfig(workers=workers)
+                runs = [
+                    [
+                        ("features", base.with_options(compute_crops=False)),
+                        ("crops 96 (features done)", base.with_options(crop_size=96)),
+                        ("crops 224 (features done)", base.with_options(crop_size=224)),
+                    ],
+                    [("features + crops 96", base.with_options(crop_size=96))],
+                    [("features + crops 224", base.with_options(crop_size=224))],
+                ]
+                for steps in runs:
+                    for name, rate in _rates(lake, steps, n).items():
+                        best = results.setdefault(name, {})
+                        best[workers] = max(best.get(workers, 0.0), rate)
     cpus = os.cpu_count()
-    print(f"\n{n} picks (one per scene) at {WIDTH}x{HEIGHT}, {cpus} CPUs; picks/s end to end")
+    print(
+        f"\n{n} picks (one per scene) at {WIDTH}x{HEIGHT}, {cpus} CPUs; "
+        f"picks/s end to end, best of {args.repeat}"
+    )
     print("(plan, read, decode, compute, encode, write; 2 workers include starting the process pool)\n")
     print(f"| {'step':<26} | {'1 worker':>9} | {'2 workers':>9} | {'ratio':>5} |")
     print(f"|{'-' * 28}|{'-' * 10}:|{'-' * 10}:|{'-' * 6}:|")
