@@ -53,7 +53,7 @@ def test_normalise_depth_separates_floor_from_unknown() -> None:
     depth = np.array([[1000, 800, 0, 300]], np.uint16)
     values, valid = normalise_depth(depth, 1000.0, max_height_m=0.4)
     assert values.dtype == np.float32 and valid.dtype == np.float32
-    assert values.tolist() == pytest.approx([[0.0, 0.5, 0.0, 1.0]])  # 0.7 m clips to 1
+    assert values[0].tolist() == pytest.approx([0.0, 0.5, 0.0, 1.0])  # 0.7 m clips to 1
     assert valid.tolist() == [[1.0, 1.0, 0.0, 1.0]]
     with pytest.raises(ValueError, match="max_height_m"):
         normalise_depth(depth, 1000.0, max_height_m=0.0)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import importlib.util
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import pyarrow.dataset as ds
 import pytest
@@ -34,7 +34,7 @@ def _cell_logs() -> ModuleType:
     return sys.modules[name]
 
 
-def _rows(lake: Path, table: str) -> list[dict[str, object]]:
+def _rows(lake: Path, table: str) -> list[dict[str, Any]]:
     return ds.dataset(lake / table, format="parquet", partitioning="hive").to_table().to_pylist()
 
 
