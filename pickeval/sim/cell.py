@@ -1,0 +1,199 @@
+"""A synthetic pick cell running as a sequence of scenes.
+
+Each scene: render the tote, capture RGB, depth and the segmentation, propose candidates, execute one
+by the policy, let the physics decide, then change the tote: the lifted items leave it, a dropped item
+lands elsewhere in it, a refill tops it up when it is nearly empty, and after ``scenes_per_tote`` scenes
+the tote leaves with its residual items and a full one arrives. Time advances by the cycle time
+within working shifts, with idle gaps and tote exchanges.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from pickeval.schemas.gripper import active_cups
+from pickeval.schemas.outcomes import Outcome
+from pickeval.sim.catalogue import Catalogue, Item
+from pickeval.sim.config import CellConfig
+from pickeval.sim.physics import PickPhysics, evaluate_pick, sample_outcome
+from pickeval.sim.picker import Candidate, choose, propose
+from pickeval.sim.sensors import Segmentation, render_depth, render_rgb, segment
+from pickeval.sim.tote import Tote, ToteGeometry, ToteRender
+
+NS = 1_000_000_000
+DAY_NS = 86_400 * NS
+
+
+@dataclass
+class Scene:
+    """Everything one scene produces: the observation, the attempt and the hidden truth."""
+
+    index: int
+    stamp_ns: int  # capture stamp
+    rgb: np.ndarray
+    depth_mm: np.ndarray
+    segmentation: Segmentation
+    candidates: list[Candidate]
+    executed: Candidate | None
+    attempt_id: int
+    attempt_ns: int
+    outcome_ns: int
+    outcome: Outcome | None
+    lifted_uids: list[int]
+    lifted_instance_ids: list[int]
+    physics: PickPhysics | None
+    target_uid: int
+    refilled: bool
+    items_in_tote: int
+
+
+class Clock:
+    """Stamps that advance by the cycle time within shifts, with idle gaps."""
+
+    def __init__(self, config: CellConfig, rng: np.random.Generator) -> None:
+        self._cfg = config.schedule
+        self._rng = rng
+        self.now = self._into_shift(config.schedule.start_ns)
+
+    def _into_shift(self, t: int) -> int:
+        day = t - t % DAY_NS
+        start = day + int(self._cfg.shift_start_hour * 3600 * NS)
+        end = day + int(self._cfg.shift_end_hour * 3600 * NS)
+        if t < start:
+            return start
+        if t >= end:
+            return start + DAY_NS
+        return t
+
+    def advance(self, seconds: float) -> int:
+        self.now = self._into_shift(self.now + int(seconds * NS))
+        return self.now
+
+    def cycle(self) -> int:
+        cfg = self._cfg
+        step = max(1.0, cfg.cycle_time_s + self._rng.normal(0.0, cfg.cycle_jitter_s))
+        if self._rng.random() < cfg.idle_gap_probability:
+            step += float(self._rng.exponential(cfg.idle_gap_mean_s))
+        return self.advance(step)
+
+
+class PickCell:
+    """One cell: ``for scene in cell.run(n)`` yields scenes in time order; same config, same scenes."""
+
+    def __init__(self, config: CellConfig) -> None:
+        self.config = config
+        root = np.random.SeedSequence([config.seed, int.from_bytes(config.cell_id.encode()[:8], "little")])
+        streams = root.spawn(5)
+        self._rng_items, self._rng_sensors, self._rng_picker, self._rng_physics, self._rng_clock = (
+            np.random.default_rng(s) for s in streams
+        )
+        self.catalogue = Catalogue(config.catalogue.mix, variant=config.catalogue.variant, rng=self._rng_items)
+        self.tote = Tote(ToteGeometry.from_config(config.tote, config.camera), config.camera)
+        self.clock = Clock(config, self._rng_clock)
+        cam = config.camera
+        self._texture = self._rng_sensors.normal(0.0, 0.5, (cam.height, cam.width)).astype(np.float32)
+        self._attempt_id = 0
+        self._failed_at: deque[tuple[float, float]] = deque(maxlen=6)
+        self._scenes_in_tote = 0
+        for _ in range(config.tote.initial_items):
+            self.tote.drop(self.catalogue.draw(), self._rng_items)
+
+    def _fill(self, count: int) -> None:
+        for _ in range(count):
+            self.tote.drop(self.catalogue.draw(), self._rng_items)
+        self.clock.advance(self.config.schedule.refill_gap_s)
+
+    def run(self, scenes: int) -> Iterator[Scene]:
+        for index in range(scenes):
+            yield self.step(index)
+
+    def step(self, index: int) -> Scene:
+        cfg = self.config
+        refilled = False
+        self._scenes_in_tote += 1
+        if self._scenes_in_tote > cfg.tote.scenes_per_tote:
+            # Tote exchange: the residual items (often the hard ones) leave with the old tote.
+            self.tote.items.clear()
+            self._fill(cfg.tote.initial_items)
+            self._scenes_in_tote = 1
+            self._failed_at.clear()
+            refilled = True
+        elif len(self.tote.items) < cfg.tote.min_items:
+            self._fill(cfg.tote.refill_items)
+            refilled = True
+        stamp = self.clock.cycle()
+        truth = self.tote.render()
+        items = self.tote.items_by_uid()
+        visible = [items[u] for u in np.unique(truth.top_uid) if u > 0]
+        rgb = render_rgb(truth, visible, cfg.camera, cfg.noise, self._rng_sensors, texture_field=self._texture)
+        depth = render_depth(truth, visible, cfg.camera, cfg.noise, self._rng_sensors)
+        seg = segment(truth, visible, cfg.noise, self._rng_sensors)
+        candidates = propose(depth, seg, cfg.camera, cfg.gripper, self._rng_picker,
+                             per_segment=cfg.candidates_per_segment, avoid=list(self._failed_at))
+        executed = choose(candidates, cfg.policy, self._rng_picker)
+        self._attempt_id += 1
+        attempt_ns = stamp + int(self._rng_clock.uniform(0.25, 0.45) * NS)  # planning latency
+        outcome: Outcome | None = None
+        lifted: list[int] = []
+        physics: PickPhysics | None = None
+        target_uid = 0
+        duration = 0.0
+        if executed is not None:
+            k = int(np.flatnonzero(seg.segment_ids == executed.target_instance_id)[0])
+            uids = seg.true_uids[k]
+            target_uid = max(uids, key=lambda u: truth.footprint_px.get(u, 0))
+            physics = evaluate_pick(
+                truth, items, target_uid,
+                pixel_u=executed.pixel_u, pixel_v=executed.pixel_v, wrist_rotation=executed.wrist_rotation,
+                approach=executed.approach, active=active_cups(executed.cup_mask, len(cfg.gripper.cups)),
+                camera=cfg.camera, gripper=cfg.gripper, rng=self._rng_physics,
+            )
+            outcome, lifted = sample_outcome(physics, self._rng_physics)
+            duration = float(self._rng_clock.uniform(2.5, 4.0) if outcome is not Outcome.NO_PICK else 1.5)
+            self._apply(outcome, target_uid, lifted)
+            if outcome is not Outcome.SUCCESS:
+                self._failed_at.append((executed.pixel_u, executed.pixel_v))
+        outcome_ns = attempt_ns + int(duration * NS)
+        return Scene(
+            index=index, stamp_ns=stamp, rgb=rgb, depth_mm=depth, segmentation=seg, candidates=candidates,
+            executed=executed, attempt_id=self._attempt_id, attempt_ns=attempt_ns, outcome_ns=outcome_ns,
+            outcome=outcome, lifted_uids=lifted, lifted_instance_ids=_instance_ids(seg, truth, lifted),
+            physics=physics, target_uid=target_uid, refilled=refilled, items_in_tote=len(items),
+        )
+
+    def _apply(self, outcome: Outcome, target: int, lifted: list[int]) -> None:
+        """Change the tote after an attempt."""
+        if outcome is Outcome.DROP_IN_TOTE:
+            dropped = self.tote.remove({target})
+            for item in dropped:
+                self.tote.drop(item, self._rng_items, tries=1)
+        elif outcome is Outcome.NO_PICK:
+            self._nudge(target)
+        else:
+            self.tote.remove(set(lifted))
+
+    def _nudge(self, uid: int) -> None:
+        # A failed suction attempt pushes the item a little.
+        for item in self.tote.items:
+            if item.uid == uid:
+                item.u += float(self._rng_items.normal(0, 2.0))
+                item.v += float(self._rng_items.normal(0, 2.0))
+
+
+def _instance_ids(seg: Segmentation, truth: ToteRender, uids: list[int]) -> list[int]:
+    """Observed instance ids of the lifted items (items hidden from view have none)."""
+    out = []
+    for uid in uids:
+        for k, members in enumerate(seg.true_uids):
+            if uid in members:
+                out.append(int(seg.segment_ids[k]))
+                break
+    return out
+
+
+def item_of(items: dict[int, Item], uid: int) -> Item | None:
+    return items.get(uid)

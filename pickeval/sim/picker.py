@@ -1,0 +1,182 @@
+"""The engineered picker: candidate picks on visible segments, from the observation only.
+
+Per segment the picker takes up to ``candidates_per_segment`` points: the segment's most interior point
+(the maximum of its distance transform) and further interior points drawn at random. For each point it
+estimates the surface normal from the observed depth (the approach is its opposite), aligns the gripper's
+wrist axis with the segment's principal axis, and activates the cups whose footprint lies inside the
+segment; a point where no cup fits is not proposed. Its hand-made score::
+
+    score = 0.35 * cups_on / n_cups + 0.25 * exp(-ring_rms / 2 mm) + 0.2 * height / max_height
+          + 0.1 * confidence + 0.1 * interior - 0.3 * (1 - valid_depth_share)
+
+less ``AVOID_PENALTY`` on an item that just failed, is what the deployed cell ranks by; the ``standard`` policy executes the best candidate, the ``random``
+policy a uniformly drawn one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from pickeval.schemas.gripper import cup_pixels, cup_radius_pixels
+from pickeval.sim.config import CameraConfig, GripperConfig
+from pickeval.sim.sensors import Segmentation
+
+RING_SAMPLES = 16
+AVOID_RADIUS_PX = 12.0
+AVOID_PENALTY = 0.4
+MAX_TILT_RAD = float(np.radians(25.0))
+NORMAL_SCALE_PX = 4.0  # smoothing of the depth before normals: about half a cup radius
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One pick proposal, in the terms of ``PickCandidate.msg``."""
+
+    index: int
+    target_instance_id: int
+    pixel_u: float
+    pixel_v: float
+    point: tuple[float, float, float]  # camera frame, m
+    approach: tuple[float, float, float]  # unit, camera frame
+    wrist_rotation: float
+    cup_mask: int
+    score: float
+
+
+def _limit_tilt(approach: np.ndarray, max_tilt: float) -> np.ndarray:
+    """Clamp the approach to within ``max_tilt`` of the optical axis (the arm's reach and wrist limit)."""
+    lateral = float(np.hypot(approach[0], approach[1]))
+    tilt = np.arctan2(lateral, approach[2])
+    if tilt <= max_tilt or lateral == 0:
+        return approach
+    scale = np.sin(max_tilt) / lateral
+    return np.array([approach[0] * scale, approach[1] * scale, np.cos(max_tilt)])
+
+
+def _depth_m(depth_mm: np.ndarray) -> np.ndarray:
+    return depth_mm.astype(np.float32) * 1e-3
+
+
+def _sample(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    h, w = image.shape[:2]
+    ui = np.clip(np.round(u).astype(np.int64), 0, w - 1)
+    vi = np.clip(np.round(v).astype(np.int64), 0, h - 1)
+    return image[vi, ui]
+
+
+def propose(
+    depth_mm: np.ndarray,
+    segmentation: Segmentation,
+    camera: CameraConfig,
+    gripper: GripperConfig,
+    rng: np.random.Generator,
+    *,
+    per_segment: int,
+    avoid: Sequence[tuple[float, float]] = (),
+) -> list[Candidate]:
+    """All candidates of one scene, indexed in proposal order.
+
+    ``avoid`` lists pixels of recent failed picks: candidates on a segment that comes within
+    ``AVOID_RADIUS_PX`` of one lose ``AVOID_PENALTY`` of score, as a deployed picker does not retry the
+    same item over and over.
+    """
+    instances = segmentation.instances
+    depth = _depth_m(depth_mm)
+    valid = depth_mm > 0
+    # Normalised convolution: smooth the valid depth and fill holes from valid neighbours.
+    weight = cv2.GaussianBlur(valid.astype(np.float32), (0, 0), NORMAL_SCALE_PX)
+    smooth = cv2.GaussianBlur(np.where(valid, depth, 0).astype(np.float32), (0, 0), NORMAL_SCALE_PX)
+    smooth /= np.maximum(weight, 1e-3)
+    smooth[weight < 1e-3] = 0.0
+    mpp_at = smooth / camera.fx  # metres per pixel at each pixel's depth
+    gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3) / 8.0 / np.maximum(mpp_at, 1e-6)
+    gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3) / 8.0 / np.maximum(mpp_at, 1e-6)
+    cup_xy = np.asarray(gripper.cups, dtype=np.float64)
+    n_cups = cup_xy.shape[0]
+    valid_floor = depth[valid]
+    floor = float(np.percentile(valid_floor, 99)) if valid_floor.size else camera.floor_distance_m
+    max_height = 0.25
+    angles = np.linspace(0, 2 * np.pi, RING_SAMPLES, endpoint=False)
+    out: list[Candidate] = []
+    for k, seg_id in enumerate(segmentation.segment_ids):
+        mask = (instances == seg_id).astype(np.uint8)
+        ys, xs = np.nonzero(mask)
+        if ys.size == 0:
+            continue
+        y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+        sub = np.pad(mask[y0:y1, x0:x1], 1)
+        dist = cv2.distanceTransform(sub, cv2.DIST_L2, 3)[1:-1, 1:-1]
+        # Principal axis of the segment for the wrist rotation.
+        m = cv2.moments(mask[y0:y1, x0:x1], binaryImage=True)
+        axis = 0.5 * np.arctan2(2 * m["mu11"], m["mu20"] - m["mu02"]) if m["m00"] > 0 else 0.0
+        peak = np.unravel_index(int(np.argmax(dist)), dist.shape)
+        points = [(peak[1] + x0, peak[0] + y0)]
+        inner_v, inner_u = np.nonzero(dist >= max(2.0, 0.4 * dist.max()))
+        if inner_v.size and per_segment > 1:
+            picks = rng.choice(inner_v.size, size=min(per_segment - 1, inner_v.size), replace=False)
+            points += [(int(inner_u[i]) + x0, int(inner_v[i]) + y0) for i in picks]
+        seg_mask = mask.astype(bool)
+        retried = any(
+            np.hypot(xs - au, ys - av).min() < AVOID_RADIUS_PX for au, av in avoid
+        )
+        for pu, pv in points:
+            z = float(smooth[pv, pu])
+            if z <= 0:
+                continue
+            # Outward normal of the surface z(X, Y) is (dz/dX, dz/dY, -1); the approach goes into it.
+            approach = np.array([-gx[pv, pu], -gy[pv, pu], 1.0])
+            approach /= np.linalg.norm(approach)
+            approach = _limit_tilt(approach, MAX_TILT_RAD)
+            rotation = float(axis + (np.pi / 2 if rng.random() < 0.2 else 0.0))
+            cu, cv_ = cup_pixels(pu, pv, z, rotation, cup_xy[:, 0], cup_xy[:, 1], fx=camera.fx, fy=camera.fy)
+            r_px = cup_radius_pixels(gripper.cup_radius_m, z, fx=camera.fx)
+            ring_u = cu[:, None] + r_px * np.cos(angles)[None, :]
+            ring_v = cv_[:, None] + r_px * np.sin(angles)[None, :]
+            on_seg = _sample(seg_mask, ring_u, ring_v).all(axis=1) & _sample(seg_mask, cu, cv_)
+            if not on_seg.any():
+                continue  # no cup fits on the segment here: not a feasible pick
+            active = np.flatnonzero(on_seg)
+            ring_d = _sample(depth, ring_u[active], ring_v[active])
+            ring_ok = _sample(valid, ring_u[active], ring_v[active])
+            ring_rms = float(np.sqrt(np.mean([np.var(r[o]) for r, o in zip(ring_d, ring_ok, strict=True) if o.sum() > 3] or [1e-4])))
+            seg_valid = float(valid[seg_mask].mean())
+            height = max(floor - z, 0.0)
+            interior = float(dist[pv - y0, pu - x0] / max(dist.max(), 1.0))
+            score = (
+                0.35 * active.size / n_cups
+                + 0.25 * np.exp(-ring_rms / 0.002)
+                + 0.2 * min(height / max_height, 1.0)
+                + 0.1 * float(segmentation.segment_confidence[k])
+                + 0.1 * interior
+                - 0.3 * (1.0 - seg_valid)
+            )
+            if retried:
+                score -= AVOID_PENALTY
+            point = ((pu - camera.cx) * z / camera.fx, (pv - camera.cy) * z / camera.fy, z)
+            out.append(
+                Candidate(
+                    index=len(out),
+                    target_instance_id=int(seg_id),
+                    pixel_u=float(pu),
+                    pixel_v=float(pv),
+                    point=point,
+                    approach=(float(approach[0]), float(approach[1]), float(approach[2])),
+                    wrist_rotation=rotation,
+                    cup_mask=int(sum(1 << int(i) for i in active)),
+                    score=float(score),
+                )
+            )
+    return out
+
+
+def choose(candidates: list[Candidate], policy: str, rng: np.random.Generator) -> Candidate | None:
+    """The candidate a policy executes: the best score (``standard``) or a random one (``random``)."""
+    if not candidates:
+        return None
+    if policy == "random":
+        return candidates[int(rng.integers(len(candidates)))]
+    return max(candidates, key=lambda c: c.score)
