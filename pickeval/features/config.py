@@ -36,8 +36,9 @@ class FeatureConfig:
     codec: str = "zstd1"  # blob codec of the crops, see pickeval.schemas.images
     crop_row_group_rows: int = 32  # small row groups: a data loader reads a few crops at a time
     # --- expert features -------------------------------------------------------------------------
-    floor_percentile: float = 98.0  # percentile of valid depth taken as the tote floor
-    floor_tolerance_mm: float = 15.0  # pixels this close to the floor depth are floor
+    floor_percentile: float = 98.0  # the far end of the background depth (see pickeval.features.tote)
+    floor_band_mm: float = 100.0  # background this close to the far end may be tote floor
+    floor_tolerance_mm: float = 15.0  # pixels this close to a far-end floor are floor
     ring_samples: int = 72  # angular samples of each cup's ring (as in SuctionNet)
     surface_radius_px: int = 7  # half side of the patch for the normal, curvature and gradient
     on_target_min_share: float = 0.98  # a cup is "wholly" on a segment at this footprint share
@@ -56,6 +57,7 @@ class FeatureConfig:
             ("codec", self.codec in CODECS, f"one of {', '.join(CODECS)}"),
             ("crop_row_group_rows", self.crop_row_group_rows >= 1, "at least 1"),
             ("floor_percentile", 50.0 <= self.floor_percentile <= 100.0, "a percentile in 50..100"),
+            ("floor_band_mm", self.floor_band_mm > 0, "positive"),
             ("floor_tolerance_mm", self.floor_tolerance_mm > 0, "positive"),
             ("ring_samples", 8 <= self.ring_samples <= 720, "an integer in 8..720"),
             ("surface_radius_px", 1 <= self.surface_radius_px <= 50, "an integer in 1..50"),
@@ -107,6 +109,7 @@ class FeatureConfig:
         """The settings that change expert feature values (recorded in the file metadata)."""
         names = (
             "floor_percentile",
+            "floor_band_mm",
             "floor_tolerance_mm",
             "ring_samples",
             "surface_radius_px",

@@ -12,7 +12,7 @@ Conventions used in the descriptions:
 
 - *camera frame*: x right, y down, z along the optical axis away from the camera (metres).
 - *height*: distance above the tote floor along the optical axis, ``floor_depth - depth``, where the
-  floor depth is a high percentile of the scene's valid depth (see :mod:`pickeval.features.depth`).
+  floor depth is estimated per scene (see :mod:`pickeval.features.tote`).
 - *target*: the instance segment the pick was planned on (``target_instance_id``).
 - *neighbour*: any other instance segment; *background*: instance id 0 or outside the image.
 - *active cups*: cups whose bit is set in ``cup_mask``; footprints are disks of ``cup_radius`` projected
@@ -198,7 +198,7 @@ FEATURES: tuple[Feature, ...] = (
         "px",
         "continuous",
         "placement",
-        "pick point to the nearest side of the estimated tote rectangle (see pickeval.features.depth)",
+        "pick point to the nearest side of the estimated tote rectangle (see pickeval.features.tote)",
     ),
     _f("wall_distance_m", "m", "continuous", "placement", "wall distance projected at the pick depth"),
 )

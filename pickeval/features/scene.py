@@ -11,14 +11,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pickeval.features.depth import (
-    ToteRect,
-    depth_to_mm,
-    estimate_floor_mm,
-    estimate_tote_rect,
-    height_m,
-)
+from pickeval.features.depth import depth_to_mm, height_m
 from pickeval.features.item import locate_target
+from pickeval.features.tote import ToteRect, estimate_floor
 from pickeval.schemas.images import ImageCodecError, decode_image
 
 if TYPE_CHECKING:
@@ -179,8 +174,14 @@ class SceneContext:
         floor_mm = float("nan")
         tote: ToteRect | None = None
         if depth is not None:
-            floor_mm = estimate_floor_mm(depth, percentile=config.floor_percentile)
-            tote = estimate_tote_rect(depth, instances, floor_mm, tolerance_mm=config.floor_tolerance_mm)
+            floor = estimate_floor(
+                depth,
+                instances if instances is not None and instances.shape == depth.shape else None,
+                percentile=config.floor_percentile,
+                band_mm=config.floor_band_mm,
+                tolerance_mm=config.floor_tolerance_mm,
+            )
+            floor_mm, tote = floor.depth_mm, floor.tote
         item_count = 0
         mean_height: np.ndarray | None = None
         if instances is not None:
