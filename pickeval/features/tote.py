@@ -7,7 +7,7 @@ which is often a little *farther* than the tote floor (the tote's base lifts the
 1. Background pixels (instance 0, valid depth) within ``floor_band_mm`` of the far end of their depth
    (``floor_percentile``, default the 98th) are the floor candidates: tote floor and outside ground.
 2. Candidates that connect to the image border (4-connectivity on a 3-px grid) lie outside the walls;
-   the others are the tote floor, and its depth is their median.
+   the others are the tote floor, and its depth is their median (nearest rank).
 3. Where no candidate is enclosed (the tote fills the view, or items hide the floor), the far end
    itself is the floor, and the floor pixels are the candidates within ``floor_tolerance_mm`` of it.
 4. The tote rectangle (walls assumed axis-aligned in the image) spans the columns and rows holding at
@@ -84,7 +84,7 @@ def estimate_floor(
         on_border[edge] = True
     enclosed = candidates & ~on_border[labels]
     if np.count_nonzero(enclosed) >= _MIN_ENCLOSED:
-        floor = float(np.median(d[enclosed]))
+        floor = _nearest_rank(d[enclosed], 50.0)
         floor_pixels = enclosed
     else:
         floor = far_end
