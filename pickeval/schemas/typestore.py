@@ -44,10 +44,17 @@ def ros2_typestore() -> Typestore:
     return register_pickeval_types(get_typestore(ROS2_STORE))
 
 
+# rosbags' Noetic store lacks tf2_msgs; cells log /tf, so it is added with its ROS 1 definition.
+_TF2_MESSAGE_ROS1 = "geometry_msgs/TransformStamped[] transforms\n"
+
+
 @cache
 def ros1_typestore() -> Typestore:
-    """A ROS 1 (Noetic) typestore with ``pickeval_msgs``."""
-    return register_pickeval_types(get_typestore(ROS1_STORE))
+    """A ROS 1 (Noetic) typestore with ``pickeval_msgs`` and ``tf2_msgs/msg/TFMessage``."""
+    store = register_pickeval_types(get_typestore(ROS1_STORE))
+    if "tf2_msgs/msg/TFMessage" not in store.types:
+        store.register(get_types_from_msg(_TF2_MESSAGE_ROS1, "tf2_msgs/msg/TFMessage"))
+    return store
 
 
 def typestore_for(ros_version: int) -> Typestore:

@@ -102,16 +102,23 @@ def propose(
     max_height = 0.25
     angles = np.linspace(0, 2 * np.pi, RING_SAMPLES, endpoint=False)
     out: list[Candidate] = []
+    # One pass over the labelled pixels instead of one full-image scan per segment.
+    all_v, all_u = np.nonzero(instances)
+    labels = instances[all_v, all_u]
+    order = np.argsort(labels, kind="stable")
+    bounds = np.searchsorted(labels[order], segmentation.segment_ids, side="left")
+    ends = np.searchsorted(labels[order], segmentation.segment_ids, side="right")
     for k, seg_id in enumerate(segmentation.segment_ids):
-        mask = (instances == seg_id).astype(np.uint8)
-        ys, xs = np.nonzero(mask)
-        if ys.size == 0:
+        idx = order[bounds[k] : ends[k]]
+        if idx.size == 0:
             continue
+        ys, xs = all_v[idx], all_u[idx]
         y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
-        sub = np.pad(mask[y0:y1, x0:x1], 1)
+        box = instances[y0:y1, x0:x1] == seg_id
+        sub = np.pad(box.astype(np.uint8), 1)
         dist = cv2.distanceTransform(sub, cv2.DIST_L2, 3)[1:-1, 1:-1]
         # Principal axis of the segment for the wrist rotation.
-        m = cv2.moments(mask[y0:y1, x0:x1], binaryImage=True)
+        m = cv2.moments(sub, binaryImage=True)
         axis = 0.5 * np.arctan2(2 * m["mu11"], m["mu20"] - m["mu02"]) if m["m00"] > 0 else 0.0
         peak = np.unravel_index(int(np.argmax(dist)), dist.shape)
         points = [(peak[1] + x0, peak[0] + y0)]
@@ -119,7 +126,6 @@ def propose(
         if inner_v.size and per_segment > 1:
             picks = rng.choice(inner_v.size, size=min(per_segment - 1, inner_v.size), replace=False)
             points += [(int(inner_u[i]) + x0, int(inner_v[i]) + y0) for i in picks]
-        seg_mask = mask.astype(bool)
         retried = any(
             np.hypot(xs - au, ys - av).min() < AVOID_RADIUS_PX for au, av in avoid
         )
@@ -136,14 +142,14 @@ def propose(
             r_px = cup_radius_pixels(gripper.cup_radius_m, z, fx=camera.fx)
             ring_u = cu[:, None] + r_px * np.cos(angles)[None, :]
             ring_v = cv_[:, None] + r_px * np.sin(angles)[None, :]
-            on_seg = _sample(seg_mask, ring_u, ring_v).all(axis=1) & _sample(seg_mask, cu, cv_)
+            on_seg = (_sample(instances, ring_u, ring_v) == seg_id).all(axis=1) & (_sample(instances, cu, cv_) == seg_id)
             if not on_seg.any():
                 continue  # no cup fits on the segment here: not a feasible pick
             active = np.flatnonzero(on_seg)
             ring_d = _sample(depth, ring_u[active], ring_v[active])
             ring_ok = _sample(valid, ring_u[active], ring_v[active])
             ring_rms = float(np.sqrt(np.mean([np.var(r[o]) for r, o in zip(ring_d, ring_ok, strict=True) if o.sum() > 3] or [1e-4])))
-            seg_valid = float(valid[seg_mask].mean())
+            seg_valid = float(valid[y0:y1, x0:x1][box].mean())
             height = max(floor - z, 0.0)
             interior = float(dist[pv - y0, pu - x0] / max(dist.max(), 1.0))
             score = (

@@ -48,51 +48,81 @@ def surface_normals(height: np.ndarray, metres_per_pixel: float) -> np.ndarray:
     return n / np.linalg.norm(n, axis=2, keepdims=True)
 
 
-def _item_tables(items: list[Item]) -> tuple[dict[int, int], np.ndarray, np.ndarray]:
-    index = {it.uid: i + 1 for i, it in enumerate(items)}  # row 0 is the floor/wall
-    props = np.zeros((len(items) + 1, 9), dtype=np.float32)
-    colours = np.zeros((len(items) + 1, 3), dtype=np.float32)
-    for it in items:
-        i = index[it.uid]
-        colours[i] = it.colour
-        props[i] = (it.texture, it.stripes, float(it.transparent), it.u, it.v, np.cos(it.theta),
-                    np.sin(it.theta), float(it.semantic_class), it.seed % 97)
-    return index, props, colours
+_WALL_ROW = -2
+_OUTSIDE_ROW = -1
+
+
+def _item_table(items: list[Item], top: np.ndarray, height: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel row into a table of item properties; row 0 is the tote floor, the last two wall and outside.
+
+    Columns: r, g, b (transparent items already blended with the floor that shows through), fuzz,
+    stripes, u, v, cos, sin, glossy.
+    """
+    table = np.zeros((len(items) + 3, 10), dtype=np.float32)
+    table[0, 0:3] = _FLOOR_COLOUR
+    table[_WALL_ROW, 0:3] = _WALL_COLOUR
+    table[_OUTSIDE_ROW, 0:3] = _OUTSIDE_COLOUR
+    lut = np.zeros(max((it.uid for it in items), default=0) + 2, dtype=np.int32)
+    for i, it in enumerate(items, start=1):
+        lut[it.uid] = i
+        colour = np.array(it.colour, dtype=np.float32)
+        if it.transparent:
+            colour = 0.45 * colour + 0.55 * _FLOOR_COLOUR
+        glossy = it.transparent or it.class_name in ("poly_bag", "bottle")
+        table[i] = (*colour, it.texture, it.stripes, it.u, it.v, np.cos(it.theta), np.sin(it.theta), float(glossy))
+    row = lut[np.clip(top, 0, lut.size - 1)]
+    row[top == 0] = 0
+    row[top < 0] = len(items) + 1
+    row[(top < 0) & (height < 0)] = len(items) + 2
+    return row, np.ascontiguousarray(table.T)
+
+
+_GRIDS: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _grid(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
+    if (h, w) not in _GRIDS:
+        vv, uu = np.mgrid[0:h, 0:w].astype(np.float32)
+        _GRIDS[(h, w)] = (uu, vv)
+    return _GRIDS[(h, w)]
 
 
 def render_rgb(
     truth: ToteRender, items: list[Item], camera: CameraConfig, noise: NoiseConfig, rng: np.random.Generator,
     *, texture_field: np.ndarray,
 ) -> np.ndarray:
-    """The colour image (HxWx3 uint8, RGB)."""
-    index, props, colours = _item_tables(items)
-    top = truth.top_uid
-    lut = np.zeros(max(index, default=0) + 2, dtype=np.int32)
-    for uid, i in index.items():
-        lut[uid] = i
-    row = lut[np.clip(top, 0, None)]
-    row[top <= 0] = 0
-    base = colours[row]
-    base[top == 0] = _FLOOR_COLOUR
-    base[top < 0] = _WALL_COLOUR
-    base[(top < 0) & (truth.height < 0)] = _OUTSIDE_COLOUR
-    p = props[row]
-    h, w = top.shape
-    vv, uu = np.mgrid[0:h, 0:w].astype(np.float32)
-    along = (uu - p[..., 3]) * p[..., 5] + (vv - p[..., 4]) * p[..., 6]
-    # Print and tape: stripes along the item's own axis, at a per-item phase.
-    stripes = p[..., 1] * (np.sin(along * 0.35 + p[..., 8]) > 0.6)
-    fuzz = p[..., 0] * texture_field
-    shade_n = surface_normals(truth.height, camera.metres_per_pixel)
-    lambert = np.clip(shade_n @ _LIGHT, 0, 1)
-    glossy = (p[..., 7] == 2) | (p[..., 7] == 3) | (p[..., 2] > 0)  # film bags, bottles, transparent
-    spec = np.where(glossy, np.clip(lambert, 0, 1) ** 40 * 0.8, 0.0)
-    colour = base * (1.0 - stripes[..., None] * 0.55) + fuzz[..., None]
-    transparent = p[..., 2] > 0
-    colour[transparent] = 0.45 * colour[transparent] + 0.55 * _FLOOR_COLOUR  # the floor shows through
-    img = colour * (0.35 + 0.75 * lambert[..., None]) + spec[..., None]
-    img = img * 255.0 + rng.normal(0.0, noise.rgb_sigma, size=img.shape).astype(np.float32)
-    return np.clip(img, 0, 255).astype(np.uint8)
+    """The colour image (HxWx3 uint8, RGB). Computed per channel on 2-D arrays, which is what is fast."""
+    row, columns = _item_table(items, truth.top_uid, truth.height)
+
+    def per_pixel(k: int) -> np.ndarray:
+        return np.take(columns[k], row)
+
+    uu, vv = _grid(*row.shape)
+    along = (uu - per_pixel(5)) * per_pixel(7) + (vv - per_pixel(6)) * per_pixel(8)
+    # Print and tape: stripes along the item's own axis.
+    darken = 1.0 - 0.55 * per_pixel(4) * (np.sin(along * 0.35) > 0.6)
+    fuzz = per_pixel(3) * texture_field
+    # Lambertian shading from the height-map normal n = (-dh/dx, -dh/dy, 1) / |n|.
+    scale = 1.0 / (8.0 * camera.metres_per_pixel)
+    gx = cv2.Sobel(truth.height, cv2.CV_32F, 1, 0, ksize=3, scale=scale)
+    gy = cv2.Sobel(truth.height, cv2.CV_32F, 0, 1, ksize=3, scale=scale)
+    lambert = np.clip((_LIGHT[2] - gx * _LIGHT[0] - gy * _LIGHT[1]) / np.sqrt(gx * gx + gy * gy + 1.0), 0, 1)
+    l8 = lambert * lambert
+    l8 *= l8
+    l8 *= l8
+    l32 = l8 * l8
+    l32 *= l32
+    spec = per_pixel(9) * (l32 * l8 * (0.8 * 255.0))  # glossy items: lambert ** 40, by squaring
+    shade = (0.35 + 0.75 * lambert) * 255.0
+    # OpenCV's generator is several times faster than numpy's for a full frame; it is seeded from
+    # the cell's own stream, so the frame stays a function of the seed.
+    cv2.setRNGSeed(int(rng.integers(2**31)))
+    channels = []
+    sensor = np.empty(row.shape, dtype=np.float32)
+    for c in range(3):
+        cv2.randn(sensor, 0.0, float(noise.rgb_sigma))
+        channels.append(cv2.convertScaleAbs((per_pixel(c) * darken + fuzz) * shade + spec + sensor))
+    return cv2.merge(channels)
 
 
 def render_depth(
@@ -101,12 +131,13 @@ def render_depth(
     """The depth image (HxW uint16, mm, 0 = invalid)."""
     z = camera.floor_distance_m - truth.height
     sigma = noise.depth_sigma_mm * 1e-3 * (z / camera.floor_distance_m) ** 2
-    z = z + rng.standard_normal(z.shape).astype(np.float32) * sigma
+    z = z + rng.standard_normal(z.shape, dtype=np.float32) * sigma
     valid = np.ones(z.shape, dtype=bool)
     # Holes at depth discontinuities, where structured light or stereo loses the match.
     step = cv2.morphologyEx(truth.height, cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8))
     edges = cv2.dilate((step > 0.012).astype(np.uint8), np.ones((2, 2), np.uint8)).astype(bool)
     valid &= ~(edges & (rng.random(z.shape) < noise.edge_hole_probability))
+    field: np.ndarray | None = None
     for it in items:
         share = noise.transparent_missing if it.transparent else (noise.dark_missing if it.dark else 0.0)
         if share <= 0:
@@ -115,7 +146,8 @@ def render_depth(
         if not on.any():
             continue
         # Missing data comes in blobs, not salt-and-pepper: threshold smooth noise at the wanted share.
-        field = cv2.GaussianBlur(rng.random(z.shape).astype(np.float32), (0, 0), 4)
+        if field is None:
+            field = cv2.GaussianBlur(rng.random(z.shape, dtype=np.float32), (0, 0), 4)
         cut = np.quantile(field[on], share)
         valid &= ~(on & (field <= cut))
     depth_mm = np.where(valid, np.round(z * 1000.0), 0)
