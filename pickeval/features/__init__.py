@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from pickeval.features.augment import CropAugmentation, augment_window, augmented_crops
 from pickeval.features.config import FeatureConfig, FeatureConfigError
-from pickeval.features.crop_table import CROPS_SCHEMA, native_sample
+from pickeval.features.crop_table import CROPS_SCHEMA, decode_crop_row, native_sample
 from pickeval.features.crops import (
     CROP_SET_VERSION,
     CropSet,
@@ -54,6 +54,7 @@ __all__ = [
     "NativeSample",
     "augment_window",
     "augmented_crops",
+    "decode_crop_row",
     "global_window",
     "make_crops",
     "native_sample",

@@ -6,9 +6,9 @@ Columns: ``pick_id``, ``scene_id``, ``crop_set_version``; ``variant`` (``local``
 ``window_y0``, ``window_side``; see :mod:`pickeval.features.crops` for the mapping); ``floor_depth_mm``
 (for :func:`pickeval.features.depth.normalise_depth`); the blobs ``rgb``, ``depth``, ``semantic``,
 ``pick_location`` (decode with :func:`pickeval.schemas.images.decode_image`); ``crop_reason``: why
-blobs are null (e.g. ``missing_rgb``), or null. A data loader selects rows by ``variant``,
-``crop_size`` and ``padding_px``; a row is unique per ``(pick_id, crop_set_version, variant,
-crop_size, padding_px)``.
+blobs are null (e.g. ``missing_rgb``), or null. :func:`decode_crop_row` turns a row into arrays.
+A data loader selects rows by ``variant``, ``crop_size`` and ``padding_px``; a row is unique per
+``(pick_id, crop_set_version, variant, crop_size, padding_px)``.
 """
 
 from __future__ import annotations
@@ -22,17 +22,18 @@ import pyarrow as pa
 from pickeval.features import cups, item
 from pickeval.features.crops import (
     CROP_SET_VERSION,
+    CropSet,
     CropWindow,
     NativeSample,
     global_window,
     make_crops,
     square_window,
 )
-from pickeval.schemas.images import encode_image
+from pickeval.schemas.images import decode_image, encode_image
 from pickeval.schemas.lake import PARTITION_COLUMNS, with_format_version
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Mapping, Sequence
 
     from pickeval.features.config import FeatureConfig
     from pickeval.features.scene import Pick, SceneContext, SceneObservation
@@ -73,6 +74,27 @@ CROPS_SCHEMA: pa.Schema = pa.schema(
     ],
     metadata=CROPS_FILE_SCHEMA.metadata,
 )
+
+
+def decode_crop_row(row: Mapping[str, Any]) -> CropSet | None:
+    """The arrays of one ``crops`` row (as ``Table.to_pylist`` gives it); ``None`` when the row has no
+    crops (see its ``crop_reason``). RGB or depth are ``None`` where the scene lacked them."""
+    if row.get("window_side") is None or row.get("semantic") is None:
+        return None
+
+    def image(name: str) -> np.ndarray | None:
+        blob = row.get(name)
+        return decode_image(blob) if blob is not None else None
+
+    semantic, pick_location = image("semantic"), image("pick_location")
+    assert semantic is not None and pick_location is not None
+    return CropSet(
+        window=CropWindow(int(row["window_x0"]), int(row["window_y0"]), int(row["window_side"])),
+        rgb=image("rgb"),
+        depth=image("depth"),
+        semantic=semantic,
+        pick_location=pick_location,
+    )
 
 
 def crop_key(variant: str, config: FeatureConfig) -> tuple[int, str, int, int]:

@@ -12,7 +12,7 @@ import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 import pytest
 
-from pickeval.features import pipeline
+from pickeval.features import decode_crop_row, pipeline
 from pickeval.features.config import FeatureConfig
 from pickeval.features.lake import LakeReadError
 from pickeval.features.pipeline import plan, run_features
@@ -71,6 +71,10 @@ def test_crops_table_rows_decode(lake: Path) -> None:
     ):
         image = decode_image(row[name])
         assert image.shape == shape and image.dtype == dtype, name
+    crops_of = decode_crop_row(row)
+    assert crops_of is not None and crops_of.window.side == 220
+    assert crops_of.depth is not None and crops_of.depth[48, 48] == 900  # the box top under the centre
+    assert decode_crop_row(next(r for r in rows.values() if r["crop_reason"] == "empty_segment")) is None
     no_depth = [r for r in rows.values() if r["crop_reason"] == "missing_depth"]
     assert len(no_depth) == 1 and no_depth[0]["depth"] is None and no_depth[0]["rgb"] is not None
     # Small row groups: a loader reads a few crops at a time.
