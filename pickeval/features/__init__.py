@@ -7,8 +7,9 @@ and writes two tables beside them, hive-partitioned like ``picks``:
   :mod:`pickeval.features.registry` for names, units and meanings) and ``nan_reason``.
 - ``crops``: one row per pick and crop setting (see :mod:`pickeval.features.crop_table`).
 
-Depth conventions for models are in :mod:`pickeval.features.depth`, crop geometry in
-:mod:`pickeval.features.crops`, augmentation in :mod:`pickeval.features.augment`.
+Depth conventions for models are in :mod:`pickeval.features.depth`, the floor and tote estimate in
+:mod:`pickeval.features.tote`, crop geometry in :mod:`pickeval.features.crops`, augmentation in
+:mod:`pickeval.features.augment`; ``pickeval features --list`` prints the feature table.
 """
 
 from __future__ import annotations

@@ -13,7 +13,8 @@ Modalities (all ``crop_size x crop_size``):
 
 - ``rgb``: ``uint8`` x3, RGB order.
 - ``depth``: ``uint16`` millimetres along the optical axis, ``0`` invalid (see
-  :mod:`pickeval.features.depth` for the floor and :func:`~pickeval.features.depth.normalise_depth`).
+  :mod:`pickeval.features.depth` for :func:`~pickeval.features.depth.normalise_depth` and
+  :mod:`pickeval.features.tote` for the floor).
 - ``semantic``: ``uint8``, semantic class index + 1 of the instance at the pixel, ``0`` background or an
   instance the segments table does not know.
 - ``pick_location``: ``uint8``, ``255`` on a ``pick_square_px`` square centred on the pick point,
