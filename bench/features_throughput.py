@@ -119,8 +119,8 @@ def build_lake(root: Path, scenes: int, *, seed: int = 0) -> None:
                 "approach_y": 0.0,
                 "approach_z": 1.0,
                 "wrist_rotation": float(rng.uniform(-np.pi, np.pi)),
-                "cup_mask": int(rng.integers(1, 32)),
-                "cup_count": len(CUP_X),
+                "cup_mask": (mask := int(rng.integers(1, 32))),
+                "cup_count": mask.bit_count(),  # as the ingest writes it: the activated cups
                 "score": float(rng.random()),
                 "cup_x": CUP_X,
                 "cup_y": CUP_Y,

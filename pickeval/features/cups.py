@@ -26,7 +26,7 @@ _OUTSIDE = -1  # label of footprint pixels outside the image: counted as backgro
 
 def active_cup_indices(pick: Pick) -> np.ndarray:
     """Indices of the activated cups that have logged geometry."""
-    return active_cups(pick.cup_mask, min(pick.cup_count, len(pick.cup_x), len(pick.cup_y)))
+    return active_cups(pick.cup_mask, pick.gripper_cups)
 
 
 def cup_centres(pick: Pick, depth_m: float, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray, float]:

@@ -74,7 +74,7 @@ def pick_features(
             "picker_score": pick.score,
             "approach_angle_deg": float(angle_deg(approach[None], OPTICAL_AXIS)[0]),
             "wrist_rotation_rad": pick.wrist_rotation,
-            "cup_count": float(pick.cup_count),
+            "gripper_cups": float(pick.gripper_cups),
             "active_cups": float(cups.active_cup_indices(pick).size),
         }
     )

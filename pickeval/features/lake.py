@@ -38,7 +38,6 @@ PICK_COLUMNS: tuple[str, ...] = (
     "approach_z",
     "wrist_rotation",
     "cup_mask",
-    "cup_count",
     "score",
     "cup_x",
     "cup_y",

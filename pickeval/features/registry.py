@@ -55,7 +55,7 @@ FEATURES: tuple[Feature, ...] = (
     _f("approach_angle_deg", "deg", "angle", "picker", "angle between the approach and the optical axis"),
     _f("wrist_rotation_rad", "rad", "angle", "picker", "wrist rotation about the optical axis"),
     # --- cups: where the activated cups land ---------------------------------------------------------
-    _f("cup_count", "1", "count", "cups", "cups of the gripper"),
+    _f("gripper_cups", "1", "count", "cups", "cups of the gripper (logged cup positions)"),
     _f("active_cups", "1", "count", "cups", "cups activated by cup_mask"),
     _f(
         "cups_on_target",

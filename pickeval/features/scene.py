@@ -50,7 +50,7 @@ class Pick:
     approach: tuple[float, float, float]  # unit vector into the surface, camera frame
     wrist_rotation: float
     cup_mask: int
-    cup_count: int
+    gripper_cups: int  # cups with logged geometry; cup_mask bits beyond them are ignored
     cup_x: np.ndarray
     cup_y: np.ndarray
     cup_radius: float

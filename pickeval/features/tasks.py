@@ -70,7 +70,6 @@ def pick_from_row(row: dict[str, Any]) -> Pick:
 
     cup_x = np.asarray(row.get("cup_x") or [], dtype=np.float64)
     cup_y = np.asarray(row.get("cup_y") or [], dtype=np.float64)
-    cup_count = row.get("cup_count")
     return Pick(
         pick_id=str(row["pick_id"]),
         scene_id=str(row["scene_id"]),
@@ -81,7 +80,8 @@ def pick_from_row(row: dict[str, Any]) -> Pick:
         approach=(num("approach_x"), num("approach_y"), num("approach_z")),
         wrist_rotation=num("wrist_rotation"),
         cup_mask=int(row.get("cup_mask") or 0),
-        cup_count=int(cup_count) if cup_count is not None else len(cup_x),
+        # The lake's cup_count counts the activated cups; the gripper's cups are its logged positions.
+        gripper_cups=min(len(cup_x), len(cup_y)),
         cup_x=cup_x,
         cup_y=cup_y,
         cup_radius=num("cup_radius"),

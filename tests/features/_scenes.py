@@ -215,7 +215,7 @@ def pick(spec: SceneSpec, k: int = 0) -> Pick:
         approach=(0.0, 0.0, 1.0),
         wrist_rotation=p.wrist_rotation,
         cup_mask=p.cup_mask,
-        cup_count=len(CUP_X),
+        gripper_cups=len(CUP_X),
         cup_x=np.array(CUP_X),
         cup_y=np.array(CUP_Y),
         cup_radius=CUP_RADIUS,
@@ -312,7 +312,7 @@ def write_lake(root: Path, scenes: list[SceneSpec], *, tag: str = "a", date: str
                     "approach_z": 1.0,
                     "wrist_rotation": p.wrist_rotation,
                     "cup_mask": p.cup_mask,
-                    "cup_count": len(CUP_X),
+                    "cup_count": p.cup_mask.bit_count(),  # as the ingest writes it: active cups
                     "score": p.score,
                     "cup_x": list(CUP_X),
                     "cup_y": list(CUP_Y),

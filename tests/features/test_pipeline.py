@@ -223,3 +223,14 @@ def test_an_unforeseen_failure_is_recorded_per_pick(lake: Path, monkeypatch: pyt
     rows = {r["pick_id"]: r for r in _table(lake, "features").to_pylist()}
     assert rows[flat_box().pick_id(0)]["nan_reason"] == "error:ZeroDivisionError"
     assert math.isnan(rows[flat_box().pick_id(0)]["cups_on_target"])
+
+
+def test_cup_count_of_the_lake_counts_active_cups(tmp_path: Path) -> None:
+    # The lake's cup_count is the number of activated cups (1 here), not the gripper's (4).
+    spec = edge_box()
+    spec.picks[0].cup_mask = 0b0010  # cup 1 only: at x = +2 cm, over the box edge
+    lake = write_lake(tmp_path / "lake", [spec])
+    assert _table(lake, "picks")["cup_count"].to_pylist() == [1]
+    run_features(lake, CONFIG.with_options(compute_crops=False))
+    (row,) = _table(lake, "features").to_pylist()
+    assert (row["gripper_cups"], row["active_cups"], row["cups_on_target"]) == (4, 1, 0)

@@ -22,11 +22,13 @@ CONFIG = FeatureConfig(crop_size=96)
 def _simulator() -> bool:
     from pickeval.cli import app
 
-    return any(c.name == "simulate" for c in app.registered_commands)
+    names = {c.name or (c.callback.__name__ if c.callback else None) for c in app.registered_commands}
+    return "simulate" in names
 
 
 def _rows(lake: Path, table: str) -> list[dict[str, Any]]:
-    return ds.dataset(lake / table, format="parquet", partitioning="hive").to_table().to_pylist()
+    dataset = ds.dataset(lake / table, format="parquet", partitioning="hive")
+    return dataset.to_table(columns=["pick_id"]).to_pylist()
 
 
 @pytest.mark.slow
