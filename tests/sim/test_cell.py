@@ -1,0 +1,64 @@
+"""The cell as a sequence of scenes: time, tote changes, determinism."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from datetime import datetime, timezone
+
+import numpy as np
+
+from pickeval.schemas.outcomes import Outcome
+from pickeval.sim.cell import DAY_NS, NS, PickCell
+from pickeval.sim.config import CellConfig, ScheduleConfig
+
+
+def test_stamps_advance_within_shifts_and_span_days() -> None:
+    schedule = ScheduleConfig(cycle_time_s=600.0, cycle_jitter_s=0.0, shift_start_hour=6.0, shift_end_hour=10.0)
+    cell = PickCell(replace(CellConfig(), schedule=schedule), render_colour=False)
+    stamps = [s.stamp_ns for s in cell.run(60)]
+    assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))
+    hours = {datetime.fromtimestamp(t / NS, tz=timezone.utc).hour for t in stamps}
+    assert hours <= {6, 7, 8, 9}
+    assert (stamps[-1] - stamps[0]) > 2 * DAY_NS  # 4 h shifts of 10-minute cycles: 24 scenes a day
+
+
+def test_successful_pick_removes_the_target_and_the_tote_is_refilled() -> None:
+    cell = PickCell(CellConfig(), render_colour=False)
+    refills = 0
+    for scene in cell.run(80):
+        refills += scene.refilled
+        if scene.outcome is Outcome.SUCCESS:
+            assert scene.target_uid not in {it.uid for it in cell.tote.items}
+        assert len(cell.tote.items) >= 1
+    assert refills >= 1
+
+
+def test_attempts_link_to_scenes_and_candidates() -> None:
+    cell = PickCell(CellConfig(), render_colour=False)
+    ids = []
+    for scene in cell.run(10):
+        assert scene.executed is not None and scene.executed in scene.candidates
+        assert scene.executed.target_instance_id in set(scene.segmentation.segment_ids.tolist())
+        assert scene.stamp_ns < scene.attempt_ns < scene.outcome_ns
+        ids.append(scene.attempt_id)
+    assert ids == sorted(set(ids))
+
+
+def test_same_seed_same_scenes_other_seed_other_scenes() -> None:
+    a = [s for s in PickCell(CellConfig(seed=3)).run(3)]
+    b = [s for s in PickCell(CellConfig(seed=3)).run(3)]
+    c = [s for s in PickCell(CellConfig(seed=4)).run(3)]
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(x.rgb, y.rgb) and np.array_equal(x.depth_mm, y.depth_mm)
+        assert x.outcome == y.outcome and x.executed == y.executed
+    assert not np.array_equal(a[0].depth_mm, c[0].depth_mm)
+
+
+def test_observation_shapes_and_encodings() -> None:
+    scene = next(iter(PickCell(CellConfig()).run(1)))
+    assert scene.rgb.shape == (512, 612, 3) and scene.rgb.dtype == np.uint8
+    assert scene.depth_mm.shape == (512, 612) and scene.depth_mm.dtype == np.uint16
+    assert scene.segmentation.instances.dtype == np.uint16
+    valid = scene.depth_mm[scene.depth_mm > 0]
+    assert 900 < np.median(valid) < 1250  # the tote floor is 1.2 m from the camera
+    assert 0.001 < (scene.depth_mm == 0).mean() < 0.2  # holes at edges and on transparent items

@@ -1,0 +1,120 @@
+"""Logs the cell writes open with rosbags' AnyReader and the mcap reader, with the contract's topics."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from rosbags.highlevel import AnyReader
+
+from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
+from pickeval.sim.cell import PickCell
+from pickeval.sim.config import CellConfig
+from pickeval.sim.logwriter import LogWriterError, write_cell_log
+from pickeval.sim.messages import TOPIC_TYPES
+
+SCENES = 4
+CONFIG = replace(CellConfig(cell_id="cell-t"), seed=5)
+
+
+def _write(out: Path, fmt: str, *, scenes: int = SCENES, split_size_mb: float = 512.0, seed: int = 5) -> list[Path]:
+    cfg = replace(CONFIG, seed=seed)
+    return write_cell_log(PickCell(cfg).run(scenes), out, config=cfg, fmt=fmt, split_size_mb=split_size_mb).paths
+
+
+def _read_all(paths: list[Path], fmt: str) -> list[tuple[str, int, bytes]]:
+    store = ros1_typestore() if fmt == "ros1" else ros2_typestore()
+    with AnyReader(paths, default_typestore=store) as reader:
+        return [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()]
+
+
+@pytest.mark.parametrize("fmt", ["ros2-mcap", "ros2-sqlite3", "ros1"])
+def test_topics_counts_and_images(tmp_path: Path, fmt: str) -> None:
+    paths = _write(tmp_path, fmt)
+    store = ros1_typestore() if fmt == "ros1" else ros2_typestore()
+    with AnyReader(paths, default_typestore=store) as reader:
+        topics = {c.topic: c.msgtype for c in reader.connections}
+        assert topics == TOPIC_TYPES
+        counts: dict[str, int] = {}
+        images = {}
+        for conn, _, raw in reader.messages():
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            if conn.msgtype == "sensor_msgs/msg/Image" and conn.topic not in images:
+                images[conn.topic] = reader.deserialize(raw, conn.msgtype)
+    per_scene = [t for t in TOPIC_TYPES if t not in ("/diagnostics", "/tf_static")]
+    assert all(counts[t] == SCENES for t in per_scene), counts
+    assert counts["/tf_static"] == 1 and counts["/diagnostics"] == 1
+    color = images["/camera/color/image_raw"]
+    assert (color.encoding, color.height, color.width, color.step) == ("rgb8", 512, 612, 612 * 3)
+    depth = images["/camera/depth/image_raw"]
+    assert (depth.encoding, depth.step) == ("16UC1", 612 * 2)
+    mm = np.frombuffer(depth.data, dtype=np.uint16).reshape(512, 612)
+    assert 900 < np.median(mm[mm > 0]) < 1250
+    instances = images["/perception/instances"]
+    assert instances.encoding == "16UC1" and np.frombuffer(instances.data, np.uint16).max() > 0
+
+
+def test_mcap_opens_with_the_mcap_reader_with_zstd_chunks(tmp_path: Path) -> None:
+    (bag,) = _write(tmp_path, "ros2-mcap")
+    (storage,) = bag.glob("*.mcap")
+    with storage.open("rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics is not None
+        assert {ch.topic for ch in summary.channels.values()} == set(TOPIC_TYPES)
+        assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
+        total = sum(1 for _ in reader.iter_messages())
+    assert total == summary.statistics.message_count == 11 * SCENES + 2
+
+
+def test_contract_messages_link_scene_attempt_outcome(tmp_path: Path) -> None:
+    paths = _write(tmp_path, "ros2-mcap")
+    with AnyReader(paths, default_typestore=ros2_typestore()) as reader:
+        msgs: dict[str, list] = {}
+        for conn, _, raw in reader.messages():
+            if conn.topic.startswith(("/picking", "/perception/segments", "/camera/color/image")):
+                msgs.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+    capture = [(m.header.stamp.sec, m.header.stamp.nanosec) for m in msgs["/camera/color/image_raw"]]
+    assert [(m.header.stamp.sec, m.header.stamp.nanosec) for m in msgs["/perception/segments"]] == capture
+    for attempt, outcome, cands in zip(msgs["/picking/attempt"], msgs["/picking/outcome"],
+                                       msgs["/picking/candidates"], strict=True):
+        assert (attempt.scene_stamp.sec, attempt.scene_stamp.nanosec) in capture
+        assert outcome.attempt_id == attempt.attempt_id
+        assert attempt.candidate.candidate_index < len(cands.candidates)
+        assert len(attempt.cup_x) == len(CONFIG.gripper.cups)
+        assert outcome.code_name in ("success", "no_pick", "drop_in_tote", "amnesty", "multipick", "mispick", "damage")
+
+
+def test_same_seed_same_messages(tmp_path: Path) -> None:
+    a = _read_all(_write(tmp_path / "a", "ros2-mcap", scenes=2), "ros2-mcap")
+    b = _read_all(_write(tmp_path / "b", "ros2-mcap", scenes=2), "ros2-mcap")
+    c = _read_all(_write(tmp_path / "c", "ros2-mcap", scenes=2, seed=6), "ros2-mcap")
+    assert a == b
+    assert a != c
+
+
+def test_bags_split_between_scenes(tmp_path: Path) -> None:
+    paths = _write(tmp_path, "ros2-mcap", scenes=5, split_size_mb=3.0)
+    assert len(paths) >= 2
+    total: dict[str, int] = {}
+    for path in paths:
+        with AnyReader([path], default_typestore=ros2_typestore()) as reader:
+            per_bag = {c.topic: 0 for c in reader.connections}
+            for conn, _, _ in reader.messages():
+                per_bag[conn.topic] += 1
+        # Every bag holds whole scenes: as many attempts and outcomes as colour images.
+        assert per_bag["/picking/attempt"] == per_bag["/picking/outcome"] == per_bag["/camera/color/image_raw"]
+        for topic, n in per_bag.items():
+            total[topic] = total.get(topic, 0) + n
+    assert total["/camera/color/image_raw"] == 5
+
+
+def test_bad_format_and_existing_bag_are_refused(tmp_path: Path) -> None:
+    with pytest.raises(LogWriterError, match="unknown log format 'ros3'"):
+        write_cell_log(PickCell(CONFIG).run(1), tmp_path, config=CONFIG, fmt="ros3")
+    _write(tmp_path, "ros1", scenes=1)
+    with pytest.raises(LogWriterError, match="exists already"):
+        _write(tmp_path, "ros1", scenes=1)
