@@ -10,19 +10,23 @@ within working shifts, with idle gaps and tote exchanges.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pickeval.schemas.gripper import active_cups
 from pickeval.schemas.outcomes import Outcome
 from pickeval.sim.catalogue import Catalogue, Item
-from pickeval.sim.config import CellConfig
 from pickeval.sim.physics import PickPhysics, evaluate_pick, sample_outcome
 from pickeval.sim.picker import Candidate, choose, propose
 from pickeval.sim.sensors import Segmentation, render_depth, render_rgb, segment
 from pickeval.sim.tote import Tote, ToteGeometry, ToteRender
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
+
+    from pickeval.sim.config import CellConfig
 
 NS = 1_000_000_000
 DAY_NS = 86_400 * NS
@@ -94,7 +98,9 @@ class PickCell:
         self._rng_items, self._rng_sensors, self._rng_picker, self._rng_physics, self._rng_clock = (
             np.random.default_rng(s) for s in streams
         )
-        self.catalogue = Catalogue(config.catalogue.mix, variant=config.catalogue.variant, rng=self._rng_items)
+        self.catalogue = Catalogue(
+            config.catalogue.mix, variant=config.catalogue.variant, rng=self._rng_items
+        )
         self.tote = Tote(ToteGeometry.from_config(config.tote, config.camera), config.camera)
         self.clock = Clock(config, self._rng_clock)
         cam = config.camera
@@ -133,13 +139,22 @@ class PickCell:
         items = self.tote.items_by_uid()
         visible = [items[u] for u in np.unique(truth.top_uid) if u > 0]
         if self.render_colour:
-            rgb = render_rgb(truth, visible, cfg.camera, cfg.noise, self._rng_sensors, texture_field=self._texture)
+            rgb = render_rgb(
+                truth, visible, cfg.camera, cfg.noise, self._rng_sensors, texture_field=self._texture
+            )
         else:
             rgb = np.zeros((cfg.camera.height, cfg.camera.width, 3), dtype=np.uint8)
         depth = render_depth(truth, visible, cfg.camera, cfg.noise, self._rng_sensors)
         seg = segment(truth, visible, cfg.noise, self._rng_sensors)
-        candidates = propose(depth, seg, cfg.camera, cfg.gripper, self._rng_picker,
-                             per_segment=cfg.candidates_per_segment, avoid=list(self._failed_at))
+        candidates = propose(
+            depth,
+            seg,
+            cfg.camera,
+            cfg.gripper,
+            self._rng_picker,
+            per_segment=cfg.candidates_per_segment,
+            avoid=list(self._failed_at),
+        )
         executed = choose(candidates, cfg.policy, self._rng_picker)
         self._attempt_id += 1
         attempt_ns = stamp + int(self._rng_clock.uniform(0.25, 0.45) * NS)  # planning latency
@@ -153,10 +168,17 @@ class PickCell:
             uids = seg.true_uids[k]
             target_uid = max(uids, key=lambda u: truth.footprint_px.get(u, 0))
             physics = evaluate_pick(
-                truth, items, target_uid,
-                pixel_u=executed.pixel_u, pixel_v=executed.pixel_v, wrist_rotation=executed.wrist_rotation,
-                approach=executed.approach, active=active_cups(executed.cup_mask, len(cfg.gripper.cups)),
-                camera=cfg.camera, gripper=cfg.gripper, rng=self._rng_physics,
+                truth,
+                items,
+                target_uid,
+                pixel_u=executed.pixel_u,
+                pixel_v=executed.pixel_v,
+                wrist_rotation=executed.wrist_rotation,
+                approach=executed.approach,
+                active=active_cups(executed.cup_mask, len(cfg.gripper.cups)),
+                camera=cfg.camera,
+                gripper=cfg.gripper,
+                rng=self._rng_physics,
             )
             outcome, lifted = sample_outcome(physics, self._rng_physics)
             duration = float(self._rng_clock.uniform(2.5, 4.0) if outcome is not Outcome.NO_PICK else 1.5)
@@ -165,10 +187,23 @@ class PickCell:
                 self._failed_at.append((executed.pixel_u, executed.pixel_v))
         outcome_ns = attempt_ns + int(duration * NS)
         return Scene(
-            index=index, stamp_ns=stamp, rgb=rgb, depth_mm=depth, segmentation=seg, candidates=candidates,
-            executed=executed, attempt_id=self._attempt_id, attempt_ns=attempt_ns, outcome_ns=outcome_ns,
-            outcome=outcome, lifted_uids=lifted, lifted_instance_ids=_instance_ids(seg, truth, lifted),
-            physics=physics, target_uid=target_uid, refilled=refilled, items_in_tote=len(items),
+            index=index,
+            stamp_ns=stamp,
+            rgb=rgb,
+            depth_mm=depth,
+            segmentation=seg,
+            candidates=candidates,
+            executed=executed,
+            attempt_id=self._attempt_id,
+            attempt_ns=attempt_ns,
+            outcome_ns=outcome_ns,
+            outcome=outcome,
+            lifted_uids=lifted,
+            lifted_instance_ids=_instance_ids(seg, truth, lifted),
+            physics=physics,
+            target_uid=target_uid,
+            refilled=refilled,
+            items_in_tote=len(items),
         )
 
     def _apply(self, outcome: Outcome, target: int, lifted: list[int]) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import tomllib
 from dataclasses import dataclass, field, fields, is_dataclass, replace
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from importlib.resources import files
 from pathlib import Path
 from typing import Any, get_type_hints
@@ -161,7 +161,12 @@ class NoiseConfig:
             if getattr(self, name) < 0:
                 msg = f"noise.{name} must not be negative, got {getattr(self, name)!r}"
                 raise ConfigError(msg)
-        for name in ("edge_hole_probability", "transparent_missing", "dark_missing", "segmentation_error_rate"):
+        for name in (
+            "edge_hole_probability",
+            "transparent_missing",
+            "dark_missing",
+            "segmentation_error_rate",
+        ):
             _unit(getattr(self, name), f"noise.{name}")
         if self.erosion_px < 0 or self.min_segment_px < 1:
             msg = "noise.erosion_px must be >= 0 and noise.min_segment_px >= 1"
@@ -185,7 +190,9 @@ class ScheduleConfig:
         try:
             parsed = datetime.fromisoformat(self.start)
         except ValueError as err:
-            msg = f"schedule.start must be an ISO date-time such as 2026-03-02T06:00:00+00:00, got {self.start!r}"
+            msg = (
+                f"schedule.start must be an ISO date-time like 2026-03-02T06:00:00+00:00, got {self.start!r}"
+            )
             raise ConfigError(msg) from err
         if parsed.tzinfo is None:
             msg = f"schedule.start must carry a time zone (e.g. +00:00), got {self.start!r}"
@@ -201,7 +208,7 @@ class ScheduleConfig:
 
     @property
     def start_ns(self) -> int:
-        parsed = datetime.fromisoformat(self.start).astimezone(timezone.utc)
+        parsed = datetime.fromisoformat(self.start).astimezone(UTC)
         return int(parsed.timestamp()) * 1_000_000_000 + parsed.microsecond * 1000
 
 
@@ -235,7 +242,8 @@ class CellConfig:
         if tote_px_u > self.camera.width - 8 or tote_px_v > self.camera.height - 8:
             msg = (
                 f"tote ({self.tote.length_m} x {self.tote.width_m} m) does not fit the camera's view "
-                f"({self.camera.width} x {self.camera.height} px at {self.camera.metres_per_pixel * 1000:.2f} mm/px); "
+                f"({self.camera.width} x {self.camera.height} px at "
+                f"{self.camera.metres_per_pixel * 1000:.2f} mm/px); "
                 "raise camera.floor_distance_m or shrink the tote"
             )
             raise ConfigError(msg)
@@ -250,7 +258,8 @@ def _build(cls: type, data: dict[str, Any], prefix: str) -> Any:
     unknown = sorted(set(data) - known)
     if unknown:
         where = f"[{prefix}]" if prefix else "the top level"
-        msg = f"unknown field {prefix + '.' if prefix else ''}{unknown[0]} in {where}; known fields: {', '.join(sorted(known))}"
+        name = f"{prefix}.{unknown[0]}" if prefix else unknown[0]
+        msg = f"unknown field {name} in {where}; known fields: {', '.join(sorted(known))}"
         raise ConfigError(msg)
     kwargs: dict[str, Any] = {}
     for name, value in data.items():
@@ -308,7 +317,8 @@ def load_config(path: str | Path) -> CellConfig:
     elif path.name in bundled_configs() and len(path.parts) == 1:
         text = (files("pickeval.sim") / "configs" / path.name).read_text()
     else:
-        msg = f"{path}: no such file, and no bundled configuration of that name (bundled: {', '.join(bundled_configs())})"
+        bundled = ", ".join(bundled_configs())
+        msg = f"{path}: no such file, and no bundled configuration of that name (bundled: {bundled})"
         raise ConfigError(msg)
     try:
         data = tomllib.loads(text)

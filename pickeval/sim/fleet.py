@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pickeval.schemas.outcomes import OUTCOME_NAMES
 from pickeval.sim.cell import PickCell, Scene
-from pickeval.sim.config import CellConfig
 from pickeval.sim.logwriter import WrittenLog, write_cell_log
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
+    from pathlib import Path
+
+    from pickeval.sim.config import CellConfig
 
 
 @dataclass
@@ -50,7 +54,9 @@ def fleet_configs(configs: Sequence[CellConfig], *, cells: int) -> list[CellConf
         if cells == 1:
             out.append(cfg)
             continue
-        out.extend(replace(cfg, cell_id=f"{cfg.cell_id}-{k + 1}", seed=cfg.seed + 1000 * k) for k in range(cells))
+        out.extend(
+            replace(cfg, cell_id=f"{cfg.cell_id}-{k + 1}", seed=cfg.seed + 1000 * k) for k in range(cells)
+        )
     ids = [c.cell_id for c in out]
     if len(set(ids)) != len(ids):
         msg = f"cell ids must be unique in one simulation, got {ids}"
@@ -84,7 +90,8 @@ def simulate_fleet(
             if on_scene is not None:
                 on_scene(cfg, scene)
 
-        summary.log = write_cell_log(PickCell(cfg).run(scenes), out, config=cfg, fmt=fmt,
-                                     split_size_mb=split_size_mb, on_scene=record)
+        summary.log = write_cell_log(
+            PickCell(cfg).run(scenes), out, config=cfg, fmt=fmt, split_size_mb=split_size_mb, on_scene=record
+        )
         summaries.append(summary)
     return summaries

@@ -8,11 +8,9 @@ happen between scenes, so a scene, its attempt and its outcome always share a ba
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
-from pathlib import Path
-from typing import Any
+from datetime import UTC, datetime
+from typing import TYPE_CHECKING, Any
 
 from rosbags.rosbag1 import Writer as Ros1Writer
 from rosbags.rosbag2 import StoragePlugin
@@ -21,8 +19,13 @@ from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
 from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
 from pickeval.sim.cell import NS, Scene
-from pickeval.sim.config import CellConfig
 from pickeval.sim.messages import TOPIC_TYPES, MessageFactory, Record
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Iterable
+    from pathlib import Path
+
+    from pickeval.sim.config import CellConfig
 
 FORMATS = ("ros2-mcap", "ros2-sqlite3", "ros1")
 
@@ -63,7 +66,9 @@ class _Bag:
             topic: self.writer.add_connection(topic, msgtype, typestore=self.store)
             for topic, msgtype in TOPIC_TYPES.items()
         }
-        self.serialize: Callable[[Any, str], Any] = self.store.serialize_ros1 if self.ros1 else self.store.serialize_cdr
+        self.serialize: Callable[[Any, str], Any] = (
+            self.store.serialize_ros1 if self.ros1 else self.store.serialize_cdr
+        )
         self.bytes = 0
 
     def write(self, record: Record) -> None:
@@ -76,7 +81,7 @@ class _Bag:
 
 
 def _bag_name(cell_id: str, stamp_ns: int, index: int, fmt: str) -> str:
-    stamp = datetime.fromtimestamp(stamp_ns / NS, tz=timezone.utc).strftime("%Y%m%dT%H%M%S")
+    stamp = datetime.fromtimestamp(stamp_ns / NS, tz=UTC).strftime("%Y%m%dT%H%M%S")
     return f"{cell_id}_{stamp}_{index}" + (".bag" if fmt == "ros1" else "")
 
 

@@ -9,10 +9,11 @@ import numpy as np
 
 from pickeval.schemas.gripper import active_cups
 from pickeval.sim.cell import NS, Scene
-from pickeval.sim.config import CellConfig
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
+
+    from pickeval.sim.config import CellConfig
 
 COLOR_TOPIC = "/camera/color/image_raw"
 DEPTH_TOPIC = "/camera/depth/image_raw"
@@ -83,8 +84,13 @@ class MessageFactory:
         data = np.ascontiguousarray(array).view(np.uint8).reshape(-1)
         step = data.size // height
         return self.t["sensor_msgs/msg/Image"](
-            header=self.header(ns), height=height, width=width, encoding=encoding, is_bigendian=0,
-            step=step, data=data,
+            header=self.header(ns),
+            height=height,
+            width=width,
+            encoding=encoding,
+            is_bigendian=0,
+            step=step,
+            data=data,
         )
 
     def camera_info(self, ns: int) -> Any:
@@ -92,9 +98,18 @@ class MessageFactory:
         k = np.array([cam.fx, 0, cam.cx, 0, cam.fy, cam.cy, 0, 0, 1], dtype=np.float64)
         r = np.eye(3).reshape(-1)
         p = np.array([cam.fx, 0, cam.cx, 0, 0, cam.fy, cam.cy, 0, 0, 0, 1, 0], dtype=np.float64)
-        roi = self.t["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
-        fields = dict(header=self.header(ns), height=cam.height, width=cam.width, distortion_model="plumb_bob",
-                      binning_x=0, binning_y=0, roi=roi)
+        roi = self.t["sensor_msgs/msg/RegionOfInterest"](
+            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
+        )
+        fields = dict(
+            header=self.header(ns),
+            height=cam.height,
+            width=cam.width,
+            distortion_model="plumb_bob",
+            binning_x=0,
+            binning_y=0,
+            roi=roi,
+        )
         d = np.zeros(5, dtype=np.float64)
         if self.ros1:
             fields.update(D=d, K=k, R=r, P=p)
@@ -106,16 +121,29 @@ class MessageFactory:
         point = self.t["geometry_msgs/msg/Point"](x=c.point[0], y=c.point[1], z=c.point[2])
         approach = self.t["geometry_msgs/msg/Vector3"](x=c.approach[0], y=c.approach[1], z=c.approach[2])
         return self.t["pickeval_msgs/msg/PickCandidate"](
-            candidate_index=c.index, target_instance_id=c.target_instance_id, pixel_u=c.pixel_u,
-            pixel_v=c.pixel_v, point=point, approach=approach, wrist_rotation=c.wrist_rotation,
-            cup_mask=c.cup_mask, score=c.score,
+            candidate_index=c.index,
+            target_instance_id=c.target_instance_id,
+            pixel_u=c.pixel_u,
+            pixel_v=c.pixel_v,
+            point=point,
+            approach=approach,
+            wrist_rotation=c.wrist_rotation,
+            cup_mask=c.cup_mask,
+            score=c.score,
         )
 
-    def transform(self, ns: int, parent: str, child: str, xyz: tuple[float, float, float],
-                  quat: tuple[float, float, float, float]) -> Any:
+    def transform(
+        self,
+        ns: int,
+        parent: str,
+        child: str,
+        xyz: tuple[float, float, float],
+        quat: tuple[float, float, float, float],
+    ) -> Any:
         t = self.t
         return t["geometry_msgs/msg/TransformStamped"](
-            header=self.header(ns, parent), child_frame_id=child,
+            header=self.header(ns, parent),
+            child_frame_id=child,
             transform=t["geometry_msgs/msg/Transform"](
                 translation=t["geometry_msgs/msg/Vector3"](x=xyz[0], y=xyz[1], z=xyz[2]),
                 rotation=t["geometry_msgs/msg/Quaternion"](x=quat[0], y=quat[1], z=quat[2], w=quat[3]),
@@ -124,7 +152,9 @@ class MessageFactory:
 
     def static_transforms(self, ns: int) -> Record:
         cam = self.cfg.camera
-        tf = self.transform(ns, "cell_base", CAMERA_FRAME, (0.0, 0.0, cam.floor_distance_m), (1.0, 0.0, 0.0, 0.0))
+        tf = self.transform(
+            ns, "cell_base", CAMERA_FRAME, (0.0, 0.0, cam.floor_distance_m), (1.0, 0.0, 0.0, 0.0)
+        )
         return Record(TF_STATIC_TOPIC, ns, self.t["tf2_msgs/msg/TFMessage"](transforms=[tf]))
 
     def diagnostics(self, ns: int, scene: Scene) -> Record:
@@ -132,13 +162,22 @@ class MessageFactory:
         level = np.uint8(0) if scene.items_in_tote > 3 else np.uint8(1)
         values = [
             t["diagnostic_msgs/msg/KeyValue"](key="items_in_tote", value=str(scene.items_in_tote)),
-            t["diagnostic_msgs/msg/KeyValue"](key="vacuum_kpa", value=f"{-60.0 - (scene.index % 7) * 0.3:.1f}"),
+            t["diagnostic_msgs/msg/KeyValue"](
+                key="vacuum_kpa", value=f"{-60.0 - (scene.index % 7) * 0.3:.1f}"
+            ),
         ]
         status = t["diagnostic_msgs/msg/DiagnosticStatus"](
-            level=level, name=f"{self.cfg.cell_id}/vacuum", message="ok" if level == 0 else "tote low",
-            hardware_id=self.cfg.cell_id, values=values,
+            level=level,
+            name=f"{self.cfg.cell_id}/vacuum",
+            message="ok" if level == 0 else "tote low",
+            hardware_id=self.cfg.cell_id,
+            values=values,
         )
-        return Record(DIAGNOSTICS_TOPIC, ns, t["diagnostic_msgs/msg/DiagnosticArray"](header=self.header(ns, ""), status=[status]))
+        return Record(
+            DIAGNOSTICS_TOPIC,
+            ns,
+            t["diagnostic_msgs/msg/DiagnosticArray"](header=self.header(ns, ""), status=[status]),
+        )
 
     def scene_records(self, scene: Scene) -> list[Record]:
         """Every message of one scene, in log-time order."""
@@ -150,20 +189,31 @@ class MessageFactory:
             t["pickeval_msgs/msg/Segment"](
                 instance_id=int(i), semantic_class=int(c), confidence=float(conf), pixel_count=int(px)
             )
-            for i, c, conf, px in zip(seg.segment_ids, seg.segment_class, seg.segment_confidence,
-                                      seg.segment_pixels, strict=True)
+            for i, c, conf, px in zip(
+                seg.segment_ids, seg.segment_class, seg.segment_confidence, seg.segment_pixels, strict=True
+            )
         ]
         records = [
             Record(COLOR_TOPIC, s + CAMERA_LATENCY_NS, self.image(s, scene.rgb, "rgb8")),
             Record(DEPTH_TOPIC, s + CAMERA_LATENCY_NS, self.image(s, scene.depth_mm, "16UC1")),
             Record(CAMERA_INFO_TOPIC, s + CAMERA_LATENCY_NS, self.camera_info(s)),
             Record(INSTANCES_TOPIC, s + PERCEPTION_LATENCY_NS, self.image(s, seg.instances, "16UC1")),
-            Record(SEGMENTS_TOPIC, s + PERCEPTION_LATENCY_NS,
-                   t["pickeval_msgs/msg/SegmentArray"](header=self.header(s), cell_id=cfg.cell_id, segments=segments)),
-            Record(CANDIDATES_TOPIC, s + PLANNER_LATENCY_NS,
-                   t["pickeval_msgs/msg/PickCandidateArray"](
-                       header=self.header(s), cell_id=cfg.cell_id,
-                       candidates=[self.candidate(c) for c in scene.candidates])),
+            Record(
+                SEGMENTS_TOPIC,
+                s + PERCEPTION_LATENCY_NS,
+                t["pickeval_msgs/msg/SegmentArray"](
+                    header=self.header(s), cell_id=cfg.cell_id, segments=segments
+                ),
+            ),
+            Record(
+                CANDIDATES_TOPIC,
+                s + PLANNER_LATENCY_NS,
+                t["pickeval_msgs/msg/PickCandidateArray"](
+                    header=self.header(s),
+                    cell_id=cfg.cell_id,
+                    candidates=[self.candidate(c) for c in scene.candidates],
+                ),
+            ),
             Record(HEARTBEAT_TOPIC, s, self.header(s, cfg.cell_id)),
         ]
         if scene.index % 10 == 0:
@@ -171,32 +221,72 @@ class MessageFactory:
         executed = scene.executed
         if executed is not None and scene.outcome is not None and scene.physics is not None:
             cups = np.asarray(cfg.gripper.cups, dtype=np.float32)
-            records.append(Record(ATTEMPT_TOPIC, scene.attempt_ns, t["pickeval_msgs/msg/PickAttempt"](
-                header=self.header(scene.attempt_ns, "cell_base"), cell_id=cfg.cell_id, attempt_id=scene.attempt_id,
-                scene_stamp=self.time(s), policy=cfg.policy, candidate=self.candidate(executed),
-                cup_x=cups[:, 0].copy(), cup_y=cups[:, 1].copy(), cup_radius=cfg.gripper.cup_radius_m,
-            )))
+            records.append(
+                Record(
+                    ATTEMPT_TOPIC,
+                    scene.attempt_ns,
+                    t["pickeval_msgs/msg/PickAttempt"](
+                        header=self.header(scene.attempt_ns, "cell_base"),
+                        cell_id=cfg.cell_id,
+                        attempt_id=scene.attempt_id,
+                        scene_stamp=self.time(s),
+                        policy=cfg.policy,
+                        candidate=self.candidate(executed),
+                        cup_x=cups[:, 0].copy(),
+                        cup_y=cups[:, 1].copy(),
+                        cup_radius=cfg.gripper.cup_radius_m,
+                    ),
+                )
+            )
             half = executed.wrist_rotation / 2
-            tool = self.transform(scene.attempt_ns, CAMERA_FRAME, "tool0", executed.point,
-                                  (0.0, 0.0, float(np.sin(half)), float(np.cos(half))))
-            records.append(Record(TF_TOPIC, scene.attempt_ns + 1_000_000, t["tf2_msgs/msg/TFMessage"](transforms=[tool])))
-            records.append(Record(OUTCOME_TOPIC, scene.outcome_ns, t["pickeval_msgs/msg/PickOutcome"](
-                header=self.header(scene.outcome_ns, "cell_base"), cell_id=cfg.cell_id, attempt_id=scene.attempt_id,
-                code=int(scene.outcome), code_name=scene.outcome.code_name,
-                lifted_instance_ids=np.array(scene.lifted_instance_ids, dtype=np.uint32),
-                duration=float((scene.outcome_ns - scene.attempt_ns) / NS),
-            )))
+            tool = self.transform(
+                scene.attempt_ns,
+                CAMERA_FRAME,
+                "tool0",
+                executed.point,
+                (0.0, 0.0, float(np.sin(half)), float(np.cos(half))),
+            )
+            records.append(
+                Record(TF_TOPIC, scene.attempt_ns + 1_000_000, t["tf2_msgs/msg/TFMessage"](transforms=[tool]))
+            )
+            records.append(
+                Record(
+                    OUTCOME_TOPIC,
+                    scene.outcome_ns,
+                    t["pickeval_msgs/msg/PickOutcome"](
+                        header=self.header(scene.outcome_ns, "cell_base"),
+                        cell_id=cfg.cell_id,
+                        attempt_id=scene.attempt_id,
+                        code=int(scene.outcome),
+                        code_name=scene.outcome.code_name,
+                        lifted_instance_ids=np.array(scene.lifted_instance_ids, dtype=np.uint32),
+                        duration=float((scene.outcome_ns - scene.attempt_ns) / NS),
+                    ),
+                )
+            )
             ph = scene.physics
             active = active_cups(executed.cup_mask, len(cfg.gripper.cups))
             assert len(active) == len(ph.cups)
-            records.append(Record(TRUTH_TOPIC, scene.outcome_ns, t["pickeval_msgs/msg/SimTruth"](
-                header=self.header(scene.outcome_ns, "cell_base"), cell_id=cfg.cell_id, attempt_id=scene.attempt_id,
-                target_item=scene.target_uid,
-                cup_seal=np.array([c.seal for c in ph.cups], dtype=np.float32),
-                cup_item=np.array([max(c.uid, 0) for c in ph.cups], dtype=np.uint32),
-                lift_force=ph.lift_force, required_force=ph.required_force, force_margin=ph.force_margin,
-                torque_margin=ph.torque_margin, lifted_items=np.array(scene.lifted_uids, dtype=np.uint32),
-                p_success=ph.p_success, code_name=scene.outcome.code_name,
-            )))
+            records.append(
+                Record(
+                    TRUTH_TOPIC,
+                    scene.outcome_ns,
+                    t["pickeval_msgs/msg/SimTruth"](
+                        header=self.header(scene.outcome_ns, "cell_base"),
+                        cell_id=cfg.cell_id,
+                        attempt_id=scene.attempt_id,
+                        target_item=scene.target_uid,
+                        cup_seal=np.array([c.seal for c in ph.cups], dtype=np.float32),
+                        cup_item=np.array([max(c.uid, 0) for c in ph.cups], dtype=np.uint32),
+                        lift_force=ph.lift_force,
+                        required_force=ph.required_force,
+                        force_margin=ph.force_margin,
+                        torque_margin=ph.torque_margin,
+                        lifted_items=np.array(scene.lifted_uids, dtype=np.uint32),
+                        p_success=ph.p_success,
+                        code_name=scene.outcome.code_name,
+                    ),
+                )
+            )
         records.sort(key=lambda r: r.log_time_ns)
         return records

@@ -1,4 +1,4 @@
-r"""Suction physics of the synthetic cell: the outcome of a pick, from the true geometry and hidden properties.
+r"""Suction physics of the synthetic cell: a pick's outcome from the true geometry and hidden properties.
 
 The observation (noisy depth, eroded and merged segments) never enters here: the model reads the true
 height map ``h(u, v)``, the true top-most item per pixel and every item's hidden mass ``m``, centre of mass,
@@ -15,7 +15,8 @@ angles. With ``z_j`` the ring heights after removing their best-fit plane (the b
 ``fit = exp(-1e5 (1 - 0.75 c) mean((z_j - mean z)^2))`` (1 mm spread -> 0.90, 3 mm -> 0.41 for rigid
 items); a ring that is not wholly on one item leaks, ``share = exp(-25 (1 - s_item))`` for the share
 ``s_item`` of ring samples on the majority item; a point inside the cup more than 5 mm above the ring
-collides (seal 0); a lip tilted beyond 30 degrees against the approach does not seal. ``seal_i = fit * share * (1 - p)^2`` (leak flow grows with the open area).
+collides (seal 0); a lip tilted beyond 30 degrees against the approach does not seal.
+``seal_i = fit * share * (1 - p)^2`` (leak flow grows with the open area).
 The cup's force is ``F_i = F_cup * seal_i * e_i`` with ``e_i ~ LogNormal(0, 0.1)`` (vacuum variation).
 
 **Lift and load.** Item ``j`` under sealed cups gets ``F_j = sum_i F_i``. It is held down by its weight and
@@ -43,14 +44,17 @@ and success the remainder. The code is sampled from this distribution, so no mod
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pickeval.schemas.gripper import cup_pixels
 from pickeval.schemas.outcomes import Outcome
-from pickeval.sim.catalogue import Item
-from pickeval.sim.config import CameraConfig, GripperConfig
-from pickeval.sim.tote import ToteRender
+
+if TYPE_CHECKING:
+    from pickeval.sim.catalogue import Item
+    from pickeval.sim.config import CameraConfig, GripperConfig
+    from pickeval.sim.tote import ToteRender
 
 G = 9.81
 RING_ANGLES = 48
@@ -93,7 +97,9 @@ class PickPhysics:
 
 def _sample(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     h, w = image.shape[:2]
-    return image[np.clip(np.round(v).astype(np.int64), 0, h - 1), np.clip(np.round(u).astype(np.int64), 0, w - 1)]
+    return image[
+        np.clip(np.round(v).astype(np.int64), 0, h - 1), np.clip(np.round(u).astype(np.int64), 0, w - 1)
+    ]
 
 
 def _plane_residual(
@@ -105,7 +111,9 @@ def _plane_residual(
     resid = z - design @ coef
     # Upward plane normal (-c0, -c1, 1) against the reversed approach (-ax, -ay, az) of the camera frame.
     ax, ay, az = approach
-    cos_tilt = (ax * coef[0] + ay * coef[1] + az) / (np.hypot(np.hypot(coef[0], coef[1]), 1.0) * np.linalg.norm(approach))
+    cos_tilt = (ax * coef[0] + ay * coef[1] + az) / (
+        np.hypot(np.hypot(coef[0], coef[1]), 1.0) * np.linalg.norm(approach)
+    )
     return float(np.mean(resid**2)), float(np.arccos(np.clip(cos_tilt, -1.0, 1.0)))
 
 
@@ -127,8 +135,9 @@ def cup_contacts(
     h0 = float(_sample(truth.height, np.array([pixel_u]), np.array([pixel_v]))[0])
     depth = camera.floor_distance_m - h0
     cups = np.asarray(gripper.cups, dtype=np.float64)[active]
-    cu, cv = cup_pixels(pixel_u, pixel_v, max(depth, 0.1), wrist_rotation, cups[:, 0], cups[:, 1],
-                        fx=1.0 / mpp, fy=1.0 / mpp)
+    cu, cv = cup_pixels(
+        pixel_u, pixel_v, max(depth, 0.1), wrist_rotation, cups[:, 0], cups[:, 1], fx=1.0 / mpp, fy=1.0 / mpp
+    )
     dx, dy = (cu - pixel_u) * mpp, (cv - pixel_v) * mpp
     ax, ay, az = approach
     h_tool = h0 + (ax * dx + ay * dy) / max(az, 0.2)
@@ -168,13 +177,21 @@ def cup_contacts(
                 contact = "sealed"
                 seal = float(fit * np.exp(-25.0 * (1.0 - share)) * (1.0 - item.porosity) ** 2)
         variation = float(rng.lognormal(0.0, 0.1)) if rng is not None else 1.0
-        out.append(CupContact(uid=uid, seal=seal, force=gripper.cup_force_n * seal * variation,
-                              position=(float(dx[i]), float(dy[i])), contact=contact))
+        out.append(
+            CupContact(
+                uid=uid,
+                seal=seal,
+                force=gripper.cup_force_n * seal * variation,
+                position=(float(dx[i]), float(dy[i])),
+                contact=contact,
+            )
+        )
     return out
 
 
-def _torque_margin(item: Item, cups: list[CupContact], pick_xy: tuple[float, float], mpp: float,
-                   radius: float, accel: float) -> float:
+def _torque_margin(
+    item: Item, cups: list[CupContact], pick_xy: tuple[float, float], mpp: float, radius: float, accel: float
+) -> float:
     forces = np.array([c.force for c in cups])
     total = forces.sum()
     if total <= 0:
@@ -207,8 +224,18 @@ def evaluate_pick(
 ) -> PickPhysics:
     """The physics and the outcome distribution of one pick of item ``target``."""
     mpp = camera.metres_per_pixel
-    cups = cup_contacts(truth, items, pixel_u=pixel_u, pixel_v=pixel_v, wrist_rotation=wrist_rotation,
-                        approach=approach, active=active, camera=camera, gripper=gripper, rng=rng)
+    cups = cup_contacts(
+        truth,
+        items,
+        pixel_u=pixel_u,
+        pixel_v=pixel_v,
+        wrist_rotation=wrist_rotation,
+        approach=approach,
+        active=active,
+        camera=camera,
+        gripper=gripper,
+        rng=rng,
+    )
     by_item: dict[int, list[CupContact]] = {}
     for c in cups:
         if c.uid > 0 and c.force > 0.05 * gripper.cup_force_n:
@@ -222,7 +249,10 @@ def evaluate_pick(
         riders = sum(items[x].mass_kg * w for x, w in resting_on.get(uid, []) if x in items)
         return G * (items[uid].mass_kg + 0.5 * riders)
 
-    lift = {uid: float(sigmoid((sum(c.force for c in cs) / load(uid) - 1.0) / 0.15)) for uid, cs in by_item.items()}
+    lift = {
+        uid: float(sigmoid((sum(c.force for c in cs) / load(uid) - 1.0) / 0.15))
+        for uid, cs in by_item.items()
+    }
     target_item = items[target]
     a_target = lift.get(target, 0.0)
     w_other = 1.0 - float(np.prod([1.0 - p for uid, p in lift.items() if uid != target]))
@@ -238,8 +268,12 @@ def evaluate_pick(
     accel = gripper.transport_accel_mps2
     required = target_item.mass_kg * (G + accel)
     force_margin = f_target / required - 1.0
-    torque_dyn = _torque_margin(target_item, target_cups, (pixel_u, pixel_v), mpp, gripper.cup_radius_m, accel)
-    torque_static = _torque_margin(target_item, target_cups, (pixel_u, pixel_v), mpp, gripper.cup_radius_m, 0.0)
+    torque_dyn = _torque_margin(
+        target_item, target_cups, (pixel_u, pixel_v), mpp, gripper.cup_radius_m, accel
+    )
+    torque_static = _torque_margin(
+        target_item, target_cups, (pixel_u, pixel_v), mpp, gripper.cup_radius_m, 0.0
+    )
     q = min(force_margin, torque_dyn)
     q_static = min(f_target / (target_item.mass_kg * G) - 1.0, torque_static)
     p_hold = sigmoid((q + 0.05) / 0.12)
@@ -292,7 +326,9 @@ def sample_outcome(physics: PickPhysics, rng: np.random.Generator) -> tuple[Outc
             return code, [uids[int(rng.choice(len(uids), p=weights / weights.sum()))]]
         return code, []
     if code == Outcome.MULTIPICK:
-        extra = [u for u, pr in {**physics.contact_lift, **physics.riders}.items() if rng.random() < max(pr, 0.05)]
+        extra = [
+            u for u, pr in {**physics.contact_lift, **physics.riders}.items() if rng.random() < max(pr, 0.05)
+        ]
         if not extra:
             pool = {**physics.contact_lift, **physics.riders}
             if pool:

@@ -9,21 +9,26 @@ segment; a point where no cup fits is not proposed. Its hand-made score::
     score = 0.35 * cups_on / n_cups + 0.25 * exp(-ring_rms / 2 mm) + 0.2 * height / max_height
           + 0.1 * confidence + 0.1 * interior - 0.3 * (1 - valid_depth_share)
 
-less ``AVOID_PENALTY`` on an item that just failed, is what the deployed cell ranks by; the ``standard`` policy executes the best candidate, the ``random``
+less ``AVOID_PENALTY`` on an item that just failed, is what the deployed cell ranks by; the
+``standard`` policy executes the best candidate, the ``random``
 policy a uniformly drawn one.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
 from pickeval.schemas.gripper import cup_pixels, cup_radius_pixels
-from pickeval.sim.config import CameraConfig, GripperConfig
-from pickeval.sim.sensors import Segmentation
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from pickeval.sim.config import CameraConfig, GripperConfig
+    from pickeval.sim.sensors import Segmentation
 
 RING_SAMPLES = 16
 AVOID_RADIUS_PX = 12.0
@@ -57,10 +62,6 @@ def _limit_tilt(approach: np.ndarray, max_tilt: float) -> np.ndarray:
     return np.array([approach[0] * scale, approach[1] * scale, np.cos(max_tilt)])
 
 
-def _depth_m(depth_mm: np.ndarray) -> np.ndarray:
-    return depth_mm.astype(np.float32) * 1e-3
-
-
 def _sample(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     h, w = image.shape[:2]
     ui = np.clip(np.round(u).astype(np.int64), 0, w - 1)
@@ -85,12 +86,12 @@ def propose(
     same item over and over.
     """
     instances = segmentation.instances
-    depth = _depth_m(depth_mm)
+    depth = depth_mm.astype(np.float32) * np.float32(1e-3)
     valid = depth_mm > 0
     # Normalised convolution: smooth the valid depth and fill holes from valid neighbours.
     weight = cv2.GaussianBlur(valid.astype(np.float32), (0, 0), NORMAL_SCALE_PX)
-    smooth = cv2.GaussianBlur(np.where(valid, depth, 0).astype(np.float32), (0, 0), NORMAL_SCALE_PX)
-    smooth /= np.maximum(weight, 1e-3)
+    blurred = cv2.GaussianBlur(np.where(valid, depth, 0).astype(np.float32), (0, 0), NORMAL_SCALE_PX)
+    smooth = np.asarray(blurred, dtype=np.float32) / np.maximum(weight, np.float32(1e-3))
     smooth[weight < 1e-3] = 0.0
     mpp_at = smooth / camera.fx  # metres per pixel at each pixel's depth
     gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3) / 8.0 / np.maximum(mpp_at, 1e-6)
@@ -126,9 +127,7 @@ def propose(
         if inner_v.size and per_segment > 1:
             picks = rng.choice(inner_v.size, size=min(per_segment - 1, inner_v.size), replace=False)
             points += [(int(inner_u[i]) + x0, int(inner_v[i]) + y0) for i in picks]
-        retried = any(
-            np.hypot(xs - au, ys - av).min() < AVOID_RADIUS_PX for au, av in avoid
-        )
+        retried = any(np.hypot(xs - au, ys - av).min() < AVOID_RADIUS_PX for au, av in avoid)
         for pu, pv in points:
             z = float(smooth[pv, pu])
             if z <= 0:
@@ -142,13 +141,21 @@ def propose(
             r_px = cup_radius_pixels(gripper.cup_radius_m, z, fx=camera.fx)
             ring_u = cu[:, None] + r_px * np.cos(angles)[None, :]
             ring_v = cv_[:, None] + r_px * np.sin(angles)[None, :]
-            on_seg = (_sample(instances, ring_u, ring_v) == seg_id).all(axis=1) & (_sample(instances, cu, cv_) == seg_id)
+            on_seg = (_sample(instances, ring_u, ring_v) == seg_id).all(axis=1) & (
+                _sample(instances, cu, cv_) == seg_id
+            )
             if not on_seg.any():
                 continue  # no cup fits on the segment here: not a feasible pick
             active = np.flatnonzero(on_seg)
             ring_d = _sample(depth, ring_u[active], ring_v[active])
             ring_ok = _sample(valid, ring_u[active], ring_v[active])
-            ring_rms = float(np.sqrt(np.mean([np.var(r[o]) for r, o in zip(ring_d, ring_ok, strict=True) if o.sum() > 3] or [1e-4])))
+            ring_rms = float(
+                np.sqrt(
+                    np.mean(
+                        [np.var(r[o]) for r, o in zip(ring_d, ring_ok, strict=True) if o.sum() > 3] or [1e-4]
+                    )
+                )
+            )
             seg_valid = float(valid[y0:y1, x0:x1][box].mean())
             height = max(floor - z, 0.0)
             interior = float(dist[pv - y0, pu - x0] / max(dist.max(), 1.0))

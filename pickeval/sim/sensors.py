@@ -13,13 +13,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
-from pickeval.sim.catalogue import Item
-from pickeval.sim.config import CameraConfig, NoiseConfig
-from pickeval.sim.tote import ToteRender
+if TYPE_CHECKING:
+    from pickeval.sim.catalogue import Item
+    from pickeval.sim.config import CameraConfig, NoiseConfig
+    from pickeval.sim.tote import ToteRender
 
 _LIGHT = np.array([0.35, -0.25, 0.9], dtype=np.float32)
 _LIGHT /= np.linalg.norm(_LIGHT)
@@ -69,7 +71,16 @@ def _item_table(items: list[Item], top: np.ndarray, height: np.ndarray) -> tuple
         if it.transparent:
             colour = 0.45 * colour + 0.55 * _FLOOR_COLOUR
         glossy = it.transparent or it.class_name in ("poly_bag", "bottle")
-        table[i] = (*colour, it.texture, it.stripes, it.u, it.v, np.cos(it.theta), np.sin(it.theta), float(glossy))
+        table[i] = (
+            *colour,
+            it.texture,
+            it.stripes,
+            it.u,
+            it.v,
+            np.cos(it.theta),
+            np.sin(it.theta),
+            float(glossy),
+        )
     row = lut[np.clip(top, 0, lut.size - 1)]
     row[top == 0] = 0
     row[top < 0] = len(items) + 1
@@ -88,8 +99,13 @@ def _grid(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def render_rgb(
-    truth: ToteRender, items: list[Item], camera: CameraConfig, noise: NoiseConfig, rng: np.random.Generator,
-    *, texture_field: np.ndarray,
+    truth: ToteRender,
+    items: list[Item],
+    camera: CameraConfig,
+    noise: NoiseConfig,
+    rng: np.random.Generator,
+    *,
+    texture_field: np.ndarray,
 ) -> np.ndarray:
     """The colour image (HxWx3 uint8, RGB). Computed per channel on 2-D arrays, which is what is fast."""
     row, columns = _item_table(items, truth.top_uid, truth.height)
@@ -120,7 +136,7 @@ def render_rgb(
     channels = []
     sensor = np.empty(row.shape, dtype=np.float32)
     for c in range(3):
-        cv2.randn(sensor, 0.0, float(noise.rgb_sigma))
+        cv2.randn(sensor, np.zeros(1), np.full(1, noise.rgb_sigma))
         channels.append(cv2.convertScaleAbs((per_pixel(c) * darken + fuzz) * shade + spec + sensor))
     return cv2.merge(channels)
 
@@ -169,7 +185,11 @@ def segment(
         for uid in list(groups):
             if uid not in groups or rng.random() >= rate / 2:
                 continue
-            ring = cv2.dilate((labels == uid).astype(np.uint8), kernel).astype(bool) & (labels != uid) & (labels > 0)
+            ring = (
+                cv2.dilate((labels == uid).astype(np.uint8), kernel).astype(bool)
+                & (labels != uid)
+                & (labels > 0)
+            )
             neighbours = np.unique(labels[ring])
             if neighbours.size:
                 other = int(neighbours[rng.integers(neighbours.size)])

@@ -9,11 +9,13 @@ point under its footprint; a compliant one sinks in, resting at a lower percenti
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pickeval.sim.catalogue import Item
-from pickeval.sim.config import CameraConfig, ToteConfig
+if TYPE_CHECKING:
+    from pickeval.sim.catalogue import Item
+    from pickeval.sim.config import CameraConfig, ToteConfig
 
 OUTSIDE_HEIGHT_M = -0.03  # the conveyor the tote stands on
 
@@ -41,11 +43,11 @@ class ToteGeometry:
         half_u = tote.length_m / mpp / 2
         half_v = tote.width_m / mpp / 2
         return cls(
-            u0=int(round(camera.cx - half_u)),
-            u1=int(round(camera.cx + half_u)),
-            v0=int(round(camera.cy - half_v)),
-            v1=int(round(camera.cy + half_v)),
-            wall_px=max(2, int(round(tote.wall_thickness_m / mpp))),
+            u0=round(camera.cx - half_u),
+            u1=round(camera.cx + half_u),
+            v0=round(camera.cy - half_v),
+            v1=round(camera.cy + half_v),
+            wall_px=max(2, round(tote.wall_thickness_m / mpp)),
             wall_height_m=tote.wall_height_m,
         )
 
@@ -104,7 +106,7 @@ class Tote:
     def _rest_height(self, item: Item, height: np.ndarray) -> float:
         mask, _ = item.raster(self.camera.metres_per_pixel)
         r = mask.shape[0] // 2
-        cu, cv = int(round(item.u)), int(round(item.v))
+        cu, cv = round(item.u), round(item.v)
         region = height[cv - r : cv + r + 1, cu - r : cu + r + 1]
         if region.shape != mask.shape:
             return np.inf
@@ -131,7 +133,7 @@ class Tote:
         for item in self.items:
             mask, profile = item.raster(mpp)
             r = mask.shape[0] // 2
-            cu, cv = int(round(item.u)), int(round(item.v))
+            cu, cv = round(item.u), round(item.v)
             # Clip the window to the image; items are placed inside the tote so this rarely cuts.
             a0, b0 = max(cv - r, 0), max(cu - r, 0)
             a1, b1 = min(cv + r + 1, cam.height), min(cu + r + 1, cam.width)
