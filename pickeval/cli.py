@@ -41,7 +41,9 @@ def _print_cell_summaries(summaries: list, title: str) -> None:  # list[CellSumm
     table.add_row("scenes", *(str(s.scenes) for s in summaries))
     for code in OUTCOME_NAMES:
         table.add_row(code, *(str(s.outcomes.get(code, 0)) for s in summaries))
-    table.add_row("success:failure", *(f"{s.successes / s.failures:.1f}:1" if s.failures else "-" for s in summaries))
+    table.add_row(
+        "success:failure", *(f"{s.successes / s.failures:.1f}:1" if s.failures else "-" for s in summaries)
+    )
     table.add_row("days spanned", *(f"{(s.last_ns - s.first_ns) / 86_400e9:.2f}" for s in summaries))
     Console().print(table)
 
@@ -50,15 +52,25 @@ def _print_cell_summaries(summaries: list, title: str) -> None:  # list[CellSumm
 def simulate(
     config: Annotated[
         list[str],
-        typer.Option("--config", help="Cell config TOML file, or a bundled one: item-cell.toml, package-cell.toml."),
+        typer.Option(
+            "--config", help="Cell config TOML file, or a bundled one: item-cell.toml, package-cell.toml."
+        ),
     ],
     scenes: Annotated[int, typer.Option("--scenes", min=1, help="Scenes (pick attempts) per cell.")],
     out: Annotated[Path, typer.Option("--out", help="Folder for the logs: OUT/<cell_id>/<bag>.")],
-    fmt: Annotated[str, typer.Option("--format", help="ros2-mcap (zstd chunks), ros2-sqlite3 or ros1.")] = "ros2-mcap",
-    cells: Annotated[int, typer.Option("--cells", min=1, help="Cells per config, each with its own cell_id.")] = 1,
-    policy: Annotated[str | None, typer.Option("--policy", help="Override the policy: standard or random.")] = None,
+    fmt: Annotated[
+        str, typer.Option("--format", help="ros2-mcap (zstd chunks), ros2-sqlite3 or ros1.")
+    ] = "ros2-mcap",
+    cells: Annotated[
+        int, typer.Option("--cells", min=1, help="Cells per config, each with its own cell_id.")
+    ] = 1,
+    policy: Annotated[
+        str | None, typer.Option("--policy", help="Override the policy: standard or random.")
+    ] = None,
     seed: Annotated[int | None, typer.Option("--seed", help="Override the seed of every config.")] = None,
-    split_size_mb: Annotated[float, typer.Option("--split-size-mb", help="Start a new bag past this size.")] = 512.0,
+    split_size_mb: Annotated[
+        float, typer.Option("--split-size-mb", help="Start a new bag past this size.")
+    ] = 512.0,
 ) -> None:
     """Run the synthetic pick cell and write real ROS 1 / ROS 2 / MCAP logs."""
     from dataclasses import replace
@@ -83,8 +95,9 @@ def simulate(
         raise typer.Exit(EXIT_USAGE) from err
     try:
         with scene_progress(len(configs) * scenes) as advance:
-            summaries = simulate_fleet(configs, out, scenes=scenes, fmt=fmt, split_size_mb=split_size_mb,
-                                       on_scene=advance)
+            summaries = simulate_fleet(
+                configs, out, scenes=scenes, fmt=fmt, split_size_mb=split_size_mb, on_scene=advance
+            )
     except LogWriterError as err:
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(EXIT_FAILED) from err
@@ -93,9 +106,9 @@ def simulate(
 
 @app.command()
 def demo(
-    out: Annotated[Path, typer.Option("--out", help="Working folder: logs/ and lake/ are written here.")] = Path(
-        "demo-out"
-    ),
+    out: Annotated[
+        Path, typer.Option("--out", help="Working folder: logs/ and lake/ are written here.")
+    ] = Path("demo-out"),
     scenes: Annotated[int, typer.Option("--scenes", min=1, help="Scenes per cell.")] = 200,
 ) -> None:
     """The main job on the embedded default: simulate two cells, ingest their logs, compute features."""
@@ -116,8 +129,17 @@ def demo(
     typer.echo(f"2/3 ingest {logs} -> {lake}")
     ingest(paths=[logs], lake=lake, topic_map=None, workers=2, engine="local", force=False)
     typer.echo(f"3/3 features of {lake}")
-    features_command(lake=lake, crop_size=96, padding=None, workers=None, config=None, crops=None,
-                     global_view=None, list_features=False)
+    features_command(
+        lake=lake,
+        crop_size=96,
+        padding=None,
+        workers=None,
+        config=None,
+        crops=None,
+        global_view=None,
+        list_features=False,
+    )
+
 
 # --- ingest -----------------------------------------------------------------------------------------
 # (commands `inspect`, `ingest`, `export`)

@@ -126,7 +126,7 @@ class PickCell:
         self._scenes_in_tote += 1
         if self._scenes_in_tote > cfg.tote.scenes_per_tote:
             # Tote exchange: the residual items (often the hard ones) leave with the old tote.
-            self.tote.items.clear()
+            self.tote.clear()
             self._fill(cfg.tote.initial_items)
             self._scenes_in_tote = 1
             self._failed_at.clear()
@@ -219,10 +219,7 @@ class PickCell:
 
     def _nudge(self, uid: int) -> None:
         # A failed suction attempt pushes the item a little.
-        for item in self.tote.items:
-            if item.uid == uid:
-                item.u += float(self._rng_items.normal(0, 2.0))
-                item.v += float(self._rng_items.normal(0, 2.0))
+        self.tote.nudge(uid, float(self._rng_items.normal(0, 2.0)), float(self._rng_items.normal(0, 2.0)))
 
 
 def _instance_ids(seg: Segmentation, truth: ToteRender, uids: list[int]) -> list[int]:

@@ -73,6 +73,7 @@ class Tote:
     geometry: ToteGeometry
     camera: CameraConfig
     items: list[Item] = field(default_factory=list)
+    _canvas: ToteRender | None = field(default=None, repr=False)
 
     def place_randomly(self, item: Item, rng: np.random.Generator) -> None:
         """Give ``item`` a random pose whose footprint lies inside the tote floor."""
@@ -89,19 +90,18 @@ class Tote:
 
     def drop(self, item: Item, rng: np.random.Generator, *, tries: int = 6) -> None:
         """Drop ``item`` into the tote. Items slide into hollows: of a few random poses the lowest wins."""
-        height = self.render().height if self.items and tries > 1 else None
+        canvas = self.render()
         best: tuple[float, float, float] | None = None
         best_rest = np.inf
-        for _ in range(tries if height is not None else 1):
+        for _ in range(tries):
             self.place_randomly(item, rng)
-            if height is None:
-                break
-            rest = self._rest_height(item, height)
+            rest = self._rest_height(item, canvas.height)
             if rest < best_rest:
                 best_rest, best = rest, (item.u, item.v, item.theta)
         if best is not None:
             item.u, item.v, item.theta = best
         self.items.append(item)
+        self._paint(item, canvas)  # a dropped item lands on top: the cached state stays exact
 
     def _rest_height(self, item: Item, height: np.ndarray) -> float:
         mask, _ = item.raster(self.camera.metres_per_pixel)
@@ -113,11 +113,33 @@ class Tote:
         return float(np.percentile(region[mask], _rest_percentile(item)))
 
     def remove(self, uids: set[int]) -> list[Item]:
+        """Take items out; those that rested on them settle when the tote is next rendered."""
         removed = [it for it in self.items if it.uid in uids]
         self.items = [it for it in self.items if it.uid not in uids]
+        self._canvas = None
         return removed
 
+    def clear(self) -> None:
+        self.items = []
+        self._canvas = None
+
+    def nudge(self, uid: int, du: float, dv: float) -> None:
+        for item in self.items:
+            if item.uid == uid:
+                item.u += du
+                item.v += dv
+        self._canvas = None
+
     def render(self) -> ToteRender:
+        """The true state: cached while items are only added, rebuilt in drop order after any removal."""
+        if self._canvas is None:
+            canvas = self._empty()
+            for item in self.items:
+                self._paint(item, canvas)
+            self._canvas = canvas
+        return self._canvas
+
+    def _empty(self) -> ToteRender:
         cam = self.camera
         g = self.geometry
         height = np.full((cam.height, cam.width), OUTSIDE_HEIGHT_M, dtype=np.float32)
@@ -126,37 +148,36 @@ class Tote:
         height[g.v0 - w : g.v1 + w, g.u0 - w : g.u1 + w] = g.wall_height_m
         height[g.v0 : g.v1, g.u0 : g.u1] = 0.0
         top[g.v0 : g.v1, g.u0 : g.u1] = 0
-        base: dict[int, float] = {}
-        support: dict[int, dict[int, float]] = {}
-        footprint: dict[int, int] = {}
-        mpp = cam.metres_per_pixel
-        for item in self.items:
-            mask, profile = item.raster(mpp)
-            r = mask.shape[0] // 2
-            cu, cv = round(item.u), round(item.v)
-            # Clip the window to the image; items are placed inside the tote so this rarely cuts.
-            a0, b0 = max(cv - r, 0), max(cu - r, 0)
-            a1, b1 = min(cv + r + 1, cam.height), min(cu + r + 1, cam.width)
-            m = mask[a0 - (cv - r) : a1 - (cv - r), b0 - (cu - r) : b1 - (cu - r)]
-            p = profile[a0 - (cv - r) : a1 - (cv - r), b0 - (cu - r) : b1 - (cu - r)]
-            region = height[a0:a1, b0:b1]
-            region_top = top[a0:a1, b0:b1]
-            under = region[m]
-            if under.size == 0:
-                continue
-            # Compliant items drape over what is below them instead of resting on its highest point.
-            rest = max(float(np.percentile(under, _rest_percentile(item))), 0.0)
-            touching = m & (region >= rest - 0.008)
-            ids, counts = np.unique(region_top[touching], return_counts=True)
-            total = max(int(counts.sum()), 1)
-            support[item.uid] = {int(i): c / total for i, c in zip(ids, counts, strict=True) if i > 0}
-            new_top = rest + p
-            upd = m & (new_top > region)
-            region[upd] = new_top[upd]
-            region_top[upd] = item.uid
-            base[item.uid] = rest
-            footprint[item.uid] = int(m.sum())
-        return ToteRender(height=height, top_uid=top, base=base, support=support, footprint_px=footprint)
+        return ToteRender(height=height, top_uid=top, base={}, support={}, footprint_px={})
+
+    def _paint(self, item: Item, canvas: ToteRender) -> None:
+        """Let ``item`` come to rest on ``canvas`` and draw it there."""
+        cam = self.camera
+        mask, profile = item.raster(cam.metres_per_pixel)
+        r = mask.shape[0] // 2
+        cu, cv = round(item.u), round(item.v)
+        # Clip the window to the image; items are placed inside the tote so this rarely cuts.
+        a0, b0 = max(cv - r, 0), max(cu - r, 0)
+        a1, b1 = min(cv + r + 1, cam.height), min(cu + r + 1, cam.width)
+        m = mask[a0 - (cv - r) : a1 - (cv - r), b0 - (cu - r) : b1 - (cu - r)]
+        p = profile[a0 - (cv - r) : a1 - (cv - r), b0 - (cu - r) : b1 - (cu - r)]
+        region = canvas.height[a0:a1, b0:b1]
+        region_top = canvas.top_uid[a0:a1, b0:b1]
+        under = region[m]
+        if under.size == 0:
+            return
+        # Compliant items drape over what is below them instead of resting on its highest point.
+        rest = max(float(np.percentile(under, _rest_percentile(item))), 0.0)
+        touching = m & (region >= rest - 0.008)
+        ids, counts = np.unique(region_top[touching], return_counts=True)
+        total = max(int(counts.sum()), 1)
+        canvas.support[item.uid] = {int(i): c / total for i, c in zip(ids, counts, strict=True) if i > 0}
+        new_top = rest + p
+        upd = m & (new_top > region)
+        region[upd] = new_top[upd]
+        region_top[upd] = item.uid
+        canvas.base[item.uid] = rest
+        canvas.footprint_px[item.uid] = int(m.sum())
 
     def items_by_uid(self) -> dict[int, Item]:
         return {it.uid: it for it in self.items}

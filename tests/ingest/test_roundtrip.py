@@ -102,12 +102,6 @@ def test_parallel_engines_build_the_same_lake_as_one_worker(tmp_path: Path, engi
 
 
 # --- the synthetic cell -----------------------------------------------------------------------------
-def _simulator() -> bool:
-    from pickeval.cli import app
-
-    return any(c.name == "simulate" for c in app.registered_commands)
-
-
 def _bare(paths: list[Path]) -> dict[str, Any]:
     """What one cell's log holds, read with rosbags alone: capture stamps, candidates, attempts, outcomes."""
     stamps: set[int] = set()
@@ -134,7 +128,6 @@ def _bare(paths: list[Path]) -> dict[str, Any]:
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not _simulator(), reason="the synthetic cell (`pickeval simulate`) is not available")
 @pytest.mark.parametrize("fmt", FORMATS)
 def test_the_synthetic_cell_round_trips(tmp_path: Path, fmt: str) -> None:
     out = tmp_path / "sim"

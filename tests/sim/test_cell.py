@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import replace
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 
 import numpy as np
 
@@ -13,11 +14,13 @@ from pickeval.sim.config import CellConfig, ScheduleConfig
 
 
 def test_stamps_advance_within_shifts_and_span_days() -> None:
-    schedule = ScheduleConfig(cycle_time_s=600.0, cycle_jitter_s=0.0, shift_start_hour=6.0, shift_end_hour=10.0)
+    schedule = ScheduleConfig(
+        cycle_time_s=600.0, cycle_jitter_s=0.0, shift_start_hour=6.0, shift_end_hour=10.0
+    )
     cell = PickCell(replace(CellConfig(), schedule=schedule), render_colour=False)
     stamps = [s.stamp_ns for s in cell.run(60)]
-    assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False))
-    hours = {datetime.fromtimestamp(t / NS, tz=timezone.utc).hour for t in stamps}
+    assert all(b > a for a, b in itertools.pairwise(stamps))
+    hours = {datetime.fromtimestamp(t / NS, tz=UTC).hour for t in stamps}
     assert hours <= {6, 7, 8, 9}
     assert (stamps[-1] - stamps[0]) > 2 * DAY_NS  # 4 h shifts of 10-minute cycles: 24 scenes a day
 

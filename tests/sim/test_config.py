@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 
 from pickeval.sim.config import CellConfig, ConfigError, bundled_configs, config_from_dict, load_config
+
+if TYPE_CHECKING:
+    from pathlib import Path
 
 
 @pytest.mark.parametrize("name", ["item-cell.toml", "package-cell.toml"])
@@ -60,7 +63,7 @@ def test_tote_must_fit_the_view() -> None:
 
 
 def test_missing_file_lists_bundled_configs(tmp_path: Path) -> None:
-    with pytest.raises(ConfigError, match="bundled: item-cell.toml, package-cell.toml"):
+    with pytest.raises(ConfigError, match=r"bundled: item-cell\.toml, package-cell\.toml"):
         load_config(tmp_path / "nope.toml")
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
@@ -16,13 +16,20 @@ from pickeval.sim.config import CellConfig
 from pickeval.sim.logwriter import LogWriterError, write_cell_log
 from pickeval.sim.messages import TOPIC_TYPES
 
+if TYPE_CHECKING:
+    from pathlib import Path
+
 SCENES = 4
 CONFIG = replace(CellConfig(cell_id="cell-t"), seed=5)
 
 
-def _write(out: Path, fmt: str, *, scenes: int = SCENES, split_size_mb: float = 512.0, seed: int = 5) -> list[Path]:
+def _write(
+    out: Path, fmt: str, *, scenes: int = SCENES, split_size_mb: float = 512.0, seed: int = 5
+) -> list[Path]:
     cfg = replace(CONFIG, seed=seed)
-    return write_cell_log(PickCell(cfg).run(scenes), out, config=cfg, fmt=fmt, split_size_mb=split_size_mb).paths
+    return write_cell_log(
+        PickCell(cfg).run(scenes), out, config=cfg, fmt=fmt, split_size_mb=split_size_mb
+    ).paths
 
 
 def _read_all(paths: list[Path], fmt: str) -> list[tuple[str, int, bytes]]:
@@ -79,13 +86,22 @@ def test_contract_messages_link_scene_attempt_outcome(tmp_path: Path) -> None:
                 msgs.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
     capture = [(m.header.stamp.sec, m.header.stamp.nanosec) for m in msgs["/camera/color/image_raw"]]
     assert [(m.header.stamp.sec, m.header.stamp.nanosec) for m in msgs["/perception/segments"]] == capture
-    for attempt, outcome, cands in zip(msgs["/picking/attempt"], msgs["/picking/outcome"],
-                                       msgs["/picking/candidates"], strict=True):
+    for attempt, outcome, cands in zip(
+        msgs["/picking/attempt"], msgs["/picking/outcome"], msgs["/picking/candidates"], strict=True
+    ):
         assert (attempt.scene_stamp.sec, attempt.scene_stamp.nanosec) in capture
         assert outcome.attempt_id == attempt.attempt_id
         assert attempt.candidate.candidate_index < len(cands.candidates)
         assert len(attempt.cup_x) == len(CONFIG.gripper.cups)
-        assert outcome.code_name in ("success", "no_pick", "drop_in_tote", "amnesty", "multipick", "mispick", "damage")
+        assert outcome.code_name in (
+            "success",
+            "no_pick",
+            "drop_in_tote",
+            "amnesty",
+            "multipick",
+            "mispick",
+            "damage",
+        )
 
 
 def test_same_seed_same_messages(tmp_path: Path) -> None:
@@ -106,7 +122,9 @@ def test_bags_split_between_scenes(tmp_path: Path) -> None:
             for conn, _, _ in reader.messages():
                 per_bag[conn.topic] += 1
         # Every bag holds whole scenes: as many attempts and outcomes as colour images.
-        assert per_bag["/picking/attempt"] == per_bag["/picking/outcome"] == per_bag["/camera/color/image_raw"]
+        assert (
+            per_bag["/picking/attempt"] == per_bag["/picking/outcome"] == per_bag["/camera/color/image_raw"]
+        )
         for topic, n in per_bag.items():
             total[topic] = total.get(topic, 0) + n
     assert total["/camera/color/image_raw"] == 5

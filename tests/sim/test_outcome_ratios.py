@@ -28,7 +28,9 @@ SETTINGS = {
 def _run(setting: str) -> Counter[str]:
     config_name, policy, _ = SETTINGS[setting]
     cfg = replace(load_config(config_name), policy=policy, seed=20260312)
-    return Counter(s.outcome.code_name for s in PickCell(cfg, render_colour=False).run(SCENES) if s.outcome is not None)
+    return Counter(
+        s.outcome.code_name for s in PickCell(cfg, render_colour=False).run(SCENES) if s.outcome is not None
+    )
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +47,9 @@ def test_failure_share_matches_target(outcomes: dict[str, Counter[str]], setting
     n = sum(counts.values())
     share = 1 - counts["success"] / n
     tolerance = 3 * (target * (1 - target) / n) ** 0.5 + 0.01
-    assert abs(share - target) < tolerance, f"{setting}: failure share {share:.3f}, target {target:.3f}, {counts}"
+    assert abs(share - target) < tolerance, (
+        f"{setting}: failure share {share:.3f}, target {target:.3f}, {counts}"
+    )
 
 
 @pytest.mark.slow

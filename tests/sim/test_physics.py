@@ -69,8 +69,17 @@ def test_heavy_item_on_two_cups_far_from_its_centre_of_mass_drops() -> None:
 def test_item_lying_on_the_target_makes_a_multipick_more_likely() -> None:
     target = item(1, u=CX, v=CY, length=0.26, width=0.18, height=0.05)
     # A thin envelope resting wholly on the target's far end, clear of the gripper.
-    on_top = item(2, u=CX + 0.085 / MPP, v=CY, length=0.08, width=0.1, height=0.01, mass=0.1, cls="envelope",
-                  compliance=0.6)
+    on_top = item(
+        2,
+        u=CX + 0.085 / MPP,
+        v=CY,
+        length=0.08,
+        width=0.1,
+        height=0.01,
+        mass=0.1,
+        cls="envelope",
+        compliance=0.6,
+    )
     alone = pick(*tote(target), 1, u=CX - 0.03 / MPP, v=CY)
     truth, items = tote(target, on_top)
     assert 1 in truth.support[2]
