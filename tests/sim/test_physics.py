@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pickeval.schemas.outcomes import Outcome
-from tests.sim._scenes import CONFIG, MPP, item, pick, tote
+from ._scenes import CONFIG, MPP, item, pick, tote
 
 CX, CY = CONFIG.camera.cx, CONFIG.camera.cy
 
