@@ -18,6 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import cv2
 from rich.console import Console
 from rich.table import Table
 
@@ -40,6 +41,7 @@ def main() -> None:
     args = parser.parse_args()
     formats = args.formats or ["ros2-mcap"]
     cfg = load_config(args.config)
+    cv2.setNumThreads(1)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core, as the goal is stated
 

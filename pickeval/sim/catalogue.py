@@ -42,7 +42,9 @@ class Item:
     u: float = 0.0
     v: float = 0.0
     theta: float = 0.0
-    _cache: dict[tuple[float, float], tuple[np.ndarray, np.ndarray]] = field(default_factory=dict, repr=False)
+    _cache: dict[tuple[float, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = field(
+        default_factory=dict, repr=False
+    )
 
     @property
     def class_name(self) -> str:
@@ -53,8 +55,9 @@ class Item:
         r, g, b = self.colour
         return 0.2126 * r + 0.7152 * g + 0.0722 * b < 0.12
 
-    def raster(self, metres_per_pixel: float) -> tuple[np.ndarray, np.ndarray]:
-        """Footprint mask and top-surface profile (m above the item's base), in a window centred on it."""
+    def raster(self, metres_per_pixel: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Footprint mask, top-surface profile (m above the item's base) and print shade (0..1 darkening
+        of tape and print stripes along the item's axis), in a window centred on the item."""
         key = (round(self.theta, 6), metres_per_pixel)
         if key not in self._cache:
             self._cache.clear()
@@ -77,7 +80,7 @@ def _smooth_noise(shape: tuple[int, int], cells: int, rng: np.random.Generator) 
     return cv2.resize(coarse, (shape[1], shape[0]), interpolation=cv2.INTER_CUBIC).clip(-1, 1)
 
 
-def _rasterise(item: Item, mpp: float) -> tuple[np.ndarray, np.ndarray]:
+def _rasterise(item: Item, mpp: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     half_l = item.length_m / 2 / mpp
     half_w = item.width_m / 2 / mpp
     radius = int(np.ceil(np.hypot(half_l, half_w))) + 2
@@ -119,7 +122,13 @@ def _rasterise(item: Item, mpp: float) -> tuple[np.ndarray, np.ndarray]:
         profile = h * (0.35 + 0.65 * dome)
     profile = profile + item.roughness_m * bumps
     profile = np.where(mask, np.clip(profile, 0.002, None), 0.0).astype(np.float32)
-    return mask, profile
+    phase = (item.seed % 97) * 0.1
+    shade = (
+        (item.stripes * (np.sin(a * 0.35 + phase) > 0.6)).astype(np.float32)
+        if item.stripes
+        else np.zeros_like(a)
+    )
+    return mask, profile, shade
 
 
 # Per class: shape, size ranges (m), density or mass range, hidden property ranges, look.

@@ -137,7 +137,8 @@ class PickCell:
         stamp = self.clock.cycle()
         truth = self.tote.render()
         items = self.tote.items_by_uid()
-        visible = [items[u] for u in np.unique(truth.top_uid) if u > 0]
+        seen = np.flatnonzero(np.bincount(np.clip(truth.top_uid, 0, None).ravel()))
+        visible = [items[int(u)] for u in seen if u > 0]
         if self.render_colour:
             rgb = render_rgb(
                 truth, visible, cfg.camera, cfg.noise, self._rng_sensors, texture_field=self._texture

@@ -34,7 +34,7 @@ RING_SAMPLES = 16
 AVOID_RADIUS_PX = 12.0
 AVOID_PENALTY = 0.4
 MAX_TILT_RAD = float(np.radians(25.0))
-NORMAL_SCALE_PX = 4.0  # smoothing of the depth before normals: about half a cup radius
+NORMAL_SCALE_PX = 3.7  # smoothing of the depth before normals (two 9 px box passes): half a cup radius
 
 
 @dataclass(frozen=True)
@@ -60,6 +60,22 @@ def _limit_tilt(approach: np.ndarray, max_tilt: float) -> np.ndarray:
         return approach
     scale = np.sin(max_tilt) / lateral
     return np.array([approach[0] * scale, approach[1] * scale, np.cos(max_tilt)])
+
+
+def _smooth(image: np.ndarray) -> np.ndarray:
+    """Two passes of a 9 px box filter: close to a Gaussian of ``NORMAL_SCALE_PX``, at far less cost."""
+    once = cv2.boxFilter(image, -1, (9, 9), borderType=cv2.BORDER_REPLICATE)
+    return np.asarray(cv2.boxFilter(once, -1, (9, 9), borderType=cv2.BORDER_REPLICATE), dtype=np.float32)
+
+
+def _gradient(smooth: np.ndarray, u: int, v: int, metres_per_pixel: float) -> tuple[float, float]:
+    """Central differences over 2 px of the smoothed depth: ``(dz/dX, dz/dY)`` at one pixel."""
+    h, w = smooth.shape
+    u0, u1 = max(u - 2, 0), min(u + 2, w - 1)
+    v0, v1 = max(v - 2, 0), min(v + 2, h - 1)
+    gx = (smooth[v, u1] - smooth[v, u0]) / max(u1 - u0, 1) / metres_per_pixel
+    gy = (smooth[v1, u] - smooth[v0, u]) / max(v1 - v0, 1) / metres_per_pixel
+    return float(gx), float(gy)
 
 
 def _sample(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -89,17 +105,14 @@ def propose(
     depth = depth_mm.astype(np.float32) * np.float32(1e-3)
     valid = depth_mm > 0
     # Normalised convolution: smooth the valid depth and fill holes from valid neighbours.
-    weight = cv2.GaussianBlur(valid.astype(np.float32), (0, 0), NORMAL_SCALE_PX)
-    blurred = cv2.GaussianBlur(np.where(valid, depth, 0).astype(np.float32), (0, 0), NORMAL_SCALE_PX)
-    smooth = np.asarray(blurred, dtype=np.float32) / np.maximum(weight, np.float32(1e-3))
+    weight = _smooth(valid.astype(np.float32))
+    smooth = _smooth(np.where(valid, depth, 0).astype(np.float32)) / np.maximum(weight, np.float32(1e-3))
     smooth[weight < 1e-3] = 0.0
-    mpp_at = smooth / camera.fx  # metres per pixel at each pixel's depth
-    gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3) / 8.0 / np.maximum(mpp_at, 1e-6)
-    gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3) / 8.0 / np.maximum(mpp_at, 1e-6)
     cup_xy = np.asarray(gripper.cups, dtype=np.float64)
     n_cups = cup_xy.shape[0]
     valid_floor = depth[valid]
-    floor = float(np.percentile(valid_floor, 99)) if valid_floor.size else camera.floor_distance_m
+    # The floor is the far end of the valid depth; a strided sample estimates the percentile as well.
+    floor = float(np.percentile(valid_floor[::7], 99)) if valid_floor.size else camera.floor_distance_m
     max_height = 0.25
     angles = np.linspace(0, 2 * np.pi, RING_SAMPLES, endpoint=False)
     out: list[Candidate] = []
@@ -133,7 +146,8 @@ def propose(
             if z <= 0:
                 continue
             # Outward normal of the surface z(X, Y) is (dz/dX, dz/dY, -1); the approach goes into it.
-            approach = np.array([-gx[pv, pu], -gy[pv, pu], 1.0])
+            gx, gy = _gradient(smooth, pu, pv, z / camera.fx)
+            approach = np.array([-gx, -gy, 1.0])
             approach /= np.linalg.norm(approach)
             approach = _limit_tilt(approach, MAX_TILT_RAD)
             rotation = float(axis + (np.pi / 2 if rng.random() < 0.2 else 0.0))

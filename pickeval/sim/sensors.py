@@ -57,10 +57,9 @@ _OUTSIDE_ROW = -1
 def _item_table(items: list[Item], top: np.ndarray, height: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-pixel row into a table of item properties; row 0 is the tote floor, the last two wall and outside.
 
-    Columns: r, g, b (transparent items already blended with the floor that shows through), fuzz,
-    stripes, u, v, cos, sin, glossy.
+    Columns: r, g, b (transparent items already blended with the floor that shows through), fuzz, glossy.
     """
-    table = np.zeros((len(items) + 3, 10), dtype=np.float32)
+    table = np.zeros((len(items) + 3, 5), dtype=np.float32)
     table[0, 0:3] = _FLOOR_COLOUR
     table[_WALL_ROW, 0:3] = _WALL_COLOUR
     table[_OUTSIDE_ROW, 0:3] = _OUTSIDE_COLOUR
@@ -71,31 +70,12 @@ def _item_table(items: list[Item], top: np.ndarray, height: np.ndarray) -> tuple
         if it.transparent:
             colour = 0.45 * colour + 0.55 * _FLOOR_COLOUR
         glossy = it.transparent or it.class_name in ("poly_bag", "bottle")
-        table[i] = (
-            *colour,
-            it.texture,
-            it.stripes,
-            it.u,
-            it.v,
-            np.cos(it.theta),
-            np.sin(it.theta),
-            float(glossy),
-        )
+        table[i] = (*colour, it.texture, float(glossy))
     row = lut[np.clip(top, 0, lut.size - 1)]
     row[top == 0] = 0
     row[top < 0] = len(items) + 1
     row[(top < 0) & (height < 0)] = len(items) + 2
     return row, np.ascontiguousarray(table.T)
-
-
-_GRIDS: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
-
-
-def _grid(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:
-    if (h, w) not in _GRIDS:
-        vv, uu = np.mgrid[0:h, 0:w].astype(np.float32)
-        _GRIDS[(h, w)] = (uu, vv)
-    return _GRIDS[(h, w)]
 
 
 def render_rgb(
@@ -113,10 +93,7 @@ def render_rgb(
     def per_pixel(k: int) -> np.ndarray:
         return np.take(columns[k], row)
 
-    uu, vv = _grid(*row.shape)
-    along = (uu - per_pixel(5)) * per_pixel(7) + (vv - per_pixel(6)) * per_pixel(8)
-    # Print and tape: stripes along the item's own axis.
-    darken = 1.0 - 0.55 * per_pixel(4) * (np.sin(along * 0.35) > 0.6)
+    darken = 1.0 - 0.55 * truth.print_shade  # print and tape, painted with the items
     fuzz = per_pixel(3) * texture_field
     # Lambertian shading from the height-map normal n = (-dh/dx, -dh/dy, 1) / |n|.
     scale = 1.0 / (8.0 * camera.metres_per_pixel)
@@ -128,7 +105,7 @@ def render_rgb(
     l8 *= l8
     l32 = l8 * l8
     l32 *= l32
-    spec = per_pixel(9) * (l32 * l8 * (0.8 * 255.0))  # glossy items: lambert ** 40, by squaring
+    spec = per_pixel(4) * (l32 * l8 * (0.8 * 255.0))  # glossy items: lambert ** 40, by squaring
     shade = (0.35 + 0.75 * lambert) * 255.0
     # OpenCV's generator is several times faster than numpy's for a full frame; it is seeded from
     # the cell's own stream, so the frame stays a function of the seed.
@@ -146,13 +123,19 @@ def render_depth(
 ) -> np.ndarray:
     """The depth image (HxW uint16, mm, 0 = invalid)."""
     z = camera.floor_distance_m - truth.height
-    sigma = noise.depth_sigma_mm * 1e-3 * (z / camera.floor_distance_m) ** 2
-    z = z + rng.standard_normal(z.shape, dtype=np.float32) * sigma
+    relative = z * np.float32(1.0 / camera.floor_distance_m)
+    # Unit-variance noise from OpenCV's generator (seeded from the cell's stream), scaled per pixel.
+    cv2.setRNGSeed(int(rng.integers(2**31)))
+    unit = np.empty(z.shape, dtype=np.float32)
+    cv2.randn(unit, np.zeros(1), np.ones(1))
+    z = z + unit * (relative * relative * np.float32(noise.depth_sigma_mm * 1e-3))
     valid = np.ones(z.shape, dtype=bool)
     # Holes at depth discontinuities, where structured light or stereo loses the match.
     step = cv2.morphologyEx(truth.height, cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8))
-    edges = cv2.dilate((step > 0.012).astype(np.uint8), np.ones((2, 2), np.uint8)).astype(bool)
-    valid &= ~(edges & (rng.random(z.shape) < noise.edge_hole_probability))
+    edges = cv2.dilate((step > 0.012).astype(np.uint8), np.ones((2, 2), np.uint8))
+    edge_v, edge_u = np.nonzero(edges)
+    lost = rng.random(edge_v.size) < noise.edge_hole_probability
+    valid[edge_v[lost], edge_u[lost]] = False
     field: np.ndarray | None = None
     for it in items:
         share = noise.transparent_missing if it.transparent else (noise.dark_missing if it.dark else 0.0)
@@ -162,12 +145,14 @@ def render_depth(
         if not on.any():
             continue
         # Missing data comes in blobs, not salt-and-pepper: threshold smooth noise at the wanted share.
-        if field is None:
-            field = cv2.GaussianBlur(rng.random(z.shape, dtype=np.float32), (0, 0), 4)
+        if field is None:  # blobs of about 10 px: coarse noise, smoothly upsampled
+            coarse = rng.random((z.shape[0] // 8, z.shape[1] // 8), dtype=np.float32)
+            field = cv2.resize(coarse, (z.shape[1], z.shape[0]), interpolation=cv2.INTER_CUBIC)
         cut = np.quantile(field[on], share)
         valid &= ~(on & (field <= cut))
-    depth_mm = np.where(valid, np.round(z * 1000.0), 0)
-    return np.clip(depth_mm, 0, 65535).astype(np.uint16)
+    depth_mm = np.clip(np.rint(z * np.float32(1000.0)), 0, 65535).astype(np.uint16)
+    depth_mm[~valid] = 0
+    return depth_mm
 
 
 def segment(
@@ -177,7 +162,8 @@ def segment(
     top = truth.top_uid
     by_uid = {it.uid: it for it in items}
     labels = np.where(top > 0, top, 0).astype(np.int32)
-    groups: dict[int, list[int]] = {int(u): [int(u)] for u in np.unique(labels) if u > 0}
+    present = np.flatnonzero(np.bincount(labels.ravel()))
+    groups: dict[int, list[int]] = {int(u): [int(u)] for u in present if u > 0}
     # Merges: an item swallowed by a touching neighbour of the same class is a classic segmentation error.
     rate = noise.segmentation_error_rate
     if rate > 0 and len(groups) > 1:

@@ -61,6 +61,7 @@ class ToteRender:
 
     height: np.ndarray  # HxW float32, m above the tote floor
     top_uid: np.ndarray  # HxW int32, uid of the item seen from above; 0 floor, -1 tote wall or outside
+    print_shade: np.ndarray  # HxW float32, darkening by print and tape on the item seen from above
     base: dict[int, float]  # uid -> height of the item's base
     support: dict[int, dict[int, float]]  # uid -> {uid below: share of its footprint resting on it}
     footprint_px: dict[int, int]  # uid -> footprint area in pixels
@@ -104,7 +105,7 @@ class Tote:
         self._paint(item, canvas)  # a dropped item lands on top: the cached state stays exact
 
     def _rest_height(self, item: Item, height: np.ndarray) -> float:
-        mask, _ = item.raster(self.camera.metres_per_pixel)
+        mask, _, _ = item.raster(self.camera.metres_per_pixel)
         r = mask.shape[0] // 2
         cu, cv = round(item.u), round(item.v)
         region = height[cv - r : cv + r + 1, cu - r : cu + r + 1]
@@ -148,19 +149,21 @@ class Tote:
         height[g.v0 - w : g.v1 + w, g.u0 - w : g.u1 + w] = g.wall_height_m
         height[g.v0 : g.v1, g.u0 : g.u1] = 0.0
         top[g.v0 : g.v1, g.u0 : g.u1] = 0
-        return ToteRender(height=height, top_uid=top, base={}, support={}, footprint_px={})
+        shade = np.zeros((cam.height, cam.width), dtype=np.float32)
+        return ToteRender(height=height, top_uid=top, print_shade=shade, base={}, support={}, footprint_px={})
 
     def _paint(self, item: Item, canvas: ToteRender) -> None:
         """Let ``item`` come to rest on ``canvas`` and draw it there."""
         cam = self.camera
-        mask, profile = item.raster(cam.metres_per_pixel)
+        mask, profile, shade = item.raster(cam.metres_per_pixel)
         r = mask.shape[0] // 2
         cu, cv = round(item.u), round(item.v)
         # Clip the window to the image; items are placed inside the tote so this rarely cuts.
         a0, b0 = max(cv - r, 0), max(cu - r, 0)
         a1, b1 = min(cv + r + 1, cam.height), min(cu + r + 1, cam.width)
         m = mask[a0 - (cv - r) : a1 - (cv - r), b0 - (cu - r) : b1 - (cu - r)]
-        p = profile[a0 - (cv - r) : a1 - (cv - r), b0 - (cu - r) : b1 - (cu - r)]
+        window = (slice(a0 - (cv - r), a1 - (cv - r)), slice(b0 - (cu - r), b1 - (cu - r)))
+        p = profile[window]
         region = canvas.height[a0:a1, b0:b1]
         region_top = canvas.top_uid[a0:a1, b0:b1]
         under = region[m]
@@ -176,6 +179,7 @@ class Tote:
         upd = m & (new_top > region)
         region[upd] = new_top[upd]
         region_top[upd] = item.uid
+        canvas.print_shade[a0:a1, b0:b1][upd] = shade[window][upd]
         canvas.base[item.uid] = rest
         canvas.footprint_px[item.uid] = int(m.sum())
 

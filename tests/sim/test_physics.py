@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from pickeval.schemas.outcomes import Outcome
+
 from ._scenes import CONFIG, MPP, item, pick, tote
 
 CX, CY = CONFIG.camera.cx, CONFIG.camera.cy
