@@ -27,7 +27,9 @@ from pickeval.ingest.topic_map import (
     CAMERA_INFO,
     CANDIDATES,
     COLOR,
+    DEPTH,
     IMAGE_ROLES,
+    INSTANCES,
     OUTCOME,
     SCENE_ROLES,
     SEGMENTS,
@@ -35,13 +37,14 @@ from pickeval.ingest.topic_map import (
     TopicMap,
 )
 from pickeval.schemas.classes import SEMANTIC_CLASSES
-from pickeval.schemas.images import DEFAULT_CODEC, encode_image
+from pickeval.schemas.images import AUTO, codecs_label, encode_image, scene_codecs
 from pickeval.schemas.lake import pick_key, scene_key
 from pickeval.schemas.outcomes import Outcome
 
 if TYPE_CHECKING:
     from collections.abc import Callable
 
+_COLUMN_OF_ROLE = {COLOR: "rgb", DEPTH: "depth", INSTANCES: "instances"}
 DEFAULT_FLUSH_AFTER_NS = 5_000_000_000
 """A capture is complete once the log is this far past its stamp (log times lag by tens of ms)."""
 
@@ -111,14 +114,15 @@ class SceneAssembler:
         cell_id: str,
         source_id: str,
         sink: Callable[[str, dict[str, Any]], None],
-        codec: str = DEFAULT_CODEC,
+        codec: str = AUTO,
         flush_after_ns: int = DEFAULT_FLUSH_AFTER_NS,
     ) -> None:
         self._map = topic_map
         self._cell_id = cell_id
         self._source_id = source_id
         self._sink = sink
-        self._codec = codec
+        self._codecs = scene_codecs(codec)  # scene_images column -> blob codec
+        self._codec_label = codecs_label(self._codecs)
         self._flush_after_ns = flush_after_ns
         self._tolerance = topic_map.association_tolerance_ns
         self._anchors: list[int] = []  # sorted anchor stamps of all captures seen
@@ -200,7 +204,7 @@ class SceneAssembler:
             binding = self._map.binding(role)
             assert binding is not None and binding.encoding is not None  # role_of() found it
             array = decode.decode_image(role, message, binding.encoding)
-            capture.blobs[role] = encode_image(array, codec=self._codec)
+            capture.blobs[role] = encode_image(array, codec=self._codecs[_COLUMN_OF_ROLE[role]])
             capture.sizes[role] = (int(array.shape[1]), int(array.shape[0]))
         elif role == CAMERA_INFO:
             capture.camera = decode.intrinsics(message)
@@ -346,7 +350,7 @@ class SceneAssembler:
                 "scene_images",
                 {
                     **part,
-                    "codec": self._codec,
+                    "codec": self._codec_label,
                     "width": width,
                     "height": height,
                     "rgb": capture.blobs.get(COLOR),

@@ -9,6 +9,7 @@ on as raw bytes and the reason is kept, so a log with one exotic topic still rea
 from __future__ import annotations
 
 import re
+from functools import cache, lru_cache
 from typing import TYPE_CHECKING, Any, cast
 
 from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg, get_typestore
@@ -110,6 +111,12 @@ def parse_definition(msgtype: str, definition: Definition) -> Typesdict:
     return {}
 
 
+@cache
+def _ros2_fallback_stores() -> list[Typestore]:
+    # Only read from (types are copied into a log's own store), so one set serves every log.
+    return [get_typestore(s) for s in _ROS2_FALLBACKS]
+
+
 class TypeResolver:
     """Builds one typestore for a log from its embedded definitions and the fallback stores."""
 
@@ -123,7 +130,7 @@ class TypeResolver:
     def _fallbacks(self) -> list[Typestore]:
         if self.ros_version == 1:
             return [ros1_typestore()]
-        return [ros2_typestore(), *(get_typestore(s) for s in _ROS2_FALLBACKS)]
+        return [ros2_typestore(), *_ros2_fallback_stores()]
 
     def add_definition(self, msgtype: str, definition: Definition) -> None:
         """Register the types of an embedded definition; a broken one is remembered, not raised."""
@@ -193,3 +200,17 @@ class TypeResolver:
             return self.store.deserialize_ros1(data, msgtype)
         msg = f"codec {codec!r} is not ROS data; the typestore decodes only {CODEC_CDR!r} and {CODEC_ROS1!r}"
         raise ValueError(msg)
+
+
+@lru_cache(maxsize=32)
+def shared_resolver(ros_version: int, definitions: tuple[tuple[str, Definition], ...]) -> TypeResolver:
+    """A resolver with ``definitions`` (msgtype, embedded definition) added in order, shared by every
+    log that embeds the same ones.
+
+    Sharing is safe: what a resolver decodes depends only on the definitions added (first one wins)
+    and the fixed fallback stores, and resolving one type never changes how another decodes.
+    """
+    resolver = TypeResolver(ros_version)
+    for msgtype, definition in definitions:
+        resolver.add_definition(msgtype, definition)
+    return resolver

@@ -32,7 +32,7 @@ from pickeval.ingest.lake import STAGING, PartWriter
 from pickeval.ingest.manifest import FAILED, OK, PARTIAL, Manifest, content_hash
 from pickeval.ingest.reader import LogReadError, LogSource, find_logs, open_log
 from pickeval.ingest.topic_map import ATTEMPT, CANDIDATES, OUTCOME, SEGMENTS, TopicMap, default_topic_map
-from pickeval.schemas.images import CODECS, DEFAULT_CODEC
+from pickeval.schemas.images import AUTO, scene_codecs
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterator, Sequence
@@ -50,7 +50,7 @@ class IngestOptions:
     workers: int = 1
     engine: str = "local"
     force: bool = False
-    codec: str = DEFAULT_CODEC
+    codec: str = AUTO  # blob codec of scene images, or auto: one per modality
 
     def __post_init__(self) -> None:
         if self.workers < 1:
@@ -59,9 +59,7 @@ class IngestOptions:
         if self.engine not in executors.ENGINES:
             msg = f"engine must be one of {', '.join(executors.ENGINES)}, got {self.engine!r}"
             raise ValueError(msg)
-        if self.codec not in CODECS:
-            msg = f"codec must be one of {', '.join(CODECS)}, got {self.codec!r}"
-            raise ValueError(msg)
+        scene_codecs(self.codec)  # raises ValueError naming the unknown codec or column
 
 
 @dataclass(frozen=True)
