@@ -140,7 +140,7 @@ def native_sample(pick: Pick, obs: SceneObservation, ctx: SceneContext | None = 
         rgb=obs.rgb,
         depth_mm=obs.depth_mm,
         instances=obs.instances,
-        class_lut=obs.class_lut(),
+        class_lut=obs.class_lut,
         target_box=(region.x0, region.y0, region.x1, region.y1),
         pick_uv=(pick.pixel_u, pick.pixel_v),
         cups_uv=cups_uv,
@@ -194,7 +194,7 @@ def crop_rows(
 
 def crops_table(rows: Sequence[CropRow], config: FeatureConfig) -> pa.Table:
     """The rows as a table of the ``crops`` file schema."""
-    columns: dict[str, list[Any]] = {name: [] for name in CROPS_FILE_SCHEMA.names}
+    columns: dict[str, list[Any]] = {name: [] for name in CROPS_FILE_SCHEMA.names if name not in MODALITIES}
     for row in rows:
         version, variant, size, padding = crop_key(row.variant, config)
         values = {
@@ -209,8 +209,33 @@ def crops_table(rows: Sequence[CropRow], config: FeatureConfig) -> pa.Table:
             "window_side": row.window.side if row.window else None,
             "floor_depth_mm": row.floor_depth_mm,
             "crop_reason": row.reason,
-            **{name: row.blobs.get(name) for name in MODALITIES},
         }
         for name, value in values.items():
             columns[name].append(value)
-    return pa.Table.from_pydict(columns, schema=CROPS_FILE_SCHEMA)
+    arrays = [
+        binary_column([row.blobs.get(name) for row in rows])
+        if name in MODALITIES
+        else pa.array(columns[name], CROPS_FILE_SCHEMA.field(name).type)
+        for name in CROPS_FILE_SCHEMA.names
+    ]
+    return pa.Table.from_arrays(arrays, schema=CROPS_FILE_SCHEMA)
+
+
+def binary_column(values: Sequence[bytes | None]) -> pa.Array:
+    """A ``binary`` array of ``values`` (``None`` is null), built on one joined buffer.
+
+    pyarrow's builder copies value by value into a buffer it regrows; for blobs of ~100 kB one join
+    and an offsets array are about twice as fast.
+    """
+    lengths = np.fromiter((0 if v is None else len(v) for v in values), np.int64, len(values))
+    offsets = np.zeros(len(values) + 1, dtype=np.int64)
+    np.cumsum(lengths, out=offsets[1:])
+    if offsets[-1] > np.iinfo(np.int32).max:  # beyond 32-bit offsets: let pyarrow say so
+        return pa.array(values, pa.binary())
+    valid = np.fromiter((v is not None for v in values), bool, len(values))
+    nulls = len(values) - int(np.count_nonzero(valid))
+    bitmap = pa.py_buffer(np.packbits(valid, bitorder="little")) if nulls else None
+    data = pa.py_buffer(b"".join(v for v in values if v is not None))
+    return pa.Array.from_buffers(
+        pa.binary(), len(values), [bitmap, pa.py_buffer(offsets.astype(np.int32)), data], null_count=nulls
+    )

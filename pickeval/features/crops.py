@@ -90,24 +90,47 @@ def global_window(width: int, height: int) -> CropWindow:
     return CropWindow(x0=(width - side) // 2, y0=(height - side) // 2, side=side)
 
 
-def _sample_indices(start: int, side: int, crop_size: int, limit: int) -> tuple[np.ndarray, np.ndarray]:
-    """Native indices sampled by each crop pixel along one axis, and whether they lie in the image."""
+def _sample_indices(
+    start: int, side: int, crop_size: int, limit: int
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Native indices sampled by each crop pixel along one axis, and which lie outside the image
+    (``None`` when all lie inside)."""
     idx = start + np.floor((np.arange(crop_size) + 0.5) * (side / crop_size)).astype(np.int64)
-    inside = (idx >= 0) & (idx < limit)
-    return np.clip(idx, 0, limit - 1), inside
+    outside = (idx < 0) | (idx >= limit)
+    return np.clip(idx, 0, limit - 1), outside if outside.any() else None
+
+
+@dataclass(frozen=True)
+class NearestSampling:
+    """The native rows and columns a window samples at one crop size, shared by every nearest-neighbour
+    modality of the same image size (computing them costs more than the gather itself)."""
+
+    rows: np.ndarray
+    cols: np.ndarray
+    rows_out: np.ndarray | None
+    cols_out: np.ndarray | None
+
+    @classmethod
+    def of(cls, window: CropWindow, crop_size: int, shape: tuple[int, ...]) -> NearestSampling:
+        rows, rows_out = _sample_indices(window.y0, window.side, crop_size, shape[0])
+        cols, cols_out = _sample_indices(window.x0, window.side, crop_size, shape[1])
+        return cls(rows, cols, rows_out, cols_out)
+
+    def gather(self, image: np.ndarray) -> np.ndarray:
+        """The crop of ``image``; ``0`` outside it."""
+        # Columns sliced to the window first, so the row gather copies window-wide rows, not whole rows.
+        c0 = int(self.cols[0])
+        out = image[:, c0 : int(self.cols[-1]) + 1][self.rows][:, self.cols - c0]
+        if self.rows_out is not None:
+            out[self.rows_out] = 0
+        if self.cols_out is not None:
+            out[:, self.cols_out] = 0
+        return out
 
 
 def crop_nearest(image: np.ndarray, window: CropWindow, crop_size: int) -> np.ndarray:
     """Nearest-neighbour crop (depth, ids, masks); ``0`` outside the image."""
-    height, width = image.shape[:2]
-    rows, rows_in = _sample_indices(window.y0, window.side, crop_size, height)
-    cols, cols_in = _sample_indices(window.x0, window.side, crop_size, width)
-    out = image[rows][:, cols]  # rows first, then columns: two cheap gathers instead of one 2-D one
-    if not rows_in.all():
-        out[~rows_in] = 0
-    if not cols_in.all():
-        out[:, ~cols_in] = 0
-    return out
+    return NearestSampling.of(window, crop_size, image.shape).gather(image)
 
 
 def crop_area(image: np.ndarray, window: CropWindow, crop_size: int) -> np.ndarray:
@@ -180,14 +203,21 @@ def make_crops(
     sample: NativeSample, window: CropWindow, crop_size: int, *, pick_square_px: int, draw_cups: bool
 ) -> CropSet:
     """Cut every modality of ``sample`` with the same ``window``."""
-    ids = crop_nearest(sample.instances, window, crop_size)
-    lut = sample.class_lut
-    semantic = lut[np.minimum(ids, lut.size - 1)]
-    semantic[ids >= lut.size] = 0
+    sampling = NearestSampling.of(window, crop_size, sample.instances.shape)
+    ids = sampling.gather(sample.instances)
+    # Ids beyond the lookup are unknown instances: clipped onto an appended 0. np.take with mode="clip"
+    # skips the bounds check and the index copy of fancy indexing (a quarter of the time).
+    semantic = np.take(np.append(sample.class_lut, np.uint8(0)), ids, mode="clip")
+    depth = None
+    if sample.depth_mm is not None:
+        same = sample.depth_mm.shape == sample.instances.shape
+        depth = (sampling if same else NearestSampling.of(window, crop_size, sample.depth_mm.shape)).gather(
+            sample.depth_mm
+        )
     return CropSet(
         window=window,
         rgb=crop_area(sample.rgb, window, crop_size) if sample.rgb is not None else None,
-        depth=crop_nearest(sample.depth_mm, window, crop_size) if sample.depth_mm is not None else None,
+        depth=depth,
         semantic=semantic,
         pick_location=pick_location_image(
             window,

@@ -9,6 +9,7 @@ approach says whether the cup meets the surface square.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -60,8 +61,9 @@ def footprint_features(
     in_image = (cols >= 0) & (cols < width) & (rows >= 0) & (rows < height)
     labels = np.full(inside.shape, _OUTSIDE, dtype=np.int64)
     ok = inside & in_image
-    rows_b, cols_b = np.broadcast_arrays(rows, cols)
-    labels[ok] = instances[rows_b[ok], cols_b[ok]]
+    # Flat indices into the image: one gather, without materialising broadcast row and column grids.
+    flat = rows * width + cols
+    labels[ok] = instances.ravel()[flat[ok]]
     area = inside.sum(axis=(1, 2)).astype(np.float64)
     on_target = (inside & (labels == target)).sum(axis=(1, 2))
     on_neighbour = (inside & (labels != target) & (labels > 0)).sum(axis=(1, 2))
@@ -78,6 +80,15 @@ def footprint_features(
     }
 
 
+@lru_cache(maxsize=8)
+def _ring_directions(samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """Cosines and sines of the ring's sample angles, the same for every pick of a setting."""
+    angles = np.linspace(0.0, 2.0 * np.pi, samples, endpoint=False)
+    cos, sin = np.cos(angles), np.sin(angles)
+    cos.flags.writeable = sin.flags.writeable = False
+    return cos, sin
+
+
 def ring_features(
     depth_mm: np.ndarray,
     u: np.ndarray,
@@ -88,9 +99,9 @@ def ring_features(
     config: FeatureConfig,
 ) -> dict[str, float]:
     """Planarity residual and tilt of each cup's ring, aggregated over the active cups."""
-    angles = np.linspace(0.0, 2.0 * np.pi, config.ring_samples, endpoint=False)
-    ring_u = np.rint(u[:, None] + radius_px * np.cos(angles)[None, :]).astype(np.int64)
-    ring_v = np.rint(v[:, None] + radius_px * np.sin(angles)[None, :]).astype(np.int64)
+    cos, sin = _ring_directions(config.ring_samples)
+    ring_u = np.rint(u[:, None] + radius_px * cos[None, :]).astype(np.int64)
+    ring_v = np.rint(v[:, None] + radius_px * sin[None, :]).astype(np.int64)
     height, width = depth_mm.shape
     in_image = (ring_u >= 0) & (ring_u < width) & (ring_v >= 0) & (ring_v < height)
     z_mm = np.zeros(ring_u.shape, dtype=np.float64)

@@ -33,6 +33,7 @@ import pyarrow as pa
 from pickeval.features import cups, item, surface
 from pickeval.features.geometry import OPTICAL_AXIS, angle_deg, unit_approach
 from pickeval.features.registry import FEATURE_NAMES, FEATURE_SET_VERSION, FEATURES_FILE_SCHEMA
+from pickeval.features.stats import median
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -137,7 +138,7 @@ def _with_pick_depth(pick: Pick, depth: np.ndarray | None, intr: Intrinsics) -> 
         window = depth[max(cv - 1, 0) : cv + 2, max(cu - 1, 0) : cu + 2]
         valid = window[window > 0]
         if valid.size:
-            z = float(np.median(valid)) / 1000.0
+            z = median(valid) / 1000.0
     return replace(pick, z=z)
 
 
@@ -147,7 +148,7 @@ def _placement(pick: Pick, ctx: SceneContext, intr: Intrinsics) -> dict[str, flo
     window = ctx.heights(max(cv - 1, 0), cv + 2, max(cu - 1, 0), cu + 2)
     valid = window[np.isfinite(window)]
     # Where the depth has a hole at the pick pixel, the picker's own z still says how high it is.
-    pick_height = float(np.median(valid)) if valid.size else (ctx.floor_mm / 1000.0 - pick.z)
+    pick_height = median(valid) if valid.size else (ctx.floor_mm / 1000.0 - pick.z)
     wall_px = ctx.tote.wall_distance(pick.pixel_u, pick.pixel_v)
     return {
         "pick_height_m": pick_height,

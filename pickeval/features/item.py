@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
+from pickeval.features.stats import distinct, median
+
 if TYPE_CHECKING:
     from pickeval.features.config import FeatureConfig
     from pickeval.features.scene import Intrinsics, Pick, SceneContext, SceneObservation
@@ -90,11 +92,12 @@ def height_features(region: TargetRegion, ctx: SceneContext, target: int) -> dic
     local = ctx.heights(region.y0, region.y1, region.x0, region.x1)
     heights = local[region.mask.astype(bool)]
     valid = np.isfinite(heights)
-    out = {"segment_valid_depth_share": float(valid.mean())}
+    out = {"segment_valid_depth_share": np.count_nonzero(valid) / valid.size}
     mean = NAN
     if valid.any():
-        out["segment_height_m"] = float(np.median(heights[valid]))
-        mean = float(heights[valid].mean())
+        on_target = heights[valid]
+        out["segment_height_m"] = median(on_target)
+        mean = float(on_target.mean())
     # The target's own mean uses all its pixels: a small target may fall between the grid samples.
     rank = ctx.height_rank(target, mean)
     out["height_rank"] = rank
@@ -138,7 +141,7 @@ def neighbours_in_radius(instances: np.ndarray, pick: Pick, intr: Intrinsics, co
     cu, cv = round(pick.pixel_u), round(pick.pixel_v)
     u0, u1 = max(cu - r, 0), min(cu + r + 1, width)
     v0, v1 = max(cv - r, 0), min(cv + r + 1, height)
-    rows, cols = np.ogrid[v0:v1, u0:u1]
+    rows, cols = np.arange(v0, v1)[:, None], np.arange(u0, u1)[None, :]
     disk = (cols - pick.pixel_u) ** 2 + (rows - pick.pixel_v) ** 2 <= radius * radius
-    ids = np.unique(instances[v0:v1, u0:u1][disk])
+    ids = distinct(instances[v0:v1, u0:u1][disk])
     return float(np.count_nonzero((ids != 0) & (ids != pick.target_instance_id)))

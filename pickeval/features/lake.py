@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import uuid
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 from urllib.parse import unquote
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
@@ -189,25 +190,61 @@ def iter_scene_images(
         present = [c for c in columns if c in reader.schema_arrow.names]
         for group in sorted(by_file[path]):
             data = reader.read_row_group(group, columns=["scene_id", *present], use_threads=False)
+            blobs = {c: blob_buffers(data.column(c)) if c in present else None for c in columns}
             for i, scene_id in enumerate(data.column("scene_id").to_pylist()):
                 if scene_id in wanted:
                     wanted.discard(scene_id)
-                    # Buffers, not bytes: blobs are decoded straight from Arrow memory, without a copy.
-                    yield (
-                        scene_id,
-                        {c: data.column(c)[i].as_buffer() if c in present else None for c in columns},
-                    )
+                    yield scene_id, {c: b[i] if b is not None else None for c, b in blobs.items()}
+
+
+def blob_buffers(column: pa.ChunkedArray | pa.Array) -> list[pa.Buffer | None]:
+    """The values of a binary column as zero-copy slices of its data buffer (``None`` for nulls).
+
+    Buffers, not bytes: blobs are decoded straight from Arrow memory. Slicing the data buffer by the
+    offsets costs microseconds a row group, where ``column[i].as_buffer()`` builds a scalar per value
+    (about 80 us each, a tenth of a scene's decode time).
+    """
+    chunks = column.chunks if isinstance(column, pa.ChunkedArray) else [column]
+    out: list[pa.Buffer | None] = []
+    for chunk in chunks:
+        if pa.types.is_large_binary(chunk.type):
+            offset_type: type[np.integer] = np.int64
+        elif pa.types.is_binary(chunk.type):
+            offset_type = np.int32
+        else:
+            msg = f"expected a binary column of image blobs, got type {chunk.type}"
+            raise LakeReadError(msg)
+        validity, offsets_buf, data = chunk.buffers()
+        if data is None:  # every value null or empty
+            data = pa.py_buffer(b"")
+        offsets = np.frombuffer(offsets_buf, offset_type)[chunk.offset : chunk.offset + len(chunk) + 1]
+        valid = chunk.is_valid().to_numpy(zero_copy_only=False) if validity is not None else None
+        for i in range(len(chunk)):
+            if valid is not None and not valid[i]:
+                out.append(None)
+            else:
+                start = int(offsets[i])
+                out.append(data.slice(start, int(offsets[i + 1]) - start))
+    return out
 
 
 def write_atomic(
-    table: pa.Table, path: Path, *, row_group_size: int | None = None, compression: str = "zstd"
+    table: pa.Table,
+    path: Path,
+    *,
+    row_group_size: int | None = None,
+    compression: str = "zstd",
+    blob_columns: Sequence[str] = (),
 ) -> None:
     """Write ``table`` to ``path`` through a hidden temporary file and a rename: readers see the whole
-    file or none of it."""
+    file or none of it. ``blob_columns`` get neither dictionary encoding nor statistics: distinct
+    blobs never repeat, and hashing and comparing them only costs write time."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
+    others = [name for name in table.column_names if name not in blob_columns]
+    options: dict[str, Any] = {"use_dictionary": others, "write_statistics": others} if blob_columns else {}
     try:
-        pq.write_table(table, tmp, row_group_size=row_group_size, compression=compression)
+        pq.write_table(table, tmp, row_group_size=row_group_size, compression=compression, **options)
         tmp.replace(path)
     finally:
         tmp.unlink(missing_ok=True)

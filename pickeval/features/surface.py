@@ -43,12 +43,12 @@ def surface_features(
     inner_v0, inner_v1 = max(cv - r, 0), min(cv + r + 1, height)
     inner = (slice(inner_v0 - v0, inner_v1 - v0), slice(inner_u0 - u0, inner_u1 - u0))
     z_mm = patch[inner]
-    rows, cols = np.mgrid[inner[0], inner[1]]
     use = z_mm > 0
     if instances is not None:
-        use &= instances[v0:v1, u0:u1][inner] == pick.target_instance_id
-    pu = (cols[use] + u0).astype(np.float64)
-    pv = (rows[use] + v0).astype(np.float64)
+        use &= instances[inner_v0:inner_v1, inner_u0:inner_u1] == pick.target_instance_id
+    rows, cols = np.nonzero(use)  # row-major, the order of z_mm[use]
+    pu = (cols + inner_u0).astype(np.float64)
+    pv = (rows + inner_v0).astype(np.float64)
     points = backproject(pu, pv, z_mm[use] / 1000.0, intr)
     normals, rms = fit_depth_planes(
         points[None], np.ones((1, len(points)), bool), min_points=_MIN_PLANE_POINTS

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pickeval.features.crop_table import CropRow, crop_rows, crops_table
+from pickeval.features.crop_table import MODALITIES, CropRow, crop_rows, crops_table
 from pickeval.features.crops import CROP_SET_VERSION
 from pickeval.features.expert import FeatureRow, features_table, pick_features
 from pickeval.features.lake import ImageLocation, Partition, iter_scene_images, write_atomic
@@ -205,7 +205,13 @@ def run_task(task: Task) -> TaskResult:
         name = f"part-c{CROP_SET_VERSION}-s{config.crop_size}-p{config.padding_px}-{digest}.parquet"
         path = part.path(task.lake, "crops") / name
         # Blobs are compressed already; small row groups let a loader fetch a few crops at a time.
-        write_atomic(table, path, row_group_size=config.crop_row_group_rows, compression="none")
+        write_atomic(
+            table,
+            path,
+            row_group_size=config.crop_row_group_rows,
+            compression="none",
+            blob_columns=MODALITIES,
+        )
         result.crops = len(crops)
         result.crop_reasons.update(reason for r in crops for reason in (r.reason or "").split(";") if reason)
         result.files.append(path)

@@ -25,6 +25,7 @@ import cv2
 import numpy as np
 
 from pickeval.features.depth import INVALID_DEPTH
+from pickeval.features.stats import nearest_rank
 
 GRID = 3  # every 3rd row and column: ~35k samples, percentiles stable to 1 mm
 LINE_SHARE = 0.25  # a column (row) is inside the tote with this share of the fullest line's count
@@ -53,11 +54,6 @@ class FloorEstimate:
     tote: ToteRect
 
 
-def _nearest_rank(values: np.ndarray, percentile: float) -> float:
-    rank = round(percentile / 100.0 * (values.size - 1))
-    return float(np.partition(values, rank)[rank])
-
-
 def estimate_floor(
     depth_mm: np.ndarray,
     instances: np.ndarray | None,
@@ -69,22 +65,29 @@ def estimate_floor(
     """The floor depth and the tote rectangle of one scene (see the module docstring)."""
     height, width = depth_mm.shape
     frame = ToteRect(0.0, 0.0, float(width - 1), float(height - 1), from_floor=False)
-    d = depth_mm[::GRID, ::GRID]
+    # Contiguous copies of the grid: the five passes over it below run several times faster than on a
+    # strided view.
+    d = np.ascontiguousarray(depth_mm[::GRID, ::GRID])
     valid = d != INVALID_DEPTH
-    items = instances[::GRID, ::GRID] != 0 if instances is not None else np.zeros_like(valid)
+    items = (
+        np.ascontiguousarray(instances[::GRID, ::GRID]) != 0
+        if instances is not None
+        else np.zeros_like(valid)
+    )
     background = valid & ~items
     values = d[background] if background.any() else d[valid]
     if values.size == 0:
         return FloorEstimate(float("nan"), False, frame)
-    far_end = _nearest_rank(values, percentile)
+    far_end = nearest_rank(values, percentile)
     candidates = background & (d >= far_end - band_mm)
     count, labels = cv2.connectedComponents(candidates.view(np.uint8), connectivity=4)
-    on_border = np.zeros(count, dtype=bool)
+    enclosing = np.ones(count, dtype=bool)
     for edge in (labels[0], labels[-1], labels[:, 0], labels[:, -1]):
-        on_border[edge] = True
-    enclosed = candidates & ~on_border[labels]
+        enclosing[edge] = False
+    # np.take: half the time of boolean fancy indexing by a label image.
+    enclosed = candidates & np.take(enclosing, labels)
     if np.count_nonzero(enclosed) >= _MIN_ENCLOSED:
-        floor = _nearest_rank(d[enclosed], 50.0)
+        floor = nearest_rank(d[enclosed], 50.0)
         floor_pixels = enclosed
     else:
         floor = far_end
@@ -93,7 +96,8 @@ def estimate_floor(
 
 
 def _tote_rect(inside: np.ndarray, frame: ToteRect) -> ToteRect:
-    per_col, per_row = inside.sum(axis=0), inside.sum(axis=1)
+    counts = inside.view(np.uint8)  # summed as bytes: twice as fast as counting booleans along an axis
+    per_col, per_row = counts.sum(axis=0, dtype=np.int64), counts.sum(axis=1, dtype=np.int64)
     if per_col.max(initial=0) == 0:
         return frame
     cols = np.flatnonzero(per_col >= LINE_SHARE * per_col.max())
