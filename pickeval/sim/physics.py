@@ -28,7 +28,7 @@ It leaves the tote with probability ``P_j = sigmoid((F_j / L_j - 1) / 0.15)``.
 ``T = sum_i F_i (r + |(x_i - c_j) . e|)``; ``torque_margin = 1 - tau / T``.
 
 **Transport.** Carrying with acceleration ``a_t``, the force margin is ``F_T / (m_T (g + a_t)) - 1``.
-The item holds with ``P_hold = sigmoid((q + 0.05) / 0.12)``, ``q = min(force margin, torque margin)``.
+The item holds with ``P_hold = sigmoid((q + 0.15) / 0.12)``, ``q = min(force margin, torque margin)``.
 A drop happens early (back into the tote) with share ``e = sigmoid((0.3 - q_static) / 0.12)``, otherwise
 in transport, where 60 % of drops land outside the tote (amnesty).
 
@@ -276,7 +276,7 @@ def evaluate_pick(
     )
     q = min(force_margin, torque_dyn)
     q_static = min(f_target / (target_item.mass_kg * G) - 1.0, torque_static)
-    p_hold = sigmoid((q + 0.05) / 0.12)
+    p_hold = sigmoid((q + 0.15) / 0.12)
     early = float(sigmoid((0.3 - q_static) / 0.12))
 
     a, w = a_target, w_other

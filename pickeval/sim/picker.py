@@ -4,7 +4,8 @@ Per segment the picker takes up to ``candidates_per_segment`` points: the segmen
 (the maximum of its distance transform) and further interior points drawn at random. For each point it
 estimates the surface normal from the observed depth (the approach is its opposite), aligns the gripper's
 wrist axis with the segment's principal axis, and activates the cups whose footprint lies inside the
-segment; a point where no cup fits is not proposed. Its hand-made score::
+segment; a point where no cup fits is not proposed, nor one with less than half the cups of the
+segment's best point. Its hand-made score::
 
     score = 0.35 * cups_on / n_cups + 0.25 * exp(-ring_rms / 2 mm) + 0.2 * height / max_height
           + 0.1 * confidence + 0.1 * interior - 0.3 * (1 - valid_depth_share)
@@ -16,7 +17,7 @@ policy a uniformly drawn one.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import cv2
@@ -141,6 +142,7 @@ def propose(
             picks = rng.choice(inner_v.size, size=min(per_segment - 1, inner_v.size), replace=False)
             points += [(int(inner_u[i]) + x0, int(inner_v[i]) + y0) for i in picks]
         retried = any(np.hypot(xs - au, ys - av).min() < AVOID_RADIUS_PX for au, av in avoid)
+        proposals: list[Candidate] = []
         for pu, pv in points:
             z = float(smooth[pv, pu])
             if z <= 0:
@@ -184,9 +186,9 @@ def propose(
             if retried:
                 score -= AVOID_PENALTY
             point = ((pu - camera.cx) * z / camera.fx, (pv - camera.cy) * z / camera.fy, z)
-            out.append(
+            proposals.append(
                 Candidate(
-                    index=len(out),
+                    index=-1,
                     target_instance_id=int(seg_id),
                     pixel_u=float(pu),
                     pixel_v=float(pv),
@@ -197,6 +199,11 @@ def propose(
                     score=float(score),
                 )
             )
+        # A deployed picker prunes grasps that use far fewer cups than the item allows.
+        most = max((c.cup_mask.bit_count() for c in proposals), default=0)
+        for c in proposals:
+            if 2 * c.cup_mask.bit_count() >= most:
+                out.append(replace(c, index=len(out)))
     return out
 
 

@@ -3,10 +3,13 @@
 Targets (success : failure): about 11:1 under the standard policy with the item catalogue, about 4:1
 under the random policy, about 2:1 with the package catalogue. Each check uses a band of about three
 binomial standard errors around the target's failure share, so a model off by a factor of two fails.
+Scenes of one tote are correlated (hard items stay), so the seed is fixed; ``RATIO_SEED`` runs the
+same checks on another seed.
 """
 
 from __future__ import annotations
 
+import os
 from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
@@ -27,7 +30,8 @@ SETTINGS = {
 
 def _run(setting: str) -> Counter[str]:
     config_name, policy, _ = SETTINGS[setting]
-    cfg = replace(load_config(config_name), policy=policy, seed=20260312)
+    seed = int(os.environ.get("RATIO_SEED", "20260312"))
+    cfg = replace(load_config(config_name), policy=policy, seed=seed)
     return Counter(
         s.outcome.code_name for s in PickCell(cfg, render_colour=False).run(SCENES) if s.outcome is not None
     )
