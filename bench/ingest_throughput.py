@@ -3,11 +3,13 @@
     python bench/ingest_throughput.py                 # simulates 2 cells x 40 scenes (ros2-mcap)
     python bench/ingest_throughput.py --logs DIR      # any logs instead
     python bench/ingest_throughput.py --profile       # plus where one worker spends its time
+    python bench/ingest_throughput.py --codecs auto lz4 zstd1   # (b) with each scene-image codec
 
 (a) reads and deserialises every message of every log with rosbags' AnyReader, the floor for any
 ingest; (b) and (c) run the same code as ``pickeval ingest`` (in this process, after imports, so
-start-up is not timed) into a fresh lake. Goals: (b) <= 2x (a), and (c) >= 1.8x faster than (b).
-Then the image codecs on one scene of the lake and the time to load one scene's images.
+start-up is not timed) into a fresh lake, (b) once per ``--codecs`` setting. Goals: (b) <= 2x (a),
+and (c) >= 1.8x faster than (b). Then every codec on every image column (encode and decode ms, kB,
+compression ratio) and the time to load one scene's images back.
 """
 
 from __future__ import annotations
@@ -23,15 +25,17 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from rosbags.highlevel import AnyReader
 
 from pickeval.ingest.lake import SceneImageIndex, load_scene_images, read_table
 from pickeval.ingest.manifest import source_files
+from pickeval.ingest.msgtypes import shared_resolver
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
 from pickeval.ingest.reader import find_logs
-from pickeval.schemas.images import decode_image, encode_image
+from pickeval.schemas.images import AUTO, CODECS, codecs_label, decode_image, encode_image, scene_codecs
 from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
 
 
@@ -63,13 +67,17 @@ def timed(fn: object, *args: object, **kwargs: object) -> tuple[float, object]:
     return time.perf_counter() - started, result
 
 
-def ingest(logs_dir: Path, lake: Path, workers: int, *, profile: bool = False) -> tuple[float, str]:
+def ingest(
+    logs_dir: Path, lake: Path, workers: int, *, codec: str = AUTO, profile: bool = False
+) -> tuple[float, str]:
     shutil.rmtree(lake, ignore_errors=True)
+    # Each `pickeval ingest` process parses the logs' message definitions anew: so does every run here.
+    shared_resolver.cache_clear()
     profiler = cProfile.Profile() if profile else None
     started = time.perf_counter()
     if profiler is not None:
         profiler.enable()
-    report = ingest_sources([logs_dir], lake, options=IngestOptions(workers=workers))
+    report = ingest_sources([logs_dir], lake, options=IngestOptions(workers=workers, codec=codec))
     if profiler is not None:
         profiler.disable()
     seconds = time.perf_counter() - started
@@ -84,31 +92,60 @@ def ingest(logs_dir: Path, lake: Path, workers: int, *, profile: bool = False) -
     return seconds, text
 
 
-def codec_table(lake: Path) -> list[tuple[str, float, float, int]]:
-    """Per codec: ms to encode and to decode the three images of one scene, and their bytes."""
-    scene_id = read_table(lake, "scenes", columns=["scene_id"])["scene_id"][0].as_py()
-    images = load_scene_images(lake, [scene_id])[scene_id]
-    arrays = [a for a in (images.rgb, images.depth, images.instances) if a is not None]
+COLUMNS = ("rgb", "depth", "instances")
+
+
+@dataclass(frozen=True)
+class CodecRow:
+    codec: str
+    column: str
+    encode_ms: float  # means over the sampled scenes, each the fastest of 3 runs
+    decode_ms: float
+    kilobytes: float
+    raw_kilobytes: float
+
+
+def codec_rows(lake: Path, samples: int = 8) -> list[CodecRow]:
+    """Every codec on every image column of ``samples`` scenes spread across the lake."""
+    ids = read_table(lake, "scenes", columns=["scene_id"])["scene_id"].to_pylist()
+    loaded = load_scene_images(lake, ids[:: max(len(ids) // samples, 1)])
     rows = []
-    for codec in ("zstd1", "png"):
-        encode_s, decode_s = [], []
-        for _ in range(5):
-            started = time.perf_counter()
-            blobs = [encode_image(a, codec=codec) for a in arrays]
-            encode_s.append(time.perf_counter() - started)
-            started = time.perf_counter()
-            for blob in blobs:
-                decode_image(blob)
-            decode_s.append(time.perf_counter() - started)
-        rows.append(
-            (
-                codec,
-                statistics.median(encode_s) * 1e3,
-                statistics.median(decode_s) * 1e3,
-                sum(map(len, blobs)),
+    for codec in CODECS:
+        for column in COLUMNS:
+            arrays = [a for images in loaded.values() if (a := getattr(images, column)) is not None]
+            encode_s = decode_s = size = raw = 0.0
+            for array in arrays:
+                encode, blob = min((timed(encode_image, array, codec=codec) for _ in range(3)), key=first)
+                encode_s += encode
+                decode_s += min(timed(decode_image, blob)[0] for _ in range(3))
+                size += len(blob)  # type: ignore[arg-type]
+                raw += array.nbytes
+            n = max(len(arrays), 1)
+            rows.append(
+                CodecRow(codec, column, encode_s / n * 1e3, decode_s / n * 1e3, size / n / 1e3, raw / n / 1e3)
             )
-        )
     return rows
+
+
+def print_codec_table(rows: list[CodecRow]) -> None:
+    """One line per codec and column, and per setting (codec or auto) the sum over a scene."""
+    by_key = {(r.codec, r.column): r for r in rows}
+    print(f"\n{'codec':<8}{'column':<11}{'encode ms':>10}{'decode ms':>10}{'kB':>8}{'ratio':>7}")
+    for setting in (*CODECS, AUTO):
+        chosen = [by_key[(codec, column)] for column, codec in scene_codecs(setting).items()]
+        if setting != AUTO:
+            for r in chosen:
+                ratio = r.raw_kilobytes / r.kilobytes
+                print(f"{setting:<8}{r.column:<11}{r.encode_ms:>10.2f}{r.decode_ms:>10.2f}"
+                      f"{r.kilobytes:>8.0f}{ratio:>7.2f}")  # fmt: skip
+        enc, dec = sum(r.encode_ms for r in chosen), sum(r.decode_ms for r in chosen)
+        size, raw = sum(r.kilobytes for r in chosen), sum(r.raw_kilobytes for r in chosen)
+        label = f"{setting}: {codecs_label(scene_codecs(setting))}" if setting == AUTO else setting
+        print(f"{'':<8}{'scene':<11}{enc:>10.2f}{dec:>10.2f}{size:>8.0f}{raw / size:>7.2f}  {label}")
+
+
+def first(pair: tuple[float, object]) -> float:
+    return pair[0]
 
 
 def scene_load_ms(lake: Path, samples: int = 20) -> tuple[float, float]:
@@ -148,7 +185,13 @@ def main() -> None:
     parser.add_argument("--cells", type=int, default=2)
     parser.add_argument("--format", default="ros2-mcap", choices=("ros2-mcap", "ros2-sqlite3", "ros1"))
     parser.add_argument("--profile", action="store_true", help="profile the 1-worker ingest")
-    parser.add_argument("--repeat", type=int, default=3, help="runs per step; the fastest counts")
+    parser.add_argument("--repeat", type=int, default=3, help="rounds of every step; the fastest counts")
+    parser.add_argument(
+        "--codecs",
+        nargs="+",
+        default=[AUTO, "zstd1"],
+        help="scene-image codec settings to time (b) with; the first is also used for (c)",
+    )
     args = parser.parse_args()
 
     work = Path(tempfile.mkdtemp(prefix="pickeval-bench-"))
@@ -157,32 +200,44 @@ def main() -> None:
         logs = find_logs([logs_dir])
         size_mb = sum(f.stat().st_size for log in logs for f in source_files(log)) / 1e6
         bare_read(logs[:1])  # warm the page cache and the typestores
-        # Best of --repeat runs: the machine may be shared, and the minimum is the least disturbed.
-        a, messages = min(timed(bare_read, logs) for _ in range(args.repeat))
-        profile = ingest(logs_dir, work / "lake1", 1, profile=True)[1] if args.profile else ""
-        b = min(ingest(logs_dir, work / "lake1", 1)[0] for _ in range(args.repeat))
-        c = min(ingest(logs_dir, work / "lake2", 2)[0] for _ in range(args.repeat))
+        profile = (
+            ingest(logs_dir, work / "lake1", 1, codec=args.codecs[0], profile=True)[1] if args.profile else ""
+        )
+        # Rounds of every step in turn, the fastest of each counting: the machine may be shared, the
+        # minimum is the least disturbed run, and taking turns spreads any disturbance over all steps.
+        steps: dict[str, list[float]] = {"a": [], "c": [], **{f"b:{codec}": [] for codec in args.codecs}}
+        messages = 0
+        for _ in range(args.repeat):
+            seconds, messages = timed(bare_read, logs)  # type: ignore[assignment]
+            steps["a"].append(seconds)
+            for codec in args.codecs:
+                steps[f"b:{codec}"].append(ingest(logs_dir, work / "lake1", 1, codec=codec)[0])
+            steps["c"].append(ingest(logs_dir, work / "lake2", 2, codec=args.codecs[0])[0])
+        best = {name: min(times) for name, times in steps.items()}
+        a, b, c = best["a"], best[f"b:{args.codecs[0]}"], best["c"]
+        ingest(logs_dir, work / "lake1", 1, codec=args.codecs[0])  # the lake read back below
         scenes = read_table(work / "lake1", "scenes", columns=["scene_id"]).num_rows
 
-        print(f"{len(logs)} logs, {size_mb:.1f} MB, {messages} messages, {scenes} scenes")
-        print(f"{'step':<28}{'s':>8}{'MB/s':>9}{'scenes/s':>10}  ratio")
-        rows = [
-            ("(a) bare read+deserialize", a, ""),
-            ("(b) ingest, 1 worker", b, f"(b)/(a) = {b / a:.2f}x time"),
-        ]
-        rows.append(("(c) ingest, 2 workers", c, f"(b)/(c) = {b / c:.2f}x faster"))
+        print(f"{len(logs)} logs, {size_mb:.1f} MB, {messages} messages, {scenes} scenes; "
+              f"fastest of {args.repeat} rounds")  # fmt: skip
+        print(f"{'step':<38}{'s':>7}{'MB/s':>8}{'scenes/s':>10}  ratio")
+        rows = [("(a) bare read+deserialize", a, "")]
+        for codec in args.codecs:
+            seconds = best[f"b:{codec}"]
+            rows.append(
+                (f"(b) ingest, 1 worker, codec {codec}", seconds, f"(b)/(a) = {seconds / a:.2f}x time")
+            )
+        rows.append((f"(c) ingest, 2 workers, codec {args.codecs[0]}", c, f"(b)/(c) = {b / c:.2f}x faster"))
         for name, seconds, ratio in rows:
-            print(f"{name:<28}{seconds:>8.2f}{size_mb / seconds:>9.1f}{scenes / seconds:>10.1f}  {ratio}")
+            print(f"{name:<38}{seconds:>7.2f}{size_mb / seconds:>8.1f}{scenes / seconds:>10.1f}  {ratio}")
         ceiling = parallel_ceiling()
         print(f"goals: (b)/(a) <= 2.00 -> {'met' if b / a <= 2 else 'missed'}; "
               f"(b)/(c) >= 1.80 -> {'met' if b / c >= 1.8 else 'missed'} "
               f"(this machine runs 2 CPU-bound processes {ceiling:.2f}x faster than 1)")  # fmt: skip
-        print("\nimages of one scene    encode ms  decode ms     bytes")
-        for codec, enc, dec, size in codec_table(work / "lake1"):
-            print(f"{codec:<22}{enc:>10.1f}{dec:>11.1f}{size:>10}")
+        print_codec_table(codec_rows(work / "lake1"))
         cold, warm = scene_load_ms(work / "lake1")
         print(
-            f"one scene's images from the lake: {cold:.1f} ms cold, "
+            f"\none scene's images from the lake (codec {args.codecs[0]}): {cold:.1f} ms cold, "
             f"{warm:.1f} ms with a SceneImageIndex (medians)"
         )
         if profile:

@@ -10,7 +10,11 @@
 
 Captures are written as the log goes by: once the log time is ``flush_after_ns`` past a capture it is
 complete, so a source's images never pile up in memory. Attempts, outcomes and truths are small and are
-linked at :meth:`SceneAssembler.finish`, when every scene of the source is known.
+linked at :meth:`SceneAssembler.finish`, when every scene of the source is known
+(:mod:`pickeval.ingest.picks`).
+
+Images are encoded as they arrive, with the codec the ingest chose for their ``scene_images`` column
+(:func:`pickeval.schemas.images.scene_codecs`); the row's ``codec`` names them.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 from pickeval.ingest import decode
 from pickeval.ingest import quarantine as q
+from pickeval.ingest.picks import PickLinker, SceneKey
 from pickeval.ingest.topic_map import (
     ATTEMPT,
     CAMERA_INFO,
@@ -38,8 +43,7 @@ from pickeval.ingest.topic_map import (
 )
 from pickeval.schemas.classes import SEMANTIC_CLASSES
 from pickeval.schemas.images import AUTO, codecs_label, encode_image, scene_codecs
-from pickeval.schemas.lake import pick_key, scene_key
-from pickeval.schemas.outcomes import Outcome
+from pickeval.schemas.lake import scene_key
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -73,24 +77,6 @@ class _Capture:
     segments: list[dict[str, Any]] | None = None
     candidates: list[dict[str, Any]] | None = None
     written: bool = False
-
-
-@dataclass(frozen=True)
-class _Scene:
-    stamp_ns: int
-    scene_id: str
-    date: str
-
-
-@dataclass
-class _Linked:
-    """An attempt, outcome or truth waiting for :meth:`SceneAssembler.finish`."""
-
-    attempt_id: int
-    topic: str
-    stamp_ns: int
-    offset: int | None
-    values: dict[str, Any]
 
 
 @dataclass
@@ -128,13 +114,18 @@ class SceneAssembler:
         self._anchors: list[int] = []  # sorted anchor stamps of all captures seen
         self._captures: dict[int, _Capture] = {}
         self._open: deque[_Capture] = deque()  # in order of creation
-        self._scenes: list[_Scene] = []  # sorted by stamp at finish
+        self._scenes: list[SceneKey] = []  # sorted by stamp at finish
         self._last_camera: dict[str, Any] | None = None
         self._first_size: tuple[int, int] | None = None
-        self._attempts: dict[int, _Linked] = {}
-        self._outcomes: dict[int, _Linked] = {}
-        self._truths: dict[int, _Linked] = {}
         self.summary = AssemblySummary()
+        self._picks = PickLinker(
+            cell_id=cell_id,
+            source_id=source_id,
+            tolerance_ns=self._tolerance,
+            accept=self._check_cell,
+            emit=self._emit,
+            quarantine=self.summary.quarantined.append,
+        )
 
     # --- intake -------------------------------------------------------------------------------------
     def add(self, role: str, item: Message) -> None:
@@ -144,11 +135,11 @@ class SceneAssembler:
             if role in SCENE_ROLES:
                 self._add_scene_message(role, item)
             elif role == ATTEMPT:
-                self._add_attempt(item)
+                self._picks.add_attempt(item)
             elif role == OUTCOME:
-                self._add_linked(self._outcomes, item, self._outcome_values(item.message))
+                self._picks.add_outcome(item)
             elif role == SIM_TRUTH:
-                self._add_linked(self._truths, item, self._truth_values(item.message))
+                self._picks.add_truth(item)
         except decode.DecodeError as err:
             kind = q.BAD_IMAGE if role in IMAGE_ROLES else q.BAD_MESSAGE
             self._quarantine(kind, f"{role}: {err}", item)
@@ -226,59 +217,6 @@ class SceneAssembler:
             "pixel_count": int(decode.field(segment, "pixel_count")),
         }
 
-    def _add_attempt(self, item: Message) -> None:
-        message = item.message
-        if not self._check_cell(message, item):
-            return
-        values = {
-            "scene_stamp_ns": decode.stamp_ns(decode.field(message, "scene_stamp")),
-            "attempt_stamp": decode.header_stamp_ns(message),
-            "policy": str(decode.field(message, "policy")),
-            **decode.candidate_values(decode.field(message, "candidate")),
-            "cup_x": decode.float_list(decode.field(message, "cup_x")),
-            "cup_y": decode.float_list(decode.field(message, "cup_y")),
-            "cup_radius": float(decode.field(message, "cup_radius")),
-        }
-        self._add_linked(self._attempts, item, values)
-
-    @staticmethod
-    def _outcome_values(message: Any) -> dict[str, Any]:
-        return {
-            "code": int(decode.field(message, "code")),
-            "code_name": str(decode.field(message, "code_name")),
-            "outcome_stamp": decode.header_stamp_ns(message),
-            "lifted_instance_ids": decode.int_list(decode.field(message, "lifted_instance_ids")),
-            "duration": float(decode.field(message, "duration")),
-        }
-
-    @staticmethod
-    def _truth_values(message: Any) -> dict[str, Any]:
-        return {
-            "target_item": int(decode.field(message, "target_item")),
-            "cup_seal": decode.float_list(decode.field(message, "cup_seal")),
-            "cup_item": decode.int_list(decode.field(message, "cup_item")),
-            "lift_force": float(decode.field(message, "lift_force")),
-            "required_force": float(decode.field(message, "required_force")),
-            "force_margin": float(decode.field(message, "force_margin")),
-            "torque_margin": float(decode.field(message, "torque_margin")),
-            "lifted_items": decode.int_list(decode.field(message, "lifted_items")),
-            "p_success": float(decode.field(message, "p_success")),
-            "code_name": str(decode.field(message, "code_name")),
-        }
-
-    def _add_linked(self, into: dict[int, _Linked], item: Message, values: dict[str, Any]) -> None:
-        message = item.message
-        if into is not self._attempts and not self._check_cell(message, item):
-            return
-        attempt_id = int(decode.field(message, "attempt_id"))
-        stamp = decode.header_stamp_ns(message)
-        if attempt_id in into:
-            first = into[attempt_id]
-            reason = f"second message for attempt {attempt_id} (first at offset {first.offset})"
-            self._quarantine(q.DUPLICATE, reason, item, stamp_ns=stamp)
-            return
-        into[attempt_id] = _Linked(attempt_id, item.topic, stamp, item.offset, values)
-
     # --- captures -> scenes -------------------------------------------------------------------------
     def _flush_older_than(self, limit_ns: int) -> None:
         while self._open and self._open[0].anchor_ns < limit_ns:
@@ -299,7 +237,7 @@ class SceneAssembler:
         if set(capture.stamps) <= {CAMERA_INFO}:
             return  # a lone (latched) camera_info only updates the intrinsics
         stamp = capture.stamps.get(COLOR, min(capture.stamps.values()))
-        scene = _Scene(stamp, scene_key(self._cell_id, stamp), q.utc_date(stamp))
+        scene = SceneKey(stamp, scene_key(self._cell_id, stamp), q.utc_date(stamp))
         if self._first_size is None and capture.sizes:
             self._first_size = next(iter(capture.sizes.values()))
         expected = self._expected_size(capture)
@@ -323,7 +261,7 @@ class SceneAssembler:
         binding = self._map.binding(role)
         return binding.topic if binding else None
 
-    def _emit_scene(self, scene: _Scene, capture: _Capture, size: tuple[int, int] | None) -> None:
+    def _emit_scene(self, scene: SceneKey, capture: _Capture, size: tuple[int, int] | None) -> None:
         part = {"scene_id": scene.scene_id, "cell_id": self._cell_id, "date": scene.date}
         camera = capture.camera or self._last_camera or {}
         segments, candidates = capture.segments or [], capture.candidates or []
@@ -367,82 +305,9 @@ class SceneAssembler:
         self._sink(table, row)
         self.summary.rows[table] = self.summary.rows.get(table, 0) + 1
 
-    # --- attempts -> picks --------------------------------------------------------------------------
-    def _scene_near(self, stamp: int, stamps: list[int]) -> _Scene | None:
-        i = bisect.bisect_left(stamps, stamp)
-        for j in (i, i - 1, i + 1):
-            if 0 <= j < len(stamps) and abs(stamps[j] - stamp) <= self._tolerance:
-                return self._scenes[j]
-        return None
-
+    # --- the end of the source ---------------------------------------------------------------------
     def finish(self) -> AssemblySummary:
         """Write the open captures, link attempts, outcomes and truths; return the summary."""
         self._flush_older_than(2**63 - 1)
-        self._scenes.sort(key=lambda s: s.stamp_ns)
-        stamps = [s.stamp_ns for s in self._scenes]
-        for attempt_id in sorted(self._attempts):
-            self._link_attempt(self._attempts[attempt_id], stamps)
-        for outcome in self._outcomes.values():
-            reason = f"outcome of attempt {outcome.attempt_id}, which is not in this source"
-            self._quarantine_linked(q.ORPHAN_OUTCOME, reason, outcome)
-        for truth in self._truths.values():
-            reason = f"sim truth of attempt {truth.attempt_id}, which did not become a pick"
-            self._quarantine_linked(q.ORPHAN_SIM_TRUTH, reason, truth)
+        self.summary.pick_ids += self._picks.link(self._scenes)
         return self.summary
-
-    def _quarantine_linked(self, kind: str, reason: str, linked: _Linked) -> None:
-        self.summary.quarantined.append(
-            q.QuarantineRecord(kind, reason, linked.topic, linked.stamp_ns, linked.offset)
-        )
-
-    def _link_attempt(self, attempt: _Linked, stamps: list[int]) -> None:
-        values = attempt.values
-        scene = self._scene_near(values["scene_stamp_ns"], stamps)
-        if scene is None:
-            wanted = values["scene_stamp_ns"]
-            reason = f"attempt {attempt.attempt_id}: no scene with capture stamp {wanted} in this source"
-            self._quarantine_linked(q.ORPHAN_ATTEMPT, reason, attempt)
-            return  # its outcome and truth stay unlinked and are quarantined as orphans
-        outcome = self._outcomes.pop(attempt.attempt_id, None)
-        if outcome is None:
-            reason = f"attempt {attempt.attempt_id} has no outcome in this source"
-            self._quarantine_linked(q.MISSING_OUTCOME, reason, attempt)
-            return
-        try:
-            code = Outcome(outcome.values["code"])
-        except ValueError:
-            code = None
-        if code is None or code.code_name != outcome.values["code_name"]:
-            number, name = outcome.values["code"], outcome.values["code_name"]
-            reason = f"outcome code {number} named {name!r} is not a known code"
-            self._quarantine_linked(q.BAD_OUTCOME, reason, outcome)
-            self._quarantine_linked(
-                q.MISSING_OUTCOME, f"attempt {attempt.attempt_id}: its outcome is invalid", attempt
-            )
-            return
-        pick_id = pick_key(self._cell_id, attempt.attempt_id)
-        part = {"cell_id": self._cell_id, "date": scene.date}
-        pick = {k: v for k, v in values.items() if k != "scene_stamp_ns"}
-        self._emit(
-            "picks",
-            {
-                **part,
-                **pick,
-                "pick_id": pick_id,
-                "scene_id": scene.scene_id,
-                "attempt_id": attempt.attempt_id,
-                "outcome_stamp": outcome.values["outcome_stamp"],
-                "outcome": int(code),
-                "outcome_code": code.code_name,
-                "label": code is Outcome.SUCCESS,
-                "lifted_instance_ids": outcome.values["lifted_instance_ids"],
-                "duration": outcome.values["duration"],
-                "source_id": self._source_id,
-            },
-        )
-        self.summary.pick_ids.append(pick_id)
-        truth = self._truths.pop(attempt.attempt_id, None)
-        if truth is not None:
-            self._emit(
-                "sim_truth", {**part, **truth.values, "pick_id": pick_id, "attempt_id": attempt.attempt_id}
-            )
