@@ -79,6 +79,18 @@ def _gradient(smooth: np.ndarray, u: int, v: int, metres_per_pixel: float) -> tu
     return float(gx), float(gy)
 
 
+def _ring_rms(depth: np.ndarray, ok: np.ndarray) -> float:
+    """RMS over cups of the depth spread on each cup's ring (valid samples only; 1 cm if none count)."""
+    counts = ok.sum(axis=1)
+    use = counts > 3
+    if not use.any():
+        return 0.01
+    d, o, n = depth[use], ok[use], counts[use]
+    mean = (d * o).sum(axis=1) / n
+    var = (((d - mean[:, None]) ** 2) * o).sum(axis=1) / n
+    return float(np.sqrt(var.mean()))
+
+
 def _sample(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     h, w = image.shape[:2]
     ui = np.clip(np.round(u).astype(np.int64), 0, w - 1)
@@ -141,7 +153,13 @@ def propose(
         if inner_v.size and per_segment > 1:
             picks = rng.choice(inner_v.size, size=min(per_segment - 1, inner_v.size), replace=False)
             points += [(int(inner_u[i]) + x0, int(inner_v[i]) + y0) for i in picks]
-        retried = any(np.hypot(xs - au, ys - av).min() < AVOID_RADIUS_PX for au, av in avoid)
+        retried = any(
+            x0 - AVOID_RADIUS_PX <= au < x1 + AVOID_RADIUS_PX
+            and y0 - AVOID_RADIUS_PX <= av < y1 + AVOID_RADIUS_PX
+            and np.hypot(xs - au, ys - av).min() < AVOID_RADIUS_PX
+            for au, av in avoid
+        )
+        seg_valid = float(valid[y0:y1, x0:x1][box].mean())
         proposals: list[Candidate] = []
         for pu, pv in points:
             z = float(smooth[pv, pu])
@@ -165,14 +183,7 @@ def propose(
             active = np.flatnonzero(on_seg)
             ring_d = _sample(depth, ring_u[active], ring_v[active])
             ring_ok = _sample(valid, ring_u[active], ring_v[active])
-            ring_rms = float(
-                np.sqrt(
-                    np.mean(
-                        [np.var(r[o]) for r, o in zip(ring_d, ring_ok, strict=True) if o.sum() > 3] or [1e-4]
-                    )
-                )
-            )
-            seg_valid = float(valid[y0:y1, x0:x1][box].mean())
+            ring_rms = _ring_rms(ring_d, ring_ok)
             height = max(floor - z, 0.0)
             interior = float(dist[pv - y0, pu - x0] / max(dist.max(), 1.0))
             score = (

@@ -100,13 +100,10 @@ def render_rgb(
     gx = cv2.Sobel(truth.height, cv2.CV_32F, 1, 0, ksize=3, scale=scale)
     gy = cv2.Sobel(truth.height, cv2.CV_32F, 0, 1, ksize=3, scale=scale)
     lambert = np.clip((_LIGHT[2] - gx * _LIGHT[0] - gy * _LIGHT[1]) / np.sqrt(gx * gx + gy * gy + 1.0), 0, 1)
-    l8 = lambert * lambert
-    l8 *= l8
-    l8 *= l8
-    l32 = l8 * l8
-    l32 *= l32
-    spec = per_pixel(4) * (l32 * l8 * (0.8 * 255.0))  # glossy items: lambert ** 40, by squaring
     shade = (0.35 + 0.75 * lambert) * 255.0
+    # What all three channels share: fuzz under the shading, and the highlight of glossy items.
+    common = fuzz * shade + per_pixel(4) * (cv2.pow(lambert, 40) * (0.8 * 255.0))
+    shade *= darken
     # OpenCV's generator is several times faster than numpy's for a full frame; it is seeded from
     # the cell's own stream, so the frame stays a function of the seed.
     cv2.setRNGSeed(int(rng.integers(2**31)))
@@ -114,7 +111,7 @@ def render_rgb(
     sensor = np.empty(row.shape, dtype=np.float32)
     for c in range(3):
         cv2.randn(sensor, np.zeros(1), np.full(1, noise.rgb_sigma))
-        channels.append(cv2.convertScaleAbs((per_pixel(c) * darken + fuzz) * shade + spec + sensor))
+        channels.append(cv2.convertScaleAbs(per_pixel(c) * shade + common + sensor))
     return cv2.merge(channels)
 
 

@@ -76,10 +76,11 @@ class Tote:
     items: list[Item] = field(default_factory=list)
     _canvas: ToteRender | None = field(default=None, repr=False)
 
-    def place_randomly(self, item: Item, rng: np.random.Generator) -> None:
+    def place_randomly(self, item: Item, rng: np.random.Generator, *, keep_rotation: bool = False) -> None:
         """Give ``item`` a random pose whose footprint lies inside the tote floor."""
         mpp = self.camera.metres_per_pixel
-        item.theta = float(rng.uniform(0, np.pi))
+        if not keep_rotation:
+            item.theta = float(rng.uniform(0, np.pi))
         c, s = abs(np.cos(item.theta)), abs(np.sin(item.theta))
         half_u = (c * item.length_m + s * item.width_m) / 2 / mpp
         half_v = (s * item.length_m + c * item.width_m) / 2 / mpp
@@ -94,8 +95,9 @@ class Tote:
         canvas = self.render()
         best: tuple[float, float, float] | None = None
         best_rest = np.inf
-        for _ in range(tries):
-            self.place_randomly(item, rng)
+        # One rotation, several positions: the item's raster is computed once.
+        for attempt in range(tries):
+            self.place_randomly(item, rng, keep_rotation=attempt > 0)
             rest = self._rest_height(item, canvas.height)
             if rest < best_rest:
                 best_rest, best = rest, (item.u, item.v, item.theta)
