@@ -19,12 +19,14 @@ from pickeval.ingest.lake import (
     staged,
 )
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
-from pickeval.schemas.images import encode_image
+from pickeval.schemas.images import AUTO_CODECS, blob_codec, codecs_label, encode_image, scene_codecs
 from pickeval.schemas.lake import file_schema, scene_key
 from pickeval.schemas.version import FORMAT_VERSION, FORMAT_VERSION_KEY, FormatVersionError
 
 if TYPE_CHECKING:
     from pathlib import Path
+
+COLUMNS = ("rgb", "depth", "instances")
 
 
 def _image_row(i: int) -> dict[str, object]:
@@ -125,3 +127,41 @@ def test_a_scene_image_index_loads_scenes_one_by_one(lake: tuple[Path, dict]) ->
         (scene,) = index.load([scene_id]).values()
         assert np.array_equal(scene.depth, images[stamp]["depth"])  # type: ignore[arg-type]
     assert len(index.load([scene_key("cell-t", s) for s in images])) == len(images)
+
+
+def _blob_codecs(lake: Path) -> tuple[set[str], dict[str, set[str]]]:
+    images = read_table(lake, "scene_images")
+    columns = {c: {blob_codec(b) for b in images[c].to_pylist() if b is not None} for c in COLUMNS}
+    return set(images["codec"].to_pylist()), columns
+
+
+def test_scene_images_get_a_codec_per_column(lake: tuple[Path, dict]) -> None:
+    path, _ = lake
+    labels, columns = _blob_codecs(path)
+    assert columns == {c: {AUTO_CODECS[c]} for c in COLUMNS}
+    assert columns["depth"] == {"lz4"} and columns["rgb"] == {"zstd1"}
+    assert labels == {"rgb=zstd1,depth=lz4,instances=zstd1"}
+
+
+@pytest.mark.parametrize("codec", ["lz4", "png", "depth=zstd1"])
+def test_every_codec_setting_ingests_losslessly(tmp_path: Path, codec: str) -> None:
+    log = write_cell_log(tmp_path / "logs" / "bag", scenes=3)
+    options = IngestOptions(topic_map=any_size_map(), codec=codec)
+    ingest_sources([tmp_path / "logs"], tmp_path / "lake", options=options)
+    labels, columns = _blob_codecs(tmp_path / "lake")
+    assert columns == {c: {name} for c, name in scene_codecs(codec).items()}
+    assert labels == {codecs_label(scene_codecs(codec))}
+    loaded = load_scene_images(tmp_path / "lake", [scene_key("cell-t", s) for s in log.scene_stamps])
+    assert len(loaded) == 3
+    for stamp in log.scene_stamps:
+        scene, truth = loaded[scene_key("cell-t", stamp)], log.images[stamp]
+        assert np.array_equal(scene.rgb, truth["color"])  # type: ignore[arg-type]
+        assert np.array_equal(scene.depth, truth["depth"])  # type: ignore[arg-type]
+        assert np.array_equal(scene.instances, truth["instances"])  # type: ignore[arg-type]
+
+
+def test_an_unknown_codec_setting_is_refused() -> None:
+    with pytest.raises(ValueError, match="unknown image codec 'jpeg'"):
+        IngestOptions(codec="jpeg")
+    with pytest.raises(ValueError, match="names column 'colour'"):
+        IngestOptions(codec="colour=lz4")
