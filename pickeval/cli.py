@@ -287,8 +287,18 @@ def features_command(
     list_features: Annotated[
         bool, typer.Option("--list", help="Print the expert features (name, unit, meaning) and exit.")
     ] = False,
+    force: Annotated[
+        bool,
+        typer.Option(
+            "--force",
+            help="Recompute every feature and crop row of the current settings (other settings stay).",
+        ),
+    ] = False,
 ) -> None:
-    """Expert features and crops of every executed pick not yet computed (incremental)."""
+    """Expert features and crops of every executed pick not yet computed (incremental).
+
+    Rows whose pick is gone, or whose source was re-ingested with other bytes, are removed first and
+    recomputed where the pick remains."""
     from pickeval.features import FeatureConfig, FeatureConfigError, LakeReadError, run_features
     from pickeval.features.registry import feature_table_markdown
     from pickeval.schemas import FormatVersionError
@@ -313,7 +323,7 @@ def features_command(
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(EXIT_USAGE) from err
     try:
-        report = run_features(lake, settings, progress=True)
+        report = run_features(lake, settings, progress=True, force=force)
     except (LakeReadError, FormatVersionError) as err:
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(EXIT_FAILED) from err

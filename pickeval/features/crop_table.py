@@ -1,7 +1,8 @@
 """Rows of the ``crops`` table: one per pick, crop variant and crop setting, blobs encoded losslessly.
 
-Columns: ``pick_id``, ``scene_id``, ``crop_set_version``; ``variant`` (``local``: the target's window,
-``global``: the whole scene letterboxed to a square, for the ablation); ``crop_size``; ``padding_px``
+Columns: ``pick_id``, ``scene_id``, ``source_id`` (of the picks row), ``crop_set_version``; ``variant``
+(``local``: the target's window, ``global``: the whole scene letterboxed to a square, for the
+ablation); ``crop_size``; ``padding_px``
 (``0`` for global rows, where it does not apply); the window at native resolution (``window_x0``,
 ``window_y0``, ``window_side``; see :mod:`pickeval.features.crops` for the mapping); ``floor_depth_mm``
 (for :func:`pickeval.features.depth.normalise_depth`); the blobs ``rgb``, ``depth``, ``semantic``,
@@ -48,6 +49,8 @@ CROPS_FILE_SCHEMA: pa.Schema = pa.schema(
     [
         pa.field("pick_id", pa.string(), nullable=False),
         pa.field("scene_id", pa.string(), nullable=False),
+        # The source of the picks row the crops were cut for: a changed source makes them stale.
+        pa.field("source_id", pa.string()),
         pa.field("crop_set_version", pa.int32(), nullable=False),
         pa.field("variant", pa.string(), nullable=False),
         pa.field("crop_size", pa.int32(), nullable=False),
@@ -118,6 +121,7 @@ class CropRow:
     blobs: dict[str, bytes | None]
     floor_depth_mm: float
     reason: str | None
+    source_id: str = ""
 
 
 def native_sample(pick: Pick, obs: SceneObservation, ctx: SceneContext | None = None) -> NativeSample | str:
@@ -158,10 +162,16 @@ def crop_rows(
     """The crops of one pick, one row per variant; null blobs and a reason where it cannot be cropped."""
     nan = float("nan")
     if obs is None or ctx is None:
-        return [CropRow(pick.pick_id, pick.scene_id, v, None, {}, nan, "missing_scene") for v in variants]
+        return [
+            CropRow(pick.pick_id, pick.scene_id, v, None, {}, nan, "missing_scene", pick.source_id)
+            for v in variants
+        ]
     sample = native_sample(pick, obs, ctx)
     if isinstance(sample, str):
-        return [CropRow(pick.pick_id, pick.scene_id, v, None, {}, ctx.floor_mm, sample) for v in variants]
+        return [
+            CropRow(pick.pick_id, pick.scene_id, v, None, {}, ctx.floor_mm, sample, pick.source_id)
+            for v in variants
+        ]
     reasons = list(obs.problems)
     reasons += [
         f"missing_{name}" for name, image in (("rgb", obs.rgb), ("depth", obs.depth_mm)) if image is None
@@ -186,7 +196,14 @@ def crop_rows(
             blobs[name] = encode_image(array, codec=config.codec) if array is not None else None
         rows.append(
             CropRow(
-                pick.pick_id, pick.scene_id, variant, window, blobs, ctx.floor_mm, ";".join(reasons) or None
+                pick.pick_id,
+                pick.scene_id,
+                variant,
+                window,
+                blobs,
+                ctx.floor_mm,
+                ";".join(reasons) or None,
+                pick.source_id,
             )
         )
     return rows
@@ -200,6 +217,7 @@ def crops_table(rows: Sequence[CropRow], config: FeatureConfig) -> pa.Table:
         values = {
             "pick_id": row.pick_id,
             "scene_id": row.scene_id,
+            "source_id": row.source_id or None,
             "crop_set_version": version,
             "variant": variant,
             "crop_size": size,

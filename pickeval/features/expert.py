@@ -182,6 +182,7 @@ def features_table(rows: Sequence[FeatureRow]) -> pa.Table:
     columns: dict[str, pa.Array] = {
         "pick_id": pa.array([r.pick.pick_id for r in rows], pa.string()),
         "scene_id": pa.array([r.pick.scene_id for r in rows], pa.string()),
+        "source_id": pa.array([r.pick.source_id or None for r in rows], pa.string()),
         "feature_set_version": pa.array([FEATURE_SET_VERSION] * len(rows), pa.int32()),
         "nan_reason": pa.array([r.nan_reason for r in rows], pa.string()),
     }

@@ -43,6 +43,7 @@ PICK_COLUMNS: tuple[str, ...] = (
     "cup_x",
     "cup_y",
     "cup_radius",
+    "source_id",
 )
 SCENE_COLUMNS: tuple[str, ...] = ("scene_id", "fx", "fy", "cx", "cy", "width", "height")
 SEGMENT_COLUMNS: tuple[str, ...] = ("scene_id", "instance_id", "semantic_class", "confidence")
@@ -133,20 +134,6 @@ def read_partition(
 ) -> pa.Table:
     """``columns`` of one partition of an ingested table (committed sources only, see the module)."""
     return read_files(data_files(part.path(lake, table), committed=committed), columns, table=table)
-
-
-def existing_values(
-    lake: Path, table: str, part: Partition, columns: Sequence[str]
-) -> list[tuple[object, ...]]:
-    """Rows of ``columns`` already in ``table`` for ``part``; files lacking a column are skipped (they
-    were written by an older feature set and do not count as done)."""
-    rows: list[tuple[object, ...]] = []
-    for path in data_files(part.path(lake, table)):
-        if not set(columns) <= set(pq.read_schema(path).names):
-            continue
-        data = pq.read_table(path, columns=list(columns)).to_pydict()
-        rows += list(zip(*(data[c] for c in columns), strict=True))
-    return rows
 
 
 @dataclass(frozen=True)

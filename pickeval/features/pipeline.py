@@ -2,8 +2,11 @@
 
 Incremental: a pick is computed only when the ``features`` table has no row for it with the current
 ``FEATURE_SET_VERSION`` (crops: no row of the variant with the current ``CROP_SET_VERSION``,
-``crop_size`` and ``padding_px``). Changing another setting of :class:`FeatureConfig` does not
-recompute existing rows; remove the ``features`` (or ``crops``) folder of the lake to recompute them.
+``crop_size`` and ``padding_px``) computed from the pick's current source. First, rows whose pick is
+gone or whose source was replaced by a changed one are removed (:mod:`pickeval.features.prune`), so
+they are recomputed or, for a pick that no longer exists, simply gone. Changing another setting of
+:class:`FeatureConfig` does not recompute existing rows; ``force`` (``pickeval features --force``)
+recomputes every row of the current settings, leaving rows of other settings as they are.
 """
 
 from __future__ import annotations
@@ -30,14 +33,14 @@ from pickeval.features.lake import (
     Partition,
     committed_sources,
     data_files,
-    existing_values,
     index_scene_images,
     partitions,
     read_partition,
 )
+from pickeval.features.prune import FileRows, PruneCounts, remove_stale, scan_partition
 from pickeval.features.registry import FEATURE_SET_VERSION
 from pickeval.features.scene import Intrinsics
-from pickeval.features.tasks import Task, TaskResult, pick_from_row, run_task
+from pickeval.features.tasks import FEATURE_LAYOUT, Task, TaskResult, crop_layout, pick_from_row, run_task
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterator
@@ -58,6 +61,7 @@ class FeatureRunReport:
     crops_up_to_date: int = 0
     result: TaskResult = field(default_factory=TaskResult)
     seconds: float = 0.0
+    removed: dict[str, PruneCounts] = field(default_factory=dict)  # per table, rows removed before
 
     def lines(self) -> list[str]:
         res = self.result
@@ -69,6 +73,12 @@ class FeatureRunReport:
             f"crops: {res.crops} computed, {self.crops_up_to_date} up to date (crop set v{CROP_SET_VERSION})",
             f"files written: {len(res.files)}, {self.seconds:.1f} s ({rate:.0f} rows/s)",
         ]
+        for table, counts in self.removed.items():
+            if counts.rows:
+                out.append(
+                    f"{table}: {counts.rows} stale rows removed (picks gone, re-ingested or forced; "
+                    f"{counts.files_rewritten} files rewritten, {counts.files_removed} deleted)"
+                )
         for title, reasons in (("features", res.feature_reasons), ("crops", res.crop_reasons)):
             if reasons:
                 items = ", ".join(f"{k} {v}" for k, v in sorted(reasons.items()))
@@ -166,32 +176,65 @@ def _neighbour_days(part: Partition) -> list[Partition]:
     return [Partition(part.cell_dir, f"date={(day + d).isoformat()}") for d in (-one, one)]
 
 
-def plan(lake: Path, config: FeatureConfig) -> tuple[FeatureRunReport, list[Task]]:
-    """The tasks that bring the lake's ``features`` and ``crops`` up to date."""
+FEATURE_KEY_COLUMNS: tuple[str, ...] = ("pick_id", "feature_set_version")
+
+
+def _scan(
+    lake: Path, part: Partition, picks: dict[str, str], config: FeatureConfig, *, force: bool
+) -> dict[str, list[FileRows]]:
+    """The rows of ``features`` and ``crops`` of a partition, stale ones marked (see
+    :mod:`pickeval.features.prune`); with ``force`` the rows of the current settings are stale too."""
+    keys = {crop_key(v, config) for v in wanted_variants(config)}
+    feature_drop = (lambda key: key[1] == FEATURE_SET_VERSION) if force else None
+    crop_drop = (lambda key: key[1:] in keys) if force else None
+    return {
+        "features": scan_partition(lake, "features", part, FEATURE_KEY_COLUMNS, picks, drop=feature_drop),
+        "crops": scan_partition(lake, "crops", part, KEY_COLUMNS, picks, drop=crop_drop),
+    }
+
+
+def _committed_picks(lake: Path, part: Partition, committed: set[str] | None) -> list[Pick]:
+    picks_table = read_partition(lake, "picks", part, PICK_COLUMNS, committed=committed)
+    return [pick_from_row(row) for row in picks_table.to_pylist()]
+
+
+def prune(lake: Path, config: FeatureConfig, *, force: bool = False) -> dict[str, PruneCounts]:
+    """Remove the rows of ``features`` and ``crops`` whose pick is gone or was re-ingested from a
+    changed source (and, with ``force``, those of the current settings); per table, what went."""
+    committed = committed_sources(lake)
+    counts = {"features": PruneCounts(), "crops": PruneCounts()}
+    layouts = {"features": FEATURE_LAYOUT, "crops": crop_layout(config)}
+    found = {*partitions(lake, "picks"), *partitions(lake, "features"), *partitions(lake, "crops")}
+    for part in sorted(found, key=lambda p: (p.cell_dir, p.date_dir)):
+        picks: dict[str, str] = {}
+        if part.path(lake, "picks").is_dir():
+            picks = {p.pick_id: p.source_id for p in _committed_picks(lake, part, committed)}
+        for table, files in _scan(lake, part, picks, config, force=force).items():
+            counts[table].add(remove_stale(files, layouts[table]))
+    return counts
+
+
+def plan(lake: Path, config: FeatureConfig, *, force: bool = False) -> tuple[FeatureRunReport, list[Task]]:
+    """The tasks that bring the lake's ``features`` and ``crops`` up to date; stale rows (see
+    :func:`prune`) do not count as done. Reads only."""
     report = FeatureRunReport()
     tasks: list[Task] = []
     committed = committed_sources(lake)
     reader = _SceneReader(lake, committed)
     for part in partitions(lake, "picks"):
         report.partitions += 1
-        picks_table = read_partition(lake, "picks", part, PICK_COLUMNS, committed=committed)
-        picks = [pick_from_row(row) for row in picks_table.to_pylist()]
+        picks = _committed_picks(lake, part, committed)
         report.picks += len(picks)
         ids = {p.pick_id for p in picks}
+        rows = _scan(lake, part, {p.pick_id: p.source_id for p in picks}, config, force=force)
         done_features = {
-            pid
-            for pid, version in existing_values(lake, "features", part, ("pick_id", "feature_set_version"))
-            if version == FEATURE_SET_VERSION
-        } & ids
+            str(pid) for f in rows["features"] for pid, version in f.kept if version == FEATURE_SET_VERSION
+        }
         variants = wanted_variants(config)
         keys: dict[tuple[object, ...], str] = {crop_key(v, config): v for v in variants}
-        done_crops: set[tuple[str, str]] = set()
-        if variants:
-            done_crops = {
-                (str(row[0]), keys[row[1:]])
-                for row in existing_values(lake, "crops", part, KEY_COLUMNS)
-                if row[1:] in keys and row[0] in ids
-            }
+        done_crops = {
+            (str(key[0]), keys[key[1:]]) for f in rows["crops"] for key in f.kept if key[1:] in keys
+        }
         report.features_up_to_date += len(done_features)
         report.crops_up_to_date += len(done_crops)
         want_features = ids - done_features
@@ -265,15 +308,19 @@ def run_features(
     *,
     progress: bool = False,
     on_task: Callable[[TaskResult], None] | None = None,
+    force: bool = False,
 ) -> FeatureRunReport:
-    """Bring ``features`` and ``crops`` of ``lake`` up to date; see the module docstring."""
+    """Bring ``features`` and ``crops`` of ``lake`` up to date; see the module docstring. ``force``
+    recomputes every row of the current settings."""
     if not (lake / "picks").is_dir():
         msg = (
             f"{lake}: no picks table (expected {lake / 'picks'}); run `pickeval ingest` into this lake first"
         )
         raise LakeReadError(msg)
     start = time.perf_counter()
+    removed = prune(lake, config, force=force)
     report, tasks = plan(lake, config)
+    report.removed = removed
     total = sum(len(t.picks) for t in tasks)
     columns = (
         TextColumn("features"),

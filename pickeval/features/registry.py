@@ -209,6 +209,8 @@ FEATURES_BY_NAME: dict[str, Feature] = {f.name: f for f in FEATURES}
 _KEY_FIELDS = [
     pa.field("pick_id", pa.string(), nullable=False),
     pa.field("scene_id", pa.string(), nullable=False),
+    # The source of the picks row the features were computed from: a changed source makes them stale.
+    pa.field("source_id", pa.string()),
     pa.field("feature_set_version", pa.int32(), nullable=False),
     # Semicolon-separated reasons why some features are NaN (e.g. "missing_depth"); null when none are.
     pa.field("nan_reason", pa.string()),

@@ -57,6 +57,7 @@ class Pick:
     cup_y: np.ndarray
     cup_radius: float
     score: float
+    source_id: str = ""  # the lake source of the picks row: its rows are stale once the source changes
 
 
 @dataclass

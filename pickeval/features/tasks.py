@@ -19,6 +19,7 @@ from pickeval.features.crop_table import MODALITIES, CropRow, crop_rows, crops_t
 from pickeval.features.crops import CROP_SET_VERSION
 from pickeval.features.expert import FeatureRow, features_table, pick_features
 from pickeval.features.lake import ImageLocation, Partition, iter_scene_images, write_atomic
+from pickeval.features.prune import WriteLayout
 from pickeval.features.registry import FEATURE_SET_VERSION
 from pickeval.features.scene import Intrinsics, Pick, SceneContext, SceneObservation
 
@@ -86,6 +87,7 @@ def pick_from_row(row: dict[str, Any]) -> Pick:
         cup_y=cup_y,
         cup_radius=num("cup_radius"),
         score=num("score"),
+        source_id=str(row.get("source_id") or ""),
     )
 
 
@@ -136,7 +138,25 @@ def _guarded_crops(
         except Exception as err:
             failed = _error_reason(err)
     nan = float("nan")
-    return [CropRow(pick.pick_id, pick.scene_id, v, None, {}, nan, failed) for v in variants]
+    return [CropRow(pick.pick_id, pick.scene_id, v, None, {}, nan, failed, pick.source_id) for v in variants]
+
+
+FEATURE_LAYOUT = WriteLayout()
+
+
+def crop_layout(config: FeatureConfig) -> WriteLayout:
+    # Blobs are compressed already; small row groups let a loader fetch a few crops at a time.
+    return WriteLayout(row_group_size=config.crop_row_group_rows, compression="none", blob_columns=MODALITIES)
+
+
+def _write(table: pa.Table, path: Path, layout: WriteLayout) -> None:
+    write_atomic(
+        table,
+        path,
+        row_group_size=layout.row_group_size,
+        compression=layout.compression,
+        blob_columns=layout.blob_columns,
+    )
 
 
 def run_task(task: Task) -> TaskResult:
@@ -193,7 +213,7 @@ def run_task(task: Task) -> TaskResult:
         )
         digest = batch_digest([r.pick.pick_id for r in feature_rows])
         path = part.path(task.lake, "features") / f"part-f{FEATURE_SET_VERSION}-{digest}.parquet"
-        write_atomic(table, path)
+        _write(table, path, FEATURE_LAYOUT)
         result.features = len(feature_rows)
         result.feature_reasons.update(
             reason for r in feature_rows for reason in (r.nan_reason or "").split(";") if reason
@@ -204,14 +224,7 @@ def run_task(task: Task) -> TaskResult:
         digest = batch_digest([f"{r.pick_id}/{r.variant}" for r in crops])
         name = f"part-c{CROP_SET_VERSION}-s{config.crop_size}-p{config.padding_px}-{digest}.parquet"
         path = part.path(task.lake, "crops") / name
-        # Blobs are compressed already; small row groups let a loader fetch a few crops at a time.
-        write_atomic(
-            table,
-            path,
-            row_group_size=config.crop_row_group_rows,
-            compression="none",
-            blob_columns=MODALITIES,
-        )
+        _write(table, path, crop_layout(config))
         result.crops = len(crops)
         result.crop_reasons.update(reason for r in crops for reason in (r.reason or "").split(";") if reason)
         result.files.append(path)

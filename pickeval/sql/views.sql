@@ -17,7 +17,7 @@ CREATE OR REPLACE VIEW pick_features AS
 SELECT
     p.*,
     c.class_name AS target_class,
-    f.* EXCLUDE (pick_id, scene_id, cell_id, date)
+    f.* EXCLUDE (pick_id, scene_id, source_id, cell_id, date)
 FROM picks AS p
 LEFT JOIN features AS f USING (pick_id)
 LEFT JOIN semantic_classes AS c ON c.semantic_class = f.semantic_class;
@@ -26,6 +26,6 @@ LEFT JOIN semantic_classes AS c ON c.semantic_class = f.semantic_class;
 CREATE OR REPLACE VIEW pick_crops AS
 SELECT
     p.pick_id, p.scene_id, p.cell_id, p.date, p.outcome_code, p.label,
-    w.* EXCLUDE (pick_id, scene_id, cell_id, date)
+    w.* EXCLUDE (pick_id, scene_id, source_id, cell_id, date)
 FROM picks AS p
 JOIN crop_windows AS w USING (pick_id);

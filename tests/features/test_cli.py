@@ -55,3 +55,18 @@ def test_list_prints_the_registry() -> None:
     result = runner.invoke(app, ["features", "--list"])
     assert result.exit_code == 0
     assert "`cup_planarity_max_mm` | mm" in result.output
+
+
+def test_force_recomputes_every_row_of_the_settings(tmp_path: Path) -> None:
+    lake = write_lake(tmp_path / "lake", standard_scenes())
+    args = ["features", "--lake", str(lake), "--crop-size", "96"]
+    assert runner.invoke(app, args).exit_code == 0
+    forced = runner.invoke(app, [*args, "--force"])
+    assert forced.exit_code == 0, forced.output
+    assert "features: 7 computed, 0 up to date" in forced.output
+    assert "crops: 7 computed, 0 up to date" in forced.output
+    assert "features: 7 stale rows removed" in forced.output
+    features = ds.dataset(lake / "features", format="parquet", partitioning="hive").to_table()
+    assert features.num_rows == 7
+    again = runner.invoke(app, args)
+    assert "features: 0 computed, 7 up to date" in again.output

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import shutil
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -65,3 +66,31 @@ def test_features_follow_the_ingested_picks(tmp_path: Path) -> None:
     more = run_features(lake, CONFIG)
     assert (more.result.features, more.result.crops) == (3, 3)
     assert len({r["pick_id"] for r in _rows(lake, "features")}) == len(_rows(lake, "features")) == 7
+
+
+def test_features_of_a_changed_source_follow_its_new_rows(tmp_path: Path) -> None:
+    from pickeval.ingest.manifest import SUPERSEDED, Manifest
+
+    logs = _cell_logs()
+    path = tmp_path / "logs" / "a.mcap"
+    logs.write_cell_log(path, scenes=4, width=160, height=128)
+    lake = tmp_path / "lake"
+    options = IngestOptions(topic_map=logs.any_size_map(), workers=1)
+    ingest_sources([path], lake, options=options)
+    assert run_features(lake, CONFIG).result.features == 4
+
+    # The same path now holds other bytes: one capture fewer, no noise.
+    if path.is_dir():
+        shutil.rmtree(path)
+    else:
+        path.unlink()
+    logs.write_cell_log(path, scenes=3, width=160, height=128, noise=False)
+    ingest_sources([path], lake, options=options)
+    assert [e.status for e in Manifest.load(lake).entries].count(SUPERSEDED) == 1
+    report = run_features(lake, CONFIG)
+    assert (report.result.features, report.result.crops) == (3, 3)
+    assert report.removed["features"].rows == report.removed["crops"].rows == 4
+    picks = {r["pick_id"]: r["source_id"] for r in _rows(lake, "picks")}
+    for table in ("features", "crops"):
+        rows = {r["pick_id"]: r["source_id"] for r in _rows(lake, table)}
+        assert rows == picks, table

@@ -22,7 +22,8 @@ def test_names_are_unique_and_documented() -> None:
 
 
 def test_schema_follows_the_registry_and_records_versions() -> None:
-    assert FEATURES_FILE_SCHEMA.names[4:] == list(FEATURE_NAMES)
+    keys = ["pick_id", "scene_id", "source_id", "feature_set_version", "nan_reason"]
+    assert FEATURES_FILE_SCHEMA.names == keys + list(FEATURE_NAMES)
     meta = FEATURES_FILE_SCHEMA.metadata
     assert meta[FEATURE_SET_VERSION_KEY] == str(FEATURE_SET_VERSION).encode()
     assert meta[FORMAT_VERSION_KEY] == str(FORMAT_VERSION).encode()

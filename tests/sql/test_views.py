@@ -105,3 +105,15 @@ def test_wilson_interval() -> None:
 def test_missing_lake_folder() -> None:
     with pytest.raises(FileNotFoundError, match="no such lake folder"):
         sql.connect(Path("/nonexistent/lake"))
+
+
+def test_joined_views_name_each_column_once(lake: Path) -> None:
+    run_features(lake, FeatureConfig(crop_size=96))
+    con = sql.connect(lake)
+    for view in ("pick_features", "pick_crops"):
+        names = [c[0] for c in con.execute(f"DESCRIBE {view}").fetchall()]
+        assert len(names) == len(set(names)), view
+        assert not [n for n in names if n.endswith("_1")], view  # DuckDB's rename of a duplicate
+    # The source column of the joined view is the pick's; features and crops name the same source.
+    sources = con.execute("SELECT DISTINCT source_id FROM pick_features").fetchall()
+    assert sources == con.execute("SELECT DISTINCT source_id FROM features").fetchall()

@@ -1,0 +1,125 @@
+"""Rows of ``features`` and ``crops`` that no longer belong to the lake's picks, found and removed.
+
+A row belongs while its pick is among the partition's committed picks *and* was computed from the
+same source: ``pickeval ingest`` gives a changed source new rows (its old ``source_id`` is marked
+``superseded`` in the manifest and its part files deleted), so a row whose ``source_id`` differs from
+its pick's was computed from data the lake no longer holds, and a row whose pick is gone is an orphan.
+Rows of files without a ``source_id`` column cannot show where they came from and count as stale.
+``pickeval features --force`` also drops the rows of the current settings, to compute them anew.
+
+Removing rows rewrites the file without them (or deletes it when none remain), atomically: a reader
+sees the old file or the new one. A run killed between pruning and writing only leaves picks without
+rows, which the next run computes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from pickeval.features.lake import data_files, write_atomic
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Mapping, Sequence
+    from pathlib import Path
+
+    from pickeval.features.lake import Partition
+
+Key = tuple[object, ...]
+
+
+@dataclass(frozen=True)
+class WriteLayout:
+    """How a table's files are written, so that a rewritten file looks like a fresh one."""
+
+    row_group_size: int | None = None
+    compression: str = "zstd"
+    blob_columns: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class FileRows:
+    """The key columns of one file's rows and which of them are stale."""
+
+    path: Path
+    keys: list[Key]
+    stale: list[bool]
+
+    @property
+    def kept(self) -> list[Key]:
+        # A key with a null (a column the file lacks, from an older writer) never counts as done.
+        return [k for k, s in zip(self.keys, self.stale, strict=True) if not s and None not in k]
+
+
+@dataclass
+class PruneCounts:
+    rows: int = 0  # rows removed
+    files_rewritten: int = 0
+    files_removed: int = 0
+
+    def add(self, other: PruneCounts) -> None:
+        self.rows += other.rows
+        self.files_rewritten += other.files_rewritten
+        self.files_removed += other.files_removed
+
+
+def scan_partition(
+    lake: Path,
+    table: str,
+    part: Partition,
+    key_columns: Sequence[str],
+    picks: Mapping[str, str],
+    *,
+    drop: Callable[[Key], bool] | None = None,
+) -> list[FileRows]:
+    """The rows of ``table`` in ``part`` and which do not belong (see the module docstring); reads
+    only the key columns and ``source_id``.
+
+    ``key_columns`` start with ``pick_id``; ``picks`` maps each committed pick of the partition to its
+    ``source_id`` (empty for a partition the picks table no longer has); ``drop`` marks further rows
+    as stale by their key (``--force``).
+    """
+    found = []
+    for path in data_files(part.path(lake, table)):
+        names = set(pq.read_schema(path).names)
+        data = pq.read_table(path, columns=[c for c in (*key_columns, "source_id") if c in names])
+        columns = [data.column(c).to_pylist() if c in names else [None] * data.num_rows for c in key_columns]
+        keys: list[Key] = list(zip(*columns, strict=True))
+        if "source_id" in names:
+            sources = data.column("source_id").to_pylist()
+            stale = [picks.get(str(k[0])) != s for k, s in zip(keys, sources, strict=True)]
+        else:
+            stale = [True] * len(keys)
+        if drop is not None:
+            stale = [s or drop(k) for s, k in zip(stale, keys, strict=True)]
+        found.append(FileRows(path, keys, stale))
+    return found
+
+
+def remove_stale(files: Sequence[FileRows], layout: WriteLayout) -> PruneCounts:
+    """Rewrite each file without its stale rows, or delete it when none remain."""
+    counts = PruneCounts()
+    for file in files:
+        removed = sum(file.stale)
+        if removed == 0:
+            continue
+        counts.rows += removed
+        if removed == len(file.keys):
+            file.path.unlink()
+            counts.files_removed += 1
+            continue
+        whole = pq.ParquetFile(file.path).read()  # the file alone: no partition columns from its path
+        remaining = whole.filter(pa.array(np.logical_not(file.stale)))
+        write_atomic(
+            remaining,
+            file.path,
+            row_group_size=layout.row_group_size,
+            compression=layout.compression,
+            blob_columns=layout.blob_columns,
+        )
+        counts.files_rewritten += 1
+    return counts
