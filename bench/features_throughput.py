@@ -10,11 +10,16 @@ and holes), then times ``run_features`` end to end (planning, reading, decoding,
 
 Each step runs ``--repeat`` times from an empty ``features`` and ``crops`` table and the fastest run
 counts (the machine may be shared). Run: ``python bench/features_throughput.py [--scenes 500]``.
+
+Before/after: ``--save before.json`` on the old code, then ``--against before.json`` on the new one
+(same machine, same ``--scenes``) adds the ratios new/old to the table. Run them back to back: a shared
+machine's speed drifts.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import tempfile
@@ -161,6 +166,8 @@ def main() -> None:
     )
     parser.add_argument("--scenes", type=int, default=500)
     parser.add_argument("--repeat", type=int, default=3, help="runs per step; the fastest counts")
+    parser.add_argument("--save", type=Path, help="write the picks/s to this JSON file")
+    parser.add_argument("--against", type=Path, help="JSON of an earlier run: print the ratios to it")
     args = parser.parse_args()
     n = args.scenes
     with tempfile.TemporaryDirectory() as tmp:
@@ -193,11 +200,34 @@ def main() -> None:
         f"picks/s end to end, best of {args.repeat}"
     )
     print("(plan, read, decode, compute, encode, write; 2 workers include starting the process pool)\n")
-    print(f"| {'step':<26} | {'1 worker':>9} | {'2 workers':>9} | {'ratio':>5} |")
-    print(f"|{'-' * 28}|{'-' * 10}:|{'-' * 10}:|{'-' * 6}:|")
+    if args.save is not None:
+        args.save.write_text(json.dumps({"scenes": n, "results": results}, indent=1))
+    before: dict[str, dict[str, float]] = {}
+    if args.against is not None:
+        saved = json.loads(args.against.read_text())
+        if saved["scenes"] != n:
+            print(f"note: {args.against} was measured on {saved['scenes']} scenes, this run on {n}")
+        before = saved["results"]
+    _print_table(results, before)
+
+
+def _print_table(results: dict[str, dict[int, float]], before: dict[str, dict[str, float]]) -> None:
+    """Picks/s per step and worker count; with ``before`` (JSON keys are strings) also the earlier
+    picks/s and the ratio new/old."""
+    head = f"| {'step':<26} | {'1 worker':>9} | {'2 workers':>9} | {'2w/1w':>5} |"
+    rule = f"|{'-' * 28}|{'-' * 10}:|{'-' * 10}:|{'-' * 6}:|"
+    if before:
+        head += f" {'before 1w':>9} | {'x 1w':>5} | {'before 2w':>9} | {'x 2w':>5} |"
+        rule += f"{'-' * 10}:|{'-' * 6}:|{'-' * 10}:|{'-' * 6}:|"
+    print(head)
+    print(rule)
     for name, by_workers in results.items():
         one, two = by_workers[1], by_workers[2]
-        print(f"| {name:<26} | {one:>9.0f} | {two:>9.0f} | {two / one:>5.2f} |")
+        line = f"| {name:<26} | {one:>9.0f} | {two:>9.0f} | {two / one:>5.2f} |"
+        if name in before:
+            old_one, old_two = before[name]["1"], before[name]["2"]
+            line += f" {old_one:>9.0f} | {one / old_one:>5.2f} | {old_two:>9.0f} | {two / old_two:>5.2f} |"
+        print(line)
 
 
 if __name__ == "__main__":
