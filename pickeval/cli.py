@@ -124,11 +124,11 @@ def demo(
     configs = fleet_configs([load_config("item-cell.toml")], cells=2)
     with scene_progress(len(configs) * scenes) as advance:
         summaries = simulate_fleet(configs, logs, scenes=scenes, on_scene=advance)
-    _print_cell_summaries(summaries, f"1/3 simulated {len(configs)} cells into {logs}")
+    _print_cell_summaries(summaries, f"1/4 simulated {len(configs)} cells into {logs}")
     lake = out / "lake"
-    typer.echo(f"2/3 ingest {logs} -> {lake}")
+    typer.echo(f"2/4 ingest {logs} -> {lake}")
     ingest(paths=[logs], lake=lake, topic_map=None, workers=2, engine="local", force=False)
-    typer.echo(f"3/3 features of {lake}")
+    typer.echo(f"3/4 features of {lake}")
     features_command(
         lake=lake,
         crop_size=96,
@@ -139,6 +139,8 @@ def demo(
         global_view=None,
         list_features=False,
     )
+    typer.echo("4/4 failure rate by class: pickeval sql --lake LAKE 'SELECT * FROM failure_rate_by_class()'")
+    sql(query="SELECT * FROM failure_rate_by_class()", lake=lake)
 
 
 # --- ingest -----------------------------------------------------------------------------------------
@@ -329,6 +331,28 @@ def features_command(
         raise typer.Exit(EXIT_FAILED) from err
     for line in report.lines():
         typer.echo(line)
+
+
+# --- sql --------------------------------------------------------------------------------------------
+
+
+@app.command()
+def sql(
+    query: Annotated[str, typer.Argument(help="DuckDB SQL over the lake's views and macros.")],
+    lake: Annotated[Path, typer.Option("--lake", help="The lake folder.")],
+) -> None:
+    """Query the lake with DuckDB: views picks, features, pick_features, ... and macros such as
+    failure_rate_by_class(), failure_rate_by_day()."""
+    import duckdb
+
+    from pickeval.sql import connect
+
+    try:
+        con = connect(lake)
+        con.sql(query).show(max_width=200)
+    except duckdb.Error as err:
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(EXIT_USAGE) from err
 
 
 @app.command()
