@@ -17,7 +17,7 @@ import numpy as np
 
 from pickeval.schemas.gripper import active_cups
 from pickeval.schemas.outcomes import Outcome
-from pickeval.sim.catalogue import Catalogue, Item
+from pickeval.sim.catalogue import Catalogue
 from pickeval.sim.physics import PickPhysics, evaluate_pick, sample_outcome
 from pickeval.sim.picker import Candidate, choose, propose
 from pickeval.sim.sensors import Segmentation, render_depth, render_rgb, segment
@@ -232,7 +232,3 @@ def _instance_ids(seg: Segmentation, truth: ToteRender, uids: list[int]) -> list
                 out.append(int(seg.segment_ids[k]))
                 break
     return out
-
-
-def item_of(items: dict[int, Item], uid: int) -> Item | None:
-    return items.get(uid)

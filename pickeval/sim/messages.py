@@ -266,7 +266,9 @@ class MessageFactory:
             )
             ph = scene.physics
             active = active_cups(executed.cup_mask, len(cfg.gripper.cups))
-            assert len(active) == len(ph.cups)
+            if len(active) != len(ph.cups):
+                msg = f"attempt {scene.attempt_id}: {len(active)} active cups but physics of {len(ph.cups)}"
+                raise RuntimeError(msg)
             records.append(
                 Record(
                     TRUTH_TOPIC,

@@ -42,14 +42,6 @@ class Segmentation:
     true_uids: list[list[int]]  # item uids behind each segment (several for a merged segment)
 
 
-def surface_normals(height: np.ndarray, metres_per_pixel: float) -> np.ndarray:
-    """Unit normals (HxWx3, camera looks down -z) of a height map."""
-    gx = cv2.Sobel(height, cv2.CV_32F, 1, 0, ksize=3) / (8.0 * metres_per_pixel)
-    gy = cv2.Sobel(height, cv2.CV_32F, 0, 1, ksize=3) / (8.0 * metres_per_pixel)
-    n = np.dstack([-gx, -gy, np.ones_like(gx)])
-    return n / np.linalg.norm(n, axis=2, keepdims=True)
-
-
 _WALL_ROW = -2
 _OUTSIDE_ROW = -1
 
