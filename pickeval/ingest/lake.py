@@ -76,7 +76,7 @@ def part_files(lake: Path, table: str) -> list[Path]:
 
 def _writer_options(table: str) -> dict[str, Any]:
     if table == "scene_images":
-        # Blobs are zstd or PNG already: compressing them again costs time and saves nothing, and
+        # Blobs are compressed by their own codec: compressing them again costs time and saves nothing, and
         # min/max statistics of megabyte blobs would bloat the footer.
         return {
             "compression": {"scene_id": "zstd", "codec": "zstd", **dict.fromkeys(_BLOB_COLUMNS, "none")},

@@ -117,6 +117,16 @@ def _ros2_fallback_stores() -> list[Typestore]:
     return [get_typestore(s) for s in _ROS2_FALLBACKS]
 
 
+@lru_cache(maxsize=512)
+def _own_definition_text(ros_version: int, msgtype: str) -> str | None:
+    """The ``msg`` text (with its dependencies) that pickeval's store for ``ros_version`` writes."""
+    store = ros1_typestore() if ros_version == 1 else ros2_typestore()
+    try:
+        return store.generate_msgdef(msgtype, ros_version=ros_version)[0]
+    except (TypesysError, KeyError, ValueError):
+        return None
+
+
 class TypeResolver:
     """Builds one typestore for a log from its embedded definitions and the fallback stores."""
 
@@ -137,7 +147,7 @@ class TypeResolver:
         if definition.format == "none" or msgtype in self.store.fielddefs:
             return
         try:
-            typs = parse_definition(msgtype, definition)
+            typs = self._known_types(msgtype, definition) or parse_definition(msgtype, definition)
         except (TypesysError, ValueError, KeyError, IndexError) as err:
             self._embedded_errors[msgtype] = f"embedded {definition.format} definition does not parse: {err}"
             return
@@ -147,6 +157,23 @@ class TypeResolver:
             self.store.register(fresh)
         except TypesysError as err:
             self._embedded_errors[msgtype] = f"embedded definition conflicts with another: {err}"
+
+    def _known_types(self, msgtype: str, definition: Definition) -> Typesdict | None:
+        """The types of ``definition`` if it is, word for word, the text pickeval's own store writes for
+        ``msgtype`` (as logs written with rosbags embed): parsing it gives these very types, 10x slower.
+        """
+        own = self._fallbacks()[0]
+        if definition.format != "msg" or msgtype not in own.fielddefs:
+            return None
+        if _own_definition_text(self.ros_version, msgtype) != definition.text:
+            return None
+        todo, typs = [msgtype], {}
+        while todo:
+            name = todo.pop()
+            if name not in typs:
+                typs[name] = own.fielddefs[name]
+                todo.extend(dependencies(own.fielddefs, name))
+        return typs
 
     def _fill_from_fallbacks(self, name: str) -> bool:
         for fallback in self._fallbacks():

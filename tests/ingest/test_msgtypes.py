@@ -1,15 +1,19 @@
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from _logs import ATTEMPT, write_ros1_bag, write_ros2_bag
 
+from pickeval.ingest import msgtypes
 from pickeval.ingest.msgtypes import shared_resolver
 from pickeval.ingest.raw import CODEC_CDR, Definition
 from pickeval.ingest.reader import open_log
+from pickeval.schemas.typestore import ros2_typestore
 
 if TYPE_CHECKING:
     from pathlib import Path
+
+    import pytest
 
 ONE = Definition("msg", "int32 a\n")
 TWO = Definition("msg", "int32 a\nint32 b\n")
@@ -37,3 +41,29 @@ def test_a_shared_resolver_decodes_with_its_own_definitions() -> None:
     assert two.decode(data, "test_msgs/msg/Pair", CODEC_CDR).b == 4
     assert one.decode(data[:8], "test_msgs/msg/Pair", CODEC_CDR).a == 3
     assert not hasattr(one.decode(data[:8], "test_msgs/msg/Pair", CODEC_CDR), "b")
+
+
+def test_a_definition_as_pickeval_writes_it_is_taken_without_parsing(monkeypatch: pytest.MonkeyPatch) -> None:
+    name = "pickeval_msgs/msg/PickOutcome"
+    own = ros2_typestore()
+    text = own.generate_msgdef(name, ros_version=2)[0]
+    parsed: list[str] = []
+    parse = msgtypes.parse_definition
+
+    def counting(msgtype: str, definition: Definition) -> Any:
+        parsed.append(msgtype)
+        return parse(msgtype, definition)
+
+    monkeypatch.setattr(msgtypes, "parse_definition", counting)
+    same = msgtypes.TypeResolver(2)
+    same.add_definition(name, Definition("msg", text))
+    assert parsed == []
+    assert same.resolve(name) is None
+    assert same.store.fielddefs[name] == own.fielddefs[name]
+    assert same.store.fielddefs["std_msgs/msg/Header"] == own.fielddefs["std_msgs/msg/Header"]
+
+    # Any other text is parsed, and wins over pickeval's own definition of the type.
+    other = msgtypes.TypeResolver(2)
+    other.add_definition(name, Definition("msg", "uint8 code\nstring code_name\n"))
+    assert parsed == [name]
+    assert [f for f, _ in other.store.fielddefs[name][1]] == ["code", "code_name"]
