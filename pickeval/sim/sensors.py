@@ -67,7 +67,8 @@ def _item_table(items: list[Item], top: np.ndarray, height: np.ndarray) -> tuple
     row[top == 0] = 0
     row[top < 0] = len(items) + 1
     row[(top < 0) & (height < 0)] = len(items) + 2
-    return row, np.ascontiguousarray(table.T)
+    # np.take wants platform-size indices; converting once saves a conversion per lookup.
+    return row.astype(np.intp), np.ascontiguousarray(table.T)
 
 
 def render_rgb(

@@ -26,6 +26,12 @@ def _rest_percentile(item: Item) -> float:
     return 88.0 - 35.0 * item.compliance
 
 
+def _order_statistic(values: np.ndarray, percent: float) -> float:
+    """The nearest-rank percentile: a partial sort, cheaper than interpolating ``np.percentile``."""
+    k = round(percent / 100.0 * (values.size - 1))
+    return float(np.partition(values, k)[k])
+
+
 @dataclass
 class ToteGeometry:
     """Pixel extents of the tote's inner floor and its wall."""
@@ -113,7 +119,7 @@ class Tote:
         region = height[cv - r : cv + r + 1, cu - r : cu + r + 1]
         if region.shape != mask.shape:
             return np.inf
-        return float(np.percentile(region[mask], _rest_percentile(item)))
+        return _order_statistic(region[mask], _rest_percentile(item))
 
     def remove(self, uids: set[int]) -> list[Item]:
         """Take items out; those that rested on them settle when the tote is next rendered."""
@@ -172,7 +178,7 @@ class Tote:
         if under.size == 0:
             return
         # Compliant items drape over what is below them instead of resting on its highest point.
-        rest = max(float(np.percentile(under, _rest_percentile(item))), 0.0)
+        rest = max(_order_statistic(under, _rest_percentile(item)), 0.0)
         touching = m & (region >= rest - 0.008)
         ids, counts = np.unique(region_top[touching], return_counts=True)
         total = max(int(counts.sum()), 1)
