@@ -1,7 +1,7 @@
 """The storage layer's vocabulary: undecoded messages, channels and recorded losses.
 
 Every storage backend (rosbags readers, the streaming MCAP reader, the ROS 1 record scanner) speaks in
-these terms; :mod:`pickeval.ingest.reader` merges the backends and decodes the payloads.
+these terms; :mod:`pickeval.ingest.source` merges the backends and decodes the payloads.
 """
 
 from __future__ import annotations
