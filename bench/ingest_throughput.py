@@ -185,7 +185,7 @@ def main() -> None:
     parser.add_argument("--cells", type=int, default=2)
     parser.add_argument("--format", default="ros2-mcap", choices=("ros2-mcap", "ros2-sqlite3", "ros1"))
     parser.add_argument("--profile", action="store_true", help="profile the 1-worker ingest")
-    parser.add_argument("--repeat", type=int, default=3, help="rounds of every step; the fastest counts")
+    parser.add_argument("--repeat", type=int, default=5, help="rounds of every step; the fastest counts")
     parser.add_argument(
         "--codecs",
         nargs="+",
