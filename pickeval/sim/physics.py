@@ -50,6 +50,7 @@ import numpy as np
 
 from pickeval.schemas.gripper import cup_pixels
 from pickeval.schemas.outcomes import Outcome
+from pickeval.sim.pixels import sample_nearest
 
 if TYPE_CHECKING:
     from pickeval.sim.catalogue import Item
@@ -95,13 +96,6 @@ class PickPhysics:
         return self.probabilities[Outcome.SUCCESS]
 
 
-def _sample(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    h, w = image.shape[:2]
-    return image[
-        np.clip(np.round(v).astype(np.int64), 0, h - 1), np.clip(np.round(u).astype(np.int64), 0, w - 1)
-    ]
-
-
 def _plane_residual(
     x: np.ndarray, y: np.ndarray, z: np.ndarray, approach: tuple[float, float, float]
 ) -> tuple[float, float]:
@@ -132,7 +126,7 @@ def cup_contacts(
 ) -> list[CupContact]:
     """Seal and force of every activated cup (deterministic when ``rng`` is None)."""
     mpp = camera.metres_per_pixel
-    h0 = float(_sample(truth.height, np.array([pixel_u]), np.array([pixel_v]))[0])
+    h0 = float(sample_nearest(truth.height, np.array([pixel_u]), np.array([pixel_v]))[0])
     depth = camera.floor_distance_m - h0
     cups = np.asarray(gripper.cups, dtype=np.float64)[active]
     cu, cv = cup_pixels(
@@ -144,12 +138,12 @@ def cup_contacts(
     radii = (gripper.cup_radius_m + np.array([-0.001, 0.0, 0.001])) / mpp
     ring_u = cu[:, None, None] + radii[None, :, None] * np.cos(_ANGLES)[None, None, :]
     ring_v = cv[:, None, None] + radii[None, :, None] * np.sin(_ANGLES)[None, None, :]
-    ring_h = _sample(truth.height, ring_u, ring_v).reshape(len(cu), -1).astype(np.float64)
-    ring_id = _sample(truth.top_uid, ring_u, ring_v).reshape(len(cu), -1)
+    ring_h = sample_nearest(truth.height, ring_u, ring_v).reshape(len(cu), -1).astype(np.float64)
+    ring_id = sample_nearest(truth.top_uid, ring_u, ring_v).reshape(len(cu), -1)
     inner_r = 0.6 * gripper.cup_radius_m / mpp
     inner_u = np.concatenate([cu[:, None], cu[:, None] + inner_r * np.cos(_ANGLES[::6])[None, :]], axis=1)
     inner_v = np.concatenate([cv[:, None], cv[:, None] + inner_r * np.sin(_ANGLES[::6])[None, :]], axis=1)
-    inner_h = _sample(truth.height, inner_u, inner_v)
+    inner_h = sample_nearest(truth.height, inner_u, inner_v)
     offsets = ring_h.mean(axis=1) - h_tool
     # The tool descends until its first cup touches, then presses on by half a stroke.
     offsets -= float(offsets.max()) - 0.5 * gripper.stroke_m

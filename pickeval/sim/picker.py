@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from pickeval.schemas.gripper import cup_pixels, cup_radius_pixels
+from pickeval.sim.pixels import sample_nearest
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -89,13 +90,6 @@ def _ring_rms(depth: np.ndarray, ok: np.ndarray) -> float:
     mean = (d * o).sum(axis=1) / n
     var = (((d - mean[:, None]) ** 2) * o).sum(axis=1) / n
     return float(np.sqrt(var.mean()))
-
-
-def _sample(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    h, w = image.shape[:2]
-    ui = np.clip(np.round(u).astype(np.int64), 0, w - 1)
-    vi = np.clip(np.round(v).astype(np.int64), 0, h - 1)
-    return image[vi, ui]
 
 
 def propose(
@@ -175,14 +169,14 @@ def propose(
             r_px = cup_radius_pixels(gripper.cup_radius_m, z, fx=camera.fx)
             ring_u = cu[:, None] + r_px * np.cos(angles)[None, :]
             ring_v = cv_[:, None] + r_px * np.sin(angles)[None, :]
-            on_seg = (_sample(instances, ring_u, ring_v) == seg_id).all(axis=1) & (
-                _sample(instances, cu, cv_) == seg_id
+            on_seg = (sample_nearest(instances, ring_u, ring_v) == seg_id).all(axis=1) & (
+                sample_nearest(instances, cu, cv_) == seg_id
             )
             if not on_seg.any():
                 continue  # no cup fits on the segment here: not a feasible pick
             active = np.flatnonzero(on_seg)
-            ring_d = _sample(depth, ring_u[active], ring_v[active])
-            ring_ok = _sample(valid, ring_u[active], ring_v[active])
+            ring_d = sample_nearest(depth, ring_u[active], ring_v[active])
+            ring_ok = sample_nearest(valid, ring_u[active], ring_v[active])
             ring_rms = _ring_rms(ring_d, ring_ok)
             height = max(floor - z, 0.0)
             interior = float(dist[pv - y0, pu - x0] / max(dist.max(), 1.0))
