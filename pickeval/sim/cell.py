@@ -18,7 +18,7 @@ import numpy as np
 from pickeval.schemas.gripper import active_cups
 from pickeval.schemas.outcomes import Outcome
 from pickeval.sim.catalogue import Catalogue
-from pickeval.sim.physics import PickPhysics, evaluate_pick, sample_outcome
+from pickeval.sim.physics import GripperPose, PickPhysics, evaluate_pick, sample_outcome
 from pickeval.sim.picker import Candidate, choose, propose
 from pickeval.sim.sensors import Segmentation, render_depth, render_rgb, segment
 from pickeval.sim.tote import Tote, ToteGeometry, ToteRender
@@ -172,11 +172,13 @@ class PickCell:
                 truth,
                 items,
                 target_uid,
-                pixel_u=executed.pixel_u,
-                pixel_v=executed.pixel_v,
-                wrist_rotation=executed.wrist_rotation,
-                approach=executed.approach,
-                active=active_cups(executed.cup_mask, len(cfg.gripper.cups)),
+                GripperPose(
+                    pixel_u=executed.pixel_u,
+                    pixel_v=executed.pixel_v,
+                    wrist_rotation=executed.wrist_rotation,
+                    approach=executed.approach,
+                    active=active_cups(executed.cup_mask, len(cfg.gripper.cups)),
+                ),
                 camera=cfg.camera,
                 gripper=cfg.gripper,
                 rng=self._rng_physics,

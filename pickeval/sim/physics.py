@@ -67,6 +67,17 @@ def sigmoid(x: float) -> float:
 
 
 @dataclass(frozen=True)
+class GripperPose:
+    """Where and how the gripper meets the tote: the executed candidate in the physics' terms."""
+
+    pixel_u: float
+    pixel_v: float
+    wrist_rotation: float
+    approach: tuple[float, float, float]  # unit, camera frame, into the surface
+    active: np.ndarray  # indices of the activated cups
+
+
+@dataclass(frozen=True)
 class CupContact:
     """What one activated cup meets."""
 
@@ -114,23 +125,27 @@ def _plane_residual(
 def cup_contacts(
     truth: ToteRender,
     items: dict[int, Item],
+    pose: GripperPose,
     *,
-    pixel_u: float,
-    pixel_v: float,
-    wrist_rotation: float,
-    approach: tuple[float, float, float],
-    active: np.ndarray,
     camera: CameraConfig,
     gripper: GripperConfig,
     rng: np.random.Generator | None,
 ) -> list[CupContact]:
     """Seal and force of every activated cup (deterministic when ``rng`` is None)."""
+    pixel_u, pixel_v, approach = pose.pixel_u, pose.pixel_v, pose.approach
     mpp = camera.metres_per_pixel
     h0 = float(sample_nearest(truth.height, np.array([pixel_u]), np.array([pixel_v]))[0])
     depth = camera.floor_distance_m - h0
-    cups = np.asarray(gripper.cups, dtype=np.float64)[active]
+    cups = np.asarray(gripper.cups, dtype=np.float64)[pose.active]
     cu, cv = cup_pixels(
-        pixel_u, pixel_v, max(depth, 0.1), wrist_rotation, cups[:, 0], cups[:, 1], fx=1.0 / mpp, fy=1.0 / mpp
+        pixel_u,
+        pixel_v,
+        max(depth, 0.1),
+        pose.wrist_rotation,
+        cups[:, 0],
+        cups[:, 1],
+        fx=1.0 / mpp,
+        fy=1.0 / mpp,
     )
     dx, dy = (cu - pixel_u) * mpp, (cv - pixel_v) * mpp
     ax, ay, az = approach
@@ -206,26 +221,19 @@ def evaluate_pick(
     truth: ToteRender,
     items: dict[int, Item],
     target: int,
+    pose: GripperPose,
     *,
-    pixel_u: float,
-    pixel_v: float,
-    wrist_rotation: float,
-    approach: tuple[float, float, float],
-    active: np.ndarray,
     camera: CameraConfig,
     gripper: GripperConfig,
     rng: np.random.Generator | None,
 ) -> PickPhysics:
     """The physics and the outcome distribution of one pick of item ``target``."""
+    pixel_u, pixel_v = pose.pixel_u, pose.pixel_v
     mpp = camera.metres_per_pixel
     cups = cup_contacts(
         truth,
         items,
-        pixel_u=pixel_u,
-        pixel_v=pixel_v,
-        wrist_rotation=wrist_rotation,
-        approach=approach,
-        active=active,
+        pose,
         camera=camera,
         gripper=gripper,
         rng=rng,

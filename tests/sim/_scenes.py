@@ -7,7 +7,7 @@ import numpy as np
 from pickeval.schemas.classes import CLASS_INDEX
 from pickeval.sim.catalogue import Item
 from pickeval.sim.config import CellConfig
-from pickeval.sim.physics import PickPhysics, evaluate_pick
+from pickeval.sim.physics import GripperPose, PickPhysics, evaluate_pick
 from pickeval.sim.tote import Tote, ToteGeometry, ToteRender
 
 CONFIG = CellConfig()
@@ -77,11 +77,7 @@ def pick(
         truth,
         items,
         target,
-        pixel_u=u,
-        pixel_v=v,
-        wrist_rotation=rotation,
-        approach=(0.0, 0.0, 1.0),
-        active=cups,
+        GripperPose(pixel_u=u, pixel_v=v, wrist_rotation=rotation, approach=(0.0, 0.0, 1.0), active=cups),
         camera=CONFIG.camera,
         gripper=CONFIG.gripper,
         rng=None,
