@@ -1,9 +1,9 @@
 """Write a cell's scenes as real logs through rosbags' writers.
 
 Formats: ``ros2-mcap`` (rosbag2 with MCAP storage, zstd-compressed chunks), ``ros2-sqlite3`` and ``ros1``
-(lz4 chunks). A cell's log is split into several bags once a bag exceeds ``split_size_mb``; splits
-happen between scenes, so a scene, its attempt and its outcome always share a bag. Bags are named
-``<cell_id>_<start stamp>_<k>`` under ``<out>/<cell_id>/``.
+(lz4 chunks). A cell's log is one recording named ``<cell_id>_<start stamp>`` under ``<out>/<cell_id>/``,
+split at ``split_size_mb`` the way the ROS recorders split: ROS 1 into ``<name>_<k>.bag`` files, ROS 2
+into storage files ``<name>_<k>.mcap``/``.db3`` of one bag directory.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
 from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
+from pickeval.sim.bag_splits import adopt_split, merged_metadata, write_metadata
 from pickeval.sim.cell import NS, Scene
 from pickeval.sim.messages import TOPIC_TYPES, MessageFactory, Record
 
@@ -80,9 +81,56 @@ class _Bag:
         self.writer.close()
 
 
-def _bag_name(cell_id: str, stamp_ns: int, index: int, fmt: str) -> str:
+def _log_name(cell_id: str, stamp_ns: int) -> str:
     stamp = datetime.fromtimestamp(stamp_ns / NS, tz=UTC).strftime("%Y%m%dT%H%M%S")
-    return f"{cell_id}_{stamp}_{index}" + (".bag" if fmt == "ros1" else "")
+    return f"{cell_id}_{stamp}"
+
+
+class _SplitLog:
+    """One recording of a cell, split at a size limit like ``rosbag record --split`` / ``--max-bag-size``.
+
+    ROS 1: files ``<name>_0.bag``, ``<name>_1.bag``, ... ROS 2: a bag directory ``<name>/`` holding
+    ``<name>_0.mcap`` (or ``.db3``), ... and one metadata.yaml listing them all.
+    """
+
+    def __init__(self, folder: Path, name: str, fmt: str, cell_id: str) -> None:
+        self.fmt, self.cell_id, self.name = fmt, cell_id, name
+        self.ros1 = fmt == "ros1"
+        self.root = folder if self.ros1 else folder / name
+        if (folder / name).exists() or (folder / f"{name}_0.bag").exists():
+            msg = f"{folder / name} exists already; choose an empty --out folder"
+            raise LogWriterError(msg)
+        if not self.ros1:
+            self.root.mkdir(parents=True)
+        self.splits: list[Path] = []
+        self.parts: list[dict[str, Any]] = []
+        self.current: _Bag | None = None
+        self.bytes = 0
+
+    def open_split(self) -> _Bag:
+        index = len(self.splits)
+        path = self.root / (f"{self.name}_{index}.bag" if self.ros1 else f".split-{index}")
+        self.splits.append(path)
+        self.current = _Bag(path, self.fmt, self.cell_id)
+        return self.current
+
+    def close_split(self) -> None:
+        if self.current is None:
+            return
+        self.current.close()
+        self.bytes += self.current.bytes
+        if not self.ros1:
+            self.parts.append(
+                adopt_split(self.current.path, self.root, name=f"{self.name}_{len(self.parts)}")
+            )
+        self.current = None
+
+    def finish(self) -> list[Path]:
+        self.close_split()
+        if self.ros1:
+            return list(self.splits)
+        write_metadata(self.root, merged_metadata(self.parts))
+        return [self.root]
 
 
 def write_cell_log(
@@ -94,7 +142,11 @@ def write_cell_log(
     split_size_mb: float = 512.0,
     on_scene: Callable[[Scene], None] | None = None,
 ) -> WrittenLog:
-    """Write ``scenes`` of one cell under ``out/<cell_id>/``; returns the bags and message counts."""
+    """Write ``scenes`` of one cell under ``out/<cell_id>/``; returns the log's paths and message counts.
+
+    A new split starts between scenes once the current one holds ``split_size_mb``, so a scene, its
+    attempt and its outcome always share a storage file.
+    """
     if fmt not in FORMATS:
         msg = f"unknown log format {fmt!r}; formats: {', '.join(FORMATS)}"
         raise LogWriterError(msg)
@@ -104,34 +156,34 @@ def write_cell_log(
     folder = out / config.cell_id
     folder.mkdir(parents=True, exist_ok=True)
     result = WrittenLog(cell_id=config.cell_id)
-    bag: _Bag | None = None
+    log: _SplitLog | None = None
     factory: MessageFactory | None = None
     limit = int(split_size_mb * 1024 * 1024)
+
+    def write(bag: _Bag, record: Record) -> None:
+        bag.write(record)
+        result.messages[record.topic] = result.messages.get(record.topic, 0) + 1
+
     try:
         for scene in scenes:
-            if bag is not None and bag.bytes >= limit:
-                bag.close()
-                result.bytes_written += bag.bytes
-                bag = None
+            if log is None:
+                log = _SplitLog(folder, _log_name(config.cell_id, scene.stamp_ns), fmt, config.cell_id)
+            if log.current is not None and log.current.bytes >= limit:
+                log.close_split()
+            bag = log.current
             if bag is None:
-                path = folder / _bag_name(config.cell_id, scene.stamp_ns, len(result.paths), fmt)
-                if path.exists():
-                    msg = f"{path} exists already; choose an empty --out folder"
-                    raise LogWriterError(msg)
-                bag = _Bag(path, fmt, config.cell_id)
+                bag = log.open_split()
                 factory = MessageFactory(bag.store, ros_version=1 if bag.ros1 else 2, config=config)
-                result.paths.append(path)
-                static = factory.static_transforms(scene.stamp_ns)
-                bag.write(static)
-                result.messages[static.topic] = result.messages.get(static.topic, 0) + 1
-            assert factory is not None
+                write(bag, factory.static_transforms(scene.stamp_ns))  # latched: repeated in every split
+            if factory is None:
+                msg = "internal error: a split without a message factory"
+                raise LogWriterError(msg)
             for record in factory.scene_records(scene):
-                bag.write(record)
-                result.messages[record.topic] = result.messages.get(record.topic, 0) + 1
+                write(bag, record)
             if on_scene is not None:
                 on_scene(scene)
     finally:
-        if bag is not None:
-            bag.close()
-            result.bytes_written += bag.bytes
+        if log is not None:
+            result.paths = log.finish()
+            result.bytes_written = log.bytes
     return result

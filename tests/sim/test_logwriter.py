@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
+from ruamel.yaml import YAML
 
 from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
 from pickeval.sim.cell import PickCell
@@ -112,22 +113,42 @@ def test_same_seed_same_messages(tmp_path: Path) -> None:
     assert a != c
 
 
-def test_bags_split_between_scenes(tmp_path: Path) -> None:
-    paths = _write(tmp_path, "ros2-mcap", scenes=5, split_size_mb=3.0)
-    assert len(paths) >= 2
+@pytest.mark.parametrize("fmt", ["ros2-mcap", "ros2-sqlite3", "ros1"])
+def test_logs_split_between_scenes_like_the_ros_recorders(tmp_path: Path, fmt: str) -> None:
+    paths = _write(tmp_path, fmt, scenes=5, split_size_mb=3.0)
+    if fmt == "ros1":
+        assert len(paths) >= 2
+        assert [p.name.rsplit("_", 1)[1] for p in paths] == [f"{k}.bag" for k in range(len(paths))]
+        pieces = [[p] for p in paths]
+    else:
+        (bag,) = paths  # one bag directory, several storage files, one metadata.yaml
+        storage = sorted(p for p in bag.iterdir() if p.name != "metadata.yaml")
+        assert len(storage) >= 2 and all(p.name.startswith(bag.name + "_") for p in storage)
+        assert not [p for p in bag.iterdir() if p.name.startswith(".")]
+        pieces = [[bag]]
+    store = ros1_typestore() if fmt == "ros1" else ros2_typestore()
     total: dict[str, int] = {}
-    for path in paths:
-        with AnyReader([path], default_typestore=ros2_typestore()) as reader:
-            per_bag = {c.topic: 0 for c in reader.connections}
+    for piece in pieces:
+        with AnyReader(piece, default_typestore=store) as reader:
+            counts = {c.topic: 0 for c in reader.connections}
             for conn, _, _ in reader.messages():
-                per_bag[conn.topic] += 1
-        # Every bag holds whole scenes: as many attempts and outcomes as colour images.
-        assert (
-            per_bag["/picking/attempt"] == per_bag["/picking/outcome"] == per_bag["/camera/color/image_raw"]
-        )
-        for topic, n in per_bag.items():
+                counts[conn.topic] += 1
+        # Every split holds whole scenes: as many attempts and outcomes as colour images.
+        assert counts["/picking/attempt"] == counts["/picking/outcome"] == counts["/camera/color/image_raw"]
+        for topic, n in counts.items():
             total[topic] = total.get(topic, 0) + n
     assert total["/camera/color/image_raw"] == 5
+
+
+def test_merged_metadata_counts_every_split(tmp_path: Path) -> None:
+    (bag,) = _write(tmp_path, "ros2-mcap", scenes=5, split_size_mb=3.0)
+    info = YAML(typ="safe").load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    storage = sorted(p.name for p in bag.glob("*.mcap"))
+    assert info["relative_file_paths"] == storage == [f["path"] for f in info["files"]]
+    assert info["message_count"] == sum(f["message_count"] for f in info["files"])
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    assert counts["/camera/color/image_raw"] == 5
+    assert counts["/tf_static"] == len(storage)  # latched: repeated at the start of every split
 
 
 def test_bad_format_and_existing_bag_are_refused(tmp_path: Path) -> None:
