@@ -45,46 +45,60 @@ def main() -> None:
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core, as the goal is stated
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     scenes = list(PickCell(cfg).run(args.scenes))
-    t_scene = time.perf_counter() - t0
+    t_scene, c_scene = time.perf_counter() - t0, time.process_time() - c0
 
     table = Table(
         title=f"synthetic cell, {args.scenes} scenes of {cfg.camera.width}x{cfg.camera.height}, 1 core"
     )
-    for col in ("step", "format", "s", "scenes/s", "MB/s", "ratio"):
+    # CPU seconds beside wall seconds: on a shared machine the CPU figure is the one that compares.
+    for col in ("step", "format", "s", "cpu s", "scenes/s", "cpu scenes/s", "MB/s", "ratio"):
         table.add_column(col, justify="left" if col in ("step", "format") else "right")
-    table.add_row("(a) scene", "-", f"{t_scene:.2f}", f"{args.scenes / t_scene:.1f}", "-", "1.00")
+    table.add_row(
+        "(a) scene",
+        "-",
+        f"{t_scene:.2f}",
+        f"{c_scene:.2f}",
+        f"{args.scenes / t_scene:.1f}",
+        f"{args.scenes / c_scene:.1f}",
+        "-",
+        "1.00",
+    )
     with tempfile.TemporaryDirectory() as tmp:
         for fmt in formats:
             out = Path(tmp) / f"write-{fmt}"
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             write_cell_log(iter(scenes), out, config=cfg, fmt=fmt)
-            t_write = time.perf_counter() - t0
+            t_write, c_write = time.perf_counter() - t0, time.process_time() - c0
             mb = _size(out) / 1e6
             table.add_row(
                 "(b) write",
                 fmt,
                 f"{t_write:.2f}",
+                f"{c_write:.2f}",
                 f"{args.scenes / t_write:.1f}",
+                f"{args.scenes / c_write:.1f}",
                 f"{mb / t_write:.0f}",
-                f"{t_write / t_scene:.2f}",
+                f"{c_write / c_scene:.2f}",
             )
             out = Path(tmp) / f"full-{fmt}"
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             write_cell_log(PickCell(cfg).run(args.scenes), out, config=cfg, fmt=fmt)
-            t_full = time.perf_counter() - t0
+            t_full, c_full = time.perf_counter() - t0, time.process_time() - c0
             table.add_row(
                 "(c) full",
                 fmt,
                 f"{t_full:.2f}",
+                f"{c_full:.2f}",
                 f"{args.scenes / t_full:.1f}",
+                f"{args.scenes / c_full:.1f}",
                 f"{_size(out) / 1e6 / t_full:.0f}",
-                f"{t_full / t_scene:.2f}",
+                f"{c_full / c_scene:.2f}",
             )
             shutil.rmtree(out)
     Console().print(table)
-    print("ratio: time of the step over (a); goal for (c): >= 20 scenes/s")
+    print("ratio: CPU time of the step over (a); goal for (c): >= 20 scenes/s on one core")
 
 
 if __name__ == "__main__":
