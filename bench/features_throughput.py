@@ -1,7 +1,8 @@
 """Throughput of ``pickeval features``: picks/s for expert features and for crops, 1 and 2 workers.
 
 Builds a lake of cluttered synthetic scenes (612 x 512, 8..16 boxes dropped on a tote floor, depth noise
-and holes), then times ``run_features`` end to end (planning, reading, decoding, computing, writing):
+and holes; images encoded and written as the ingest writes them), then times ``run_features`` end to
+end (planning, reading, decoding, computing, writing):
 
 1. features only (``compute_crops = False``);
 2. crops at 96 px on the lake of step 1 (features up to date, so only crops are computed);
@@ -32,7 +33,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pickeval.features import FeatureConfig, run_features
-from pickeval.schemas.images import DEFAULT_CODEC, encode_image
+from pickeval.schemas.images import AUTO, codecs_label, encode_image, scene_codecs
 from pickeval.schemas.lake import file_schema, pick_key, scene_key
 
 WIDTH, HEIGHT = 612, 512
@@ -42,6 +43,7 @@ CELL = "cell-bench"
 DATE = "2026-03-02"
 CUP_X = [0.025, 0.025, -0.025, -0.025, 0.0]
 CUP_Y = [0.02, -0.02, 0.02, -0.02, 0.0]
+IMAGE_BLOBS = ("rgb", "depth", "instances")
 
 
 def _scene(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[tuple[int, int]]]:
@@ -72,7 +74,7 @@ def _scene(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
 def build_lake(root: Path, scenes: int, *, seed: int = 0) -> None:
     rng = np.random.default_rng(seed)
-    codec = DEFAULT_CODEC
+    codecs = scene_codecs(AUTO)  # as the ingest encodes them by default: lz4 depth, zstd1 colour and ids
     rows: dict[str, list[dict[str, object]]] = {"scenes": [], "scene_images": [], "segments": [], "picks": []}
     for i in range(scenes):
         rgb, depth, instances, segments = _scene(rng)
@@ -94,10 +96,11 @@ def build_lake(root: Path, scenes: int, *, seed: int = 0) -> None:
         rows["scene_images"].append(
             {
                 **common,
-                "codec": codec,
-                "rgb": encode_image(rgb, codec=codec),
-                "depth": encode_image(depth, codec=codec),
-                "instances": encode_image(instances, codec=codec),
+                "codec": codecs_label(codecs),
+                **{
+                    name: encode_image(image, codec=codecs[name])
+                    for name, image in (("rgb", rgb), ("depth", depth), ("instances", instances))
+                },
             }
         )
         rows["segments"] += [
@@ -136,9 +139,17 @@ def build_lake(root: Path, scenes: int, *, seed: int = 0) -> None:
         folder = root / table / f"cell_id={CELL}" / f"date={DATE}"
         folder.mkdir(parents=True, exist_ok=True)
         out = pa.Table.from_pylist(data, schema=file_schema(table))
-        if table == "scene_images":  # as the ingest writes it: blobs uncompressed, 8 scenes per row group
-            blobs = dict.fromkeys(("rgb", "depth", "instances"), "none")
-            pq.write_table(out, folder / "part-bench.parquet", row_group_size=8, compression=blobs)
+        if table == "scene_images":
+            # As the ingest writes it: 8 scenes per row group, blobs neither compressed again nor
+            # dictionary-encoded, no statistics of blobs.
+            pq.write_table(
+                out,
+                folder / "part-bench.parquet",
+                row_group_size=8,
+                compression={"scene_id": "zstd", "codec": "zstd", **dict.fromkeys(IMAGE_BLOBS, "none")},
+                use_dictionary=["scene_id", "codec"],
+                write_statistics=["scene_id", "width", "height"],
+            )
         else:
             pq.write_table(out, folder / "part-bench.parquet")
 
