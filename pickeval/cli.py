@@ -224,6 +224,14 @@ def ingest(
     workers: Annotated[int, typer.Option("--workers", min=1, help="Sources read in parallel.")] = 2,
     engine: Annotated[str, typer.Option("--engine", help="local (process pool) or ray.")] = "local",
     force: Annotated[bool, typer.Option("--force", help="Re-ingest sources already in the lake.")] = False,
+    codec: Annotated[
+        str,
+        typer.Option(
+            "--codec",
+            help="Scene-image blob codec: auto (zstd1 colour and instances, lz4 depth), zstd1, lz4, png, "
+            "or pairs such as rgb=zstd1,depth=lz4.",
+        ),
+    ] = "auto",
 ) -> None:
     """Ingest pick-cell logs into the Parquet lake (idempotent: known sources are skipped)."""
     from rich.console import Console
@@ -232,11 +240,13 @@ def ingest(
     from pickeval.ingest.executors import EngineError
     from pickeval.ingest.pipeline import IngestOptions, ingest_sources
     from pickeval.ingest.topic_map import TopicMapError, default_topic_map, load_topic_map
+    from pickeval.schemas.images import scene_codecs
 
     console = Console(stderr=True)
     try:
         tmap = load_topic_map(topic_map) if topic_map is not None else default_topic_map()
-        options = IngestOptions(topic_map=tmap, workers=workers, engine=engine, force=force)
+        scene_codecs(codec)  # refuse a bad setting before any work starts
+        options = IngestOptions(topic_map=tmap, workers=workers, engine=engine, force=force, codec=codec)
     except (TopicMapError, ValueError) as err:
         console.print(f"error: {err}", highlight=False, markup=False)
         raise typer.Exit(EXIT_USAGE) from err

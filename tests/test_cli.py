@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 from typer.testing import CliRunner
 
 from pickeval.cli import EXIT_USAGE, app
+from pickeval.ingest.lake import read_table
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -66,3 +67,18 @@ def test_bad_query_and_bad_config_exit_with_usage(tmp_path: Path) -> None:
         ],
     )
     assert result.exit_code == EXIT_USAGE
+
+
+def test_ingest_codec_option_is_recorded_and_checked(tmp_path: Path) -> None:
+    logs, lake = tmp_path / "logs", tmp_path / "lake"
+    assert (
+        runner.invoke(
+            app, ["simulate", "--config", "item-cell.toml", "--scenes", "2", "--out", str(logs)]
+        ).exit_code
+        == 0
+    )
+    bad = runner.invoke(app, ["ingest", str(logs), "--lake", str(lake), "--codec", "rgb=lz5"])
+    assert bad.exit_code == EXIT_USAGE and "lz5" in bad.output
+    assert not lake.exists() or not any(lake.rglob("*.parquet"))
+    assert runner.invoke(app, ["ingest", str(logs), "--lake", str(lake), "--codec", "png"]).exit_code == 0
+    assert set(read_table(lake, "scene_images", columns=["codec"])["codec"].to_pylist()) == {"png"}
