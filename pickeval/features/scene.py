@@ -127,12 +127,18 @@ class SceneObservation:
         )
 
     @cached_property
+    def max_instance_id(self) -> int:
+        """The largest id of the instance image (0 without one); once per scene, for the features'
+        per-instance statistics and the crops' class lookup."""
+        if self.instances is None or not self.instances.size:
+            return 0
+        return int(self.instances.max())
+
+    @cached_property
     def class_lut(self) -> np.ndarray:
         """``uint8`` lookup from instance id to semantic class + 1 (0 = background or unknown); once
         per scene, shared by the picks' crops."""
-        top = max([*self.segment_class, 0])
-        if self.instances is not None and self.instances.size:
-            top = max(top, int(self.instances.max()))
+        top = max([*self.segment_class, 0, self.max_instance_id])
         lut = np.zeros(top + 1, dtype=np.uint8)
         for instance_id, cls in self.segment_class.items():
             if 0 < instance_id <= top and 0 <= cls < 255:
@@ -190,7 +196,7 @@ class SceneContext:
         item_count = 0
         mean_height: np.ndarray | None = None
         if instances is not None:
-            top = int(instances.max()) + 1
+            top = obs.max_instance_id + 1
             # Distinct ids by a sort: a fifth of the time of a bincount over the grid.
             item_count = int(np.count_nonzero(distinct(instances[::2, ::2])))
             if depth is not None and depth.shape == instances.shape:

@@ -65,15 +65,11 @@ def estimate_floor(
     """The floor depth and the tote rectangle of one scene (see the module docstring)."""
     height, width = depth_mm.shape
     frame = ToteRect(0.0, 0.0, float(width - 1), float(height - 1), from_floor=False)
-    # Contiguous copies of the grid: the five passes over it below run several times faster than on a
-    # strided view.
+    # A contiguous copy of the depth grid: the five passes over it below run several times faster than
+    # on a strided view. The instance grid is read once, so it is compared on the strided view itself.
     d = np.ascontiguousarray(depth_mm[::GRID, ::GRID])
     valid = d != INVALID_DEPTH
-    items = (
-        np.ascontiguousarray(instances[::GRID, ::GRID]) != 0
-        if instances is not None
-        else np.zeros_like(valid)
-    )
+    items = instances[::GRID, ::GRID] != 0 if instances is not None else np.zeros_like(valid)
     background = valid & ~items
     values = d[background] if background.any() else d[valid]
     if values.size == 0:
@@ -84,8 +80,18 @@ def estimate_floor(
     enclosing = np.ones(count, dtype=bool)
     for edge in (labels[0], labels[-1], labels[:, 0], labels[:, -1]):
         enclosing[edge] = False
-    # np.take: half the time of boolean fancy indexing by a label image.
-    enclosed = candidates & np.take(enclosing, labels)
+    enclosing[0] = False  # label 0: the pixels that are no candidates
+    if count > 1 and enclosing[1:].all():
+        enclosed = candidates  # every component is enclosed (the tote fills the view): no lookup
+    elif not enclosing.any():
+        enclosed = np.zeros_like(candidates)
+    elif np.count_nonzero(enclosing) == 1:
+        # One enclosed component (the tote floor inside outside ground): its label alone, a quarter of
+        # the time of the lookup below.
+        enclosed = labels == int(np.flatnonzero(enclosing)[0])
+    else:
+        # np.take: half the time of boolean fancy indexing by a label image.
+        enclosed = candidates & np.take(enclosing, labels)
     if np.count_nonzero(enclosed) >= _MIN_ENCLOSED:
         floor = nearest_rank(d[enclosed], 50.0)
         floor_pixels = enclosed
@@ -96,8 +102,10 @@ def estimate_floor(
 
 
 def _tote_rect(inside: np.ndarray, frame: ToteRect) -> ToteRect:
-    counts = inside.view(np.uint8)  # summed as bytes: twice as fast as counting booleans along an axis
-    per_col, per_row = counts.sum(axis=0, dtype=np.int64), counts.sum(axis=1, dtype=np.int64)
+    # Summed as bytes into exact 32-bit counts by OpenCV: a sixth of the time of numpy's axis sums.
+    counts = inside.view(np.uint8)
+    per_col = cv2.reduce(counts, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel()
+    per_row = cv2.reduce(counts, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel()
     if per_col.max(initial=0) == 0:
         return frame
     cols = np.flatnonzero(per_col >= LINE_SHARE * per_col.max())
