@@ -33,7 +33,7 @@ class FeatureConfig:
     pick_square_px: int = 5  # side of the pick-location square, in crop pixels
     pick_image_cups: bool = False  # draw the active cups' footprints (value 128) in the pick image
     compute_crops: bool = True
-    codec: str = "zstd1"  # blob codec of the crops, see pickeval.schemas.images
+    codec: str = "lz4"  # crop blob codec (pickeval.schemas.images); lz4: faster than zstd1, ~30-40% larger
     crop_row_group_rows: int = 32  # small row groups: a data loader reads a few crops at a time
     # --- expert features -------------------------------------------------------------------------
     floor_percentile: float = 98.0  # the far end of the background depth (see pickeval.features.tote)
