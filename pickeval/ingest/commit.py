@@ -65,15 +65,27 @@ class LakeCommitter:
         self._scene_owner: dict[str, str] | None = None
         self._pick_owner: dict[str, str] | None = None
         self._committed_now: dict[str, str] = {}  # source id -> path, committed in this run
+        # Part files per source id, from one walk of the lake: a commit then touches only its own
+        # files instead of walking every partition of every table again.
+        self._files: dict[str, set[Path]] | None = None
+
+    def _index(self) -> dict[str, set[Path]]:
+        if self._files is None:
+            self._files = {}
+            for table in TABLES:
+                for path in part_files(self.lake, table):
+                    self._files.setdefault(source_of(path) or "", set()).add(path)
+        return self._files
 
     def remove_leftovers(self) -> None:
         """Delete staging folders and part files of sources the manifest does not list as ingested."""
         shutil.rmtree(self.lake / STAGING, ignore_errors=True)
         committed = self.manifest.committed_ids()
+        index = self._index()
+        for source_id in [s for s in index if s not in committed]:
+            for path in index.pop(source_id):
+                path.unlink()
         for table in TABLES:
-            for path in part_files(self.lake, table):
-                if source_of(path) not in committed:
-                    path.unlink()
             for tmp in (self.lake / table).glob("cell_id=*/date=*/.part-*.tmp"):
                 tmp.unlink()
 
@@ -94,10 +106,10 @@ class LakeCommitter:
                     del owners[key]
 
     def _delete_source(self, source_id: str, *, keep: frozenset[Path] = frozenset()) -> None:
-        for table in TABLES:
-            for path in part_files(self.lake, table):
-                if source_of(path) == source_id and path.relative_to(self.lake) not in keep:
-                    path.unlink()
+        files = self._index().get(source_id, set())
+        for path in [p for p in files if p.relative_to(self.lake) not in keep]:
+            path.unlink()
+            files.discard(path)
 
     # --- commit -------------------------------------------------------------------------------------
     def commit(self, result: SourceResult) -> SourceResult:
@@ -124,6 +136,7 @@ class LakeCommitter:
                 target = self.lake / relative
                 target.parent.mkdir(parents=True, exist_ok=True)
                 staged(staging, relative).replace(target)
+                self._index().setdefault(sid, set()).add(target)
             self._record(result)
         finally:
             shutil.rmtree(staging, ignore_errors=True)
