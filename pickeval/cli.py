@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
+
+if TYPE_CHECKING:
+    from pickeval.sim.fleet import CellSummary
 
 app = typer.Typer(
     name="pickeval",
@@ -27,7 +30,7 @@ def _root() -> None:
 # --- sim --------------------------------------------------------------------------------------------
 
 
-def _print_cell_summaries(summaries: list, title: str) -> None:  # list[CellSummary]
+def _print_cell_summaries(summaries: list[CellSummary], title: str) -> None:
     from rich.console import Console
     from rich.table import Table
 
@@ -377,8 +380,6 @@ def version() -> None:
 def main() -> None:
     app()
 
-
-_ = (Path, Annotated)  # used by the commands of each layer
 
 if __name__ == "__main__":
     main()

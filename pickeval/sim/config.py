@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import tomllib
-from dataclasses import dataclass, field, fields, is_dataclass, replace
+from dataclasses import dataclass, field, fields, is_dataclass
 from datetime import UTC, datetime
 from importlib.resources import files
 from pathlib import Path
@@ -247,9 +247,6 @@ class CellConfig:
                 "raise camera.floor_distance_m or shrink the tote"
             )
             raise ConfigError(msg)
-
-    def with_overrides(self, **changes: Any) -> CellConfig:
-        return replace(self, **changes)
 
 
 def _build(cls: type, data: dict[str, Any], prefix: str) -> Any:

@@ -6,7 +6,6 @@ from collections import Counter
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
-from pickeval.schemas.outcomes import OUTCOME_NAMES
 from pickeval.sim.cell import PickCell, Scene
 from pickeval.sim.logwriter import WrittenLog, write_cell_log
 
@@ -37,11 +36,6 @@ class CellSummary:
     @property
     def failures(self) -> int:
         return sum(n for code, n in self.outcomes.items() if code != "success")
-
-    def as_row(self) -> dict[str, object]:
-        row: dict[str, object] = {"cell_id": self.cell_id, "policy": self.policy, "scenes": self.scenes}
-        row.update({code: self.outcomes.get(code, 0) for code in OUTCOME_NAMES})
-        return row
 
 
 def fleet_configs(configs: Sequence[CellConfig], *, cells: int) -> list[CellConfig]:

@@ -18,6 +18,7 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Ros2Writer
 
 from pickeval.ingest.topic_map import TopicMap, default_topic_map
+from pickeval.schemas.outcomes import OUTCOME_NAMES
 from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
 
 if TYPE_CHECKING:
@@ -309,7 +310,7 @@ def write_cell_log(
     return log
 
 
-_CODE_NAMES = ("success", "no_pick", "drop_in_tote", "amnesty", "multipick", "mispick", "damage")
+_CODE_NAMES = OUTCOME_NAMES
 
 
 def _write(path: Path, fmt: str, m: _Messages, records: list[tuple[int, str, str, Any]]) -> None:
