@@ -30,11 +30,11 @@ from pathlib import Path
 
 from rosbags.highlevel import AnyReader
 
-from pickeval.ingest.lake import SceneImageIndex, load_scene_images, read_table
-from pickeval.ingest.manifest import source_files
-from pickeval.ingest.msgtypes import shared_resolver
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
-from pickeval.ingest.reader import find_logs
+from pickeval.lake.manifest import source_files
+from pickeval.lake.parts import SceneImageIndex, load_scene_images, read_table
+from pickeval.logs.msgtypes import shared_resolver
+from pickeval.logs.reader import find_logs
 from pickeval.schemas.images import AUTO, CODECS, codecs_label, decode_image, encode_image, scene_codecs
 from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
 

@@ -166,7 +166,7 @@ def inspect_command(
 
     from rich.console import Console
 
-    from pickeval.ingest.inspect import inspect_paths, render_reports, report_to_json
+    from pickeval.logs.inspect import inspect_paths, render_reports, report_to_json
 
     reports, errors = inspect_paths(paths, decode=decode)
     if as_json:
@@ -192,7 +192,7 @@ def export_command(
     end: Annotated[str | None, typer.Option("--end", help="ISO 8601 end (exclusive, naive = UTC).")] = None,
 ) -> None:
     """Export topics of logs to typed Parquet tables; several logs get one subfolder each."""
-    from pickeval.ingest.export import export_paths, parse_time
+    from pickeval.logs.export import export_paths, parse_time
 
     try:
         start_ns = parse_time(start) if start else None

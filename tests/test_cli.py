@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 from typer.testing import CliRunner
 
 from pickeval.cli import EXIT_USAGE, app
-from pickeval.ingest.lake import read_table
+from pickeval.lake.parts import read_table
 
 if TYPE_CHECKING:
     from pathlib import Path

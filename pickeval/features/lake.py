@@ -19,8 +19,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pickeval.ingest.lake import source_of
-from pickeval.ingest.manifest import MANIFEST_FILE, Manifest
+from pickeval.lake.manifest import MANIFEST_FILE, Manifest
+from pickeval.lake.parts import source_of
 from pickeval.schemas.version import FORMAT_VERSION_KEY, check_format_version
 
 if TYPE_CHECKING:

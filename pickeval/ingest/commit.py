@@ -24,7 +24,8 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from pickeval.ingest import quarantine as q
-from pickeval.ingest.lake import (
+from pickeval.lake.manifest import COMMITTED, FAILED, ManifestEntry
+from pickeval.lake.parts import (
     STAGING,
     filter_file,
     part_files,
@@ -36,14 +37,13 @@ from pickeval.ingest.lake import (
     staged,
     write_table_file,
 )
-from pickeval.ingest.manifest import COMMITTED, FAILED, ManifestEntry
 from pickeval.schemas.lake import TABLES, file_schema
 
 if TYPE_CHECKING:
     from pathlib import Path
 
-    from pickeval.ingest.manifest import Manifest
     from pickeval.ingest.pipeline import SourceResult
+    from pickeval.lake.manifest import Manifest
 
 _SCENE_TABLES = ("scenes", "scene_images", "segments", "candidates")
 _PICK_TABLES = ("picks", "sim_truth")

@@ -7,9 +7,9 @@ from typing import TYPE_CHECKING
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from pickeval.ingest.manifest import FAILED
 from pickeval.ingest.pipeline import SKIPPED, IngestReport, SourceResult, SourceTask
 from pickeval.ingest.pipeline import Progress as IngestProgress
+from pickeval.lake.manifest import FAILED
 
 if TYPE_CHECKING:
     from collections.abc import Sequence

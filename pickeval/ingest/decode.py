@@ -15,13 +15,10 @@ from typing import Any
 import cv2
 import numpy as np
 
+from pickeval.errors import DecodeError
 from pickeval.ingest.topic_map import COMPRESSED_ENCODINGS
 
 _MAX_UINT16 = 65535
-
-
-class DecodeError(ValueError):
-    """A message could not be turned into the lake's form; the text says why and what to fix."""
 
 
 def field(message: Any, name: str) -> Any:

@@ -15,15 +15,13 @@ import time
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import TYPE_CHECKING, Any
 
+from pickeval.errors import EngineError
+
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterator, Sequence
 
 ENGINES = ("local", "ray")
 PROGRESS_INTERVAL_S = 0.2
-
-
-class EngineError(RuntimeError):
-    """An engine cannot be used here; the message says how to make it usable."""
 
 
 def run_tasks(

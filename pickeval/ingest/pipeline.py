@@ -28,10 +28,10 @@ from pickeval.ingest import executors
 from pickeval.ingest import quarantine as q
 from pickeval.ingest.association import SceneAssembler
 from pickeval.ingest.commit import LakeCommitter
-from pickeval.ingest.lake import STAGING, PartWriter
-from pickeval.ingest.manifest import FAILED, OK, PARTIAL, Manifest, content_hash
-from pickeval.ingest.reader import LogReadError, LogSource, find_logs, open_log
 from pickeval.ingest.topic_map import ATTEMPT, CANDIDATES, OUTCOME, SEGMENTS, TopicMap, default_topic_map
+from pickeval.lake.manifest import FAILED, OK, PARTIAL, Manifest, content_hash
+from pickeval.lake.parts import STAGING, PartWriter
+from pickeval.logs.reader import LogReadError, LogSource, find_logs, open_log
 from pickeval.schemas.images import AUTO, scene_codecs
 
 if TYPE_CHECKING:

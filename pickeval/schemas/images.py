@@ -24,6 +24,8 @@ import lz4.block
 import numpy as np
 import zstandard
 
+from pickeval.errors import DecodeError
+
 _HEADER = struct.Struct("<4sBBHH")
 _DTYPES: dict[int, np.dtype] = {1: np.dtype(np.uint8), 2: np.dtype(np.uint16), 3: np.dtype(np.float32)}
 _DTYPE_CODES = {v: k for k, v in _DTYPES.items()}
@@ -38,7 +40,7 @@ _compressor = zstandard.ZstdCompressor(level=1)
 _decompressor = zstandard.ZstdDecompressor()
 
 
-class ImageCodecError(ValueError):
+class ImageCodecError(DecodeError):
     """A blob could not be decoded."""
 
 

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
+from pickeval.errors import FormatVersionError
+
+__all__ = ["FORMAT_VERSION", "FORMAT_VERSION_KEY", "FormatVersionError", "check_format_version"]
+
 FORMAT_VERSION = 1
 """Bumped whenever a lake table changes incompatibly; every Parquet file records it in its metadata."""
 
 FORMAT_VERSION_KEY = b"pickeval.format_version"
-
-
-class FormatVersionError(RuntimeError):
-    """A file on disk was written with another format version than this pickeval reads."""
 
 
 def check_format_version(found: int | str | bytes | None, *, where: str) -> None:

@@ -17,6 +17,7 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
+from pickeval.errors import SimError
 from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
 from pickeval.sim.bag_splits import adopt_split, merged_metadata, write_metadata
 from pickeval.sim.cell import NS, Scene
@@ -31,7 +32,7 @@ if TYPE_CHECKING:
 FORMATS = ("ros2-mcap", "ros2-sqlite3", "ros1")
 
 
-class LogWriterError(RuntimeError):
+class LogWriterError(SimError):
     """The log could not be written."""
 
 

@@ -2,37 +2,19 @@
 
 from __future__ import annotations
 
-import importlib.util
 import shutil
-import sys
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import pyarrow.dataset as ds
-import pytest
 
 from pickeval.features import FeatureConfig, run_features
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from tests.support import cell_logs
 
 if TYPE_CHECKING:
-    from types import ModuleType
+    from pathlib import Path
 
 CONFIG = FeatureConfig(crop_size=64, padding_px=10)
-
-
-def _cell_logs() -> ModuleType:
-    """The ingest tests' log writer (a sibling test folder, not an importable package)."""
-    name = "_ingest_cell_logs"
-    if name not in sys.modules:
-        path = Path(__file__).parents[1] / "ingest" / "_cell_logs.py"
-        if not path.exists():
-            pytest.skip(f"{path} (the ingest tests' log writer) is not there")
-        spec = importlib.util.spec_from_file_location(name, path)
-        assert spec is not None and spec.loader is not None
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
 
 
 def _rows(lake: Path, table: str) -> list[dict[str, Any]]:
@@ -40,7 +22,7 @@ def _rows(lake: Path, table: str) -> list[dict[str, Any]]:
 
 
 def test_features_follow_the_ingested_picks(tmp_path: Path) -> None:
-    logs = _cell_logs()
+    logs = cell_logs
     first = logs.write_cell_log(tmp_path / "logs" / "a.mcap", scenes=4, width=160, height=128)
     lake = tmp_path / "lake"
     options = IngestOptions(topic_map=logs.any_size_map(), workers=1)  # logs of 160 x 128 images
@@ -69,9 +51,9 @@ def test_features_follow_the_ingested_picks(tmp_path: Path) -> None:
 
 
 def test_features_of_a_changed_source_follow_its_new_rows(tmp_path: Path) -> None:
-    from pickeval.ingest.manifest import SUPERSEDED, Manifest
+    from pickeval.lake.manifest import SUPERSEDED, Manifest
 
-    logs = _cell_logs()
+    logs = cell_logs
     path = tmp_path / "logs" / "a.mcap"
     logs.write_cell_log(path, scenes=4, width=160, height=128)
     lake = tmp_path / "lake"

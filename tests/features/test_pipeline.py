@@ -196,7 +196,7 @@ def test_partition_columns_come_from_the_path(lake: Path) -> None:
 
 
 def test_only_committed_sources_are_read(tmp_path: Path) -> None:
-    from pickeval.ingest.manifest import Manifest, ManifestEntry
+    from pickeval.lake.manifest import Manifest, ManifestEntry
 
     lake = write_lake(tmp_path / "lake", standard_scenes(), tag="a")
     write_lake(lake, [flat_box(30), edge_box(31)], tag="b")  # part files of an interrupted ingest

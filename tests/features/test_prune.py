@@ -9,7 +9,7 @@ import pyarrow.parquet as pq
 
 from pickeval.features.config import FeatureConfig
 from pickeval.features.pipeline import plan, run_features
-from pickeval.ingest.manifest import Manifest, ManifestEntry
+from pickeval.lake.manifest import Manifest, ManifestEntry
 
 from ._scenes import DATE, edge_box, features_of, flat_box, standard_scenes, write_lake
 

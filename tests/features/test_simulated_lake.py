@@ -11,19 +11,12 @@ import pytest
 
 from pickeval.features import FeatureConfig, run_features
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
-from pickeval.ingest.reader import find_logs
+from pickeval.logs.reader import find_logs
 
 if TYPE_CHECKING:
     from pathlib import Path
 
 CONFIG = FeatureConfig(crop_size=96)
-
-
-def _simulator() -> bool:
-    from pickeval.cli import app
-
-    names = {c.name or (c.callback.__name__ if c.callback else None) for c in app.registered_commands}
-    return "simulate" in names
 
 
 def _rows(lake: Path, table: str) -> list[dict[str, Any]]:
@@ -32,7 +25,6 @@ def _rows(lake: Path, table: str) -> list[dict[str, Any]]:
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not _simulator(), reason="the synthetic cell (`pickeval simulate`) is not available")
 def test_features_on_the_synthetic_cell_are_idempotent_and_incremental(tmp_path: Path) -> None:
     out = tmp_path / "sim"
     command = [sys.executable, "-m", "pickeval.cli", "simulate", "--config", "item-cell.toml"]

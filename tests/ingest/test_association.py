@@ -5,12 +5,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pytest
-from _cell_logs import _Messages
 
 from pickeval.ingest.association import SceneAssembler
 from pickeval.ingest.topic_map import default_topic_map
 from pickeval.schemas.images import decode_image
 from pickeval.schemas.lake import pick_key, scene_key
+from tests.support.cell_logs import _Messages
 
 if TYPE_CHECKING:
     from pickeval.ingest import quarantine as q

@@ -6,14 +6,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
-from _cell_logs import Topics, write_cell_log
 from typer.testing import CliRunner
 
 from pickeval.cli import app
-from pickeval.ingest.lake import load_scene_images, read_table
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
 from pickeval.ingest.topic_map import load_topic_map
+from pickeval.lake.parts import load_scene_images, read_table
 from pickeval.schemas.lake import scene_key
+from tests.support.cell_logs import Topics, write_cell_log
 
 if TYPE_CHECKING:
     from pathlib import Path

@@ -3,12 +3,11 @@ from __future__ import annotations
 import shutil
 from typing import TYPE_CHECKING
 
-from _cell_logs import START_NS, any_size_map, write_cell_log
-
-from pickeval.ingest.lake import read_table
-from pickeval.ingest.manifest import Manifest
 from pickeval.ingest.pipeline import IngestOptions, IngestReport, ingest_sources
+from pickeval.lake.manifest import Manifest
+from pickeval.lake.parts import read_table
 from pickeval.schemas.lake import scene_key
+from tests.support.cell_logs import START_NS, any_size_map, write_cell_log
 
 if TYPE_CHECKING:
     from pathlib import Path

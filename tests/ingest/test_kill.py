@@ -10,12 +10,12 @@ import time
 from typing import TYPE_CHECKING
 
 import pytest
-from _cell_logs import START_NS, any_size_map, write_cell_log
 
-from pickeval.ingest.lake import STAGING, part_files, read_table, source_of
-from pickeval.ingest.manifest import MANIFEST_FILE, Manifest
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from pickeval.lake.manifest import MANIFEST_FILE, Manifest
+from pickeval.lake.parts import STAGING, part_files, read_table, source_of
 from pickeval.schemas.lake import TABLES
+from tests.support.cell_logs import START_NS, any_size_map, write_cell_log
 
 if TYPE_CHECKING:
     from collections.abc import Callable

@@ -9,16 +9,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pytest
-from _cell_logs import CANDIDATES_PER_SCENE, START_NS, any_size_map, write_cell_log
 from rosbags.highlevel import AnyReader
 
 from pickeval.ingest.executors import ray_available
-from pickeval.ingest.lake import load_scene_images, read_table
-from pickeval.ingest.manifest import Manifest
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
-from pickeval.ingest.reader import find_logs
+from pickeval.lake.manifest import Manifest
+from pickeval.lake.parts import load_scene_images, read_table
+from pickeval.logs.reader import find_logs
 from pickeval.schemas.lake import pick_key, scene_key
 from pickeval.schemas.typestore import ros2_typestore
+from tests.support.cell_logs import CANDIDATES_PER_SCENE, START_NS, any_size_map, write_cell_log
 
 if TYPE_CHECKING:
     from pathlib import Path

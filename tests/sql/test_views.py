@@ -2,30 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import pytest
 
 from pickeval import sql
 from pickeval.features import FeatureConfig, run_features
-
-
-def _scenes_module():  # type: ignore[no-untyped-def]
-    """The hand-built scenes of tests/features (a sibling test folder, not an importable package)."""
-    name = "_feature_scenes"
-    if name not in sys.modules:
-        path = Path(__file__).parents[1] / "features" / "_scenes.py"
-        spec = importlib.util.spec_from_file_location(name, path)
-        assert spec is not None and spec.loader is not None
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
-S = _scenes_module()
+from tests.features import _scenes as S
 
 
 @pytest.fixture

@@ -13,9 +13,9 @@ from typing import Any
 import pyarrow.parquet as pq
 import pytest
 
-from pickeval.ingest.export import LOG_TIME_COLUMN, export_log
-from pickeval.ingest.inspect import inspect_log
-from pickeval.ingest.reader import LogReadError
+from pickeval.logs.export import LOG_TIME_COLUMN, export_log
+from pickeval.logs.inspect import inspect_log
+from pickeval.logs.reader import LogReadError
 
 CORPUS = Path(__file__).resolve().parents[2].parent / "shared" / "corpus"
 ENTRIES: list[dict[str, Any]] = (

@@ -1,7 +1,7 @@
 """Storage files read through rosbags' own readers: ROS 1 bags with an index, ``.db3`` and ``.mcap``.
 
 Each file is opened on its own (not through rosbags' directory reader): a bag directory's
-``metadata.yaml`` is checked against its files by :mod:`pickeval.ingest.bagdir` instead of silently
+``metadata.yaml`` is checked against its files by :mod:`pickeval.logs.bagdir` instead of silently
 filtering what the storage holds.
 """
 
@@ -15,9 +15,9 @@ from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag1 import Reader as Ros1Reader
 from rosbags.rosbag2 import Reader as Ros2Reader
 
-from pickeval.ingest.mcap_stream import read_summary
-from pickeval.ingest.msgtypes import normalise_msgtype
-from pickeval.ingest.raw import (
+from pickeval.logs.mcap_stream import read_summary
+from pickeval.logs.msgtypes import normalise_msgtype
+from pickeval.logs.raw import (
     CODEC_CDR,
     CODEC_ROS1,
     NO_DEFINITION,
@@ -26,7 +26,7 @@ from pickeval.ingest.raw import (
     RawMessage,
     ReadLoss,
 )
-from pickeval.ingest.ros1_stream import chunk_compressions
+from pickeval.logs.ros1_stream import chunk_compressions
 
 if TYPE_CHECKING:
     from collections.abc import Collection, Iterator

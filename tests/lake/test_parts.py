@@ -8,9 +8,9 @@ import duckdb
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from _cell_logs import any_size_map, write_cell_log
 
-from pickeval.ingest.lake import (
+from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from pickeval.lake.parts import (
     PartWriter,
     SceneImageIndex,
     load_scene_images,
@@ -18,10 +18,10 @@ from pickeval.ingest.lake import (
     read_table,
     staged,
 )
-from pickeval.ingest.pipeline import IngestOptions, ingest_sources
 from pickeval.schemas.images import AUTO_CODECS, blob_codec, codecs_label, encode_image, scene_codecs
 from pickeval.schemas.lake import file_schema, scene_key
 from pickeval.schemas.version import FORMAT_VERSION, FORMAT_VERSION_KEY, FormatVersionError
+from tests.support.cell_logs import any_size_map, write_cell_log
 
 if TYPE_CHECKING:
     from pathlib import Path

@@ -5,9 +5,9 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 import pytest
-from _logs import ATTEMPT, IMAGE, storage_file, truncated_copy, write_ros1_bag, write_ros2_bag
 
-from pickeval.ingest.reader import LogReadError, open_log
+from pickeval.logs.reader import LogReadError, open_log
+from tests.support.logs import ATTEMPT, IMAGE, storage_file, truncated_copy, write_ros1_bag, write_ros2_bag
 
 if TYPE_CHECKING:
     from pathlib import Path

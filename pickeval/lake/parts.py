@@ -4,7 +4,7 @@ Layout: ``<lake>/<table>/cell_id=<cell>/date=<YYYY-MM-DD>/part-<source_id>.parqu
 ``<lake>/manifest.parquet``. Every source owns exactly one file per table and partition, named by its
 content hash, so replacing a source's rows is a file operation and a re-ingest of the same bytes
 rewrites the same names. Files are written to ``<lake>/_staging`` and moved into place with
-``os.replace``; the manifest, written last, is the commit record (see `pickeval.ingest.manifest`).
+``os.replace``; the manifest, written last, is the commit record (see `pickeval.lake.manifest`).
 
 Plain Parquet: DuckDB reads ``read_parquet('<lake>/picks/**/*.parquet', hive_partitioning = true)``
 without pickeval. :func:`read_table` additionally reads only committed sources and checks the format
@@ -174,7 +174,7 @@ def read_table(
     ``sources`` restricts the read to these source ids; by default the sources that the manifest lists
     as ingested. Raises `FormatVersionError` for a file of another format version.
     """
-    from pickeval.ingest.manifest import Manifest
+    from pickeval.lake.manifest import Manifest
 
     lake = Path(lake)
     schema = TABLES[name]

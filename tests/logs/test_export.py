@@ -7,7 +7,12 @@ from typing import TYPE_CHECKING
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from _logs import (
+from typer.testing import CliRunner
+
+from pickeval.cli import app
+from pickeval.logs.export import export_log, parse_time, topic_file_name
+from pickeval.schemas.version import FORMAT_VERSION, FORMAT_VERSION_KEY
+from tests.support.logs import (
     ATTEMPT,
     IMAGE,
     JSON_TOPIC,
@@ -18,11 +23,6 @@ from _logs import (
     write_ros1_bag,
     write_ros2_bag,
 )
-from typer.testing import CliRunner
-
-from pickeval.cli import app
-from pickeval.ingest.export import export_log, parse_time, topic_file_name
-from pickeval.schemas.version import FORMAT_VERSION, FORMAT_VERSION_KEY
 
 if TYPE_CHECKING:
     from pathlib import Path

@@ -21,7 +21,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from rosbags.typesys.base import Nodetype
 
-from pickeval.ingest.reader import LogReadError, LogSource, ReadLoss, find_logs, open_log
+from pickeval.logs.reader import LogReadError, LogSource, ReadLoss, find_logs, open_log
 from pickeval.schemas.lake import with_format_version
 
 if TYPE_CHECKING:
@@ -55,7 +55,7 @@ _BYTE_TYPES = {"uint8", "byte", "char"}
 _META_PREFIX = "pickeval."
 
 
-class ExportError(Exception):
+class ExportError(LogReadError):
     """A topic cannot be exported; the message names the log, the topic and the reason."""
 
 

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any, cast
 from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg, get_typestore
 from rosbags.typesys.base import Nodetype
 
-from pickeval.ingest.raw import CODEC_CDR, CODEC_ROS1, Definition
+from pickeval.logs.raw import CODEC_CDR, CODEC_ROS1, Definition
 from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
 
 if TYPE_CHECKING:

@@ -1,7 +1,7 @@
 """An opened log: its topics and their counts, its losses, and its messages decoded in log-time order.
 
-:class:`LogSource` merges the storage parts of one log (see :mod:`pickeval.ingest.raw`) and decodes
-their payloads with one `TypeResolver` per serialisation. :mod:`pickeval.ingest.reader` opens logs.
+:class:`LogSource` merges the storage parts of one log (see :mod:`pickeval.logs.raw`) and decodes
+their payloads with one `TypeResolver` per serialisation. :mod:`pickeval.logs.reader` opens logs.
 """
 
 from __future__ import annotations
@@ -14,8 +14,9 @@ from dataclasses import dataclass
 from operator import attrgetter
 from typing import TYPE_CHECKING, Any
 
-from pickeval.ingest.msgtypes import shared_resolver
-from pickeval.ingest.raw import CODEC_CDR, CODEC_JSON, CODEC_ROS1, Definition, ReadLoss, StoragePart
+from pickeval.errors import LogReadError
+from pickeval.logs.msgtypes import shared_resolver
+from pickeval.logs.raw import CODEC_CDR, CODEC_JSON, CODEC_ROS1, Definition, ReadLoss, StoragePart
 
 if TYPE_CHECKING:
     from collections.abc import Collection, Iterator
@@ -24,11 +25,11 @@ if TYPE_CHECKING:
 
     from rosbags.typesys.store import Typestore
 
-    from pickeval.ingest.bagdir import BagMetadata
-    from pickeval.ingest.msgtypes import TypeResolver
+    from pickeval.logs.bagdir import BagMetadata
+    from pickeval.logs.msgtypes import TypeResolver
 
 
-class LogReadError(Exception):
+class UnreadableLogError(LogReadError):
     """A log that cannot be read at all; ``str(err)`` is ``"<path>: <reason>"``."""
 
     def __init__(self, path: Path, reason: str) -> None:

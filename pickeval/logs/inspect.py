@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Any
 
-from pickeval.ingest.reader import LogReadError, ReadLoss, find_logs, open_log
+from pickeval.logs.reader import LogReadError, ReadLoss, UnreadableLogError, find_logs, open_log
 
 if TYPE_CHECKING:
     from collections.abc import Iterable
@@ -99,7 +99,9 @@ def inspect_paths(
     paths = list(paths)
     for path in paths:
         if path.is_dir() and not find_logs([path]):
-            errors.append(LogReadError(path, "no .bag, .db3 or .mcap logs and no rosbag2 directory under it"))
+            errors.append(
+                UnreadableLogError(path, "no .bag, .db3 or .mcap logs and no rosbag2 directory under it")
+            )
     for log in find_logs(paths):
         try:
             reports.append(inspect_log(log, decode=decode))

@@ -3,7 +3,11 @@ from __future__ import annotations
 import json
 from typing import TYPE_CHECKING
 
-from _logs import (
+from typer.testing import CliRunner
+
+from pickeval.cli import app
+from pickeval.logs.inspect import inspect_log
+from tests.support.logs import (
     ATTEMPT,
     IMAGE,
     storage_file,
@@ -12,10 +16,6 @@ from _logs import (
     write_ros1_bag,
     write_ros2_bag,
 )
-from typer.testing import CliRunner
-
-from pickeval.cli import app
-from pickeval.ingest.inspect import inspect_log
 
 if TYPE_CHECKING:
     from pathlib import Path

@@ -3,7 +3,7 @@
 rosbags' directory reader trusts ``metadata.yaml``: a missing split, a file it does not list, or QoS
 profiles that differ from the storage's make it fail or silently skip messages. Here the storage files
 present are the truth; the metadata contributes expected counts and compression, and every
-disagreement becomes a :class:`~pickeval.ingest.raw.ReadLoss` of kind ``metadata``.
+disagreement becomes a :class:`~pickeval.logs.raw.ReadLoss` of kind ``metadata``.
 """
 
 from __future__ import annotations
@@ -15,11 +15,12 @@ from typing import Any
 from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
-from pickeval.ingest.msgtypes import normalise_msgtype
-from pickeval.ingest.raw import ReadLoss
+from pickeval.errors import LogReadError
+from pickeval.logs.msgtypes import normalise_msgtype
+from pickeval.logs.raw import ReadLoss
 
 
-class MetadataError(Exception):
+class MetadataError(LogReadError):
     """metadata.yaml cannot be used; the message says which key or why."""
 
 

@@ -13,6 +13,8 @@ import struct
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from pickeval.errors import LogReadError
+
 if TYPE_CHECKING:
     from collections.abc import Iterable
     from pathlib import Path
@@ -29,7 +31,7 @@ METADATA_FILE = "metadata.yaml"
 _SPLIT_NAME = re.compile(r"^(?P<prefix>.+)_(?P<index>\d+)\.(?P<ext>db3|mcap)(?:\.zstd)?$")
 
 
-class FormatError(Exception):
+class FormatError(LogReadError):
     """A path is not a log pickeval can read; the message is the reason, without the path."""
 
 

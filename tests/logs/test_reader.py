@@ -4,7 +4,11 @@ import shutil
 from typing import TYPE_CHECKING
 
 import pytest
-from _logs import (
+from rosbags.rosbag2 import Reader as Ros2Reader
+
+from pickeval.logs.msgtypes import normalise_msgtype
+from pickeval.logs.reader import LogReadError, find_logs, open_log
+from tests.support.logs import (
     ATTEMPT,
     IMAGE,
     JSON_TOPIC,
@@ -17,10 +21,6 @@ from _logs import (
     write_ros1_bag,
     write_ros2_bag,
 )
-from rosbags.rosbag2 import Reader as Ros2Reader
-
-from pickeval.ingest.msgtypes import normalise_msgtype
-from pickeval.ingest.reader import LogReadError, find_logs, open_log
 
 if TYPE_CHECKING:
     from pathlib import Path

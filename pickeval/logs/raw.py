@@ -1,13 +1,15 @@
 """The storage layer's vocabulary: undecoded messages, channels and recorded losses.
 
 Every storage backend (rosbags readers, the streaming MCAP reader, the ROS 1 record scanner) speaks in
-these terms; :mod:`pickeval.ingest.source` merges the backends and decodes the payloads.
+these terms; :mod:`pickeval.logs.source` merges the backends and decodes the payloads.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
+
+from pickeval.errors import LogReadError
 
 if TYPE_CHECKING:
     from collections.abc import Collection, Iterator
@@ -18,6 +20,21 @@ CODEC_CDR = "cdr"  # ROS 2 serialisation
 CODEC_ROS1 = "ros1"  # ROS 1 serialisation
 CODEC_JSON = "json"
 CODEC_RAW = "raw"  # no decoder: the bytes are handed on as they are
+
+
+class TruncatedRecord(LogReadError):
+    """The file ends inside a record at ``offset``; ``partial`` holds what of that record is there
+    (its bytes for MCAP, the parsed record for ROS 1 when its header was complete)."""
+
+    def __init__(self, offset: int, detail: str, *, opcode: int | None = None, partial: Any = None) -> None:
+        super().__init__(detail)
+        self.offset = offset
+        self.opcode = opcode
+        self.partial = partial
+
+
+class CorruptRecord(LogReadError):
+    """A record's bytes do not follow the format (bad field, bad magic, unsupported compression)."""
 
 
 @dataclass

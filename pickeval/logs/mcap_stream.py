@@ -23,10 +23,10 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import breakup_chunk
 
-from pickeval.ingest.formats import MAGIC_MCAP
-from pickeval.ingest.msgtypes import normalise_msgtype
-from pickeval.ingest.ordering import Block, in_time_order
-from pickeval.ingest.raw import (
+from pickeval.logs.formats import MAGIC_MCAP
+from pickeval.logs.msgtypes import normalise_msgtype
+from pickeval.logs.ordering import Block, in_time_order
+from pickeval.logs.raw import (
     CODEC_CDR,
     CODEC_JSON,
     CODEC_RAW,
@@ -36,6 +36,7 @@ from pickeval.ingest.raw import (
     Definition,
     RawMessage,
     ReadLoss,
+    TruncatedRecord,
 )
 
 if TYPE_CHECKING:
@@ -52,16 +53,6 @@ _DEFINITION_FORMATS = {"ros2msg": "msg", "ros1msg": "msg", "ros2idl": "idl"}
 _DECODE_ERRORS = (McapError, ValueError, RuntimeError, EOFError, struct.error, KeyError, IndexError)
 
 
-class Truncated(Exception):
-    """The file ends inside a record; ``partial`` holds the bytes of that record that are there."""
-
-    def __init__(self, offset: int, detail: str, opcode: int | None = None, partial: bytes = b"") -> None:
-        super().__init__(detail)
-        self.offset = offset
-        self.opcode = opcode
-        self.partial = partial
-
-
 def iter_top_records(f: BinaryIO) -> Iterator[tuple[int, int, bytes]]:
     """``(offset, opcode, body)`` of the data-section records, up to and including the footer."""
     if f.read(len(MAGIC_MCAP)) != MAGIC_MCAP:
@@ -70,18 +61,18 @@ def iter_top_records(f: BinaryIO) -> Iterator[tuple[int, int, bytes]]:
         offset = f.tell()
         head = f.read(_RECORD_HEAD.size)
         if not head:
-            raise Truncated(offset, f"file ends at byte {offset} without a footer")
+            raise TruncatedRecord(offset, f"file ends at byte {offset} without a footer")
         if len(head) < _RECORD_HEAD.size:
-            raise Truncated(offset, f"file ends inside the record header at byte {offset}")
+            raise TruncatedRecord(offset, f"file ends inside the record header at byte {offset}")
         opcode, length = _RECORD_HEAD.unpack(head)
         body = f.read(length)
         if len(body) < length:
-            raise Truncated(
+            raise TruncatedRecord(
                 offset,
                 f"file ends inside the {_opcode_name(opcode)} record at byte {offset} "
                 f"({len(body)} of {length} bytes)",
-                opcode,
-                body,
+                opcode=opcode,
+                partial=body,
             )
         yield offset, opcode, body
         if opcode == Opcode.FOOTER:
@@ -218,7 +209,7 @@ class McapStreamPart:
                         self._blocks.append(Block(lo, hi, offset))
                         times += [lo, hi]
                         seen.update(m.channel_id for m in messages)
-            except Truncated as err:
+            except TruncatedRecord as err:
                 recovered = ""
                 if err.opcode == Opcode.CHUNK and (partial := self._partial_block(err.partial)):
                     self._blocks.append(Block(partial[0].log_time, partial[-1].log_time, err.offset))

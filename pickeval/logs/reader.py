@@ -19,14 +19,15 @@ from pathlib import Path
 
 import zstandard
 
-from pickeval.ingest.bagdir import BagMetadata, MetadataError, compare_files, read_metadata
-from pickeval.ingest.formats import DetectedLog, FormatError, detect, mcap_profile
-from pickeval.ingest.formats import find_logs as find_logs
-from pickeval.ingest.mcap_stream import McapStreamPart
-from pickeval.ingest.raw import ReadLoss, StoragePart
-from pickeval.ingest.ros1_stream import CorruptRecord, Ros1ScanPart
-from pickeval.ingest.rosbags_stream import RosbagsPart
-from pickeval.ingest.source import LogMessage, LogReadError, LogSource, TopicInfo
+from pickeval.errors import LogReadError
+from pickeval.logs.bagdir import BagMetadata, MetadataError, compare_files, read_metadata
+from pickeval.logs.formats import DetectedLog, FormatError, detect, mcap_profile
+from pickeval.logs.formats import find_logs as find_logs
+from pickeval.logs.mcap_stream import McapStreamPart
+from pickeval.logs.raw import CorruptRecord, ReadLoss, StoragePart
+from pickeval.logs.ros1_stream import Ros1ScanPart
+from pickeval.logs.rosbags_stream import RosbagsPart
+from pickeval.logs.source import LogMessage, LogSource, TopicInfo, UnreadableLogError
 
 __all__ = [
     "LogMessage",
@@ -34,6 +35,7 @@ __all__ = [
     "LogSource",
     "ReadLoss",
     "TopicInfo",
+    "UnreadableLogError",
     "find_logs",
     "open_log",
 ]
@@ -48,12 +50,14 @@ def _ros1_part(path: Path) -> StoragePart:
         return RosbagsPart(path)
     except Exception as err:
         if any(text in str(err) for text in _ROS1_FATAL):
-            raise LogReadError(path, f"cannot be read as a ROS 1 bag: {err}") from err
+            raise UnreadableLogError(path, f"cannot be read as a ROS 1 bag: {err}") from err
         refusal = str(err)
     try:
         part = Ros1ScanPart(path)
     except (CorruptRecord, OSError) as err:
-        raise LogReadError(path, f"ROS 1 bag cannot be read ({refusal}); scanning it failed: {err}") from err
+        raise UnreadableLogError(
+            path, f"ROS 1 bag cannot be read ({refusal}); scanning it failed: {err}"
+        ) from err
     if not any(loss.kind in ("truncated", "unindexed") for loss in part.losses):
         part.losses.append(
             ReadLoss("metadata", f"bag index unusable ({refusal}); read by scanning", file=path)
@@ -79,7 +83,7 @@ def _open_storage(path: Path, *, message_compression: bool = False) -> StoragePa
     try:
         return RosbagsPart(path, message_compression=message_compression)
     except Exception as err:
-        raise LogReadError(path, f"sqlite3 storage cannot be read: {err}") from err
+        raise UnreadableLogError(path, f"sqlite3 storage cannot be read: {err}") from err
 
 
 def _decompress_file(path: Path, workdir: Path) -> Path:
@@ -107,7 +111,7 @@ def _open_directory(detected: DetectedLog) -> LogSource:
     if metadata is not None:
         losses += compare_files(path, metadata, files)
     if not files:
-        raise LogReadError(path, "bag directory holds no .db3 or .mcap storage files")
+        raise UnreadableLogError(path, "bag directory holds no .db3 or .mcap storage files")
     workdir: Path | None = None
     parts: list[StoragePart] = []
     message_compression = metadata is not None and metadata.compression_mode == "message"
@@ -119,17 +123,17 @@ def _open_directory(detected: DetectedLog) -> LogSource:
                 storage = _decompress_file(file, workdir)
             try:
                 parts.append(_open_storage(storage, message_compression=message_compression))
-            except LogReadError as err:
+            except UnreadableLogError as err:
                 losses.append(
                     ReadLoss(
                         "unreadable_file", err.reason, messages_lost=_file_count(metadata, file), file=file
                     )
                 )
     except OSError as err:
-        raise LogReadError(path, f"cannot read storage file: {err}") from err
+        raise UnreadableLogError(path, f"cannot read storage file: {err}") from err
     if not parts:
         reasons = "; ".join(f"{loss.file.name if loss.file else ''}: {loss.reason}" for loss in losses)
-        raise LogReadError(path, f"no storage file of the bag can be read ({reasons})")
+        raise UnreadableLogError(path, f"no storage file of the bag can be read ({reasons})")
     kinds = {"mcap" if ".mcap" in p.suffixes else "sqlite3" for p in files}
     fmt = "ros2-mcap" if kinds == {"mcap"} else "ros2-sqlite3" if kinds == {"sqlite3"} else "ros2-mixed"
     return LogSource(path, fmt, parts, storage_files=files, losses=losses, metadata=metadata, workdir=workdir)
@@ -145,13 +149,13 @@ def open_log(path: Path) -> LogSource:
     try:
         detected = detect(path)
     except FormatError as err:
-        raise LogReadError(path, str(err)) from err
+        raise UnreadableLogError(path, str(err)) from err
     if detected.container == "ros2-dir":
         return _open_directory(detected)
     try:
         part = _open_storage(path)
     except OSError as err:
-        raise LogReadError(path, f"cannot be read: {err.strerror or err}") from err
+        raise UnreadableLogError(path, f"cannot be read: {err.strerror or err}") from err
     if detected.container == "ros1":
         fmt = "ros1"
     elif detected.container == "sqlite3":
@@ -160,5 +164,5 @@ def open_log(path: Path) -> LogSource:
         fmt = "ros2-mcap" if mcap_profile(path) == "ros2" else "mcap"
     if not part.channels and any(loss.kind in ("truncated", "unreadable_file") for loss in part.losses):
         reasons = "; ".join(loss.reason for loss in part.losses)
-        raise LogReadError(path, f"nothing could be recovered: {reasons}")
+        raise UnreadableLogError(path, f"nothing could be recovered: {reasons}")
     return LogSource(path, fmt, [part], storage_files=[path], losses=[])

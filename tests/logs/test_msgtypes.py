@@ -2,13 +2,12 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from _logs import ATTEMPT, write_ros1_bag, write_ros2_bag
-
-from pickeval.ingest import msgtypes
-from pickeval.ingest.msgtypes import shared_resolver
-from pickeval.ingest.raw import CODEC_CDR, Definition
-from pickeval.ingest.reader import open_log
+from pickeval.logs import msgtypes
+from pickeval.logs.msgtypes import shared_resolver
+from pickeval.logs.raw import CODEC_CDR, Definition
+from pickeval.logs.reader import open_log
 from pickeval.schemas.typestore import ros2_typestore
+from tests.support.logs import ATTEMPT, write_ros1_bag, write_ros2_bag
 
 if TYPE_CHECKING:
     from pathlib import Path

@@ -16,10 +16,18 @@ from typing import TYPE_CHECKING, BinaryIO
 
 import lz4.frame
 
-from pickeval.ingest.formats import MAGIC_ROS1
-from pickeval.ingest.msgtypes import normalise_msgtype
-from pickeval.ingest.ordering import Block, in_time_order
-from pickeval.ingest.raw import CODEC_ROS1, ChannelInfo, Definition, RawMessage, ReadLoss
+from pickeval.logs.formats import MAGIC_ROS1
+from pickeval.logs.msgtypes import normalise_msgtype
+from pickeval.logs.ordering import Block, in_time_order
+from pickeval.logs.raw import (
+    CODEC_ROS1,
+    ChannelInfo,
+    CorruptRecord,
+    Definition,
+    RawMessage,
+    ReadLoss,
+    TruncatedRecord,
+)
 
 if TYPE_CHECKING:
     from collections.abc import Collection, Iterator
@@ -27,19 +35,6 @@ if TYPE_CHECKING:
 
 OP_MSGDATA, OP_BAGHEADER, OP_INDEXDATA, OP_CHUNK, OP_CHUNKINFO, OP_CONNECTION = 2, 3, 4, 5, 6, 7
 _UINT32 = struct.Struct("<I")
-
-
-class Truncated(Exception):
-    """The file ends inside a record; ``partial`` is the cut record when its header was complete."""
-
-    def __init__(self, offset: int, detail: str, partial: Record | None = None) -> None:
-        super().__init__(detail)
-        self.offset = offset
-        self.partial = partial
-
-
-class CorruptRecord(Exception):
-    pass
 
 
 @dataclass
@@ -71,7 +66,7 @@ def parse_fields(buf: bytes) -> dict[str, bytes]:
 def _read_exact(f: BinaryIO, size: int, offset: int, what: str) -> bytes:
     data = f.read(size)
     if len(data) < size:
-        raise Truncated(offset, f"file ends inside the {what} of the record at byte {offset}")
+        raise TruncatedRecord(offset, f"file ends inside the {what} of the record at byte {offset}")
     return data
 
 
@@ -83,7 +78,9 @@ def iter_records(f: BinaryIO, base: int = 0) -> Iterator[Record]:
         if not head:
             return
         if len(head) < 4:
-            raise Truncated(offset, f"file ends inside the header length of the record at byte {offset}")
+            raise TruncatedRecord(
+                offset, f"file ends inside the header length of the record at byte {offset}"
+            )
         (header_len,) = _UINT32.unpack(head)
         header = _read_exact(f, header_len, offset, "header")
         (data_len,) = _UINT32.unpack(_read_exact(f, 4, offset, "data length"))
@@ -96,7 +93,7 @@ def iter_records(f: BinaryIO, base: int = 0) -> Iterator[Record]:
             detail = (
                 f"file ends inside the data of the record at byte {offset} ({len(data)} of {data_len} bytes)"
             )
-            raise Truncated(offset, detail, record)
+            raise TruncatedRecord(offset, detail, partial=record)
         yield record
 
 
@@ -115,7 +112,7 @@ def _partial_chunk_data(record: Record) -> bytes:
 def complete_records(data: bytes) -> list[Record]:
     """The records of ``data`` up to the first incomplete one."""
     records: list[Record] = []
-    with contextlib.suppress(Truncated, CorruptRecord):
+    with contextlib.suppress(TruncatedRecord, CorruptRecord):
         for record in iter_records(BytesIO(data)):
             records.append(record)
     return records
@@ -230,7 +227,7 @@ class Ros1ScanPart:
                             for _, conn, _ in messages:
                                 if conn in self._connections:
                                     self._connections[conn].count += 1
-            except Truncated as err:
+            except TruncatedRecord as err:
                 total = f" of {chunk_count}" if chunk_count else ""
                 recovered = ""
                 if (
@@ -289,7 +286,7 @@ class Ros1ScanPart:
         data = decompress_chunk(record)
         try:
             return self._block_messages(iter_records(BytesIO(data)))
-        except Truncated as err:
+        except TruncatedRecord as err:
             raise CorruptRecord(f"chunk contents end inside a record ({err})") from err
 
     def _cut(self, record: Record) -> list[tuple[int, int, bytes]]:
@@ -307,7 +304,7 @@ class Ros1ScanPart:
             f.seek(block.key)
             try:
                 messages = self._load(next(iter_records(f, 0)))
-            except Truncated as err:
+            except TruncatedRecord as err:
                 messages = self._cut(err.partial) if err.partial else []
             out = []
             for time, conn_id, data in messages:
@@ -345,7 +342,7 @@ def chunk_compressions(path: Path, positions: Collection[int]) -> set[str]:
             f.seek(pos)
             try:
                 record = next(iter_records(f, 0))
-            except (StopIteration, Truncated, CorruptRecord):
+            except (StopIteration, TruncatedRecord, CorruptRecord):
                 continue
             names.add(record.fields.get("compression", b"none").decode())
     return names

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import pyarrow.parquet as pq
 import pytest
 
-from pickeval.ingest.manifest import (
+from pickeval.lake.manifest import (
     MANIFEST_FILE,
     Manifest,
     ManifestEntry,
