@@ -31,8 +31,8 @@ from pathlib import Path
 from rosbags.highlevel import AnyReader
 
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from pickeval.lake import Lake
 from pickeval.lake.manifest import source_files
-from pickeval.lake.parts import SceneImageIndex, load_scene_images, read_table
 from pickeval.logs.msgtypes import shared_resolver
 from pickeval.logs.reader import find_logs
 from pickeval.schemas.images import AUTO, CODECS, codecs_label, decode_image, encode_image, scene_codecs
@@ -107,8 +107,8 @@ class CodecRow:
 
 def codec_rows(lake: Path, samples: int = 8) -> list[CodecRow]:
     """Every codec on every image column of ``samples`` scenes spread across the lake."""
-    ids = read_table(lake, "scenes", columns=["scene_id"])["scene_id"].to_pylist()
-    loaded = load_scene_images(lake, ids[:: max(len(ids) // samples, 1)])
+    ids = Lake(lake).table("scenes", columns=["scene_id"])["scene_id"].to_pylist()
+    loaded = Lake(lake).scene_images().load(ids[:: max(len(ids) // samples, 1)])
     rows = []
     for codec in CODECS:
         for column in COLUMNS:
@@ -150,10 +150,10 @@ def first(pair: tuple[float, object]) -> float:
 
 def scene_load_ms(lake: Path, samples: int = 20) -> tuple[float, float]:
     """Median ms to load one scene's images: cold (``load_scene_images``) and with a kept index."""
-    ids = read_table(lake, "scenes", columns=["scene_id"])["scene_id"].to_pylist()
+    ids = Lake(lake).table("scenes", columns=["scene_id"])["scene_id"].to_pylist()
     picked = ids[:: max(len(ids) // samples, 1)]
-    cold = statistics.median(timed(load_scene_images, lake, [i])[0] for i in picked)
-    index = SceneImageIndex(lake)
+    cold = statistics.median(timed(lambda ids: Lake(lake).scene_images().load(ids), [i])[0] for i in picked)
+    index = Lake(lake).scene_images()
     warm = statistics.median(timed(index.load, [i])[0] for i in picked)
     return cold * 1e3, warm * 1e3
 
@@ -216,7 +216,7 @@ def main() -> None:
         best = {name: min(times) for name, times in steps.items()}
         a, b, c = best["a"], best[f"b:{args.codecs[0]}"], best["c"]
         ingest(logs_dir, work / "lake1", 1, codec=args.codecs[0])  # the lake read back below
-        scenes = read_table(work / "lake1", "scenes", columns=["scene_id"]).num_rows
+        scenes = Lake(work / "lake1").table("scenes", columns=["scene_id"]).num_rows
 
         print(f"{len(logs)} logs, {size_mb:.1f} MB, {messages} messages, {scenes} scenes; "
               f"fastest of {args.repeat} rounds")  # fmt: skip

@@ -314,7 +314,8 @@ def features_command(
 
     Rows whose pick is gone, or whose source was re-ingested with other bytes, are removed first and
     recomputed where the pick remains."""
-    from pickeval.features import FeatureConfig, FeatureConfigError, LakeReadError, run_features
+    from pickeval.errors import LakeError
+    from pickeval.features import FeatureConfig, FeatureConfigError, run_features
     from pickeval.features.registry import feature_table_markdown
     from pickeval.schemas import FormatVersionError
 
@@ -339,7 +340,7 @@ def features_command(
         raise typer.Exit(EXIT_USAGE) from err
     try:
         report = run_features(lake, settings, progress=True, force=force)
-    except (LakeReadError, FormatVersionError) as err:
+    except (LakeError, FormatVersionError) as err:
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(EXIT_FAILED) from err
     for line in report.lines():

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 from typer.testing import CliRunner
 
 from pickeval.cli import EXIT_USAGE, app
-from pickeval.lake.parts import read_table
+from pickeval.lake import Lake
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -81,4 +81,4 @@ def test_ingest_codec_option_is_recorded_and_checked(tmp_path: Path) -> None:
     assert bad.exit_code == EXIT_USAGE and "lz5" in bad.output
     assert not lake.exists() or not any(lake.rglob("*.parquet"))
     assert runner.invoke(app, ["ingest", str(logs), "--lake", str(lake), "--codec", "png"]).exit_code == 0
-    assert set(read_table(lake, "scene_images", columns=["codec"])["codec"].to_pylist()) == {"png"}
+    assert set(Lake(lake).table("scene_images", columns=["codec"])["codec"].to_pylist()) == {"png"}

@@ -14,6 +14,7 @@ Depth conventions for models are in :mod:`pickeval.features.depth`, the floor an
 
 from __future__ import annotations
 
+from pickeval.errors import LakeError
 from pickeval.features.augment import CropAugmentation, augment_window, augmented_crops
 from pickeval.features.config import FeatureConfig, FeatureConfigError
 from pickeval.features.crop_table import CROPS_SCHEMA, decode_crop_row, native_sample
@@ -27,7 +28,6 @@ from pickeval.features.crops import (
     square_window,
 )
 from pickeval.features.depth import normalise_depth
-from pickeval.features.lake import LakeReadError
 from pickeval.features.pipeline import FeatureRunReport, run_features
 from pickeval.features.registry import (
     FEATURE_NAMES,
@@ -51,7 +51,7 @@ __all__ = [
     "FeatureConfig",
     "FeatureConfigError",
     "FeatureRunReport",
-    "LakeReadError",
+    "LakeError",
     "NativeSample",
     "augment_window",
     "augmented_crops",

@@ -22,25 +22,16 @@ from typing import TYPE_CHECKING
 import cv2
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+from pickeval.errors import LakeError
 from pickeval.features.crop_table import KEY_COLUMNS, crop_key, wanted_variants
 from pickeval.features.crops import CROP_SET_VERSION
-from pickeval.features.lake import (
-    PICK_COLUMNS,
-    SCENE_COLUMNS,
-    SEGMENT_COLUMNS,
-    ImageLocation,
-    LakeReadError,
-    Partition,
-    committed_sources,
-    data_files,
-    index_scene_images,
-    partitions,
-    read_partition,
-)
 from pickeval.features.prune import FileRows, PruneCounts, remove_stale, scan_partition
 from pickeval.features.registry import FEATURE_SET_VERSION
 from pickeval.features.scene import Intrinsics
 from pickeval.features.tasks import FEATURE_LAYOUT, Task, TaskResult, crop_layout, pick_from_row, run_task
+from pickeval.lake.images import ImageLocation, index_images
+from pickeval.lake.layout import Partition
+from pickeval.lake.store import Lake
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterator
@@ -49,6 +40,28 @@ if TYPE_CHECKING:
 
     from pickeval.features.config import FeatureConfig
     from pickeval.features.scene import Pick
+
+
+PICK_COLUMNS: tuple[str, ...] = (
+    "pick_id",
+    "scene_id",
+    "target_instance_id",
+    "pixel_u",
+    "pixel_v",
+    "z",
+    "approach_x",
+    "approach_y",
+    "approach_z",
+    "wrist_rotation",
+    "cup_mask",
+    "score",
+    "cup_x",
+    "cup_y",
+    "cup_radius",
+    "source_id",
+)
+SCENE_COLUMNS: tuple[str, ...] = ("scene_id", "fx", "fy", "cx", "cy", "width", "height")
+SEGMENT_COLUMNS: tuple[str, ...] = ("scene_id", "instance_id", "semantic_class", "confidence")
 
 
 @dataclass
@@ -133,23 +146,20 @@ class _SceneReader:
     """Reads the scene tables of a partition, and of the days before and after it when a pick's scene
     was captured on another day (a pick just after midnight). Keeps the last few days read."""
 
-    def __init__(self, lake: Path, committed: set[str] | None) -> None:
+    def __init__(self, lake: Lake) -> None:
         self.lake = lake
-        self.committed = committed
         self.cache: dict[Partition, _SceneSources] = {}
 
     def _read(self, part: Partition) -> _SceneSources:
         if part not in self.cache:
             if len(self.cache) >= _CACHED_DAYS:
                 self.cache.pop(next(iter(self.cache)))
-            lake, committed = self.lake, self.committed
+            lake, only = self.lake, {part}
             src = _SceneSources()
-            for row in read_partition(lake, "scenes", part, SCENE_COLUMNS, committed=committed).to_pylist():
+            for row in lake.table("scenes", columns=SCENE_COLUMNS, partitions=only).to_pylist():
                 src.intrinsics.setdefault(row["scene_id"], _intrinsics(row))
-            segments = read_partition(lake, "segments", part, SEGMENT_COLUMNS, committed=committed)
-            src.segments = _segments(segments)
-            files = data_files(part.path(lake, "scene_images"), committed=committed)
-            src.images = index_scene_images(files)
+            src.segments = _segments(lake.table("segments", columns=SEGMENT_COLUMNS, partitions=only))
+            src.images = index_images(lake.files("scene_images", partitions=only))
             self.cache[part] = src
         return self.cache[part]
 
@@ -158,7 +168,7 @@ class _SceneReader:
         if src.covers(scene_ids):
             return src
         for day in _neighbour_days(part):
-            if day.path(self.lake, "scenes").is_dir():
+            if day.path(self.lake.path, "scenes").is_dir():
                 src = src.merged(self._read(day))
         return src
 
@@ -173,7 +183,7 @@ def _neighbour_days(part: Partition) -> list[Partition]:
     except ValueError:
         return []
     one = datetime.timedelta(days=1)
-    return [Partition(part.cell_dir, f"date={(day + d).isoformat()}") for d in (-one, one)]
+    return [Partition(part.cell_id, (day + d).isoformat()) for d in (-one, one)]
 
 
 FEATURE_KEY_COLUMNS: tuple[str, ...] = ("pick_id", "feature_set_version")
@@ -193,40 +203,42 @@ def _scan(
     }
 
 
-def _committed_picks(lake: Path, part: Partition, committed: set[str] | None) -> list[Pick]:
-    picks_table = read_partition(lake, "picks", part, PICK_COLUMNS, committed=committed)
+def _committed_picks(lake: Lake, part: Partition) -> list[Pick]:
+    picks_table = lake.table("picks", columns=PICK_COLUMNS, partitions={part})
     return [pick_from_row(row) for row in picks_table.to_pylist()]
 
 
-def prune(lake: Path, config: FeatureConfig, *, force: bool = False) -> dict[str, PruneCounts]:
+def prune(lake: Lake | Path, config: FeatureConfig, *, force: bool = False) -> dict[str, PruneCounts]:
     """Remove the rows of ``features`` and ``crops`` whose pick is gone or was re-ingested from a
     changed source (and, with ``force``, those of the current settings); per table, what went."""
-    committed = committed_sources(lake)
+    lake = lake if isinstance(lake, Lake) else Lake(lake)
     counts = {"features": PruneCounts(), "crops": PruneCounts()}
     layouts = {"features": FEATURE_LAYOUT, "crops": crop_layout(config)}
-    found = {*partitions(lake, "picks"), *partitions(lake, "features"), *partitions(lake, "crops")}
-    for part in sorted(found, key=lambda p: (p.cell_dir, p.date_dir)):
+    found = {*lake.partitions("picks"), *lake.partitions("features"), *lake.partitions("crops")}
+    for part in sorted(found):
         picks: dict[str, str] = {}
-        if part.path(lake, "picks").is_dir():
-            picks = {p.pick_id: p.source_id for p in _committed_picks(lake, part, committed)}
-        for table, files in _scan(lake, part, picks, config, force=force).items():
+        if part.path(lake.path, "picks").is_dir():
+            picks = {p.pick_id: p.source_id for p in _committed_picks(lake, part)}
+        for table, files in _scan(lake.path, part, picks, config, force=force).items():
             counts[table].add(remove_stale(files, layouts[table]))
     return counts
 
 
-def plan(lake: Path, config: FeatureConfig, *, force: bool = False) -> tuple[FeatureRunReport, list[Task]]:
+def plan(
+    lake: Lake | Path, config: FeatureConfig, *, force: bool = False
+) -> tuple[FeatureRunReport, list[Task]]:
     """The tasks that bring the lake's ``features`` and ``crops`` up to date; stale rows (see
     :func:`prune`) do not count as done. Reads only."""
+    lake = lake if isinstance(lake, Lake) else Lake(lake)
     report = FeatureRunReport()
     tasks: list[Task] = []
-    committed = committed_sources(lake)
-    reader = _SceneReader(lake, committed)
-    for part in partitions(lake, "picks"):
+    reader = _SceneReader(lake)
+    for part in lake.partitions("picks"):
         report.partitions += 1
-        picks = _committed_picks(lake, part, committed)
+        picks = _committed_picks(lake, part)
         report.picks += len(picks)
         ids = {p.pick_id for p in picks}
-        rows = _scan(lake, part, {p.pick_id: p.source_id for p in picks}, config, force=force)
+        rows = _scan(lake.path, part, {p.pick_id: p.source_id for p in picks}, config, force=force)
         done_features = {
             str(pid) for f in rows["features"] for pid, version in f.kept if version == FEATURE_SET_VERSION
         }
@@ -260,7 +272,7 @@ def plan(lake: Path, config: FeatureConfig, *, force: bool = False) -> tuple[Fea
             batch_ids = {p.pick_id for p in batch}
             tasks.append(
                 Task(
-                    lake=lake,
+                    lake=lake.path,
                     partition=part,
                     picks=batch,
                     intrinsics={s: src.intrinsics[s] for s in scene_ids if s in src.intrinsics},
@@ -303,7 +315,7 @@ def _init_worker() -> None:
 
 
 def run_features(
-    lake: Path,
+    lake: Lake | Path | str,
     config: FeatureConfig,
     *,
     progress: bool = False,
@@ -311,12 +323,24 @@ def run_features(
     force: bool = False,
 ) -> FeatureRunReport:
     """Bring ``features`` and ``crops`` of ``lake`` up to date; see the module docstring. ``force``
-    recomputes every row of the current settings."""
-    if not (lake / "picks").is_dir():
-        msg = (
-            f"{lake}: no picks table (expected {lake / 'picks'}); run `pickeval ingest` into this lake first"
-        )
-        raise LakeReadError(msg)
+    recomputes every row of the current settings. Holds the lake's lock (`LakeLockedError` while
+    another run writes the lake)."""
+    store = lake if isinstance(lake, Lake) else Lake(lake)
+    if not (store.path / "picks").is_dir():
+        msg = f"{store.path}: no picks table; run `pickeval ingest LOGS --lake {store.path}` first"
+        raise LakeError(msg)
+    with store.lock("pickeval features"):
+        return _run_locked(store, config, progress=progress, on_task=on_task, force=force)
+
+
+def _run_locked(
+    lake: Lake,
+    config: FeatureConfig,
+    *,
+    progress: bool,
+    on_task: Callable[[TaskResult], None] | None,
+    force: bool,
+) -> FeatureRunReport:
     start = time.perf_counter()
     removed = prune(lake, config, force=force)
     report, tasks = plan(lake, config)

@@ -7,6 +7,10 @@ its pick's was computed from data the lake no longer holds, and a row whose pick
 Rows of files without a ``source_id`` column cannot show where they came from and count as stale.
 ``pickeval features --force`` also drops the rows of the current settings, to compute them anew.
 
+Two runs that computed the same pick (a run killed while its workers went on, or a lake copied
+together from two runs) leave two rows of one key: every row after the first of its key, in file
+order, is stale too, so the next run leaves one.
+
 Removing rows rewrites the file without them (or deletes it when none remain), atomically: a reader
 sees the old file or the new one. A run killed between pruning and writing only leaves picks without
 rows, which the next run computes.
@@ -19,26 +23,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
-from pickeval.features.lake import data_files, write_atomic
+from pickeval.lake.layout import data_files
+from pickeval.lake.parquet import open_file, read_file, write_atomic
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping, Sequence
     from pathlib import Path
 
-    from pickeval.features.lake import Partition
+    from pickeval.lake.layout import Partition
+    from pickeval.lake.parquet import WriteLayout
 
 Key = tuple[object, ...]
-
-
-@dataclass(frozen=True)
-class WriteLayout:
-    """How a table's files are written, so that a rewritten file looks like a fresh one."""
-
-    row_group_size: int | None = None
-    compression: str = "zstd"
-    blob_columns: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -84,9 +80,10 @@ def scan_partition(
     as stale by their key (``--force``).
     """
     found = []
+    seen: set[Key] = set()
     for path in data_files(part.path(lake, table)):
-        names = set(pq.read_schema(path).names)
-        data = pq.read_table(path, columns=[c for c in (*key_columns, "source_id") if c in names])
+        names = set(open_file(path).schema_arrow.names)
+        data = read_file(path, [c for c in (*key_columns, "source_id") if c in names])
         columns = [data.column(c).to_pylist() if c in names else [None] * data.num_rows for c in key_columns]
         keys: list[Key] = list(zip(*columns, strict=True))
         if "source_id" in names:
@@ -96,6 +93,13 @@ def scan_partition(
             stale = [True] * len(keys)
         if drop is not None:
             stale = [s or drop(k) for s, k in zip(stale, keys, strict=True)]
+        # A key kept earlier in this partition makes this row a duplicate.
+        duplicate = []
+        for key, is_stale in zip(keys, stale, strict=True):
+            duplicate.append(not is_stale and key in seen)
+            if not is_stale:
+                seen.add(key)
+        stale = [s or d for s, d in zip(stale, duplicate, strict=True)]
         found.append(FileRows(path, keys, stale))
     return found
 
@@ -112,14 +116,8 @@ def remove_stale(files: Sequence[FileRows], layout: WriteLayout) -> PruneCounts:
             file.path.unlink()
             counts.files_removed += 1
             continue
-        whole = pq.ParquetFile(file.path).read()  # the file alone: no partition columns from its path
+        whole = read_file(file.path)  # the file alone: no partition columns from its path
         remaining = whole.filter(pa.array(np.logical_not(file.stale)))
-        write_atomic(
-            remaining,
-            file.path,
-            row_group_size=layout.row_group_size,
-            compression=layout.compression,
-            blob_columns=layout.blob_columns,
-        )
+        write_atomic(remaining, file.path, layout)
         counts.files_rewritten += 1
     return counts

@@ -18,10 +18,10 @@ import numpy as np
 from pickeval.features.crop_table import MODALITIES, CropRow, crop_rows, crops_table
 from pickeval.features.crops import CROP_SET_VERSION
 from pickeval.features.expert import FeatureRow, features_table, pick_features
-from pickeval.features.lake import ImageLocation, Partition, iter_scene_images, write_atomic
-from pickeval.features.prune import WriteLayout
 from pickeval.features.registry import FEATURE_SET_VERSION
 from pickeval.features.scene import Intrinsics, Pick, SceneContext, SceneObservation
+from pickeval.lake.images import ImageLocation, iter_blobs
+from pickeval.lake.parquet import WriteLayout, write_atomic
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -29,6 +29,7 @@ if TYPE_CHECKING:
     import pyarrow as pa
 
     from pickeval.features.config import FeatureConfig
+    from pickeval.lake.layout import Partition
 
 NAN = float("nan")
 
@@ -149,16 +150,6 @@ def crop_layout(config: FeatureConfig) -> WriteLayout:
     return WriteLayout(row_group_size=config.crop_row_group_rows, compression="none", blob_columns=MODALITIES)
 
 
-def _write(table: pa.Table, path: Path, layout: WriteLayout) -> None:
-    write_atomic(
-        table,
-        path,
-        row_group_size=layout.row_group_size,
-        compression=layout.compression,
-        blob_columns=layout.blob_columns,
-    )
-
-
 def run_task(task: Task) -> TaskResult:
     """Compute and write the task's features and crops; returns what was written."""
     config = task.config
@@ -195,7 +186,7 @@ def run_task(task: Task) -> TaskResult:
             compute(picks, SceneObservation.from_blobs(scene_id, {}, task.intrinsics[scene_id], segments))
     located = {s: loc for s, loc in task.images.items() if s in task.intrinsics and s in by_scene}
     found = set()
-    for scene_id, blobs in iter_scene_images(located, columns=columns):
+    for scene_id, blobs in iter_blobs(located, columns=columns):
         found.add(scene_id)
         segments = task.segments.get(scene_id, ({}, {}))
         compute(
@@ -213,7 +204,7 @@ def run_task(task: Task) -> TaskResult:
         )
         digest = batch_digest([r.pick.pick_id for r in feature_rows])
         path = part.path(task.lake, "features") / f"part-f{FEATURE_SET_VERSION}-{digest}.parquet"
-        _write(table, path, FEATURE_LAYOUT)
+        write_atomic(table, path, FEATURE_LAYOUT)
         result.features = len(feature_rows)
         result.feature_reasons.update(
             reason for r in feature_rows for reason in (r.nan_reason or "").split(";") if reason
@@ -224,7 +215,7 @@ def run_task(task: Task) -> TaskResult:
         digest = batch_digest([f"{r.pick_id}/{r.variant}" for r in crops])
         name = f"part-c{CROP_SET_VERSION}-s{config.crop_size}-p{config.padding_px}-{digest}.parquet"
         path = part.path(task.lake, "crops") / name
-        _write(table, path, crop_layout(config))
+        write_atomic(table, path, crop_layout(config))
         result.crops = len(crops)
         result.crop_reasons.update(reason for r in crops for reason in (r.reason or "").split(";") if reason)
         result.files.append(path)

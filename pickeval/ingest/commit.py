@@ -1,21 +1,28 @@
 """Committing one source's staged part files into the lake.
 
-Order of a commit, chosen so that an ingest killed at any point leaves a lake the next run completes:
+Order of a commit, chosen so that an ingest killed at any point leaves a lake the next run completes
+and never loses rows that were committed:
 
-1. rows of an earlier version of the same path (a changed source) are deleted, its manifest row
-   marked superseded (the manifest is not saved yet: a kill here only loses rows the rerun rewrites);
-2. scenes and picks another committed source already holds are cut from the staged files and
-   quarantined as ``duplicate_scene`` / ``duplicate_pick`` (the first committed source keeps them);
-3. the staged files move into place with ``os.replace`` (each file appears whole or not at all);
-4. the manifest row is written, atomically: from here on the source counts as ingested.
+1. scenes and picks another committed source already holds are cut from the staged files and
+   quarantined as ``duplicate_scene`` / ``duplicate_pick`` (the first committed source keeps them;
+   an earlier version of the same path, which this source replaces, owns nothing here);
+2. the staged files move into place with ``os.replace`` (each file appears whole or not at all; their
+   names carry the new source id, so the old version's files stay untouched);
+3. the manifest is written, atomically, with the new source committed and the earlier version of its
+   path superseded: this one rename is the commit point;
+4. the superseded version's files are deleted.
 
-Part files of sources the manifest does not list are leftovers of a killed run: `remove_leftovers`
-deletes them before a run starts, and the run re-ingests their sources.
+A kill before 3 leaves the new files as leftovers of a source the manifest does not list; a kill after
+3 leaves the old files as leftovers of a superseded source. Either way readers, who follow the
+manifest, see one whole version, and `remove_leftovers` deletes the other before the next run.
+
+A damaged read (``partial``) of a path whose committed version holds more scenes does not replace it:
+the good rows stay, and the damaged file is recorded as ``held`` (``--force`` replaces all the same).
 """
 
 from __future__ import annotations
 
-import importlib.metadata
+import contextlib
 import shutil
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
@@ -23,20 +30,12 @@ from typing import TYPE_CHECKING, Any
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from pickeval._version import __version__
 from pickeval.ingest import quarantine as q
-from pickeval.lake.manifest import COMMITTED, FAILED, ManifestEntry
-from pickeval.lake.parts import (
-    STAGING,
-    filter_file,
-    part_files,
-    part_name,
-    partition_path,
-    read_file,
-    read_table,
-    source_of,
-    staged,
-    write_table_file,
-)
+from pickeval.lake.layout import STAGING, Partition, part_files, part_name, source_of, staged
+from pickeval.lake.manifest import COMMITTED, FAILED, HELD, PARTIAL, ManifestEntry
+from pickeval.lake.parquet import read_file, table_layout, write_atomic
+from pickeval.lake.reader import committed_files, read_files
 from pickeval.schemas.lake import TABLES, file_schema
 
 if TYPE_CHECKING:
@@ -49,19 +48,13 @@ _SCENE_TABLES = ("scenes", "scene_images", "segments", "candidates")
 _PICK_TABLES = ("picks", "sim_truth")
 
 
-def _pickeval_version() -> str:
-    try:
-        return importlib.metadata.version("pickeval")
-    except importlib.metadata.PackageNotFoundError:
-        return "unknown"
-
-
 class LakeCommitter:
     """Commits finished sources into ``lake`` and keeps its manifest; one per ingest run."""
 
-    def __init__(self, lake: Path, manifest: Manifest) -> None:
+    def __init__(self, lake: Path, manifest: Manifest, *, force: bool = False) -> None:
         self.lake = lake
         self.manifest = manifest
+        self.force = force
         self._scene_owner: dict[str, str] | None = None
         self._pick_owner: dict[str, str] | None = None
         self._committed_now: dict[str, str] = {}  # source id -> path, committed in this run
@@ -88,13 +81,20 @@ class LakeCommitter:
         for table in TABLES:
             for tmp in (self.lake / table).glob("cell_id=*/date=*/.part-*.tmp"):
                 tmp.unlink()
+            for folder in sorted((self.lake / table).glob("cell_id=*/date=*"), reverse=True):
+                with contextlib.suppress(OSError):  # only empty partition folders go
+                    folder.rmdir()
 
     # --- ownership of scenes and picks, for de-duplication ------------------------------------------
     def _owners(self) -> tuple[dict[str, str], dict[str, str]]:
         if self._scene_owner is None or self._pick_owner is None:
             committed = self.manifest.committed_ids()
-            scenes = read_table(self.lake, "scenes", columns=["scene_id", "source_id"], sources=committed)
-            picks = read_table(self.lake, "picks", columns=["pick_id", "source_id"], sources=committed)
+            scenes = read_files(
+                committed_files(self.lake, "scenes", committed), "scenes", columns=["scene_id", "source_id"]
+            )
+            picks = read_files(
+                committed_files(self.lake, "picks", committed), "picks", columns=["pick_id", "source_id"]
+            )
             self._scene_owner = dict(zip(*(scenes[c].to_pylist() for c in scenes.column_names), strict=True))
             self._pick_owner = dict(zip(*(picks[c].to_pylist() for c in picks.column_names), strict=True))
         return self._scene_owner, self._pick_owner
@@ -105,11 +105,9 @@ class LakeCommitter:
                 for key in [k for k, v in owners.items() if v == source_id]:
                     del owners[key]
 
-    def _delete_source(self, source_id: str, *, keep: frozenset[Path] = frozenset()) -> None:
-        files = self._index().get(source_id, set())
-        for path in [p for p in files if p.relative_to(self.lake) not in keep]:
-            path.unlink()
-            files.discard(path)
+    def _delete_source(self, source_id: str) -> None:
+        for path in self._index().pop(source_id, set()):
+            path.unlink(missing_ok=True)
 
     # --- commit -------------------------------------------------------------------------------------
     def commit(self, result: SourceResult) -> SourceResult:
@@ -125,19 +123,29 @@ class LakeCommitter:
             if sid in self._committed_now:
                 message = f"same bytes as {self._committed_now[sid]}, ingested in this run"
                 return replace(result, status="skipped", message=message, files=())
-            for earlier in self.manifest.committed_at(result.name):
-                if earlier.source_id != sid:
-                    self._delete_source(earlier.source_id)
-                    self._forget(earlier.source_id)
-                    self.manifest.supersede(earlier.source_id, by=sid)
+            earlier = [e for e in self.manifest.committed_at(result.name) if e.source_id != sid]
+            held = self._held_back(result, earlier)
+            if held is not None:
+                self._record(held)
+                return held
+            self._owners()  # loaded now, while the replaced version is still committed, then forgotten
+            for entry in earlier:
+                self._forget(entry.source_id)  # the replaced version owns no scene this one brings
             result = self._drop_duplicates(result)
-            self._delete_source(sid, keep=frozenset(result.files))
+            stale_own = self._index().get(sid, set()) - {self.lake / f for f in result.files}
             for relative in result.files:
                 target = self.lake / relative
                 target.parent.mkdir(parents=True, exist_ok=True)
                 staged(staging, relative).replace(target)
                 self._index().setdefault(sid, set()).add(target)
-            self._record(result)
+            for entry in earlier:
+                self.manifest.supersede(entry.source_id, by=sid)
+            self._record(result)  # the commit point
+            for entry in earlier:
+                self._delete_source(entry.source_id)
+            for path in stale_own:  # a forced re-ingest that no longer writes some partition
+                path.unlink(missing_ok=True)
+                self._index()[sid].discard(path)
         finally:
             shutil.rmtree(staging, ignore_errors=True)
         scene_owner, pick_owner = self._owners()
@@ -145,6 +153,22 @@ class LakeCommitter:
         pick_owner.update(dict.fromkeys(result.pick_ids, sid))
         self._committed_now[sid] = result.name
         return result
+
+    def _held_back(self, result: SourceResult, earlier: list[ManifestEntry]) -> SourceResult | None:
+        """``result`` as ``held`` when it is a damaged read with fewer scenes than the version it would
+        replace (and not forced); None when it may replace it."""
+        if self.force or result.status != PARTIAL or not earlier:
+            return None
+        before = max(int(e.counts.get("rows", {}).get("scenes", 0)) for e in earlier)
+        now = int(result.counts.get("rows", {}).get("scenes", 0))
+        if now >= before:
+            return None
+        message = (
+            f"read with losses ({result.message or 'see quarantine'}): {now} scenes where the lake holds "
+            f"{before} from an earlier version of this path; the earlier rows are kept. Restore the file, "
+            "or run `pickeval ingest --force` to replace them with what can be read now"
+        )
+        return replace(result, status=HELD, message=message, files=(), scene_ids=(), pick_ids=())
 
     def _record(self, result: SourceResult) -> None:
         assert result.source_id is not None
@@ -156,7 +180,7 @@ class LakeCommitter:
             status=result.status,
             counts=result.counts,
             message=result.message,
-            pickeval_version=_pickeval_version(),
+            pickeval_version=__version__,
         )
         self.manifest.record(entry)
         self.manifest.save(self.lake)
@@ -186,8 +210,14 @@ class LakeCommitter:
             drop = pc.is_in(rows_of_file[key], pa.array(sorted(dups), pa.string()))
             if table in ("scenes", "picks"):
                 records += self._duplicate_records(result, relative, rows_of_file.filter(drop), dups)
-            rows[table] = rows.get(table, 0) - filter_file(path, table, pc.invert(drop))
-            if not path.exists():
+            kept = rows_of_file.filter(pc.invert(drop))
+            rows[table] = rows.get(table, 0) - (rows_of_file.num_rows - kept.num_rows)
+            if kept.num_rows:
+                write_atomic(
+                    kept.replace_schema_metadata(file_schema(table).metadata), path, table_layout(table)
+                )
+            else:
+                path.unlink()
                 files.remove(relative)
         files = self._add_quarantine(result, files, records)
         kinds = dict(result.counts.get("quarantine", {}))
@@ -202,11 +232,13 @@ class LakeCommitter:
     def _duplicate_records(
         self, result: SourceResult, relative: Path, dropped: pa.Table, owners: dict[str, str]
     ) -> list[dict[str, Any]]:
-        cell = relative.parts[1].removeprefix("cell_id=")
-        date = relative.parts[2].removeprefix("date=")
+        partition = Partition.of_file(relative)
+        cell, date = partition.cell_id, partition.date
         out = []
         is_scene = relative.parts[0] == "scenes"
-        for row in dropped.to_pylist():
+        # Only plain columns: nanosecond timestamps do not convert to Python without pandas.
+        wanted = ["scene_id", "stamp_ns"] if is_scene else ["pick_id", "attempt_id"]
+        for row in dropped.select(wanted).to_pylist():
             key = row["scene_id"] if is_scene else row["pick_id"]
             owner = owners[key]
             owner_path = self._committed_now.get(owner) or next(
@@ -239,14 +271,12 @@ class LakeCommitter:
         for record in records:
             by_partition.setdefault((record["cell_id"], record["date"]), []).append(record)
         for (cell, date), rows in by_partition.items():
-            partition = ("quarantine", f"cell_id={cell}", f"date={date}")
-            relative = next((f for f in files if f.parts[:3] == partition), None)
+            relative = Partition(cell, date).folder("quarantine") / part_name(result.source_id)
             new = pa.Table.from_pylist(rows, schema=schema)
-            if relative is None:
-                relative = partition_path("quarantine", cell, date) / part_name(result.source_id)
+            if relative not in files:
                 files.append(relative)
                 table = new
             else:
                 table = pa.concat_tables([read_file(staged(result.staging, relative)).cast(schema), new])
-            write_table_file(staged(result.staging, relative), "quarantine", table)
+            write_atomic(table, staged(result.staging, relative), table_layout("quarantine"))
         return files

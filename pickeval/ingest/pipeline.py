@@ -14,7 +14,6 @@ committed keeps them), the files move into place and the manifest records the so
 
 from __future__ import annotations
 
-import fcntl
 import re
 import shutil
 import time
@@ -24,14 +23,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from pickeval.errors import LogReadError
 from pickeval.ingest import executors
 from pickeval.ingest import quarantine as q
 from pickeval.ingest.association import SceneAssembler
 from pickeval.ingest.commit import LakeCommitter
 from pickeval.ingest.topic_map import ATTEMPT, CANDIDATES, OUTCOME, SEGMENTS, TopicMap, default_topic_map
-from pickeval.lake.manifest import FAILED, OK, PARTIAL, Manifest, content_hash
-from pickeval.lake.parts import STAGING, PartWriter
-from pickeval.logs.reader import LogReadError, LogSource, find_logs, open_log
+from pickeval.lake.layout import STAGING, PartitionValueError, encode_value
+from pickeval.lake.manifest import FAILED, HELD, OK, PARTIAL, content_hash
+from pickeval.lake.parquet import PartWriter
+from pickeval.lake.store import Lake
+from pickeval.logs.reader import LogSource, find_logs, open_log
 from pickeval.schemas.images import AUTO, scene_codecs
 
 if TYPE_CHECKING:
@@ -71,6 +73,7 @@ class SourceTask:
     topic_map: TopicMap
     codec: str
     known_ids: frozenset[str]  # committed source ids to skip (empty with --force)
+    held_ids: frozenset[str] = frozenset()  # damaged copies held back earlier, skipped too
 
 
 @dataclass(frozen=True)
@@ -131,6 +134,11 @@ def ingest_source(task: SourceTask, *, progress: Callable[[int, int], None] | No
         return SourceResult(
             task.index, task.name, FAILED, f"{task.name}: cannot be read ({err.strerror or err})"
         )
+    if source_id in task.held_ids:
+        message = (
+            "held back earlier: a damaged copy of a path whose complete rows are kept (--force replaces)"
+        )
+        return SourceResult(task.index, task.name, SKIPPED, message, source_id, size)
     if source_id in task.known_ids:
         return SourceResult(task.index, task.name, SKIPPED, "already ingested", source_id, size)
     staging = task.staging / f"{source_id}-{uuid.uuid4().hex[:8]}"
@@ -169,6 +177,12 @@ def _read_source(
             )
             return SourceResult(task.index, task.name, FAILED, reason, source_id, size, readers)
         cell_id = _cell_id(sources, tmap, task.paths[0])
+        try:
+            encode_value(cell_id, column="cell_id")
+        except PartitionValueError as err:
+            return SourceResult(
+                task.index, task.name, FAILED, f"{task.name}: {err}", source_id, size, readers
+            )
         writer = PartWriter(staging, source_id=source_id)
         assembler = SceneAssembler(
             tmap, cell_id=cell_id, source_id=source_id, sink=writer.add, codec=task.codec
@@ -323,24 +337,22 @@ def ingest_sources(
     """Ingest every log under ``paths`` into ``lake``; see the module docstring."""
     options = options or IngestOptions()
     progress = progress or Progress()
-    lake = Path(lake)
-    lake.mkdir(parents=True, exist_ok=True)
+    store = Lake(lake, create=True)
+    lake = store.path
     report = IngestReport()
-    with (lake / ".ingest.lock").open("w") as lock:
-        try:
-            # A POSIX record lock belongs to this process alone: forked workers do not inherit it, so
-            # a killed ingest's lock goes with it even while its workers are still winding down.
-            fcntl.lockf(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as err:
-            msg = f"{lake}: another `pickeval ingest` is writing this lake; wait for it to finish"
-            raise RuntimeError(msg) from err
-        committer = LakeCommitter(lake, Manifest.load(lake))
+    with store.lock("pickeval ingest"):
+        committer = LakeCommitter(lake, store.manifest, force=options.force)
         committer.remove_leftovers()
         staging = lake / STAGING
+        # Skipped unread: sources already committed, and damaged copies already held back.
+        held = {e.source_id for e in committer.manifest.entries if e.status == HELD}
         known = frozenset() if options.force else frozenset(committer.manifest.committed_ids())
+        held_back = frozenset() if options.force else frozenset(held)
         groups = group_sources(find_logs([Path(p) for p in paths]))
         tasks = [
-            SourceTask(i, group, source_name(group), staging, options.topic_map, options.codec, known)
+            SourceTask(
+                i, group, source_name(group), staging, options.topic_map, options.codec, known, held_back
+            )
             for i, group in enumerate(groups)
         ]
         finished: dict[int, SourceResult] = {}

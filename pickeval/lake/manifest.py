@@ -5,9 +5,12 @@ row is written after them (atomically, temporary file then ``os.replace``), so a
 exactly when the manifest says so; part files of sources it does not list are leftovers of an
 interrupted ingest and are removed by the next one.
 
-Statuses: ``ok``; ``partial`` (read with losses, e.g. a truncated file; what was read is in the lake
-and the losses are in quarantine); ``failed`` (nothing could be read; no rows); ``superseded`` (the same
-path now holds other bytes, whose rows replaced these).
+Statuses (`SourceStatus`): ``ok``; ``partial`` (read with losses, e.g. a truncated file; what was read
+is in the lake and the losses are in quarantine); ``failed`` (nothing could be read; no rows);
+``superseded`` (the same path now holds other bytes, whose rows replaced these); ``held`` (a damaged
+read of a path whose complete earlier version stays in the lake: fewer rows never replace more without
+``--force``); ``damaged`` (its part files were found unreadable and set aside by ``pickeval lake
+repair``; the next ingest of its path reads it again).
 """
 
 from __future__ import annotations
@@ -16,20 +19,39 @@ import hashlib
 import json
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
+from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pickeval.errors import LakeError
+from pickeval.lake.layout import MANIFEST_FILE
+from pickeval.lake.parquet import read_file
 from pickeval.schemas.lake import MANIFEST, with_format_version
-from pickeval.schemas.version import FORMAT_VERSION_KEY, check_format_version
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-MANIFEST_FILE = "manifest.parquet"
-OK, PARTIAL, FAILED, SUPERSEDED = "ok", "partial", "failed", "superseded"
+
+class SourceStatus(StrEnum):
+    OK = "ok"
+    PARTIAL = "partial"
+    FAILED = "failed"
+    SUPERSEDED = "superseded"
+    HELD = "held"
+    DAMAGED = "damaged"
+
+
+OK, PARTIAL, FAILED, SUPERSEDED, HELD, DAMAGED = (
+    SourceStatus.OK,
+    SourceStatus.PARTIAL,
+    SourceStatus.FAILED,
+    SourceStatus.SUPERSEDED,
+    SourceStatus.HELD,
+    SourceStatus.DAMAGED,
+)
 COMMITTED = (OK, PARTIAL)
 _CHUNK = 1 << 20
 
@@ -75,9 +97,12 @@ class ManifestEntry:
     pickeval_version: str = ""
 
     def __post_init__(self) -> None:
-        if self.status not in (*COMMITTED, FAILED, SUPERSEDED):
-            msg = f"manifest status must be ok, partial, failed or superseded, got {self.status!r}"
-            raise ValueError(msg)
+        try:
+            object.__setattr__(self, "status", SourceStatus(self.status))
+        except ValueError as err:
+            allowed = ", ".join(s.value for s in SourceStatus)
+            msg = f"manifest status must be one of {allowed}, got {self.status!r}"
+            raise LakeError(msg) from err
 
     def row(self) -> dict[str, Any]:
         return {
@@ -85,7 +110,7 @@ class ManifestEntry:
             "path": self.path,
             "size": self.size,
             "reader": self.reader,
-            "status": self.status,
+            "status": str(self.status),
             "counts": json.dumps(self.counts, sort_keys=True),
             "message": self.message,
             "ingested_at": self.ingested_at,
@@ -104,8 +129,7 @@ class Manifest:
         path = Path(lake) / MANIFEST_FILE
         if not path.exists():
             return cls()
-        table = pq.read_table(path)
-        check_format_version((table.schema.metadata or {}).get(FORMAT_VERSION_KEY), where=str(path))
+        table = read_file(path)
         entries = []
         for row in table.to_pylist():
             row["counts"] = json.loads(row["counts"] or "{}")
@@ -117,8 +141,16 @@ class Manifest:
         path = Path(lake) / MANIFEST_FILE
         tmp = path.with_name(f".{MANIFEST_FILE}.tmp")
         schema = with_format_version(MANIFEST)
-        pq.write_table(pa.Table.from_pylist([e.row() for e in self.entries], schema=schema), tmp)
-        tmp.replace(path)
+        try:
+            pq.write_table(pa.Table.from_pylist([e.row() for e in self.entries], schema=schema), tmp)
+            tmp.replace(path)
+        except OSError as err:
+            tmp.unlink(missing_ok=True)
+            msg = (
+                f"{path}: the manifest cannot be written ({err.strerror or err}); the lake keeps its "
+                "last committed state: free space (or fix permissions) and run again"
+            )
+            raise LakeError(msg) from err
 
     def committed_ids(self) -> set[str]:
         """Source ids whose rows are in the lake."""

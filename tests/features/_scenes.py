@@ -7,17 +7,19 @@ tops at a given height, painted in order so that later boxes lie on earlier ones
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from pickeval.features.config import FeatureConfig
 from pickeval.features.expert import FeatureRow, pick_features
 from pickeval.features.scene import Intrinsics, Pick, SceneContext, SceneObservation
+from pickeval.lake.layout import Partition, part_name
+from pickeval.lake.manifest import Manifest, ManifestEntry
+from pickeval.lake.parquet import table_layout, write_atomic
 from pickeval.schemas.images import DEFAULT_CODEC, encode_image
 from pickeval.schemas.lake import file_schema, pick_key, scene_key
 from pickeval.schemas.outcomes import Outcome
@@ -239,15 +241,18 @@ def _table(name: str, rows: list[dict[str, object]]) -> pa.Table:
     return pa.Table.from_pylist(rows, schema=schema)
 
 
-def write_lake(root: Path, scenes: list[SceneSpec], *, tag: str = "a", date: str = DATE) -> Path:
-    """Write the scenes' tables into ``root`` (one file per table, named ``part-<tag>.parquet``)."""
+def write_lake(
+    root: Path, scenes: list[SceneSpec], *, tag: str = "a", date: str = DATE, commit: bool = True
+) -> Path:
+    """Write the scenes' tables into ``root`` as the ingest of a source ``tag`` (hex digits) would:
+    one part file per table, ``part-<tag>.parquet``, and with ``commit`` its manifest entry."""
     tables: dict[str, list[dict[str, object]]] = {
         "scenes": [],
         "scene_images": [],
         "segments": [],
         "picks": [],
     }
-    source_id = f"test-source-{tag}"
+    source_id = tag
     for s in scenes:
         stamp = datetime.fromtimestamp(s.stamp_ns / 1e9, tz=UTC)
         tables["scenes"].append(
@@ -326,8 +331,13 @@ def write_lake(root: Path, scenes: list[SceneSpec], *, tag: str = "a", date: str
                 }
             )
     for name, rows in tables.items():
-        folder = root / name / f"cell_id={CELL_ID}" / f"date={date}"
-        folder.mkdir(parents=True, exist_ok=True)
-        row_group = 2 if name == "scene_images" else None
-        pq.write_table(_table(name, rows), folder / f"part-{tag}.parquet", row_group_size=row_group)
+        folder = root / Partition(CELL_ID, date).folder(name)
+        layout = (
+            replace(table_layout(name), row_group_size=2) if name == "scene_images" else table_layout(name)
+        )
+        write_atomic(_table(name, rows), folder / part_name(tag), layout)
+    if commit:
+        manifest = Manifest.load(root)
+        manifest.record(ManifestEntry(tag, f"{tag}.mcap", 1, "mcap", "ok", {"rows": {"scenes": len(scenes)}}))
+        manifest.save(root)
     return root

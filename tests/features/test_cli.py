@@ -47,7 +47,7 @@ def test_errors_exit_non_zero(tmp_path: Path) -> None:
     assert "crop_size" in bad.output
     missing = runner.invoke(app, ["features", "--lake", str(tmp_path / "nowhere")])
     assert missing.exit_code == EXIT_FAILED
-    assert "no picks table" in missing.output
+    assert "no such lake folder" in missing.output
     assert runner.invoke(app, ["features"]).exit_code == EXIT_USAGE
 
 

@@ -8,8 +8,8 @@ import pyarrow as pa
 import pytest
 
 from pickeval.features.crop_table import binary_column
-from pickeval.features.lake import blob_buffers
 from pickeval.features.stats import distinct, median, nearest_rank
+from pickeval.lake.images import blob_buffers
 
 
 @pytest.mark.parametrize("size", [1, 2, 9, 10, 4097])

@@ -12,11 +12,12 @@ import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 import pytest
 
+from pickeval.errors import LakeError
 from pickeval.features import decode_crop_row, pipeline
 from pickeval.features.config import FeatureConfig
-from pickeval.features.lake import LakeReadError
 from pickeval.features.pipeline import plan, run_features
 from pickeval.features.registry import FEATURE_NAMES, FEATURE_SET_VERSION, FEATURE_SET_VERSION_KEY
+from pickeval.lake.layout import LOCK_FILE
 from pickeval.schemas.images import decode_image
 
 from ._scenes import CELL_ID, DATE, adjacent_boxes, edge_box, flat_box, standard_scenes, write_lake
@@ -32,7 +33,8 @@ def _table(lake: Path, name: str) -> pa.Table:
 
 
 def _files(lake: Path) -> dict[str, float]:
-    return {str(p): p.stat().st_mtime_ns for p in lake.rglob("*") if p.is_file()}
+    """Every file of the lake but its lock file (which records who holds the lock) and its mtime."""
+    return {str(p): p.stat().st_mtime_ns for p in lake.rglob("*") if p.is_file() and p.name != LOCK_FILE}
 
 
 @pytest.fixture
@@ -177,14 +179,14 @@ def test_failed_write_leaves_no_file(lake: Path, monkeypatch: pytest.MonkeyPatch
         real(table, where, **kwargs)
         raise OSError("disk full")
 
-    monkeypatch.setattr("pickeval.features.lake.pq.write_table", write_then_fail)
+    monkeypatch.setattr("pickeval.lake.parquet.pq.write_table", write_then_fail)
     with pytest.raises(OSError, match="disk full"):
         run_features(lake, CONFIG.with_options(compute_crops=False))
     assert not (lake / "features").exists() or not any(p.is_file() for p in (lake / "features").rglob("*"))
 
 
 def test_lake_without_picks_is_refused(tmp_path: Path) -> None:
-    with pytest.raises(LakeReadError, match="no picks table"):
+    with pytest.raises(LakeError, match="no picks table"):
         run_features(tmp_path, CONFIG)
 
 

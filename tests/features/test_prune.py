@@ -64,9 +64,9 @@ def test_rows_of_a_replaced_source_are_recomputed_and_orphans_removed(tmp_path: 
     assert sorted(features["pick_id"].to_pylist()) == sorted(picks["pick_id"].to_pylist())
     assert features.num_rows == 8
     sources = dict(zip(features["pick_id"].to_pylist(), features["source_id"].to_pylist(), strict=True))
-    assert sources[edge_box(30).pick_id(0)] == "test-source-c"
+    assert sources[edge_box(30).pick_id(0)] == "c"
     assert flat_box(31).pick_id(0) not in sources
-    assert {sources[s.pick_id(0)] for s in standard_scenes()} == {"test-source-a"}
+    assert {sources[s.pick_id(0)] for s in standard_scenes()} == {"a"}
     # The recomputed row holds the new source's values, not the replaced ones.
     row = next(r for r in features.to_pylist() if r["pick_id"] == edge_box(30).pick_id(0))
     new_area = features_of(edge_box(30)).values["segment_area_px"]

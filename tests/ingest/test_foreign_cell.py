@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 from pickeval.cli import app
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
 from pickeval.ingest.topic_map import load_topic_map
-from pickeval.lake.parts import load_scene_images, read_table
+from pickeval.lake import Lake
 from pickeval.schemas.lake import scene_key
 from tests.support.cell_logs import Topics, write_cell_log
 
@@ -72,17 +72,19 @@ def test_a_foreign_cell_is_ingested_through_its_topic_map(tmp_path: Path, color:
     assert result.cell_id == "cell-b"  # the map's override, not the messages' robot-17
     assert result.counts["topics"]["/tf"] == 5  # a topic outside the contract is counted, not read
 
-    scenes = read_table(tmp_path / "lake", "scenes")
+    scenes = Lake(tmp_path / "lake").table("scenes")
     assert sorted(scenes["stamp_ns"].to_pylist()) == log.scene_stamps
     assert set(scenes["cell_id"].to_pylist()) == {"cell-b"}
     assert all(scenes["has_rgb"].to_pylist()) and all(scenes["has_depth"].to_pylist())
-    picks = read_table(tmp_path / "lake", "picks")
+    picks = Lake(tmp_path / "lake").table("picks")
     assert dict(zip(picks["attempt_id"].to_pylist(), picks["outcome"].to_pylist(), strict=True)) == log.picks
-    assert read_table(tmp_path / "lake", "sim_truth").num_rows == 0
-    assert read_table(tmp_path / "lake", "quarantine").num_rows == 0
+    assert Lake(tmp_path / "lake").table("sim_truth").num_rows == 0
+    assert Lake(tmp_path / "lake").table("quarantine").num_rows == 0
 
     stamp = log.scene_stamps[3]
-    images = load_scene_images(tmp_path / "lake", [scene_key("cell-b", stamp)])[scene_key("cell-b", stamp)]
+    images = (
+        Lake(tmp_path / "lake").scene_images().load([scene_key("cell-b", stamp)])[scene_key("cell-b", stamp)]
+    )
     truth = log.images[stamp]
     assert images.depth is not None and images.depth.dtype == np.uint16
     assert np.array_equal(images.depth, truth["depth"])  # metres back to the logged millimetres

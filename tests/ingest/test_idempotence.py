@@ -4,8 +4,8 @@ import shutil
 from typing import TYPE_CHECKING
 
 from pickeval.ingest.pipeline import IngestOptions, IngestReport, ingest_sources
+from pickeval.lake import Lake
 from pickeval.lake.manifest import Manifest
-from pickeval.lake.parts import read_table
 from pickeval.schemas.lake import scene_key
 from tests.support.cell_logs import START_NS, any_size_map, write_cell_log
 
@@ -26,7 +26,7 @@ def _files(lake: Path) -> dict[str, int]:
 
 
 def _count(lake: Path, table: str) -> int:
-    return read_table(lake, table).num_rows
+    return Lake(lake).table(table).num_rows
 
 
 def test_the_same_sources_twice_add_nothing(tmp_path: Path) -> None:
@@ -72,7 +72,7 @@ def test_a_changed_source_replaces_its_own_rows(tmp_path: Path) -> None:
     report = _ingest(logs, lake)
     assert sorted(r.status for r in report.results) == ["ok", "skipped"]
     other_sid = Manifest.load(lake).committed_at(str(logs / "cell-a" / "other"))[0].source_id
-    scenes = read_table(lake, "scenes").to_pylist()
+    scenes = Lake(lake).table("scenes").to_pylist()
     from_bag = {s["scene_id"] for s in scenes if s["source_id"] != other_sid}
     assert from_bag == {scene_key("cell-t", s) for s in new.scene_stamps}
     assert not from_bag & {scene_key("cell-t", s) for s in old.scene_stamps}
@@ -107,7 +107,7 @@ def test_the_same_scenes_in_two_sources_are_held_once(tmp_path: Path) -> None:
     assert _count(lake, "picks") == 4
     assert _count(lake, "scene_images") == 4
     assert _count(lake, "candidates") == 4 * 3
-    quarantine = read_table(lake, "quarantine").to_pylist()
+    quarantine = Lake(lake).table("quarantine").to_pylist()
     kinds = sorted(r["kind"] for r in quarantine)
     assert kinds == ["duplicate_pick"] * 4 + ["duplicate_scene"] * 4
     assert all(r["source_path"].endswith("b-copy.bag") and "a-copy" in r["reason"] for r in quarantine)

@@ -12,8 +12,9 @@ from typing import TYPE_CHECKING
 import pytest
 
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from pickeval.lake import Lake
+from pickeval.lake.layout import STAGING, part_files, source_of
 from pickeval.lake.manifest import MANIFEST_FILE, Manifest
-from pickeval.lake.parts import STAGING, part_files, read_table, source_of
 from pickeval.schemas.lake import TABLES
 from tests.support.cell_logs import START_NS, any_size_map, write_cell_log
 
@@ -106,8 +107,8 @@ def test_a_killed_ingest_is_completed_by_a_rerun(
     assert len(committed) < SOURCES, "the kill came too late to test anything"
     # whatever is visible to pickeval's readers is whole: committed sources only, each file readable
     for table in TABLES:
-        read_table(lake, table)  # raises on a half-written file
-    scenes_now = read_table(lake, "scenes")
+        Lake(lake).table(table)  # raises on a half-written file
+    scenes_now = Lake(lake).table("scenes")
     assert set(scenes_now["source_id"].to_pylist()) <= committed
     assert scenes_now.num_rows == len(committed) * SCENES
 
@@ -115,14 +116,14 @@ def test_a_killed_ingest_is_completed_by_a_rerun(
     assert sorted(r.status for r in report.results) == ["ok"] * (SOURCES - len(committed)) + [
         "skipped"
     ] * len(committed)
-    scenes = read_table(lake, "scenes")
+    scenes = Lake(lake).table("scenes")
     assert scenes.num_rows == SOURCES * SCENES
     assert len(set(scenes["scene_id"].to_pylist())) == SOURCES * SCENES  # no duplicates
-    picks = read_table(lake, "picks")
+    picks = Lake(lake).table("picks")
     assert picks.num_rows == SOURCES * SCENES and len(set(picks["pick_id"].to_pylist())) == picks.num_rows
-    assert read_table(lake, "scene_images").num_rows == SOURCES * SCENES
-    assert read_table(lake, "candidates").num_rows == SOURCES * SCENES * 3
-    assert read_table(lake, "quarantine").num_rows == 0
+    assert Lake(lake).table("scene_images").num_rows == SOURCES * SCENES
+    assert Lake(lake).table("candidates").num_rows == SOURCES * SCENES * 3
+    assert Lake(lake).table("quarantine").num_rows == 0
     final = Manifest.load(lake).committed_ids()
     assert len(final) == SOURCES
     assert not (lake / STAGING).exists()

@@ -13,8 +13,8 @@ from rosbags.highlevel import AnyReader
 
 from pickeval.ingest.executors import ray_available
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from pickeval.lake import Lake
 from pickeval.lake.manifest import Manifest
-from pickeval.lake.parts import load_scene_images, read_table
 from pickeval.logs.reader import find_logs
 from pickeval.schemas.lake import pick_key, scene_key
 from pickeval.schemas.typestore import ros2_typestore
@@ -40,26 +40,26 @@ def test_every_format_round_trips(tmp_path: Path, fmt: str) -> None:
     assert [(r.status, r.reader) for r in report.results] == [("ok", fmt)]
     lake = tmp_path / "lake"
 
-    scenes = read_table(lake, "scenes")
+    scenes = Lake(lake).table("scenes")
     assert sorted(scenes["scene_id"].to_pylist()) == sorted(
         scene_key("cell-a", s) for s in written.scene_stamps
     )
     assert scenes["candidate_count"].to_pylist() == [CANDIDATES_PER_SCENE] * 8
-    assert read_table(lake, "candidates").num_rows == written.candidates
-    assert read_table(lake, "segments").num_rows == written.segments
-    picks = read_table(lake, "picks").to_pylist()
+    assert Lake(lake).table("candidates").num_rows == written.candidates
+    assert Lake(lake).table("segments").num_rows == written.segments
+    picks = Lake(lake).table("picks").to_pylist()
     assert {p["attempt_id"]: p["outcome"] for p in picks} == written.picks
     for pick in picks:
         assert pick["pick_id"] == pick_key("cell-a", pick["attempt_id"])
         assert pick["scene_id"] == scene_key("cell-a", written.pick_scene[pick["attempt_id"]])
         assert pick["label"] == (pick["outcome"] == 0)
         assert pick["candidate_index"] == (pick["attempt_id"] - 100) % CANDIDATES_PER_SCENE
-    truth = read_table(lake, "sim_truth")
+    truth = Lake(lake).table("sim_truth")
     assert sorted(truth["pick_id"].to_pylist()) == sorted(p["pick_id"] for p in picks)
-    assert read_table(lake, "quarantine").num_rows == 0
+    assert Lake(lake).table("quarantine").num_rows == 0
 
     stamp = written.scene_stamps[5]
-    loaded = load_scene_images(lake, [scene_key("cell-a", stamp)])[scene_key("cell-a", stamp)]
+    loaded = Lake(lake).scene_images().load([scene_key("cell-a", stamp)])[scene_key("cell-a", stamp)]
     for role, array in written.images[stamp].items():
         assert np.array_equal(getattr(loaded, "rgb" if role == "color" else role), array)
 
@@ -92,7 +92,7 @@ def test_parallel_engines_build_the_same_lake_as_one_worker(tmp_path: Path, engi
         )
         out = {}
         for table in ("scenes", "candidates", "picks", "sim_truth"):
-            rows = read_table(tmp_path / name, table).to_pylist()
+            rows = Lake(tmp_path / name).table(table).to_pylist()
             out[table] = sorted(tuple(sorted(r.items())) for r in rows)
         return out
 
@@ -140,11 +140,11 @@ def test_the_synthetic_cell_round_trips(tmp_path: Path, fmt: str) -> None:
     assert {r.status for r in report.results} == {"ok"}, [r.message for r in report.results]
     lake = tmp_path / "lake"
 
-    scenes = read_table(lake, "scenes")
+    scenes = Lake(lake).table("scenes")
     assert sorted(scenes["scene_id"].to_pylist()) == sorted(set().union(*(b["scenes"] for b in bare)))
-    assert read_table(lake, "candidates").num_rows == sum(b["candidates"] for b in bare)
+    assert Lake(lake).table("candidates").num_rows == sum(b["candidates"] for b in bare)
     outcomes = {k: v for b in bare for k, v in b["outcomes"].items()}
-    picks = read_table(lake, "picks")
+    picks = Lake(lake).table("picks")
     lake_outcomes = {
         (c, a): o
         for c, a, o in zip(
@@ -156,8 +156,8 @@ def test_the_synthetic_cell_round_trips(tmp_path: Path, fmt: str) -> None:
     }
     assert lake_outcomes == outcomes
     assert Counter(picks["label"].to_pylist())[True] == sum(1 for v in outcomes.values() if v == 0)
-    assert read_table(lake, "sim_truth").num_rows == picks.num_rows
-    quarantine = read_table(lake, "quarantine")
+    assert Lake(lake).table("sim_truth").num_rows == picks.num_rows
+    quarantine = Lake(lake).table("quarantine")
     assert quarantine.num_rows == 0, quarantine.to_pylist()[:3]
 
 
@@ -172,9 +172,9 @@ def test_a_truncated_log_is_ingested_as_far_as_it_reads_and_the_loss_recorded(tm
     )
     (result,) = report.results
     assert result.status == "partial"
-    scenes = read_table(tmp_path / "lake", "scenes").num_rows
+    scenes = Lake(tmp_path / "lake").table("scenes").num_rows
     assert 0 < scenes < 10
-    quarantine = read_table(tmp_path / "lake", "quarantine").to_pylist()
+    quarantine = Lake(tmp_path / "lake").table("quarantine").to_pylist()
     losses = [
         q for q in quarantine if q["kind"] not in ("missing_outcome", "orphan_attempt", "orphan_outcome")
     ]

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 import pyarrow.parquet as pq
 import pytest
 
+from pickeval.errors import LakeError
 from pickeval.lake.manifest import (
     MANIFEST_FILE,
     Manifest,
@@ -68,5 +69,5 @@ def test_manifest_of_another_format_version_is_refused(tmp_path: Path) -> None:
 
 
 def test_an_unknown_status_is_refused() -> None:
-    with pytest.raises(ValueError, match="manifest status"):
+    with pytest.raises(LakeError, match="manifest status"):
         ManifestEntry("s1", "/a", 1, "ros1", "done")

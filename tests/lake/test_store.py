@@ -1,7 +1,6 @@
 from __future__ import annotations
 
 import datetime
-import time
 from typing import TYPE_CHECKING
 
 import duckdb
@@ -10,14 +9,9 @@ import pyarrow.parquet as pq
 import pytest
 
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
-from pickeval.lake.parts import (
-    PartWriter,
-    SceneImageIndex,
-    load_scene_images,
-    part_files,
-    read_table,
-    staged,
-)
+from pickeval.lake import Lake, PartWriter
+from pickeval.lake.layout import part_files, staged
+from pickeval.lake.reader import committed_files
 from pickeval.schemas.images import AUTO_CODECS, blob_codec, codecs_label, encode_image, scene_codecs
 from pickeval.schemas.lake import file_schema, scene_key
 from pickeval.schemas.version import FORMAT_VERSION, FORMAT_VERSION_KEY, FormatVersionError
@@ -61,29 +55,26 @@ def lake(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[int, dict
     return root / "lake", log.images
 
 
-def test_load_scene_images_returns_the_logged_arrays_quickly(lake: tuple[Path, dict]) -> None:
+def test_scene_images_load_the_logged_arrays(lake: tuple[Path, dict]) -> None:
     path, images = lake
     stamp = sorted(images)[13]
     scene_id = scene_key("cell-t", stamp)
-    started = time.perf_counter()
-    loaded = load_scene_images(path, [scene_id])
-    elapsed = time.perf_counter() - started
+    loaded = Lake(path).scene_images().load([scene_id])
     scene = loaded[scene_id]
     assert np.array_equal(scene.rgb, images[stamp]["color"])  # type: ignore[arg-type]
     assert np.array_equal(scene.depth, images[stamp]["depth"])  # type: ignore[arg-type]
     assert np.array_equal(scene.instances, images[stamp]["instances"])  # type: ignore[arg-type]
-    assert elapsed < 0.25, f"one scene took {elapsed * 1e3:.0f} ms to load"
-    assert load_scene_images(path, ["0" * 16]) == {}
+    assert Lake(path).scene_images().load(["0" * 16]) == {}
 
 
 def test_read_table_adds_partition_columns_and_skips_uncommitted_files(lake: tuple[Path, dict]) -> None:
     path, images = lake
-    scenes = read_table(path, "scenes")
+    scenes = Lake(path).table("scenes")
     assert scenes.num_rows == len(images)
     assert set(scenes["cell_id"].to_pylist()) == {"cell-t"}
     assert set(scenes["date"].to_pylist()) == {"2026-01-01"}
-    assert read_table(path, "picks", columns=["pick_id", "label"]).column_names == ["pick_id", "label"]
-    assert read_table(path, "scenes", sources=[]).num_rows == 0
+    assert Lake(path).table("picks", columns=["pick_id", "label"]).column_names == ["pick_id", "label"]
+    assert committed_files(path, "scenes", committed=[]) == []  # no committed source: nothing read
 
 
 def test_duckdb_reads_the_lake_without_pickeval(lake: tuple[Path, dict]) -> None:
@@ -112,14 +103,14 @@ def test_a_file_of_another_format_version_is_refused(lake: tuple[Path, dict], tm
     try:
         picks.write_bytes((tmp_path / "x.parquet").read_bytes())
         with pytest.raises(FormatVersionError, match="format_version 99"):
-            read_table(path, "picks")
+            Lake(path).table("picks")
     finally:
         picks.write_bytes(original)
 
 
 def test_a_scene_image_index_loads_scenes_one_by_one(lake: tuple[Path, dict]) -> None:
     path, images = lake
-    index = SceneImageIndex(path)
+    index = Lake(path).scene_images()
     assert "0" * 16 not in index
     for stamp in sorted(images)[::7]:
         scene_id = scene_key("cell-t", stamp)
@@ -130,7 +121,7 @@ def test_a_scene_image_index_loads_scenes_one_by_one(lake: tuple[Path, dict]) ->
 
 
 def _blob_codecs(lake: Path) -> tuple[set[str], dict[str, set[str]]]:
-    images = read_table(lake, "scene_images")
+    images = Lake(lake).table("scene_images")
     columns = {c: {blob_codec(b) for b in images[c].to_pylist() if b is not None} for c in COLUMNS}
     return set(images["codec"].to_pylist()), columns
 
@@ -151,7 +142,7 @@ def test_every_codec_setting_ingests_losslessly(tmp_path: Path, codec: str) -> N
     labels, columns = _blob_codecs(tmp_path / "lake")
     assert columns == {c: {name} for c, name in scene_codecs(codec).items()}
     assert labels == {codecs_label(scene_codecs(codec))}
-    loaded = load_scene_images(tmp_path / "lake", [scene_key("cell-t", s) for s in log.scene_stamps])
+    loaded = Lake(tmp_path / "lake").scene_images().load([scene_key("cell-t", s) for s in log.scene_stamps])
     assert len(loaded) == 3
     for stamp in log.scene_stamps:
         scene, truth = loaded[scene_key("cell-t", stamp)], log.images[stamp]

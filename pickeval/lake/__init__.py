@@ -1,0 +1,41 @@
+"""The lake on disk: the one place that knows its folders, files and commit record.
+
+``<lake>/<table>/cell_id=<cell>/date=<day>/<file>.parquet`` plus ``<lake>/manifest.parquet`` (the commit
+record: a source's rows are in the lake exactly when the manifest lists it as committed) and
+``<lake>/.pickeval.lock`` (one writer at a time). Every layer reads and writes through this package:
+`Lake` for reading committed rows and scene images, `PartWriter` and `write_atomic` for writing,
+`Manifest` for the commit record, `lake_lock` for the writer lock.
+"""
+
+from __future__ import annotations
+
+from pickeval.lake.images import ImageLocation, SceneImageIndex, SceneImages, index_images, iter_blobs
+from pickeval.lake.layout import Partition, PartitionValueError, encode_value
+from pickeval.lake.lock import lake_lock
+from pickeval.lake.manifest import Manifest, ManifestEntry, SourceStatus, content_hash
+from pickeval.lake.parquet import DamagedFileError, PartWriter, WriteLayout, read_file, write_atomic
+from pickeval.lake.reader import MissingColumnError
+from pickeval.lake.store import Lake
+
+__all__ = [
+    "DamagedFileError",
+    "ImageLocation",
+    "Lake",
+    "Manifest",
+    "ManifestEntry",
+    "MissingColumnError",
+    "PartWriter",
+    "Partition",
+    "PartitionValueError",
+    "SceneImageIndex",
+    "SceneImages",
+    "SourceStatus",
+    "WriteLayout",
+    "content_hash",
+    "encode_value",
+    "index_images",
+    "iter_blobs",
+    "lake_lock",
+    "read_file",
+    "write_atomic",
+]

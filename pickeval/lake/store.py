@@ -1,0 +1,115 @@
+"""`Lake`: one object for a lake folder, the way every layer reads and writes it.
+
+>>> lake = Lake("demo-out/lake")
+>>> picks = lake.table("picks", columns=["pick_id", "label"])   # committed rows only
+>>> lake.partitions("picks")
+[Partition(cell_id='item-cell-1', date='2026-03-02'), ...]
+>>> with lake.lock("pickeval features"):
+...     ...                                                    # one writer at a time
+
+The manifest is re-read whenever it changed on disk, so a long-lived `Lake` sees later commits.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from pickeval.errors import LakeError
+from pickeval.lake import layout
+from pickeval.lake.images import SceneImageIndex
+from pickeval.lake.lock import lake_lock
+from pickeval.lake.manifest import Manifest
+from pickeval.lake.reader import committed_files, read_files
+
+if TYPE_CHECKING:
+    import contextlib
+    from collections.abc import Collection, Sequence
+
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    from pickeval.lake.layout import Partition
+
+
+class Lake:
+    """A lake folder (see `pickeval.lake`)."""
+
+    def __init__(self, path: Path | str, *, create: bool = False) -> None:
+        self.path = Path(path)
+        if self.path.exists() and not self.path.is_dir():
+            msg = f"{self.path}: is a file, not a lake folder; pass the folder that `pickeval ingest` wrote"
+            raise LakeError(msg)
+        if create:
+            try:
+                self.path.mkdir(parents=True, exist_ok=True)
+            except OSError as err:
+                msg = f"{self.path}: cannot create the lake folder ({err.strerror or err})"
+                raise LakeError(msg) from err
+        elif not self.path.is_dir():
+            msg = f"{self.path}: no such lake folder; run `pickeval ingest LOGS --lake {self.path}` first"
+            raise LakeError(msg)
+        self._manifest: Manifest | None = None
+        self._manifest_stamp: tuple[int, int] | None = None
+
+    def __repr__(self) -> str:
+        return f"Lake({str(self.path)!r})"
+
+    # --- the commit record ----------------------------------------------------------------------------
+    @property
+    def manifest(self) -> Manifest:
+        """The manifest as on disk now (re-read when the file changed)."""
+        path = self.path / layout.MANIFEST_FILE
+        try:
+            stat = path.stat()
+            stamp: tuple[int, int] | None = (stat.st_mtime_ns, stat.st_size)
+        except FileNotFoundError:
+            stamp = None
+        if self._manifest is None or stamp != self._manifest_stamp:
+            self._manifest = Manifest.load(self.path)
+            self._manifest_stamp = stamp
+        return self._manifest
+
+    def committed_sources(self) -> set[str]:
+        return self.manifest.committed_ids()
+
+    def lock(self, purpose: str) -> contextlib.AbstractContextManager[None]:
+        """The lake's writer lock (`LakeLockedError` when another run holds it)."""
+        return lake_lock(self.path, purpose)
+
+    # --- reading ----------------------------------------------------------------------------------------
+    def partitions(self, table: str) -> list[Partition]:
+        return layout.partitions(self.path, table)
+
+    def files(self, table: str, *, partitions: Collection[Partition] | None = None) -> list[Path]:
+        """The committed data files of ``table``."""
+        return committed_files(self.path, table, self.committed_sources(), partitions=partitions)
+
+    def table(
+        self,
+        name: str,
+        *,
+        columns: Sequence[str] | None = None,
+        partitions: Collection[Partition] | None = None,
+        filter: pc.Expression | None = None,
+        schema: pa.Schema | None = None,
+    ) -> pa.Table:
+        """Committed rows of table ``name`` with its partition columns.
+
+        ``columns`` selects columns; ``partitions`` restricts the read to those partitions;
+        ``filter`` is a pyarrow expression applied to the rows read; ``schema`` types a table that is
+        not one of the ingest tables (features, crops, predictions).
+        """
+        rows = read_files(self.files(name, partitions=partitions), name, columns=columns, schema=schema)
+        return rows.filter(filter) if filter is not None else rows
+
+    def scene_images(self) -> SceneImageIndex:
+        """Decoded scene images on demand (one read of the scenes table now, blobs when asked)."""
+        scenes = self.table("scenes", columns=["scene_id", "source_id", "cell_id", "date"])
+        files_of = {}
+        for scene_id, source_id, cell, date in zip(
+            *(scenes[c].to_pylist() for c in scenes.column_names), strict=True
+        ):
+            part = layout.Partition(cell, date)
+            files_of[scene_id] = part.path(self.path, "scene_images") / layout.part_name(source_id)
+        return SceneImageIndex(files_of)
