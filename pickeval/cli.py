@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, ParamSpec, TypeVar
 
 import typer
 
+from pickeval.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE, PickevalError, exit_code
+
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from pickeval.sim.fleet import CellSummary
 
 app = typer.Typer(
@@ -17,9 +22,40 @@ app = typer.Typer(
     add_completion=False,
 )
 
-# Exit codes: 0 success, 1 the work failed (e.g. nothing could be read), 2 bad usage or configuration.
-EXIT_FAILED = 1
-EXIT_USAGE = 2
+lake_app = typer.Typer(
+    name="lake",
+    help="Check a lake's files and repair a damaged lake.",
+    no_args_is_help=True,
+    add_completion=False,
+)
+app.add_typer(lake_app)
+
+# Exit codes (pickeval.errors): 0 success, 1 the work failed, 2 bad usage or configuration, 3 the lake
+# is locked by another run, 130 interrupted.
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
+
+
+def _error_line(text: str) -> None:
+    """One line on stderr, printed literally: paths may hold brackets that rich would read as markup."""
+    typer.echo(f"error: {text}", err=True)
+
+
+def command(fn: Callable[_P, _R]) -> Callable[_P, _R]:
+    """Map pickeval's error families to exit codes, in one place for every command."""
+
+    @functools.wraps(fn)
+    def run(*args: _P.args, **kwargs: _P.kwargs) -> _R:
+        try:
+            return fn(*args, **kwargs)
+        except PickevalError as err:
+            _error_line(str(err))
+            raise typer.Exit(exit_code(err)) from err
+        except KeyboardInterrupt as err:
+            _error_line("interrupted; what was committed before stays committed")
+            raise typer.Exit(EXIT_INTERRUPTED) from err
+
+    return run
 
 
 @app.callback()
@@ -52,6 +88,7 @@ def _print_cell_summaries(summaries: list[CellSummary], title: str) -> None:
 
 
 @app.command()
+@command
 def simulate(
     config: Annotated[
         list[str],
@@ -108,6 +145,7 @@ def simulate(
 
 
 @app.command()
+@command
 def demo(
     out: Annotated[
         Path, typer.Option("--out", help="Working folder: logs/ and lake/ are written here.")
@@ -151,6 +189,7 @@ def demo(
 
 
 @app.command("inspect")
+@command
 def inspect_command(
     paths: Annotated[
         list[Path],
@@ -180,6 +219,7 @@ def inspect_command(
 
 
 @app.command("export")
+@command
 def export_command(
     paths: Annotated[list[Path], typer.Argument(help="Log files, bag directories, or folders to search.")],
     topics: Annotated[
@@ -215,6 +255,7 @@ def export_command(
 
 
 @app.command()
+@command
 def ingest(
     paths: Annotated[
         list[Path], typer.Argument(help="Log files, bag directories, or folders searched for logs.")
@@ -240,7 +281,6 @@ def ingest(
     from rich.console import Console
 
     from pickeval.ingest.console import RichProgress, print_report
-    from pickeval.ingest.executors import EngineError
     from pickeval.ingest.pipeline import IngestOptions, ingest_sources
     from pickeval.ingest.topic_map import TopicMapError, default_topic_map, load_topic_map
     from pickeval.schemas.images import scene_codecs
@@ -256,9 +296,6 @@ def ingest(
     progress = RichProgress(console)
     try:
         report = ingest_sources(paths, lake, options=options, progress=progress)
-    except (EngineError, RuntimeError) as err:
-        console.print(f"error: {err}", highlight=False, markup=False)
-        raise typer.Exit(EXIT_USAGE) from err
     finally:
         progress.stop()
     print_report(report, console)
@@ -276,6 +313,7 @@ def ingest(
 
 
 @app.command("features")
+@command
 def features_command(
     lake: Annotated[
         Path | None, typer.Option("--lake", help="The lake folder that `pickeval ingest` wrote.")
@@ -314,10 +352,8 @@ def features_command(
 
     Rows whose pick is gone, or whose source was re-ingested with other bytes, are removed first and
     recomputed where the pick remains."""
-    from pickeval.errors import LakeError
     from pickeval.features import FeatureConfig, FeatureConfigError, run_features
     from pickeval.features.registry import feature_table_markdown
-    from pickeval.schemas import FormatVersionError
 
     if list_features:
         typer.echo(feature_table_markdown())
@@ -338,11 +374,7 @@ def features_command(
     except FeatureConfigError as err:
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(EXIT_USAGE) from err
-    try:
-        report = run_features(lake, settings, progress=True, force=force)
-    except (LakeError, FormatVersionError) as err:
-        typer.echo(f"error: {err}", err=True)
-        raise typer.Exit(EXIT_FAILED) from err
+    report = run_features(lake, settings, progress=True, force=force)
     for line in report.lines():
         typer.echo(line)
 
@@ -351,25 +383,86 @@ def features_command(
 
 
 @app.command()
+@command
 def sql(
     query: Annotated[str, typer.Argument(help="DuckDB SQL over the lake's views and macros.")],
     lake: Annotated[Path, typer.Option("--lake", help="The lake folder.")],
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", help="Write the result to this .parquet or .csv file (outside the lake)."),
+    ] = None,
 ) -> None:
-    """Query the lake with DuckDB: views picks, features, pick_features, ... and macros such as
-    failure_rate_by_class(), failure_rate_by_day()."""
+    """Query the lake with DuckDB, read-only: views picks, features, pick_features, ... and macros such
+    as failure_rate_by_class(), failure_rate_by_day(). SQL cannot read or write files; --out exports."""
     import duckdb
 
-    from pickeval.sql import connect
+    from pickeval.sql import connect, export_query
 
     try:
-        con = connect(lake)
-        con.sql(query).show(max_width=200)
+        if out is not None:
+            rows = export_query(lake, query, out)
+            typer.echo(f"{out}: {rows} rows")
+            return
+        result = connect(lake).sql(query)
+        if result is not None:
+            result.show(max_width=200)
     except duckdb.Error as err:
-        typer.echo(f"error: {err}", err=True)
+        _error_line(str(err).splitlines()[0] if str(err) else type(err).__name__)
         raise typer.Exit(EXIT_USAGE) from err
 
 
+# --- lake -------------------------------------------------------------------------------------------
+
+
+@lake_app.command("check")
+@command
+def lake_check(
+    lake: Annotated[Path, typer.Option("--lake", help="The lake folder.")],
+    deep: Annotated[bool, typer.Option("--deep", help="Read every data page, not only the footers.")] = False,
+) -> None:
+    """List the lake's damaged files (exit 1 when there are any)."""
+    from pickeval.lake import Lake
+    from pickeval.lake.check import check_lake
+
+    report = check_lake(Lake(lake).path, deep=deep)
+    for item in report.damaged:
+        typer.echo(f"damaged: {item.path}: {item.reason}")
+    typer.echo(f"{report.files_checked} files checked, {len(report.damaged)} damaged")
+    if report.damaged:
+        typer.echo(f"run `pickeval lake repair --lake {lake}` to set them aside and re-ingest their sources")
+        raise typer.Exit(EXIT_FAILED)
+
+
+@lake_app.command("repair")
+@command
+def lake_repair(
+    lake: Annotated[Path, typer.Option("--lake", help="The lake folder.")],
+    deep: Annotated[bool, typer.Option("--deep", help="Read every data page, not only the footers.")] = False,
+    reingest: Annotated[
+        bool, typer.Option("--reingest/--no-reingest", help="Re-ingest damaged sources from their paths.")
+    ] = True,
+) -> None:
+    """Move damaged files to LAKE/_damaged/, mark their sources damaged, and re-ingest them."""
+    from pickeval.ingest.pipeline import ingest_sources
+    from pickeval.lake import Lake
+    from pickeval.lake.check import repair_lake
+
+    store = Lake(lake)
+    with store.lock("pickeval lake repair"):
+        report = repair_lake(store.path, deep=deep)
+    for moved in report.moved:
+        typer.echo(f"set aside: {moved}")
+    for source_id, path in report.sources_missing.items():
+        typer.echo(f"source {source_id[:12]} ({path}) no longer exists: its rows are gone from the lake")
+    if reingest and report.sources_to_reingest:
+        result = ingest_sources(sorted(set(report.sources_to_reingest.values())), store.path)
+        for item in result.results:
+            typer.echo(f"re-ingested {item.name}: {item.status} {item.message}".rstrip())
+    typer.echo(f"{report.files_checked} files checked, {len(report.damaged)} damaged and set aside")
+
+
 @app.command()
+@command
 def version() -> None:
     """Print pickeval's version and the lake format version."""
     from pickeval import __version__

@@ -144,6 +144,10 @@ def ingest_source(task: SourceTask, *, progress: Callable[[int, int], None] | No
     staging = task.staging / f"{source_id}-{uuid.uuid4().hex[:8]}"
     try:
         result = _read_source(task, source_id, size, staging, progress)
+    except OSError as err:  # the staging folder cannot be written (disk full, permissions)
+        shutil.rmtree(staging, ignore_errors=True)
+        reason = f"{task.name}: its rows cannot be written to {task.staging} ({err.strerror or err})"
+        return SourceResult(task.index, task.name, FAILED, reason, source_id, size)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise

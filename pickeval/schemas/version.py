@@ -13,19 +13,26 @@ FORMAT_VERSION_KEY = b"pickeval.format_version"
 
 
 def check_format_version(found: int | str | bytes | None, *, where: str) -> None:
-    """Raise a `FormatVersionError` with migration advice when `found` is not `FORMAT_VERSION`."""
+    """Raise a `FormatVersionError` with migration advice when `found` is not `FORMAT_VERSION`.
+
+    The advice works whatever the lake holds: a lake of another format version cannot be changed in
+    place by this pickeval (its manifest is of that version too), so the logs go into a new lake.
+    """
+    migrate = (
+        "Re-ingest the source logs into a new lake with this pickeval (`pickeval ingest LOGS --lake "
+        "NEW_LAKE`), or read this one with the pickeval release that wrote it"
+    )
     if isinstance(found, bytes):
-        found = found.decode()
+        found = found.decode(errors="replace")
     if found is None:
-        msg = (
-            f"{where}: no {FORMAT_VERSION_KEY.decode()} in its metadata; it was not written by pickeval. "
-            "Re-ingest the source logs into a new lake with `pickeval ingest`."
-        )
+        key = FORMAT_VERSION_KEY.decode()
+        msg = f"{where}: no {key} in its metadata; it was not written by pickeval. {migrate}."
         raise FormatVersionError(msg)
-    if int(found) != FORMAT_VERSION:
-        msg = (
-            f"{where}: format_version {found}, this pickeval reads {FORMAT_VERSION}. "
-            f"Re-ingest the source logs with `pickeval ingest --force`, or install the pickeval release "
-            f"that wrote format_version {found}."
-        )
+    try:
+        version = int(found)
+    except ValueError as err:
+        msg = f"{where}: format_version {found!r} is not a number; it was not written by pickeval. {migrate}."
+        raise FormatVersionError(msg) from err
+    if version != FORMAT_VERSION:
+        msg = f"{where}: format_version {found}, this pickeval reads {FORMAT_VERSION}. {migrate}."
         raise FormatVersionError(msg)

@@ -37,7 +37,8 @@ def test_unknown_table_names_the_known_ones() -> None:
 
 def test_version_mismatch_says_how_to_migrate() -> None:
     check_format_version(str(FORMAT_VERSION).encode(), where="x.parquet")
-    with pytest.raises(FormatVersionError, match=r"x\.parquet: format_version 99.*pickeval ingest --force"):
+    advice = r"x\.parquet: format_version 99.*pickeval ingest LOGS --lake NEW_LAKE"
+    with pytest.raises(FormatVersionError, match=advice):
         check_format_version(99, where="x.parquet")
     with pytest.raises(FormatVersionError, match="not written by pickeval"):
         check_format_version(None, where="x.parquet")

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from pickeval import sql
+from pickeval.errors import LakeError
 from pickeval.features import FeatureConfig, run_features
 from tests.features import _scenes as S
 
@@ -67,12 +68,10 @@ def test_pick_crops_and_windows(lake: Path) -> None:
 def test_features_view_keeps_the_newest_feature_set(lake: Path) -> None:
     run_features(lake, FeatureConfig(compute_crops=False))
     con = sql.connect(lake)
-    files = f"'{lake / 'features' / '*' / '*' / '*.parquet'}'"
     # The same rows once more, as if a newer feature set had been written beside the old one.
     con.execute(
         "CREATE OR REPLACE VIEW features_all AS SELECT * REPLACE (feature_set_version + 1 AS "
-        f"feature_set_version) FROM read_parquet({files}, hive_partitioning = true) UNION ALL "
-        f"SELECT * FROM read_parquet({files}, hive_partitioning = true)"
+        "feature_set_version) FROM _lake_features_all UNION ALL SELECT * FROM _lake_features_all"
     )
     assert con.execute("SELECT count(*), min(feature_set_version) FROM features").fetchone() == (7, 2)
 
@@ -86,7 +85,7 @@ def test_wilson_interval() -> None:
 
 
 def test_missing_lake_folder() -> None:
-    with pytest.raises(FileNotFoundError, match="no such lake folder"):
+    with pytest.raises(LakeError, match="no such lake folder"):
         sql.connect(Path("/nonexistent/lake"))
 
 

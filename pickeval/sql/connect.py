@@ -1,0 +1,176 @@
+"""DuckDB views and macros over a lake folder, for analysts.
+
+``connect(lake)`` returns a DuckDB connection with
+
+- one view per lake table: ``scenes``, ``segments``, ``candidates``, ``picks``, ``quarantine``, and
+  ``features_all`` / ``crops_all`` (every feature set and crop setting written);
+- ``features`` (the newest feature set per pick), ``crop_windows`` (crop rows without blobs),
+  ``pick_features`` (picks with their outcome, features and target class name), ``pick_crops``;
+- the table ``semantic_classes`` (index -> name);
+- macros ``failure_rate_by_class()``, ``failure_rate_by_day()``, ``outcome_mix_by_class()``,
+  ``failure_rate_by_cups_on_target()`` and ``wilson_low(k, n)`` / ``wilson_high(k, n)``.
+
+What the views show: the lake's committed rows as of ``connect`` (the files the manifest lists, every
+file's format version checked). A source committed later shows up in a new connection; part files an
+interrupted ingest moved into place before its manifest was written never show up.
+
+Read-only: the views scan Arrow datasets that pickeval opened, and the connection has DuckDB's
+external access switched off and its configuration locked, so SQL can neither read nor write any
+file (``COPY ... TO``, ``read_csv('/etc/passwd')``, ``ATTACH``, ``INSTALL`` are refused). An analyst
+who wants a result on disk uses `export_query` (``pickeval sql --out FILE``), which writes outside
+the lake only; ``read_only=False`` gives a connection with DuckDB's defaults, for a notebook that
+joins other data, and never for a lake shared by others.
+
+A table the lake does not hold yet is an empty view with the table's columns, so every query runs on a
+young lake. From the DuckDB shell the same base views come from ``view_statements(lake)``.
+"""
+
+from __future__ import annotations
+
+from importlib.resources import files
+from typing import TYPE_CHECKING
+
+import duckdb
+import pyarrow as pa
+import pyarrow.csv as pacsv
+import pyarrow.dataset as ds
+import pyarrow.parquet as pq
+
+from pickeval.errors import ConfigError, LakeError
+from pickeval.features.crop_table import CROPS_SCHEMA
+from pickeval.features.registry import FEATURES_SCHEMA
+from pickeval.lake.parquet import open_file
+from pickeval.lake.store import Lake
+from pickeval.schemas.classes import SEMANTIC_CLASSES
+from pickeval.schemas.lake import PARTITION_COLUMNS, TABLES
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+BASE_VIEWS: dict[str, tuple[str, pa.Schema]] = {
+    "scenes": ("scenes", TABLES["scenes"]),
+    "segments": ("segments", TABLES["segments"]),
+    "candidates": ("candidates", TABLES["candidates"]),
+    "picks": ("picks", TABLES["picks"]),
+    "quarantine": ("quarantine", TABLES["quarantine"]),
+    "features_all": ("features", FEATURES_SCHEMA),
+    "crops_all": ("crops", CROPS_SCHEMA),
+}
+"""View name -> (lake table folder, schema used when the folder holds no file yet)."""
+
+SQL_FILES: tuple[str, ...] = ("views.sql", "macros.sql")
+
+
+_PARTITIONING = ds.partitioning(pa.schema([("cell_id", pa.string()), ("date", pa.string())]), flavor="hive")
+_READ_ONLY: dict[str, str | bool | int | float | list[str]] = {
+    "enable_external_access": False,
+    "autoload_known_extensions": False,
+    "lock_configuration": True,
+}
+
+
+def _quote(text: str) -> str:
+    return "'" + text.replace("'", "''") + "'"
+
+
+def _dataset(lake: Lake, folder: str) -> ds.Dataset | None:
+    """The committed files of table ``folder`` as one Arrow dataset (None when it has none yet).
+
+    Every file's format version is checked; files of older writers may lack columns, so the schema is
+    the union of all files' schemas (DuckDB's ``union_by_name``).
+    """
+    paths = lake.files(folder)
+    if not paths:
+        return None
+    schemas = [open_file(p).schema_arrow for p in paths]
+    fields = [
+        f for f in pa.unify_schemas(schemas, promote_options="permissive") if f.name not in PARTITION_COLUMNS
+    ]
+    schema = pa.schema([*fields, *_PARTITIONING.schema])
+    return ds.dataset(
+        [str(p) for p in paths],
+        schema=schema,
+        format="parquet",
+        partitioning=_PARTITIONING,
+        partition_base_dir=str(lake.path / folder),
+    )
+
+
+def _sql_text(name: str) -> str:
+    return (files("pickeval.sql") / name).read_text()
+
+
+def view_statements(lake: Path | str) -> list[str]:
+    """SQL creating the base views of ``lake``'s tables that hold committed files, for the DuckDB
+    shell: each view lists its files, so it shows the lake as committed now."""
+    store = Lake(lake)
+    out = []
+    for view, (folder, _) in BASE_VIEWS.items():
+        paths = store.files(folder)
+        if paths:
+            listed = ", ".join(_quote(str(p.resolve())) for p in paths)
+            out.append(
+                f"CREATE OR REPLACE VIEW {view} AS SELECT * REPLACE (TRY_CAST(date AS DATE) AS date) FROM "
+                f"read_parquet([{listed}], hive_partitioning = true, union_by_name = true, "
+                "hive_types = {'cell_id': VARCHAR, 'date': VARCHAR})"
+            )
+    return out
+
+
+def install_views(con: duckdb.DuckDBPyConnection, lake: Path | str) -> None:
+    """Create every view and macro of this module on ``con`` for ``lake``."""
+    store = Lake(lake)
+    for view, (folder, schema) in BASE_VIEWS.items():
+        dataset = _dataset(store, folder)
+        # An empty view with the table's columns on a young lake, so that joins and macros bind.
+        source = dataset if dataset is not None else schema.empty_table()
+        con.register(f"_lake_{view}", source)
+        # Dates are text in the folders ("unknown" for quarantine rows without a stamp), DATE here.
+        con.execute(
+            f"CREATE OR REPLACE VIEW {view} AS SELECT * REPLACE (TRY_CAST(date AS DATE) AS date) "
+            f"FROM _lake_{view}"
+        )
+    classes = pa.table(
+        {
+            "semantic_class": pa.array(range(len(SEMANTIC_CLASSES)), pa.float32()),
+            "class_name": pa.array(SEMANTIC_CLASSES, pa.string()),
+        }
+    )
+    con.register("semantic_classes", classes)
+    for name in SQL_FILES:
+        con.execute(_sql_text(name))
+
+
+def connect(lake: Path | str, *, read_only: bool = True) -> duckdb.DuckDBPyConnection:
+    """A DuckDB connection with the views and macros of ``lake`` (see the module docstring)."""
+    con = duckdb.connect(":memory:", config=_READ_ONLY if read_only else None)
+    install_views(con, lake)
+    return con
+
+
+def export_query(lake: Path | str, query: str, out: Path) -> int:
+    """Run ``query`` on a read-only connection of ``lake`` and write its result to ``out`` (``.parquet``
+    or ``.csv``); returns the rows written. ``out`` must lie outside the lake."""
+    store = Lake(lake)
+    target = out.resolve()
+    if target.is_relative_to(store.path.resolve()):
+        msg = f"--out {out}: lies inside the lake {store.path}; write results elsewhere"
+        raise ConfigError(msg)
+    if out.suffix not in (".parquet", ".csv"):
+        msg = f"--out {out}: the file name must end in .parquet or .csv"
+        raise ConfigError(msg)
+    result = connect(store.path).sql(query)
+    if result is None:
+        msg = f"the query returns no rows to write to {out}: {query!r}"
+        raise ConfigError(msg)
+    table = result.to_arrow_table()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        if out.suffix == ".parquet":
+            pq.write_table(table, out)
+        else:
+            pacsv.write_csv(table, out)
+    except OSError as err:
+        msg = f"{out}: cannot be written ({err.strerror or err})"
+        raise LakeError(msg) from err
+    return table.num_rows
