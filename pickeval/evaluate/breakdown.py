@@ -13,6 +13,7 @@ scenes were logged, not the re-tuning of thresholds).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -154,7 +155,9 @@ def failure_breakdown(
 
     def summary(estimate: NDArray[np.float64], replicates: NDArray[np.float64]) -> RatesWithInterval:
         alpha = 1.0 - confidence
-        with np.errstate(invalid="ignore"):
+        with warnings.catch_warnings():
+            # A code never seen among accepted picks has only NaN replicates: its bounds are NaN.
+            warnings.simplefilter("ignore", RuntimeWarning)
             low, high = np.nanquantile(replicates, [alpha / 2.0, 1.0 - alpha / 2.0], axis=0)
         return RatesWithInterval(estimate=estimate, low=low, high=high)
 

@@ -108,6 +108,7 @@ def threshold_at_acceptance(y_true: ArrayLike, y_score: ArrayLike, acceptance: f
 def threshold_at_fpr(y_true: ArrayLike, y_score: ArrayLike, max_fpr: float) -> OperatingPoint:
     """Operating point with the most accepted successes among those accepting at most ``max_fpr`` of failures.
 
+    Among thresholds with equally many successes the highest (fewest failures) wins;
     +inf (accept nothing) when even the highest score lets through more failures than allowed.
     """
     if not 0.0 <= max_fpr <= 1.0:
@@ -115,9 +116,14 @@ def threshold_at_fpr(y_true: ArrayLike, y_score: ArrayLike, max_fpr: float) -> O
         raise ValueError(msg)
     y = binary_labels(y_true)
     s = finite_scores(y_score, y.size)
-    fps, _, thresholds = _counts_at_thresholds(y, s)
+    fps, tps, thresholds = _counts_at_thresholds(y, s)
     allowed = np.flatnonzero(fps <= max_fpr * fps[-1] + _RATE_SLACK)
-    threshold = float(thresholds[allowed[-1]]) if allowed.size else math.inf
+    if allowed.size:
+        # Lower thresholds that add no success only add failures: take the highest with the most successes.
+        best = int(np.searchsorted(tps, tps[allowed[-1]], side="left"))
+        threshold = float(thresholds[best])
+    else:
+        threshold = math.inf
     return confusion_at(y, s, threshold)
 
 
