@@ -98,11 +98,13 @@ def main() -> None:
         f"{os.cpu_count()} CPUs visible"
     )
     rows: list[tuple[str, float]] = []
+    cpu: list[float] = []
 
     def timed(label: str, step: object) -> object:
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         result = step()  # type: ignore[operator]
         rows.append((label, time.perf_counter() - start))
+        cpu.append(time.process_time() - start_cpu)
         return result
 
     aucs = timed(
@@ -145,10 +147,12 @@ def main() -> None:
         f"({change.low[k, mispick]:+.1%} .. {change.high[k, mispick]:+.1%})"
     )
 
-    print(f"\n{'step':<62} {'seconds':>9}")
-    for label, seconds in rows:
-        print(f"{label:<62} {seconds:9.2f}")
-    print(f"{'evaluation total (steps above)':<62} {ours_total:9.2f}")
+    # CPU seconds (all threads of this process) beside wall seconds: on a shared machine the wall
+    # time also counts waiting for other processes.
+    print(f"\n{'step':<62} {'seconds':>9} {'cpu s':>9}")
+    for (label, seconds), cpu_seconds in zip(rows, cpu, strict=True):
+        print(f"{label:<62} {seconds:9.2f} {cpu_seconds:9.2f}")
+    print(f"{'evaluation total (steps above)':<62} {ours_total:9.2f} {sum(cpu):9.2f}")
     measured = f"sklearn roc_auc_score loop, {args.sklearn_replicates} replicates (measured)"
     print(f"{measured:<62} {sklearn_seconds:9.2f}")
     print(f"{f'sklearn loop extrapolated to {args.replicates} replicates':<62} {sklearn_extrapolated:9.2f}")

@@ -27,6 +27,9 @@ from pickeval.schemas.outcomes import FAILURE_CODES, Outcome
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
 
+# Blocks of draws per matrix product (8 replicates each): 64 rows x groups of float64 at a time.
+_BLOCKS_PER_PRODUCT = 8
+
 DEFAULT_ACCEPTANCE_GRID: tuple[float, ...] = tuple(np.round(np.linspace(0.05, 1.0, 20), 10).tolist())
 
 
@@ -143,10 +146,13 @@ def failure_breakdown(
     width = tables.shape[1] // 2
     totals = tables.sum(axis=0)
     replicate_totals = np.empty((n_replicates, tables.shape[1]))
-    for first, child, rows in iter_blocks(seed, n_groups, n_replicates):
-        replicate_totals[first : first + rows] = (
-            block_counts(child, n_groups, rows).astype(np.float64) @ tables
-        )
+    # Draw blocks are stacked into one tall product: few large BLAS calls beat many small ones.
+    blocks = list(iter_blocks(seed, n_groups, n_replicates))
+    for start in range(0, len(blocks), _BLOCKS_PER_PRODUCT):
+        batch = blocks[start : start + _BLOCKS_PER_PRODUCT]
+        counts = np.concatenate([block_counts(child, n_groups, rows) for _, child, rows in batch])
+        first = batch[0][0]
+        replicate_totals[first : first + counts.shape[0]] = counts.astype(np.float64) @ tables
     model_reps = _rates(replicate_totals[:, :width], n_rates)
     baseline_reps = _rates(replicate_totals[:, width:], n_rates)
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -3,6 +3,7 @@
 The positive class is a successful pick (label 1); a higher score means "more likely to succeed".
 Every function sorts once, O(n log n), and treats tied scores exactly: a tie between a success and
 a failure counts one half in the AUC, and tied scores share one threshold on the curves.
+Labels of one class only raise ``ValueError`` (scikit-learn warns and returns NaN instead).
 """
 
 from __future__ import annotations
