@@ -21,6 +21,7 @@ import zstandard
 
 from pickeval.errors import LogReadError
 from pickeval.logs.bagdir import BagMetadata, MetadataError, compare_files, read_metadata
+from pickeval.logs.bounds import DEFAULT_MAX_CHUNK_BYTES
 from pickeval.logs.formats import DetectedLog, FormatError, detect, mcap_profile
 from pickeval.logs.formats import find_logs as find_logs
 from pickeval.logs.mcap_stream import McapStreamPart
@@ -65,23 +66,18 @@ def _ros1_part(path: Path) -> StoragePart:
     return part
 
 
-def _mcap_part(path: Path, *, message_compression: bool) -> StoragePart:
-    if mcap_profile(path) == "ros2":
-        try:
-            return RosbagsPart(path, message_compression=message_compression)
-        except Exception:  # rosbags needs an intact summary; the stream reader does not
-            pass
-    return McapStreamPart(path, message_compression=message_compression)
-
-
-def _open_storage(path: Path, *, message_compression: bool = False) -> StoragePart:
+def _open_storage(
+    path: Path, *, message_compression: bool = False, max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES
+) -> StoragePart:
     """Open one storage file with the best reader for it; raises on a file nothing can read."""
     if path.suffix == ".bag":
         return _ros1_part(path)
     if path.suffix == ".mcap":
-        return _mcap_part(path, message_compression=message_compression)
+        # Every MCAP file, intact or not, goes through the bounded reader: rosbags' reader inflates a
+        # chunk whole whatever it declares, and one bad chunk ends its read of the whole file.
+        return McapStreamPart(path, message_compression=message_compression, max_chunk_bytes=max_chunk_bytes)
     try:
-        return RosbagsPart(path, message_compression=message_compression)
+        return RosbagsPart(path, message_compression=message_compression, max_chunk_bytes=max_chunk_bytes)
     except Exception as err:
         raise UnreadableLogError(path, f"sqlite3 storage cannot be read: {err}") from err
 
@@ -94,7 +90,7 @@ def _decompress_file(path: Path, workdir: Path) -> Path:
     return target
 
 
-def _open_directory(detected: DetectedLog) -> LogSource:
+def _open_directory(detected: DetectedLog, max_chunk_bytes: int) -> LogSource:
     path = detected.path
     losses: list[ReadLoss] = []
     metadata: BagMetadata | None = None
@@ -122,7 +118,11 @@ def _open_directory(detected: DetectedLog) -> LogSource:
                 workdir = workdir or Path(tempfile.mkdtemp(prefix="pickeval-bag-"))
                 storage = _decompress_file(file, workdir)
             try:
-                parts.append(_open_storage(storage, message_compression=message_compression))
+                parts.append(
+                    _open_storage(
+                        storage, message_compression=message_compression, max_chunk_bytes=max_chunk_bytes
+                    )
+                )
             except UnreadableLogError as err:
                 losses.append(
                     ReadLoss(
@@ -143,17 +143,21 @@ def _file_count(metadata: BagMetadata | None, file: Path) -> int | None:
     return metadata.file_counts.get(file.name) if metadata else None
 
 
-def open_log(path: Path) -> LogSource:
-    """Open any supported log; raises :class:`LogReadError` (one line: path and reason) if unreadable."""
+def open_log(path: Path, *, max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES) -> LogSource:
+    """Open any supported log; raises :class:`LogReadError` (one line: path and reason) if unreadable.
+
+    ``max_chunk_bytes``: the most bytes one chunk (or one compressed message) may inflate to; a chunk
+    that declares or inflates to more is skipped and recorded as a loss (see :mod:`pickeval.logs.bounds`).
+    """
     path = Path(path)
     try:
         detected = detect(path)
     except FormatError as err:
         raise UnreadableLogError(path, str(err)) from err
     if detected.container == "ros2-dir":
-        return _open_directory(detected)
+        return _open_directory(detected, max_chunk_bytes)
     try:
-        part = _open_storage(path)
+        part = _open_storage(path, max_chunk_bytes=max_chunk_bytes)
     except OSError as err:
         raise UnreadableLogError(path, f"cannot be read: {err.strerror or err}") from err
     if detected.container == "ros1":

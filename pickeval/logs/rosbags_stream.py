@@ -1,4 +1,4 @@
-"""Storage files read through rosbags' own readers: ROS 1 bags with an index, ``.db3`` and ``.mcap``.
+"""Storage files read through rosbags' own readers: ROS 1 bags with an index and ``.db3`` files.
 
 Each file is opened on its own (not through rosbags' directory reader): a bag directory's
 ``metadata.yaml`` is checked against its files by :mod:`pickeval.logs.bagdir` instead of silently
@@ -10,18 +10,18 @@ from __future__ import annotations
 from collections import Counter
 from typing import TYPE_CHECKING, Any
 
-import zstandard
 from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag1 import Reader as Ros1Reader
 from rosbags.rosbag2 import Reader as Ros2Reader
 
-from pickeval.logs.mcap_stream import read_summary
+from pickeval.logs.bounds import DEFAULT_MAX_CHUNK_BYTES, inflate
 from pickeval.logs.msgtypes import normalise_msgtype
 from pickeval.logs.raw import (
     CODEC_CDR,
     CODEC_ROS1,
     NO_DEFINITION,
     ChannelInfo,
+    CorruptRecord,
     Definition,
     RawMessage,
     ReadLoss,
@@ -38,11 +38,6 @@ _NO_MESSAGES_START = 2**63 - 1
 _DEFINITION_FORMATS = {MessageDefinitionFormat.MSG: "msg", MessageDefinitionFormat.IDL: "idl"}
 
 
-def _unzstd(data: bytes | memoryview) -> bytes:
-    # A streaming decompressor: rosbag2 writers do not always record the content size in the frame.
-    return zstandard.ZstdDecompressor().decompressobj().decompress(data)
-
-
 def _definition(connection: Connection) -> Definition:
     fmt = _DEFINITION_FORMATS.get(connection.msgdef.format)
     return Definition(fmt, connection.msgdef.data) if fmt else NO_DEFINITION
@@ -51,8 +46,11 @@ def _definition(connection: Connection) -> Definition:
 class RosbagsPart:
     """One storage file opened with rosbags; raises rosbags' ``ReaderError`` when it cannot."""
 
-    def __init__(self, path: Path, *, message_compression: bool = False) -> None:
+    def __init__(
+        self, path: Path, *, message_compression: bool = False, max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES
+    ) -> None:
         self.path = path
+        self._max_chunk_bytes = max_chunk_bytes
         self.losses: list[ReadLoss] = []
         self._ros1 = path.suffix == ".bag"
         self._message_compression = message_compression
@@ -71,9 +69,6 @@ class RosbagsPart:
             codec = CODEC_ROS1
         else:
             expected = {c.id: c.msgcount for c in reader.connections}
-            if path.suffix == ".mcap" and (summary := read_summary(path)) is not None:
-                names = {c.compression for c in summary.chunk_indexes}
-                self.compression = ",".join(sorted(names - {""})) or None
             codec = CODEC_CDR
         self._connections: list[Connection] = list(reader.connections)
         self.channels = [
@@ -103,7 +98,23 @@ class RosbagsPart:
             for connection, timestamp, data in self._reader.messages(
                 connections=connections, start=start_ns, stop=end_ns
             ):
-                payload = _unzstd(data) if self._message_compression else data
+                payload: bytes | memoryview = data
+                if self._message_compression:
+                    try:
+                        # Streamed and bounded: a compressed message may be a bomb, and rosbag2
+                        # writers do not always record the content size in the frame.
+                        payload = inflate(data, "zstd", limit=self._max_chunk_bytes)
+                    except CorruptRecord as err:
+                        losses.append(
+                            ReadLoss(
+                                "undecodable",
+                                f"compressed message at {timestamp} ns on {connection.topic}: {err}",
+                                messages_lost=1,
+                                topic=connection.topic,
+                                file=self.path,
+                            )
+                        )
+                        continue
                 yield RawMessage(connection.topic, types[connection.id], timestamp, payload, None, codec)
         except Exception as err:  # a damaged file ends this file's read, not the log's
             losses.append(

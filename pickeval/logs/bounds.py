@@ -1,0 +1,108 @@
+"""Bounds on what a damaged or hostile log can make the readers allocate.
+
+Two rules hold for every reader in :mod:`pickeval.logs`:
+
+- a length read from a file is compared with the bytes that are left (in the file, or in the enclosing
+  record) before anything is allocated or read; a longer one is a truncated or corrupt record;
+- compressed bytes are inflated as a stream, never past a bound: the size the record itself declares
+  and a ceiling, :data:`DEFAULT_MAX_CHUNK_BYTES` unless the caller passes ``max_chunk_bytes`` to
+  :func:`pickeval.logs.reader.open_log`. A chunk that inflates beyond it is recorded as a loss, so a
+  few kilobytes of zstd cannot take a gigabyte of memory or minutes of CPU.
+"""
+
+from __future__ import annotations
+
+import bz2
+import io
+from typing import TYPE_CHECKING, BinaryIO
+
+import lz4.frame
+import zstandard
+
+from pickeval.logs.raw import CorruptRecord
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
+
+DEFAULT_MAX_CHUNK_BYTES = 1 << 30
+"""The most bytes one chunk (MCAP or ROS 1) or one compressed message may inflate to: 1 GiB.
+
+Recorders write chunks of a few MiB; a chunk declaring more than this is refused (recorded as a loss)
+without being inflated. Pass ``max_chunk_bytes`` to ``open_log`` to allow larger chunks.
+"""
+
+_PIECE = 1 << 20  # inflate in 1 MiB pieces: memory follows what the data holds, not what it claims
+_COMPRESSIONS = ("", "none", "zstd", "lz4", "bz2")
+
+
+class InflateLimitError(CorruptRecord):
+    """Compressed bytes inflate to more than the bound they were given."""
+
+    def __init__(self, limit: int) -> None:
+        super().__init__(f"inflates beyond {limit} bytes")
+        self.limit = limit
+
+
+def supported(compression: str) -> bool:
+    return compression in _COMPRESSIONS
+
+
+def inflate(data: bytes | memoryview, compression: str, *, limit: int) -> bytes:
+    """``data`` decompressed, at most ``limit`` bytes of it.
+
+    Raises :class:`InflateLimitError` as soon as more than ``limit`` bytes come out, and
+    :class:`CorruptRecord` when the bytes do not decompress. A frame whose end is missing gives what
+    decompresses of it (the records before a cut survive).
+    """
+    if compression in ("", "none"):
+        if len(data) > limit:
+            raise InflateLimitError(limit)
+        return bytes(data)
+    pieces: list[bytes] = []
+    total = 0
+    try:
+        for piece in _pieces(data, compression):
+            total += len(piece)
+            if total > limit:
+                raise InflateLimitError(limit)
+            pieces.append(piece)
+    except (zstandard.ZstdError, RuntimeError, OSError, EOFError, ValueError) as err:
+        if isinstance(err, CorruptRecord):
+            raise
+        raise CorruptRecord(f"{compression} data does not decompress: {err or type(err).__name__}") from err
+    return b"".join(pieces)
+
+
+def _pieces(data: bytes | memoryview, compression: str) -> Iterator[bytes]:
+    if compression == "zstd":
+        reader = zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data), read_across_frames=True)
+        while piece := reader.read(_PIECE):
+            yield piece
+    elif compression == "lz4":
+        # LZ4FrameDecompressor and BZ2Decompressor hand out at most max_length bytes per call and keep
+        # the rest of their input for the next one.
+        lz4_state = lz4.frame.LZ4FrameDecompressor()
+        piece = lz4_state.decompress(data, max_length=_PIECE)
+        while piece:
+            yield piece
+            if lz4_state.eof or lz4_state.needs_input:
+                return
+            piece = lz4_state.decompress(b"", max_length=_PIECE)
+    elif compression == "bz2":
+        bz2_state = bz2.BZ2Decompressor()
+        piece = bz2_state.decompress(data, max_length=_PIECE)
+        while piece:
+            yield piece
+            if bz2_state.eof or bz2_state.needs_input:
+                return
+            piece = bz2_state.decompress(b"", max_length=_PIECE)
+    else:
+        raise CorruptRecord(f"compression {compression!r} is not supported ({', '.join(_COMPRESSIONS[2:])})")
+
+
+def read_at_most(f: BinaryIO, size: int, left: int) -> bytes:
+    """``f.read(size)``, but never asking for more than the ``left`` bytes the file still holds.
+
+    ``read(n)`` allocates ``n`` bytes before reading, so a length field of 2^63 must not reach it.
+    """
+    return f.read(max(0, min(size, left)))
