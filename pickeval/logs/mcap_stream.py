@@ -226,30 +226,41 @@ def _parse(opcode: int, body: bytes) -> Schema | Channel | Message | None:
     return None
 
 
-def read_summary(path: Path, *, limit: int = DEFAULT_MAX_CHUNK_BYTES) -> Summary | None:
-    """The summary section, or None when the file has none or it cannot be read (truncated, damaged,
-    or larger than ``limit`` bytes)."""
+def read_summary(path: Path, *, limit: int = DEFAULT_MAX_CHUNK_BYTES) -> tuple[Summary | None, str | None]:
+    """The summary section and, when the file ends with a footer but its summary cannot be used
+    (damaged, or larger than ``limit`` bytes), why; ``(None, None)`` when the file has no footer."""
     try:
         with path.open("rb") as f:
-            return _read_summary(f, limit)
-    except (*_DECODE_ERRORS, OSError, TruncatedRecord, CorruptRecord):
-        return None
+            return _read_summary(f, limit), None
+    except _NoFooter:
+        return None, None
+    except (*_DECODE_ERRORS, OSError, TruncatedRecord, CorruptRecord) as err:
+        return (
+            None,
+            f"the summary section cannot be used ({err or type(err).__name__}); the records were walked",
+        )
+
+
+class _NoFooter(Exception):
+    """The file does not end with a footer: truncated, or written without one."""
 
 
 def _read_summary(f: BinaryIO, limit: int) -> Summary | None:
     size = _file_size(f)
     footer_at = size - len(MAGIC_MCAP) - _FOOTER.size
     if footer_at < len(MAGIC_MCAP):
-        return None
+        raise _NoFooter
     f.seek(footer_at)
     tail = f.read(_FOOTER.size + len(MAGIC_MCAP))
-    if tail[_FOOTER.size :] != MAGIC_MCAP:
-        return None
     opcode, length, summary_start, _, _ = _FOOTER.unpack_from(tail)
-    if opcode != Opcode.FOOTER or length != _FOOTER.size - _RECORD_HEAD.size or summary_start == 0:
+    if tail[_FOOTER.size :] != MAGIC_MCAP or opcode != Opcode.FOOTER:
+        raise _NoFooter
+    if summary_start == 0:
         return None
-    if not len(MAGIC_MCAP) <= summary_start <= footer_at or footer_at - summary_start > limit:
-        return None
+    if length != _FOOTER.size - _RECORD_HEAD.size or not len(MAGIC_MCAP) <= summary_start <= footer_at:
+        raise CorruptRecord(f"the footer points at byte {summary_start}, outside the file")
+    if footer_at - summary_start > limit:
+        raise CorruptRecord(f"it is {footer_at - summary_start} bytes, more than {limit} (max_chunk_bytes)")
     f.seek(summary_start)
     summary = Summary()
     for _, opcode, body in iter_records(f.read(footer_at - summary_start)):
@@ -294,10 +305,12 @@ class McapStreamPart:
     _chunk_counts: dict[int, int] = field(default_factory=dict)  # chunk offset -> messages, from the index
 
     def __post_init__(self) -> None:
-        summary = read_summary(self.path, limit=self.max_chunk_bytes)
+        summary, unusable = read_summary(self.path, limit=self.max_chunk_bytes)
         if summary is not None and summary.chunk_indexes and summary.statistics is not None:
             self._from_summary(summary)
         else:
+            if unusable:
+                self.losses.append(ReadLoss("metadata", unusable, file=self.path))
             self._prescan()
 
     def _from_summary(self, summary: Summary) -> None:
@@ -339,6 +352,8 @@ class McapStreamPart:
                         lost_chunk.messages_lost = (lost_chunk.messages_lost or 0) + _index_entries(body)
                         continue
                     lost_chunk = None
+                    if data_complete:
+                        continue  # the summary section: it repeats the schemas and channels read
                     messages = self._read_block(offset, opcode, body, self.losses)
                     if messages is None:
                         if opcode == Opcode.CHUNK:
