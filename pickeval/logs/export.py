@@ -21,7 +21,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from rosbags.typesys.base import Nodetype
 
-from pickeval.logs.reader import LogReadError, LogSource, ReadLoss, find_logs, open_log
+from pickeval.logs.reader import LogReadError, LogSource, ReadLoss, find_logs, open_log, search_logs
 from pickeval.schemas.lake import with_format_version
 
 if TYPE_CHECKING:
@@ -256,7 +256,9 @@ def export_paths(
         for p in paths
         if p.is_dir() and not find_logs([p])
     ]
-    logs = find_logs(paths)
+    search = search_logs(paths)
+    errors += search.skipped_lines()
+    logs = search.logs
     results: list[LogExport] = []
     used: set[str] = set()
     for log in logs:

@@ -8,14 +8,17 @@ gives one clear reason instead of a parser's traceback.
 
 from __future__ import annotations
 
+import errno
 import re
+import stat
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from pickeval.errors import LogReadError
 
 if TYPE_CHECKING:
+    import os
     from collections.abc import Iterable
     from pathlib import Path
 
@@ -45,8 +48,43 @@ class DetectedLog:
     metadata_file: Path | None
 
 
+def _file_kind(mode: int) -> str:
+    if stat.S_ISFIFO(mode):
+        return "a FIFO"
+    if stat.S_ISCHR(mode):
+        return "a character device"
+    if stat.S_ISBLK(mode):
+        return "a block device"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    if stat.S_ISDIR(mode):
+        return "a directory"
+    return "not a regular file"
+
+
+def not_regular_reason(path: Path) -> str | None:
+    """Why ``path`` cannot be read as a log file without opening it, or None for a regular file.
+
+    Opening a FIFO blocks until a writer comes, and a device such as /dev/zero never ends: both are
+    refused from their ``stat`` alone, before any ``open``.
+    """
+    try:
+        mode = path.stat().st_mode
+    except OSError as err:
+        if err.errno == errno.ELOOP:
+            return "symlink loop"
+        if path.is_symlink():
+            return "broken symlink"
+        return f"cannot be read: {err.strerror or err}"
+    if stat.S_ISREG(mode):
+        return None
+    return f"not a regular file ({_file_kind(mode)})"
+
+
 def sniff_file(path: Path) -> str:
     """``ros1``, ``mcap``, ``sqlite3`` or ``zstd`` from the first bytes of ``path``."""
+    if (reason := not_regular_reason(path)) is not None:
+        raise FormatError(reason)
     try:
         with path.open("rb") as f:
             head = f.read(16)
@@ -91,7 +129,10 @@ def split_sort_key(path: Path) -> tuple[str, int, str]:
 
 
 def storage_files_in(directory: Path) -> list[Path]:
-    files = [p for p in directory.iterdir() if p.is_file() and p.name.endswith(STORAGE_SUFFIXES)]
+    """The regular storage files of a bag directory (a FIFO or device named like one is left out)."""
+    files = [
+        p for p in directory.iterdir() if p.name.endswith(STORAGE_SUFFIXES) and not_regular_reason(p) is None
+    ]
     return sorted(files, key=split_sort_key)
 
 
@@ -109,6 +150,8 @@ def is_bag_directory(directory: Path) -> bool:
 def detect(path: Path) -> DetectedLog:
     """Classify ``path``; raises :class:`FormatError` with the reason when it is not a readable log."""
     if not path.exists():
+        if path.is_symlink():
+            raise FormatError(not_regular_reason(path) or "broken symlink")
         raise FormatError("no such file or directory")
     if path.is_dir():
         metadata = path / METADATA_FILE
@@ -128,34 +171,86 @@ def detect(path: Path) -> DetectedLog:
     return DetectedLog(path, container, [path], None)
 
 
-def find_logs(paths: Iterable[Path]) -> list[Path]:
+@dataclass
+class LogSearch:
+    """What :func:`search_logs` found: the logs, and the paths it passed over with one line of reason
+    each (a FIFO or device named like a log, a symlink loop, an unreadable folder)."""
+
+    logs: list[Path] = field(default_factory=list)
+    skipped: list[tuple[Path, str]] = field(default_factory=list)
+
+    def skipped_lines(self) -> list[str]:
+        """``"<path>: skipped: <reason>"`` for each path passed over, for a person to read."""
+        return [f"{path}: skipped: {reason}" for path, reason in self.skipped]
+
+
+def search_logs(paths: Iterable[Path]) -> LogSearch:
     """Logs named by or found under ``paths``: files as given, bag directories once, folders searched.
 
     A bag directory is not searched further (its split files belong to it). Order is stable: the
-    order of ``paths``, then sorted names within each folder; duplicates are dropped.
+    order of ``paths``, then sorted names within each folder; duplicates are dropped. Only regular
+    files are logs: a FIFO, a device or a symlink loop is passed over with its reason (never opened,
+    so never waited on), and a folder reached twice through symlinks is searched once.
     """
-    found: list[Path] = []
+    search = LogSearch()
     seen: set[Path] = set()
+    searched: set[tuple[int, int]] = set()  # (device, inode) of the folders searched
 
     def add(p: Path) -> None:
-        key = p.resolve()
+        try:
+            key = p.resolve()
+        except (OSError, RuntimeError):  # RuntimeError: a symlink loop, on Python 3.11
+            key = p.absolute()
         if key not in seen:
             seen.add(key)
-            found.append(p)
+            search.logs.append(p)
 
-    def walk(directory: Path) -> None:
-        if is_bag_directory(directory):
-            add(directory)
+    def walk(directory: Path, info: os.stat_result) -> None:
+        if (info.st_dev, info.st_ino) in searched:
+            search.skipped.append((directory, "folder already searched (a symlink leads back to it)"))
             return
-        for child in sorted(directory.iterdir(), key=lambda p: split_sort_key(p)):
-            if child.is_dir():
-                walk(child)
+        searched.add((info.st_dev, info.st_ino))
+        try:
+            if is_bag_directory(directory):
+                add(directory)
+                return
+            children = sorted(directory.iterdir(), key=lambda p: split_sort_key(p))
+        except OSError as err:
+            search.skipped.append((directory, f"folder cannot be read: {err.strerror or err}"))
+            return
+        for child in children:
+            try:
+                child_info = child.stat()
+            except OSError:
+                if child.suffix in LOG_SUFFIXES or child.is_symlink():
+                    search.skipped.append((child, not_regular_reason(child) or "cannot be read"))
+                continue
+            if stat.S_ISDIR(child_info.st_mode):
+                walk(child, child_info)
             elif child.suffix in LOG_SUFFIXES:
-                add(child)
+                if (reason := not_regular_reason(child)) is None:
+                    add(child)
+                else:
+                    search.skipped.append((child, reason))
 
     for path in paths:
-        if path.is_dir():
-            walk(path)
-        else:
+        try:
+            info = path.stat()
+        except OSError:
+            if path.is_symlink():
+                search.skipped.append((path, not_regular_reason(path) or "cannot be read"))
+            else:
+                add(path)  # named explicitly: reading it reports why it cannot be read
+            continue
+        if stat.S_ISDIR(info.st_mode):
+            walk(path, info)
+        elif stat.S_ISREG(info.st_mode):
             add(path)  # named explicitly: reading it reports what it is (or why it cannot be read)
-    return found
+        else:
+            search.skipped.append((path, f"not a regular file ({_file_kind(info.st_mode)})"))
+    return search
+
+
+def find_logs(paths: Iterable[Path]) -> list[Path]:
+    """The logs of :func:`search_logs`; the paths it passed over are left out."""
+    return search_logs(paths).logs

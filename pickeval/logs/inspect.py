@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Any
 
-from pickeval.logs.reader import LogReadError, ReadLoss, UnreadableLogError, find_logs, open_log
+from pickeval.logs.reader import LogReadError, ReadLoss, UnreadableLogError, find_logs, open_log, search_logs
 
 if TYPE_CHECKING:
     from collections.abc import Iterable
@@ -102,7 +102,9 @@ def inspect_paths(
             errors.append(
                 UnreadableLogError(path, "no .bag, .db3 or .mcap logs and no rosbag2 directory under it")
             )
-    for log in find_logs(paths):
+    search = search_logs(paths)
+    errors += [UnreadableLogError(path, f"skipped: {reason}") for path, reason in search.skipped]
+    for log in search.logs:
         try:
             reports.append(inspect_log(log, decode=decode))
         except LogReadError as err:

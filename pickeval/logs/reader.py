@@ -22,7 +22,7 @@ import zstandard
 from pickeval.errors import LogReadError
 from pickeval.logs.bagdir import BagMetadata, MetadataError, compare_files, read_metadata
 from pickeval.logs.bounds import DEFAULT_MAX_CHUNK_BYTES
-from pickeval.logs.formats import DetectedLog, FormatError, detect, mcap_profile
+from pickeval.logs.formats import DetectedLog, FormatError, LogSearch, detect, mcap_profile, search_logs
 from pickeval.logs.formats import find_logs as find_logs
 from pickeval.logs.mcap_stream import McapStreamPart
 from pickeval.logs.raw import CorruptRecord, ReadLoss, StoragePart
@@ -33,12 +33,14 @@ from pickeval.logs.source import LogMessage, LogSource, TopicInfo, UnreadableLog
 __all__ = [
     "LogMessage",
     "LogReadError",
+    "LogSearch",
     "LogSource",
     "ReadLoss",
     "TopicInfo",
     "UnreadableLogError",
     "find_logs",
     "open_log",
+    "search_logs",
 ]
 
 
