@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import bz2
 import contextlib
+import os
 import struct
 from dataclasses import dataclass, field
 from io import BytesIO
@@ -16,6 +17,7 @@ from typing import TYPE_CHECKING, BinaryIO
 
 import lz4.frame
 
+from pickeval.logs.bounds import read_at_most
 from pickeval.logs.formats import MAGIC_ROS1
 from pickeval.logs.msgtypes import normalise_msgtype
 from pickeval.logs.ordering import Block, in_time_order
@@ -63,15 +65,24 @@ def parse_fields(buf: bytes) -> dict[str, bytes]:
     return fields
 
 
-def _read_exact(f: BinaryIO, size: int, offset: int, what: str) -> bytes:
-    data = f.read(size)
+def _read_exact(f: BinaryIO, size: int, offset: int, what: str, left: int) -> bytes:
+    data = read_at_most(f, size, left)
     if len(data) < size:
         raise TruncatedRecord(offset, f"file ends inside the {what} of the record at byte {offset}")
     return data
 
 
+def _size(f: BinaryIO) -> int:
+    if isinstance(f, BytesIO):
+        return len(f.getbuffer())
+    return os.fstat(f.fileno()).st_size
+
+
 def iter_records(f: BinaryIO, base: int = 0) -> Iterator[Record]:
-    """Records from the current position of ``f`` to its end; offsets are ``base`` + position."""
+    """Records from the current position of ``f`` to its end; offsets are ``base`` + position.
+
+    Header and data lengths are checked against the bytes left before they are read."""
+    size = _size(f)
     while True:
         offset = base + f.tell()
         head = f.read(4)
@@ -82,12 +93,12 @@ def iter_records(f: BinaryIO, base: int = 0) -> Iterator[Record]:
                 offset, f"file ends inside the header length of the record at byte {offset}"
             )
         (header_len,) = _UINT32.unpack(head)
-        header = _read_exact(f, header_len, offset, "header")
-        (data_len,) = _UINT32.unpack(_read_exact(f, 4, offset, "data length"))
+        header = _read_exact(f, header_len, offset, "header", size - f.tell())
+        (data_len,) = _UINT32.unpack(_read_exact(f, 4, offset, "data length", size - f.tell()))
         fields = parse_fields(header)
         if "op" not in fields or len(fields["op"]) != 1:
             raise CorruptRecord(f"record at byte {offset} has no valid op field")
-        data = f.read(data_len)
+        data = read_at_most(f, data_len, size - f.tell())
         record = Record(fields["op"][0], fields, data, offset)
         if len(data) < data_len:
             detail = (
