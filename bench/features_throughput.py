@@ -25,6 +25,7 @@ import os
 import shutil
 import tempfile
 import time
+from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -194,12 +195,12 @@ def main() -> None:
                 base = FeatureConfig(workers=workers)
                 runs = [
                     [
-                        ("features", base.with_options(compute_crops=False)),
-                        ("crops 96 (features done)", base.with_options(crop_size=96)),
-                        ("crops 224 (features done)", base.with_options(crop_size=224)),
+                        ("features", replace(base, compute_crops=False)),
+                        ("crops 96 (features done)", replace(base, crop_size=96)),
+                        ("crops 224 (features done)", replace(base, crop_size=224)),
                     ],
-                    [("features + crops 96", base.with_options(crop_size=96))],
-                    [("features + crops 224", base.with_options(crop_size=224))],
+                    [("features + crops 96", replace(base, crop_size=96))],
+                    [("features + crops 224", replace(base, crop_size=224))],
                 ]
                 for steps in runs:
                     for name, rate in _rates(lake, steps, n).items():

@@ -7,6 +7,8 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from pickeval.features.config import FeatureConfig
+
 if TYPE_CHECKING:
     from pickeval.sim.fleet import CellSummary
 
@@ -76,9 +78,9 @@ def simulate(
     ] = 512.0,
 ) -> None:
     """Run the synthetic pick cell and write real ROS 1 / ROS 2 / MCAP logs."""
-    from dataclasses import replace
-
-    from pickeval.sim.config import ConfigError, load_config
+    from pickeval.config import load_config as load_checked
+    from pickeval.errors import ConfigError
+    from pickeval.sim.config import CellConfig, load_config
     from pickeval.sim.fleet import fleet_configs, simulate_fleet
     from pickeval.sim.logwriter import FORMATS, LogWriterError
     from pickeval.sim.progress import scene_progress
@@ -87,11 +89,12 @@ def simulate(
         typer.echo(f"error: --format must be one of {', '.join(FORMATS)}, got {fmt!r}", err=True)
         raise typer.Exit(EXIT_USAGE)
     try:
-        configs = [load_config(c) for c in config]
-        if policy is not None:
-            configs = [replace(c, policy=policy) for c in configs]
-        if seed is not None:
-            configs = [replace(c, seed=seed) for c in configs]
+        options = {"policy": policy, "seed": seed}
+        overrides = {name: value for name, value in options.items() if value is not None}
+        configs = [
+            load_checked(CellConfig, load_config(c), overrides=overrides, overrides_origin="command line")
+            for c in config
+        ]
         configs = fleet_configs(configs, cells=cells)
     except (ConfigError, ValueError) as err:
         typer.echo(f"error: {err}", err=True)
@@ -239,10 +242,11 @@ def ingest(
     """Ingest pick-cell logs into the Parquet lake (idempotent: known sources are skipped)."""
     from rich.console import Console
 
+    from pickeval.errors import ConfigError
     from pickeval.ingest.console import RichProgress, print_report
     from pickeval.ingest.executors import EngineError
     from pickeval.ingest.pipeline import IngestOptions, ingest_sources
-    from pickeval.ingest.topic_map import TopicMapError, default_topic_map, load_topic_map
+    from pickeval.ingest.topic_map import default_topic_map, load_topic_map
     from pickeval.schemas.images import scene_codecs
 
     console = Console(stderr=True)
@@ -250,7 +254,7 @@ def ingest(
         tmap = load_topic_map(topic_map) if topic_map is not None else default_topic_map()
         scene_codecs(codec)  # refuse a bad setting before any work starts
         options = IngestOptions(topic_map=tmap, workers=workers, engine=engine, force=force, codec=codec)
-    except (TopicMapError, ValueError) as err:
+    except (ConfigError, ValueError) as err:
         console.print(f"error: {err}", highlight=False, markup=False)
         raise typer.Exit(EXIT_USAGE) from err
     progress = RichProgress(console)
@@ -274,6 +278,8 @@ def ingest(
 # --- features ---------------------------------------------------------------------------------------
 # (command `features`)
 
+_FEATURE_DEFAULTS = FeatureConfig()  # the help texts show the defaults the dataclass defines
+
 
 @app.command("features")
 def features_command(
@@ -281,20 +287,34 @@ def features_command(
         Path | None, typer.Option("--lake", help="The lake folder that `pickeval ingest` wrote.")
     ] = None,
     crop_size: Annotated[
-        int | None, typer.Option("--crop-size", help="Side of the square crops in px (default 224).")
+        int | None,
+        typer.Option(
+            "--crop-size", help=f"Side of the square crops in px (default {_FEATURE_DEFAULTS.crop_size})."
+        ),
     ] = None,
     padding: Annotated[
         int | None,
-        typer.Option("--padding", help="Px around the target's box, native resolution (default 50)."),
+        typer.Option(
+            "--padding",
+            help=f"Px around the target's box, native resolution (default {_FEATURE_DEFAULTS.padding_px}).",
+        ),
     ] = None,
     workers: Annotated[
-        int | None, typer.Option("--workers", min=1, help="Processes computing in parallel (default 1).")
+        int | None,
+        typer.Option(
+            "--workers", min=1, help=f"Processes computing in parallel (default {_FEATURE_DEFAULTS.workers})."
+        ),
     ] = None,
     config: Annotated[
         Path | None, typer.Option("--config", help="TOML file of feature settings; options given here win.")
     ] = None,
     crops: Annotated[
-        bool | None, typer.Option("--crops/--no-crops", help="Compute the crops table too (default: crops).")
+        bool | None,
+        typer.Option(
+            "--crops/--no-crops",
+            help="Compute the crops table too "
+            f"(default: {'crops' if _FEATURE_DEFAULTS.compute_crops else 'no crops'}).",
+        ),
     ] = None,
     global_view: Annotated[
         bool | None, typer.Option("--global-view", help="Also crop the whole scene, for the ablation.")
@@ -314,7 +334,8 @@ def features_command(
 
     Rows whose pick is gone, or whose source was re-ingested with other bytes, are removed first and
     recomputed where the pick remains."""
-    from pickeval.features import FeatureConfig, FeatureConfigError, LakeReadError, run_features
+    from pickeval.errors import ConfigError
+    from pickeval.features import LakeReadError, load_feature_config, run_features
     from pickeval.features.registry import feature_table_markdown
     from pickeval.schemas import FormatVersionError
 
@@ -324,6 +345,7 @@ def features_command(
     if lake is None:
         typer.echo("error: --lake is required: the lake folder that `pickeval ingest` wrote", err=True)
         raise typer.Exit(EXIT_USAGE)
+    # Only the options given on the command line override the file (or the defaults).
     options = {
         "crop_size": crop_size,
         "padding_px": padding,
@@ -331,10 +353,10 @@ def features_command(
         "compute_crops": crops,
         "global_view": global_view,
     }
+    overrides = {name: value for name, value in options.items() if value is not None}
     try:
-        base = FeatureConfig.from_toml(config) if config is not None else FeatureConfig()
-        settings = base.with_options(**options)
-    except FeatureConfigError as err:
+        settings = load_feature_config(config, overrides=overrides, overrides_origin="command line")
+    except ConfigError as err:
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(EXIT_USAGE) from err
     try:

@@ -15,7 +15,7 @@ Depth conventions for models are in :mod:`pickeval.features.depth`, the floor an
 from __future__ import annotations
 
 from pickeval.features.augment import CropAugmentation, augment_window, augmented_crops
-from pickeval.features.config import FeatureConfig, FeatureConfigError
+from pickeval.features.config import FeatureConfig, load_feature_config
 from pickeval.features.crop_table import CROPS_SCHEMA, decode_crop_row, native_sample
 from pickeval.features.crops import (
     CROP_SET_VERSION,
@@ -49,7 +49,6 @@ __all__ = [
     "CropWindow",
     "Feature",
     "FeatureConfig",
-    "FeatureConfigError",
     "FeatureRunReport",
     "LakeReadError",
     "NativeSample",
@@ -57,6 +56,7 @@ __all__ = [
     "augmented_crops",
     "decode_crop_row",
     "global_window",
+    "load_feature_config",
     "make_crops",
     "native_sample",
     "normalise_depth",

@@ -21,11 +21,16 @@ The synthetic cell's map (``topic_maps/synthetic-cell.toml``) is the default.
 
 from __future__ import annotations
 
-import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from importlib.resources import files
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Annotated, Literal, get_args
+
+from pickeval.config import Range, check_fields, dumps_toml, load_config, loads_config, read_toml
+from pickeval.errors import ConfigError
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
 
 COLOR, DEPTH, CAMERA_INFO, INSTANCES = "color", "depth", "camera_info", "instances"
 SEGMENTS, CANDIDATES, ATTEMPT, OUTCOME, SIM_TRUTH = (
@@ -39,13 +44,6 @@ SEGMENTS, CANDIDATES, ATTEMPT, OUTCOME, SIM_TRUTH = (
 IMAGE_ROLES: tuple[str, ...] = (COLOR, DEPTH, INSTANCES)
 SCENE_ROLES: tuple[str, ...] = (COLOR, DEPTH, CAMERA_INFO, INSTANCES, SEGMENTS, CANDIDATES)
 """Roles whose messages carry the capture stamp of their scene in ``header.stamp``."""
-
-ENCODINGS: dict[str, tuple[str, ...]] = {
-    COLOR: ("rgb8", "bgr8", "jpeg", "png"),
-    DEPTH: ("16UC1", "32FC1"),
-    INSTANCES: ("16UC1", "32SC1"),
-}
-"""Allowed encodings per image role; the other roles have none."""
 
 COMPRESSED_ENCODINGS = ("jpeg", "png")
 
@@ -63,12 +61,116 @@ _MSGTYPES: dict[str, str] = {
 ROLES: tuple[str, ...] = tuple(_MSGTYPES)
 
 DEFAULT_MAP_NAME = "synthetic-cell"
-_TOP_KEYS = {"name", "cell_id", "association_tolerance_ms", "image_width", "image_height", "roles"}
-_ROLE_KEYS = {"topic", "encoding"}
+MAX_ASSOCIATION_TOLERANCE_MS = 60_000
+"""Images of one capture a minute apart are not one capture: a larger tolerance is a units mistake."""
+
+ColorEncoding = Literal["rgb8", "bgr8", "jpeg", "png"]  # sensor_msgs/Image, or CompressedImage
+DepthEncoding = Literal["16UC1", "32FC1"]  # millimetres, or metres
+InstancesEncoding = Literal["16UC1", "32SC1"]
 
 
-class TopicMapError(ValueError):
-    """A topic map file is malformed; the message names the file, the key and the fix."""
+# --- the file: one table per role -------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TopicRole:
+    """A role whose messages have one fixed type: only the topic is configurable."""
+
+    topic: str
+
+
+@dataclass(frozen=True)
+class ColorRole:
+    topic: str
+    encoding: ColorEncoding
+
+
+@dataclass(frozen=True)
+class DepthRole:
+    topic: str
+    encoding: DepthEncoding
+
+
+@dataclass(frozen=True)
+class InstancesRole:
+    topic: str
+    encoding: InstancesEncoding
+
+
+@dataclass(frozen=True)
+class RoleTables:
+    """The ``[roles.<role>]`` tables of a topic map file, one field per role of `ROLES` (a test keeps
+    them equal); a role left out is not logged by the cell."""
+
+    color: ColorRole | None = None
+    depth: DepthRole | None = None
+    instances: InstancesRole | None = None
+    camera_info: TopicRole | None = None
+    segments: TopicRole | None = None
+    candidates: TopicRole | None = None
+    attempt: TopicRole | None = None
+    outcome: TopicRole | None = None
+    sim_truth: TopicRole | None = None
+
+
+Pixels = Annotated[int, Range(1, 16384)]
+
+
+@dataclass(frozen=True)
+class TopicMapFile:
+    """A topic map as its TOML file holds it; `to_topic_map` resolves it into the map ingest uses."""
+
+    roles: RoleTables
+    name: str | None = None  # default: the file's stem
+    cell_id: str | None = None  # overrides the cell id found in the messages
+    association_tolerance_ms: Annotated[float, Range(0, MAX_ASSOCIATION_TOLERANCE_MS)] = 5.0
+    image_width: Pixels | None = None  # images of another size go to quarantine
+    image_height: Pixels | None = None
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+    def to_topic_map(self, *, default_name: str) -> TopicMap:
+        bindings = []
+        for f in fields(RoleTables):
+            table = getattr(self.roles, f.name)
+            if table is not None:
+                bindings.append(RoleBinding(f.name, table.topic, getattr(table, "encoding", None)))
+        return TopicMap(
+            name=self.name if self.name is not None else default_name,
+            bindings=tuple(bindings),
+            cell_id=self.cell_id,
+            association_tolerance_ns=round(self.association_tolerance_ms * 1_000_000),
+            image_width=self.image_width,
+            image_height=self.image_height,
+        )
+
+    @classmethod
+    def from_topic_map(cls, tmap: TopicMap) -> TopicMapFile:
+        roles = {
+            b.role: {"topic": b.topic} | ({"encoding": b.encoding} if b.encoding is not None else {})
+            for b in tmap.bindings
+        }
+        data: dict[str, object] = {
+            "roles": roles,
+            "name": tmap.name,
+            "cell_id": tmap.cell_id,
+            "association_tolerance_ms": tmap.association_tolerance_ns / 1_000_000,
+            "image_width": tmap.image_width,
+            "image_height": tmap.image_height,
+        }
+        return load_config(cls, data, origin=f"topic map {tmap.name!r}")
+
+
+ENCODINGS: dict[str, tuple[str, ...]] = {
+    COLOR: get_args(ColorEncoding),
+    DEPTH: get_args(DepthEncoding),
+    INSTANCES: get_args(InstancesEncoding),
+}
+"""Allowed encodings per image role; the other roles have none."""
+
+
+# --- the map ingest uses ----------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -80,19 +182,20 @@ class RoleBinding:
     encoding: str | None = None
 
     def __post_init__(self) -> None:
+        check_fields(self)
         if self.role not in ROLES:
             msg = f"unknown role {self.role!r}; roles: {', '.join(ROLES)}"
-            raise TopicMapError(msg)
+            raise ConfigError(msg)
         if not self.topic.startswith("/"):
             msg = f"roles.{self.role}.topic must be an absolute topic name such as '/camera/...'"
-            raise TopicMapError(msg)
+            raise ConfigError(msg)
         allowed = ENCODINGS.get(self.role)
         if allowed is None and self.encoding is not None:
             msg = f"roles.{self.role} takes no encoding (got {self.encoding!r}); remove the key"
-            raise TopicMapError(msg)
+            raise ConfigError(msg)
         if allowed is not None and self.encoding not in allowed:
             msg = f"roles.{self.role}.encoding must be one of {', '.join(allowed)}, got {self.encoding!r}"
-            raise TopicMapError(msg)
+            raise ConfigError(msg)
 
     @property
     def msgtype(self) -> str:
@@ -116,32 +219,36 @@ class TopicMap:
     _by_topic: dict[str, RoleBinding] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        check_fields(self)
         if not self.bindings:
             msg = f"topic map {self.name!r} binds no role; add at least one [roles.<role>] table"
-            raise TopicMapError(msg)
+            raise ConfigError(msg)
         by_role: dict[str, RoleBinding] = {}
         by_topic: dict[str, RoleBinding] = {}
         for binding in self.bindings:
             if binding.role in by_role:
                 msg = f"topic map {self.name!r} binds role {binding.role!r} twice"
-                raise TopicMapError(msg)
+                raise ConfigError(msg)
             if binding.topic in by_topic:
                 other = by_topic[binding.topic].role
                 msg = f"topic {binding.topic!r} is bound to both {other!r} and {binding.role!r}; bind it once"
-                raise TopicMapError(msg)
+                raise ConfigError(msg)
             by_role[binding.role] = binding
             by_topic[binding.topic] = binding
-        if self.association_tolerance_ns < 0:
-            msg = f"association_tolerance_ms must be >= 0, got {self.association_tolerance_ns / 1e6} ms"
-            raise TopicMapError(msg)
+        if not 0 <= self.association_tolerance_ns <= MAX_ASSOCIATION_TOLERANCE_MS * 1_000_000:
+            msg = (
+                f"association_tolerance_ms must be >= 0 and <= {MAX_ASSOCIATION_TOLERANCE_MS}, "
+                f"got {self.association_tolerance_ns / 1e6} ms"
+            )
+            raise ConfigError(msg)
         for key in ("image_width", "image_height"):
             value = getattr(self, key)
             if value is not None and value <= 0:
                 msg = f"{key} must be a positive number of pixels, got {value}"
-                raise TopicMapError(msg)
+                raise ConfigError(msg)
         if self.cell_id is not None and (not self.cell_id or "/" in self.cell_id):
             msg = f"cell_id {self.cell_id!r} must be a non-empty name without '/'"
-            raise TopicMapError(msg)
+            raise ConfigError(msg)
         object.__setattr__(self, "_by_role", by_role)
         object.__setattr__(self, "_by_topic", by_topic)
 
@@ -158,60 +265,28 @@ class TopicMap:
         return tuple(b.topic for b in self.bindings)
 
 
-def parse_topic_map(data: dict[str, Any], *, where: str) -> TopicMap:
+def parse_topic_map(data: Mapping[str, object], *, where: str) -> TopicMap:
     """Build a `TopicMap` from parsed TOML; ``where`` names the file in errors."""
-    unknown = set(data) - _TOP_KEYS
-    if unknown:
-        msg = f"{where}: unknown key {sorted(unknown)[0]!r}; known keys: {', '.join(sorted(_TOP_KEYS))}"
-        raise TopicMapError(msg)
-    roles = data.get("roles")
-    if not isinstance(roles, dict):
-        msg = f"{where}: missing [roles.<role>] tables; roles: {', '.join(ROLES)}"
-        raise TopicMapError(msg)
-    bindings = []
-    for role, table in roles.items():
-        if role not in ROLES:
-            msg = f"{where}: unknown key 'roles.{role}'; roles: {', '.join(ROLES)}"
-            raise TopicMapError(msg)
-        if not isinstance(table, dict) or "topic" not in table:
-            msg = f'{where}: roles.{role} needs a topic, e.g. topic = "/camera/color/image_raw"'
-            raise TopicMapError(msg)
-        bad = set(table) - _ROLE_KEYS
-        if bad:
-            msg = f"{where}: unknown key 'roles.{role}.{sorted(bad)[0]}'; known keys: topic, encoding"
-            raise TopicMapError(msg)
-        try:
-            bindings.append(RoleBinding(role, str(table["topic"]), table.get("encoding")))
-        except TopicMapError as err:
-            raise TopicMapError(f"{where}: {err}") from err
+    spec = load_config(TopicMapFile, data, origin=where)
     try:
-        return TopicMap(
-            name=str(data.get("name", Path(where).stem)),
-            bindings=tuple(bindings),
-            cell_id=data.get("cell_id"),
-            association_tolerance_ns=round(float(data.get("association_tolerance_ms", 5.0)) * 1e6),
-            image_width=data.get("image_width"),
-            image_height=data.get("image_height"),
-        )
-    except (TopicMapError, TypeError, ValueError) as err:
-        raise TopicMapError(f"{where}: {err}") from err
+        return spec.to_topic_map(default_name=Path(where).stem)
+    except ConfigError as err:
+        raise ConfigError(f"{where}: {err}") from err
 
 
 def load_topic_map(path: Path | str) -> TopicMap:
     """Read a topic map TOML file."""
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as err:
-        msg = f"{path}: cannot read the topic map ({err.strerror})"
-        raise TopicMapError(msg) from err
-    except tomllib.TOMLDecodeError as err:
-        msg = f"{path}: not valid TOML: {err}"
-        raise TopicMapError(msg) from err
-    return parse_topic_map(data, where=str(path))
+    return parse_topic_map(read_toml(path, what="topic map"), where=str(path))
+
+
+def dumps_topic_map(tmap: TopicMap) -> str:
+    """The TOML text of a topic map; `load_topic_map` reads it back equal."""
+    return dumps_toml(TopicMapFile.from_topic_map(tmap))
 
 
 def default_topic_map() -> TopicMap:
     """The topic map of the synthetic cell, shipped with pickeval."""
     entry = files("pickeval.ingest") / "topic_maps" / f"{DEFAULT_MAP_NAME}.toml"
-    return parse_topic_map(tomllib.loads(entry.read_text()), where=f"{DEFAULT_MAP_NAME}.toml")
+    where = f"{DEFAULT_MAP_NAME}.toml"
+    spec = loads_config(TopicMapFile, entry.read_text(encoding="utf-8"), origin=where)
+    return spec.to_topic_map(default_name=DEFAULT_MAP_NAME)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -110,7 +111,7 @@ def test_new_picks_only_are_computed(lake: Path) -> None:
 
 def test_another_crop_size_adds_only_crops(lake: Path) -> None:
     run_features(lake, CONFIG)
-    report = run_features(lake, CONFIG.with_options(crop_size=128, global_view=True))
+    report = run_features(lake, replace(CONFIG, crop_size=128, global_view=True))
     assert report.result.features == 0
     assert report.result.crops == 14  # local and global rows at 128
     crops = _table(lake, "crops")
@@ -139,8 +140,8 @@ def test_metadata_records_versions_and_settings(lake: Path) -> None:
 def test_two_workers_give_the_same_rows(tmp_path: Path) -> None:
     one = write_lake(tmp_path / "one", standard_scenes())
     two = write_lake(tmp_path / "two", standard_scenes())
-    run_features(one, CONFIG.with_options(compute_crops=False))
-    report = run_features(two, CONFIG.with_options(compute_crops=False, workers=2, batch_picks=2))
+    run_features(one, replace(CONFIG, compute_crops=False))
+    report = run_features(two, replace(CONFIG, compute_crops=False, workers=2, batch_picks=2))
     assert len(report.result.files) > 1  # the work was split into several tasks
     a = _table(one, "features").sort_by("pick_id")
     b = _table(two, "features").sort_by("pick_id")
@@ -179,7 +180,7 @@ def test_failed_write_leaves_no_file(lake: Path, monkeypatch: pytest.MonkeyPatch
 
     monkeypatch.setattr("pickeval.features.lake.pq.write_table", write_then_fail)
     with pytest.raises(OSError, match="disk full"):
-        run_features(lake, CONFIG.with_options(compute_crops=False))
+        run_features(lake, replace(CONFIG, compute_crops=False))
     assert not (lake / "features").exists() or not any(p.is_file() for p in (lake / "features").rglob("*"))
 
 
@@ -231,6 +232,6 @@ def test_cup_count_of_the_lake_counts_active_cups(tmp_path: Path) -> None:
     spec.picks[0].cup_mask = 0b0010  # cup 1 only: at x = +2 cm, over the box edge
     lake = write_lake(tmp_path / "lake", [spec])
     assert _table(lake, "picks")["cup_count"].to_pylist() == [1]
-    run_features(lake, CONFIG.with_options(compute_crops=False))
+    run_features(lake, replace(CONFIG, compute_crops=False))
     (row,) = _table(lake, "features").to_pylist()
     assert (row["gripper_cups"], row["active_cups"], row["cups_on_target"]) == (4, 1, 0)

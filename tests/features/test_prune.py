@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import pyarrow.dataset as ds
@@ -135,7 +136,7 @@ def test_force_recomputes_the_current_settings_only(tmp_path: Path) -> None:
 def test_force_without_crops_keeps_the_crops(tmp_path: Path) -> None:
     lake = write_lake(tmp_path / "lake", standard_scenes())
     run_features(lake, CONFIG)
-    forced = run_features(lake, CONFIG.with_options(compute_crops=False), force=True)
+    forced = run_features(lake, replace(CONFIG, compute_crops=False), force=True)
     assert (forced.result.features, forced.result.crops) == (7, 0)
     assert forced.removed["crops"].rows == 0
     assert _table(lake, "crops").num_rows == 7

@@ -114,4 +114,4 @@ def test_an_unknown_key_in_the_map_is_a_usage_error(tmp_path: Path) -> None:
         app, ["ingest", str(tmp_path), "--lake", str(tmp_path / "lake"), "--topic-map", str(map_path)]
     )
     assert result.exit_code == 2
-    assert "unknown key 'colour'" in result.output
+    assert "unknown field colour" in result.output

@@ -4,11 +4,11 @@ from typing import TYPE_CHECKING
 
 import pytest
 
+from pickeval.errors import ConfigError
 from pickeval.ingest.topic_map import (
     ROLES,
     RoleBinding,
     TopicMap,
-    TopicMapError,
     default_topic_map,
     load_topic_map,
 )
@@ -57,30 +57,33 @@ def test_a_foreign_map_reads_topics_encodings_and_settings(tmp_path: Path) -> No
 @pytest.mark.parametrize(
     ("text", "fragment"),
     [
-        ("colour_space = 'srgb'\n" + FOREIGN, "unknown key 'colour_space'"),
-        (FOREIGN + "\n[roles.colour]\ntopic = '/x'\n", "unknown key 'roles.colour'"),
+        ("colour_space = 'srgb'\n" + FOREIGN, "unknown field colour_space"),
+        (
+            FOREIGN + "\n[roles.colour]\ntopic = '/x'\n",
+            "unknown field roles.colour (did you mean roles.color?)",
+        ),
         (FOREIGN.replace('encoding = "jpeg"', 'encoding = "jpeg"\nquality = 90'), "roles.color.quality"),
         (FOREIGN.replace('"32FC1"', '"32FC3"'), "roles.depth.encoding must be one of 16UC1, 32FC1"),
         (FOREIGN + '\n[roles.outcome]\ntopic = "/pick/attempt"\n', "bound to both 'attempt' and 'outcome'"),
         (
             FOREIGN.replace('topic = "/pick/attempt"', 'topic = "/pick/attempt"\nencoding = "rgb8"'),
-            "takes no",
+            "unknown field roles.attempt.encoding; fields of [roles.attempt]: topic",
         ),
-        ("name = 'x'\n", "missing [roles.<role>]"),
+        ("name = 'x'\n", "missing field roles: give a table"),
         ("[roles.color\n", "not valid TOML"),
     ],
 )
 def test_a_malformed_map_names_the_file_and_the_key(tmp_path: Path, text: str, fragment: str) -> None:
     path = tmp_path / "bad.toml"
     path.write_text(text)
-    with pytest.raises(TopicMapError) as info:
+    with pytest.raises(ConfigError) as info:
         load_topic_map(path)
     assert str(path) in str(info.value)
     assert fragment in str(info.value)
 
 
 def test_a_missing_file_is_a_clear_error(tmp_path: Path) -> None:
-    with pytest.raises(TopicMapError, match="cannot read the topic map"):
+    with pytest.raises(ConfigError, match="cannot read the topic map"):
         load_topic_map(tmp_path / "absent.toml")
 
 
@@ -89,11 +92,11 @@ def test_topic_map_is_frozen_and_checks_its_values() -> None:
     tmap = TopicMap("t", (color,))
     with pytest.raises(AttributeError):
         tmap.name = "u"  # type: ignore[misc]
-    with pytest.raises(TopicMapError, match="binds no role"):
+    with pytest.raises(ConfigError, match="binds no role"):
         TopicMap("t", ())
-    with pytest.raises(TopicMapError, match="absolute topic"):
+    with pytest.raises(ConfigError, match="absolute topic"):
         RoleBinding("color", "camera", "rgb8")
-    with pytest.raises(TopicMapError, match="positive"):
+    with pytest.raises(ConfigError, match="positive"):
         TopicMap("t", (color,), image_width=0)
-    with pytest.raises(TopicMapError, match=">= 0"):
+    with pytest.raises(ConfigError, match=">= 0"):
         TopicMap("t", (color,), association_tolerance_ns=-1)

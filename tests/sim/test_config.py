@@ -6,7 +6,8 @@ from typing import TYPE_CHECKING
 
 import pytest
 
-from pickeval.sim.config import CellConfig, ConfigError, bundled_configs, config_from_dict, load_config
+from pickeval.errors import ConfigError
+from pickeval.sim.config import CellConfig, bundled_configs, config_from_dict, load_config
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -34,7 +35,7 @@ def test_unknown_field_is_named(tmp_path: Path) -> None:
 
 
 def test_negative_size_is_named() -> None:
-    with pytest.raises(ConfigError, match=r"tote\.length_m must be positive"):
+    with pytest.raises(ConfigError, match=r"tote\.length_m must be a number in \(0, 20\], got -0\.6"):
         config_from_dict({"tote": {"length_m": -0.6}})
 
 
