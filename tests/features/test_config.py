@@ -46,7 +46,7 @@ def test_frozen() -> None:
         config.crop_size = 96  # type: ignore[misc]
 
 
-def test_from_toml_table_and_overrides(tmp_path: Path) -> None:
+def test_a_file_table_and_overrides(tmp_path: Path) -> None:
     path = tmp_path / "features.toml"
     path.write_text("[features]\ncrop_size = 128\npadding_px = 30\n")
     config = load_feature_config(path, overrides={"workers": 2})
@@ -63,7 +63,7 @@ def test_overrides_of_a_base_config_are_checked() -> None:
     assert load_feature_config(None) == FeatureConfig()
 
 
-def test_from_toml_errors_name_the_file_and_key(tmp_path: Path) -> None:
+def test_file_errors_name_the_file_and_key(tmp_path: Path) -> None:
     path = tmp_path / "features.toml"
     path.write_text("[features]\ncrop_sise = 128\n")
     with pytest.raises(ConfigError, match=r"features\.toml: unknown field features\.crop_sise"):

@@ -1,13 +1,16 @@
 from __future__ import annotations
 
+from dataclasses import fields
 from typing import TYPE_CHECKING
 
 import pytest
 
 from pickeval.errors import ConfigError
 from pickeval.ingest.topic_map import (
+    ENCODINGS,
     ROLES,
     RoleBinding,
+    RoleTables,
     TopicMap,
     default_topic_map,
     load_topic_map,
@@ -100,3 +103,19 @@ def test_topic_map_is_frozen_and_checks_its_values() -> None:
         TopicMap("t", (color,), image_width=0)
     with pytest.raises(ConfigError, match=">= 0"):
         TopicMap("t", (color,), association_tolerance_ns=-1)
+
+
+def test_the_file_has_one_table_per_role_and_the_encodings_of_the_contract() -> None:
+    assert {f.name for f in fields(RoleTables)} == set(ROLES)
+    assert ENCODINGS == {
+        "color": ("rgb8", "bgr8", "jpeg", "png"),
+        "depth": ("16UC1", "32FC1"),
+        "instances": ("16UC1", "32SC1"),
+    }
+
+
+def test_a_binding_refuses_wrong_types_from_python() -> None:
+    with pytest.raises(ConfigError, match=r"RoleBinding\.topic must be a string, got 7"):
+        RoleBinding("color", 7, "rgb8")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match=r"TopicMap\.image_width must be an integer, got true"):
+        TopicMap("t", (RoleBinding("color", "/c", "rgb8"),), image_width=True)

@@ -1,37 +1,13 @@
-"""Strict configs: TOML -> frozen dataclass, and back, with one error class for every setting.
-
-Every config of pickeval (a cell, a topic map, the feature settings, later a model) is a frozen dataclass
-read by `load_config`. A field's Python type is its contract; the loader refuses whatever the type does
-not allow instead of coercing it, because a config that loads with a silently changed value is worse
-than one that does not load:
-
-- unknown fields (with the closest known name), missing required fields;
-- wrong types: ``true`` for an int (bool is not an int here), ``612.5`` or ``"big"`` for an int, ``7``
-  for a string; an int is accepted for a float;
-- numbers out of the field's `Range` (``crop_size: Annotated[int, Range(16, 2048)]``); floats must be
-  finite, so NaN, inf and ``1e300`` never reach the code;
-- values outside a ``Literal[...]`` or an ``Enum``.
-
-Supported field types: ``bool``, ``int``, ``float``, ``str``, ``Path``, ``Literal``, ``Enum``, nested
-dataclasses (TOML tables), ``tuple``/``list`` of supported types, ``dict[str, X]`` and ``X | None``.
-
-Every message is one line naming the file (or the origin of an override), the dotted field, the value and
-what is allowed. Cross-field rules stay in ``__post_init__``; they raise `ConfigError` and the loader
-adds the file name. Dataclasses call `check_fields` first in ``__post_init__`` so that direct
-construction and ``dataclasses.replace`` obey the same types and ranges as a file.
-
-`dumps_toml` writes a config back so that ``loads_config(type(c), dumps_toml(c)) == c``.
-"""
+"""The strict loader: data parsed from TOML (or given in Python) -> a checked frozen dataclass."""
 
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import difflib
 import enum
 import functools
 import math
-import re
-import tomllib
 import types
 import typing
 from collections.abc import Mapping
@@ -39,19 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path, PurePath
 from typing import Annotated, Any, Literal, TypeVar, cast, get_args, get_origin, get_type_hints
 
+from pickeval.config.toml_text import parse_toml, read_toml, to_dict, toml_value
 from pickeval.errors import ConfigError
-
-__all__ = [
-    "ConfigError",
-    "Range",
-    "check_fields",
-    "dumps_toml",
-    "load_config",
-    "loads_config",
-    "parse_toml",
-    "read_toml",
-    "to_dict",
-]
 
 T = TypeVar("T")
 
@@ -91,38 +56,6 @@ def _number(value: float | None) -> str:
     if value is None:
         return ""
     return str(int(value)) if float(value).is_integer() and abs(value) < 1e15 else repr(value)
-
-
-# --- reading TOML -----------------------------------------------------------------------------------
-
-
-def parse_toml(text: str, *, origin: str) -> dict[str, Any]:
-    """Parse TOML text; a syntax error names ``origin`` and the line (tomllib puts it in the message)."""
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        msg = f"{origin}: not valid TOML: {err}"
-        raise ConfigError(msg) from err
-
-
-def read_toml(path: Path | str, *, what: str = "config file") -> dict[str, Any]:
-    """Read and parse a TOML file; ``what`` names the kind of file in errors ("topic map")."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError as err:
-        msg = f"{path}: cannot read the {what}: file not found"
-        raise ConfigError(msg) from err
-    except OSError as err:
-        msg = f"{path}: cannot read the {what}: {err.strerror}"
-        raise ConfigError(msg) from err
-    except UnicodeDecodeError as err:
-        msg = f"{path}: cannot read the {what}: not UTF-8 text (byte {err.start})"
-        raise ConfigError(msg) from err
-    return parse_toml(text, origin=str(path))
-
-
-# --- loading ----------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -329,7 +262,7 @@ def _convert(hint: Any, value: object, dotted: str, context: _Context) -> object
         if isinstance(value, base):
             return value
         if context is _CHECK:  # built in Python: a nested config must be built (and checked) already
-            msg = f"{dotted} must be a {base.__name__}, got {_show(value)}"
+            msg = f"{dotted} must be an instance of {base.__name__}, got {_show(value)}"
             raise ConfigError(msg)
         if isinstance(value, Mapping):
             return _build(base, value, dotted, context)
@@ -415,100 +348,17 @@ def _describe(hint: Any) -> str:
 
 
 def _plain(value: object) -> str:
-    return str(value) if isinstance(value, str) else _toml_value(value)
+    return str(value) if isinstance(value, str) else toml_value(value)
 
 
 def _show(value: object) -> str:
     """The offending value as the file wrote it, cut short so that the message stays one line."""
     if isinstance(value, Mapping):
         return "a table"
+    if isinstance(value, datetime.date | datetime.time):  # TOML's own date-time values
+        return f"{value.isoformat()} (a TOML date-time, not a string)"
     try:
-        text = _toml_value(value)
+        text = toml_value(value)
     except TypeError:
         text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
-
-
-# --- writing ----------------------------------------------------------------------------------------
-
-
-def to_dict(config: object) -> dict[str, object]:
-    """The fields of a config dataclass as plain TOML values: tables, lists, scalars, None."""
-    if not dataclasses.is_dataclass(config) or isinstance(config, type):
-        msg = f"to_dict needs a dataclass instance, got {config!r}"
-        raise TypeError(msg)
-    return {f.name: _plain_value(getattr(config, f.name)) for f in dataclasses.fields(config) if f.init}
-
-
-def _plain_value(value: object) -> object:
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return to_dict(value)
-    if isinstance(value, enum.Enum):
-        return _plain_value(value.value)
-    if isinstance(value, PurePath):
-        return str(value)
-    if isinstance(value, list | tuple):
-        return [_plain_value(v) for v in value]
-    if isinstance(value, Mapping):
-        return {str(k): _plain_value(v) for k, v in value.items()}
-    return value
-
-
-def dumps_toml(config: object, *, comment: str | None = None) -> str:
-    """TOML text of a config that `load_config` reads back equal. Fields that are None are left out
-    (TOML has no null), so an ``X | None`` field must default to None to round-trip."""
-    lines = [f"# {line}".rstrip() for line in comment.splitlines()] if comment else []
-    _write_table(to_dict(config), [], lines)
-    return "\n".join(lines) + "\n"
-
-
-def _write_table(table: Mapping[str, object], path: list[str], lines: list[str]) -> None:
-    values = [(k, v) for k, v in table.items() if v is not None and not isinstance(v, Mapping)]
-    tables = [(k, v) for k, v in table.items() if isinstance(v, Mapping)]
-    if path and (values or not tables):  # a table holding only tables needs no header of its own
-        if lines:
-            lines.append("")
-        lines.append(f"[{'.'.join(_toml_key(p) for p in path)}]")
-    lines.extend(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in values)
-    for key, sub in tables:
-        _write_table(cast("Mapping[str, object]", sub), [*path, key], lines)
-
-
-_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
-_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
-
-
-def _toml_key(key: str) -> str:
-    return key if _BARE_KEY.fullmatch(key) else _toml_string(key)
-
-
-def _toml_string(text: str) -> str:
-    out = []
-    for char in text:
-        if char in _ESCAPES:
-            out.append(_ESCAPES[char])
-        elif ord(char) < 0x20 or ord(char) == 0x7F:  # TOML strings must escape control characters
-            out.append(f"\\u{ord(char):04X}")
-        else:
-            out.append(char)
-    return '"' + "".join(out) + '"'
-
-
-def _toml_value(value: object) -> str:
-    value = _plain_value(value)
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "nan"
-        return repr(value) if math.isfinite(value) else ("inf" if value > 0 else "-inf")
-    if isinstance(value, str):
-        return _toml_string(value)
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    if isinstance(value, Mapping):
-        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items()) + " }"
-    msg = f"cannot write {value!r} as a TOML value"
-    raise TypeError(msg)
