@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from pickeval.errors import LakeError
 from pickeval.features.augment import CropAugmentation, augment_window, augmented_crops
-from pickeval.features.config import FeatureConfig, FeatureConfigError
+from pickeval.features.config import FeatureConfig, load_feature_config
 from pickeval.features.crop_table import CROPS_SCHEMA, decode_crop_row, native_sample
 from pickeval.features.crops import (
     CROP_SET_VERSION,
@@ -49,7 +49,6 @@ __all__ = [
     "CropWindow",
     "Feature",
     "FeatureConfig",
-    "FeatureConfigError",
     "FeatureRunReport",
     "LakeError",
     "NativeSample",
@@ -57,6 +56,7 @@ __all__ = [
     "augmented_crops",
     "decode_crop_row",
     "global_window",
+    "load_feature_config",
     "make_crops",
     "native_sample",
     "normalise_depth",

@@ -33,7 +33,7 @@ from pickeval.lake.layout import STAGING, PartitionValueError, encode_value
 from pickeval.lake.manifest import FAILED, HELD, OK, PARTIAL, content_hash
 from pickeval.lake.parquet import PartWriter
 from pickeval.lake.store import Lake
-from pickeval.logs.reader import LogSource, find_logs, open_log
+from pickeval.logs.reader import LogSource, open_log, search_logs
 from pickeval.schemas.images import AUTO, scene_codecs
 
 if TYPE_CHECKING:
@@ -308,6 +308,7 @@ def _cell_id(sources: list[LogSource], tmap: TopicMap, first_path: Path) -> str:
 @dataclass
 class IngestReport:
     results: list[SourceResult] = field(default_factory=list)
+    skipped_paths: list[str] = field(default_factory=list)  # "<path>: skipped: <reason>": not logs
 
     def by_status(self, status: str) -> list[SourceResult]:
         return [r for r in self.results if r.status == status]
@@ -352,7 +353,9 @@ def ingest_sources(
         held = {e.source_id for e in committer.manifest.entries if e.status == HELD}
         known = frozenset() if options.force else frozenset(committer.manifest.committed_ids())
         held_back = frozenset() if options.force else frozenset(held)
-        groups = group_sources(find_logs([Path(p) for p in paths]))
+        search = search_logs([Path(p) for p in paths])
+        report.skipped_paths = search.skipped_lines()
+        groups = group_sources(search.logs)
         tasks = [
             SourceTask(
                 i, group, source_name(group), staging, options.topic_map, options.codec, known, held_back

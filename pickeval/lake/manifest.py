@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import stat
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from enum import StrEnum
@@ -57,9 +59,16 @@ _CHUNK = 1 << 20
 
 
 def source_files(path: Path) -> list[Path]:
-    """The files whose bytes make up a source: the file itself, or every file of a bag directory."""
+    """The files whose bytes make up a source: the file itself, or every regular file of a bag
+    directory (symlinked folders are not followed, so a link loop cannot make the walk endless)."""
     if path.is_dir():
-        return sorted(p for p in path.rglob("*") if p.is_file())
+        found = []
+        for folder, _, names in os.walk(path, followlinks=False):
+            found += [Path(folder) / n for n in names if stat.S_ISREG((Path(folder) / n).stat().st_mode)]
+        return sorted(found)
+    if not stat.S_ISREG(path.stat().st_mode):  # a FIFO or device would block or never end
+        msg = f"{path}: not a regular file"
+        raise OSError(msg)
     return [path]
 
 
