@@ -1,0 +1,103 @@
+"""Threat: SQL from an analyst (or pasted from elsewhere) that writes, reads outside the lake, or sees
+rows an interrupted ingest left behind (items 6 and 8 of the review).
+
+Guarantees: ``pickeval sql`` and ``pickeval.sql.connect`` are read-only. Every statement that would
+touch a file (``COPY ... TO``, ``COPY ... (PARTITION_BY, OVERWRITE)``, ``read_csv('/etc/passwd')``,
+``ATTACH``, ``INSTALL``, ``SET enable_external_access``) is refused and the lake's bytes stay as they
+were. The views show committed rows only: a part file moved into place before its manifest was
+written is invisible. Results go to disk through ``--out`` only, outside the lake.
+"""
+
+from __future__ import annotations
+
+import shutil
+from typing import TYPE_CHECKING
+
+import duckdb
+import pyarrow.parquet as pq
+import pytest
+from typer.testing import CliRunner
+
+from pickeval import sql
+from pickeval.cli import app
+from pickeval.errors import EXIT_USAGE, ConfigError
+from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from pickeval.lake.layout import part_files, part_name, source_of
+from tests.support.cell_logs import START_NS, any_size_map, write_cell_log
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+runner = CliRunner()
+
+
+@pytest.fixture
+def lake(tmp_path: Path) -> Path:
+    write_cell_log(tmp_path / "logs" / "cell" / "bag", scenes=4, start_ns=START_NS + 5)
+    ingest_sources([tmp_path / "logs"], tmp_path / "lake", options=IngestOptions(topic_map=any_size_map()))
+    return tmp_path / "lake"
+
+
+def _snapshot(lake: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(lake)): p.read_bytes() for p in sorted(lake.rglob("*")) if p.is_file()}
+
+
+def _hostile(lake: Path, tmp_path: Path) -> list[str]:
+    (picks,) = part_files(lake, "picks")
+    return [
+        f"COPY (SELECT 1 AS x) TO '{picks}' (FORMAT parquet)",
+        f"COPY (SELECT * FROM picks) TO '{lake / 'scene_images'}' (FORMAT parquet, PARTITION_BY (cell_id), OVERWRITE)",
+        "SELECT * FROM read_csv('/etc/passwd')",
+        f"SELECT * FROM read_parquet('{picks}')",
+        f"ATTACH '{tmp_path / 'other.db'}' AS other",
+        f"COPY (SELECT 1) TO '{tmp_path / 'anywhere.csv'}'",
+        "INSTALL httpfs",
+        "SET enable_external_access = true",
+        "SET allowed_directories = ['/']",
+    ]
+
+
+def test_every_statement_that_touches_a_file_is_refused(lake: Path, tmp_path: Path) -> None:
+    before = _snapshot(lake)
+    con = sql.connect(lake)
+    for statement in _hostile(lake, tmp_path):
+        with pytest.raises(duckdb.Error):
+            con.execute(statement)
+    assert _snapshot(lake) == before
+    assert not (tmp_path / "anywhere.csv").exists() and not (tmp_path / "other.db").exists()
+    assert con.execute("SELECT count(*) FROM picks").fetchall() == [(4,)]  # still usable
+
+
+def test_the_command_refuses_them_with_one_line_and_exit_2(lake: Path, tmp_path: Path) -> None:
+    before = _snapshot(lake)
+    for statement in _hostile(lake, tmp_path):
+        result = runner.invoke(app, ["sql", statement, "--lake", str(lake)])
+        assert result.exit_code == EXIT_USAGE, statement
+        assert result.output.startswith("error: ") and result.output.count("\n") == 1, result.output
+    assert _snapshot(lake) == before
+
+
+def test_results_are_exported_outside_the_lake_only(lake: Path, tmp_path: Path) -> None:
+    out = tmp_path / "export" / "picks.parquet"
+    result = runner.invoke(
+        app, ["sql", "SELECT pick_id, label FROM picks", "--lake", str(lake), "--out", str(out)]
+    )
+    assert result.exit_code == 0, result.output
+    assert pq.read_table(out).num_rows == 4
+    csv = tmp_path / "picks.csv"
+    assert sql.export_query(lake, "SELECT pick_id FROM picks", csv) == 4
+    assert csv.read_text().count("\n") == 5
+    with pytest.raises(ConfigError, match="inside the lake"):
+        sql.export_query(lake, "SELECT 1", lake / "picks" / "x.parquet")
+
+
+def test_views_show_committed_files_only(lake: Path) -> None:
+    # A kill between moving a source's files into place and writing its manifest row leaves this:
+    for table in ("scenes", "picks"):
+        (committed,) = part_files(lake, table)
+        assert source_of(committed) is not None
+        shutil.copy(committed, committed.with_name(part_name("f" * 64)))
+    con = sql.connect(lake)
+    assert con.execute("SELECT count(*) FROM picks").fetchall() == [(4,)]
+    assert con.execute("SELECT count(*) FROM scenes").fetchall() == [(4,)]
+    assert not any("f" * 64 in statement for statement in sql.view_statements(lake))
