@@ -46,7 +46,8 @@ def _hostile(lake: Path, tmp_path: Path) -> list[str]:
     (picks,) = part_files(lake, "picks")
     return [
         f"COPY (SELECT 1 AS x) TO '{picks}' (FORMAT parquet)",
-        f"COPY (SELECT * FROM picks) TO '{lake / 'scene_images'}' (FORMAT parquet, PARTITION_BY (cell_id), OVERWRITE)",
+        f"COPY (SELECT * FROM picks) TO '{lake / 'scene_images'}' "
+        "(FORMAT parquet, PARTITION_BY (cell_id), OVERWRITE)",
         "SELECT * FROM read_csv('/etc/passwd')",
         f"SELECT * FROM read_parquet('{picks}')",
         f"ATTACH '{tmp_path / 'other.db'}' AS other",
