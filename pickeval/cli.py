@@ -3,12 +3,9 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 import typer
-
-if TYPE_CHECKING:
-    from pickeval.sim.fleet import CellSummary
 
 app = typer.Typer(
     name="pickeval",
@@ -28,27 +25,6 @@ def _root() -> None:
 
 
 # --- sim --------------------------------------------------------------------------------------------
-
-
-def _print_cell_summaries(summaries: list[CellSummary], title: str) -> None:
-    from rich.console import Console
-    from rich.table import Table
-
-    from pickeval.schemas.outcomes import OUTCOME_NAMES
-
-    # One column per cell and one row per outcome code: fleets are few cells, codes are many.
-    table = Table(title=title)
-    table.add_column("outcome")
-    for s in summaries:
-        table.add_column(f"{s.cell_id}\n({s.policy})", justify="right")
-    table.add_row("scenes", *(str(s.scenes) for s in summaries))
-    for code in OUTCOME_NAMES:
-        table.add_row(code, *(str(s.outcomes.get(code, 0)) for s in summaries))
-    table.add_row(
-        "success:failure", *(f"{s.successes / s.failures:.1f}:1" if s.failures else "-" for s in summaries)
-    )
-    table.add_row("days spanned", *(f"{(s.last_ns - s.first_ns) / 86_400e9:.2f}" for s in summaries))
-    Console().print(table)
 
 
 @app.command()
@@ -74,14 +50,15 @@ def simulate(
     split_size_mb: Annotated[
         float, typer.Option("--split-size-mb", help="Start a new bag past this size.")
     ] = 512.0,
+    workers: Annotated[int, typer.Option("--workers", min=1, help="Cells simulated in parallel.")] = 1,
 ) -> None:
     """Run the synthetic pick cell and write real ROS 1 / ROS 2 / MCAP logs."""
     from dataclasses import replace
 
+    from pickeval.console import RichProgress, print_cell_summaries
     from pickeval.sim.config import ConfigError, load_config
     from pickeval.sim.fleet import fleet_configs, simulate_fleet
     from pickeval.sim.logwriter import FORMATS, LogWriterError
-    from pickeval.sim.progress import scene_progress
 
     if fmt not in FORMATS:
         typer.echo(f"error: --format must be one of {', '.join(FORMATS)}, got {fmt!r}", err=True)
@@ -97,14 +74,20 @@ def simulate(
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(EXIT_USAGE) from err
     try:
-        with scene_progress(len(configs) * scenes) as advance:
+        with RichProgress(transient=True) as progress:
             summaries = simulate_fleet(
-                configs, out, scenes=scenes, fmt=fmt, split_size_mb=split_size_mb, on_scene=advance
+                configs,
+                out,
+                scenes=scenes,
+                fmt=fmt,
+                split_size_mb=split_size_mb,
+                workers=workers,
+                progress=progress,
             )
     except LogWriterError as err:
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(EXIT_FAILED) from err
-    _print_cell_summaries(summaries, f"Simulated {len(configs)} cell(s) into {out}")
+    print_cell_summaries(summaries, f"Simulated {len(configs)} cell(s) into {out}")
 
 
 @app.command()
@@ -117,17 +100,17 @@ def demo(
     """The main job on the embedded default: simulate two cells, ingest their logs, compute features."""
     import shutil
 
+    from pickeval.console import RichProgress, print_cell_summaries
     from pickeval.sim.config import load_config
     from pickeval.sim.fleet import fleet_configs, simulate_fleet
-    from pickeval.sim.progress import scene_progress
 
     logs = out / "logs"
     if logs.exists():
         shutil.rmtree(logs)
     configs = fleet_configs([load_config("item-cell.toml")], cells=2)
-    with scene_progress(len(configs) * scenes) as advance:
-        summaries = simulate_fleet(configs, logs, scenes=scenes, on_scene=advance)
-    _print_cell_summaries(summaries, f"1/4 simulated {len(configs)} cells into {logs}")
+    with RichProgress(transient=True) as progress:
+        summaries = simulate_fleet(configs, logs, scenes=scenes, workers=2, progress=progress)
+    print_cell_summaries(summaries, f"1/4 simulated {len(configs)} cells into {logs}")
     lake = out / "lake"
     typer.echo(f"2/4 ingest {logs} -> {lake}")
     ingest(paths=[logs], lake=lake, topic_map=None, workers=2, engine="local", force=False)
@@ -141,6 +124,8 @@ def demo(
         crops=None,
         global_view=None,
         list_features=False,
+        force=False,
+        engine="local",
     )
     typer.echo("4/4 failure rate by class: pickeval sql --lake LAKE 'SELECT * FROM failure_rate_by_class()'")
     sql(query="SELECT * FROM failure_rate_by_class()", lake=lake)
@@ -239,8 +224,8 @@ def ingest(
     """Ingest pick-cell logs into the Parquet lake (idempotent: known sources are skipped)."""
     from rich.console import Console
 
-    from pickeval.ingest.console import RichProgress, print_report
-    from pickeval.ingest.executors import EngineError
+    from pickeval.console import RichProgress, print_ingest_report
+    from pickeval.errors import EngineError
     from pickeval.ingest.pipeline import IngestOptions, ingest_sources
     from pickeval.ingest.topic_map import TopicMapError, default_topic_map, load_topic_map
     from pickeval.schemas.images import scene_codecs
@@ -250,18 +235,16 @@ def ingest(
         tmap = load_topic_map(topic_map) if topic_map is not None else default_topic_map()
         scene_codecs(codec)  # refuse a bad setting before any work starts
         options = IngestOptions(topic_map=tmap, workers=workers, engine=engine, force=force, codec=codec)
-    except (TopicMapError, ValueError) as err:
+    except (TopicMapError, EngineError, ValueError) as err:
         console.print(f"error: {err}", highlight=False, markup=False)
         raise typer.Exit(EXIT_USAGE) from err
-    progress = RichProgress(console)
     try:
-        report = ingest_sources(paths, lake, options=options, progress=progress)
+        with RichProgress(console) as progress:
+            report = ingest_sources(paths, lake, options=options, progress=progress)
     except (EngineError, RuntimeError) as err:
         console.print(f"error: {err}", highlight=False, markup=False)
         raise typer.Exit(EXIT_USAGE) from err
-    finally:
-        progress.stop()
-    print_report(report, console)
+    print_ingest_report(report, console)
     if not report.results:
         console.print(
             f"error: no logs found under {', '.join(map(str, paths))}", highlight=False, markup=False
@@ -309,11 +292,15 @@ def features_command(
             help="Recompute every feature and crop row of the current settings (other settings stay).",
         ),
     ] = False,
+    engine: Annotated[str, typer.Option("--engine", help="local (process pool) or ray.")] = "local",
 ) -> None:
     """Expert features and crops of every executed pick not yet computed (incremental).
 
     Rows whose pick is gone, or whose source was re-ingested with other bytes, are removed first and
     recomputed where the pick remains."""
+    from pickeval.console import RichProgress
+    from pickeval.engine import Engine
+    from pickeval.errors import EngineError
     from pickeval.features import FeatureConfig, FeatureConfigError, LakeReadError, run_features
     from pickeval.features.registry import feature_table_markdown
     from pickeval.schemas import FormatVersionError
@@ -338,7 +325,11 @@ def features_command(
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(EXIT_USAGE) from err
     try:
-        report = run_features(lake, settings, progress=True, force=force)
+        with RichProgress(transient=True) as progress:
+            report = run_features(lake, settings, progress=progress, force=force, engine=Engine.parse(engine))
+    except EngineError as err:
+        typer.echo(f"error: {err}", err=True)
+        raise typer.Exit(EXIT_USAGE) from err
     except (LakeReadError, FormatVersionError) as err:
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(EXIT_FAILED) from err

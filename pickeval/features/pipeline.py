@@ -11,17 +11,18 @@ recomputes every row of the current settings, leaving rows of other settings as 
 
 from __future__ import annotations
 
+import contextlib
 import datetime
-import multiprocessing
+import functools
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import cv2
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+from pickeval.engine import NULL_PROGRESS, Engine, Progress
+from pickeval.engine import run as run_tasks
 from pickeval.features.crop_table import KEY_COLUMNS, crop_key, wanted_variants
 from pickeval.features.crops import CROP_SET_VERSION
 from pickeval.features.lake import (
@@ -297,21 +298,35 @@ def _batches(picks: list[Pick], size: int) -> Iterator[list[Pick]]:
         yield batch
 
 
-def _init_worker() -> None:
-    # One process per core: OpenCV's own threads would only compete with the other workers.
-    cv2.setNumThreads(1)
+def _run_task(task: Task, *, progress: Progress) -> TaskResult:
+    result = run_task(task)
+    progress.advance(len(task.picks))
+    return result
+
+
+@contextlib.contextmanager
+def _opencv_threads(n: int) -> Iterator[None]:
+    """OpenCV on ``n`` threads in this process for the block, and in the workers it forks then."""
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(n)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
 
 
 def run_features(
     lake: Path,
     config: FeatureConfig,
     *,
-    progress: bool = False,
+    progress: Progress = NULL_PROGRESS,
     on_task: Callable[[TaskResult], None] | None = None,
     force: bool = False,
+    engine: Engine = Engine.LOCAL,
 ) -> FeatureRunReport:
     """Bring ``features`` and ``crops`` of ``lake`` up to date; see the module docstring. ``force``
-    recomputes every row of the current settings."""
+    recomputes every row of the current settings. ``progress`` counts picks computed; tasks (batches
+    of picks) run on ``config.workers`` workers of ``engine``, their results taken in plan order."""
     if not (lake / "picks").is_dir():
         msg = (
             f"{lake}: no picks table (expected {lake / 'picks'}); run `pickeval ingest` into this lake first"
@@ -322,38 +337,26 @@ def run_features(
     report, tasks = plan(lake, config)
     report.removed = removed
     total = sum(len(t.picks) for t in tasks)
-    columns = (
-        TextColumn("features"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-    )
-    with Progress(*columns, disable=not progress or total == 0, transient=True) as bar:
-        job = bar.add_task("picks", total=total)
-        for result, picks in _execute(tasks, config.workers):
+    if total:
+        progress.start(total, "features")
+    # One process per core: OpenCV's own threads would only compete with the other workers. Forked
+    # workers inherit the setting; spawned ones and Ray's set it (a forked worker must never raise
+    # it again: OpenCV then waits for pool threads the fork did not copy).
+    one_thread = functools.partial(cv2.setNumThreads, 1)
+    with _opencv_threads(1):
+        results = run_tasks(
+            _run_task,
+            tasks,
+            workers=config.workers,
+            engine=engine,
+            progress=progress,
+            initializer=one_thread,
+        )
+        for result in results:
             report.result.add(result)
-            bar.advance(job, picks)
             if on_task is not None:
                 on_task(result)
+    if total:
+        progress.finish()
     report.seconds = time.perf_counter() - start
     return report
-
-
-def _execute(tasks: list[Task], workers: int) -> Iterator[tuple[TaskResult, int]]:
-    if workers <= 1 or len(tasks) <= 1:
-        threads = cv2.getNumThreads()
-        _init_worker()
-        try:
-            for task in tasks:
-                yield run_task(task), len(task.picks)
-        finally:
-            cv2.setNumThreads(threads)
-        return
-    # forkserver: workers fork from a clean server process that has imported the features once, so
-    # they start fast, and no thread pool of pyarrow or OpenCV is forked mid-flight.
-    context = multiprocessing.get_context("forkserver")
-    context.set_forkserver_preload(["pickeval.features.tasks"])
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker) as pool:
-        futures = {pool.submit(run_task, task): len(task.picks) for task in tasks}
-        for future in as_completed(futures):
-            yield future.result(), futures[future]

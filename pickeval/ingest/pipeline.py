@@ -24,7 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from pickeval.ingest import executors
+from pickeval.engine import NULL_PROGRESS, Engine, Progress
+from pickeval.engine import run as run_tasks
 from pickeval.ingest import quarantine as q
 from pickeval.ingest.association import SceneAssembler
 from pickeval.ingest.commit import LakeCommitter
@@ -35,7 +36,7 @@ from pickeval.logs.reader import LogReadError, LogSource, find_logs, open_log
 from pickeval.schemas.images import AUTO, scene_codecs
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Iterator, Sequence
+    from collections.abc import Iterator, Sequence
 
 SKIPPED = "skipped"
 _ROS1_SPLIT = re.compile(r"^(?P<prefix>.+)_(?P<index>\d+)\.bag$")
@@ -48,7 +49,7 @@ class IngestOptions:
 
     topic_map: TopicMap = field(default_factory=default_topic_map)
     workers: int = 1
-    engine: str = "local"
+    engine: Engine | str = Engine.LOCAL  # a name ("ray") is parsed to an Engine
     force: bool = False
     codec: str = AUTO  # blob codec of scene images, or auto: one per modality
 
@@ -56,9 +57,7 @@ class IngestOptions:
         if self.workers < 1:
             msg = f"workers must be at least 1, got {self.workers}"
             raise ValueError(msg)
-        if self.engine not in executors.ENGINES:
-            msg = f"engine must be one of {', '.join(executors.ENGINES)}, got {self.engine!r}"
-            raise ValueError(msg)
+        object.__setattr__(self, "engine", Engine.parse(self.engine))  # EngineError names the engines
         scene_codecs(self.codec)  # raises ValueError naming the unknown codec or column
 
 
@@ -122,8 +121,10 @@ def source_name(paths: tuple[Path, ...]) -> str:
 
 
 # --- the per-source task ----------------------------------------------------------------------------
-def ingest_source(task: SourceTask, *, progress: Callable[[int, int], None] | None = None) -> SourceResult:
-    """Read one source into part files under ``task.staging``; never raises for a bad log."""
+def ingest_source(task: SourceTask, *, progress: Progress = NULL_PROGRESS) -> SourceResult:
+    """Read one source into part files under ``task.staging``; never raises for a bad log.
+
+    ``progress`` counts the contract messages read of those the log's index announces."""
     started = time.perf_counter()
     try:
         source_id, size = content_hash(task.paths)
@@ -147,7 +148,7 @@ def _with_time(result: SourceResult, seconds: float) -> SourceResult:
 
 
 def _read_source(
-    task: SourceTask, source_id: str, size: int, staging: Path, progress: Callable[[int, int], None] | None
+    task: SourceTask, source_id: str, size: int, staging: Path, progress: Progress
 ) -> SourceResult:
     tmap = task.topic_map
     sources: list[LogSource] = []
@@ -209,7 +210,7 @@ def _stream(
     tmap: TopicMap,
     assembler: SceneAssembler,
     records: list[q.QuarantineRecord],
-    progress: Callable[[int, int], None] | None,
+    progress: Progress,
 ) -> Counter[str]:
     """Feed the contract topics of every log to ``assembler``; return messages per topic.
 
@@ -218,7 +219,7 @@ def _stream(
     counts: Counter[str] = Counter()
     wanted = _wanted_topics(sources, tmap, records)
     total = sum(s.topics[t].expected_count or 0 for s in sources for t in wanted if t in s.topics)
-    done = 0
+    progress.start(total or None)
     for source in sources:
         try:
             for item in source.messages(wanted):
@@ -226,9 +227,7 @@ def _stream(
                 assert binding is not None  # only contract topics were asked for
                 assembler.add(binding.role, item)
                 counts[item.topic] += 1
-                done += 1
-                if progress is not None:
-                    progress(done, max(total, done))
+                progress.advance()
         except LogReadError as err:
             records.append(q.QuarantineRecord(q.UNREADABLE_FILE, str(err)))
         records.extend(_losses(source))
@@ -300,29 +299,17 @@ class IngestReport:
         return not any(r.status != FAILED for r in self.results)
 
 
-class Progress:
-    """Callbacks of :func:`ingest_sources`; the CLI draws bars with them. Defaults do nothing."""
-
-    def start(self, sources: Sequence[SourceTask]) -> None:
-        """Called once with every task before any runs."""
-
-    def advance(self, index: int, done: int, total: int) -> None:
-        """Messages read so far of task ``index``."""
-
-    def finish(self, result: SourceResult) -> None:
-        """Task ``result.index`` is committed (or skipped, or failed)."""
-
-
 def ingest_sources(
     paths: Sequence[Path | str],
     lake: Path | str,
     *,
     options: IngestOptions | None = None,
-    progress: Progress | None = None,
+    progress: Progress = NULL_PROGRESS,
 ) -> IngestReport:
-    """Ingest every log under ``paths`` into ``lake``; see the module docstring."""
+    """Ingest every log under ``paths`` into ``lake``; see the module docstring.
+
+    ``progress`` counts sources committed; each source gets a child bar of its messages read."""
     options = options or IngestOptions()
-    progress = progress or Progress()
     lake = Path(lake)
     lake.mkdir(parents=True, exist_ok=True)
     report = IngestReport()
@@ -343,23 +330,18 @@ def ingest_sources(
             SourceTask(i, group, source_name(group), staging, options.topic_map, options.codec, known)
             for i, group in enumerate(groups)
         ]
-        finished: dict[int, SourceResult] = {}
-        next_index = 0
-        for index, result in executors.run_tasks(
-            ingest_source,
-            tasks,
-            workers=options.workers,
-            engine=options.engine,
-            on_progress=progress.advance,
-            on_started=lambda: progress.start(tasks),
-        ):
-            finished[index] = result
-            # Commit in input order, whatever order the workers finish in, so that which of two
-            # sources holding the same scene keeps it does not depend on timing.
-            while next_index in finished:
-                committed = committer.commit(finished.pop(next_index))
-                report.results.append(committed)
-                progress.finish(committed)
-                next_index += 1
+        progress.start(len(tasks), "sources")
+        bars = [progress.child(task.name) for task in tasks]
+        # Results come in input order, whatever order the workers finish in: which of two sources
+        # holding the same scene keeps it does not depend on timing.
+        results = run_tasks(
+            ingest_source, tasks, workers=options.workers, engine=options.engine, progress=bars
+        )
+        for result in results:
+            committed = committer.commit(result)
+            report.results.append(committed)
+            bars[committed.index].finish(committed.status)
+            progress.advance()
+        progress.finish()
         shutil.rmtree(staging, ignore_errors=True)
     return report

@@ -1,18 +1,27 @@
-"""Simulate several cells into logs, with a progress bar, and summarise their outcomes."""
+"""Simulate several cells into logs, one task per cell, and summarise their outcomes.
+
+Every cell has its own seed and writes only under ``out/<cell_id>/``, so cells run in parallel
+(:func:`pickeval.engine.run`) write the same logs as cells run one after the other."""
 
 from __future__ import annotations
 
+import functools
 from collections import Counter
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
-from pickeval.sim.cell import PickCell, Scene
+import cv2
+
+from pickeval.engine import NULL_PROGRESS, Engine, Progress
+from pickeval.engine import run as run_tasks
+from pickeval.sim.cell import PickCell
 from pickeval.sim.logwriter import WrittenLog, write_cell_log
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Sequence
+    from collections.abc import Sequence
     from pathlib import Path
 
+    from pickeval.sim.cell import Scene
     from pickeval.sim.config import CellConfig
 
 
@@ -58,6 +67,41 @@ def fleet_configs(configs: Sequence[CellConfig], *, cells: int) -> list[CellConf
     return out
 
 
+@dataclass(frozen=True)
+class CellTask:
+    """One cell to simulate: what :func:`simulate_cell` needs, picklable for a worker."""
+
+    config: CellConfig
+    out: Path
+    scenes: int
+    fmt: str
+    split_size_mb: float
+
+
+def simulate_cell(task: CellTask, *, progress: Progress = NULL_PROGRESS) -> CellSummary:
+    """Run one cell and write its logs; ``progress`` advances by one per scene written."""
+    cfg = task.config
+    summary = CellSummary(cell_id=cfg.cell_id, policy=cfg.policy, catalogue=cfg.catalogue.name)
+
+    def record(scene: Scene) -> None:
+        summary.scenes += 1
+        summary.first_ns = summary.first_ns or scene.stamp_ns
+        summary.last_ns = scene.stamp_ns
+        if scene.outcome is not None:
+            summary.outcomes[scene.outcome.code_name] += 1
+        progress.advance(1, cfg.cell_id)
+
+    summary.log = write_cell_log(
+        PickCell(cfg).run(task.scenes),
+        task.out,
+        config=cfg,
+        fmt=task.fmt,
+        split_size_mb=task.split_size_mb,
+        on_scene=record,
+    )
+    return summary
+
+
 def simulate_fleet(
     configs: Sequence[CellConfig],
     out: Path,
@@ -65,27 +109,22 @@ def simulate_fleet(
     scenes: int,
     fmt: str = "ros2-mcap",
     split_size_mb: float = 512.0,
-    on_scene: Callable[[CellConfig, Scene], None] | None = None,
+    workers: int = 1,
+    engine: Engine = Engine.LOCAL,
+    progress: Progress = NULL_PROGRESS,
 ) -> list[CellSummary]:
-    """Run every cell for ``scenes`` scenes and write its logs under ``out/<cell_id>/``."""
+    """Run every cell for ``scenes`` scenes and write its logs under ``out/<cell_id>/``; summaries in
+    the order of ``configs``. ``progress`` counts scenes of all cells."""
     if scenes < 1:
         msg = f"scenes must be at least 1, got {scenes}"
         raise ValueError(msg)
-    summaries = []
-    for cfg in configs:
-        summary = CellSummary(cell_id=cfg.cell_id, policy=cfg.policy, catalogue=cfg.catalogue.name)
-
-        def record(scene: Scene, cfg: CellConfig = cfg, summary: CellSummary = summary) -> None:
-            summary.scenes += 1
-            summary.first_ns = summary.first_ns or scene.stamp_ns
-            summary.last_ns = scene.stamp_ns
-            if scene.outcome is not None:
-                summary.outcomes[scene.outcome.code_name] += 1
-            if on_scene is not None:
-                on_scene(cfg, scene)
-
-        summary.log = write_cell_log(
-            PickCell(cfg).run(scenes), out, config=cfg, fmt=fmt, split_size_mb=split_size_mb, on_scene=record
-        )
-        summaries.append(summary)
+    tasks = [CellTask(cfg, out, scenes, fmt, split_size_mb) for cfg in configs]
+    progress.start(len(tasks) * scenes, "simulate")
+    # A worker per core: OpenCV's threads in each (rendering) would only compete with the others.
+    one_thread = functools.partial(cv2.setNumThreads, 1)
+    results = run_tasks(
+        simulate_cell, tasks, workers=workers, engine=engine, progress=progress, initializer=one_thread
+    )
+    summaries = list(results)
+    progress.finish()
     return summaries

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from pickeval.ingest.executors import ray_available
+from pickeval.engine import ray_available
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
 from pickeval.lake.manifest import Manifest
 from pickeval.lake.parts import load_scene_images, read_table

@@ -1,0 +1,186 @@
+"""The terminal: rich progress bars behind :class:`pickeval.engine.Progress`, and the closing reports.
+
+The only module besides the CLI that imports rich. Whatever comes from data (log paths, cell ids,
+error messages) is drawn as :class:`rich.text.Text`, never parsed as markup: a path holding ``[/]``
+would otherwise raise ``MarkupError`` and one holding ``[red]`` would lose those characters.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from typing import TYPE_CHECKING
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, ProgressColumn, TimeElapsedColumn
+from rich.progress import Progress as RichBars
+from rich.table import Column, Table
+from rich.text import Text
+
+if TYPE_CHECKING:
+    from types import TracebackType
+
+    from rich.progress import Task, TaskID
+
+    from pickeval.engine import Progress
+    from pickeval.ingest.pipeline import IngestReport
+    from pickeval.sim.fleet import CellSummary
+
+# Styles of the outcomes a bar finishes with; any other outcome is drawn plain.
+OUTCOME_STYLES = {"ok": "green", "partial": "yellow", "failed": "red", "skipped": "dim"}
+LABEL_WIDTH = 48
+
+
+class _Label(ProgressColumn):
+    """The bar's description and its latest detail, literally (see the module docstring); on one
+    line, so a bar never spreads over two."""
+
+    def __init__(self) -> None:
+        super().__init__(table_column=Column(no_wrap=True))
+
+    def render(self, task: Task) -> Text:
+        detail = str(task.fields.get("detail", ""))
+        label = Text(short(task.description))
+        if detail:
+            label.append(" ")
+            label.append(detail, style=OUTCOME_STYLES.get(detail, ""))
+        return label
+
+
+def short(name: str, width: int = LABEL_WIDTH) -> str:
+    """``name``, its start cut to fit ``width`` (the end of a path says most)."""
+    return name if len(name) <= width else "…" + name[-(width - 1) :]
+
+
+class RichProgress:
+    """Bars on a rich console; this object is the top bar and :meth:`child` adds bars below it.
+
+    The display starts at the first bar that starts (so nothing is drawn for work that never
+    begins) and ends with :meth:`stop` or the ``with`` block. ``transient`` bars vanish at the end.
+    """
+
+    def __init__(self, console: Console | None = None, *, transient: bool = False) -> None:
+        self.bars = RichBars(
+            _Label(),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            console=console or Console(stderr=True),
+            transient=transient,
+        )
+        self._top = _Bar(self)
+        self._running = False
+
+    def _task(self, description: str) -> TaskID:
+        self._ensure_started()
+        return self.bars.add_task(description, total=None, detail="")
+
+    def _ensure_started(self) -> None:
+        if not self._running:
+            self.bars.start()
+            self._running = True
+
+    def start(self, total: int | None, description: str = "") -> None:
+        self._top.start(total, description)
+
+    def advance(self, n: int = 1, detail: str = "") -> None:
+        self._top.advance(n, detail)
+
+    def finish(self, detail: str = "") -> None:
+        self._top.finish(detail)
+
+    def child(self, description: str) -> Progress:
+        bar = _Bar(self)
+        bar.task = self._task(description)
+        return bar
+
+    def stop(self) -> None:
+        if self._running:
+            self.bars.stop()
+            self._running = False
+
+    def __enter__(self) -> RichProgress:
+        return self
+
+    def __exit__(
+        self, kind: type[BaseException] | None, error: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.stop()
+
+
+class _Bar:
+    """One bar of a :class:`RichProgress`."""
+
+    def __init__(self, owner: RichProgress) -> None:
+        self.owner = owner
+        self.task: TaskID | None = None
+
+    def _id(self, description: str = "") -> TaskID:
+        if self.task is None:
+            self.task = self.owner._task(description)
+        return self.task
+
+    def start(self, total: int | None, description: str = "") -> None:
+        task = self._id(description)
+        fields: dict[str, object] = {"description": description} if description else {}
+        self.owner.bars.reset(task, total=total, **fields)  # type: ignore[arg-type]
+
+    def advance(self, n: int = 1, detail: str = "") -> None:
+        task = self._id()
+        if detail:
+            self.owner.bars.update(task, advance=n, detail=detail)
+        else:
+            self.owner.bars.advance(task, n)
+
+    def finish(self, detail: str = "") -> None:
+        task = self._id()
+        state = self.owner.bars.tasks[task]  # the bar ends full, whatever was counted
+        done = state.total if state.total is not None else max(state.completed, 1)
+        self.owner.bars.update(task, total=done, completed=done, detail=detail)
+
+    def child(self, description: str) -> Progress:
+        return self.owner.child(description)
+
+
+# --- reports ----------------------------------------------------------------------------------------
+def print_ingest_report(report: IngestReport, console: Console) -> None:
+    """One line per source that failed or read with losses, then the totals."""
+    for result in report.results:
+        if result.status == "failed":
+            line = Text.assemble(("failed", "red"), " ", result.message)
+        elif result.status == "partial":
+            line = Text.assemble(("partial", "yellow"), " ", f"{result.name}: {result.message}")
+        else:
+            continue
+        console.print(line, highlight=False, soft_wrap=True)
+    statuses = Counter(r.status for r in report.results)
+    rows: Counter[str] = Counter()
+    for result in report.results:
+        if result.status not in ("failed", "skipped"):
+            rows.update(result.counts.get("rows", {}))
+    console.print(
+        f"{len(report.results)} sources: {statuses['ok'] + statuses['partial']} ingested "
+        f"({statuses['partial']} with losses), {statuses['skipped']} already in the lake, "
+        f"{statuses['failed']} failed; "
+        f"{rows['scenes']} scenes, {rows['picks']} picks, {rows['quarantine']} rows quarantined",
+        highlight=False,
+        markup=False,
+        soft_wrap=True,
+    )
+
+
+def print_cell_summaries(summaries: list[CellSummary], title: str, console: Console | None = None) -> None:
+    """One column per cell and one row per outcome code: fleets are few cells, codes are many."""
+    from pickeval.schemas.outcomes import OUTCOME_NAMES
+
+    table = Table(title=Text(title))
+    table.add_column("outcome")
+    for s in summaries:
+        table.add_column(Text(f"{s.cell_id}\n({s.policy})"), justify="right")
+    table.add_row("scenes", *(str(s.scenes) for s in summaries))
+    for code in OUTCOME_NAMES:
+        table.add_row(code, *(str(s.outcomes.get(code, 0)) for s in summaries))
+    table.add_row(
+        "success:failure", *(f"{s.successes / s.failures:.1f}:1" if s.failures else "-" for s in summaries)
+    )
+    table.add_row("days spanned", *(f"{(s.last_ns - s.first_ns) / 86_400e9:.2f}" for s in summaries))
+    (console or Console()).print(table)
