@@ -16,7 +16,7 @@ from pickeval.ingest.pipeline import IngestOptions, ingest_sources
 from pickeval.lake.manifest import Manifest
 from pickeval.lake.parts import load_scene_images, read_table
 from pickeval.logs.reader import find_logs
-from pickeval.schemas.lake import pick_key, scene_key
+from pickeval.schemas.lake import TABLES, pick_key, scene_key
 from pickeval.schemas.typestore import ros2_typestore
 from tests.support.cell_logs import CANDIDATES_PER_SCENE, START_NS, any_size_map, write_cell_log
 
@@ -86,14 +86,17 @@ def test_parallel_engines_build_the_same_lake_as_one_worker(tmp_path: Path, engi
         tmp_path / "logs" / "cell-0" / "later", scenes=4, cell_id="cell-0", start_ns=START_NS + 10**12
     )
 
-    def lake_of(name: str, **options: Any) -> dict[str, list[tuple[Any, ...]]]:
+    def lake_of(name: str, **options: Any) -> dict[str, list[Any]]:
+        """Every row of every table, and the manifest in commit order (less its clock)."""
         ingest_sources(
             [tmp_path / "logs"], tmp_path / name, options=IngestOptions(topic_map=any_size_map(), **options)
         )
-        out = {}
-        for table in ("scenes", "candidates", "picks", "sim_truth"):
+        out: dict[str, list[Any]] = {}
+        for table in TABLES:
             rows = read_table(tmp_path / name, table).to_pylist()
             out[table] = sorted(tuple(sorted(r.items())) for r in rows)
+        entries = Manifest.load(tmp_path / name).entries
+        out["manifest"] = [(e.source_id, e.path, e.status, e.counts) for e in entries]
         return out
 
     serial = lake_of("serial", workers=1)
