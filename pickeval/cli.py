@@ -14,7 +14,6 @@ from pickeval.features.config import FeatureConfig
 if TYPE_CHECKING:
     from collections.abc import Callable
 
-    from pickeval.sim.fleet import CellSummary
 
 app = typer.Typer(
     name="pickeval",
@@ -67,27 +66,6 @@ def _root() -> None:
 # --- sim --------------------------------------------------------------------------------------------
 
 
-def _print_cell_summaries(summaries: list[CellSummary], title: str) -> None:
-    from rich.console import Console
-    from rich.table import Table
-
-    from pickeval.schemas.outcomes import OUTCOME_NAMES
-
-    # One column per cell and one row per outcome code: fleets are few cells, codes are many.
-    table = Table(title=title)
-    table.add_column("outcome")
-    for s in summaries:
-        table.add_column(f"{s.cell_id}\n({s.policy})", justify="right")
-    table.add_row("scenes", *(str(s.scenes) for s in summaries))
-    for code in OUTCOME_NAMES:
-        table.add_row(code, *(str(s.outcomes.get(code, 0)) for s in summaries))
-    table.add_row(
-        "success:failure", *(f"{s.successes / s.failures:.1f}:1" if s.failures else "-" for s in summaries)
-    )
-    table.add_row("days spanned", *(f"{(s.last_ns - s.first_ns) / 86_400e9:.2f}" for s in summaries))
-    Console().print(table)
-
-
 @app.command()
 @command
 def simulate(
@@ -112,14 +90,15 @@ def simulate(
     split_size_mb: Annotated[
         float, typer.Option("--split-size-mb", help="Start a new bag past this size.")
     ] = 512.0,
+    workers: Annotated[int, typer.Option("--workers", min=1, help="Cells simulated in parallel.")] = 1,
 ) -> None:
     """Run the synthetic pick cell and write real ROS 1 / ROS 2 / MCAP logs."""
     from pickeval.config import load_config as load_checked
+    from pickeval.console import RichProgress, print_cell_summaries
     from pickeval.errors import ConfigError
     from pickeval.sim.config import CellConfig, load_config
     from pickeval.sim.fleet import fleet_configs, simulate_fleet
     from pickeval.sim.logwriter import FORMATS, LogWriterError
-    from pickeval.sim.progress import scene_progress
 
     if fmt not in FORMATS:
         typer.echo(f"error: --format must be one of {', '.join(FORMATS)}, got {fmt!r}", err=True)
@@ -136,14 +115,20 @@ def simulate(
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(EXIT_USAGE) from err
     try:
-        with scene_progress(len(configs) * scenes) as advance:
+        with RichProgress(transient=True) as progress:
             summaries = simulate_fleet(
-                configs, out, scenes=scenes, fmt=fmt, split_size_mb=split_size_mb, on_scene=advance
+                configs,
+                out,
+                scenes=scenes,
+                fmt=fmt,
+                split_size_mb=split_size_mb,
+                workers=workers,
+                progress=progress,
             )
     except LogWriterError as err:
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(EXIT_FAILED) from err
-    _print_cell_summaries(summaries, f"Simulated {len(configs)} cell(s) into {out}")
+    print_cell_summaries(summaries, f"Simulated {len(configs)} cell(s) into {out}")
 
 
 @app.command()
@@ -157,17 +142,17 @@ def demo(
     """The main job on the embedded default: simulate two cells, ingest their logs, compute features."""
     import shutil
 
+    from pickeval.console import RichProgress, print_cell_summaries
     from pickeval.sim.config import load_config
     from pickeval.sim.fleet import fleet_configs, simulate_fleet
-    from pickeval.sim.progress import scene_progress
 
     logs = out / "logs"
     if logs.exists():
         shutil.rmtree(logs)
     configs = fleet_configs([load_config("item-cell.toml")], cells=2)
-    with scene_progress(len(configs) * scenes) as advance:
-        summaries = simulate_fleet(configs, logs, scenes=scenes, on_scene=advance)
-    _print_cell_summaries(summaries, f"1/4 simulated {len(configs)} cells into {logs}")
+    with RichProgress(transient=True) as progress:
+        summaries = simulate_fleet(configs, logs, scenes=scenes, workers=2, progress=progress)
+    print_cell_summaries(summaries, f"1/4 simulated {len(configs)} cells into {logs}")
     lake = out / "lake"
     typer.echo(f"2/4 ingest {logs} -> {lake}")
     ingest(paths=[logs], lake=lake, topic_map=None, workers=2, engine="local", force=False)
@@ -181,6 +166,8 @@ def demo(
         crops=None,
         global_view=None,
         list_features=False,
+        force=False,
+        engine="local",
     )
     typer.echo("4/4 failure rate by class: pickeval sql --lake LAKE 'SELECT * FROM failure_rate_by_class()'")
     sql(query="SELECT * FROM failure_rate_by_class()", lake=lake)
@@ -282,8 +269,8 @@ def ingest(
     """Ingest pick-cell logs into the Parquet lake (idempotent: known sources are skipped)."""
     from rich.console import Console
 
+    from pickeval.console import RichProgress, print_ingest_report
     from pickeval.errors import ConfigError
-    from pickeval.ingest.console import RichProgress, print_report
     from pickeval.ingest.pipeline import IngestOptions, ingest_sources
     from pickeval.ingest.topic_map import default_topic_map, load_topic_map
     from pickeval.schemas.images import scene_codecs
@@ -296,12 +283,9 @@ def ingest(
     except (ConfigError, ValueError) as err:
         console.print(f"error: {err}", highlight=False, markup=False)
         raise typer.Exit(EXIT_USAGE) from err
-    progress = RichProgress(console)
-    try:
+    with RichProgress(console) as progress:
         report = ingest_sources(paths, lake, options=options, progress=progress)
-    finally:
-        progress.stop()
-    print_report(report, console)
+    print_ingest_report(report, console)
     for line in report.skipped_paths:
         console.print(line, highlight=False, markup=False)
     if not report.results:
@@ -368,11 +352,14 @@ def features_command(
             help="Recompute every feature and crop row of the current settings (other settings stay).",
         ),
     ] = False,
+    engine: Annotated[str, typer.Option("--engine", help="local (process pool) or ray.")] = "local",
 ) -> None:
     """Expert features and crops of every executed pick not yet computed (incremental).
 
     Rows whose pick is gone, or whose source was re-ingested with other bytes, are removed first and
     recomputed where the pick remains."""
+    from pickeval.console import RichProgress
+    from pickeval.engine import Engine
     from pickeval.errors import ConfigError
     from pickeval.features import load_feature_config, run_features
     from pickeval.features.registry import feature_table_markdown
@@ -397,7 +384,8 @@ def features_command(
     except ConfigError as err:
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(EXIT_USAGE) from err
-    report = run_features(lake, settings, progress=True, force=force)
+    with RichProgress(transient=True) as progress:
+        report = run_features(lake, settings, progress=progress, force=force, engine=Engine.parse(engine))
     for line in report.lines():
         typer.echo(line)
 
