@@ -142,35 +142,35 @@ def demo(
     """The main job on the embedded default: simulate two cells, ingest their logs, compute features."""
     import shutil
 
-    from pickeval.console import RichProgress, print_cell_summaries
-    from pickeval.sim.config import load_config
-    from pickeval.sim.fleet import fleet_configs, simulate_fleet
+    from rich.console import Console
 
-    logs = out / "logs"
+    from pickeval.console import RichProgress, print_cell_summaries, print_ingest_report
+    from pickeval.features import FeatureConfig, run_features
+    from pickeval.ingest import IngestOptions, ingest_sources
+    from pickeval.sim import fleet_configs, load_config, simulate_fleet
+    from pickeval.sql import connect
+
+    console = Console()
+    logs, lake = out / "logs", out / "lake"
     if logs.exists():
         shutil.rmtree(logs)
     configs = fleet_configs([load_config("item-cell.toml")], cells=2)
-    with RichProgress(transient=True) as progress:
+    with RichProgress(console, transient=True) as progress:
         summaries = simulate_fleet(configs, logs, scenes=scenes, workers=2, progress=progress)
-    print_cell_summaries(summaries, f"1/4 simulated {len(configs)} cells into {logs}")
-    lake = out / "lake"
+    print_cell_summaries(summaries, f"1/4 simulated {len(configs)} cells into {logs}", console)
     typer.echo(f"2/4 ingest {logs} -> {lake}")
-    ingest(paths=[logs], lake=lake, topic_map=None, workers=2, engine="local", force=False)
+    with RichProgress(console) as progress:
+        report = ingest_sources([logs], lake, options=IngestOptions(workers=2), progress=progress)
+    print_ingest_report(report, console)
+    if report.nothing_read:
+        raise typer.Exit(EXIT_FAILED)
     typer.echo(f"3/4 features of {lake}")
-    features_command(
-        lake=lake,
-        crop_size=96,
-        padding=None,
-        workers=None,
-        config=None,
-        crops=None,
-        global_view=None,
-        list_features=False,
-        force=False,
-        engine="local",
-    )
+    with RichProgress(console, transient=True) as progress:
+        features = run_features(lake, FeatureConfig(crop_size=96), progress=progress)
+    for line in features.lines():
+        typer.echo(line)
     typer.echo("4/4 failure rate by class: pickeval sql --lake LAKE 'SELECT * FROM failure_rate_by_class()'")
-    sql(query="SELECT * FROM failure_rate_by_class()", lake=lake)
+    connect(lake).sql("SELECT * FROM failure_rate_by_class()").show(max_width=200)
 
 
 # --- ingest -----------------------------------------------------------------------------------------
@@ -194,13 +194,14 @@ def inspect_command(
 
     from rich.console import Console
 
-    from pickeval.logs.inspect import inspect_paths, render_reports, report_to_json
+    from pickeval.console import print_log_reports
+    from pickeval.logs.inspect import inspect_paths, report_to_json
 
     reports, errors = inspect_paths(paths, decode=decode)
     if as_json:
         typer.echo(json.dumps([report_to_json(r) for r in reports], indent=2))
     else:
-        render_reports(reports, Console())
+        print_log_reports(reports, Console())
     for err in errors:
         typer.echo(str(err), err=True)
     if errors:

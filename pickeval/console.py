@@ -23,6 +23,7 @@ if TYPE_CHECKING:
 
     from pickeval.engine import Progress
     from pickeval.ingest.pipeline import IngestReport
+    from pickeval.logs.inspect import LogReport
     from pickeval.sim.fleet import CellSummary
 
 # Styles of the outcomes a bar finishes with; any other outcome is drawn plain.
@@ -184,3 +185,40 @@ def print_cell_summaries(summaries: list[CellSummary], title: str, console: Cons
     )
     table.add_row("days spanned", *(f"{(s.last_ns - s.first_ns) / 86_400e9:.2f}" for s in summaries))
     (console or Console()).print(table)
+
+
+_AGREES = {True: Text("yes", style="green"), False: Text("NO", style="red"), None: Text("-", style="dim")}
+
+
+def print_log_reports(reports: list[LogReport], console: Console) -> None:
+    """``pickeval inspect``: a table per log, then what could not be decoded or read."""
+    for report in reports:
+        duration = f"{report.duration_s:.3f} s" if report.duration_s is not None else "-"
+        title = Text(
+            f"{report.path}\n{report.format}, {len(report.storage_files)} storage file(s), "
+            f"compression {report.compression or 'none'}, {duration}, {report.messages_read} messages"
+        )
+        table = Table(title=title, title_justify="left")
+        table.add_column("topic")
+        table.add_column("type")
+        table.add_column("read", justify="right")
+        table.add_column(f"listed ({report.count_source or 'no counts'})", justify="right")
+        table.add_column("agree")
+        for t in report.topics:
+            kind = Text(t.msgtype)
+            if t.undecoded_reason is not None:
+                kind.append(" (raw bytes)", style="yellow")
+            expected = "-" if t.expected is None else str(t.expected)
+            table.add_row(Text(t.topic), kind, str(t.read), expected, _AGREES[t.agrees])
+        console.print(table)
+        for t in report.topics:
+            if t.undecoded_reason:
+                raw = f"  {t.topic}: handed on as raw bytes: {t.undecoded_reason}"
+                console.print(Text(raw, style="yellow"))
+        for loss in report.losses:
+            where = f" at byte {loss.offset}" if loss.offset is not None else ""
+            lost = f", {loss.messages_lost} messages lost" if loss.messages_lost else ""
+            line = Text("  ")
+            line.append(loss.kind, style="red")
+            line.append(f"{where}{lost}: {loss.reason}")
+            console.print(line)

@@ -18,8 +18,6 @@ if TYPE_CHECKING:
     from collections.abc import Iterable
     from pathlib import Path
 
-    from rich.console import Console
-
 
 @dataclass(frozen=True)
 class TopicReport:
@@ -157,37 +155,3 @@ def report_to_json(report: LogReport) -> dict[str, Any]:
             for loss in report.losses
         ],
     }
-
-
-def _mark(agrees: bool | None) -> str:
-    return {True: "[green]yes[/]", False: "[red]NO[/]", None: "[dim]-[/]"}[agrees]
-
-
-def render_reports(reports: list[LogReport], console: Console) -> None:
-    """Rich tables, one per log, then its losses."""
-    from rich.table import Table
-
-    for report in reports:
-        duration = f"{report.duration_s:.3f} s" if report.duration_s is not None else "-"
-        title = (
-            f"{report.path}\n{report.format}, {len(report.storage_files)} storage file(s), "
-            f"compression {report.compression or 'none'}, {duration}, {report.messages_read} messages"
-        )
-        table = Table(title=title, title_justify="left")
-        table.add_column("topic")
-        table.add_column("type")
-        table.add_column("read", justify="right")
-        table.add_column(f"listed ({report.count_source or 'no counts'})", justify="right")
-        table.add_column("agree")
-        for t in report.topics:
-            type_text = t.msgtype if t.undecoded_reason is None else f"{t.msgtype} [yellow](raw bytes)[/]"
-            expected = "-" if t.expected is None else str(t.expected)
-            table.add_row(t.topic, type_text, str(t.read), expected, _mark(t.agrees))
-        console.print(table)
-        for t in report.topics:
-            if t.undecoded_reason:
-                console.print(f"  [yellow]{t.topic}: handed on as raw bytes: {t.undecoded_reason}[/]")
-        for loss in report.losses:
-            where = f" at byte {loss.offset}" if loss.offset is not None else ""
-            lost = f", {loss.messages_lost} messages lost" if loss.messages_lost else ""
-            console.print(f"  [red]{loss.kind}[/]{where}{lost}: {loss.reason}")
