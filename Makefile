@@ -5,7 +5,7 @@ PYTHON ?= python3
 EXTRAS ?= dev
 VENV := .venv
 BIN := $(VENV)/bin
-STAMP := $(VENV)/.installed-$(subst ,,$(EXTRAS))
+STAMP := $(VENV)/.installed-$(EXTRAS)
 DEMO_DIR ?= demo-out
 
 .PHONY: demo test lint bench clean
