@@ -120,7 +120,7 @@ class NearestSampling:
         """The crop of ``image``; ``0`` outside it."""
         # Columns sliced to the window first, so the row gather copies window-wide rows, not whole rows.
         c0 = int(self.cols[0])
-        out = image[:, c0 : int(self.cols[-1]) + 1][self.rows][:, self.cols - c0]
+        out: np.ndarray = image[:, c0 : int(self.cols[-1]) + 1][self.rows][:, self.cols - c0]
         if self.rows_out is not None:
             out[self.rows_out] = 0
         if self.cols_out is not None:

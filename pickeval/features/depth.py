@@ -30,7 +30,8 @@ def depth_to_mm(depth: np.ndarray) -> np.ndarray:
         return depth
     if depth.dtype == np.float32:
         metres = np.nan_to_num(depth, nan=0.0, posinf=0.0, neginf=0.0)
-        return np.clip(np.rint(metres * 1000.0), 0, 65535).astype(np.uint16)
+        mm: np.ndarray = np.clip(np.rint(metres * 1000.0), 0, 65535).astype(np.uint16)
+        return mm
     msg = f"depth must be uint16 millimetres or float32 metres, got dtype {depth.dtype}"
     raise ValueError(msg)
 

@@ -30,9 +30,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pyarrow as pa
 
-from pickeval.features import cups, item, surface
+from pickeval.features import cups, item, registry, surface
 from pickeval.features.geometry import OPTICAL_AXIS, angle_deg, unit_approach
-from pickeval.features.registry import FEATURE_NAMES, FEATURE_SET_VERSION, FEATURES_FILE_SCHEMA
+from pickeval.features.registry import FEATURE_NAMES
 from pickeval.features.stats import median
 
 if TYPE_CHECKING:
@@ -183,11 +183,11 @@ def features_table(rows: Sequence[FeatureRow]) -> pa.Table:
         "pick_id": pa.array([r.pick.pick_id for r in rows], pa.string()),
         "scene_id": pa.array([r.pick.scene_id for r in rows], pa.string()),
         "source_id": pa.array([r.pick.source_id or None for r in rows], pa.string()),
-        "feature_set_version": pa.array([FEATURE_SET_VERSION] * len(rows), pa.int32()),
+        "feature_set_version": pa.array([registry.FEATURE_SET_VERSION] * len(rows), pa.int32()),
         "nan_reason": pa.array([r.nan_reason for r in rows], pa.string()),
     }
     matrix = np.array([[r.values[name] for name in FEATURE_NAMES] for r in rows], dtype=np.float32)
     matrix = matrix.reshape(len(rows), len(FEATURE_NAMES))
     for j, name in enumerate(FEATURE_NAMES):
         columns[name] = pa.array(matrix[:, j], pa.float32())
-    return pa.Table.from_pydict(columns, schema=FEATURES_FILE_SCHEMA)
+    return pa.Table.from_pydict(columns, schema=registry.features_file_schema())

@@ -57,7 +57,8 @@ def angle_deg(normals: np.ndarray, direction: np.ndarray) -> np.ndarray:
     """Unsigned angle in degrees between (batches of) lines and ``direction``; a normal's sign is ignored."""
     unit = direction / np.linalg.norm(direction)
     cos = np.abs(normals @ unit)
-    return np.degrees(np.arccos(np.clip(cos, 0.0, 1.0)))
+    angle: np.ndarray = np.degrees(np.arccos(np.clip(cos, 0.0, 1.0)))
+    return angle
 
 
 def unit_approach(approach: tuple[float, float, float]) -> np.ndarray:

@@ -24,10 +24,10 @@ import cv2
 from pickeval.engine import NULL_PROGRESS, Engine, Progress
 from pickeval.engine import run as run_tasks
 from pickeval.errors import LakeError
+from pickeval.features import registry
 from pickeval.features.crop_table import KEY_COLUMNS, crop_key, wanted_variants
 from pickeval.features.crops import CROP_SET_VERSION
 from pickeval.features.prune import FileRows, PruneCounts, remove_stale, scan_partition
-from pickeval.features.registry import FEATURE_SET_VERSION
 from pickeval.features.scene import Intrinsics
 from pickeval.features.tasks import FEATURE_LAYOUT, Task, TaskResult, crop_layout, pick_from_row, run_task
 from pickeval.lake.images import ImageLocation, index_images
@@ -83,7 +83,7 @@ class FeatureRunReport:
         out = [
             f"partitions: {self.partitions}, picks: {self.picks}",
             f"features: {res.features} computed, {self.features_up_to_date} up to date "
-            f"(feature set v{FEATURE_SET_VERSION})",
+            f"(feature set v{registry.FEATURE_SET_VERSION})",
             f"crops: {res.crops} computed, {self.crops_up_to_date} up to date (crop set v{CROP_SET_VERSION})",
             f"files written: {len(res.files)}, {self.seconds:.1f} s ({rate:.0f} rows/s)",
         ]
@@ -196,7 +196,7 @@ def _scan(
     """The rows of ``features`` and ``crops`` of a partition, stale ones marked (see
     :mod:`pickeval.features.prune`); with ``force`` the rows of the current settings are stale too."""
     keys = {crop_key(v, config) for v in wanted_variants(config)}
-    feature_drop = (lambda key: key[1] == FEATURE_SET_VERSION) if force else None
+    feature_drop = (lambda key: key[1] == registry.FEATURE_SET_VERSION) if force else None
     crop_drop = (lambda key: key[1:] in keys) if force else None
     return {
         "features": scan_partition(lake, "features", part, FEATURE_KEY_COLUMNS, picks, drop=feature_drop),
@@ -241,7 +241,10 @@ def plan(
         ids = {p.pick_id for p in picks}
         rows = _scan(lake.path, part, {p.pick_id: p.source_id for p in picks}, config, force=force)
         done_features = {
-            str(pid) for f in rows["features"] for pid, version in f.kept if version == FEATURE_SET_VERSION
+            str(pid)
+            for f in rows["features"]
+            for pid, version in f.kept
+            if version == registry.FEATURE_SET_VERSION
         }
         variants = wanted_variants(config)
         keys: dict[tuple[object, ...], str] = {crop_key(v, config): v for v in variants}

@@ -216,15 +216,23 @@ _KEY_FIELDS = [
     pa.field("nan_reason", pa.string()),
 ]
 
-FEATURES_FILE_SCHEMA: pa.Schema = with_format_version(
-    pa.schema([*_KEY_FIELDS, *(pa.field(name, pa.float32()) for name in FEATURE_NAMES)])
-).with_metadata(
-    {
-        **(with_format_version(pa.schema([])).metadata or {}),
-        FEATURE_SET_VERSION_KEY: str(FEATURE_SET_VERSION).encode(),
-    }
-)
-"""Schema of one Parquet file of the ``features`` table (partition columns live in the path)."""
+
+def features_file_schema() -> pa.Schema:
+    """Schema of one Parquet file of the ``features`` table (partition columns live in the path),
+    stamped with the feature set version in force when called: writers look it up here, once, so a
+    version change (or a test that patches it) reaches every file they write."""
+    return with_format_version(
+        pa.schema([*_KEY_FIELDS, *(pa.field(name, pa.float32()) for name in FEATURE_NAMES)])
+    ).with_metadata(
+        {
+            **(with_format_version(pa.schema([])).metadata or {}),
+            FEATURE_SET_VERSION_KEY: str(FEATURE_SET_VERSION).encode(),
+        }
+    )
+
+
+FEATURES_FILE_SCHEMA: pa.Schema = features_file_schema()
+"""The file schema of this release's feature set (see `features_file_schema`)."""
 
 FEATURES_SCHEMA: pa.Schema = pa.schema(
     [

@@ -15,10 +15,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pickeval.features import registry
 from pickeval.features.crop_table import MODALITIES, CropRow, crop_rows, crops_table
 from pickeval.features.crops import CROP_SET_VERSION
 from pickeval.features.expert import FeatureRow, features_table, pick_features
-from pickeval.features.registry import FEATURE_SET_VERSION
 from pickeval.features.scene import Intrinsics, Pick, SceneContext, SceneObservation
 from pickeval.lake.images import ImageLocation, iter_blobs
 from pickeval.lake.parquet import WriteLayout, write_atomic
@@ -203,7 +203,7 @@ def run_task(task: Task) -> TaskResult:
             features_table(feature_rows), b"pickeval.feature_params", config.feature_params()
         )
         digest = batch_digest([r.pick.pick_id for r in feature_rows])
-        path = part.path(task.lake, "features") / f"part-f{FEATURE_SET_VERSION}-{digest}.parquet"
+        path = part.path(task.lake, "features") / f"part-f{registry.FEATURE_SET_VERSION}-{digest}.parquet"
         write_atomic(table, path, FEATURE_LAYOUT)
         result.features = len(feature_rows)
         result.feature_reasons.update(

@@ -14,7 +14,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from pickeval.errors import LakeError
-from pickeval.features import decode_crop_row, pipeline
+from pickeval.features import decode_crop_row, registry
 from pickeval.features.config import FeatureConfig
 from pickeval.features.pipeline import plan, run_features
 from pickeval.features.registry import FEATURE_NAMES, FEATURE_SET_VERSION, FEATURE_SET_VERSION_KEY
@@ -125,10 +125,23 @@ def test_a_new_feature_set_version_recomputes(lake: Path, monkeypatch: pytest.Mo
     run_features(lake, CONFIG)
     _, tasks = plan(lake, CONFIG)
     assert tasks == []
-    monkeypatch.setattr(pipeline, "FEATURE_SET_VERSION", FEATURE_SET_VERSION + 1)
+    # One place holds the version: every module that plans, names or stamps features reads it there.
+    monkeypatch.setattr(registry, "FEATURE_SET_VERSION", FEATURE_SET_VERSION + 1)
     _, tasks = plan(lake, CONFIG)
     assert sum(len(t.want_features) for t in tasks) == 7
     assert sum(len(t.want_crops) for t in tasks) == 0
+    report = run_features(lake, CONFIG)
+    assert report.result.features == 7
+    newer = [
+        p
+        for p in (lake / "features").rglob("*.parquet")
+        if p.name.startswith(f"part-f{FEATURE_SET_VERSION + 1}-")
+    ]
+    assert len(newer) == 1
+    assert pq.read_schema(newer[0]).metadata[FEATURE_SET_VERSION_KEY] == str(FEATURE_SET_VERSION + 1).encode()
+    versions = pq.read_table(newer[0], columns=["feature_set_version"])["feature_set_version"].to_pylist()
+    assert versions == [FEATURE_SET_VERSION + 1] * 7
+    assert plan(lake, CONFIG)[1] == []  # the newer rows count as done
 
 
 def test_metadata_records_versions_and_settings(lake: Path) -> None:
@@ -210,9 +223,9 @@ def test_only_committed_sources_are_read(tmp_path: Path) -> None:
 
 
 def test_an_unforeseen_failure_is_recorded_per_pick(lake: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from pickeval.features import tasks
+    from pickeval.features import expert, tasks
 
-    real = tasks.pick_features
+    real = expert.pick_features
 
     def fails_on_the_flat_box(pick, obs, ctx, config):  # type: ignore[no-untyped-def]
         if pick.pick_id == flat_box().pick_id(0):
