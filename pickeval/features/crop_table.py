@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pyarrow as pa
 
-from pickeval.features import cups, item
+from pickeval.features import cups
 from pickeval.features.crops import (
     CROP_SET_VERSION,
     CropSet,
@@ -30,6 +30,7 @@ from pickeval.features.crops import (
     make_crops,
     square_window,
 )
+from pickeval.features.target import locate_target
 from pickeval.schemas.images import decode_image, encode_image
 from pickeval.schemas.lake import PARTITION_COLUMNS, with_format_version
 
@@ -132,7 +133,7 @@ def native_sample(pick: Pick, obs: SceneObservation, ctx: SceneContext | None = 
     if obs.instances is None:
         return "missing_instances"
     target = pick.target_instance_id
-    region = ctx.target_region(target) if ctx is not None else item.locate_target(obs.instances, target)
+    region = ctx.target_region(target) if ctx is not None else locate_target(obs.instances, target)
     if region is None:
         return "empty_segment"
     cups_uv: tuple[np.ndarray, np.ndarray] | None = None

@@ -19,7 +19,8 @@ from pickeval.schemas.gripper import active_cups, cup_pixels, cup_radius_pixels
 
 if TYPE_CHECKING:
     from pickeval.features.config import FeatureConfig
-    from pickeval.features.scene import Intrinsics, Pick
+    from pickeval.features.scene import Pick
+    from pickeval.schemas.camera import Intrinsics
 
 _MIN_RING_SHARE = 0.25  # a ring with fewer valid samples gives no plane (NaN planarity and tilt)
 _OUTSIDE = -1  # label of footprint pixels outside the image: counted as background

@@ -39,7 +39,8 @@ if TYPE_CHECKING:
     from collections.abc import Sequence
 
     from pickeval.features.config import FeatureConfig
-    from pickeval.features.scene import Intrinsics, Pick, SceneContext, SceneObservation
+    from pickeval.features.scene import Pick, SceneContext, SceneObservation
+    from pickeval.schemas.camera import Intrinsics
 
 NAN = float("nan")
 

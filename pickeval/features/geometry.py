@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from pickeval.features.scene import Intrinsics
+    from pickeval.schemas.camera import Intrinsics
 
 OPTICAL_AXIS = np.array([0.0, 0.0, 1.0])
 

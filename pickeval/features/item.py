@@ -6,7 +6,6 @@ with the item, not with the image.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import cv2
@@ -16,33 +15,11 @@ from pickeval.features.stats import distinct, median
 
 if TYPE_CHECKING:
     from pickeval.features.config import FeatureConfig
-    from pickeval.features.scene import Intrinsics, Pick, SceneContext, SceneObservation
+    from pickeval.features.scene import Pick, SceneContext, SceneObservation
+    from pickeval.features.target import TargetRegion
+    from pickeval.schemas.camera import Intrinsics
 
 NAN = float("nan")
-
-
-@dataclass(frozen=True)
-class TargetRegion:
-    """The target's bounding box ``[x0, x1) x [y0, y1)`` at native resolution and its local mask."""
-
-    x0: int
-    y0: int
-    x1: int
-    y1: int
-    mask: np.ndarray  # uint8 0/1 over the bounding box
-
-    @property
-    def area(self) -> int:
-        return int(np.count_nonzero(self.mask))
-
-
-def locate_target(instances: np.ndarray, target: int) -> TargetRegion | None:
-    """The target's bounding box and mask; ``None`` when the instance image has no such pixel."""
-    full = (instances == target).view(np.uint8)
-    x, y, w, h = cv2.boundingRect(full)
-    if w == 0 or h == 0:
-        return None
-    return TargetRegion(x0=x, y0=y, x1=x + w, y1=y + h, mask=full[y : y + h, x : x + w].copy())
 
 
 def shape_features(region: TargetRegion, pick: Pick, intr: Intrinsics) -> dict[str, float]:

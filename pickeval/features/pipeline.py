@@ -28,11 +28,11 @@ from pickeval.features import registry
 from pickeval.features.crop_table import KEY_COLUMNS, crop_key, wanted_variants
 from pickeval.features.crops import CROP_SET_VERSION
 from pickeval.features.prune import FileRows, PruneCounts, remove_stale, scan_partition
-from pickeval.features.scene import Intrinsics
 from pickeval.features.tasks import FEATURE_LAYOUT, Task, TaskResult, crop_layout, pick_from_row, run_task
 from pickeval.lake.images import ImageLocation, index_images
 from pickeval.lake.layout import Partition
 from pickeval.lake.store import Lake
+from pickeval.schemas.camera import Intrinsics
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterator

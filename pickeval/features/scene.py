@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pickeval.features.depth import depth_to_mm, height_m
-from pickeval.features.item import locate_target
 from pickeval.features.stats import distinct
+from pickeval.features.target import locate_target
 from pickeval.features.tote import ToteRect, estimate_floor
 from pickeval.schemas.images import ImageCodecError, decode_image
 
@@ -24,19 +24,10 @@ if TYPE_CHECKING:
     import pyarrow as pa
 
     from pickeval.features.config import FeatureConfig
-    from pickeval.features.item import TargetRegion
+    from pickeval.features.target import TargetRegion
+    from pickeval.schemas.camera import Intrinsics
 
 _RANK_GRID = 4  # mean heights of the other segments, for the height rank, from a 4-px grid
-
-
-@dataclass(frozen=True)
-class Intrinsics:
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    width: int
-    height: int
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,8 @@ from pickeval.features.geometry import OPTICAL_AXIS, angle_deg, backproject, fit
 
 if TYPE_CHECKING:
     from pickeval.features.config import FeatureConfig
-    from pickeval.features.scene import Intrinsics, Pick
+    from pickeval.features.scene import Pick
+    from pickeval.schemas.camera import Intrinsics
 
 _MIN_PLANE_POINTS = 6
 _MIN_QUADRIC_POINTS = 12

@@ -19,7 +19,7 @@ from pickeval.features import registry
 from pickeval.features.crop_table import MODALITIES, CropRow, crop_rows, crops_table
 from pickeval.features.crops import CROP_SET_VERSION
 from pickeval.features.expert import FeatureRow, features_table, pick_features
-from pickeval.features.scene import Intrinsics, Pick, SceneContext, SceneObservation
+from pickeval.features.scene import Pick, SceneContext, SceneObservation
 from pickeval.lake.images import ImageLocation, iter_blobs
 from pickeval.lake.parquet import WriteLayout, write_atomic
 
@@ -30,6 +30,7 @@ if TYPE_CHECKING:
 
     from pickeval.features.config import FeatureConfig
     from pickeval.lake.layout import Partition
+    from pickeval.schemas.camera import Intrinsics
 
 NAN = float("nan")
 

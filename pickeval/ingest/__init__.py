@@ -7,7 +7,8 @@ ingested with a reason, and commits each source into the lake (through `pickeval
 
 from __future__ import annotations
 
-from pickeval.ingest.pipeline import IngestOptions, IngestReport, SourceResult, ingest_sources
+from pickeval.ingest.pipeline import IngestOptions, IngestReport, ingest_sources
+from pickeval.ingest.results import SourceResult
 from pickeval.ingest.topic_map import TopicMap, default_topic_map, load_topic_map
 
 __all__ = [

@@ -22,11 +22,12 @@ from __future__ import annotations
 import bisect
 from collections import deque
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any
 
+from pickeval.errors import DecodeError
 from pickeval.ingest import decode
 from pickeval.ingest import quarantine as q
-from pickeval.ingest.picks import PickLinker, SceneKey
+from pickeval.ingest.picks import Message, PickLinker, SceneKey
 from pickeval.ingest.topic_map import (
     ATTEMPT,
     CAMERA_INFO,
@@ -48,22 +49,11 @@ from pickeval.schemas.lake import scene_key
 if TYPE_CHECKING:
     from collections.abc import Callable
 
+    from pickeval.schemas.camera import Intrinsics
+
 _COLUMN_OF_ROLE = {COLOR: "rgb", DEPTH: "depth", INSTANCES: "instances"}
 DEFAULT_FLUSH_AFTER_NS = 5_000_000_000
 """A capture is complete once the log is this far past its stamp (log times lag by tens of ms)."""
-
-
-class Message(Protocol):
-    """What the assembler needs of a log message (the reader's ``LogMessage``)."""
-
-    @property
-    def topic(self) -> str: ...
-    @property
-    def log_time_ns(self) -> int: ...
-    @property
-    def message(self) -> Any: ...
-    @property
-    def offset(self) -> int | None: ...
 
 
 @dataclass
@@ -73,7 +63,7 @@ class _Capture:
     offsets: dict[str, int | None] = field(default_factory=dict)
     blobs: dict[str, bytes] = field(default_factory=dict)
     sizes: dict[str, tuple[int, int]] = field(default_factory=dict)
-    camera: dict[str, Any] | None = None
+    camera: Intrinsics | None = None
     segments: list[dict[str, Any]] | None = None
     candidates: list[dict[str, Any]] | None = None
     written: bool = False
@@ -115,7 +105,7 @@ class SceneAssembler:
         self._captures: dict[int, _Capture] = {}
         self._open: deque[_Capture] = deque()  # in order of creation
         self._scenes: list[SceneKey] = []  # sorted by stamp at finish
-        self._last_camera: dict[str, Any] | None = None
+        self._last_camera: Intrinsics | None = None
         self._first_size: tuple[int, int] | None = None
         self.summary = AssemblySummary()
         self._picks = PickLinker(
@@ -140,7 +130,7 @@ class SceneAssembler:
                 self._picks.add_outcome(item)
             elif role == SIM_TRUTH:
                 self._picks.add_truth(item)
-        except decode.DecodeError as err:
+        except DecodeError as err:
             kind = q.BAD_IMAGE if role in IMAGE_ROLES else q.BAD_MESSAGE
             self._quarantine(kind, f"{role}: {err}", item)
 
@@ -227,7 +217,7 @@ class SceneAssembler:
             return (self._map.image_width, self._map.image_height)
         camera = capture.camera or self._last_camera
         if camera is not None:
-            return (camera["width"], camera["height"])
+            return (camera.width, camera.height)
         return self._first_size
 
     def _write_capture(self, capture: _Capture) -> None:
@@ -263,9 +253,14 @@ class SceneAssembler:
 
     def _emit_scene(self, scene: SceneKey, capture: _Capture, size: tuple[int, int] | None) -> None:
         part = {"scene_id": scene.scene_id, "cell_id": self._cell_id, "date": scene.date}
-        camera = capture.camera or self._last_camera or {}
+        camera = capture.camera or self._last_camera
         segments, candidates = capture.segments or [], capture.candidates or []
-        width, height = size if size is not None else (camera.get("width"), camera.get("height"))
+        width: int | None
+        height: int | None
+        if size is not None:
+            width, height = size
+        else:
+            width, height = (camera.width, camera.height) if camera is not None else (None, None)
         self._emit(
             "scenes",
             {
@@ -275,7 +270,7 @@ class SceneAssembler:
                 "source_id": self._source_id,
                 "width": width,
                 "height": height,
-                **{k: camera.get(k) for k in ("fx", "fy", "cx", "cy")},
+                **{k: getattr(camera, k) if camera is not None else None for k in ("fx", "fy", "cx", "cy")},
                 "has_rgb": COLOR in capture.blobs,
                 "has_depth": "depth" in capture.blobs,
                 "has_instances": "instances" in capture.blobs,

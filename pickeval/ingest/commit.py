@@ -41,7 +41,7 @@ from pickeval.schemas.lake import TABLES, file_schema
 if TYPE_CHECKING:
     from pathlib import Path
 
-    from pickeval.ingest.pipeline import SourceResult
+    from pickeval.ingest.results import SourceResult
     from pickeval.lake.manifest import Manifest
 
 _SCENE_TABLES = ("scenes", "scene_images", "segments", "candidates")

@@ -17,6 +17,7 @@ import numpy as np
 
 from pickeval.errors import DecodeError
 from pickeval.ingest.topic_map import COMPRESSED_ENCODINGS
+from pickeval.schemas.camera import Intrinsics
 
 _MAX_UINT16 = 65535
 
@@ -152,7 +153,7 @@ def decode_image(role: str, message: Any, encoding: str) -> np.ndarray:
     raise ValueError(msg)
 
 
-def intrinsics(camera_info: Any) -> dict[str, Any]:
+def intrinsics(camera_info: Any) -> Intrinsics:
     """Image size and pinhole intrinsics of a ``sensor_msgs/CameraInfo``."""
     # ROS 1 names the camera matrix K, ROS 2 k.
     matrix = camera_info.get("k", camera_info.get("K")) if isinstance(camera_info, dict) else None
@@ -163,14 +164,10 @@ def intrinsics(camera_info: Any) -> dict[str, Any]:
     if k.size != 9:
         msg = f"camera_info k has {k.size} values, needs 9"
         raise DecodeError(msg)
-    return {
-        "width": int(field(camera_info, "width")),
-        "height": int(field(camera_info, "height")),
-        "fx": float(k[0]),
-        "fy": float(k[4]),
-        "cx": float(k[2]),
-        "cy": float(k[5]),
-    }
+    width, height = int(field(camera_info, "width")), int(field(camera_info, "height"))
+    return Intrinsics(
+        fx=float(k[0]), fy=float(k[4]), cx=float(k[2]), cy=float(k[5]), width=width, height=height
+    )
 
 
 def candidate_values(candidate: Any) -> dict[str, Any]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import bisect
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from pickeval.ingest import decode
 from pickeval.ingest import quarantine as q
@@ -19,7 +19,18 @@ from pickeval.schemas.outcomes import Outcome
 if TYPE_CHECKING:
     from collections.abc import Callable
 
-    from pickeval.ingest.association import Message
+
+class Message(Protocol):
+    """What the assembler needs of a log message (the reader's ``LogMessage``)."""
+
+    @property
+    def topic(self) -> str: ...
+    @property
+    def log_time_ns(self) -> int: ...
+    @property
+    def message(self) -> Any: ...
+    @property
+    def offset(self) -> int | None: ...
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ import uuid
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from pickeval.engine import NULL_PROGRESS, Engine, Progress
 from pickeval.engine import run as run_tasks
@@ -29,6 +29,7 @@ from pickeval.errors import LogReadError
 from pickeval.ingest import quarantine as q
 from pickeval.ingest.association import SceneAssembler
 from pickeval.ingest.commit import LakeCommitter
+from pickeval.ingest.results import SKIPPED, SourceResult, SourceTask
 from pickeval.ingest.topic_map import ATTEMPT, CANDIDATES, OUTCOME, SEGMENTS, TopicMap, default_topic_map
 from pickeval.lake.layout import STAGING, PartitionValueError, encode_value
 from pickeval.lake.manifest import FAILED, HELD, OK, PARTIAL, content_hash
@@ -40,7 +41,6 @@ from pickeval.schemas.images import AUTO, scene_codecs
 if TYPE_CHECKING:
     from collections.abc import Iterator, Sequence
 
-SKIPPED = "skipped"
 _ROS1_SPLIT = re.compile(r"^(?P<prefix>.+)_(?P<index>\d+)\.bag$")
 _CELL_ROLES = (CANDIDATES, SEGMENTS, ATTEMPT, OUTCOME)
 
@@ -61,38 +61,6 @@ class IngestOptions:
             raise ValueError(msg)
         object.__setattr__(self, "engine", Engine.parse(self.engine))  # EngineError names the engines
         scene_codecs(self.codec)  # raises ValueError naming the unknown codec or column
-
-
-@dataclass(frozen=True)
-class SourceTask:
-    index: int
-    paths: tuple[Path, ...]
-    name: str  # the source's path as recorded in the manifest
-    staging: Path
-    topic_map: TopicMap
-    codec: str
-    known_ids: frozenset[str]  # committed source ids to skip (empty with --force)
-    held_ids: frozenset[str] = frozenset()  # damaged copies held back earlier, skipped too
-
-
-@dataclass(frozen=True)
-class SourceResult:
-    """What a task did; ``files`` are lake-relative, waiting in ``staging`` (see `lake.staged`)."""
-
-    index: int
-    name: str
-    status: str  # ok, partial, failed, skipped
-    message: str = ""
-    source_id: str | None = None
-    size: int = 0
-    reader: str | None = None
-    cell_id: str | None = None
-    staging: Path | None = None
-    files: tuple[Path, ...] = ()
-    scene_ids: tuple[str, ...] = ()
-    pick_ids: tuple[str, ...] = ()
-    counts: dict[str, Any] = field(default_factory=dict)
-    seconds: float = 0.0
 
 
 def group_sources(logs: Sequence[Path]) -> list[tuple[Path, ...]]:

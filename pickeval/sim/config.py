@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Annotated, Literal, get_args
 from pickeval import config as strict
 from pickeval.config import Range, check_fields
 from pickeval.errors import ConfigError
+from pickeval.schemas.camera import Intrinsics
 from pickeval.schemas.classes import SEMANTIC_CLASSES
 
 if TYPE_CHECKING:
@@ -70,6 +71,11 @@ class CameraConfig:
     def metres_per_pixel(self) -> float:
         """Size of one pixel on the tote floor (the cell renders with weak perspective at the floor)."""
         return self.floor_distance_m / self.fx
+
+    @property
+    def intrinsics(self) -> Intrinsics:
+        """The camera as its CameraInfo messages describe it."""
+        return Intrinsics(self.fx, self.fy, self.cx, self.cy, self.width, self.height)
 
 
 @dataclass(frozen=True)

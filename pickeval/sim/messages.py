@@ -94,8 +94,8 @@ class MessageFactory:
         )
 
     def camera_info(self, ns: int) -> Any:
-        cam = self.cfg.camera
-        k = np.array([cam.fx, 0, cam.cx, 0, cam.fy, cam.cy, 0, 0, 1], dtype=np.float64)
+        cam = self.cfg.camera.intrinsics
+        k = np.array(cam.matrix(), dtype=np.float64)
         r = np.eye(3).reshape(-1)
         p = np.array([cam.fx, 0, cam.cx, 0, 0, cam.fy, cam.cy, 0, 0, 0, 1, 0], dtype=np.float64)
         roi = self.t["sensor_msgs/msg/RegionOfInterest"](

@@ -16,10 +16,11 @@ import pyarrow as pa
 
 from pickeval.features.config import FeatureConfig
 from pickeval.features.expert import FeatureRow, pick_features
-from pickeval.features.scene import Intrinsics, Pick, SceneContext, SceneObservation
+from pickeval.features.scene import Pick, SceneContext, SceneObservation
 from pickeval.lake.layout import Partition, part_name
 from pickeval.lake.manifest import Manifest, ManifestEntry
 from pickeval.lake.parquet import table_layout, write_atomic
+from pickeval.schemas.camera import Intrinsics
 from pickeval.schemas.images import DEFAULT_CODEC, encode_image
 from pickeval.schemas.lake import file_schema, pick_key, scene_key
 from pickeval.schemas.outcomes import Outcome

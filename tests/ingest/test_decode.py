@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import base64
+from dataclasses import is_dataclass
 from types import SimpleNamespace
 from typing import Any
 
@@ -8,7 +9,9 @@ import cv2
 import numpy as np
 import pytest
 
+from pickeval.errors import DecodeError
 from pickeval.ingest import decode
+from pickeval.schemas.camera import Intrinsics
 from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
 
 T = ros2_typestore().types
@@ -66,7 +69,7 @@ def test_instances_32sc1_are_narrowed_and_out_of_range_ids_refused() -> None:
     assert out.dtype == np.uint16
     assert np.array_equal(out, ids)
     ids[0, 0] = 70_000
-    with pytest.raises(decode.DecodeError, match=r"0\.\.65535"):
+    with pytest.raises(DecodeError, match=r"0\.\.65535"):
         decode.decode_instances(_image(ids, "32SC1"), "32SC1")
 
 
@@ -85,16 +88,16 @@ def test_compressed_colour_is_decoded_to_rgb(fmt: str) -> None:
 
 def test_undecodable_compressed_data_is_a_decode_error() -> None:
     msg = T["sensor_msgs/msg/CompressedImage"](header=_header(), format="jpeg", data=np.zeros(10, np.uint8))
-    with pytest.raises(decode.DecodeError, match="could not be decoded"):
+    with pytest.raises(DecodeError, match="could not be decoded"):
         decode.decode_color(msg, "jpeg")
 
 
 def test_wrong_encoding_and_short_data_are_decode_errors() -> None:
-    with pytest.raises(decode.DecodeError, match="encoding 'rgb8', the topic map expects '16UC1'"):
+    with pytest.raises(DecodeError, match="encoding 'rgb8', the topic map expects '16UC1'"):
         decode.decode_depth(_image(RGB, "rgb8"), "16UC1")
     short = _image(RGB, "rgb8")
     short.data = short.data[:-1]
-    with pytest.raises(decode.DecodeError, match="needs 90"):
+    with pytest.raises(DecodeError, match="needs 90"):
         decode.decode_color(short, "rgb8")
 
 
@@ -106,7 +109,7 @@ def test_json_messages_are_read_like_dataclasses() -> None:
     }  # fmt: skip
     assert decode.header_stamp_ns(msg) == 3_000_000_005
     assert np.array_equal(decode.decode_depth(msg, "16UC1"), DEPTH_MM)
-    with pytest.raises(decode.DecodeError, match="no field 'width'"):
+    with pytest.raises(DecodeError, match="no field 'width'"):
         decode.field({"height": 1}, "width")
 
 
@@ -114,9 +117,10 @@ def test_intrinsics_of_ros1_and_ros2_camera_info() -> None:
     k = [500.0, 0, 320.5, 0, 501.0, 240.5, 0, 0, 1]
     ros2 = SimpleNamespace(width=640, height=480, k=np.array(k))
     ros1_type = ros1_typestore().types["sensor_msgs/msg/CameraInfo"]
+    assert is_dataclass(ros1_type)  # rosbags generates its message classes as dataclasses
     assert "K" in ros1_type.__dataclass_fields__
     ros1 = SimpleNamespace(width=640, height=480, K=np.array(k))
-    expected = {"width": 640, "height": 480, "fx": 500.0, "fy": 501.0, "cx": 320.5, "cy": 240.5}
+    expected = Intrinsics(fx=500.0, fy=501.0, cx=320.5, cy=240.5, width=640, height=480)
     assert decode.intrinsics(ros2) == expected
     assert decode.intrinsics(ros1) == expected
 
