@@ -29,14 +29,13 @@ from pickeval.features.registry import FEATURES_SCHEMA
 from pickeval.lake import Lake
 from pickeval.lake.layout import DAMAGED, LOCK_FILE, MANIFEST_FILE, part_files
 from pickeval.schemas.version import FORMAT_VERSION_KEY
-from tests.support.cell_logs import START_NS, write_cell_log
+from tests.support.cell_logs import START_NS, write_any_size_map, write_cell_log
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
     from pathlib import Path
 
 runner = CliRunner()
-TOPIC_MAP = "pickeval/ingest/topic_maps/synthetic-cell.toml"
 CONFIG = FeatureConfig(crop_size=32, padding_px=4, compute_crops=False)
 
 
@@ -46,16 +45,6 @@ def _logs(root: Path, *, sources: int = 2) -> Path:
     return root
 
 
-def _topic_map(tmp_path: Path) -> Path:
-    from dataclasses import replace
-
-    from pickeval.ingest.topic_map import default_topic_map, dumps_topic_map
-
-    path = tmp_path / "map.toml"
-    path.write_text(dumps_topic_map(replace(default_topic_map(), image_width=None, image_height=None)))
-    return path
-
-
 def _ingest_cli(logs: Path, lake: Path, tmp_path: Path, *extra: str) -> tuple[int, str]:
     args = [
         "ingest",
@@ -63,7 +52,7 @@ def _ingest_cli(logs: Path, lake: Path, tmp_path: Path, *extra: str) -> tuple[in
         "--lake",
         str(lake),
         "--topic-map",
-        str(_topic_map(tmp_path)),
+        str(write_any_size_map(tmp_path / "map.toml")),
         "--workers",
         "1",
     ]

@@ -13,40 +13,16 @@ import pytest
 
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
 from pickeval.lake import Lake
-from pickeval.lake.layout import STAGING, part_files, source_of
-from pickeval.lake.manifest import MANIFEST_FILE, Manifest
+from pickeval.lake.layout import MANIFEST_FILE, STAGING, part_files, source_of
+from pickeval.lake.manifest import Manifest
 from pickeval.schemas.lake import TABLES
-from tests.support.cell_logs import START_NS, any_size_map, write_cell_log
+from tests.support.cell_logs import START_NS, any_size_map, write_any_size_map, write_cell_log
 
 if TYPE_CHECKING:
     from collections.abc import Callable
     from pathlib import Path
 
 SOURCES, SCENES = 6, 6
-TOPIC_MAP = """
-name = "any-size"
-[roles.color]
-topic = "/camera/color/image_raw"
-encoding = "rgb8"
-[roles.depth]
-topic = "/camera/depth/image_raw"
-encoding = "16UC1"
-[roles.camera_info]
-topic = "/camera/color/camera_info"
-[roles.instances]
-topic = "/perception/instances"
-encoding = "16UC1"
-[roles.segments]
-topic = "/perception/segments"
-[roles.candidates]
-topic = "/picking/candidates"
-[roles.attempt]
-topic = "/picking/attempt"
-[roles.outcome]
-topic = "/picking/outcome"
-[roles.sim_truth]
-topic = "/sim/truth"
-"""
 
 
 @pytest.fixture(scope="module")
@@ -61,8 +37,7 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _start(logs: Path, lake: Path, tmp_path: Path) -> subprocess.Popen[bytes]:
-    topic_map = tmp_path / "any-size.toml"
-    topic_map.write_text(TOPIC_MAP)
+    topic_map = write_any_size_map(tmp_path / "any-size.toml")
     command = [sys.executable, "-m", "pickeval.cli", "ingest", str(logs), "--lake", str(lake)]
     command += ["--topic-map", str(topic_map), "--workers", "2"]
     return subprocess.Popen(

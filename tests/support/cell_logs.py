@@ -17,7 +17,7 @@ from rosbags.rosbag1 import Writer as Ros1Writer
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Ros2Writer
 
-from pickeval.ingest.topic_map import TopicMap, default_topic_map
+from pickeval.ingest.topic_map import TopicMap, default_topic_map, dumps_topic_map
 from pickeval.schemas.outcomes import OUTCOME_NAMES
 from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
 
@@ -335,3 +335,9 @@ def _write(path: Path, fmt: str, m: _Messages, records: list[tuple[int, str, str
 def any_size_map() -> TopicMap:
     """The synthetic cell's map without its 612x512 image size, for the small images of these logs."""
     return replace(default_topic_map(), image_width=None, image_height=None)
+
+
+def write_any_size_map(path: Path) -> Path:
+    """`any_size_map` as a TOML file, for tests that run the command line."""
+    path.write_text(dumps_topic_map(any_size_map()))
+    return path
