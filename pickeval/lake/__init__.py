@@ -13,7 +13,14 @@ from pickeval.lake.images import ImageLocation, SceneImageIndex, SceneImages, in
 from pickeval.lake.layout import Partition, PartitionValueError, encode_value
 from pickeval.lake.lock import lake_lock
 from pickeval.lake.manifest import Manifest, ManifestEntry, SourceStatus, content_hash
-from pickeval.lake.parquet import DamagedFileError, PartWriter, WriteLayout, read_file, write_atomic
+from pickeval.lake.parquet import (
+    DamagedFileError,
+    LakeWriteError,
+    PartWriter,
+    WriteLayout,
+    read_file,
+    write_atomic,
+)
 from pickeval.lake.reader import MissingColumnError
 from pickeval.lake.store import Lake
 
@@ -21,6 +28,7 @@ __all__ = [
     "DamagedFileError",
     "ImageLocation",
     "Lake",
+    "LakeWriteError",
     "Manifest",
     "ManifestEntry",
     "MissingColumnError",

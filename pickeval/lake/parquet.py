@@ -76,13 +76,23 @@ def table_layout(table: str) -> WriteLayout:
     return WriteLayout(TABLE_ROW_GROUP, compression_level=1)
 
 
+class LakeWriteError(LakeError):
+    """A lake file cannot be written (disk full, permissions); nothing half-written is left."""
+
+
 def write_atomic(rows: pa.Table, path: Path, layout: WriteLayout) -> None:
-    """Write ``rows`` to ``path`` through a hidden temporary file and a rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Write ``rows`` to ``path`` through a hidden temporary file and a rename (`LakeWriteError`)."""
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         pq.write_table(rows, tmp, row_group_size=layout.row_group_size, **layout.options(rows.column_names))
         tmp.replace(path)
+    except OSError as err:
+        msg = (
+            f"{path}: cannot be written ({err.strerror or err}); the lake keeps its last committed "
+            "state: free space (or fix permissions) and run again"
+        )
+        raise LakeWriteError(msg) from err
     finally:
         tmp.unlink(missing_ok=True)
 
