@@ -194,7 +194,7 @@ def test_failed_write_leaves_no_file(lake: Path, monkeypatch: pytest.MonkeyPatch
         raise OSError("disk full")
 
     monkeypatch.setattr("pickeval.lake.parquet.pq.write_table", write_then_fail)
-    with pytest.raises(LakeError, match="cannot be written .disk full.*run again"):
+    with pytest.raises(LakeError, match=r"cannot be written \(disk full\).*run again"):
         run_features(lake, replace(CONFIG, compute_crops=False))
     assert not (lake / "features").exists() or not any(p.is_file() for p in (lake / "features").rglob("*"))
 
