@@ -2,13 +2,15 @@
 source replaced by a damaged copy (items 3-5 of the review).
 
 Guarantees:
-- the same scene from two sources (two recorders, a truncated copy beside the full file) is kept once,
+- the same scene from two sources (two recorders, a truncated copy beside the full file, a split file
+  ingested alone and later its bag) is kept once,
   from the first source committed; the others quarantine it as a duplicate, with real sub-second
   stamps, and every later source is still ingested;
 - a replacement commits the new rows before the old ones leave: killed at any point, the lake shows
   one whole version, and after the original file is restored a rerun brings back all its rows;
 - a damaged read never replaces more rows with fewer unless ``--force``: the good rows stay and the
-  damaged file is recorded as ``held``.
+  damaged file is recorded as ``held``;
+- a full disk fails the source with one line, the lake keeps what it had, and the next run reads it.
 """
 
 from __future__ import annotations
@@ -37,7 +39,8 @@ def _scenes(lake: Path) -> set[str]:
 
 
 def _count(lake: Path, table: str) -> int:
-    return Lake(lake).table(table).num_rows
+    rows: int = Lake(lake).table(table).num_rows
+    return rows
 
 
 def test_the_same_scenes_from_two_recorders_are_kept_once(tmp_path: Path) -> None:
@@ -147,3 +150,52 @@ def test_a_damaged_copy_does_not_replace_the_good_rows(tmp_path: Path) -> None:
     assert forced.status == "partial"
     assert 0 < len(_scenes(lake)) < len(good)
     assert SUPERSEDED in {e.status for e in Manifest.load(lake).entries}
+
+
+def test_a_split_file_ingested_alone_and_later_its_bag(tmp_path: Path) -> None:
+    from pickeval.sim import fleet_configs, load_config, simulate_fleet
+
+    (config,) = fleet_configs([load_config("item-cell.toml")], cells=1)
+    simulate_fleet([config], tmp_path / "logs", scenes=8, split_size_mb=2.0)
+    (bag,) = (p for p in (tmp_path / "logs").rglob("metadata.yaml"))
+    pieces = sorted(bag.parent.glob("*.mcap"))
+    assert len(pieces) >= 2, "the bag was not split"
+    lake = tmp_path / "lake"
+    (alone,) = ingest_sources([pieces[0]], lake).results
+    assert alone.status in ("ok", "partial")
+    first = _scenes(lake)
+    assert 0 < len(first) < 8
+    (whole,) = ingest_sources([bag.parent], lake).results
+    assert whole.status in ("ok", "partial")
+    assert len(_scenes(lake)) == 8 and first <= _scenes(lake)
+    assert _count(lake, "picks") == 8
+    kinds = Lake(lake).table("quarantine", columns=["kind"])["kind"].to_pylist()
+    assert kinds.count("duplicate_scene") == len(first)
+
+
+def test_a_full_disk_fails_the_source_with_one_line_and_keeps_the_lake(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import errno
+
+    from pickeval.lake import parquet
+
+    logs, lake = tmp_path / "logs", tmp_path / "lake"
+    write_cell_log(logs / "a" / "bag", scenes=3, start_ns=STAMP)
+    ingest_sources([logs], lake, options=OPTIONS)
+    before = _scenes(lake)
+    write_cell_log(logs / "b" / "bag", scenes=3, start_ns=STAMP + 10**12)
+
+    def full(self: parquet.PartWriter, key: tuple[str, str, str]) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(parquet.PartWriter, "_write", full)
+    report = ingest_sources([logs], lake, options=OPTIONS)
+    by_status = sorted((r.status, r.message) for r in report.results)
+    assert by_status[0][0] == "failed" and "No space left on device" in by_status[0][1]
+    assert "\n" not in by_status[0][1]
+    assert _scenes(lake) == before
+    monkeypatch.undo()
+    again = ingest_sources([logs], lake, options=OPTIONS)  # space again: the failed source is read
+    assert sorted(r.status for r in again.results) == ["ok", "skipped"]
+    assert len(_scenes(lake)) == 6
