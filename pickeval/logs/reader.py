@@ -29,6 +29,7 @@ from pickeval.logs.raw import CorruptRecord, ReadLoss, StoragePart
 from pickeval.logs.ros1_stream import Ros1ScanPart
 from pickeval.logs.rosbags_stream import RosbagsPart
 from pickeval.logs.source import LogMessage, LogSource, TopicInfo, UnreadableLogError
+from pickeval.schemas.formats import LogFormat
 
 __all__ = [
     "LogMessage",
@@ -137,7 +138,13 @@ def _open_directory(detected: DetectedLog, max_chunk_bytes: int) -> LogSource:
         reasons = "; ".join(f"{loss.file.name if loss.file else ''}: {loss.reason}" for loss in losses)
         raise UnreadableLogError(path, f"no storage file of the bag can be read ({reasons})")
     kinds = {"mcap" if ".mcap" in p.suffixes else "sqlite3" for p in files}
-    fmt = "ros2-mcap" if kinds == {"mcap"} else "ros2-sqlite3" if kinds == {"sqlite3"} else "ros2-mixed"
+    fmt = (
+        LogFormat.ROS2_MCAP
+        if kinds == {"mcap"}
+        else LogFormat.ROS2_SQLITE3
+        if kinds == {"sqlite3"}
+        else LogFormat.ROS2_MIXED
+    )
     return LogSource(path, fmt, parts, storage_files=files, losses=losses, metadata=metadata, workdir=workdir)
 
 
@@ -163,11 +170,11 @@ def open_log(path: Path, *, max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES) -> L
     except OSError as err:
         raise UnreadableLogError(path, f"cannot be read: {err.strerror or err}") from err
     if detected.container == "ros1":
-        fmt = "ros1"
+        fmt = LogFormat.ROS1
     elif detected.container == "sqlite3":
-        fmt = "ros2-sqlite3"
+        fmt = LogFormat.ROS2_SQLITE3
     else:
-        fmt = "ros2-mcap" if mcap_profile(path) == "ros2" else "mcap"
+        fmt = LogFormat.ROS2_MCAP if mcap_profile(path) == "ros2" else LogFormat.MCAP
     if not part.channels and any(loss.kind in ("truncated", "unreadable_file") for loss in part.losses):
         reasons = "; ".join(loss.reason for loss in part.losses)
         raise UnreadableLogError(path, f"nothing could be recovered: {reasons}")

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 from pickeval.errors import LogReadError
 from pickeval.logs.msgtypes import shared_resolver
 from pickeval.logs.raw import CODEC_CDR, CODEC_JSON, CODEC_ROS1, Definition, ReadLoss, StoragePart
+from pickeval.schemas.formats import LogFormat
 
 if TYPE_CHECKING:
     from collections.abc import Collection, Iterator
@@ -94,10 +95,10 @@ class LogSource:
     def _count_source(self, metadata: BagMetadata | None) -> str | None:
         if metadata is not None:
             return "metadata.yaml"
-        if self.format == "ros1":
+        if self.format == LogFormat.ROS1:
             return "bag index"
         if all(c.expected_count is not None for p in self._parts for c in p.channels):
-            return "sqlite3 messages table" if self.format == "ros2-sqlite3" else "mcap summary"
+            return "sqlite3 messages table" if self.format == LogFormat.ROS2_SQLITE3 else "mcap summary"
         return None
 
     def _topics(self, metadata: BagMetadata | None) -> dict[str, TopicInfo]:

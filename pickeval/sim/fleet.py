@@ -14,6 +14,7 @@ import cv2
 
 from pickeval.engine import NULL_PROGRESS, Engine, Progress
 from pickeval.engine import run as run_tasks
+from pickeval.schemas.formats import LogFormat
 from pickeval.sim.cell import PickCell
 from pickeval.sim.logwriter import WrittenLog, write_cell_log
 
@@ -107,7 +108,7 @@ def simulate_fleet(
     out: Path,
     *,
     scenes: int,
-    fmt: str = "ros2-mcap",
+    fmt: str = LogFormat.ROS2_MCAP,
     split_size_mb: float = 512.0,
     workers: int = 1,
     engine: Engine = Engine.LOCAL,

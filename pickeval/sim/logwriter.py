@@ -18,6 +18,7 @@ from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
 from pickeval.errors import SimError
+from pickeval.schemas.formats import WRITABLE_FORMATS, LogFormat
 from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
 from pickeval.sim.bag_splits import adopt_split, merged_metadata, write_metadata
 from pickeval.sim.cell import NS, Scene
@@ -29,7 +30,7 @@ if TYPE_CHECKING:
 
     from pickeval.sim.config import CellConfig
 
-FORMATS = ("ros2-mcap", "ros2-sqlite3", "ros1")
+FORMATS = WRITABLE_FORMATS
 
 
 class LogWriterError(SimError):
@@ -51,16 +52,16 @@ class _Bag:
 
     def __init__(self, path: Path, fmt: str, cell_id: str) -> None:
         self.path = path
-        self.ros1 = fmt == "ros1"
+        self.ros1 = fmt == LogFormat.ROS1
         self.store = ros1_typestore() if self.ros1 else ros2_typestore()
         self.writer: Any
         if self.ros1:
             self.writer = Ros1Writer(path)
             self.writer.set_compression(Ros1Writer.CompressionFormat.LZ4)
         else:
-            plugin = StoragePlugin.MCAP if fmt == "ros2-mcap" else StoragePlugin.SQLITE3
+            plugin = StoragePlugin.MCAP if fmt == LogFormat.ROS2_MCAP else StoragePlugin.SQLITE3
             self.writer = Ros2Writer(path, version=9, storage_plugin=plugin)
-            if fmt == "ros2-mcap":
+            if fmt == LogFormat.ROS2_MCAP:
                 self.writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
             self.writer.set_custom_data("pickeval.cell_id", cell_id)
         self.writer.open()
@@ -96,7 +97,7 @@ class _SplitLog:
 
     def __init__(self, folder: Path, name: str, fmt: str, cell_id: str) -> None:
         self.fmt, self.cell_id, self.name = fmt, cell_id, name
-        self.ros1 = fmt == "ros1"
+        self.ros1 = fmt == LogFormat.ROS1
         self.root = folder if self.ros1 else folder / name
         if (folder / name).exists() or (folder / f"{name}_0.bag").exists():
             msg = f"{folder / name} exists already; choose an empty --out folder"
@@ -139,7 +140,7 @@ def write_cell_log(
     out: Path,
     *,
     config: CellConfig,
-    fmt: str = "ros2-mcap",
+    fmt: str = LogFormat.ROS2_MCAP,
     split_size_mb: float = 512.0,
     on_scene: Callable[[Scene], None] | None = None,
 ) -> WrittenLog:
