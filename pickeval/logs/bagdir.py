@@ -17,7 +17,7 @@ from ruamel.yaml.error import YAMLError
 
 from pickeval.errors import LogReadError
 from pickeval.logs.msgtypes import normalise_msgtype
-from pickeval.logs.raw import ReadLoss
+from pickeval.logs.raw import LossKind, ReadLoss
 
 
 class MetadataError(LogReadError):
@@ -143,7 +143,7 @@ def compare_files(directory: Path, metadata: BagMetadata, present: list[Path]) -
             lost = metadata.file_counts.get(name)
             losses.append(
                 ReadLoss(
-                    "metadata",
+                    LossKind.METADATA,
                     f"metadata.yaml lists {name}, which is missing from the bag directory"
                     + (f" ({lost} messages)" if lost is not None else ""),
                     messages_lost=lost,
@@ -154,7 +154,7 @@ def compare_files(directory: Path, metadata: BagMetadata, present: list[Path]) -
         if path.name not in metadata.files:
             losses.append(
                 ReadLoss(
-                    "metadata",
+                    LossKind.METADATA,
                     f"{path.name} is not listed in metadata.yaml; it is read as part of the bag",
                     messages_lost=0,
                     file=path,

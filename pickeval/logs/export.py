@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-from rosbags.typesys.base import Nodetype
+from rosbags.interfaces import Nodetype
 
 from pickeval.logs.reader import LogReadError, LogSource, ReadLoss, find_logs, open_log, search_logs
 from pickeval.schemas.lake import with_format_version

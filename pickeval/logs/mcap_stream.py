@@ -41,6 +41,7 @@ from pickeval.logs.raw import (
     ChannelInfo,
     CorruptRecord,
     Definition,
+    LossKind,
     RawMessage,
     ReadLoss,
     TruncatedRecord,
@@ -217,13 +218,15 @@ def _opcode_name(opcode: int) -> str:
 def _parse(opcode: int, body: bytes) -> Schema | Channel | Message | None:
     # The record parsers read from a stream over ``body`` alone: no length inside it reaches further.
     stream = _BodyStream(body)
+    # mcap's ``read`` methods carry no return annotations: the record's type is stated here.
+    record: Schema | Channel | Message | None = None
     if opcode == Opcode.SCHEMA:
-        return Schema.read(stream)
-    if opcode == Opcode.CHANNEL:
-        return Channel.read(stream)
-    if opcode == Opcode.MESSAGE:
-        return Message.read(stream, len(body))
-    return None
+        record = Schema.read(stream)
+    elif opcode == Opcode.CHANNEL:
+        record = Channel.read(stream)
+    elif opcode == Opcode.MESSAGE:
+        record = Message.read(stream, len(body))
+    return record
 
 
 def read_summary(path: Path, *, limit: int = DEFAULT_MAX_CHUNK_BYTES) -> tuple[Summary | None, str | None]:
@@ -310,7 +313,7 @@ class McapStreamPart:
             self._from_summary(summary)
         else:
             if unusable:
-                self.losses.append(ReadLoss("metadata", unusable, file=self.path))
+                self.losses.append(ReadLoss(LossKind.METADATA, unusable, file=self.path))
             self._prescan()
 
     def _from_summary(self, summary: Summary) -> None:
@@ -383,10 +386,12 @@ class McapStreamPart:
                     )
                 lost = 0 if data_complete else None
                 self.losses.append(
-                    ReadLoss("truncated", reason, offset=err.offset, messages_lost=lost, file=self.path)
+                    ReadLoss(
+                        LossKind.TRUNCATED, reason, offset=err.offset, messages_lost=lost, file=self.path
+                    )
                 )
             except McapError as err:
-                self.losses.append(ReadLoss("unreadable_file", str(err), offset=0, file=self.path))
+                self.losses.append(ReadLoss(LossKind.UNREADABLE_FILE, str(err), offset=0, file=self.path))
         if times:
             self.start_ns, self.end_ns = min(times), max(times)
         self.compression = ",".join(sorted(compressions - {""})) or None
@@ -417,7 +422,7 @@ class McapStreamPart:
                 else None
             )
             losses.append(
-                ReadLoss("unreadable_chunk", reason, offset=offset, messages_lost=lost, file=self.path)
+                ReadLoss(LossKind.UNREADABLE_CHUNK, reason, offset=offset, messages_lost=lost, file=self.path)
             )
             return None
         for item in inner:
@@ -459,7 +464,7 @@ class McapStreamPart:
         if len(head) < _RECORD_HEAD.size:
             losses.append(
                 ReadLoss(
-                    "unreadable_chunk",
+                    LossKind.UNREADABLE_CHUNK,
                     f"the index points at byte {offset}, past the end of the file ({size} bytes)",
                     offset=offset,
                     messages_lost=self._chunk_counts.get(offset),
@@ -474,7 +479,7 @@ class McapStreamPart:
         if len(body) < length or opcode not in (Opcode.CHUNK, Opcode.MESSAGE):
             losses.append(
                 ReadLoss(
-                    "unreadable_chunk",
+                    LossKind.UNREADABLE_CHUNK,
                     f"the index points at a {_opcode_name(opcode)} record of {length} bytes at byte "
                     f"{offset}, not a chunk within the file ({size} bytes)",
                     offset=offset,
@@ -493,7 +498,7 @@ class McapStreamPart:
         except CorruptRecord as err:
             losses.append(
                 ReadLoss(
-                    "undecodable",
+                    LossKind.UNDECODABLE,
                     f"compressed message at {m.log_time} ns in the chunk at byte {offset}: {err}",
                     offset=offset,
                     messages_lost=1,
@@ -519,7 +524,7 @@ class McapStreamPart:
                 if info is None:
                     losses.append(
                         ReadLoss(
-                            "undecodable",
+                            LossKind.UNDECODABLE,
                             f"message of unknown channel {m.channel_id}",
                             offset=block.key,
                             messages_lost=1,
@@ -547,6 +552,7 @@ class McapStreamPart:
 def _index_entries(body: bytes) -> int:
     if len(body) < _MESSAGE_INDEX_HEAD.size:
         return 0
+    length: int
     _, length = _MESSAGE_INDEX_HEAD.unpack_from(body)
     return min(length, len(body) - _MESSAGE_INDEX_HEAD.size) // 16
 

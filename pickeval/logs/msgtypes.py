@@ -12,8 +12,8 @@ import re
 from functools import cache, lru_cache
 from typing import TYPE_CHECKING, Any, cast
 
+from rosbags.interfaces import Nodetype
 from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg, get_typestore
-from rosbags.typesys.base import Nodetype
 
 from pickeval.logs.raw import CODEC_CDR, CODEC_ROS1, Definition
 from pickeval.schemas.typestore import ros1_typestore, ros2_typestore

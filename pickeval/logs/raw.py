@@ -7,6 +7,7 @@ these terms; :mod:`pickeval.logs.source` merges the backends and decodes the pay
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import TYPE_CHECKING, Any, Protocol
 
 from pickeval.errors import LogReadError
@@ -37,6 +38,18 @@ class CorruptRecord(LogReadError):
     """A record's bytes do not follow the format (bad field, bad magic, unsupported compression)."""
 
 
+class LossKind(StrEnum):
+    """What kind of loss a `ReadLoss` records (its text is also the ``kind`` of the quarantine row)."""
+
+    TRUNCATED = "truncated"  # the file ends inside a record
+    UNINDEXED = "unindexed"  # a ROS 1 bag without its index, read record by record
+    UNREADABLE_CHUNK = "unreadable_chunk"  # a chunk that cannot be read or inflated; the rest is read
+    UNDECODABLE = "undecodable"  # a message whose payload does not deserialise
+    COUNT_MISMATCH = "count_mismatch"  # the messages read differ from the file's own counts
+    METADATA = "metadata"  # bag metadata unusable or disagreeing with the storage files
+    UNREADABLE_FILE = "unreadable_file"  # a storage file of a bag that cannot be read at all
+
+
 @dataclass
 class ReadLoss:
     """Something that could not be read, or a count that disagrees with the file's own metadata.
@@ -46,7 +59,7 @@ class ReadLoss:
     ``metadata`` (bag metadata unusable or disagreeing with the storage files), ``unreadable_file``.
     """
 
-    kind: str
+    kind: LossKind
     reason: str
     offset: int | None = None
     messages_lost: int | None = None

@@ -25,7 +25,7 @@ from pickeval.logs.bounds import DEFAULT_MAX_CHUNK_BYTES
 from pickeval.logs.formats import DetectedLog, FormatError, LogSearch, detect, mcap_profile, search_logs
 from pickeval.logs.formats import find_logs as find_logs
 from pickeval.logs.mcap_stream import McapStreamPart
-from pickeval.logs.raw import CorruptRecord, ReadLoss, StoragePart
+from pickeval.logs.raw import CorruptRecord, LossKind, ReadLoss, StoragePart
 from pickeval.logs.ros1_stream import Ros1ScanPart
 from pickeval.logs.rosbags_stream import RosbagsPart
 from pickeval.logs.source import LogMessage, LogSource, TopicInfo, UnreadableLogError
@@ -62,9 +62,9 @@ def _ros1_part(path: Path) -> StoragePart:
         raise UnreadableLogError(
             path, f"ROS 1 bag cannot be read ({refusal}); scanning it failed: {err}"
         ) from err
-    if not any(loss.kind in ("truncated", "unindexed") for loss in part.losses):
+    if not any(loss.kind in (LossKind.TRUNCATED, LossKind.UNINDEXED) for loss in part.losses):
         part.losses.append(
-            ReadLoss("metadata", f"bag index unusable ({refusal}); read by scanning", file=path)
+            ReadLoss(LossKind.METADATA, f"bag index unusable ({refusal}); read by scanning", file=path)
         )
     return part
 
@@ -103,7 +103,9 @@ def _open_directory(detected: DetectedLog, max_chunk_bytes: int) -> LogSource:
         except MetadataError as err:
             losses.append(
                 ReadLoss(
-                    "metadata", f"{err}; the storage files are read without it", file=detected.metadata_file
+                    LossKind.METADATA,
+                    f"{err}; the storage files are read without it",
+                    file=detected.metadata_file,
                 )
             )
     files = detected.storage_files
@@ -129,7 +131,10 @@ def _open_directory(detected: DetectedLog, max_chunk_bytes: int) -> LogSource:
             except UnreadableLogError as err:
                 losses.append(
                     ReadLoss(
-                        "unreadable_file", err.reason, messages_lost=_file_count(metadata, file), file=file
+                        LossKind.UNREADABLE_FILE,
+                        err.reason,
+                        messages_lost=_file_count(metadata, file),
+                        file=file,
                     )
                 )
     except OSError as err:
@@ -175,7 +180,9 @@ def open_log(path: Path, *, max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES) -> L
         fmt = LogFormat.ROS2_SQLITE3
     else:
         fmt = LogFormat.ROS2_MCAP if mcap_profile(path) == "ros2" else LogFormat.MCAP
-    if not part.channels and any(loss.kind in ("truncated", "unreadable_file") for loss in part.losses):
+    if not part.channels and any(
+        loss.kind in (LossKind.TRUNCATED, LossKind.UNREADABLE_FILE) for loss in part.losses
+    ):
         reasons = "; ".join(loss.reason for loss in part.losses)
         raise UnreadableLogError(path, f"nothing could be recovered: {reasons}")
     return LogSource(path, fmt, [part], storage_files=[path], losses=[])

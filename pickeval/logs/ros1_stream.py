@@ -26,6 +26,7 @@ from pickeval.logs.raw import (
     ChannelInfo,
     CorruptRecord,
     Definition,
+    LossKind,
     RawMessage,
     ReadLoss,
     TruncatedRecord,
@@ -221,7 +222,7 @@ class Ros1ScanPart:
                         except (CorruptRecord, OSError, ValueError, RuntimeError) as err:
                             self.losses.append(
                                 ReadLoss(
-                                    "unreadable_chunk",
+                                    LossKind.UNREADABLE_CHUNK,
                                     f"chunk at byte {record.offset}: {err}",
                                     offset=record.offset,
                                     file=self.path,
@@ -259,7 +260,7 @@ class Ros1ScanPart:
                     reason = f"{err}; recovered the {chunks_read}{total} complete chunks before it{recovered}"
                 self.losses.append(
                     ReadLoss(
-                        "truncated",
+                        LossKind.TRUNCATED,
                         reason,
                         offset=err.offset,
                         messages_lost=0 if every_chunk else None,
@@ -268,12 +269,12 @@ class Ros1ScanPart:
                 )
             except CorruptRecord as err:
                 self.losses.append(
-                    ReadLoss("unreadable_chunk", f"{err}; stopped reading there", file=self.path)
+                    ReadLoss(LossKind.UNREADABLE_CHUNK, f"{err}; stopped reading there", file=self.path)
                 )
-        if index_pos == 0 and not any(loss.kind == "truncated" for loss in self.losses):
+        if index_pos == 0 and not any(loss.kind == LossKind.TRUNCATED for loss in self.losses):
             self.losses.append(
                 ReadLoss(
-                    "unindexed",
+                    LossKind.UNINDEXED,
                     "bag has no index (the recording was not closed); read by scanning its records, "
                     "messages written after the last complete chunk are missing",
                     file=self.path,
@@ -323,7 +324,7 @@ class Ros1ScanPart:
                 if conn is None:
                     losses.append(
                         ReadLoss(
-                            "undecodable",
+                            LossKind.UNDECODABLE,
                             f"message of unknown connection {conn_id}",
                             offset=block.key,
                             messages_lost=1,

@@ -23,6 +23,7 @@ from pickeval.logs.raw import (
     ChannelInfo,
     CorruptRecord,
     Definition,
+    LossKind,
     RawMessage,
     ReadLoss,
 )
@@ -107,7 +108,7 @@ class RosbagsPart:
                     except CorruptRecord as err:
                         losses.append(
                             ReadLoss(
-                                "undecodable",
+                                LossKind.UNDECODABLE,
                                 f"compressed message at {timestamp} ns on {connection.topic}: {err}",
                                 messages_lost=1,
                                 topic=connection.topic,
@@ -118,7 +119,9 @@ class RosbagsPart:
                 yield RawMessage(connection.topic, types[connection.id], timestamp, payload, None, codec)
         except Exception as err:  # a damaged file ends this file's read, not the log's
             losses.append(
-                ReadLoss("unreadable_chunk", f"reading stopped: {type(err).__name__}: {err}", file=self.path)
+                ReadLoss(
+                    LossKind.UNREADABLE_CHUNK, f"reading stopped: {type(err).__name__}: {err}", file=self.path
+                )
             )
 
     def close(self) -> None:

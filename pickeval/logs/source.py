@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from pickeval.errors import LogReadError
 from pickeval.logs.msgtypes import shared_resolver
-from pickeval.logs.raw import CODEC_CDR, CODEC_JSON, CODEC_ROS1, Definition, ReadLoss, StoragePart
+from pickeval.logs.raw import CODEC_CDR, CODEC_JSON, CODEC_ROS1, Definition, LossKind, ReadLoss, StoragePart
 from pickeval.schemas.formats import LogFormat
 
 if TYPE_CHECKING:
@@ -141,7 +141,7 @@ class LogSource:
                     self._extend_losses(
                         [
                             ReadLoss(
-                                "metadata",
+                                LossKind.METADATA,
                                 f"metadata.yaml counts {count} messages on {topic}, the storage files' "
                                 f"own summaries {stored}",
                                 topic=topic,
@@ -205,7 +205,7 @@ class LogSource:
                     except Exception as err:  # one bad payload must not end the read
                         found.append(
                             ReadLoss(
-                                "undecodable",
+                                LossKind.UNDECODABLE,
                                 f"{raw.msgtype} message at {raw.log_time_ns} ns does not deserialise: {err}",
                                 offset=raw.offset,
                                 messages_lost=1,
@@ -236,7 +236,7 @@ class LogSource:
                     f"{topic}: read {got} messages, the {self.count_source} lists only {info.expected_count}"
                 )
                 lost = 0
-            mismatches.append(ReadLoss("count_mismatch", reason, messages_lost=lost, topic=topic))
+            mismatches.append(ReadLoss(LossKind.COUNT_MISMATCH, reason, messages_lost=lost, topic=topic))
         self._extend_losses(mismatches)
 
     def read_counts(self) -> dict[str, int]:
