@@ -6,7 +6,8 @@ from typing import TYPE_CHECKING
 
 from typer.testing import CliRunner
 
-from pickeval.cli import EXIT_USAGE, app
+from pickeval.cli import app
+from pickeval.errors import EXIT_USAGE
 from pickeval.lake import Lake
 
 if TYPE_CHECKING:

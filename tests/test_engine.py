@@ -7,12 +7,16 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import pytest
 
 from pickeval import engine
 from pickeval.engine import NULL_PROGRESS, Engine, Progress
 from pickeval.errors import EngineError
+
+if TYPE_CHECKING:
+    from collections.abc import Generator
 
 
 @dataclass
@@ -109,7 +113,9 @@ def _alive(pid: int) -> bool:
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
 def test_stopping_early_kills_the_running_workers(tmp_path: Path) -> None:
     tasks = [(i, str(tmp_path)) for i in range(4)]
-    results = engine.run(sleeping, tasks, workers=2)
+    # engine.run is declared to return an Iterator; what it returns is a generator, whose close() is
+    # what this test exercises.
+    results = cast("Generator[int, None, None]", engine.run(sleeping, tasks, workers=2))
     assert next(results) == 0
     deadline = time.monotonic() + 10
     while len(list(tmp_path.glob("*.pid"))) < 2 and time.monotonic() < deadline:

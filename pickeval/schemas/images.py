@@ -61,11 +61,14 @@ def encode_image(array: np.ndarray, *, codec: str = DEFAULT_CODEC) -> bytes:
     header = _HEADER.pack(_MAGIC[codec], _DTYPE_CODES[dtype], channels, height, width)
     # Both compressors read the array's buffer in place: no copy of the pixels before compressing.
     data = np.ascontiguousarray(array)
+    compressed: bytes
     if codec == "zstd1":
-        return header + _compressor.compress(data.data)
+        compressed = _compressor.compress(data.data)
+        return header + compressed
     if codec == "lz4":
         # The header already gives the decoded size, so the block does not store it again.
-        return header + lz4.block.compress(data.data, mode="default", store_size=False)
+        compressed = lz4.block.compress(data.data, mode="default", store_size=False)
+        return header + compressed
     if dtype == np.float32:
         msg = "png cannot hold float32 images; use codec 'zstd1' or 'lz4'"
         raise ValueError(msg)

@@ -9,6 +9,7 @@ rasterised on the image grid at ``metres_per_pixel``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -133,7 +134,7 @@ def _rasterise(item: Item, mpp: float) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 # Per class: shape, size ranges (m), density or mass range, hidden property ranges, look.
 # Values are plausible for retail items; the "packages" variant scales some of them (see _PACKAGE_TWEAKS).
-_CLASS_SPECS: dict[str, dict] = {
+_CLASS_SPECS: dict[str, dict[str, Any]] = {
     "box": dict(
         shape="box",
         length=(0.08, 0.26),
@@ -263,7 +264,7 @@ _CLASS_SPECS: dict[str, dict] = {
 }
 
 # Parcels: bigger, heavier, looser film, padded mailers; a harder mix than retail items.
-_PACKAGE_TWEAKS: dict[str, dict] = {
+_PACKAGE_TWEAKS: dict[str, dict[str, Any]] = {
     "box": dict(
         length=(0.12, 0.32),
         width=(0.10, 0.24),

@@ -11,4 +11,5 @@ def sample_nearest(image: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarra
     # np.minimum/np.maximum rather than np.clip: the lookups are small and np.clip's overhead dominates.
     ui = np.minimum(np.maximum(np.rint(u), 0), w - 1).astype(np.intp)
     vi = np.minimum(np.maximum(np.rint(v), 0), h - 1).astype(np.intp)
-    return image[vi, ui]
+    picked: np.ndarray = image[vi, ui]
+    return picked

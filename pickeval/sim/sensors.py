@@ -105,7 +105,8 @@ def render_rgb(
     for c in range(3):
         cv2.randn(sensor, np.zeros(1), np.full(1, noise.rgb_sigma))
         channels.append(cv2.convertScaleAbs(per_pixel(c) * shade + common + sensor))
-    return cv2.merge(channels)
+    frame: np.ndarray = cv2.merge(channels)
+    return frame
 
 
 def render_depth(

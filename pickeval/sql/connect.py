@@ -173,4 +173,5 @@ def export_query(lake: Path | str, query: str, out: Path) -> int:
     except OSError as err:
         msg = f"{out}: cannot be written ({err.strerror or err})"
         raise LakeError(msg) from err
-    return table.num_rows
+    rows: int = table.num_rows
+    return rows

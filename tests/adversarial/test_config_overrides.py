@@ -7,7 +7,8 @@ from typing import TYPE_CHECKING
 import pytest
 from typer.testing import CliRunner
 
-from pickeval.cli import EXIT_USAGE, app
+from pickeval.cli import app
+from pickeval.errors import EXIT_USAGE
 
 if TYPE_CHECKING:
     from pathlib import Path

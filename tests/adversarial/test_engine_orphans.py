@@ -19,10 +19,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import pytest
-from pickeval.lake.layout import STAGING
 
 from pickeval import engine
-from pickeval.lake.manifest import MANIFEST_FILE
+from pickeval.lake.layout import MANIFEST_FILE, STAGING
 from tests.support.cell_logs import write_cell_log
 
 if TYPE_CHECKING:

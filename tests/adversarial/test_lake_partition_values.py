@@ -76,6 +76,7 @@ def test_every_reader_sees_the_original_id_and_nothing_leaves_the_lake(tmp_path:
     assert set(dataset.to_table(columns=["cell_id"])["cell_id"].to_pylist()) == {cell_id}
     glob = str(lake / "picks" / "*" / "*" / "*.parquet")
     rows = duckdb.sql(f"SELECT DISTINCT cell_id FROM read_parquet('{glob}', hive_partitioning = true)")
+    assert rows is not None  # a SELECT always yields a relation
     assert rows.fetchall() == [(cell_id,)]
     # a rerun finds the source in the lake
     again = ingest_sources([tmp_path / "logs"], lake, options=OPTIONS)

@@ -7,7 +7,8 @@ from typing import TYPE_CHECKING
 import pyarrow.dataset as ds
 from typer.testing import CliRunner
 
-from pickeval.cli import EXIT_FAILED, EXIT_USAGE, app
+from pickeval.cli import app
+from pickeval.errors import EXIT_FAILED, EXIT_USAGE
 
 from ._scenes import standard_scenes, write_lake
 

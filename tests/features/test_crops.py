@@ -11,6 +11,7 @@ from pickeval.features.crops import (
     CUP_VALUE,
     PICK_VALUE,
     CropWindow,
+    NativeSample,
     crop_nearest,
     global_window,
     make_crops,
@@ -19,10 +20,10 @@ from pickeval.features.crops import (
 from pickeval.features.scene import SceneContext
 from pickeval.schemas.images import decode_image
 
-from ._scenes import HEIGHT, WIDTH, adjacent_boxes, flat_box, observation, pick
+from ._scenes import HEIGHT, WIDTH, SceneSpec, adjacent_boxes, flat_box, observation, pick
 
 
-def _sample(spec=None):  # type: ignore[no-untyped-def]
+def _sample(spec: SceneSpec | None = None) -> NativeSample:
     spec = spec or flat_box()
     sample = native_sample(pick(spec), observation(spec))
     assert not isinstance(sample, str)
@@ -77,6 +78,7 @@ def test_all_modalities_share_the_window() -> None:
     on_box2 = ids == 2
     assert np.all(crops.depth[on_box2] == 880)
     # Deep inside each box, the RGB crop shows that box's colour.
+    assert sample.rgb is not None
     for u, v in ((330, 250), (240, 250)):
         cu, cv = window.to_crop(u, v, 128)
         assert np.array_equal(crops.rgb[round(cv), round(cu)], sample.rgb[v, u])

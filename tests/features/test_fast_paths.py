@@ -16,9 +16,9 @@ from pickeval.lake.images import blob_buffers
 def test_median_equals_numpy(size: int) -> None:
     rng = np.random.default_rng(size)
     for dtype in (np.float32, np.float64, np.uint16):
-        values = (rng.normal(100.0, 20.0, size) if dtype != np.uint16 else rng.integers(0, 900, size)).astype(
-            dtype
-        )
+        values: np.ndarray = (
+            rng.normal(100.0, 20.0, size) if dtype != np.uint16 else rng.integers(0, 900, size)
+        ).astype(dtype)
         assert median(values) == float(np.median(values))
 
 

@@ -18,7 +18,10 @@ CONFIG = FeatureConfig(crop_size=64, padding_px=10)
 
 
 def _rows(lake: Path, table: str) -> list[dict[str, Any]]:
-    return ds.dataset(lake / table, format="parquet", partitioning="hive").to_table().to_pylist()
+    rows: list[dict[str, Any]] = (
+        ds.dataset(lake / table, format="parquet", partitioning="hive").to_table().to_pylist()
+    )
+    return rows
 
 
 def test_features_follow_the_ingested_picks(tmp_path: Path) -> None:

@@ -21,7 +21,8 @@ CONFIG = FeatureConfig(crop_size=96)
 
 def _rows(lake: Path, table: str) -> list[dict[str, Any]]:
     dataset = ds.dataset(lake / table, format="parquet", partitioning="hive")
-    return dataset.to_table(columns=["pick_id"]).to_pylist()
+    rows: list[dict[str, Any]] = dataset.to_table(columns=["pick_id"]).to_pylist()
+    return rows
 
 
 @pytest.mark.slow

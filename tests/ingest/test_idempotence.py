@@ -26,7 +26,8 @@ def _files(lake: Path) -> dict[str, int]:
 
 
 def _count(lake: Path, table: str) -> int:
-    return Lake(lake).table(table).num_rows
+    rows: int = Lake(lake).table(table).num_rows
+    return rows
 
 
 def test_the_same_sources_twice_add_nothing(tmp_path: Path) -> None:

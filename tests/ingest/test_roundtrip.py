@@ -114,7 +114,8 @@ def _bare(paths: list[Path]) -> dict[str, Any]:
         topics = ("/camera/color/image_raw", "/picking/candidates", "/picking/attempt", "/picking/outcome")
         wanted = [c for c in reader.connections if c.topic in topics]
         for connection, _, raw in reader.messages(connections=wanted):
-            msg = reader.deserialize(raw, connection.msgtype)
+            # rosbags builds its message classes at run time: their fields are not known statically.
+            msg: Any = reader.deserialize(raw, connection.msgtype)
             if connection.topic == "/camera/color/image_raw":
                 stamps.add(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
             elif connection.topic == "/picking/candidates":

@@ -8,8 +8,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from pickeval.errors import LakeError
+from pickeval.lake.layout import MANIFEST_FILE
 from pickeval.lake.manifest import (
-    MANIFEST_FILE,
     Manifest,
     ManifestEntry,
     content_hash,

@@ -20,6 +20,9 @@ from tests.support.cell_logs import any_size_map, write_cell_log
 if TYPE_CHECKING:
     from pathlib import Path
 
+    # The ingested lake and the arrays logged per capture stamp.
+    LoggedLake = tuple[Path, dict[int, dict[str, np.ndarray]]]
+
 COLUMNS = ("rgb", "depth", "instances")
 
 
@@ -48,14 +51,14 @@ def test_scene_images_are_written_in_small_row_groups_with_the_format_version(tm
 
 
 @pytest.fixture(scope="module")
-def lake(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[int, dict[str, np.ndarray]]]:
+def lake(tmp_path_factory: pytest.TempPathFactory) -> LoggedLake:
     root = tmp_path_factory.mktemp("lake")
     log = write_cell_log(root / "logs" / "cell-a" / "bag", scenes=20, width=612, height=512)
     ingest_sources([root / "logs"], root / "lake", options=IngestOptions(topic_map=any_size_map()))
     return root / "lake", log.images
 
 
-def test_scene_images_load_the_logged_arrays(lake: tuple[Path, dict]) -> None:
+def test_scene_images_load_the_logged_arrays(lake: LoggedLake) -> None:
     path, images = lake
     stamp = sorted(images)[13]
     scene_id = scene_key("cell-t", stamp)
@@ -67,7 +70,7 @@ def test_scene_images_load_the_logged_arrays(lake: tuple[Path, dict]) -> None:
     assert Lake(path).scene_images().load(["0" * 16]) == {}
 
 
-def test_read_table_adds_partition_columns_and_skips_uncommitted_files(lake: tuple[Path, dict]) -> None:
+def test_read_table_adds_partition_columns_and_skips_uncommitted_files(lake: LoggedLake) -> None:
     path, images = lake
     scenes = Lake(path).table("scenes")
     assert scenes.num_rows == len(images)
@@ -77,12 +80,14 @@ def test_read_table_adds_partition_columns_and_skips_uncommitted_files(lake: tup
     assert committed_files(path, "scenes", committed=[]) == []  # no committed source: nothing read
 
 
-def test_duckdb_reads_the_lake_without_pickeval(lake: tuple[Path, dict]) -> None:
+def test_duckdb_reads_the_lake_without_pickeval(lake: LoggedLake) -> None:
     path, images = lake
-    rows = duckdb.sql(
+    relation = duckdb.sql(
         f"SELECT cell_id, date, count(*) AS n, sum(CASE WHEN label THEN 1 ELSE 0 END) AS ok "
         f"FROM read_parquet('{path}/picks/**/*.parquet', hive_partitioning = true) GROUP BY ALL"
-    ).fetchall()
+    )
+    assert relation is not None  # a SELECT always yields a relation
+    rows = relation.fetchall()
     # attempt i has outcome code i % 7; 0 is success. DuckDB types the date partition itself.
     expected = (
         "cell-t",
@@ -93,7 +98,7 @@ def test_duckdb_reads_the_lake_without_pickeval(lake: tuple[Path, dict]) -> None
     assert rows == [expected]
 
 
-def test_a_file_of_another_format_version_is_refused(lake: tuple[Path, dict], tmp_path: Path) -> None:
+def test_a_file_of_another_format_version_is_refused(lake: LoggedLake, tmp_path: Path) -> None:
     path, _ = lake
     (picks,) = part_files(path, "picks")
     table = pq.read_table(picks)
@@ -108,7 +113,7 @@ def test_a_file_of_another_format_version_is_refused(lake: tuple[Path, dict], tm
         picks.write_bytes(original)
 
 
-def test_a_scene_image_index_loads_scenes_one_by_one(lake: tuple[Path, dict]) -> None:
+def test_a_scene_image_index_loads_scenes_one_by_one(lake: LoggedLake) -> None:
     path, images = lake
     index = Lake(path).scene_images()
     assert "0" * 16 not in index
@@ -126,7 +131,7 @@ def _blob_codecs(lake: Path) -> tuple[set[str], dict[str, set[str]]]:
     return set(images["codec"].to_pylist()), columns
 
 
-def test_scene_images_get_a_codec_per_column(lake: tuple[Path, dict]) -> None:
+def test_scene_images_get_a_codec_per_column(lake: LoggedLake) -> None:
     path, _ = lake
     labels, columns = _blob_codecs(path)
     assert columns == {c: {AUTO_CODECS[c]} for c in COLUMNS}

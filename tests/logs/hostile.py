@@ -60,7 +60,7 @@ def write_chunked_mcap(
         for i in range(attempts):
             ns = START_NS + i * PERIOD_NS
             data = store.serialize_cdr(make_attempt(store, i, ns), ATTEMPT_TYPE)
-            writer.add_message(channel, log_time=ns, publish_time=ns, data=data)
+            writer.add_message(channel, log_time=ns, publish_time=ns, data=bytes(data))
             log.times.setdefault(ATTEMPT, []).append(ns)
             log.payloads.setdefault(ATTEMPT, []).append(i)
             if blob_bytes:
@@ -69,8 +69,8 @@ def write_chunked_mcap(
                     data=rng.integers(0, 256, blob_bytes, dtype=np.uint8),
                 )
                 payload = store.serialize_cdr(blob, BLOB_TYPE)
-                writer.add_message(blob_channel, log_time=ns + 1, publish_time=ns + 1, data=payload)
-        writer.finish()
+                writer.add_message(blob_channel, log_time=ns + 1, publish_time=ns + 1, data=bytes(payload))
+        writer.finish()  # type: ignore[no-untyped-call]  # mcap's Writer.finish has no annotations
     return log
 
 

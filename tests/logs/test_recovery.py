@@ -12,11 +12,13 @@ from tests.support.logs import ATTEMPT, IMAGE, storage_file, truncated_copy, wri
 if TYPE_CHECKING:
     from pathlib import Path
 
+    from pickeval.logs.raw import ReadLoss
+
 # 320x240 RGB frames are ~230 kB: 12 of them span three 1 MiB MCAP chunks and many small ROS 1 chunks.
 BIG: dict[str, Any] = {"images": 12, "width": 320, "height": 240}
 
 
-def _read(path: Path) -> tuple[int, list]:
+def _read(path: Path) -> tuple[int, list[ReadLoss]]:
     with open_log(path) as src:
         count = sum(1 for _ in src.messages())
         return count, list(src.losses)

@@ -104,10 +104,10 @@ def test_short_and_unknown_blobs() -> None:
     blob = b"jpeg" + encode_image(_instances(), codec="lz4")[4:]
     with pytest.raises(ImageCodecError, match="unknown codec magic b'jpeg'"):
         decode_image(blob)
-    blob = bytearray(encode_image(_instances(), codec="lz4"))
-    blob[4] = 9
+    damaged = bytearray(encode_image(_instances(), codec="lz4"))
+    damaged[4] = 9
     with pytest.raises(ImageCodecError, match="unknown dtype code 9"):
-        decode_image(bytes(blob))
+        decode_image(bytes(damaged))
 
 
 def test_zstd1_blobs_of_earlier_lakes_still_decode() -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -55,6 +57,7 @@ def test_a_candidate_array_round_trips(ros_version: int) -> None:
     )
     msg = t["pickeval_msgs/msg/PickCandidateArray"](header=header, cell_id="c", candidates=[candidate])
     name = "pickeval_msgs/msg/PickCandidateArray"
+    back: Any  # rosbags builds its message classes at run time: their fields are not known statically
     if ros_version == 1:
         back = store.deserialize_ros1(store.serialize_ros1(msg, name), name)
     else:

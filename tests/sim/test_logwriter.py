@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pytest
@@ -47,7 +47,7 @@ def test_topics_counts_and_images(tmp_path: Path, fmt: str) -> None:
         topics = {c.topic: c.msgtype for c in reader.connections}
         assert topics == TOPIC_TYPES
         counts: dict[str, int] = {}
-        images = {}
+        images: dict[str, Any] = {}  # rosbags' messages: classes built at run time
         for conn, _, raw in reader.messages():
             counts[conn.topic] = counts.get(conn.topic, 0) + 1
             if conn.msgtype == "sensor_msgs/msg/Image" and conn.topic not in images:
@@ -81,7 +81,7 @@ def test_mcap_opens_with_the_mcap_reader_with_zstd_chunks(tmp_path: Path) -> Non
 def test_contract_messages_link_scene_attempt_outcome(tmp_path: Path) -> None:
     paths = _write(tmp_path, "ros2-mcap")
     with AnyReader(paths, default_typestore=ros2_typestore()) as reader:
-        msgs: dict[str, list] = {}
+        msgs: dict[str, list[Any]] = {}  # rosbags' messages: classes built at run time
         for conn, _, raw in reader.messages():
             if conn.topic.startswith(("/picking", "/perception/segments", "/camera/color/image")):
                 msgs.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))

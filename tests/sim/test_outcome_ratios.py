@@ -18,10 +18,10 @@ import pytest
 
 from pickeval.schemas.outcomes import OUTCOME_NAMES
 from pickeval.sim.cell import PickCell
-from pickeval.sim.config import load_config
+from pickeval.sim.config import Policy, load_config
 
 SCENES = 700
-SETTINGS = {
+SETTINGS: dict[str, tuple[str, Policy, float]] = {
     "item-standard": ("item-cell.toml", "standard", 1 / 12),
     "item-random": ("item-cell.toml", "random", 1 / 5),
     "package-standard": ("package-cell.toml", "standard", 1 / 3),

@@ -28,7 +28,7 @@ def test_cup_over_an_edge_leaks() -> None:
     cup_x_px = 0.045 / MPP
     truth, items = tote(item(1, u=CX - half_length_px + cup_x_px, v=CY))
     physics = pick(truth, items, 1, u=CX, v=CY)
-    by_x = {round(x, 3): [] for x, _ in CONFIG.gripper.cups}
+    by_x: dict[float, list[float]] = {round(x, 3): [] for x, _ in CONFIG.gripper.cups}
     for (x, _), cup in zip(CONFIG.gripper.cups, physics.cups, strict=True):
         by_x[round(x, 3)].append(cup.seal)
     assert max(by_x[0.045]) < 0.2  # ring straddles the edge: leaks

@@ -206,7 +206,7 @@ def write_json_mcap(path: Path, *, messages: int = 5, chunk_size: int = 1024 * 1
             writer.add_message(proto_channel, log_time=ns + 1, publish_time=ns + 1, data=bytes([8, i]))
             log.payloads.setdefault(JSON_TOPIC, []).append(payload)
             log.payloads.setdefault(PROTO_TOPIC, []).append(bytes([8, i]))
-        writer.finish()
+        writer.finish()  # type: ignore[no-untyped-call]  # mcap's Writer.finish has no annotations
     log.counts = {JSON_TOPIC: messages, PROTO_TOPIC: messages}
     return log
 
