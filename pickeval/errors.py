@@ -11,6 +11,7 @@ anything else escaping pickeval is a bug. The families say who has to act:
 - `DecodeError`: a message of the log contract holds values pickeval cannot turn into rows.
 - `EngineError`: the executor cannot run (an unknown engine, Ray missing).
 - `SimError`: the synthetic cell cannot write its logs.
+- `ModelError`: a model or checkpoint cannot be used (tampered, another format or feature set).
 
 The CLI maps the families to exit codes in one place (`EXIT_CODES`).
 """
@@ -30,6 +31,7 @@ __all__ = [
     "LakeError",
     "LakeLockedError",
     "LogReadError",
+    "ModelError",
     "PickevalError",
     "SimError",
     "exit_code",
@@ -80,6 +82,10 @@ class EngineError(PickevalError):
 
 class SimError(PickevalError):
     """The synthetic cell cannot write its logs."""
+
+
+class ModelError(PickevalError):
+    """A model cannot be trained, loaded or applied; the message names the checkpoint and the fix."""
 
 
 _EXIT_CODES: tuple[tuple[type[PickevalError], int], ...] = (

@@ -1,0 +1,64 @@
+"""The terminal summary of an evaluation run, as plain lines (the CLI prints them)."""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from pickeval.evaluate.run import EvaluationRun
+
+__all__ = ["summary_lines"]
+
+
+def _f(value: float | None, spec: str = ".3f") -> str:
+    return "n/a" if value is None or not math.isfinite(value) else format(value, spec)
+
+
+def _p(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.2g}"
+
+
+def summary_lines(run: EvaluationRun) -> list[str]:
+    """AUC with intervals per model, DeLong's p against the baseline, and the failure breakdown at the
+    baseline's operating acceptance."""
+    where = f"split {run.split} / {run.role}" if run.split else "all picks (no split)"
+    lines = [
+        f"evaluation {run.run_id} on {where}: {run.n} picks ({run.n_success} successes, {run.n_failure} "
+        f"failures), baseline {run.baseline.name}" + ("" if run.stored else " (already stored)"),
+        "",
+        f"{'model':<16} {'AUC':>6} {'DeLong 95%':>15} {'bootstrap 95%':>15} {'dAUC':>7} {'p (DeLong)':>10}",
+    ]
+    for model in run.models:
+        mid = model.model_id
+        d = run.metric(mid, "auc", method="delong")
+        b = run.metric(mid, "auc", method="scene_bootstrap")
+        diff, p = "", ""
+        if mid != run.baseline.model_id:
+            diff = _f(run.metric(mid, "auc_difference", method="delong_paired").value, "+.3f")
+            p = _p(run.metric(mid, "delong_p").value)
+        lines.append(
+            f"{model.name:<16} {_f(d.value):>6} {_f(d.low) + '-' + _f(d.high):>15} "
+            f"{_f(b.low) + '-' + _f(b.high):>15} {diff:>7} {p:>10}"
+        )
+    for mid, breakdown in run.breakdowns.items():
+        name = next(m.name for m in run.models if m.model_id == mid)
+        k = int(np.argmin(np.abs(breakdown.acceptance - run.acceptance)))
+        lines += [
+            "",
+            f"failures among accepted picks at {run.acceptance:.0%} acceptance, "
+            f"{name} vs {run.baseline.name}:",
+            f"  {'code':<14} {name[:10]:>10} {run.baseline.name[:10]:>10} {'change':>8} {'95% interval':>18}",
+        ]
+        for c, code in enumerate(breakdown.codes):
+            change = breakdown.relative_change
+            lines.append(
+                f"  {code:<14} {_f(breakdown.model_rate.estimate[k, c], '.2%'):>10} "
+                f"{_f(breakdown.baseline_rate.estimate[k, c], '.2%'):>10} "
+                f"{_f(change.estimate[k, c], '+.0%'):>8} "
+                f"{_f(change.low[k, c], '+.0%') + ' .. ' + _f(change.high[k, c], '+.0%'):>18}"
+            )
+    lines += [f"warning: {w}" for w in run.warnings]
+    return lines

@@ -1,0 +1,168 @@
+"""Checkpoint directories: weights in an open format and ``pickeval-model.json``, checked on load.
+
+``pickeval-model.json`` holds the model's kind, its config (TOML text from `dumps_toml`, read back by
+`loads_config`), feature set and crop set versions, the split it was trained on, the training-data
+fingerprint (the manifest's committed source ids), validation metrics, the pickeval version, the
+sha256 of every weight file and a content hash over all of that. Loading reads JSON and the weight
+format's own parser; nothing is unpickled and no code runs. A changed weight file or a changed field
+makes the hashes disagree, and the checkpoint is refused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pickeval import __version__
+from pickeval.errors import ModelError
+
+__all__ = [
+    "CHECKPOINT_FORMAT_VERSION",
+    "METADATA_FILE",
+    "CheckpointMeta",
+    "read_checkpoint",
+    "write_checkpoint",
+]
+
+METADATA_FILE = "pickeval-model.json"
+CHECKPOINT_FORMAT_VERSION = 1
+"""Bumped whenever pickeval-model.json changes incompatibly."""
+
+
+@dataclass(frozen=True)
+class CheckpointMeta:
+    kind: str
+    name: str
+    config_toml: str
+    feature_set_version: int | None
+    crop_set_version: int | None
+    split: str
+    training_sources: tuple[str, ...]
+    validation: dict[str, float]
+    files: dict[str, str] = field(default_factory=dict)  # weight file -> sha256
+    extra: dict[str, Any] = field(default_factory=dict)  # kind-specific facts (best iteration, ...)
+    pickeval_version: str = __version__
+    content_hash: str = ""
+
+    @property
+    def training_fingerprint(self) -> str:
+        return hashlib.sha256("\n".join(sorted(self.training_sources)).encode()).hexdigest()
+
+    def body(self) -> dict[str, Any]:
+        """Every field but the content hash, as stored."""
+        return {
+            "format_version": CHECKPOINT_FORMAT_VERSION,
+            "kind": self.kind,
+            "name": self.name,
+            "config": self.config_toml,
+            "feature_set_version": self.feature_set_version,
+            "crop_set_version": self.crop_set_version,
+            "split": self.split,
+            "training_data": {
+                "fingerprint": self.training_fingerprint,
+                "sources": sorted(self.training_sources),
+            },
+            "validation": self.validation,
+            "files": dict(sorted(self.files.items())),
+            "extra": self.extra,
+            "pickeval_version": self.pickeval_version,
+        }
+
+    def computed_hash(self) -> str:
+        canonical = json.dumps(self.body(), sort_keys=True, separators=(",", ":"), allow_nan=False)
+        return hashlib.sha256(canonical.encode()).hexdigest()
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as handle:
+        while chunk := handle.read(1 << 20):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def write_checkpoint(out: Path, meta: CheckpointMeta, weight_files: list[str]) -> CheckpointMeta:
+    """Hash the weight files already written in ``out`` and write ``pickeval-model.json`` last, so a
+    directory without it is an unfinished checkpoint. Returns the metadata with its hashes."""
+    files = {name: _sha256(out / name) for name in weight_files}
+    stamped = CheckpointMeta(**{**meta.__dict__, "files": files, "content_hash": ""})
+    final = CheckpointMeta(**{**stamped.__dict__, "content_hash": stamped.computed_hash()})
+    text = json.dumps({**final.body(), "content_hash": final.content_hash}, indent=2, allow_nan=False)
+    tmp = out / f".{METADATA_FILE}.tmp"
+    try:
+        tmp.write_text(text + "\n")
+        tmp.replace(out / METADATA_FILE)
+    except OSError as err:
+        msg = f"{out / METADATA_FILE}: cannot be written ({err.strerror or err})"
+        raise ModelError(msg) from err
+    return final
+
+
+def _field(data: dict[str, Any], name: str, kind: type | tuple[type, ...], where: Path) -> Any:
+    value = data.get(name)
+    if not isinstance(value, kind):
+        msg = f"{where}: field {name!r} is missing or not a {kind}; the checkpoint is damaged, retrain it"
+        raise ModelError(msg)
+    return value
+
+
+def read_checkpoint(path: Path | str) -> CheckpointMeta:
+    """The checked metadata of checkpoint directory ``path``: format version, every weight file's
+    sha256 and the content hash. `ModelError` naming the file and the fix otherwise."""
+    folder = Path(path)
+    meta_path = folder / METADATA_FILE
+    if not meta_path.is_file():
+        msg = f"{folder}: no {METADATA_FILE}; pass a checkpoint folder written by `pickeval train`"
+        raise ModelError(msg)
+    try:
+        data = json.loads(meta_path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        msg = f"{meta_path}: cannot be read as JSON ({err}); the checkpoint is damaged, retrain it"
+        raise ModelError(msg) from err
+    if not isinstance(data, dict):
+        msg = f"{meta_path}: not a JSON object; the checkpoint is damaged, retrain it"
+        raise ModelError(msg)
+    version = data.get("format_version")
+    if version != CHECKPOINT_FORMAT_VERSION:
+        msg = (
+            f"{meta_path}: checkpoint format_version {version!r}, this pickeval reads "
+            f"{CHECKPOINT_FORMAT_VERSION}; retrain the model with this pickeval (`pickeval train ...`) "
+            "or load it with the pickeval release that wrote it"
+        )
+        raise ModelError(msg)
+    training = _field(data, "training_data", dict, meta_path)
+    meta = CheckpointMeta(
+        kind=_field(data, "kind", str, meta_path),
+        name=_field(data, "name", str, meta_path),
+        config_toml=_field(data, "config", str, meta_path),
+        feature_set_version=data.get("feature_set_version"),
+        crop_set_version=data.get("crop_set_version"),
+        split=_field(data, "split", str, meta_path),
+        training_sources=tuple(_field(training, "sources", list, meta_path)),
+        validation=_field(data, "validation", dict, meta_path),
+        files=_field(data, "files", dict, meta_path),
+        extra=_field(data, "extra", dict, meta_path),
+        pickeval_version=_field(data, "pickeval_version", str, meta_path),
+        content_hash=_field(data, "content_hash", str, meta_path),
+    )
+    for name, expected in meta.files.items():
+        weight = folder / name
+        if Path(name).name != name or not weight.is_file():
+            msg = f"{weight}: weight file missing; the checkpoint is incomplete, retrain it"
+            raise ModelError(msg)
+        if _sha256(weight) != expected:
+            msg = (
+                f"{weight}: its sha256 differs from the one in {METADATA_FILE}; the weights were changed "
+                "after training. Refusing the checkpoint: retrain it or restore the original files"
+            )
+            raise ModelError(msg)
+    if meta.computed_hash() != meta.content_hash:
+        msg = (
+            f"{meta_path}: content hash mismatch, a field was changed after training. Refusing the "
+            "checkpoint: retrain it or restore the original file"
+        )
+        raise ModelError(msg)
+    return meta

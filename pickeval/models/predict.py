@@ -1,0 +1,124 @@
+"""Batch prediction into the ``predictions`` table, and naming models (checkpoint folder or built-in).
+
+`predict` scores the picks of the lake (or of one split) that the model has no prediction for yet and
+writes them one file per partition (``pred-<model_id[:16]>-<digest>.parquet``): re-running is a no-op,
+and picks arriving later are scored by the next run. A model's ``model_id`` is its checkpoint's content
+hash, so a retrained model never mixes with the old one's rows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from pickeval.errors import ModelError
+from pickeval.evaluate.storage import read_result, write_partitioned
+from pickeval.lake import Lake
+from pickeval.models.builtin import BUILTIN_MODELS
+from pickeval.models.checkpoint import read_checkpoint
+from pickeval.schemas.results import PREDICTIONS
+from pickeval.splits import read_split
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from pickeval.models.contract import Model
+
+__all__ = ["ModelRef", "PredictionReport", "load_model", "predict", "read_predictions"]
+
+ModelRef = str | Path
+
+
+@dataclass(frozen=True)
+class PredictionReport:
+    model_id: str
+    name: str
+    written: int  # picks scored by this call
+    up_to_date: int  # picks that had a prediction already
+    unscored: int  # picks the model cannot score (no features row of its feature set)
+
+    def lines(self) -> list[str]:
+        line = (
+            f"{self.name} ({self.model_id[:12]}): {self.written} predictions written, "
+            f"{self.up_to_date} up to date"
+        )
+        return [line + (f", {self.unscored} picks without inputs" if self.unscored else "")]
+
+
+def load_model(ref: ModelRef | Model) -> Model:
+    """A model by built-in name (``picker``, ``oracle``), checkpoint folder, or as it is."""
+    if not isinstance(ref, str | Path):
+        return ref
+    if isinstance(ref, str) and ref in BUILTIN_MODELS:
+        return BUILTIN_MODELS[ref]
+    folder = Path(ref)
+    if not folder.is_dir():
+        msg = f"model {str(ref)!r}: neither a built-in ({', '.join(BUILTIN_MODELS)}) nor a checkpoint folder"
+        raise ModelError(msg)
+    kind = read_checkpoint(folder).kind
+    if kind == "shallow":
+        from pickeval.models.shallow import ShallowModel
+
+        return ShallowModel.load(folder)
+    msg = f"{folder}: model kind {kind!r} is not known to this pickeval; upgrade pickeval"
+    raise ModelError(msg)
+
+
+def read_predictions(lake: Lake | Path | str, model_id: str) -> pa.Table:
+    store = lake if isinstance(lake, Lake) else Lake(lake)
+    return read_result(store, "predictions", filter=pc.field("model_id") == model_id)
+
+
+def predict(
+    lake: Lake | Path | str,
+    model: ModelRef | Model,
+    *,
+    split: str | None = None,
+    role: str | None = None,
+) -> PredictionReport:
+    """Score every pick of ``lake`` (or of ``split``, one ``role`` of it) not yet scored by ``model``."""
+    store = lake if isinstance(lake, Lake) else Lake(lake)
+    loaded = load_model(model)
+    info = loaded.info
+    with store.lock("pickeval predict"):
+        picks = store.table("picks", columns=["pick_id", "scene_id", "cell_id", "date"])
+        if split is not None:
+            members = read_split(store, split, role=role).column("pick_id")
+            picks = picks.filter(pc.is_in(picks["pick_id"], members))
+        done = read_predictions(store, info.model_id).column("pick_id")
+        todo = picks.filter(pc.invert(pc.is_in(picks["pick_id"], done)))
+        if todo.num_rows == 0:
+            return PredictionReport(info.model_id, info.name, 0, picks.num_rows, 0)
+        ids, scores = loaded.predict(store, todo.column("pick_id").to_pylist())
+        if info.score_kind == "probability" and scores.size and (scores.min() < 0 or scores.max() > 1):
+            msg = f"model {info.name}: scores outside [0, 1]; the checkpoint is broken, retrain it"
+            raise ModelError(msg)
+        scored = pa.table({"pick_id": pa.array(ids, pa.string()), "score": pa.array(scores, pa.float64())})
+        rows = todo.join(scored, "pick_id", join_type="inner")
+        n = rows.num_rows
+        rows = rows.append_column("model_id", pa.array([info.model_id] * n, pa.string()))
+        rows = rows.append_column("model_name", pa.array([info.name] * n, pa.string()))
+        rows = rows.append_column("model_kind", pa.array([info.kind] * n, pa.string()))
+        if n:
+            write_partitioned(
+                store,
+                "predictions",
+                rows.select(PREDICTIONS.names),
+                prefix=f"pred-{info.model_id[:16]}",
+                key="pick_id",
+            )
+    return PredictionReport(info.model_id, info.name, n, picks.num_rows - todo.num_rows, todo.num_rows - n)
+
+
+def scores_of(lake: Lake, model_id: str, pick_ids: Sequence[str]) -> dict[str, float]:
+    """Stored scores of ``model_id`` for ``pick_ids`` (those it has)."""
+    rows = read_predictions(lake, model_id)
+    rows = rows.filter(pc.is_in(rows["pick_id"], pa.array(list(pick_ids), pa.string())))
+    ids = rows.column("pick_id").to_pylist()
+    values = rows.column("score").to_numpy(zero_copy_only=False).astype(np.float64)
+    return dict(zip(ids, values.tolist(), strict=True))

@@ -1,0 +1,89 @@
+"""Arrow schemas of the tables that models and evaluations write: ``splits``, ``predictions``,
+``evaluations``.
+
+They live in the lake beside the ingest tables, hive-partitioned by ``cell_id`` and ``date`` like them,
+but no ingest writes them: their files are named ``split-*``, ``pred-*`` and ``eval-*`` (never
+``part-<hex>.parquet``), so the lake reads every one of their files as committed. An evaluation run
+spans cells, so its rows sit in the partition ``cell_id=_all`` and ``date`` = the day of the run.
+"""
+
+from __future__ import annotations
+
+import pyarrow as pa
+
+from pickeval.schemas.lake import PARTITION_COLUMNS, with_format_version
+
+__all__ = [
+    "ALL_CELLS",
+    "EVALUATIONS",
+    "PREDICTIONS",
+    "RESULT_TABLES",
+    "ROLES",
+    "SPLITS",
+    "result_file_schema",
+]
+
+ROLES: tuple[str, ...] = ("train", "validation", "test")
+ALL_CELLS = "_all"
+"""The ``cell_id`` partition of rows that span cells (evaluation runs)."""
+
+_PARTITION_FIELDS = [pa.field("cell_id", pa.string(), nullable=False), pa.field("date", pa.string())]
+
+SPLITS = pa.schema(
+    [
+        pa.field("split", pa.string(), nullable=False),
+        pa.field("pick_id", pa.string(), nullable=False),
+        pa.field("scene_id", pa.string(), nullable=False),
+        pa.field("role", pa.string(), nullable=False),  # train, validation or test
+        pa.field("group_key", pa.string()),  # what was hashed or compared: scene, block, day, cell
+        pa.field("rule", pa.string()),  # canonical JSON of the split rule (one per split)
+        *_PARTITION_FIELDS,
+    ]
+)
+
+PREDICTIONS = pa.schema(
+    [
+        pa.field("model_id", pa.string(), nullable=False),  # checkpoint content hash, or picker/oracle
+        pa.field("model_name", pa.string()),
+        pa.field("model_kind", pa.string()),  # picker, oracle, shallow, ...
+        pa.field("pick_id", pa.string(), nullable=False),
+        pa.field("scene_id", pa.string(), nullable=False),
+        pa.field("score", pa.float64(), nullable=False),  # probability of success (picker: its score)
+        *_PARTITION_FIELDS,
+    ]
+)
+
+EVALUATIONS = pa.schema(
+    [
+        pa.field("run_id", pa.string(), nullable=False),
+        pa.field("created_at", pa.timestamp("us", tz="UTC")),
+        pa.field("model_id", pa.string(), nullable=False),
+        pa.field("model_name", pa.string()),
+        pa.field("baseline_id", pa.string()),
+        pa.field("split", pa.string()),
+        pa.field("role", pa.string()),
+        pa.field("slice_column", pa.string()),  # '' for all picks of the run
+        pa.field("slice_value", pa.string()),
+        pa.field("metric", pa.string(), nullable=False),
+        pa.field("value", pa.float64()),
+        pa.field("low", pa.float64()),
+        pa.field("high", pa.float64()),
+        pa.field("n", pa.int64()),
+        pa.field("n_success", pa.int64()),
+        pa.field("n_failure", pa.int64()),
+        pa.field("method", pa.string()),
+        *_PARTITION_FIELDS,
+    ]
+)
+
+RESULT_TABLES: dict[str, pa.Schema] = {
+    "splits": SPLITS,
+    "predictions": PREDICTIONS,
+    "evaluations": EVALUATIONS,
+}
+
+
+def result_file_schema(table: str) -> pa.Schema:
+    """The schema of one Parquet file of ``table``: partition columns removed, format version set."""
+    schema = RESULT_TABLES[table]
+    return with_format_version(pa.schema([f for f in schema if f.name not in PARTITION_COLUMNS]))
