@@ -43,6 +43,7 @@ from pickeval.lake.parquet import open_file
 from pickeval.lake.store import Lake
 from pickeval.schemas.classes import SEMANTIC_CLASSES
 from pickeval.schemas.lake import PARTITION_COLUMNS, TABLES
+from pickeval.schemas.results import RESULT_TABLES
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -55,6 +56,9 @@ BASE_VIEWS: dict[str, tuple[str, pa.Schema]] = {
     "quarantine": ("quarantine", TABLES["quarantine"]),
     "features_all": ("features", FEATURES_SCHEMA),
     "crops_all": ("crops", CROPS_SCHEMA),
+    "predictions": ("predictions", RESULT_TABLES["predictions"]),
+    "splits": ("splits", RESULT_TABLES["splits"]),
+    "evaluations_all": ("evaluations", RESULT_TABLES["evaluations"]),
 }
 """View name -> (lake table folder, schema used when the folder holds no file yet)."""
 

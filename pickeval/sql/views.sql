@@ -29,3 +29,20 @@ SELECT
     w.* EXCLUDE (pick_id, scene_id, source_id, cell_id, date)
 FROM picks AS p
 JOIN crop_windows AS w USING (pick_id);
+
+-- Stored evaluation rows (`pickeval evaluate`): runs span cells, so the partition columns of their
+-- files (cell_id '_all', date = the day of the run) are left out; created_at says when.
+CREATE OR REPLACE VIEW evaluations AS
+SELECT * EXCLUDE (cell_id, date)
+FROM evaluations_all;
+
+-- One row per pick and model that scored it: the pick's outcome beside the model's score.
+CREATE OR REPLACE VIEW pick_predictions AS
+SELECT
+    p.pick_id, p.scene_id, p.cell_id, p.date, p.attempt_stamp, p.outcome, p.outcome_code, p.label,
+    c.class_name AS target_class,
+    r.model_id, r.model_name, r.model_kind, r.score
+FROM picks AS p
+JOIN predictions AS r USING (pick_id)
+LEFT JOIN features AS f USING (pick_id)
+LEFT JOIN semantic_classes AS c ON c.semantic_class = f.semantic_class;

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 
 import pytest
 
+from pickeval.evaluate.run import EvaluationOptions, EvaluationRun, evaluate_models
 from pickeval.lake import Lake
 from pickeval.models import ShallowConfig, train_shallow
 from pickeval.splits import make_split
@@ -48,3 +49,23 @@ def shallow_checkpoint(sim_lake: Path, tmp_path_factory: pytest.TempPathFactory)
 def lake_copy(sim_lake: Path, tmp_path: Path) -> Path:
     """A private copy of the base lake (without scene images), split and all."""
     return copy_lake(sim_lake, tmp_path / "lake", tables=(*COPIED, "splits"))
+
+
+@pytest.fixture(scope="session")
+def evaluated_lake(
+    sim_lake: Path, shallow_checkpoint: Path, tmp_path_factory: pytest.TempPathFactory
+) -> tuple[Path, EvaluationRun]:
+    """A copy of the base lake with predictions of shallow, picker and oracle and one stored run."""
+
+    def make() -> Path:
+        lake = copy_lake(sim_lake, tmp_path_factory.mktemp("evaluated") / "lake", tables=(*COPIED, "splits"))
+        _RUNS[str(lake)] = evaluate_models(
+            lake, [shallow_checkpoint, "oracle"], options=EvaluationOptions(n_replicates=200)
+        )
+        return lake
+
+    lake = shared("evaluated", make)
+    return lake, _RUNS[str(lake)]
+
+
+_RUNS: dict[str, EvaluationRun] = {}

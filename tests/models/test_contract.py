@@ -1,0 +1,83 @@
+"""No outcome-revealing column can enter a model: inputs come from an allow-list only."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from pickeval.errors import ConfigError, ModelError
+from pickeval.features.registry import FEATURE_NAMES
+from pickeval.lake import Lake
+from pickeval.models import (
+    INPUT_ALLOW_LIST,
+    OUTCOME_COLUMNS,
+    ShallowConfig,
+    ShallowModel,
+    check_inputs,
+    contract,
+    feature_matrix,
+)
+from pickeval.schemas.lake import PICKS, SIM_TRUTH
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+FORBIDDEN = (
+    "duration",
+    "outcome_stamp",
+    "lifted_instance_ids",
+    "outcome",
+    "outcome_code",
+    "label",
+    "p_success",
+)
+
+
+def test_every_outcome_revealing_column_is_forbidden() -> None:
+    assert set(FORBIDDEN) <= OUTCOME_COLUMNS
+    assert set(SIM_TRUTH.names) - {"pick_id", "attempt_id", "cell_id", "date"} <= OUTCOME_COLUMNS
+    assert not OUTCOME_COLUMNS & set(INPUT_ALLOW_LIST["features"])
+    # Nothing of the picks table but what the features restate is an input.
+    assert not set(PICKS.names) & set(INPUT_ALLOW_LIST["features"])
+
+
+@pytest.mark.parametrize("column", FORBIDDEN)
+def test_asking_for_a_revealing_column_is_refused(column: str) -> None:
+    with pytest.raises(ModelError, match="reveal the pick's outcome"):
+        check_inputs("features", [*FEATURE_NAMES[:3], column])
+    with pytest.raises(ConfigError, match="reveal the pick's outcome"):
+        ShallowConfig(features=(*FEATURE_NAMES[:3], column))
+
+
+def test_a_tampered_allow_list_still_refuses_revealing_columns(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(contract.INPUT_ALLOW_LIST, "features", (*FEATURE_NAMES, "duration"))
+    with pytest.raises(ModelError, match="duration"):
+        check_inputs("features", ["duration"])
+    with pytest.raises(ModelError, match="not a model input"):
+        check_inputs("picks", ["score"])
+
+
+def test_an_extra_duration_column_in_a_features_file_is_ignored(
+    lake_copy: Path, shallow_checkpoint: Path
+) -> None:
+    lake = Lake(lake_copy)
+    ids = lake.table("picks", columns=["pick_id"]).column(0).to_pylist()
+    model = ShallowModel.load(shallow_checkpoint)
+    _, clean = model.predict(lake, ids)
+    # Every features file gains the outcome-revealing column `duration`, filled with the truth.
+    picks = lake.table("picks", columns=["pick_id", "duration", "label"])
+    truth = dict(zip(picks["pick_id"].to_pylist(), picks["label"].to_pylist(), strict=True))
+    for path in lake.files("features"):
+        table = pq.read_table(path)
+        leak = pa.array([10.0 if truth[p] else -10.0 for p in table["pick_id"].to_pylist()], pa.float32())
+        pq.write_table(
+            table.append_column("duration", leak).replace_schema_metadata(table.schema.metadata), path
+        )
+    matrix = feature_matrix(lake, ids)
+    assert "duration" not in matrix.names and matrix.names == FEATURE_NAMES
+    _, tampered = model.predict(lake, ids)
+    np.testing.assert_array_equal(clean, tampered)
