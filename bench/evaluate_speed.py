@@ -63,9 +63,27 @@ def synthesise(n_picks: int, n_scenes: int, seed: int = 0) -> Predictions:
 
 
 def sql_auc_seconds(data: Predictions) -> float | None:
-    """The place for the timing of the same AUC computed in SQL (added separately; None until then)."""
-    del data
-    return None
+    """The model's AUC by the ``roc_auc`` SQL macro (pickeval/sql/macros.sql) on a DuckDB connection
+    holding the predictions as a table; checked against the Python AUC to 1e-12."""
+    import duckdb
+    import pyarrow as pa
+
+    from pickeval.sql.connect import _sql_text
+
+    # The macro as the lake's connection defines it (the other macros need the lake's views).
+    statements = _sql_text("macros.sql").split(";\n")
+    (macro,) = [s for s in statements if "CREATE OR REPLACE MACRO roc_auc(" in s]
+    con = duckdb.connect(":memory:")
+    con.execute(macro)
+    con.register("bench_predictions", pa.table({"label": data.success, "score": data.model}))
+    start = time.perf_counter()
+    ((auc, *_),) = con.sql("FROM roc_auc('bench_predictions', 'label', 'score')").fetchall()
+    seconds = time.perf_counter() - start
+    expected = roc_auc_score(data.success, data.model)
+    if abs(auc - expected) > 1e-12:
+        msg = f"SQL AUC {auc!r} differs from the Python AUC {expected!r}"
+        raise AssertionError(msg)
+    return seconds
 
 
 def sklearn_bootstrap_seconds(data: Predictions, n_replicates: int, seed: int) -> float:

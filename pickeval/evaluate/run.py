@@ -173,8 +173,10 @@ def _members(lake: Lake, split: str | None, role: str) -> list[str]:
     from pickeval.splits import read_split
 
     if split is None:
-        return lake.table("picks", columns=["pick_id"]).column("pick_id").to_pylist()
-    return read_split(lake, split, role=role).column("pick_id").to_pylist()
+        rows = lake.table("picks", columns=["pick_id"])
+    else:
+        rows = read_split(lake, split, role=role)
+    return [str(p) for p in rows.column("pick_id").to_pylist()]
 
 
 def _digest(payload: object) -> str:

@@ -89,7 +89,8 @@ def split_rule(lake: Lake | Path | str, name: str) -> SplitRule:
     if len(rules) != 1:
         msg = f"split {name!r} holds rows of {len(rules)} rules; remove its files and make it again"
         raise LakeError(msg)
-    return load_config(SplitRule, json.loads(rules.pop()), origin=f"split {name!r}")
+    data: dict[str, object] = json.loads(str(rules.pop()))
+    return load_config(SplitRule, data, origin=f"split {name!r}")
 
 
 def _new_picks(lake: Lake, known: set[str]) -> tuple[pa.Table, np.ndarray]:

@@ -1,0 +1,127 @@
+"""Evaluation runs: every metric of every model on the same picks, stored once, summarised."""
+
+from __future__ import annotations
+
+import os
+from typing import TYPE_CHECKING
+
+import pytest
+
+from pickeval.errors import ConfigError
+from pickeval.evaluate.run import EvaluationOptions, evaluate_models, read_run
+from pickeval.lake import Lake
+from pickeval.schemas.results import EVALUATIONS
+from tests.models.conftest import evaluated_lake, shallow_checkpoint, sim_lake  # noqa: F401  (fixtures)
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from pickeval.evaluate.run import EvaluationRun
+
+
+def test_a_run_holds_every_metric_for_every_model(evaluated_lake: tuple[Path, EvaluationRun]) -> None:  # noqa: F811
+    lake, run = evaluated_lake
+    assert run.stored and run.split == "default" and run.role == "test"
+    assert run.models[0].model_id == "picker" == run.baseline.model_id
+    kinds = {m.kind for m in run.models}
+    assert kinds == {"picker", "shallow", "oracle"}
+    metrics = {(r.model_id, r.metric, r.method) for r in run.rows if r.slice_column == ""}
+    for model in run.models:
+        mid = model.model_id
+        assert {
+            (mid, "auc", "delong"),
+            (mid, "auc", "scene_bootstrap"),
+            (mid, "average_precision", "point"),
+        } <= metrics
+        for point in ("at_baseline_acceptance", "at_fpr", "youden"):
+            for quantity in ("threshold", "tp", "fp", "tn", "fn", "failure_rate"):
+                assert (mid, f"{point}.{quantity}", "operating_point") in metrics
+        probability = model.score_kind == "probability"
+        assert ((mid, "brier", "point") in metrics) is probability  # the picker's score is no probability
+        if mid != "picker":
+            assert (mid, "delong_p", "delong_paired") in metrics
+            assert (mid, "auc_difference", "scene_bootstrap_paired") in metrics
+    columns = {r.slice_column for r in run.rows}
+    assert {"cell_id", "date", "semantic_class", "occlusion", "segment_size", "acceptance"} <= columns
+    too_small = [r for r in run.rows if r.method == "too_small"]
+    assert all(r.value is None and min(r.n_success, r.n_failure) < 10 for r in too_small)
+    auc = run.metric("picker", "auc", method="delong")
+    assert auc.low is not None and auc.high is not None and auc.low <= auc.value <= auc.high
+    assert auc.n == run.n == auc.n_success + auc.n_failure
+    at = run.metric(run.models[1].model_id, "at_baseline_acceptance.acceptance")
+    assert at.value is not None and at.value >= 0.8
+    stored = read_run(lake, run.run_id)
+    assert stored.num_rows == len(run.rows) and stored.schema.names == EVALUATIONS.names
+    assert set(stored.column("cell_id").to_pylist()) == {"_all"}
+
+
+def test_the_summary_names_auc_p_and_the_breakdown(evaluated_lake: tuple[Path, EvaluationRun]) -> None:  # noqa: F811
+    _, run = evaluated_lake
+    text = "\n".join(run.summary_lines())
+    assert "p (DeLong)" in text and "oracle" in text and "shallow" in text
+    assert "failures among accepted picks at 80% acceptance" in text and "mispick" in text
+    assert run.to_json()["rows"]
+
+
+def test_running_the_same_evaluation_again_writes_nothing(
+    evaluated_lake: tuple[Path, EvaluationRun],  # noqa: F811
+    shallow_checkpoint: Path,  # noqa: F811
+) -> None:
+    lake, run = evaluated_lake
+    files = sorted((lake / "evaluations").rglob("*.parquet"))
+    predictions = sorted((lake / "predictions").rglob("*.parquet"))
+    again = evaluate_models(lake, [shallow_checkpoint, "oracle"], options=EvaluationOptions(n_replicates=200))
+    assert again.run_id == run.run_id and not again.stored
+    assert sorted((lake / "evaluations").rglob("*.parquet")) == files
+    assert sorted((lake / "predictions").rglob("*.parquet")) == predictions
+
+
+def test_options_are_checked() -> None:
+    with pytest.raises(ConfigError, match="not both"):
+        EvaluationOptions(acceptance=0.5, baseline_threshold=0.3)
+    with pytest.raises(ConfigError, match="acceptance"):
+        EvaluationOptions(acceptance=1.5)
+
+
+def test_built_ins_alone_evaluate_all_picks_and_unknown_slices_are_refused(sim_lake: Path) -> None:  # noqa: F811
+    run = evaluate_models(
+        sim_lake, ["oracle"], options=EvaluationOptions(n_replicates=50, slices=()), store=False
+    )
+    assert run.role == "all" and run.n == Lake(sim_lake).table("picks", columns=["pick_id"]).num_rows
+    with pytest.raises(ConfigError, match="not a built-in slice"):
+        evaluate_models(
+            sim_lake, ["oracle"], options=EvaluationOptions(slices=("no_such_column",)), store=False
+        )
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(
+    not os.environ.get("PICKEVAL_LONG_TESTS"),
+    reason="simulates 3000 scenes (minutes); set PICKEVAL_LONG_TESTS=1",
+)
+def test_on_a_few_thousand_picks_the_shallow_model_out_ranks_the_picker(tmp_path: Path) -> None:
+    """What is honestly true on 2 x 1500 scenes of the item cell (seeds as configured, not searched):
+    the shallow model ranks better than the picker on both a scene and a block split, the oracle better
+    still; DeLong's p is below 0.01 on the block split's test picks (938 picks), and was 0.13 on the
+    scene split's smaller test role (445 picks), which is reported rather than asserted."""
+    from pickeval.models import train_shallow
+    from pickeval.splits import SplitRule, make_split
+    from tests.models._lake import build_lake
+
+    lake = build_lake(tmp_path, scenes=1500)
+    runs = {}
+    for name, rule in (("scenes", SplitRule()), ("blocks", SplitRule(strategy="block", block_minutes=60))):
+        make_split(lake, name=name, rule=rule)
+        train_shallow(lake, split=name, out=tmp_path / name)
+        runs[name] = evaluate_models(lake, [tmp_path / name, "oracle"], split=name)
+    for run in runs.values():
+        shallow = next(m.model_id for m in run.models if m.kind == "shallow")
+        aucs = {mid: run.metric(mid, "auc", method="delong").value for mid in ("picker", shallow, "oracle")}
+        assert aucs["picker"] < aucs[shallow] < aucs["oracle"]
+    blocks = runs["blocks"]
+    shallow = next(m.model_id for m in blocks.models if m.kind == "shallow")
+    assert blocks.metric(shallow, "delong_p").value < 0.01
+    mispick = blocks.metric(
+        shallow, "failure_rate_change.mispick", slice_column="acceptance", slice_value="0.8000"
+    )
+    assert mispick.value is not None and mispick.value < 0
