@@ -172,10 +172,7 @@ def _resolve_split(split: str | None, models: Sequence[Model]) -> str | None:
 def _members(lake: Lake, split: str | None, role: str) -> list[str]:
     from pickeval.splits import read_split
 
-    if split is None:
-        rows = lake.table("picks", columns=["pick_id"])
-    else:
-        rows = read_split(lake, split, role=role)
+    rows = lake.table("picks", columns=["pick_id"]) if split is None else read_split(lake, split, role=role)
     return [str(p) for p in rows.column("pick_id").to_pylist()]
 
 
