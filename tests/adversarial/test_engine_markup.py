@@ -14,7 +14,8 @@ import pytest
 from rich.console import Console
 
 from pickeval.console import RichProgress, print_cell_summaries, print_ingest_report
-from pickeval.ingest.pipeline import IngestOptions, IngestReport, SourceResult, ingest_sources
+from pickeval.ingest.pipeline import IngestOptions, IngestReport, ingest_sources
+from pickeval.ingest.results import SourceResult
 from pickeval.sim.fleet import CellSummary
 from tests.support.cell_logs import any_size_map, write_cell_log
 
