@@ -16,7 +16,14 @@ from tests.models.conftest import evaluated_lake, shallow_checkpoint, sim_lake  
 if TYPE_CHECKING:
     from pathlib import Path
 
+    from pickeval.evaluate.rows import MetricRow
     from pickeval.evaluate.run import EvaluationRun
+
+
+def _value(row: MetricRow) -> float:
+    """The number of a metric row that must have one."""
+    assert row.value is not None, row
+    return row.value
 
 
 def test_a_run_holds_every_metric_for_every_model(evaluated_lake: tuple[Path, EvaluationRun]) -> None:  # noqa: F811
@@ -46,7 +53,8 @@ def test_a_run_holds_every_metric_for_every_model(evaluated_lake: tuple[Path, Ev
     too_small = [r for r in run.rows if r.method == "too_small"]
     assert all(r.value is None and min(r.n_success, r.n_failure) < 10 for r in too_small)
     auc = run.metric("picker", "auc", method="delong")
-    assert auc.low is not None and auc.high is not None and auc.low <= auc.value <= auc.high
+    assert auc.low is not None and auc.high is not None and auc.value is not None
+    assert auc.low <= auc.value <= auc.high
     assert auc.n == run.n == auc.n_success + auc.n_failure
     at = run.metric(run.models[1].model_id, "at_baseline_acceptance.acceptance")
     assert at.value is not None and at.value >= 0.8
@@ -116,11 +124,11 @@ def test_on_a_few_thousand_picks_the_shallow_model_out_ranks_the_picker(tmp_path
         runs[name] = evaluate_models(lake, [tmp_path / name, "oracle"], split=name)
     for run in runs.values():
         shallow = next(m.model_id for m in run.models if m.kind == "shallow")
-        aucs = {mid: run.metric(mid, "auc", method="delong").value for mid in ("picker", shallow, "oracle")}
+        aucs = {mid: _value(run.metric(mid, "auc", method="delong")) for mid in ("picker", shallow, "oracle")}
         assert aucs["picker"] < aucs[shallow] < aucs["oracle"]
     blocks = runs["blocks"]
     shallow = next(m.model_id for m in blocks.models if m.kind == "shallow")
-    assert blocks.metric(shallow, "delong_p").value < 0.01
+    assert _value(blocks.metric(shallow, "delong_p")) < 0.01
     mispick = blocks.metric(
         shallow, "failure_rate_change.mispick", slice_column="acceptance", slice_value="0.8000"
     )

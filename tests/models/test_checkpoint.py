@@ -21,7 +21,8 @@ if TYPE_CHECKING:
 
 
 def _ids(lake: Path) -> list[str]:
-    return Lake(lake).table("picks", columns=["pick_id"]).column(0).to_pylist()
+    ids: list[str] = Lake(lake).table("picks", columns=["pick_id"]).column(0).to_pylist()
+    return ids
 
 
 def test_save_load_gives_identical_predictions(
