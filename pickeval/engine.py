@@ -372,3 +372,30 @@ def _run_ray(
                     ray.cancel(ref, force=True)
         if started_here:
             ray.shutdown()
+
+
+@contextlib.contextmanager
+def opencv_single_threaded() -> Iterator[None]:
+    """OpenCV on one thread in this process for the block, and so in every worker it forks meanwhile.
+
+    A worker per core is the parallelism: OpenCV's own threads in each would only compete. The count
+    must be set here, before the fork: a forked worker that changes it waits for pool threads that
+    the fork did not copy, and never returns.
+    """
+    import cv2
+
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
+
+
+def opencv_single_threaded_worker() -> None:
+    """Worker initializer: one OpenCV thread in a spawned or Ray worker (a forked one has it already
+    from `opencv_single_threaded` and must not touch it)."""
+    import cv2
+
+    if cv2.getNumThreads() != 1:
+        cv2.setNumThreads(1)

@@ -11,17 +11,19 @@ recomputes every row of the current settings, leaving rows of other settings as 
 
 from __future__ import annotations
 
-import contextlib
 import datetime
-import functools
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import cv2
-
-from pickeval.engine import NULL_PROGRESS, Engine, Progress
+from pickeval.engine import (
+    NULL_PROGRESS,
+    Engine,
+    Progress,
+    opencv_single_threaded,
+    opencv_single_threaded_worker,
+)
 from pickeval.engine import run as run_tasks
 from pickeval.errors import LakeError
 from pickeval.features import registry
@@ -319,17 +321,6 @@ def _run_task(task: Task, *, progress: Progress) -> TaskResult:
     return result
 
 
-@contextlib.contextmanager
-def _opencv_threads(n: int) -> Iterator[None]:
-    """OpenCV on ``n`` threads in this process for the block, and in the workers it forks then."""
-    before = cv2.getNumThreads()
-    cv2.setNumThreads(n)
-    try:
-        yield
-    finally:
-        cv2.setNumThreads(before)
-
-
 def run_features(
     lake: Lake | Path | str,
     config: FeatureConfig,
@@ -370,15 +361,14 @@ def _run_locked(
     # One process per core: OpenCV's own threads would only compete with the other workers. Forked
     # workers inherit the setting; spawned ones and Ray's set it (a forked worker must never raise
     # it again: OpenCV then waits for pool threads the fork did not copy).
-    one_thread = functools.partial(cv2.setNumThreads, 1)
-    with _opencv_threads(1):
+    with opencv_single_threaded():
         results = run_tasks(
             _run_task,
             tasks,
             workers=config.workers,
             engine=engine,
             progress=progress,
-            initializer=one_thread,
+            initializer=opencv_single_threaded_worker,
         )
         for result in results:
             report.result.add(result)

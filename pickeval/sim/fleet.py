@@ -5,14 +5,17 @@ Every cell has its own seed and writes only under ``out/<cell_id>/``, so cells r
 
 from __future__ import annotations
 
-import functools
 from collections import Counter
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
-import cv2
-
-from pickeval.engine import NULL_PROGRESS, Engine, Progress
+from pickeval.engine import (
+    NULL_PROGRESS,
+    Engine,
+    Progress,
+    opencv_single_threaded,
+    opencv_single_threaded_worker,
+)
 from pickeval.engine import run as run_tasks
 from pickeval.schemas.formats import LogFormat
 from pickeval.sim.cell import PickCell
@@ -122,10 +125,15 @@ def simulate_fleet(
     tasks = [CellTask(cfg, out, scenes, fmt, split_size_mb) for cfg in configs]
     progress.start(len(tasks) * scenes, "simulate")
     # A worker per core: OpenCV's threads in each (rendering) would only compete with the others.
-    one_thread = functools.partial(cv2.setNumThreads, 1)
-    results = run_tasks(
-        simulate_cell, tasks, workers=workers, engine=engine, progress=progress, initializer=one_thread
-    )
-    summaries = list(results)
+    with opencv_single_threaded():
+        results = run_tasks(
+            simulate_cell,
+            tasks,
+            workers=workers,
+            engine=engine,
+            progress=progress,
+            initializer=opencv_single_threaded_worker,
+        )
+        summaries = list(results)
     progress.finish()
     return summaries
