@@ -17,8 +17,8 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from pickeval.errors import ModelError
-from pickeval.evaluate.storage import read_result, write_partitioned
 from pickeval.lake import Lake
+from pickeval.lake.results import read_result, write_partitioned
 from pickeval.models.builtin import BUILTIN_MODELS
 from pickeval.models.checkpoint import read_checkpoint
 from pickeval.schemas.results import PREDICTIONS

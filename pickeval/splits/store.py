@@ -15,8 +15,8 @@ import pyarrow.compute as pc
 
 from pickeval.config import load_config
 from pickeval.errors import ConfigError, LakeError
-from pickeval.evaluate.storage import read_result, write_partitioned
 from pickeval.lake import Lake
+from pickeval.lake.results import read_result, write_partitioned
 from pickeval.schemas.results import ROLES, SPLITS
 from pickeval.splits.rule import SplitRule
 

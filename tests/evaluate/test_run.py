@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import pytest
 
 from pickeval.errors import ConfigError
-from pickeval.evaluate.run import EvaluationOptions, evaluate_models, read_run
+from pickeval.evaluate.runs.run import EvaluationOptions, evaluate_models, read_run
 from pickeval.lake import Lake
 from pickeval.schemas.results import EVALUATIONS
 from tests.models.conftest import evaluated_lake, shallow_checkpoint, sim_lake  # noqa: F401  (fixtures)
@@ -16,8 +16,8 @@ from tests.models.conftest import evaluated_lake, shallow_checkpoint, sim_lake  
 if TYPE_CHECKING:
     from pathlib import Path
 
-    from pickeval.evaluate.rows import MetricRow
-    from pickeval.evaluate.run import EvaluationRun
+    from pickeval.evaluate.runs.rows import MetricRow
+    from pickeval.evaluate.runs.run import EvaluationRun
 
 
 def _value(row: MetricRow) -> float:

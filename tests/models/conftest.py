@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import pytest
 
-from pickeval.evaluate.run import EvaluationOptions, EvaluationRun, evaluate_models
+from pickeval.evaluate.runs.run import EvaluationOptions, EvaluationRun, evaluate_models
 from pickeval.lake import Lake
 from pickeval.models import ShallowConfig, train_shallow
 from pickeval.splits import make_split

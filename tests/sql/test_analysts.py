@@ -16,7 +16,7 @@ from pickeval.sql import connect
 from tests.models.conftest import evaluated_lake, shallow_checkpoint, sim_lake  # noqa: F401  (fixtures)
 
 if TYPE_CHECKING:
-    from pickeval.evaluate.run import EvaluationRun
+    from pickeval.evaluate.runs.run import EvaluationRun
 
 GUIDE = Path(__file__).resolve().parents[2] / "docs" / "analysts.md"
 

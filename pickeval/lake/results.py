@@ -14,15 +14,15 @@ from typing import TYPE_CHECKING
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from pickeval.errors import LakeError
-from pickeval.lake import Partition, WriteLayout, write_atomic
+from pickeval.lake.layout import Partition
+from pickeval.lake.parquet import WriteLayout, write_atomic
 from pickeval.schemas.lake import PARTITION_COLUMNS
 from pickeval.schemas.results import RESULT_TABLES, result_file_schema
 
 if TYPE_CHECKING:
     from pathlib import Path
 
-    from pickeval.lake import Lake
+    from pickeval.lake.store import Lake
 
 __all__ = ["read_result", "write_partitioned"]
 
@@ -48,13 +48,7 @@ def write_partitioned(lake: Lake, table: str, rows: pa.Table, *, prefix: str, ke
         part = rows.filter(mask)
         path = Partition(cell, day).path(lake.path, table) / f"{prefix}-{_digest(part, key)}.parquet"
         body = part.drop_columns(list(PARTITION_COLUMNS)).cast(file_schema)
-        try:
-            write_atomic(body, path, _LAYOUT)
-        except OSError as err:
-            msg = (
-                f"{path}: cannot be written ({err.strerror or err}); free space or fix permissions and rerun"
-            )
-            raise LakeError(msg) from err
+        write_atomic(body, path, _LAYOUT)  # a failed write raises LakeWriteError with the path
         written.append(path)
     return written
 
