@@ -10,7 +10,11 @@ import numpy as np
 if TYPE_CHECKING:
     from pickeval.evaluate.runs.run import EvaluationRun
 
-__all__ = ["summary_lines"]
+__all__ = ["MIN_FAILURES_FOR_INTERVAL", "summary_lines"]
+
+MIN_FAILURES_FOR_INTERVAL = 10
+"""Below this many failures of a code (model and baseline together) a relative change and its
+bootstrap interval say more about chance than about the models: the line says so instead."""
 
 
 def _f(value: float | None, spec: str = ".3f") -> str:
@@ -19,6 +23,10 @@ def _f(value: float | None, spec: str = ".3f") -> str:
 
 def _p(value: float | None) -> str:
     return "n/a" if value is None else f"{value:.2g}"
+
+
+def _count(rate: float, accepted: float) -> int:
+    return round(rate * accepted) if math.isfinite(rate) else 0
 
 
 def summary_lines(run: EvaluationRun) -> list[str]:
@@ -50,15 +58,25 @@ def summary_lines(run: EvaluationRun) -> list[str]:
             "",
             f"failures among accepted picks at {run.acceptance:.0%} acceptance, "
             f"{name} vs {run.baseline.name}:",
-            f"  {'code':<14} {name[:10]:>10} {run.baseline.name[:10]:>10} {'change':>8} {'95% interval':>18}",
+            f"  {'code':<14} {name[:14]:>16} {run.baseline.name[:14]:>16} {'change':>8} {'95% interval':>18}",
         ]
+        accepted_model = breakdown.model_acceptance[k] * run.n
+        accepted_base = breakdown.baseline_acceptance[k] * run.n
         for c, code in enumerate(breakdown.codes):
             change = breakdown.relative_change
-            lines.append(
-                f"  {code:<14} {_f(breakdown.model_rate.estimate[k, c], '.2%'):>10} "
-                f"{_f(breakdown.baseline_rate.estimate[k, c], '.2%'):>10} "
-                f"{_f(change.estimate[k, c], '+.0%'):>8} "
-                f"{_f(change.low[k, c], '+.0%') + ' .. ' + _f(change.high[k, c], '+.0%'):>18}"
+            model_rate, base_rate = (
+                breakdown.model_rate.estimate[k, c],
+                breakdown.baseline_rate.estimate[k, c],
             )
+            model_n = _count(model_rate, accepted_model)
+            base_n = _count(base_rate, accepted_base)
+            if model_n + base_n < MIN_FAILURES_FOR_INTERVAL:
+                verdict, interval = "", f"too few ({model_n + base_n})"
+            else:
+                verdict = _f(change.estimate[k, c], "+.0%")
+                interval = _f(change.low[k, c], "+.0%") + " .. " + _f(change.high[k, c], "+.0%")
+            model_text = f"{model_n} ({_f(model_rate, '.2%')})"
+            base_text = f"{base_n} ({_f(base_rate, '.2%')})"
+            lines.append(f"  {code:<14} {model_text:>16} {base_text:>16} {verdict:>8} {interval:>18}")
     lines += [f"warning: {w}" for w in run.warnings]
     return lines
