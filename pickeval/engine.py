@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 from pickeval.errors import EngineError
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Iterator
+    from collections.abc import Callable, Generator
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -152,16 +152,15 @@ def run(
     workers: int = 1,
     engine: Engine | str = Engine.LOCAL,
     progress: Progress | Sequence[Progress] = NULL_PROGRESS,
-    initializer: Callable[[], None] | None = None,
-) -> Iterator[R]:
+) -> Generator[R, None, None]:
     """Yield ``fn(task, progress=bar)`` for every task, in the order of ``tasks``.
 
     ``progress`` is one bar that every task reports to (tasks sharing it only ``advance`` it), or
     one bar per task. ``fn`` and the tasks must be picklable (module-level functions, dataclasses).
-    ``initializer`` sets up every worker process before its first task (on Ray, before every task,
-    so it must be idempotent); it is not called in this process, whose settings are the caller's.
-    A task's exception is raised here, with its traceback, when its result is due. Stopping early
-    (``break``, an exception in the loop) stops the workers, unfinished tasks included.
+    Workers run OpenCV on one thread (one process per core); tasks run here keep the caller's setting.
+    A task's exception is raised here, with its traceback, when its result is due. Closing the
+    generator early stops the workers, unfinished tasks included: a loop whose body may raise runs
+    in ``with contextlib.closing(run(...))``, else the workers go on until the generator is freed.
     """
     kind = Engine.parse(engine)
     if workers < 1:
@@ -175,13 +174,13 @@ def run(
     else:
         bars = [progress] * len(tasks)
     if kind is Engine.RAY:
-        return _run_ray(fn, tasks, bars, workers, initializer)
+        return _run_ray(fn, tasks, bars, workers)
     if workers == 1 or len(tasks) <= 1:
         return _run_here(fn, tasks, bars)
-    return _run_pool(fn, tasks, bars, min(workers, len(tasks)), initializer)
+    return _run_pool(fn, tasks, bars, min(workers, len(tasks)))
 
 
-def _run_here(fn: Callable[..., R], tasks: Sequence[T], bars: Sequence[Progress]) -> Iterator[R]:
+def _run_here(fn: Callable[..., R], tasks: Sequence[T], bars: Sequence[Progress]) -> Generator[R, None, None]:
     for index, task in enumerate(tasks):
         relay = _Relay(index, lambda event: _deliver(bars, event))
         result = fn(task, progress=relay)
@@ -206,7 +205,7 @@ def start_method() -> str:
 _events: Any = None  # the worker's end of the progress queue, set by _init_worker
 
 
-def _init_worker(parent: int, events: Any, initializer: Callable[[], None] | None) -> None:
+def _init_worker(parent: int, events: Any) -> None:
     global _events  # one per worker process, set once at its start
     _events = events
     _bind_to_parent(parent)
@@ -220,8 +219,7 @@ def _init_worker(parent: int, events: Any, initializer: Callable[[], None] | Non
     sys.stdin = open(0, closefd=False)  # noqa: SIM115 - the process's stdio, open for its lifetime
     sys.stdout = open(1, "w", closefd=False)  # noqa: SIM115
     sys.stderr = open(2, "w", closefd=False)  # noqa: SIM115
-    if initializer is not None:
-        initializer()
+    _single_threaded_opencv()
 
 
 def _bind_to_parent(parent: int) -> None:
@@ -252,24 +250,39 @@ def _pool_call(fn: Callable[..., R], task: Any, index: int) -> R:
         relay.flush()
 
 
+def _single_threaded_opencv() -> None:
+    """One process per core: OpenCV's own threads in a worker would only compete with the others.
+
+    A forked worker inherits one thread from :func:`_run_pool` and must not set it itself: with the
+    parent's thread pool alive at the fork, ``cv2.setNumThreads`` in the child waits forever for
+    threads the fork did not copy. Spawned and Ray workers start without a pool and set it here."""
+    import cv2
+
+    if cv2.getNumThreads() != 1:
+        cv2.setNumThreads(1)
+
+
 def _run_pool(
-    fn: Callable[..., R],
-    tasks: Sequence[T],
-    bars: Sequence[Progress],
-    workers: int,
-    initializer: Callable[[], None] | None,
-) -> Iterator[R]:
+    fn: Callable[..., R], tasks: Sequence[T], bars: Sequence[Progress], workers: int
+) -> Generator[R, None, None]:
     ctx = multiprocessing.get_context(start_method())
     events = ctx.SimpleQueue()
     pool = ProcessPoolExecutor(
         max_workers=workers,
         mp_context=ctx,
         initializer=_init_worker,
-        initargs=(os.getpid(), events, initializer),
+        initargs=(os.getpid(), events),
     )
     completed = False
     try:
-        futures = [pool.submit(_pool_call, fn, task, i) for i, task in enumerate(tasks)]
+        import cv2
+
+        threads = cv2.getNumThreads()
+        cv2.setNumThreads(1)  # for the workers, which the first submit forks (_single_threaded_opencv)
+        try:
+            futures = [pool.submit(_pool_call, fn, task, i) for i, task in enumerate(tasks)]
+        finally:
+            cv2.setNumThreads(threads)
         for future in futures:
             while True:
                 try:
@@ -315,11 +328,8 @@ def ray_available() -> bool:
     return True
 
 
-def _ray_call(
-    fn: Callable[..., R], task: Any, index: int, initializer: Callable[[], None] | None
-) -> tuple[R, list[_Event]]:
-    if initializer is not None:
-        initializer()
+def _ray_call(fn: Callable[..., R], task: Any, index: int) -> tuple[R, list[_Event]]:
+    _single_threaded_opencv()
     events: list[_Event] = []
     relay = _Relay(index, events.append)
     try:
@@ -329,12 +339,8 @@ def _ray_call(
 
 
 def _run_ray(
-    fn: Callable[..., R],
-    tasks: Sequence[T],
-    bars: Sequence[Progress],
-    workers: int,
-    initializer: Callable[[], None] | None,
-) -> Iterator[R]:
+    fn: Callable[..., R], tasks: Sequence[T], bars: Sequence[Progress], workers: int
+) -> Generator[R, None, None]:
     try:
         import ray
     except ImportError as err:
@@ -348,7 +354,7 @@ def _run_ray(
     completed = False
     try:
         remote: Any = ray.remote(num_cpus=1, max_retries=0)(_ray_call)
-        refs = [remote.remote(fn, task, i, initializer) for i, task in enumerate(tasks)]
+        refs = [remote.remote(fn, task, i) for i, task in enumerate(tasks)]
         index_of = {ref: i for i, ref in enumerate(refs)}
         finished: dict[int, Any] = {}
         pending, next_index = list(refs), 0

@@ -158,3 +158,38 @@ def test_a_parallel_fleet_writes_the_same_logs_as_one_cell_after_the_other(tmp_p
     for rel in files_one:
         if rel.suffix == ".mcap":
             assert (tmp_path / "one" / rel).read_bytes() == (tmp_path / "two" / rel).read_bytes(), rel
+
+
+def _live_children() -> set[int]:
+    own = str(os.getpid())
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if fields[1] == own and fields[0] != "Z":
+            out.add(int(stat.parent.name))
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+def test_a_failed_commit_stops_the_ingest_workers_at_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from pickeval.ingest.commit import LakeCommitter
+    from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+    from tests.support.cell_logs import START_NS, any_size_map, write_cell_log
+
+    for i in range(6):
+        write_cell_log(tmp_path / "logs" / f"bag-{i}", scenes=2, start_ns=START_NS + i * 10**12)
+
+    def disk_full(self: LakeCommitter, result: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(LakeCommitter, "commit", disk_full)
+    before = _live_children()
+    options = IngestOptions(topic_map=any_size_map(), workers=2)
+    with pytest.raises(OSError, match="No space left"):
+        ingest_sources([tmp_path / "logs"], tmp_path / "lake", options=options)
+    assert _live_children() <= before  # no worker left reading the other sources

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import contextlib
 import datetime
-import functools
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -306,7 +305,7 @@ def _run_task(task: Task, *, progress: Progress) -> TaskResult:
 
 @contextlib.contextmanager
 def _opencv_threads(n: int) -> Iterator[None]:
-    """OpenCV on ``n`` threads in this process for the block, and in the workers it forks then."""
+    """OpenCV on ``n`` threads in this process for the block."""
     before = cv2.getNumThreads()
     cv2.setNumThreads(n)
     try:
@@ -339,19 +338,9 @@ def run_features(
     total = sum(len(t.picks) for t in tasks)
     if total:
         progress.start(total, "features")
-    # One process per core: OpenCV's own threads would only compete with the other workers. Forked
-    # workers inherit the setting; spawned ones and Ray's set it (a forked worker must never raise
-    # it again: OpenCV then waits for pool threads the fork did not copy).
-    one_thread = functools.partial(cv2.setNumThreads, 1)
-    with _opencv_threads(1):
-        results = run_tasks(
-            _run_task,
-            tasks,
-            workers=config.workers,
-            engine=engine,
-            progress=progress,
-            initializer=one_thread,
-        )
+    # OpenCV on one thread here too, as in the workers: one process per core.
+    results = run_tasks(_run_task, tasks, workers=config.workers, engine=engine, progress=progress)
+    with _opencv_threads(1), contextlib.closing(results):
         for result in results:
             report.result.add(result)
             if on_task is not None:

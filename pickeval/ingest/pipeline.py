@@ -14,6 +14,7 @@ committed keeps them), the files move into place and the manifest records the so
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import re
 import shutil
@@ -337,11 +338,12 @@ def ingest_sources(
         results = run_tasks(
             ingest_source, tasks, workers=options.workers, engine=options.engine, progress=bars
         )
-        for result in results:
-            committed = committer.commit(result)
-            report.results.append(committed)
-            bars[committed.index].finish(committed.status)
-            progress.advance()
+        with contextlib.closing(results):  # a failed commit stops the workers at once
+            for result in results:
+                committed = committer.commit(result)
+                report.results.append(committed)
+                bars[committed.index].finish(committed.status)
+                progress.advance()
         progress.finish()
         shutil.rmtree(staging, ignore_errors=True)
     return report

@@ -5,12 +5,9 @@ Every cell has its own seed and writes only under ``out/<cell_id>/``, so cells r
 
 from __future__ import annotations
 
-import functools
 from collections import Counter
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
-
-import cv2
 
 from pickeval.engine import NULL_PROGRESS, Engine, Progress
 from pickeval.engine import run as run_tasks
@@ -120,11 +117,6 @@ def simulate_fleet(
         raise ValueError(msg)
     tasks = [CellTask(cfg, out, scenes, fmt, split_size_mb) for cfg in configs]
     progress.start(len(tasks) * scenes, "simulate")
-    # A worker per core: OpenCV's threads in each (rendering) would only compete with the others.
-    one_thread = functools.partial(cv2.setNumThreads, 1)
-    results = run_tasks(
-        simulate_cell, tasks, workers=workers, engine=engine, progress=progress, initializer=one_thread
-    )
-    summaries = list(results)
+    summaries = list(run_tasks(simulate_cell, tasks, workers=workers, engine=engine, progress=progress))
     progress.finish()
     return summaries
