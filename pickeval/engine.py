@@ -6,8 +6,8 @@ commits results (the ingest) commits the same thing for 1 or 8 workers. Engines:
 
 - ``local`` with one worker (or one task): in this process, plain tracebacks, no start-up cost;
 - ``local`` with more: a pool of forked processes (:func:`start_method`), bound to this process:
-  they die with it, even on ``kill -9`` (:func:`_bind_to_parent`), never write to its terminal, and
-  are killed when the caller stops iterating early;
+  they die with it, even on ``kill -9`` (:func:`_bind_to_parent`), never write to its terminal,
+  run OpenCV on one thread, and are killed when the caller closes the results early;
 - ``ray``: Ray tasks, on the cluster named by ``RAY_ADDRESS`` or a local one.
 
 A :class:`Progress` is a bar: ``start(total, description)``, ``advance(n, detail)``, ``finish(detail)``,
