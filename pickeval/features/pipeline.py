@@ -11,19 +11,16 @@ recomputes every row of the current settings, leaving rows of other settings as 
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from pickeval.engine import (
-    NULL_PROGRESS,
-    Engine,
-    Progress,
-    opencv_single_threaded,
-    opencv_single_threaded_worker,
-)
+import cv2
+
+from pickeval.engine import NULL_PROGRESS, Engine, Progress
 from pickeval.engine import run as run_tasks
 from pickeval.errors import LakeError
 from pickeval.features import registry
@@ -321,6 +318,17 @@ def _run_task(task: Task, *, progress: Progress) -> TaskResult:
     return result
 
 
+@contextlib.contextmanager
+def _opencv_threads(n: int) -> Iterator[None]:
+    """OpenCV on ``n`` threads in this process for the block."""
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(n)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
+
+
 def run_features(
     lake: Lake | Path | str,
     config: FeatureConfig,
@@ -358,18 +366,9 @@ def _run_locked(
     total = sum(len(t.picks) for t in tasks)
     if total:
         progress.start(total, "features")
-    # One process per core: OpenCV's own threads would only compete with the other workers. Forked
-    # workers inherit the setting; spawned ones and Ray's set it (a forked worker must never raise
-    # it again: OpenCV then waits for pool threads the fork did not copy).
-    with opencv_single_threaded():
-        results = run_tasks(
-            _run_task,
-            tasks,
-            workers=config.workers,
-            engine=engine,
-            progress=progress,
-            initializer=opencv_single_threaded_worker,
-        )
+    # OpenCV on one thread here too, as in the workers: one process per core.
+    results = run_tasks(_run_task, tasks, workers=config.workers, engine=engine, progress=progress)
+    with _opencv_threads(1), contextlib.closing(results):
         for result in results:
             report.result.add(result)
             if on_task is not None:

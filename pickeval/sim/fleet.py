@@ -9,13 +9,7 @@ from collections import Counter
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
-from pickeval.engine import (
-    NULL_PROGRESS,
-    Engine,
-    Progress,
-    opencv_single_threaded,
-    opencv_single_threaded_worker,
-)
+from pickeval.engine import NULL_PROGRESS, Engine, Progress
 from pickeval.engine import run as run_tasks
 from pickeval.schemas.formats import LogFormat
 from pickeval.sim.cell import PickCell
@@ -124,16 +118,6 @@ def simulate_fleet(
         raise ValueError(msg)
     tasks = [CellTask(cfg, out, scenes, fmt, split_size_mb) for cfg in configs]
     progress.start(len(tasks) * scenes, "simulate")
-    # A worker per core: OpenCV's threads in each (rendering) would only compete with the others.
-    with opencv_single_threaded():
-        results = run_tasks(
-            simulate_cell,
-            tasks,
-            workers=workers,
-            engine=engine,
-            progress=progress,
-            initializer=opencv_single_threaded_worker,
-        )
-        summaries = list(results)
+    summaries = list(run_tasks(simulate_cell, tasks, workers=workers, engine=engine, progress=progress))
     progress.finish()
     return summaries
