@@ -147,9 +147,11 @@ def demo(
         ),
     ] = 600,
 ) -> None:
-    """The main job on the embedded default: simulate two cells, ingest their logs, compute features,
-    split by blocks of time, train the shallow model, and evaluate it beside the engineered picker and
-    the cell's ceiling."""
+    """The main job on the embedded default: simulate, ingest, features, split, train, evaluate.
+
+    Two item cells are simulated, their logs ingested, features and crops computed; the picks are
+    split by blocks of time, the shallow model trained, and evaluated beside the engineered picker
+    and the cell's ceiling."""
     import shutil
 
     from rich.console import Console
@@ -430,8 +432,11 @@ def sql(
         typer.Option("--out", help="Write the result to this .parquet or .csv file (outside the lake)."),
     ] = None,
 ) -> None:
-    """Query the lake with DuckDB, read-only: views picks, features, pick_features, ... and macros such
-    as failure_rate_by_class(), failure_rate_by_day(). SQL cannot read or write files; --out exports."""
+    """Query the lake with DuckDB, read-only (views and macros of the lake; --out exports).
+
+    Views: picks, features, pick_features, pick_crops, splits, predictions, pick_predictions,
+    evaluations, ...; macros such as failure_rate_by_class(), roc_auc(...). A query can neither read
+    nor write files; --out writes the result outside the lake."""
     import duckdb
 
     from pickeval.sql import connect, export_query
