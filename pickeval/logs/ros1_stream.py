@@ -358,3 +358,22 @@ def chunk_compressions(path: Path, positions: Collection[int]) -> set[str]:
                 continue
             names.add(record.fields.get("compression", b"none").decode())
     return names
+
+
+def foreign_reason(path: Path) -> str | None:
+    """Why ``path`` is no ROS 1 V2.0 bag that pickeval can read at all (empty, another format or
+    version, encrypted), from its own bytes; None for a bag worth reading, damaged or not."""
+    with path.open("rb") as f:
+        magic = f.read(len(MAGIC_ROS1))
+        if not magic:
+            return "the file is empty"
+        if magic != MAGIC_ROS1:
+            return "not a ROS 1 V2.0 bag (its first line is not '#ROSBAG V2.0')"
+        try:
+            first = next(iter_records(f, 0), None)
+        except (TruncatedRecord, CorruptRecord):
+            return None  # damaged: the scanner recovers what it can
+        if first is not None and first.op == OP_BAGHEADER and first.fields.get("encryptor"):
+            encryptor = first.fields["encryptor"].decode(errors="replace")
+            return f"the bag is encrypted ({encryptor}); decrypt it with the ROS tools first"
+    return None
