@@ -1,15 +1,22 @@
-"""Ingest throughput on simulated logs: bare read vs ``pickeval ingest`` with 1 and 2 workers.
+"""Ingest throughput on simulated logs: a user's rosbags loop vs ``pickeval ingest`` on 1 and 2 workers.
 
-    python bench/ingest_throughput.py                 # simulates 2 cells x 40 scenes (ros2-mcap)
+    python bench/ingest_throughput.py                 # simulates 2 cells x 400 scenes (ros2-mcap)
+    python bench/ingest_throughput.py --scenes 80     # a quick, smaller run
     python bench/ingest_throughput.py --logs DIR      # any logs instead
     python bench/ingest_throughput.py --profile       # plus where one worker spends its time
     python bench/ingest_throughput.py --codecs auto lz4 zstd1   # (b) with each scene-image codec
 
-(a) reads and deserialises every message of every log with rosbags' AnyReader, the floor for any
-ingest; (b) and (c) run the same code as ``pickeval ingest`` (in this process, after imports, so
-start-up is not timed) into a fresh lake, (b) once per ``--codecs`` setting. Goals: (b) <= 2x (a),
-and (c) >= 1.8x faster than (b). Then every codec on every image column (encode and decode ms, kB,
-compression ratio) and the time to load one scene's images back.
+(a) is the loop a user would write to read the same logs: one rosbags typestore built once, an
+``AnyReader`` over each log, every message deserialised. It is the floor for any ingest. (b) and (c)
+run the same code as ``pickeval ingest`` (in this process, after imports, so start-up is not timed;
+message definitions are parsed anew every round, as by every ``pickeval ingest``) into a fresh lake,
+(b) on 1 worker once per ``--codecs`` setting, (c) on 2 workers. (s) is how much faster this machine
+runs two CPU-bound processes than one, measured in the same rounds: the ceiling for (c).
+
+Steps take turns, round after round, so a load on a shared machine spreads over all of them; the
+table gives the fastest round (least disturbed) and the range, and the load average before and after.
+Goals: (b) <= 2x (a), and (b)/(c) at least 90% of (s). Then every codec on every image column
+(encode and decode ms, kB, compression ratio) and the time to load one scene's images back.
 """
 
 from __future__ import annotations
@@ -18,6 +25,8 @@ import argparse
 import cProfile
 import io
 import multiprocessing
+import multiprocessing.pool
+import os
 import pstats
 import shutil
 import statistics
@@ -27,6 +36,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rosbags.highlevel import AnyReader
 
@@ -38,10 +48,14 @@ from pickeval.logs.reader import find_logs
 from pickeval.schemas.images import AUTO, CODECS, codecs_label, decode_image, encode_image, scene_codecs
 from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
 
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
+
 
 def simulate(out: Path, *, scenes: int, cells: int, fmt: str) -> Path:
     command = [sys.executable, "-m", "pickeval.cli", "simulate", "--config", "item-cell.toml"]
     command += ["--scenes", str(scenes), "--cells", str(cells), "--out", str(out), "--format", fmt]
+    command += ["--workers", str(min(cells, os.cpu_count() or 1))]  # untimed: as fast as it goes
     done = subprocess.run(command, capture_output=True, text=True, check=False)
     if done.returncode != 0:
         tail = done.stderr.strip()[-500:]
@@ -49,11 +63,13 @@ def simulate(out: Path, *, scenes: int, cells: int, fmt: str) -> Path:
     return out
 
 
-def bare_read(logs: list[Path]) -> int:
-    """Read and deserialise every message; returns the number of messages."""
+def bare_read(logs: list[Path], stores: dict[str, Typestore]) -> int:
+    """The loop a user would write: every message of every log deserialised through rosbags'
+    ``AnyReader``, with the typestores in ``stores`` (built once, outside the timed rounds, as a
+    user's script builds its typestore once). Returns the number of messages."""
     count = 0
     for log in logs:
-        store = ros1_typestore() if log.suffix == ".bag" else ros2_typestore()
+        store = stores["ros1" if log.suffix == ".bag" else "ros2"]
         with AnyReader([log], default_typestore=store) as reader:
             for connection, _, raw in reader.messages():
                 reader.deserialize(raw, connection.msgtype)
@@ -166,14 +182,19 @@ def _spin(_: int) -> float:
     return time.perf_counter() - started
 
 
-def parallel_ceiling() -> float:
-    """How much faster this machine runs 2 CPU-bound processes than 1 (2.0 on two real cores)."""
-    ctx = multiprocessing.get_context("fork")
-    with ctx.Pool(2) as pool:
-        pool.map(_spin, [0, 0])  # start the workers
-        alone = timed(pool.map, _spin, [0])[0]
-        both = timed(pool.map, _spin, [0, 0])[0]
+def parallel_ceiling(pool: multiprocessing.pool.Pool) -> float:
+    """How much faster this machine runs 2 CPU-bound processes than 1 (2.0 on two idle cores)."""
+    alone = timed(pool.map, _spin, [0])[0]
+    both = timed(pool.map, _spin, [0, 0])[0]
     return 2 * alone / both if both > 0 else float("nan")
+
+
+def load_average() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def spread(times: list[float]) -> str:
+    return f"{min(times):.2f}-{max(times):.2f}"
 
 
 def main() -> None:
@@ -181,59 +202,70 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--logs", type=Path, help="logs to ingest (default: simulate them)")
-    parser.add_argument("--scenes", type=int, default=40, help="scenes per cell when simulating")
-    parser.add_argument("--cells", type=int, default=2)
+    parser.add_argument("--scenes", type=int, default=400, help="scenes per cell when simulating")
+    parser.add_argument("--cells", type=int, default=2, help="cells (sources) when simulating")
     parser.add_argument("--format", default="ros2-mcap", choices=("ros2-mcap", "ros2-sqlite3", "ros1"))
     parser.add_argument("--profile", action="store_true", help="profile the 1-worker ingest")
-    parser.add_argument("--repeat", type=int, default=5, help="rounds of every step; the fastest counts")
+    parser.add_argument("--repeat", type=int, default=3, help="rounds of every step; the fastest counts")
     parser.add_argument(
         "--codecs",
         nargs="+",
-        default=[AUTO, "zstd1"],
+        default=[AUTO],
         help="scene-image codec settings to time (b) with; the first is also used for (c)",
     )
     args = parser.parse_args()
 
     work = Path(tempfile.mkdtemp(prefix="pickeval-bench-"))
+    ctx = multiprocessing.get_context("fork")
     try:
         logs_dir = args.logs or simulate(work / "logs", scenes=args.scenes, cells=args.cells, fmt=args.format)
         logs = find_logs([logs_dir])
         size_mb = sum(f.stat().st_size for log in logs for f in source_files(log)) / 1e6
-        bare_read(logs[:1])  # warm the page cache and the typestores
+        stores = {"ros1": ros1_typestore(), "ros2": ros2_typestore()}
+        bare_read(logs[:1], stores)  # warm the page cache
         profile = (
             ingest(logs_dir, work / "lake1", 1, codec=args.codecs[0], profile=True)[1] if args.profile else ""
         )
+        load_before = load_average()
         # Rounds of every step in turn, the fastest of each counting: the machine may be shared, the
         # minimum is the least disturbed run, and taking turns spreads any disturbance over all steps.
         steps: dict[str, list[float]] = {"a": [], "c": [], **{f"b:{codec}": [] for codec in args.codecs}}
+        spins: list[float] = []
         messages = 0
-        for _ in range(args.repeat):
-            seconds, messages = timed(bare_read, logs)  # type: ignore[assignment]
-            steps["a"].append(seconds)
-            for codec in args.codecs:
-                steps[f"b:{codec}"].append(ingest(logs_dir, work / "lake1", 1, codec=codec)[0])
-            steps["c"].append(ingest(logs_dir, work / "lake2", 2, codec=args.codecs[0])[0])
+        with ctx.Pool(2) as pool:
+            pool.map(_spin, [0, 0])  # start the spin workers
+            for _ in range(args.repeat):
+                seconds, messages = timed(bare_read, logs, stores)  # type: ignore[assignment]
+                steps["a"].append(seconds)
+                for codec in args.codecs:
+                    steps[f"b:{codec}"].append(ingest(logs_dir, work / "lake1", 1, codec=codec)[0])
+                steps["c"].append(ingest(logs_dir, work / "lake2", 2, codec=args.codecs[0])[0])
+                spins.append(parallel_ceiling(pool))
+        load_after = load_average()
         best = {name: min(times) for name, times in steps.items()}
         a, b, c = best["a"], best[f"b:{args.codecs[0]}"], best["c"]
+        ceiling = max(spins)
         ingest(logs_dir, work / "lake1", 1, codec=args.codecs[0])  # the lake read back below
         scenes = Lake(work / "lake1").table("scenes", columns=["scene_id"]).num_rows
 
         print(f"{len(logs)} logs, {size_mb:.1f} MB, {messages} messages, {scenes} scenes; "
               f"fastest of {args.repeat} rounds")  # fmt: skip
-        print(f"{'step':<38}{'s':>7}{'MB/s':>8}{'scenes/s':>10}  ratio")
-        rows = [("(a) bare read+deserialize", a, "")]
+        print(f"load average (1, 5, 15 min): {load_before} before the rounds, {load_after} after")
+        print(f"{'step':<38}{'best s':>8}{'range s':>12}{'ms/scene':>10}{'MB/s':>8}  ratio")
+        rows = [("(a) user's AnyReader loop", "a", "")]
         for codec in args.codecs:
-            seconds = best[f"b:{codec}"]
-            rows.append(
-                (f"(b) ingest, 1 worker, codec {codec}", seconds, f"(b)/(a) = {seconds / a:.2f}x time")
-            )
-        rows.append((f"(c) ingest, 2 workers, codec {args.codecs[0]}", c, f"(b)/(c) = {b / c:.2f}x faster"))
-        for name, seconds, ratio in rows:
-            print(f"{name:<38}{seconds:>7.2f}{size_mb / seconds:>8.1f}{scenes / seconds:>10.1f}  {ratio}")
-        ceiling = parallel_ceiling()
+            key = f"b:{codec}"
+            rows.append((f"(b) ingest, 1 worker, codec {codec}", key, f"(b)/(a) = {best[key] / a:.2f}x time"))
+        rows.append((f"(c) ingest, 2 workers, codec {args.codecs[0]}", "c", f"(b)/(c) = {b / c:.2f}x faster"))
+        for name, key, ratio in rows:
+            seconds = best[key]
+            print(f"{name:<38}{seconds:>8.2f}{spread(steps[key]):>12}{seconds / scenes * 1e3:>10.2f}"
+                  f"{size_mb / seconds:>8.1f}  {ratio}")  # fmt: skip
+        print(f"{'(s) 2 spin processes vs 1':<38}{'':>8}{spread(spins):>12}{'':>10}{'':>8}  "
+              f"(s) = {ceiling:.2f}x faster")  # fmt: skip
         print(f"goals: (b)/(a) <= 2.00 -> {'met' if b / a <= 2 else 'missed'}; "
-              f"(b)/(c) >= 1.80 -> {'met' if b / c >= 1.8 else 'missed'} "
-              f"(this machine runs 2 CPU-bound processes {ceiling:.2f}x faster than 1)")  # fmt: skip
+              f"(b)/(c) >= 90% of (s) -> {b / c / ceiling:.0%}, "
+              f"{'met' if b / c >= 0.9 * ceiling else 'missed'}")  # fmt: skip
         print_codec_table(codec_rows(work / "lake1"))
         cold, warm = scene_load_ms(work / "lake1")
         print(
