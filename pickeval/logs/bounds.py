@@ -13,7 +13,6 @@ Two rules hold for every reader in :mod:`pickeval.logs`:
 from __future__ import annotations
 
 import bz2
-import io
 from typing import TYPE_CHECKING, BinaryIO
 
 import lz4.frame
@@ -32,6 +31,11 @@ without being inflated. Pass ``max_chunk_bytes`` to ``open_log`` to allow larger
 """
 
 _PIECE = 1 << 20  # inflate in 1 MiB pieces: memory follows what the data holds, not what it claims
+# The first piece asks for the whole bound at once (up to this size): a recorder's chunk of a few MiB
+# then inflates in one call into one buffer, with no pieces to join (on the simulated cell's zstd
+# chunks: 0.85 s in 1 MiB pieces, 0.50 s in one, per 207 MB of chunks). The part of the buffer that
+# nothing was written to is cut off before it is returned, so memory still follows the data.
+_FIRST_PIECE = 64 << 20
 _COMPRESSIONS = ("", "none", "zstd", "lz4", "bz2")
 
 
@@ -61,7 +65,7 @@ def inflate(data: bytes | memoryview, compression: str, *, limit: int) -> bytes:
     pieces: list[bytes] = []
     total = 0
     try:
-        for piece in _pieces(data, compression):
+        for piece in _pieces(data, compression, first=min(limit + 1, _FIRST_PIECE)):
             total += len(piece)
             if total > limit:
                 raise InflateLimitError(limit)
@@ -70,19 +74,24 @@ def inflate(data: bytes | memoryview, compression: str, *, limit: int) -> bytes:
         if isinstance(err, CorruptRecord):
             raise
         raise CorruptRecord(f"{compression} data does not decompress: {err or type(err).__name__}") from err
-    return b"".join(pieces)
+    return pieces[0] if len(pieces) == 1 else b"".join(pieces)
 
 
-def _pieces(data: bytes | memoryview, compression: str) -> Iterator[bytes]:
+def _pieces(data: bytes | memoryview, compression: str, *, first: int) -> Iterator[bytes]:
+    """The inflated bytes in pieces: ``first`` bytes at most, then at most ``_PIECE`` at a time."""
     if compression == "zstd":
-        reader = zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data), read_across_frames=True)
-        while piece := reader.read(_PIECE):
+        # The bytes themselves, not a BytesIO over them: from a file object the reader takes its input
+        # in 128 KiB reads, each copied (1.0 s against 0.85 s for the chunks above, in 1 MiB pieces).
+        reader = zstandard.ZstdDecompressor().stream_reader(data, read_across_frames=True)
+        size = first
+        while piece := reader.read(size):
             yield piece
+            size = _PIECE
     elif compression == "lz4":
         # LZ4FrameDecompressor and BZ2Decompressor hand out at most max_length bytes per call and keep
         # the rest of their input for the next one.
         lz4_state = lz4.frame.LZ4FrameDecompressor()
-        piece = lz4_state.decompress(data, max_length=_PIECE)
+        piece = lz4_state.decompress(data, max_length=first)
         while piece:
             yield piece
             if lz4_state.eof or lz4_state.needs_input:
