@@ -92,7 +92,7 @@ def iter_top_records(f: BinaryIO) -> Iterator[tuple[int, int, bytes]]:
             return
 
 
-def iter_records(data: bytes) -> Iterator[tuple[int, int, bytes]]:
+def iter_records(data: bytes | memoryview) -> Iterator[tuple[int, int, bytes | memoryview]]:
     """``(position, opcode, body)`` of the records packed in ``data`` (a chunk's records, a summary).
 
     Raises :class:`TruncatedRecord` at the first record whose declared length runs past ``data``.
@@ -129,7 +129,9 @@ def chunk_records(body: bytes, offset: int, *, limit: int, cut: bool = False) ->
         raise
     records: list[object] = []
     try:
-        for pos, opcode, record_body in iter_records(data):
+        # Records are views into the inflated chunk, not copies of it: a message's payload (an image
+        # of a megabyte) is then never copied between the chunk and its deserialiser.
+        for pos, opcode, record_body in iter_records(memoryview(data)):
             try:
                 record = _parse(opcode, record_body)
             except _DECODE_ERRORS as err:
@@ -196,7 +198,7 @@ class _BodyStream(ReadDataStream):
     field; here a length beyond the body is a corrupt record instead of a silently shortened schema.
     """
 
-    def __init__(self, body: bytes) -> None:
+    def __init__(self, body: bytes | memoryview) -> None:
         super().__init__(BytesIO(body))
         self._size = len(body)
 
@@ -215,7 +217,22 @@ def _opcode_name(opcode: int) -> str:
         return f"opcode-{opcode:#x}"
 
 
-def _parse(opcode: int, body: bytes) -> Schema | Channel | Message | None:
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time; then the payload
+
+
+def _parse(opcode: int, body: bytes | memoryview) -> Schema | Channel | Message | None:
+    if opcode == Opcode.MESSAGE and len(body) >= _MESSAGE_HEAD.size:
+        # What ``Message.read`` reads, without its copies: the payload stays a view on ``body``. The
+        # header has no length in it, so nothing here can reach past the record.
+        channel_id, sequence, log_time, publish_time = _MESSAGE_HEAD.unpack_from(body)
+        return Message(
+            channel_id=channel_id,
+            sequence=sequence,
+            log_time=log_time,
+            publish_time=publish_time,
+            # mcap types it bytes; every reader of a payload here takes any buffer (RawMessage.data)
+            data=body[_MESSAGE_HEAD.size :],  # type: ignore[arg-type]
+        )
     # The record parsers read from a stream over ``body`` alone: no length inside it reaches further.
     stream = _BodyStream(body)
     # mcap's ``read`` methods carry no return annotations: the record's type is stated here.
