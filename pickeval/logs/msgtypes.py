@@ -19,6 +19,8 @@ from pickeval.logs.raw import CODEC_CDR, CODEC_ROS1, Definition
 from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
 
 if TYPE_CHECKING:
+    from collections.abc import Iterator
+
     from rosbags.interfaces.typing import FieldDesc, Typesdict
     from rosbags.typesys.store import Typestore
 
@@ -137,10 +139,15 @@ class TypeResolver:
         self._resolved: set[str] = set()
         self._embedded_errors: dict[str, str] = {}
 
-    def _fallbacks(self) -> list[Typestore]:
-        if self.ros_version == 1:
-            return [ros1_typestore()]
-        return [ros2_typestore(), *_ros2_fallback_stores()]
+    def _own(self) -> Typestore:
+        return ros1_typestore() if self.ros_version == 1 else ros2_typestore()
+
+    def _fallbacks(self) -> Iterator[Typestore]:
+        """pickeval's own store, then (ROS 2) the distribution stores, each built when first asked:
+        building those costs 0.17 s, and a log whose types are all in the own store never needs them."""
+        yield self._own()
+        if self.ros_version != 1:
+            yield from _ros2_fallback_stores()
 
     def add_definition(self, msgtype: str, definition: Definition) -> None:
         """Register the types of an embedded definition; a broken one is remembered, not raised."""
@@ -162,7 +169,7 @@ class TypeResolver:
         """The types of ``definition`` if it is, word for word, the text pickeval's own store writes for
         ``msgtype`` (as logs written with rosbags embed): parsing it gives these very types, 10x slower.
         """
-        own = self._fallbacks()[0]
+        own = self._own()
         if definition.format != "msg" or msgtype not in own.fielddefs:
             return None
         if _own_definition_text(self.ros_version, msgtype) != definition.text:
