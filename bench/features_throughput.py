@@ -10,7 +10,9 @@ end (planning, reading, decoding, computing, writing):
 4. features and crops (96, then 224) in one run, decoding each scene once.
 
 Each step runs ``--repeat`` times from an empty ``features`` and ``crops`` table and the fastest run
-counts (the machine may be shared). Run: ``python bench/features_throughput.py [--scenes 500]``.
+counts (the machine may be shared). Each round also times two CPU-bound processes against one, so the
+2w/1w column can be read against what this machine gives two processes at the time; the load average
+before and after the rounds says whether it was shared. Run: ``python bench/features_throughput.py [--scenes 500]``.
 
 Before/after: ``--save before.json`` on the old code, then ``--against before.json`` on the new one
 (same machine, same ``--scenes``) adds the ratios new/old to the table. Run them back to back: a shared
@@ -21,6 +23,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
+import multiprocessing.pool
 import os
 import shutil
 import tempfile
@@ -190,7 +194,13 @@ def main() -> None:
         # Warm-up: imports and the allocator's first touch of memory are not throughput.
         run_features(warmup, FeatureConfig(crop_size=224))
         results: dict[str, dict[int, float]] = {}
+        spins: list[float] = []
+        load_before = " ".join(f"{x:.2f}" for x in os.getloadavg())
+        ctx = multiprocessing.get_context("fork")
+        spin_pool = ctx.Pool(2)
+        spin_pool.map(_spin, [0, 0])  # start the spin workers
         for _ in range(args.repeat):
+            spins.append(_spin_ratio(spin_pool))
             for workers in (1, 2):
                 base = FeatureConfig(workers=workers)
                 runs = [
@@ -206,12 +216,22 @@ def main() -> None:
                     for name, rate in _rates(lake, steps, n).items():
                         best = results.setdefault(name, {})
                         best[workers] = max(best.get(workers, 0.0), rate)
+        spin_pool.close()
+        spin_pool.join()
+    load_after = " ".join(f"{x:.2f}" for x in os.getloadavg())
     cpus = os.cpu_count()
     print(
         f"\n{n} picks (one per scene) at {WIDTH}x{HEIGHT}, {cpus} CPUs; "
         f"picks/s end to end, best of {args.repeat}"
     )
-    print("(plan, read, decode, compute, encode, write; 2 workers include starting the process pool)\n")
+    print("(plan, read, decode, compute, encode, write; 2 workers include starting the process pool)")
+    print(f"load average (1, 5, 15 min): {load_before} before the rounds, {load_after} after")
+    ceiling = max(spins)
+    print(
+        f"this machine runs 2 CPU-bound processes {ceiling:.2f}x faster than 1 "
+        f"({min(spins):.2f}-{ceiling:.2f} over the rounds); 2w/1w of {0.9 * ceiling:.2f} or more "
+        "is 90% of it\n"
+    )
     if args.save is not None:
         args.save.write_text(json.dumps({"scenes": n, "results": results}, indent=1))
     before: dict[str, dict[str, float]] = {}
@@ -221,6 +241,25 @@ def main() -> None:
             print(f"note: {args.against} was measured on {saved['scenes']} scenes, this run on {n}")
         before = saved["results"]
     _print_table(results, before)
+
+
+def _spin(_: int) -> float:
+    started = time.perf_counter()
+    total = 0
+    for i in range(5_000_000):
+        total += i
+    return time.perf_counter() - started
+
+
+def _spin_ratio(pool: multiprocessing.pool.Pool) -> float:
+    """How much faster this machine runs 2 CPU-bound processes than 1 now (2.0 on two idle cores)."""
+    started = time.perf_counter()
+    pool.map(_spin, [0])
+    alone = time.perf_counter() - started
+    started = time.perf_counter()
+    pool.map(_spin, [0, 0])
+    both = time.perf_counter() - started
+    return 2 * alone / both
 
 
 def _print_table(results: dict[str, dict[int, float]], before: dict[str, dict[str, float]]) -> None:
