@@ -12,7 +12,8 @@ end (planning, reading, decoding, computing, writing):
 Each step runs ``--repeat`` times from an empty ``features`` and ``crops`` table and the fastest run
 counts (the machine may be shared). Each round also times two CPU-bound processes against one, so the
 2w/1w column can be read against what this machine gives two processes at the time; the load average
-before and after the rounds says whether it was shared. Run: ``python bench/features_throughput.py [--scenes 500]``.
+before and after the rounds says whether it was shared.
+Run: ``python bench/features_throughput.py [--scenes 500]``.
 
 Before/after: ``--save before.json`` on the old code, then ``--against before.json`` on the new one
 (same machine, same ``--scenes``) adds the ratios new/old to the table. Run them back to back: a shared
@@ -194,13 +195,13 @@ def main() -> None:
         # Warm-up: imports and the allocator's first touch of memory are not throughput.
         run_features(warmup, FeatureConfig(crop_size=224))
         results: dict[str, dict[int, float]] = {}
-        spins: list[float] = []
+        spins: list[tuple[float, float]] = []
         load_before = " ".join(f"{x:.2f}" for x in os.getloadavg())
         ctx = multiprocessing.get_context("fork")
         spin_pool = ctx.Pool(2)
         spin_pool.map(_spin, [0, 0])  # start the spin workers
         for _ in range(args.repeat):
-            spins.append(_spin_ratio(spin_pool))
+            spins += [_spin_times(spin_pool) for _ in range(3)]
             for workers in (1, 2):
                 base = FeatureConfig(workers=workers)
                 runs = [
@@ -226,11 +227,12 @@ def main() -> None:
     )
     print("(plan, read, decode, compute, encode, write; 2 workers include starting the process pool)")
     print(f"load average (1, 5, 15 min): {load_before} before the rounds, {load_after} after")
-    ceiling = max(spins)
+    # Each the fastest of its runs, as for the steps: a ratio of two disturbed runs can exceed 2.
+    ceiling = 2 * min(a for a, _ in spins) / min(b for _, b in spins)
+    ratios = [2 * a / b for a, b in spins]
     print(
-        f"this machine runs 2 CPU-bound processes {ceiling:.2f}x faster than 1 "
-        f"({min(spins):.2f}-{ceiling:.2f} over the rounds); 2w/1w of {0.9 * ceiling:.2f} or more "
-        "is 90% of it\n"
+        f"this machine runs 2 CPU-bound processes {ceiling:.2f}x faster than 1 (single rounds "
+        f"{min(ratios):.2f}-{max(ratios):.2f}); 2w/1w of {0.9 * ceiling:.2f} or more is 90% of it\n"
     )
     if args.save is not None:
         args.save.write_text(json.dumps({"scenes": n, "results": results}, indent=1))
@@ -251,15 +253,14 @@ def _spin(_: int) -> float:
     return time.perf_counter() - started
 
 
-def _spin_ratio(pool: multiprocessing.pool.Pool) -> float:
-    """How much faster this machine runs 2 CPU-bound processes than 1 now (2.0 on two idle cores)."""
+def _spin_times(pool: multiprocessing.pool.Pool) -> tuple[float, float]:
+    """Seconds of one CPU-bound spin alone, and of two at once in two processes."""
     started = time.perf_counter()
     pool.map(_spin, [0])
     alone = time.perf_counter() - started
     started = time.perf_counter()
     pool.map(_spin, [0, 0])
-    both = time.perf_counter() - started
-    return 2 * alone / both
+    return alone, time.perf_counter() - started
 
 
 def _print_table(results: dict[str, dict[int, float]], before: dict[str, dict[str, float]]) -> None:

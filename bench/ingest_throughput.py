@@ -87,6 +87,9 @@ def ingest(
     logs_dir: Path, lake: Path, workers: int, *, codec: str = AUTO, profile: bool = False
 ) -> tuple[float, str]:
     shutil.rmtree(lake, ignore_errors=True)
+    # The lake the step before wrote is on disk before this one starts: its write-back would
+    # otherwise take CPU from this step (both cores, on two workers) at a time that depends on the order.
+    os.sync()
     # Each `pickeval ingest` process parses the logs' message definitions anew: so does every run here.
     shared_resolver.cache_clear()
     profiler = cProfile.Profile() if profile else None
@@ -182,11 +185,11 @@ def _spin(_: int) -> float:
     return time.perf_counter() - started
 
 
-def parallel_ceiling(pool: multiprocessing.pool.Pool) -> float:
-    """How much faster this machine runs 2 CPU-bound processes than 1 (2.0 on two idle cores)."""
+def spin_times(pool: multiprocessing.pool.Pool) -> tuple[float, float]:
+    """Seconds of one CPU-bound spin alone, and of two at once in two processes."""
     alone = timed(pool.map, _spin, [0])[0]
     both = timed(pool.map, _spin, [0, 0])[0]
-    return 2 * alone / both if both > 0 else float("nan")
+    return alone, both
 
 
 def load_average() -> str:
@@ -230,7 +233,7 @@ def main() -> None:
         # Rounds of every step in turn, the fastest of each counting: the machine may be shared, the
         # minimum is the least disturbed run, and taking turns spreads any disturbance over all steps.
         steps: dict[str, list[float]] = {"a": [], "c": [], **{f"b:{codec}": [] for codec in args.codecs}}
-        spins: list[float] = []
+        spins: list[tuple[float, float]] = []
         messages = 0
         with ctx.Pool(2) as pool:
             pool.map(_spin, [0, 0])  # start the spin workers
@@ -240,11 +243,14 @@ def main() -> None:
                 for codec in args.codecs:
                     steps[f"b:{codec}"].append(ingest(logs_dir, work / "lake1", 1, codec=codec)[0])
                 steps["c"].append(ingest(logs_dir, work / "lake2", 2, codec=args.codecs[0])[0])
-                spins.append(parallel_ceiling(pool))
+                spins += [spin_times(pool) for _ in range(3)]
         load_after = load_average()
         best = {name: min(times) for name, times in steps.items()}
         a, b, c = best["a"], best[f"b:{args.codecs[0]}"], best["c"]
-        ceiling = max(spins)
+        # Each the fastest of its runs, as for the steps: a ratio of two disturbed runs can exceed 2.
+        alone, both = min(a for a, _ in spins), min(b for _, b in spins)
+        ceiling = 2 * alone / both
+        ratios = [2 * a / b for a, b in spins]
         ingest(logs_dir, work / "lake1", 1, codec=args.codecs[0])  # the lake read back below
         scenes = Lake(work / "lake1").table("scenes", columns=["scene_id"]).num_rows
 
@@ -261,7 +267,7 @@ def main() -> None:
             seconds = best[key]
             print(f"{name:<38}{seconds:>8.2f}{spread(steps[key]):>12}{seconds / scenes * 1e3:>10.2f}"
                   f"{size_mb / seconds:>8.1f}  {ratio}")  # fmt: skip
-        print(f"{'(s) 2 spin processes vs 1':<38}{'':>8}{spread(spins):>12}{'':>10}{'':>8}  "
+        print(f"{'(s) 2 spin processes vs 1':<38}{'':>8}{spread(ratios):>12}{'':>10}{'':>8}  "
               f"(s) = {ceiling:.2f}x faster")  # fmt: skip
         print(f"goals: (b)/(a) <= 2.00 -> {'met' if b / a <= 2 else 'missed'}; "
               f"(b)/(c) >= 90% of (s) -> {b / c / ceiling:.0%}, "
