@@ -45,6 +45,8 @@ from pickeval.logs.raw import (
     RawMessage,
     ReadLoss,
     TruncatedRecord,
+    Window,
+    unknown_channel,
 )
 
 if TYPE_CHECKING:
@@ -530,30 +532,18 @@ class McapStreamPart:
         f = self.path.open("rb")
         size = _file_size(f)
 
+        window = Window(topics, start_ns, end_ns)
+
         def load(block: Block) -> list[RawMessage]:
-            if (start_ns is not None and block.end_ns < start_ns) or (
-                end_ns is not None and block.start_ns >= end_ns
-            ):
+            if not window.overlaps(block.start_ns, block.end_ns):
                 return []
             out = []
             for m in self._load(f, size, block.key, losses):
                 info = self._channel_infos.get(m.channel_id)
                 if info is None:
-                    losses.append(
-                        ReadLoss(
-                            LossKind.UNDECODABLE,
-                            f"message of unknown channel {m.channel_id}",
-                            offset=block.key,
-                            messages_lost=1,
-                            file=self.path,
-                        )
-                    )
+                    losses.append(unknown_channel("channel", m.channel_id, offset=block.key, file=self.path))
                     continue
-                if topics is not None and info.topic not in topics:
-                    continue
-                if (start_ns is not None and m.log_time < start_ns) or (
-                    end_ns is not None and m.log_time >= end_ns
-                ):
+                if not window.keeps(info.topic, m.log_time):
                     continue
                 if (data := self._payload(m, block.key, losses)) is not None:
                     out.append(RawMessage(info.topic, info.msgtype, m.log_time, data, block.key, info.codec))

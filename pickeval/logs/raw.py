@@ -117,3 +117,32 @@ class StoragePart(Protocol):
         ...
 
     def close(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class Window:
+    """Which messages a read asks for: topics (None: all) and log times in ``[start_ns, end_ns)``."""
+
+    topics: Collection[str] | None = None
+    start_ns: int | None = None
+    end_ns: int | None = None
+
+    def overlaps(self, first_ns: int, last_ns: int) -> bool:
+        """Whether a block of messages logged from ``first_ns`` to ``last_ns`` can hold any asked for."""
+        return not (
+            (self.start_ns is not None and last_ns < self.start_ns)
+            or (self.end_ns is not None and first_ns >= self.end_ns)
+        )
+
+    def keeps(self, topic: str, log_time_ns: int) -> bool:
+        return (
+            (self.topics is None or topic in self.topics)
+            and (self.start_ns is None or log_time_ns >= self.start_ns)
+            and (self.end_ns is None or log_time_ns < self.end_ns)
+        )
+
+
+def unknown_channel(what: str, channel_id: int, *, offset: int, file: Path) -> ReadLoss:
+    """The loss of one message whose channel (MCAP) or connection (ROS 1) the file never declared."""
+    reason = f"message of unknown {what} {channel_id}"
+    return ReadLoss(LossKind.UNDECODABLE, reason, offset=offset, messages_lost=1, file=file)

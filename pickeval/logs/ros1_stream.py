@@ -30,6 +30,8 @@ from pickeval.logs.raw import (
     RawMessage,
     ReadLoss,
     TruncatedRecord,
+    Window,
+    unknown_channel,
 )
 
 if TYPE_CHECKING:
@@ -311,6 +313,7 @@ class Ros1ScanPart:
         self, topics: Collection[str] | None, start_ns: int | None, end_ns: int | None, losses: list[ReadLoss]
     ) -> Iterator[RawMessage]:
         f = self.path.open("rb")
+        window = Window(topics, start_ns, end_ns)
 
         def load(block: Block) -> list[RawMessage]:
             f.seek(block.key)
@@ -322,19 +325,9 @@ class Ros1ScanPart:
             for time, conn_id, data in messages:
                 conn = self._connections.get(conn_id)
                 if conn is None:
-                    losses.append(
-                        ReadLoss(
-                            LossKind.UNDECODABLE,
-                            f"message of unknown connection {conn_id}",
-                            offset=block.key,
-                            messages_lost=1,
-                            file=self.path,
-                        )
-                    )
+                    losses.append(unknown_channel("connection", conn_id, offset=block.key, file=self.path))
                     continue
-                if topics is not None and conn.topic not in topics:
-                    continue
-                if (start_ns is not None and time < start_ns) or (end_ns is not None and time >= end_ns):
+                if not window.keeps(conn.topic, time):
                     continue
                 out.append(RawMessage(conn.topic, conn.msgtype, time, data, block.key, CODEC_ROS1))
             return out
