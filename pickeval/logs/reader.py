@@ -26,7 +26,7 @@ from pickeval.logs.formats import DetectedLog, FormatError, LogSearch, detect, m
 from pickeval.logs.formats import find_logs as find_logs
 from pickeval.logs.mcap_stream import McapStreamPart
 from pickeval.logs.raw import CorruptRecord, LossKind, ReadLoss, StoragePart
-from pickeval.logs.ros1_stream import Ros1ScanPart, foreign_reason
+from pickeval.logs.ros1_stream import Ros1ScanPart, encryption_reason
 from pickeval.logs.rosbags_stream import RosbagsPart
 from pickeval.logs.source import LogMessage, LogSource, TopicInfo, UnreadableLogError
 from pickeval.schemas.formats import LogFormat
@@ -46,11 +46,11 @@ __all__ = [
 
 
 def _ros1_part(path: Path) -> StoragePart:
-    # A foreign bag (empty, another version, encrypted) is refused from its own bytes; a damaged one
-    # that rosbags refuses is scanned record by record instead.
-    foreign = foreign_reason(path)
-    if foreign is not None:
-        raise UnreadableLogError(path, f"cannot be read as a ROS 1 bag: {foreign}")
+    # An encrypted bag is refused from its own header; a damaged one that rosbags refuses is scanned
+    # record by record instead.
+    encrypted = encryption_reason(path)
+    if encrypted is not None:
+        raise UnreadableLogError(path, f"cannot be read as a ROS 1 bag: {encrypted}")
     try:
         return RosbagsPart(path)
     except Exception as err:  # rosbags raises many types for a damaged bag: all lead to the scanner

@@ -353,15 +353,11 @@ def chunk_compressions(path: Path, positions: Collection[int]) -> set[str]:
     return names
 
 
-def foreign_reason(path: Path) -> str | None:
-    """Why ``path`` is no ROS 1 V2.0 bag that pickeval can read at all (empty, another format or
-    version, encrypted), from its own bytes; None for a bag worth reading, damaged or not."""
+def encryption_reason(path: Path) -> str | None:
+    """Why the V2.0 bag ``path`` cannot be read at all: its bag header names an encryptor (an empty
+    file or another version never gets here: `pickeval.logs.formats.sniff_file` refuses those)."""
     with path.open("rb") as f:
-        magic = f.read(len(MAGIC_ROS1))
-        if not magic:
-            return "the file is empty"
-        if magic != MAGIC_ROS1:
-            return "not a ROS 1 V2.0 bag (its first line is not '#ROSBAG V2.0')"
+        f.seek(len(MAGIC_ROS1))
         try:
             first = next(iter_records(f, 0), None)
         except (TruncatedRecord, CorruptRecord):

@@ -1,4 +1,4 @@
-"""ROS 1 files that are no readable bag are refused from their own bytes, with the reason."""
+"""ROS 1 files that are no readable bag (encrypted, another version) are refused with the reason."""
 
 from __future__ import annotations
 
