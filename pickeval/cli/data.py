@@ -1,67 +1,15 @@
-"""The ``pickeval`` command. Wiring only: every command delegates to its layer."""
+"""Commands of the data path: simulate, inspect, export, ingest, features, sql, lake, version."""
 
 from __future__ import annotations
 
-import functools
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, ParamSpec, TypeVar
+from typing import Annotated
 
 import typer
 
-from pickeval.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE, PickevalError, exit_code
+from pickeval.cli._app import app, command, error_line, lake_app
+from pickeval.errors import EXIT_FAILED, EXIT_USAGE
 from pickeval.features.config import FeatureConfig
-
-if TYPE_CHECKING:
-    from collections.abc import Callable
-
-
-app = typer.Typer(
-    name="pickeval",
-    help="Logged data of multi-suction pick cells: simulate, ingest, features, evaluate.",
-    no_args_is_help=True,
-    add_completion=False,
-)
-
-lake_app = typer.Typer(
-    name="lake",
-    help="Check a lake's files and repair a damaged lake.",
-    no_args_is_help=True,
-    add_completion=False,
-)
-app.add_typer(lake_app)
-
-# Exit codes (pickeval.errors): 0 success, 1 the work failed, 2 bad usage or configuration, 3 the lake
-# is locked by another run, 130 interrupted.
-_P = ParamSpec("_P")
-_R = TypeVar("_R")
-
-
-def _error_line(text: str) -> None:
-    """One line on stderr, printed literally: paths may hold brackets that rich would read as markup."""
-    typer.echo(f"error: {text}", err=True)
-
-
-def command(fn: Callable[_P, _R]) -> Callable[_P, _R]:
-    """Map pickeval's error families to exit codes, in one place for every command."""
-
-    @functools.wraps(fn)
-    def run(*args: _P.args, **kwargs: _P.kwargs) -> _R:
-        try:
-            return fn(*args, **kwargs)
-        except PickevalError as err:
-            _error_line(str(err))
-            raise typer.Exit(exit_code(err)) from err
-        except KeyboardInterrupt as err:
-            _error_line("interrupted; what was committed before stays committed")
-            raise typer.Exit(EXIT_INTERRUPTED) from err
-
-    return run
-
-
-@app.callback()
-def _root() -> None:
-    """Logged data of multi-suction pick cells: simulate, ingest, features, evaluate."""
-
 
 # --- sim --------------------------------------------------------------------------------------------
 
@@ -129,76 +77,6 @@ def simulate(
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(EXIT_FAILED) from err
     print_cell_summaries(summaries, f"Simulated {len(configs)} cell(s) into {out}")
-
-
-@app.command()
-@command
-def demo(
-    out: Annotated[
-        Path, typer.Option("--out", help="Working folder: logs/ and lake/ are written here.")
-    ] = Path("demo-out"),
-    scenes: Annotated[
-        int,
-        typer.Option(
-            "--scenes",
-            min=300,
-            help="Scenes per cell (at least 300: fewer leave the block split too few blocks of time "
-            "for three roles).",
-        ),
-    ] = 600,
-) -> None:
-    """The main job on the embedded default: simulate, ingest, features, split, train, evaluate.
-
-    Two item cells are simulated, their logs ingested, features and crops computed; the picks are
-    split by blocks of time, the shallow model trained, and evaluated beside the engineered picker
-    and the cell's ceiling."""
-    import shutil
-
-    from rich.console import Console
-
-    from pickeval.console import RichProgress, print_cell_summaries, print_ingest_report
-    from pickeval.evaluate.runs import evaluate_models
-    from pickeval.features import FeatureConfig, run_features
-    from pickeval.ingest import IngestOptions, ingest_sources
-    from pickeval.models import train_shallow
-    from pickeval.sim import fleet_configs, load_config, simulate_fleet
-    from pickeval.splits import SplitRule, make_split
-    from pickeval.sql import connect
-
-    console = Console()
-    logs, lake = out / "logs", out / "lake"
-    if logs.exists():
-        shutil.rmtree(logs)
-    configs = fleet_configs([load_config("item-cell.toml")], cells=2)
-    with RichProgress(console, transient=True) as progress:
-        summaries = simulate_fleet(configs, logs, scenes=scenes, workers=2, progress=progress)
-    print_cell_summaries(summaries, f"1/7 simulated {len(configs)} cells into {logs}", console)
-    typer.echo(f"2/7 ingest {logs} -> {lake}")
-    with RichProgress(console) as progress:
-        report = ingest_sources([logs], lake, options=IngestOptions(workers=2), progress=progress)
-    print_ingest_report(report, console)
-    if report.nothing_read:
-        raise typer.Exit(EXIT_FAILED)
-    typer.echo(f"3/7 features of {lake}")
-    with RichProgress(console, transient=True) as progress:
-        features = run_features(lake, FeatureConfig(crop_size=96), progress=progress)
-    for line in features.lines():
-        typer.echo(line)
-    typer.echo("4/7 failure rate by class: pickeval sql --lake LAKE 'SELECT * FROM failure_rate_by_class()'")
-    connect(lake).sql("SELECT * FROM failure_rate_by_class()").show(max_width=200)
-    # Consecutive scenes share a tote and its items: blocks of time, not single scenes, keep test
-    # picks apart from the ones trained on (the honest default for a generalisation claim).
-    split = make_split(lake, name="demo-blocks", rule=SplitRule(strategy="block"))
-    typer.echo("5/7 " + "; ".join(split.lines()))
-    checkpoint = out / "models" / "shallow"
-    if checkpoint.exists():
-        shutil.rmtree(checkpoint)  # the demo owns its folder: a rerun trains the same model again
-    model = train_shallow(lake, split="demo-blocks", out=checkpoint)
-    typer.echo(f"6/7 trained the shallow model into {checkpoint} (model id {model.meta.content_hash[:12]})")
-    typer.echo("7/7 test picks of demo-blocks: engineered picker (baseline), shallow model, ceiling")
-    run = evaluate_models(lake, [checkpoint, "oracle"], baseline="picker", split="demo-blocks")
-    for line in run.summary_lines():
-        typer.echo(line)
 
 
 # --- ingest -----------------------------------------------------------------------------------------
@@ -450,158 +328,8 @@ def sql(
         if result is not None:
             result.show(max_width=200)
     except duckdb.Error as err:
-        _error_line(str(err).splitlines()[0] if str(err) else type(err).__name__)
+        error_line(str(err).splitlines()[0] if str(err) else type(err).__name__)
         raise typer.Exit(EXIT_USAGE) from err
-
-
-# --- models -----------------------------------------------------------------------------------------
-# (commands `split`, `train shallow`, `predict`, `evaluate`)
-
-train_app = typer.Typer(
-    name="train", help="Train a model on a split of the lake.", no_args_is_help=True, add_completion=False
-)
-app.add_typer(train_app)
-
-
-@app.command("split")
-@command
-def split_command(
-    lake: Annotated[Path, typer.Option("--lake", help="The lake folder.")],
-    name: Annotated[str, typer.Option("--name", help="Split name (an existing one grows).")] = "default",
-    strategy: Annotated[
-        str, typer.Option("--strategy", help="scene (default), block, time or cell.")
-    ] = "scene",
-    shares: Annotated[
-        str, typer.Option("--shares", help="train,validation,test shares (scene and block).")
-    ] = "0.7,0.15,0.15",
-    salt: Annotated[str | None, typer.Option("--salt", help="Hash salt (a new salt, a new split).")] = None,
-    block_minutes: Annotated[
-        float | None, typer.Option("--block-minutes", help="Length of a block of consecutive scenes.")
-    ] = None,
-    test_from: Annotated[
-        str | None, typer.Option("--test-from", help="time: ISO date or time where the test period starts.")
-    ] = None,
-    validation_from: Annotated[
-        str | None, typer.Option("--validation-from", help="time: where the validation period starts.")
-    ] = None,
-    test_cells: Annotated[
-        list[str] | None, typer.Option("--test-cells", help="cell: the cells held out for test.")
-    ] = None,
-    validation_cells: Annotated[
-        list[str] | None, typer.Option("--validation-cells", help="cell: the cells held out for validation.")
-    ] = None,
-) -> None:
-    """Assign every pick a role (train / validation / test), stored as the lake's `splits` table.
-
-    Deterministic and append-only: re-running adds new picks by the same rule and moves none. A split
-    by time or by blocks of consecutive scenes is the honest one for a claim that a model generalises."""
-    from pickeval.config import load_config
-    from pickeval.errors import ConfigError
-    from pickeval.splits import SplitRule, make_split
-
-    try:
-        train, validation, test = (float(x) for x in shares.split(","))
-    except ValueError as err:
-        raise ConfigError(f"--shares {shares!r}: give three numbers, e.g. 0.7,0.15,0.15") from err
-    options: dict[str, object | None] = {
-        "strategy": strategy,
-        "train": train,
-        "validation": validation,
-        "test": test,
-        "salt": salt,
-        "block_minutes": block_minutes,
-        "test_from": test_from,
-        "validation_from": validation_from,
-        "test_cells": tuple(test_cells) if test_cells else None,
-        "validation_cells": tuple(validation_cells) if validation_cells else None,
-    }
-    overrides = {k: v for k, v in options.items() if v is not None}
-    rule = load_config(SplitRule, SplitRule(), overrides=overrides, overrides_origin="command line")
-    for line in make_split(lake, name=name, rule=rule).lines():
-        typer.echo(line)
-
-
-@train_app.command("shallow")
-@command
-def train_shallow_command(
-    lake: Annotated[Path, typer.Option("--lake", help="The lake folder (with features).")],
-    split: Annotated[str, typer.Option("--split", help="The split to train on (`pickeval split`).")],
-    out: Annotated[Path, typer.Option("--out", help="New folder for the checkpoint.")],
-    config: Annotated[
-        Path | None, typer.Option("--config", help="TOML of hyper-parameters (top level or [shallow]).")
-    ] = None,
-) -> None:
-    """Train the shallow model (XGBoost on the expert features), early-stopped on validation AUC."""
-    from pickeval.models import load_shallow_config, train_shallow
-
-    model = train_shallow(lake, split=split, out=out, config=load_shallow_config(config))
-    meta = model.meta
-    best = meta.extra["best_iteration"]
-    typer.echo(f"{out}: model {meta.name} {meta.content_hash[:12]}, best round {best}")
-    typer.echo(
-        f"validation: AUC {meta.validation['auc']:.3f}, log loss {meta.validation['log_loss']:.3f} "
-        f"on {int(meta.validation['n'])} picks"
-    )
-
-
-@app.command("predict")
-@command
-def predict_command(
-    lake: Annotated[Path, typer.Option("--lake", help="The lake folder.")],
-    model: Annotated[str, typer.Option("--model", help="Checkpoint folder, or picker / oracle.")],
-    split: Annotated[str | None, typer.Option("--split", help="Score only the picks of this split.")] = None,
-    role: Annotated[str | None, typer.Option("--role", help="Of the split, only this role.")] = None,
-) -> None:
-    """Write the model's scores of the lake's picks to the `predictions` table (new picks only)."""
-    from pickeval.models import predict
-
-    for line in predict(lake, model, split=split, role=role).lines():
-        typer.echo(line)
-
-
-@app.command("evaluate")
-@command
-def evaluate_command(
-    lake: Annotated[Path, typer.Option("--lake", help="The lake folder.")],
-    models: Annotated[list[str], typer.Option("--models", help="Checkpoint folders or picker / oracle.")],
-    baseline: Annotated[str, typer.Option("--baseline", help="The model compared against.")] = "picker",
-    split: Annotated[
-        str | None, typer.Option("--split", help="Default: the split the checkpoints were trained on.")
-    ] = None,
-    role: Annotated[str, typer.Option("--role", help="train, validation or test.")] = "test",
-    acceptance: Annotated[
-        float | None, typer.Option("--acceptance", help="The baseline's operating acceptance (default 0.8).")
-    ] = None,
-    baseline_threshold: Annotated[
-        float | None, typer.Option("--baseline-threshold", help="Or the score the cell runs the baseline at.")
-    ] = None,
-    slices: Annotated[
-        list[str] | None, typer.Option("--slice", help="Extra slice: a column of the pick_features view.")
-    ] = None,
-    replicates: Annotated[int, typer.Option("--replicates", min=1, help="Bootstrap replicates.")] = 1000,
-    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output on stdout.")] = False,
-) -> None:
-    """Every metric of every model on the same picks, stored in the `evaluations` table."""
-    import json
-
-    from pickeval.config import load_config
-    from pickeval.evaluate.runs.run import EvaluationOptions, evaluate_models
-
-    defaults = EvaluationOptions()
-    overrides: dict[str, object] = {"n_replicates": replicates}
-    if acceptance is not None:
-        overrides["acceptance"] = acceptance
-    if baseline_threshold is not None:
-        overrides["baseline_threshold"] = baseline_threshold
-    if slices:
-        overrides["slices"] = (*defaults.slices, *slices)
-    options = load_config(EvaluationOptions, defaults, overrides=overrides, overrides_origin="command line")
-    run = evaluate_models(lake, models, baseline=baseline, split=split, role=role, options=options)
-    if as_json:
-        typer.echo(json.dumps(run.to_json(), indent=2, allow_nan=False, default=str))
-        return
-    for line in run.summary_lines():
-        typer.echo(line)
 
 
 # --- lake -------------------------------------------------------------------------------------------
@@ -662,11 +390,3 @@ def version() -> None:
     from pickeval.schemas import FORMAT_VERSION
 
     typer.echo(f"pickeval {__version__} (lake format_version {FORMAT_VERSION})")
-
-
-def main() -> None:
-    app()
-
-
-if __name__ == "__main__":
-    main()
