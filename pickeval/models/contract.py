@@ -40,8 +40,38 @@ __all__ = [
     "labels_of",
 ]
 
-INPUT_ALLOW_LIST: dict[str, tuple[str, ...]] = {"features": FEATURE_NAMES}
-"""Table -> the columns a model may read as inputs (crops join this list with the deep models)."""
+INPUT_ALLOW_LIST: dict[str, tuple[str, ...]] = {
+    "features": FEATURE_NAMES,
+    # The executed candidate as the picker chose it, before anything happened (the deep model's query).
+    "picks": (
+        "pixel_u",
+        "pixel_v",
+        "x",
+        "y",
+        "z",
+        "approach_x",
+        "approach_y",
+        "approach_z",
+        "wrist_rotation",
+        "cup_mask",
+        "target_instance_id",
+        "cup_x",
+        "cup_y",
+        "cup_radius",
+    ),
+    # The deep model's images of the pick (pickeval.features.crop_table).
+    "crops": (
+        "window_x0",
+        "window_y0",
+        "window_side",
+        "floor_depth_mm",
+        "rgb",
+        "depth",
+        "semantic",
+        "pick_location",
+    ),
+}
+"""Table -> the columns a model may read as inputs."""
 
 OUTCOME_COLUMNS: frozenset[str] = frozenset(
     {"duration", "outcome_stamp", "lifted_instance_ids", "outcome", "outcome_code", "label"}
@@ -100,10 +130,10 @@ def check_inputs(table: str, columns: Sequence[str]) -> tuple[str, ...]:
         raise ModelError(msg)
     unknown = [c for c in columns if c not in allowed]
     if unknown:
-        msg = (
-            f"column(s) {', '.join(unknown)} of {table!r} are not model inputs; the allowed inputs are the "
-            "expert features (`pickeval features --list`)"
+        listed = (
+            "the expert features (`pickeval features --list`)" if table == "features" else ", ".join(allowed)
         )
+        msg = f"column(s) {', '.join(unknown)} of {table!r} are not model inputs; allowed: {listed}"
         raise ModelError(msg)
     return tuple(columns)
 

@@ -65,6 +65,13 @@ def load_model(ref: ModelRef | Model) -> Model:
         from pickeval.models.shallow import ShallowModel
 
         return ShallowModel.load(folder)
+    if kind == "deep":
+        try:
+            from pickeval.models.deep.model import DeepModel
+        except ImportError as err:
+            msg = f"{folder}: a deep model needs torch: pip install 'pickeval[deep]' ({err})"
+            raise ModelError(msg) from err
+        return DeepModel.load(folder)
     msg = f"{folder}: model kind {kind!r} is not known to this pickeval; upgrade pickeval"
     raise ModelError(msg)
 

@@ -43,6 +43,10 @@ def test_every_outcome_revealing_column_is_forbidden() -> None:
     assert not OUTCOME_COLUMNS & set(INPUT_ALLOW_LIST["features"])
     # Nothing of the picks table but what the features restate is an input.
     assert not set(PICKS.names) & set(INPUT_ALLOW_LIST["features"])
+    # The deep model's pick geometry and crops: the candidate as chosen, nothing of what followed.
+    for table in ("picks", "crops"):
+        assert not OUTCOME_COLUMNS & set(INPUT_ALLOW_LIST[table])
+    assert "score" not in INPUT_ALLOW_LIST["picks"]  # the picker's score enters as the feature only
 
 
 @pytest.mark.parametrize("column", FORBIDDEN)
@@ -58,7 +62,7 @@ def test_a_tampered_allow_list_still_refuses_revealing_columns(monkeypatch: pyte
     with pytest.raises(ModelError, match="duration"):
         check_inputs("features", ["duration"])
     with pytest.raises(ModelError, match="not a model input"):
-        check_inputs("picks", ["score"])
+        check_inputs("scenes", ["fx"])
 
 
 def test_an_extra_duration_column_in_a_features_file_is_ignored(

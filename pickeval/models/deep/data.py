@@ -1,0 +1,402 @@
+"""Streaming finetuning data: the picks of a split role, their crops and pick features, as batches.
+
+Two sources of crops, one window geometry (:mod:`pickeval.features.crops`):
+
+- the ``crops`` table (validation, test, prediction, and training without augmentation): its files
+  are read a row group (a few crops) at a time, so memory stays bounded whatever the lake's size;
+- native scene images (training with augmentation): the scenes of the picks are read a few at a
+  time and every pick gets a fresh window from the features layer's augmentation
+  (:func:`pickeval.features.augment.augmented_crops`: shift up to +-25 px, extra padding up to
+  150 px in steps of 50, the target kept in view, one window for every modality).
+
+Which crops rows: `CropSelection` (variant, size, padding, pick image); the files' recorded crop
+settings must match, and `crop_files` refuses clearly when the lake holds none that do. The set of
+picks is always the picks with a usable crops row, so training with and without augmentation sees the
+same picks.
+
+Order is deterministic for a seed and an epoch: files (or scenes) are shuffled by
+``(seed, epoch)``, each DataLoader worker takes every n-th one, and a bounded shuffle buffer mixes
+them; augmentation draws from a generator seeded by ``(seed, epoch, scene)``. A resumed run replays
+the epoch's first batches without training on them and so continues exactly where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pyarrow as pa
+import torch
+from torch.utils.data import DataLoader, IterableDataset, get_worker_info
+
+from pickeval.errors import ModelError
+from pickeval.features.augment import augmented_crops
+from pickeval.features.config import FeatureConfig
+from pickeval.features.crop_table import LOCAL, decode_crop_row, native_sample
+from pickeval.features.crops import CROP_SET_VERSION
+from pickeval.features.depth import depth_to_mm
+from pickeval.features.scene import SceneContext, SceneObservation
+from pickeval.features.tasks import pick_from_row
+from pickeval.lake import Lake
+from pickeval.lake.parquet import open_file, read_row_groups
+from pickeval.models.contract import check_inputs
+from pickeval.models.deep.config import CROP_COLUMN
+from pickeval.models.deep.inputs import crop_arrays
+from pickeval.schemas.camera import Intrinsics
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator, Sequence
+    from pathlib import Path
+
+    from numpy.typing import NDArray
+
+    from pickeval.features.scene import Pick
+    from pickeval.models.deep.config import FinetuneSettings
+
+__all__ = ["CropSelection", "PickBatch", "PickStream", "crop_files", "loader", "usable_picks"]
+
+CROP_PARAMS_KEY = b"pickeval.crop_params"
+SHUFFLE_BUFFER = 256
+SCENES_PER_READ = 8
+AUG_PICK_COLUMNS: tuple[str, ...] = (
+    "target_instance_id",
+    "pixel_u",
+    "pixel_v",
+    "cup_x",
+    "cup_y",
+    "cup_radius",
+)
+
+
+@dataclass(frozen=True)
+class CropSelection:
+    """Which rows of the ``crops`` table a model reads."""
+
+    variant: str
+    crop_size: int
+    padding_px: int
+    pick_image_cups: bool
+
+    @classmethod
+    def of(cls, settings: FinetuneSettings) -> CropSelection:
+        padding = settings.padding_px if settings.variant == LOCAL else 0
+        return cls(settings.variant, settings.crop_size, padding, settings.pick_image == "cups")
+
+    def describe(self) -> str:
+        image = "cup-footprint" if self.pick_image_cups else "square"
+        where = f"padding {self.padding_px} px" if self.variant == LOCAL else "global view"
+        return f"{self.variant} crops of {self.crop_size} px, {where}, {image} pick image"
+
+    def features_command(self) -> str:
+        options = [f"crop_size = {self.crop_size}"]
+        if self.variant == LOCAL:
+            options.append(f"padding_px = {self.padding_px}")
+        else:
+            options.append("global_view = true")
+        if self.pick_image_cups:
+            options.append("pick_image_cups = true")
+        return f"`pickeval features` with a features config of {', '.join(options)}"
+
+
+def _params(path: Path) -> dict[str, Any]:
+    raw = (open_file(path).schema_arrow.metadata or {}).get(CROP_PARAMS_KEY)
+    return dict(json.loads(raw)) if raw else {}
+
+
+def crop_files(lake: Lake, selection: CropSelection) -> list[Path]:
+    """The crops files of ``lake`` cut with ``selection``'s settings; `ModelError` when none are."""
+    found: list[Path] = []
+    for path in lake.files("crops"):
+        params = _params(path)
+        if params.get("crop_size") != selection.crop_size:
+            continue
+        if selection.variant == LOCAL and params.get("padding_px") != selection.padding_px:
+            continue
+        if selection.variant != LOCAL and not params.get("global_view"):
+            continue
+        if bool(params.get("pick_image_cups")) != selection.pick_image_cups:
+            continue
+        found.append(path)
+    if not found:
+        msg = (
+            f"{lake.path}: the crops table holds no {selection.describe()} (crop set v{CROP_SET_VERSION}); "
+            f"compute them with {selection.features_command()}, or choose crop settings the lake has"
+        )
+        raise ModelError(msg)
+    return found
+
+
+KEY_READ = ("pick_id", "scene_id", "crop_set_version", "variant", "crop_size", "padding_px", "window_side")
+
+
+def _row_matches(row: dict[str, Any], selection: CropSelection) -> bool:
+    return bool(
+        row["crop_set_version"] == CROP_SET_VERSION
+        and row["variant"] == selection.variant
+        and row["crop_size"] == selection.crop_size
+        and row["padding_px"] == selection.padding_px
+    )
+
+
+def usable_picks(lake: Lake, selection: CropSelection, modalities: Sequence[str]) -> dict[str, str]:
+    """Pick id -> scene id of the picks with a crops row holding every image of ``modalities``."""
+    blobs = [CROP_COLUMN[m] for m in modalities]
+    check_inputs("crops", blobs)
+    out: dict[str, str] = {}
+    for path in crop_files(lake, selection):
+        pf = open_file(path)
+        # Null blobs are known from the validity bitmaps alone: the blob bytes are read but not decoded.
+        rows = read_row_groups(pf, path, range(pf.num_row_groups), [*KEY_READ, *blobs])
+        valid = np.ones(rows.num_rows, bool)
+        for name in blobs:
+            valid &= rows.column(name).is_valid().to_numpy(zero_copy_only=False)
+        keys = rows.select(list(KEY_READ)).to_pylist()
+        for row, ok in zip(keys, valid, strict=True):
+            if ok and row["window_side"] is not None and _row_matches(row, selection):
+                out.setdefault(row["pick_id"], row["scene_id"])
+    return out
+
+
+@dataclass
+class PickBatch:
+    """A batch: visual inputs by modality, pick features, labels, and each sample's index."""
+
+    images: dict[str, torch.Tensor]
+    features: torch.Tensor
+    labels: torch.Tensor
+    index: torch.Tensor
+
+    def to(self, device: torch.device) -> PickBatch:
+        return PickBatch(
+            {k: v.to(device, non_blocking=True) for k, v in self.images.items()},
+            self.features.to(device, non_blocking=True),
+            self.labels.to(device, non_blocking=True),
+            self.index.to(device, non_blocking=True),
+        )
+
+
+Sample = tuple[dict[str, "NDArray[np.generic]"], int]
+
+
+def collate(samples: list[Sample], features: NDArray[np.float32], labels: NDArray[np.float32]) -> PickBatch:
+    names = samples[0][0].keys()
+    index = np.array([i for _, i in samples], np.int64)
+    return PickBatch(
+        {n: torch.from_numpy(np.stack([s[0][n] for s in samples])) for n in names},
+        torch.from_numpy(features[index]),
+        torch.from_numpy(labels[index]),
+        torch.from_numpy(index),
+    )
+
+
+class PickStream(IterableDataset[PickBatch]):
+    """Batches of the picks ``pick_ids`` (every one usable, see `usable_picks`), in a deterministic
+    order for ``(seed, epoch)``; ``train`` shuffles (and augments when the settings say so)."""
+
+    def __init__(
+        self,
+        lake_path: Path,
+        pick_ids: Sequence[str],
+        scene_of: dict[str, str],
+        features: NDArray[np.float32],
+        labels: NDArray[np.float32],
+        settings: FinetuneSettings,
+        *,
+        train: bool,
+        seed: int,
+        epoch: int = 0,
+    ) -> None:
+        self.lake_path = lake_path
+        self.pick_ids = list(pick_ids)
+        self.scene_of = scene_of
+        self.features = features
+        self.labels = labels
+        self.settings = settings
+        self.selection = CropSelection.of(settings)
+        self.train = train
+        self.augment = train and settings.augment
+        self.seed = seed
+        self.epoch = epoch
+        self.index = {p: i for i, p in enumerate(self.pick_ids)}
+
+    def batches_per_epoch(self) -> int:
+        return -(-len(self.pick_ids) // self.settings.batch_size)
+
+    def _rng(self, *key: int) -> np.random.Generator:
+        return np.random.default_rng([self.seed, self.epoch, *key])
+
+    def _shard(self, items: list[Any]) -> list[Any]:
+        info = get_worker_info()
+        if self.train:
+            items = [items[k] for k in self._rng(0).permutation(len(items))]
+        return items if info is None else items[info.id :: info.num_workers]
+
+    def __iter__(self) -> Iterator[PickBatch]:
+        samples = self._augmented() if self.augment else self._from_table()
+        if self.train:
+            samples = self._shuffled(samples)
+        batch: list[Sample] = []
+        for sample in samples:
+            batch.append(sample)
+            if len(batch) == self.settings.batch_size:
+                yield collate(batch, self.features, self.labels)
+                batch = []
+        if batch:
+            yield collate(batch, self.features, self.labels)
+
+    def _shuffled(self, samples: Iterator[Sample]) -> Iterator[Sample]:
+        info = get_worker_info()
+        rng = self._rng(1, info.id if info is not None else 0)
+        buffer: list[Sample] = []
+        for sample in samples:
+            if len(buffer) < SHUFFLE_BUFFER:
+                buffer.append(sample)
+                continue
+            k = int(rng.integers(len(buffer)))
+            yield buffer[k]
+            buffer[k] = sample
+        for k in rng.permutation(len(buffer)):
+            yield buffer[k]
+
+    # --- the crops table ----------------------------------------------------------------------------
+    def _from_table(self) -> Iterator[Sample]:
+        lake = Lake(self.lake_path)
+        modalities = self.settings.modalities
+        blobs = sorted({CROP_COLUMN[m] for m in modalities} | {"semantic", "pick_location"})
+        columns = [*KEY_READ, "window_x0", "window_y0", "floor_depth_mm", *blobs]
+        seen: set[str] = set()
+        for path in self._shard(crop_files(lake, self.selection)):
+            pf = open_file(path)
+            for group in range(pf.num_row_groups):
+                rows = read_row_groups(pf, path, [group], columns)
+                ids = rows.column("pick_id").to_pylist()
+                if not any(p in self.index for p in ids):
+                    continue
+                for row in rows.to_pylist():
+                    pid = row["pick_id"]
+                    if pid not in self.index or pid in seen or not _row_matches(row, self.selection):
+                        continue
+                    crops = decode_crop_row(row)
+                    floor = row["floor_depth_mm"]
+                    arrays = None if crops is None else self._arrays(crops, floor)
+                    if arrays is not None:
+                        seen.add(pid)
+                        yield arrays, self.index[pid]
+
+    def _arrays(self, crops: Any, floor: float | None) -> dict[str, NDArray[np.generic]] | None:
+        return crop_arrays(
+            crops,
+            float("nan") if floor is None else float(floor),
+            self.settings.modalities,
+            image_size=self.settings.image_size,
+        )
+
+    # --- native scenes, augmented -------------------------------------------------------------------
+    def _augmented(self) -> Iterator[Sample]:
+        lake = Lake(self.lake_path)
+        by_scene: dict[str, list[str]] = {}
+        for pid in self.pick_ids:
+            by_scene.setdefault(self.scene_of[pid], []).append(pid)
+        scenes = self._shard(sorted(by_scene))
+        if not scenes:
+            return
+        wanted = {p for s in scenes for p in by_scene[s]}
+        picks = _picks(lake, wanted)
+        intrinsics, segments = _scene_facts(lake, set(scenes))
+        images = lake.scene_images()
+        feature_config = FeatureConfig(crop_size=self.settings.crop_size)
+        for start in range(0, len(scenes), SCENES_PER_READ):
+            chunk = scenes[start : start + SCENES_PER_READ]
+            loaded = images.load(chunk)
+            for scene_id in chunk:
+                scene = loaded.get(scene_id)
+                if scene is None or scene.instances is None:
+                    continue
+                obs = SceneObservation(
+                    scene_id=scene_id,
+                    intrinsics=intrinsics.get(scene_id),
+                    rgb=scene.rgb,
+                    depth_mm=depth_to_mm(scene.depth) if scene.depth is not None else None,
+                    instances=scene.instances,
+                    segment_class=segments.get(scene_id, {}),
+                )
+                ctx = SceneContext.from_observation(obs, feature_config)
+                rng = self._rng(2, abs(hash_scene(scene_id)))
+                for pid in by_scene[scene_id]:
+                    sample = native_sample(picks[pid], obs, ctx)
+                    if isinstance(sample, str):
+                        continue
+                    crops = augmented_crops(
+                        sample,
+                        rng,
+                        crop_size=self.settings.crop_size,
+                        padding_px=self.selection.padding_px,
+                        pick_square_px=feature_config.pick_square_px,
+                        draw_cups=self.selection.pick_image_cups,
+                    )
+                    arrays = self._arrays(crops, ctx.floor_mm)
+                    if arrays is not None:
+                        yield arrays, self.index[pid]
+
+
+def hash_scene(scene_id: str) -> int:
+    """A stable integer of a scene id (Python's ``hash`` of a str changes between processes)."""
+    import hashlib
+
+    return int.from_bytes(hashlib.blake2b(scene_id.encode(), digest_size=6).digest(), "little")
+
+
+def _picks(lake: Lake, pick_ids: set[str]) -> dict[str, Pick]:
+    import pyarrow.compute as pc
+
+    columns = check_inputs("picks", AUG_PICK_COLUMNS) + check_inputs(
+        "picks", ("x", "y", "z", "approach_x", "approach_y", "approach_z", "wrist_rotation", "cup_mask")
+    )
+    rows = lake.table("picks", columns=["pick_id", "scene_id", *columns])
+    rows = rows.filter(pc.is_in(rows["pick_id"], pa.array(sorted(pick_ids), pa.string())))
+    return {str(r["pick_id"]): pick_from_row(r) for r in rows.to_pylist()}
+
+
+def _scene_facts(
+    lake: Lake, scene_ids: set[str]
+) -> tuple[dict[str, Intrinsics | None], dict[str, dict[int, int]]]:
+    intrinsics: dict[str, Intrinsics | None] = {}
+    scenes = lake.table("scenes", columns=["scene_id", "fx", "fy", "cx", "cy", "width", "height"])
+    for row in scenes.to_pylist():
+        if row["scene_id"] not in scene_ids:
+            continue
+        values = [row[k] for k in ("fx", "fy", "cx", "cy")]
+        ok = all(v is not None for v in values) and values[0] > 0 and values[1] > 0
+        intrinsics[row["scene_id"]] = (
+            Intrinsics(
+                float(values[0]),
+                float(values[1]),
+                float(values[2]),
+                float(values[3]),
+                int(row["width"] or 0),
+                int(row["height"] or 0),
+            )
+            if ok
+            else None
+        )
+    segments: dict[str, dict[int, int]] = {}
+    table = lake.table("segments", columns=["scene_id", "instance_id", "semantic_class"])
+    for scene_id, instance_id, cls in zip(
+        *(table.column(c).to_pylist() for c in table.column_names), strict=True
+    ):
+        if scene_id in scene_ids and instance_id is not None and cls is not None:
+            segments.setdefault(scene_id, {})[int(instance_id)] = int(cls)
+    return intrinsics, segments
+
+
+def loader(stream: PickStream, *, workers: int) -> DataLoader[PickBatch]:
+    """A DataLoader over ``stream`` (batches are made in the workers)."""
+    return DataLoader(
+        stream,
+        batch_size=None,
+        num_workers=workers,
+        persistent_workers=False,
+        multiprocessing_context="fork" if workers else None,
+    )

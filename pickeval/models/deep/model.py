@@ -1,0 +1,199 @@
+"""`DeepModel`: a finetuned pick-success network under the model contract, and its checkpoint.
+
+The checkpoint folder holds ``model.safetensors`` (the whole network) and ``pickeval-model.json``
+(`pickeval.models.checkpoint`, kind ``deep``): the config, the modalities and crop settings, the
+feature and crop set versions, the training-data fingerprint, the validation metrics, the
+standardisation of the pick features, and the shape of every tensor. Loading rebuilds the network
+from the config and refuses, naming the fix, a checkpoint of another feature or crop set version or
+one whose tensors do not fit the network this pickeval builds.
+
+`predict` scores the picks that have a usable crops row of the model's crop settings (others are left
+out, as the contract allows); successes were weighted by ``pos_weight`` in training, which multiplies
+the learned odds, so the score divides it back out (like the shallow model) and is a probability.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch
+from safetensors.torch import load_file, save_file
+
+from pickeval.config import loads_config
+from pickeval.errors import ConfigError, ModelError
+from pickeval.features.crops import CROP_SET_VERSION
+from pickeval.features.registry import FEATURE_SET_VERSION
+from pickeval.models.checkpoint import CheckpointMeta, read_checkpoint, write_checkpoint
+from pickeval.models.contract import ModelInfo
+from pickeval.models.deep.config import DeepConfig
+from pickeval.models.deep.data import CropSelection, PickStream, loader, usable_picks
+from pickeval.models.deep.inputs import PickFeatures, pick_feature_names, pick_features
+from pickeval.models.deep.net import PickSuccessNet, build_encoder, encoder_config
+from pickeval.models.deep.training import autocast, pick_device, set_threads
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from numpy.typing import NDArray
+
+    from pickeval.lake import Lake
+
+__all__ = ["KIND", "WEIGHTS_FILE", "DeepModel", "build_net"]
+
+KIND = "deep"
+WEIGHTS_FILE = "model.safetensors"
+
+
+def build_net(config: DeepConfig) -> PickSuccessNet:
+    """The untrained network of ``config`` (the encoder randomly initialised)."""
+    settings = config.finetune
+    encoder = build_encoder(
+        encoder_config(config, settings.modalities, settings.image_size), stacked=settings.stacked
+    )
+    feature_dim = 2 * len(pick_feature_names(settings.max_cups))
+    return PickSuccessNet(encoder, feature_dim=feature_dim, settings=settings)
+
+
+def _sigmoid(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    out: NDArray[np.float64] = 0.5 * (1.0 + np.tanh(0.5 * x))
+    return out
+
+
+class DeepModel:
+    """A trained deep model; `load` reads a checkpoint folder, `save` writes one."""
+
+    def __init__(self, net: PickSuccessNet, meta: CheckpointMeta, config: DeepConfig) -> None:
+        self.net = net
+        self.meta = meta
+        self.config = config
+        self.device = pick_device(config.device)
+        self.net.to(self.device).eval()
+
+    @property
+    def info(self) -> ModelInfo:
+        return ModelInfo(
+            model_id=self.meta.content_hash,
+            name=self.meta.name,
+            kind=KIND,
+            score_kind="probability",
+            feature_set_version=self.meta.feature_set_version,
+            split=self.meta.split,
+        )
+
+    @property
+    def selection(self) -> CropSelection:
+        return CropSelection.of(self.config.finetune)
+
+    def _standardise(self, raw: PickFeatures) -> NDArray[np.float32]:
+        mean = np.array(self.meta.extra["feature_mean"], np.float32)
+        std = np.array(self.meta.extra["feature_std"], np.float32)
+        return raw.standardised(mean, std)
+
+    def logits(self, lake: Lake, pick_ids: Sequence[str], scene_of: dict[str, str]) -> NDArray[np.float64]:
+        """Raw logits of ``pick_ids`` (each with a usable crops row, see `usable_picks`)."""
+        settings = self.config.finetune
+        features = self._standardise(pick_features(lake, pick_ids, max_cups=settings.max_cups))
+        stream = PickStream(
+            lake.path,
+            pick_ids,
+            scene_of,
+            features,
+            np.zeros(len(pick_ids), np.float32),
+            settings,
+            train=False,
+            seed=self.config.seed,
+        )
+        out = np.full(len(pick_ids), np.nan)
+        self.net.eval()
+        with torch.inference_mode():
+            for batch in loader(stream, workers=self.config.workers):
+                moved = batch.to(self.device)
+                with autocast(self.device, bf16=self.config.bf16):
+                    logit = self.net(moved.images, moved.features)
+                out[batch.index.numpy()] = logit.float().cpu().numpy()
+        return out
+
+    def probabilities(self, logits: NDArray[np.float64]) -> NDArray[np.float64]:
+        return _sigmoid(logits - math.log(float(self.meta.extra.get("pos_weight", 1.0))))
+
+    def predict(self, lake: Lake, pick_ids: Sequence[str]) -> tuple[list[str], NDArray[np.float64]]:
+        set_threads(self.config.threads)
+        usable = usable_picks(lake, self.selection, self.config.finetune.modalities)
+        ids = [p for p in dict.fromkeys(pick_ids) if p in usable]
+        if not ids:
+            return [], np.empty(0, np.float64)
+        logits = self.logits(lake, ids, usable)
+        keep = np.isfinite(logits)
+        kept = [p for p, k in zip(ids, keep, strict=True) if k]
+        return kept, self.probabilities(logits[keep])
+
+    # --- checkpoints --------------------------------------------------------------------------------
+    def save(self, out: Path | str) -> CheckpointMeta:
+        folder = Path(out)
+        if folder.exists() and any(folder.iterdir()):
+            msg = f"{folder}: not empty; pass a new folder for the checkpoint (--out)"
+            raise ModelError(msg)
+        folder.mkdir(parents=True, exist_ok=True)
+        state = {k: v.detach().cpu().contiguous() for k, v in self.net.state_dict().items()}
+        save_file(state, str(folder / WEIGHTS_FILE))
+        shapes = {k: list(v.shape) for k, v in sorted(state.items())}
+        meta = CheckpointMeta(**{**self.meta.__dict__, "extra": {**self.meta.extra, "shapes": shapes}})
+        self.meta = write_checkpoint(folder, meta, [WEIGHTS_FILE])
+        return self.meta
+
+    @classmethod
+    def load(cls, path: Path | str) -> DeepModel:
+        """Read a checkpoint; `ModelError` when it is tampered, of another version, or does not fit."""
+        folder = Path(path)
+        meta = read_checkpoint(folder)
+        if meta.kind != KIND:
+            hint = " (a pretraining: finetune it with --pretrained)" if meta.kind == "deep-pretrain" else ""
+            msg = f"{folder}: a {meta.kind!r} checkpoint, not a deep pick-success model{hint}"
+            raise ModelError(msg)
+        retrain = f"retrain it (`pickeval train deep --lake LAKE --split {meta.split} --out NEW_DIR`)"
+        if meta.feature_set_version != FEATURE_SET_VERSION:
+            msg = (
+                f"{folder}: trained on feature set v{meta.feature_set_version}, this pickeval computes "
+                f"v{FEATURE_SET_VERSION}; {retrain} after `pickeval features --lake LAKE`"
+            )
+            raise ModelError(msg)
+        if meta.crop_set_version != CROP_SET_VERSION:
+            msg = (
+                f"{folder}: trained on crop set v{meta.crop_set_version}, this pickeval cuts crop set "
+                f"v{CROP_SET_VERSION}; {retrain} after `pickeval features --lake LAKE`"
+            )
+            raise ModelError(msg)
+        try:
+            config = loads_config(DeepConfig, meta.config_toml, origin=f"{folder}/pickeval-model.json")
+        except ConfigError as err:
+            raise ModelError(f"{folder}: its config no longer loads ({err}); {retrain}") from err
+        net = build_net(config)
+        state = load_file(str(folder / WEIGHTS_FILE))
+        check_fits(net.state_dict(), state, where=folder / WEIGHTS_FILE, fix=retrain)
+        net.load_state_dict(state, strict=True)
+        return cls(net, meta, config)
+
+
+def check_fits(expected: dict[str, Any], state: dict[str, torch.Tensor], *, where: Path, fix: str) -> None:
+    """`ModelError` listing the keys and shapes of ``state`` that differ from ``expected``."""
+    missing = sorted(expected.keys() - state.keys())
+    unexpected = sorted(state.keys() - expected.keys())
+    shapes = [
+        f"{k} {tuple(state[k].shape)} vs {tuple(expected[k].shape)}"
+        for k in sorted(expected.keys() & state.keys())
+        if tuple(state[k].shape) != tuple(expected[k].shape)
+    ]
+    if missing or unexpected or shapes:
+        parts = [
+            f"missing {', '.join(missing[:5])}" if missing else "",
+            f"unexpected {', '.join(unexpected[:5])}" if unexpected else "",
+            f"shapes (stored vs built) {'; '.join(shapes[:5])}" if shapes else "",
+        ]
+        msg = (
+            f"{where}: the weights do not fit the network its config builds in this pickeval "
+            f"({'; '.join(p for p in parts if p)}); {fix}"
+        )
+        raise ModelError(msg)
