@@ -7,6 +7,8 @@ torch, so the rest of pickeval works without it.
 >>> config = EncoderConfig(dim=192, depth=4, heads=3, image_size=96)
 >>> encoder = MultiViT(config)  # or load_multimae("multimae-b.pth", EncoderConfig.vit_base())
 >>> tokens = encoder({"rgb": rgb, "depth": depth})  # (B, 2 * 36 + 1, 192): rgb, depth, global token
+>>> model = MultiMAEPretrain(config)                # + masking and one decoder per modality
+>>> loss, parts = model(batch, generator=generator)  # batch from ScenePretrainData
 """
 
 from __future__ import annotations
@@ -19,15 +21,34 @@ from pickeval.models.deep.encoder import (
     Modality,
     MultiViT,
 )
+from pickeval.models.deep.masking import MaskPlan, sample_masks, visible_budget
+from pickeval.models.deep.normalise import normalise_rgb, standardise_depth
+from pickeval.models.deep.pretrain import (
+    PRETRAIN_MODALITIES,
+    MultiMAEPretrain,
+    PretrainConfig,
+    Reconstruction,
+    save_encoder,
+)
 from pickeval.models.deep.weights import load_multimae, read_state_dict
 
 __all__ = [
     "IMAGE_CHANNELS",
     "MODALITIES",
+    "PRETRAIN_MODALITIES",
     "SEMSEG_CLASSES",
     "EncoderConfig",
+    "MaskPlan",
     "Modality",
+    "MultiMAEPretrain",
     "MultiViT",
+    "PretrainConfig",
+    "Reconstruction",
     "load_multimae",
+    "normalise_rgb",
     "read_state_dict",
+    "sample_masks",
+    "save_encoder",
+    "standardise_depth",
+    "visible_budget",
 ]
