@@ -30,6 +30,7 @@ from pickeval.models.deep.pretrain import (
     Reconstruction,
     save_encoder,
 )
+from pickeval.models.deep.scenes import SceneCropConfig, ScenePretrainData
 from pickeval.models.deep.weights import load_multimae, read_state_dict
 
 __all__ = [
@@ -44,6 +45,8 @@ __all__ = [
     "MultiViT",
     "PretrainConfig",
     "Reconstruction",
+    "SceneCropConfig",
+    "ScenePretrainData",
     "load_multimae",
     "normalise_rgb",
     "read_state_dict",
