@@ -1,8 +1,12 @@
-"""A lake with crops for the finetuning tests: the models' simulated lake with its scene images and
-32-px crops (the ``tiny`` config's size), and a ``tiny`` model trained on it from random weights."""
+"""The deep tests run torch on one thread: their tensors are tiny, and on a busy two-core machine
+two threads mostly wait on each other (a tiny forward pass takes six times as long).
+
+For the finetuning tests: the models' simulated lake with its scene images and 32-px crops (the
+``tiny`` config's size), and a ``tiny`` model trained on it from random weights."""
 
 from __future__ import annotations
 
+import importlib.util
 from typing import TYPE_CHECKING
 
 import pytest
@@ -14,6 +18,11 @@ if TYPE_CHECKING:
     from pathlib import Path
 
     from pickeval.models.deep.config import DeepConfig
+
+if importlib.util.find_spec("torch") is not None:
+    import torch
+
+    torch.set_num_threads(1)
 
 CROP_SIZE = 32
 
