@@ -73,7 +73,9 @@ def train_deep_command(
             f"{meta.extra['steps']} steps on {meta.extra['device']})"
         )
     else:
-        typer.echo(f"{out}: pretraining {result.name} {result.content_hash[:12]}, {result.extra['steps']} steps")
+        typer.echo(
+            f"{out}: pretraining {result.name} {result.content_hash[:12]}, {result.extra['steps']} steps"
+        )
         typer.echo(f"final loss {result.validation.get('loss', float('nan')):.4f}")
 
 
@@ -83,9 +85,12 @@ def ablate_command(
     lake: Annotated[Path, typer.Option("--lake", help="The lake folder (with features and crops).")],
     plan: Annotated[Path, typer.Option("--plan", help="The plan: a TOML of variants (ablations-cpu.toml).")],
     out: Annotated[
-        Path | None, typer.Option("--out", help="Folder for the checkpoints and the table (default: beside the plan).")
+        Path | None,
+        typer.Option("--out", help="Folder for the checkpoints and the table (default: beside the plan)."),
     ] = None,
-    replicates: Annotated[int, typer.Option("--replicates", min=1, help="Scene-bootstrap replicates.")] = 1000,
+    replicates: Annotated[
+        int, typer.Option("--replicates", min=1, help="Scene-bootstrap replicates.")
+    ] = 1000,
 ) -> None:
     """Train every variant of a plan on the same split, evaluate them on its test picks, and write the
     table: test AUC with its scene-bootstrap interval and DeLong's p against the default variant."""
@@ -100,4 +105,4 @@ def ablate_command(
     with RichProgress(Console(stderr=True), transient=True) as progress:
         result = run_plan(lake, loaded, out=folder, n_replicates=replicates, progress=progress)
     typer.echo(result.markdown())
-    typer.echo(f"table written to {result.table_path}; evaluation run {result.run_id}")
+    typer.echo(f"table written to {result.table_path}; evaluation run {result.run.run_id}")

@@ -140,7 +140,9 @@ def load_plan(path: Path | str) -> AblationPlan:
     if default not in names:
         raise ConfigError(f"{where}: default {default!r} is not a variant ({', '.join(names)})")
     split = _text(data, "split", where, default="default")
-    return AblationPlan(_text(data, "name", where, default=source.stem), split, default, tuple(variants), init, where)
+    return AblationPlan(
+        _text(data, "name", where, default=source.stem), split, default, tuple(variants), init, where
+    )
 
 
 def _pretrain_key(config: DeepConfig) -> str:
@@ -186,7 +188,10 @@ class AblationResult:
             f"({self.run.n_failure} failures), 95 % scene-bootstrap interval, DeLong p against "
             f"`{self.plan.default}`; evaluation run `{self.run.run_id}`.\n\n"
         )
-        lines = ["| axis | variant | test AUC | 95 % interval | DeLong p | train s |", "|---|---|---|---|---|---|"]
+        lines = [
+            "| axis | variant | test AUC | 95 % interval | DeLong p | train s |",
+            "|---|---|---|---|---|---|",
+        ]
         for r in self.rows():
             interval = f"{r['low']:.3f}-{r['high']:.3f}" if r["low"] is not None else "-"
             p = "(default)" if r["p"] is None else f"{r['p']:.3g}"
@@ -231,14 +236,16 @@ def run_plan(
             checkpoints[variant.name] = target
             continue
         if target.exists():
-            msg = f"{target}: holds a checkpoint of another config; delete it to retrain variant {variant.name!r}"
+            msg = f"{target}: a checkpoint of another config; delete it to retrain variant {variant.name!r}"
             raise ConfigError(msg)
         pretrained: Path | None = None
         init = plan.init if variant.use_init else None
         if variant.config.finetune.init == "pretrained" and init is None:
             pretrained = folder / f"pretrain-{_pretrain_key(variant.config)}"
             if not (pretrained / METADATA_FILE).is_file():
-                pretrain_deep(store, split=plan.split, out=pretrained, config=variant.config, progress=progress)
+                pretrain_deep(
+                    store, split=plan.split, out=pretrained, config=variant.config, progress=progress
+                )
         train_deep(
             store,
             split=plan.split,

@@ -37,7 +37,7 @@ from pickeval.features.config import FeatureConfig
 from pickeval.features.crop_table import LOCAL, decode_crop_row, native_sample
 from pickeval.features.crops import CROP_SET_VERSION
 from pickeval.features.depth import depth_to_mm
-from pickeval.features.scene import SceneContext, SceneObservation
+from pickeval.features.scene import SceneObservation
 from pickeval.features.tasks import pick_from_row
 from pickeval.lake import Lake
 from pickeval.lake.parquet import open_file, read_row_groups
@@ -265,7 +265,7 @@ class PickStream(IterableDataset[PickBatch]):
         lake = Lake(self.lake_path)
         modalities = self.settings.modalities
         blobs = sorted({CROP_COLUMN[m] for m in modalities} | {"semantic", "pick_location"})
-        columns = [*KEY_READ, "window_x0", "window_y0", "floor_depth_mm", *blobs]
+        columns = [*KEY_READ, "window_x0", "window_y0", *blobs]
         seen: set[str] = set()
         for path in self._shard(crop_files(lake, self.selection)):
             pf = open_file(path)
@@ -279,19 +279,13 @@ class PickStream(IterableDataset[PickBatch]):
                     if pid not in self.index or pid in seen or not _row_matches(row, self.selection):
                         continue
                     crops = decode_crop_row(row)
-                    floor = row["floor_depth_mm"]
-                    arrays = None if crops is None else self._arrays(crops, floor)
+                    arrays = None if crops is None else self._arrays(crops)
                     if arrays is not None:
                         seen.add(pid)
                         yield arrays, self.index[pid]
 
-    def _arrays(self, crops: Any, floor: float | None) -> dict[str, NDArray[np.generic]] | None:
-        return crop_arrays(
-            crops,
-            float("nan") if floor is None else float(floor),
-            self.settings.modalities,
-            image_size=self.settings.image_size,
-        )
+    def _arrays(self, crops: Any) -> dict[str, NDArray[np.generic]] | None:
+        return crop_arrays(crops, self.settings.modalities, image_size=self.settings.image_size)
 
     # --- native scenes, augmented -------------------------------------------------------------------
     def _augmented(self) -> Iterator[Sample]:
@@ -322,10 +316,9 @@ class PickStream(IterableDataset[PickBatch]):
                     instances=scene.instances,
                     segment_class=segments.get(scene_id, {}),
                 )
-                ctx = SceneContext.from_observation(obs, feature_config)
                 rng = self._rng(2, abs(hash_scene(scene_id)))
                 for pid in by_scene[scene_id]:
-                    sample = native_sample(picks[pid], obs, ctx)
+                    sample = native_sample(picks[pid], obs)  # the target located without the floor
                     if isinstance(sample, str):
                         continue
                     crops = augmented_crops(
@@ -336,7 +329,7 @@ class PickStream(IterableDataset[PickBatch]):
                         pick_square_px=feature_config.pick_square_px,
                         draw_cups=self.selection.pick_image_cups,
                     )
-                    arrays = self._arrays(crops, ctx.floor_mm)
+                    arrays = self._arrays(crops)
                     if arrays is not None:
                         yield arrays, self.index[pid]
 

@@ -2,10 +2,11 @@
 
 Visual inputs (``float32``, channels first, ``image_size`` square):
 
-- ``rgb``: ``(3, S, S)``, ``x / 255`` standardised with the ImageNet mean and deviation (what the
-  official MultiMAE weights were trained on, so ``--init`` weights see what they expect);
-- ``depth``: ``(1, S, S)``, height above the tote floor over 0.4 m clipped to ``[0, 1]`` and then
-  centred (:func:`pickeval.features.depth.normalise_depth`; invalid pixels 0);
+- ``rgb``: ``(3, S, S)``, ``x / 255`` standardised with the ImageNet mean and deviation
+  (`pickeval.models.deep.normalise.normalise_rgb`, as the pretraining's scenes);
+- ``depth``: ``(1, S, S)``, millimetres standardised per crop over its valid pixels (the truncated
+  standardisation of `pickeval.models.deep.normalise.standardise_depth`, as the pretraining's scenes;
+  invalid pixels 0). The absolute height is not lost: the pick point's depth is a pick feature;
 - ``pick_location``: ``(1, S, S)``, ``x / 255`` (square 1.0, cup footprints 0.5);
 - ``semseg``: ``(S / 4, S / 4)`` ``int64`` class map (class + 1, 0 background), sampled at the centre
   of each 4 x 4 cell, as the official semseg adapter takes it.
@@ -27,9 +28,10 @@ import cv2
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
+import torch
 
-from pickeval.features.depth import normalise_depth
 from pickeval.models.contract import check_inputs, feature_matrix
+from pickeval.models.deep.normalise import normalise_rgb, standardise_depth
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -48,9 +50,6 @@ __all__ = [
     "pick_features",
 ]
 
-RGB_MEAN = np.array([0.485, 0.456, 0.406], np.float32).reshape(3, 1, 1)
-RGB_STD = np.array([0.229, 0.224, 0.225], np.float32).reshape(3, 1, 1)
-DEPTH_CENTRE = 0.5
 SEMSEG_STRIDE = 4
 PICK_COLUMNS: tuple[str, ...] = (
     "x",
@@ -74,7 +73,7 @@ def _resize(image: NDArray[np.generic], size: int, *, nearest: bool) -> NDArray[
 
 
 def crop_arrays(
-    crops: CropSet, floor_depth_mm: float, modalities: Sequence[str], *, image_size: int
+    crops: CropSet, modalities: Sequence[str], *, image_size: int
 ) -> dict[str, NDArray[np.generic]] | None:
     """The normalised inputs ``modalities`` of one pick's crops; ``None`` when one is missing (a scene
     without RGB or depth: such a pick cannot be scored by a model that needs it)."""
@@ -83,13 +82,12 @@ def crop_arrays(
         if name == "rgb":
             if crops.rgb is None:
                 return None
-            rgb = _resize(crops.rgb, image_size, nearest=False).astype(np.float32).transpose(2, 0, 1)
-            out[name] = (rgb / np.float32(255.0) - RGB_MEAN) / RGB_STD
+            out[name] = normalise_rgb(np.array(_resize(crops.rgb, image_size, nearest=False))).numpy()
         elif name == "depth":
-            if crops.depth is None or not np.isfinite(floor_depth_mm):
+            if crops.depth is None:
                 return None
-            heights, _ = normalise_depth(_resize(crops.depth, image_size, nearest=True), floor_depth_mm)
-            out[name] = (heights - np.float32(DEPTH_CENTRE))[None]
+            depth = torch.from_numpy(_resize(crops.depth, image_size, nearest=True).astype(np.float32))
+            out[name] = standardise_depth(depth[None]).numpy()
         elif name == "pick_location":
             image = _resize(crops.pick_location, image_size, nearest=True)
             out[name] = (image.astype(np.float32) / np.float32(255.0))[None]

@@ -19,11 +19,11 @@ from pickeval.errors import ConfigError, ModelError
 from pickeval.lake import Lake
 from pickeval.models import load_model
 from pickeval.models.checkpoint import CheckpointMeta, read_checkpoint, write_checkpoint
+from pickeval.models.deep.encoder import MultiViT
 from pickeval.models.deep.finetune import ENCODER_FILE, PRETRAIN_KIND, TrainingStopped, initial_net
 from pickeval.models.deep.model import WEIGHTS_FILE, DeepModel, build_net
 from pickeval.models.deep.net import encoder_config
 from pickeval.models.deep.train import train_deep
-from pickeval.models.deep.encoder import MultiViT
 from tests.models.deep.conftest import tiny_config
 
 if TYPE_CHECKING:
@@ -32,13 +32,17 @@ if TYPE_CHECKING:
     from pickeval.models.deep.config import DeepConfig
 
 
-def synthetic_batch(config: DeepConfig, n: int = 16, seed: int = 0) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+def synthetic_batch(
+    config: DeepConfig, n: int = 16, seed: int = 0
+) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
     g = torch.Generator().manual_seed(seed)
     size = config.finetune.image_size
     images = {
         m: torch.randn(n, 3 if m == "rgb" else 1, size, size, generator=g) for m in config.finetune.modalities
     }
-    features = torch.randn(n, build_net(config).pick_embed[0].in_features, generator=g)
+    first = build_net(config).pick_embed[0]
+    assert isinstance(first, torch.nn.Linear)
+    features = torch.randn(n, first.in_features, generator=g)
     return images, features
 
 
@@ -65,7 +69,7 @@ def test_a_frozen_encoder_receives_no_gradient() -> None:
     net.train()
     assert not net.encoder.training  # stays in eval mode
     images, features = synthetic_batch(tiny_config())
-    net(images, features).sum().backward()  # type: ignore[no-untyped-call]
+    net(images, features).sum().backward()
     assert all(p.grad is None for p in net.encoder.parameters())
     assert all(p.grad is not None for p in net.head.parameters())
 
@@ -88,7 +92,9 @@ def test_save_load_gives_identical_predictions(crops_lake: Path, tiny_checkpoint
     assert meta.extra["modalities"] == ["rgb", "depth", "pick_location"]
 
 
-def _rewrite(source: Path, out: Path, *, state: dict[str, torch.Tensor] | None = None, **fields: object) -> Path:
+def _rewrite(
+    source: Path, out: Path, *, state: dict[str, torch.Tensor] | None = None, **fields: object
+) -> Path:
     """A copy of checkpoint ``source`` with other weights or fields, hashed anew (a checkpoint some
     other pickeval wrote, not a tampered one)."""
     meta = read_checkpoint(source)
@@ -146,7 +152,9 @@ def test_a_modality_absent_from_pretraining_is_refused(tmp_path: Path) -> None:
     fine = tiny_config(**{"finetune.init": "pretrained", "finetune.modalities": ["rgb", "pick_location"]})
     net, label = initial_net(fine, pretrained=rgb_only, init=None)
     stored = load_file(str(rgb_only / ENCODER_FILE))
-    torch.testing.assert_close(net.encoder.state_dict()["encoder.0.attn.qkv.weight"], stored["encoder.0.attn.qkv.weight"])
+    torch.testing.assert_close(
+        net.encoder.state_dict()["encoder.0.attn.qkv.weight"], stored["encoder.0.attn.qkv.weight"]
+    )
     assert label.startswith("in-domain")
     with pytest.raises(ConfigError, match="needs --pretrained"):
         initial_net(config, pretrained=None, init=None)
@@ -154,7 +162,7 @@ def test_a_modality_absent_from_pretraining_is_refused(tmp_path: Path) -> None:
 
 def test_crops_missing_from_the_lake_are_refused(crops_lake: Path, tmp_path: Path) -> None:
     config = tiny_config(**{"finetune.crop_size": 48, "finetune.image_size": 48})
-    with pytest.raises(ModelError, match="holds no local crops of 48 px.*crop_size = 48"):
+    with pytest.raises(ModelError, match=r"holds no local crops of 48 px.*crop_size = 48"):
         train_deep(crops_lake, split="default", out=tmp_path / "m", config=config)
 
 
