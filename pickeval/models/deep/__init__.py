@@ -9,10 +9,17 @@ torch, so the rest of pickeval works without it.
 >>> tokens = encoder({"rgb": rgb, "depth": depth})  # (B, 2 * 36 + 1, 192): rgb, depth, global token
 >>> model = MultiMAEPretrain(config)                # + masking and one decoder per modality
 >>> loss, parts = model(batch, generator=generator)  # batch from ScenePretrainData
+
+Training and using the pick-success model (`train_deep`, `DeepModel`, `run_plan` for ablations):
+
+>>> model = train_deep(lake, split="default", out="ckpt/deep", config="cpu-small")  # pretrain + finetune
+>>> predict(lake, "ckpt/deep")                      # pickeval.models.predict, as for any checkpoint
 """
 
 from __future__ import annotations
 
+from pickeval.models.deep.ablate import AblationPlan, load_plan, run_plan
+from pickeval.models.deep.config import DeepConfig, load_deep_config
 from pickeval.models.deep.encoder import (
     IMAGE_CHANNELS,
     MODALITIES,
@@ -22,6 +29,7 @@ from pickeval.models.deep.encoder import (
     MultiViT,
 )
 from pickeval.models.deep.masking import MaskPlan, sample_masks, visible_budget
+from pickeval.models.deep.model import DeepModel
 from pickeval.models.deep.normalise import normalise_rgb, standardise_depth
 from pickeval.models.deep.pretrain import (
     PRETRAIN_MODALITIES,
@@ -31,6 +39,7 @@ from pickeval.models.deep.pretrain import (
     save_encoder,
 )
 from pickeval.models.deep.scenes import SceneCropConfig, ScenePretrainData
+from pickeval.models.deep.train import pretrain_deep, train_deep
 from pickeval.models.deep.weights import load_multimae, read_state_dict
 
 __all__ = [
@@ -38,6 +47,9 @@ __all__ = [
     "MODALITIES",
     "PRETRAIN_MODALITIES",
     "SEMSEG_CLASSES",
+    "AblationPlan",
+    "DeepConfig",
+    "DeepModel",
     "EncoderConfig",
     "MaskPlan",
     "Modality",
@@ -47,11 +59,16 @@ __all__ = [
     "Reconstruction",
     "SceneCropConfig",
     "ScenePretrainData",
+    "load_deep_config",
     "load_multimae",
+    "load_plan",
     "normalise_rgb",
+    "pretrain_deep",
     "read_state_dict",
+    "run_plan",
     "sample_masks",
     "save_encoder",
     "standardise_depth",
+    "train_deep",
     "visible_budget",
 ]

@@ -141,20 +141,22 @@ def _row_matches(row: dict[str, Any], selection: CropSelection) -> bool:
 
 
 def usable_picks(lake: Lake, selection: CropSelection, modalities: Sequence[str]) -> dict[str, str]:
-    """Pick id -> scene id of the picks with a crops row holding every image of ``modalities``."""
-    blobs = [CROP_COLUMN[m] for m in modalities]
-    check_inputs("crops", blobs)
+    """Pick id -> scene id of the picks with a crops row holding every image of ``modalities``.
+
+    Read from the key columns and ``crop_reason`` alone (no blob is read): a row has its semantic
+    and pick-location images whenever it has a window, and lacks RGB or depth exactly when its
+    reason says ``missing_rgb`` or ``missing_depth``."""
+    check_inputs("crops", [CROP_COLUMN[m] for m in modalities])
+    lacking = [f"missing_{m}" for m in modalities if m in ("rgb", "depth")]
     out: dict[str, str] = {}
     for path in crop_files(lake, selection):
         pf = open_file(path)
-        # Null blobs are known from the validity bitmaps alone: the blob bytes are read but not decoded.
-        rows = read_row_groups(pf, path, range(pf.num_row_groups), [*KEY_READ, *blobs])
-        valid = np.ones(rows.num_rows, bool)
-        for name in blobs:
-            valid &= rows.column(name).is_valid().to_numpy(zero_copy_only=False)
-        keys = rows.select(list(KEY_READ)).to_pylist()
-        for row, ok in zip(keys, valid, strict=True):
-            if ok and row["window_side"] is not None and _row_matches(row, selection):
+        rows = read_row_groups(pf, path, range(pf.num_row_groups), [*KEY_READ, "crop_reason"]).to_pylist()
+        for row in rows:
+            reasons = (row["crop_reason"] or "").split(";")
+            if row["window_side"] is None or any(r in reasons for r in lacking):
+                continue
+            if _row_matches(row, selection):
                 out.setdefault(row["pick_id"], row["scene_id"])
     return out
 

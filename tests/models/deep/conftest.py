@@ -6,7 +6,6 @@ For the finetuning tests: the models' simulated lake with its scene images and 3
 
 from __future__ import annotations
 
-import importlib.util
 from typing import TYPE_CHECKING
 
 import pytest
@@ -19,9 +18,11 @@ if TYPE_CHECKING:
 
     from pickeval.models.deep.config import DeepConfig
 
-if importlib.util.find_spec("torch") is not None:
+try:
     import torch
-
+except ImportError:  # the deep tests skip themselves (pytest.importorskip)
+    pass
+else:
     torch.set_num_threads(1)
 
 CROP_SIZE = 32
