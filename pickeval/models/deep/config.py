@@ -89,6 +89,7 @@ class PretrainSettings:
     visible_share: Annotated[float, Range(0, 1, min_open=True, max_open=True)] = 1 / 6
     dirichlet_alpha: Annotated[float, Range(0, 100, min_open=True)] = 1.0
     decoder_dim: Annotated[int, Range(8, 4096)] = 128
+    decoder_depth: Annotated[int, Range(0, 32)] = 2  # blocks after each decoder's cross-attention
     decoder_heads: Annotated[int, Range(1, 64)] = 4
 
     def __post_init__(self) -> None:

@@ -85,6 +85,7 @@ def pretrain(
         enc,
         PretrainConfig(
             decoder_dim=settings.decoder_dim,
+            decoder_depth=settings.decoder_depth,
             decoder_heads=settings.decoder_heads,
             visible_share=settings.visible_share,
             alpha=settings.dirichlet_alpha,
