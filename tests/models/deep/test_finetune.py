@@ -180,3 +180,25 @@ def test_a_stopped_run_resumes_to_the_same_end_state(
     for key, value in straight.items():
         assert torch.equal(resumed[key], value), key
     assert read_checkpoint(out).validation == read_checkpoint(tiny_checkpoint).validation
+
+
+def test_auto_stage_pretrains_in_domain_then_finetunes_from_it(crops_lake: Path, tmp_path: Path) -> None:
+    config = tiny_config(
+        **{
+            "finetune.init": "pretrained",
+            "finetune.epochs": 1,
+            "finetune.augment": False,
+            "pretrain.steps": 2,
+        }
+    )
+    model = train_deep(crops_lake, split="default", out=tmp_path / "deep", config=config)
+    assert isinstance(model, DeepModel)
+    pretraining = read_checkpoint(tmp_path / "deep.pretrain")
+    assert pretraining.kind == PRETRAIN_KIND and pretraining.extra["steps"] == 2
+    assert pretraining.extra["modalities"] == ["rgb", "depth", "semseg"]
+    assert model.meta.extra["init"] == f"in-domain pretraining {pretraining.content_hash[:12]}"
+    # The finetuned encoder started from the pretrained one (the blocks moved, but from there).
+    stored = load_file(str(tmp_path / "deep.pretrain" / ENCODER_FILE))
+    assert stored.keys() >= {
+        k.removeprefix("encoder.") for k in model.net.state_dict() if k.startswith("encoder.encoder.")
+    }
