@@ -13,6 +13,12 @@ torch, so the rest of pickeval works without it.
 
 from __future__ import annotations
 
+try:
+    import torch  # noqa: F401  (the whole package needs it; say so once, here)
+except ImportError as err:
+    msg = "the deep model needs torch and safetensors: pip install 'pickeval[deep]'"
+    raise ImportError(msg) from err
+
 from pickeval.models.deep.encoder import (
     IMAGE_CHANNELS,
     MODALITIES,

@@ -3,9 +3,9 @@ two threads mostly wait on each other (a tiny forward pass takes six times as lo
 
 from __future__ import annotations
 
-import importlib.util
+import contextlib
 
-if importlib.util.find_spec("torch") is not None:
+with contextlib.suppress(ImportError):  # without torch the test modules skip themselves
     import torch
 
     torch.set_num_threads(1)

@@ -39,7 +39,7 @@ def test_every_modality_subset_gives_its_tokens_then_the_global_token(
     modalities: tuple[Modality, ...],
 ) -> None:
     encoder = MultiViT(EncoderConfig(**TINY, modalities=modalities)).eval()
-    for size in (32, 48, 96):  # the stored grid is 4 x 4: smaller and larger inputs interpolate it
+    for size in (32, 96, 144):  # the stored grid is 4 x 4: smaller and larger inputs interpolate it
         inputs = inputs_for(modalities, size)
         tokens = encoder(inputs)
         per = (size // 16) ** 2
