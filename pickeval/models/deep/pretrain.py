@@ -110,29 +110,54 @@ class MultiMAEPretrain(MultiViT):
         )
         init_weights(self.output_adapters)
 
-    def reconstruct(self, batch: Mapping[str, torch.Tensor], *, generator: torch.Generator) -> Reconstruction:
-        """Mask the batch's tokens, encode the visible ones and decode every modality of the batch."""
+    def _inputs(self, batch: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         inputs: dict[str, torch.Tensor] = {m: batch[m] for m in self.config.modalities if m in batch}
         if not inputs:
             msg = f"the batch has none of the modalities {', '.join(self.config.modalities)}"
             raise ModelError(msg)
-        tokens = self.tokenize(inputs)
-        counts = {m: t.shape[1] for m, t in tokens.items()}
-        first = next(iter(inputs))
-        grid = self.adapter(first).grid(*inputs[first].shape[-2:])
-        sequence = torch.cat(list(tokens.values()), dim=1)
-        plan = sample_masks(
+        return inputs
+
+    def plan_masks(self, batch: Mapping[str, torch.Tensor], *, generator: torch.Generator) -> MaskPlan:
+        """The masks of one batch, from its shapes alone: draw them outside a compiled step (the draw
+        loops in Python) and pass them as ``plan``."""
+        inputs = self._inputs(batch)
+        counts = self.token_counts(inputs)
+        first = next(iter(inputs.values()))
+        return sample_masks(
             counts,
-            self.pretrain_config.budget(sequence.shape[1]),
-            sequence.shape[0],
+            self.pretrain_config.budget(sum(counts.values())),
+            first.shape[0],
             generator=generator,
             alpha=self.pretrain_config.alpha,
-            device=sequence.device,
+            device=first.device,
         )
-        encoded = self.encode(plan.keep(sequence))
-        predictions: dict[str, torch.Tensor] = {
-            m: self.output_adapters[m](encoded, plan, grid) for m in inputs
-        }
+
+    def reconstruct(
+        self,
+        batch: Mapping[str, torch.Tensor],
+        *,
+        generator: torch.Generator | None = None,
+        plan: MaskPlan | None = None,
+    ) -> Reconstruction:
+        """Mask the batch's tokens (``plan``, else masks drawn from ``generator``), encode the visible
+        ones and decode every modality of the batch."""
+        inputs = self._inputs(batch)
+        if plan is None:
+            if generator is None:
+                msg = "pretraining needs a generator for the masks, or a plan of them"
+                raise ModelError(msg)
+            plan = self.plan_masks(inputs, generator=generator)
+        tokens = self.tokenize(inputs)
+        if plan.modalities != tuple(tokens) or plan.token_counts != tuple(
+            t.shape[1] for t in tokens.values()
+        ):
+            msg = f"the mask plan is for {dict(zip(plan.modalities, plan.token_counts, strict=True))} tokens"
+            raise ModelError(msg)
+        first = next(iter(inputs))
+        grid = self.adapter(first).grid(*inputs[first].shape[-2:])
+        encoded = self.encode(plan.keep(torch.cat(list(tokens.values()), dim=1)))
+        decoders = self.output_adapters
+        predictions: dict[str, torch.Tensor] = {m: decoders[m](encoded, plan, grid) for m in inputs}
         return Reconstruction(predictions, plan)
 
     def losses(self, batch: Mapping[str, torch.Tensor], result: Reconstruction) -> dict[str, torch.Tensor]:
@@ -151,10 +176,15 @@ class MultiMAEPretrain(MultiViT):
         return out
 
     def forward(  # type: ignore[override]
-        self, batch: Mapping[str, torch.Tensor], *, generator: torch.Generator
+        self,
+        batch: Mapping[str, torch.Tensor],
+        *,
+        generator: torch.Generator | None = None,
+        plan: MaskPlan | None = None,
     ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-        """``(total loss, per-modality losses)`` of one batch under masks drawn from ``generator``."""
-        parts = self.losses(batch, self.reconstruct(batch, generator=generator))
+        """``(total loss, per-modality losses)`` of one batch under the masks of ``plan``, else masks
+        drawn from ``generator``."""
+        parts = self.losses(batch, self.reconstruct(batch, generator=generator, plan=plan))
         total = torch.stack(list(parts.values())).sum()
         return total, parts
 

@@ -10,7 +10,7 @@ pytest.importorskip("torch")
 
 import torch
 
-from pickeval.errors import ConfigError
+from pickeval.errors import ConfigError, ModelError
 from pickeval.models.deep import EncoderConfig, load_multimae
 from pickeval.models.deep.losses import depth_loss, patchify, rgb_loss, semseg_loss
 from pickeval.models.deep.normalise import normalise_rgb, standardise_depth
@@ -126,6 +126,22 @@ def test_the_encoder_exports_in_the_official_layout(tmp_path: Path) -> None:
     with torch.no_grad():
         assert torch.equal(encoder(inputs), model.encoder_only()(inputs))
         assert torch.equal(whole(inputs), encoder(inputs))
+
+
+def test_masks_drawn_apart_give_the_same_loss() -> None:
+    """A plan drawn outside the step (as a compiled step needs) equals drawing inside it."""
+    model = MultiMAEPretrain(ENCODER, DECODER).eval()
+    batch = patterned_batch(32, 3)
+    with torch.no_grad():
+        inside, _ = model(batch, generator=torch.Generator().manual_seed(9))
+        plan = model.plan_masks(batch, generator=torch.Generator().manual_seed(9))
+        apart, _ = model(batch, plan=plan)
+    assert torch.equal(inside, apart)
+    other = model.plan_masks(patterned_batch(64, 3), generator=torch.Generator().manual_seed(9))
+    with pytest.raises(ModelError, match="mask plan"):
+        model(batch, plan=other)
+    with pytest.raises(ModelError, match="generator"):
+        model(batch)
 
 
 def test_pretraining_refuses_the_pick_location() -> None:
