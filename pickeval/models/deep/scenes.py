@@ -182,12 +182,16 @@ class ScenePretrainData(IterableDataset[dict[str, torch.Tensor]]):
         return sum(len(g.scene_ids) for g in self.row_groups)
 
     def epoch_order(self, epoch: int) -> list[_RowGroup]:
-        """The row groups of an epoch: partitions in a seeded order, row groups shuffled within each."""
+        """The row groups of an epoch: partitions in a seeded order, row groups shuffled within each
+        (so that a worker needs the segments of one partition at a time)."""
         rng = np.random.default_rng([self.seed, epoch])
-        parts = sorted({g.partition for g in self.row_groups})
+        by_part: dict[Partition, list[_RowGroup]] = {}
+        for group in self.row_groups:
+            by_part.setdefault(group.partition, []).append(group)
+        parts = sorted(by_part)
         order: list[_RowGroup] = []
         for i in rng.permutation(len(parts)):
-            mine = [g for g in self.row_groups if g.partition == parts[i]]
+            mine = by_part[parts[i]]
             order.extend(mine[j] for j in rng.permutation(len(mine)))
         return order
 

@@ -22,7 +22,7 @@ from pickeval.models.deep.scenes import (
     crop_scene,
     crop_window,
 )
-from tests.features._scenes import standard_scenes, write_lake
+from tests.features._scenes import adjacent_boxes, flat_box, stacked_boxes, standard_scenes, write_lake
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -153,3 +153,14 @@ def test_a_pretraining_step_runs_on_the_stream(scene_lake: Path) -> None:
     loss.backward()
     assert set(parts) == {"rgb", "depth", "semseg"}
     assert torch.isfinite(loss)
+
+
+def test_every_partition_paints_its_own_segments(tmp_path: Path) -> None:
+    """Two days: the classes of each day's segments reach its scenes' maps (label = class + 1)."""
+    lake = write_lake(tmp_path / "lake", [flat_box(0), stacked_boxes(3)], tag="a")
+    write_lake(lake, [adjacent_boxes(11)], tag="b", date="2026-03-03")
+    whole = SceneCropConfig(image_size=64, min_scale=1.0, flip=0.0)  # the whole image, unflipped
+    data = ScenePretrainData(lake, config=whole)
+    assert data.scene_count == 3 and len({g.partition for g in data.row_groups}) == 2
+    labels = [set(torch.unique(s["semseg"]).tolist()) for s in data]
+    assert sorted(map(sorted, labels)) == [[0, 1], [0, 1, 4], [0, 1, 6]]
