@@ -92,22 +92,91 @@ def official_tokens(
     batch = tokens[0].shape[0]
     glob = state["global_tokens"]
     x = torch.cat([*tokens, glob.expand(batch, -1, -1)], dim=1)
-    dim = x.shape[-1]
-    hd = dim // heads
     i = 0
     while f"encoder.{i}.norm1.weight" in state:
-
-        def w(name: str, i: int = i) -> torch.Tensor:
-            return state[f"encoder.{i}.{name}"]
-
-        h = F.layer_norm(x, (dim,), w("norm1.weight"), w("norm1.bias"), eps=1e-6)
-        qkv = (h @ w("attn.qkv.weight").T + w("attn.qkv.bias")).reshape(batch, -1, 3, heads, hd)
-        q, k, v = qkv.permute(2, 0, 3, 1, 4)
-        attn = torch.softmax(q @ k.transpose(-2, -1) / math.sqrt(hd), dim=-1)
-        out = (attn @ v).transpose(1, 2).reshape(batch, -1, dim)
-        x = x + out @ w("attn.proj.weight").T + w("attn.proj.bias")
-        h = F.layer_norm(x, (dim,), w("norm2.weight"), w("norm2.bias"), eps=1e-6)
-        h = F.gelu(h @ w("mlp.fc1.weight").T + w("mlp.fc1.bias"))
-        x = x + h @ w("mlp.fc2.weight").T + w("mlp.fc2.bias")
+        x = official_block(state, f"encoder.{i}.", x, heads=heads)
         i += 1
     return x
+
+
+def _linear(state: dict[str, torch.Tensor], name: str, x: torch.Tensor) -> torch.Tensor:
+    return x @ state[name + ".weight"].T + state[name + ".bias"]
+
+
+def _norm(state: dict[str, torch.Tensor], name: str, x: torch.Tensor) -> torch.Tensor:
+    return F.layer_norm(x, (x.shape[-1],), state[name + ".weight"], state[name + ".bias"], eps=1e-6)
+
+
+def _attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, heads: int) -> torch.Tensor:
+    """Explicit softmax attention of ``(B, N, D)`` queries over ``(B, M, D)`` keys and values."""
+    batch, n, dim = q.shape
+    hd = dim // heads
+
+    def split(t: torch.Tensor) -> torch.Tensor:
+        return t.reshape(batch, -1, heads, hd).transpose(1, 2)
+
+    weights = torch.softmax(split(q) @ split(k).transpose(-2, -1) / math.sqrt(hd), dim=-1)
+    return (weights @ split(v)).transpose(1, 2).reshape(batch, n, dim)
+
+
+def official_block(state: dict[str, torch.Tensor], pre: str, x: torch.Tensor, *, heads: int) -> torch.Tensor:
+    h = _norm(state, pre + "norm1", x)
+    q, k, v = _linear(state, pre + "attn.qkv", h).chunk(3, dim=-1)
+    x = x + _linear(state, pre + "attn.proj", _attention(q, k, v, heads))
+    h = F.gelu(_linear(state, pre + "mlp.fc1", _norm(state, pre + "norm2", x)))
+    return x + _linear(state, pre + "mlp.fc2", h)
+
+
+def official_decoder(
+    state: dict[str, torch.Tensor],
+    pre: str,
+    encoded: torch.Tensor,
+    *,
+    ids_keep: torch.Tensor,
+    ids_restore: torch.Tensor,
+    tasks: list[tuple[str, int]],
+    own: str,
+    grid: tuple[int, int],
+    heads: int,
+    channels: int,
+    num_global: int = 1,
+) -> torch.Tensor:
+    """The official ``SpatialOutputAdapter.forward`` (task queries, cross-attention) on a state dict."""
+    context = _linear(state, pre + "proj_context", encoded)
+    batch, _, dim = context.shape
+    without_global = context[:, :-num_global]
+    total = sum(n for _, n in tasks)
+    mask = state[pre + "mask_token"].expand(batch, total - without_global.shape[1], dim)
+    full = torch.cat([without_global, mask], dim=1)
+    full = torch.gather(full, 1, ids_restore.unsqueeze(-1).repeat(1, 1, dim))
+    pos = F.interpolate(state[pre + "pos_emb"], size=grid, mode="bilinear", align_corners=False)
+    pos = pos.reshape(1, dim, -1).transpose(1, 2)
+    full = full + torch.cat(
+        [state[pre + f"task_embeddings.{t}"].expand(batch, n, dim) + pos for t, n in tasks], 1
+    )
+    start = 0
+    for t, n in tasks:
+        if t == own:
+            queries = full[:, start : start + n]
+        start += n
+    kept = torch.gather(full, 1, ids_keep.unsqueeze(-1).repeat(1, 1, dim))
+    context = torch.cat([kept, context[:, -num_global:]], dim=1)
+    q = _linear(state, pre + "decoder.q", _norm(state, pre + "query_norm", queries))
+    k, v = _linear(state, pre + "decoder.kv", _norm(state, pre + "context_norm", context)).chunk(2, dim=-1)
+    x = _linear(state, pre + "decoder.proj", _attention(q, k, v, heads))
+    x = x + _linear(
+        state, pre + "mlp.fc2", F.gelu(_linear(state, pre + "mlp.fc1", _norm(state, pre + "out_norm", x)))
+    )
+    i = 0
+    while f"{pre}decoder_transformer.{i}.norm1.weight" in state:
+        x = official_block(state, f"{pre}decoder_transformer.{i}.", x, heads=heads)
+        i += 1
+    x = _linear(state, pre + "out_proj", x)
+    rows, cols = grid
+    p = math.isqrt(x.shape[-1] // channels)
+    # einops 'b (nh nw) (c ph pw) -> b c (nh ph) (nw pw)'
+    return (
+        x.reshape(batch, rows, cols, channels, p, p)
+        .permute(0, 3, 1, 4, 2, 5)
+        .reshape(batch, channels, rows * p, cols * p)
+    )

@@ -15,6 +15,7 @@ from pickeval.models.deep import EncoderConfig, load_multimae
 from pickeval.models.deep.losses import depth_loss, patchify, rgb_loss, semseg_loss
 from pickeval.models.deep.normalise import normalise_rgb, standardise_depth
 from pickeval.models.deep.pretrain import MultiMAEPretrain, PretrainConfig, save_encoder
+from tests.models.deep._official import official_decoder
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -169,3 +170,33 @@ def test_depth_standardisation_is_robust_and_skips_invalid_pixels() -> None:
     rgb = normalise_rgb(torch.full((4, 4, 3), 255, dtype=torch.uint8))
     assert rgb.shape == (3, 4, 4)
     torch.testing.assert_close(rgb[0, 0, 0], torch.tensor((1 - 0.485) / 0.229))
+
+
+def test_decoders_equal_the_official_spatial_output_adapter() -> None:
+    model = MultiMAEPretrain(ENCODER, DECODER).eval()
+    state = {k: v.detach() for k, v in model.state_dict().items()}
+    with torch.no_grad():  # decoder weights off their initial zeros and ones (shared with the model)
+        for key, value in state.items():
+            if key.startswith("output_adapters.") and not key.endswith("pos_emb"):
+                value.add_(0.05 * torch.randn_like(value))
+    batch = patterned_batch(64, 3)
+    with torch.no_grad():
+        result = model.reconstruct(batch, generator=torch.Generator().manual_seed(4))
+        plan = result.plan
+        tokens = model.tokenize(batch)
+        encoded = model.encode(plan.keep(torch.cat(list(tokens.values()), dim=1)))
+    tasks = [(m, t.shape[1]) for m, t in tokens.items()]
+    for m, prediction in result.predictions.items():
+        expected = official_decoder(
+            state,
+            f"output_adapters.{m}.",
+            encoded,
+            ids_keep=plan.ids_keep,
+            ids_restore=plan.ids_restore,
+            tasks=tasks,
+            own=m,
+            grid=(4, 4),
+            heads=2,
+            channels=prediction.shape[1],
+        )
+        torch.testing.assert_close(prediction, expected, rtol=1e-5, atol=1e-5)
