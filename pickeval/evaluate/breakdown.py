@@ -100,6 +100,16 @@ def _group_tables(
     return np.cumsum(stacked, axis=1)[:, :n_rates, :].reshape(n_groups, -1).astype(np.float64)
 
 
+def _product_dtype(counts: NDArray[np.int32], column_totals: NDArray[np.float64]) -> type[np.floating]:
+    """float32 where every replicate total of this batch is exact in it (its product runs twice as fast).
+
+    A replicate's total is a sum of non-negative integers (draw count x group count), bounded by the
+    batch's largest draw count x the column's full-data total; float32 holds every integer up to
+    2**24 exactly, and no partial sum of the product exceeds the total."""
+    bound = float(counts.max(initial=0)) * float(column_totals.max(initial=0.0))
+    return np.float32 if bound < 2.0**24 else np.float64
+
+
 def _rates(table: NDArray[np.float64], n_rates: int) -> NDArray[np.float64]:
     """Rows of summed group tables (..., K * (1 + C)) to rates (..., K, C)."""
     shaped = table.reshape(*table.shape[:-1], n_rates, 1 + len(FAILURE_CODES))
@@ -148,11 +158,14 @@ def failure_breakdown(
     replicate_totals = np.empty((n_replicates, tables.shape[1]))
     # Draw blocks are stacked into one tall product: few large BLAS calls beat many small ones.
     blocks = list(iter_blocks(seed, n_groups, n_replicates))
+    tables32 = tables.astype(np.float32)
     for start in range(0, len(blocks), _BLOCKS_PER_PRODUCT):
         batch = blocks[start : start + _BLOCKS_PER_PRODUCT]
         counts = np.concatenate([block_counts(child, n_groups, rows) for _, child, rows in batch])
         first = batch[0][0]
-        replicate_totals[first : first + counts.shape[0]] = counts.astype(np.float64) @ tables
+        dtype = _product_dtype(counts, totals)
+        product = counts.astype(dtype) @ (tables32 if dtype is np.float32 else tables)
+        replicate_totals[first : first + counts.shape[0]] = product
     model_reps = _rates(replicate_totals[:, :width], n_rates)
     baseline_reps = _rates(replicate_totals[:, width:], n_rates)
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -6,8 +6,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pytest
 
+from pickeval.evaluate import breakdown as breakdown_module
 from pickeval.evaluate import failure_breakdown, scene_resample_counts
 from pickeval.evaluate._checks import group_codes
+from pickeval.evaluate.breakdown import _product_dtype
 from pickeval.schemas.outcomes import FAILURE_CODES, OUTCOME_NAMES, Outcome
 
 if TYPE_CHECKING:
@@ -107,3 +109,26 @@ def test_bad_input() -> None:
         failure_breakdown(outcomes, model, baseline, groups=groups, acceptance=[1.2])
     with pytest.raises(ValueError, match="Outcome codes"):
         failure_breakdown(outcomes.astype(float), model, baseline, groups=groups)
+
+
+def test_the_float32_product_is_used_only_where_it_is_exact() -> None:
+    small = np.array([[0, 3, 16]], dtype=np.int32)
+    assert _product_dtype(small, np.array([1000.0, 2.0**20 - 1])) is np.float32
+    assert _product_dtype(small, np.array([2.0**20])) is np.float64  # 16 x 2**20 = 2**24
+    assert _product_dtype(np.array([[40]], dtype=np.int32), np.array([5.0e5])) is np.float64
+
+
+def test_float32_and_float64_products_give_identical_breakdowns(monkeypatch: pytest.MonkeyPatch) -> None:
+    rng = np.random.default_rng(3)
+    n = 20_000
+    groups = rng.integers(0, 500, n)
+    outcomes = rng.choice([o.value for o in Outcome], n)
+    model, baseline = rng.normal(size=n), rng.normal(size=n)
+    fast = failure_breakdown(outcomes, model, baseline, groups=groups, n_replicates=64, seed=5)
+    monkeypatch.setattr(breakdown_module, "_product_dtype", lambda counts, totals: np.float64)
+    exact = failure_breakdown(outcomes, model, baseline, groups=groups, n_replicates=64, seed=5)
+    for name in ("model_rate", "baseline_rate", "relative_change"):
+        for bound in ("estimate", "low", "high"):
+            np.testing.assert_array_equal(
+                getattr(getattr(fast, name), bound), getattr(getattr(exact, name), bound)
+            )
