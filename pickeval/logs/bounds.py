@@ -21,7 +21,7 @@ import zstandard
 from pickeval.logs.raw import CorruptRecord
 
 if TYPE_CHECKING:
-    from collections.abc import Iterator
+    from collections.abc import Callable, Iterator
 
 DEFAULT_MAX_CHUNK_BYTES = 1 << 30
 """The most bytes one chunk (MCAP or ROS 1) or one compressed message may inflate to: 1 GiB.
@@ -107,6 +107,15 @@ def _pieces(data: bytes | memoryview, compression: str, *, first: int) -> Iterat
             piece = bz2_state.decompress(b"", max_length=_PIECE)
     else:
         raise CorruptRecord(f"compression {compression!r} is not supported ({', '.join(_COMPRESSIONS[2:])})")
+
+
+def bounded_decompressor(compression: str, *, limit: int) -> Callable[[bytes], bytes]:
+    """A one-argument decompressor for readers that take one (rosbags' ROS 1 chunks), bounded by ``limit``."""
+
+    def decompress(data: bytes) -> bytes:
+        return inflate(data, compression, limit=limit)
+
+    return decompress
 
 
 def read_at_most(f: BinaryIO, size: int, left: int) -> bytes:

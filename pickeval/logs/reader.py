@@ -14,6 +14,7 @@ undecodable message is a :class:`ReadLoss`.
 
 from __future__ import annotations
 
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -45,18 +46,25 @@ __all__ = [
 ]
 
 
-def _ros1_part(path: Path) -> StoragePart:
+DEFAULT_MAX_SPLIT_BYTES = 64 << 30
+"""The most bytes one file-compressed split may inflate to: 64 GiB (recorders split at a few GiB)."""
+DISK_RESERVE_BYTES = 1 << 30
+"""Free space a split's decompression leaves on the disk of its temporary folder: 1 GiB."""
+_COPY_PIECE = 1 << 20
+
+
+def _ros1_part(path: Path, max_chunk_bytes: int) -> StoragePart:
     # An encrypted bag is refused from its own header; a damaged one that rosbags refuses is scanned
     # record by record instead.
     encrypted = encryption_reason(path)
     if encrypted is not None:
         raise UnreadableLogError(path, f"cannot be read as a ROS 1 bag: {encrypted}")
     try:
-        return RosbagsPart(path)
+        return RosbagsPart(path, max_chunk_bytes=max_chunk_bytes)
     except Exception as err:  # rosbags raises many types for a damaged bag: all lead to the scanner
         refusal = str(err)
     try:
-        part = Ros1ScanPart(path)
+        part = Ros1ScanPart(path, max_chunk_bytes)
     except (CorruptRecord, OSError) as err:
         raise UnreadableLogError(
             path, f"ROS 1 bag cannot be read ({refusal}); scanning it failed: {err}"
@@ -73,7 +81,7 @@ def _open_storage(
 ) -> StoragePart:
     """Open one storage file with the best reader for it; raises on a file nothing can read."""
     if path.suffix == ".bag":
-        return _ros1_part(path)
+        return _ros1_part(path, max_chunk_bytes)
     if path.suffix == ".mcap":
         # Every MCAP file, intact or not, goes through the bounded reader: rosbags' reader inflates a
         # chunk whole whatever it declares, and one bad chunk ends its read of the whole file.
@@ -84,15 +92,39 @@ def _open_storage(
         raise UnreadableLogError(path, f"sqlite3 storage cannot be read: {err}") from err
 
 
-def _decompress_file(path: Path, workdir: Path) -> Path:
-    """A file-compressed split (``x.mcap.zstd``) decompressed into ``workdir``."""
+def _decompress_file(path: Path, workdir: Path, limit: int) -> Path:
+    """A file-compressed split (``x.mcap.zstd``) decompressed into ``workdir``, never past ``limit``
+    bytes nor into the last :data:`DISK_RESERVE_BYTES` of free space: a few kilobytes of zstd must
+    not fill the disk. Raises :class:`UnreadableLogError` (its partial output removed) beyond that."""
     target = workdir / path.name.removesuffix(".zstd")
-    with path.open("rb") as src, target.open("wb") as dst:
-        zstandard.ZstdDecompressor().copy_stream(src, dst)
+    free = shutil.disk_usage(workdir).free - DISK_RESERVE_BYTES
+    bound = min(limit, max(free, 0))
+    written = 0
+    try:
+        with path.open("rb") as src, target.open("wb") as dst:
+            reader = zstandard.ZstdDecompressor().stream_reader(src, read_across_frames=True)
+            while piece := reader.read(_COPY_PIECE):
+                written += len(piece)
+                if written > bound:
+                    why = (
+                        f"the bound of {limit} bytes (max_split_bytes)"
+                        if bound == limit
+                        else f"the free disk space of {workdir} less a reserve of {DISK_RESERVE_BYTES} bytes"
+                    )
+                    raise UnreadableLogError(
+                        path, f"file-compressed split inflates beyond {bound} bytes, {why}"
+                    )
+                dst.write(piece)
+    except zstandard.ZstdError as err:
+        target.unlink(missing_ok=True)
+        raise UnreadableLogError(path, f"file-compressed split does not decompress: {err}") from err
+    except BaseException:
+        target.unlink(missing_ok=True)
+        raise
     return target
 
 
-def _open_directory(detected: DetectedLog, max_chunk_bytes: int) -> LogSource:
+def _open_directory(detected: DetectedLog, max_chunk_bytes: int, max_split_bytes: int) -> LogSource:
     path = detected.path
     losses: list[ReadLoss] = []
     metadata: BagMetadata | None = None
@@ -118,10 +150,10 @@ def _open_directory(detected: DetectedLog, max_chunk_bytes: int) -> LogSource:
     try:
         for file in files:
             storage = file
-            if file.name.endswith(".zstd"):
-                workdir = workdir or Path(tempfile.mkdtemp(prefix="pickeval-bag-"))
-                storage = _decompress_file(file, workdir)
             try:
+                if file.name.endswith(".zstd"):
+                    workdir = workdir or Path(tempfile.mkdtemp(prefix="pickeval-bag-"))
+                    storage = _decompress_file(file, workdir, max_split_bytes)
                 parts.append(
                     _open_storage(
                         storage, message_compression=message_compression, max_chunk_bytes=max_chunk_bytes
@@ -156,11 +188,18 @@ def _file_count(metadata: BagMetadata | None, file: Path) -> int | None:
     return metadata.file_counts.get(file.name) if metadata else None
 
 
-def open_log(path: Path, *, max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES) -> LogSource:
+def open_log(
+    path: Path,
+    *,
+    max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES,
+    max_split_bytes: int = DEFAULT_MAX_SPLIT_BYTES,
+) -> LogSource:
     """Open any supported log; raises :class:`LogReadError` (one line: path and reason) if unreadable.
 
     ``max_chunk_bytes``: the most bytes one chunk (or one compressed message) may inflate to; a chunk
     that declares or inflates to more is skipped and recorded as a loss (see :mod:`pickeval.logs.bounds`).
+    ``max_split_bytes``: the most bytes a file-compressed split (``.mcap.zstd``, ``.db3.zstd``) may
+    inflate to on disk; one that inflates to more, or into the last free space, is an unreadable file.
     """
     path = Path(path)
     try:
@@ -168,7 +207,7 @@ def open_log(path: Path, *, max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES) -> L
     except FormatError as err:
         raise UnreadableLogError(path, str(err)) from err
     if detected.container == "ros2-dir":
-        return _open_directory(detected, max_chunk_bytes)
+        return _open_directory(detected, max_chunk_bytes, max_split_bytes)
     try:
         part = _open_storage(path, max_chunk_bytes=max_chunk_bytes)
     except OSError as err:

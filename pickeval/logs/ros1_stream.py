@@ -7,7 +7,6 @@ and why it stopped. Format: http://wiki.ros.org/Bags/Format/2.0
 
 from __future__ import annotations
 
-import bz2
 import contextlib
 import os
 import struct
@@ -15,9 +14,7 @@ from dataclasses import dataclass, field
 from io import BytesIO
 from typing import TYPE_CHECKING, BinaryIO
 
-import lz4.frame
-
-from pickeval.logs.bounds import read_at_most
+from pickeval.logs.bounds import DEFAULT_MAX_CHUNK_BYTES, InflateLimitError, inflate, read_at_most
 from pickeval.logs.formats import MAGIC_ROS1
 from pickeval.logs.msgtypes import normalise_msgtype
 from pickeval.logs.ordering import Block, in_time_order
@@ -111,16 +108,17 @@ def iter_records(f: BinaryIO, base: int = 0) -> Iterator[Record]:
         yield record
 
 
-def _partial_chunk_data(record: Record) -> bytes:
+def _partial_chunk_data(record: Record, limit: int) -> bytes:
     """What decompresses of a chunk whose end is missing (lz4 and bz2 decode block by block)."""
-    compression = record.fields.get("compression", b"none").decode()
-    if compression == "none":
-        return record.data
-    if compression == "lz4":
-        return bytes(lz4.frame.LZ4FrameDecompressor().decompress(record.data))
-    if compression == "bz2":
-        return bz2.BZ2Decompressor().decompress(record.data)
-    return b""
+    compression = record.fields.get("compression", b"none").decode(errors="replace")
+    if compression not in ("none", "lz4", "bz2"):
+        return b""
+    if "size" in record.fields:
+        limit = min(limit, _uint32(record.fields, "size"))
+    try:
+        return inflate(record.data, compression, limit=limit)
+    except CorruptRecord:
+        return b""
 
 
 def complete_records(data: bytes) -> list[Record]:
@@ -145,15 +143,22 @@ def _time_ns(fields: dict[str, bytes]) -> int:
     return int(sec) * 1_000_000_000 + int(nsec)
 
 
-def decompress_chunk(record: Record) -> bytes:
-    compression = record.fields.get("compression", b"none").decode()
-    if compression == "none":
-        return record.data
-    if compression == "bz2":
-        return bz2.decompress(record.data)
-    if compression == "lz4":
-        return bytes(lz4.frame.decompress(record.data))
-    raise CorruptRecord(f"chunk compression {compression!r} is not supported (none, bz2, lz4)")
+def decompress_chunk(record: Record, *, limit: int = DEFAULT_MAX_CHUNK_BYTES) -> bytes:
+    """A chunk's records, inflated as a stream never past the size it declares nor past ``limit``."""
+    compression = record.fields.get("compression", b"none").decode(errors="replace")
+    if compression not in ("none", "bz2", "lz4"):
+        raise CorruptRecord(f"chunk compression {compression!r} is not supported (none, bz2, lz4)")
+    declared = _uint32(record.fields, "size") if "size" in record.fields else None
+    if declared is not None and declared > limit:
+        raise CorruptRecord(
+            f"chunk declares {declared} uncompressed bytes, more than the ceiling of {limit} bytes"
+        )
+    bound = limit if declared is None else declared
+    try:
+        return inflate(record.data, compression, limit=bound)
+    except InflateLimitError as err:
+        says = f"declares {declared} uncompressed bytes but " if declared is not None else ""
+        raise CorruptRecord(f"chunk {says}inflates beyond {bound} bytes") from err
 
 
 @dataclass
@@ -169,6 +174,7 @@ class Ros1ScanPart:
     """A ROS 1 bag read by scanning its records. Messages come out in log-time order."""
 
     path: Path
+    max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES  # see pickeval.logs.bounds
     channels: list[ChannelInfo] = field(default_factory=list)
     compression: str | None = None
     start_ns: int | None = None
@@ -296,8 +302,10 @@ class Ros1ScanPart:
         if record.op == OP_MSGDATA:
             return [(_time_ns(record.fields), _uint32(record.fields, "conn"), record.data)]
         if cut:
-            return self._block_messages(iter(complete_records(_partial_chunk_data(record))))
-        data = decompress_chunk(record)
+            return self._block_messages(
+                iter(complete_records(_partial_chunk_data(record, self.max_chunk_bytes)))
+            )
+        data = decompress_chunk(record, limit=self.max_chunk_bytes)
         try:
             return self._block_messages(iter_records(BytesIO(data)))
         except TruncatedRecord as err:

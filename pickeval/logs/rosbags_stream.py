@@ -12,9 +12,10 @@ from typing import TYPE_CHECKING, Any
 
 from rosbags.interfaces import MessageDefinitionFormat
 from rosbags.rosbag1 import Reader as Ros1Reader
+from rosbags.rosbag1.reader import decompressors as ros1_decompressors
 from rosbags.rosbag2 import Reader as Ros2Reader
 
-from pickeval.logs.bounds import DEFAULT_MAX_CHUNK_BYTES, inflate
+from pickeval.logs.bounds import DEFAULT_MAX_CHUNK_BYTES, bounded_decompressor, inflate
 from pickeval.logs.msgtypes import normalise_msgtype
 from pickeval.logs.raw import (
     CODEC_CDR,
@@ -44,6 +45,24 @@ def _definition(connection: Connection) -> Definition:
     return Definition(fmt, connection.msgdef.data) if fmt else NO_DEFINITION
 
 
+def _bound_chunks(reader: Any, limit: int) -> None:
+    """Make rosbags inflate every ROS 1 chunk as a stream, never past ``limit`` bytes.
+
+    rosbags keeps one decompressor per chunk (its own ``decompressors``, which inflate a chunk whole,
+    whatever it turns out to hold); each is replaced by the bounded one of the same compression, so a
+    chunk that inflates beyond the bound ends the file's read with a loss instead of taking memory.
+    """
+    names = {id(function): name for name, function in ros1_decompressors.items()}
+    chunks = reader.chunks
+    for position, chunk in list(chunks.items()):
+        name = names.get(id(chunk.decompressor))
+        if name is None:  # pragma: no cover - a rosbags release with other chunk records
+            msg = f"rosbags gave chunk at byte {position} a decompressor pickeval does not know"
+            raise CorruptRecord(msg)
+        if name != "none":  # stored bytes are bounded by the file already
+            chunks[position] = chunk._replace(decompressor=bounded_decompressor(name, limit=limit))
+
+
 class RosbagsPart:
     """One storage file opened with rosbags; raises rosbags' ``ReaderError`` when it cannot."""
 
@@ -60,6 +79,7 @@ class RosbagsPart:
         self._reader = reader
         self.compression: str | None = None
         if self._ros1:
+            _bound_chunks(reader, max_chunk_bytes)
             # The chunk index counts messages per connection: the file's own summary.
             index_counts: Counter[int] = Counter()
             for info in reader.chunk_infos:

@@ -11,7 +11,11 @@
   (named, listed, set aside, re-ingested); a lake path that is a file or missing; a lake of another
   or a non-numeric format version.
 - test_logs_huge_lengths: MCAP and ROS 1 records declaring huge lengths (64 GB .. 2^64).
-- test_logs_zstd_bomb: zstd and lz4 bombs.
+- test_logs_zstd_bomb: zstd and lz4 bombs in MCAP chunks.
+- test_logs_ros1_bomb: lz4 and bz2 bombs in ROS 1 chunks, read by rosbags or by the scanner, declared
+  honestly or not.
+- test_logs_split_bomb: a file-compressed split (`.mcap.zstd`) inflating past its bound or into the
+  disk's last free space.
 - test_logs_corrupt_chunk: one corrupt chunk among many.
 - test_logs_bad_metadata: `metadata.yaml` of wrong types, not text, not a mapping.
 - test_logs_not_regular_files: FIFOs, devices, broken links and symlink loops named like logs.
