@@ -14,13 +14,16 @@ linked at :meth:`SceneAssembler.finish`, when every scene of the source is known
 (:mod:`pickeval.ingest.picks`).
 
 Images are encoded as they arrive, with the codec the ingest chose for their ``scene_images`` column
-(:func:`pickeval.schemas.images.scene_codecs`); the row's ``codec`` names them.
+(:func:`pickeval.schemas.images.scene_codecs`); the row's ``codec`` names them. Given an executor,
+the encoding runs there (zstd and lz4 release the GIL), beside the reading and decoding of the next
+messages; a capture waits for its blobs only when it is written.
 """
 
 from __future__ import annotations
 
 import bisect
 from collections import deque
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -48,6 +51,7 @@ from pickeval.schemas.lake import scene_key
 
 if TYPE_CHECKING:
     from collections.abc import Callable
+    from concurrent.futures import Executor
 
     from pickeval.schemas.camera import Intrinsics
 
@@ -61,7 +65,7 @@ class _Capture:
     anchor_ns: int
     stamps: dict[str, int] = field(default_factory=dict)
     offsets: dict[str, int | None] = field(default_factory=dict)
-    blobs: dict[str, bytes] = field(default_factory=dict)
+    blobs: dict[str, bytes | Future[bytes]] = field(default_factory=dict)
     sizes: dict[str, tuple[int, int]] = field(default_factory=dict)
     camera: Intrinsics | None = None
     segments: list[dict[str, Any]] | None = None
@@ -92,8 +96,10 @@ class SceneAssembler:
         sink: Callable[[str, dict[str, Any]], None],
         codec: str = AUTO,
         flush_after_ns: int = DEFAULT_FLUSH_AFTER_NS,
+        encoder: Executor | None = None,
     ) -> None:
         self._map = topic_map
+        self._encoder = encoder
         self._cell_id = cell_id
         self._source_id = source_id
         self._sink = sink
@@ -185,7 +191,11 @@ class SceneAssembler:
             binding = self._map.binding(role)
             assert binding is not None and binding.encoding is not None  # role_of() found it
             array = decode.decode_image(role, message, binding.encoding)
-            capture.blobs[role] = encode_image(array, codec=self._codecs[_COLUMN_OF_ROLE[role]])
+            codec = self._codecs[_COLUMN_OF_ROLE[role]]
+            if self._encoder is None:
+                capture.blobs[role] = encode_image(array, codec=codec)
+            else:
+                capture.blobs[role] = self._encoder.submit(encode_image, array, codec=codec)
             capture.sizes[role] = (int(array.shape[1]), int(array.shape[0]))
         elif role == CAMERA_INFO:
             capture.camera = decode.intrinsics(message)
@@ -222,6 +232,9 @@ class SceneAssembler:
 
     def _write_capture(self, capture: _Capture) -> None:
         capture.written = True
+        for role, blob in capture.blobs.items():
+            if isinstance(blob, Future):
+                capture.blobs[role] = blob.result()
         if capture.camera is not None:
             self._last_camera = capture.camera
         if set(capture.stamps) <= {CAMERA_INFO}:

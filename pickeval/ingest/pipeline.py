@@ -20,6 +20,7 @@ import shutil
 import time
 import uuid
 from collections import Counter
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -158,12 +159,14 @@ def _read_source(
                 task.index, task.name, FAILED, f"{task.name}: {err}", source_id, size, readers
             )
         writer = PartWriter(staging, source_id=source_id)
-        assembler = SceneAssembler(
-            tmap, cell_id=cell_id, source_id=source_id, sink=writer.add, codec=task.codec
-        )
         records = [q.QuarantineRecord(q.UNREADABLE_FILE, f) for f in failures]
-        topic_counts = _stream(sources, tmap, assembler, records, progress)
-        summary = assembler.finish()
+        # One encoding thread per source: blobs compress beside the reading of the next messages.
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="pickeval-encode") as encoder:
+            assembler = SceneAssembler(
+                tmap, cell_id=cell_id, source_id=source_id, sink=writer.add, codec=task.codec, encoder=encoder
+            )
+            topic_counts = _stream(sources, tmap, assembler, records, progress)
+            summary = assembler.finish()
         records = summary.quarantined + records
         fallback_date = q.utc_date(summary.first_stamp_ns) if summary.first_stamp_ns is not None else None
         for record in records:

@@ -18,6 +18,7 @@ run does not (Parquet page checksums are the place for that).
 from __future__ import annotations
 
 import struct
+import threading
 
 import cv2
 import lz4.block
@@ -36,8 +37,22 @@ DEFAULT_CODEC = "zstd1"
 _MAGIC = {name: name.encode().ljust(4, b"\0")[:4] for name in CODECS}
 _CODEC_OF_MAGIC = {magic: name for name, magic in _MAGIC.items()}
 
-_compressor = zstandard.ZstdCompressor(level=1)
-_decompressor = zstandard.ZstdDecompressor()
+# zstandard's (de)compressor objects must not be shared by threads at once: one per thread.
+_codec_state = threading.local()
+
+
+def _zstd_compressor() -> zstandard.ZstdCompressor:
+    compressor: zstandard.ZstdCompressor | None = getattr(_codec_state, "compressor", None)
+    if compressor is None:
+        compressor = _codec_state.compressor = zstandard.ZstdCompressor(level=1)
+    return compressor
+
+
+def _zstd_decompressor() -> zstandard.ZstdDecompressor:
+    decompressor: zstandard.ZstdDecompressor | None = getattr(_codec_state, "decompressor", None)
+    if decompressor is None:
+        decompressor = _codec_state.decompressor = zstandard.ZstdDecompressor()
+    return decompressor
 
 
 class ImageCodecError(DecodeError):
@@ -63,7 +78,7 @@ def encode_image(array: np.ndarray, *, codec: str = DEFAULT_CODEC) -> bytes:
     data = np.ascontiguousarray(array)
     compressed: bytes
     if codec == "zstd1":
-        compressed = _compressor.compress(data.data)
+        compressed = _zstd_compressor().compress(data.data)
         return header + compressed
     if codec == "lz4":
         # The header already gives the decoded size, so the block does not store it again.
@@ -117,7 +132,7 @@ def decode_image(blob: bytes) -> np.ndarray:
         return out.reshape(shape)
     try:
         if codec == "zstd1":
-            raw = _decompressor.decompress(payload, max_output_size=size)
+            raw = _zstd_decompressor().decompress(payload, max_output_size=size)
         else:
             raw = lz4.block.decompress(payload, uncompressed_size=size)
     except (zstandard.ZstdError, lz4.block.LZ4BlockError) as err:
