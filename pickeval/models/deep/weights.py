@@ -9,8 +9,8 @@ unwraps the official top-level ``'model'`` dict, and checks the keys strictly ag
   from an RGB-depth-semantics pretraining);
 - a modality of the config without an adapter in the checkpoint is refused unless it is listed in
   ``fresh_modalities`` (the pick-location image, which no pretraining sees): it keeps its fresh init;
-- a stored ``pos_emb`` of another grid (a checkpoint of another image size) replaces the config's, as
-  the adapters interpolate it to every input anyway; with a note;
+- a stored ``pos_emb`` of another grid (a checkpoint of another image size) is interpolated (bicubic) to
+  the config's grid, as the official finetuning does (``interpolate_pos_embed_multimae``); with a note;
 - any other missing or unexpected key, or a shape that differs, is a `ModelError` listing them all.
 
 The notes end up in ``encoder.load_notes``.
@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import torch
-from torch import nn
+import torch.nn.functional as F
 
 from pickeval.errors import ConfigError, ModelError
 from pickeval.models.deep.encoder import MultiViT
@@ -148,8 +148,9 @@ def load_multimae(
         if have == want:
             continue
         if key.endswith(".pos_emb") and len(have) == 4 and have[:2] == want[:2]:
-            _replace_parameter(model, key, kept[key])
-            notes.append(f"{name}: {key} is stored for a {have[2]} x {have[3]} grid; interpolated per input")
+            embedding = kept[key].to(torch.float32)
+            kept[key] = F.interpolate(embedding, size=tuple(want[2:]), mode="bicubic", align_corners=False)
+            notes.append(f"{name}: {key} interpolated from {have[2]} x {have[3]} to {want[2]} x {want[3]}")
             continue
         mismatched.append(f"{key} {tuple(have)} vs {tuple(want)}")
     if missing or unexpected or mismatched:
@@ -169,11 +170,3 @@ def load_multimae(
     model.load_state_dict(own, strict=True)
     model.load_notes = tuple(notes)
     return model
-
-
-def _replace_parameter(model: nn.Module, key: str, value: torch.Tensor) -> None:
-    """Swap a fixed parameter for one of another shape (a stored position embedding of another grid)."""
-    owner_name, _, attr = key.rpartition(".")
-    owner = model.get_submodule(owner_name)
-    old = getattr(owner, attr)
-    setattr(owner, attr, nn.Parameter(value.detach().clone().to(old.dtype), requires_grad=old.requires_grad))

@@ -10,6 +10,7 @@ import pytest
 pytest.importorskip("torch")
 
 import torch
+import torch.nn.functional as F
 from safetensors.torch import save_file
 
 from pickeval.errors import ConfigError, ModelError
@@ -91,18 +92,25 @@ def test_a_modality_absent_from_the_checkpoint_is_refused_unless_fresh() -> None
         load_multimae(official(), config, fresh_modalities=("semseg",))
 
 
-def test_another_grid_of_position_embeddings_is_taken_from_the_checkpoint() -> None:
-    """A 224-px checkpoint loaded for 96-px crops keeps its stored embeddings and interpolates them."""
+def test_another_grid_of_position_embeddings_is_interpolated_as_the_official_finetuning() -> None:
+    """A 224-px checkpoint loaded for 96-px crops: its 14 x 14 embeddings become 6 x 6 (bicubic)."""
     state = official_state_dict(dim=32, depth=2, modalities=RDS, image_size=224)
     config = EncoderConfig(dim=32, depth=2, heads=4, image_size=96, modalities=RDS)
     encoder = load_multimae(state, config).eval()
-    assert encoder.input_adapters["rgb"].pos_emb.shape == (1, 32, 14, 14)
-    assert any("14 x 14" in n for n in encoder.load_notes)
+    assert encoder.adapter("rgb").pos_emb.shape == (1, 32, 6, 6)
+    assert any("from 14 x 14 to 6 x 6" in n for n in encoder.load_notes)
+    assert set(encoder.state_dict()) == set(state)
+    finetuned = {
+        k: F.interpolate(v, size=(6, 6), mode="bicubic", align_corners=False) if k.endswith("pos_emb") else v
+        for k, v in state.items()
+    }
     inputs = inputs_for(RDS, 96)
     with torch.no_grad():
         torch.testing.assert_close(
-            encoder(inputs), official_tokens(state, inputs, heads=4), rtol=1e-5, atol=1e-5
+            encoder(inputs), official_tokens(finetuned, inputs, heads=4), rtol=1e-5, atol=1e-5
         )
+    # the encoder's own state dict now fits a fresh encoder of the same config
+    load_multimae(encoder.encoder_state_dict(), config)
 
 
 def test_mismatches_are_listed() -> None:
