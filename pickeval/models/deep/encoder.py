@@ -1,4 +1,4 @@
-"""The multimodal ViT encoder of MultiMAE (`MultiViT`): its config, its forward pass, and loading weights.
+"""The multimodal ViT encoder of MultiMAE (`MultiViT`): its config and its forward pass.
 
 Token order and parameter names are the official ``MultiViT``'s (EPFL-VILAB/MultiMAE): the modality
 tokens in the order of the input dict's keys (each modality row-major over its patch grid), then the
@@ -10,7 +10,8 @@ tokens in the order of the input dict's keys (each modality row-major over its p
     input_adapters.semseg.class_emb.weight   (classes, class_embed_dim)
     encoder.<i>.{norm1, attn.qkv, attn.proj, norm2, mlp.fc1, mlp.fc2}.{weight, bias}
 
-so an official checkpoint (its ``'model'`` dict) loads with `load_multimae` and yields the same tokens.
+so an official checkpoint (its ``'model'`` dict) loads with `pickeval.models.deep.weights.load_multimae`
+and yields the same tokens.
 """
 
 from __future__ import annotations
