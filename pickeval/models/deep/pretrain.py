@@ -16,7 +16,7 @@ the patches hidden from the encoder and summed without weights, as the official 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import torch
 from torch import nn
@@ -47,6 +47,9 @@ class PretrainConfig:
     visible_share: Annotated[float, Range(0, 1, min_open=True)] = VISIBLE_SHARE
     visible_tokens: Annotated[int, Range(1, 1_000_000)] | None = None  # a fixed count instead of the share
     alpha: Annotated[float, Range(0, 1000, min_open=True)] = 1.0  # symmetric Dirichlet concentration
+    fp32_decoders: tuple[Literal["rgb", "depth", "semseg"], ...] = (
+        "semseg",
+    )  # outside autocast, as official
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -156,9 +159,21 @@ class MultiMAEPretrain(MultiViT):
         first = next(iter(inputs))
         grid = self.adapter(first).grid(*inputs[first].shape[-2:])
         encoded = self.encode(plan.keep(torch.cat(list(tokens.values()), dim=1)))
-        decoders = self.output_adapters
-        predictions: dict[str, torch.Tensor] = {m: decoders[m](encoded, plan, grid) for m in inputs}
+        predictions = {m: self._decode(m, encoded, plan, grid) for m in inputs}
         return Reconstruction(predictions, plan)
+
+    def _decode(
+        self, modality: str, encoded: torch.Tensor, plan: MaskPlan, grid: tuple[int, int]
+    ) -> torch.Tensor:
+        decoder = self.output_adapters[modality]
+        device = encoded.device.type
+        if modality in self.pretrain_config.fp32_decoders and torch.is_autocast_enabled(device):
+            # Class logits in reduced precision destabilise the cross-entropy (MultiMAE's fp32 adapters).
+            with torch.autocast(device_type=device, enabled=False):
+                out: torch.Tensor = decoder(encoded.float(), plan, grid)
+                return out
+        out = decoder(encoded, plan, grid)
+        return out
 
     def losses(self, batch: Mapping[str, torch.Tensor], result: Reconstruction) -> dict[str, torch.Tensor]:
         """Per modality loss on the hidden patches."""

@@ -145,6 +145,17 @@ def test_masks_drawn_apart_give_the_same_loss() -> None:
         model(batch)
 
 
+def test_the_semantic_decoder_runs_in_float32_under_autocast() -> None:
+    model = MultiMAEPretrain(ENCODER, DECODER)
+    with torch.autocast(device_type="cpu", dtype=torch.bfloat16):
+        result = model.reconstruct(patterned_batch(32, 2), generator=torch.Generator().manual_seed(0))
+        loss, _ = model(patterned_batch(32, 2), generator=torch.Generator().manual_seed(0))
+    assert result.predictions["semseg"].dtype == torch.float32
+    assert result.predictions["rgb"].dtype == torch.bfloat16
+    loss.backward()
+    assert torch.isfinite(loss)
+
+
 def test_pretraining_refuses_the_pick_location() -> None:
     with pytest.raises(ConfigError, match="no targets for pick_location"):
         MultiMAEPretrain(EncoderConfig(dim=32, depth=1, heads=2, modalities=("rgb", "pick_location")))
