@@ -47,9 +47,8 @@ class PretrainConfig:
     visible_share: Annotated[float, Range(0, 1, min_open=True)] = VISIBLE_SHARE
     visible_tokens: Annotated[int, Range(1, 1_000_000)] | None = None  # a fixed count instead of the share
     alpha: Annotated[float, Range(0, 1000, min_open=True)] = 1.0  # symmetric Dirichlet concentration
-    fp32_decoders: tuple[Literal["rgb", "depth", "semseg"], ...] = (
-        "semseg",
-    )  # outside autocast, as official
+    # decoders run outside autocast, as the official semantic adapter
+    fp32_decoders: tuple[Literal["rgb", "depth", "semseg"], ...] = ("semseg",)
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -151,9 +150,8 @@ class MultiMAEPretrain(MultiViT):
                 raise ModelError(msg)
             plan = self.plan_masks(inputs, generator=generator)
         tokens = self.tokenize(inputs)
-        if plan.modalities != tuple(tokens) or plan.token_counts != tuple(
-            t.shape[1] for t in tokens.values()
-        ):
+        sizes = tuple(t.shape[1] for t in tokens.values())
+        if plan.modalities != tuple(tokens) or plan.token_counts != sizes:
             msg = f"the mask plan is for {dict(zip(plan.modalities, plan.token_counts, strict=True))} tokens"
             raise ModelError(msg)
         first = next(iter(inputs))
