@@ -250,7 +250,7 @@ def features_command(
         bool | None, typer.Option("--global-view", help="Also crop the whole scene, for the ablation.")
     ] = None,
     list_features: Annotated[
-        bool, typer.Option("--list", help="Print the expert features (name, unit, meaning) and exit.")
+        bool, typer.Option("--list", help="Print the expert features (name, unit, meaning, notes) and exit.")
     ] = False,
     force: Annotated[
         bool,

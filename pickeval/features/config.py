@@ -37,7 +37,9 @@ class FeatureConfig:
     padding_px: Annotated[int, Range(0, 1000)] = 50  # around the target's bounding box, native res.
     global_view: bool = False  # also store the whole scene (variant 'global'), for the ablation
     pick_square_px: Annotated[int, Range(1, 2048)] = 5  # side of the pick-location square, crop px
-    pick_image_cups: bool = False  # draw the active cups' footprints (value 128) in the pick image
+    # The pick-location image: a square at the pick point (the paper's form, the default), or with the
+    # active cups' footprints drawn too (value 128), for the ablation (see pickeval.features.crops).
+    pick_image_cups: bool = False
     compute_crops: bool = True
     codec: CropCodec = "lz4"  # lz4: faster than zstd1, blobs ~30-40% larger
     crop_row_group_rows: Annotated[int, Range(1, 1_000_000)] = 32  # a data loader reads a few crops
@@ -50,7 +52,10 @@ class FeatureConfig:
     on_target_min_share: Annotated[float, Range(0.5, 1, min_open=True)] = 0.98  # cup "wholly" on it
     neighbour_radius_m: Annotated[float, Range(0, 10, min_open=True)] = 0.05  # neighbours_in_radius
     occlusion_margin_mm: Annotated[float, Range(0, 1000)] = 5.0  # a neighbour this much higher occludes
-    occlusion_ring_px: Px = 3  # width of the ring outside the target inspected for occluders
+    # How far outside the target's border an occluder is looked for. It must exceed the gap the
+    # segmentation leaves between touching items: 2 x erosion + 1 px straight across, up to 9 / sqrt(2)
+    # ~ 6.4 px diagonally on the bundled cells (erosion 2 px); a smaller reach never sees a neighbour.
+    occlusion_ring_px: Px = 8
     # --- execution -------------------------------------------------------------------------------
     workers: Annotated[int, Range(1, 1024)] = 1
     batch_picks: Annotated[int, Range(1, 1_000_000)] = 256  # picks per task (and per output file)

@@ -6,6 +6,7 @@ with the item, not with the image.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import cv2
@@ -87,27 +88,53 @@ def height_features(region: TargetRegion, ctx: SceneContext, target: int) -> dic
 def occlusion_share(
     region: TargetRegion, instances: np.ndarray, ctx: SceneContext, target: int, config: FeatureConfig
 ) -> float:
-    """Share of the ring outside the target that lies on items higher than the adjacent target."""
-    ring_px = config.occlusion_ring_px
+    """Share of the target's border pixels that an item higher than the target next to it covers.
+
+    An item resting on the target hides part of it: there the target's visible border runs along the
+    other item, which stands higher than the target surface beside it. The segmentation leaves a gap
+    between touching segments (the perception erodes every border), so a border pixel counts as covered
+    when a pixel of another segment within ``occlusion_ring_px`` (Euclidean) of it is higher, by
+    ``occlusion_margin_mm``, than the target's highest surface within the same distance of that pixel.
+    The border is the target's 4-connected inner boundary, the edges of holes included (an item lying
+    across the target leaves one); its pixels on the image border are not part of it. NaN when the
+    target has no valid depth, 0 for a target without border pixels."""
+    reach = config.occlusion_ring_px
     height, width = instances.shape
-    x0, y0 = max(region.x0 - ring_px, 0), max(region.y0 - ring_px, 0)
-    x1, y1 = min(region.x1 + ring_px, width), min(region.y1 + ring_px, height)
+    x0, y0 = max(region.x0 - reach, 0), max(region.y0 - reach, 0)
+    x1, y1 = min(region.x1 + reach, width), min(region.y1 + reach, height)
     labels = instances[y0:y1, x0:x1]
     heights = ctx.heights(y0, y1, x0, x1)
     on_target = labels == target
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * ring_px + 1, 2 * ring_px + 1))
-    ring = cv2.dilate(on_target.view(np.uint8), kernel).astype(bool) & ~on_target
-    # The target's highest surface within the ring width of each ring pixel is what it is compared to.
-    target_heights = np.where(on_target & np.isfinite(heights), heights, -np.inf).astype(np.float32)
-    reference = cv2.dilate(target_heights, kernel)
-    comparable = ring & np.isfinite(reference)
-    total = int(np.count_nonzero(comparable))
-    if total == 0:
+    target_valid = on_target & np.isfinite(heights)
+    if not target_valid.any():
         return NAN
-    margin_m = config.occlusion_margin_mm / 1000.0
+    target_u8 = on_target.view(np.uint8)
+    # Erosion pads with the maximum: target pixels on the image border stay interior, not border.
+    border = on_target & ~cv2.erode(target_u8, _CROSS).astype(bool)
+    total = int(np.count_nonzero(border))
+    if total == 0:
+        return 0.0
+    disk = _disk(reach)
+    # The target's highest surface within reach of each pixel is what a neighbour there is compared to.
+    target_heights = np.where(target_valid, heights, -np.inf).astype(np.float32)
+    reference = cv2.dilate(target_heights, disk, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf)
+    margin_m = np.float32(config.occlusion_margin_mm / 1000.0)
     with np.errstate(invalid="ignore"):
-        higher = comparable & (labels != 0) & (heights > reference + margin_m)
-    return float(np.count_nonzero(higher) / total)
+        higher = (labels != 0) & ~on_target & (heights > reference + margin_m)
+    covered = border & cv2.dilate(higher.view(np.uint8), disk, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return float(np.count_nonzero(covered) / total)
+
+
+_CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+
+
+@lru_cache(maxsize=8)
+def _disk(radius: int) -> np.ndarray:
+    """Structuring element of the pixels within ``radius`` (Euclidean) of the centre."""
+    offsets = np.arange(-radius, radius + 1)
+    disk = (offsets[:, None] ** 2 + offsets[None, :] ** 2 <= radius * radius).astype(np.uint8)
+    disk.flags.writeable = False
+    return disk
 
 
 def neighbours_in_radius(instances: np.ndarray, pick: Pick, intr: Intrinsics, config: FeatureConfig) -> float:

@@ -8,6 +8,18 @@ Bump ``FEATURE_SET_VERSION`` whenever a feature is added, removed, renamed, or i
 in a way that changes values: ``pickeval features`` recomputes every pick whose rows carry an older
 version, and readers select rows of the version they were trained on.
 
+Versions:
+
+- v1: the first feature set.
+- v2: ``occlusion_share`` measures the share of the target's border covered by higher items within
+  ``occlusion_ring_px`` (8 px) of it. v1 looked at a 3-px ring outside the target, which never reaches
+  a neighbouring segment across the gap the segmentation leaves between touching items (5 px and more
+  on the bundled cells), so it was 0 for every pick there.
+
+``note`` says what a reader of the numbers should know beyond the description: above all, which
+features are constant on the bundled synthetic cells (``item-cell``, ``package-cell``) and why, so that
+an importance of zero is read as "nothing to learn here", not as "irrelevant in general".
+
 Conventions used in the descriptions:
 
 - *camera frame*: x right, y down, z along the optical axis away from the camera (metres).
@@ -28,7 +40,7 @@ import pyarrow as pa
 
 from pickeval.schemas.lake import PARTITION_COLUMNS, with_format_version
 
-FEATURE_SET_VERSION = 1
+FEATURE_SET_VERSION = 2
 """Version of the expert feature set; recorded in every row and in the file metadata."""
 
 FEATURE_SET_VERSION_KEY = b"pickeval.feature_set_version"
@@ -43,10 +55,22 @@ class Feature:
     kind: Kind
     group: str
     description: str
+    note: str = ""  # e.g. constant on the bundled cells: why, and what would make it informative
 
 
-def _f(name: str, unit: str, kind: Kind, group: str, description: str) -> Feature:
-    return Feature(name=name, unit=unit, kind=kind, group=group, description=description)
+def _f(name: str, unit: str, kind: Kind, group: str, description: str, *, note: str = "") -> Feature:
+    return Feature(name=name, unit=unit, kind=kind, group=group, description=description, note=note)
+
+
+# Why the cup footprint features are constant on the bundled cells (see `Feature.note`).
+_PICKER_CUPS_ON_SEGMENT = (
+    "the bundled cells' picker activates only cups whose centre and ring lie on the target segment, "
+    "the segment these features read"
+)
+_CUPS_INFORMATIVE = (
+    "informative for a picker that activates cups across an edge, or for features computed from another "
+    "segmentation than the picker's"
+)
 
 
 FEATURES: tuple[Feature, ...] = (
@@ -55,7 +79,15 @@ FEATURES: tuple[Feature, ...] = (
     _f("approach_angle_deg", "deg", "angle", "picker", "angle between the approach and the optical axis"),
     _f("wrist_rotation_rad", "rad", "angle", "picker", "wrist rotation about the optical axis"),
     # --- cups: where the activated cups land ---------------------------------------------------------
-    _f("gripper_cups", "1", "count", "cups", "cups of the gripper (logged cup positions)"),
+    _f(
+        "gripper_cups",
+        "1",
+        "count",
+        "cups",
+        "cups of the gripper (logged cup positions)",
+        note="constant on the bundled cells (one 8-cup gripper); informative in a lake of cells with "
+        "different grippers",
+    ),
     _f("active_cups", "1", "count", "cups", "cups activated by cup_mask"),
     _f(
         "cups_on_target",
@@ -63,6 +95,7 @@ FEATURES: tuple[Feature, ...] = (
         "count",
         "cups",
         "active cups whose footprint lies wholly (>= on_target_min_share) on the target",
+        note=f"equals active_cups on the bundled cells: {_PICKER_CUPS_ON_SEGMENT}; {_CUPS_INFORMATIVE}",
     ),
     _f(
         "cups_on_neighbour",
@@ -70,15 +103,33 @@ FEATURES: tuple[Feature, ...] = (
         "count",
         "cups",
         "active cups whose footprint lies wholly (>= on_target_min_share) on neighbour segments",
+        note=f"constant 0 on the bundled cells: {_PICKER_CUPS_ON_SEGMENT}; {_CUPS_INFORMATIVE}",
     ),
-    _f("cup_target_share", "1", "share", "cups", "share of the active cups' footprint area on the target"),
-    _f("cup_neighbour_share", "1", "share", "cups", "share of the active cups' footprint area on neighbours"),
+    _f(
+        "cup_target_share",
+        "1",
+        "share",
+        "cups",
+        "share of the active cups' footprint area on the target",
+        note=f"1 on the bundled cells (>= 0.99 where a footprint covers a hole of the segment): "
+        f"{_PICKER_CUPS_ON_SEGMENT}; {_CUPS_INFORMATIVE}",
+    ),
+    _f(
+        "cup_neighbour_share",
+        "1",
+        "share",
+        "cups",
+        "share of the active cups' footprint area on neighbours",
+        note=f"constant 0 on the bundled cells: {_PICKER_CUPS_ON_SEGMENT}; {_CUPS_INFORMATIVE}",
+    ),
     _f(
         "cup_background_share",
         "1",
         "share",
         "cups",
         "share of the active cups' footprint area on background or outside the image",
+        note=f"0 on the bundled cells (> 0 only where a footprint covers a hole of the segment): "
+        f"{_PICKER_CUPS_ON_SEGMENT}; {_CUPS_INFORMATIVE}",
     ),
     _f(
         "cup_ring_valid_share",
@@ -166,7 +217,15 @@ FEATURES: tuple[Feature, ...] = (
         "placement",
         "centroid distance over the target's equivalent radius sqrt(area / pi)",
     ),
-    _f("floor_depth_m", "m", "continuous", "placement", "estimated depth of the tote floor in the scene"),
+    _f(
+        "floor_depth_m",
+        "m",
+        "continuous",
+        "placement",
+        "estimated depth of the tote floor in the scene",
+        note="constant on the bundled cells (1.2 m: one camera mount over one tote model, the floor always "
+        "visible); informative across cells with other mounts or totes, or where items hide the floor",
+    ),
     _f("pick_height_m", "m", "continuous", "placement", "height of the pick point above the tote floor"),
     _f("segment_height_m", "m", "continuous", "placement", "median height of the target above the floor"),
     _f("item_count", "1", "count", "placement", "instance segments in the scene"),
@@ -183,8 +242,9 @@ FEATURES: tuple[Feature, ...] = (
         "1",
         "share",
         "placement",
-        "share of the ring just outside the target that belongs to items higher than the adjacent target "
-        "surface by occlusion_margin_mm (items lying on or beside it)",
+        "share of the target's border pixels with a pixel of another segment within occlusion_ring_px "
+        "that stands occlusion_margin_mm higher than the target there: items resting on the target, "
+        "or taller items against its edge (a top-down view cannot tell the two apart)",
     ),
     _f(
         "neighbours_in_radius",
@@ -247,6 +307,13 @@ FEATURES_SCHEMA: pa.Schema = pa.schema(
 
 def feature_table_markdown() -> str:
     """The registry as a Markdown table (for docs and ``pickeval features --list``)."""
-    lines = ["| feature | unit | kind | group | description |", "|---|---|---|---|---|"]
-    lines += [f"| `{f.name}` | {f.unit} | {f.kind} | {f.group} | {f.description} |" for f in FEATURES]
+    lines = [
+        f"Expert features, feature set v{FEATURE_SET_VERSION}:",
+        "",
+        "| feature | unit | kind | group | description | note |",
+        "|---|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| `{f.name}` | {f.unit} | {f.kind} | {f.group} | {f.description} | {f.note} |" for f in FEATURES
+    ]
     return "\n".join(lines)

@@ -25,7 +25,7 @@ from typer.testing import CliRunner
 from pickeval.cli import app
 from pickeval.errors import EXIT_FAILED, EXIT_LOCKED, LakeLockedError
 from pickeval.features import FeatureConfig, run_features
-from pickeval.features.registry import FEATURES_SCHEMA
+from pickeval.features.registry import FEATURE_SET_VERSION, FEATURES_SCHEMA
 from pickeval.lake import Lake
 from pickeval.lake.layout import DAMAGED, LOCK_FILE, MANIFEST_FILE, part_files
 from pickeval.schemas.version import FORMAT_VERSION_KEY
@@ -175,7 +175,7 @@ def test_features_written_twice_are_cut_back_to_one_row_per_pick(tmp_path: Path)
     run_features(lake, CONFIG)
     # What a second run (or a killed run's orphaned workers) leaves: the same rows in another file.
     (written,) = (lake / "features").rglob("*.parquet")
-    shutil.copy(written, written.with_name("part-f1-0000000000000000.parquet"))
+    shutil.copy(written, written.with_name(f"part-f{FEATURE_SET_VERSION}-0000000000000000.parquet"))
     assert len(list((lake / "features").rglob("*.parquet"))) == 2
     report = run_features(lake, CONFIG)
     assert report.removed["features"].rows == 3

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING
 
+import cv2
 import numpy as np
 import pyarrow as pa
 
@@ -190,6 +191,18 @@ def empty_segment(index: int = 5) -> SceneSpec:
     """A pick whose target instance does not appear in the instance image."""
     spec = SceneBuilder("empty_segment", index).box(1, 246, 216, 366, 296, height_mm=100).build()
     spec.picks.append(PickSpec(target=7, u=305.5, v=255.5, z_m=0.9))
+    return spec
+
+
+def erode_segments(spec: SceneSpec, px: int = 2) -> SceneSpec:
+    """The scene as the bundled cells' perception segments it (`pickeval.sim.sensors`): every pixel
+    within ``px`` (Chebyshev) of another label or the background is unassigned, so touching segments
+    end up ``2 px + 1`` apart; depth is left as it is."""
+    k = 2 * px + 1
+    labels = spec.instances.astype(np.float32)
+    square = np.ones((k, k), np.uint8)
+    boundary = cv2.dilate(labels, square) != cv2.erode(labels, square)
+    spec.instances = np.where(boundary, 0, spec.instances).astype(np.uint16)
     return spec
 
 

@@ -144,6 +144,36 @@ def test_a_new_feature_set_version_recomputes(lake: Path, monkeypatch: pytest.Mo
     assert plan(lake, CONFIG)[1] == []  # the newer rows count as done
 
 
+def test_rows_of_the_previous_feature_set_are_recomputed(lake: Path) -> None:
+    config = replace(CONFIG, compute_crops=False)
+    run_features(lake, config)
+    # The lake as the previous release left it: the same rows stamped with the older version, under
+    # its file name, and with that release's occlusion_share (0 on eroded segments).
+    old = FEATURE_SET_VERSION - 1
+    for path in list((lake / "features").rglob("*.parquet")):
+        table = pq.read_table(path, partitioning=None)
+        column = table.schema.get_field_index("feature_set_version")
+        table = table.set_column(column, "feature_set_version", pa.array([old] * table.num_rows, pa.int32()))
+        column = table.schema.get_field_index("occlusion_share")
+        table = table.set_column(column, "occlusion_share", pa.array([0.0] * table.num_rows, pa.float32()))
+        meta = {**(table.schema.metadata or {}), FEATURE_SET_VERSION_KEY: str(old).encode()}
+        pq.write_table(
+            table.replace_schema_metadata(meta), path.with_name(f"part-f{old}-{path.name.split('-', 2)[2]}")
+        )
+        path.unlink()
+    _, tasks = plan(lake, config)
+    assert sum(len(t.want_features) for t in tasks) == 7
+    report = run_features(lake, config)
+    assert report.result.features == 7 and report.features_up_to_date == 0
+    features = _table(lake, "features")
+    versions = features["feature_set_version"].to_pylist()
+    assert sorted(versions) == [old] * 7 + [FEATURE_SET_VERSION] * 7  # the old rows stay beside
+    current = [r for r in features.to_pylist() if r["feature_set_version"] == FEATURE_SET_VERSION]
+    by_pick = {r["pick_id"]: r for r in current}
+    assert by_pick[adjacent_boxes().pick_id(0)]["occlusion_share"] > 0.15  # v2 values, not the stamped 0
+    assert plan(lake, config)[1] == []
+
+
 def test_metadata_records_versions_and_settings(lake: Path) -> None:
     run_features(lake, CONFIG)
     (path,) = (lake / "features").rglob("*.parquet")

@@ -7,6 +7,7 @@ from pickeval.features.registry import (
     FEATURE_SET_VERSION,
     FEATURE_SET_VERSION_KEY,
     FEATURES,
+    FEATURES_BY_NAME,
     FEATURES_FILE_SCHEMA,
     feature_table_markdown,
 )
@@ -27,3 +28,14 @@ def test_schema_follows_the_registry_and_records_versions() -> None:
     meta = FEATURES_FILE_SCHEMA.metadata
     assert meta[FEATURE_SET_VERSION_KEY] == str(FEATURE_SET_VERSION).encode()
     assert meta[FORMAT_VERSION_KEY] == str(FORMAT_VERSION).encode()
+
+
+def test_notes_are_listed() -> None:
+    table = feature_table_markdown()
+    assert table.splitlines()[0] == f"Expert features, feature set v{FEATURE_SET_VERSION}:"
+    assert "| feature | unit | kind | group | description | note |" in table
+    gripper = next(line for line in table.splitlines() if line.startswith("| `gripper_cups`"))
+    assert gripper.endswith(f"| {FEATURES_BY_NAME['gripper_cups'].note} |")
+    assert "constant on the bundled cells" in gripper
+    # Every row has the same number of cells: a note never breaks the table.
+    assert {line.count("|") for line in table.splitlines()[2:]} == {7}

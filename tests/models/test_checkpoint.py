@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from pickeval.errors import ModelError
+from pickeval.features.registry import FEATURE_SET_VERSION
 from pickeval.lake import Lake
 from pickeval.models import ShallowModel, read_checkpoint
 from pickeval.models.checkpoint import METADATA_FILE, CheckpointMeta
@@ -42,7 +43,7 @@ def test_save_load_gives_identical_predictions(
 def test_metadata_records_what_the_issue_asks(shallow_checkpoint: Path, sim_lake: Path) -> None:
     data = json.loads((shallow_checkpoint / METADATA_FILE).read_text())
     assert data["format_version"] == 1 and data["kind"] == "shallow" and data["split"] == "default"
-    assert data["feature_set_version"] == 1 and data["crop_set_version"] is None
+    assert data["feature_set_version"] == FEATURE_SET_VERSION and data["crop_set_version"] is None
     assert sorted(data["training_data"]["sources"]) == sorted(Lake(sim_lake).manifest.committed_ids())
     assert {"auc", "log_loss", "brier", "n"} <= set(data["validation"])
     assert data["pickeval_version"] and len(data["content_hash"]) == 64
@@ -72,7 +73,7 @@ def test_changed_weights_are_refused(shallow_checkpoint: Path, tmp_path: Path) -
 def test_changed_feature_version_is_refused(shallow_checkpoint: Path, tmp_path: Path) -> None:
     out = _tampered(shallow_checkpoint, tmp_path)
     data = json.loads((out / METADATA_FILE).read_text())
-    data["feature_set_version"] = 2
+    data["feature_set_version"] = FEATURE_SET_VERSION + 1
     (out / METADATA_FILE).write_text(json.dumps(data))
     with pytest.raises(ModelError, match="content hash mismatch"):
         ShallowModel.load(out)
@@ -83,10 +84,12 @@ def test_a_rehashed_checkpoint_of_another_feature_set_is_refused_with_the_fix(
 ) -> None:
     out = _tampered(shallow_checkpoint, tmp_path)
     meta = read_checkpoint(out)
-    other = CheckpointMeta(**{**meta.__dict__, "feature_set_version": 2})
+    other = CheckpointMeta(**{**meta.__dict__, "feature_set_version": FEATURE_SET_VERSION + 1})
     body = other.body()
     (out / METADATA_FILE).write_text(json.dumps({**body, "content_hash": other.computed_hash()}))
-    with pytest.raises(ModelError, match=r"feature set v2.*retrain it \(`pickeval train shallow"):
+    with pytest.raises(
+        ModelError, match=rf"feature set v{FEATURE_SET_VERSION + 1}.*retrain it \(`pickeval train shallow"
+    ):
         ShallowModel.load(out)
 
 

@@ -9,6 +9,7 @@ import pytest
 from pickeval import sql
 from pickeval.errors import LakeError
 from pickeval.features import FeatureConfig, run_features
+from pickeval.features.registry import FEATURE_SET_VERSION
 from tests.features import _scenes as S
 
 
@@ -73,7 +74,10 @@ def test_features_view_keeps_the_newest_feature_set(lake: Path) -> None:
         "CREATE OR REPLACE VIEW features_all AS SELECT * REPLACE (feature_set_version + 1 AS "
         "feature_set_version) FROM _lake_features_all UNION ALL SELECT * FROM _lake_features_all"
     )
-    assert con.execute("SELECT count(*), min(feature_set_version) FROM features").fetchone() == (7, 2)
+    assert con.execute("SELECT count(*), min(feature_set_version) FROM features").fetchone() == (
+        7,
+        FEATURE_SET_VERSION + 1,
+    )
 
 
 def test_wilson_interval() -> None:
