@@ -20,6 +20,19 @@ Modalities (all ``crop_size x crop_size``):
 - ``pick_location``: ``uint8``, ``255`` on a ``pick_square_px`` square centred on the pick point,
   optionally ``128`` on the active cups' footprints, ``0`` elsewhere.
 
+The pick-location image has two forms, so that the deep model's ablations can compare them:
+
+- *point* (the default, as the Amazon Robotics paper has it): one channel holding a small square of
+  pixels at the pick point. The network learns where the gripper goes, and must learn from the pixels
+  around it how the cups land.
+- *cups* (``pick_image_cups = true`` in the ``[features]`` settings): the same square plus the active
+  cups' footprints, disks of the cup radius projected at the pick depth (``128``): the contact the cup
+  features measure by hand, handed to the network.
+
+The form is recorded in each crops file's metadata (``pickeval.crop_params``), not in the row key
+(``variant``, ``crop_size``, ``padding_px``): compute each form into its own copy of the lake (or rerun
+``pickeval features --force`` with the other setting) and compare models on the same split.
+
 The local window is the target's bounding box plus ``padding_px`` on every side, made square around the
 box centre (the shorter side grows). The global variant is the whole scene letterboxed to a square.
 """

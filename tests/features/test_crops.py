@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import json
+from typing import TYPE_CHECKING
+
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 
 from pickeval.features.config import FeatureConfig
@@ -17,10 +21,14 @@ from pickeval.features.crops import (
     make_crops,
     square_window,
 )
+from pickeval.features.pipeline import run_features
 from pickeval.features.scene import SceneContext
 from pickeval.schemas.images import decode_image
 
-from ._scenes import HEIGHT, WIDTH, SceneSpec, adjacent_boxes, flat_box, observation, pick
+from ._scenes import HEIGHT, WIDTH, SceneSpec, adjacent_boxes, flat_box, observation, pick, write_lake
+
+if TYPE_CHECKING:
+    from pathlib import Path
 
 
 def _sample(spec: SceneSpec | None = None) -> NativeSample:
@@ -139,3 +147,23 @@ def test_crop_rows_record_why_they_are_empty() -> None:
     (row,) = crop_rows(pick(spec), obs, SceneContext.from_observation(obs, config), (LOCAL,), config)
     assert row.reason == "empty_segment"
     assert row.blobs == {} and row.window is None
+
+
+@pytest.mark.parametrize("with_cups", [False, True])
+def test_pick_location_forms_through_the_pipeline(tmp_path: Path, with_cups: bool) -> None:
+    # The default is the paper's form: one channel, a square at the pick point and nothing else; the
+    # cup-footprint form (an option, for the ablation) adds the active cups, and the files say which.
+    config = FeatureConfig(crop_size=96, pick_square_px=5, pick_image_cups=with_cups)
+    if not with_cups:
+        assert FeatureConfig().pick_image_cups is False
+    lake = write_lake(tmp_path / "lake", [flat_box()])
+    run_features(lake, config)
+    (path,) = (lake / "crops").rglob("*.parquet")
+    (row,) = pq.read_table(path).to_pylist()
+    image = decode_image(row["pick_location"])
+    assert image.ndim == 2 and image.dtype == np.uint8
+    values = set(np.unique(image).tolist())
+    assert values == ({0, PICK_VALUE, CUP_VALUE} if with_cups else {0, PICK_VALUE})
+    assert np.count_nonzero(image == PICK_VALUE) == 5 * 5
+    params = json.loads(pq.read_schema(path).metadata[b"pickeval.crop_params"])
+    assert params["pick_image_cups"] is with_cups
