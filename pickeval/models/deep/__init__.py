@@ -18,6 +18,12 @@ Training and using the pick-success model (`train_deep`, `DeepModel`, `run_plan`
 
 from __future__ import annotations
 
+try:
+    import torch  # noqa: F401  (the whole package needs it; say so once, here)
+except ImportError as err:
+    msg = "the deep model needs torch and safetensors: pip install 'pickeval[deep]'"
+    raise ImportError(msg) from err
+
 from pickeval.models.deep.ablate import AblationPlan, load_plan, run_plan
 from pickeval.models.deep.config import DeepConfig, load_deep_config
 from pickeval.models.deep.encoder import (

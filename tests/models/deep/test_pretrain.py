@@ -10,11 +10,12 @@ pytest.importorskip("torch")
 
 import torch
 
-from pickeval.errors import ConfigError
+from pickeval.errors import ConfigError, ModelError
 from pickeval.models.deep import EncoderConfig, load_multimae
 from pickeval.models.deep.losses import depth_loss, patchify, rgb_loss, semseg_loss
 from pickeval.models.deep.normalise import normalise_rgb, standardise_depth
 from pickeval.models.deep.pretrain import MultiMAEPretrain, PretrainConfig, save_encoder
+from tests.models.deep._official import official_decoder
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -128,6 +129,33 @@ def test_the_encoder_exports_in_the_official_layout(tmp_path: Path) -> None:
         assert torch.equal(whole(inputs), encoder(inputs))
 
 
+def test_masks_drawn_apart_give_the_same_loss() -> None:
+    """A plan drawn outside the step (as a compiled step needs) equals drawing inside it."""
+    model = MultiMAEPretrain(ENCODER, DECODER).eval()
+    batch = patterned_batch(32, 3)
+    with torch.no_grad():
+        inside, _ = model(batch, generator=torch.Generator().manual_seed(9))
+        plan = model.plan_masks(batch, generator=torch.Generator().manual_seed(9))
+        apart, _ = model(batch, plan=plan)
+    assert torch.equal(inside, apart)
+    other = model.plan_masks(patterned_batch(64, 3), generator=torch.Generator().manual_seed(9))
+    with pytest.raises(ModelError, match="mask plan"):
+        model(batch, plan=other)
+    with pytest.raises(ModelError, match="generator"):
+        model(batch)
+
+
+def test_the_semantic_decoder_runs_in_float32_under_autocast() -> None:
+    model = MultiMAEPretrain(ENCODER, DECODER)
+    with torch.autocast(device_type="cpu", dtype=torch.bfloat16):
+        result = model.reconstruct(patterned_batch(32, 2), generator=torch.Generator().manual_seed(0))
+        loss, _ = model(patterned_batch(32, 2), generator=torch.Generator().manual_seed(0))
+    assert result.predictions["semseg"].dtype == torch.float32
+    assert result.predictions["rgb"].dtype == torch.bfloat16
+    loss.backward()
+    assert torch.isfinite(loss)
+
+
 def test_pretraining_refuses_the_pick_location() -> None:
     with pytest.raises(ConfigError, match="no targets for pick_location"):
         MultiMAEPretrain(EncoderConfig(dim=32, depth=1, heads=2, modalities=("rgb", "pick_location")))
@@ -153,3 +181,33 @@ def test_depth_standardisation_is_robust_and_skips_invalid_pixels() -> None:
     rgb = normalise_rgb(torch.full((4, 4, 3), 255, dtype=torch.uint8))
     assert rgb.shape == (3, 4, 4)
     torch.testing.assert_close(rgb[0, 0, 0], torch.tensor((1 - 0.485) / 0.229))
+
+
+def test_decoders_equal_the_official_spatial_output_adapter() -> None:
+    model = MultiMAEPretrain(ENCODER, DECODER).eval()
+    state = {k: v.detach() for k, v in model.state_dict().items()}
+    with torch.no_grad():  # decoder weights off their initial zeros and ones (shared with the model)
+        for key, value in state.items():
+            if key.startswith("output_adapters.") and not key.endswith("pos_emb"):
+                value.add_(0.05 * torch.randn_like(value))
+    batch = patterned_batch(64, 3)
+    with torch.no_grad():
+        result = model.reconstruct(batch, generator=torch.Generator().manual_seed(4))
+        plan = result.plan
+        tokens = model.tokenize(batch)
+        encoded = model.encode(plan.keep(torch.cat(list(tokens.values()), dim=1)))
+    tasks = [(m, t.shape[1]) for m, t in tokens.items()]
+    for m, prediction in result.predictions.items():
+        expected = official_decoder(
+            state,
+            f"output_adapters.{m}.",
+            encoded,
+            ids_keep=plan.ids_keep,
+            ids_restore=plan.ids_restore,
+            tasks=tasks,
+            own=m,
+            grid=(4, 4),
+            heads=2,
+            channels=prediction.shape[1],
+        )
+        torch.testing.assert_close(prediction, expected, rtol=1e-5, atol=1e-5)
