@@ -57,7 +57,11 @@ def _plant(lake: Lake) -> list[str]:
 
 
 def test_the_allow_list_is_the_declared_expert_features() -> None:
-    assert INPUT_ALLOW_LIST == {"features": FEATURE_NAMES}
+    assert INPUT_ALLOW_LIST["features"] == FEATURE_NAMES
+    # Beside them, the deep model's crops and the pick's commanded geometry: nothing revealing.
+    assert set(INPUT_ALLOW_LIST) == {"features", "picks", "crops"}
+    allowed = {c for columns in INPUT_ALLOW_LIST.values() for c in columns}
+    assert not allowed & OUTCOME_COLUMNS
     # The features table declares exactly these as float32 columns, beside its keys.
     floats = [f.name for f in FEATURES_FILE_SCHEMA if pa.types.is_float32(f.type)]
     assert tuple(floats) == FEATURE_NAMES
@@ -79,7 +83,7 @@ def test_every_revealing_column_is_refused_as_an_input(column: str) -> None:
     with pytest.raises(ConfigError):
         ShallowConfig(features=(FEATURE_NAMES[0], column))
     for table in ("picks", "sim_truth"):
-        with pytest.raises(ModelError, match="not a model input"):
+        with pytest.raises(ModelError, match="not a model input|not model inputs|reveal the pick's outcome"):
             check_inputs(table, [column])
 
 
