@@ -83,7 +83,7 @@ def test_every_revealing_column_is_refused_as_an_input(column: str) -> None:
     with pytest.raises(ConfigError):
         ShallowConfig(features=(FEATURE_NAMES[0], column))
     for table in ("picks", "sim_truth"):
-        with pytest.raises(ModelError, match="not a model input|not model inputs|reveal the pick's outcome"):
+        with pytest.raises(ModelError, match=r"not a model input|not model inputs|reveal the pick.s outcome"):
             check_inputs(table, [column])
 
 
