@@ -95,7 +95,9 @@ def set_threads(threads: int) -> None:
 
 
 def _no_decay(name: str, param: torch.Tensor) -> bool:
-    return param.ndim <= 1 or name.endswith(".bias") or "token" in name or "emb" in name
+    """Biases, norms, tokens and the adapters' embeddings: no weight decay (as MultiMAE)."""
+    leaf = name.rsplit(".", 2)
+    return param.ndim <= 1 or "global_tokens" in name or leaf[-1] == "pos_emb" or "class_emb" in leaf
 
 
 def make_optimizer(
