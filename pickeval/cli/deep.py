@@ -27,7 +27,10 @@ def train_deep_command(
     split: Annotated[str, typer.Option("--split", help="The split to train on (`pickeval split`).")],
     out: Annotated[Path, typer.Option("--out", help="New folder for the checkpoint.")],
     config: Annotated[
-        str, typer.Option("--config", help="tiny, cpu-small, base, or a TOML file (top level or [deep]).")
+        str,
+        typer.Option(
+            "--config", help="tiny, cpu-small, base, or a TOML file (fields at top level or in a deep table)."
+        ),
     ] = "cpu-small",
     stage: Annotated[
         str, typer.Option("--stage", help="pretrain, finetune, or auto (pretrain first when needed).")
