@@ -63,6 +63,22 @@ def test_a_run_holds_every_metric_for_every_model(evaluated_lake: tuple[Path, Ev
     assert set(stored.column("cell_id").to_pylist()) == {"_all"}
 
 
+def test_a_run_stores_the_curves_a_report_draws(evaluated_lake: tuple[Path, EvaluationRun]) -> None:  # noqa: F811
+    _, run = evaluated_lake
+    for model in run.models:
+        mid = model.model_id
+        roc = [r for r in run.rows if r.model_id == mid and r.metric == "roc.tpr"]
+        pr = [r for r in run.rows if r.model_id == mid and r.metric == "pr.precision"]
+        assert len(roc) == len(pr) == 41 and {r.slice_column for r in roc} == {"fpr"}
+        assert all(r.low is not None and r.high is not None and r.value is not None for r in roc[1:])
+        assert roc[-1].value == 1.0
+        observed = [r for r in run.rows if r.model_id == mid and r.metric == "calibration.observed"]
+        # reliability only for probabilities; its bins hold every evaluated pick
+        assert bool(observed) is (model.score_kind == "probability")
+        if observed:
+            assert sum(r.n for r in observed) == run.n
+
+
 def test_the_summary_names_auc_p_and_the_breakdown(evaluated_lake: tuple[Path, EvaluationRun]) -> None:  # noqa: F811
     _, run = evaluated_lake
     text = "\n".join(run.summary_lines())

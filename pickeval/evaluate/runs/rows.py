@@ -12,6 +12,7 @@ import numpy as np
 from pickeval.evaluate.auc_bootstrap import scene_bootstrap_auc, scene_bootstrap_auc_difference
 from pickeval.evaluate.breakdown import FailureBreakdown, failure_breakdown
 from pickeval.evaluate.calibration import brier_score_loss, expected_calibration_error, log_loss
+from pickeval.evaluate.curves import curve_bands, reliability_band
 from pickeval.evaluate.delong import delong, delong_test
 from pickeval.evaluate.operating import (
     OperatingPoint,
@@ -25,7 +26,16 @@ from pickeval.evaluate.slices import slice_metrics
 if TYPE_CHECKING:
     from numpy.typing import NDArray
 
-__all__ = ["MetricRow", "Picks", "Where", "breakdown_rows", "model_rows", "pair_rows", "slice_rows"]
+__all__ = [
+    "MetricRow",
+    "Picks",
+    "Where",
+    "breakdown_rows",
+    "curve_rows",
+    "model_rows",
+    "pair_rows",
+    "slice_rows",
+]
 
 
 @dataclass(frozen=True)
@@ -144,10 +154,58 @@ def model_rows(
             at.row(model_id, "log_loss", log_loss(y, scores)),
             at.row(model_id, "ece", expected_calibration_error(y, scores), method="uniform_10_bins"),
         ]
+    rows += curve_rows(
+        model_id,
+        scores,
+        picks,
+        probability=probability,
+        n_replicates=n_replicates,
+        seed=seed,
+        confidence=confidence,
+    )
     point = threshold_at_acceptance(y, scores, acceptance)
     rows += _point_rows(model_id, "at_baseline_acceptance", point, at)
     rows += _point_rows(model_id, "at_fpr", threshold_at_fpr(y, scores, max_fpr), at)
     rows += _point_rows(model_id, "youden", threshold_youden(y, scores), at)
+    return rows
+
+
+def curve_rows(
+    model_id: str,
+    scores: NDArray[np.float64],
+    picks: Picks,
+    *,
+    probability: bool,
+    n_replicates: int,
+    seed: int,
+    confidence: float,
+) -> list[MetricRow]:
+    """The ROC curve (``roc.tpr`` by ``fpr``), the precision-recall curve (``pr.precision`` by
+    ``recall``) and, for probabilities, the reliability curve (``calibration.observed`` and
+    ``calibration.predicted`` by ``probability_bin``), each with its scene-bootstrap band: what a
+    report draws, so it never needs the scores."""
+    at = picks.counts
+    roc, pr = curve_bands(
+        picks.labels, scores, groups=picks.scenes, n_replicates=n_replicates, seed=seed, confidence=confidence
+    )
+    rows = []
+    for name, column, band in (("roc.tpr", "fpr", roc), ("pr.precision", "recall", pr)):
+        for k, x in enumerate(band.grid.tolist()):
+            where = replace(at, slice_column=column, slice_value=f"{x:.3f}")
+            value, low, high = (float(band.estimate[k]), float(band.low[k]), float(band.high[k]))
+            rows.append(where.row(model_id, name, value, low, high, "scene_bootstrap"))
+    if not probability:
+        return rows
+    reliability = reliability_band(
+        picks.labels, scores, groups=picks.scenes, n_replicates=n_replicates, seed=seed, confidence=confidence
+    )
+    for k, b in enumerate(reliability.bins.tolist()):
+        n = int(reliability.count[k])
+        wins = round(float(reliability.observed[k]) * n)
+        where = Where(n, wins, n - wins, "probability_bin", f"{b / 10:.1f}")
+        observed = (float(reliability.observed[k]), float(reliability.low[k]), float(reliability.high[k]))
+        rows.append(where.row(model_id, "calibration.observed", *observed, method="scene_bootstrap"))
+        rows.append(where.row(model_id, "calibration.predicted", float(reliability.predicted[k])))
     return rows
 
 

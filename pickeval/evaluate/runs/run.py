@@ -53,6 +53,9 @@ __all__ = [
 ]
 
 DEFAULT_OPERATING_ACCEPTANCE = 0.8
+ROWS_VERSION = 2
+"""Which rows a run stores (2: curves with bands); part of the run id, so a lake evaluated by an older
+pickeval gets the new rows on the next run instead of finding the old run stored."""
 Share = Annotated[float, Range(0, 1)]
 
 
@@ -235,6 +238,7 @@ def evaluate_models(
     grid = np.unique(np.round(np.array([*options.acceptance_grid, acceptance]), 10))
     run_id = _digest(
         {
+            "rows_version": ROWS_VERSION,
             "models": [m.info.model_id for m in loaded],
             "split": split,
             "role": role,
