@@ -1,0 +1,172 @@
+"""A comparison report from the ``evaluations`` table: find (or run) the evaluation of the named
+models against the baseline, then turn its stored rows into a `Report`."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import pyarrow.compute as pc
+
+from pickeval.errors import ConfigError
+from pickeval.lake import Lake
+from pickeval.lake.results import read_result
+from pickeval.reports.cards import ModelCard, model_card
+from pickeval.reports.content import Report, Section, Table
+from pickeval.reports.numbers import interval, num, p_value, signed
+from pickeval.reports.sections import (
+    breakdown_section,
+    confusion_section,
+    curves_section,
+    model_section,
+    operating_acceptance,
+)
+from pickeval.reports.slices import slice_section
+from pickeval.reports.stored import RunRows
+from pickeval.reports.summary import data_fingerprint, data_summary
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+    from pathlib import Path
+
+    from pickeval.evaluate.runs import EvaluationOptions
+
+__all__ = ["build_report", "find_run", "report_from_rows"]
+
+
+def find_run(
+    lake: Lake, model_ids: Sequence[str], baseline_id: str, *, split: str | None = None, role: str = "test"
+) -> str | None:
+    """The newest stored run against ``baseline_id`` on ``role`` (of ``split``, when given) that holds
+    every model of ``model_ids``."""
+    rows = read_result(lake, "evaluations", filter=pc.field("baseline_id") == baseline_id)
+    rows = rows.filter(pc.field("role") == role).select(["run_id", "created_at", "model_id", "split"])
+    runs: dict[str, tuple[object, set[str], str]] = {}
+    for run_id, created, mid, run_split in zip(
+        *(rows.column(c).to_pylist() for c in rows.column_names), strict=True
+    ):
+        entry = runs.setdefault(run_id, (created, set(), run_split or ""))
+        entry[1].add(mid)
+    wanted = {*model_ids, baseline_id}
+    matching = [
+        (created, run_id)
+        for run_id, (created, members, run_split) in runs.items()
+        if wanted <= members and (split is None or run_split == split)
+    ]
+    return max(matching, key=lambda m: (str(m[0]), m[1]))[1] if matching else None
+
+
+def _display_names(cards: Sequence[ModelCard]) -> dict[str, str]:
+    """Model names, with the start of the hash where two models share a name (two shallow ones)."""
+    names = [c.name for c in cards]
+    return {c.model_id: c.name if names.count(c.name) == 1 else f"{c.name} {c.model_id[:8]}" for c in cards}
+
+
+def _card_section(cards: Sequence[ModelCard], names: dict[str, str], fingerprint: str) -> Section:
+    tables, blocks = [], []
+    for card in cards:
+        facts = [("kind", card.kind), ("model id (checkpoint content hash)", card.model_id)]
+        if card.description:
+            facts.append(("what it is", card.description))
+        if card.path:
+            trained_here = "yes" if card.training_fingerprint == fingerprint else "no (other or older data)"
+            facts += [
+                ("checkpoint", card.path),
+                ("trained on split", card.split),
+                ("training data fingerprint", card.training_fingerprint[:16]),
+                ("trained on this lake's data as it is now", trained_here),
+                ("feature set version", str(card.feature_set_version)),
+                ("crop set version", str(card.crop_set_version)),
+                ("pickeval version", card.pickeval_version),
+            ]
+            facts += [(f"validation {k}", num(v, 4)) for k, v in sorted(card.validation.items())]
+        tables.append(Table(f"Model card: {names[card.model_id]}", ("field", "value"), tuple(facts)))
+        if card.config:
+            blocks.append((f"{names[card.model_id]} config", card.config.strip()))
+    return Section("Model cards", tables=tuple(tables), blocks=tuple(blocks))
+
+
+def _headline(rows: RunRows, models: Sequence[str]) -> tuple[str, ...]:
+    lines = []
+    base = rows.get(rows.baseline_id, "auc", method="scene_bootstrap")
+    for mid in models:
+        boot = rows.get(mid, "auc", method="scene_bootstrap")
+        line = f"{rows.names[mid]}: AUC {num(boot.value if boot else None)}"
+        line += f" (95% {interval(boot.low, boot.high)})" if boot else ""
+        if mid == rows.baseline_id:
+            line += " baseline"
+        else:
+            diff = rows.get(mid, "auc_difference", method="scene_bootstrap_paired")
+            p = rows.value(mid, "delong_p", method="delong_paired")
+            line += f", ΔAUC {signed(diff.value if diff else None)} vs {rows.names[rows.baseline_id]}"
+            line += f" (95% {interval(diff.low, diff.high, style='signed')})" if diff else ""
+            line += f", DeLong p {p_value(p)}"
+        lines.append(line)
+    if base is not None:
+        lines.insert(0, f"{base.n} test picks ({base.n_success} successes, {base.n_failure} failures)")
+    return tuple(lines)
+
+
+def report_from_rows(
+    rows: RunRows,
+    cards: Sequence[ModelCard],
+    *,
+    data: Section | None = None,
+    fingerprint: str = "",
+    title: str = "Model comparison",
+) -> Report:
+    """The report of the stored rows of one run, for the models of ``cards`` (baseline included)."""
+    names = _display_names(cards)
+    missing = [c.model_id for c in cards if c.model_id not in rows.names]
+    if missing:
+        msg = f"evaluation run {rows.run_id} holds no rows of model(s) {', '.join(missing)}"
+        raise ConfigError(msg)
+    rows.names.update(names)
+    order = [rows.baseline_id] + [c.model_id for c in cards if c.model_id != rows.baseline_id]
+    where = f"split {rows.split} / {rows.role}" if rows.split else "all picks"
+    subtitle = (
+        f"Evaluation run {rows.run_id} of {rows.created_at:%Y-%m-%d %H:%M} UTC on {where}; baseline "
+        f"{rows.names[rows.baseline_id]}; operating acceptance {operating_acceptance(rows):.0%}."
+    )
+    sections: list[Section | None] = [
+        data,
+        model_section(rows, order),
+        curves_section(rows, order),
+        confusion_section(rows, order),
+        breakdown_section(rows, order),
+        slice_section(rows, order),
+        _card_section([next(c for c in cards if c.model_id == m) for m in order], rows.names, fingerprint),
+    ]
+    return Report(
+        title, subtitle, tuple(s for s in sections if s is not None), headline=_headline(rows, order)
+    )
+
+
+def build_report(
+    lake: Lake | Path | str,
+    models: Sequence[str | Path],
+    *,
+    baseline: str | Path = "picker",
+    split: str | None = None,
+    role: str = "test",
+    options: EvaluationOptions | None = None,
+    run_id: str | None = None,
+) -> Report:
+    """The comparison report of ``models`` against ``baseline``: from the newest stored evaluation run
+    holding them all (``run_id`` to name one), or from a new run when none is stored."""
+    from pickeval.evaluate.runs import evaluate_models, read_run
+
+    store = lake if isinstance(lake, Lake) else Lake(lake)
+    base_card = model_card(baseline)
+    cards = [base_card] + [c for c in map(model_card, models) if c.model_id != base_card.model_id]
+    if run_id is None:
+        run_id = find_run(store, [c.model_id for c in cards], base_card.model_id, split=split, role=role)
+    if run_id is None:
+        run = evaluate_models(store, list(models), baseline=baseline, split=split, role=role, options=options)
+        run_id = run.run_id
+    rows = RunRows(read_run(store, run_id))
+    return report_from_rows(
+        rows,
+        cards,
+        data=data_summary(store),
+        fingerprint=data_fingerprint(store.committed_sources()),
+    )

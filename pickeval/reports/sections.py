@@ -1,0 +1,220 @@
+"""The sections of a comparison report drawn from the stored rows of one evaluation run: the model
+table, the curves, the confusion matrices at the operating point and the failure breakdown."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from pickeval.reports import figures
+from pickeval.reports.content import Section, Table
+from pickeval.reports.numbers import count, interval, num, p_value, percent, signed
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from pickeval.reports.stored import RunRows
+
+__all__ = [
+    "MIN_FAILURES_FOR_INTERVAL",
+    "OPERATING_POINT",
+    "breakdown_section",
+    "confusion_section",
+    "curves_section",
+    "model_section",
+    "operating_acceptance",
+]
+
+OPERATING_POINT = "at_baseline_acceptance"
+MIN_FAILURES_FOR_INTERVAL = 10
+"""Below this many failures of a code (model and baseline together) the relative change is chance:
+the table says "too few" instead (the rule of the terminal summary)."""
+
+
+def operating_acceptance(rows: RunRows) -> float:
+    """The baseline's operating acceptance rate of the run."""
+    value = rows.value(rows.baseline_id, f"{OPERATING_POINT}.acceptance")
+    return 0.8 if value is None else value
+
+
+def model_section(rows: RunRows, models: Sequence[str]) -> Section:
+    table_rows = []
+    for mid in models:
+        boot = rows.get(mid, "auc", method="scene_bootstrap")
+        d = rows.get(mid, "auc", method="delong")
+        diff = rows.get(mid, "auc_difference", method="scene_bootstrap_paired")
+        is_base = mid == rows.baseline_id
+        table_rows.append(
+            (
+                rows.names[mid] + (" (baseline)" if is_base else ""),
+                num(d.value if d else None),
+                interval(boot.low, boot.high) if boot else "n/a",
+                interval(d.low, d.high) if d else "n/a",
+                num(rows.value(mid, "average_precision")),
+                num(rows.value(mid, "brier")),
+                num(rows.value(mid, "ece")),
+                "" if is_base else signed(diff.value if diff else None),
+                "" if is_base else (interval(diff.low, diff.high, style="signed") if diff else "n/a"),
+                "" if is_base else p_value(rows.value(mid, "delong_p", method="delong_paired")),
+            )
+        )
+    base = rows.get(rows.baseline_id, "auc", method="delong")
+    picks = f"{base.n} picks ({base.n_success} successes, {base.n_failure} failures)" if base else ""
+    table = Table(
+        "Models",
+        (
+            "model",
+            "AUC",
+            "AUC 95% (scene bootstrap)",
+            "AUC 95% (DeLong)",
+            "PR AUC",
+            "Brier",
+            "ECE",
+            "ΔAUC vs baseline",
+            "ΔAUC 95% (paired bootstrap)",
+            "p (DeLong)",
+        ),
+        tuple(table_rows),
+        note="PR AUC is average precision with success as the positive class; Brier and ECE "
+        "(10 uniform bins) only for models that output probabilities.",
+    )
+    return Section("Models", paragraphs=(f"Evaluated on {picks}.",) if picks else (), tables=(table,))
+
+
+def curves_section(rows: RunRows, models: Sequence[str]) -> Section:
+    drawn = [figures.curve_figure(rows, models, kind="roc"), figures.curve_figure(rows, models, kind="pr")]
+    calibration = figures.calibration_figure(rows, models)
+    if calibration is not None:
+        drawn.append(calibration)
+    return Section("Curves", figures=tuple(drawn))
+
+
+def confusion_section(rows: RunRows, models: Sequence[str]) -> Section:
+    acceptance = operating_acceptance(rows)
+    table_rows = []
+    for mid in models:
+
+        def value(quantity: str, model_id: str = mid) -> float | None:
+            return rows.value(model_id, f"{OPERATING_POINT}.{quantity}")
+
+        table_rows.append(
+            (
+                rows.names[mid],
+                num(value("threshold"), 4),
+                percent(value("acceptance")),
+                count(value("tp")),
+                count(value("fp")),
+                count(value("tn")),
+                count(value("fn")),
+                percent(value("failure_rate")),
+            )
+        )
+    table = Table(
+        f"Confusion at the operating point ({percent(acceptance, 0)} acceptance)",
+        ("model", "threshold", "accepted", "TP", "FP", "TN", "FN", "failures among accepted"),
+        tuple(table_rows),
+        note="Each model accepts its top picks at the baseline's operating acceptance; TP = successes "
+        "accepted, FP = failures accepted.",
+    )
+    return Section(
+        "Operating point",
+        tables=(table,),
+        figures=(figures.confusion_figure(rows, models, point=OPERATING_POINT),),
+    )
+
+
+def failure_codes(rows: RunRows) -> list[str]:
+    prefix = "failure_rate_change."
+    found = {
+        m[len(prefix) :]
+        for mid in rows.model_ids
+        for m in rows.metrics(mid, "acceptance")
+        if m.startswith(prefix)
+    }
+    order = ("multipick", "mispick", "amnesty", "drop_in_tote", "no_pick", "damage")
+    return [c for c in order if c in found] + sorted(found - set(order))
+
+
+def _grid_value(rows: RunRows, acceptance: float) -> str:
+    values = rows.slice_values("acceptance")
+    return min(values, key=lambda v: abs(float(v) - acceptance)) if values else ""
+
+
+def breakdown_section(rows: RunRows, models: Sequence[str]) -> Section | None:
+    compared = [m for m in models if m != rows.baseline_id]
+    codes = failure_codes(rows)
+    if not compared or not codes:
+        return None
+    acceptance = operating_acceptance(rows)
+    at = _grid_value(rows, acceptance)
+    base = rows.baseline_id
+    tables = []
+    for mid in compared:
+        accepted_model = (
+            rows.value(mid, "realised_acceptance", slice_column="acceptance", slice_value=at) or 0.0
+        )
+        accepted_base = (
+            rows.value(base, "realised_acceptance", slice_column="acceptance", slice_value=at) or 0.0
+        )
+        n = rows.get(mid, "auc", method="delong")
+        n_picks = n.n if n else 0
+        table_rows = []
+        for code in codes:
+            where = {"slice_column": "acceptance", "slice_value": at}
+            model_rate = rows.get(mid, f"failure_rate.{code}", **where)
+            base_rate = rows.get(base, f"failure_rate.{code}", **where)
+            change = rows.get(mid, f"failure_rate_change.{code}", **where)
+            model_n = round((model_rate.value or 0.0) * accepted_model * n_picks) if model_rate else 0
+            base_n = round((base_rate.value or 0.0) * accepted_base * n_picks) if base_rate else 0
+            few = model_n + base_n < MIN_FAILURES_FOR_INTERVAL
+            table_rows.append(
+                (
+                    code,
+                    f"{model_n} ({percent(model_rate.value if model_rate else None, 2)})",
+                    interval(model_rate.low, model_rate.high, style="rate", digits=4)
+                    if model_rate
+                    else "n/a",
+                    f"{base_n} ({percent(base_rate.value if base_rate else None, 2)})",
+                    "" if few else percent(change.value if change else None, 0, sign=True),
+                    f"too few ({model_n + base_n})"
+                    if few
+                    else (interval(change.low, change.high, style="percent") if change else "n/a"),
+                )
+            )
+        tables.append(
+            Table(
+                f"Failures among accepted picks at {percent(float(at) if at else acceptance, 0)} acceptance: "
+                f"{rows.names[mid]} vs {rows.names[base]}",
+                (
+                    "failure",
+                    rows.names[mid],
+                    "95% interval",
+                    rows.names[base],
+                    "relative change",
+                    "95% interval",
+                ),
+                tuple(table_rows),
+            )
+        )
+    grid_rows = []
+    for value in rows.slice_values("acceptance"):
+        where = {"slice_column": "acceptance", "slice_value": value}
+        cells = [percent(float(value), 0), percent(rows.value(base, "failure_rate.all", **where), 2)]
+        cells += [percent(rows.value(mid, "failure_rate.all", **where), 2) for mid in compared]
+        grid_rows.append(tuple(cells))
+    tables.append(
+        Table(
+            "Failure rate among accepted picks across acceptance rates",
+            ("acceptance", rows.names[base], *(rows.names[m] for m in compared)),
+            tuple(grid_rows),
+        )
+    )
+    figure = figures.breakdown_figure(rows, models, codes, acceptance)
+    return Section(
+        "Failure breakdown",
+        paragraphs=(
+            "The offline reading of a deployment table: at the same acceptance rate, which failures "
+            "each model lets through compared with the baseline (a relative change of -40% reads 40% fewer).",
+        ),
+        tables=tuple(tables),
+        figures=(figure,) if figure is not None else (),
+    )

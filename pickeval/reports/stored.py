@@ -1,0 +1,115 @@
+"""The stored rows of one evaluation run, indexed for the report (read, never recomputed)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from datetime import datetime
+
+    import pyarrow as pa
+
+__all__ = ["RunRows", "Stored"]
+
+
+@dataclass(frozen=True)
+class Stored:
+    metric: str
+    value: float | None
+    low: float | None
+    high: float | None
+    method: str
+    slice_column: str
+    slice_value: str
+    n: int
+    n_success: int
+    n_failure: int
+
+
+class RunRows:
+    """Rows of one run of the ``evaluations`` table, by model, metric, method and slice."""
+
+    def __init__(self, table: pa.Table) -> None:
+        records: list[dict[str, Any]] = table.to_pylist()
+        if not records:
+            msg = "an evaluation run without rows"
+            raise ValueError(msg)
+        runs = {r["run_id"] for r in records}
+        if len(runs) != 1:
+            msg = f"rows of {len(runs)} runs given; pass the rows of one run"
+            raise ValueError(msg)
+        first = records[0]
+        self.run_id: str = first["run_id"]
+        self.created_at: datetime = first["created_at"]
+        self.split: str = first["split"] or ""
+        self.role: str = first["role"] or ""
+        self.baseline_id: str = first["baseline_id"] or ""
+        self.names: dict[str, str] = {}
+        self._rows: dict[tuple[str, str, str, str], list[Stored]] = {}
+        for r in records:
+            self.names.setdefault(r["model_id"], r["model_name"] or r["model_id"])
+            stored = Stored(
+                r["metric"],
+                r["value"],
+                r["low"],
+                r["high"],
+                r["method"] or "",
+                r["slice_column"] or "",
+                r["slice_value"] or "",
+                int(r["n"] or 0),
+                int(r["n_success"] or 0),
+                int(r["n_failure"] or 0),
+            )
+            key = (r["model_id"], r["metric"], stored.slice_column, stored.slice_value)
+            self._rows.setdefault(key, []).append(stored)
+
+    @property
+    def model_ids(self) -> list[str]:
+        return list(self.names)
+
+    def get(
+        self,
+        model_id: str,
+        metric: str,
+        *,
+        method: str | None = None,
+        slice_column: str = "",
+        slice_value: str = "",
+    ) -> Stored | None:
+        for row in self._rows.get((model_id, metric, slice_column, slice_value), []):
+            if method is None or row.method == method:
+                return row
+        return None
+
+    def value(self, model_id: str, metric: str, **where: str) -> float | None:
+        row = self.get(model_id, metric, **where)
+        return None if row is None else row.value
+
+    def series(self, model_id: str, metric: str, slice_column: str) -> list[Stored]:
+        """Rows of ``metric`` over the values of ``slice_column`` (numeric values in order)."""
+        rows = [
+            row
+            for (mid, m, column, _), found in self._rows.items()
+            if mid == model_id and m == metric and column == slice_column
+            for row in found
+        ]
+        return sorted(rows, key=lambda r: _order(r.slice_value))
+
+    def slice_values(self, slice_column: str) -> list[str]:
+        values = {v for (_, _, column, v) in self._rows if column == slice_column}
+        return sorted(values, key=_order)
+
+    def metrics(self, model_id: str, slice_column: str = "") -> set[str]:
+        """The metrics stored for ``model_id`` on ``slice_column``."""
+        return {m for (mid, m, column, _) in self._rows if mid == model_id and column == slice_column}
+
+    def slice_columns(self) -> list[str]:
+        return sorted({column for (_, _, column, _) in self._rows if column})
+
+
+def _order(value: str) -> tuple[int, float, str]:
+    try:
+        return (0, float(value), value)
+    except ValueError:
+        return (1, 0.0, value)
