@@ -1,0 +1,218 @@
+"""Comparison reports of 1, 2 and 3 models against the picker: what they hold, matching the stored
+rows; HTML and Markdown carrying the same numbers; the files and figures written."""
+
+from __future__ import annotations
+
+import re
+from html.parser import HTMLParser
+from typing import TYPE_CHECKING
+
+import pytest
+from typer.testing import CliRunner
+
+from pickeval.cli import app
+from pickeval.errors import ConfigError
+from pickeval.evaluate.runs import read_run
+from pickeval.lake import Lake
+from pickeval.reports import RunRows, build_report, find_run, report_from_rows, write_report
+from pickeval.reports.cards import model_card
+from pickeval.reports.html import render_html
+from pickeval.reports.markdown import render_markdown
+from tests.reports.conftest import (  # noqa: F401  (fixtures)
+    evaluated_lake,
+    four_model_lake,
+    shallow_checkpoint,
+    sim_lake,
+)
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from pickeval.evaluate.runs import EvaluationRun
+    from pickeval.reports import Report, Table
+
+runner = CliRunner()
+SECTIONS = ["Data", "Models", "Curves", "Operating point", "Failure breakdown", "Slices", "Model cards"]
+
+
+def _table(report: Report, title: str) -> Table:
+    return next(t for s in report.sections for t in s.tables if t.title.startswith(title))
+
+
+def _facts(table: Table) -> dict[str, str]:
+    return {row[0]: row[1] for row in table.rows}
+
+
+def _column(table: Table, name: str) -> list[str]:
+    k = table.columns.index(name)
+    return [row[k] for row in table.rows]
+
+
+def test_a_report_of_one_model_holds_every_section_with_the_stored_numbers(
+    evaluated_lake: tuple[Path, EvaluationRun],  # noqa: F811
+    shallow_checkpoint: Path,  # noqa: F811
+) -> None:
+    lake, run = evaluated_lake
+    report = build_report(lake, [shallow_checkpoint])
+    assert [s.title for s in report.sections] == SECTIONS
+    assert run.run_id in report.subtitle  # the stored run, not a new one: nothing was recomputed
+    models = _table(report, "Models")
+    assert _column(models, "model") == ["picker (baseline)", "shallow"]
+    shallow = run.models[1].model_id
+    for k, mid in enumerate(["picker", shallow]):
+        auc = run.metric(mid, "auc", method="delong")
+        boot = run.metric(mid, "auc", method="scene_bootstrap")
+        assert models.rows[k][1] == f"{auc.value:.3f}"
+        assert models.rows[k][2] == f"{boot.low:.3f}–{boot.high:.3f}"
+    assert _column(models, "p (DeLong)")[1] == f"{run.metric(shallow, 'delong_p').value:.2g}"
+    assert _column(models, "Brier")[0] == "n/a"  # the picker's score is no probability
+    assert {f.name for f in report.figures} == {"roc", "pr", "calibration", "confusion", "breakdown"}
+    lake_table = _table(report, "Lake")
+    assert _facts(lake_table)["picks"] == "300" and _facts(lake_table)["cells"] == "2"
+    splits = _table(report, "Split sizes")
+    assert sum(int(n) for n in _column(splits, "picks")) == 300
+    assert report.headline[0].startswith(f"{run.n} test picks")
+    card = _table(report, "Model card: shallow")
+    assert _facts(card)["model id (checkpoint content hash)"] == shallow
+    assert _facts(card)["trained on this lake's data as it is now"] == "yes"
+
+
+def test_a_report_of_two_models_shows_their_operating_points_and_failures(
+    evaluated_lake: tuple[Path, EvaluationRun],  # noqa: F811
+    shallow_checkpoint: Path,  # noqa: F811
+) -> None:
+    lake, run = evaluated_lake
+    report = build_report(lake, [shallow_checkpoint, "oracle"])
+    confusion = _table(report, "Confusion at the operating point")
+    assert _column(confusion, "model") == ["picker", "shallow", "oracle"]
+    for row, model in zip(confusion.rows, run.models, strict=True):
+        stored = [
+            run.metric(model.model_id, f"at_baseline_acceptance.{q}").value for q in ("tp", "fp", "tn", "fn")
+        ]
+        assert [float(c) for c in row[3:7]] == stored
+        assert sum(v or 0.0 for v in stored) == run.n
+    failures = [t for s in report.sections for t in s.tables if t.title.startswith("Failures among")]
+    assert [t.title.split(": ")[1] for t in failures] == ["shallow vs picker", "oracle vs picker"]
+    assert {r[0] for r in failures[0].rows} == {
+        "multipick",
+        "mispick",
+        "amnesty",
+        "drop_in_tote",
+        "no_pick",
+        "damage",
+    }
+    grid = _table(report, "Failure rate among accepted picks across acceptance rates")
+    assert grid.columns == ("acceptance", "picker", "shallow", "oracle") and len(grid.rows) >= 20
+
+
+def test_a_report_of_three_models_names_two_models_of_one_kind_apart(
+    four_model_lake: tuple[Path, list[Path | str]],  # noqa: F811
+) -> None:
+    lake, models = four_model_lake
+    report = build_report(lake, models)
+    names = _column(_table(report, "Models"), "model")
+    assert len(names) == 4 and names[0] == "picker (baseline)" and "oracle" in names
+    shallow_names = [n for n in names if n.startswith("shallow")]
+    assert len(shallow_names) == 2 and len(set(shallow_names)) == 2  # "shallow <hash>" each
+    assert len(next(s for s in report.sections if s.title == "Model cards").tables) == 4
+    for table in next(s for s in report.sections if s.title == "Slices").tables:
+        rank = {"worse": 0, "": 1, "small": 2}
+        order = [rank[table.flag(k)] for k in range(len(table.rows))]
+        assert order == sorted(order)  # worse than the baseline first, small slices last
+        for k, row in enumerate(table.rows):
+            if table.flag(k) == "worse":
+                assert any(c.startswith("-") for c in row[-1 - 3 : -1])  # a negative ΔAUC
+                assert "worse than baseline" in row[-1]
+
+
+def test_a_report_needs_the_rows_of_its_models(evaluated_lake: tuple[Path, EvaluationRun]) -> None:  # noqa: F811
+    lake, run = evaluated_lake
+    rows = RunRows(read_run(lake, run.run_id))
+    cards = [model_card("picker"), model_card("oracle")]
+    assert report_from_rows(rows, cards).sections
+    from pickeval.reports.cards import ModelCard
+
+    with pytest.raises(ConfigError, match="no rows of model"):
+        report_from_rows(rows, [*cards, ModelCard("0" * 64, "ghost", "shallow")])
+    assert find_run(Lake(lake), ["ghost"], "picker") is None
+
+
+class _Text(HTMLParser):
+    """The visible text of a page (image data left out)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.parts: list[str] = []
+        self._skip = 0
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        self._skip += tag in ("style", "title")
+
+    def handle_endtag(self, tag: str) -> None:
+        self._skip -= tag in ("style", "title")
+
+    def handle_data(self, data: str) -> None:
+        if not self._skip:
+            self.parts.append(data)
+
+
+_NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e-?\d+)?%?")
+
+
+def test_html_and_markdown_carry_the_same_numbers(
+    evaluated_lake: tuple[Path, EvaluationRun],  # noqa: F811
+    shallow_checkpoint: Path,  # noqa: F811
+    tmp_path: Path,
+) -> None:
+    lake, _ = evaluated_lake
+    report = build_report(lake, [shallow_checkpoint, "oracle"])
+    page = _Text()
+    page.feed(render_html(report))
+    markdown = render_markdown(report)
+    # figure captions and image links aside, every number of one is a number of the other, in order
+    markdown_text = re.sub(r"_Figure: .*?_", "", markdown)
+    html_text = "\n".join(page.parts)
+    for caption in {f.caption for f in report.figures}:
+        html_text = html_text.replace(caption, "")
+    html_numbers = _NUMBER.findall(html_text)
+    markdown_numbers = _NUMBER.findall(markdown_text)
+    assert len(html_numbers) > 300
+    assert html_numbers == markdown_numbers
+    written = write_report(report, tmp_path / "out" / "report.md", fmt="md", figures=tmp_path / "figures")
+    assert len(written) == 1 + len(report.figures)
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert "![ROC curves" in text and "(../figures/roc.png)" in text
+    for path in written[1:]:
+        assert path.read_bytes().startswith(b"\x89PNG\r\n\x1a\n")
+
+
+def test_the_html_page_is_self_contained(
+    evaluated_lake: tuple[Path, EvaluationRun],  # noqa: F811
+    shallow_checkpoint: Path,  # noqa: F811
+) -> None:
+    lake, _ = evaluated_lake
+    page = render_html(build_report(lake, [shallow_checkpoint]))
+    assert "<script" not in page and "http://" not in page.replace("http://www.w3.org", "")
+    sources = re.findall(r'<img src="([^"]+)"', page)
+    assert len(sources) == 5 and all(s.startswith("data:image/svg+xml;base64,") for s in sources)
+    assert "@media print" in page
+
+
+def test_the_report_command_writes_the_page_and_prints_the_headline(
+    evaluated_lake: tuple[Path, EvaluationRun],  # noqa: F811
+    shallow_checkpoint: Path,  # noqa: F811
+    tmp_path: Path,
+) -> None:
+    lake, _ = evaluated_lake
+    out = tmp_path / "report.html"
+    args = ["report", "--lake", str(lake), "--models", str(shallow_checkpoint), "--models", "oracle"]
+    result = runner.invoke(app, [*args, "--out", str(out), "--figures", str(tmp_path / "png")])
+    assert result.exit_code == 0, result.output
+    assert f"report: {out}" in result.output and "ΔAUC" in result.output
+    assert out.read_text().startswith("<!DOCTYPE html>")
+    assert len(list((tmp_path / "png").glob("*.png"))) == 5
+    markdown = runner.invoke(app, [*args, "--out", str(tmp_path / "r.md"), "--format", "md"])
+    assert markdown.exit_code == 0, markdown.output
+    assert (tmp_path / "r.md").read_text().startswith("# Model comparison")
+    wrong = runner.invoke(app, [*args, "--out", str(tmp_path / "r.pdf"), "--format", "pdf"])
+    assert wrong.exit_code == 2 and "--format 'pdf'" in wrong.output
