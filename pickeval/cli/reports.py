@@ -4,7 +4,7 @@ and scheduled re-evaluation)."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -48,3 +48,90 @@ def report_command(
         typer.echo(f"  {line}")
     if figures is not None:
         typer.echo(f"figures: {len(written) - 1} PNG files in {figures}")
+
+
+def _seconds(text: str) -> float:
+    """``90``, ``90s``, ``10m``, ``2h`` as seconds."""
+    from pickeval.errors import ConfigError
+
+    units = {"s": 1.0, "m": 60.0, "h": 3600.0}
+    number, unit = (text[:-1], text[-1]) if text and text[-1] in units else (text, "s")
+    try:
+        value = float(number) * units[unit]
+    except ValueError as err:
+        raise ConfigError(f"--interval {text!r}: give a duration such as 90s, 10m or 1h") from err
+    if value <= 0:
+        raise ConfigError(f"--interval {text!r}: must be positive")
+    return value
+
+
+@app.command("reeval")
+@command
+def reeval_command(
+    lake: Annotated[Path, typer.Option("--lake", help="The lake folder (features and a split).")],
+    checkpoints: Annotated[
+        Path,
+        typer.Option("--checkpoints", help="Folder tree of checkpoints (folders with pickeval-model.json)."),
+    ],
+    split: Annotated[
+        str | None, typer.Option("--split", help="The split whose test picks are the frozen test set.")
+    ] = None,
+    baseline: Annotated[str, typer.Option("--baseline", help="The model compared against.")] = "picker",
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", help="Folder of leaderboard.html and .md (default: --checkpoints)."),
+    ] = None,
+    engine: Annotated[
+        str, typer.Option("--engine", help="local or ray: where checkpoints are scored.")
+    ] = "local",
+    workers: Annotated[int, typer.Option("--workers", min=1, help="Checkpoints scored at once.")] = 1,
+    replicates: Annotated[int, typer.Option("--replicates", min=2, help="Bootstrap replicates.")] = 1000,
+    watch_: Annotated[
+        bool, typer.Option("--watch", help="Run again every --interval until stopped.")
+    ] = False,
+    interval: Annotated[str, typer.Option("--interval", help="With --watch: 90s, 10m, 1h.")] = "10m",
+    as_json: Annotated[bool, typer.Option("--json", help="One JSON object per pass on stdout.")] = False,
+) -> None:
+    """Evaluate every new checkpoint once on the frozen test picks and rebuild the leaderboard.
+
+    Exit codes: 0 every new checkpoint evaluated (or nothing new), 1 some checkpoint failed (recorded
+    with its error; the others went on), 2 bad usage, 3 another reeval is running on this lake."""
+    import json
+
+    from pickeval.engine import Engine
+    from pickeval.evaluate.runs import EvaluationOptions
+    from pickeval.reeval import ReevalResult, reevaluate, watch
+
+    options: dict[str, Any] = {
+        "split": split,
+        "baseline": baseline,
+        "out": out,
+        "engine": Engine.parse(engine),
+        "workers": workers,
+        "options": EvaluationOptions(n_replicates=replicates),
+    }
+    log = None if as_json else typer.echo
+
+    def report(result: ReevalResult) -> None:
+        if as_json:
+            typer.echo(json.dumps(result.to_json(), allow_nan=False, default=str))
+        else:
+            for line in result.lines()[len(result.outcomes) :]:
+                typer.echo(line)
+
+    if watch_:
+        seconds = _seconds(interval)
+        typer.echo(f"watching {checkpoints} every {interval}; Ctrl-C stops", err=True)
+        watch(
+            lake,
+            checkpoints,
+            interval_s=seconds,
+            on_pass=report,
+            on_locked=lambda err: typer.echo(f"skipped a pass: {err}", err=True),
+            log=log,
+            **options,
+        )
+        return
+    result = reevaluate(lake, checkpoints, log=log, **options)
+    report(result)
+    raise typer.Exit(result.exit_code)

@@ -21,10 +21,14 @@ if TYPE_CHECKING:
 
 
 @contextlib.contextmanager
-def lake_lock(lake: Path, purpose: str) -> Iterator[None]:
-    """Hold the lake's lock for ``purpose`` (e.g. ``"pickeval ingest"``); `LakeLockedError` if held."""
+def lake_lock(lake: Path, purpose: str, *, name: str = LOCK_FILE) -> Iterator[None]:
+    """Hold the lake's lock for ``purpose`` (e.g. ``"pickeval ingest"``); `LakeLockedError` if held.
+
+    ``name`` picks another lock file for a job that must not overlap itself while it takes the
+    writer lock in its steps (a re-evaluation predicting and evaluating): POSIX locks of one process
+    on one file do not nest, so such a job holds a lock of its own."""
     try:
-        handle = (lake / LOCK_FILE).open("a+")
+        handle = (lake / name).open("a+")
     except OSError as err:
         msg = f"{lake}: cannot open the lake's lock file ({err.strerror or err}); is it a writable folder?"
         raise LakeError(msg) from err

@@ -1,4 +1,5 @@
-"""Writing and reading the result tables (``splits``, ``predictions``, ``evaluations``) of a lake.
+"""Writing and reading the result tables (``splits``, ``predictions``, ``evaluations``,
+``checkpoints``) of a lake.
 
 Rows are written one file per partition through `write_atomic`, under a name that says what wrote it
 and a digest of its rows (``pred-<model>-<digest>.parquet``): a file appears whole or not at all, a

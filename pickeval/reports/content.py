@@ -6,7 +6,11 @@ The HTML and Markdown renderers walk the same `Report`, and every number in it i
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 __all__ = ["Figure", "Report", "Section", "Table"]
 
@@ -35,12 +39,15 @@ class Table:
 
 @dataclass(frozen=True)
 class Figure:
-    """One figure, drawn once: SVG for the HTML page, PNG for slides (``--figures``)."""
+    """One figure: SVG for the HTML page, and PNG for slides (``--figures``), drawn only when asked."""
 
     name: str  # the file stem of its PNG
     caption: str
     svg: bytes
-    png: bytes
+    draw_png: Callable[[], bytes] = field(compare=False, repr=False)
+
+    def png(self) -> bytes:
+        return self.draw_png()
 
 
 @dataclass(frozen=True)

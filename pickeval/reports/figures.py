@@ -1,7 +1,7 @@
 """Figures of a report, drawn with matplotlib's object API (no pyplot, no global backend state).
 
-Each figure is drawn once and saved twice: SVG (text kept as text) for the HTML page and PNG for
-slides. Metadata carries no date and SVG ids are salted with a constant, so the same rows give the
+Each figure is saved as SVG (text kept as text) for the HTML page, and as PNG for slides when a
+caller asks for it. Metadata carries no date and SVG ids are salted with a constant, so the same rows give the
 same bytes.
 """
 
@@ -40,10 +40,16 @@ def save(figure: MplFigure, name: str, caption: str) -> Figure:
     import matplotlib as mpl
 
     with mpl.rc_context(_RC):
-        svg, png = io.BytesIO(), io.BytesIO()
+        svg = io.BytesIO()
         figure.savefig(svg, format="svg", metadata={"Date": None})
-        figure.savefig(png, format="png", dpi=150, metadata={"Software": None})
-    return Figure(name, caption, svg.getvalue(), png.getvalue())
+
+    def draw_png() -> bytes:
+        with mpl.rc_context(_RC):
+            png = io.BytesIO()
+            figure.savefig(png, format="png", dpi=150, metadata={"Software": None})
+        return png.getvalue()
+
+    return Figure(name, caption, svg.getvalue(), draw_png)
 
 
 def _figure(width: float, height: float) -> MplFigure:

@@ -42,7 +42,7 @@ def write_report(report: Report, out: Path, *, fmt: str = "html", figures: Path 
     written = []
     if figures is not None:
         for figure in report.figures:
-            _atomic(figures / f"{figure.name}.png", figure.png)
+            _atomic(figures / f"{figure.name}.png", figure.png())
             written.append(figures / f"{figure.name}.png")
     if fmt == "html":
         text = render_html(report)

@@ -1,5 +1,5 @@
 """Arrow schemas of the tables that models and evaluations write: ``splits``, ``predictions``,
-``evaluations``.
+``evaluations``, and the checkpoint registry ``checkpoints``.
 
 They live in the lake beside the ingest tables, hive-partitioned by ``cell_id`` and ``date`` like them,
 but no ingest writes them: their files are named ``split-*``, ``pred-*`` and ``eval-*`` (never
@@ -15,6 +15,7 @@ from pickeval.schemas.lake import PARTITION_COLUMNS, with_format_version
 
 __all__ = [
     "ALL_CELLS",
+    "CHECKPOINTS",
     "EVALUATIONS",
     "PREDICTIONS",
     "RESULT_TABLES",
@@ -76,10 +77,30 @@ EVALUATIONS = pa.schema(
     ]
 )
 
+CHECKPOINTS = pa.schema(
+    [
+        pa.field("checkpoint_id", pa.string(), nullable=False),  # sha256 over the folder's files
+        pa.field("model_id", pa.string()),  # the checkpoint's own content hash ('' when unreadable)
+        pa.field("path", pa.string()),
+        pa.field("kind", pa.string()),  # shallow, deep, ... ('' when unreadable)
+        pa.field("name", pa.string()),
+        pa.field("created", pa.timestamp("us", tz="UTC")),  # when its pickeval-model.json was written
+        pa.field("recorded_at", pa.timestamp("us", tz="UTC")),
+        pa.field("status", pa.string()),  # evaluated or failed
+        pa.field("error", pa.string()),
+        pa.field("run_id", pa.string()),  # the evaluation run, when evaluated
+        pa.field("split", pa.string()),
+        *_PARTITION_FIELDS,
+    ]
+)
+"""The checkpoint registry of `pickeval reeval`: one row per attempt; a checkpoint's newest row is
+its state. Rows sit in the partition ``cell_id=_all``, ``date`` = the day of the attempt."""
+
 RESULT_TABLES: dict[str, pa.Schema] = {
     "splits": SPLITS,
     "predictions": PREDICTIONS,
     "evaluations": EVALUATIONS,
+    "checkpoints": CHECKPOINTS,
 }
 
 

@@ -59,6 +59,7 @@ BASE_VIEWS: dict[str, tuple[str, pa.Schema]] = {
     "predictions": ("predictions", RESULT_TABLES["predictions"]),
     "splits": ("splits", RESULT_TABLES["splits"]),
     "evaluations_all": ("evaluations", RESULT_TABLES["evaluations"]),
+    "checkpoints": ("checkpoints", RESULT_TABLES["checkpoints"]),
 }
 """View name -> (lake table folder, schema used when the folder holds no file yet)."""
 

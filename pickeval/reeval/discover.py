@@ -1,0 +1,68 @@
+"""Finding checkpoints in a folder tree and naming each by the content of its files.
+
+A checkpoint is a folder holding ``pickeval-model.json`` (shallow, deep, any kind). Its registry id
+is a sha256 over the relative path and sha256 of every file in it, so a checkpoint moved elsewhere
+keeps its id and one whose weights changed gets a new one, even where the metadata file cannot be
+read (a damaged checkpoint is still recorded, once).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from typing import TYPE_CHECKING
+
+from pickeval.models.checkpoint import METADATA_FILE
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+__all__ = ["FoundCheckpoint", "find_checkpoints", "folder_digest"]
+
+
+@dataclass(frozen=True)
+class FoundCheckpoint:
+    path: Path
+    checkpoint_id: str
+    created: datetime  # when pickeval-model.json was written (its modification time)
+    error: str = ""  # why the folder could not be read ('' when it could)
+
+
+def _file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as handle:
+        while chunk := handle.read(1 << 20):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def folder_digest(folder: Path) -> str:
+    """sha256 over (relative path, sha256) of every file under ``folder``, hidden files aside
+    (a writer's temporary files); `OSError` when a file cannot be read."""
+    entries = []
+    for path in sorted(folder.rglob("*")):
+        relative = path.relative_to(folder)
+        if any(part.startswith(".") for part in relative.parts) or not path.is_file():
+            continue
+        entries.append([relative.as_posix(), _file_sha256(path)])
+    return hashlib.sha256(json.dumps(entries, separators=(",", ":")).encode()).hexdigest()
+
+
+def find_checkpoints(root: Path) -> list[FoundCheckpoint]:
+    """Every checkpoint folder under ``root`` (``root`` itself included), in path order."""
+    found = []
+    for meta in sorted(root.rglob(METADATA_FILE)):
+        folder = meta.parent
+        if any(part.startswith(".") for part in folder.relative_to(root).parts):
+            continue
+        created = datetime.fromtimestamp(meta.stat().st_mtime, UTC).replace(microsecond=0)
+        try:
+            found.append(FoundCheckpoint(folder, folder_digest(folder), created))
+        except OSError as err:
+            # Unreadable: named by its path, so the same broken folder is recorded once.
+            digest = hashlib.sha256(f"unreadable:{folder.resolve()}".encode()).hexdigest()
+            reason = f"{folder}: cannot be read ({err.strerror or err}); fix its permissions or remove it"
+            found.append(FoundCheckpoint(folder, digest, created, reason))
+    return found

@@ -1,0 +1,113 @@
+"""Scoring one checkpoint on the frozen test picks: a task the executor runs here, in a pool worker
+or as a Ray task. It returns scores (the caller writes them) or the reason the checkpoint is broken,
+and never raises for a broken checkpoint, so the others go on."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from pickeval.engine import NULL_PROGRESS
+from pickeval.errors import PickevalError
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from numpy.typing import NDArray
+
+    from pickeval.engine import Progress
+    from pickeval.lake import Lake
+    from pickeval.models.contract import ModelInfo
+
+__all__ = ["ScoreResult", "ScoreTask", "ScoredModel", "check_scores", "score_checkpoint"]
+
+
+@dataclass(frozen=True)
+class ScoreTask:
+    lake: str
+    path: str
+    checkpoint_id: str
+    split: str
+    role: str = "test"
+
+
+@dataclass(frozen=True)
+class ScoreResult:
+    checkpoint_id: str
+    info: ModelInfo | None
+    pick_ids: list[str] = field(default_factory=list)
+    scores: list[float] = field(default_factory=list)
+    error: str = ""
+
+
+def check_scores(info: ModelInfo, asked: Sequence[str], ids: Sequence[str], scores: object) -> str:
+    """Why these scores cannot be stored ('' when they can): shapes, unknown or repeated picks,
+    NaN or infinite values, probabilities outside [0, 1], nothing scored."""
+    values = np.asarray(scores)
+    where = f"{info.name} ({info.model_id[:12]})"
+    if values.ndim != 1 or values.shape[0] != len(ids):
+        return (
+            f"{where}: {values.shape} scores for {len(ids)} picks; expected one score per pick (wrong shapes)"
+        )
+    if not np.issubdtype(values.dtype, np.number):
+        return f"{where}: scores of dtype {values.dtype}, expected numbers"
+    if len(set(ids)) != len(ids) or not set(ids) <= set(asked):
+        return f"{where}: scores for picks it was not asked for, or twice for one pick"
+    if not np.isfinite(values).all():
+        bad = int((~np.isfinite(values)).sum())
+        return f"{where}: {bad} NaN or infinite scores; the checkpoint is broken, retrain it"
+    if info.score_kind == "probability" and values.size and (values.min() < 0 or values.max() > 1):
+        return f"{where}: probabilities outside [0, 1]; the checkpoint is broken, retrain it"
+    if values.size == 0:
+        return (
+            f"{where}: scored none of the {len(asked)} test picks; are its inputs in the lake "
+            "(`pickeval features`, the feature set version it was trained on)?"
+        )
+    return ""
+
+
+def score_checkpoint(task: ScoreTask, *, progress: Progress = NULL_PROGRESS) -> ScoreResult:
+    """Load the checkpoint of ``task`` and score the test picks; a failure comes back as the result."""
+    from pickeval.lake import Lake
+    from pickeval.models.predict import load_model
+    from pickeval.splits import read_split
+
+    progress.start(1, Path(task.path).name)
+    info = None
+    try:
+        model = load_model(Path(task.path))
+        info = model.info
+        lake = Lake(task.lake)
+        asked = [str(p) for p in read_split(lake, task.split, role=task.role).column("pick_id").to_pylist()]
+        ids, scores = model.predict(lake, asked)
+        problem = check_scores(info, asked, ids, scores)
+        if problem:
+            return ScoreResult(task.checkpoint_id, info, error=problem)
+        values = np.asarray(scores, np.float64)
+        return ScoreResult(task.checkpoint_id, info, list(ids), values.tolist())
+    except PickevalError as err:
+        return ScoreResult(task.checkpoint_id, info, error=str(err))
+    except Exception as err:  # a broken checkpoint may fail anywhere in its kind's loader
+        return ScoreResult(task.checkpoint_id, info, error=f"{task.path}: {type(err).__name__}: {err}")
+    finally:
+        progress.finish()
+
+
+class ScoredModel:
+    """A model whose scores were computed elsewhere (a worker): what `predict` and `evaluate_models`
+    take as a model, so the scores are written by this process, under the lake's lock."""
+
+    def __init__(self, info: ModelInfo, pick_ids: Sequence[str], scores: Sequence[float]) -> None:
+        self._info = info
+        self._scores = dict(zip(pick_ids, scores, strict=True))
+
+    @property
+    def info(self) -> ModelInfo:
+        return self._info
+
+    def predict(self, lake: Lake, pick_ids: Sequence[str]) -> tuple[list[str], NDArray[np.float64]]:
+        ids = [p for p in pick_ids if p in self._scores]
+        return ids, np.array([self._scores[p] for p in ids], np.float64)

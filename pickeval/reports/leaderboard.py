@@ -1,0 +1,129 @@
+"""The leaderboard of the checkpoint registry: every checkpoint over time against the baseline, with
+intervals, newest first, the best marked, the failed ones with their error; read from the
+``checkpoints`` and ``evaluations`` tables."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import pyarrow.compute as pc
+
+from pickeval.lake.results import read_result
+from pickeval.reports.content import Report, Section, Table
+from pickeval.reports.figures import leaderboard_figure
+from pickeval.reports.numbers import interval, num, p_value, signed
+from pickeval.reports.stored import RunRows
+
+if TYPE_CHECKING:
+    from pickeval.lake import Lake
+
+__all__ = ["leaderboard_report", "newest_records"]
+
+
+def newest_records(lake: Lake) -> list[dict[str, Any]]:
+    """The newest row of every checkpoint of the ``checkpoints`` table, newest checkpoint first."""
+    rows = read_result(lake, "checkpoints").to_pylist()
+    newest: dict[str, dict[str, Any]] = {}
+    for row in sorted(rows, key=lambda r: r["recorded_at"]):
+        newest[row["checkpoint_id"]] = row
+    return sorted(newest.values(), key=lambda r: (r["created"], r["path"]), reverse=True)
+
+
+def _runs(lake: Lake, run_ids: set[str]) -> dict[str, RunRows]:
+    if not run_ids:
+        return {}
+    rows = read_result(lake, "evaluations", filter=pc.field("run_id").isin(sorted(run_ids)))
+    found = {}
+    for run_id in run_ids:
+        part = rows.filter(pc.equal(rows["run_id"], run_id))
+        if part.num_rows:
+            found[run_id] = RunRows(part)
+    return found
+
+
+def leaderboard_report(lake: Lake) -> Report:
+    records = newest_records(lake)
+    runs = _runs(lake, {r["run_id"] for r in records if r["status"] == "evaluated" and r["run_id"]})
+    entries = []
+    for r in records:
+        run = runs.get(r["run_id"] or "")
+        auc = run.get(r["model_id"], "auc", method="scene_bootstrap") if run else None
+        entries.append((r, run, auc))
+    scored = [(e[2].value, k) for k, e in enumerate(entries) if e[2] is not None and e[2].value is not None]
+    best = max(scored)[1] if scored else None
+    table_rows, flags, points = [], [], []
+    baseline_names = set()
+    for k, (r, run, auc) in enumerate(entries):
+        short = (r["name"] or "?") + " " + r["checkpoint_id"][:8]
+        created = f"{r['created']:%Y-%m-%d %H:%M}"
+        if run is None or auc is None:
+            table_rows.append(
+                (created, short, r["kind"] or "", r["status"], "", "", "", "", "", "", "", r["error"] or "")
+            )
+            flags.append("failed" if r["status"] == "failed" else "")
+            continue
+        base = run.get(run.baseline_id, "auc", method="scene_bootstrap")
+        diff = run.get(r["model_id"], "auc_difference", method="scene_bootstrap_paired")
+        p = run.value(r["model_id"], "delong_p", method="delong_paired")
+        baseline_names.add(run.names.get(run.baseline_id, run.baseline_id))
+        table_rows.append(
+            (
+                created,
+                short + (" ★ best" if k == best else ""),
+                r["kind"] or "",
+                r["status"],
+                num(auc.value),
+                interval(auc.low, auc.high),
+                num(base.value if base else None),
+                signed(diff.value if diff else None),
+                interval(diff.low, diff.high, style="signed") if diff else "n/a",
+                p_value(p),
+                str(auc.n),
+                f"run {run.run_id}",
+            )
+        )
+        flags.append("best" if k == best else "")
+        points.append(
+            (
+                short,
+                auc.value or 0.0,
+                auc.low or 0.0,
+                auc.high or 0.0,
+                base.value if base else None,
+                k == best,
+            )
+        )
+    table = Table(
+        "Checkpoints, newest first",
+        (
+            "created",
+            "checkpoint",
+            "kind",
+            "status",
+            "AUC",
+            "95% (scene bootstrap)",
+            "baseline AUC",
+            "ΔAUC vs baseline",
+            "95% (paired bootstrap)",
+            "p (DeLong)",
+            "test picks",
+            "run / error",
+        ),
+        tuple(table_rows),
+        flags=tuple(flags),
+        note="Each checkpoint is evaluated once on the test picks of the split, beside the baseline on the "
+        "same picks; ★ marks the highest AUC. Failed checkpoints keep their error until a changed file "
+        "gives them a new id.",
+    )
+    figure = leaderboard_figure(list(reversed(points)))
+    evaluated = sum(1 for r in records if r["status"] == "evaluated")
+    failed = sum(1 for r in records if r["status"] == "failed")
+    versus = ", ".join(sorted(baseline_names)) or "the baseline"
+    subtitle = f"{len(records)} checkpoints in {lake.path} ({evaluated} evaluated, {failed} failed)"
+    subtitle += f" against {versus}."
+    headline: tuple[str, ...] = ()
+    if best is not None:
+        top = table_rows[best]
+        headline = (f"best: {top[1].replace(' ★ best', '')}, AUC {top[4]} (95% {top[5]}), ΔAUC {top[7]}",)
+    section = Section("Leaderboard", tables=(table,), figures=(figure,) if figure else ())
+    return Report("Checkpoint leaderboard", subtitle, (section,), headline=headline)
