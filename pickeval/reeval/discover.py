@@ -19,7 +19,7 @@ from pickeval.models.checkpoint import METADATA_FILE
 if TYPE_CHECKING:
     from pathlib import Path
 
-__all__ = ["FoundCheckpoint", "find_checkpoints", "folder_digest"]
+__all__ = ["FoundCheckpoint", "describe", "find_checkpoints", "folder_digest"]
 
 
 @dataclass(frozen=True)
@@ -66,3 +66,16 @@ def find_checkpoints(root: Path) -> list[FoundCheckpoint]:
             reason = f"{folder}: cannot be read ({err.strerror or err}); fix its permissions or remove it"
             found.append(FoundCheckpoint(folder, digest, created, reason))
     return found
+
+
+def describe(folder: Path) -> tuple[str, str]:
+    """(kind, name) as the metadata file states them, unchecked: for naming a checkpoint that failed
+    its checks ('' where the file cannot be read)."""
+    try:
+        data = json.loads((folder / METADATA_FILE).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return "", ""
+    if not isinstance(data, dict):
+        return "", ""
+    kind, name = data.get("kind"), data.get("name")
+    return (kind if isinstance(kind, str) else ""), (name if isinstance(name, str) else "")

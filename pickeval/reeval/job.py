@@ -23,7 +23,7 @@ from pickeval import engine as executor
 from pickeval.errors import EXIT_FAILED, EXIT_OK, ConfigError, LakeLockedError, PickevalError
 from pickeval.lake import Lake
 from pickeval.lake.lock import lake_lock
-from pickeval.reeval.discover import FoundCheckpoint, find_checkpoints
+from pickeval.reeval.discover import FoundCheckpoint, describe, find_checkpoints
 from pickeval.reeval.registry import EVALUATED, FAILED, CheckpointRecord, read_registry, record
 from pickeval.reeval.scoring import ScoredModel, ScoreResult, ScoreTask, score_checkpoint
 
@@ -127,6 +127,7 @@ def _failed(
     found: FoundCheckpoint, now: datetime, error: str, split: str, result: ScoreResult | None
 ) -> CheckpointRecord:
     info = result.info if result is not None else None
+    kind, name = (info.kind, info.name) if info else describe(found.path)
     return CheckpointRecord(
         checkpoint_id=found.checkpoint_id,
         path=str(found.path),
@@ -134,8 +135,8 @@ def _failed(
         recorded_at=now,
         status=FAILED,
         model_id=info.model_id if info else "",
-        kind=info.kind if info else "",
-        name=info.name if info else "",
+        kind=kind,
+        name=name,
         error=error,
         split=split,
     )
