@@ -1,4 +1,5 @@
-"""The README's main command: ``pickeval demo`` runs every step on the embedded synthetic cell."""
+"""The README's main command: ``pickeval demo`` runs every step on the embedded synthetic cell
+(here ``--quick``: the same path on a few hundred scenes)."""
 
 from __future__ import annotations
 
@@ -22,24 +23,36 @@ runner = CliRunner()
 @pytest.mark.slow
 def test_the_demo_runs_every_step_and_runs_again(tmp_path: Path) -> None:
     out = tmp_path / "demo"
-    result = runner.invoke(app, ["demo", "--out", str(out), "--scenes", "300"])
+    result = runner.invoke(app, ["demo", "--quick", "--out", str(out)])
     assert result.exit_code == 0, result.output
-    for step in range(1, 8):
-        assert f"{step}/7 " in result.output
+    for step in range(1, 9):
+        assert f"{step}/8 " in result.output
     lake = Lake(out / "lake")
-    assert lake.table("picks").num_rows == 600
+    assert lake.table("picks").num_rows == 300
     assert lake.table("predictions", schema=RESULT_TABLES["predictions"]).num_rows > 0
     # one AUC line per model, the baseline first
     names = re.findall(r"^(picker|shallow|oracle)\s+0\.\d{3}", result.output, flags=re.M)
     assert names == ["picker", "shallow", "oracle"]
     assert "failures among accepted picks at 80% acceptance, shallow vs picker" in result.output
+    # the report: its path and headline numbers printed, the page and its Markdown written
+    assert f"8/8 report: {(out / 'report.html').resolve()}" in result.output
+    assert re.search(
+        r"^  shallow: AUC 0\.\d{3} \(95% .*ΔAUC [-+]0\.\d{3} vs picker", result.output, flags=re.M
+    )
+    page = (out / "report.html").read_text()
+    assert page.startswith("<!DOCTYPE html>") and page.count("<img ") == 5
+    assert (out / "report.md").read_text().startswith("# Model comparison")
     # Again on the same folder: the same logs are skipped, the same model trained, nothing doubled.
-    again = runner.invoke(app, ["demo", "--out", str(out), "--scenes", "300"])
+    again = runner.invoke(app, ["demo", "--quick", "--out", str(out)])
     assert again.exit_code == 0, again.output
     assert "2 already in the lake" in again.output
-    assert lake.table("picks").num_rows == 600
+    assert lake.table("picks").num_rows == 300
+    assert "(already stored)" in again.output  # the same evaluation run, not a second one
 
 
 def test_the_demo_refuses_too_few_scenes() -> None:
     result = runner.invoke(app, ["demo", "--scenes", "50"])
     assert result.exit_code == EXIT_USAGE
+    assert "at least 300" in result.output
+    quick = runner.invoke(app, ["demo", "--quick", "--scenes", "50"])
+    assert quick.exit_code == EXIT_USAGE and "at least 100 with --quick" in quick.output

@@ -1,81 +1,165 @@
-"""The main job on the embedded default (`pickeval demo`)."""
+"""The main job on the embedded default (`pickeval demo`, `pickeval demo --quick`)."""
 
 from __future__ import annotations
 
+import time
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from pickeval.cli._app import app, command
-from pickeval.errors import EXIT_FAILED
+from pickeval.errors import EXIT_FAILED, ConfigError
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from pickeval.lake import Lake
+
+STEPS = 8
+
+
+@dataclass(frozen=True)
+class DemoPlan:
+    """How big the demo runs: the full job, or the same path on a few hundred scenes."""
+
+    scenes: int  # per cell
+    min_scenes: int
+    block_minutes: float  # blocks of time of the split: about a tote at full size, shorter when quick
+    replicates: int  # bootstrap replicates of the evaluation
+    quick: bool
+
+
+FULL = DemoPlan(scenes=600, min_scenes=300, block_minutes=10.0, replicates=1000, quick=False)
+QUICK = DemoPlan(scenes=150, min_scenes=100, block_minutes=3.0, replicates=200, quick=True)
+
+
+@dataclass(frozen=True)
+class DemoModel:
+    """A model the demo trains: ``train(lake, split, out, plan)`` writes a checkpoint folder ``out``."""
+
+    name: str
+    train: Callable[[Lake, str, Path, DemoPlan], None]
+
+
+def _train_shallow(lake: Lake, split: str, out: Path, plan: DemoPlan) -> None:
+    from pickeval.models import ShallowConfig, train_shallow
+
+    # Quick: less patience and a faster rate, for the few hundred picks; the defaults are for real lakes.
+    config = (
+        ShallowConfig(early_stopping_rounds=20, n_estimators=300, learning_rate=0.1) if plan.quick else None
+    )
+    train_shallow(lake, split=split, out=out, config=config)
+
+
+DEMO_MODELS: tuple[DemoModel, ...] = (DemoModel("shallow", _train_shallow),)
+"""The trained models of the demo, in report order; every checkpoint they write goes to evaluation
+and report (a further model kind is one more entry)."""
+
+
+def _step(k: int, text: str) -> None:
+    typer.echo(f"{k}/{STEPS} {text}")
 
 
 @app.command()
 @command
 def demo(
     out: Annotated[
-        Path, typer.Option("--out", help="Working folder: logs/ and lake/ are written here.")
+        Path, typer.Option("--out", help="Working folder: logs/, lake/, models/ and the report go here.")
     ] = Path("demo-out"),
     scenes: Annotated[
-        int,
+        int | None,
         typer.Option(
             "--scenes",
-            min=300,
-            help="Scenes per cell (at least 300: fewer leave the block split too few blocks of time "
-            "for three roles).",
+            help="Scenes per cell (default 600, --quick 150; at least 300, --quick 100: fewer leave the "
+            "block split too few blocks of time for three roles).",
         ),
-    ] = 600,
+    ] = None,
+    quick: Annotated[
+        bool, typer.Option("--quick", help="The same path on a few hundred scenes (minutes, for tests).")
+    ] = False,
 ) -> None:
-    """The main job on the embedded default: simulate, ingest, features, split, train, evaluate.
+    """The main job on the embedded default: simulate, ingest, features, split, train, evaluate, report.
 
     Two item cells are simulated, their logs ingested, features and crops computed; the picks are
-    split by blocks of time, the shallow model trained, and evaluated beside the engineered picker
-    and the cell's ceiling."""
+    split by blocks of time, the models trained, evaluated beside the engineered picker and the
+    cell's ceiling, and a comparison report written."""
     import shutil
 
     from rich.console import Console
 
     from pickeval.console import RichProgress, print_cell_summaries, print_ingest_report
-    from pickeval.evaluate.runs import evaluate_models
+    from pickeval.evaluate.runs import EvaluationOptions, evaluate_models
     from pickeval.features import FeatureConfig, run_features
     from pickeval.ingest import IngestOptions, ingest_sources
-    from pickeval.models import train_shallow
+    from pickeval.lake import Lake
+    from pickeval.reports import build_report, write_report
     from pickeval.sim import fleet_configs, load_config, simulate_fleet
     from pickeval.splits import SplitRule, make_split
     from pickeval.sql import connect
 
+    plan = QUICK if quick else FULL
+    per_cell = plan.scenes if scenes is None else scenes
+    if per_cell < plan.min_scenes:
+        msg = (
+            f"--scenes {per_cell}: at least {plan.min_scenes}{' with --quick' if quick else ''}; fewer leave "
+            "the block split too few blocks of time for three roles"
+        )
+        raise ConfigError(msg)
+    started = time.monotonic()
     console = Console()
-    logs, lake = out / "logs", out / "lake"
+    logs, lake_dir = out / "logs", out / "lake"
     if logs.exists():
         shutil.rmtree(logs)
     configs = fleet_configs([load_config("item-cell.toml")], cells=2)
     with RichProgress(console, transient=True) as progress:
-        summaries = simulate_fleet(configs, logs, scenes=scenes, workers=2, progress=progress)
-    print_cell_summaries(summaries, f"1/7 simulated {len(configs)} cells into {logs}", console)
-    typer.echo(f"2/7 ingest {logs} -> {lake}")
+        summaries = simulate_fleet(configs, logs, scenes=per_cell, workers=2, progress=progress)
+    print_cell_summaries(summaries, f"1/{STEPS} simulated {len(configs)} cells into {logs}", console)
+    _step(2, f"ingest {logs} -> {lake_dir}")
     with RichProgress(console) as progress:
-        report = ingest_sources([logs], lake, options=IngestOptions(workers=2), progress=progress)
+        report = ingest_sources([logs], lake_dir, options=IngestOptions(workers=2), progress=progress)
     print_ingest_report(report, console)
     if report.nothing_read:
         raise typer.Exit(EXIT_FAILED)
-    typer.echo(f"3/7 features of {lake}")
+    lake = Lake(lake_dir)
+    _step(3, f"features of {lake_dir}")
     with RichProgress(console, transient=True) as progress:
-        features = run_features(lake, FeatureConfig(crop_size=96), progress=progress)
+        features = run_features(lake, FeatureConfig(crop_size=96, workers=2), progress=progress)
     for line in features.lines():
         typer.echo(line)
-    typer.echo("4/7 failure rate by class: pickeval sql --lake LAKE 'SELECT * FROM failure_rate_by_class()'")
-    connect(lake).sql("SELECT * FROM failure_rate_by_class()").show(max_width=200)
+    _step(4, "failure rate by class: pickeval sql --lake LAKE 'SELECT * FROM failure_rate_by_class()'")
+    connect(lake_dir).sql("SELECT * FROM failure_rate_by_class()").show(max_width=200)
     # Consecutive scenes share a tote and its items: blocks of time, not single scenes, keep test
     # picks apart from the ones trained on (the honest default for a generalisation claim).
-    split = make_split(lake, name="demo-blocks", rule=SplitRule(strategy="block"))
-    typer.echo("5/7 " + "; ".join(split.lines()))
-    checkpoint = out / "models" / "shallow"
-    if checkpoint.exists():
-        shutil.rmtree(checkpoint)  # the demo owns its folder: a rerun trains the same model again
-    model = train_shallow(lake, split="demo-blocks", out=checkpoint)
-    typer.echo(f"6/7 trained the shallow model into {checkpoint} (model id {model.meta.content_hash[:12]})")
-    typer.echo("7/7 test picks of demo-blocks: engineered picker (baseline), shallow model, ceiling")
-    run = evaluate_models(lake, [checkpoint, "oracle"], baseline="picker", split="demo-blocks")
+    split_name = "demo-blocks"
+    split = make_split(
+        lake, name=split_name, rule=SplitRule(strategy="block", block_minutes=plan.block_minutes)
+    )
+    _step(5, "; ".join(split.lines()))
+    checkpoints: list[Path] = []
+    for model in DEMO_MODELS:
+        folder = out / "models" / model.name
+        if folder.exists():
+            shutil.rmtree(folder)  # the demo owns its folder: a rerun trains the same model again
+        model.train(lake, split_name, folder, plan)
+        checkpoints.append(folder)
+        typer.echo(f"6/{STEPS} trained the {model.name} model into {folder}")
+    names = ", ".join(m.name for m in DEMO_MODELS)
+    _step(7, f"test picks of {split_name}: engineered picker (baseline), {names}, ceiling")
+    options = EvaluationOptions(n_replicates=plan.replicates)
+    run = evaluate_models(
+        lake, [*checkpoints, "oracle"], baseline="picker", split=split_name, options=options
+    )
     for line in run.summary_lines():
         typer.echo(line)
+    comparison = build_report(
+        lake, [*checkpoints, "oracle"], baseline="picker", split=split_name, run_id=run.run_id
+    )
+    page, markdown = out / "report.html", out / "report.md"
+    write_report(comparison, page)
+    write_report(comparison, markdown, fmt="md")
+    _step(8, f"report: {page.resolve()} (Markdown: {markdown})")
+    for line in comparison.headline:
+        typer.echo(f"  {line}")
+    typer.echo(f"demo done in {time.monotonic() - started:.0f} s")
