@@ -35,6 +35,7 @@ from pickeval.reeval import (
     reevaluate,
     watch,
 )
+from pickeval.sql import connect
 from tests.models.conftest import lake_copy, shallow_checkpoint, sim_lake  # noqa: F401  (fixtures)
 
 if TYPE_CHECKING:
@@ -71,6 +72,9 @@ def test_a_new_checkpoint_is_evaluated_once_and_a_second_pass_is_a_no_op(
     registry = read_registry(Lake(lake_copy))
     (entry,) = registry.values()
     assert entry.checkpoint_id == folder_digest(good) and entry.model_id == read_checkpoint(good).content_hash
+    assert connect(lake_copy).sql("SELECT status, kind FROM checkpoints").fetchall() == [
+        (EVALUATED, "shallow")
+    ]
     runs = read_result(Lake(lake_copy), "evaluations")
     assert set(runs.column("run_id").to_pylist()) == {entry.run_id}
     assert {p.name for p in first.leaderboard} == {"leaderboard.html", "leaderboard.md"}
