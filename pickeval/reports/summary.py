@@ -36,7 +36,7 @@ def data_summary(lake: Lake) -> Section:
         ("quantity", "value"),
         (
             ("cells", str(cells)),
-            ("dates", f"{first} to {last} ({days} days)" if days else "none"),
+            ("dates", f"{first} to {last} ({days} day{'' if days == 1 else 's'})" if days else "none"),
             ("scenes", str(scenes)),
             ("picks", str(picks)),
             ("success share", percent(success)),

@@ -4,9 +4,11 @@ rows; HTML and Markdown carrying the same numbers; the files and figures written
 from __future__ import annotations
 
 import re
+from datetime import UTC, datetime
 from html.parser import HTMLParser
 from typing import TYPE_CHECKING
 
+import pyarrow as pa
 import pytest
 from typer.testing import CliRunner
 
@@ -18,6 +20,8 @@ from pickeval.reports import RunRows, build_report, find_run, report_from_rows, 
 from pickeval.reports.cards import model_card
 from pickeval.reports.html import render_html
 from pickeval.reports.markdown import render_markdown
+from pickeval.reports.slices import slice_section
+from pickeval.schemas.results import EVALUATIONS
 from tests.reports.conftest import (  # noqa: F401  (fixtures)
     evaluated_lake,
     four_model_lake,
@@ -216,3 +220,52 @@ def test_the_report_command_writes_the_page_and_prints_the_headline(
     assert (tmp_path / "r.md").read_text().startswith("# Model comparison")
     wrong = runner.invoke(app, [*args, "--out", str(tmp_path / "r.pdf"), "--format", "pdf"])
     assert wrong.exit_code == 2 and "--format 'pdf'" in wrong.output
+
+
+def _rows(records: list[dict[str, object]]) -> RunRows:
+    base: dict[str, object] = {
+        "run_id": "r1",
+        "created_at": datetime(2026, 3, 2, tzinfo=UTC),
+        "baseline_id": "picker",
+        "split": "default",
+        "role": "test",
+        "method": "delong",
+        "low": None,
+        "high": None,
+        "n": 40,
+        "n_success": 20,
+        "n_failure": 20,
+        "cell_id": "_all",
+        "date": "2026-03-02",
+    }
+    return RunRows(pa.Table.from_pylist([{**base, **r} for r in records], schema=EVALUATIONS))
+
+
+def test_slices_worse_than_the_baseline_come_first_and_small_ones_last() -> None:
+    records: list[dict[str, object]] = []
+    for value, diff in (("a", 0.1), ("b", -0.2), ("d", -0.05)):
+        where = {"slice_column": "cell_id", "slice_value": value}
+        records += [
+            {**where, "model_id": "picker", "model_name": "picker", "metric": "auc", "value": 0.7},
+            {**where, "model_id": "m", "model_name": "m", "metric": "auc", "value": 0.7 + diff},
+            {**where, "model_id": "m", "model_name": "m", "metric": "auc_difference", "value": diff},
+            {**where, "model_id": "m", "model_name": "m", "metric": "delong_p", "value": 0.03},
+        ]
+    small = {
+        "slice_column": "cell_id",
+        "slice_value": "c",
+        "method": "too_small",
+        "value": None,
+        "n_failure": 2,
+    }
+    records += [
+        {**small, "model_id": "picker", "model_name": "picker", "metric": "auc"},
+        {**small, "model_id": "m", "model_name": "m", "metric": "auc"},
+    ]
+    section = slice_section(_rows(records), ["picker", "m"])
+    assert section is not None
+    (table,) = section.tables
+    assert [row[0] for row in table.rows] == ["b", "d", "a", "c"]
+    assert table.flags == ("worse", "worse", "", "small")
+    assert table.rows[0][-1] == "m worse than baseline (p 0.03)" and table.rows[0][-2] == "-0.200"
+    assert table.rows[3][4] == "small" and table.rows[3][2:4] == ("20", "2")
