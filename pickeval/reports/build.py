@@ -79,7 +79,8 @@ def _card_section(cards: Sequence[ModelCard], names: dict[str, str], fingerprint
                 ("pickeval version", card.pickeval_version),
             ]
             facts += [(f"validation {k}", num(v, 4)) for k, v in sorted(card.validation.items())]
-        tables.append(Table(f"Model card: {names[card.model_id]}", ("field", "value"), tuple(facts)))
+        title = f"Model card: {names[card.model_id]}"
+        tables.append(Table(title, ("field", "value"), tuple(facts), numeric=False))
         if card.config:
             blocks.append((f"{names[card.model_id]} config", card.config.strip()))
     return Section("Model cards", tables=tuple(tables), blocks=tuple(blocks))

@@ -24,6 +24,7 @@ class Table:
     rows: tuple[tuple[str, ...], ...]
     note: str = ""
     flags: tuple[str, ...] = ()
+    numeric: bool = True  # False: a table of facts (text), left-aligned
 
     def __post_init__(self) -> None:
         if any(len(row) != len(self.columns) for row in self.rows):

@@ -59,6 +59,10 @@ def _figure(width: float, height: float) -> MplFigure:
         return MplFigure(figsize=(width, height), layout="constrained")
 
 
+def _nan(value: float | None) -> float:
+    return np.nan if value is None else value
+
+
 def _line(ax: Axes, x: Sequence[float], y: Sequence[float | None], **style: object) -> None:
     ax.plot(x, [np.nan if v is None else v for v in y], **style)  # type: ignore[arg-type]
 
@@ -120,7 +124,7 @@ def calibration_figure(rows: RunRows, models: Sequence[str]) -> Figure | None:
         predicted = {
             r.slice_value: r.value for r in rows.series(mid, "calibration.predicted", "probability_bin")
         }
-        x = np.array([predicted.get(r.slice_value) or np.nan for r in observed], np.float64)
+        x = np.array([_nan(predicted.get(r.slice_value)) for r in observed], np.float64)
         y = np.array([np.nan if r.value is None else r.value for r in observed], np.float64)
         lo = np.array([np.nan if r.low is None else r.low for r in observed], np.float64)
         hi = np.array([np.nan if r.high is None else r.high for r in observed], np.float64)
@@ -189,6 +193,7 @@ def breakdown_figure(
         ax.axhline(0.0, color="#4d4d4d", linewidth=0.8)
         ax.axvline(acceptance, color="#999999", linewidth=0.8, linestyle=":")
         ax.set_title(code, fontsize=9)
+        ax.set_xlim(0.0, 1.0)  # the same grid in every panel, also where a code has no rate
         ax.set_ylim(-1.05, 2.0)
         ax.grid(alpha=0.3)
     for ax in axes[len(codes) :]:

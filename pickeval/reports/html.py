@@ -28,6 +28,7 @@ table { border-collapse: collapse; margin: .4rem 0 .2rem; font-size: .85rem;
 th, td { border: 1px solid #d0d0d0; padding: .2rem .45rem; text-align: right; }
 th { background: #f0f0f0; }
 td:first-child, th:first-child { text-align: left; }
+table.facts td, table.facts th { text-align: left; }
 tr.worse td { background: #fdecea; }
 tr.small td { color: #888; font-style: italic; }
 tr.best td { background: #e8f5e9; font-weight: 600; }
@@ -60,8 +61,9 @@ def _table(table: Table) -> str:
         attr = f' class="{escape(flag)}"' if flag else ""
         body.append(f"<tr{attr}>" + "".join(f"<td>{escape(cell)}</td>" for cell in row) + "</tr>")
     note = f'<p class="note">{escape(table.note)}</p>' if table.note else ""
+    kind = "" if table.numeric else ' class="facts"'
     return (
-        f'<h3>{escape(table.title)}</h3>\n<div class="scroll"><table><thead><tr>{head}</tr></thead>'
+        f'<h3>{escape(table.title)}</h3>\n<div class="scroll"><table{kind}><thead><tr>{head}</tr></thead>'
         f"<tbody>{''.join(body)}</tbody></table></div>{note}"
     )
 

@@ -43,6 +43,7 @@ def data_summary(lake: Lake) -> Section:
             ("committed sources", str(len(sources))),
             ("manifest fingerprint", data_fingerprint(sources)[:16]),
         ),
+        numeric=False,
     )
     mix: dict[str, dict[str, int]] = {}
     for cell, code, n in con.sql("SELECT cell_id, outcome_code, count(*) FROM picks GROUP BY ALL").fetchall():
