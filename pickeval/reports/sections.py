@@ -3,6 +3,7 @@ table, the curves, the confusion matrices at the operating point and the failure
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from pickeval.reports import figures
@@ -12,7 +13,7 @@ from pickeval.reports.numbers import count, interval, num, p_value, percent, sig
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-    from pickeval.reports.stored import RunRows
+    from pickeval.reports.stored import RunRows, Stored
 
 __all__ = [
     "MIN_FAILURES_FOR_INTERVAL",
@@ -139,6 +140,91 @@ def _grid_value(rows: RunRows, acceptance: float) -> str:
     return min(values, key=lambda v: abs(float(v) - acceptance)) if values else ""
 
 
+@dataclass(frozen=True)
+class _CodeAt:
+    """One failure code at one acceptance rate: counts, rates and the change against the baseline."""
+
+    model_n: int
+    base_n: int
+    model_rate: Stored | None
+    base_rate: Stored | None
+    change: Stored | None
+
+    @property
+    def few(self) -> bool:
+        return self.model_n + self.base_n < MIN_FAILURES_FOR_INTERVAL
+
+    def change_text(self) -> str:
+        if self.few:
+            return f"too few ({self.model_n + self.base_n})"
+        c = self.change
+        return (
+            "n/a"
+            if c is None
+            else f"{percent(c.value, 0, sign=True)} ({interval(c.low, c.high, style='percent')})"
+        )
+
+
+def _code_at(rows: RunRows, mid: str, code: str, at: str) -> _CodeAt:
+    where = {"slice_column": "acceptance", "slice_value": at}
+    base = rows.baseline_id
+    first = rows.get(mid, "auc", method="delong")
+    n_picks = first.n if first else 0
+    # Counts from rates: share accepted x picks x rate among accepted (the terminal summary's rule).
+    accepted_model = (rows.value(mid, "realised_acceptance", **where) or 0.0) * n_picks
+    accepted_base = (rows.value(base, "realised_acceptance", **where) or 0.0) * n_picks
+    model_rate = rows.get(mid, f"failure_rate.{code}", **where)
+    base_rate = rows.get(base, f"failure_rate.{code}", **where)
+    return _CodeAt(
+        round((model_rate.value or 0.0) * accepted_model) if model_rate else 0,
+        round((base_rate.value or 0.0) * accepted_base) if base_rate else 0,
+        model_rate,
+        base_rate,
+        rows.get(mid, f"failure_rate_change.{code}", **where),
+    )
+
+
+def _operating_table(rows: RunRows, mid: str, codes: Sequence[str], at: str, acceptance: float) -> Table:
+    base = rows.baseline_id
+    table_rows = []
+    for code in codes:
+        c = _code_at(rows, mid, code, at)
+        m, b = c.model_rate, c.base_rate
+        table_rows.append(
+            (
+                code,
+                f"{c.model_n} ({percent(m.value if m else None, 2)})",
+                interval(m.low, m.high, style="rate", digits=4) if m else "n/a",
+                f"{c.base_n} ({percent(b.value if b else None, 2)})",
+                "" if c.few else percent(c.change.value if c.change else None, 0, sign=True),
+                f"too few ({c.model_n + c.base_n})"
+                if c.few
+                else (interval(c.change.low, c.change.high, style="percent") if c.change else "n/a"),
+            )
+        )
+    return Table(
+        f"Failures among accepted picks at {percent(float(at) if at else acceptance, 0)} acceptance: "
+        f"{rows.names[mid]} vs {rows.names[base]}",
+        ("failure", rows.names[mid], "95% interval", rows.names[base], "relative change", "95% interval"),
+        tuple(table_rows),
+    )
+
+
+def _change_grid(rows: RunRows, mid: str, codes: Sequence[str]) -> Table:
+    table_rows = []
+    for value in rows.slice_values("acceptance"):
+        cells = [_code_at(rows, mid, code, value).change_text() for code in codes]
+        table_rows.append((percent(float(value), 0), *cells))
+    return Table(
+        f"Relative change in failures against {rows.names[rows.baseline_id]} across acceptance rates: "
+        f"{rows.names[mid]}",
+        ("acceptance", *codes),
+        tuple(table_rows),
+        note=f"Change (95% scene-bootstrap interval); 'too few' where model and baseline together have "
+        f"fewer than {MIN_FAILURES_FOR_INTERVAL} such failures among accepted picks.",
+    )
+
+
 def breakdown_section(rows: RunRows, models: Sequence[str]) -> Section | None:
     compared = [m for m in models if m != rows.baseline_id]
     codes = failure_codes(rows)
@@ -147,54 +233,7 @@ def breakdown_section(rows: RunRows, models: Sequence[str]) -> Section | None:
     acceptance = operating_acceptance(rows)
     at = _grid_value(rows, acceptance)
     base = rows.baseline_id
-    tables = []
-    for mid in compared:
-        accepted_model = (
-            rows.value(mid, "realised_acceptance", slice_column="acceptance", slice_value=at) or 0.0
-        )
-        accepted_base = (
-            rows.value(base, "realised_acceptance", slice_column="acceptance", slice_value=at) or 0.0
-        )
-        n = rows.get(mid, "auc", method="delong")
-        n_picks = n.n if n else 0
-        table_rows = []
-        for code in codes:
-            where = {"slice_column": "acceptance", "slice_value": at}
-            model_rate = rows.get(mid, f"failure_rate.{code}", **where)
-            base_rate = rows.get(base, f"failure_rate.{code}", **where)
-            change = rows.get(mid, f"failure_rate_change.{code}", **where)
-            model_n = round((model_rate.value or 0.0) * accepted_model * n_picks) if model_rate else 0
-            base_n = round((base_rate.value or 0.0) * accepted_base * n_picks) if base_rate else 0
-            few = model_n + base_n < MIN_FAILURES_FOR_INTERVAL
-            table_rows.append(
-                (
-                    code,
-                    f"{model_n} ({percent(model_rate.value if model_rate else None, 2)})",
-                    interval(model_rate.low, model_rate.high, style="rate", digits=4)
-                    if model_rate
-                    else "n/a",
-                    f"{base_n} ({percent(base_rate.value if base_rate else None, 2)})",
-                    "" if few else percent(change.value if change else None, 0, sign=True),
-                    f"too few ({model_n + base_n})"
-                    if few
-                    else (interval(change.low, change.high, style="percent") if change else "n/a"),
-                )
-            )
-        tables.append(
-            Table(
-                f"Failures among accepted picks at {percent(float(at) if at else acceptance, 0)} acceptance: "
-                f"{rows.names[mid]} vs {rows.names[base]}",
-                (
-                    "failure",
-                    rows.names[mid],
-                    "95% interval",
-                    rows.names[base],
-                    "relative change",
-                    "95% interval",
-                ),
-                tuple(table_rows),
-            )
-        )
+    tables = [_operating_table(rows, mid, codes, at, acceptance) for mid in compared]
     grid_rows = []
     for value in rows.slice_values("acceptance"):
         where = {"slice_column": "acceptance", "slice_value": value}
@@ -208,6 +247,7 @@ def breakdown_section(rows: RunRows, models: Sequence[str]) -> Section | None:
             tuple(grid_rows),
         )
     )
+    tables += [_change_grid(rows, mid, codes) for mid in compared]
     figure = figures.breakdown_figure(rows, models, codes, acceptance)
     return Section(
         "Failure breakdown",

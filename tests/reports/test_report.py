@@ -107,6 +107,16 @@ def test_a_report_of_two_models_shows_their_operating_points_and_failures(
     }
     grid = _table(report, "Failure rate among accepted picks across acceptance rates")
     assert grid.columns == ("acceptance", "picker", "shallow", "oracle") and len(grid.rows) >= 20
+    changes = [t for s in report.sections for t in s.tables if t.title.startswith("Relative change")]
+    assert [t.title.rsplit(": ", 1)[1] for t in changes] == ["shallow", "oracle"]
+    for table in changes:
+        assert len(table.rows) == len(grid.rows) and set(table.columns[1:]) == {
+            r[0] for r in failures[0].rows
+        }
+        # a change is printed with its interval, or said to rest on too few failures
+        assert all(
+            re.fullmatch(r"too few \(\d+\)|[-+]\d+% \(.+\)|n/a", c) for row in table.rows for c in row[1:]
+        )
 
 
 def test_a_report_of_three_models_names_two_models_of_one_kind_apart(
