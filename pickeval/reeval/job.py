@@ -23,6 +23,7 @@ from pickeval import engine as executor
 from pickeval.errors import EXIT_FAILED, EXIT_OK, ConfigError, LakeLockedError, PickevalError
 from pickeval.lake import Lake
 from pickeval.lake.lock import lake_lock
+from pickeval.models.checkpoint import METADATA_FILE
 from pickeval.reeval.discover import FoundCheckpoint, describe, find_checkpoints
 from pickeval.reeval.registry import EVALUATED, FAILED, CheckpointRecord, read_registry, record
 from pickeval.reeval.scoring import ScoredModel, ScoreResult, ScoreTask, score_checkpoint
@@ -181,7 +182,8 @@ def reevaluate(
     log: Any = None,
 ) -> ReevalResult:
     """One pass over the checkpoints under ``checkpoints``; the leaderboard goes to ``out`` (default:
-    ``checkpoints``). ``log`` (a callable taking a line) hears one line per checkpoint as it is done."""
+    ``checkpoints``, or the folder above it when it is itself a checkpoint). ``log`` (a callable
+    taking a line) hears one line per checkpoint as it is done."""
     store = lake if isinstance(lake, Lake) else Lake(lake)
     root = Path(checkpoints)
     if not root.is_dir():
@@ -219,7 +221,9 @@ def reevaluate(
                 say(outcomes[f.checkpoint_id].line())
         for f in known:
             say(outcomes[f.checkpoint_id].line())
-        written = write_leaderboard(store, out if out is not None else root)
+        # Never into a checkpoint folder: a file written there would change its content id.
+        default_out = root.parent if (root / METADATA_FILE).exists() else root
+        written = write_leaderboard(store, out if out is not None else default_out)
     return ReevalResult(store.path, frozen, tuple(outcomes[f.checkpoint_id] for f in found), written)
 
 

@@ -37,6 +37,7 @@ from pickeval.reeval import (
 )
 from pickeval.sql import connect
 from tests.models.conftest import lake_copy, shallow_checkpoint, sim_lake  # noqa: F401  (fixtures)
+from tests.support.browser import chromium_path, open_page
 
 if TYPE_CHECKING:
     from multiprocessing.synchronize import Event
@@ -89,6 +90,18 @@ def test_a_new_checkpoint_is_evaluated_once_and_a_second_pass_is_a_no_op(
     assert not reevaluate(lake_copy, tree, options=QUICK).new
 
 
+def test_pointed_at_one_checkpoint_the_leaderboard_goes_beside_it(
+    lake_copy: Path,  # noqa: F811
+    shallow_checkpoint: Path,  # noqa: F811
+    tmp_path: Path,
+) -> None:
+    single = _place(shallow_checkpoint, tmp_path / "only")
+    first = reevaluate(lake_copy, single, options=QUICK)
+    assert len(first.new) == 1 and {p.parent for p in first.leaderboard} == {tmp_path}
+    assert folder_digest(single) == first.new[0].record.checkpoint_id  # its files untouched
+    assert not reevaluate(lake_copy, single, options=QUICK).new
+
+
 def _break_weights(folder: Path) -> None:
     weights = folder / "model.json"
     weights.write_bytes(weights.read_bytes()[:-10])
@@ -131,6 +144,9 @@ def test_broken_checkpoints_fail_alone_and_the_leaderboard_lists_every_one(
     assert sum("★ best" in r for r in rows) == 1 and "sha256 differs" in markdown
     html = (tree / "leaderboard.html").read_text()
     assert html.count('<tr class="failed">') == 3 and html.count('<tr class="best">') == 1
+    if chromium_path() is not None:  # the page in a browser: its figure loads, nothing logged as an error
+        check = open_page(tree / "leaderboard.html")
+        assert len(check.images) == 1 and check.images_loaded and check.errors == []
     # Failed checkpoints are not retried: their files have not changed.
     again = reevaluate(lake_copy, tree, options=QUICK)
     assert again.exit_code == EXIT_OK and not again.new
