@@ -27,7 +27,7 @@ from pickeval.splits import read_split
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-    from pickeval.models.contract import Model
+    from pickeval.models.contract import Model, ModelInfo
 
 __all__ = ["ModelRef", "PredictionReport", "load_model", "predict", "read_predictions"]
 
@@ -74,6 +74,27 @@ def read_predictions(lake: Lake | Path | str, model_id: str) -> pa.Table:
     return read_result(store, "predictions", filter=pc.field("model_id") == model_id)
 
 
+def score_problem(info: ModelInfo, asked: Sequence[str], ids: Sequence[str], scores: object) -> str:
+    """Why a model's scores cannot be stored ('' when they can): wrong shapes, unknown or repeated
+    picks, NaN or infinite values, probabilities outside [0, 1]."""
+    values = np.asarray(scores)
+    where = f"{info.name} ({info.model_id[:12]})"
+    if values.ndim != 1 or values.shape[0] != len(ids):
+        return (
+            f"{where}: {values.shape} scores for {len(ids)} picks; expected one score per pick (wrong shapes)"
+        )
+    if not np.issubdtype(values.dtype, np.number):
+        return f"{where}: scores of dtype {values.dtype}, expected numbers"
+    if len(set(ids)) != len(ids) or not set(ids) <= set(asked):
+        return f"{where}: scores for picks it was not asked for, or twice for one pick"
+    if not np.isfinite(values).all():
+        bad = int((~np.isfinite(values)).sum())
+        return f"{where}: {bad} NaN or infinite scores; the checkpoint is broken, retrain it"
+    if info.score_kind == "probability" and values.size and (values.min() < 0 or values.max() > 1):
+        return f"{where}: probabilities outside [0, 1]; the checkpoint is broken, retrain it"
+    return ""
+
+
 def predict(
     lake: Lake | Path | str,
     model: ModelRef | Model,
@@ -95,9 +116,9 @@ def predict(
         if todo.num_rows == 0:
             return PredictionReport(info.model_id, info.name, 0, picks.num_rows, 0)
         ids, scores = loaded.predict(store, todo.column("pick_id").to_pylist())
-        if info.score_kind == "probability" and scores.size and (scores.min() < 0 or scores.max() > 1):
-            msg = f"model {info.name}: scores outside [0, 1]; the checkpoint is broken, retrain it"
-            raise ModelError(msg)
+        problem = score_problem(info, todo.column("pick_id").to_pylist(), ids, scores)
+        if problem:
+            raise ModelError(problem)
         scored = pa.table({"pick_id": pa.array(ids, pa.string()), "score": pa.array(scores, pa.float64())})
         rows = todo.join(scored, "pick_id", join_type="inner")
         n = rows.num_rows

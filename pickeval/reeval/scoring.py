@@ -12,6 +12,7 @@ import numpy as np
 
 from pickeval.engine import NULL_PROGRESS
 from pickeval.errors import PickevalError
+from pickeval.models.predict import score_problem
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -44,26 +45,16 @@ class ScoreResult:
 
 
 def check_scores(info: ModelInfo, asked: Sequence[str], ids: Sequence[str], scores: object) -> str:
-    """Why these scores cannot be stored ('' when they can): shapes, unknown or repeated picks,
-    NaN or infinite values, probabilities outside [0, 1], nothing scored."""
+    """Why these scores cannot be stored ('' when they can): those of
+    :func:`pickeval.models.predict.score_problem`, or nothing scored."""
+    problem = score_problem(info, asked, ids, scores)
+    if problem:
+        return problem
     values = np.asarray(scores)
-    where = f"{info.name} ({info.model_id[:12]})"
-    if values.ndim != 1 or values.shape[0] != len(ids):
-        return (
-            f"{where}: {values.shape} scores for {len(ids)} picks; expected one score per pick (wrong shapes)"
-        )
-    if not np.issubdtype(values.dtype, np.number):
-        return f"{where}: scores of dtype {values.dtype}, expected numbers"
-    if len(set(ids)) != len(ids) or not set(ids) <= set(asked):
-        return f"{where}: scores for picks it was not asked for, or twice for one pick"
-    if not np.isfinite(values).all():
-        bad = int((~np.isfinite(values)).sum())
-        return f"{where}: {bad} NaN or infinite scores; the checkpoint is broken, retrain it"
-    if info.score_kind == "probability" and values.size and (values.min() < 0 or values.max() > 1):
-        return f"{where}: probabilities outside [0, 1]; the checkpoint is broken, retrain it"
     if values.size == 0:
         return (
-            f"{where}: scored none of the {len(asked)} test picks; are its inputs in the lake "
+            f"{info.name} ({info.model_id[:12]}): scored none of the {len(asked)} test picks; are its "
+            "inputs in the lake "
             "(`pickeval features`, the feature set version it was trained on)?"
         )
     return ""

@@ -5,11 +5,16 @@ from __future__ import annotations
 import json
 from typing import TYPE_CHECKING
 
+import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from pickeval.cli import app
+from pickeval.errors import ModelError
 from pickeval.lake import Lake
 from pickeval.models import predict, read_predictions
+from pickeval.models.contract import ModelInfo
+from pickeval.models.predict import score_problem
 from pickeval.schemas.results import PREDICTIONS
 
 if TYPE_CHECKING:
@@ -77,3 +82,29 @@ def test_predict_is_a_no_op_the_second_time(lake_copy: Path, shallow_checkpoint:
 def test_bad_model_names_fail_with_exit_code_1(lake_copy: Path) -> None:
     result = runner.invoke(app, ["predict", "--lake", str(lake_copy), "--model", "no-such-model"])
     assert result.exit_code == 1 and "neither a built-in" in result.output
+
+
+class _BrokenModel:
+    """A model whose checkpoint gives NaN for every second pick."""
+
+    info = ModelInfo(model_id="broken", name="broken", kind="shallow", score_kind="probability")
+
+    def predict(self, lake: object, pick_ids: list[str]) -> tuple[list[str], np.ndarray]:
+        scores = np.full(len(pick_ids), 0.5)
+        scores[::2] = np.nan
+        return pick_ids, scores
+
+
+def test_predict_refuses_nan_scores_and_stores_nothing(lake_copy: Path) -> None:
+    with pytest.raises(ModelError, match=r"NaN or infinite scores; the checkpoint is broken"):
+        predict(lake_copy, _BrokenModel())  # type: ignore[arg-type]
+    assert read_predictions(Lake(lake_copy), "broken").num_rows == 0
+
+
+def test_score_problems_are_named() -> None:
+    info = ModelInfo(model_id="m" * 16, name="m", kind="shallow", score_kind="probability")
+    assert score_problem(info, ["a", "b"], ["a", "b"], np.array([0.2, 0.9])) == ""
+    assert "NaN or infinite" in score_problem(info, ["a", "b"], ["a", "b"], np.array([0.2, np.inf]))
+    assert "outside [0, 1]" in score_problem(info, ["a"], ["a"], np.array([1.5]))
+    assert "wrong shapes" in score_problem(info, ["a", "b"], ["a", "b"], np.array([0.2]))
+    assert "not asked for" in score_problem(info, ["a"], ["a", "a"], np.array([0.2, 0.3]))
