@@ -195,7 +195,7 @@ class AblationResult:
         for r in self.rows():
             interval = f"{r['low']:.3f}-{r['high']:.3f}" if r["low"] is not None else "-"
             p = "(default)" if r["p"] is None else f"{r['p']:.3g}"
-            secs = f"{r['seconds']:.0f}" if r["seconds"] is not None else "-"
+            secs = f"{r['seconds']:.0f}" if r["seconds"] is not None and r["seconds"] == r["seconds"] else "-"
             auc = f"{r['auc']:.3f}" if r["auc"] is not None else "-"
             lines.append(f"| {r['axis']} | {r['variant']} | {auc} | {interval} | {p} | {secs} |")
         picker = self.run.metric("picker", "auc", method="delong")
@@ -218,8 +218,6 @@ def run_plan(
     progress: Progress | None = None,
 ) -> AblationResult:
     """Train (or reuse) every variant, evaluate them together and write the Markdown table."""
-    import time
-
     from pickeval.evaluate.runs.run import EvaluationOptions, evaluate_models
 
     store = lake if isinstance(lake, Lake) else Lake(lake)
@@ -228,10 +226,8 @@ def run_plan(
         crop_files(store, CropSelection.of(variant.config.finetune))
     folder.mkdir(parents=True, exist_ok=True)
     checkpoints: dict[str, Path] = {}
-    seconds: dict[str, float] = {}
     for variant in plan.variants:
         target = folder / "variants" / variant.slug
-        started = time.monotonic()
         if _reusable(target, variant.config):
             checkpoints[variant.name] = target
             continue
@@ -257,7 +253,6 @@ def run_plan(
             progress=progress,
         )
         checkpoints[variant.name] = target
-        seconds[variant.name] = time.monotonic() - started
     default = checkpoints[plan.default]
     others = [checkpoints[v.name] for v in plan.variants if v.name != plan.default]
     run = evaluate_models(
@@ -268,7 +263,10 @@ def run_plan(
         role="test",
         options=EvaluationOptions(n_replicates=n_replicates),
     )
-    model_ids = {name: read_checkpoint(path).content_hash for name, path in checkpoints.items()}
+    metas = {name: read_checkpoint(path) for name, path in checkpoints.items()}
+    model_ids = {name: meta.content_hash for name, meta in metas.items()}
+    # The finetuning's own time, recorded in its checkpoint (so a reused variant keeps it).
+    seconds = {name: float(meta.extra.get("train_seconds", float("nan"))) for name, meta in metas.items()}
     table_path = folder / "ablations.md"
     result = AblationResult(plan, run, checkpoints, model_ids, table_path, seconds)
     table_path.write_text(result.markdown())

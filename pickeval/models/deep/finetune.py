@@ -16,6 +16,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+import time
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -194,6 +195,7 @@ def finetune(
 ) -> tuple[DeepModel, ResumeState]:
     """Finetune on ``split`` of ``lake``: the model (not yet saved) and its resumable state (to remove
     once the checkpoint is written)."""
+    started = time.monotonic()
     settings = config.finetune
     bar = progress_or_null(progress)
     seed_everything(config.seed)
@@ -350,6 +352,7 @@ def finetune(
             "history": counters["history"],
             "device": device.type,
             "train_samples_per_s": round(timer.samples_per_s, 2),
+            "train_seconds": round(time.monotonic() - started, 1),  # of the run that finished it
         },
     )
     model = DeepModel(net, meta, config)

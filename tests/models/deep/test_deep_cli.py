@@ -89,7 +89,7 @@ def test_an_ablation_plan_writes_rows_and_a_table(crops_lake: Path, tmp_path: Pa
     assert set(result.model_ids.values()) <= set(stored.column("model_id").to_pylist())
     # A second run reuses the trained variants and finds its evaluation stored.
     again = run_plan(lake, plan, out=tmp_path / "out", n_replicates=20)
-    assert again.run.run_id == result.run.run_id and not again.seconds
+    assert again.run.run_id == result.run.run_id and again.seconds == result.seconds
 
 
 def test_a_plan_asking_for_crops_the_lake_lacks_is_refused(crops_lake: Path, tmp_path: Path) -> None:
