@@ -189,7 +189,7 @@ class AblationResult:
             f"`{self.plan.default}`; evaluation run `{self.run.run_id}`.\n\n"
         )
         lines = [
-            "| axis | variant | test AUC | 95 % interval | DeLong p | train s |",
+            "| axis | variant | test AUC | 95 % interval | DeLong p | finetuning s |",
             "|---|---|---|---|---|---|",
         ]
         for r in self.rows():
