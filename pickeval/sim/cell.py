@@ -9,6 +9,7 @@ within working shifts, with idle gaps and tote exchanges.
 
 from __future__ import annotations
 
+import hashlib
 from collections import deque
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -93,7 +94,7 @@ class PickCell:
         # so outcome statistics are the same.
         self.config = config
         self.render_colour = render_colour
-        root = np.random.SeedSequence([config.seed, int.from_bytes(config.cell_id.encode()[:8], "little")])
+        root = np.random.SeedSequence([config.seed, _cell_entropy(config.cell_id)])
         streams = root.spawn(5)
         self._rng_items, self._rng_sensors, self._rng_picker, self._rng_physics, self._rng_clock = (
             np.random.default_rng(s) for s in streams
@@ -223,6 +224,12 @@ class PickCell:
     def _nudge(self, uid: int) -> None:
         # A failed suction attempt pushes the item a little.
         self.tote.nudge(uid, float(self._rng_items.normal(0, 2.0)), float(self._rng_items.normal(0, 2.0)))
+
+
+def _cell_entropy(cell_id: str) -> int:
+    """The whole cell id as 128 bits of seed entropy, so ids sharing a prefix (``item-cell``,
+    ``item-cell-1``) draw different scenes from the same ``seed``."""
+    return int.from_bytes(hashlib.blake2b(cell_id.encode(), digest_size=16).digest(), "little")
 
 
 def _instance_ids(seg: Segmentation, truth: ToteRender, uids: list[int]) -> list[int]:

@@ -65,3 +65,12 @@ def test_observation_shapes_and_encodings() -> None:
     valid = scene.depth_mm[scene.depth_mm > 0]
     assert 900 < np.median(valid) < 1250  # the tote floor is 1.2 m from the camera
     assert 0.001 < (scene.depth_mm == 0).mean() < 0.2  # holes at edges and on transparent items
+
+
+def test_cell_ids_sharing_a_prefix_draw_different_scenes() -> None:
+    # The whole id seeds the stream: a fleet copy (suffix -1) of a cell is not the cell itself.
+    first = next(iter(PickCell(CellConfig(cell_id="item-cell", seed=7), render_colour=False).run(1)))
+    copy = next(iter(PickCell(CellConfig(cell_id="item-cell-1", seed=7), render_colour=False).run(1)))
+    again = next(iter(PickCell(CellConfig(cell_id="item-cell", seed=7), render_colour=False).run(1)))
+    assert not np.array_equal(first.depth_mm, copy.depth_mm)
+    assert np.array_equal(first.depth_mm, again.depth_mm)
