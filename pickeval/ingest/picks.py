@@ -76,8 +76,35 @@ def outcome_values(message: Any) -> dict[str, Any]:
     }
 
 
+# Lake column <- SimTruth field of the target's hidden properties, added in format 2: logs written
+# before carry no such fields, and their rows hold nulls there.
+TARGET_PROPERTY_FIELDS: dict[str, str] = {
+    "target_class": "target_class",
+    "porosity": "porosity",
+    "wrap": "wrap",
+    "mass_kg": "mass",
+    "nominal_mass_kg": "nominal_mass",
+    "com_x_m": "com_x",
+    "com_y_m": "com_y",
+    "com_pick_distance_m": "com_pick_distance",
+    "compliance": "compliance",
+    "fragility": "fragility",
+    "fill": "fill",
+    "p_success_benign": "p_success_benign",
+}
+
+
+def _optional_number(message: Any, name: str) -> float | None:
+    value = message.get(name) if isinstance(message, dict) else getattr(message, name, None)
+    return None if value is None else float(value)
+
+
 def truth_values(message: Any) -> dict[str, Any]:
+    properties = {col: _optional_number(message, name) for col, name in TARGET_PROPERTY_FIELDS.items()}
+    if properties["target_class"] is not None:
+        properties["target_class"] = int(properties["target_class"])
     return {
+        **properties,
         "target_item": int(decode.field(message, "target_item")),
         "cup_seal": decode.float_list(decode.field(message, "cup_seal")),
         "cup_item": decode.int_list(decode.field(message, "cup_item")),

@@ -137,6 +137,19 @@ SIM_TRUTH = pa.schema(
         pa.field("lifted_items", pa.list_(pa.int64())),
         pa.field("p_success", pa.float32()),
         pa.field("code_name", pa.string()),
+        # The target's hidden properties (format 2); null in logs of cells that did not record them.
+        pa.field("target_class", pa.int16()),
+        pa.field("porosity", pa.float32()),
+        pa.field("wrap", pa.float32()),
+        pa.field("mass_kg", pa.float32()),
+        pa.field("nominal_mass_kg", pa.float32()),
+        pa.field("com_x_m", pa.float32()),
+        pa.field("com_y_m", pa.float32()),
+        pa.field("com_pick_distance_m", pa.float32()),
+        pa.field("compliance", pa.float32()),
+        pa.field("fragility", pa.float32()),
+        pa.field("fill", pa.float32()),  # NaN for items that are not containers
+        pa.field("p_success_benign", pa.float32()),
         *_PARTITION_FIELDS,
     ]
 )

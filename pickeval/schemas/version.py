@@ -6,8 +6,11 @@ from pickeval.errors import FormatVersionError
 
 __all__ = ["FORMAT_VERSION", "FORMAT_VERSION_KEY", "FormatVersionError", "check_format_version"]
 
-FORMAT_VERSION = 1
-"""Bumped whenever a lake table changes incompatibly; every Parquet file records it in its metadata."""
+FORMAT_VERSION = 2
+"""Bumped whenever a lake table changes incompatibly; every Parquet file records it in its metadata.
+
+2: ``sim_truth`` records the target's hidden properties (porosity, wrap, mass, centre of mass,
+compliance, fragility, fill) and ``p_success_benign``."""
 
 FORMAT_VERSION_KEY = b"pickeval.format_version"
 

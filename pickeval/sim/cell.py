@@ -19,7 +19,7 @@ import numpy as np
 from pickeval.schemas.gripper import active_cups
 from pickeval.schemas.outcomes import Outcome
 from pickeval.sim.catalogue import Catalogue
-from pickeval.sim.physics import GripperPose, PickPhysics, evaluate_pick, sample_outcome
+from pickeval.sim.physics import GripperPose, PickPhysics, benign, evaluate_pick, sample_outcome
 from pickeval.sim.picker import Candidate, choose, propose
 from pickeval.sim.sensors import Segmentation, render_depth, render_rgb, segment
 from pickeval.sim.tote import Tote, ToteGeometry, ToteRender
@@ -27,6 +27,7 @@ from pickeval.sim.tote import Tote, ToteGeometry, ToteRender
 if TYPE_CHECKING:
     from collections.abc import Iterator
 
+    from pickeval.sim.catalogue import Item
     from pickeval.sim.config import CellConfig
 
 NS = 1_000_000_000
@@ -51,6 +52,8 @@ class Scene:
     lifted_uids: list[int]
     lifted_instance_ids: list[int]
     physics: PickPhysics | None
+    p_success_benign: float  # the same attempt on the target made harmless (`physics.benign`); nan: none
+    target: Item | None  # the target item, with its hidden properties
     target_uid: int
     refilled: bool
     items_in_tote: int
@@ -104,8 +107,6 @@ class PickCell:
         )
         self.tote = Tote(ToteGeometry.from_config(config.tote, config.camera), config.camera)
         self.clock = Clock(config, self._rng_clock)
-        cam = config.camera
-        self._texture = self._rng_sensors.normal(0.0, 0.5, (cam.height, cam.width)).astype(np.float32)
         self._attempt_id = 0
         self._failed_at: deque[tuple[float, float]] = deque(maxlen=6)
         self._scenes_in_tote = 0
@@ -141,9 +142,7 @@ class PickCell:
         seen = np.flatnonzero(np.bincount(np.clip(truth.top_uid, 0, None).ravel()))
         visible = [items[int(u)] for u in seen if u > 0]
         if self.render_colour:
-            rgb = render_rgb(
-                truth, visible, cfg.camera, cfg.noise, self._rng_sensors, texture_field=self._texture
-            )
+            rgb = render_rgb(truth, visible, cfg.camera, cfg.noise, self._rng_sensors)
         else:
             rgb = np.zeros((cfg.camera.height, cfg.camera.width, 3), dtype=np.uint8)
         depth = render_depth(truth, visible, cfg.camera, cfg.noise, self._rng_sensors)
@@ -163,27 +162,35 @@ class PickCell:
         outcome: Outcome | None = None
         lifted: list[int] = []
         physics: PickPhysics | None = None
+        target: Item | None = None
+        p_benign = float("nan")
         target_uid = 0
         duration = 0.0
         if executed is not None:
             k = int(np.flatnonzero(seg.segment_ids == executed.target_instance_id)[0])
             uids = seg.true_uids[k]
             target_uid = max(uids, key=lambda u: truth.footprint_px.get(u, 0))
+            target = items[target_uid]
+            pose = GripperPose(
+                pixel_u=executed.pixel_u,
+                pixel_v=executed.pixel_v,
+                wrist_rotation=executed.wrist_rotation,
+                approach=executed.approach,
+                active=active_cups(executed.cup_mask, len(cfg.gripper.cups)),
+            )
             physics = evaluate_pick(
+                truth, items, target_uid, pose, camera=cfg.camera, gripper=cfg.gripper, rng=self._rng_physics
+            )
+            p_benign = evaluate_pick(
                 truth,
-                items,
+                {**items, target_uid: benign(target)},
                 target_uid,
-                GripperPose(
-                    pixel_u=executed.pixel_u,
-                    pixel_v=executed.pixel_v,
-                    wrist_rotation=executed.wrist_rotation,
-                    approach=executed.approach,
-                    active=active_cups(executed.cup_mask, len(cfg.gripper.cups)),
-                ),
+                pose,
                 camera=cfg.camera,
                 gripper=cfg.gripper,
-                rng=self._rng_physics,
-            )
+                rng=None,
+                variation=np.array(physics.variation),
+            ).p_success
             outcome, lifted = sample_outcome(physics, self._rng_physics)
             duration = float(self._rng_clock.uniform(2.5, 4.0) if outcome is not Outcome.NO_PICK else 1.5)
             self._apply(outcome, target_uid, lifted)
@@ -205,6 +212,8 @@ class PickCell:
             lifted_uids=lifted,
             lifted_instance_ids=_instance_ids(seg, truth, lifted),
             physics=physics,
+            p_success_benign=p_benign,
+            target=target,
             target_uid=target_uid,
             refilled=refilled,
             items_in_tote=len(items),

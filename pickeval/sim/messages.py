@@ -179,6 +179,34 @@ class MessageFactory:
             t["diagnostic_msgs/msg/DiagnosticArray"](header=self.header(ns, ""), status=[status]),
         )
 
+    def target_properties(self, scene: Scene) -> dict[str, Any]:
+        """The hidden properties of the scene's target, as ``SimTruth`` fields."""
+        item = scene.target
+        if item is None:
+            msg = f"attempt {scene.attempt_id}: a pick without a target item"
+            raise RuntimeError(msg)
+        executed = scene.executed
+        mpp = self.cfg.camera.metres_per_pixel
+        com_u, com_v = item.com_pixel(mpp)
+        distance = 0.0
+        if executed is not None:
+            distance = float(np.hypot(com_u - executed.pixel_u, com_v - executed.pixel_v) * mpp)
+        container = item.class_name in ("bottle", "transparent")
+        return dict(
+            target_class=item.semantic_class,
+            porosity=item.porosity,
+            wrap=item.wrap,
+            mass=item.mass_kg,
+            nominal_mass=item.nominal_mass_kg,
+            com_x=item.com_offset_m[0],
+            com_y=item.com_offset_m[1],
+            com_pick_distance=distance,
+            compliance=item.compliance,
+            fragility=item.fragility,
+            fill=item.fill if container else float("nan"),
+            p_success_benign=scene.p_success_benign,
+        )
+
     def scene_records(self, scene: Scene) -> list[Record]:
         """Every message of one scene, in log-time order."""
         t = self.t
@@ -287,6 +315,7 @@ class MessageFactory:
                         lifted_items=np.array(scene.lifted_uids, dtype=np.uint32),
                         p_success=ph.p_success,
                         code_name=scene.outcome.code_name,
+                        **self.target_properties(scene),
                     ),
                 )
             )

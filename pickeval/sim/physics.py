@@ -43,7 +43,7 @@ and success the remainder. The code is sampled from this distribution, so no mod
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -58,6 +58,10 @@ if TYPE_CHECKING:
     from pickeval.sim.tote import ToteRender
 
 G = 9.81
+WRAP_LEAK = 0.7  # share of a cup's seal lost on wholly loose film: its folds open channels under the lip
+DROP_BREAK = 0.5  # share of drops of a fragility-1 item that break it
+CRUSH = 0.15  # chance that a held fragility-1 item is crushed or torn by fully sealed cups
+PEEL = 0.5  # share of the cup array's lever arm a fully compliant item loses by bending
 RING_ANGLES = 48
 _ANGLES = np.linspace(0, 2 * np.pi, RING_ANGLES, endpoint=False)
 
@@ -101,6 +105,7 @@ class PickPhysics:
     probabilities: dict[Outcome, float]
     contact_lift: dict[int, float]  # uid -> probability that the item leaves the tote
     riders: dict[int, float]  # uid -> probability of riding along on the target
+    variation: tuple[float, ...]  # the force variation of each cup, to replay the attempt
 
     @property
     def p_success(self) -> float:
@@ -129,9 +134,9 @@ def cup_contacts(
     *,
     camera: CameraConfig,
     gripper: GripperConfig,
-    rng: np.random.Generator | None,
+    variation: np.ndarray,
 ) -> list[CupContact]:
-    """Seal and force of every activated cup (deterministic when ``rng`` is None)."""
+    """Seal and force of every activated cup; ``variation`` scales each cup's force (vacuum spread)."""
     pixel_u, pixel_v, approach = pose.pixel_u, pose.pixel_v, pose.approach
     mpp = camera.metres_per_pixel
     h0 = float(sample_nearest(truth.height, np.array([pixel_u]), np.array([pixel_v]))[0])
@@ -184,13 +189,13 @@ def cup_contacts(
                 contact = "tilt"
             else:
                 contact = "sealed"
-                seal = float(fit * np.exp(-25.0 * (1.0 - share)) * (1.0 - item.porosity) ** 2)
-        variation = float(rng.lognormal(0.0, 0.1)) if rng is not None else 1.0
+                material = (1.0 - item.porosity) ** 2 * (1.0 - WRAP_LEAK * item.wrap)
+                seal = float(fit * np.exp(-25.0 * (1.0 - share)) * material)
         out.append(
             CupContact(
                 uid=uid,
                 seal=seal,
-                force=gripper.cup_force_n * seal * variation,
+                force=gripper.cup_force_n * seal * float(variation[i]),
                 position=(float(dx[i]), float(dy[i])),
                 contact=contact,
             )
@@ -213,7 +218,9 @@ def _torque_margin(
     dist = float(np.hypot(*arm))
     direction = arm / dist if dist > 1e-9 else np.array([1.0, 0.0])
     demand = item.mass_kg * (G + accel) * dist
-    capacity = float((forces * (radius + np.abs((pos - centroid) @ direction))).sum())
+    # A soft item bends instead of carrying the moment across the cup array: its outer cups peel.
+    lever = radius + (1.0 - PEEL * item.compliance) * np.abs((pos - centroid) @ direction)
+    capacity = float((forces * lever).sum())
     return 1.0 - demand / max(capacity, 1e-9)
 
 
@@ -226,17 +233,24 @@ def evaluate_pick(
     camera: CameraConfig,
     gripper: GripperConfig,
     rng: np.random.Generator | None,
+    variation: np.ndarray | None = None,
 ) -> PickPhysics:
-    """The physics and the outcome distribution of one pick of item ``target``."""
+    """The physics and the outcome distribution of one pick of item ``target``.
+
+    Each cup's force varies by ``LogNormal(0, 0.1)`` drawn from ``rng`` (none when ``rng`` is None), or
+    by the given ``variation`` (to evaluate a counterfactual of the same attempt)."""
     pixel_u, pixel_v = pose.pixel_u, pose.pixel_v
     mpp = camera.metres_per_pixel
+    if variation is None:
+        n = len(pose.active)
+        variation = rng.lognormal(0.0, 0.1, n) if rng is not None else np.ones(n)
     cups = cup_contacts(
         truth,
         items,
         pose,
         camera=camera,
         gripper=gripper,
-        rng=rng,
+        variation=variation,
     )
     by_item: dict[int, list[CupContact]] = {}
     for c in cups:
@@ -288,12 +302,12 @@ def evaluate_pick(
     probs[Outcome.MULTIPICK] = a * w + a * (1 - w) * p_ride
     alone = a * (1 - w) * (1 - p_ride)
     drop = alone * (1 - p_hold)
-    broken_in_drop = drop * target_item.fragility / 3
+    broken_in_drop = drop * min(DROP_BREAK * target_item.fragility, 1.0)
     drop -= broken_in_drop
     probs[Outcome.DROP_IN_TOTE] = drop * (early + (1 - early) * 0.4)
     probs[Outcome.AMNESTY] = drop * (1 - early) * 0.6
-    overforce = f_target / (target_item.mass_kg * G)
-    crush = 0.12 * target_item.fragility * sigmoid((overforce - 35.0) / 8.0)
+    seal_on_target = float(np.mean([c.seal for c in target_cups])) if target_cups else 0.0
+    crush = CRUSH * target_item.fragility**2 * seal_on_target
     held = alone * p_hold
     probs[Outcome.DAMAGE] = broken_in_drop + held * crush
     probs[Outcome.SUCCESS] = held * (1 - crush)
@@ -309,6 +323,23 @@ def evaluate_pick(
         probabilities=probs,
         contact_lift={uid: p for uid, p in lift.items() if uid != target},
         riders=riders,
+        variation=tuple(float(x) for x in variation),
+    )
+
+
+def benign(item: Item) -> Item:
+    """``item`` as if its hidden properties did no harm: airtight, unwrapped, robust, its centre of mass at
+    its footprint centre, and no heavier than its class and size suggest. Picks of it fail only by
+    geometry (edges, clutter, neighbours); the difference to the item itself is what its hidden
+    properties cost."""
+    nominal = item.nominal_mass_kg if item.nominal_mass_kg > 0 else item.mass_kg
+    return replace(
+        item,
+        porosity=0.0,
+        wrap=0.0,
+        fragility=0.0,
+        com_offset_m=(0.0, 0.0),
+        mass_kg=min(item.mass_kg, nominal),
     )
 
 

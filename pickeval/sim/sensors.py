@@ -1,10 +1,12 @@
 """Sensors of the cell: RGB, depth and the perception's instance segmentation, rendered from the truth.
 
-- RGB: per-item colour, texture (fuzz on plush, print stripes on boxes and books, gloss on film and
-  bottles) and Lambertian shading from height-map normals, plus Gaussian sensor noise.
+- RGB: per-item colour times the item's albedo map (print stripes, weave, fuzz, wrinkles, handling marks,
+  the tint of a filled container; see :mod:`pickeval.sim.looks`), Lambertian shading from height-map
+  normals, the item's specular gloss (film, glass, gloss streaks of loose wrap), plus Gaussian sensor noise.
 - Depth (uint16, mm along the optical axis, 0 = invalid): ``floor_distance - height`` with noise
   ``sigma = depth_sigma_mm * (z / floor_distance)^2``; pixels at depth discontinuities read invalid
-  with ``edge_hole_probability``; transparent and dark items lose most of their depth.
+  with ``edge_hole_probability``; transparent and dark items lose most of their depth, glass and the
+  specular folds of loose film part of it, in blobs weighted by the item's dropout map.
 - Instances (uint16, 0 = background): the visible items with realistic errors: eroded borders, tiny
   fragments dropped, adjacent segments merged and segments split in two, each at
   ``segmentation_error_rate``; the segments' confidence is lower where errors were made.
@@ -49,20 +51,21 @@ _OUTSIDE_ROW = -1
 def _item_table(items: list[Item], top: np.ndarray, height: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-pixel row into a table of item properties; row 0 is the tote floor, the last two wall and outside.
 
-    Columns: r, g, b (transparent items already blended with the floor that shows through), fuzz, glossy.
+    Columns: r, g, b (transparent items and glass already blended with the floor that shows through).
     """
-    table = np.zeros((len(items) + 3, 5), dtype=np.float32)
+    table = np.zeros((len(items) + 3, 3), dtype=np.float32)
     table[0, 0:3] = _FLOOR_COLOUR
     table[_WALL_ROW, 0:3] = _WALL_COLOUR
     table[_OUTSIDE_ROW, 0:3] = _OUTSIDE_COLOUR
     lut = np.zeros(max((it.uid for it in items), default=0) + 2, dtype=np.int32)
     for i, it in enumerate(items, start=1):
         lut[it.uid] = i
-        colour = np.array(it.colour, dtype=np.float32)
+        colour = np.array(it.look.colour, dtype=np.float32)
         if it.transparent:
             colour = 0.45 * colour + 0.55 * _FLOOR_COLOUR
-        glossy = it.transparent or it.class_name in ("poly_bag", "bottle")
-        table[i] = (*colour, it.texture, float(glossy))
+        elif it.look.glass:
+            colour = 0.7 * colour + 0.3 * _FLOOR_COLOUR
+        table[i] = colour
     row = lut[np.clip(top, 0, lut.size - 1)]
     row[top == 0] = 0
     row[top < 0] = len(items) + 1
@@ -77,8 +80,6 @@ def render_rgb(
     camera: CameraConfig,
     noise: NoiseConfig,
     rng: np.random.Generator,
-    *,
-    texture_field: np.ndarray,
 ) -> np.ndarray:
     """The colour image (HxWx3 uint8, RGB). Computed per channel on 2-D arrays, which is what is fast."""
     row, columns = _item_table(items, truth.top_uid, truth.height)
@@ -86,17 +87,16 @@ def render_rgb(
     def per_pixel(k: int) -> np.ndarray:
         return np.take(columns[k], row)
 
-    darken = 1.0 - 0.55 * truth.print_shade  # print and tape, painted with the items
-    fuzz = per_pixel(3) * texture_field
     # Lambertian shading from the height-map normal n = (-dh/dx, -dh/dy, 1) / |n|.
     scale = 1.0 / (8.0 * camera.metres_per_pixel)
     gx = cv2.Sobel(truth.height, cv2.CV_32F, 1, 0, ksize=3, scale=scale)
     gy = cv2.Sobel(truth.height, cv2.CV_32F, 0, 1, ksize=3, scale=scale)
     lambert = np.clip((_LIGHT[2] - gx * _LIGHT[0] - gy * _LIGHT[1]) / np.sqrt(gx * gx + gy * gy + 1.0), 0, 1)
     shade = (0.35 + 0.75 * lambert) * 255.0
-    # What all three channels share: fuzz under the shading, and the highlight of glossy items.
-    common = fuzz * shade + per_pixel(4) * (cv2.pow(lambert, 40) * (0.8 * 255.0))
-    shade *= darken
+    # What all three channels share: the sheen of glossy items under the cell's diffuse light and their
+    # highlight where the surface faces the lamp; the colour itself is scaled by the albedo.
+    common = truth.gloss * ((cv2.pow(lambert, 40) + np.float32(0.15)) * np.float32(0.8 * 255.0))
+    shade *= truth.albedo
     # OpenCV's generator is several times faster than numpy's for a full frame; it is seeded from
     # the cell's own stream, so the frame stays a function of the seed.
     cv2.setRNGSeed(int(rng.integers(2**31)))
@@ -127,20 +127,17 @@ def render_depth(
     edge_v, edge_u = np.nonzero(edges)
     lost = rng.random(edge_v.size) < noise.edge_hole_probability
     valid[edge_v[lost], edge_u[lost]] = False
-    field: np.ndarray | None = None
-    for it in items:
-        share = noise.transparent_missing if it.transparent else (noise.dark_missing if it.dark else 0.0)
-        if share <= 0:
-            continue
-        on = truth.top_uid == it.uid
-        if not on.any():
-            continue
-        # Missing data comes in blobs, not salt-and-pepper: threshold smooth noise at the wanted share.
-        if field is None:  # blobs of about 10 px: coarse noise, smoothly upsampled
-            coarse = rng.random((z.shape[0] // 8, z.shape[1] // 8), dtype=np.float32)
-            field = cv2.resize(coarse, (z.shape[1], z.shape[0]), interpolation=cv2.INTER_CUBIC)
-        cut = np.quantile(field[on], share)
-        valid &= ~(on & (field <= cut))
+    # Missing data comes in blobs, not salt-and-pepper: smooth noise below a per-pixel share is lost.
+    # The share follows the item's dropout map (transparent walls, glass, folds of loose film) and its
+    # darkness; blobs are about 10 px: coarse noise, smoothly upsampled.
+    share = truth.dropout * np.float32(noise.transparent_missing)
+    dark = [it.uid for it in items if it.dark and not it.transparent]
+    if dark and noise.dark_missing > 0:
+        share = np.maximum(share, np.isin(truth.top_uid, dark) * np.float32(noise.dark_missing))
+    if share.any():
+        coarse = rng.random((z.shape[0] // 8, z.shape[1] // 8), dtype=np.float32)
+        field = cv2.resize(coarse, (z.shape[1], z.shape[0]), interpolation=cv2.INTER_CUBIC)
+        valid &= field >= share
     depth_mm = np.clip(np.rint(z * np.float32(1000.0)), 0, 65535).astype(np.uint16)
     depth_mm[~valid] = 0
     return depth_mm

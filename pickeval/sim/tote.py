@@ -67,7 +67,9 @@ class ToteRender:
 
     height: np.ndarray  # HxW float32, m above the tote floor
     top_uid: np.ndarray  # HxW int32, uid of the item seen from above; 0 floor, -1 tote wall or outside
-    print_shade: np.ndarray  # HxW float32, darkening by print and tape on the item seen from above
+    albedo: np.ndarray  # HxW float32, colour multiplier of the item seen from above (print, weave, tint)
+    gloss: np.ndarray  # HxW float32, its specular strength
+    dropout: np.ndarray  # HxW float32 in [0, 1], weight of the depth the sensor loses there
     base: dict[int, float]  # uid -> height of the item's base
     support: dict[int, dict[int, float]]  # uid -> {uid below: share of its footprint resting on it}
     footprint_px: dict[int, int]  # uid -> footprint area in pixels
@@ -113,7 +115,7 @@ class Tote:
         self._paint(item, canvas)  # a dropped item lands on top: the cached state stays exact
 
     def _rest_height(self, item: Item, height: np.ndarray) -> float:
-        mask, _, _ = item.raster(self.camera.metres_per_pixel)
+        mask = item.raster(self.camera.metres_per_pixel).mask
         r = mask.shape[0] // 2
         cu, cv = round(item.u), round(item.v)
         region = height[cv - r : cv + r + 1, cu - r : cu + r + 1]
@@ -157,13 +159,22 @@ class Tote:
         height[g.v0 - w : g.v1 + w, g.u0 - w : g.u1 + w] = g.wall_height_m
         height[g.v0 : g.v1, g.u0 : g.u1] = 0.0
         top[g.v0 : g.v1, g.u0 : g.u1] = 0
-        shade = np.zeros((cam.height, cam.width), dtype=np.float32)
-        return ToteRender(height=height, top_uid=top, print_shade=shade, base={}, support={}, footprint_px={})
+        return ToteRender(
+            height=height,
+            top_uid=top,
+            albedo=np.ones((cam.height, cam.width), dtype=np.float32),
+            gloss=np.zeros((cam.height, cam.width), dtype=np.float32),
+            dropout=np.zeros((cam.height, cam.width), dtype=np.float32),
+            base={},
+            support={},
+            footprint_px={},
+        )
 
     def _paint(self, item: Item, canvas: ToteRender) -> None:
         """Let ``item`` come to rest on ``canvas`` and draw it there."""
         cam = self.camera
-        mask, profile, shade = item.raster(cam.metres_per_pixel)
+        raster = item.raster(cam.metres_per_pixel)
+        mask, profile = raster.mask, raster.profile
         r = mask.shape[0] // 2
         cu, cv = round(item.u), round(item.v)
         # Clip the window to the image; items are placed inside the tote so this rarely cuts.
@@ -187,7 +198,13 @@ class Tote:
         upd = m & (new_top > region)
         region[upd] = new_top[upd]
         region_top[upd] = item.uid
-        canvas.print_shade[a0:a1, b0:b1][upd] = shade[window][upd]
+        # The look is painted with the item, in its own frame: it moves with the item.
+        for painted, own in (
+            (canvas.albedo, raster.albedo),
+            (canvas.gloss, raster.gloss),
+            (canvas.dropout, raster.dropout),
+        ):
+            painted[a0:a1, b0:b1][upd] = own[window][upd]
         canvas.base[item.uid] = rest
         canvas.footprint_px[item.uid] = int(m.sum())
 

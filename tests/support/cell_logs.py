@@ -274,6 +274,18 @@ def write_cell_log(
                     lifted_items=np.array([7], np.uint32),
                     p_success=0.9,
                     code_name=_CODE_NAMES[code],
+                    target_class=3,
+                    porosity=0.0,
+                    wrap=0.0,
+                    mass=0.8,
+                    nominal_mass=0.6,
+                    com_x=0.01,
+                    com_y=-0.005,
+                    com_pick_distance=0.02,
+                    compliance=0.05,
+                    fragility=0.5,
+                    fill=0.75,
+                    p_success_benign=0.95,
                 ),
             )
         if has_outcome and scene_stamp == stamp:
