@@ -1,8 +1,44 @@
 """Items of the synthetic cell: 9 semantic classes, their shapes and their hidden physical properties.
 
-Every item has a visible side (footprint, top surface, colour, texture) and a hidden side (mass, centre of
-mass, porosity, fragility, compliance) that the images only hint at: plush is fuzzy *and* porous, film bags
-are glossy *and* wrinkled, books are small *and* heavy. Sizes are at the tote floor (metres); shapes are
+Every item has a visible side (footprint, top surface, its `Look`) and a hidden side (mass, centre of
+mass, porosity, wrap, fragility, compliance, fill) that the images only hint at. Classes hold material
+families (paper or film mailers, film or mesh bags, glass or plastic bottles, boxes of fragile goods,
+shrink-wrapped packs), and the look of each item is drawn from its own hidden properties with noise
+(:mod:`pickeval.sim.looks`), painted in the item's frame so it moves with the item:
+
+- porosity: weave amplitude and period, fibre fuzz (paper, fabric, mesh leak vacuum);
+- wrap (loose film): gloss and gloss streaks, whose folds also lose depth; the same folds leak under a cup;
+- mass: the size and class, and in containers the tint of their contents (``fill``); transparent walls
+  above the contents lose depth, the contents return it;
+- centre of mass: visible geometry (a bottle's contents sit away from its cap; an irregular item's
+  larger lobes are heavier) plus a hidden remainder;
+- compliance: fine shading wrinkles (below the depth sensor's resolution) and a flatter, sagging profile;
+- fragility: a glass look (bottles), a printed handling mark (mostly, not only, on fragile goods).
+
+How well each hint follows its property, over 20,000 retail items (Pearson and Spearman correlation of
+the look parameter with the property; the rendered pixels add occlusion, lighting and sensor noise):
+
+| hint ~ property | items | Pearson | Spearman |
+|---|---|---|---|
+| weave amplitude ~ porosity | 20000 | 0.91 | 0.96 |
+| weave period ~ porosity | 20000 | 0.86 | 0.49 |
+| fuzz ~ porosity | 20000 | 0.92 | 0.85 |
+| fuzz ~ porosity, within plush | 1145 | 0.55 | 0.59 |
+| gloss ~ wrap | 20000 | 0.56 | 0.53 |
+| gloss streaks ~ wrap | 20000 | 0.89 | 0.99 |
+| gloss streaks ~ wrap, within poly bags | 3288 | 0.76 | 0.87 |
+| wrinkles ~ compliance | 20000 | 0.86 | 0.93 |
+| tint ~ fill, containers | 3034 | 0.88 | 0.88 |
+| tint ~ log mass, containers | 3034 | 0.47 | 0.47 |
+| nominal mass (class, size) ~ mass, log | 20000 | 0.66 | 0.66 |
+| glass look ~ fragility, bottles | 1651 | 0.96 | 0.80 |
+| handling mark ~ fragility, marked classes | 9604 | 0.51 | 0.41 |
+| cap side x tint ~ centre of mass along the axis, bottles | 1651 | 0.92 | 0.92 |
+| heavier lobe ~ centre of mass along the axis, irregular | 1673 | 0.76 | 0.74 |
+
+No expert feature of feature set 1 reads the colour image, so the RGB hints are new to the features;
+the depth hints (holes on wrap folds and empty transparent walls, sagging profiles) change what the
+depth features measure only through the new pixels. Sizes are at the tote floor (metres); shapes are
 rasterised on the image grid at ``metres_per_pixel``.
 """
 

@@ -2,7 +2,7 @@ r"""Suction physics of the synthetic cell: a pick's outcome from the true geomet
 
 The observation (noisy depth, eroded and merged segments) never enters here: the model reads the true
 height map ``h(u, v)``, the true top-most item per pixel and every item's hidden mass ``m``, centre of mass,
-porosity ``p``, compliance ``c`` and fragility ``f``.
+porosity ``p``, wrap ``w`` (loose film), compliance ``c`` and fragility ``f``.
 
 **Tool plane and stroke.** The gripper descends along the candidate's approach ``a``; its cups lie in the
 tool plane through the pick point, ``h_tool_i = h_0 + (a_x dX_i + a_y dY_i) / a_z``, and cup ``i``'s
@@ -16,7 +16,8 @@ angles. With ``z_j`` the ring heights after removing their best-fit plane (the b
 items); a ring that is not wholly on one item leaks, ``share = exp(-25 (1 - s_item))`` for the share
 ``s_item`` of ring samples on the majority item; a point inside the cup more than 5 mm above the ring
 collides (seal 0); a lip tilted beyond 30 degrees against the approach does not seal.
-``seal_i = fit * share * (1 - p)^2`` (leak flow grows with the open area).
+``seal_i = fit * share * (1 - p)^2 * (1 - 0.7 w)`` (leak flow grows with the open area of a porous
+material; the folds of loose film open channels under the lip).
 The cup's force is ``F_i = F_cup * seal_i * e_i`` with ``e_i ~ LogNormal(0, 0.1)`` (vacuum variation).
 
 **Lift and load.** Item ``j`` under sealed cups gets ``F_j = sum_i F_i``. It is held down by its weight and
@@ -25,7 +26,8 @@ It leaves the tote with probability ``P_j = sigmoid((F_j / L_j - 1) / 0.15)``.
 
 **Torque.** About the force centroid ``c_j`` of the cups on ``j``, the centre of mass at distance ``d``
 (direction ``e``) demands ``tau = m (g + a_t) d``; the cups resist with
-``T = sum_i F_i (r + |(x_i - c_j) . e|)``; ``torque_margin = 1 - tau / T``.
+``T = sum_i F_i (r + (1 - 0.5 c) |(x_i - c_j) . e|)`` (a soft item bends and peels off the outer cups
+instead of carrying the moment across the array); ``torque_margin = 1 - tau / T``.
 
 **Transport.** Carrying with acceleration ``a_t``, the force margin is ``F_T / (m_T (g + a_t)) - 1``.
 The item holds with ``P_hold = sigmoid((q + 0.15) / 0.12)``, ``q = min(force margin, torque margin)``.
@@ -36,9 +38,16 @@ in transport, where 60 % of drops land outside the tote (amnesty).
 under the cups lifting, and ``R = 1 - prod_x (1 - 0.1 w_xT^2)`` an item resting on the target riding along
 (envelopes under an envelope or book also stick, with ``0.2 (0.2 + p_T) w``):
 ``no_pick = (1-A)(1-W)``, ``mispick = (1-A) W``, ``multipick = A W + A (1-W) R``; of the rest
-``B = A (1-W)(1-R)``, drops are ``B (1-P_hold)`` (fragile items break in a drop with share ``f / 3``),
-damage while held is ``B P_hold 0.12 f sigmoid((F_T / (m g) - 35) / 8)`` (over-force crushes or tears),
-and success the remainder. The code is sampled from this distribution, so no model can reach AUC 1.
+``B = A (1-W)(1-R)``, drops are ``B (1-P_hold)`` (fragile items break in a drop with share ``f / 2``),
+damage while held is ``B P_hold 0.25 f^2 mean(seal on T)`` (sealed cups pull thin walls in: blisters
+crack, bags tear), and success the remainder. The code is sampled from this distribution, so no model
+can reach AUC 1.
+
+**What the hidden properties cost.** :func:`benign` makes the target airtight, unwrapped, robust, its
+centre of mass at its footprint centre and no heavier than class and size suggest; the same attempt
+(same cups, same force variation) on it gives ``p_success_benign``. Over many picks,
+``sum(p_success_benign - p_success) / sum(1 - p_success)`` is the share of failures the hidden
+properties cause (a third or more on the bundled cells, see ``tests/sim/test_outcome_ratios.py``).
 """
 
 from __future__ import annotations
@@ -60,7 +69,7 @@ if TYPE_CHECKING:
 G = 9.81
 WRAP_LEAK = 0.7  # share of a cup's seal lost on wholly loose film: its folds open channels under the lip
 DROP_BREAK = 0.5  # share of drops of a fragility-1 item that break it
-CRUSH = 0.15  # chance that a held fragility-1 item is crushed or torn by fully sealed cups
+CRUSH = 0.25  # chance that a held fragility-1 item is crushed or torn by fully sealed cups
 PEEL = 0.5  # share of the cup array's lever arm a fully compliant item loses by bending
 RING_ANGLES = 48
 _ANGLES = np.linspace(0, 2 * np.pi, RING_ANGLES, endpoint=False)

@@ -4,15 +4,17 @@ Targets (success : failure): about 11:1 under the standard policy with the item 
 under the random policy, about 2:1 with the package catalogue. Each check uses a band of about three
 binomial standard errors around the target's failure share, so a model off by a factor of two fails.
 Scenes of one tote are correlated (hard items stay), so the seed is fixed; ``RATIO_SEED`` runs the
-same checks on another seed.
+same checks on another seed. Beside the ratios: the sampled codes follow the physics' own
+``probabilities`` (a chi-square per code), and the target's hidden properties cause at least a third
+of the expected failures (``p_success_benign`` against ``p_success``).
 """
 
 from __future__ import annotations
 
 import os
-from collections import Counter
+from collections import Counter, defaultdict
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 
 import pytest
 
@@ -21,6 +23,8 @@ from pickeval.sim.cell import PickCell
 from pickeval.sim.config import Policy, load_config
 
 SCENES = 700
+# Upper 0.1 % points of the chi-square distribution by degrees of freedom.
+CHI2_CRITICAL_0001 = {1: 10.83, 2: 13.82, 3: 16.27, 4: 18.47, 5: 20.52, 6: 22.46}
 SETTINGS: dict[str, tuple[str, Policy, float]] = {
     "item-standard": ("item-cell.toml", "standard", 1 / 12),
     "item-random": ("item-cell.toml", "random", 1 / 5),
@@ -28,19 +32,41 @@ SETTINGS: dict[str, tuple[str, Policy, float]] = {
 }
 
 
-def _run(setting: str) -> Counter[str]:
+@dataclass
+class Run:
+    """Sampled codes of one setting, the sums of their probabilities, and the hidden properties' cost."""
+
+    counts: Counter[str] = field(default_factory=Counter)
+    expected: defaultdict[str, float] = field(default_factory=lambda: defaultdict(float))
+    failure: float = 0.0  # sum of 1 - p_success
+    hidden: float = 0.0  # sum of p_success_benign - p_success
+
+
+def _run(setting: str) -> Run:
     config_name, policy, _ = SETTINGS[setting]
     seed = int(os.environ.get("RATIO_SEED", "20260312"))
     cfg = replace(load_config(config_name), policy=policy, seed=seed)
-    return Counter(
-        s.outcome.code_name for s in PickCell(cfg, render_colour=False).run(SCENES) if s.outcome is not None
-    )
+    run = Run()
+    for s in PickCell(cfg, render_colour=False).run(SCENES):
+        if s.outcome is None or s.physics is None:
+            continue
+        run.counts[s.outcome.code_name] += 1
+        for code, p in s.physics.probabilities.items():
+            run.expected[code.code_name] += p
+        run.failure += 1.0 - s.physics.p_success
+        run.hidden += s.p_success_benign - s.physics.p_success
+    return run
 
 
 @pytest.fixture(scope="module")
-def outcomes() -> dict[str, Counter[str]]:
+def runs() -> dict[str, Run]:
     with ProcessPoolExecutor(max_workers=2) as pool:
         return dict(zip(SETTINGS, pool.map(_run, SETTINGS), strict=True))
+
+
+@pytest.fixture(scope="module")
+def outcomes(runs: dict[str, Run]) -> dict[str, Counter[str]]:
+    return {k: r.counts for k, r in runs.items()}
 
 
 @pytest.mark.slow
@@ -67,3 +93,37 @@ def test_every_failure_code_occurs(outcomes: dict[str, Counter[str]]) -> None:
     total = sum(outcomes.values(), Counter())
     missing = [code for code in OUTCOME_NAMES if total[code] == 0]
     assert not missing, f"codes never produced: {missing}; counts {total}"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("setting", list(SETTINGS))
+def test_sampled_codes_follow_the_physics_probabilities(runs: dict[str, Run], setting: str) -> None:
+    # Codes of one scene are drawn from its own distribution: the counts per code match the sums of
+    # the probabilities. Codes expected fewer than 5 times are pooled, as a chi-square test needs.
+    run = runs[setting]
+    observed: list[float] = []
+    expected: list[float] = []
+    pooled_o, pooled_e = 0.0, 0.0
+    for code in OUTCOME_NAMES:
+        if run.expected[code] >= 5:
+            observed.append(run.counts[code])
+            expected.append(run.expected[code])
+        else:
+            pooled_o, pooled_e = pooled_o + run.counts[code], pooled_e + run.expected[code]
+    if pooled_e > 0:
+        observed.append(pooled_o)
+        expected.append(pooled_e)
+    statistic = sum((o - e) ** 2 / e for o, e in zip(observed, expected, strict=True))
+    dof = len(observed) - 1
+    assert statistic < CHI2_CRITICAL_0001[dof], (
+        f"{setting}: chi-square {statistic:.1f} on {dof} degrees of freedom (p < 0.001); "
+        f"{run.counts} against {dict(run.expected)}"
+    )
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("setting", ["item-standard", "package-standard"])
+def test_hidden_properties_cause_a_third_of_the_failures(runs: dict[str, Run], setting: str) -> None:
+    run = runs[setting]
+    share = run.hidden / run.failure
+    assert share >= 1 / 3, f"{setting}: hidden properties cause {share:.0%} of the expected failures"

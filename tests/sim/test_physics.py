@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from pickeval.schemas.outcomes import Outcome
+from pickeval.sim.physics import benign
 
 from ._scenes import CONFIG, MPP, item, pick, tote
 
@@ -95,3 +96,30 @@ def test_probabilities_form_a_distribution() -> None:
     total = sum(physics.probabilities.values())
     assert total == pytest.approx(1.0)
     assert all(0.0 <= p <= 1.0 for p in physics.probabilities.values())
+
+
+def test_loose_wrap_leaks_under_the_cups() -> None:
+    tight = pick(*tote(item(1, u=CX, v=CY)), 1, u=CX, v=CY)
+    wrapped = pick(*tote(item(1, u=CX, v=CY, wrap=1.0)), 1, u=CX, v=CY)
+    assert np.mean([c.seal for c in wrapped.cups]) < 0.35 * np.mean([c.seal for c in tight.cups])
+
+
+def test_fragile_items_are_damaged_more_often() -> None:
+    robust = pick(*tote(item(1, u=CX, v=CY)), 1, u=CX, v=CY)
+    fragile = pick(*tote(item(1, u=CX, v=CY, fragility=0.9)), 1, u=CX, v=CY)
+    assert fragile.probabilities[Outcome.DAMAGE] > robust.probabilities[Outcome.DAMAGE] + 0.1
+
+
+def test_a_soft_item_peels_off_under_an_off_centre_load() -> None:
+    def torque(compliance: float) -> float:
+        heavy = item(1, u=CX, v=CY, length=0.26, width=0.16, mass=1.5, com=(0.06, 0.0), compliance=compliance)
+        return pick(*tote(heavy), 1, u=CX, v=CY).torque_margin
+
+    assert torque(0.9) < torque(0.1) - 0.1
+
+
+def test_the_benign_target_removes_what_hidden_properties_cost() -> None:
+    harmful = item(1, u=CX, v=CY, porosity=0.5, wrap=0.6, fragility=0.8, com=(0.06, 0.03), mass=1.2)
+    actual = pick(*tote(harmful), 1, u=CX, v=CY)
+    harmless = pick(*tote(benign(harmful)), 1, u=CX, v=CY)
+    assert harmless.p_success > actual.p_success + 0.2

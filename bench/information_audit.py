@@ -1,0 +1,280 @@
+"""Information audit of the synthetic cell: where the information about a pick's outcome is.
+
+On a fresh lake of the bundled item cell (simulate -> ingest -> features, as ``pickeval demo`` does),
+split by blocks of half an hour (about three totes each, so few test picks share a tote with training
+picks),
+it prints on the same test picks, with scene-bootstrap 95 % intervals:
+
+- the engineered picker's score, XGBoost on the expert features, the ceiling (``sim_truth.p_success``);
+- XGBoost on the features plus each hidden quantity of the target, and plus all of them, with the share
+  of the gap between features and ceiling each closes (a diagnostic: hidden columns never enter a model);
+- a pixel probe: a ridge regression on simple statistics of the local crops (colour, fine and mid
+  texture energy, sheen, streak coherence, depth holes, a dark-mark offset) predicting each hidden
+  property, as R^2 on the test picks beside the R^2 of the semantic class alone, and as the AUC of
+  telling the upper from the lower half;
+- the outcome ratios, and the share of expected failures the hidden properties cause
+  (``sum(p_success_benign - p_success) / sum(1 - p_success)``).
+
+Targets (issue 10): ceiling >= 6 AUC points above the features; the hidden quantities together close
+>= half of that gap; each property recoverable from crops (R^2 >= 0.3 or AUC >= 0.7).
+
+    nice python bench/information_audit.py [--scenes 4100] [--out audit-out] [--reuse]
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pyarrow.compute as pc
+import xgboost as xgb
+from rich.console import Console
+from rich.table import Table
+
+from pickeval.evaluate import roc_auc_score, scene_bootstrap_auc
+from pickeval.features import CROPS_SCHEMA, FeatureConfig, decode_crop_row, run_features
+from pickeval.ingest import IngestOptions, ingest_sources
+from pickeval.lake import Lake
+from pickeval.models.contract import feature_matrix
+from pickeval.models.shallow import ShallowConfig
+from pickeval.schemas.classes import SEMANTIC_CLASSES
+from pickeval.sim import fleet_configs, load_config, simulate_fleet
+from pickeval.splits import SplitRule, make_split, read_split
+
+SPLIT = "audit-blocks"
+HIDDEN: dict[str, tuple[str, ...]] = {
+    "porosity": ("porosity",),
+    "wrap": ("wrap",),
+    "mass": ("mass_kg",),
+    "centre of mass": ("com_x_m", "com_y_m", "com_pick_distance_m"),
+    "compliance": ("compliance",),
+    "fragility": ("fragility",),
+    "fill": ("fill",),
+}
+PROBED = ("porosity", "wrap", "mass_kg", "com_pick_distance_m", "compliance", "fragility", "fill")
+
+
+def build_lake(out: Path, *, scenes: int, reuse: bool) -> Lake:
+    lake_path = out / "lake"
+    if reuse and (lake_path / "manifest.parquet").exists():
+        return Lake(lake_path)
+    if out.exists():
+        shutil.rmtree(out)
+    logs = out / "logs"
+    configs = fleet_configs([load_config("item-cell.toml")], cells=2)
+    simulate_fleet(configs, logs, scenes=scenes, workers=2)
+    ingest_sources([logs], lake_path, options=IngestOptions(workers=2))
+    shutil.rmtree(logs)  # the lake holds everything the audit reads
+    run_features(lake_path, FeatureConfig(crop_size=96, workers=2))
+    return Lake(lake_path)
+
+
+@dataclass
+class Data:
+    roles: dict[str, np.ndarray]  # role -> row indices
+    pick_ids: list[str]
+    scene_ids: np.ndarray
+    label: np.ndarray
+    features: np.ndarray
+    feature_names: tuple[str, ...]
+    picker: np.ndarray
+    truth: dict[str, np.ndarray]
+
+
+def load(lake: Lake) -> Data:
+    matrix = feature_matrix(lake)
+    index = {p: k for k, p in enumerate(matrix.pick_ids)}
+    picks = lake.table("picks", columns=["pick_id", "scene_id", "label", "score"])
+    truth = lake.table("sim_truth")
+    split = read_split(lake, SPLIT)
+    ids = [p for p in picks.column("pick_id").to_pylist() if p in index]
+    rows = np.array([index[p] for p in ids])
+
+    def by_pick(table: object, column: str) -> np.ndarray:
+        t = table  # a pyarrow Table
+        keys = t.column("pick_id").to_pylist()  # type: ignore[attr-defined]
+        values = t.column(column).to_numpy(zero_copy_only=False)  # type: ignore[attr-defined]
+        lookup = dict(zip(keys, values, strict=True))
+        return np.array([lookup[p] for p in ids])
+
+    roles = by_pick(split, "role")
+    return Data(
+        roles={r: np.flatnonzero(roles == r) for r in ("train", "validation", "test")},
+        pick_ids=ids,
+        scene_ids=by_pick(picks, "scene_id"),
+        label=by_pick(picks, "label").astype(bool),
+        features=matrix.values[rows],
+        feature_names=matrix.names,
+        picker=by_pick(picks, "score").astype(np.float64),
+        truth={
+            c: by_pick(truth, c).astype(np.float64)
+            for c in (*PROBED, "com_x_m", "com_y_m", "p_success", "p_success_benign", "target_class")
+        },
+    )
+
+
+def xgb_test_scores(data: Data, extra: list[np.ndarray]) -> np.ndarray:
+    x = np.column_stack([data.features, *extra]) if extra else data.features
+    tr, va, te = data.roles["train"], data.roles["validation"], data.roles["test"]
+    y = data.label.astype(np.float32)
+    weight = float((1 - y[tr]).sum() / y[tr].sum())
+    params = ShallowConfig().xgb_params(weight)
+    booster = xgb.train(
+        params,
+        xgb.DMatrix(x[tr], label=y[tr], missing=np.nan),
+        num_boost_round=2000,
+        evals=[(xgb.DMatrix(x[va], label=y[va], missing=np.nan), "validation")],
+        early_stopping_rounds=100,
+        verbose_eval=False,
+    )
+    out: np.ndarray = booster.predict(
+        xgb.DMatrix(x[te], missing=np.nan), iteration_range=(0, booster.best_iteration + 1)
+    )
+    return out
+
+
+def crop_statistics(lake: Lake, pick_ids: list[str]) -> np.ndarray:
+    """Simple per-crop statistics of the target's pixels in the local crop, one row per pick."""
+    crops = lake.table("crops", schema=CROPS_SCHEMA, filter=pc.field("variant") == "local")
+    rows = {r["pick_id"]: r for r in crops.to_pylist()}
+    stats = np.full((len(pick_ids), 15), np.nan)
+    for k, pick in enumerate(pick_ids):
+        row = rows.get(pick)
+        crop = decode_crop_row(row) if row is not None else None
+        if crop is None or crop.rgb is None or crop.depth is None:
+            continue
+        side = crop.semantic.shape[0]
+        cv_, cu = np.argwhere(crop.pick_location > 0).mean(axis=0)
+        target = crop.semantic == crop.semantic[int(cv_), int(cu)]
+        if target.sum() < 20:
+            continue
+        rgb = crop.rgb.astype(np.float32)
+        grey = rgb.mean(axis=2)
+        fine = np.abs(grey - cv2.blur(grey, (3, 3)))
+        mid = np.abs(cv2.blur(grey, (3, 3)) - cv2.blur(grey, (9, 9)))
+        gx, gy = cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1)
+        jxx, jyy, jxy = (float((g * target).sum()) for g in (gx * gx, gy * gy, gx * gy))
+        coherence = np.hypot(jxx - jyy, 2 * jxy) / max(jxx + jyy, 1e-6)
+        g = grey[target]
+        dark = target & (grey <= np.quantile(g, 0.05))
+        dv, du = np.argwhere(dark).mean(axis=0) if dark.any() else (cv_, cu)
+        valid = crop.depth[target] > 0
+        depth = crop.depth[target][valid].astype(np.float64)
+        stats[k] = (
+            *(rgb[target].mean(axis=0) / 255.0),
+            g.std() / 255.0,
+            fine[target].mean() / 255.0,
+            mid[target].mean() / 255.0,
+            (np.quantile(g, 0.98) - np.median(g)) / 255.0,
+            float((g > 235).mean()),
+            coherence,
+            valid.mean(),
+            depth.std() if depth.size > 3 else np.nan,
+            np.hypot(dv - cv_, du - cu) / side,
+            target.mean(),
+            np.hypot(*(np.argwhere(target).mean(axis=0) - (cv_, cu))) / side,
+            np.log(crop.window.side),  # the window follows the target's size
+        )
+    return stats
+
+
+def ridge_r2(x: np.ndarray, y: np.ndarray, train: np.ndarray, test: np.ndarray) -> tuple[float, np.ndarray]:
+    """R^2 on ``test`` of a ridge regression fit on ``train`` (rows with a target and no missing input)."""
+    ok = np.isfinite(y) & np.isfinite(x).all(axis=1)
+    tr, te = train[ok[train]], test[ok[test]]
+    mean, std = x[tr].mean(axis=0), x[tr].std(axis=0) + 1e-9
+    z = np.column_stack([(x - mean) / std, np.ones(len(x))])
+    coef = np.linalg.solve(z[tr].T @ z[tr] + 1.0 * np.eye(z.shape[1]), z[tr].T @ y[tr])
+    pred = z[te] @ coef
+    r2 = 1.0 - float(((y[te] - pred) ** 2).sum() / ((y[te] - y[te].mean()) ** 2).sum())
+    return r2, pred
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--scenes", type=int, default=4100, help="scenes per cell (two cells)")
+    parser.add_argument("--out", type=Path, default=Path("audit-out"))
+    parser.add_argument("--reuse", action="store_true", help="reuse the lake of an earlier run in --out")
+    parser.add_argument("--block-minutes", type=float, default=30.0, help="time blocks of the split")
+    args = parser.parse_args()
+    rule = SplitRule(
+        strategy="block", block_minutes=args.block_minutes, train=0.5, validation=0.15, test=0.35
+    )
+    console = Console()
+    lake = build_lake(args.out, scenes=args.scenes, reuse=args.reuse)
+    make_split(lake, name=SPLIT, rule=rule)
+    data = load(lake)
+    test = data.roles["test"]
+    y, groups = data.label[test], data.scene_ids[test]
+
+    def auc_row(name: str, scores: np.ndarray) -> tuple[str, float, str]:
+        ci = scene_bootstrap_auc(y, scores, groups=groups, n_replicates=500, seed=0)
+        return name, roc_auc_score(y, scores), f"[{ci.low:.3f}, {ci.high:.3f}]"
+
+    def add(row: tuple[str, float, str], closed: str) -> float:
+        table.add_row(row[0], f"{row[1]:.3f}", row[2], closed)
+        return row[1]
+
+    features = xgb_test_scores(data, [])
+    ceiling = data.truth["p_success"][test]
+    base, top = roc_auc_score(y, features), roc_auc_score(y, ceiling)
+    title = (
+        f"information audit: {len(test)} test picks of {len(data.label)} ({args.block_minutes:g}-min blocks)"
+    )
+    table = Table(title=title)
+    for col in ("ranking on the test picks", "AUC", "95% scene bootstrap", "share of gap closed"):
+        table.add_column(col, justify="left" if col.startswith("ranking") else "right")
+    for name, scores in (
+        ("engineered picker score", data.picker[test]),
+        ("XGBoost on expert features", features),
+    ):
+        add(auc_row(name, scores), "")
+    all_extra: list[np.ndarray] = []
+    for name, columns in HIDDEN.items():
+        extra = [data.truth[c] for c in columns]
+        all_extra += extra
+        scores = xgb_test_scores(data, extra)
+        row = auc_row(f"  + {name}", scores)
+        add(row, f"{(row[1] - base) / (top - base):.0%}")
+    row = auc_row("  + all hidden properties", xgb_test_scores(data, all_extra))
+    add(row, f"{(row[1] - base) / (top - base):.0%}")
+    add(auc_row("ceiling: sim_truth.p_success", ceiling), "100%")
+    console.print(table)
+    console.print(f"gap between features and ceiling: {100 * (top - base):.1f} AUC points (target >= 6)")
+
+    stats = crop_statistics(lake, data.pick_ids)
+    classes = np.eye(len(SEMANTIC_CLASSES))[data.truth["target_class"].astype(int)]
+    train = np.concatenate([data.roles["train"], data.roles["validation"]])
+    probe = Table(title="pixel probe: ridge on per-crop statistics (+ class) -> hidden property, test picks")
+    for col in ("property", "n", "R^2 class only", "R^2 crops + class", "AUC upper half"):
+        probe.add_column(col, justify="left" if col == "property" else "right")
+    for name in PROBED:
+        target = data.truth[name]
+        target = np.log(target) if name == "mass_kg" else target
+        r2_class, _ = ridge_r2(classes, target, train, test)
+        x = np.column_stack([stats, classes])
+        r2, pred = ridge_r2(x, target, train, test)
+        ok = np.isfinite(target[test]) & np.isfinite(x[test]).all(axis=1)
+        high = target[test][ok] > np.median(target[train][np.isfinite(target[train])])
+        auc = roc_auc_score(high, pred) if 0 < high.sum() < high.size else float("nan")
+        label = "log mass" if name == "mass_kg" else name
+        probe.add_row(label, str(int(ok.sum())), f"{r2_class:.2f}", f"{r2:.2f}", f"{auc:.2f}")
+    console.print(probe)
+
+    p, benign = data.truth["p_success"], data.truth["p_success_benign"]
+    failures = int((~data.label).sum())
+    console.print(
+        f"outcomes: {int(data.label.sum())} successes : {failures} failures "
+        f"({data.label.sum() / max(failures, 1):.1f}:1, target about 11:1); expected failures caused by the "
+        f"target's hidden properties: {np.nansum(benign - p) / np.sum(1 - p):.0%} (target >= 33%)"
+    )
+
+
+if __name__ == "__main__":
+    main()
