@@ -50,17 +50,22 @@ HIDDEN: dict[str, tuple[str, ...]] = {
     "porosity": ("porosity",),
     "wrap": ("wrap",),
     "mass": ("mass_kg",),
-    "centre of mass": ("com_x_m", "com_y_m", "com_pick_distance_m"),
+    # The item-frame offset and its size; `com_pick_distance_m` is left out because lakes of cells
+    # before the fix of its stamp took it after a drop had moved the item (it then leaked the outcome).
+    "centre of mass": ("com_x_m", "com_y_m", "com_offset_m"),
     "compliance": ("compliance",),
     "fragility": ("fragility",),
     "fill": ("fill",),
 }
-PROBED = ("porosity", "wrap", "mass_kg", "com_pick_distance_m", "compliance", "fragility", "fill")
+PROBED = ("porosity", "wrap", "mass_kg", "com_offset_m", "compliance", "fragility", "fill")
+LAKE_COLUMNS = ("porosity", "wrap", "mass_kg", "com_x_m", "com_y_m", "compliance", "fragility", "fill")
 
 
 def build_lake(out: Path, *, scenes: int, reuse: bool) -> Lake:
     lake_path = out / "lake"
     if reuse and (lake_path / "manifest.parquet").exists():
+        # Features of the current feature set, for picks whose rows carry an older one.
+        run_features(lake_path, FeatureConfig(crop_size=96, workers=2))
         return Lake(lake_path)
     if out.exists():
         shutil.rmtree(out)
@@ -110,11 +115,18 @@ def load(lake: Lake) -> Data:
         features=matrix.values[rows],
         feature_names=matrix.names,
         picker=by_pick(picks, "score").astype(np.float64),
-        truth={
-            c: by_pick(truth, c).astype(np.float64)
-            for c in (*PROBED, "com_x_m", "com_y_m", "p_success", "p_success_benign", "target_class")
-        },
+        truth=with_com_offset(
+            {
+                c: by_pick(truth, c).astype(np.float64)
+                for c in (*LAKE_COLUMNS, "p_success", "p_success_benign", "target_class")
+            }
+        ),
     )
+
+
+def with_com_offset(truth: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``truth`` and the size of the centre of mass's offset from the footprint centre."""
+    return {**truth, "com_offset_m": np.hypot(truth["com_x_m"], truth["com_y_m"])}
 
 
 def xgb_test_scores(data: Data, extra: list[np.ndarray]) -> np.ndarray:

@@ -53,7 +53,8 @@ class Scene:
     lifted_instance_ids: list[int]
     physics: PickPhysics | None
     p_success_benign: float  # the same attempt on the target made harmless (`physics.benign`); nan: none
-    target: Item | None  # the target item, with its hidden properties
+    target: Item | None  # the target item, with its hidden properties (its pose may change after the pick)
+    com_pick_distance_m: float  # from the pick point to the target's centre of mass at the pick; nan: none
     target_uid: int
     refilled: bool
     items_in_tote: int
@@ -164,6 +165,7 @@ class PickCell:
         physics: PickPhysics | None = None
         target: Item | None = None
         p_benign = float("nan")
+        com_distance = float("nan")
         target_uid = 0
         duration = 0.0
         if executed is not None:
@@ -191,6 +193,10 @@ class PickCell:
                 rng=None,
                 variation=np.array(physics.variation),
             ).p_success
+            com_u, com_v = target.com_pixel(cfg.camera.metres_per_pixel)
+            com_distance = float(
+                np.hypot(com_u - executed.pixel_u, com_v - executed.pixel_v) * cfg.camera.metres_per_pixel
+            )
             outcome, lifted = sample_outcome(physics, self._rng_physics)
             duration = float(self._rng_clock.uniform(2.5, 4.0) if outcome is not Outcome.NO_PICK else 1.5)
             self._apply(outcome, target_uid, lifted)
@@ -214,6 +220,7 @@ class PickCell:
             physics=physics,
             p_success_benign=p_benign,
             target=target,
+            com_pick_distance_m=com_distance,
             target_uid=target_uid,
             refilled=refilled,
             items_in_tote=len(items),

@@ -185,12 +185,6 @@ class MessageFactory:
         if item is None:
             msg = f"attempt {scene.attempt_id}: a pick without a target item"
             raise RuntimeError(msg)
-        executed = scene.executed
-        mpp = self.cfg.camera.metres_per_pixel
-        com_u, com_v = item.com_pixel(mpp)
-        distance = 0.0
-        if executed is not None:
-            distance = float(np.hypot(com_u - executed.pixel_u, com_v - executed.pixel_v) * mpp)
         container = item.class_name in ("bottle", "transparent")
         return dict(
             target_class=item.semantic_class,
@@ -200,7 +194,7 @@ class MessageFactory:
             nominal_mass=item.nominal_mass_kg,
             com_x=item.com_offset_m[0],
             com_y=item.com_offset_m[1],
-            com_pick_distance=distance,
+            com_pick_distance=scene.com_pick_distance_m,
             compliance=item.compliance,
             fragility=item.fragility,
             fill=item.fill if container else float("nan"),

@@ -6,6 +6,7 @@ import math
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
+import numpy as np
 import pytest
 
 from pickeval.ingest import IngestOptions, ingest_sources
@@ -64,3 +65,20 @@ def test_hidden_properties_of_the_target_reach_the_lake(tmp_path: Path) -> None:
         container = item.class_name in ("bottle", "transparent")
         assert math.isnan(row["fill"]) != container
         assert row["p_success_benign"] == pytest.approx(scene.p_success_benign, abs=1e-6)
+
+
+def test_the_centre_of_mass_distance_is_taken_at_the_pick() -> None:
+    # A failed pick nudges its target: the distance must be the one the gripper met, before the nudge.
+    cfg = replace(CellConfig(cell_id="cell-n"), seed=4)
+    cell = PickCell(cfg, render_colour=False)
+    mpp = cfg.camera.metres_per_pixel
+    for _ in range(12):
+        pose_before = {it.uid: (it.u, it.v, it.theta) for it in cell.tote.items}
+        scene = cell.step(0)
+        if scene.target is None or scene.executed is None:
+            continue
+        u, v, theta = pose_before[scene.target.uid]
+        moved = replace(scene.target, u=u, v=v, theta=theta, _cache={})
+        com_u, com_v = moved.com_pixel(mpp)
+        expected = np.hypot(com_u - scene.executed.pixel_u, com_v - scene.executed.pixel_v) * mpp
+        assert scene.com_pick_distance_m == pytest.approx(expected, abs=1e-9)
