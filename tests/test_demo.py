@@ -28,7 +28,7 @@ def test_the_demo_runs_every_step_and_runs_again(tmp_path: Path) -> None:
     for step in range(1, 9):
         assert f"{step}/8 " in result.output
     lake = Lake(out / "lake")
-    assert lake.table("picks").num_rows == 300
+    assert lake.table("picks").num_rows == 500
     assert lake.table("predictions", schema=RESULT_TABLES["predictions"]).num_rows > 0
     # one AUC line per model, the baseline first
     names = re.findall(r"^(picker|shallow|oracle)\s+0\.\d{3}", result.output, flags=re.M)
@@ -46,7 +46,7 @@ def test_the_demo_runs_every_step_and_runs_again(tmp_path: Path) -> None:
     again = runner.invoke(app, ["demo", "--quick", "--out", str(out)])
     assert again.exit_code == 0, again.output
     assert "2 already in the lake" in again.output
-    assert lake.table("picks").num_rows == 300
+    assert lake.table("picks").num_rows == 500
     assert "(already stored)" in again.output  # the same evaluation run, not a second one
 
 
@@ -55,4 +55,4 @@ def test_the_demo_refuses_too_few_scenes() -> None:
     assert result.exit_code == EXIT_USAGE
     assert "at least 300" in result.output
     quick = runner.invoke(app, ["demo", "--quick", "--scenes", "50"])
-    assert quick.exit_code == EXIT_USAGE and "at least 100 with --quick" in quick.output
+    assert quick.exit_code == EXIT_USAGE and "at least 150 with --quick" in quick.output

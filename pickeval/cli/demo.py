@@ -29,10 +29,13 @@ class DemoPlan:
     block_minutes: float  # blocks of time of the split: about a tote at full size, shorter when quick
     replicates: int  # bootstrap replicates of the evaluation
     quick: bool
+    test_share: float = 0.15  # of the picks; the quick run keeps more for test, so it holds failures
 
 
 FULL = DemoPlan(scenes=600, min_scenes=300, block_minutes=10.0, replicates=1000, quick=False)
-QUICK = DemoPlan(scenes=150, min_scenes=100, block_minutes=3.0, replicates=200, quick=True)
+# About one pick in 13 fails: 250 scenes per cell and a quarter for test give ~125 test picks and a
+# handful of failures; fewer left some quick runs without any failure to rank.
+QUICK = DemoPlan(scenes=250, min_scenes=150, block_minutes=3.0, replicates=200, quick=True, test_share=0.25)
 
 
 @dataclass(frozen=True)
@@ -72,7 +75,7 @@ def demo(
         int | None,
         typer.Option(
             "--scenes",
-            help="Scenes per cell (default 600, --quick 150; at least 300, --quick 100: fewer leave the "
+            help="Scenes per cell (default 600, --quick 250; at least 300, --quick 150: fewer leave the "
             "block split too few blocks of time for three roles).",
         ),
     ] = None,
@@ -134,7 +137,15 @@ def demo(
     # picks apart from the ones trained on (the honest default for a generalisation claim).
     split_name = "demo-blocks"
     split = make_split(
-        lake, name=split_name, rule=SplitRule(strategy="block", block_minutes=plan.block_minutes)
+        lake,
+        name=split_name,
+        rule=SplitRule(
+            strategy="block",
+            block_minutes=plan.block_minutes,
+            train=round(0.85 - plan.test_share, 10),
+            validation=0.15,
+            test=plan.test_share,
+        ),
     )
     _step(5, "; ".join(split.lines()))
     checkpoints: list[Path] = []
