@@ -23,12 +23,16 @@ runner = CliRunner()
 @pytest.mark.slow
 def test_the_demo_runs_every_step_and_runs_again(tmp_path: Path) -> None:
     out = tmp_path / "demo"
-    result = runner.invoke(app, ["demo", "--quick", "--out", str(out)])
+    # 300 scenes a cell: the quick default of 150 leaves the test role about 35 picks, which at the
+    # cell's failure rate of about 1 in 11 hold no failure once in some thirty draws (150 and 200 scenes
+    # of the bundled cell drew such a role, and the evaluation rightly refuses it).
+    quick = ["demo", "--quick", "--scenes", "300", "--out", str(out)]
+    result = runner.invoke(app, quick)
     assert result.exit_code == 0, result.output
     for step in range(1, 9):
         assert f"{step}/8 " in result.output
     lake = Lake(out / "lake")
-    assert lake.table("picks").num_rows == 300
+    assert lake.table("picks").num_rows == 600
     assert lake.table("predictions", schema=RESULT_TABLES["predictions"]).num_rows > 0
     # one AUC line per model, the baseline first
     names = re.findall(r"^(picker|shallow|oracle)\s+0\.\d{3}", result.output, flags=re.M)
@@ -43,10 +47,10 @@ def test_the_demo_runs_every_step_and_runs_again(tmp_path: Path) -> None:
     assert page.startswith("<!DOCTYPE html>") and page.count("<img ") == 5
     assert (out / "report.md").read_text().startswith("# Model comparison")
     # Again on the same folder: the same logs are skipped, the same model trained, nothing doubled.
-    again = runner.invoke(app, ["demo", "--quick", "--out", str(out)])
+    again = runner.invoke(app, quick)
     assert again.exit_code == 0, again.output
     assert "2 already in the lake" in again.output
-    assert lake.table("picks").num_rows == 300
+    assert lake.table("picks").num_rows == 600
     assert "(already stored)" in again.output  # the same evaluation run, not a second one
 
 
