@@ -2,7 +2,7 @@ r"""Suction physics of the synthetic cell: a pick's outcome from the true geomet
 
 The observation (noisy depth, eroded and merged segments) never enters here: the model reads the true
 height map ``h(u, v)``, the true top-most item per pixel and every item's hidden mass ``m``, centre of mass,
-porosity ``p``, compliance ``c`` and fragility ``f``.
+porosity ``p``, wrap ``w`` (loose film), compliance ``c`` and fragility ``f``.
 
 **Tool plane and stroke.** The gripper descends along the candidate's approach ``a``; its cups lie in the
 tool plane through the pick point, ``h_tool_i = h_0 + (a_x dX_i + a_y dY_i) / a_z``, and cup ``i``'s
@@ -16,7 +16,8 @@ angles. With ``z_j`` the ring heights after removing their best-fit plane (the b
 items); a ring that is not wholly on one item leaks, ``share = exp(-25 (1 - s_item))`` for the share
 ``s_item`` of ring samples on the majority item; a point inside the cup more than 5 mm above the ring
 collides (seal 0); a lip tilted beyond 30 degrees against the approach does not seal.
-``seal_i = fit * share * (1 - p)^2`` (leak flow grows with the open area).
+``seal_i = fit * share * (1 - p)^2 * (1 - 0.7 w)`` (leak flow grows with the open area of a porous
+material; the folds of loose film open channels under the lip).
 The cup's force is ``F_i = F_cup * seal_i * e_i`` with ``e_i ~ LogNormal(0, 0.1)`` (vacuum variation).
 
 **Lift and load.** Item ``j`` under sealed cups gets ``F_j = sum_i F_i``. It is held down by its weight and
@@ -25,7 +26,8 @@ It leaves the tote with probability ``P_j = sigmoid((F_j / L_j - 1) / 0.15)``.
 
 **Torque.** About the force centroid ``c_j`` of the cups on ``j``, the centre of mass at distance ``d``
 (direction ``e``) demands ``tau = m (g + a_t) d``; the cups resist with
-``T = sum_i F_i (r + |(x_i - c_j) . e|)``; ``torque_margin = 1 - tau / T``.
+``T = sum_i F_i (r + (1 - 0.5 c) |(x_i - c_j) . e|)`` (a soft item bends and peels off the outer cups
+instead of carrying the moment across the array); ``torque_margin = 1 - tau / T``.
 
 **Transport.** Carrying with acceleration ``a_t``, the force margin is ``F_T / (m_T (g + a_t)) - 1``.
 The item holds with ``P_hold = sigmoid((q + 0.15) / 0.12)``, ``q = min(force margin, torque margin)``.
@@ -36,14 +38,21 @@ in transport, where 60 % of drops land outside the tote (amnesty).
 under the cups lifting, and ``R = 1 - prod_x (1 - 0.1 w_xT^2)`` an item resting on the target riding along
 (envelopes under an envelope or book also stick, with ``0.2 (0.2 + p_T) w``):
 ``no_pick = (1-A)(1-W)``, ``mispick = (1-A) W``, ``multipick = A W + A (1-W) R``; of the rest
-``B = A (1-W)(1-R)``, drops are ``B (1-P_hold)`` (fragile items break in a drop with share ``f / 3``),
-damage while held is ``B P_hold 0.12 f sigmoid((F_T / (m g) - 35) / 8)`` (over-force crushes or tears),
-and success the remainder. The code is sampled from this distribution, so no model can reach AUC 1.
+``B = A (1-W)(1-R)``, drops are ``B (1-P_hold)`` (fragile items break in a drop with share ``f / 2``),
+damage while held is ``B P_hold 0.25 f^2 mean(seal on T)`` (sealed cups pull thin walls in: blisters
+crack, bags tear), and success the remainder. The code is sampled from this distribution, so no model
+can reach AUC 1.
+
+**What the hidden properties cost.** :func:`benign` makes the target airtight, unwrapped, robust, its
+centre of mass at its footprint centre and no heavier than class and size suggest; the same attempt
+(same cups, same force variation) on it gives ``p_success_benign``. Over many picks,
+``sum(p_success_benign - p_success) / sum(1 - p_success)`` is the share of failures the hidden
+properties cause (a third or more on the bundled cells, see ``tests/sim/test_outcome_ratios.py``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -58,6 +67,10 @@ if TYPE_CHECKING:
     from pickeval.sim.tote import ToteRender
 
 G = 9.81
+WRAP_LEAK = 0.7  # share of a cup's seal lost on wholly loose film: its folds open channels under the lip
+DROP_BREAK = 0.5  # share of drops of a fragility-1 item that break it
+CRUSH = 0.25  # chance that a held fragility-1 item is crushed or torn by fully sealed cups
+PEEL = 0.5  # share of the cup array's lever arm a fully compliant item loses by bending
 RING_ANGLES = 48
 _ANGLES = np.linspace(0, 2 * np.pi, RING_ANGLES, endpoint=False)
 
@@ -101,6 +114,7 @@ class PickPhysics:
     probabilities: dict[Outcome, float]
     contact_lift: dict[int, float]  # uid -> probability that the item leaves the tote
     riders: dict[int, float]  # uid -> probability of riding along on the target
+    variation: tuple[float, ...]  # the force variation of each cup, to replay the attempt
 
     @property
     def p_success(self) -> float:
@@ -129,9 +143,9 @@ def cup_contacts(
     *,
     camera: CameraConfig,
     gripper: GripperConfig,
-    rng: np.random.Generator | None,
+    variation: np.ndarray,
 ) -> list[CupContact]:
-    """Seal and force of every activated cup (deterministic when ``rng`` is None)."""
+    """Seal and force of every activated cup; ``variation`` scales each cup's force (vacuum spread)."""
     pixel_u, pixel_v, approach = pose.pixel_u, pose.pixel_v, pose.approach
     mpp = camera.metres_per_pixel
     h0 = float(sample_nearest(truth.height, np.array([pixel_u]), np.array([pixel_v]))[0])
@@ -184,13 +198,13 @@ def cup_contacts(
                 contact = "tilt"
             else:
                 contact = "sealed"
-                seal = float(fit * np.exp(-25.0 * (1.0 - share)) * (1.0 - item.porosity) ** 2)
-        variation = float(rng.lognormal(0.0, 0.1)) if rng is not None else 1.0
+                material = (1.0 - item.porosity) ** 2 * (1.0 - WRAP_LEAK * item.wrap)
+                seal = float(fit * np.exp(-25.0 * (1.0 - share)) * material)
         out.append(
             CupContact(
                 uid=uid,
                 seal=seal,
-                force=gripper.cup_force_n * seal * variation,
+                force=gripper.cup_force_n * seal * float(variation[i]),
                 position=(float(dx[i]), float(dy[i])),
                 contact=contact,
             )
@@ -213,7 +227,9 @@ def _torque_margin(
     dist = float(np.hypot(*arm))
     direction = arm / dist if dist > 1e-9 else np.array([1.0, 0.0])
     demand = item.mass_kg * (G + accel) * dist
-    capacity = float((forces * (radius + np.abs((pos - centroid) @ direction))).sum())
+    # A soft item bends instead of carrying the moment across the cup array: its outer cups peel.
+    lever = radius + (1.0 - PEEL * item.compliance) * np.abs((pos - centroid) @ direction)
+    capacity = float((forces * lever).sum())
     return 1.0 - demand / max(capacity, 1e-9)
 
 
@@ -226,17 +242,24 @@ def evaluate_pick(
     camera: CameraConfig,
     gripper: GripperConfig,
     rng: np.random.Generator | None,
+    variation: np.ndarray | None = None,
 ) -> PickPhysics:
-    """The physics and the outcome distribution of one pick of item ``target``."""
+    """The physics and the outcome distribution of one pick of item ``target``.
+
+    Each cup's force varies by ``LogNormal(0, 0.1)`` drawn from ``rng`` (none when ``rng`` is None), or
+    by the given ``variation`` (to evaluate a counterfactual of the same attempt)."""
     pixel_u, pixel_v = pose.pixel_u, pose.pixel_v
     mpp = camera.metres_per_pixel
+    if variation is None:
+        n = len(pose.active)
+        variation = rng.lognormal(0.0, 0.1, n) if rng is not None else np.ones(n)
     cups = cup_contacts(
         truth,
         items,
         pose,
         camera=camera,
         gripper=gripper,
-        rng=rng,
+        variation=variation,
     )
     by_item: dict[int, list[CupContact]] = {}
     for c in cups:
@@ -288,12 +311,12 @@ def evaluate_pick(
     probs[Outcome.MULTIPICK] = a * w + a * (1 - w) * p_ride
     alone = a * (1 - w) * (1 - p_ride)
     drop = alone * (1 - p_hold)
-    broken_in_drop = drop * target_item.fragility / 3
+    broken_in_drop = drop * min(DROP_BREAK * target_item.fragility, 1.0)
     drop -= broken_in_drop
     probs[Outcome.DROP_IN_TOTE] = drop * (early + (1 - early) * 0.4)
     probs[Outcome.AMNESTY] = drop * (1 - early) * 0.6
-    overforce = f_target / (target_item.mass_kg * G)
-    crush = 0.12 * target_item.fragility * sigmoid((overforce - 35.0) / 8.0)
+    seal_on_target = float(np.mean([c.seal for c in target_cups])) if target_cups else 0.0
+    crush = CRUSH * target_item.fragility**2 * seal_on_target
     held = alone * p_hold
     probs[Outcome.DAMAGE] = broken_in_drop + held * crush
     probs[Outcome.SUCCESS] = held * (1 - crush)
@@ -309,6 +332,23 @@ def evaluate_pick(
         probabilities=probs,
         contact_lift={uid: p for uid, p in lift.items() if uid != target},
         riders=riders,
+        variation=tuple(float(x) for x in variation),
+    )
+
+
+def benign(item: Item) -> Item:
+    """``item`` as if its hidden properties did no harm: airtight, unwrapped, robust, its centre of mass at
+    its footprint centre, and no heavier than its class and size suggest. Picks of it fail only by
+    geometry (edges, clutter, neighbours); the difference to the item itself is what its hidden
+    properties cost."""
+    nominal = item.nominal_mass_kg if item.nominal_mass_kg > 0 else item.mass_kg
+    return replace(
+        item,
+        porosity=0.0,
+        wrap=0.0,
+        fragility=0.0,
+        com_offset_m=(0.0, 0.0),
+        mass_kg=min(item.mass_kg, nominal),
     )
 
 
