@@ -2,7 +2,7 @@
 #   make demo   builds .venv and runs the main job on the embedded synthetic cell
 #   make test   builds .venv and runs the test suite
 PYTHON ?= python3
-EXTRAS ?= dev
+EXTRAS ?= dev,deep
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-$(EXTRAS)

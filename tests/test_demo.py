@@ -31,14 +31,16 @@ def test_the_demo_runs_every_step_and_runs_again(tmp_path: Path) -> None:
     assert lake.table("picks").num_rows == 500
     assert lake.table("predictions", schema=RESULT_TABLES["predictions"]).num_rows > 0
     # one AUC line per model, the baseline first
-    names = re.findall(r"^(picker|shallow|oracle)\s+0\.\d{3}", result.output, flags=re.M)
-    assert names == ["picker", "shallow", "oracle"]
+    names = re.findall(r"^(picker|shallow|deep-tiny|oracle)\s+0\.\d{3}", result.output, flags=re.M)
+    assert names == ["picker", "shallow", "deep-tiny", "oracle"]
+    assert "6/8 trained the deep model into" in result.output
     assert "failures among accepted picks at 80% acceptance, shallow vs picker" in result.output
     # the report: its path and headline numbers printed, the page and its Markdown written
     assert f"8/8 report: {(out / 'report.html').resolve()}" in result.output
-    assert re.search(
-        r"^  shallow: AUC 0\.\d{3} \(95% .*ΔAUC [-+]0\.\d{3} vs picker", result.output, flags=re.M
-    )
+    for model in ("shallow", "deep-tiny"):
+        assert re.search(
+            rf"^  {model}: AUC 0\.\d{{3}} \(95% .*ΔAUC [-+]0\.\d{{3}} vs picker", result.output, flags=re.M
+        )
     page = (out / "report.html").read_text()
     assert page.startswith("<!DOCTYPE html>") and page.count("<img ") == 5
     assert (out / "report.md").read_text().startswith("# Model comparison")

@@ -73,7 +73,7 @@ def train_deep_command(
         typer.echo(
             f"validation: AUC {meta.validation['auc']:.3f}, log loss {meta.validation['log_loss']:.3f} "
             f"on {int(meta.validation['n'])} picks (best epoch {meta.extra['best_epoch'] + 1}, "
-            f"{meta.extra['steps']} steps on {meta.extra['device']})"
+            f"{meta.extra['steps']} steps on {meta.run.get('device', '?')})"
         )
     else:
         typer.echo(

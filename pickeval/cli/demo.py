@@ -18,6 +18,7 @@ if TYPE_CHECKING:
     from pickeval.lake import Lake
 
 STEPS = 8
+DEMO_CROP_SIZE = 96  # px: the crops the demo computes, and those its deep model finetunes on
 
 
 @dataclass(frozen=True)
@@ -40,10 +41,12 @@ QUICK = DemoPlan(scenes=250, min_scenes=150, block_minutes=3.0, replicates=200, 
 
 @dataclass(frozen=True)
 class DemoModel:
-    """A model the demo trains: ``train(lake, split, out, plan)`` writes a checkpoint folder ``out``."""
+    """A model the demo trains: ``train(lake, split, out, plan)`` writes a checkpoint folder ``out``;
+    ``missing()`` names what to install when the model's optional dependencies are absent."""
 
     name: str
     train: Callable[[Lake, str, Path, DemoPlan], None]
+    missing: Callable[[], str] = lambda: ""
 
 
 def _train_shallow(lake: Lake, split: str, out: Path, plan: DemoPlan) -> None:
@@ -56,7 +59,33 @@ def _train_shallow(lake: Lake, split: str, out: Path, plan: DemoPlan) -> None:
     train_shallow(lake, split=split, out=out, config=config)
 
 
-DEMO_MODELS: tuple[DemoModel, ...] = (DemoModel("shallow", _train_shallow),)
+def _train_deep(lake: Lake, split: str, out: Path, plan: DemoPlan) -> None:
+    from pickeval.console import RichProgress
+    from pickeval.models.deep import load_deep_config, train_deep
+
+    # cpu-small pretrains in-domain on the split's training scenes, then finetunes on the 96 px crops
+    # the demo computed; tiny is the same path in seconds (it learns little), resizing those crops.
+    config = load_deep_config(
+        "tiny" if plan.quick else "cpu-small",
+        overrides={"finetune.crop_size": DEMO_CROP_SIZE},
+        overrides_origin="pickeval demo",
+    )
+    with RichProgress(transient=True) as progress:
+        train_deep(lake, split=split, out=out, config=config, progress=progress)
+
+
+def _deep_missing() -> str:
+    import importlib.util
+
+    if importlib.util.find_spec("torch") is None or importlib.util.find_spec("safetensors") is None:
+        return "torch and safetensors: pip install 'pickeval[deep]'"
+    return ""
+
+
+DEMO_MODELS: tuple[DemoModel, ...] = (
+    DemoModel("shallow", _train_shallow),
+    DemoModel("deep", _train_deep, _deep_missing),
+)
 """The trained models of the demo, in report order; every checkpoint they write goes to evaluation
 and report (a further model kind is one more entry)."""
 
@@ -128,7 +157,7 @@ def demo(
     lake = Lake(lake_dir)
     _step(3, f"features of {lake_dir}")
     with RichProgress(console, transient=True) as progress:
-        features = run_features(lake, FeatureConfig(crop_size=96, workers=2), progress=progress)
+        features = run_features(lake, FeatureConfig(crop_size=DEMO_CROP_SIZE, workers=2), progress=progress)
     for line in features.lines():
         typer.echo(line)
     _step(4, "failure rate by class: pickeval sql --lake LAKE 'SELECT * FROM failure_rate_by_class()'")
@@ -149,14 +178,19 @@ def demo(
     )
     _step(5, "; ".join(split.lines()))
     checkpoints: list[Path] = []
+    trained: list[str] = []
     for model in DEMO_MODELS:
+        if missing := model.missing():
+            typer.echo(f"6/{STEPS} skipped the {model.name} model: it needs {missing}")
+            continue
         folder = out / "models" / model.name
         if folder.exists():
             shutil.rmtree(folder)  # the demo owns its folder: a rerun trains the same model again
         model.train(lake, split_name, folder, plan)
         checkpoints.append(folder)
+        trained.append(model.name)
         typer.echo(f"6/{STEPS} trained the {model.name} model into {folder}")
-    names = ", ".join(m.name for m in DEMO_MODELS)
+    names = ", ".join(trained)
     _step(7, f"test picks of {split_name}: engineered picker (baseline), {names}, ceiling")
     options = EvaluationOptions(n_replicates=plan.replicates)
     run = evaluate_models(

@@ -46,6 +46,9 @@ class CheckpointMeta:
     extra: dict[str, Any] = field(default_factory=dict)  # kind-specific facts (best iteration, ...)
     pickeval_version: str = __version__
     content_hash: str = ""
+    # Facts about the run that trained it (seconds, throughput, device): stored, but not part of the
+    # content hash, so the same model trained twice keeps its id (and its stored evaluations).
+    run: dict[str, Any] = field(default_factory=dict)
 
     @property
     def training_fingerprint(self) -> str:
@@ -90,7 +93,8 @@ def write_checkpoint(out: Path, meta: CheckpointMeta, weight_files: list[str]) -
     files = {name: _sha256(out / name) for name in weight_files}
     stamped = CheckpointMeta(**{**meta.__dict__, "files": files, "content_hash": ""})
     final = CheckpointMeta(**{**stamped.__dict__, "content_hash": stamped.computed_hash()})
-    text = json.dumps({**final.body(), "content_hash": final.content_hash}, indent=2, allow_nan=False)
+    stored = {**final.body(), "run": final.run, "content_hash": final.content_hash}
+    text = json.dumps(stored, indent=2, allow_nan=False)
     tmp = out / f".{METADATA_FILE}.tmp"
     try:
         tmp.write_text(text + "\n")
@@ -147,6 +151,7 @@ def read_checkpoint(path: Path | str) -> CheckpointMeta:
         extra=_field(data, "extra", dict, meta_path),
         pickeval_version=_field(data, "pickeval_version", str, meta_path),
         content_hash=_field(data, "content_hash", str, meta_path),
+        run=run if isinstance(run := data.get("run"), dict) else {},
     )
     for name, expected in meta.files.items():
         weight = folder / name

@@ -14,7 +14,7 @@ from pickeval.errors import ModelError
 from pickeval.features.registry import FEATURE_SET_VERSION
 from pickeval.lake import Lake
 from pickeval.models import ShallowModel, read_checkpoint
-from pickeval.models.checkpoint import METADATA_FILE, CheckpointMeta
+from pickeval.models.checkpoint import METADATA_FILE, CheckpointMeta, write_checkpoint
 from pickeval.models.shallow import ShallowConfig
 
 if TYPE_CHECKING:
@@ -118,3 +118,28 @@ def test_nothing_is_unpickled(
 def test_a_folder_without_metadata_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ModelError, match=r"no pickeval-model\.json"):
         ShallowModel.load(tmp_path)
+
+
+def test_facts_of_the_training_run_are_stored_but_do_not_change_the_model_id(tmp_path: Path) -> None:
+    def written(folder: Path, seconds: float) -> CheckpointMeta:
+        folder.mkdir()
+        (folder / "weights.bin").write_bytes(b"the same weights")
+        meta = CheckpointMeta(
+            kind="shallow",
+            name="m",
+            config_toml="",
+            feature_set_version=FEATURE_SET_VERSION,
+            crop_set_version=None,
+            split="s",
+            training_sources=("a",),
+            validation={"auc": 0.5},
+            run={"train_seconds": seconds, "device": "cpu"},
+        )
+        return write_checkpoint(folder, meta, ["weights.bin"])
+
+    first, second = written(tmp_path / "one", 12.5), written(tmp_path / "two", 99.0)
+    assert first.content_hash == second.content_hash
+    assert read_checkpoint(tmp_path / "two").run == {"train_seconds": 99.0, "device": "cpu"}
+    assert "run" in json.loads((tmp_path / "one" / METADATA_FILE).read_text())
+    changed = CheckpointMeta(**{**first.__dict__, "extra": {"changed": True}})
+    assert changed.computed_hash() != first.content_hash  # what defines the model does change the id

@@ -266,7 +266,7 @@ def run_plan(
     metas = {name: read_checkpoint(path) for name, path in checkpoints.items()}
     model_ids = {name: meta.content_hash for name, meta in metas.items()}
     # The finetuning's own time, recorded in its checkpoint (so a reused variant keeps it).
-    seconds = {name: float(meta.extra.get("train_seconds", float("nan"))) for name, meta in metas.items()}
+    seconds = {name: float(meta.run.get("train_seconds", float("nan"))) for name, meta in metas.items()}
     table_path = folder / "ablations.md"
     result = AblationResult(plan, run, checkpoints, model_ids, table_path, seconds)
     table_path.write_text(result.markdown())

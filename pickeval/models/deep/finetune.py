@@ -350,6 +350,8 @@ def finetune(
             "best_epoch": counters["best_epoch"],
             "steps": counters["step"],
             "history": counters["history"],
+        },
+        run={
             "device": device.type,
             "train_samples_per_s": round(timer.samples_per_s, 2),
             "train_seconds": round(time.monotonic() - started, 1),  # of the run that finished it

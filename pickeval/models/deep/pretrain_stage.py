@@ -174,9 +174,8 @@ def pretrain(
             "image_size": settings.image_size,
             "steps": counters["step"],
             "scenes": len(scenes),
-            "device": device.type,
-            "train_samples_per_s": round(timer.samples_per_s, 2),
         },
+        run={"device": device.type, "train_samples_per_s": round(timer.samples_per_s, 2)},
     )
     written = write_checkpoint(out, meta, [ENCODER_FILE])
     resume.remove()
