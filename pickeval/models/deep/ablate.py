@@ -35,6 +35,7 @@ import json
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -98,8 +99,12 @@ def _text(data: Mapping[str, Any], key: str, where: str, default: str | None = N
 
 
 def load_plan(path: Path | str) -> AblationPlan:
-    """Read and check a plan: every variant's config is built (so a bad override fails here)."""
+    """Read and check a plan (a TOML file, or a shipped one by name: ``ablations-cpu.toml``); every
+    variant's config is built, so a bad override fails here."""
     source = Path(path)
+    shipped = Path(str(resources.files("pickeval.models.deep") / "configs" / source.name))
+    if not source.is_file() and source.name == str(path) and shipped.is_file():
+        source = shipped
     data = read_toml(source)
     where = str(source)
     unknown = sorted(set(data) - PLAN_KEYS)

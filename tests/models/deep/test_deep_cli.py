@@ -11,7 +11,7 @@ pytest.importorskip("torch")
 from typer.testing import CliRunner
 
 from pickeval.cli import app
-from pickeval.errors import ModelError
+from pickeval.errors import ConfigError, ModelError
 from pickeval.lake import Lake
 from pickeval.lake.results import read_result
 from pickeval.models.checkpoint import read_checkpoint
@@ -113,3 +113,10 @@ def test_the_shipped_cpu_plan_loads() -> None:
     names = [v.name for v in plan.variants]
     assert plan.default == "default" and len(names) >= 15
     assert {"no pretraining", "frozen encoder", "stacked channels", "global view"} <= set(names)
+
+
+def test_the_shipped_plan_loads_by_its_name(tmp_path: Path) -> None:
+    plan = load_plan("ablations-cpu.toml")
+    assert len(plan.variants) == 20
+    with pytest.raises(ConfigError):
+        load_plan(tmp_path / "ablations-cpu.toml")  # a path is a path: missing, not the shipped one
