@@ -106,8 +106,8 @@ def _replicate_aucs(
     n_threads: int | None,
 ) -> NDArray[np.float64]:
     """AUC of each score in each replicate, shape (len(ranked), n_replicates); NaN where a class is absent."""
-    successes_per_group = np.bincount(codes[y], minlength=n_groups).astype(np.float64)
-    failures_per_group = np.bincount(codes[~y], minlength=n_groups).astype(np.float64)
+    successes_per_group = np.bincount(codes[y], minlength=n_groups).astype(np.int64)
+    failures_per_group = np.bincount(codes[~y], minlength=n_groups).astype(np.int64)
     out = np.empty((len(ranked), n_replicates))
     blocks = list(iter_blocks(seed, n_groups, n_replicates))
 
@@ -118,9 +118,13 @@ def _replicate_aucs(
         biggest = int(counts.max())
         if biggest * biggest * y.size > _INT32_MAX:
             counts = counts.astype(np.int64)
-        weights = counts.astype(np.float64)
+        # Integer products, not float BLAS: BLAS threads would spin on the cores the replicate
+        # threads need (on two cores they took half the CPU time and all of the threads' gain).
+        weights = counts.astype(np.int64)
         with np.errstate(invalid="ignore", divide="ignore"):
-            pairs = (weights @ successes_per_group) * (weights @ failures_per_group)
+            pairs = (weights @ successes_per_group).astype(np.float64) * (
+                weights @ failures_per_group
+            ).astype(np.float64)
             for k, score in enumerate(ranked):
                 out[k, first : first + rows] = score.numerators(counts) / pairs
 
