@@ -79,7 +79,8 @@ class CheckpointMeta:
         return hashlib.sha256(canonical.encode()).hexdigest()
 
 
-def _sha256(path: Path) -> str:
+def file_sha256(path: Path) -> str:
+    """The sha256 of a file, read in 1 MiB pieces (weight files may be large)."""
     digest = hashlib.sha256()
     with path.open("rb") as handle:
         while chunk := handle.read(1 << 20):
@@ -90,7 +91,7 @@ def _sha256(path: Path) -> str:
 def write_checkpoint(out: Path, meta: CheckpointMeta, weight_files: list[str]) -> CheckpointMeta:
     """Hash the weight files already written in ``out`` and write ``pickeval-model.json`` last, so a
     directory without it is an unfinished checkpoint. Returns the metadata with its hashes."""
-    files = {name: _sha256(out / name) for name in weight_files}
+    files = {name: file_sha256(out / name) for name in weight_files}
     stamped = CheckpointMeta(**{**meta.__dict__, "files": files, "content_hash": ""})
     final = CheckpointMeta(**{**stamped.__dict__, "content_hash": stamped.computed_hash()})
     stored = {**final.body(), "run": final.run, "content_hash": final.content_hash}
@@ -158,7 +159,7 @@ def read_checkpoint(path: Path | str) -> CheckpointMeta:
         if Path(name).name != name or not weight.is_file():
             msg = f"{weight}: weight file missing; the checkpoint is incomplete, retrain it"
             raise ModelError(msg)
-        if _sha256(weight) != expected:
+        if file_sha256(weight) != expected:
             msg = (
                 f"{weight}: its sha256 differs from the one in {METADATA_FILE}; the weights were changed "
                 "after training. Refusing the checkpoint: retrain it or restore the original files"

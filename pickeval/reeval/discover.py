@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING
 
-from pickeval.models.checkpoint import METADATA_FILE
+from pickeval.models.checkpoint import METADATA_FILE, file_sha256
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -30,14 +30,6 @@ class FoundCheckpoint:
     error: str = ""  # why the folder could not be read ('' when it could)
 
 
-def _file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as handle:
-        while chunk := handle.read(1 << 20):
-            digest.update(chunk)
-    return digest.hexdigest()
-
-
 def folder_digest(folder: Path) -> str:
     """sha256 over (relative path, sha256) of every file under ``folder``, hidden files aside
     (a writer's temporary files); `OSError` when a file cannot be read."""
@@ -46,7 +38,7 @@ def folder_digest(folder: Path) -> str:
         relative = path.relative_to(folder)
         if any(part.startswith(".") for part in relative.parts) or not path.is_file():
             continue
-        entries.append([relative.as_posix(), _file_sha256(path)])
+        entries.append([relative.as_posix(), file_sha256(path)])
     return hashlib.sha256(json.dumps(entries, separators=(",", ":")).encode()).hexdigest()
 
 

@@ -30,7 +30,7 @@ from pickeval.errors import ConfigError, ModelError
 from pickeval.evaluate import brier_score_loss, log_loss, roc_auc_score
 from pickeval.features.crops import CROP_SET_VERSION
 from pickeval.features.registry import FEATURE_SET_VERSION
-from pickeval.models.checkpoint import CheckpointMeta, read_checkpoint
+from pickeval.models.checkpoint import CheckpointMeta, file_sha256, read_checkpoint
 from pickeval.models.contract import labels_of
 from pickeval.models.deep.data import CropSelection, PickStream, loader, usable_picks
 from pickeval.models.deep.inputs import pick_feature_names, pick_features
@@ -68,14 +68,6 @@ ENCODER_FILE = "encoder.safetensors"
 
 class TrainingStopped(Exception):
     """Raised when a run stops on request (``stop_after_steps``) with its state saved for resuming."""
-
-
-def _file_digest(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as handle:
-        while chunk := handle.read(1 << 20):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def initial_net(
@@ -127,7 +119,7 @@ def initial_net(
         label = f"in-domain pretraining {meta.content_hash[:12]}"
     else:
         assert init is not None
-        state, label = {}, f"--init {init.name} (sha256 {_file_digest(init)[:12]})"
+        state, label = {}, f"--init {init.name} (sha256 {file_sha256(init)[:12]})"
     if isinstance(net.encoder, StackedViT):
         fresh = net.encoder.load_multivit(state if state else _read_init(init))
         absent = [m for m in fresh if m != "pick_location"]
