@@ -110,7 +110,8 @@ def _intrinsics(row: dict[str, object]) -> Intrinsics | None:
     return Intrinsics(fx, fy, cx, cy, int(width or 0), int(height or 0))  # type: ignore[call-overload]
 
 
-def _segments(table: pa.Table) -> dict[str, tuple[dict[int, int], dict[int, float]]]:
+def segments_by_scene(table: pa.Table) -> dict[str, tuple[dict[int, int], dict[int, float]]]:
+    """Per scene, each instance's semantic class and confidence, from rows of ``SEGMENT_COLUMNS``."""
     out: dict[str, tuple[dict[int, int], dict[int, float]]] = {}
     data = table.to_pydict()
     for scene_id, instance_id, cls, conf in zip(*(data[c] for c in SEGMENT_COLUMNS), strict=True):
@@ -158,7 +159,7 @@ class _SceneReader:
             src = _SceneSources()
             for row in lake.table("scenes", columns=SCENE_COLUMNS, partitions=only).to_pylist():
                 src.intrinsics.setdefault(row["scene_id"], _intrinsics(row))
-            src.segments = _segments(lake.table("segments", columns=SEGMENT_COLUMNS, partitions=only))
+            src.segments = segments_by_scene(lake.table("segments", columns=SEGMENT_COLUMNS, partitions=only))
             src.images = index_images(lake.files("scene_images", partitions=only))
             self.cache[part] = src
         return self.cache[part]

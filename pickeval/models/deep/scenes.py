@@ -33,7 +33,7 @@ from torch.utils.data import IterableDataset, get_worker_info
 
 from pickeval.config import Range, check_fields
 from pickeval.errors import ConfigError, LakeError
-from pickeval.features.pipeline import SEGMENT_COLUMNS, _segments
+from pickeval.features.pipeline import SEGMENT_COLUMNS, segments_by_scene
 from pickeval.features.scene import SceneObservation
 from pickeval.lake.images import ImageLocation, index_images, iter_blobs
 from pickeval.lake.store import Lake
@@ -208,7 +208,7 @@ class ScenePretrainData(IterableDataset[dict[str, torch.Tensor]]):
                     if len(segments) >= _SEGMENT_CACHE:
                         segments.pop(next(iter(segments)))
                     table = lake.table("segments", columns=SEGMENT_COLUMNS, partitions={group.partition})
-                    segments[group.partition] = _segments(table)
+                    segments[group.partition] = segments_by_scene(table)
                 yield from self._samples(group, segments[group.partition], rng)
             epoch += 1
 
