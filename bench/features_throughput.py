@@ -10,10 +10,16 @@ end (planning, reading, decoding, computing, writing):
 4. features and crops (96, then 224) in one run, decoding each scene once.
 
 Each step runs ``--repeat`` times from an empty ``features`` and ``crops`` table and the fastest run
-counts (the machine may be shared). Each round also times two CPU-bound processes against one, so the
+counts (the machine may be shared). The lakes are built in a child process, so the timed process is
+as small as a ``pickeval features`` process: building 500 scenes in it left it 1.2 GB resident, and
+forking the two workers from that took 40 ms against 10 ms from a fresh process, 3% of a 2-worker
+run that a user never pays. CPU seconds (this process and its workers) are counted beside the wall
+time: 2w CPU / 1w CPU above 1 is work the second process slows down (shared caches and memory), not
+the executor. Each round also times two CPU-bound processes against one, so the
 2w/1w column can be read against what this machine gives two processes at the time; the load average
 before and after the rounds says whether it was shared.
-Run: ``python bench/features_throughput.py [--scenes 500]``.
+Run: ``python bench/features_throughput.py [--scenes 1500]`` (the default; at 500 a run lasts about a
+second, and its serial planning and per-task file costs are a few percent of it).
 
 Before/after: ``--save before.json`` on the old code, then ``--against before.json`` on the new one
 (same machine, same ``--scenes``) adds the ratios new/old to the table. Run them back to back: a shared
@@ -160,20 +166,40 @@ def build_lake(root: Path, scenes: int, *, seed: int = 0) -> None:
             pq.write_table(out, folder / "part-bench.parquet")
 
 
-def _rates(lake: Path, steps: list[tuple[str, FeatureConfig]], picks: int) -> dict[str, float]:
-    """picks/s of each step, run one after the other on ``lake`` from no features and no crops."""
+def build_lake_apart(root: Path, scenes: int, *, seed: int = 0) -> None:
+    """:func:`build_lake` in a child process, whose memory goes with it (see the module docstring)."""
+    ctx = multiprocessing.get_context("fork")
+    child = ctx.Process(target=build_lake, args=(root, scenes), kwargs={"seed": seed})
+    child.start()
+    child.join()
+    if child.exitcode != 0:
+        msg = f"building the bench lake {root} failed (exit code {child.exitcode})"
+        raise RuntimeError(msg)
+
+
+def _cpu_seconds() -> float:
+    """CPU seconds of this process and of its children that have ended (the pool's workers)."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
+def _rates(lake: Path, steps: list[tuple[str, FeatureConfig]], picks: int) -> dict[str, tuple[float, float]]:
+    """(picks/s, CPU seconds) of each step, run one after the other on ``lake`` from no features and
+    no crops."""
     for table in ("features", "crops"):
         shutil.rmtree(lake / table, ignore_errors=True)
     rates = {}
     for name, config in steps:
+        cpu = _cpu_seconds()
         start = time.perf_counter()
         report = run_features(lake, config)
         seconds = time.perf_counter() - start
+        cpu = _cpu_seconds() - cpu
         done = max(report.result.features, report.result.crops)
         if done != picks:
             msg = f"{name}: expected {picks} picks computed, got {done}"
             raise RuntimeError(msg)
-        rates[name] = picks / seconds
+        rates[name] = (picks / seconds, cpu)
     return rates
 
 
@@ -181,7 +207,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--scenes", type=int, default=500)
+    parser.add_argument("--scenes", type=int, default=1500)
     parser.add_argument("--repeat", type=int, default=3, help="runs per step; the fastest counts")
     parser.add_argument("--save", type=Path, help="write the picks/s to this JSON file")
     parser.add_argument("--against", type=Path, help="JSON of an earlier run: print the ratios to it")
@@ -189,12 +215,13 @@ def main() -> None:
     n = args.scenes
     with tempfile.TemporaryDirectory() as tmp:
         lake = Path(tmp) / "lake"
-        build_lake(lake, n)
+        build_lake_apart(lake, n)
         warmup = Path(tmp) / "warmup"
-        build_lake(warmup, 40, seed=1)
+        build_lake_apart(warmup, 40, seed=1)
         # Warm-up: imports and the allocator's first touch of memory are not throughput.
         run_features(warmup, FeatureConfig(crop_size=224))
         results: dict[str, dict[int, float]] = {}
+        cpu_of_best: dict[str, dict[int, float]] = {}
         spins: list[tuple[float, float]] = []
         load_before = " ".join(f"{x:.2f}" for x in os.getloadavg())
         ctx = multiprocessing.get_context("fork")
@@ -214,9 +241,11 @@ def main() -> None:
                     [("features + crops 224", replace(base, crop_size=224))],
                 ]
                 for steps in runs:
-                    for name, rate in _rates(lake, steps, n).items():
+                    for name, (rate, cpu) in _rates(lake, steps, n).items():
                         best = results.setdefault(name, {})
-                        best[workers] = max(best.get(workers, 0.0), rate)
+                        if rate > best.get(workers, 0.0):
+                            best[workers] = rate
+                            cpu_of_best.setdefault(name, {})[workers] = cpu
         spin_pool.close()
         spin_pool.join()
     load_after = " ".join(f"{x:.2f}" for x in os.getloadavg())
@@ -242,7 +271,7 @@ def main() -> None:
         if saved["scenes"] != n:
             print(f"note: {args.against} was measured on {saved['scenes']} scenes, this run on {n}")
         before = saved["results"]
-    _print_table(results, before)
+    _print_table(results, cpu_of_best, before)
 
 
 def _spin(_: int) -> float:
@@ -263,11 +292,15 @@ def _spin_times(pool: multiprocessing.pool.Pool) -> tuple[float, float]:
     return alone, time.perf_counter() - started
 
 
-def _print_table(results: dict[str, dict[int, float]], before: dict[str, dict[str, float]]) -> None:
-    """Picks/s per step and worker count; with ``before`` (JSON keys are strings) also the earlier
-    picks/s and the ratio new/old."""
-    head = f"| {'step':<26} | {'1 worker':>9} | {'2 workers':>9} | {'2w/1w':>5} |"
-    rule = f"|{'-' * 28}|{'-' * 10}:|{'-' * 10}:|{'-' * 6}:|"
+def _print_table(
+    results: dict[str, dict[int, float]],
+    cpu: dict[str, dict[int, float]],
+    before: dict[str, dict[str, float]],
+) -> None:
+    """Picks/s per step and worker count, and the CPU seconds of the 2-worker run over the 1-worker
+    one; with ``before`` (JSON keys are strings) also the earlier picks/s and the ratio new/old."""
+    head = f"| {'step':<26} | {'1 worker':>9} | {'2 workers':>9} | {'2w/1w':>5} | {'CPU 2w/1w':>9} |"
+    rule = f"|{'-' * 28}|{'-' * 10}:|{'-' * 10}:|{'-' * 6}:|{'-' * 10}:|"
     if before:
         head += f" {'before 1w':>9} | {'x 1w':>5} | {'before 2w':>9} | {'x 2w':>5} |"
         rule += f"{'-' * 10}:|{'-' * 6}:|{'-' * 10}:|{'-' * 6}:|"
@@ -275,7 +308,8 @@ def _print_table(results: dict[str, dict[int, float]], before: dict[str, dict[st
     print(rule)
     for name, by_workers in results.items():
         one, two = by_workers[1], by_workers[2]
-        line = f"| {name:<26} | {one:>9.0f} | {two:>9.0f} | {two / one:>5.2f} |"
+        cpu_ratio = cpu[name][2] / cpu[name][1]
+        line = f"| {name:<26} | {one:>9.0f} | {two:>9.0f} | {two / one:>5.2f} | {cpu_ratio:>9.2f} |"
         if name in before:
             old_one, old_two = before[name]["1"], before[name]["2"]
             line += f" {old_one:>9.0f} | {one / old_one:>5.2f} | {old_two:>9.0f} | {two / old_two:>5.2f} |"

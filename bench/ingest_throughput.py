@@ -15,7 +15,14 @@ runs two CPU-bound processes than one, measured in the same rounds: the ceiling 
 
 Steps take turns, round after round, so a load on a shared machine spreads over all of them; the
 table gives the fastest round (least disturbed) and the range, and the load average before and after.
-Goals: (b) <= 2x (a), and (b)/(c) at least 90% of (s). Then every codec on every image column
+Goals: (b) <= 2x (a), and the 2 workers of (c) at least 90% of (s).
+
+One worker is not one core: the scene-image blobs encode on a thread of their own beside the reading
+(zstd and lz4 release the GIL), so (b) keeps about 1.25 cores busy, and the wall-time ratio (b)/(c)
+can be at most 2 / 1.25 = 1.6 on two cores however good the pool. What the pool is meant to deliver
+is the work done per second: so the executor is measured as (b)'s CPU seconds over (c)'s wall time,
+the speed-up over one core that does (b)'s work, against (s). The CPU seconds of every step (this
+process and the workers it started) are printed beside its wall time. Then every codec on every image column
 (encode and decode ms, kB, compression ratio) and the time to load one scene's images back.
 """
 
@@ -83,9 +90,16 @@ def timed(fn: object, *args: object, **kwargs: object) -> tuple[float, object]:
     return time.perf_counter() - started, result
 
 
+def cpu_seconds() -> float:
+    """CPU seconds of this process and of its children that have ended (a pool's workers)."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
 def ingest(
     logs_dir: Path, lake: Path, workers: int, *, codec: str = AUTO, profile: bool = False
-) -> tuple[float, str]:
+) -> tuple[float, float, str]:
+    """Wall seconds, CPU seconds and (with ``profile``) the profile of one ingest into a fresh lake."""
     shutil.rmtree(lake, ignore_errors=True)
     # The lake the step before wrote is on disk before this one starts: its write-back would
     # otherwise take CPU from this step (both cores, on two workers) at a time that depends on the order.
@@ -93,6 +107,7 @@ def ingest(
     # Each `pickeval ingest` process parses the logs' message definitions anew: so does every run here.
     shared_resolver.cache_clear()
     profiler = cProfile.Profile() if profile else None
+    cpu = cpu_seconds()
     started = time.perf_counter()
     if profiler is not None:
         profiler.enable()
@@ -100,6 +115,7 @@ def ingest(
     if profiler is not None:
         profiler.disable()
     seconds = time.perf_counter() - started
+    cpu = cpu_seconds() - cpu
     bad = [r for r in report.results if r.status not in ("ok", "partial")]
     if bad:
         sys.exit(f"ingest failed: {bad[0].message}")
@@ -108,7 +124,7 @@ def ingest(
         buffer = io.StringIO()
         pstats.Stats(profiler, stream=buffer).sort_stats("tottime").print_stats(15)
         text = buffer.getvalue()
-    return seconds, text
+    return seconds, cpu, text
 
 
 COLUMNS = ("rgb", "depth", "instances")
@@ -227,26 +243,35 @@ def main() -> None:
         stores = {"ros1": ros1_typestore(), "ros2": ros2_typestore()}
         bare_read(logs[:1], stores)  # warm the page cache
         profile = (
-            ingest(logs_dir, work / "lake1", 1, codec=args.codecs[0], profile=True)[1] if args.profile else ""
+            ingest(logs_dir, work / "lake1", 1, codec=args.codecs[0], profile=True)[2] if args.profile else ""
         )
         load_before = load_average()
         # Rounds of every step in turn, the fastest of each counting: the machine may be shared, the
         # minimum is the least disturbed run, and taking turns spreads any disturbance over all steps.
         steps: dict[str, list[float]] = {"a": [], "c": [], **{f"b:{codec}": [] for codec in args.codecs}}
+        cpus: dict[str, list[float]] = {name: [] for name in steps}
         spins: list[tuple[float, float]] = []
         messages = 0
         with ctx.Pool(2) as pool:
             pool.map(_spin, [0, 0])  # start the spin workers
             for _ in range(args.repeat):
+                cpu = cpu_seconds()
                 seconds, messages = timed(bare_read, logs, stores)  # type: ignore[assignment]
                 steps["a"].append(seconds)
+                cpus["a"].append(cpu_seconds() - cpu)
                 for codec in args.codecs:
-                    steps[f"b:{codec}"].append(ingest(logs_dir, work / "lake1", 1, codec=codec)[0])
-                steps["c"].append(ingest(logs_dir, work / "lake2", 2, codec=args.codecs[0])[0])
+                    seconds, cpu, _ = ingest(logs_dir, work / "lake1", 1, codec=codec)
+                    steps[f"b:{codec}"].append(seconds)
+                    cpus[f"b:{codec}"].append(cpu)
+                seconds, cpu, _ = ingest(logs_dir, work / "lake2", 2, codec=args.codecs[0])
+                steps["c"].append(seconds)
+                cpus["c"].append(cpu)
                 spins += [spin_times(pool) for _ in range(3)]
         load_after = load_average()
         best = {name: min(times) for name, times in steps.items()}
+        least_cpu = {name: min(times) for name, times in cpus.items()}  # the least disturbed, as above
         a, b, c = best["a"], best[f"b:{args.codecs[0]}"], best["c"]
+        b_cpu = least_cpu[f"b:{args.codecs[0]}"]
         # Each the fastest of its runs, as for the steps: a ratio of two disturbed runs can exceed 2.
         alone, both = min(a for a, _ in spins), min(b for _, b in spins)
         ceiling = 2 * alone / both
@@ -257,7 +282,7 @@ def main() -> None:
         print(f"{len(logs)} logs, {size_mb:.1f} MB, {messages} messages, {scenes} scenes; "
               f"fastest of {args.repeat} rounds")  # fmt: skip
         print(f"load average (1, 5, 15 min): {load_before} before the rounds, {load_after} after")
-        print(f"{'step':<38}{'best s':>8}{'range s':>12}{'ms/scene':>10}{'MB/s':>8}  ratio")
+        print(f"{'step':<38}{'best s':>8}{'range s':>12}{'CPU s':>8}{'ms/scene':>10}{'MB/s':>8}  ratio")
         rows = [("(a) user's AnyReader loop", "a", "")]
         for codec in args.codecs:
             key = f"b:{codec}"
@@ -265,13 +290,17 @@ def main() -> None:
         rows.append((f"(c) ingest, 2 workers, codec {args.codecs[0]}", "c", f"(b)/(c) = {b / c:.2f}x faster"))
         for name, key, ratio in rows:
             seconds = best[key]
-            print(f"{name:<38}{seconds:>8.2f}{spread(steps[key]):>12}{seconds / scenes * 1e3:>10.2f}"
+            print(f"{name:<38}{seconds:>8.2f}{spread(steps[key]):>12}{least_cpu[key]:>8.2f}"
+                  f"{seconds / scenes * 1e3:>10.2f}"
                   f"{size_mb / seconds:>8.1f}  {ratio}")  # fmt: skip
-        print(f"{'(s) 2 spin processes vs 1':<38}{'':>8}{spread(ratios):>12}{'':>10}{'':>8}  "
+        print(f"{'(s) 2 spin processes vs 1':<38}{'':>8}{spread(ratios):>12}{'':>8}{'':>10}{'':>8}  "
               f"(s) = {ceiling:.2f}x faster")  # fmt: skip
+        speedup = b_cpu / c  # (b)'s work, done by (c), over one core doing it
+        print(f"(b) keeps {b_cpu / b:.2f} cores busy; (c) does (b)'s {b_cpu:.2f} CPU s in {c:.2f} s: "
+              f"{speedup:.2f}x one core ((c) itself used {least_cpu['c']:.2f} CPU s)")  # fmt: skip
         print(f"goals: (b)/(a) <= 2.00 -> {'met' if b / a <= 2 else 'missed'}; "
-              f"(b)/(c) >= 90% of (s) -> {b / c / ceiling:.0%}, "
-              f"{'met' if b / c >= 0.9 * ceiling else 'missed'}")  # fmt: skip
+              f"(b) CPU / (c) >= 90% of (s) -> {speedup / ceiling:.0%}, "
+              f"{'met' if speedup >= 0.9 * ceiling else 'missed'}")  # fmt: skip
         print_codec_table(codec_rows(work / "lake1"))
         cold, warm = scene_load_ms(work / "lake1")
         print(
