@@ -12,6 +12,8 @@ it prints on the same test picks, with scene-bootstrap 95 % intervals:
   texture energy, sheen, streak coherence, depth holes, a dark-mark offset) predicting each hidden
   property, as R^2 on the test picks beside the R^2 of the semantic class alone, and as the AUC of
   telling the upper from the lower half;
+- XGBoost on the features plus ``p_success_benign`` (what geometry and forces alone decide), alone and
+  with the hidden properties: where the rest of the gap lies;
 - the outcome ratios, and the share of expected failures the hidden properties cause
   (``sum(p_success_benign - p_success) / sum(1 - p_success)``).
 
@@ -255,6 +257,15 @@ def main() -> None:
         row = auc_row(f"  + {name}", scores)
         add(row, f"{(row[1] - base) / (top - base):.0%}")
     row = auc_row("  + all hidden properties", xgb_test_scores(data, all_extra))
+    add(row, f"{(row[1] - base) / (top - base):.0%}")
+    # Where the rest of the gap lies: p_success had the hidden properties done no harm is what the
+    # geometry and the forces alone decide (cups on neighbours, items resting on the target, seal on
+    # the surface as it lies). With it and the hidden properties, a model knows what the physics knows
+    # but each attempt's own draw.
+    benign = [data.truth["p_success_benign"]]
+    row = auc_row("  + p_success_benign (geometry alone)", xgb_test_scores(data, benign))
+    add(row, f"{(row[1] - base) / (top - base):.0%}")
+    row = auc_row("  + p_success_benign + all hidden", xgb_test_scores(data, [*benign, *all_extra]))
     add(row, f"{(row[1] - base) / (top - base):.0%}")
     add(auc_row("ceiling: sim_truth.p_success", ceiling), "100%")
     console.print(table)
