@@ -112,11 +112,13 @@ def test_the_shipped_cpu_plan_loads() -> None:
     plan = load_plan(str(resources.files("pickeval.models.deep") / "configs" / "ablations-cpu.toml"))
     names = [v.name for v in plan.variants]
     assert plan.default == "default" and len(names) >= 15
-    assert {"no pretraining", "frozen encoder", "stacked channels", "global view"} <= set(names)
+    assert {"no pretraining", "frozen encoder", "stacked channels", "global view", "144 px", "224 px"} <= set(
+        names
+    )
 
 
 def test_the_shipped_plan_loads_by_its_name(tmp_path: Path) -> None:
     plan = load_plan("ablations-cpu.toml")
-    assert len(plan.variants) == 20
+    assert len(plan.variants) == 21
     with pytest.raises(ConfigError):
         load_plan(tmp_path / "ablations-cpu.toml")  # a path is a path: missing, not the shipped one
