@@ -14,6 +14,9 @@ it prints on the same test picks, with scene-bootstrap 95 % intervals:
   telling the upper from the lower half;
 - XGBoost on the features plus ``p_success_benign`` (what geometry and forces alone decide), alone and
   with the hidden properties: where the rest of the gap lies;
+- a second pixel probe, a small CNN on the local crops (RGB, depth, the target's mask) plus the class,
+  trained on the training picks for all properties at once (best epoch by validation R^2), where
+  torch is installed (``pip install 'pickeval[deep]'``; ``--no-cnn`` skips it);
 - the outcome ratios, and the share of expected failures the hidden properties cause
   (``sum(p_success_benign - p_success) / sum(1 - p_success)``).
 
@@ -26,6 +29,7 @@ Targets (issue 10): ceiling >= 6 AUC points above the features; the hidden quant
 from __future__ import annotations
 
 import argparse
+import itertools
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -196,6 +200,14 @@ def crop_statistics(lake: Lake, pick_ids: list[str]) -> np.ndarray:
     return stats
 
 
+def _torch_available() -> bool:
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def ridge_r2(x: np.ndarray, y: np.ndarray, train: np.ndarray, test: np.ndarray) -> tuple[float, np.ndarray]:
     """R^2 on ``test`` of a ridge regression fit on ``train`` (rows with a target and no missing input)."""
     ok = np.isfinite(y) & np.isfinite(x).all(axis=1)
@@ -208,6 +220,111 @@ def ridge_r2(x: np.ndarray, y: np.ndarray, train: np.ndarray, test: np.ndarray) 
     return r2, pred
 
 
+CNN_SIZE = 64  # px: the probe's input side (crops are resized to it)
+
+
+def crop_tensors(lake: Lake, pick_ids: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """The local crop of each pick as 5 channels of ``CNN_SIZE`` px (RGB / 255, depth in 5-cm units
+    around the target's median with holes at 0, the target's mask), and whether the pick has one."""
+    crops = lake.table("crops", schema=CROPS_SCHEMA, filter=pc.field("variant") == "local")
+    rows = {r["pick_id"]: r for r in crops.to_pylist()}
+    out = np.zeros((len(pick_ids), 5, CNN_SIZE, CNN_SIZE), np.float32)
+    found = np.zeros(len(pick_ids), bool)
+    for k, pick in enumerate(pick_ids):
+        row = rows.get(pick)
+        crop = decode_crop_row(row) if row is not None else None
+        if crop is None or crop.rgb is None or crop.depth is None:
+            continue
+        cv_, cu = np.argwhere(crop.pick_location > 0).mean(axis=0)
+        target = crop.semantic == crop.semantic[int(cv_), int(cu)]
+        depth = crop.depth.astype(np.float32)
+        valid = depth > 0
+        reference = float(np.median(depth[valid & target])) if (valid & target).any() else 0.0
+        depth = np.where(valid, (depth - reference) / 50.0, 0.0).astype(np.float32)
+        size = (CNN_SIZE, CNN_SIZE)
+        rgb = cv2.resize(crop.rgb, size, interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
+        out[k, :3] = rgb.transpose(2, 0, 1)
+        out[k, 3] = cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST)
+        out[k, 4] = cv2.resize(target.astype(np.float32), size, interpolation=cv2.INTER_NEAREST)
+        found[k] = True
+    return out, found
+
+
+def cnn_probe(
+    images: np.ndarray,
+    classes: np.ndarray,
+    targets: np.ndarray,
+    roles: dict[str, np.ndarray],
+    *,
+    epochs: int = 12,
+) -> np.ndarray:
+    """Test-pick predictions (one column per target, in the targets' units) of a small CNN on
+    ``images`` and the one-hot ``classes``, trained on the training role for every target at once
+    (NaN targets masked out), the epoch kept that has the best mean R^2 on the validation role."""
+    import torch
+    from torch import nn
+
+    torch.manual_seed(0)
+    tr, va, te = roles["train"], roles["validation"], roles["test"]
+    mean, std = np.nanmean(targets[tr], axis=0), np.nanstd(targets[tr], axis=0) + 1e-9
+    z = (targets - mean) / std
+
+    class Probe(nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            widths = (5, 32, 64, 96, 128)
+            layers: list[nn.Module] = []
+            for a, b in itertools.pairwise(widths):
+                layers += [nn.Conv2d(a, b, 3, padding=1), nn.BatchNorm2d(b), nn.ReLU(), nn.MaxPool2d(2)]
+            self.body = nn.Sequential(*layers, nn.AdaptiveAvgPool2d(1), nn.Flatten())
+            self.head = nn.Sequential(
+                nn.Linear(128 + classes.shape[1], 128), nn.ReLU(), nn.Linear(128, z.shape[1])
+            )
+
+        def forward(self, x: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+            out: torch.Tensor = self.head(torch.cat([self.body(x), c], dim=1))
+            return out
+
+    net = Probe()
+    optimiser = torch.optim.AdamW(net.parameters(), lr=2e-3, weight_decay=1e-4)
+    x_all, c_all = torch.from_numpy(images), torch.from_numpy(classes.astype(np.float32))
+    z_all = torch.from_numpy(np.nan_to_num(z).astype(np.float32))
+    known = torch.from_numpy(np.isfinite(z).astype(np.float32))
+
+    def predict(rows: np.ndarray) -> np.ndarray:
+        net.eval()
+        with torch.no_grad():
+            parts = [
+                net(x_all[rows[i : i + 256]], c_all[rows[i : i + 256]]) for i in range(0, len(rows), 256)
+            ]
+        return torch.cat(parts).numpy()
+
+    best, best_r2 = predict(te), -np.inf
+    generator = np.random.default_rng(0)
+    for _ in range(epochs):
+        net.train()
+        order = generator.permutation(tr)
+        for start in range(0, len(order), 64):
+            rows = torch.from_numpy(order[start : start + 64])
+            x = x_all[rows]
+            if generator.random() < 0.5:  # the crops' orientation carries no property
+                x = x.flip(3)
+            loss = (((net(x, c_all[rows]) - z_all[rows]) ** 2) * known[rows]).sum() / known[rows].sum()
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+        val = predict(va)
+        r2 = np.nanmean(
+            [
+                1 - np.nansum((z[va, j] - val[:, j]) ** 2) / np.nansum((z[va, j] - np.nanmean(z[va, j])) ** 2)
+                for j in range(z.shape[1])
+            ]
+        )
+        if r2 > best_r2:
+            best, best_r2 = predict(te), r2
+    return np.asarray(best * std + mean)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -216,6 +333,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("audit-out"))
     parser.add_argument("--reuse", action="store_true", help="reuse the lake of an earlier run in --out")
     parser.add_argument("--block-minutes", type=float, default=30.0, help="time blocks of the split")
+    parser.add_argument("--no-cnn", action="store_true", help="skip the CNN pixel probe")
     args = parser.parse_args()
     rule = SplitRule(
         strategy="block", block_minutes=args.block_minutes, train=0.5, validation=0.15, test=0.35
@@ -274,20 +392,39 @@ def main() -> None:
     stats = crop_statistics(lake, data.pick_ids)
     classes = np.eye(len(SEMANTIC_CLASSES))[data.truth["target_class"].astype(int)]
     train = np.concatenate([data.roles["train"], data.roles["validation"]])
-    probe = Table(title="pixel probe: ridge on per-crop statistics (+ class) -> hidden property, test picks")
-    for col in ("property", "n", "R^2 class only", "R^2 crops + class", "AUC upper half"):
+    targets = np.column_stack([np.log(data.truth[n]) if n == "mass_kg" else data.truth[n] for n in PROBED])
+    cnn: np.ndarray | None = None
+    if args.no_cnn:
+        pass
+    elif not _torch_available():
+        console.print("CNN probe skipped: it needs torch (pip install 'pickeval[deep]')")
+    else:
+        images, found = crop_tensors(lake, data.pick_ids)
+        cnn = cnn_probe(images, classes, np.where(found[:, None], targets, np.nan), data.roles)
+    probe = Table(title="pixel probes (+ class) -> hidden property, test picks")
+    columns = ["property", "n", "R^2 class only", "R^2 ridge", "AUC upper half, ridge"]
+    columns += ["R^2 CNN", "AUC upper half, CNN"] if cnn is not None else []
+    for col in columns:
         probe.add_column(col, justify="left" if col == "property" else "right")
-    for name in PROBED:
-        target = data.truth[name]
-        target = np.log(target) if name == "mass_kg" else target
+    for j, name in enumerate(PROBED):
+        target = targets[:, j]
         r2_class, _ = ridge_r2(classes, target, train, test)
         x = np.column_stack([stats, classes])
         r2, pred = ridge_r2(x, target, train, test)
         ok = np.isfinite(target[test]) & np.isfinite(x[test]).all(axis=1)
-        high = target[test][ok] > np.median(target[train][np.isfinite(target[train])])
+        median = np.median(target[train][np.isfinite(target[train])])
+        high = target[test][ok] > median
         auc = roc_auc_score(high, pred) if 0 < high.sum() < high.size else float("nan")
         label = "log mass" if name == "mass_kg" else name
-        probe.add_row(label, str(int(ok.sum())), f"{r2_class:.2f}", f"{r2:.2f}", f"{auc:.2f}")
+        cells = [label, str(int(ok.sum())), f"{r2_class:.2f}", f"{r2:.2f}", f"{auc:.2f}"]
+        if cnn is not None:
+            known = np.isfinite(target[test])
+            y, guess = target[test][known], cnn[:, j][known]
+            r2_cnn = 1.0 - float(((y - guess) ** 2).sum() / ((y - y.mean()) ** 2).sum())
+            up = y > median
+            auc_cnn = roc_auc_score(up, guess) if 0 < up.sum() < up.size else float("nan")
+            cells += [f"{r2_cnn:.2f}", f"{auc_cnn:.2f}"]
+        probe.add_row(*cells)
     console.print(probe)
 
     p, benign = data.truth["p_success"], data.truth["p_success_benign"]
