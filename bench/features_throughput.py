@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
-import multiprocessing.pool
 import os
 import shutil
 import tempfile
@@ -43,6 +42,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+from _machine import cpu_seconds, spin, spin_times, two_process_ratio
 
 from pickeval.features import FeatureConfig, run_features
 from pickeval.schemas.images import AUTO, codecs_label, encode_image, scene_codecs
@@ -177,12 +177,6 @@ def build_lake_apart(root: Path, scenes: int, *, seed: int = 0) -> None:
         raise RuntimeError(msg)
 
 
-def _cpu_seconds() -> float:
-    """CPU seconds of this process and of its children that have ended (the pool's workers)."""
-    t = os.times()
-    return t.user + t.system + t.children_user + t.children_system
-
-
 def _rates(lake: Path, steps: list[tuple[str, FeatureConfig]], picks: int) -> dict[str, tuple[float, float]]:
     """(picks/s, CPU seconds) of each step, run one after the other on ``lake`` from no features and
     no crops."""
@@ -190,11 +184,11 @@ def _rates(lake: Path, steps: list[tuple[str, FeatureConfig]], picks: int) -> di
         shutil.rmtree(lake / table, ignore_errors=True)
     rates = {}
     for name, config in steps:
-        cpu = _cpu_seconds()
+        cpu = cpu_seconds()
         start = time.perf_counter()
         report = run_features(lake, config)
         seconds = time.perf_counter() - start
-        cpu = _cpu_seconds() - cpu
+        cpu = cpu_seconds() - cpu
         done = max(report.result.features, report.result.crops)
         if done != picks:
             msg = f"{name}: expected {picks} picks computed, got {done}"
@@ -226,9 +220,9 @@ def main() -> None:
         load_before = " ".join(f"{x:.2f}" for x in os.getloadavg())
         ctx = multiprocessing.get_context("fork")
         spin_pool = ctx.Pool(2)
-        spin_pool.map(_spin, [0, 0])  # start the spin workers
+        spin_pool.map(spin, [0, 0])  # start the spin workers
         for _ in range(args.repeat):
-            spins += [_spin_times(spin_pool) for _ in range(3)]
+            spins += [spin_times(spin_pool) for _ in range(3)]
             for workers in (1, 2):
                 base = FeatureConfig(workers=workers)
                 runs = [
@@ -257,8 +251,7 @@ def main() -> None:
     print("(plan, read, decode, compute, encode, write; 2 workers include starting the process pool)")
     print(f"load average (1, 5, 15 min): {load_before} before the rounds, {load_after} after")
     # Each the fastest of its runs, as for the steps: a ratio of two disturbed runs can exceed 2.
-    ceiling = 2 * min(a for a, _ in spins) / min(b for _, b in spins)
-    ratios = [2 * a / b for a, b in spins]
+    ceiling, ratios = two_process_ratio(spins)
     print(
         f"this machine runs 2 CPU-bound processes {ceiling:.2f}x faster than 1 (single rounds "
         f"{min(ratios):.2f}-{max(ratios):.2f}); 2w/1w of {0.9 * ceiling:.2f} or more is 90% of it\n"
@@ -272,24 +265,6 @@ def main() -> None:
             print(f"note: {args.against} was measured on {saved['scenes']} scenes, this run on {n}")
         before = saved["results"]
     _print_table(results, cpu_of_best, before)
-
-
-def _spin(_: int) -> float:
-    started = time.perf_counter()
-    total = 0
-    for i in range(5_000_000):
-        total += i
-    return time.perf_counter() - started
-
-
-def _spin_times(pool: multiprocessing.pool.Pool) -> tuple[float, float]:
-    """Seconds of one CPU-bound spin alone, and of two at once in two processes."""
-    started = time.perf_counter()
-    pool.map(_spin, [0])
-    alone = time.perf_counter() - started
-    started = time.perf_counter()
-    pool.map(_spin, [0, 0])
-    return alone, time.perf_counter() - started
 
 
 def _print_table(

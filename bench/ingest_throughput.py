@@ -32,7 +32,6 @@ import argparse
 import cProfile
 import io
 import multiprocessing
-import multiprocessing.pool
 import os
 import pstats
 import shutil
@@ -45,6 +44,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from _machine import cpu_seconds, spin, spin_times, two_process_ratio
 from rosbags.highlevel import AnyReader
 
 from pickeval.ingest.pipeline import IngestOptions, ingest_sources
@@ -88,12 +88,6 @@ def timed(fn: object, *args: object, **kwargs: object) -> tuple[float, object]:
     started = time.perf_counter()
     result = fn(*args, **kwargs)  # type: ignore[operator]
     return time.perf_counter() - started, result
-
-
-def cpu_seconds() -> float:
-    """CPU seconds of this process and of its children that have ended (a pool's workers)."""
-    t = os.times()
-    return t.user + t.system + t.children_user + t.children_system
 
 
 def ingest(
@@ -193,21 +187,6 @@ def scene_load_ms(lake: Path, samples: int = 20) -> tuple[float, float]:
     return cold * 1e3, warm * 1e3
 
 
-def _spin(_: int) -> float:
-    started = time.perf_counter()
-    total = 0
-    for i in range(5_000_000):
-        total += i
-    return time.perf_counter() - started
-
-
-def spin_times(pool: multiprocessing.pool.Pool) -> tuple[float, float]:
-    """Seconds of one CPU-bound spin alone, and of two at once in two processes."""
-    alone = timed(pool.map, _spin, [0])[0]
-    both = timed(pool.map, _spin, [0, 0])[0]
-    return alone, both
-
-
 def load_average() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
@@ -253,7 +232,7 @@ def main() -> None:
         spins: list[tuple[float, float]] = []
         messages = 0
         with ctx.Pool(2) as pool:
-            pool.map(_spin, [0, 0])  # start the spin workers
+            pool.map(spin, [0, 0])  # start the spin workers
             for _ in range(args.repeat):
                 cpu = cpu_seconds()
                 seconds, messages = timed(bare_read, logs, stores)  # type: ignore[assignment]
@@ -273,9 +252,7 @@ def main() -> None:
         a, b, c = best["a"], best[f"b:{args.codecs[0]}"], best["c"]
         b_cpu = least_cpu[f"b:{args.codecs[0]}"]
         # Each the fastest of its runs, as for the steps: a ratio of two disturbed runs can exceed 2.
-        alone, both = min(a for a, _ in spins), min(b for _, b in spins)
-        ceiling = 2 * alone / both
-        ratios = [2 * a / b for a, b in spins]
+        ceiling, ratios = two_process_ratio(spins)
         ingest(logs_dir, work / "lake1", 1, codec=args.codecs[0])  # the lake read back below
         scenes = Lake(work / "lake1").table("scenes", columns=["scene_id"]).num_rows
 
