@@ -34,16 +34,35 @@ Conventions used in the descriptions:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import pyarrow as pa
 
 from pickeval.schemas.lake import PARTITION_COLUMNS, with_format_version
 
+if TYPE_CHECKING:
+    from collections.abc import Callable
+    from pathlib import Path
+
 FEATURE_SET_VERSION = 2
 """Version of the expert feature set; recorded in every row and in the file metadata."""
 
 FEATURE_SET_VERSION_KEY = b"pickeval.feature_set_version"
+
+_FILE_PREFIX = "part-f"
+
+
+def feature_file_name(digest: str, *, version: int = FEATURE_SET_VERSION) -> str:
+    """The name of a ``features`` data file: its feature set version is part of it, so that a reader
+    of one version reads only its files (those of another version may lack some of its columns)."""
+    return f"{_FILE_PREFIX}{version}-{digest}.parquet"
+
+
+def of_feature_set(version: int) -> Callable[[Path], bool]:
+    """A test of whether a ``features`` data file holds rows of feature set ``version``."""
+    prefix = f"{_FILE_PREFIX}{version}-"
+    return lambda path: path.name.startswith(prefix)
+
 
 Kind = Literal["continuous", "count", "share", "categorical", "angle"]
 

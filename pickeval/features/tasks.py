@@ -204,7 +204,7 @@ def run_task(task: Task) -> TaskResult:
             features_table(feature_rows), b"pickeval.feature_params", config.feature_params()
         )
         digest = batch_digest([r.pick.pick_id for r in feature_rows])
-        path = part.path(task.lake, "features") / f"part-f{registry.FEATURE_SET_VERSION}-{digest}.parquet"
+        path = part.path(task.lake, "features") / registry.feature_file_name(digest)
         write_atomic(table, path, FEATURE_LAYOUT)
         result.features = len(feature_rows)
         result.feature_reasons.update(

@@ -24,7 +24,7 @@ from pickeval.lake.reader import committed_files, read_files
 
 if TYPE_CHECKING:
     import contextlib
-    from collections.abc import Collection, Sequence
+    from collections.abc import Callable, Collection, Sequence
 
     import pyarrow as pa
     import pyarrow.compute as pc
@@ -93,14 +93,19 @@ class Lake:
         partitions: Collection[Partition] | None = None,
         filter: pc.Expression | None = None,
         schema: pa.Schema | None = None,
+        files: Callable[[Path], bool] | None = None,
     ) -> pa.Table:
         """Committed rows of table ``name`` with its partition columns.
 
         ``columns`` selects columns; ``partitions`` restricts the read to those partitions;
         ``filter`` is a pyarrow expression applied to the rows read; ``schema`` types a table that is
-        not one of the ingest tables (features, crops, predictions).
+        not one of the ingest tables (features, crops, predictions); ``files`` keeps the data files
+        for which it holds (files of another feature set may lack columns of this one).
         """
-        rows = read_files(self.files(name, partitions=partitions), name, columns=columns, schema=schema)
+        paths = self.files(name, partitions=partitions)
+        if files is not None:
+            paths = [p for p in paths if files(p)]
+        rows = read_files(paths, name, columns=columns, schema=schema)
         return rows.filter(filter) if filter is not None else rows
 
     def scene_images(self) -> SceneImageIndex:

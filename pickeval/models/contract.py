@@ -18,7 +18,13 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from pickeval.errors import ModelError
-from pickeval.features.registry import FEATURE_NAMES, FEATURE_SET_VERSION, FEATURES_BY_NAME, FEATURES_SCHEMA
+from pickeval.features.registry import (
+    FEATURE_NAMES,
+    FEATURE_SET_VERSION,
+    FEATURES_BY_NAME,
+    FEATURES_SCHEMA,
+    of_feature_set,
+)
 from pickeval.schemas.lake import PARTITION_COLUMNS, SIM_TRUTH
 
 if TYPE_CHECKING:
@@ -153,6 +159,7 @@ def feature_matrix(
         columns=["pick_id", "feature_set_version", *columns],
         schema=FEATURES_SCHEMA,
         filter=pc.field("feature_set_version") == feature_set_version,
+        files=of_feature_set(feature_set_version),
     )
     if pick_ids is not None:
         rows = rows.filter(pc.is_in(rows["pick_id"], pa.array(list(pick_ids), pa.string())))

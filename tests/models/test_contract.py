@@ -10,7 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from pickeval.errors import ConfigError, ModelError
-from pickeval.features.registry import FEATURE_NAMES
+from pickeval.features.registry import FEATURE_NAMES, FEATURE_SET_VERSION, feature_file_name
 from pickeval.lake import Lake
 from pickeval.models import (
     INPUT_ALLOW_LIST,
@@ -85,3 +85,26 @@ def test_an_extra_duration_column_in_a_features_file_is_ignored(
     assert "duration" not in matrix.names and matrix.names == FEATURE_NAMES
     _, tampered = model.predict(lake, ids)
     np.testing.assert_array_equal(clean, tampered)
+
+
+def test_files_of_another_feature_set_are_not_read(lake_copy: Path) -> None:
+    # A lake keeps the rows of an older feature set beside the current one (models trained on it read
+    # them). Such files may lack columns that the current set added; readers of the current set must
+    # not open them.
+    lake = Lake(lake_copy)
+    before = feature_matrix(lake)
+    path = lake.files("features")[0]
+    table = pq.read_table(path)
+    older = table.drop_columns([FEATURE_NAMES[-1]]).set_column(
+        table.schema.get_field_index("feature_set_version"),
+        "feature_set_version",
+        pa.array([FEATURE_SET_VERSION - 1] * table.num_rows, pa.int32()),
+    )
+    older_name = feature_file_name(path.stem.split("-", 2)[2], version=FEATURE_SET_VERSION - 1)
+    pq.write_table(older.replace_schema_metadata(table.schema.metadata), path.with_name(older_name))
+    after = feature_matrix(lake)
+    assert after.pick_ids == before.pick_ids
+    np.testing.assert_array_equal(after.values, before.values)
+    # The older set's own reader reads its file, and only its columns.
+    previous = feature_matrix(lake, names=FEATURE_NAMES[:-1], feature_set_version=FEATURE_SET_VERSION - 1)
+    assert sorted(previous.pick_ids) == sorted(table.column("pick_id").to_pylist())
