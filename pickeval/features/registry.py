@@ -52,10 +52,12 @@ FEATURE_SET_VERSION_KEY = b"pickeval.feature_set_version"
 _FILE_PREFIX = "part-f"
 
 
-def feature_file_name(digest: str, *, version: int = FEATURE_SET_VERSION) -> str:
-    """The name of a ``features`` data file: its feature set version is part of it, so that a reader
-    of one version reads only its files (those of another version may lack some of its columns)."""
-    return f"{_FILE_PREFIX}{version}-{digest}.parquet"
+def feature_file_name(digest: str, *, version: int | None = None) -> str:
+    """The name of a ``features`` data file of ``version`` (default: the current one): the version is
+    part of it, so that a reader of one version reads only its files (those of another version may
+    lack some of its columns)."""
+    number = FEATURE_SET_VERSION if version is None else version
+    return f"{_FILE_PREFIX}{number}-{digest}.parquet"
 
 
 def of_feature_set(version: int) -> Callable[[Path], bool]:
