@@ -19,10 +19,10 @@ def split_command(
     lake: Annotated[Path, typer.Option("--lake", help="The lake folder.")],
     name: Annotated[str, typer.Option("--name", help="Split name (an existing one grows).")] = "default",
     strategy: Annotated[
-        str, typer.Option("--strategy", help="scene (default), block, time or cell.")
+        str, typer.Option("--strategy", help="scene (default), block, tote, time or cell.")
     ] = "scene",
     shares: Annotated[
-        str, typer.Option("--shares", help="train,validation,test shares (scene and block).")
+        str, typer.Option("--shares", help="train,validation,test shares (scene, block and tote).")
     ] = "0.7,0.15,0.15",
     salt: Annotated[str | None, typer.Option("--salt", help="Hash salt (a new salt, a new split).")] = None,
     block_minutes: Annotated[
@@ -44,7 +44,8 @@ def split_command(
     """Assign every pick a role (train / validation / test), stored as the lake's `splits` table.
 
     Deterministic and append-only: re-running adds new picks by the same rule and moves none. A split
-    by time or by blocks of consecutive scenes is the honest one for a claim that a model generalises."""
+    by time, by tote (`--strategy tote`, the totes the logs name) or by blocks of consecutive scenes is
+    the honest one for a claim that a model generalises."""
     from pickeval.config import load_config
     from pickeval.errors import ConfigError
     from pickeval.splits import SplitRule, make_split

@@ -54,7 +54,11 @@ class _Linked:
 
 
 def attempt_values(message: Any) -> dict[str, Any]:
-    """The columns of a ``PickAttempt``; ``scene_stamp_ns`` links it and is not a column."""
+    """The columns of a ``PickAttempt``; ``scene_stamp_ns`` links it and is not a column.
+
+    ``tote_id`` came in format 3: logs of recorders without the field, and cells that leave it empty
+    (they do not know the tote), give a null.
+    """
     return {
         "scene_stamp_ns": decode.stamp_ns(decode.field(message, "scene_stamp")),
         "attempt_stamp": decode.header_stamp_ns(message),
@@ -63,6 +67,7 @@ def attempt_values(message: Any) -> dict[str, Any]:
         "cup_x": decode.float_list(decode.field(message, "cup_x")),
         "cup_y": decode.float_list(decode.field(message, "cup_y")),
         "cup_radius": float(decode.field(message, "cup_radius")),
+        "tote_id": _optional_text(message, "tote_id"),
     }
 
 
@@ -97,6 +102,12 @@ TARGET_PROPERTY_FIELDS: dict[str, str] = {
 def _optional_number(message: Any, name: str) -> float | None:
     value = message.get(name) if isinstance(message, dict) else getattr(message, name, None)
     return None if value is None else float(value)
+
+
+def _optional_text(message: Any, name: str) -> str | None:
+    """A string field that older logs lack; absent and empty both read as null (not known)."""
+    value = message.get(name) if isinstance(message, dict) else getattr(message, name, None)
+    return str(value) if value else None
 
 
 def truth_values(message: Any) -> dict[str, Any]:

@@ -15,6 +15,7 @@ from __future__ import annotations
 from pickeval.models.builtin import BUILTIN_MODELS, OracleModel, PickerModel
 from pickeval.models.checkpoint import CHECKPOINT_FORMAT_VERSION, CheckpointMeta, read_checkpoint
 from pickeval.models.contract import (
+    GROUP_ID_COLUMNS,
     INPUT_ALLOW_LIST,
     OUTCOME_COLUMNS,
     FeatureMatrix,
@@ -30,6 +31,7 @@ from pickeval.models.shallow import ShallowConfig, ShallowModel, load_shallow_co
 __all__ = [
     "BUILTIN_MODELS",
     "CHECKPOINT_FORMAT_VERSION",
+    "GROUP_ID_COLUMNS",
     "INPUT_ALLOW_LIST",
     "OUTCOME_COLUMNS",
     "CheckpointMeta",

@@ -3,8 +3,9 @@
 Inputs come from an allow-list, never from "every column but the label": the expert features of the
 ``features`` table (`FEATURE_NAMES`) and, for the deep models, the ``crops`` table. Columns that reveal
 the outcome (``duration``, ``outcome_stamp``, ``lifted_instance_ids``, ``outcome``, ``outcome_code``,
-``label``, anything of ``sim_truth``) are not on it, and asking for one raises `ModelError`; a features
-file carrying an extra column is read for the allowed columns only. Labels are read separately
+``label``, anything of ``sim_truth``) are not on it, and asking for one raises `ModelError`; so are the
+identifiers of a group of picks (``tote_id``), which a split groups by and a model would only memorise.
+A features file carrying an extra column is read for the allowed columns only. Labels are read separately
 (`labels_of`), for the training target and the metrics, and never join the inputs.
 """
 
@@ -29,6 +30,7 @@ if TYPE_CHECKING:
     from pickeval.lake import Lake
 
 __all__ = [
+    "GROUP_ID_COLUMNS",
     "INPUT_ALLOW_LIST",
     "OUTCOME_COLUMNS",
     "FeatureMatrix",
@@ -79,6 +81,10 @@ OUTCOME_COLUMNS: frozenset[str] = frozenset(
 )
 """Columns that reveal what happened: never a model input, whatever the allow-list says."""
 
+GROUP_ID_COLUMNS: frozenset[str] = frozenset({"tote_id"})
+"""Identifiers of a group of correlated picks (a split may group by them): never a model input, whatever
+the allow-list says; a model reading one learns which tote a pick came from, not whether it holds."""
+
 ScoreKind = Literal["probability", "ranking"]
 
 
@@ -127,6 +133,10 @@ def check_inputs(table: str, columns: Sequence[str]) -> tuple[str, ...]:
     revealing = [c for c in columns if c in OUTCOME_COLUMNS]
     if revealing:
         msg = f"column(s) {', '.join(revealing)} reveal the pick's outcome and never enter a model"
+        raise ModelError(msg)
+    groups = [c for c in columns if c in GROUP_ID_COLUMNS]
+    if groups:
+        msg = f"column(s) {', '.join(groups)} name a group of picks (a tote), not a pick: never a model input"
         raise ModelError(msg)
     unknown = [c for c in columns if c not in allowed]
     if unknown:

@@ -113,6 +113,9 @@ PICKS = pa.schema(
         pa.field("cup_x", pa.list_(pa.float32())),
         pa.field("cup_y", pa.list_(pa.float32())),
         pa.field("cup_radius", pa.float32()),
+        # The tote presented at the station (format 3): an identifier for grouping, never a model input;
+        # null where the cell's logs do not name it.
+        pa.field("tote_id", pa.string()),
         pa.field("outcome", pa.int16()),
         pa.field("outcome_code", pa.string()),
         pa.field("label", pa.bool_()),  # outcome == success

@@ -6,11 +6,12 @@ from pickeval.errors import FormatVersionError
 
 __all__ = ["FORMAT_VERSION", "FORMAT_VERSION_KEY", "FormatVersionError", "check_format_version"]
 
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 """Bumped whenever a lake table changes incompatibly; every Parquet file records it in its metadata.
 
 2: ``sim_truth`` records the target's hidden properties (porosity, wrap, mass, centre of mass,
-compliance, fragility, fill) and ``p_success_benign``."""
+compliance, fragility, fill) and ``p_success_benign``.
+3: ``picks`` records ``tote_id``, the tote presented at the station (``PickAttempt.tote_id``)."""
 
 FORMAT_VERSION_KEY = b"pickeval.format_version"
 

@@ -3,8 +3,8 @@
 Each scene: render the tote, capture RGB, depth and the segmentation, propose candidates, execute one
 by the policy, let the physics decide, then change the tote: the lifted items leave it, a dropped item
 lands elsewhere in it, a refill tops it up when it is nearly empty, and after ``scenes_per_tote`` scenes
-the tote leaves with its residual items and a full one arrives. Time advances by the cycle time
-within working shifts, with idle gaps and tote exchanges.
+the tote leaves with its residual items and a full one arrives, under a new tote id. Time advances by
+the cycle time within working shifts, with idle gaps and tote exchanges.
 """
 
 from __future__ import annotations
@@ -58,6 +58,7 @@ class Scene:
     target_uid: int
     refilled: bool
     items_in_tote: int
+    tote_id: str  # the tote presented at the station, as a cell's barcode reader would name it
 
 
 class Clock:
@@ -111,6 +112,7 @@ class PickCell:
         self._attempt_id = 0
         self._failed_at: deque[tuple[float, float]] = deque(maxlen=6)
         self._scenes_in_tote = 0
+        self._totes = 1  # totes this cell has presented, the current one included
         for _ in range(config.tote.initial_items):
             self.tote.drop(self.catalogue.draw(), self._rng_items)
 
@@ -132,6 +134,7 @@ class PickCell:
             self.tote.clear()
             self._fill(cfg.tote.initial_items)
             self._scenes_in_tote = 1
+            self._totes += 1
             self._failed_at.clear()
             refilled = True
         elif len(self.tote.items) < cfg.tote.min_items:
@@ -224,6 +227,7 @@ class PickCell:
             target_uid=target_uid,
             refilled=refilled,
             items_in_tote=len(items),
+            tote_id=tote_id(cfg.cell_id, self._totes),
         )
 
     def _apply(self, outcome: Outcome, target: int, lifted: list[int]) -> None:
@@ -240,6 +244,12 @@ class PickCell:
     def _nudge(self, uid: int) -> None:
         # A failed suction attempt pushes the item a little.
         self.tote.nudge(uid, float(self._rng_items.normal(0, 2.0)), float(self._rng_items.normal(0, 2.0)))
+
+
+def tote_id(cell_id: str, number: int) -> str:
+    """The id of the ``number``-th tote (from 1) a cell presents: unique across cells, and drawn from no
+    random stream, so giving totes ids leaves every scene as it was."""
+    return f"{cell_id}-T{number:05d}"
 
 
 def _cell_entropy(cell_id: str) -> int:

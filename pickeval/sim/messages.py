@@ -257,6 +257,7 @@ class MessageFactory:
                         cup_x=cups[:, 0].copy(),
                         cup_y=cups[:, 1].copy(),
                         cup_radius=cfg.gripper.cup_radius_m,
+                        tote_id=scene.tote_id,
                     ),
                 )
             )

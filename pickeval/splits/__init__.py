@@ -3,8 +3,8 @@
 >>> make_split(lake, name="by-time", rule=SplitRule(strategy="time", test_from="2026-03-05"))
 >>> read_split(lake, "by-time", role="test")
 
-See `pickeval.splits.rule` for the strategies (scene, block, time, cell) and why a split by time or
-blocks is the honest default for a claim that a model generalises.
+See `pickeval.splits.rule` for the strategies (scene, block, tote, time, cell) and why a split by time,
+totes or blocks is the honest default for a claim that a model generalises.
 """
 
 from __future__ import annotations

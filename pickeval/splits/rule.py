@@ -1,21 +1,25 @@
 """`SplitRule`: how picks are assigned to train / validation / test, as a pure function of each pick.
 
-A role depends only on the pick's own scene, cell and capture time (never on which other picks exist),
-so a pick arriving later gets its role by the same rule and no earlier pick ever moves. Picks that are
-correlated go to one role together:
+A role depends only on the pick's own scene, cell, tote and capture time (never on which other picks
+exist), so a pick arriving later gets its role by the same rule and no earlier pick ever moves. Picks
+that are correlated go to one role together:
 
 - ``scene``: a salted hash of the scene id (default 70 / 15 / 15). Picks of a scene never straddle
   roles, but consecutive scenes of one tote share items and clutter, so neighbouring scenes do.
 - ``block``: a salted hash of (cell, time block of ``block_minutes``): whole runs of consecutive scenes
   (a tote holds ``scenes_per_tote`` of them) share a role.
+- ``tote``: a salted hash of (cell, tote id): every pick of a tote the cell logged
+  (``PickAttempt.tote_id``, the lake's ``picks.tote_id``) shares a role, however long the tote stayed
+  and whatever the clock did. A tote id seen again at the same cell is the same group. Logs that name
+  no tote cannot be split so.
 - ``time``: scenes captured at or after ``test_from`` are test, those from ``validation_from`` on are
   validation, earlier ones train; without ``validation_from`` a block hash draws the validation share
   from the earlier picks. This is how a deployment is judged.
 - ``cell``: ``test_cells`` are test, ``validation_cells`` validation, the others train (without
   ``validation_cells`` a block hash draws the validation share from the training cells).
 
-A split by time or by blocks is the honest default for a claim that a model generalises: a scene split
-lets a model see the tote of a test scene in training.
+A split by time, by totes or by blocks is the honest default for a claim that a model generalises: a
+scene split lets a model see the tote of a test scene in training.
 """
 
 from __future__ import annotations
@@ -24,16 +28,19 @@ import hashlib
 import json
 from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
-from typing import Annotated, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 import numpy as np
 
 from pickeval.config import Range, check_fields
 from pickeval.errors import ConfigError
 
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
 __all__ = ["SplitRule", "Strategy", "parse_instant"]
 
-Strategy = Literal["scene", "block", "time", "cell"]
+Strategy = Literal["scene", "block", "tote", "time", "cell"]
 Share = Annotated[float, Range(0, 1)]
 _NS = 1_000_000_000
 
@@ -116,12 +123,37 @@ class SplitRule:
         block = (stamps_ns // int(self.block_minutes * 60 * _NS)).tolist()
         return [f"{cell}|block|{b}" for cell, b in zip(cells, block, strict=True)]
 
+    def _tote_keys(self, cells: list[str], tote_ids: Sequence[str | None] | None) -> list[str]:
+        if tote_ids is None or len(tote_ids) != len(cells):
+            given = "none" if tote_ids is None else str(len(tote_ids))
+            msg = f"SplitRule strategy 'tote' needs a tote id per pick: {len(cells)} picks, {given} tote ids"
+            raise ConfigError(msg)
+        missing = sum(1 for t in tote_ids if not t)
+        if missing:
+            msg = (
+                f"SplitRule strategy 'tote': {missing} of {len(cells)} picks have no tote id; "
+                "use --strategy block for logs that do not name their totes"
+            )
+            raise ConfigError(msg)
+        return [f"{cell}|tote|{tote}" for cell, tote in zip(cells, tote_ids, strict=True)]
+
     def assign(
-        self, scene_ids: list[str], cells: list[str], stamps_ns: np.ndarray
+        self,
+        scene_ids: list[str],
+        cells: list[str],
+        stamps_ns: np.ndarray,
+        *,
+        tote_ids: Sequence[str | None] | None = None,
     ) -> tuple[np.ndarray, list[str]]:
-        """Role index per pick (0 train, 1 validation, 2 test) and the group key that decided it."""
+        """Role index per pick (0 train, 1 validation, 2 test) and the group key that decided it.
+
+        ``tote_ids`` (one per pick) is read by strategy ``tote`` only, which refuses a pick without one.
+        """
         if self.strategy == "scene":
             return self._by_share(scene_ids, (self.train, self.validation)), list(scene_ids)
+        if self.strategy == "tote":
+            totes = self._tote_keys(cells, tote_ids)
+            return self._by_share(totes, (self.train, self.validation)), totes
         blocks = self._block_keys(cells, stamps_ns)
         if self.strategy == "block":
             return self._by_share(blocks, (self.train, self.validation)), blocks

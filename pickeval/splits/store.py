@@ -44,7 +44,11 @@ class SplitReport:
         ]
         empty = [role for role in ROLES if not self.roles.get(role)]
         if empty:
-            hint = " (shorter --block-minutes make more blocks)" if self.rule.strategy == "block" else ""
+            hints = {
+                "block": " (shorter --block-minutes make more blocks)",
+                "tote": " (too few totes for the shares)",
+            }
+            hint = hints.get(self.rule.strategy, "")
             lines.append(f"warning: no picks in role(s) {', '.join(empty)}{hint}")
         return lines
 
@@ -94,7 +98,7 @@ def split_rule(lake: Lake | Path | str, name: str) -> SplitRule:
 
 
 def _new_picks(lake: Lake, known: set[str]) -> tuple[pa.Table, np.ndarray]:
-    picks = lake.table("picks", columns=["pick_id", "scene_id", "cell_id", "date"])
+    picks = lake.table("picks", columns=["pick_id", "scene_id", "cell_id", "date", "tote_id"])
     if known:
         picks = picks.filter(pc.invert(pc.is_in(picks["pick_id"], pa.array(sorted(known)))))
     scenes = lake.table("scenes", columns=["scene_id", "stamp_ns"])
@@ -104,6 +108,19 @@ def _new_picks(lake: Lake, known: set[str]) -> tuple[pa.Table, np.ndarray]:
         msg = f"{lake.path}: picks without their scene row; run `pickeval lake check --lake {lake.path}`"
         raise LakeError(msg)
     return joined, stamps.astype(np.int64)
+
+
+def _check_tote_ids(lake: Lake, picks: pa.Table) -> None:
+    """Strategy ``tote`` needs every pick's tote; say how many picks lack one and what to do instead."""
+    lacking = picks.filter(pc.fill_null(pc.equal(picks["tote_id"], ""), True))
+    if lacking.num_rows:
+        cells = sorted(set(lacking["cell_id"].to_pylist()))
+        msg = (
+            f"{lake.path}: {lacking.num_rows} of {picks.num_rows} picks have no tote id (cells: "
+            f"{', '.join(cells)}), so strategy 'tote' cannot group them; split with `--strategy block`, "
+            "or re-ingest the logs from a recorder that writes `PickAttempt.tote_id`"
+        )
+        raise LakeError(msg)
 
 
 def make_split(
@@ -129,8 +146,13 @@ def make_split(
                 raise ConfigError(msg)
         picks, stamps = _new_picks(store, set(existing.column("pick_id").to_pylist()))
         if picks.num_rows:
+            if rule.strategy == "tote":
+                _check_tote_ids(store, picks)
             roles, keys = rule.assign(
-                picks.column("scene_id").to_pylist(), picks.column("cell_id").to_pylist(), stamps
+                picks.column("scene_id").to_pylist(),
+                picks.column("cell_id").to_pylist(),
+                stamps,
+                tote_ids=picks.column("tote_id").to_pylist(),
             )
             rows = pa.table(
                 {

@@ -25,7 +25,7 @@ LEFT JOIN semantic_classes AS c ON c.semantic_class = f.semantic_class;
 -- One row per pick and crop: the pick's outcome beside its crop window (no blobs).
 CREATE OR REPLACE VIEW pick_crops AS
 SELECT
-    p.pick_id, p.scene_id, p.cell_id, p.date, p.outcome_code, p.label,
+    p.pick_id, p.scene_id, p.cell_id, p.date, p.tote_id, p.outcome_code, p.label,
     w.* EXCLUDE (pick_id, scene_id, source_id, cell_id, date)
 FROM picks AS p
 JOIN crop_windows AS w USING (pick_id);
@@ -39,8 +39,8 @@ FROM evaluations_all;
 -- One row per pick and model that scored it: the pick's outcome beside the model's score.
 CREATE OR REPLACE VIEW pick_predictions AS
 SELECT
-    p.pick_id, p.scene_id, p.cell_id, p.date, p.attempt_stamp, p.outcome, p.outcome_code, p.label,
-    c.class_name AS target_class,
+    p.pick_id, p.scene_id, p.cell_id, p.date, p.tote_id, p.attempt_stamp, p.outcome, p.outcome_code,
+    p.label, c.class_name AS target_class,
     r.model_id, r.model_name, r.model_kind, r.score
 FROM picks AS p
 JOIN predictions AS r USING (pick_id)

@@ -9,6 +9,7 @@ returns what it wrote, so tests compare the lake against it.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cache
 from typing import TYPE_CHECKING, Any
 
 import cv2
@@ -16,13 +17,22 @@ import numpy as np
 from rosbags.rosbag1 import Writer as Ros1Writer
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Ros2Writer
+from rosbags.typesys import get_types_from_msg, get_typestore
 
 from pickeval.ingest.topic_map import TopicMap, default_topic_map, dumps_topic_map
 from pickeval.schemas.outcomes import OUTCOME_NAMES
-from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
+from pickeval.schemas.typestore import (
+    ROS1_STORE,
+    ROS2_STORE,
+    msg_definitions,
+    ros1_typestore,
+    ros2_typestore,
+)
 
 if TYPE_CHECKING:
     from pathlib import Path
+
+    from rosbags.typesys.store import Typestore
 
 START_NS = 1_767_268_800_000_000_000  # 2026-01-01 12:00:00 UTC
 PERIOD_NS = 3_000_000_000
@@ -62,6 +72,7 @@ class CellLog:
     scene_stamps: list[int] = field(default_factory=list)
     picks: dict[int, int] = field(default_factory=dict)  # attempt_id -> outcome code, linked picks only
     pick_scene: dict[int, int] = field(default_factory=dict)  # attempt_id -> scene stamp
+    pick_tote: dict[int, str | None] = field(default_factory=dict)  # attempt_id -> tote id (None: not logged)
     candidates: int = 0
     segments: int = 0
     images: dict[int, dict[str, np.ndarray]] = field(default_factory=dict)  # stamp -> role -> canonical
@@ -77,12 +88,31 @@ def scene_arrays(index: int, width: int, height: int) -> dict[str, np.ndarray]:
     return {"color": rgb, "depth": depth, "instances": instances}
 
 
-class _Messages:
-    """Builds messages with the classes of the ROS 1 or ROS 2 typestore."""
+@cache
+def format_2_typestore(ros_version: int) -> Typestore:
+    """The store of a recorder of lake format 2: ``pickeval_msgs`` as they were before
+    ``PickAttempt.tote_id``, so its logs embed (and its ROS 1 md5sums hash) the older definition."""
+    store = get_typestore(ROS1_STORE if ros_version == 1 else ROS2_STORE)
+    types = {}
+    for name, text in msg_definitions().items():
+        if name.endswith("/PickAttempt"):
+            text = "\n".join(
+                line for line in text.splitlines() if line.split("#")[0].split() != ["string", "tote_id"]
+            )
+        types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
 
-    def __init__(self, ros_version: int) -> None:
+
+class _Messages:
+    """Builds messages with the classes of the ROS 1 or ROS 2 typestore (format 2's: ``tote_ids=False``)."""
+
+    def __init__(self, ros_version: int, *, tote_ids: bool = True) -> None:
         self.ros1 = ros_version == 1
-        self.store = ros1_typestore() if self.ros1 else ros2_typestore()
+        if tote_ids:
+            self.store = ros1_typestore() if self.ros1 else ros2_typestore()
+        else:
+            self.store = format_2_typestore(ros_version)
         self.t = self.store.types
 
     def serialize(self, msg: Any) -> bytes:
@@ -171,9 +201,14 @@ def write_cell_log(
     sim_truth: bool = True,
     noise: bool = True,
     faults: Faults = Faults(),
+    tote_ids: bool = True,
 ) -> CellLog:
-    """Write a log of ``scenes`` captures, one attempt each, to ``path`` in format ``fmt``."""
-    m = _Messages(1 if fmt == "ros1" else 2)
+    """Write a log of ``scenes`` captures, one attempt each, to ``path`` in format ``fmt``.
+
+    Two scenes share a tote (``<cell_id>-tote-<k>``); ``tote_ids=False`` writes the log as a recorder of
+    lake format 2 did, whose ``PickAttempt`` has no ``tote_id`` field.
+    """
+    m = _Messages(1 if fmt == "ros1" else 2, tote_ids=tote_ids)
     log = CellLog(path=path, cell_id=cell_id)
     records: list[tuple[int, str, str, Any]] = []  # (log time, topic, msgtype, message)
 
@@ -225,6 +260,7 @@ def write_cell_log(
 
         attempt_id = 100 + i + (start_ns - START_NS) // PERIOD_NS  # increasing per cell, as in a real cell
         scene_stamp = stamp + 1_000_000_000 if faults.orphan_attempt and i == 0 else stamp
+        tote = f"{cell_id}-tote-{i // 2}"
         put(
             stamp + 500_000_000,
             topics.attempt,
@@ -238,6 +274,7 @@ def write_cell_log(
                 cup_x=np.array([0.0, 0.02, 0.04], np.float32),
                 cup_y=np.zeros(3, np.float32),
                 cup_radius=0.01,
+                **({"tote_id": tote} if tote_ids else {}),
             ),
         )
         code = i % 7
@@ -291,6 +328,7 @@ def write_cell_log(
         if has_outcome and scene_stamp == stamp:
             log.picks[attempt_id] = code
             log.pick_scene[attempt_id] = stamp
+            log.pick_tote[attempt_id] = tote if tote_ids else None
         if noise:
             # ROS 1 Noetic's store has no tf2_msgs; a String stands in for the noise topic there.
             if m.ros1:

@@ -9,3 +9,6 @@ pickeval_msgs/PickCandidate candidate
 float32[] cup_x
 float32[] cup_y
 float32 cup_radius
+# The tote presented at the station, e.g. its barcode or licence plate (format 3); empty where the cell
+# does not know it. Logs of recorders without this field are read with a null tote_id.
+string tote_id
