@@ -7,6 +7,7 @@ from dataclasses import replace
 from datetime import UTC, datetime
 
 import numpy as np
+import pytest
 
 from pickeval.schemas.outcomes import Outcome
 from pickeval.sim.cell import DAY_NS, NS, PickCell
@@ -74,3 +75,39 @@ def test_cell_ids_sharing_a_prefix_draw_different_scenes() -> None:
     again = next(iter(PickCell(CellConfig(cell_id="item-cell", seed=7), render_colour=False).run(1)))
     assert not np.array_equal(first.depth_mm, copy.depth_mm)
     assert np.array_equal(first.depth_mm, again.depth_mm)
+
+
+def test_each_tote_gets_the_next_id_when_it_is_exchanged() -> None:
+    cfg = CellConfig(cell_id="cell-q")
+    assert cfg.tote.scenes_per_tote == 45
+    scenes = list(PickCell(cfg, render_colour=False).run(100))
+    ids = [s.tote_id for s in scenes]
+    assert ids[:45] == ["cell-q-T00001"] * 45
+    assert ids[45:90] == ["cell-q-T00002"] * 45 and ids[90:] == ["cell-q-T00003"] * 10
+    # A new id exactly where the cell exchanged its tote (a refill of the same tote keeps it).
+    for before, after in itertools.pairwise(scenes):
+        exchanged = after.index % cfg.tote.scenes_per_tote == 0
+        assert (after.tote_id != before.tote_id) == exchanged
+        assert not exchanged or after.refilled
+    other = next(iter(PickCell(CellConfig(cell_id="cell-r"), render_colour=False).run(1)))
+    assert other.tote_id == "cell-r-T00001"  # ids are unique across cells
+
+
+def test_tote_ids_change_no_scene_around_an_exchange() -> None:
+    # Scenes 8 and 9 (an exchange between them) as the cell drew them before totes had ids: the ids
+    # come from a counter, never from a random stream, so every stamp, target and outcome stays.
+    cfg = replace(CellConfig(), tote=replace(CellConfig().tote, scenes_per_tote=8))
+    scenes = list(PickCell(cfg).run(9))
+    pinned = [
+        (1772431287298045643, 8, Outcome.SUCCESS, 12, 0.9952102940329783),
+        (1772431386630342683, 9, Outcome.SUCCESS, 39, 0.9996610862290853),
+    ]
+    for scene, (stamp, attempt, outcome, target, p_success) in zip(scenes[7:], pinned, strict=True):
+        assert (scene.stamp_ns, scene.attempt_id, scene.outcome, scene.target_uid) == (
+            stamp,
+            attempt,
+            outcome,
+            target,
+        )
+        assert scene.physics is not None and scene.physics.p_success == pytest.approx(p_success, abs=1e-9)
+    assert [s.tote_id for s in scenes[7:]] == ["cell-a-T00001", "cell-a-T00002"]
