@@ -13,6 +13,7 @@ from pickeval.errors import ConfigError, ModelError
 from pickeval.features.registry import FEATURE_NAMES
 from pickeval.lake import Lake
 from pickeval.models import (
+    GROUP_ID_COLUMNS,
     INPUT_ALLOW_LIST,
     OUTCOME_COLUMNS,
     ShallowConfig,
@@ -55,6 +56,20 @@ def test_asking_for_a_revealing_column_is_refused(column: str) -> None:
         check_inputs("features", [*FEATURE_NAMES[:3], column])
     with pytest.raises(ConfigError, match="reveal the pick's outcome"):
         ShallowConfig(features=(*FEATURE_NAMES[:3], column))
+
+
+def test_the_tote_id_never_enters_a_model(monkeypatch: pytest.MonkeyPatch) -> None:
+    # An identifier a split groups by: a model reading it would learn the tote, not the pick.
+    assert "tote_id" in PICKS.names and "tote_id" in GROUP_ID_COLUMNS
+    assert not any(GROUP_ID_COLUMNS & set(columns) for columns in INPUT_ALLOW_LIST.values())
+    for table in ("picks", "features"):
+        with pytest.raises(ModelError, match="tote_id name a group of picks"):
+            check_inputs(table, ["tote_id"])
+    with pytest.raises(ConfigError, match="tote_id"):
+        ShallowConfig(features=(*FEATURE_NAMES[:3], "tote_id"))
+    monkeypatch.setitem(contract.INPUT_ALLOW_LIST, "picks", (*INPUT_ALLOW_LIST["picks"], "tote_id"))
+    with pytest.raises(ModelError, match="never a model input"):
+        check_inputs("picks", ["pixel_u", "tote_id"])
 
 
 def test_a_tampered_allow_list_still_refuses_revealing_columns(monkeypatch: pytest.MonkeyPatch) -> None:
