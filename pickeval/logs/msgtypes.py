@@ -3,7 +3,9 @@
 Resolution order for a type: the definition embedded in the log (the writer's own truth), then
 ``pickeval_msgs`` (:mod:`pickeval.schemas.typestore`), then the ROS distribution stores shipped with
 rosbags. A type that none of them defines is not an error for the whole log: its messages are handed
-on as raw bytes and the reason is kept, so a log with one exotic topic still reads.
+on as raw bytes and the reason is kept, so a log with one exotic topic still reads. A ``pickeval_msgs``
+message that its current definition cannot read, in a log that embeds no definition of it, is read by
+the type's earlier revision (an older recorder's, before fields were added to it).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from rosbags.interfaces import Nodetype
 from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg, get_typestore
 
 from pickeval.logs.raw import CODEC_CDR, CODEC_ROS1, Definition
-from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
+from pickeval.schemas.typestore import ADDED_FIELDS, earlier_typestore, ros1_typestore, ros2_typestore
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
@@ -137,6 +139,7 @@ class TypeResolver:
         self.store: Typestore = get_typestore(Stores.EMPTY)
         self.unresolved: dict[str, str] = {}  # msgtype -> why its messages cannot be decoded
         self._resolved: set[str] = set()
+        self._embedded: set[str] = set()  # types registered from a definition the log embeds
         self._embedded_errors: dict[str, str] = {}
 
     def _own(self) -> Typestore:
@@ -164,6 +167,8 @@ class TypeResolver:
             self.store.register(fresh)
         except TypesysError as err:
             self._embedded_errors[msgtype] = f"embedded definition conflicts with another: {err}"
+            return
+        self._embedded.add(msgtype)
 
     def _known_types(self, msgtype: str, definition: Definition) -> Typesdict | None:
         """The types of ``definition`` if it is, word for word, the text pickeval's own store writes for
@@ -228,12 +233,26 @@ class TypeResolver:
 
     def decode(self, data: bytes | memoryview, msgtype: str, codec: str) -> Any:
         """Deserialise one payload; raises on a payload that does not fit its type."""
-        if codec == CODEC_CDR:
-            return self.store.deserialize_cdr(data, msgtype)
-        if codec == CODEC_ROS1:
-            return self.store.deserialize_ros1(data, msgtype)
-        msg = f"codec {codec!r} is not ROS data; the typestore decodes only {CODEC_CDR!r} and {CODEC_ROS1!r}"
-        raise ValueError(msg)
+        try:
+            return _deserialize(self.store, data, msgtype, codec)
+        except Exception as err:
+            # Not embedded, so read by pickeval's current definition: an older recorder's message ends
+            # where the fields added since begin. Its earlier revision reads it; else the error stands.
+            if msgtype not in ADDED_FIELDS or msgtype in self._embedded:
+                raise
+            try:
+                return _deserialize(earlier_typestore(self.ros_version), data, msgtype, codec)
+            except Exception:
+                raise err from None
+
+
+def _deserialize(store: Typestore, data: bytes | memoryview, msgtype: str, codec: str) -> Any:
+    if codec == CODEC_CDR:
+        return store.deserialize_cdr(data, msgtype)
+    if codec == CODEC_ROS1:
+        return store.deserialize_ros1(data, msgtype)
+    msg = f"codec {codec!r} is not ROS data; the typestore decodes only {CODEC_CDR!r} and {CODEC_ROS1!r}"
+    raise ValueError(msg)
 
 
 @lru_cache(maxsize=32)

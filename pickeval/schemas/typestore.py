@@ -1,6 +1,9 @@
 """Rosbags typestores for ROS 1 and ROS 2 with the ``pickeval_msgs`` definitions registered.
 
 The ``.msg`` files beside this module are the one source of truth; both stores are built from them.
+Fields appended to a type after its first release are listed in `ADDED_FIELDS`, so a log that embeds
+no definitions (rosbag2 before Iron records none) can still be read when an older recorder wrote it
+(`earlier_typestore`).
 """
 
 from __future__ import annotations
@@ -12,11 +15,17 @@ from typing import TYPE_CHECKING
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 if TYPE_CHECKING:
+    from rosbags.interfaces.typing import Typesdict
     from rosbags.typesys.store import Typestore
 
 PACKAGE = "pickeval_msgs"
 ROS1_STORE = Stores.ROS1_NOETIC
 ROS2_STORE = Stores.ROS2_HUMBLE
+
+ADDED_FIELDS: dict[str, tuple[str, ...]] = {
+    f"{PACKAGE}/msg/PickAttempt": ("tote_id",),  # lake format 3
+}
+"""Type -> the fields appended to it since its first release (always at the end, oldest first)."""
 
 
 def msg_definitions() -> dict[str, str]:
@@ -31,11 +40,19 @@ def msg_definitions() -> dict[str, str]:
 
 def register_pickeval_types(store: Typestore) -> Typestore:
     """Register all ``pickeval_msgs`` types into ``store`` and return it."""
-    types = {}
+    store.register(_pickeval_types())
+    return store
+
+
+def _pickeval_types(*, drop_added: bool = False) -> Typesdict:
+    types: Typesdict = {}
     for name, text in msg_definitions().items():
         types.update(get_types_from_msg(text, name))
-    store.register(types)
-    return store
+    if drop_added:
+        for name, added in ADDED_FIELDS.items():
+            consts, fields = types[name]
+            types[name] = (consts, [f for f in fields if f[0] not in added])
+    return types
 
 
 @cache
@@ -54,6 +71,18 @@ def ros1_typestore() -> Typestore:
     store = register_pickeval_types(get_typestore(ROS1_STORE))
     if "tf2_msgs/msg/TFMessage" not in store.types:
         store.register(get_types_from_msg(_TF2_MESSAGE_ROS1, "tf2_msgs/msg/TFMessage"))
+    return store
+
+
+@cache
+def earlier_typestore(ros_version: int) -> Typestore:
+    """A store whose `ADDED_FIELDS` types lack their added fields: how an older recorder wrote them.
+
+    Only for payloads that the current definition cannot read in a log without embedded definitions;
+    the absent fields then read as nulls downstream (see `pickeval.ingest.picks`).
+    """
+    store = get_typestore(ROS1_STORE if ros_version == 1 else ROS2_STORE)
+    store.register(_pickeval_types(drop_added=True))
     return store
 
 

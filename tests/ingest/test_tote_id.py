@@ -1,9 +1,12 @@
 """``PickAttempt.tote_id`` reaches ``picks.tote_id``; logs of recorders without the field ingest as before,
-with a null tote id, in every format (ROS 1, rosbag2 MCAP and sqlite3, a lone MCAP file)."""
+with a null tote id, in every format (ROS 1, rosbag2 MCAP and sqlite3, a lone MCAP file, a rosbag2
+without embedded definitions)."""
 
 from __future__ import annotations
 
 import shutil
+import sqlite3
+from contextlib import closing
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
@@ -22,15 +25,16 @@ from tests.support.logs import make_attempt
 if TYPE_CHECKING:
     from pathlib import Path
 
-# (format the log is written in, how it is handed to ingest): "mcap-file" is the storage file of a
-# rosbag2 MCAP taken out of its bag directory, read by pickeval's own MCAP reader.
-PATHS = ("ros1", "ros2-sqlite3", "ros2-mcap", "mcap-file")
+# How the log is written and handed to ingest: "mcap-file" is the storage file of a rosbag2 MCAP taken
+# out of its bag directory (pickeval's own MCAP reader); "sqlite3-bare" a rosbag2 sqlite3 whose
+# definitions were removed, as rosbag2 before Iron records none (pickeval's definitions decode it).
+PATHS = ("ros1", "ros2-sqlite3", "ros2-mcap", "mcap-file", "sqlite3-bare")
 
 
 def _ingest(
     tmp_path: Path, path: str, *, tote_ids: bool
 ) -> tuple[list[dict[str, Any]], dict[int, str | None]]:
-    fmt = "ros2-mcap" if path == "mcap-file" else path
+    fmt = {"mcap-file": "ros2-mcap", "sqlite3-bare": "ros2-sqlite3"}.get(path, path)
     logs = tmp_path / f"logs-{tote_ids}"
     bag = logs / "cell-a" / ("log.bag" if fmt == "ros1" else "log")
     written = write_cell_log(bag, fmt=fmt, scenes=6, cell_id="cell-a", tote_ids=tote_ids)
@@ -38,6 +42,10 @@ def _ingest(
         (storage,) = bag.glob("*.mcap")
         shutil.move(storage, logs / "cell-a" / "log.mcap")
         shutil.rmtree(bag)
+    if path == "sqlite3-bare":
+        (storage,) = bag.glob("*.db3")
+        with closing(sqlite3.connect(storage)) as db, db:
+            db.execute("DELETE FROM message_definitions")
     lake = tmp_path / f"lake-{tote_ids}"
     report = ingest_sources([logs], lake, options=IngestOptions(topic_map=any_size_map(), workers=1))
     results = [(r.status, r.reader, r.message) for r in report.results]

@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 
 from pickeval.schemas.outcomes import Outcome
-from pickeval.schemas.typestore import msg_definitions, ros1_typestore, ros2_typestore, typestore_for
+from pickeval.schemas.typestore import (
+    ADDED_FIELDS,
+    earlier_typestore,
+    msg_definitions,
+    ros1_typestore,
+    ros2_typestore,
+    typestore_for,
+)
 
 NAMES = {
     "Segment",
@@ -74,3 +81,18 @@ def test_ros1_store_knows_tf_messages() -> None:
 def test_unknown_ros_version_is_refused() -> None:
     with pytest.raises(ValueError, match="ros_version must be 1 or 2"):
         typestore_for(3)
+
+
+@pytest.mark.parametrize("ros_version", [1, 2])
+def test_added_fields_are_the_last_ones_and_the_earlier_revision_lacks_them(ros_version: int) -> None:
+    current, earlier = typestore_for(ros_version), earlier_typestore(ros_version)
+    assert ADDED_FIELDS["pickeval_msgs/msg/PickAttempt"] == ("tote_id",)
+    for name, added in ADDED_FIELDS.items():
+        fields = [f[0] for f in current.fielddefs[name][1]]
+        # Appended at the end: an older recorder's payload is a prefix of the current one's layout.
+        assert tuple(fields[-len(added) :]) == added
+        assert [f[0] for f in earlier.fielddefs[name][1]] == fields[: -len(added)]
+    # Every other type is as it is now.
+    for name in msg_definitions():
+        if name not in ADDED_FIELDS:
+            assert earlier.fielddefs[name] == current.fielddefs[name]
