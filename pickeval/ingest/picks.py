@@ -81,8 +81,8 @@ def outcome_values(message: Any) -> dict[str, Any]:
     }
 
 
-# Lake column <- SimTruth field of the target's hidden properties, added in format 2: logs written
-# before carry no such fields, and their rows hold nulls there.
+# Lake column <- SimTruth field added after format 1 (the target's hidden properties and p_success_benign
+# in format 2, p_rider in format 3): logs written before carry no such fields, their rows hold nulls.
 TARGET_PROPERTY_FIELDS: dict[str, str] = {
     "target_class": "target_class",
     "porosity": "porosity",
@@ -96,6 +96,7 @@ TARGET_PROPERTY_FIELDS: dict[str, str] = {
     "fragility": "fragility",
     "fill": "fill",
     "p_success_benign": "p_success_benign",
+    "p_rider": "p_rider",
 }
 
 

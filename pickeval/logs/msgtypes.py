@@ -237,13 +237,16 @@ class TypeResolver:
             return _deserialize(self.store, data, msgtype, codec)
         except Exception as err:
             # Not embedded, so read by pickeval's current definition: an older recorder's message ends
-            # where the fields added since begin. Its earlier revision reads it; else the error stands.
+            # where the fields added since begin. An earlier revision reads it (newest first, the
+            # payload of an older one is shorter); else the error stands.
             if msgtype not in ADDED_FIELDS or msgtype in self._embedded:
                 raise
-            try:
-                return _deserialize(earlier_typestore(self.ros_version), data, msgtype, codec)
-            except Exception:
-                raise err from None
+            for back in range(1, len(ADDED_FIELDS[msgtype]) + 1):
+                try:
+                    return _deserialize(earlier_typestore(self.ros_version, back), data, msgtype, codec)
+                except Exception:  # the next older revision may read it
+                    continue
+            raise err from None
 
 
 def _deserialize(store: Typestore, data: bytes | memoryview, msgtype: str, codec: str) -> Any:

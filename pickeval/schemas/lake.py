@@ -153,6 +153,7 @@ SIM_TRUTH = pa.schema(
         pa.field("fragility", pa.float32()),
         pa.field("fill", pa.float32()),  # NaN for items that are not containers
         pa.field("p_success_benign", pa.float32()),
+        pa.field("p_rider", pa.float32()),  # format 3: an item resting on the target rides along
         *_PARTITION_FIELDS,
     ]
 )

@@ -22,10 +22,32 @@ PACKAGE = "pickeval_msgs"
 ROS1_STORE = Stores.ROS1_NOETIC
 ROS2_STORE = Stores.ROS2_HUMBLE
 
-ADDED_FIELDS: dict[str, tuple[str, ...]] = {
-    f"{PACKAGE}/msg/PickAttempt": ("tote_id",),  # lake format 3
+ADDED_FIELDS: dict[str, tuple[tuple[str, ...], ...]] = {
+    f"{PACKAGE}/msg/PickAttempt": (("tote_id",),),  # lake format 3
+    f"{PACKAGE}/msg/SimTruth": (
+        # lake format 2: the target's hidden properties
+        (
+            "target_class",
+            "porosity",
+            "wrap",
+            "mass",
+            "nominal_mass",
+            "com_x",
+            "com_y",
+            "com_pick_distance",
+            "compliance",
+            "fragility",
+            "fill",
+            "p_success_benign",
+        ),
+        ("p_rider",),  # lake format 3
+    ),
 }
-"""Type -> the fields appended to it since its first release (always at the end, oldest first)."""
+"""Type -> the groups of fields appended to it since its first release, one group per revision (always
+at the end, oldest first)."""
+
+EARLIER_REVISIONS = max(len(groups) for groups in ADDED_FIELDS.values())
+"""How many earlier revisions `earlier_typestore` can build."""
 
 
 def msg_definitions() -> dict[str, str]:
@@ -44,14 +66,17 @@ def register_pickeval_types(store: Typestore) -> Typestore:
     return store
 
 
-def _pickeval_types(*, drop_added: bool = False) -> Typesdict:
+def _pickeval_types(*, revisions_back: int = 0) -> Typesdict:
+    """The ``pickeval_msgs`` types, each without its last ``revisions_back`` groups of added fields
+    (without all of them where it has fewer)."""
     types: Typesdict = {}
     for name, text in msg_definitions().items():
         types.update(get_types_from_msg(text, name))
-    if drop_added:
-        for name, added in ADDED_FIELDS.items():
+    if revisions_back:
+        for name, groups in ADDED_FIELDS.items():
+            dropped = {field for group in groups[-revisions_back:] for field in group}
             consts, fields = types[name]
-            types[name] = (consts, [f for f in fields if f[0] not in added])
+            types[name] = (consts, [f for f in fields if f[0] not in dropped])
     return types
 
 
@@ -75,14 +100,18 @@ def ros1_typestore() -> Typestore:
 
 
 @cache
-def earlier_typestore(ros_version: int) -> Typestore:
-    """A store whose `ADDED_FIELDS` types lack their added fields: how an older recorder wrote them.
+def earlier_typestore(ros_version: int, revisions_back: int = 1) -> Typestore:
+    """A store whose `ADDED_FIELDS` types lack their last ``revisions_back`` groups of added fields:
+    how a recorder that many revisions older wrote them (1 .. `EARLIER_REVISIONS`).
 
     Only for payloads that the current definition cannot read in a log without embedded definitions;
     the absent fields then read as nulls downstream (see `pickeval.ingest.picks`).
     """
+    if not 1 <= revisions_back <= EARLIER_REVISIONS:
+        msg = f"revisions_back must be 1 .. {EARLIER_REVISIONS}, got {revisions_back!r}"
+        raise ValueError(msg)
     store = get_typestore(ROS1_STORE if ros_version == 1 else ROS2_STORE)
-    store.register(_pickeval_types(drop_added=True))
+    store.register(_pickeval_types(revisions_back=revisions_back))
     return store
 
 

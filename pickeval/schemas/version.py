@@ -11,7 +11,8 @@ FORMAT_VERSION = 3
 
 2: ``sim_truth`` records the target's hidden properties (porosity, wrap, mass, centre of mass,
 compliance, fragility, fill) and ``p_success_benign``.
-3: ``picks`` records ``tote_id``, the tote presented at the station (``PickAttempt.tote_id``)."""
+3: ``picks`` records ``tote_id``, the tote presented at the station (``PickAttempt.tote_id``);
+``sim_truth`` records ``p_rider``, the probability that an item resting on the target rides along."""
 
 FORMAT_VERSION_KEY = b"pickeval.format_version"
 

@@ -199,6 +199,7 @@ class MessageFactory:
             fragility=item.fragility,
             fill=item.fill if container else float("nan"),
             p_success_benign=scene.p_success_benign,
+            p_rider=scene.physics.p_rider if scene.physics is not None else float("nan"),
         )
 
     def scene_records(self, scene: Scene) -> list[Record]:

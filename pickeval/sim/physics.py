@@ -114,6 +114,7 @@ class PickPhysics:
     probabilities: dict[Outcome, float]
     contact_lift: dict[int, float]  # uid -> probability that the item leaves the tote
     riders: dict[int, float]  # uid -> probability of riding along on the target
+    p_rider: float  # probability that some item resting on the target rides along (R)
     variation: tuple[float, ...]  # the force variation of each cup, to replay the attempt
 
     @property
@@ -332,6 +333,7 @@ def evaluate_pick(
         probabilities=probs,
         contact_lift={uid: p for uid, p in lift.items() if uid != target},
         riders=riders,
+        p_rider=p_ride,
         variation=tuple(float(x) for x in variation),
     )
 

@@ -65,6 +65,8 @@ def test_hidden_properties_of_the_target_reach_the_lake(tmp_path: Path) -> None:
         container = item.class_name in ("bottle", "transparent")
         assert math.isnan(row["fill"]) != container
         assert row["p_success_benign"] == pytest.approx(scene.p_success_benign, abs=1e-6)
+        assert scene.physics is not None
+        assert row["p_rider"] == pytest.approx(scene.physics.p_rider, abs=1e-6)
 
 
 def test_the_centre_of_mass_distance_is_taken_at_the_pick() -> None:

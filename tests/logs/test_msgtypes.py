@@ -2,6 +2,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from pickeval.logs import msgtypes
 from pickeval.logs.msgtypes import shared_resolver
 from pickeval.logs.raw import CODEC_CDR, Definition
@@ -66,3 +68,58 @@ def test_a_definition_as_pickeval_writes_it_is_taken_without_parsing(monkeypatch
     other.add_definition(name, Definition("msg", "uint8 code\nstring code_name\n"))
     assert parsed == [name]
     assert [f for f, _ in other.store.fielddefs[name][1]] == ["code", "code_name"]
+
+
+def _sim_truth_store_without(lines_from: str | None) -> Any:
+    """A ROS 2 store whose SimTruth is cut before the line starting ``lines_from`` (None: kept whole):
+    what an older recorder registered, built from the text alone."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from pickeval.schemas.typestore import msg_definitions
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    types = {}
+    for name, text in msg_definitions().items():
+        if name.endswith("/SimTruth"):
+            lines = text.splitlines()
+            if lines_from is not None:
+                lines = lines[: next(k for k, line in enumerate(lines) if line.startswith(lines_from))]
+            text = "\n".join(lines)
+        types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
+
+
+def test_sim_truth_of_every_earlier_revision_decodes_without_embedded_definitions() -> None:
+    # Format 1 (no hidden properties), format 2 (no p_rider), and the current one: a log that embeds no
+    # definition (rosbag2 before Iron) is read by pickeval's own, then by its earlier revisions.
+    truth = "pickeval_msgs/msg/SimTruth"
+    older = {
+        "format 1": _sim_truth_store_without("# Hidden properties"),
+        "format 2": _sim_truth_store_without("# What geometry decides"),
+        "format 3": _sim_truth_store_without(None),
+    }
+    resolver = msgtypes.TypeResolver(2)
+    assert resolver.resolve(truth) is None
+    for revision, store in older.items():
+        t = store.types
+        fields = {name for name, _ in store.fielddefs[truth][1]}
+        values: dict[str, Any] = {
+            "header": t["std_msgs/msg/Header"](
+                stamp=t["builtin_interfaces/msg/Time"](sec=1, nanosec=0), frame_id="x"
+            ),
+            "cell_id": "c",
+            "attempt_id": 4,
+            "target_item": 2,
+            "cup_seal": np.array([0.5], np.float32),
+            "cup_item": np.array([2], np.uint32),
+            "lifted_items": np.array([], np.uint32),
+            "code_name": "success",
+        }
+        for name in fields - values.keys():
+            values[name] = 1 if name == "target_class" else 0.25
+        payload = bytes(store.serialize_cdr(t[truth](**values), truth))
+        message = resolver.decode(payload, truth, CODEC_CDR)
+        assert message.attempt_id == 4 and message.p_success == 0.25, revision
+        assert hasattr(message, "porosity") == (revision != "format 1"), revision
+        assert hasattr(message, "p_rider") == (revision == "format 3"), revision

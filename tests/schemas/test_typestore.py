@@ -10,6 +10,7 @@ import pytest
 from pickeval.schemas.outcomes import Outcome
 from pickeval.schemas.typestore import (
     ADDED_FIELDS,
+    EARLIER_REVISIONS,
     earlier_typestore,
     msg_definitions,
     ros1_typestore,
@@ -85,14 +86,21 @@ def test_unknown_ros_version_is_refused() -> None:
 
 @pytest.mark.parametrize("ros_version", [1, 2])
 def test_added_fields_are_the_last_ones_and_the_earlier_revision_lacks_them(ros_version: int) -> None:
-    current, earlier = typestore_for(ros_version), earlier_typestore(ros_version)
-    assert ADDED_FIELDS["pickeval_msgs/msg/PickAttempt"] == ("tote_id",)
-    for name, added in ADDED_FIELDS.items():
-        fields = [f[0] for f in current.fielddefs[name][1]]
-        # Appended at the end: an older recorder's payload is a prefix of the current one's layout.
-        assert tuple(fields[-len(added) :]) == added
-        assert [f[0] for f in earlier.fielddefs[name][1]] == fields[: -len(added)]
-    # Every other type is as it is now.
-    for name in msg_definitions():
-        if name not in ADDED_FIELDS:
-            assert earlier.fielddefs[name] == current.fielddefs[name]
+    current = typestore_for(ros_version)
+    assert ADDED_FIELDS["pickeval_msgs/msg/PickAttempt"] == (("tote_id",),)
+    assert ADDED_FIELDS["pickeval_msgs/msg/SimTruth"][-1] == ("p_rider",)
+    assert EARLIER_REVISIONS == 2
+    for back in range(1, EARLIER_REVISIONS + 1):
+        earlier = earlier_typestore(ros_version, back)
+        for name, groups in ADDED_FIELDS.items():
+            fields = [f[0] for f in current.fielddefs[name][1]]
+            added = tuple(field for group in groups[-back:] for field in group)
+            # Appended at the end: an older recorder's payload is a prefix of the current one's layout.
+            assert tuple(fields[-len(added) :]) == added
+            assert [f[0] for f in earlier.fielddefs[name][1]] == fields[: -len(added)]
+        # Every other type is as it is now.
+        for name in msg_definitions():
+            if name not in ADDED_FIELDS:
+                assert earlier.fielddefs[name] == current.fielddefs[name]
+    with pytest.raises(ValueError, match="revisions_back"):
+        earlier_typestore(ros_version, EARLIER_REVISIONS + 1)

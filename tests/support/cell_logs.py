@@ -91,14 +91,15 @@ def scene_arrays(index: int, width: int, height: int) -> dict[str, np.ndarray]:
 @cache
 def format_2_typestore(ros_version: int) -> Typestore:
     """The store of a recorder of lake format 2: ``pickeval_msgs`` as they were before
-    ``PickAttempt.tote_id``, so its logs embed (and its ROS 1 md5sums hash) the older definition."""
+    ``PickAttempt.tote_id`` and ``SimTruth.p_rider``, so its logs embed (and its ROS 1 md5sums hash)
+    the older definitions."""
     store = get_typestore(ROS1_STORE if ros_version == 1 else ROS2_STORE)
+    later = {"PickAttempt": ["string", "tote_id"], "SimTruth": ["float32", "p_rider"]}
     types = {}
     for name, text in msg_definitions().items():
-        if name.endswith("/PickAttempt"):
-            text = "\n".join(
-                line for line in text.splitlines() if line.split("#")[0].split() != ["string", "tote_id"]
-            )
+        added = later.get(name.rsplit("/", 1)[-1])
+        if added is not None:
+            text = "\n".join(line for line in text.splitlines() if line.split("#")[0].split() != added)
         types.update(get_types_from_msg(text, name))
     store.register(types)
     return store
@@ -323,6 +324,7 @@ def write_cell_log(
                     fragility=0.5,
                     fill=0.75,
                     p_success_benign=0.95,
+                    **({"p_rider": 0.01} if tote_ids else {}),
                 ),
             )
         if has_outcome and scene_stamp == stamp:

@@ -25,3 +25,5 @@ float32 compliance              # 0 rigid .. 1 conforms to a cup
 float32 fragility               # 0 robust .. 1 breaks easily
 float32 fill                    # share of a container's volume that holds its contents; nan: not a container
 float32 p_success_benign        # p_success of the same attempt had the target's hidden properties done no harm
+# What geometry decides beyond the observation (format 3).
+float32 p_rider                 # probability that an item resting on the target rides along (R of the physics)
