@@ -1,9 +1,8 @@
 """Information audit of the synthetic cell: where the information about a pick's outcome is.
 
 On a fresh lake of the bundled item cell (simulate -> ingest -> features, as ``pickeval demo`` does),
-split by blocks of half an hour (about three totes each, so few test picks share a tote with training
-picks),
-it prints on the same test picks, with scene-bootstrap 95 % intervals:
+split by tote (``--split block`` for blocks of half an hour), it prints on the same test picks, with
+scene-bootstrap 95 % intervals:
 
 - the engineered picker's score, XGBoost on the expert features, the ceiling (``sim_truth.p_success``);
 - XGBoost on the features plus each hidden quantity of the target, and plus all of them, with the share
@@ -12,8 +11,9 @@ it prints on the same test picks, with scene-bootstrap 95 % intervals:
   texture energy, sheen, streak coherence, depth holes, a dark-mark offset) predicting each hidden
   property, as R^2 on the test picks beside the R^2 of the semantic class alone, and as the AUC of
   telling the upper from the lower half;
-- XGBoost on the features plus ``p_success_benign`` (what geometry and forces alone decide), alone and
-  with the hidden properties: where the rest of the gap lies;
+- XGBoost on the features plus ``p_success_benign`` (what geometry and forces alone decide), and plus
+  ``p_rider`` (items resting on the target riding along), alone and with the hidden properties: where
+  the rest of the gap lies; and how much of ``p_rider`` the expert features recover (test R^2);
 - a second pixel probe, a small CNN on the local crops (RGB, depth, the target's mask) plus the class,
   trained on the training picks for all properties at once (best epoch by validation R^2), where
   torch is installed (``pip install 'pickeval[deep]'``; ``--no-cnn`` skips it);
@@ -41,7 +41,7 @@ import xgboost as xgb
 from rich.console import Console
 from rich.table import Table
 
-from pickeval.evaluate import roc_auc_score, scene_bootstrap_auc
+from pickeval.evaluate import roc_auc_score, scene_bootstrap, scene_bootstrap_auc
 from pickeval.features import CROPS_SCHEMA, FeatureConfig, decode_crop_row, run_features
 from pickeval.ingest import IngestOptions, ingest_sources
 from pickeval.lake import Lake
@@ -89,6 +89,7 @@ class Data:
     roles: dict[str, np.ndarray]  # role -> row indices
     pick_ids: list[str]
     scene_ids: np.ndarray
+    tote_ids: np.ndarray
     label: np.ndarray
     features: np.ndarray
     feature_names: tuple[str, ...]
@@ -99,7 +100,7 @@ class Data:
 def load(lake: Lake) -> Data:
     matrix = feature_matrix(lake)
     index = {p: k for k, p in enumerate(matrix.pick_ids)}
-    picks = lake.table("picks", columns=["pick_id", "scene_id", "label", "score"])
+    picks = lake.table("picks", columns=["pick_id", "scene_id", "tote_id", "label", "score"])
     truth = lake.table("sim_truth")
     split = read_split(lake, SPLIT)
     ids = [p for p in picks.column("pick_id").to_pylist() if p in index]
@@ -117,6 +118,7 @@ def load(lake: Lake) -> Data:
         roles={r: np.flatnonzero(roles == r) for r in ("train", "validation", "test")},
         pick_ids=ids,
         scene_ids=by_pick(picks, "scene_id"),
+        tote_ids=by_pick(picks, "tote_id"),
         label=by_pick(picks, "label").astype(bool),
         features=matrix.values[rows],
         feature_names=matrix.names,
@@ -124,7 +126,7 @@ def load(lake: Lake) -> Data:
         truth=with_com_offset(
             {
                 c: by_pick(truth, c).astype(np.float64)
-                for c in (*LAKE_COLUMNS, "p_success", "p_success_benign", "target_class")
+                for c in (*LAKE_COLUMNS, "p_success", "p_success_benign", "p_rider", "target_class")
             }
         ),
     )
@@ -153,6 +155,25 @@ def xgb_test_scores(data: Data, extra: list[np.ndarray]) -> np.ndarray:
         xgb.DMatrix(x[te], missing=np.nan), iteration_range=(0, booster.best_iteration + 1)
     )
     return out
+
+
+def xgb_test_r2(data: Data, target: np.ndarray) -> float:
+    """Test R^2 of an XGBoost regression of ``target`` on the expert features (trained on train)."""
+    tr, va, te = data.roles["train"], data.roles["validation"], data.roles["test"]
+    params = {"objective": "reg:squarederror", "max_depth": 4, "eta": 0.05, "nthread": 2}
+    booster = xgb.train(
+        params,
+        xgb.DMatrix(data.features[tr], label=target[tr], missing=np.nan),
+        num_boost_round=2000,
+        evals=[(xgb.DMatrix(data.features[va], label=target[va], missing=np.nan), "validation")],
+        early_stopping_rounds=100,
+        verbose_eval=False,
+    )
+    guess = booster.predict(
+        xgb.DMatrix(data.features[te], missing=np.nan), iteration_range=(0, booster.best_iteration + 1)
+    )
+    y = target[te]
+    return 1.0 - float(((y - guess) ** 2).sum() / ((y - y.mean()) ** 2).sum())
 
 
 def crop_statistics(lake: Lake, pick_ids: list[str]) -> np.ndarray:
@@ -332,11 +353,17 @@ def main() -> None:
     parser.add_argument("--scenes", type=int, default=4100, help="scenes per cell (two cells)")
     parser.add_argument("--out", type=Path, default=Path("audit-out"))
     parser.add_argument("--reuse", action="store_true", help="reuse the lake of an earlier run in --out")
-    parser.add_argument("--block-minutes", type=float, default=30.0, help="time blocks of the split")
+    parser.add_argument(
+        "--split",
+        choices=("tote", "block"),
+        default="tote",
+        help="group the split's roles by tote (default) or by time blocks",
+    )
+    parser.add_argument("--block-minutes", type=float, default=30.0, help="time blocks of --split block")
     parser.add_argument("--no-cnn", action="store_true", help="skip the CNN pixel probe")
     args = parser.parse_args()
     rule = SplitRule(
-        strategy="block", block_minutes=args.block_minutes, train=0.5, validation=0.15, test=0.35
+        strategy=args.split, block_minutes=args.block_minutes, train=0.5, validation=0.15, test=0.35
     )
     console = Console()
     lake = build_lake(args.out, scenes=args.scenes, reuse=args.reuse)
@@ -350,17 +377,32 @@ def main() -> None:
         return name, roc_auc_score(y, scores), f"[{ci.low:.3f}, {ci.high:.3f}]"
 
     def add(row: tuple[str, float, str], closed: str) -> float:
-        table.add_row(row[0], f"{row[1]:.3f}", row[2], closed)
+        table.add_row(row[0], f"{row[1]:.3f}", row[2], closed, "")
         return row[1]
+
+    def add_closing(name: str, scores: np.ndarray) -> None:
+        """A row of features + hidden columns, with the share of the gap it closes and the share's
+        interval from a bootstrap over totes (picks of a tote are correlated)."""
+        row = auc_row(name, scores)
+        stacked = np.column_stack([features, scores, ceiling])
+
+        def share(labels: np.ndarray, s: np.ndarray) -> float:
+            low, mid, high = (roc_auc_score(labels, s[:, k]) for k in range(3))
+            return (mid - low) / (high - low) if high > low else float("nan")
+
+        ci = scene_bootstrap(share, y, stacked, groups=totes, n_replicates=300, seed=0)
+        share_text = f"{(row[1] - base) / (top - base):.0%}"
+        table.add_row(row[0], f"{row[1]:.3f}", row[2], share_text, f"[{ci.low:.0%}, {ci.high:.0%}]")
 
     features = xgb_test_scores(data, [])
     ceiling = data.truth["p_success"][test]
     base, top = roc_auc_score(y, features), roc_auc_score(y, ceiling)
-    title = (
-        f"information audit: {len(test)} test picks of {len(data.label)} ({args.block_minutes:g}-min blocks)"
-    )
+    grouping = "by tote" if args.split == "tote" else f"{args.block_minutes:g}-min blocks"
+    title = f"information audit: {len(test)} test picks of {len(data.label)} (split {grouping})"
     table = Table(title=title)
-    for col in ("ranking on the test picks", "AUC", "95% scene bootstrap", "share of gap closed"):
+    totes = data.tote_ids[test]
+    columns = ("ranking on the test picks", "AUC", "95% scene bootstrap", "share of gap closed")
+    for col in (*columns, "95% tote bootstrap"):
         table.add_column(col, justify="left" if col.startswith("ranking") else "right")
     for name, scores in (
         ("engineered picker score", data.picker[test]),
@@ -371,23 +413,27 @@ def main() -> None:
     for name, columns in HIDDEN.items():
         extra = [data.truth[c] for c in columns]
         all_extra += extra
-        scores = xgb_test_scores(data, extra)
-        row = auc_row(f"  + {name}", scores)
-        add(row, f"{(row[1] - base) / (top - base):.0%}")
-    row = auc_row("  + all hidden properties", xgb_test_scores(data, all_extra))
-    add(row, f"{(row[1] - base) / (top - base):.0%}")
+        add_closing(f"  + {name}", xgb_test_scores(data, extra))
+    add_closing("  + all hidden properties", xgb_test_scores(data, all_extra))
     # Where the rest of the gap lies: p_success had the hidden properties done no harm is what the
     # geometry and the forces alone decide (cups on neighbours, items resting on the target, seal on
     # the surface as it lies). With it and the hidden properties, a model knows what the physics knows
     # but each attempt's own draw.
     benign = [data.truth["p_success_benign"]]
-    row = auc_row("  + p_success_benign (geometry alone)", xgb_test_scores(data, benign))
-    add(row, f"{(row[1] - base) / (top - base):.0%}")
-    row = auc_row("  + p_success_benign + all hidden", xgb_test_scores(data, [*benign, *all_extra]))
-    add(row, f"{(row[1] - base) / (top - base):.0%}")
+    add_closing("  + p_success_benign (geometry alone)", xgb_test_scores(data, benign))
+    add_closing("  + p_success_benign + all hidden", xgb_test_scores(data, [*benign, *all_extra]))
+    # Items resting on the target ride along (multipick) by how much of their own footprint rests on
+    # it: the contact lies under the rider, so a top-down view sees it only in part.
+    rider = [data.truth["p_rider"]]
+    add_closing("  + p_rider (items resting on the target)", xgb_test_scores(data, rider))
+    add_closing("  + p_rider + all hidden", xgb_test_scores(data, [*rider, *all_extra]))
     add(auc_row("ceiling: sim_truth.p_success", ceiling), "100%")
     console.print(table)
     console.print(f"gap between features and ceiling: {100 * (top - base):.1f} AUC points (target >= 6)")
+    console.print(
+        f"what the expert features see of the riders: test R^2 of p_rider from them "
+        f"{xgb_test_r2(data, data.truth['p_rider']):.2f}"
+    )
 
     stats = crop_statistics(lake, data.pick_ids)
     classes = np.eye(len(SEMANTIC_CLASSES))[data.truth["target_class"].astype(int)]
