@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -11,21 +10,20 @@ import pytest
 from sklearn import metrics as skm
 
 from pickeval.evaluate import delong, delong_covariance, delong_test
+from tests.support.shared import SHARED, require_shared
 
 from ._data import SEEDS, constant_scores, tied_scores
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
 
-ORACLES = Path(__file__).parents[2].parent / "shared" / "oracles"
+ORACLES = SHARED / "oracles"
 TOL = 1e-12
 
 
 @pytest.fixture(scope="module")
 def asah() -> tuple[NDArray[np.bool_], dict[str, NDArray[np.float64]]]:
-    path = ORACLES / "aSAH.csv"
-    if not path.exists():
-        pytest.fail(f"oracle data missing: {path} (the shared/ folder beside the repository)")
+    path = require_shared(ORACLES / "aSAH.csv")
     with path.open(newline="") as handle:
         rows = list(csv.DictReader(handle))
     y = np.array([row["outcome"] == "Poor" for row in rows])

@@ -7,8 +7,7 @@ repository. ``corpus.json`` gives, per entry, the topics, types and counts refer
 from __future__ import annotations
 
 import json
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pyarrow.parquet as pq
 import pytest
@@ -16,12 +15,22 @@ import pytest
 from pickeval.logs.export import LOG_TIME_COLUMN, export_log
 from pickeval.logs.inspect import inspect_log
 from pickeval.logs.reader import LogReadError
+from tests.support.shared import SHARED, require_shared
 
-CORPUS = Path(__file__).resolve().parents[2].parent / "shared" / "corpus"
+if TYPE_CHECKING:
+    from pathlib import Path
+
+CORPUS = SHARED / "corpus"
 ENTRIES: list[dict[str, Any]] = (
     json.loads((CORPUS / "corpus.json").read_text()) if (CORPUS / "corpus.json").is_file() else []
 )
-pytestmark = pytest.mark.skipif(not ENTRIES, reason=f"shared corpus not found at {CORPUS}")
+
+
+def test_the_shared_corpus_is_there() -> None:
+    # Without it every test below has no entries and would pass as nothing: in CI that is a failure.
+    require_shared(CORPUS / "corpus.json")
+    assert ENTRIES, f"{CORPUS / 'corpus.json'} lists no entries"
+
 
 # example.bag records /rosout on 3 connections and /tf on 2; the reference count kept one connection
 # per topic (1 and 1344). The bag's own chunk index, and the bz2 and lz4 copies of the same recording
@@ -80,6 +89,7 @@ def test_export_writes_one_table_per_topic_with_the_reference_rows(
 
 
 def test_the_correction_agrees_with_the_other_copies_of_the_recording() -> None:
+    require_shared(CORPUS / "corpus.json")
     by_path = {e["path"]: e for e in ENTRIES}
     for copy in (
         "cruise-automation__rosbag.js/fixtures/example-bz2.bag",
