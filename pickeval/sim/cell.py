@@ -21,7 +21,7 @@ from pickeval.schemas.outcomes import Outcome
 from pickeval.sim.catalogue import Catalogue
 from pickeval.sim.physics import GripperPose, PickPhysics, benign, evaluate_pick, sample_outcome
 from pickeval.sim.picker import Candidate, choose, propose
-from pickeval.sim.sensors import Segmentation, render_depth, render_rgb, segment
+from pickeval.sim.sensors import Segmentation, render_depth, render_rgb, segment, skip_rgb
 from pickeval.sim.tote import Tote, ToteGeometry, ToteRender
 
 if TYPE_CHECKING:
@@ -96,7 +96,7 @@ class PickCell:
 
     def __init__(self, config: CellConfig, *, render_colour: bool = True) -> None:
         # Without colour the cell runs about a third faster; the picker and the physics never look at it,
-        # so outcome statistics are the same.
+        # and the sensor stream is advanced as if it had rendered, so every other output is the same.
         self.config = config
         self.render_colour = render_colour
         root = np.random.SeedSequence([config.seed, _cell_entropy(config.cell_id)])
@@ -148,6 +148,7 @@ class PickCell:
         if self.render_colour:
             rgb = render_rgb(truth, visible, cfg.camera, cfg.noise, self._rng_sensors)
         else:
+            skip_rgb(self._rng_sensors)
             rgb = np.zeros((cfg.camera.height, cfg.camera.width, 3), dtype=np.uint8)
         depth = render_depth(truth, visible, cfg.camera, cfg.noise, self._rng_sensors)
         seg = segment(truth, visible, cfg.noise, self._rng_sensors)

@@ -47,7 +47,8 @@ can reach AUC 1.
 centre of mass at its footprint centre and no heavier than class and size suggest; the same attempt
 (same cups, same force variation) on it gives ``p_success_benign``. Over many picks,
 ``sum(p_success_benign - p_success) / sum(1 - p_success)`` is the share of failures the hidden
-properties cause (a third or more on the bundled cells, see ``tests/sim/test_outcome_ratios.py``).
+properties cause (a third or more over long runs of the bundled cells, see
+``tests/sim/test_outcome_ratios.py`` and ``bench/information_audit.py``).
 """
 
 from __future__ import annotations

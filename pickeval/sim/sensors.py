@@ -74,6 +74,17 @@ def _item_table(items: list[Item], top: np.ndarray, height: np.ndarray) -> tuple
     return row.astype(np.intp), np.ascontiguousarray(table.T)
 
 
+def _frame_seed(rng: np.random.Generator) -> int:
+    """The one draw a colour frame takes from the sensor stream (its noise comes from OpenCV)."""
+    return int(rng.integers(2**31))
+
+
+def skip_rgb(rng: np.random.Generator) -> None:
+    """Take from ``rng`` what `render_rgb` would, without rendering: a cell that skips colour then
+    draws the same depth, segmentation, candidates and outcomes as one that renders it."""
+    _frame_seed(rng)
+
+
 def render_rgb(
     truth: ToteRender,
     items: list[Item],
@@ -99,7 +110,7 @@ def render_rgb(
     shade *= truth.albedo
     # OpenCV's generator is several times faster than numpy's for a full frame; it is seeded from
     # the cell's own stream, so the frame stays a function of the seed.
-    cv2.setRNGSeed(int(rng.integers(2**31)))
+    cv2.setRNGSeed(_frame_seed(rng))
     channels = []
     sensor = np.empty(row.shape, dtype=np.float32)
     for c in range(3):

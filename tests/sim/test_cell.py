@@ -111,3 +111,24 @@ def test_tote_ids_change_no_scene_around_an_exchange() -> None:
         )
         assert scene.physics is not None and scene.physics.p_success == pytest.approx(p_success, abs=1e-9)
     assert [s.tote_id for s in scenes[7:]] == ["cell-a-T00001", "cell-a-T00002"]
+
+
+def test_a_cell_without_colour_draws_the_same_scenes() -> None:
+    # Skipping the colour image must not shift the sensor stream: depth, segmentation, candidates and
+    # outcomes are those of the cell that renders it (analyses replay cells without colour).
+    cfg = replace(CellConfig(), seed=11)
+    with_colour = list(PickCell(cfg).run(12))
+    without = list(PickCell(cfg, render_colour=False).run(12))
+    assert not any(s.rgb.any() for s in without) and all(s.rgb.any() for s in with_colour)
+    for a, b in zip(with_colour, without, strict=True):
+        np.testing.assert_array_equal(a.depth_mm, b.depth_mm)
+        np.testing.assert_array_equal(a.segmentation.instances, b.segmentation.instances)
+        assert (a.stamp_ns, a.outcome, a.target_uid, a.tote_id) == (
+            b.stamp_ns,
+            b.outcome,
+            b.target_uid,
+            b.tote_id,
+        )
+        assert len(a.candidates) == len(b.candidates)
+        if a.physics is not None:
+            assert b.physics is not None and a.physics.probabilities == b.physics.probabilities

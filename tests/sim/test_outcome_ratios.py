@@ -23,6 +23,7 @@ from pickeval.sim.cell import PickCell
 from pickeval.sim.config import Policy, load_config
 
 SCENES = 700
+HIDDEN_SHARE_SPREAD = 0.08  # two standard deviations of the hidden properties' share over seeds
 # Upper 0.1 % points of the chi-square distribution by degrees of freedom.
 CHI2_CRITICAL_0001 = {1: 10.83, 2: 13.82, 3: 16.27, 4: 18.47, 5: 20.52, 6: 22.46}
 SETTINGS: dict[str, tuple[str, Policy, float]] = {
@@ -124,6 +125,13 @@ def test_sampled_codes_follow_the_physics_probabilities(runs: dict[str, Run], se
 @pytest.mark.slow
 @pytest.mark.parametrize("setting", ["item-standard", "package-standard"])
 def test_hidden_properties_cause_a_third_of_the_failures(runs: dict[str, Run], setting: str) -> None:
+    # The share is a third or more over long runs (39 % on the information audit's 8,200 picks, 32-41 %
+    # on four seeds of 2,500 scenes), but one seed of 700 scenes spreads it widely: 26-37 % on eight
+    # seeds (sd 0.04), as the items of a tote stay and fail again. So one seed is held to a third less
+    # two of those deviations; a cell whose hidden properties hardly matter (1 % before they were
+    # made binding) fails by far.
     run = runs[setting]
     share = run.hidden / run.failure
-    assert share >= 1 / 3, f"{setting}: hidden properties cause {share:.0%} of the expected failures"
+    assert share >= 1 / 3 - HIDDEN_SHARE_SPREAD, (
+        f"{setting}: hidden properties cause {share:.0%} of the expected failures"
+    )
