@@ -137,17 +137,22 @@ def with_com_offset(truth: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return {**truth, "com_offset_m": np.hypot(truth["com_x_m"], truth["com_y_m"])}
 
 
-def xgb_test_scores(data: Data, extra: list[np.ndarray]) -> np.ndarray:
-    x = np.column_stack([data.features, *extra]) if extra else data.features
+def r_squared(y: np.ndarray, guess: np.ndarray) -> float:
+    """The share of the variance of ``y`` that ``guess`` explains (1 - residual / total sum of squares)."""
+    return 1.0 - float(((y - guess) ** 2).sum() / ((y - y.mean()) ** 2).sum())
+
+
+def xgb_test_predictions(
+    data: Data, x: np.ndarray, target: np.ndarray, params: dict[str, object]
+) -> np.ndarray:
+    """XGBoost of ``target`` on ``x``: trained on the training picks, stopped early on the validation
+    picks, predicting the test picks."""
     tr, va, te = data.roles["train"], data.roles["validation"], data.roles["test"]
-    y = data.label.astype(np.float32)
-    weight = float((1 - y[tr]).sum() / y[tr].sum())
-    params = ShallowConfig().xgb_params(weight)
     booster = xgb.train(
         params,
-        xgb.DMatrix(x[tr], label=y[tr], missing=np.nan),
+        xgb.DMatrix(x[tr], label=target[tr], missing=np.nan),
         num_boost_round=2000,
-        evals=[(xgb.DMatrix(x[va], label=y[va], missing=np.nan), "validation")],
+        evals=[(xgb.DMatrix(x[va], label=target[va], missing=np.nan), "validation")],
         early_stopping_rounds=100,
         verbose_eval=False,
     )
@@ -157,23 +162,20 @@ def xgb_test_scores(data: Data, extra: list[np.ndarray]) -> np.ndarray:
     return out
 
 
+def xgb_test_scores(data: Data, extra: list[np.ndarray]) -> np.ndarray:
+    """The shallow model's classifier on the features and ``extra`` columns: test-pick scores."""
+    x = np.column_stack([data.features, *extra]) if extra else data.features
+    y = data.label.astype(np.float32)
+    train = y[data.roles["train"]]
+    params = ShallowConfig().xgb_params(float((1 - train).sum() / train.sum()))
+    return xgb_test_predictions(data, x, y, params)
+
+
 def xgb_test_r2(data: Data, target: np.ndarray) -> float:
     """Test R^2 of an XGBoost regression of ``target`` on the expert features (trained on train)."""
-    tr, va, te = data.roles["train"], data.roles["validation"], data.roles["test"]
-    params = {"objective": "reg:squarederror", "max_depth": 4, "eta": 0.05, "nthread": 2}
-    booster = xgb.train(
-        params,
-        xgb.DMatrix(data.features[tr], label=target[tr], missing=np.nan),
-        num_boost_round=2000,
-        evals=[(xgb.DMatrix(data.features[va], label=target[va], missing=np.nan), "validation")],
-        early_stopping_rounds=100,
-        verbose_eval=False,
-    )
-    guess = booster.predict(
-        xgb.DMatrix(data.features[te], missing=np.nan), iteration_range=(0, booster.best_iteration + 1)
-    )
-    y = target[te]
-    return 1.0 - float(((y - guess) ** 2).sum() / ((y - y.mean()) ** 2).sum())
+    params: dict[str, object] = {"objective": "reg:squarederror", "max_depth": 4, "eta": 0.05, "nthread": 2}
+    guess = xgb_test_predictions(data, data.features, target, params)
+    return r_squared(target[data.roles["test"]], guess)
 
 
 def crop_statistics(lake: Lake, pick_ids: list[str]) -> np.ndarray:
@@ -237,8 +239,7 @@ def ridge_r2(x: np.ndarray, y: np.ndarray, train: np.ndarray, test: np.ndarray) 
     z = np.column_stack([(x - mean) / std, np.ones(len(x))])
     coef = np.linalg.solve(z[tr].T @ z[tr] + 1.0 * np.eye(z.shape[1]), z[tr].T @ y[tr])
     pred = z[te] @ coef
-    r2 = 1.0 - float(((y[te] - pred) ** 2).sum() / ((y[te] - y[te].mean()) ** 2).sum())
-    return r2, pred
+    return r_squared(y[te], pred), pred
 
 
 CNN_SIZE = 64  # px: the probe's input side (crops are resized to it)
@@ -466,7 +467,7 @@ def main() -> None:
         if cnn is not None:
             known = np.isfinite(target[test])
             y, guess = target[test][known], cnn[:, j][known]
-            r2_cnn = 1.0 - float(((y - guess) ** 2).sum() / ((y - y.mean()) ** 2).sum())
+            r2_cnn = r_squared(y, guess)
             up = y > median
             auc_cnn = roc_auc_score(up, guess) if 0 < up.sum() < up.size else float("nan")
             cells += [f"{r2_cnn:.2f}", f"{auc_cnn:.2f}"]
