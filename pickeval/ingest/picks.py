@@ -100,14 +100,19 @@ TARGET_PROPERTY_FIELDS: dict[str, str] = {
 }
 
 
+def _optional_field(message: Any, name: str) -> Any:
+    """A field that logs of older recorders lack (None there), of a decoded message or a JSON dict."""
+    return message.get(name) if isinstance(message, dict) else getattr(message, name, None)
+
+
 def _optional_number(message: Any, name: str) -> float | None:
-    value = message.get(name) if isinstance(message, dict) else getattr(message, name, None)
+    value = _optional_field(message, name)
     return None if value is None else float(value)
 
 
 def _optional_text(message: Any, name: str) -> str | None:
     """A string field that older logs lack; absent and empty both read as null (not known)."""
-    value = message.get(name) if isinstance(message, dict) else getattr(message, name, None)
+    value = _optional_field(message, name)
     return str(value) if value else None
 
 

@@ -288,7 +288,7 @@ def evaluate_pick(
         for under, w in truth.support.get(target, {}).items():
             if under in items and items[under].class_name == "envelope":
                 riders[under] = max(riders.get(under, 0.0), 0.2 * (0.2 + target_item.porosity) * w)
-    p_ride = 1.0 - float(np.prod([1.0 - p for p in riders.values()]))
+    p_rider = 1.0 - float(np.prod([1.0 - p for p in riders.values()]))
 
     target_cups = by_item.get(target, [])
     f_target = float(sum(c.force for c in target_cups))
@@ -310,8 +310,8 @@ def evaluate_pick(
     probs = {o: 0.0 for o in Outcome}
     probs[Outcome.NO_PICK] = (1 - a) * (1 - w)
     probs[Outcome.MISPICK] = (1 - a) * w
-    probs[Outcome.MULTIPICK] = a * w + a * (1 - w) * p_ride
-    alone = a * (1 - w) * (1 - p_ride)
+    probs[Outcome.MULTIPICK] = a * w + a * (1 - w) * p_rider
+    alone = a * (1 - w) * (1 - p_rider)
     drop = alone * (1 - p_hold)
     broken_in_drop = drop * min(DROP_BREAK * target_item.fragility, 1.0)
     drop -= broken_in_drop
@@ -334,7 +334,7 @@ def evaluate_pick(
         probabilities=probs,
         contact_lift={uid: p for uid, p in lift.items() if uid != target},
         riders=riders,
-        p_rider=p_ride,
+        p_rider=p_rider,
         variation=tuple(float(x) for x in variation),
     )
 
