@@ -17,6 +17,8 @@ scene-bootstrap 95 % intervals:
 - a second pixel probe, a small CNN on the local crops (RGB, depth, the target's mask) plus the class,
   trained on the training picks for all properties at once (best epoch by validation R^2), where
   torch is installed (``pip install 'pickeval[deep]'``; ``--no-cnn`` skips it);
+- a learning curve: the share of the gap the hidden properties close when XGBoost trains on a quarter,
+  half and all of the training totes (the shares above are what it learns from this many picks);
 - the outcome ratios, and the share of expected failures the hidden properties cause
   (``sum(p_success_benign - p_success) / sum(1 - p_success)``).
 
@@ -64,6 +66,7 @@ HIDDEN: dict[str, tuple[str, ...]] = {
     "fill": ("fill",),
 }
 PROBED = ("porosity", "wrap", "mass_kg", "com_offset_m", "compliance", "fragility", "fill")
+LEARNING_CURVE = (0.25, 0.5, 1.0)  # shares of the training totes
 LAKE_COLUMNS = ("porosity", "wrap", "mass_kg", "com_x_m", "com_y_m", "compliance", "fragility", "fill")
 
 
@@ -143,11 +146,17 @@ def r_squared(y: np.ndarray, guess: np.ndarray) -> float:
 
 
 def xgb_test_predictions(
-    data: Data, x: np.ndarray, target: np.ndarray, params: dict[str, object]
+    data: Data,
+    x: np.ndarray,
+    target: np.ndarray,
+    params: dict[str, object],
+    *,
+    train: np.ndarray | None = None,
 ) -> np.ndarray:
-    """XGBoost of ``target`` on ``x``: trained on the training picks, stopped early on the validation
-    picks, predicting the test picks."""
-    tr, va, te = data.roles["train"], data.roles["validation"], data.roles["test"]
+    """XGBoost of ``target`` on ``x``: trained on the training picks (or the rows ``train``), stopped
+    early on the validation picks, predicting the test picks."""
+    tr = data.roles["train"] if train is None else train
+    va, te = data.roles["validation"], data.roles["test"]
     booster = xgb.train(
         params,
         xgb.DMatrix(x[tr], label=target[tr], missing=np.nan),
@@ -162,13 +171,25 @@ def xgb_test_predictions(
     return out
 
 
-def xgb_test_scores(data: Data, extra: list[np.ndarray]) -> np.ndarray:
-    """The shallow model's classifier on the features and ``extra`` columns: test-pick scores."""
+def xgb_test_scores(data: Data, extra: list[np.ndarray], *, train: np.ndarray | None = None) -> np.ndarray:
+    """The shallow model's classifier on the features and ``extra`` columns, trained on the training
+    picks (or the rows ``train``): test-pick scores."""
     x = np.column_stack([data.features, *extra]) if extra else data.features
     y = data.label.astype(np.float32)
-    train = y[data.roles["train"]]
-    params = ShallowConfig().xgb_params(float((1 - train).sum() / train.sum()))
-    return xgb_test_predictions(data, x, y, params)
+    rows = data.roles["train"] if train is None else train
+    params = ShallowConfig().xgb_params(float((1 - y[rows]).sum() / y[rows].sum()))
+    return xgb_test_predictions(data, x, y, params, train=train)
+
+
+def training_totes(data: Data, share: float) -> np.ndarray:
+    """The training rows of a random ``share`` of the training totes (fixed seed, nested: a smaller
+    share's totes are part of every larger one's), so a learning curve keeps each tote's picks together."""
+    rows = data.roles["train"]
+    totes = np.unique(data.tote_ids[rows])
+    order = np.random.default_rng(0).permutation(totes)
+    keep = set(order[: max(1, round(share * len(totes)))].tolist())
+    chosen: np.ndarray = rows[np.array([t in keep for t in data.tote_ids[rows]])]
+    return chosen
 
 
 def xgb_test_r2(data: Data, target: np.ndarray) -> float:
@@ -402,8 +423,8 @@ def main() -> None:
     title = f"information audit: {len(test)} test picks of {len(data.label)} (split {grouping})"
     table = Table(title=title)
     totes = data.tote_ids[test]
-    columns = ("ranking on the test picks", "AUC", "95% scene bootstrap", "share of gap closed")
-    for col in (*columns, "95% tote bootstrap"):
+    headers: tuple[str, ...] = ("ranking on the test picks", "AUC", "95% scene bootstrap")
+    for col in (*headers, "share of gap closed", "95% tote bootstrap"):
         table.add_column(col, justify="left" if col.startswith("ranking") else "right")
     for name, scores in (
         ("engineered picker score", data.picker[test]),
@@ -420,9 +441,9 @@ def main() -> None:
     # geometry and the forces alone decide (cups on neighbours, items resting on the target, seal on
     # the surface as it lies). With it and the hidden properties, a model knows what the physics knows
     # but each attempt's own draw.
-    benign = [data.truth["p_success_benign"]]
-    add_closing("  + p_success_benign (geometry alone)", xgb_test_scores(data, benign))
-    add_closing("  + p_success_benign + all hidden", xgb_test_scores(data, [*benign, *all_extra]))
+    geometry = [data.truth["p_success_benign"]]
+    add_closing("  + p_success_benign (geometry alone)", xgb_test_scores(data, geometry))
+    add_closing("  + p_success_benign + all hidden", xgb_test_scores(data, [*geometry, *all_extra]))
     # Items resting on the target ride along (multipick) by how much of their own footprint rests on
     # it: the contact lies under the rider, so a top-down view sees it only in part.
     rider = [data.truth["p_rider"]]
@@ -435,6 +456,25 @@ def main() -> None:
         f"what the expert features see of the riders: test R^2 of p_rider from them "
         f"{xgb_test_r2(data, data.truth['p_rider']):.2f}"
     )
+    # The shares above are what XGBoost learns from this many training picks, not what the columns
+    # hold: a learning curve over nested subsets of the training totes shows which way they move.
+    curve = Table(title="learning curve: the share closed by all hidden properties, by training size")
+    for col in ("training totes", "training picks", "failures", "features AUC", "+ hidden AUC", "share"):
+        curve.add_column(col, justify="right")
+    n_totes = len(np.unique(data.tote_ids[data.roles["train"]]))
+    for fraction in LEARNING_CURVE:
+        rows = training_totes(data, fraction)
+        low = roc_auc_score(y, xgb_test_scores(data, [], train=rows))
+        high = roc_auc_score(y, xgb_test_scores(data, all_extra, train=rows))
+        curve.add_row(
+            f"{round(fraction * n_totes)}",
+            str(len(rows)),
+            str(int((~data.label[rows]).sum())),
+            f"{low:.3f}",
+            f"{high:.3f}",
+            f"{(high - low) / (top - low):.0%}",
+        )
+    console.print(curve)
 
     stats = crop_statistics(lake, data.pick_ids)
     classes = np.eye(len(SEMANTIC_CLASSES))[data.truth["target_class"].astype(int)]
@@ -449,9 +489,9 @@ def main() -> None:
         images, found = crop_tensors(lake, data.pick_ids)
         cnn = cnn_probe(images, classes, np.where(found[:, None], targets, np.nan), data.roles)
     probe = Table(title="pixel probes (+ class) -> hidden property, test picks")
-    columns = ["property", "n", "R^2 class only", "R^2 ridge", "AUC upper half, ridge"]
-    columns += ["R^2 CNN", "AUC upper half, CNN"] if cnn is not None else []
-    for col in columns:
+    headers = ("property", "n", "R^2 class only", "R^2 ridge", "AUC upper half, ridge")
+    headers += ("R^2 CNN", "AUC upper half, CNN") if cnn is not None else ()
+    for col in headers:
         probe.add_column(col, justify="left" if col == "property" else "right")
     for j, name in enumerate(PROBED):
         target = targets[:, j]
@@ -480,6 +520,15 @@ def main() -> None:
         f"outcomes: {int(data.label.sum())} successes : {failures} failures "
         f"({data.label.sum() / max(failures, 1):.1f}:1, target about 11:1); expected failures caused by the "
         f"target's hidden properties: {np.nansum(benign - p) / np.sum(1 - p):.0%} (target >= 33%)"
+    )
+    # The two targets bound each other: failures geometry alone decides (1 - p_success_benign) stay
+    # whatever the hidden properties do, so with the hidden properties causing a third of all failures
+    # the failures are at least 1.5 times those, and success : failure at most what follows.
+    geometric = float(np.nanmean(1 - benign))
+    bound = (1 - 1.5 * geometric) / (1.5 * geometric)
+    console.print(
+        f"failures geometry alone decides: {geometric:.1%} of picks; with the hidden properties causing a "
+        f"third of the failures, success : failure is at most {bound:.1f}:1"
     )
 
 
