@@ -81,7 +81,10 @@ def build_lake(out: Path, *, scenes: int, reuse: bool) -> Lake:
     logs = out / "logs"
     configs = fleet_configs([load_config("item-cell.toml")], cells=2)
     simulate_fleet(configs, logs, scenes=scenes, workers=2)
-    ingest_sources([logs], lake_path, options=IngestOptions(workers=2))
+    report = ingest_sources([logs], lake_path, options=IngestOptions(workers=2))
+    failed = [r.message for r in report.results if r.status == "failed"]
+    if failed:  # the logs stay for a rerun once the cause (e.g. a full disk) is fixed
+        raise SystemExit("ingest failed; nothing audited:\n" + "\n".join(failed))
     shutil.rmtree(logs)  # the lake holds everything the audit reads
     run_features(lake_path, FeatureConfig(crop_size=96, workers=2))
     return Lake(lake_path)
