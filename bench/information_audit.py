@@ -9,8 +9,10 @@ scene-bootstrap 95 % intervals:
   of the gap between features and ceiling each closes (a diagnostic: hidden columns never enter a model);
 - a pixel probe: a ridge regression on simple statistics of the local crops (colour, fine and mid
   texture energy, sheen, streak coherence, depth holes, a dark-mark offset) predicting each hidden
-  property, as R^2 on the test picks beside the R^2 of the semantic class alone, and as the AUC of
-  telling the upper from the lower half;
+  property, as R^2 on the test picks beside the R^2 of the semantic class alone, as the share of the
+  variance within classes it explains (what the pixels add to the class), and as the AUC of telling
+  the upper from the lower half; and the same ridge on the camera's own pixels of the target (no
+  crop, no resampling), which tells what the pixels hold from what a 96-px crop keeps of it;
 - XGBoost on the features plus ``p_success_benign`` (what geometry and forces alone decide), and plus
   ``p_rider`` (items resting on the target riding along), alone and with the hidden properties: where
   the rest of the gap lies; and how much of ``p_rider`` the expert features recover (test R^2);
@@ -45,6 +47,7 @@ from rich.table import Table
 
 from pickeval.evaluate import roc_auc_score, scene_bootstrap, scene_bootstrap_auc
 from pickeval.features import CROPS_SCHEMA, FeatureConfig, decode_crop_row, run_features
+from pickeval.features.depth import depth_to_mm
 from pickeval.ingest import IngestOptions, ingest_sources
 from pickeval.lake import Lake
 from pickeval.models.contract import feature_matrix
@@ -148,6 +151,28 @@ def r_squared(y: np.ndarray, guess: np.ndarray) -> float:
     return 1.0 - float(((y - guess) ** 2).sum() / ((y - y.mean()) ** 2).sum())
 
 
+def class_means(y: np.ndarray, classes: np.ndarray, train: np.ndarray) -> np.ndarray:
+    """The mean of ``y`` over the training rows of each class (the overall mean for a class without)."""
+    known = train[np.isfinite(y[train])]
+    overall = float(y[known].mean())
+    out = np.full(int(classes.max()) + 1, overall)
+    for k in np.unique(classes[known]):
+        out[k] = y[known][classes[known] == k].mean()
+    return out
+
+
+def within_class_r2(y: np.ndarray, guess: np.ndarray, class_mean: np.ndarray) -> float:
+    """The share of ``y``'s variance around its class means that ``guess`` explains: what a probe
+    reads of a property beyond what the class already says (0: no more than the class)."""
+    return 1.0 - float(((y - guess) ** 2).sum() / ((y - class_mean) ** 2).sum())
+
+
+def upper_half_auc(y: np.ndarray, guess: np.ndarray, median: float) -> float:
+    """AUC of ``guess`` telling values of ``y`` above the training median from the rest."""
+    high = y > median
+    return roc_auc_score(high, guess) if 0 < high.sum() < high.size else float("nan")
+
+
 def xgb_test_predictions(
     data: Data,
     x: np.ndarray,
@@ -202,34 +227,38 @@ def xgb_test_r2(data: Data, target: np.ndarray) -> float:
     return r_squared(target[data.roles["test"]], guess)
 
 
-def crop_statistics(lake: Lake, pick_ids: list[str]) -> np.ndarray:
-    """Simple per-crop statistics of the target's pixels in the local crop, one row per pick."""
-    crops = lake.table("crops", schema=CROPS_SCHEMA, filter=pc.field("variant") == "local")
-    rows = {r["pick_id"]: r for r in crops.to_pylist()}
-    stats = np.full((len(pick_ids), 15), np.nan)
-    for k, pick in enumerate(pick_ids):
-        row = rows.get(pick)
-        crop = decode_crop_row(row) if row is not None else None
-        if crop is None or crop.rgb is None or crop.depth is None:
-            continue
-        side = crop.semantic.shape[0]
-        cv_, cu = np.argwhere(crop.pick_location > 0).mean(axis=0)
-        target = crop.semantic == crop.semantic[int(cv_), int(cu)]
-        if target.sum() < 20:
-            continue
-        rgb = crop.rgb.astype(np.float32)
-        grey = rgb.mean(axis=2)
-        fine = np.abs(grey - cv2.blur(grey, (3, 3)))
-        mid = np.abs(cv2.blur(grey, (3, 3)) - cv2.blur(grey, (9, 9)))
-        gx, gy = cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1)
-        jxx, jyy, jxy = (float((g * target).sum()) for g in (gx * gx, gy * gy, gx * gy))
-        coherence = np.hypot(jxx - jyy, 2 * jxy) / max(jxx + jyy, 1e-6)
-        g = grey[target]
-        dark = target & (grey <= np.quantile(g, 0.05))
-        dv, du = np.argwhere(dark).mean(axis=0) if dark.any() else (cv_, cu)
-        valid = crop.depth[target] > 0
-        depth = crop.depth[target][valid].astype(np.float64)
-        stats[k] = (
+N_STATISTICS = 15
+
+
+def target_statistics(
+    rgb: np.ndarray,
+    depth: np.ndarray,
+    target: np.ndarray,
+    pick_vu: tuple[float, float],
+    *,
+    side: float,
+    scale_px: float,
+) -> np.ndarray:
+    """Simple statistics of the target's pixels in an image (a crop or the camera's own): colour, fine
+    and mid texture energy, sheen, streak coherence, depth holes, a dark-mark offset, the target's
+    extent and offset from the pick (in units of the image's ``side``), and the log of ``scale_px``,
+    the image's side in camera pixels (it follows the target's size)."""
+    cv_, cu = pick_vu
+    rgb = rgb.astype(np.float32)
+    grey = rgb.mean(axis=2)
+    fine = np.abs(grey - cv2.blur(grey, (3, 3)))
+    mid = np.abs(cv2.blur(grey, (3, 3)) - cv2.blur(grey, (9, 9)))
+    gx, gy = cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1)
+    jxx, jyy, jxy = (float((g * target).sum()) for g in (gx * gx, gy * gy, gx * gy))
+    coherence = np.hypot(jxx - jyy, 2 * jxy) / max(jxx + jyy, 1e-6)
+    g = grey[target]
+    dark = target & (grey <= np.quantile(g, 0.05))
+    dv, du = np.argwhere(dark).mean(axis=0) if dark.any() else (cv_, cu)
+    valid = depth[target] > 0
+    heights = depth[target][valid].astype(np.float64)
+    extent = float(target.sum()) / (side * side)
+    return np.array(
+        (
             *(rgb[target].mean(axis=0) / 255.0),
             g.std() / 255.0,
             fine[target].mean() / 255.0,
@@ -238,12 +267,65 @@ def crop_statistics(lake: Lake, pick_ids: list[str]) -> np.ndarray:
             float((g > 235).mean()),
             coherence,
             valid.mean(),
-            depth.std() if depth.size > 3 else np.nan,
+            heights.std() if heights.size > 3 else np.nan,
             np.hypot(dv - cv_, du - cu) / side,
-            target.mean(),
+            extent,
             np.hypot(*(np.argwhere(target).mean(axis=0) - (cv_, cu))) / side,
-            np.log(crop.window.side),  # the window follows the target's size
+            np.log(scale_px),
         )
+    )
+
+
+def crop_statistics(lake: Lake, pick_ids: list[str]) -> np.ndarray:
+    """:func:`target_statistics` of each pick's local crop (the 96-px crop a pixel model reads)."""
+    crops = lake.table("crops", schema=CROPS_SCHEMA, filter=pc.field("variant") == "local")
+    rows = {r["pick_id"]: r for r in crops.to_pylist()}
+    stats = np.full((len(pick_ids), N_STATISTICS), np.nan)
+    for k, pick in enumerate(pick_ids):
+        row = rows.get(pick)
+        crop = decode_crop_row(row) if row is not None else None
+        if crop is None or crop.rgb is None or crop.depth is None:
+            continue
+        cv_, cu = np.argwhere(crop.pick_location > 0).mean(axis=0)
+        target = crop.semantic == crop.semantic[int(cv_), int(cu)]
+        if target.sum() < 20:
+            continue
+        side = crop.semantic.shape[0]
+        stats[k] = target_statistics(
+            crop.rgb, crop.depth, target, (cv_, cu), side=side, scale_px=crop.window.side
+        )
+    return stats
+
+
+def native_statistics(lake: Lake, pick_ids: list[str]) -> np.ndarray:
+    """:func:`target_statistics` of each pick's target in the camera's own images (no crop, no
+    resampling): what the pixels hold before a crop of a fixed size blurs fine texture away."""
+    picks = lake.table("picks", columns=["pick_id", "scene_id", "target_instance_id", "pixel_u", "pixel_v"])
+    row_of = {p: k for k, p in enumerate(pick_ids)}
+    by_scene: dict[str, list[tuple[int, int, float, float]]] = {}
+    for pick, scene, target, u, v in zip(*(picks[c].to_pylist() for c in picks.column_names), strict=True):
+        if pick in row_of and target is not None:
+            by_scene.setdefault(scene, []).append((row_of[pick], int(target), float(u), float(v)))
+    stats = np.full((len(pick_ids), N_STATISTICS), np.nan)
+    images = lake.scene_images()
+    scenes = sorted(by_scene)
+    for start in range(0, len(scenes), 32):
+        loaded = images.load(scenes[start : start + 32])
+        for scene_id, scene in loaded.items():
+            if scene.rgb is None or scene.depth is None or scene.instances is None:
+                continue
+            for k, target_id, u, v in by_scene[scene_id]:
+                ys, xs = np.nonzero(scene.instances == target_id)
+                if ys.size < 20:
+                    continue
+                y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+                box = (slice(y0, y1), slice(x0, x1))
+                side = float(max(y1 - y0, x1 - x0))
+                depth = depth_to_mm(scene.depth[box])
+                target = scene.instances[box] == target_id
+                stats[k] = target_statistics(
+                    scene.rgb[box], depth, target, (v - y0, u - x0), side=side, scale_px=side
+                )
     return stats
 
 
@@ -491,31 +573,37 @@ def main() -> None:
     else:
         images, found = crop_tensors(lake, data.pick_ids)
         cnn = cnn_probe(images, classes, np.where(found[:, None], targets, np.nan), data.roles)
-    probe = Table(title="pixel probes (+ class) -> hidden property, test picks")
-    headers = ("property", "n", "R^2 class only", "R^2 ridge", "AUC upper half, ridge")
-    headers += ("R^2 CNN", "AUC upper half, CNN") if cnn is not None else ()
-    for col in headers:
-        probe.add_column(col, justify="left" if col == "property" else "right")
-    for j, name in enumerate(PROBED):
-        target = targets[:, j]
-        r2_class, _ = ridge_r2(classes, target, train, test)
-        x = np.column_stack([stats, classes])
-        r2, pred = ridge_r2(x, target, train, test)
-        ok = np.isfinite(target[test]) & np.isfinite(x[test]).all(axis=1)
-        median = np.median(target[train][np.isfinite(target[train])])
-        high = target[test][ok] > median
-        auc = roc_auc_score(high, pred) if 0 < high.sum() < high.size else float("nan")
-        label = "log mass" if name == "mass_kg" else name
-        cells = [label, str(int(ok.sum())), f"{r2_class:.2f}", f"{r2:.2f}", f"{auc:.2f}"]
-        if cnn is not None:
-            known = np.isfinite(target[test])
-            y, guess = target[test][known], cnn[:, j][known]
-            r2_cnn = r_squared(y, guess)
-            up = y > median
-            auc_cnn = roc_auc_score(up, guess) if 0 < up.sum() < up.size else float("nan")
-            cells += [f"{r2_cnn:.2f}", f"{auc_cnn:.2f}"]
-        probe.add_row(*cells)
-    console.print(probe)
+    native = native_statistics(lake, data.pick_ids)
+    cls = data.truth["target_class"].astype(int)
+    for title, statistics, model in (
+        ("pixel probes on the 96-px local crops (+ class) -> hidden property, test picks", stats, cnn),
+        ("ridge probe on the camera's own pixels of the target (+ class), test picks", native, None),
+    ):
+        probe = Table(title=title)
+        headers = ("property", "n", "R^2 class only", "R^2 ridge", "within class", "AUC upper half")
+        headers += ("R^2 CNN", "within class, CNN", "AUC upper half, CNN") if model is not None else ()
+        for col in headers:
+            probe.add_column(col, justify="left" if col == "property" else "right")
+        for j, name in enumerate(PROBED):
+            target = targets[:, j]
+            means = class_means(target, cls, train)
+            r2_class, _ = ridge_r2(classes, target, train, test)
+            x = np.column_stack([statistics, classes])
+            r2, pred = ridge_r2(x, target, train, test)
+            ok = test[np.isfinite(target[test]) & np.isfinite(x[test]).all(axis=1)]
+            median = np.median(target[train][np.isfinite(target[train])])
+            label = "log mass" if name == "mass_kg" else name
+            cells = [label, str(ok.size), f"{r2_class:.2f}", f"{r2:.2f}"]
+            cells += [f"{within_class_r2(target[ok], pred, means[cls[ok]]):.2f}"]
+            cells += [f"{upper_half_auc(target[ok], pred, median):.2f}"]
+            if model is not None:
+                known = test[np.isfinite(target[test])]
+                guess = model[:, j][np.isfinite(target[test])]
+                cells += [f"{r_squared(target[known], guess):.2f}"]
+                cells += [f"{within_class_r2(target[known], guess, means[cls[known]]):.2f}"]
+                cells += [f"{upper_half_auc(target[known], guess, median):.2f}"]
+            probe.add_row(*cells)
+        console.print(probe)
 
     p, benign = data.truth["p_success"], data.truth["p_success_benign"]
     failures = int((~data.label).sum())
