@@ -36,6 +36,11 @@ the look parameter with the property; the rendered pixels add occlusion, lightin
 | cap side x tint ~ centre of mass along the axis, bottles | 1651 | 0.92 | 0.92 |
 | heavier lobe ~ centre of mass along the axis, irregular | 1673 | 0.76 | 0.74 |
 
+What the rendered pixels keep of these hints is measured by ``bench/information_audit.py``: within
+classes, a ridge probe on the camera's own pixels of the target explains 0.35 of the variance of
+porosity and 0.22 of wrap, one on the 96-px local crop 0.04 of each (its window shrinks 2.5-fold,
+which averages fine texture away).
+
 No expert feature of feature set 1 reads the colour image, so the RGB hints are new to the features;
 the depth hints (holes on wrap folds and empty transparent walls, sagging profiles) change what the
 depth features measure only through the new pixels. Sizes are at the tote floor (metres); shapes are
