@@ -17,8 +17,9 @@ scene-bootstrap 95 % intervals:
   ``p_rider`` (items resting on the target riding along), alone and with the hidden properties: where
   the rest of the gap lies; and how much of ``p_rider`` the expert features recover (test R^2);
 - a second pixel probe, a small CNN on the local crops (RGB, depth, the target's mask) plus the class,
-  trained on the training picks for all properties at once (best epoch by validation R^2), where
-  torch is installed (``pip install 'pickeval[deep]'``; ``--no-cnn`` skips it);
+  trained on the training picks for all properties at once (best epoch by validation R^2), and the
+  same CNN on the camera's own 64-px patch at the pick point, where torch is installed
+  (``pip install 'pickeval[deep]'``; ``--no-cnn`` skips both);
 - a learning curve: the share of the gap the hidden properties close when XGBoost trains on a quarter,
   half and all of the training totes (the shares above are what it learns from this many picks);
 - the outcome ratios, and the share of expected failures the hidden properties cause
@@ -297,9 +298,11 @@ def crop_statistics(lake: Lake, pick_ids: list[str]) -> np.ndarray:
     return stats
 
 
-def native_statistics(lake: Lake, pick_ids: list[str]) -> np.ndarray:
-    """:func:`target_statistics` of each pick's target in the camera's own images (no crop, no
-    resampling): what the pixels hold before a crop of a fixed size blurs fine texture away."""
+def native_inputs(lake: Lake, pick_ids: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What the camera's own images (no crop, no resampling) show of each pick's target, before a
+    crop of a fixed size blurs fine texture away: :func:`target_statistics` of the target's pixels, and
+    the ``CNN_SIZE``-px patch centred on the pick point in the channels of :func:`crop_tensors` (zero
+    beyond the image), with whether the pick has them."""
     picks = lake.table("picks", columns=["pick_id", "scene_id", "target_instance_id", "pixel_u", "pixel_v"])
     row_of = {p: k for k, p in enumerate(pick_ids)}
     by_scene: dict[str, list[tuple[int, int, float, float]]] = {}
@@ -307,6 +310,8 @@ def native_statistics(lake: Lake, pick_ids: list[str]) -> np.ndarray:
         if pick in row_of and target is not None:
             by_scene.setdefault(scene, []).append((row_of[pick], int(target), float(u), float(v)))
     stats = np.full((len(pick_ids), N_STATISTICS), np.nan)
+    patches = np.zeros((len(pick_ids), 5, CNN_SIZE, CNN_SIZE), np.float32)
+    found = np.zeros(len(pick_ids), bool)
     images = lake.scene_images()
     scenes = sorted(by_scene)
     for start in range(0, len(scenes), 32):
@@ -314,19 +319,44 @@ def native_statistics(lake: Lake, pick_ids: list[str]) -> np.ndarray:
         for scene_id, scene in loaded.items():
             if scene.rgb is None or scene.depth is None or scene.instances is None:
                 continue
+            depth_mm = depth_to_mm(scene.depth)
             for k, target_id, u, v in by_scene[scene_id]:
-                ys, xs = np.nonzero(scene.instances == target_id)
+                on_target = scene.instances == target_id
+                ys, xs = np.nonzero(on_target)
                 if ys.size < 20:
                     continue
                 y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
                 box = (slice(y0, y1), slice(x0, x1))
                 side = float(max(y1 - y0, x1 - x0))
-                depth = depth_to_mm(scene.depth[box])
-                target = scene.instances[box] == target_id
                 stats[k] = target_statistics(
-                    scene.rgb[box], depth, target, (v - y0, u - x0), side=side, scale_px=side
+                    scene.rgb[box], depth_mm[box], on_target[box], (v - y0, u - x0), side=side, scale_px=side
                 )
-    return stats
+                patches[k] = pick_patch(scene.rgb, depth_mm, on_target, u, v)
+                found[k] = True
+    return stats, patches, found
+
+
+def pick_patch(rgb: np.ndarray, depth_mm: np.ndarray, target: np.ndarray, u: float, v: float) -> np.ndarray:
+    """The ``CNN_SIZE``-px window of the camera's images centred on pixel ``(u, v)``, as 5 channels:
+    RGB / 255, depth in 5-cm units around the target's median there (holes 0), the target's mask."""
+    half = CNN_SIZE // 2
+    height, width = target.shape
+    cu, cv_ = round(u), round(v)
+    x0, y0 = max(cu - half, 0), max(cv_ - half, 0)
+    x1, y1 = min(cu + half, width), min(cv_ + half, height)
+    out = np.zeros((5, CNN_SIZE, CNN_SIZE), np.float32)
+    if x1 <= x0 or y1 <= y0:
+        return out
+    into = (slice(y0 - (cv_ - half), y1 - (cv_ - half)), slice(x0 - (cu - half), x1 - (cu - half)))
+    window = (slice(y0, y1), slice(x0, x1))
+    depth = depth_mm[window].astype(np.float32)
+    mask = target[window]
+    valid = depth > 0
+    reference = float(np.median(depth[valid & mask])) if (valid & mask).any() else 0.0
+    out[:3][(slice(None), *into)] = rgb[window].transpose(2, 0, 1) / 255.0
+    out[3][into] = np.where(valid, (depth - reference) / 50.0, 0.0)
+    out[4][into] = mask
+    return out
 
 
 def _torch_available() -> bool:
@@ -467,7 +497,7 @@ def main() -> None:
         help="group the split's roles by tote (default) or by time blocks",
     )
     parser.add_argument("--block-minutes", type=float, default=30.0, help="time blocks of --split block")
-    parser.add_argument("--no-cnn", action="store_true", help="skip the CNN pixel probe")
+    parser.add_argument("--no-cnn", action="store_true", help="skip the CNN pixel probes")
     args = parser.parse_args()
     rule = SplitRule(
         strategy=args.split, block_minutes=args.block_minutes, train=0.5, validation=0.15, test=0.35
@@ -573,11 +603,19 @@ def main() -> None:
     else:
         images, found = crop_tensors(lake, data.pick_ids)
         cnn = cnn_probe(images, classes, np.where(found[:, None], targets, np.nan), data.roles)
-    native = native_statistics(lake, data.pick_ids)
+    native, patches, found = native_inputs(lake, data.pick_ids)
+    native_cnn: np.ndarray | None = None
+    if cnn is not None:  # the same CNN on the camera's own pixels at the pick
+        native_cnn = cnn_probe(patches, classes, np.where(found[:, None], targets, np.nan), data.roles)
     cls = data.truth["target_class"].astype(int)
     for title, statistics, model in (
         ("pixel probes on the 96-px local crops (+ class) -> hidden property, test picks", stats, cnn),
-        ("ridge probe on the camera's own pixels of the target (+ class), test picks", native, None),
+        (
+            f"probes on the camera's own pixels (+ class): ridge on the target, CNN on the {CNN_SIZE}-px "
+            "patch at the pick; test picks",
+            native,
+            native_cnn,
+        ),
     ):
         probe = Table(title=title)
         headers = ("property", "n", "R^2 class only", "R^2 ridge", "within class", "AUC upper half")
