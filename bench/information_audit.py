@@ -207,7 +207,7 @@ def xgb_test_scores(data: Data, extra: list[np.ndarray], *, train: np.ndarray | 
     y = data.label.astype(np.float32)
     rows = data.roles["train"] if train is None else train
     params = ShallowConfig().xgb_params(float((1 - y[rows]).sum() / y[rows].sum()))
-    return xgb_test_predictions(data, x, y, params, train=train)
+    return xgb_test_predictions(data, x, y, params, train=rows)
 
 
 def training_totes(data: Data, share: float) -> np.ndarray:
@@ -277,11 +277,19 @@ def target_statistics(
     )
 
 
-def crop_statistics(lake: Lake, pick_ids: list[str]) -> np.ndarray:
-    """:func:`target_statistics` of each pick's local crop (the 96-px crop a pixel model reads)."""
+def crop_inputs(
+    lake: Lake, pick_ids: list[str], *, tensors: bool
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+    """What each pick's local crop (the 96-px crop a pixel model reads) shows, from one reading of
+    the crops: :func:`target_statistics` of the target's pixels, and (``tensors``) the crop as the 5
+    ``CNN_SIZE``-px channels of the CNN probe (RGB / 255, :func:`relative_depth`, the target's mask),
+    with whether the pick has a crop."""
     crops = lake.table("crops", schema=CROPS_SCHEMA, filter=pc.field("variant") == "local")
     rows = {r["pick_id"]: r for r in crops.to_pylist()}
     stats = np.full((len(pick_ids), N_STATISTICS), np.nan)
+    out = np.zeros((len(pick_ids), 5, CNN_SIZE, CNN_SIZE), np.float32) if tensors else None
+    found = np.zeros(len(pick_ids), bool)
+    size = (CNN_SIZE, CNN_SIZE)
     for k, pick in enumerate(pick_ids):
         row = rows.get(pick)
         crop = decode_crop_row(row) if row is not None else None
@@ -289,20 +297,36 @@ def crop_statistics(lake: Lake, pick_ids: list[str]) -> np.ndarray:
             continue
         cv_, cu = np.argwhere(crop.pick_location > 0).mean(axis=0)
         target = crop.semantic == crop.semantic[int(cv_), int(cu)]
-        if target.sum() < 20:
-            continue
-        side = crop.semantic.shape[0]
-        stats[k] = target_statistics(
-            crop.rgb, crop.depth, target, (cv_, cu), side=side, scale_px=crop.window.side
-        )
-    return stats
+        found[k] = True
+        if out is not None:
+            rgb = cv2.resize(crop.rgb, size, interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
+            out[k, :3] = rgb.transpose(2, 0, 1)
+            depth = relative_depth(crop.depth, target)
+            out[k, 3] = cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST)
+            out[k, 4] = cv2.resize(target.astype(np.float32), size, interpolation=cv2.INTER_NEAREST)
+        if target.sum() >= 20:
+            side = crop.semantic.shape[0]
+            stats[k] = target_statistics(
+                crop.rgb, crop.depth, target, (cv_, cu), side=side, scale_px=crop.window.side
+            )
+    return stats, out, found
 
 
-def native_inputs(lake: Lake, pick_ids: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def relative_depth(depth: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Depth in 5-cm units around the median of the target's valid depth (holes 0), ``float32``."""
+    depth = depth.astype(np.float32)
+    valid = depth > 0
+    reference = float(np.median(depth[valid & target])) if (valid & target).any() else 0.0
+    return np.where(valid, (depth - reference) / 50.0, 0.0).astype(np.float32)
+
+
+def native_inputs(
+    lake: Lake, pick_ids: list[str], *, tensors: bool
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
     """What the camera's own images (no crop, no resampling) show of each pick's target, before a
     crop of a fixed size blurs fine texture away: :func:`target_statistics` of the target's pixels, and
-    the ``CNN_SIZE``-px patch centred on the pick point in the channels of :func:`crop_tensors` (zero
-    beyond the image), with whether the pick has them."""
+    (``tensors``) the ``CNN_SIZE``-px patch centred on the pick point in the channels of
+    :func:`crop_inputs` (zero beyond the image), with whether the pick has them."""
     picks = lake.table("picks", columns=["pick_id", "scene_id", "target_instance_id", "pixel_u", "pixel_v"])
     row_of = {p: k for k, p in enumerate(pick_ids)}
     by_scene: dict[str, list[tuple[int, int, float, float]]] = {}
@@ -310,7 +334,7 @@ def native_inputs(lake: Lake, pick_ids: list[str]) -> tuple[np.ndarray, np.ndarr
         if pick in row_of and target is not None:
             by_scene.setdefault(scene, []).append((row_of[pick], int(target), float(u), float(v)))
     stats = np.full((len(pick_ids), N_STATISTICS), np.nan)
-    patches = np.zeros((len(pick_ids), 5, CNN_SIZE, CNN_SIZE), np.float32)
+    patches = np.zeros((len(pick_ids), 5, CNN_SIZE, CNN_SIZE), np.float32) if tensors else None
     found = np.zeros(len(pick_ids), bool)
     images = lake.scene_images()
     scenes = sorted(by_scene)
@@ -331,7 +355,8 @@ def native_inputs(lake: Lake, pick_ids: list[str]) -> tuple[np.ndarray, np.ndarr
                 stats[k] = target_statistics(
                     scene.rgb[box], depth_mm[box], on_target[box], (v - y0, u - x0), side=side, scale_px=side
                 )
-                patches[k] = pick_patch(scene.rgb, depth_mm, on_target, u, v)
+                if patches is not None:
+                    patches[k] = pick_patch(scene.rgb, depth_mm, on_target, u, v)
                 found[k] = True
     return stats, patches, found
 
@@ -349,12 +374,9 @@ def pick_patch(rgb: np.ndarray, depth_mm: np.ndarray, target: np.ndarray, u: flo
         return out
     into = (slice(y0 - (cv_ - half), y1 - (cv_ - half)), slice(x0 - (cu - half), x1 - (cu - half)))
     window = (slice(y0, y1), slice(x0, x1))
-    depth = depth_mm[window].astype(np.float32)
     mask = target[window]
-    valid = depth > 0
-    reference = float(np.median(depth[valid & mask])) if (valid & mask).any() else 0.0
     out[:3][(slice(None), *into)] = rgb[window].transpose(2, 0, 1) / 255.0
-    out[3][into] = np.where(valid, (depth - reference) / 50.0, 0.0)
+    out[3][into] = relative_depth(depth_mm[window], mask)
     out[4][into] = mask
     return out
 
@@ -379,33 +401,6 @@ def ridge_r2(x: np.ndarray, y: np.ndarray, train: np.ndarray, test: np.ndarray) 
 
 
 CNN_SIZE = 64  # px: the probe's input side (crops are resized to it)
-
-
-def crop_tensors(lake: Lake, pick_ids: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """The local crop of each pick as 5 channels of ``CNN_SIZE`` px (RGB / 255, depth in 5-cm units
-    around the target's median with holes at 0, the target's mask), and whether the pick has one."""
-    crops = lake.table("crops", schema=CROPS_SCHEMA, filter=pc.field("variant") == "local")
-    rows = {r["pick_id"]: r for r in crops.to_pylist()}
-    out = np.zeros((len(pick_ids), 5, CNN_SIZE, CNN_SIZE), np.float32)
-    found = np.zeros(len(pick_ids), bool)
-    for k, pick in enumerate(pick_ids):
-        row = rows.get(pick)
-        crop = decode_crop_row(row) if row is not None else None
-        if crop is None or crop.rgb is None or crop.depth is None:
-            continue
-        cv_, cu = np.argwhere(crop.pick_location > 0).mean(axis=0)
-        target = crop.semantic == crop.semantic[int(cv_), int(cu)]
-        depth = crop.depth.astype(np.float32)
-        valid = depth > 0
-        reference = float(np.median(depth[valid & target])) if (valid & target).any() else 0.0
-        depth = np.where(valid, (depth - reference) / 50.0, 0.0).astype(np.float32)
-        size = (CNN_SIZE, CNN_SIZE)
-        rgb = cv2.resize(crop.rgb, size, interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
-        out[k, :3] = rgb.transpose(2, 0, 1)
-        out[k, 3] = cv2.resize(depth, size, interpolation=cv2.INTER_NEAREST)
-        out[k, 4] = cv2.resize(target.astype(np.float32), size, interpolation=cv2.INTER_NEAREST)
-        found[k] = True
-    return out, found
 
 
 def cnn_probe(
@@ -591,22 +586,19 @@ def main() -> None:
         )
     console.print(curve)
 
-    stats = crop_statistics(lake, data.pick_ids)
+    want_cnn = not args.no_cnn and _torch_available()
+    stats, images, found = crop_inputs(lake, data.pick_ids, tensors=want_cnn)
     classes = np.eye(len(SEMANTIC_CLASSES))[data.truth["target_class"].astype(int)]
     train = np.concatenate([data.roles["train"], data.roles["validation"]])
     targets = np.column_stack([np.log(data.truth[n]) if n == "mass_kg" else data.truth[n] for n in PROBED])
+    if not args.no_cnn and not want_cnn:
+        console.print("CNN probes skipped: they need torch (pip install 'pickeval[deep]')")
+    native, patches, native_found = native_inputs(lake, data.pick_ids, tensors=want_cnn)
     cnn: np.ndarray | None = None
-    if args.no_cnn:
-        pass
-    elif not _torch_available():
-        console.print("CNN probe skipped: it needs torch (pip install 'pickeval[deep]')")
-    else:
-        images, found = crop_tensors(lake, data.pick_ids)
-        cnn = cnn_probe(images, classes, np.where(found[:, None], targets, np.nan), data.roles)
-    native, patches, found = native_inputs(lake, data.pick_ids)
     native_cnn: np.ndarray | None = None
-    if cnn is not None:  # the same CNN on the camera's own pixels at the pick
-        native_cnn = cnn_probe(patches, classes, np.where(found[:, None], targets, np.nan), data.roles)
+    if images is not None and patches is not None:  # the same CNN on the crops and on the camera's pixels
+        cnn = cnn_probe(images, classes, np.where(found[:, None], targets, np.nan), data.roles)
+        native_cnn = cnn_probe(patches, classes, np.where(native_found[:, None], targets, np.nan), data.roles)
     cls = data.truth["target_class"].astype(int)
     for title, statistics, model in (
         ("pixel probes on the 96-px local crops (+ class) -> hidden property, test picks", stats, cnn),
