@@ -25,14 +25,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 from sklearn.metrics import roc_auc_score as sklearn_roc_auc_score
 
-from pickeval.evaluate import (
+from pickeval.metrics import (
     delong_test,
     failure_breakdown,
     roc_auc_score,
     scene_bootstrap_auc_difference,
     scene_resample_counts,
 )
-from pickeval.evaluate.bootstrap import GroupedPicks
+from pickeval.metrics.bootstrap import GroupedPicks
 from pickeval.schemas.outcomes import Outcome
 
 if TYPE_CHECKING:

@@ -1,7 +1,7 @@
 """Throughput of ``pickeval features``: picks/s for expert features and for crops, 1 and 2 workers.
 
 Builds a lake of cluttered synthetic scenes (612 x 512, 8..16 boxes dropped on a tote floor, depth noise
-and holes; images encoded and written as the ingest writes them), then times ``run_features`` end to
+and holes; images encoded and written as the ingest writes them), then times ``compute_features`` end to
 end (planning, reading, decoding, computing, writing):
 
 1. features only (``compute_crops = False``);
@@ -44,7 +44,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from _machine import cpu_seconds, spin, spin_times, two_process_ratio
 
-from pickeval.features import FeatureConfig, run_features
+from pickeval.features import FeatureConfig, compute_features
 from pickeval.schemas.images import AUTO, codecs_label, encode_image, scene_codecs
 from pickeval.schemas.lake import file_schema, pick_key, scene_key
 
@@ -186,7 +186,7 @@ def _rates(lake: Path, steps: list[tuple[str, FeatureConfig]], picks: int) -> di
     for name, config in steps:
         cpu = cpu_seconds()
         start = time.perf_counter()
-        report = run_features(lake, config)
+        report = compute_features(lake, config)
         seconds = time.perf_counter() - start
         cpu = cpu_seconds() - cpu
         done = max(report.result.features, report.result.crops)
@@ -213,7 +213,7 @@ def main() -> None:
         warmup = Path(tmp) / "warmup"
         build_lake_apart(warmup, 40, seed=1)
         # Warm-up: imports and the allocator's first touch of memory are not throughput.
-        run_features(warmup, FeatureConfig(crop_size=224))
+        compute_features(warmup, FeatureConfig(crop_size=224))
         results: dict[str, dict[int, float]] = {}
         cpu_of_best: dict[str, dict[int, float]] = {}
         spins: list[tuple[float, float]] = []

@@ -46,15 +46,15 @@ import xgboost as xgb
 from rich.console import Console
 from rich.table import Table
 
-from pickeval.evaluate import roc_auc_score, scene_bootstrap, scene_bootstrap_auc
-from pickeval.features import CROPS_SCHEMA, FeatureConfig, decode_crop_row, run_features
+from pickeval.features import CROPS_SCHEMA, FeatureConfig, compute_features, decode_crop_row
 from pickeval.features.depth import depth_to_mm
-from pickeval.ingest import IngestOptions, ingest_sources
+from pickeval.ingest import IngestOptions, ingest
 from pickeval.lake import Lake
+from pickeval.metrics import roc_auc_score, scene_bootstrap, scene_bootstrap_auc
 from pickeval.models.contract import feature_matrix
 from pickeval.models.shallow import ShallowConfig
 from pickeval.schemas.classes import SEMANTIC_CLASSES
-from pickeval.sim import fleet_configs, load_config, simulate_fleet
+from pickeval.sim import fleet_configs, load_cell_config, simulate
 from pickeval.splits import SplitRule, make_split, read_split
 
 SPLIT = "audit-blocks"
@@ -78,19 +78,19 @@ def build_lake(out: Path, *, scenes: int, reuse: bool) -> Lake:
     lake_path = out / "lake"
     if reuse and (lake_path / "manifest.parquet").exists():
         # Features of the current feature set, for picks whose rows carry an older one.
-        run_features(lake_path, FeatureConfig(crop_size=96, workers=2))
+        compute_features(lake_path, FeatureConfig(crop_size=96, workers=2))
         return Lake(lake_path)
     if out.exists():
         shutil.rmtree(out)
     logs = out / "logs"
-    configs = fleet_configs([load_config("item-cell.toml")], cells=2)
-    simulate_fleet(configs, logs, scenes=scenes, workers=2)
-    report = ingest_sources([logs], lake_path, options=IngestOptions(workers=2))
+    configs = fleet_configs([load_cell_config("item-cell.toml")], cells=2)
+    simulate(configs, logs, scenes=scenes, workers=2)
+    report = ingest([logs], lake_path, options=IngestOptions(workers=2))
     failed = [r.message for r in report.results if r.status == "failed"]
     if failed:  # the logs stay for a rerun once the cause (e.g. a full disk) is fixed
         raise SystemExit("ingest failed; nothing audited:\n" + "\n".join(failed))
     shutil.rmtree(logs)  # the lake holds everything the audit reads
-    run_features(lake_path, FeatureConfig(crop_size=96, workers=2))
+    compute_features(lake_path, FeatureConfig(crop_size=96, workers=2))
     return Lake(lake_path)
 
 

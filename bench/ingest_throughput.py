@@ -47,7 +47,8 @@ from typing import TYPE_CHECKING
 from _machine import cpu_seconds, spin, spin_times, two_process_ratio
 from rosbags.highlevel import AnyReader
 
-from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from pickeval.ingest.pipeline import IngestOptions
+from pickeval.ingest.pipeline import ingest as ingest_logs
 from pickeval.lake import Lake
 from pickeval.lake.manifest import source_files
 from pickeval.logs.msgtypes import shared_resolver
@@ -105,7 +106,7 @@ def ingest(
     started = time.perf_counter()
     if profiler is not None:
         profiler.enable()
-    report = ingest_sources([logs_dir], lake, options=IngestOptions(workers=workers, codec=codec))
+    report = ingest_logs([logs_dir], lake, options=IngestOptions(workers=workers, codec=codec))
     if profiler is not None:
         profiler.disable()
     seconds = time.perf_counter() - started

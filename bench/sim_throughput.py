@@ -23,7 +23,7 @@ from rich.console import Console
 from rich.table import Table
 
 from pickeval.sim.cell import PickCell
-from pickeval.sim.config import load_config
+from pickeval.sim.config import load_cell_config
 from pickeval.sim.logwriter import FORMATS, write_cell_log
 
 
@@ -40,7 +40,7 @@ def main() -> None:
     parser.add_argument("--format", dest="formats", action="append", choices=FORMATS)
     args = parser.parse_args()
     formats = args.formats or ["ros2-mcap"]
-    cfg = load_config(args.config)
+    cfg = load_cell_config(args.config)
     cv2.setNumThreads(1)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core, as the goal is stated

@@ -35,35 +35,30 @@ from pickeval.errors import (
 
 if TYPE_CHECKING:
     from pickeval.engine import Engine, NullProgress, Progress
-    from pickeval.features import FeatureConfig, FeatureRunReport
-    from pickeval.features import run_features as compute_features
-    from pickeval.ingest import IngestOptions, IngestReport, TopicMap, load_topic_map
-    from pickeval.ingest import ingest_sources as ingest
+    from pickeval.features import FeatureConfig, FeatureRunReport, compute_features
+    from pickeval.ingest import IngestOptions, IngestReport, TopicMap, ingest, load_topic_map
     from pickeval.lake import Lake
-    from pickeval.logs import inspect_paths as inspect_logs
-    from pickeval.logs import open_log
-    from pickeval.sim import CellConfig, fleet_configs
-    from pickeval.sim import load_config as load_cell_config
-    from pickeval.sim import simulate_fleet as simulate
-    from pickeval.sql import connect as connect_sql
+    from pickeval.logs import inspect_logs, open_log
+    from pickeval.sim import CellConfig, fleet_configs, load_cell_config, simulate
+    from pickeval.sql import connect_sql
 
 _LAZY: dict[str, tuple[str, str]] = {
     "Lake": ("pickeval.lake", "Lake"),
-    "simulate": ("pickeval.sim", "simulate_fleet"),
+    "simulate": ("pickeval.sim", "simulate"),
     "fleet_configs": ("pickeval.sim", "fleet_configs"),
     "CellConfig": ("pickeval.sim", "CellConfig"),
-    "load_cell_config": ("pickeval.sim", "load_config"),
-    "ingest": ("pickeval.ingest", "ingest_sources"),
+    "load_cell_config": ("pickeval.sim", "load_cell_config"),
+    "ingest": ("pickeval.ingest", "ingest"),
     "IngestOptions": ("pickeval.ingest", "IngestOptions"),
     "IngestReport": ("pickeval.ingest", "IngestReport"),
     "TopicMap": ("pickeval.ingest", "TopicMap"),
     "load_topic_map": ("pickeval.ingest", "load_topic_map"),
-    "compute_features": ("pickeval.features", "run_features"),
+    "compute_features": ("pickeval.features", "compute_features"),
     "FeatureConfig": ("pickeval.features", "FeatureConfig"),
     "FeatureRunReport": ("pickeval.features", "FeatureRunReport"),
-    "inspect_logs": ("pickeval.logs", "inspect_paths"),
+    "inspect_logs": ("pickeval.logs", "inspect_logs"),
     "open_log": ("pickeval.logs", "open_log"),
-    "connect_sql": ("pickeval.sql", "connect"),
+    "connect_sql": ("pickeval.sql", "connect_sql"),
     "Engine": ("pickeval.engine", "Engine"),
     "Progress": ("pickeval.engine", "Progress"),
     "NullProgress": ("pickeval.engine", "NullProgress"),

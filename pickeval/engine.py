@@ -14,7 +14,7 @@ A :class:`Progress` is a bar: ``start(total, description)``, ``advance(n, detail
 and ``child(description)`` for a bar of its own per part of the work (an ingest source). A task
 reports to its bar from wherever it runs: in a pool worker its calls travel to this process as
 messages, coalesced to a few per second; on Ray they come back with the result. Library code only
-ever calls a ``Progress``; drawing it (rich, in :mod:`pickeval.console`) is the caller's business.
+ever calls a ``Progress``; drawing it (rich, in :mod:`pickeval.cli.console`) is the caller's business.
 """
 
 from __future__ import annotations

@@ -18,8 +18,7 @@ from pickeval.ingest.topic_map import (
     dumps_topic_map,
     load_topic_map,
 )
-from pickeval.sim.config import CellConfig, bundled_configs
-from pickeval.sim.config import load_config as load_cell_config
+from pickeval.sim.config import CellConfig, bundled_configs, load_cell_config
 
 PACKAGE = Path(__file__).resolve().parents[1] / "pickeval"
 

@@ -146,13 +146,13 @@ def test_ingest_options_refuse_an_unknown_engine() -> None:
 
 
 def test_a_parallel_fleet_writes_the_same_logs_as_one_cell_after_the_other(tmp_path: Path) -> None:
-    from pickeval.sim.config import load_config
-    from pickeval.sim.fleet import fleet_configs, simulate_fleet
+    from pickeval.sim.config import load_cell_config
+    from pickeval.sim.fleet import fleet_configs, simulate
 
-    configs = fleet_configs([load_config("item-cell.toml")], cells=2)
+    configs = fleet_configs([load_cell_config("item-cell.toml")], cells=2)
     bar = Recorder()
-    one = simulate_fleet(configs, tmp_path / "one", scenes=3)
-    two = simulate_fleet(configs, tmp_path / "two", scenes=3, workers=2, progress=bar)
+    one = simulate(configs, tmp_path / "one", scenes=3)
+    two = simulate(configs, tmp_path / "two", scenes=3, workers=2, progress=bar)
     assert [s.cell_id for s in two] == [c.cell_id for c in configs]
     assert [(s.scenes, s.outcomes, s.first_ns) for s in two] == [
         (s.scenes, s.outcomes, s.first_ns) for s in one
@@ -184,7 +184,7 @@ def test_a_failed_commit_stops_the_ingest_workers_at_once(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from pickeval.ingest.commit import LakeCommitter
-    from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+    from pickeval.ingest.pipeline import IngestOptions, ingest
     from tests.support.cell_logs import START_NS, any_size_map, write_cell_log
 
     for i in range(6):
@@ -197,5 +197,5 @@ def test_a_failed_commit_stops_the_ingest_workers_at_once(
     before = _live_children()
     options = IngestOptions(topic_map=any_size_map(), workers=2)
     with pytest.raises(OSError, match="No space left"):
-        ingest_sources([tmp_path / "logs"], tmp_path / "lake", options=options)
+        ingest([tmp_path / "logs"], tmp_path / "lake", options=options)
     assert _live_children() <= before  # no worker left reading the other sources

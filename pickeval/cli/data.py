@@ -14,9 +14,9 @@ from pickeval.features.config import FeatureConfig
 # --- sim --------------------------------------------------------------------------------------------
 
 
-@app.command()
+@app.command("simulate")
 @command
-def simulate(
+def simulate_command(
     config: Annotated[
         list[str],
         typer.Option(
@@ -41,11 +41,11 @@ def simulate(
     workers: Annotated[int, typer.Option("--workers", min=1, help="Cells simulated in parallel.")] = 1,
 ) -> None:
     """Run the synthetic pick cell and write real ROS 1 / ROS 2 / MCAP logs."""
+    from pickeval.cli.console import RichProgress, print_cell_summaries
     from pickeval.config import load_config as load_checked
-    from pickeval.console import RichProgress, print_cell_summaries
     from pickeval.errors import ConfigError
-    from pickeval.sim.config import CellConfig, load_config
-    from pickeval.sim.fleet import fleet_configs, simulate_fleet
+    from pickeval.sim.config import CellConfig, load_cell_config
+    from pickeval.sim.fleet import fleet_configs, simulate
     from pickeval.sim.logwriter import FORMATS, LogWriterError
 
     if fmt not in FORMATS:
@@ -55,7 +55,9 @@ def simulate(
         options = {"policy": policy, "seed": seed}
         overrides = {name: value for name, value in options.items() if value is not None}
         configs = [
-            load_checked(CellConfig, load_config(c), overrides=overrides, overrides_origin="command line")
+            load_checked(
+                CellConfig, load_cell_config(c), overrides=overrides, overrides_origin="command line"
+            )
             for c in config
         ]
         configs = fleet_configs(configs, cells=cells)
@@ -64,7 +66,7 @@ def simulate(
         raise typer.Exit(EXIT_USAGE) from err
     try:
         with RichProgress(transient=True) as progress:
-            summaries = simulate_fleet(
+            summaries = simulate(
                 configs,
                 out,
                 scenes=scenes,
@@ -100,10 +102,10 @@ def inspect_command(
 
     from rich.console import Console
 
-    from pickeval.console import print_log_reports
-    from pickeval.logs.inspect import inspect_paths, report_to_json
+    from pickeval.cli.console import print_log_reports
+    from pickeval.logs.inspect import inspect_logs, report_to_json
 
-    reports, errors = inspect_paths(paths, decode=decode)
+    reports, errors = inspect_logs(paths, decode=decode)
     if as_json:
         typer.echo(json.dumps([report_to_json(r) for r in reports], indent=2))
     else:
@@ -150,9 +152,9 @@ def export_command(
         raise typer.Exit(EXIT_FAILED)
 
 
-@app.command()
+@app.command("ingest")
 @command
-def ingest(
+def ingest_command(
     paths: Annotated[
         list[Path], typer.Argument(help="Log files, bag directories, or folders searched for logs.")
     ],
@@ -176,9 +178,9 @@ def ingest(
     """Ingest pick-cell logs into the Parquet lake (idempotent: known sources are skipped)."""
     from rich.console import Console
 
-    from pickeval.console import RichProgress, print_ingest_report
+    from pickeval.cli.console import RichProgress, print_ingest_report
     from pickeval.errors import ConfigError
-    from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+    from pickeval.ingest.pipeline import IngestOptions, ingest
     from pickeval.ingest.topic_map import default_topic_map, load_topic_map
     from pickeval.schemas.images import scene_codecs
 
@@ -191,7 +193,7 @@ def ingest(
         console.print(f"error: {err}", highlight=False, markup=False)
         raise typer.Exit(EXIT_USAGE) from err
     with RichProgress(console) as progress:
-        report = ingest_sources(paths, lake, options=options, progress=progress)
+        report = ingest(paths, lake, options=options, progress=progress)
     print_ingest_report(report, console)
     for line in report.skipped_paths:
         console.print(line, highlight=False, markup=False)
@@ -265,10 +267,10 @@ def features_command(
 
     Rows whose pick is gone, or whose source was re-ingested with other bytes, are removed first and
     recomputed where the pick remains."""
-    from pickeval.console import RichProgress
+    from pickeval.cli.console import RichProgress
     from pickeval.engine import Engine
     from pickeval.errors import ConfigError
-    from pickeval.features import load_feature_config, run_features
+    from pickeval.features import compute_features, load_feature_config
     from pickeval.features.registry import feature_table_markdown
 
     if list_features:
@@ -292,7 +294,7 @@ def features_command(
         typer.echo(f"error: {err}", err=True)
         raise typer.Exit(EXIT_USAGE) from err
     with RichProgress(transient=True) as progress:
-        report = run_features(lake, settings, progress=progress, force=force, engine=Engine.parse(engine))
+        report = compute_features(lake, settings, progress=progress, force=force, engine=Engine.parse(engine))
     for line in report.lines():
         typer.echo(line)
 
@@ -317,14 +319,14 @@ def sql(
     nor write files; --out writes the result outside the lake."""
     import duckdb
 
-    from pickeval.sql import connect, export_query
+    from pickeval.sql import connect_sql, export_query
 
     try:
         if out is not None:
             rows = export_query(lake, query, out)
             typer.echo(f"{out}: {rows} rows")
             return
-        result = connect(lake).sql(query)
+        result = connect_sql(lake).sql(query)
         if result is not None:
             result.show(max_width=200)
     except duckdb.Error as err:
@@ -364,7 +366,7 @@ def lake_repair(
     ] = True,
 ) -> None:
     """Move damaged files to LAKE/_damaged/, mark their sources damaged, and re-ingest them."""
-    from pickeval.ingest.pipeline import ingest_sources
+    from pickeval.ingest.pipeline import ingest
     from pickeval.lake import Lake
     from pickeval.lake.check import repair_lake
 
@@ -376,7 +378,7 @@ def lake_repair(
     for source_id, path in report.sources_missing.items():
         typer.echo(f"source {source_id[:12]} ({path}) no longer exists: its rows are gone from the lake")
     if reingest and report.sources_to_reingest:
-        result = ingest_sources(sorted(set(report.sources_to_reingest.values())), store.path)
+        result = ingest(sorted(set(report.sources_to_reingest.values())), store.path)
         for item in result.results:
             typer.echo(f"re-ingested {item.name}: {item.status} {item.message}".rstrip())
     typer.echo(f"{report.files_checked} files checked, {len(report.damaged)} damaged and set aside")
@@ -386,7 +388,7 @@ def lake_repair(
 @command
 def version() -> None:
     """Print pickeval's version and the lake format version."""
-    from pickeval import __version__
+    from pickeval._version import __version__
     from pickeval.schemas import FORMAT_VERSION
 
     typer.echo(f"pickeval {__version__} (lake format_version {FORMAT_VERSION})")

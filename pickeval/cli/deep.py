@@ -50,7 +50,7 @@ def train_deep_command(
     _need_torch()
     from rich.console import Console
 
-    from pickeval.console import RichProgress
+    from pickeval.cli.console import RichProgress
     from pickeval.models.deep.config import load_deep_config
     from pickeval.models.deep.model import DeepModel
     from pickeval.models.deep.train import train_deep
@@ -100,8 +100,8 @@ def ablate_command(
     _need_torch()
     from rich.console import Console
 
-    from pickeval.console import RichProgress
-    from pickeval.models.deep.ablate import load_plan, run_plan
+    from pickeval.cli.console import RichProgress
+    from pickeval.evaluate.ablate import load_plan, run_plan
 
     loaded = load_plan(plan)
     folder = out or plan.with_suffix("")

@@ -60,7 +60,7 @@ def _train_shallow(lake: Lake, split: str, out: Path, plan: DemoPlan) -> None:
 
 
 def _train_deep(lake: Lake, split: str, out: Path, plan: DemoPlan) -> None:
-    from pickeval.console import RichProgress
+    from pickeval.cli.console import RichProgress
     from pickeval.models.deep import load_deep_config, train_deep
 
     # cpu-small pretrains in-domain on the split's training scenes, then finetunes on the 96 px crops
@@ -121,15 +121,15 @@ def demo(
 
     from rich.console import Console
 
-    from pickeval.console import RichProgress, print_cell_summaries, print_ingest_report
-    from pickeval.evaluate.runs import EvaluationOptions, evaluate_models
-    from pickeval.features import FeatureConfig, run_features
-    from pickeval.ingest import IngestOptions, ingest_sources
+    from pickeval.cli.console import RichProgress, print_cell_summaries, print_ingest_report
+    from pickeval.evaluate import EvaluationOptions, evaluate_models
+    from pickeval.features import FeatureConfig, compute_features
+    from pickeval.ingest import IngestOptions, ingest
     from pickeval.lake import Lake
     from pickeval.reports import build_report, write_report
-    from pickeval.sim import fleet_configs, load_config, simulate_fleet
+    from pickeval.sim import fleet_configs, load_cell_config, simulate
     from pickeval.splits import SplitRule, make_split
-    from pickeval.sql import connect
+    from pickeval.sql import connect_sql
 
     plan = QUICK if quick else FULL
     per_cell = plan.scenes if scenes is None else scenes
@@ -144,24 +144,26 @@ def demo(
     logs, lake_dir = out / "logs", out / "lake"
     if logs.exists():
         shutil.rmtree(logs)
-    configs = fleet_configs([load_config("item-cell.toml")], cells=2)
+    configs = fleet_configs([load_cell_config("item-cell.toml")], cells=2)
     with RichProgress(console, transient=True) as progress:
-        summaries = simulate_fleet(configs, logs, scenes=per_cell, workers=2, progress=progress)
+        summaries = simulate(configs, logs, scenes=per_cell, workers=2, progress=progress)
     print_cell_summaries(summaries, f"1/{STEPS} simulated {len(configs)} cells into {logs}", console)
     _step(2, f"ingest {logs} -> {lake_dir}")
     with RichProgress(console) as progress:
-        report = ingest_sources([logs], lake_dir, options=IngestOptions(workers=2), progress=progress)
+        report = ingest([logs], lake_dir, options=IngestOptions(workers=2), progress=progress)
     print_ingest_report(report, console)
     if report.nothing_read:
         raise typer.Exit(EXIT_FAILED)
     lake = Lake(lake_dir)
     _step(3, f"features of {lake_dir}")
     with RichProgress(console, transient=True) as progress:
-        features = run_features(lake, FeatureConfig(crop_size=DEMO_CROP_SIZE, workers=2), progress=progress)
+        features = compute_features(
+            lake, FeatureConfig(crop_size=DEMO_CROP_SIZE, workers=2), progress=progress
+        )
     for line in features.lines():
         typer.echo(line)
     _step(4, "failure rate by class: pickeval sql --lake LAKE 'SELECT * FROM failure_rate_by_class()'")
-    connect(lake_dir).sql("SELECT * FROM failure_rate_by_class()").show(max_width=200)
+    connect_sql(lake_dir).sql("SELECT * FROM failure_rate_by_class()").show(max_width=200)
     # Consecutive scenes share a tote and its items: blocks of time, not single scenes, keep test
     # picks apart from the ones trained on (the honest default for a generalisation claim).
     split_name = "demo-blocks"

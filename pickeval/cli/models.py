@@ -136,7 +136,7 @@ def evaluate_command(
     import json
 
     from pickeval.config import load_config
-    from pickeval.evaluate.runs.run import EvaluationOptions, evaluate_models
+    from pickeval.evaluate.run import EvaluationOptions, evaluate_models
 
     defaults = EvaluationOptions()
     overrides: dict[str, object] = {"n_replicates": replicates}

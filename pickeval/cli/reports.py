@@ -37,7 +37,7 @@ def report_command(
 
     The newest stored evaluation run holding every model is reported (`pickeval evaluate` writes
     them); without one, the evaluation runs first."""
-    from pickeval.evaluate.runs import EvaluationOptions
+    from pickeval.evaluate import EvaluationOptions
     from pickeval.reports import build_report, write_report
 
     options = EvaluationOptions(n_replicates=replicates)
@@ -99,7 +99,7 @@ def reeval_command(
     import json
 
     from pickeval.engine import Engine
-    from pickeval.evaluate.runs import EvaluationOptions
+    from pickeval.evaluate import EvaluationOptions
     from pickeval.reeval import ReevalResult, reevaluate, watch
 
     options: dict[str, Any] = {

@@ -1,78 +1,12 @@
-"""Metrics of the evaluation layer: arrays of labels and scores in, typed results out.
+"""Evaluation runs over the lake: every model on the same picks of a split, every metric, stored.
 
-Labels are 1 for a successful pick (the positive class) and 0 for a failure; higher scores mean
-"more likely to succeed". ``*_score`` metrics are better when higher, ``*_loss`` when lower.
+Above the models (it scores picks with them) and the metric modules of `pickeval.evaluate` (which
+take arrays only, so models can use them for validation metrics); `evaluate_models` is the entry.
 """
 
 from __future__ import annotations
 
-from pickeval.evaluate.auc_bootstrap import scene_bootstrap_auc, scene_bootstrap_auc_difference
-from pickeval.evaluate.bootstrap import BootstrapInterval, scene_bootstrap
-from pickeval.evaluate.breakdown import (
-    DEFAULT_ACCEPTANCE_GRID,
-    FailureBreakdown,
-    RatesWithInterval,
-    failure_breakdown,
-)
-from pickeval.evaluate.calibration import (
-    brier_score_loss,
-    calibration_curve,
-    expected_calibration_error,
-    log_loss,
-)
-from pickeval.evaluate.delong import (
-    AucCovariance,
-    DelongResult,
-    DelongTestResult,
-    delong,
-    delong_covariance,
-    delong_test,
-)
-from pickeval.evaluate.operating import (
-    OperatingPoint,
-    confusion_at,
-    threshold_at_acceptance,
-    threshold_at_fpr,
-    threshold_youden,
-)
-from pickeval.evaluate.ranking import (
-    average_precision_score,
-    precision_recall_curve,
-    roc_auc_score,
-    roc_curve,
-)
-from pickeval.evaluate.resample import scene_resample_counts
-from pickeval.evaluate.slices import SliceMetrics, slice_metrics
+from pickeval.evaluate.rows import MetricRow
+from pickeval.evaluate.run import EvaluationOptions, EvaluationRun, evaluate_models, read_run
 
-__all__ = [
-    "DEFAULT_ACCEPTANCE_GRID",
-    "AucCovariance",
-    "BootstrapInterval",
-    "DelongResult",
-    "DelongTestResult",
-    "FailureBreakdown",
-    "OperatingPoint",
-    "RatesWithInterval",
-    "SliceMetrics",
-    "average_precision_score",
-    "brier_score_loss",
-    "calibration_curve",
-    "confusion_at",
-    "delong",
-    "delong_covariance",
-    "delong_test",
-    "expected_calibration_error",
-    "failure_breakdown",
-    "log_loss",
-    "precision_recall_curve",
-    "roc_auc_score",
-    "roc_curve",
-    "scene_bootstrap",
-    "scene_bootstrap_auc",
-    "scene_bootstrap_auc_difference",
-    "scene_resample_counts",
-    "slice_metrics",
-    "threshold_at_acceptance",
-    "threshold_at_fpr",
-    "threshold_youden",
-]
+__all__ = ["EvaluationOptions", "EvaluationRun", "MetricRow", "evaluate_models", "read_run"]

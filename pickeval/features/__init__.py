@@ -28,7 +28,7 @@ from pickeval.features.crops import (
     square_window,
 )
 from pickeval.features.depth import normalise_depth
-from pickeval.features.pipeline import FeatureRunReport, run_features
+from pickeval.features.pipeline import FeatureRunReport, compute_features
 from pickeval.features.registry import (
     FEATURE_NAMES,
     FEATURE_SET_VERSION,
@@ -54,12 +54,12 @@ __all__ = [
     "NativeSample",
     "augment_window",
     "augmented_crops",
+    "compute_features",
     "decode_crop_row",
     "global_window",
     "load_feature_config",
     "make_crops",
     "native_sample",
     "normalise_depth",
-    "run_features",
     "square_window",
 ]

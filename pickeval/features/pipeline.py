@@ -330,7 +330,7 @@ def _opencv_threads(n: int) -> Iterator[None]:
         cv2.setNumThreads(before)
 
 
-def run_features(
+def compute_features(
     lake: Lake | Path | str,
     config: FeatureConfig,
     *,

@@ -5,7 +5,7 @@ ROS 1 bag split at a size limit (``name_0.bag``, ``name_1.bag``, ...), read as o
 scene and its pick on either side of a split stay together.
 
 :func:`ingest_source` (the task; runs in a worker) hashes the source, reads it once through the reader
-layer, associates scenes and picks and writes its part files into a staging folder. :func:`ingest_sources`
+layer, associates scenes and picks and writes its part files into a staging folder. :func:`ingest`
 (the orchestrator) runs the tasks on an engine and commits each finished source in input order, so the
 outcome is the same for any number of workers: stale rows of a changed source are removed, rows whose
 scene or pick another source already holds are quarantined as duplicates (the first source to be
@@ -290,7 +290,7 @@ class IngestReport:
         return not any(r.status != FAILED for r in self.results)
 
 
-def ingest_sources(
+def ingest(
     paths: Sequence[Path | str],
     lake: Path | str,
     *,

@@ -11,7 +11,7 @@ from __future__ import annotations
 from pickeval.errors import LogReadError
 from pickeval.logs.export import LogExport, export_log, export_paths
 from pickeval.logs.formats import LogSearch, find_logs, search_logs
-from pickeval.logs.inspect import LogReport, inspect_log, inspect_paths
+from pickeval.logs.inspect import LogReport, inspect_log, inspect_logs
 from pickeval.logs.raw import ReadLoss
 from pickeval.logs.reader import open_log
 from pickeval.logs.source import LogMessage, LogSource, UnreadableLogError
@@ -29,7 +29,7 @@ __all__ = [
     "export_paths",
     "find_logs",
     "inspect_log",
-    "inspect_paths",
+    "inspect_logs",
     "open_log",
     "search_logs",
 ]

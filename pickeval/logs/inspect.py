@@ -88,7 +88,7 @@ def inspect_log(path: Path, *, decode: bool = False) -> LogReport:
         )
 
 
-def inspect_paths(
+def inspect_logs(
     paths: Iterable[Path], *, decode: bool = False
 ) -> tuple[list[LogReport], list[LogReadError]]:
     """Reports of every log found under ``paths`` and the errors of those that cannot be read."""

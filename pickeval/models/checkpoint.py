@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pickeval import __version__
+from pickeval._version import __version__
 from pickeval.errors import ModelError
 
 __all__ = [

@@ -31,7 +31,7 @@ from pickeval.reeval.scoring import ScoredModel, ScoreResult, ScoreTask, score_c
 if TYPE_CHECKING:
     from collections.abc import Callable
 
-    from pickeval.evaluate.runs import EvaluationOptions, EvaluationRun
+    from pickeval.evaluate import EvaluationOptions, EvaluationRun
 
 __all__ = ["REEVAL_LOCK", "CheckpointOutcome", "ReevalResult", "reevaluate", "watch", "write_leaderboard"]
 
@@ -151,7 +151,7 @@ def _evaluate(
     split: str,
     options: EvaluationOptions | None,
 ) -> EvaluationRun:
-    from pickeval.evaluate.runs import evaluate_models
+    from pickeval.evaluate import evaluate_models
 
     assert result.info is not None
     model = ScoredModel(result.info, result.pick_ids, result.scores)

@@ -28,7 +28,7 @@ if TYPE_CHECKING:
     from collections.abc import Sequence
     from pathlib import Path
 
-    from pickeval.evaluate.runs import EvaluationOptions
+    from pickeval.evaluate import EvaluationOptions
 
 __all__ = ["build_report", "find_run", "report_from_rows"]
 
@@ -154,7 +154,7 @@ def build_report(
 ) -> Report:
     """The comparison report of ``models`` against ``baseline``: from the newest stored evaluation run
     holding them all (``run_id`` to name one), or from a new run when none is stored."""
-    from pickeval.evaluate.runs import evaluate_models, read_run
+    from pickeval.evaluate import evaluate_models, read_run
 
     store = lake if isinstance(lake, Lake) else Lake(lake)
     base_card = model_card(baseline)

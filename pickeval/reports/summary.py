@@ -23,9 +23,9 @@ def data_fingerprint(sources: set[str] | frozenset[str]) -> str:
 
 
 def data_summary(lake: Lake) -> Section:
-    from pickeval.sql import connect
+    from pickeval.sql import connect_sql
 
-    con = connect(lake.path)
+    con = connect_sql(lake.path)
     cells, first, last, days, scenes, picks, success = con.sql(
         "SELECT count(DISTINCT cell_id), min(date)::VARCHAR, max(date)::VARCHAR, count(DISTINCT date), "
         "count(DISTINCT scene_id), count(*), avg(label::INTEGER) FROM picks"

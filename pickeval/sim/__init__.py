@@ -1,14 +1,14 @@
 """The synthetic pick cell: scenes, sensors, the engineered picker, suction physics, a log writer.
 
-`simulate_fleet` runs cells (`CellConfig`, e.g. ``load_config("item-cell.toml")``) and writes their
+`simulate` runs cells (`CellConfig`, e.g. ``load_cell_config("item-cell.toml")``) and writes their
 scenes as real ROS 1 / ROS 2 / MCAP logs; it never writes the lake.
 """
 
 from __future__ import annotations
 
 from pickeval.sim.cell import PickCell, Scene
-from pickeval.sim.config import CellConfig, bundled_configs, load_config
-from pickeval.sim.fleet import CellSummary, fleet_configs, simulate_fleet
+from pickeval.sim.config import CellConfig, bundled_configs, load_cell_config
+from pickeval.sim.fleet import CellSummary, fleet_configs, simulate
 from pickeval.sim.logwriter import FORMATS
 
 __all__ = [
@@ -19,6 +19,6 @@ __all__ = [
     "Scene",
     "bundled_configs",
     "fleet_configs",
-    "load_config",
-    "simulate_fleet",
+    "load_cell_config",
+    "simulate",
 ]

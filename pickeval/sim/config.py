@@ -33,7 +33,7 @@ __all__ = [
     "ToteConfig",
     "bundled_configs",
     "config_from_dict",
-    "load_config",
+    "load_cell_config",
 ]
 
 Policy = Literal["standard", "random"]
@@ -252,7 +252,7 @@ def bundled_configs() -> list[str]:
     return sorted(e.name for e in folder.iterdir() if e.name.endswith(".toml"))
 
 
-def load_config(path: str | Path) -> CellConfig:
+def load_cell_config(path: str | Path) -> CellConfig:
     """Load a cell configuration from a TOML file, or by the name of a bundled one (``item-cell.toml``)."""
     path = Path(path)
     if path.exists():

@@ -100,7 +100,7 @@ def simulate_cell(task: CellTask, *, progress: Progress = NULL_PROGRESS) -> Cell
     return summary
 
 
-def simulate_fleet(
+def simulate(
     configs: Sequence[CellConfig],
     out: Path,
     *,

@@ -149,7 +149,7 @@ def render_depth(
         coarse = rng.random((z.shape[0] // 8, z.shape[1] // 8), dtype=np.float32)
         field = cv2.resize(coarse, (z.shape[1], z.shape[0]), interpolation=cv2.INTER_CUBIC)
         valid &= field >= share
-    depth_mm = np.clip(np.rint(z * np.float32(1000.0)), 0, 65535).astype(np.uint16)
+    depth_mm: np.ndarray = np.clip(np.rint(z * np.float32(1000.0)), 0, 65535).astype(np.uint16)
     depth_mm[~valid] = 0
     return depth_mm
 

@@ -2,6 +2,6 @@
 
 from __future__ import annotations
 
-from pickeval.sql.connect import BASE_VIEWS, connect, export_query, install_views, view_statements
+from pickeval.sql.connect import BASE_VIEWS, connect_sql, export_query, install_views, view_statements
 
-__all__ = ["BASE_VIEWS", "connect", "export_query", "install_views", "view_statements"]
+__all__ = ["BASE_VIEWS", "connect_sql", "export_query", "install_views", "view_statements"]

@@ -1,6 +1,6 @@
 """DuckDB views and macros over a lake folder, for analysts.
 
-``connect(lake)`` returns a DuckDB connection with
+``connect_sql(lake)`` returns a DuckDB connection with
 
 - one view per lake table: ``scenes``, ``segments``, ``candidates``, ``picks``, ``quarantine``, and
   ``features_all`` / ``crops_all`` (every feature set and crop setting written);
@@ -146,7 +146,7 @@ def install_views(con: duckdb.DuckDBPyConnection, lake: Path | str) -> None:
         con.execute(_sql_text(name))
 
 
-def connect(lake: Path | str, *, read_only: bool = True) -> duckdb.DuckDBPyConnection:
+def connect_sql(lake: Path | str, *, read_only: bool = True) -> duckdb.DuckDBPyConnection:
     """A DuckDB connection with the views and macros of ``lake`` (see the module docstring)."""
     con = duckdb.connect(":memory:", config=_READ_ONLY if read_only else None)
     install_views(con, lake)
@@ -164,7 +164,7 @@ def export_query(lake: Path | str, query: str, out: Path) -> int:
     if out.suffix not in (".parquet", ".csv"):
         msg = f"--out {out}: the file name must end in .parquet or .csv"
         raise ConfigError(msg)
-    result = connect(store.path).sql(query)
+    result = connect_sql(store.path).sql(query)
     if result is None:
         msg = f"the query returns no rows to write to {out}: {query!r}"
         raise ConfigError(msg)

@@ -10,7 +10,7 @@ import pytest
 from pickeval.errors import ConfigError
 from pickeval.features.config import load_feature_config
 from pickeval.ingest.topic_map import load_topic_map
-from pickeval.sim.config import load_config as load_cell_config
+from pickeval.sim.config import load_cell_config
 
 if TYPE_CHECKING:
     from collections.abc import Callable

@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING
 import pytest
 from rich.console import Console
 
-from pickeval.console import RichProgress, print_cell_summaries, print_ingest_report
-from pickeval.ingest.pipeline import IngestOptions, IngestReport, ingest_sources
+from pickeval.cli.console import RichProgress, print_cell_summaries, print_ingest_report
+from pickeval.ingest.pipeline import IngestOptions, IngestReport, ingest
 from pickeval.ingest.results import SourceResult
 from pickeval.sim.fleet import CellSummary
 from tests.support.cell_logs import any_size_map, write_cell_log
@@ -72,7 +72,7 @@ def test_an_ingest_of_a_log_named_like_markup_draws_its_bar(tmp_path: Path) -> N
     write_cell_log(logs / "a[/]b", scenes=2)
     console = _console()
     with RichProgress(console) as progress:
-        report = ingest_sources(
+        report = ingest(
             [tmp_path], tmp_path / "lake", options=IngestOptions(topic_map=any_size_map()), progress=progress
         )
     assert [r.status for r in report.results] == ["ok"]

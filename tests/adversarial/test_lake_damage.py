@@ -24,7 +24,7 @@ from typer.testing import CliRunner
 
 from pickeval.cli import app
 from pickeval.errors import EXIT_FAILED, EXIT_LOCKED, LakeLockedError
-from pickeval.features import FeatureConfig, run_features
+from pickeval.features import FeatureConfig, compute_features
 from pickeval.features.registry import FEATURE_SET_VERSION, FEATURES_SCHEMA
 from pickeval.lake import Lake
 from pickeval.lake.layout import DAMAGED, LOCK_FILE, MANIFEST_FILE, part_files
@@ -162,9 +162,9 @@ def test_a_second_writer_is_refused_with_exit_3(tmp_path: Path) -> None:
         features = runner.invoke(app, ["features", "--lake", str(lake)])
         assert features.exit_code == EXIT_LOCKED, features.output
         with pytest.raises(LakeLockedError):
-            run_features(lake, CONFIG)
+            compute_features(lake, CONFIG)
     started = time.monotonic()
-    assert run_features(lake, CONFIG).result.features == 3  # the lock went with its holder
+    assert compute_features(lake, CONFIG).result.features == 3  # the lock went with its holder
     assert time.monotonic() - started < 60
     assert (lake / LOCK_FILE).exists()
 
@@ -172,12 +172,12 @@ def test_a_second_writer_is_refused_with_exit_3(tmp_path: Path) -> None:
 def test_features_written_twice_are_cut_back_to_one_row_per_pick(tmp_path: Path) -> None:
     logs, lake = _logs(tmp_path / "logs", sources=1), tmp_path / "lake"
     assert _ingest_cli(logs, lake, tmp_path)[0] == 0
-    run_features(lake, CONFIG)
+    compute_features(lake, CONFIG)
     # What a second run (or a killed run's orphaned workers) leaves: the same rows in another file.
     (written,) = (lake / "features").rglob("*.parquet")
     shutil.copy(written, written.with_name(f"part-f{FEATURE_SET_VERSION}-0000000000000000.parquet"))
     assert len(list((lake / "features").rglob("*.parquet"))) == 2
-    report = run_features(lake, CONFIG)
+    report = compute_features(lake, CONFIG)
     assert report.removed["features"].rows == 3
     rows = Lake(lake).table("features", schema=FEATURES_SCHEMA)
     assert sorted(rows["pick_id"].to_pylist()) == sorted(set(rows["pick_id"].to_pylist()))

@@ -15,7 +15,7 @@ import pyarrow.dataset as ds
 import pytest
 
 from pickeval import sql
-from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.lake import Lake
 from pickeval.lake.layout import decode_value, encode_value
 from tests.support.cell_logs import START_NS, any_size_map, write_cell_log
@@ -31,7 +31,7 @@ STAMP = START_NS + 123_456_789
 def _ingest(tmp_path: Path, cell_id: str) -> tuple[Path, list[str]]:
     logs, lake = tmp_path / "logs", tmp_path / "deep" / "lake"
     write_cell_log(logs / "cell" / "bag", scenes=3, cell_id=cell_id, start_ns=STAMP)
-    report = ingest_sources([logs], lake, options=OPTIONS)
+    report = ingest([logs], lake, options=OPTIONS)
     return lake, [r.status for r in report.results]
 
 
@@ -69,7 +69,7 @@ def test_every_reader_sees_the_original_id_and_nothing_leaves_the_lake(tmp_path:
     store = Lake(lake)
     assert set(store.table("scenes")["cell_id"].to_pylist()) == {cell_id}
     assert store.table("picks").num_rows == 3
-    con = sql.connect(lake)
+    con = sql.connect_sql(lake)
     assert con.execute("SELECT DISTINCT cell_id FROM picks").fetchall() == [(cell_id,)]
     # readers without pickeval decode the same folder names
     dataset = ds.dataset(lake / "picks", format="parquet", partitioning="hive")
@@ -79,7 +79,7 @@ def test_every_reader_sees_the_original_id_and_nothing_leaves_the_lake(tmp_path:
     assert rows is not None  # a SELECT always yields a relation
     assert rows.fetchall() == [(cell_id,)]
     # a rerun finds the source in the lake
-    again = ingest_sources([tmp_path / "logs"], lake, options=OPTIONS)
+    again = ingest([tmp_path / "logs"], lake, options=OPTIONS)
     assert [r.status for r in again.results] == ["skipped"]
 
 
@@ -97,7 +97,7 @@ def test_an_id_no_folder_can_hold_fails_its_source_with_one_line(
     logs, lake = tmp_path / "logs", tmp_path / "lake"
     write_cell_log(logs / "bad" / "bag", scenes=2, cell_id=cell_id, start_ns=STAMP)
     write_cell_log(logs / "good" / "bag", scenes=2, cell_id="good", start_ns=STAMP + 10**12)
-    report = ingest_sources([logs], lake, options=OPTIONS)
+    report = ingest([logs], lake, options=OPTIONS)
     by_name = {r.name.split("/")[-2]: r for r in report.results}
     assert by_name["bad"].status == "failed"
     assert reason in by_name["bad"].message and "cell_id" in by_name["bad"].message

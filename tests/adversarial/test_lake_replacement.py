@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import pytest
 
 from pickeval.ingest import commit
-from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.lake import Lake, Manifest
 from pickeval.lake.manifest import HELD, OK, SUPERSEDED
 from pickeval.schemas.lake import scene_key
@@ -48,7 +48,7 @@ def test_the_same_scenes_from_two_recorders_are_kept_once(tmp_path: Path) -> Non
     mcap = write_cell_log(logs / "a-mcap" / "bag", scenes=4, start_ns=STAMP)
     write_cell_log(logs / "b-ros1" / "bag.bag", fmt="ros1", scenes=4, start_ns=STAMP)
     write_cell_log(logs / "c-later" / "bag", scenes=2, start_ns=STAMP + 10**12)
-    report = ingest_sources([logs], lake, options=OPTIONS)
+    report = ingest([logs], lake, options=OPTIONS)
     assert [r.status for r in report.results] == ["ok", "ok", "ok"]
     assert _scenes(lake) == {scene_key("cell-t", s) for s in mcap.scene_stamps} | {
         scene_key("cell-t", STAMP + 10**12 + k * 3 * 10**9) for k in range(2)
@@ -58,7 +58,7 @@ def test_the_same_scenes_from_two_recorders_are_kept_once(tmp_path: Path) -> Non
     duplicates = [q for q in quarantine if q["kind"] == "duplicate_scene"]
     assert sorted(q["stamp_ns"] for q in duplicates) == sorted(mcap.scene_stamps)
     assert all("already in the lake from" in q["reason"] for q in duplicates)
-    again = ingest_sources([logs], lake, options=OPTIONS)
+    again = ingest([logs], lake, options=OPTIONS)
     assert [r.status for r in again.results] == ["skipped"] * 3
 
 
@@ -69,7 +69,7 @@ def test_a_truncated_copy_beside_the_full_file_is_cut_to_nothing_new(tmp_path: P
     cut = logs / "cut" / "copy.mcap"
     cut.parent.mkdir(parents=True)
     cut.write_bytes(mcap.read_bytes()[: mcap.stat().st_size * 2 // 3])
-    report = ingest_sources([logs / "full", logs / "cut"], lake, options=OPTIONS)
+    report = ingest([logs / "full", logs / "cut"], lake, options=OPTIONS)
     assert [r.status for r in report.results] == ["ok", "partial"]
     assert _scenes(lake) == {scene_key("cell-t", s) for s in full.scene_stamps}
     assert _count(lake, "picks") == 6
@@ -83,7 +83,7 @@ def _changed_in_place(tmp_path: Path) -> tuple[Path, Path, Path]:
     """A bag ingested, kept aside, then replaced in place by another recording of 3 other scenes."""
     logs, lake, kept = tmp_path / "logs", tmp_path / "lake", tmp_path / "kept"
     write_cell_log(logs / "cell" / "bag", scenes=4, start_ns=STAMP)
-    ingest_sources([logs], lake, options=OPTIONS)
+    ingest([logs], lake, options=OPTIONS)
     shutil.copytree(logs / "cell" / "bag", kept)
     shutil.rmtree(logs / "cell" / "bag")
     write_cell_log(logs / "cell" / "bag", scenes=3, start_ns=STAMP + 10**12)
@@ -111,7 +111,7 @@ def test_an_interrupted_replacement_loses_nothing(
 
             patch.setattr(commit.LakeCommitter, "_delete_source", killed_delete)
         with pytest.raises(_Killed):
-            ingest_sources([logs], lake, options=OPTIONS)
+            ingest([logs], lake, options=OPTIONS)
     # Readers see one whole version, never a mix and never nothing.
     now = _scenes(lake)
     assert now == old if point == "before-the-manifest" else len(now) == 3
@@ -119,7 +119,7 @@ def test_an_interrupted_replacement_loses_nothing(
     # The original file comes back; the next run restores all of its rows.
     shutil.rmtree(logs / "cell" / "bag")
     shutil.copytree(kept, logs / "cell" / "bag")  # the same bytes: the first ingest's source id
-    report = ingest_sources([logs], lake, options=OPTIONS)
+    report = ingest([logs], lake, options=OPTIONS)
     assert _scenes(lake) == old
     assert _count(lake, "picks") == 4
     assert _count(lake, "candidates") == 4 * 3
@@ -129,11 +129,11 @@ def test_an_interrupted_replacement_loses_nothing(
 def test_a_damaged_copy_does_not_replace_the_good_rows(tmp_path: Path) -> None:
     logs, lake = tmp_path / "logs", tmp_path / "lake"
     write_cell_log(logs / "cell" / "bag", scenes=6, start_ns=STAMP)
-    ingest_sources([logs], lake, options=OPTIONS)
+    ingest([logs], lake, options=OPTIONS)
     good = _scenes(lake)
     (storage,) = (logs / "cell" / "bag").glob("*.mcap")
     storage.write_bytes(storage.read_bytes()[: storage.stat().st_size // 2])  # truncated in place
-    report = ingest_sources([logs], lake, options=OPTIONS)
+    report = ingest([logs], lake, options=OPTIONS)
     (result,) = report.results
     assert result.status == HELD
     assert "earlier rows are kept" in result.message and "--force" in result.message
@@ -141,31 +141,29 @@ def test_a_damaged_copy_does_not_replace_the_good_rows(tmp_path: Path) -> None:
     statuses = sorted(e.status for e in Manifest.load(lake).entries)
     assert statuses == sorted([OK, HELD])
     # A routine rerun leaves it at that, without reading the file again.
-    (again,) = ingest_sources([logs], lake, options=OPTIONS).results
+    (again,) = ingest([logs], lake, options=OPTIONS).results
     assert again.status == "skipped" and "held back" in again.message
     # --force replaces the rows with what can be read now.
-    (forced,) = ingest_sources(
-        [logs], lake, options=IngestOptions(topic_map=any_size_map(), force=True)
-    ).results
+    (forced,) = ingest([logs], lake, options=IngestOptions(topic_map=any_size_map(), force=True)).results
     assert forced.status == "partial"
     assert 0 < len(_scenes(lake)) < len(good)
     assert SUPERSEDED in {e.status for e in Manifest.load(lake).entries}
 
 
 def test_a_split_file_ingested_alone_and_later_its_bag(tmp_path: Path) -> None:
-    from pickeval.sim import fleet_configs, load_config, simulate_fleet
+    from pickeval.sim import fleet_configs, load_cell_config, simulate
 
-    (config,) = fleet_configs([load_config("item-cell.toml")], cells=1)
-    simulate_fleet([config], tmp_path / "logs", scenes=8, split_size_mb=2.0)
+    (config,) = fleet_configs([load_cell_config("item-cell.toml")], cells=1)
+    simulate([config], tmp_path / "logs", scenes=8, split_size_mb=2.0)
     (bag,) = (p for p in (tmp_path / "logs").rglob("metadata.yaml"))
     pieces = sorted(bag.parent.glob("*.mcap"))
     assert len(pieces) >= 2, "the bag was not split"
     lake = tmp_path / "lake"
-    (alone,) = ingest_sources([pieces[0]], lake).results
+    (alone,) = ingest([pieces[0]], lake).results
     assert alone.status in ("ok", "partial")
     first = _scenes(lake)
     assert 0 < len(first) < 8
-    (whole,) = ingest_sources([bag.parent], lake).results
+    (whole,) = ingest([bag.parent], lake).results
     assert whole.status in ("ok", "partial")
     assert len(_scenes(lake)) == 8 and first <= _scenes(lake)
     assert _count(lake, "picks") == 8
@@ -182,7 +180,7 @@ def test_a_full_disk_fails_the_source_with_one_line_and_keeps_the_lake(
 
     logs, lake = tmp_path / "logs", tmp_path / "lake"
     write_cell_log(logs / "a" / "bag", scenes=3, start_ns=STAMP)
-    ingest_sources([logs], lake, options=OPTIONS)
+    ingest([logs], lake, options=OPTIONS)
     before = _scenes(lake)
     write_cell_log(logs / "b" / "bag", scenes=3, start_ns=STAMP + 10**12)
 
@@ -190,12 +188,12 @@ def test_a_full_disk_fails_the_source_with_one_line_and_keeps_the_lake(
         raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(parquet.PartWriter, "_write", full)
-    report = ingest_sources([logs], lake, options=OPTIONS)
+    report = ingest([logs], lake, options=OPTIONS)
     by_status = sorted((r.status, r.message) for r in report.results)
     assert by_status[0][0] == "failed" and "No space left on device" in by_status[0][1]
     assert "\n" not in by_status[0][1]
     assert _scenes(lake) == before
     monkeypatch.undo()
-    again = ingest_sources([logs], lake, options=OPTIONS)  # space again: the failed source is read
+    again = ingest([logs], lake, options=OPTIONS)  # space again: the failed source is read
     assert sorted(r.status for r in again.results) == ["ok", "skipped"]
     assert len(_scenes(lake)) == 6

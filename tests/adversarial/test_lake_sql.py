@@ -1,7 +1,7 @@
 """Threat: SQL from an analyst (or pasted from elsewhere) that writes, reads outside the lake, or sees
 rows an interrupted ingest left behind (items 6 and 8 of the review).
 
-Guarantees: ``pickeval sql`` and ``pickeval.sql.connect`` are read-only. Every statement that would
+Guarantees: ``pickeval sql`` and ``pickeval.sql.connect_sql`` are read-only. Every statement that would
 touch a file (``COPY ... TO``, ``COPY ... (PARTITION_BY, OVERWRITE)``, ``read_csv('/etc/passwd')``,
 ``ATTACH``, ``INSTALL``, ``SET enable_external_access``) is refused and the lake's bytes stay as they
 were. The views show committed rows only: a part file moved into place before its manifest was
@@ -21,7 +21,7 @@ from typer.testing import CliRunner
 from pickeval import sql
 from pickeval.cli import app
 from pickeval.errors import EXIT_USAGE, ConfigError
-from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.lake.layout import part_files, part_name, source_of
 from tests.support.cell_logs import START_NS, any_size_map, write_cell_log
 
@@ -34,7 +34,7 @@ runner = CliRunner()
 @pytest.fixture
 def lake(tmp_path: Path) -> Path:
     write_cell_log(tmp_path / "logs" / "cell" / "bag", scenes=4, start_ns=START_NS + 5)
-    ingest_sources([tmp_path / "logs"], tmp_path / "lake", options=IngestOptions(topic_map=any_size_map()))
+    ingest([tmp_path / "logs"], tmp_path / "lake", options=IngestOptions(topic_map=any_size_map()))
     return tmp_path / "lake"
 
 
@@ -60,7 +60,7 @@ def _hostile(lake: Path, tmp_path: Path) -> list[str]:
 
 def test_every_statement_that_touches_a_file_is_refused(lake: Path, tmp_path: Path) -> None:
     before = _snapshot(lake)
-    con = sql.connect(lake)
+    con = sql.connect_sql(lake)
     for statement in _hostile(lake, tmp_path):
         with pytest.raises(duckdb.Error):
             con.execute(statement)
@@ -98,7 +98,7 @@ def test_views_show_committed_files_only(lake: Path) -> None:
         (committed,) = part_files(lake, table)
         assert source_of(committed) is not None
         shutil.copy(committed, committed.with_name(part_name("f" * 64)))
-    con = sql.connect(lake)
+    con = sql.connect_sql(lake)
     assert con.execute("SELECT count(*) FROM picks").fetchall() == [(4,)]
     assert con.execute("SELECT count(*) FROM scenes").fetchall() == [(4,)]
     assert not any("f" * 64 in statement for statement in sql.view_statements(lake))

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 import pytest
 
-from pickeval.logs.inspect import inspect_paths
+from pickeval.logs.inspect import inspect_logs
 from pickeval.logs.reader import LogReadError, find_logs, open_log, search_logs
 from tests.support.logs import write_json_mcap, write_ros2_bag
 
@@ -108,6 +108,6 @@ def test_bag_directory_leaves_out_a_fifo_named_like_a_split(tmp_path: Path) -> N
 
 def test_inspect_reports_the_skipped_paths_and_the_good_logs(tmp_path: Path) -> None:
     _hostile_folder(tmp_path / "in")
-    reports, errors = inspect_paths([tmp_path / "in"])
+    reports, errors = inspect_logs([tmp_path / "in"])
     assert len(reports) == 2
     assert len(errors) == 5

@@ -8,16 +8,15 @@ from typing import TYPE_CHECKING
 import pytest
 
 from pickeval.errors import ConfigError
-from pickeval.evaluate.runs.run import EvaluationOptions, evaluate_models, read_run
+from pickeval.evaluate.run import EvaluationOptions, evaluate_models, read_run
 from pickeval.lake import Lake
 from pickeval.schemas.results import EVALUATIONS
-from tests.models.conftest import evaluated_lake, shallow_checkpoint, sim_lake  # noqa: F401  (fixtures)
 
 if TYPE_CHECKING:
     from pathlib import Path
 
-    from pickeval.evaluate.runs.rows import MetricRow
-    from pickeval.evaluate.runs.run import EvaluationRun
+    from pickeval.evaluate.rows import MetricRow
+    from pickeval.evaluate.run import EvaluationRun
 
 
 def _value(row: MetricRow) -> float:
@@ -26,7 +25,7 @@ def _value(row: MetricRow) -> float:
     return row.value
 
 
-def test_a_run_holds_every_metric_for_every_model(evaluated_lake: tuple[Path, EvaluationRun]) -> None:  # noqa: F811
+def test_a_run_holds_every_metric_for_every_model(evaluated_lake: tuple[Path, EvaluationRun]) -> None:
     lake, run = evaluated_lake
     assert run.stored and run.split == "default" and run.role == "test"
     assert run.models[0].model_id == "picker" == run.baseline.model_id
@@ -63,7 +62,7 @@ def test_a_run_holds_every_metric_for_every_model(evaluated_lake: tuple[Path, Ev
     assert set(stored.column("cell_id").to_pylist()) == {"_all"}
 
 
-def test_a_run_stores_the_curves_a_report_draws(evaluated_lake: tuple[Path, EvaluationRun]) -> None:  # noqa: F811
+def test_a_run_stores_the_curves_a_report_draws(evaluated_lake: tuple[Path, EvaluationRun]) -> None:
     _, run = evaluated_lake
     for model in run.models:
         mid = model.model_id
@@ -79,7 +78,7 @@ def test_a_run_stores_the_curves_a_report_draws(evaluated_lake: tuple[Path, Eval
             assert sum(r.n for r in observed) == run.n
 
 
-def test_the_summary_names_auc_p_and_the_breakdown(evaluated_lake: tuple[Path, EvaluationRun]) -> None:  # noqa: F811
+def test_the_summary_names_auc_p_and_the_breakdown(evaluated_lake: tuple[Path, EvaluationRun]) -> None:
     _, run = evaluated_lake
     text = "\n".join(run.summary_lines())
     assert "p (DeLong)" in text and "oracle" in text and "shallow" in text
@@ -88,8 +87,8 @@ def test_the_summary_names_auc_p_and_the_breakdown(evaluated_lake: tuple[Path, E
 
 
 def test_running_the_same_evaluation_again_writes_nothing(
-    evaluated_lake: tuple[Path, EvaluationRun],  # noqa: F811
-    shallow_checkpoint: Path,  # noqa: F811
+    evaluated_lake: tuple[Path, EvaluationRun],
+    shallow_checkpoint: Path,
 ) -> None:
     lake, run = evaluated_lake
     files = sorted((lake / "evaluations").rglob("*.parquet"))
@@ -107,7 +106,7 @@ def test_options_are_checked() -> None:
         EvaluationOptions(acceptance=1.5)
 
 
-def test_built_ins_alone_evaluate_all_picks_and_unknown_slices_are_refused(sim_lake: Path) -> None:  # noqa: F811
+def test_built_ins_alone_evaluate_all_picks_and_unknown_slices_are_refused(sim_lake: Path) -> None:
     run = evaluate_models(
         sim_lake, ["oracle"], options=EvaluationOptions(n_replicates=50, slices=()), store=False
     )
@@ -130,7 +129,7 @@ def test_on_a_few_thousand_picks_the_shallow_model_out_ranks_the_picker(tmp_path
     scene split's smaller test role (445 picks), which is reported rather than asserted."""
     from pickeval.models import train_shallow
     from pickeval.splits import SplitRule, make_split
-    from tests.models._lake import build_lake
+    from tests.support.model_lake import build_lake
 
     lake = build_lake(tmp_path, scenes=1500)
     runs = {}

@@ -10,7 +10,6 @@ import pytest
 
 from pickeval.features.registry import FEATURE_NAMES, FEATURES, FEATURES_SCHEMA
 from pickeval.lake import Lake
-from tests.models.conftest import sim_lake  # noqa: F401  (fixture)
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -26,7 +25,7 @@ SAME_AS = {"cups_on_target": "active_cups"}
 
 
 @pytest.mark.slow
-def test_the_notes_name_the_features_constant_on_the_item_cell(sim_lake: Path) -> None:  # noqa: F811
+def test_the_notes_name_the_features_constant_on_the_item_cell(sim_lake: Path) -> None:
     table = Lake(sim_lake).table("features", schema=FEATURES_SCHEMA)
     values = {n: table[n].to_numpy(zero_copy_only=False).astype(np.float64) for n in FEATURE_NAMES}
     noted = {f.name for f in FEATURES if f.note}

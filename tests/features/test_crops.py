@@ -21,7 +21,7 @@ from pickeval.features.crops import (
     make_crops,
     square_window,
 )
-from pickeval.features.pipeline import run_features
+from pickeval.features.pipeline import compute_features
 from pickeval.features.scene import SceneContext
 from pickeval.schemas.images import decode_image
 
@@ -157,7 +157,7 @@ def test_pick_location_forms_through_the_pipeline(tmp_path: Path, with_cups: boo
     if not with_cups:
         assert FeatureConfig().pick_image_cups is False
     lake = write_lake(tmp_path / "lake", [flat_box()])
-    run_features(lake, config)
+    compute_features(lake, config)
     (path,) = (lake / "crops").rglob("*.parquet")
     (row,) = pq.read_table(path).to_pylist()
     image = decode_image(row["pick_location"])

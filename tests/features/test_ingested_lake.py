@@ -7,8 +7,8 @@ from typing import TYPE_CHECKING, Any
 
 import pyarrow.dataset as ds
 
-from pickeval.features import FeatureConfig, run_features
-from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from pickeval.features import FeatureConfig, compute_features
+from pickeval.ingest.pipeline import IngestOptions, ingest
 from tests.support import cell_logs
 
 if TYPE_CHECKING:
@@ -29,8 +29,8 @@ def test_features_follow_the_ingested_picks(tmp_path: Path) -> None:
     first = logs.write_cell_log(tmp_path / "logs" / "a.mcap", scenes=4, width=160, height=128)
     lake = tmp_path / "lake"
     options = IngestOptions(topic_map=logs.any_size_map(), workers=1)  # logs of 160 x 128 images
-    ingest_sources([first.path], lake, options=options)
-    report = run_features(lake, CONFIG)
+    ingest([first.path], lake, options=options)
+    report = compute_features(lake, CONFIG)
     picks = _rows(lake, "picks")
     features = _rows(lake, "features")
     assert len(picks) == 4
@@ -40,15 +40,15 @@ def test_features_follow_the_ingested_picks(tmp_path: Path) -> None:
     assert not {k for k in report.result.feature_reasons if k.startswith(("missing", "bad_image"))}
 
     # Ingesting the same log again changes nothing, so neither does a second features run.
-    ingest_sources([first.path], lake, options=options)
-    again = run_features(lake, CONFIG)
+    ingest([first.path], lake, options=options)
+    again = compute_features(lake, CONFIG)
     assert (again.result.features, again.result.crops) == (0, 0)
 
     second = logs.write_cell_log(
         tmp_path / "logs" / "b.mcap", scenes=3, width=160, height=128, start_ns=logs.START_NS + 10**12
     )
-    ingest_sources([second.path], lake, options=options)
-    more = run_features(lake, CONFIG)
+    ingest([second.path], lake, options=options)
+    more = compute_features(lake, CONFIG)
     assert (more.result.features, more.result.crops) == (3, 3)
     assert len({r["pick_id"] for r in _rows(lake, "features")}) == len(_rows(lake, "features")) == 7
 
@@ -61,8 +61,8 @@ def test_features_of_a_changed_source_follow_its_new_rows(tmp_path: Path) -> Non
     logs.write_cell_log(path, scenes=4, width=160, height=128)
     lake = tmp_path / "lake"
     options = IngestOptions(topic_map=logs.any_size_map(), workers=1)
-    ingest_sources([path], lake, options=options)
-    assert run_features(lake, CONFIG).result.features == 4
+    ingest([path], lake, options=options)
+    assert compute_features(lake, CONFIG).result.features == 4
 
     # The same path now holds other bytes: one capture fewer, no noise.
     if path.is_dir():
@@ -70,9 +70,9 @@ def test_features_of_a_changed_source_follow_its_new_rows(tmp_path: Path) -> Non
     else:
         path.unlink()
     logs.write_cell_log(path, scenes=3, width=160, height=128, noise=False)
-    ingest_sources([path], lake, options=options)
+    ingest([path], lake, options=options)
     assert [e.status for e in Manifest.load(lake).entries].count(SUPERSEDED) == 1
-    report = run_features(lake, CONFIG)
+    report = compute_features(lake, CONFIG)
     assert (report.result.features, report.result.crops) == (3, 3)
     assert report.removed["features"].rows == report.removed["crops"].rows == 4
     picks = {r["pick_id"]: r["source_id"] for r in _rows(lake, "picks")}

@@ -1,4 +1,4 @@
-"""``run_features`` on a lake: one row per pick, idempotent, incremental, parallel, atomic."""
+"""``compute_features`` on a lake: one row per pick, idempotent, incremental, parallel, atomic."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import pytest
 from pickeval.errors import LakeError
 from pickeval.features import decode_crop_row, registry
 from pickeval.features.config import FeatureConfig
-from pickeval.features.pipeline import plan, run_features
+from pickeval.features.pipeline import compute_features, plan
 from pickeval.features.registry import FEATURE_NAMES, FEATURE_SET_VERSION, FEATURE_SET_VERSION_KEY
 from pickeval.lake.layout import LOCK_FILE
 from pickeval.schemas.images import decode_image
@@ -44,7 +44,7 @@ def lake(tmp_path: Path) -> Path:
 
 
 def test_one_row_per_pick_with_reasons(lake: Path) -> None:
-    report = run_features(lake, CONFIG)
+    report = compute_features(lake, CONFIG)
     picks = _table(lake, "picks")
     features = _table(lake, "features")
     assert sorted(features["pick_id"].to_pylist()) == sorted(picks["pick_id"].to_pylist())
@@ -59,7 +59,7 @@ def test_one_row_per_pick_with_reasons(lake: Path) -> None:
 
 
 def test_crops_table_rows_decode(lake: Path) -> None:
-    run_features(lake, CONFIG)
+    compute_features(lake, CONFIG)
     crops = _table(lake, "crops")
     assert crops.num_rows == 7
     rows = {r["pick_id"]: r for r in crops.to_pylist()}
@@ -86,19 +86,19 @@ def test_crops_table_rows_decode(lake: Path) -> None:
 
 
 def test_second_run_changes_nothing(lake: Path) -> None:
-    run_features(lake, CONFIG)
+    compute_features(lake, CONFIG)
     before = _files(lake)
-    report = run_features(lake, CONFIG)
+    report = compute_features(lake, CONFIG)
     assert (report.result.features, report.result.crops, len(report.result.files)) == (0, 0, 0)
     assert (report.features_up_to_date, report.crops_up_to_date) == (7, 7)
     assert _files(lake) == before
 
 
 def test_new_picks_only_are_computed(lake: Path) -> None:
-    run_features(lake, CONFIG)
+    compute_features(lake, CONFIG)
     first = _table(lake, "features")
     write_lake(lake, [flat_box(20), adjacent_boxes(21), edge_box(22)], tag="b")
-    report = run_features(lake, CONFIG)
+    report = compute_features(lake, CONFIG)
     assert (report.result.features, report.result.crops) == (3, 3)
     assert report.features_up_to_date == 7
     features = _table(lake, "features")
@@ -112,8 +112,8 @@ def test_new_picks_only_are_computed(lake: Path) -> None:
 
 
 def test_another_crop_size_adds_only_crops(lake: Path) -> None:
-    run_features(lake, CONFIG)
-    report = run_features(lake, replace(CONFIG, crop_size=128, global_view=True))
+    compute_features(lake, CONFIG)
+    report = compute_features(lake, replace(CONFIG, crop_size=128, global_view=True))
     assert report.result.features == 0
     assert report.result.crops == 14  # local and global rows at 128
     crops = _table(lake, "crops")
@@ -122,7 +122,7 @@ def test_another_crop_size_adds_only_crops(lake: Path) -> None:
 
 
 def test_a_new_feature_set_version_recomputes(lake: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    run_features(lake, CONFIG)
+    compute_features(lake, CONFIG)
     _, tasks = plan(lake, CONFIG)
     assert tasks == []
     # One place holds the version: every module that plans, names or stamps features reads it there.
@@ -130,7 +130,7 @@ def test_a_new_feature_set_version_recomputes(lake: Path, monkeypatch: pytest.Mo
     _, tasks = plan(lake, CONFIG)
     assert sum(len(t.want_features) for t in tasks) == 7
     assert sum(len(t.want_crops) for t in tasks) == 0
-    report = run_features(lake, CONFIG)
+    report = compute_features(lake, CONFIG)
     assert report.result.features == 7
     newer = [
         p
@@ -146,7 +146,7 @@ def test_a_new_feature_set_version_recomputes(lake: Path, monkeypatch: pytest.Mo
 
 def test_rows_of_the_previous_feature_set_are_recomputed(lake: Path) -> None:
     config = replace(CONFIG, compute_crops=False)
-    run_features(lake, config)
+    compute_features(lake, config)
     # The lake as the previous release left it: the same rows stamped with the older version, under
     # its file name, and with that release's occlusion_share (0 on eroded segments).
     old = FEATURE_SET_VERSION - 1
@@ -163,7 +163,7 @@ def test_rows_of_the_previous_feature_set_are_recomputed(lake: Path) -> None:
         path.unlink()
     _, tasks = plan(lake, config)
     assert sum(len(t.want_features) for t in tasks) == 7
-    report = run_features(lake, config)
+    report = compute_features(lake, config)
     assert report.result.features == 7 and report.features_up_to_date == 0
     features = _table(lake, "features")
     versions = features["feature_set_version"].to_pylist()
@@ -175,7 +175,7 @@ def test_rows_of_the_previous_feature_set_are_recomputed(lake: Path) -> None:
 
 
 def test_metadata_records_versions_and_settings(lake: Path) -> None:
-    run_features(lake, CONFIG)
+    compute_features(lake, CONFIG)
     (path,) = (lake / "features").rglob("*.parquet")
     meta = pq.read_schema(path).metadata
     assert meta[FEATURE_SET_VERSION_KEY] == str(FEATURE_SET_VERSION).encode()
@@ -185,8 +185,8 @@ def test_metadata_records_versions_and_settings(lake: Path) -> None:
 def test_two_workers_give_the_same_rows(tmp_path: Path) -> None:
     one = write_lake(tmp_path / "one", standard_scenes())
     two = write_lake(tmp_path / "two", standard_scenes())
-    run_features(one, replace(CONFIG, compute_crops=False))
-    report = run_features(two, replace(CONFIG, compute_crops=False, workers=2, batch_picks=2))
+    compute_features(one, replace(CONFIG, compute_crops=False))
+    report = compute_features(two, replace(CONFIG, compute_crops=False, workers=2, batch_picks=2))
     assert len(report.result.files) > 1  # the work was split into several tasks
     a = _table(one, "features").sort_by("pick_id")
     b = _table(two, "features").sort_by("pick_id")
@@ -200,7 +200,7 @@ def test_scene_in_another_date_partition_is_found(tmp_path: Path) -> None:
     lake = write_lake(tmp_path / "lake", [flat_box()], date="2026-03-01")
     picks = lake / "picks" / f"cell_id={CELL_ID}"
     (picks / "date=2026-03-01").rename(picks / "date=2026-03-02")
-    run_features(lake, CONFIG)
+    compute_features(lake, CONFIG)
     (row,) = _table(lake, "features").to_pylist()
     assert row["date"] == "2026-03-02"
     assert row["nan_reason"] is None
@@ -211,7 +211,7 @@ def test_pick_without_scene_is_recorded_not_fatal(tmp_path: Path) -> None:
     for table in ("scenes", "scene_images", "segments"):
         for path in (lake / table).rglob("*.parquet"):
             path.unlink()
-    report = run_features(lake, CONFIG)
+    report = compute_features(lake, CONFIG)
     assert report.result.feature_reasons == {"missing_scene": 1}
     assert report.result.crop_reasons == {"missing_scene": 1}
 
@@ -225,17 +225,17 @@ def test_failed_write_leaves_no_file(lake: Path, monkeypatch: pytest.MonkeyPatch
 
     monkeypatch.setattr("pickeval.lake.parquet.pq.write_table", write_then_fail)
     with pytest.raises(LakeError, match=r"cannot be written \(disk full\).*run again"):
-        run_features(lake, replace(CONFIG, compute_crops=False))
+        compute_features(lake, replace(CONFIG, compute_crops=False))
     assert not (lake / "features").exists() or not any(p.is_file() for p in (lake / "features").rglob("*"))
 
 
 def test_lake_without_picks_is_refused(tmp_path: Path) -> None:
     with pytest.raises(LakeError, match="no picks table"):
-        run_features(tmp_path, CONFIG)
+        compute_features(tmp_path, CONFIG)
 
 
 def test_partition_columns_come_from_the_path(lake: Path) -> None:
-    run_features(lake, CONFIG)
+    compute_features(lake, CONFIG)
     files = list((lake / "features").rglob("*.parquet"))
     assert all(p.parent.name == f"date={DATE}" for p in files)
     assert "cell_id" not in pq.read_schema(files[0]).names
@@ -247,7 +247,7 @@ def test_only_committed_sources_are_read(tmp_path: Path) -> None:
     lake = write_lake(tmp_path / "lake", standard_scenes(), tag="a")
     write_lake(lake, [flat_box(30), edge_box(31)], tag="b")  # part files of an interrupted ingest
     Manifest([ManifestEntry(source_id="a", path="a.mcap", size=1, reader="mcap", status="ok")]).save(lake)
-    report = run_features(lake, CONFIG)
+    report = compute_features(lake, CONFIG)
     assert report.picks == 7
     assert _table(lake, "features").num_rows == 7
 
@@ -263,7 +263,7 @@ def test_an_unforeseen_failure_is_recorded_per_pick(lake: Path, monkeypatch: pyt
         return real(pick, obs, ctx, config)
 
     monkeypatch.setattr(tasks, "pick_features", fails_on_the_flat_box)
-    report = run_features(lake, CONFIG)
+    report = compute_features(lake, CONFIG)
     assert report.result.features == 7
     assert report.result.feature_reasons["error:ZeroDivisionError"] == 1
     rows = {r["pick_id"]: r for r in _table(lake, "features").to_pylist()}
@@ -277,6 +277,6 @@ def test_cup_count_of_the_lake_counts_active_cups(tmp_path: Path) -> None:
     spec.picks[0].cup_mask = 0b0010  # cup 1 only: at x = +2 cm, over the box edge
     lake = write_lake(tmp_path / "lake", [spec])
     assert _table(lake, "picks")["cup_count"].to_pylist() == [1]
-    run_features(lake, replace(CONFIG, compute_crops=False))
+    compute_features(lake, replace(CONFIG, compute_crops=False))
     (row,) = _table(lake, "features").to_pylist()
     assert (row["gripper_cups"], row["active_cups"], row["cups_on_target"]) == (4, 1, 0)

@@ -9,7 +9,7 @@ import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 from pickeval.features.config import FeatureConfig
-from pickeval.features.pipeline import plan, run_features
+from pickeval.features.pipeline import compute_features, plan
 from pickeval.lake.manifest import Manifest, ManifestEntry
 
 from ._scenes import DATE, edge_box, features_of, flat_box, standard_scenes, write_lake
@@ -44,7 +44,7 @@ def test_rows_of_a_replaced_source_are_recomputed_and_orphans_removed(tmp_path: 
     lake = write_lake(tmp_path / "lake", standard_scenes(), tag="a")
     write_lake(lake, [flat_box(30), flat_box(31)], tag="b")
     _manifest(lake, a="ok", b="ok")
-    first = run_features(lake, CONFIG)
+    first = compute_features(lake, CONFIG)
     assert first.result.features == first.result.crops == 9
     assert len(list((lake / "features").rglob("*.parquet"))) == 1  # one batch: rows of both sources
 
@@ -53,7 +53,7 @@ def test_rows_of_a_replaced_source_are_recomputed_and_orphans_removed(tmp_path: 
     _drop_source(lake, "b")
     write_lake(lake, [edge_box(30)], tag="c")
     _manifest(lake, a="ok", b="superseded", c="ok")
-    second = run_features(lake, CONFIG)
+    second = compute_features(lake, CONFIG)
     assert (second.result.features, second.result.crops) == (1, 1)
     for table in ("features", "crops"):
         counts = second.removed[table]
@@ -81,7 +81,7 @@ def test_rows_of_a_replaced_source_are_recomputed_and_orphans_removed(tmp_path: 
         assert b"pickeval.crop_params" in (pq.read_schema(path).metadata or {})
         assert pq.ParquetFile(path).metadata.row_group(0).num_rows <= CONFIG.crop_row_group_rows
 
-    third = run_features(lake, CONFIG)
+    third = compute_features(lake, CONFIG)
     assert (third.result.features, third.result.crops) == (0, 0)
     assert all(c.rows == 0 for c in third.removed.values())
 
@@ -90,12 +90,12 @@ def test_a_partition_without_picks_loses_its_rows(tmp_path: Path) -> None:
     lake = write_lake(tmp_path / "lake", [flat_box(40)], tag="a", date="2026-01-05")
     write_lake(lake, standard_scenes(), tag="b")
     _manifest(lake, a="ok", b="ok")
-    run_features(lake, CONFIG)
+    compute_features(lake, CONFIG)
     gone = lake / "features" / "cell_id=cell-test" / "date=2026-01-05"
     assert any(gone.glob("*.parquet"))
     _drop_source(lake, "a")  # source a replaced by nothing the lake keeps
     _manifest(lake, a="superseded", b="ok")
-    report = run_features(lake, CONFIG)
+    report = compute_features(lake, CONFIG)
     assert report.removed["features"].files_removed == report.removed["crops"].files_removed == 1
     assert not any(gone.glob("*.parquet"))
     assert set(_table(lake, "features")["date"].to_pylist()) == {DATE}
@@ -103,11 +103,11 @@ def test_a_partition_without_picks_loses_its_rows(tmp_path: Path) -> None:
 
 def test_rows_without_a_source_column_are_recomputed(tmp_path: Path) -> None:
     lake = write_lake(tmp_path / "lake", standard_scenes())
-    run_features(lake, CONFIG)
+    compute_features(lake, CONFIG)
     (path,) = (lake / "features").rglob("*.parquet")
     legacy = pq.read_table(path)
     pq.write_table(legacy.drop_columns(["source_id"]).replace_schema_metadata(legacy.schema.metadata), path)
-    report = run_features(lake, CONFIG)
+    report = compute_features(lake, CONFIG)
     assert report.result.features == 7 and report.result.crops == 0
     assert report.removed["features"].files_removed == 1
     assert _table(lake, "features").num_rows == 7
@@ -115,13 +115,13 @@ def test_rows_without_a_source_column_are_recomputed(tmp_path: Path) -> None:
 
 def test_force_recomputes_the_current_settings_only(tmp_path: Path) -> None:
     lake = write_lake(tmp_path / "lake", standard_scenes())
-    run_features(lake, FeatureConfig(crop_size=64))
-    run_features(lake, CONFIG)
+    compute_features(lake, FeatureConfig(crop_size=64))
+    compute_features(lake, CONFIG)
     small = sorted((lake / "crops").rglob("part-c1-s64-*.parquet"))
     before = {p: p.stat().st_mtime_ns for p in small}
     _, tasks = plan(lake, CONFIG, force=True)
     assert sum(len(t.want_features) for t in tasks) == sum(len(t.want_crops) for t in tasks) == 7
-    forced = run_features(lake, CONFIG, force=True)
+    forced = compute_features(lake, CONFIG, force=True)
     assert (forced.result.features, forced.result.crops) == (7, 7)
     assert forced.removed["features"].rows == forced.removed["crops"].rows == 7
     features, crops = _table(lake, "features"), _table(lake, "crops")
@@ -129,14 +129,14 @@ def test_force_recomputes_the_current_settings_only(tmp_path: Path) -> None:
     sizes = crops["crop_size"].to_pylist()
     assert (sizes.count(64), sizes.count(96)) == (7, 7)
     assert {p: p.stat().st_mtime_ns for p in small} == before  # other settings untouched
-    again = run_features(lake, CONFIG)
+    again = compute_features(lake, CONFIG)
     assert (again.result.features, again.result.crops) == (0, 0)
 
 
 def test_force_without_crops_keeps_the_crops(tmp_path: Path) -> None:
     lake = write_lake(tmp_path / "lake", standard_scenes())
-    run_features(lake, CONFIG)
-    forced = run_features(lake, replace(CONFIG, compute_crops=False), force=True)
+    compute_features(lake, CONFIG)
+    forced = compute_features(lake, replace(CONFIG, compute_crops=False), force=True)
     assert (forced.result.features, forced.result.crops) == (7, 0)
     assert forced.removed["crops"].rows == 0
     assert _table(lake, "crops").num_rows == 7

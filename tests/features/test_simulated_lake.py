@@ -9,8 +9,8 @@ from typing import TYPE_CHECKING, Any
 import pyarrow.dataset as ds
 import pytest
 
-from pickeval.features import FeatureConfig, run_features
-from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from pickeval.features import FeatureConfig, compute_features
+from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.logs.reader import find_logs
 
 if TYPE_CHECKING:
@@ -36,8 +36,8 @@ def test_features_on_the_synthetic_cell_are_idempotent_and_incremental(tmp_path:
     lake = tmp_path / "lake"
     options = IngestOptions(workers=1)
 
-    ingest_sources([first], lake, options=options)
-    report = run_features(lake, CONFIG)
+    ingest([first], lake, options=options)
+    report = compute_features(lake, CONFIG)
     picks = _rows(lake, "picks")
     assert picks, "the first cell's log holds executed picks"
     assert report.result.features == report.result.crops == len(picks)
@@ -46,12 +46,12 @@ def test_features_on_the_synthetic_cell_are_idempotent_and_incremental(tmp_path:
     assert not {k for k in report.result.feature_reasons if k.startswith(("missing", "bad_image", "error"))}
     files = sorted(p for p in lake.rglob("*.parquet") if "features" in p.parts or "crops" in p.parts)
 
-    again = run_features(lake, CONFIG)
+    again = compute_features(lake, CONFIG)
     assert (again.result.features, again.result.crops) == (0, 0)
     assert sorted(p for p in lake.rglob("*.parquet") if "features" in p.parts or "crops" in p.parts) == files
 
-    ingest_sources(rest, lake, options=options)
-    more = run_features(lake, CONFIG)
+    ingest(rest, lake, options=options)
+    more = compute_features(lake, CONFIG)
     all_picks = _rows(lake, "picks")
     assert more.result.features == more.result.crops == len(all_picks) - len(picks) > 0
     features = _rows(lake, "features")

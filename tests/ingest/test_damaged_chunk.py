@@ -8,10 +8,10 @@ from typing import TYPE_CHECKING
 
 import pyarrow as pa
 
-from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.lake import Lake
 from pickeval.lake.manifest import Manifest
-from pickeval.sim import load_config, simulate_fleet
+from pickeval.sim import load_cell_config, simulate
 from tests.logs.hostile import mcap_chunks, put
 
 if TYPE_CHECKING:
@@ -33,7 +33,7 @@ def _damage_a_middle_chunk(storage: Path) -> int:
 
 
 def _ingest(logs: Path, lake: Path, *, force: bool = False) -> list[str]:
-    report = ingest_sources([logs], lake, options=IngestOptions(force=force))
+    report = ingest([logs], lake, options=IngestOptions(force=force))
     return [r.status for r in report.results]
 
 
@@ -49,7 +49,7 @@ def _rows(lake: Lake, table: str, key: str) -> dict[str, dict[str, object]]:
 
 def test_a_damaged_chunk_is_quarantined_and_the_rest_ingested(tmp_path: Path) -> None:
     logs = tmp_path / "logs"
-    simulate_fleet([load_config("item-cell.toml")], logs, scenes=SCENES)
+    simulate([load_cell_config("item-cell.toml")], logs, scenes=SCENES)
     (storage,) = logs.rglob("*.mcap")
     intact = tmp_path / "intact" / storage.relative_to(logs)
     intact.parent.mkdir(parents=True)

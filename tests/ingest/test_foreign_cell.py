@@ -9,7 +9,7 @@ import pytest
 from typer.testing import CliRunner
 
 from pickeval.cli import app
-from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.ingest.topic_map import load_topic_map
 from pickeval.lake import Lake
 from pickeval.schemas.lake import scene_key
@@ -64,7 +64,7 @@ def test_a_foreign_cell_is_ingested_through_its_topic_map(tmp_path: Path, color:
     )  # fmt: skip
     map_path = tmp_path / "cell-b.toml"
     map_path.write_text(MAP.format(color=color))
-    report = ingest_sources(
+    report = ingest(
         [tmp_path / "logs"], tmp_path / "lake", options=IngestOptions(topic_map=load_topic_map(map_path))
     )
     (result,) = report.results

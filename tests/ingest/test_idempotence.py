@@ -3,7 +3,7 @@ from __future__ import annotations
 import shutil
 from typing import TYPE_CHECKING
 
-from pickeval.ingest.pipeline import IngestOptions, IngestReport, ingest_sources
+from pickeval.ingest.pipeline import IngestOptions, IngestReport, ingest
 from pickeval.lake import Lake
 from pickeval.lake.manifest import Manifest
 from pickeval.schemas.lake import scene_key
@@ -17,7 +17,7 @@ OPTIONS = IngestOptions(topic_map=any_size_map())
 
 def _ingest(logs: Path, lake: Path, **changes: object) -> IngestReport:
     options = IngestOptions(topic_map=any_size_map(), **changes)  # type: ignore[arg-type]
-    return ingest_sources([logs], lake, options=options)
+    return ingest([logs], lake, options=options)
 
 
 def _files(lake: Path) -> dict[str, int]:

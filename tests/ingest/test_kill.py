@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import pytest
 
-from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.lake import Lake
 from pickeval.lake.layout import MANIFEST_FILE, STAGING, part_files, source_of
 from pickeval.lake.manifest import Manifest
@@ -87,7 +87,7 @@ def test_a_killed_ingest_is_completed_by_a_rerun(
     assert set(scenes_now["source_id"].to_pylist()) <= committed
     assert scenes_now.num_rows == len(committed) * SCENES
 
-    report = ingest_sources([logs], lake, options=IngestOptions(topic_map=any_size_map(), workers=2))
+    report = ingest([logs], lake, options=IngestOptions(topic_map=any_size_map(), workers=2))
     assert sorted(r.status for r in report.results) == ["ok"] * (SOURCES - len(committed)) + [
         "skipped"
     ] * len(committed)

@@ -12,7 +12,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from pickeval.engine import ray_available
-from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.lake import Lake
 from pickeval.lake.manifest import Manifest
 from pickeval.logs.reader import find_logs
@@ -34,9 +34,7 @@ def _bag(root: Path, fmt: str, name: str = "log") -> Path:
 def test_every_format_round_trips(tmp_path: Path, fmt: str) -> None:
     logs = tmp_path / "logs" / "cell-a"
     written = write_cell_log(_bag(logs, fmt), fmt=fmt, scenes=8, cell_id="cell-a")
-    report = ingest_sources(
-        [tmp_path / "logs"], tmp_path / "lake", options=IngestOptions(topic_map=any_size_map())
-    )
+    report = ingest([tmp_path / "logs"], tmp_path / "lake", options=IngestOptions(topic_map=any_size_map()))
     assert [(r.status, r.reader) for r in report.results] == [("ok", fmt)]
     lake = tmp_path / "lake"
 
@@ -88,7 +86,7 @@ def test_parallel_engines_build_the_same_lake_as_one_worker(tmp_path: Path, engi
 
     def lake_of(name: str, **options: Any) -> dict[str, list[Any]]:
         """Every row of every table, and the manifest in commit order (less its clock)."""
-        ingest_sources(
+        ingest(
             [tmp_path / "logs"], tmp_path / name, options=IngestOptions(topic_map=any_size_map(), **options)
         )
         out: dict[str, list[Any]] = {}
@@ -140,7 +138,7 @@ def test_the_synthetic_cell_round_trips(tmp_path: Path, fmt: str) -> None:
     subprocess.run(command, check=True, capture_output=True)
     logs = find_logs([out])
     bare = [_bare([log]) for log in logs]
-    report = ingest_sources([out], tmp_path / "lake", options=IngestOptions(workers=2))
+    report = ingest([out], tmp_path / "lake", options=IngestOptions(workers=2))
     assert {r.status for r in report.results} == {"ok"}, [r.message for r in report.results]
     lake = tmp_path / "lake"
 
@@ -171,9 +169,7 @@ def test_a_truncated_log_is_ingested_as_far_as_it_reads_and_the_loss_recorded(tm
     (storage,) = bag.glob("*.mcap")
     data = storage.read_bytes()
     storage.write_bytes(data[: len(data) * 6 // 10])  # the recorder died mid-write
-    report = ingest_sources(
-        [tmp_path / "logs"], tmp_path / "lake", options=IngestOptions(topic_map=any_size_map())
-    )
+    report = ingest([tmp_path / "logs"], tmp_path / "lake", options=IngestOptions(topic_map=any_size_map()))
     (result,) = report.results
     assert result.status == "partial"
     scenes = Lake(tmp_path / "lake").table("scenes").num_rows

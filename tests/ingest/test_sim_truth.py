@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pytest
 
-from pickeval.ingest import IngestOptions, ingest_sources
+from pickeval.ingest import IngestOptions, ingest
 from pickeval.ingest.picks import TARGET_PROPERTY_FIELDS, truth_values
 from pickeval.lake import Lake
 from pickeval.schemas.lake import SIM_TRUTH
@@ -48,7 +48,7 @@ def test_hidden_properties_of_the_target_reach_the_lake(tmp_path: Path) -> None:
     cfg = replace(CellConfig(cell_id="cell-h"), seed=2)
     scenes = list(PickCell(cfg, render_colour=False).run(6))
     write_cell_log(iter(scenes), tmp_path / "logs", config=cfg)
-    ingest_sources([tmp_path / "logs"], tmp_path / "lake", options=IngestOptions(workers=1))
+    ingest([tmp_path / "logs"], tmp_path / "lake", options=IngestOptions(workers=1))
     rows = {r["attempt_id"]: r for r in Lake(tmp_path / "lake").table("sim_truth").to_pylist()}
     picked = [s for s in scenes if s.target is not None]
     assert picked and len(rows) == len(picked)

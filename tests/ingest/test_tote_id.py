@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 import pytest
 from rosbags.rosbag1 import Reader as Ros1Reader
 
-from pickeval.ingest import IngestOptions, ingest_sources
+from pickeval.ingest import IngestOptions, ingest
 from pickeval.ingest.picks import attempt_values
 from pickeval.lake import Lake
 from pickeval.sim.cell import PickCell
@@ -47,7 +47,7 @@ def _ingest(
         with closing(sqlite3.connect(storage)) as db, db:
             db.execute("DELETE FROM message_definitions")
     lake = tmp_path / f"lake-{tote_ids}"
-    report = ingest_sources([logs], lake, options=IngestOptions(topic_map=any_size_map(), workers=1))
+    report = ingest([logs], lake, options=IngestOptions(topic_map=any_size_map(), workers=1))
     results = [(r.status, r.reader, r.message) for r in report.results]
     assert [r[:2] for r in results] == [("ok", fmt)], results
     assert Lake(lake).table("quarantine").num_rows == 0
@@ -116,7 +116,7 @@ def test_the_synthetic_cells_totes_reach_the_lake(tmp_path: Path) -> None:
     cfg = replace(CellConfig(cell_id="cell-z"), tote=replace(ToteConfig(), scenes_per_tote=3))
     scenes = list(PickCell(cfg, render_colour=False).run(7))
     write_sim_log(iter(scenes), tmp_path / "logs", config=cfg)
-    ingest_sources([tmp_path / "logs"], tmp_path / "lake", options=IngestOptions(workers=1))
+    ingest([tmp_path / "logs"], tmp_path / "lake", options=IngestOptions(workers=1))
     picks = Lake(tmp_path / "lake").table("picks", columns=["attempt_id", "tote_id"]).to_pylist()
     expected = {s.attempt_id: s.tote_id for s in scenes if s.executed is not None}
     assert {p["attempt_id"]: p["tote_id"] for p in picks} == expected

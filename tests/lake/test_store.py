@@ -8,7 +8,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from pickeval.ingest.pipeline import IngestOptions, ingest_sources
+from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.lake import Lake, PartWriter
 from pickeval.lake.layout import part_files, staged
 from pickeval.lake.reader import committed_files
@@ -54,7 +54,7 @@ def test_scene_images_are_written_in_small_row_groups_with_the_format_version(tm
 def lake(tmp_path_factory: pytest.TempPathFactory) -> LoggedLake:
     root = tmp_path_factory.mktemp("lake")
     log = write_cell_log(root / "logs" / "cell-a" / "bag", scenes=20, width=612, height=512)
-    ingest_sources([root / "logs"], root / "lake", options=IngestOptions(topic_map=any_size_map()))
+    ingest([root / "logs"], root / "lake", options=IngestOptions(topic_map=any_size_map()))
     return root / "lake", log.images
 
 
@@ -143,7 +143,7 @@ def test_scene_images_get_a_codec_per_column(lake: LoggedLake) -> None:
 def test_every_codec_setting_ingests_losslessly(tmp_path: Path, codec: str) -> None:
     log = write_cell_log(tmp_path / "logs" / "bag", scenes=3)
     options = IngestOptions(topic_map=any_size_map(), codec=codec)
-    ingest_sources([tmp_path / "logs"], tmp_path / "lake", options=options)
+    ingest([tmp_path / "logs"], tmp_path / "lake", options=options)
     labels, columns = _blob_codecs(tmp_path / "lake")
     assert columns == {c: {name} for c, name in scene_codecs(codec).items()}
     assert labels == {codecs_label(scene_codecs(codec))}

@@ -23,7 +23,7 @@ from pickeval.models import INPUT_ALLOW_LIST, OUTCOME_COLUMNS, ShallowConfig, Sh
 from pickeval.models.checkpoint import METADATA_FILE, CheckpointMeta, read_checkpoint
 from pickeval.models.contract import feature_matrix
 from pickeval.schemas.lake import PARTITION_COLUMNS, PICKS, SIM_TRUTH
-from tests.models.conftest import FAST
+from tests.support.model_lake import FAST
 
 if TYPE_CHECKING:
     from pathlib import Path

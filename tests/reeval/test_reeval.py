@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 from pickeval.cli import app
 from pickeval.engine import ray_available
 from pickeval.errors import EXIT_FAILED, EXIT_LOCKED, EXIT_OK
-from pickeval.evaluate.runs import EvaluationOptions
+from pickeval.evaluate import EvaluationOptions
 from pickeval.features.registry import FEATURE_SET_VERSION
 from pickeval.lake import Lake
 from pickeval.lake.lock import lake_lock
@@ -35,8 +35,7 @@ from pickeval.reeval import (
     reevaluate,
     watch,
 )
-from pickeval.sql import connect
-from tests.models.conftest import lake_copy, shallow_checkpoint, sim_lake  # noqa: F401  (fixtures)
+from pickeval.sql import connect_sql
 from tests.support.browser import chromium_path, open_page
 
 if TYPE_CHECKING:
@@ -59,8 +58,8 @@ def _place(checkpoint: Path, at: Path) -> Path:
 
 
 def test_a_new_checkpoint_is_evaluated_once_and_a_second_pass_is_a_no_op(
-    lake_copy: Path,  # noqa: F811
-    shallow_checkpoint: Path,  # noqa: F811
+    lake_copy: Path,
+    shallow_checkpoint: Path,
     tmp_path: Path,
 ) -> None:
     tree = tmp_path / "checkpoints"
@@ -73,7 +72,7 @@ def test_a_new_checkpoint_is_evaluated_once_and_a_second_pass_is_a_no_op(
     registry = read_registry(Lake(lake_copy))
     (entry,) = registry.values()
     assert entry.checkpoint_id == folder_digest(good) and entry.model_id == read_checkpoint(good).content_hash
-    assert connect(lake_copy).sql("SELECT status, kind FROM checkpoints").fetchall() == [
+    assert connect_sql(lake_copy).sql("SELECT status, kind FROM checkpoints").fetchall() == [
         (EVALUATED, "shallow")
     ]
     runs = read_result(Lake(lake_copy), "evaluations")
@@ -91,8 +90,8 @@ def test_a_new_checkpoint_is_evaluated_once_and_a_second_pass_is_a_no_op(
 
 
 def test_pointed_at_one_checkpoint_the_leaderboard_goes_beside_it(
-    lake_copy: Path,  # noqa: F811
-    shallow_checkpoint: Path,  # noqa: F811
+    lake_copy: Path,
+    shallow_checkpoint: Path,
     tmp_path: Path,
 ) -> None:
     single = _place(shallow_checkpoint, tmp_path / "only")
@@ -115,8 +114,8 @@ def _other_feature_set(folder: Path) -> None:
 
 
 def test_broken_checkpoints_fail_alone_and_the_leaderboard_lists_every_one(
-    lake_copy: Path,  # noqa: F811
-    shallow_checkpoint: Path,  # noqa: F811
+    lake_copy: Path,
+    shallow_checkpoint: Path,
     tmp_path: Path,
 ) -> None:
     tree = tmp_path / "checkpoints"
@@ -161,8 +160,8 @@ def _hold_lock(lake: str, held: Event, release: Event) -> None:
 
 
 def test_a_concurrent_pass_is_refused_by_the_lock(
-    lake_copy: Path,  # noqa: F811
-    shallow_checkpoint: Path,  # noqa: F811
+    lake_copy: Path,
+    shallow_checkpoint: Path,
     tmp_path: Path,
 ) -> None:
     tree = tmp_path / "checkpoints"
@@ -204,7 +203,7 @@ def test_scores_that_cannot_be_stored_are_named() -> None:
 
 
 def test_checkpoints_are_found_anywhere_in_the_tree_and_named_by_content(
-    shallow_checkpoint: Path,  # noqa: F811
+    shallow_checkpoint: Path,
     tmp_path: Path,
 ) -> None:
     a = _place(shallow_checkpoint, tmp_path / "runs" / "a")
@@ -219,8 +218,8 @@ def test_checkpoints_are_found_anywhere_in_the_tree_and_named_by_content(
 
 
 def test_watch_runs_passes_and_the_command_checks_its_options(
-    lake_copy: Path,  # noqa: F811
-    shallow_checkpoint: Path,  # noqa: F811
+    lake_copy: Path,
+    shallow_checkpoint: Path,
     tmp_path: Path,
 ) -> None:
     tree = tmp_path / "checkpoints"
@@ -241,8 +240,8 @@ def test_watch_runs_passes_and_the_command_checks_its_options(
 @pytest.mark.slow
 @pytest.mark.skipif(not ray_available(), reason="Ray is not installed (pip install 'pickeval[ray]')")
 def test_with_ray_the_checkpoints_are_scored_as_ray_tasks(
-    lake_copy: Path,  # noqa: F811
-    shallow_checkpoint: Path,  # noqa: F811
+    lake_copy: Path,
+    shallow_checkpoint: Path,
     tmp_path: Path,
 ) -> None:
     tree = tmp_path / "checkpoints"

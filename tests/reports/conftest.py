@@ -8,15 +8,14 @@ from typing import TYPE_CHECKING
 
 import pytest
 
-from pickeval.evaluate.runs import EvaluationOptions, evaluate_models
+from pickeval.evaluate import EvaluationOptions, evaluate_models
 from pickeval.models import train_shallow
-from tests.models._lake import COPIED, copy_lake, shared
-from tests.models.conftest import FAST, evaluated_lake, shallow_checkpoint, sim_lake
+from tests.support.model_lake import COPIED, FAST, copy_lake, shared
 
 if TYPE_CHECKING:
     from pathlib import Path
 
-__all__ = ["evaluated_lake", "four_model_lake", "shallow_checkpoint", "sim_lake"]
+__all__ = ["four_model_lake"]
 
 
 @pytest.fixture(scope="session")

@@ -8,13 +8,12 @@ from typing import TYPE_CHECKING
 import pytest
 
 from pickeval.reports import build_report, write_report
-from tests.reports.conftest import evaluated_lake, shallow_checkpoint, sim_lake  # noqa: F401  (fixtures)
 from tests.support.browser import chromium_path, open_page
 
 if TYPE_CHECKING:
     from pathlib import Path
 
-    from pickeval.evaluate.runs import EvaluationRun
+    from pickeval.evaluate import EvaluationRun
 
 needs_chromium = pytest.mark.skipif(
     chromium_path() is None, reason="no chromium on PATH: `apt-get install chromium` (.ci/run installs it)"
@@ -23,8 +22,8 @@ needs_chromium = pytest.mark.skipif(
 
 @needs_chromium
 def test_chromium_shows_every_figure_and_logs_no_error(
-    evaluated_lake: tuple[Path, EvaluationRun],  # noqa: F811
-    shallow_checkpoint: Path,  # noqa: F811
+    evaluated_lake: tuple[Path, EvaluationRun],
+    shallow_checkpoint: Path,
     tmp_path: Path,
 ) -> None:
     lake, _ = evaluated_lake

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 from pickeval.cli import app
 from pickeval.errors import ConfigError
-from pickeval.evaluate.runs import read_run
+from pickeval.evaluate import read_run
 from pickeval.lake import Lake
 from pickeval.reports import RunRows, build_report, find_run, report_from_rows, write_report
 from pickeval.reports.cards import model_card
@@ -22,17 +22,11 @@ from pickeval.reports.html import render_html
 from pickeval.reports.markdown import render_markdown
 from pickeval.reports.slices import slice_section
 from pickeval.schemas.results import EVALUATIONS
-from tests.reports.conftest import (  # noqa: F401  (fixtures)
-    evaluated_lake,
-    four_model_lake,
-    shallow_checkpoint,
-    sim_lake,
-)
 
 if TYPE_CHECKING:
     from pathlib import Path
 
-    from pickeval.evaluate.runs import EvaluationRun
+    from pickeval.evaluate import EvaluationRun
     from pickeval.reports import Report, Table
 
 runner = CliRunner()
@@ -53,8 +47,8 @@ def _column(table: Table, name: str) -> list[str]:
 
 
 def test_a_report_of_one_model_holds_every_section_with_the_stored_numbers(
-    evaluated_lake: tuple[Path, EvaluationRun],  # noqa: F811
-    shallow_checkpoint: Path,  # noqa: F811
+    evaluated_lake: tuple[Path, EvaluationRun],
+    shallow_checkpoint: Path,
 ) -> None:
     lake, run = evaluated_lake
     report = build_report(lake, [shallow_checkpoint])
@@ -82,8 +76,8 @@ def test_a_report_of_one_model_holds_every_section_with_the_stored_numbers(
 
 
 def test_a_report_of_two_models_shows_their_operating_points_and_failures(
-    evaluated_lake: tuple[Path, EvaluationRun],  # noqa: F811
-    shallow_checkpoint: Path,  # noqa: F811
+    evaluated_lake: tuple[Path, EvaluationRun],
+    shallow_checkpoint: Path,
 ) -> None:
     lake, run = evaluated_lake
     report = build_report(lake, [shallow_checkpoint, "oracle"])
@@ -120,7 +114,7 @@ def test_a_report_of_two_models_shows_their_operating_points_and_failures(
 
 
 def test_a_report_of_three_models_names_two_models_of_one_kind_apart(
-    four_model_lake: tuple[Path, list[Path | str]],  # noqa: F811
+    four_model_lake: tuple[Path, list[Path | str]],
 ) -> None:
     lake, models = four_model_lake
     report = build_report(lake, models)
@@ -139,7 +133,7 @@ def test_a_report_of_three_models_names_two_models_of_one_kind_apart(
                 assert "worse than baseline" in row[-1]
 
 
-def test_a_report_needs_the_rows_of_its_models(evaluated_lake: tuple[Path, EvaluationRun]) -> None:  # noqa: F811
+def test_a_report_needs_the_rows_of_its_models(evaluated_lake: tuple[Path, EvaluationRun]) -> None:
     lake, run = evaluated_lake
     rows = RunRows(read_run(lake, run.run_id))
     cards = [model_card("picker"), model_card("oracle")]
@@ -174,8 +168,8 @@ _NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e-?\d+)?%?")
 
 
 def test_html_and_markdown_carry_the_same_numbers(
-    evaluated_lake: tuple[Path, EvaluationRun],  # noqa: F811
-    shallow_checkpoint: Path,  # noqa: F811
+    evaluated_lake: tuple[Path, EvaluationRun],
+    shallow_checkpoint: Path,
     tmp_path: Path,
 ) -> None:
     lake, _ = evaluated_lake
@@ -201,8 +195,8 @@ def test_html_and_markdown_carry_the_same_numbers(
 
 
 def test_the_html_page_is_self_contained(
-    evaluated_lake: tuple[Path, EvaluationRun],  # noqa: F811
-    shallow_checkpoint: Path,  # noqa: F811
+    evaluated_lake: tuple[Path, EvaluationRun],
+    shallow_checkpoint: Path,
 ) -> None:
     lake, _ = evaluated_lake
     page = render_html(build_report(lake, [shallow_checkpoint]))
@@ -213,8 +207,8 @@ def test_the_html_page_is_self_contained(
 
 
 def test_the_report_command_writes_the_page_and_prints_the_headline(
-    evaluated_lake: tuple[Path, EvaluationRun],  # noqa: F811
-    shallow_checkpoint: Path,  # noqa: F811
+    evaluated_lake: tuple[Path, EvaluationRun],
+    shallow_checkpoint: Path,
     tmp_path: Path,
 ) -> None:
     lake, _ = evaluated_lake

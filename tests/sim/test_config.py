@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import pytest
 
 from pickeval.errors import ConfigError
-from pickeval.sim.config import CellConfig, bundled_configs, config_from_dict, load_config
+from pickeval.sim.config import CellConfig, bundled_configs, config_from_dict, load_cell_config
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -16,13 +16,13 @@ if TYPE_CHECKING:
 @pytest.mark.parametrize("name", ["item-cell.toml", "package-cell.toml"])
 def test_bundled_configs_load(name: str) -> None:
     assert name in bundled_configs()
-    cfg = load_config(name)
+    cfg = load_cell_config(name)
     assert cfg.camera.width == 612 and cfg.camera.height == 512
     assert len(cfg.gripper.cups) >= 6
 
 
 def test_package_cell_has_only_parcels() -> None:
-    cfg = load_config("package-cell.toml")
+    cfg = load_cell_config("package-cell.toml")
     assert set(cfg.catalogue.mix) == {"box", "envelope", "poly_bag"}
     assert cfg.catalogue.variant == "packages"
 
@@ -31,7 +31,7 @@ def test_unknown_field_is_named(tmp_path: Path) -> None:
     path = tmp_path / "cell.toml"
     path.write_text('cell_id = "x"\n[camera]\nwidht = 612\n')
     with pytest.raises(ConfigError, match=r"cell.toml: unknown field camera\.widht"):
-        load_config(path)
+        load_cell_config(path)
 
 
 def test_negative_size_is_named() -> None:
@@ -65,7 +65,7 @@ def test_tote_must_fit_the_view() -> None:
 
 def test_missing_file_lists_bundled_configs(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"bundled: item-cell\.toml, package-cell\.toml"):
-        load_config(tmp_path / "nope.toml")
+        load_cell_config(tmp_path / "nope.toml")
 
 
 def test_config_is_frozen() -> None:

@@ -6,7 +6,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from pickeval.evaluate.ranking import midranks
+from pickeval.metrics.ranking import midranks
 from pickeval.sim.catalogue import Catalogue, Item
 from pickeval.sim.config import CatalogueConfig, NoiseConfig
 from pickeval.sim.looks import Look

@@ -20,7 +20,7 @@ import pytest
 
 from pickeval.schemas.outcomes import OUTCOME_NAMES
 from pickeval.sim.cell import PickCell
-from pickeval.sim.config import Policy, load_config
+from pickeval.sim.config import Policy, load_cell_config
 
 SCENES = 700
 HIDDEN_SHARE_SPREAD = 0.08  # two standard deviations of the hidden properties' share over seeds
@@ -46,7 +46,7 @@ class Run:
 def _run(setting: str) -> Run:
     config_name, policy, _ = SETTINGS[setting]
     seed = int(os.environ.get("RATIO_SEED", "20260312"))
-    cfg = replace(load_config(config_name), policy=policy, seed=seed)
+    cfg = replace(load_cell_config(config_name), policy=policy, seed=seed)
     run = Run()
     for s in PickCell(cfg, render_colour=False).run(SCENES):
         if s.outcome is None or s.physics is None:

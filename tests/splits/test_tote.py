@@ -11,10 +11,9 @@ from typer.testing import CliRunner
 
 from pickeval.cli import app
 from pickeval.errors import EXIT_FAILED, EXIT_OK, ConfigError, LakeError
-from pickeval.ingest import IngestOptions, ingest_sources
+from pickeval.ingest import IngestOptions, ingest
 from pickeval.lake import Lake
 from pickeval.splits import SplitRule, make_split, read_split
-from tests.models.conftest import lake_copy, sim_lake  # noqa: F401  (fixtures)
 from tests.support.cell_logs import PERIOD_NS, START_NS, any_size_map, write_cell_log
 
 if TYPE_CHECKING:
@@ -42,7 +41,7 @@ def _log(root: Path, cell: str, name: str, *, first_scene: int = 0, tote_ids: bo
 
 
 def _ingest(logs: Path, lake: Path) -> None:
-    ingest_sources([logs], lake, options=IngestOptions(topic_map=any_size_map(), workers=1))
+    ingest([logs], lake, options=IngestOptions(topic_map=any_size_map(), workers=1))
 
 
 def test_the_picks_of_a_tote_share_a_role_and_the_shares_hold_over_many_totes() -> None:
@@ -115,7 +114,7 @@ def test_a_grown_tote_split_keeps_every_role_and_later_picks_join_their_tote(tmp
     assert dict(zip(full_rows["pick_id"].to_pylist(), full_rows["role"].to_pylist(), strict=True)) == after
 
 
-def test_a_simulated_lake_split_by_tote_never_straddles_a_tote(lake_copy: Path) -> None:  # noqa: F811
+def test_a_simulated_lake_split_by_tote_never_straddles_a_tote(lake_copy: Path) -> None:
     report = make_split(lake_copy, name="totes", rule=TOTE)
     picks = Lake(lake_copy).table("picks", columns=["cell_id", "tote_id"])
     assert report.added == picks.num_rows and picks["tote_id"].null_count == 0

@@ -11,12 +11,11 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from pickeval.evaluate import failure_breakdown, roc_auc_score, threshold_at_acceptance
-from pickeval.sql import connect
-from tests.models.conftest import evaluated_lake, shallow_checkpoint, sim_lake  # noqa: F401  (fixtures)
+from pickeval.metrics import failure_breakdown, roc_auc_score, threshold_at_acceptance
+from pickeval.sql import connect_sql
 
 if TYPE_CHECKING:
-    from pickeval.evaluate.runs.run import EvaluationRun
+    from pickeval.evaluate.run import EvaluationRun
 
 GUIDE = Path(__file__).resolve().parents[2] / "docs" / "analysts.md"
 
@@ -32,8 +31,8 @@ def _scores(n: int, *, seed: int, ties: int | None) -> pa.Table:
 
 
 @pytest.mark.parametrize(("n", "ties"), [(50, None), (5000, None), (5000, 2), (20_000, 10), (7, 1)])
-def test_sql_auc_equals_python_auc(sim_lake: Path, n: int, ties: int | None) -> None:  # noqa: F811
-    con = connect(sim_lake)
+def test_sql_auc_equals_python_auc(sim_lake: Path, n: int, ties: int | None) -> None:
+    con = connect_sql(sim_lake)
     data = _scores(n, seed=n + (ties or 0), ties=ties)
     con.register("scores", data)
     ((auc, count, n_success, n_failure),) = con.sql("FROM roc_auc('scores', 'y', 's')").fetchall()
@@ -49,8 +48,8 @@ def test_sql_auc_equals_python_auc(sim_lake: Path, n: int, ties: int | None) -> 
             assert abs(groups[g] - roc_auc_score(y[members], s[members])) <= 1e-12
 
 
-def test_sql_auc_leaves_out_null_and_nan_scores(sim_lake: Path) -> None:  # noqa: F811
-    con = connect(sim_lake)
+def test_sql_auc_leaves_out_null_and_nan_scores(sim_lake: Path) -> None:
+    con = connect_sql(sim_lake)
     con.register(
         "t", pa.table({"y": [True, False, True, None, False], "s": [0.9, 0.1, None, 0.5, float("nan")]})
     )
@@ -69,10 +68,10 @@ def _test_picks(con: object, model: str) -> tuple[np.ndarray, np.ndarray, np.nda
 
 
 def test_sql_auc_of_predictions_equals_the_stored_evaluation(
-    evaluated_lake: tuple[Path, EvaluationRun],  # noqa: F811
+    evaluated_lake: tuple[Path, EvaluationRun],
 ) -> None:
     lake, run = evaluated_lake
-    con = connect(lake)
+    con = connect_sql(lake)
     con.execute(
         "CREATE TEMP VIEW test_scores AS SELECT p.* FROM pick_predictions AS p "
         "JOIN splits AS s USING (pick_id) "
@@ -95,10 +94,10 @@ def test_sql_auc_of_predictions_equals_the_stored_evaluation(
 
 
 def test_acceptance_curve_and_breakdown_equal_pickeval_evaluate(
-    evaluated_lake: tuple[Path, EvaluationRun],  # noqa: F811
+    evaluated_lake: tuple[Path, EvaluationRun],
 ) -> None:
     lake, run = evaluated_lake
-    con = connect(lake)
+    con = connect_sql(lake)
     model = next(m.model_id for m in run.models if m.kind == "shallow")
     y, outcome, score, scenes = _test_picks(con, model)
     _, _, base, _ = _test_picks(con, "picker")
@@ -134,9 +133,9 @@ def test_the_guide_has_at_least_five_queries() -> None:
     assert len(_guide_queries()) >= 6  # the model variable, then the queries
 
 
-def test_every_query_of_the_guide_runs(evaluated_lake: tuple[Path, EvaluationRun]) -> None:  # noqa: F811
+def test_every_query_of_the_guide_runs(evaluated_lake: tuple[Path, EvaluationRun]) -> None:
     lake, _ = evaluated_lake
-    con = connect(lake)
+    con = connect_sql(lake)
     results = []
     for block in _guide_queries():
         statements = [s.strip() for s in block.split(";") if s.strip()]

@@ -8,7 +8,7 @@ import pytest
 
 from pickeval import sql
 from pickeval.errors import LakeError
-from pickeval.features import FeatureConfig, run_features
+from pickeval.features import FeatureConfig, compute_features
 from pickeval.features.registry import FEATURE_SET_VERSION
 from tests.features import _scenes as S
 
@@ -22,7 +22,7 @@ def lake(tmp_path: Path) -> Path:
 
 
 def test_views_exist_on_a_lake_without_features(lake: Path) -> None:
-    con = sql.connect(lake)
+    con = sql.connect_sql(lake)
     assert con.execute("SELECT count(*) FROM picks").fetchone() == (7,)
     assert con.execute("SELECT count(*) FROM features").fetchone() == (0,)
     row = con.execute("SELECT count(*), count(cups_on_target) FROM pick_features").fetchone()
@@ -33,8 +33,8 @@ def test_views_exist_on_a_lake_without_features(lake: Path) -> None:
 
 
 def test_pick_features_join_and_failure_rates(lake: Path) -> None:
-    run_features(lake, FeatureConfig(crop_size=96))
-    con = sql.connect(lake)
+    compute_features(lake, FeatureConfig(crop_size=96))
+    con = sql.connect_sql(lake)
     assert con.execute("SELECT count(*), count(DISTINCT pick_id) FROM pick_features").fetchone() == (7, 7)
     mispick = S.adjacent_boxes().pick_id(0)
     row = con.execute(
@@ -59,16 +59,16 @@ def test_pick_features_join_and_failure_rates(lake: Path) -> None:
 
 
 def test_pick_crops_and_windows(lake: Path) -> None:
-    run_features(lake, FeatureConfig(crop_size=96))
-    con = sql.connect(lake)
+    compute_features(lake, FeatureConfig(crop_size=96))
+    con = sql.connect_sql(lake)
     columns = [c[0] for c in con.execute("DESCRIBE crop_windows").fetchall()]
     assert "rgb" not in columns and "window_side" in columns
     assert con.execute("SELECT count(*) FROM pick_crops WHERE variant = 'local'").fetchone() == (7,)
 
 
 def test_features_view_keeps_the_newest_feature_set(lake: Path) -> None:
-    run_features(lake, FeatureConfig(compute_crops=False))
-    con = sql.connect(lake)
+    compute_features(lake, FeatureConfig(compute_crops=False))
+    con = sql.connect_sql(lake)
     # The same rows once more, as if a newer feature set had been written beside the old one.
     con.execute(
         "CREATE OR REPLACE VIEW features_all AS SELECT * REPLACE (feature_set_version + 1 AS "
@@ -81,7 +81,7 @@ def test_features_view_keeps_the_newest_feature_set(lake: Path) -> None:
 
 
 def test_wilson_interval() -> None:
-    con = sql.connect(Path(__file__).parent)
+    con = sql.connect_sql(Path(__file__).parent)
     low, high = con.execute("SELECT wilson_low(0, 10), wilson_high(0, 10)").fetchone()  # type: ignore[misc]
     assert low == pytest.approx(0.0, abs=1e-12)
     assert high == pytest.approx(0.2775, abs=1e-3)
@@ -90,12 +90,12 @@ def test_wilson_interval() -> None:
 
 def test_missing_lake_folder() -> None:
     with pytest.raises(LakeError, match="no such lake folder"):
-        sql.connect(Path("/nonexistent/lake"))
+        sql.connect_sql(Path("/nonexistent/lake"))
 
 
 def test_joined_views_name_each_column_once(lake: Path) -> None:
-    run_features(lake, FeatureConfig(crop_size=96))
-    con = sql.connect(lake)
+    compute_features(lake, FeatureConfig(crop_size=96))
+    con = sql.connect_sql(lake)
     for view in ("pick_features", "pick_crops"):
         names = [c[0] for c in con.execute(f"DESCRIBE {view}").fetchall()]
         assert len(names) == len(set(names)), view

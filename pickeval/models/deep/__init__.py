@@ -10,7 +10,7 @@ torch, so the rest of pickeval works without it.
 >>> model = MultiMAEPretrain(config)                # + masking and one decoder per modality
 >>> loss, parts = model(batch, generator=generator)  # batch from ScenePretrainData
 
-Training and using the pick-success model (`train_deep`, `DeepModel`, `run_plan` for ablations):
+Training and using the pick-success model (`train_deep`, `DeepModel`; ablations: `pickeval.evaluate.ablate`):
 
 >>> model = train_deep(lake, split="default", out="ckpt/deep", config="cpu-small")  # pretrain + finetune
 >>> predict(lake, "ckpt/deep")                      # pickeval.models.predict, as for any checkpoint
@@ -24,7 +24,6 @@ except ImportError as err:
     msg = "the deep model needs torch and safetensors: pip install 'pickeval[deep]'"
     raise ImportError(msg) from err
 
-from pickeval.models.deep.ablate import AblationPlan, load_plan, run_plan
 from pickeval.models.deep.config import DeepConfig, load_deep_config
 from pickeval.models.deep.encoder import (
     IMAGE_CHANNELS,
@@ -53,7 +52,6 @@ __all__ = [
     "MODALITIES",
     "PRETRAIN_MODALITIES",
     "SEMSEG_CLASSES",
-    "AblationPlan",
     "DeepConfig",
     "DeepModel",
     "EncoderConfig",
@@ -67,11 +65,9 @@ __all__ = [
     "ScenePretrainData",
     "load_deep_config",
     "load_multimae",
-    "load_plan",
     "normalise_rgb",
     "pretrain_deep",
     "read_state_dict",
-    "run_plan",
     "sample_masks",
     "save_encoder",
     "standardise_depth",

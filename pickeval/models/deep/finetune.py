@@ -27,9 +27,9 @@ from safetensors.torch import load_file
 
 from pickeval.config import dumps_toml
 from pickeval.errors import ConfigError, ModelError
-from pickeval.evaluate import brier_score_loss, log_loss, roc_auc_score
 from pickeval.features.crops import CROP_SET_VERSION
 from pickeval.features.registry import FEATURE_SET_VERSION
+from pickeval.metrics import brier_score_loss, log_loss, roc_auc_score
 from pickeval.models.checkpoint import CheckpointMeta, file_sha256, read_checkpoint
 from pickeval.models.contract import labels_of
 from pickeval.models.deep.data import CropSelection, PickStream, loader, usable_picks

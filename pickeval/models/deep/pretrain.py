@@ -168,9 +168,9 @@ class MultiMAEPretrain(MultiViT):
         if modality in self.pretrain_config.fp32_decoders and torch.is_autocast_enabled(device):
             # Class logits in reduced precision destabilise the cross-entropy (MultiMAE's fp32 adapters).
             with torch.autocast(device_type=device, enabled=False):
-                out: torch.Tensor = decoder(encoded.float(), plan, grid)
-                return out
-        out = decoder(encoded, plan, grid)
+                full: torch.Tensor = decoder(encoded.float(), plan, grid)
+                return full
+        out: torch.Tensor = decoder(encoded, plan, grid)
         return out
 
     def losses(self, batch: Mapping[str, torch.Tensor], result: Reconstruction) -> dict[str, torch.Tensor]:

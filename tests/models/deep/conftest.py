@@ -10,8 +10,8 @@ from typing import TYPE_CHECKING
 
 import pytest
 
-from pickeval.features import FeatureConfig, run_features
-from tests.models._lake import COPIED, copy_lake, shared
+from pickeval.features import FeatureConfig, compute_features
+from tests.support.model_lake import COPIED, copy_lake, shared
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -43,7 +43,7 @@ def crops_lake(sim_lake: Path, tmp_path_factory: pytest.TempPathFactory) -> Path
         lake = copy_lake(
             sim_lake, tmp_path_factory.mktemp("deep") / "lake", tables=(*COPIED, "splits", "scene_images")
         )
-        run_features(lake, FeatureConfig(crop_size=CROP_SIZE, workers=1))
+        compute_features(lake, FeatureConfig(crop_size=CROP_SIZE, workers=1))
         return lake
 
     return shared("crops_lake", make)

@@ -12,11 +12,11 @@ from typer.testing import CliRunner
 
 from pickeval.cli import app
 from pickeval.errors import ConfigError, ModelError
+from pickeval.evaluate.ablate import load_plan, run_plan
 from pickeval.lake import Lake
 from pickeval.lake.results import read_result
 from pickeval.models.checkpoint import read_checkpoint
-from pickeval.models.deep.ablate import load_plan, run_plan
-from tests.models._lake import COPIED, copy_lake
+from tests.support.model_lake import COPIED, copy_lake
 
 if TYPE_CHECKING:
     from pathlib import Path

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from sklearn import metrics as skm
 
-from pickeval.evaluate import confusion_at, threshold_at_acceptance, threshold_at_fpr, threshold_youden
+from pickeval.metrics import confusion_at, threshold_at_acceptance, threshold_at_fpr, threshold_youden
 
 from ._data import SEEDS, constant_scores, tied_scores
 

@@ -9,19 +9,19 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pickeval.evaluate.auc_bootstrap import scene_bootstrap_auc, scene_bootstrap_auc_difference
-from pickeval.evaluate.breakdown import FailureBreakdown, failure_breakdown
-from pickeval.evaluate.calibration import brier_score_loss, expected_calibration_error, log_loss
-from pickeval.evaluate.curves import curve_bands, reliability_band
-from pickeval.evaluate.delong import delong, delong_test
-from pickeval.evaluate.operating import (
+from pickeval.metrics.auc_bootstrap import scene_bootstrap_auc, scene_bootstrap_auc_difference
+from pickeval.metrics.breakdown import FailureBreakdown, failure_breakdown
+from pickeval.metrics.calibration import brier_score_loss, expected_calibration_error, log_loss
+from pickeval.metrics.curves import curve_bands, reliability_band
+from pickeval.metrics.delong import delong, delong_test
+from pickeval.metrics.operating import (
     OperatingPoint,
     threshold_at_acceptance,
     threshold_at_fpr,
     threshold_youden,
 )
-from pickeval.evaluate.ranking import average_precision_score
-from pickeval.evaluate.slices import slice_metrics
+from pickeval.metrics.ranking import average_precision_score
+from pickeval.metrics.slices import slice_metrics
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray

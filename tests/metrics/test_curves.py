@@ -8,8 +8,8 @@ from sklearn.calibration import calibration_curve as sk_calibration_curve
 from sklearn.metrics import precision_recall_curve as sk_pr_curve
 from sklearn.metrics import roc_curve as sk_roc_curve
 
-from pickeval.evaluate.curves import CURVE_GRID, curve_bands, pr_at, reliability_band, roc_at
-from tests.evaluate._data import SEEDS, scenes, tied_scores
+from pickeval.metrics.curves import CURVE_GRID, curve_bands, pr_at, reliability_band, roc_at
+from tests.metrics._data import SEEDS, scenes, tied_scores
 
 GRID = np.asarray(CURVE_GRID)
 

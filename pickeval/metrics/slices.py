@@ -11,8 +11,8 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from pickeval.evaluate._checks import binary_labels, confidence_level, finite_scores
-from pickeval.evaluate.delong import delong
+from pickeval.metrics._checks import binary_labels, confidence_level, finite_scores
+from pickeval.metrics.delong import delong
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike

@@ -7,7 +7,7 @@ those of R's pROC (sample covariances with n - 1 denominators, normal intervals 
 whose published values the tests reproduce.
 
 These intervals treat picks as independent; when picks of one scene are correlated, prefer the
-scene bootstrap of :mod:`pickeval.evaluate.bootstrap`.
+scene bootstrap of :mod:`pickeval.metrics.bootstrap`.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pickeval.evaluate._checks import binary_labels, confidence_level, finite_scores
-from pickeval.evaluate.ranking import midranks
+from pickeval.metrics._checks import binary_labels, confidence_level, finite_scores
+from pickeval.metrics.ranking import midranks
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray

@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from pickeval.evaluate._checks import binary_labels, probabilities
+from pickeval.metrics._checks import binary_labels, probabilities
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray

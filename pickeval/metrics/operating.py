@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pickeval.evaluate._checks import binary_labels, finite_scores
-from pickeval.evaluate.ranking import _counts_at_thresholds
+from pickeval.metrics._checks import binary_labels, finite_scores
+from pickeval.metrics.ranking import _counts_at_thresholds
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray

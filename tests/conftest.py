@@ -1,8 +1,5 @@
-"""Session fixtures: one simulated lake (built once), a split and a trained shallow model on it.
-
-Test modules outside this folder import them (``from tests.models.conftest import ...``); `shared`
-keeps it one lake and one model per session.
-"""
+"""Session fixtures of the whole suite: one simulated lake (built once), a split and a trained shallow
+model on it, and one evaluated copy; `shared` keeps it one lake and one model per session."""
 
 from __future__ import annotations
 
@@ -10,17 +7,14 @@ from typing import TYPE_CHECKING
 
 import pytest
 
-from pickeval.evaluate.runs.run import EvaluationOptions, EvaluationRun, evaluate_models
+from pickeval.evaluate.run import EvaluationOptions, EvaluationRun, evaluate_models
 from pickeval.lake import Lake
-from pickeval.models import ShallowConfig, train_shallow
+from pickeval.models import train_shallow
 from pickeval.splits import make_split
-from tests.models._lake import COPIED, build_lake, copy_lake, shared
+from tests.support.model_lake import COPIED, FAST, build_lake, copy_lake, shared
 
 if TYPE_CHECKING:
     from pathlib import Path
-
-# Less patience keeps training quick on the small lake; the defaults are meant for real lakes.
-FAST = ShallowConfig(early_stopping_rounds=20, n_estimators=300, learning_rate=0.1)
 
 
 @pytest.fixture(scope="session")

@@ -72,11 +72,11 @@ def _labels(name: str, column: pa.ChunkedArray) -> list[str]:
 
 def slice_labels(lake: Lake, pick_ids: Sequence[str], names: Sequence[str]) -> dict[str, NDArray[np.str_]]:
     """One label per pick of ``pick_ids`` (in that order) for every slice of ``names``."""
-    from pickeval.sql import connect
+    from pickeval.sql import connect_sql
 
     if not names:
         return {}
-    con = connect(lake.path)
+    con = connect_sql(lake.path)
     available = {row[0] for row in con.sql("DESCRIBE pick_features").fetchall()}
     select: list[str] = []
     for name in names:

@@ -6,10 +6,11 @@ import shutil
 from concurrent.futures import ProcessPoolExecutor
 from typing import TYPE_CHECKING
 
-from pickeval.features import FeatureConfig, run_features
-from pickeval.ingest.pipeline import IngestOptions, ingest_sources
-from pickeval.sim.config import CellConfig, load_config
-from pickeval.sim.fleet import fleet_configs, simulate_fleet
+from pickeval.features import FeatureConfig, compute_features
+from pickeval.ingest.pipeline import IngestOptions, ingest
+from pickeval.models import ShallowConfig
+from pickeval.sim.config import CellConfig, load_cell_config
+from pickeval.sim.fleet import fleet_configs, simulate
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -17,23 +18,25 @@ if TYPE_CHECKING:
 
 SCENES_PER_CELL = 150
 # Tables a test lake copy needs; the scene images (most of the bytes) stay behind.
+# Less patience keeps training quick on the small lake; the defaults are meant for real lakes.
+FAST = ShallowConfig(early_stopping_rounds=20, n_estimators=300, learning_rate=0.1)
 COPIED = ("picks", "scenes", "segments", "candidates", "sim_truth", "features", "manifest.parquet")
 
 
 def _simulate(args: tuple[CellConfig, Path, int]) -> int:
     cfg, out, scenes = args
-    return simulate_fleet([cfg], out, scenes=scenes)[0].scenes
+    return simulate([cfg], out, scenes=scenes)[0].scenes
 
 
 def build_lake(root: Path, *, scenes: int = SCENES_PER_CELL) -> Path:
     """Simulate two cells (one process each), ingest them and compute the expert features."""
-    configs = fleet_configs([load_config("item-cell.toml")], cells=2)
+    configs = fleet_configs([load_cell_config("item-cell.toml")], cells=2)
     logs = root / "logs"
     with ProcessPoolExecutor(max_workers=2) as pool:
         list(pool.map(_simulate, [(cfg, logs, scenes) for cfg in configs]))
     lake = root / "lake"
-    ingest_sources([logs], lake, options=IngestOptions(workers=1))
-    run_features(lake, FeatureConfig(compute_crops=False, workers=1))
+    ingest([logs], lake, options=IngestOptions(workers=1))
+    compute_features(lake, FeatureConfig(compute_crops=False, workers=1))
     return lake
 
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from sklearn import metrics as skm
 
-from pickeval.evaluate import delong, delong_covariance, delong_test
+from pickeval.metrics import delong, delong_covariance, delong_test
 from tests.support.shared import SHARED, require_shared
 
 from ._data import SEEDS, constant_scores, tied_scores

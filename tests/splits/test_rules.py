@@ -12,8 +12,7 @@ import pytest
 from pickeval.errors import ConfigError
 from pickeval.lake import Lake
 from pickeval.splits import SplitRule, make_split, read_split, split_rule
-from tests.models._lake import copy_lake
-from tests.models.conftest import lake_copy, sim_lake  # noqa: F401  (fixtures)
+from tests.support.model_lake import copy_lake
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -79,7 +78,7 @@ def test_bad_rules_are_refused(fields: dict[str, object], message: str) -> None:
         SplitRule(**fields)  # type: ignore[arg-type]
 
 
-def test_a_stored_split_never_straddles_scenes_and_is_stable(lake_copy: Path) -> None:  # noqa: F811
+def test_a_stored_split_never_straddles_scenes_and_is_stable(lake_copy: Path) -> None:
     report = make_split(lake_copy, name="scenes")
     assert report.added == Lake(lake_copy).table("picks", columns=["pick_id"]).num_rows
     rows = read_split(lake_copy, "scenes")
@@ -94,7 +93,7 @@ def test_a_stored_split_never_straddles_scenes_and_is_stable(lake_copy: Path) ->
     assert split_rule(lake_copy, "scenes") == SplitRule()
 
 
-def test_new_picks_get_a_role_by_the_same_rule_and_old_ones_stay(sim_lake: Path, tmp_path: Path) -> None:  # noqa: F811
+def test_new_picks_get_a_role_by_the_same_rule_and_old_ones_stay(sim_lake: Path, tmp_path: Path) -> None:
     full = copy_lake(sim_lake, tmp_path / "full")
     young = copy_lake(sim_lake, tmp_path / "young")
     # The young lake holds one cell only: the other cell's logs "arrive later".
@@ -116,13 +115,13 @@ def test_new_picks_get_a_role_by_the_same_rule_and_old_ones_stay(sim_lake: Path,
     assert _roles(full, "grow") == after  # the same as assigning everything at once
 
 
-def test_another_rule_under_an_existing_name_is_refused(lake_copy: Path) -> None:  # noqa: F811
+def test_another_rule_under_an_existing_name_is_refused(lake_copy: Path) -> None:
     make_split(lake_copy, name="mine")
     with pytest.raises(ConfigError, match="exists with another rule"):
         make_split(lake_copy, name="mine", rule=SplitRule(strategy="block"))
 
 
-def test_unknown_split_names_the_ones_there_are(lake_copy: Path) -> None:  # noqa: F811
+def test_unknown_split_names_the_ones_there_are(lake_copy: Path) -> None:
     with pytest.raises(ConfigError, match=r"no split 'nope' \(splits: default\)"):
         read_split(lake_copy, "nope")
     with pytest.raises(ConfigError, match="split name"):

@@ -23,10 +23,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pickeval.evaluate._checks import binary_labels, confidence_level, finite_scores, group_codes
-from pickeval.evaluate.bootstrap import BootstrapInterval, IntervalMethod, check_method, summarise
-from pickeval.evaluate.ranking import midranks
-from pickeval.evaluate.resample import block_counts, check_replicates, iter_blocks
+from pickeval.metrics._checks import binary_labels, confidence_level, finite_scores, group_codes
+from pickeval.metrics.bootstrap import BootstrapInterval, IntervalMethod, check_method, summarise
+from pickeval.metrics.ranking import midranks
+from pickeval.metrics.resample import block_counts, check_replicates, iter_blocks
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray

@@ -5,7 +5,7 @@ import pytest
 from sklearn import calibration as skc
 from sklearn import metrics as skm
 
-from pickeval.evaluate import brier_score_loss, calibration_curve, expected_calibration_error, log_loss
+from pickeval.metrics import brier_score_loss, calibration_curve, expected_calibration_error, log_loss
 
 from ._data import SEEDS, constant_scores, tied_scores
 

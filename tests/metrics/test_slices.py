@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from sklearn import metrics as skm
 
-from pickeval.evaluate import delong, slice_metrics
+from pickeval.metrics import delong, slice_metrics
 
 
 def test_each_slice_gets_its_own_auc_and_small_slices_none() -> None:

@@ -7,21 +7,21 @@ import numpy as np
 import pytest
 from sklearn import metrics as skm
 
-from pickeval.evaluate import (
+from pickeval.metrics import (
     scene_bootstrap,
     scene_bootstrap_auc,
     scene_bootstrap_auc_difference,
     scene_resample_counts,
 )
-from pickeval.evaluate._checks import group_codes
-from pickeval.evaluate.auc_bootstrap import _jackknife_aucs, grouped_midranks
+from pickeval.metrics._checks import group_codes
+from pickeval.metrics.auc_bootstrap import _jackknife_aucs, grouped_midranks
 
 from ._data import SEEDS, scenes
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
 
-    from pickeval.evaluate.bootstrap import IntervalMethod
+    from pickeval.metrics.bootstrap import IntervalMethod
 
 
 def test_counts_draw_each_replicate_as_many_groups_as_there_are() -> None:

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from pickeval.evaluate.runs.run import EvaluationRun
+    from pickeval.evaluate.run import EvaluationRun
 
 __all__ = ["MIN_FAILURES_FOR_INTERVAL", "summary_lines"]
 

@@ -6,10 +6,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pytest
 
-from pickeval.evaluate import breakdown as breakdown_module
-from pickeval.evaluate import failure_breakdown, scene_resample_counts
-from pickeval.evaluate._checks import group_codes
-from pickeval.evaluate.breakdown import _product_dtype
+from pickeval.metrics import breakdown as breakdown_module
+from pickeval.metrics import failure_breakdown, scene_resample_counts
+from pickeval.metrics._checks import group_codes
+from pickeval.metrics.breakdown import _product_dtype
 from pickeval.schemas.outcomes import FAILURE_CODES, OUTCOME_NAMES, Outcome
 
 if TYPE_CHECKING:

@@ -30,11 +30,11 @@ import pyarrow.compute as pc
 
 from pickeval.config import Range, check_fields
 from pickeval.errors import ConfigError, ModelError
-from pickeval.evaluate.breakdown import DEFAULT_ACCEPTANCE_GRID, FailureBreakdown
-from pickeval.evaluate.runs.rows import MetricRow, Picks, breakdown_rows, model_rows, pair_rows, slice_rows
-from pickeval.evaluate.runs.slicing import DEFAULT_SLICES, slice_labels
+from pickeval.evaluate.rows import MetricRow, Picks, breakdown_rows, model_rows, pair_rows, slice_rows
+from pickeval.evaluate.slicing import DEFAULT_SLICES, slice_labels
 from pickeval.lake import Lake
 from pickeval.lake.results import read_result, write_partitioned
+from pickeval.metrics.breakdown import DEFAULT_ACCEPTANCE_GRID, FailureBreakdown
 from pickeval.schemas.results import ALL_CELLS, EVALUATIONS
 
 if TYPE_CHECKING:
@@ -122,7 +122,7 @@ class EvaluationRun:
         raise KeyError(msg)
 
     def summary_lines(self) -> list[str]:
-        from pickeval.evaluate.runs.console import summary_lines
+        from pickeval.evaluate.console import summary_lines
 
         return summary_lines(self)
 

@@ -49,7 +49,7 @@ from pickeval.models.deep.train import pretrain_deep, train_deep
 
 if TYPE_CHECKING:
     from pickeval.engine import Progress
-    from pickeval.evaluate.runs.run import EvaluationRun
+    from pickeval.evaluate.run import EvaluationRun
 
 __all__ = ["AblationPlan", "AblationResult", "Variant", "load_plan", "run_plan"]
 
@@ -223,7 +223,7 @@ def run_plan(
     progress: Progress | None = None,
 ) -> AblationResult:
     """Train (or reuse) every variant, evaluate them together and write the Markdown table."""
-    from pickeval.evaluate.runs.run import EvaluationOptions, evaluate_models
+    from pickeval.evaluate.run import EvaluationOptions, evaluate_models
 
     store = lake if isinstance(lake, Lake) else Lake(lake)
     folder = Path(out)

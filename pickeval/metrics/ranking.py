@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pickeval.evaluate._checks import binary_labels, finite_scores
+from pickeval.metrics._checks import binary_labels, finite_scores
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray

@@ -1,9 +1,9 @@
 """Scene (group) bootstrap of any metric, and the percentile and BCa intervals of all bootstraps here.
 
 A replicate draws G groups with replacement out of the G groups and keeps every pick of each drawn
-group (see :mod:`pickeval.evaluate.resample`), so the within-scene correlation of picks carries
+group (see :mod:`pickeval.metrics.resample`), so the within-scene correlation of picks carries
 into the interval. :func:`scene_bootstrap` calls the metric once per replicate; for the AUC and the
-difference of two AUCs, :mod:`pickeval.evaluate.auc_bootstrap` computes all replicates without
+difference of two AUCs, :mod:`pickeval.metrics.auc_bootstrap` computes all replicates without
 re-sorting and is orders of magnitude faster.
 """
 
@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from pickeval.evaluate._checks import confidence_level, group_codes
-from pickeval.evaluate.resample import check_replicates, scene_resample_counts
+from pickeval.metrics._checks import confidence_level, group_codes
+from pickeval.metrics.resample import check_replicates, scene_resample_counts
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -137,7 +137,8 @@ class GroupedPicks:
         sizes = self.sizes[drawn]
         offsets = np.repeat(np.cumsum(sizes) - sizes, sizes)
         within = np.arange(int(sizes.sum())) - offsets
-        return self.order[np.repeat(self.starts[drawn], sizes) + within]
+        picks: NDArray[np.intp] = self.order[np.repeat(self.starts[drawn], sizes) + within]
+        return picks
 
 
 def scene_bootstrap(

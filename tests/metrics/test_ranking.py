@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from sklearn import metrics as skm
 
-from pickeval.evaluate import average_precision_score, precision_recall_curve, roc_auc_score, roc_curve
-from pickeval.evaluate.ranking import midranks
+from pickeval.metrics import average_precision_score, precision_recall_curve, roc_auc_score, roc_curve
+from pickeval.metrics.ranking import midranks
 
 from ._data import SEEDS, constant_scores, tied_scores
 

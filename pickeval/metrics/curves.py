@@ -2,14 +2,14 @@
 
 A curve drawn from one test set says little about how it would look on another: the band is the
 percentile interval over scene-bootstrap replicates (whole scenes drawn with replacement, the draws
-of `pickeval.evaluate.resample`), read vertically at fixed grid points so the replicates line up.
+of `pickeval.metrics.resample`), read vertically at fixed grid points so the replicates line up.
 
 - ROC: at each false-positive rate ``f`` of the grid, the highest true-positive rate reached with a
   false-positive rate of at most ``f`` (the step curve of `sklearn.metrics.roc_curve` read at ``f``).
 - Precision-recall: at each recall ``r``, the interpolated precision, the highest precision of any
   threshold reaching a recall of at least ``r`` (precision 1 at recall 0, as sklearn has it).
 - Reliability: per uniform probability bin, the observed success rate (with its band) and the mean
-  predicted probability, as `pickeval.evaluate.calibration.calibration_curve` bins them.
+  predicted probability, as `pickeval.metrics.calibration.calibration_curve` bins them.
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pickeval.evaluate._checks import binary_labels, confidence_level, finite_scores, group_codes
-from pickeval.evaluate.bootstrap import GroupedPicks
-from pickeval.evaluate.resample import check_replicates, scene_resample_counts
+from pickeval.metrics._checks import binary_labels, confidence_level, finite_scores, group_codes
+from pickeval.metrics.bootstrap import GroupedPicks
+from pickeval.metrics.resample import check_replicates, scene_resample_counts
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray

@@ -1,7 +1,7 @@
 """Failure breakdown at matched acceptance: which failures a model avoids compared with a baseline.
 
 At each acceptance rate of a grid, each model accepts its top share of picks (``score >=``
-threshold, ties accepted together; see :mod:`pickeval.evaluate.operating`). Among accepted picks
+threshold, ties accepted together; see :mod:`pickeval.metrics.operating`). Among accepted picks
 we count every failure code, and compare model with baseline at the same rate: a relative change
 of -0.38 for ``mispick`` reads "38 % fewer mispicks among accepted picks at the same acceptance".
 
@@ -19,9 +19,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pickeval.evaluate._checks import confidence_level, finite_scores, group_codes
-from pickeval.evaluate.operating import acceptance_thresholds
-from pickeval.evaluate.resample import block_counts, check_replicates, iter_blocks
+from pickeval.metrics._checks import confidence_level, finite_scores, group_codes
+from pickeval.metrics.operating import acceptance_thresholds
+from pickeval.metrics.resample import block_counts, check_replicates, iter_blocks
 from pickeval.schemas.outcomes import FAILURE_CODES, Outcome
 
 if TYPE_CHECKING:
