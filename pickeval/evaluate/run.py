@@ -36,6 +36,7 @@ from pickeval.lake import Lake
 from pickeval.lake.results import read_result, write_partitioned
 from pickeval.metrics.breakdown import DEFAULT_ACCEPTANCE_GRID, FailureBreakdown
 from pickeval.schemas.results import ALL_CELLS, EVALUATIONS
+from pickeval.schemas.tabular import Tabular
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -83,7 +84,7 @@ class EvaluationOptions:
 
 
 @dataclass(frozen=True)
-class EvaluationRun:
+class EvaluationRun(Tabular):
     """The result of `evaluate_models`: rows as stored, plus the objects the summary reads."""
 
     run_id: str
@@ -125,6 +126,10 @@ class EvaluationRun:
         from pickeval.evaluate.console import summary_lines
 
         return summary_lines(self)
+
+    def to_arrow(self) -> pa.Table:
+        """Every metric row of the run, as the ``evaluations`` table holds them."""
+        return self.table()
 
     def table(self) -> pa.Table:
         """The rows as the ``evaluations`` table holds them."""

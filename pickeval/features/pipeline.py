@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import cv2
+import pyarrow as pa
 
 from pickeval.engine import NULL_PROGRESS, Engine, Progress
 from pickeval.engine import run as run_tasks
@@ -32,11 +33,10 @@ from pickeval.lake.images import ImageLocation, index_images
 from pickeval.lake.layout import Partition
 from pickeval.lake.store import Lake
 from pickeval.schemas.camera import Intrinsics
+from pickeval.schemas.tabular import Tabular
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterator
-
-    import pyarrow as pa
 
     from pickeval.features.config import FeatureConfig
     from pickeval.features.scene import Pick
@@ -65,7 +65,7 @@ SEGMENT_COLUMNS: tuple[str, ...] = ("scene_id", "instance_id", "semantic_class",
 
 
 @dataclass
-class FeatureRunReport:
+class FeatureRunReport(Tabular):
     """What a run found and did."""
 
     partitions: int = 0
@@ -75,6 +75,25 @@ class FeatureRunReport:
     result: TaskResult = field(default_factory=TaskResult)
     seconds: float = 0.0
     removed: dict[str, PruneCounts] = field(default_factory=dict)  # per table, rows removed before
+
+    def to_arrow(self) -> pa.Table:
+        """One row: what the run computed, what was up to date, files written, seconds."""
+        res = self.result
+        return pa.Table.from_pylist(
+            [
+                {
+                    "partitions": self.partitions,
+                    "picks": self.picks,
+                    "features_computed": res.features,
+                    "features_up_to_date": self.features_up_to_date,
+                    "crops_computed": res.crops,
+                    "crops_up_to_date": self.crops_up_to_date,
+                    "files_written": len(res.files),
+                    "stale_rows_removed": sum(c.rows for c in self.removed.values()),
+                    "seconds": self.seconds,
+                }
+            ]
+        )
 
     def lines(self) -> list[str]:
         res = self.result

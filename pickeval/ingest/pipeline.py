@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import pyarrow as pa
+
 from pickeval.engine import NULL_PROGRESS, Engine, Progress
 from pickeval.engine import run as run_tasks
 from pickeval.errors import LogReadError
@@ -39,6 +41,7 @@ from pickeval.lake.parquet import PartWriter
 from pickeval.lake.store import Lake
 from pickeval.logs.reader import LogSource, open_log, search_logs
 from pickeval.schemas.images import AUTO, scene_codecs
+from pickeval.schemas.tabular import Tabular
 
 if TYPE_CHECKING:
     from collections.abc import Iterator, Sequence
@@ -276,10 +279,48 @@ def _cell_id(sources: list[LogSource], tmap: TopicMap, first_path: Path) -> str:
 
 
 # --- orchestration ----------------------------------------------------------------------------------
+INGEST_REPORT_SCHEMA = pa.schema(
+    [
+        ("source", pa.string()),
+        ("status", pa.string()),
+        ("message", pa.string()),
+        ("source_id", pa.string()),
+        ("size", pa.int64()),
+        ("reader", pa.string()),
+        ("cell_id", pa.string()),
+        ("scenes", pa.int64()),
+        ("picks", pa.int64()),
+        ("seconds", pa.float64()),
+    ]
+)
+
+
 @dataclass
-class IngestReport:
+class IngestReport(Tabular):
     results: list[SourceResult] = field(default_factory=list)
     skipped_paths: list[str] = field(default_factory=list)  # "<path>: skipped: <reason>": not logs
+
+    def to_arrow(self) -> pa.Table:
+        """One row per source: its status, reader, counts of scenes and picks, time; skipped paths too."""
+        rows = [
+            {
+                "source": r.name,
+                "status": r.status,
+                "message": r.message,
+                "source_id": r.source_id,
+                "size": r.size,
+                "reader": r.reader,
+                "cell_id": r.cell_id,
+                "scenes": len(r.scene_ids),
+                "picks": len(r.pick_ids),
+                "seconds": r.seconds,
+            }
+            for r in self.results
+        ]
+        for line in self.skipped_paths:
+            path, _, reason = line.partition(": skipped: ")
+            rows.append({"source": path, "status": "skipped", "message": reason, "scenes": 0, "picks": 0})
+        return pa.Table.from_pylist(rows, schema=INGEST_REPORT_SCHEMA)
 
     def by_status(self, status: str) -> list[SourceResult]:
         return [r for r in self.results if r.status == status]

@@ -4,6 +4,7 @@
 >>> picks = lake.table("picks", columns=["pick_id", "label"])   # committed rows only
 >>> lake.partitions("picks")
 [Partition(cell_id='item-cell-1', date='2026-03-02'), ...]
+>>> lake.scan("picks").group_by("cell_id").agg(pl.col("label").mean()).collect()  # polars, lazily
 >>> with lake.lock("pickeval features"):
 ...     ...                                                    # one writer at a time
 
@@ -15,21 +16,35 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import pyarrow.dataset as ds
+
 from pickeval.errors import LakeError
 from pickeval.lake import layout
+from pickeval.lake.dataset import files_dataset
 from pickeval.lake.images import SceneImageIndex
 from pickeval.lake.lock import lake_lock
 from pickeval.lake.manifest import Manifest
 from pickeval.lake.reader import committed_files, read_files
+from pickeval.schemas.lake import TABLES
+from pickeval.schemas.results import RESULT_TABLES
 
 if TYPE_CHECKING:
     import contextlib
     from collections.abc import Callable, Collection, Sequence
 
+    import polars as pl
     import pyarrow as pa
     import pyarrow.compute as pc
 
     from pickeval.lake.layout import Partition
+
+
+KNOWN_SCHEMAS = {**TABLES, **RESULT_TABLES}
+"""The tables whose schema the lake layer knows (features and crops have theirs in `pickeval.features`)."""
+WRITTEN_BY = {
+    "features": "run `pickeval features --lake LAKE`",
+    "crops": "run `pickeval features --lake LAKE`",
+}
 
 
 class Lake:
@@ -107,6 +122,31 @@ class Lake:
             paths = [p for p in paths if files(p)]
         rows = read_files(paths, name, columns=columns, schema=schema)
         return rows.filter(filter) if filter is not None else rows
+
+    def dataset(self, name: str, *, schema: pa.Schema | None = None) -> ds.Dataset:
+        """The committed files of table ``name`` as one Arrow dataset, for any engine that scans one.
+
+        A table with no committed file yet is an empty dataset of ``schema`` (default: the lake's
+        schema of ``name``); `LakeError` names the command that writes it when neither is known.
+        """
+        paths = self.files(name)
+        if paths:
+            return files_dataset(paths, self.path / name)
+        known = schema if schema is not None else KNOWN_SCHEMAS.get(name)
+        if known is None:
+            msg = (
+                f"{self.path}: table {name!r} has no committed rows yet; "
+                f"{WRITTEN_BY.get(name, 'it is not a table of this lake')}"
+            )
+            raise LakeError(msg)
+        return ds.dataset(known.empty_table())
+
+    def scan(self, name: str, *, schema: pa.Schema | None = None) -> pl.LazyFrame:
+        """Committed rows of table ``name`` as a polars ``LazyFrame`` (filters and projections are
+        pushed down to the Parquet files when collected)."""
+        import polars as pl  # a declared dependency; imported here so that `import pickeval` stays cheap
+
+        return pl.scan_pyarrow_dataset(self.dataset(name, schema=schema))
 
     def scene_images(self) -> SceneImageIndex:
         """Decoded scene images on demand (one read of the scenes table now, blobs when asked)."""

@@ -65,10 +65,19 @@ class FailureBreakdown:
 
 
 def _check_outcomes(outcomes: ArrayLike) -> NDArray[np.intp]:
+    """Outcome codes (ints) or the outcome names the SQL views give (``'multipick'``, ...) as codes."""
     codes = np.asarray(outcomes)
+    if codes.ndim == 1 and codes.dtype.kind in "UO":
+        by_name = {o.code_name: o.value for o in Outcome}
+        names = [str(v) for v in codes.tolist()]
+        unknown_names = sorted({n for n in names if n not in by_name})
+        if unknown_names:
+            msg = f"outcomes holds unknown names {unknown_names[:5]}; valid names are {list(by_name)}"
+            raise ValueError(msg)
+        codes = np.array([by_name[n] for n in names], dtype=np.intp)
     if codes.ndim != 1 or not np.issubdtype(codes.dtype, np.integer):
         msg = (
-            "outcomes must be a one-dimensional array of Outcome codes (ints), "
+            "outcomes must be a one-dimensional array of Outcome codes (ints) or names (text), "
             f"got dtype {codes.dtype} and shape {codes.shape}"
         )
         raise ValueError(msg)
@@ -130,7 +139,7 @@ def failure_breakdown(
 ) -> FailureBreakdown:
     """Failure rates of a model and a baseline among the picks each accepts at each ``acceptance`` rate.
 
-    ``outcomes`` are :class:`~pickeval.schemas.outcomes.Outcome` codes per pick; ``groups`` are
+    ``outcomes`` are :class:`~pickeval.schemas.outcomes.Outcome` codes or names per pick; ``groups`` are
     scene ids for the scene bootstrap (the same draws as every bootstrap here with this ``seed``).
     """
     codes = _check_outcomes(outcomes)

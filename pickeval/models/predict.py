@@ -8,7 +8,7 @@ hash, so a retrained model never mixes with the old one's rows.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -22,6 +22,7 @@ from pickeval.lake.results import read_result, write_partitioned
 from pickeval.models.builtin import BUILTIN_MODELS
 from pickeval.models.checkpoint import read_checkpoint
 from pickeval.schemas.results import PREDICTIONS
+from pickeval.schemas.tabular import Tabular
 from pickeval.splits import read_split
 
 if TYPE_CHECKING:
@@ -35,12 +36,16 @@ ModelRef = str | Path
 
 
 @dataclass(frozen=True)
-class PredictionReport:
+class PredictionReport(Tabular):
     model_id: str
     name: str
     written: int  # picks scored by this call
     up_to_date: int  # picks that had a prediction already
     unscored: int  # picks the model cannot score (no features row of its feature set)
+
+    def to_arrow(self) -> pa.Table:
+        """One row: the model and how many picks were scored, up to date or without inputs."""
+        return pa.Table.from_pylist([asdict(self)])
 
     def lines(self) -> list[str]:
         line = (

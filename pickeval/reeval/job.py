@@ -14,10 +14,12 @@ Scoring runs through the executor (`pickeval.engine`): here, in a pool of proces
 from __future__ import annotations
 
 import contextlib
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+import pyarrow as pa
 
 from pickeval import engine as executor
 from pickeval.errors import EXIT_FAILED, EXIT_OK, ConfigError, LakeLockedError, PickevalError
@@ -27,6 +29,7 @@ from pickeval.models.checkpoint import METADATA_FILE
 from pickeval.reeval.discover import FoundCheckpoint, describe, find_checkpoints
 from pickeval.reeval.registry import EVALUATED, FAILED, CheckpointRecord, read_registry, record
 from pickeval.reeval.scoring import ScoredModel, ScoreResult, ScoreTask, score_checkpoint
+from pickeval.schemas.tabular import Tabular
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -59,12 +62,21 @@ class CheckpointOutcome:
 
 
 @dataclass(frozen=True)
-class ReevalResult:
+class ReevalResult(Tabular):
     lake: Path
     split: str
     outcomes: tuple[CheckpointOutcome, ...]
     leaderboard: tuple[Path, ...] = ()
     warnings: tuple[str, ...] = field(default=())
+
+    def to_arrow(self) -> pa.Table:
+        """One row per checkpoint found: its registry record, whether this pass evaluated it, its AUC."""
+        return pa.Table.from_pylist(
+            [
+                {**asdict(o.record), "new": o.new, "auc": o.auc, "baseline_auc": o.baseline_auc}
+                for o in self.outcomes
+            ]
+        )
 
     @property
     def new(self) -> list[CheckpointOutcome]:

@@ -18,6 +18,7 @@ from pickeval.errors import ConfigError, LakeError
 from pickeval.lake import Lake
 from pickeval.lake.results import read_result, write_partitioned
 from pickeval.schemas.results import ROLES, SPLITS
+from pickeval.schemas.tabular import Tabular
 from pickeval.splits.rule import SplitRule
 
 if TYPE_CHECKING:
@@ -29,12 +30,26 @@ _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 
 
 @dataclass(frozen=True)
-class SplitReport:
+class SplitReport(Tabular):
     name: str
     rule: SplitRule
     added: int  # picks assigned by this call
     existing: int  # picks the split held before
     roles: dict[str, int] = field(default_factory=dict)  # picks per role, all of the split
+
+    def to_arrow(self) -> pa.Table:
+        """One row per role: the split, its strategy, the role and its picks."""
+        return pa.Table.from_pylist(
+            [
+                {
+                    "split": self.name,
+                    "strategy": self.rule.strategy,
+                    "role": role,
+                    "picks": self.roles.get(role, 0),
+                }
+                for role in ROLES
+            ]
+        )
 
     def lines(self) -> list[str]:
         counts = ", ".join(f"{role} {self.roles.get(role, 0)}" for role in ROLES)

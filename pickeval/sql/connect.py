@@ -39,10 +39,10 @@ import pyarrow.parquet as pq
 from pickeval.errors import ConfigError, LakeError
 from pickeval.features.crop_table import CROPS_SCHEMA
 from pickeval.features.registry import FEATURES_SCHEMA
-from pickeval.lake.parquet import open_file
+from pickeval.lake.dataset import files_dataset
 from pickeval.lake.store import Lake
 from pickeval.schemas.classes import SEMANTIC_CLASSES
-from pickeval.schemas.lake import PARTITION_COLUMNS, TABLES
+from pickeval.schemas.lake import TABLES
 from pickeval.schemas.results import RESULT_TABLES
 
 if TYPE_CHECKING:
@@ -66,7 +66,6 @@ BASE_VIEWS: dict[str, tuple[str, pa.Schema]] = {
 SQL_FILES: tuple[str, ...] = ("views.sql", "macros.sql")
 
 
-_PARTITIONING = ds.partitioning(pa.schema([("cell_id", pa.string()), ("date", pa.string())]), flavor="hive")
 _READ_ONLY: dict[str, str | bool | int | float | list[str]] = {
     "enable_external_access": False,
     "autoload_known_extensions": False,
@@ -79,26 +78,9 @@ def _quote(text: str) -> str:
 
 
 def _dataset(lake: Lake, folder: str) -> ds.Dataset | None:
-    """The committed files of table ``folder`` as one Arrow dataset (None when it has none yet).
-
-    Every file's format version is checked; files of older writers may lack columns, so the schema is
-    the union of all files' schemas (DuckDB's ``union_by_name``).
-    """
+    """The committed files of table ``folder`` as one Arrow dataset (None when it has none yet)."""
     paths = lake.files(folder)
-    if not paths:
-        return None
-    schemas = [open_file(p).schema_arrow for p in paths]
-    fields = [
-        f for f in pa.unify_schemas(schemas, promote_options="permissive") if f.name not in PARTITION_COLUMNS
-    ]
-    schema = pa.schema([*fields, *_PARTITIONING.schema])
-    return ds.dataset(
-        [str(p) for p in paths],
-        schema=schema,
-        format="parquet",
-        partitioning=_PARTITIONING,
-        partition_base_dir=str(lake.path / folder),
-    )
+    return files_dataset(paths, lake.path / folder) if paths else None
 
 
 def _sql_text(name: str) -> str:
