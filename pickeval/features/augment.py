@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from pickeval.errors import ConfigError
 from pickeval.features.crops import CropSet, CropWindow, make_crops, square_window
 
 if TYPE_CHECKING:
@@ -27,14 +28,14 @@ class CropAugmentation:
 
     def __post_init__(self) -> None:
         if self.max_shift_px < 0:
-            msg = f"CropAugmentation.max_shift_px = {self.max_shift_px}: must be zero or positive"
-            raise ValueError(msg)
+            msg = f"crop augmentation: max_shift_px = {self.max_shift_px} must be zero or positive"
+            raise ConfigError(msg)
         if self.padding_step_px < 1 or self.max_extra_padding_px < 0:
             msg = (
-                f"CropAugmentation: padding_step_px = {self.padding_step_px} must be at least 1 and "
+                f"crop augmentation: padding_step_px = {self.padding_step_px} must be at least 1 and "
                 f"max_extra_padding_px = {self.max_extra_padding_px} zero or positive"
             )
-            raise ValueError(msg)
+            raise ConfigError(msg)
 
 
 def augment_window(

@@ -45,6 +45,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from pickeval.errors import ConfigError
+
 CROP_SET_VERSION = 1
 """Version of the crop geometry and encoding; recorded in every row of the ``crops`` table."""
 
@@ -63,7 +65,7 @@ class CropWindow:
     def __post_init__(self) -> None:
         if self.side < 1:
             msg = f"crop window side must be at least 1 px, got {self.side}"
-            raise ValueError(msg)
+            raise ConfigError(msg)
 
     def to_crop(self, u: float, v: float, crop_size: int) -> tuple[float, float]:
         """Native pixel coordinates to crop pixel coordinates."""

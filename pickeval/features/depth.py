@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from pickeval.errors import ConfigError, DecodeError
+
 INVALID_DEPTH = 0
 """Depth value of invalid pixels, in the lake and in crops."""
 
@@ -33,7 +35,7 @@ def depth_to_mm(depth: np.ndarray) -> np.ndarray:
         mm: np.ndarray = np.clip(np.rint(metres * 1000.0), 0, 65535).astype(np.uint16)
         return mm
     msg = f"depth must be uint16 millimetres or float32 metres, got dtype {depth.dtype}"
-    raise ValueError(msg)
+    raise DecodeError(msg)
 
 
 def height_m(depth_mm: np.ndarray, floor_mm: float) -> np.ndarray:
@@ -53,7 +55,7 @@ def normalise_depth(
     """
     if max_height_m <= 0:
         msg = f"max_height_m must be positive, got {max_height_m}"
-        raise ValueError(msg)
+        raise ConfigError(msg)
     valid = depth_mm != INVALID_DEPTH
     heights = (np.float32(floor_depth_mm) - depth_mm.astype(np.float32)) / np.float32(1000.0 * max_height_m)
     heights = np.clip(heights, 0.0, 1.0)

@@ -21,6 +21,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from rosbags.interfaces import Nodetype
 
+from pickeval.errors import ConfigError
 from pickeval.logs.reader import LogReadError, LogSource, ReadLoss, find_logs, open_log, search_logs
 from pickeval.schemas.lake import with_format_version
 
@@ -144,13 +145,14 @@ def topic_file_name(topic: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]", "_", stem) + ".parquet"
 
 
-def parse_time(text: str) -> int:
-    """An ISO 8601 time (``2026-03-02T10:00:00``, naive means UTC) as ns since the epoch."""
+def parse_time(text: str, *, option: str = "time") -> int:
+    """An ISO 8601 time (``2026-03-02T10:00:00``, naive means UTC) as ns since the epoch; a refusal
+    names ``option`` (``--start``)."""
     try:
         moment = datetime.fromisoformat(text)
     except ValueError as err:
-        msg = f"time {text!r} is not ISO 8601 (e.g. 2026-03-02T10:00:00Z)"
-        raise ValueError(msg) from err
+        msg = f"{option} {text!r} is not ISO 8601 (e.g. 2026-03-02T10:00:00Z)"
+        raise ConfigError(msg) from err
     if moment.tzinfo is None:
         moment = moment.replace(tzinfo=UTC)
     delta = moment - datetime(1970, 1, 1, tzinfo=UTC)

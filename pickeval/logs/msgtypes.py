@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any, cast
 from rosbags.interfaces import Nodetype
 from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg, get_typestore
 
+from pickeval.errors import DecodeError
 from pickeval.logs.raw import CODEC_CDR, CODEC_ROS1, Definition
 from pickeval.schemas.typestore import ADDED_FIELDS, earlier_typestore, ros1_typestore, ros2_typestore
 
@@ -255,7 +256,7 @@ def _deserialize(store: Typestore, data: bytes | memoryview, msgtype: str, codec
     if codec == CODEC_ROS1:
         return store.deserialize_ros1(data, msgtype)
     msg = f"codec {codec!r} is not ROS data; the typestore decodes only {CODEC_CDR!r} and {CODEC_ROS1!r}"
-    raise ValueError(msg)
+    raise DecodeError(msg)
 
 
 @lru_cache(maxsize=32)

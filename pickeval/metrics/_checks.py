@@ -6,6 +6,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pickeval.errors import MetricError
+
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
 
@@ -15,28 +17,28 @@ def binary_labels(y_true: ArrayLike, *, name: str = "y_true", both_classes: bool
     y = np.asarray(y_true)
     if y.ndim != 1:
         msg = f"{name} must be one-dimensional, got shape {y.shape}; pass one label per pick"
-        raise ValueError(msg)
+        raise MetricError(msg)
     if y.size == 0:
         msg = f"{name} is empty; pass at least one success and one failure"
-        raise ValueError(msg)
+        raise MetricError(msg)
     if y.dtype != np.bool_:
         if not (np.issubdtype(y.dtype, np.number)):
             msg = f"{name} must hold 0/1 or booleans, got dtype {y.dtype}"
-            raise ValueError(msg)
+            raise MetricError(msg)
         if np.issubdtype(y.dtype, np.floating) and np.isnan(y).any():
             msg = f"{name} contains NaN; drop the picks without a label"
-            raise ValueError(msg)
+            raise MetricError(msg)
         values = np.unique(y)
         if not np.isin(values, (0, 1)).all():
             msg = f"{name} must hold only 0 (failure) and 1 (success), found values {values[:5].tolist()}"
-            raise ValueError(msg)
+            raise MetricError(msg)
         y = y == 1
     if both_classes:
         n_pos = int(np.count_nonzero(y))
         if n_pos in (0, y.size):
             only = "successes (1)" if n_pos else "failures (0)"
             msg = f"{name} holds only {only}; the metric needs both classes"
-            raise ValueError(msg)
+            raise MetricError(msg)
     return y
 
 
@@ -45,14 +47,14 @@ def finite_scores(y_score: ArrayLike, n: int, *, name: str = "y_score") -> NDArr
     s = np.asarray(y_score, dtype=np.float64)
     if s.ndim != 1:
         msg = f"{name} must be one-dimensional, got shape {s.shape}; pass one score per pick"
-        raise ValueError(msg)
+        raise MetricError(msg)
     if s.size != n:
         msg = f"{name} has {s.size} values but y_true has {n}; pass one score per pick"
-        raise ValueError(msg)
+        raise MetricError(msg)
     if not np.isfinite(s).all():
         bad = "NaN" if np.isnan(s).any() else "infinite values"
         msg = f"{name} contains {bad}; drop or impute those picks first"
-        raise ValueError(msg)
+        raise MetricError(msg)
     return s
 
 
@@ -61,7 +63,7 @@ def probabilities(y_prob: ArrayLike, n: int, *, name: str = "y_prob") -> NDArray
     p = finite_scores(y_prob, n, name=name)
     if p.min() < 0.0 or p.max() > 1.0:
         msg = f"{name} has values outside [0, 1] (min {p.min()}, max {p.max()}); pass probabilities"
-        raise ValueError(msg)
+        raise MetricError(msg)
     return p
 
 
@@ -70,10 +72,10 @@ def group_codes(groups: ArrayLike, n: int, *, name: str = "groups") -> tuple[NDA
     g = np.asarray(groups)
     if g.ndim != 1:
         msg = f"{name} must be one-dimensional, got shape {g.shape}; pass one group id per pick"
-        raise ValueError(msg)
+        raise MetricError(msg)
     if g.size != n:
         msg = f"{name} has {g.size} values but y_true has {n}; pass one group id per pick"
-        raise ValueError(msg)
+        raise MetricError(msg)
     uniques, codes = np.unique(g, return_inverse=True)
     return codes.astype(np.intp, copy=False), int(uniques.size)
 
@@ -81,5 +83,5 @@ def group_codes(groups: ArrayLike, n: int, *, name: str = "groups") -> tuple[NDA
 def confidence_level(confidence: float) -> float:
     if not 0.0 < confidence < 1.0:
         msg = f"confidence must lie strictly between 0 and 1, got {confidence}; e.g. confidence=0.95"
-        raise ValueError(msg)
+        raise MetricError(msg)
     return float(confidence)

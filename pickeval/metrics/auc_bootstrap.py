@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pickeval.errors import MetricError
 from pickeval.metrics._checks import binary_labels, confidence_level, finite_scores, group_codes
 from pickeval.metrics.bootstrap import BootstrapInterval, IntervalMethod, check_method, summarise
 from pickeval.metrics.ranking import midranks
@@ -131,7 +132,7 @@ def _replicate_aucs(
     workers = n_threads if n_threads is not None else min(4, os.cpu_count() or 1)
     if workers < 1:
         msg = f"n_threads must be positive or None, got {n_threads}"
-        raise ValueError(msg)
+        raise MetricError(msg)
     if workers == 1:
         for block in blocks:
             run(block)
@@ -174,7 +175,7 @@ def _prepare(
     codes, n_groups = group_codes(groups, y.size)
     if n_groups < 2:
         msg = "groups holds a single group; a scene bootstrap needs at least two groups (ideally dozens)"
-        raise ValueError(msg)
+        raise MetricError(msg)
     return y, checked, codes, n_groups
 
 

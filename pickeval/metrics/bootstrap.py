@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
+from pickeval.errors import MetricError
 from pickeval.metrics._checks import confidence_level, group_codes
 from pickeval.metrics.resample import check_replicates, scene_resample_counts
 
@@ -51,7 +52,7 @@ def check_method(method: str) -> IntervalMethod:
     if method == "bca":
         return "bca"
     msg = f"method must be 'percentile' or 'bca', got {method!r}"
-    raise ValueError(msg)
+    raise MetricError(msg)
 
 
 def percentile_interval(replicates: NDArray[np.float64], confidence: float) -> tuple[float, float]:
@@ -103,11 +104,11 @@ def summarise(
             f"only {finite.size} of {replicates.size} replicates gave a finite value; the groups are too "
             "few or too unbalanced for a bootstrap"
         )
-        raise ValueError(msg)
+        raise MetricError(msg)
     if method == "bca":
         if jackknife is None:  # pragma: no cover - callers always pass it for bca
             msg = "bca needs jackknife estimates"
-            raise ValueError(msg)
+            raise MetricError(msg)
         low, high = bca_interval(estimate, finite, jackknife, confidence)
     else:
         low, high = percentile_interval(finite, confidence)
@@ -164,7 +165,7 @@ def scene_bootstrap(
     s = np.asarray(y_score)
     if y.ndim != 1 or s.shape[:1] != y.shape:
         msg = f"y_true and y_score must have one entry per pick, got shapes {y.shape} and {s.shape}"
-        raise ValueError(msg)
+        raise MetricError(msg)
     method = check_method(method)
     confidence = confidence_level(confidence)
     n_replicates = check_replicates(n_replicates)

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pickeval.errors import MetricError
 from pickeval.metrics._checks import confidence_level, finite_scores, group_codes
 from pickeval.metrics.operating import acceptance_thresholds
 from pickeval.metrics.resample import block_counts, check_replicates, iter_blocks
@@ -80,12 +81,12 @@ def _check_outcomes(outcomes: ArrayLike) -> NDArray[np.intp]:
             "outcomes must be a one-dimensional array of Outcome codes (ints) or names (text), "
             f"got dtype {codes.dtype} and shape {codes.shape}"
         )
-        raise ValueError(msg)
+        raise MetricError(msg)
     known = np.array([o.value for o in Outcome])
     unknown = np.setdiff1d(np.unique(codes), known)
     if unknown.size:
         msg = f"outcomes holds unknown codes {unknown[:5].tolist()}; valid codes are {known.tolist()}"
-        raise ValueError(msg)
+        raise MetricError(msg)
     return codes.astype(np.intp)
 
 
@@ -151,7 +152,7 @@ def failure_breakdown(
     rates = np.atleast_1d(np.asarray(acceptance, dtype=np.float64))
     if rates.ndim != 1 or rates.size == 0:
         msg = "acceptance must be a non-empty one-dimensional grid of rates in [0, 1]"
-        raise ValueError(msg)
+        raise MetricError(msg)
     model_threshold = acceptance_thresholds(model, rates)
     baseline_threshold = acceptance_thresholds(baseline, rates)
     n_rates = rates.size

@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
+from pickeval.errors import MetricError
 from pickeval.metrics._checks import binary_labels, probabilities
 
 if TYPE_CHECKING:
@@ -38,14 +39,14 @@ def log_loss(y_true: ArrayLike, y_prob: ArrayLike) -> float:
 def _bin_ids(p: NDArray[np.float64], n_bins: int, strategy: BinStrategy) -> NDArray[np.intp]:
     if not isinstance(n_bins, int | np.integer) or n_bins < 1:
         msg = f"n_bins must be a positive integer, got {n_bins!r}"
-        raise ValueError(msg)
+        raise MetricError(msg)
     if strategy == "quantile":
         edges = np.percentile(p, np.linspace(0.0, 1.0, n_bins + 1) * 100)
     elif strategy == "uniform":
         edges = np.linspace(0.0, 1.0, n_bins + 1)
     else:
         msg = f"strategy must be 'uniform' or 'quantile', got {strategy!r}"
-        raise ValueError(msg)
+        raise MetricError(msg)
     # Inner edges only, left-closed bins: sklearn's binning, so the curves agree bin for bin.
     return np.searchsorted(edges[1:-1], p)
 

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pickeval.errors import MetricError
 from pickeval.metrics._checks import binary_labels, confidence_level, finite_scores, group_codes
 from pickeval.metrics.bootstrap import GroupedPicks
 from pickeval.metrics.resample import check_replicates, scene_resample_counts
@@ -148,7 +149,7 @@ def reliability_band(
     p = finite_scores(y_prob, y.size)
     if p.min() < 0.0 or p.max() > 1.0:
         msg = f"y_prob has values outside [0, 1] (min {p.min()}, max {p.max()}); pass probabilities"
-        raise ValueError(msg)
+        raise MetricError(msg)
     confidence = confidence_level(confidence)
     # Left-closed uniform bins on the inner edges: the binning of `calibration_curve`.
     ids = np.searchsorted(np.linspace(0.0, 1.0, n_bins + 1)[1:-1], p)

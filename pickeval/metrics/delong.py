@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pickeval.errors import MetricError
 from pickeval.metrics._checks import binary_labels, confidence_level, finite_scores
 from pickeval.metrics.ranking import midranks
 
@@ -83,7 +84,7 @@ def delong_covariance(y_true: ArrayLike, y_scores: ArrayLike) -> AucCovariance:
         scores = scores[np.newaxis, :]
     if scores.ndim != 2:
         msg = f"y_scores must have shape (k, n) with one row per score, got shape {scores.shape}"
-        raise ValueError(msg)
+        raise MetricError(msg)
     rows = [finite_scores(row, y.size, name=f"y_scores[{i}]") for i, row in enumerate(scores)]
     n_pos = int(np.count_nonzero(y))
     n_neg = y.size - n_pos
@@ -91,7 +92,7 @@ def delong_covariance(y_true: ArrayLike, y_scores: ArrayLike) -> AucCovariance:
         msg = (
             f"y_true has {n_pos} successes and {n_neg} failures; DeLong's variance needs at least two of each"
         )
-        raise ValueError(msg)
+        raise MetricError(msg)
     k = len(rows)
     # Structural components: for each success, the share of failures it out-ranks (ties one half),
     # and for each failure, the share of successes that out-rank it.

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pickeval.errors import MetricError
 from pickeval.metrics._checks import binary_labels, finite_scores
 from pickeval.metrics.ranking import _counts_at_thresholds
 
@@ -68,7 +69,7 @@ def confusion_at(y_true: ArrayLike, y_score: ArrayLike, threshold: float) -> Ope
     s = finite_scores(y_score, y.size)
     if math.isnan(threshold):
         msg = "threshold is NaN; pass a number (+inf accepts nothing, -inf accepts everything)"
-        raise ValueError(msg)
+        raise MetricError(msg)
     accepted = s >= threshold
     tp = int(np.count_nonzero(accepted & y))
     fp = int(np.count_nonzero(accepted & ~y))
@@ -86,7 +87,7 @@ def acceptance_thresholds(
     rates = np.asarray(acceptance, dtype=np.float64)
     if np.isnan(rates).any() or rates.min(initial=0.0) < 0.0 or rates.max(initial=0.0) > 1.0:
         msg = f"acceptance rates must lie in [0, 1], got {rates.tolist()[:5]}"
-        raise ValueError(msg)
+        raise MetricError(msg)
     n = y_score.size
     n_accept = np.ceil(rates * n - _RATE_SLACK).astype(np.intp).clip(0, n)
     descending = np.sort(y_score)[::-1]
@@ -113,7 +114,7 @@ def threshold_at_fpr(y_true: ArrayLike, y_score: ArrayLike, max_fpr: float) -> O
     """
     if not 0.0 <= max_fpr <= 1.0:
         msg = f"max_fpr must lie in [0, 1], got {max_fpr}"
-        raise ValueError(msg)
+        raise MetricError(msg)
     y = binary_labels(y_true)
     s = finite_scores(y_score, y.size)
     fps, tps, thresholds = _counts_at_thresholds(y, s)

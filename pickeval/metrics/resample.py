@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pickeval.errors import MetricError
+
 if TYPE_CHECKING:
     from collections.abc import Iterator
 
@@ -24,7 +26,7 @@ REPLICATES_PER_BLOCK = 8
 def check_replicates(n_replicates: int) -> int:
     if not isinstance(n_replicates, int | np.integer) or n_replicates < 2:
         msg = f"n_replicates must be an integer >= 2, got {n_replicates!r}; 1000 is usual"
-        raise ValueError(msg)
+        raise MetricError(msg)
     return int(n_replicates)
 
 
@@ -59,7 +61,7 @@ def scene_resample_counts(n_groups: int, *, n_replicates: int, seed: int | None 
     """
     if n_groups < 1:
         msg = f"n_groups must be positive, got {n_groups}"
-        raise ValueError(msg)
+        raise MetricError(msg)
     n_replicates = check_replicates(n_replicates)
     out = np.empty((n_replicates, n_groups), dtype=np.int32)
     for first, child, rows in iter_blocks(seed, n_groups, n_replicates):

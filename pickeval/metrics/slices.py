@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
+from pickeval.errors import MetricError
 from pickeval.metrics._checks import binary_labels, confidence_level, finite_scores
 from pickeval.metrics.delong import delong
 
@@ -54,11 +55,11 @@ def slice_metrics(
     labels = np.asarray(slices)
     if labels.shape != y.shape:
         msg = f"slices has shape {labels.shape} but y_true has {y.shape}; pass one slice label per pick"
-        raise ValueError(msg)
+        raise MetricError(msg)
     for name, value in (("min_positives", min_positives), ("min_negatives", min_negatives)):
         if value < 0:
             msg = f"{name} must be >= 0, got {value}"
-            raise ValueError(msg)
+            raise MetricError(msg)
     confidence = confidence_level(confidence)
     values, codes = np.unique(labels, return_inverse=True)
     order = np.argsort(codes, kind="stable")

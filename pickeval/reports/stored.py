@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from pickeval.errors import ReportError
+
 if TYPE_CHECKING:
     from datetime import datetime
 
@@ -34,11 +36,11 @@ class RunRows:
         records: list[dict[str, Any]] = table.to_pylist()
         if not records:
             msg = "an evaluation run without rows"
-            raise ValueError(msg)
+            raise ReportError(msg)
         runs = {r["run_id"] for r in records}
         if len(runs) != 1:
             msg = f"rows of {len(runs)} runs given; pass the rows of one run"
-            raise ValueError(msg)
+            raise ReportError(msg)
         first = records[0]
         self.run_id: str = first["run_id"]
         self.created_at: datetime = first["created_at"]

@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from pickeval.errors import ConfigError, PickevalError
+from pickeval.errors import ConfigError, ReportError
 from pickeval.reports.html import render_html
 from pickeval.reports.markdown import render_markdown
 
@@ -18,7 +18,7 @@ __all__ = ["FORMATS", "ReportWriteError", "write_report"]
 FORMATS = ("html", "md")
 
 
-class ReportWriteError(PickevalError):
+class ReportWriteError(ReportError):
     """A report file cannot be written."""
 
 

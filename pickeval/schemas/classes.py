@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pickeval.errors import ConfigError
+
 SEMANTIC_CLASSES: tuple[str, ...] = (
     "box",
     "envelope",
@@ -23,4 +25,4 @@ def class_index(name: str) -> int:
         return CLASS_INDEX[name]
     except KeyError as err:
         msg = f"unknown semantic class {name!r}; known classes: {', '.join(SEMANTIC_CLASSES)}"
-        raise ValueError(msg) from err
+        raise ConfigError(msg) from err

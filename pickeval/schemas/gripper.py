@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from pickeval.errors import DecodeError
+
 
 def cup_pixels(
     pixel_u: float,
@@ -26,7 +28,7 @@ def cup_pixels(
     """Image coordinates ``(u, v)`` of every cup centre, as float arrays."""
     if depth_m <= 0:
         msg = f"depth of the pick point must be positive, got {depth_m} m"
-        raise ValueError(msg)
+        raise DecodeError(msg)
     cos_r, sin_r = np.cos(wrist_rotation), np.sin(wrist_rotation)
     cx = np.asarray(cup_x, dtype=np.float64)
     cy = np.asarray(cup_y, dtype=np.float64)

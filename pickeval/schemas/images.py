@@ -25,7 +25,7 @@ import lz4.block
 import numpy as np
 import zstandard
 
-from pickeval.errors import DecodeError
+from pickeval.errors import ConfigError, DecodeError
 
 _HEADER = struct.Struct("<4sBBHH")
 _DTYPES: dict[int, np.dtype] = {1: np.dtype(np.uint8), 2: np.dtype(np.uint16), 3: np.dtype(np.float32)}
@@ -63,14 +63,14 @@ def encode_image(array: np.ndarray, *, codec: str = DEFAULT_CODEC) -> bytes:
     """Encode a 2-D or HxWxC array of uint8, uint16 or float32 losslessly."""
     if array.ndim not in (2, 3):
         msg = f"image must be HxW or HxWxC, got shape {array.shape}"
-        raise ValueError(msg)
+        raise DecodeError(msg)
     dtype = array.dtype
     if dtype not in _DTYPE_CODES:
         msg = f"image dtype must be uint8, uint16 or float32, got {dtype}"
-        raise ValueError(msg)
+        raise DecodeError(msg)
     if codec not in _MAGIC:
         msg = f"unknown image codec {codec!r}; codecs: {', '.join(CODECS)}"
-        raise ValueError(msg)
+        raise ConfigError(msg)
     height, width = array.shape[:2]
     channels = 1 if array.ndim == 2 else array.shape[2]
     header = _HEADER.pack(_MAGIC[codec], _DTYPE_CODES[dtype], channels, height, width)
@@ -86,7 +86,7 @@ def encode_image(array: np.ndarray, *, codec: str = DEFAULT_CODEC) -> bytes:
         return header + compressed
     if dtype == np.float32:
         msg = "png cannot hold float32 images; use codec 'zstd1' or 'lz4'"
-        raise ValueError(msg)
+        raise ConfigError(msg)
     if channels == 3:
         data = cv2.cvtColor(data, cv2.COLOR_RGB2BGR)
     ok, buf = cv2.imencode(".png", data, [cv2.IMWRITE_PNG_COMPRESSION, 1])
@@ -168,7 +168,7 @@ def scene_codecs(codec: str) -> dict[str, str]:
         column, _, name = pair.partition("=")
         if column.strip() not in AUTO_CODECS:
             msg = f"image codec setting {codec!r} names column {column!r}; columns: {', '.join(AUTO_CODECS)}"
-            raise ValueError(msg)
+            raise ConfigError(msg)
         out[column.strip()] = _check_codec(name.strip())
     return out
 
@@ -176,7 +176,7 @@ def scene_codecs(codec: str) -> dict[str, str]:
 def _check_codec(name: str) -> str:
     if name not in _MAGIC:
         msg = f"unknown image codec {name!r}; codecs: {', '.join(CODECS)} (or {AUTO} for scene images)"
-        raise ValueError(msg)
+        raise ConfigError(msg)
     return name
 
 

@@ -16,6 +16,7 @@ import hashlib
 
 import pyarrow as pa
 
+from pickeval.errors import LakeError
 from pickeval.schemas.version import FORMAT_VERSION, FORMAT_VERSION_KEY
 
 PARTITION_COLUMNS: tuple[str, ...] = ("cell_id", "date")
@@ -210,6 +211,6 @@ def file_schema(table: str) -> pa.Schema:
         schema = TABLES[table]
     except KeyError as err:
         msg = f"unknown lake table {table!r}; tables: {', '.join(TABLES)}"
-        raise KeyError(msg) from err
+        raise LakeError(msg) from err
     keep = [f for f in schema if f.name not in PARTITION_COLUMNS]
     return with_format_version(pa.schema(keep))

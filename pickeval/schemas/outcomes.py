@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from enum import IntEnum
 
+from pickeval.errors import ConfigError
+
 
 class Outcome(IntEnum):
     """What happened to a pick attempt; values match the constants of ``PickOutcome.msg``."""
@@ -32,7 +34,7 @@ class Outcome(IntEnum):
         except KeyError as err:
             known = ", ".join(o.code_name for o in cls)
             msg = f"unknown outcome code {name!r}; known codes: {known}"
-            raise ValueError(msg) from err
+            raise ConfigError(msg) from err
 
 
 OUTCOME_NAMES: tuple[str, ...] = tuple(o.code_name for o in Outcome)

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 
 from pickeval.engine import NULL_PROGRESS, Engine, Progress
 from pickeval.engine import run as run_tasks
+from pickeval.errors import ConfigError
 from pickeval.schemas.formats import LogFormat
 from pickeval.sim.cell import PickCell
 from pickeval.sim.logwriter import WrittenLog, write_cell_log
@@ -49,7 +50,7 @@ def fleet_configs(configs: Sequence[CellConfig], *, cells: int) -> list[CellConf
     """``cells`` copies of every config, with their own ``cell_id`` (suffix ``-1``, ``-2``...) and seed."""
     if cells < 1:
         msg = f"cells must be at least 1, got {cells}"
-        raise ValueError(msg)
+        raise ConfigError(msg)
     out = []
     for cfg in configs:
         if cells == 1:
@@ -61,7 +62,7 @@ def fleet_configs(configs: Sequence[CellConfig], *, cells: int) -> list[CellConf
     ids = [c.cell_id for c in out]
     if len(set(ids)) != len(ids):
         msg = f"cell ids must be unique in one simulation, got {ids}"
-        raise ValueError(msg)
+        raise ConfigError(msg)
     return out
 
 
@@ -115,7 +116,7 @@ def simulate(
     the order of ``configs``. ``progress`` counts scenes of all cells."""
     if scenes < 1:
         msg = f"scenes must be at least 1, got {scenes}"
-        raise ValueError(msg)
+        raise ConfigError(msg)
     tasks = [CellTask(cfg, out, scenes, fmt, split_size_mb) for cfg in configs]
     progress.start(len(tasks) * scenes, "simulate")
     summaries = list(run_tasks(simulate_cell, tasks, workers=workers, engine=engine, progress=progress))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from pickeval.errors import LakeError
 from pickeval.schemas.lake import PARTITION_COLUMNS, TABLES, file_schema, pick_key, scene_key
 from pickeval.schemas.outcomes import Outcome
 from pickeval.schemas.version import (
@@ -31,7 +32,7 @@ def test_partitioned_tables_carry_partition_columns_and_version(table: str) -> N
 
 
 def test_unknown_table_names_the_known_ones() -> None:
-    with pytest.raises(KeyError, match="tables: scenes"):
+    with pytest.raises(LakeError, match="tables: scenes"):
         file_schema("pics")
 
 

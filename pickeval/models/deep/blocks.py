@@ -17,6 +17,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from pickeval.errors import ConfigError
+
 LAYER_NORM_EPS = 1e-6
 
 
@@ -27,7 +29,7 @@ def layer_norm(dim: int) -> nn.LayerNorm:
 def _check_heads(dim: int, heads: int) -> int:
     if heads < 1 or dim % heads:
         msg = f"width {dim} is not divisible by {heads} attention heads; pick heads dividing the width"
-        raise ValueError(msg)
+        raise ConfigError(msg)
     return dim // heads
 
 

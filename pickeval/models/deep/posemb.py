@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import torch
 
+from pickeval.errors import ConfigError
+
 TEMPERATURE = 10000.0
 
 
@@ -18,10 +20,10 @@ def sincos_2d(rows: int, cols: int, dim: int, *, temperature: float = TEMPERATUR
     """The ``(1, dim, rows, cols)`` float32 embedding of a ``rows x cols`` grid of patches."""
     if dim % 4:
         msg = f"a 2-D sin-cos position embedding needs a width divisible by 4, got {dim}"
-        raise ValueError(msg)
+        raise ConfigError(msg)
     if rows < 1 or cols < 1:
         msg = f"a position embedding needs a grid of at least 1 x 1 patches, got {rows} x {cols}"
-        raise ValueError(msg)
+        raise ConfigError(msg)
     quarter = dim // 4
     omega = 1.0 / temperature ** (torch.arange(quarter, dtype=torch.float32) / quarter)
     row = torch.arange(rows, dtype=torch.float32)[:, None] * omega  # (rows, quarter)
