@@ -3,16 +3,114 @@
 from __future__ import annotations
 
 import functools
-from typing import TYPE_CHECKING, ParamSpec, TypeVar
+import sys
+from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
 import typer
+from typer.core import TyperGroup
 
-from pickeval.errors import EXIT_INTERRUPTED, PickevalError, exit_code
+from pickeval.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_USAGE, PickevalError, exit_code
+
+try:  # typer >= 0.2x carries its own copy of click
+    from typer._click import exceptions as click_errors
+except ImportError:  # pragma: no cover - older typer runs on click itself
+    import click.exceptions as click_errors  # type: ignore[no-redef]
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
+    from collections.abc import Callable, Sequence
+
+
+def _option_name(param: Any) -> str:
+    """How the user wrote the parameter: ``--replicates`` for an option, ``PATHS`` for an argument."""
+    opts = [o for o in getattr(param, "opts", ()) if o.startswith("--")] or list(getattr(param, "opts", ()))
+    if getattr(param, "param_type_name", "") == "option" and opts:
+        return str(opts[0])
+    return str(getattr(param, "name", None) or "value").upper()
+
+
+_BOUNDS = {
+    "greater_than_equal": ("ge", "is below the minimum"),
+    "greater_than": ("gt", "must be above"),
+    "less_than_equal": ("le", "is above the maximum"),
+    "less_than": ("lt", "must be below"),
+}
+_KINDS = {
+    "int_parsing": "is not a whole number",
+    "int_from_float": "is not a whole number",
+    "float_parsing": "is not a number",
+    "bool_parsing": "is not true or false",
+}
+
+
+def _bad_value(err: Exception) -> str:
+    """The reason of a rejected value in the user's terms: ``0 is below the minimum 1``."""
+    cause = err.__cause__
+    errors = getattr(cause, "errors", None)
+    if callable(errors):  # typer checks values with pydantic: its first error says what is wrong
+        first = errors()[0]
+        kind, value, context = first.get("type", ""), first.get("input"), first.get("ctx") or {}
+        if kind in _BOUNDS:
+            key, words = _BOUNDS[kind]
+            return f"{value} {words} {context.get(key)}"
+        if kind in _KINDS:
+            return f"{value!r} {_KINDS[kind]}"
+        return f"{value!r}: {str(first.get('msg', err)).lower()}"
+    return str(getattr(err, "message", err)).rstrip(".")
+
+
+def usage_line(err: Exception, command_path: str) -> str:
+    """One line for a command-line mistake that typer found (a bad, missing or unknown option)."""
+    help_hint = f"see `{command_path} --help`"
+    param = getattr(err, "param", None)
+    if isinstance(err, click_errors.MissingParameter) and param is not None:
+        kind = "option" if getattr(param, "param_type_name", "") == "option" else "argument"
+        return f"{_option_name(param)}: missing {kind}; {help_hint}"
+    if isinstance(err, click_errors.BadParameter):
+        name = _option_name(param) if param is not None else str(err.param_hint or "value")
+        return f"{name.strip(chr(39))}: {_bad_value(err)}"
+    if isinstance(err, click_errors.NoSuchOption):
+        close = sorted(err.possibilities or ())
+        guess = f" (did you mean {' or '.join(close)}?)" if close else ""
+        return f"no such option {err.option_name}{guess}; {help_hint}"
+    text = " ".join(str(getattr(err, "message", err)).split()).rstrip(".")
+    return f"{text[:1].lower()}{text[1:]}{' ' if text.endswith('?') else '; '}{help_hint}"
+
+
+class PickevalGroup(TyperGroup):
+    """The command tree, with usage errors as one ``error:`` line and the exit code 2 (typer draws a
+    boxed panel of several lines, which a log line or an alert cannot quote)."""
+
+    def main(  # type: ignore[override]
+        self,
+        args: Sequence[str] | None = None,
+        prog_name: str | None = None,
+        complete_var: str | None = None,
+        standalone_mode: bool = True,
+        **extra: Any,
+    ) -> Any:
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        try:
+            code = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click_errors.NoArgsIsHelpError as err:  # `pickeval` alone, `pickeval train`: the help
+            err.show()
+            sys.exit(err.exit_code)
+        except click_errors.UsageError as err:
+            ctx = err.ctx
+            path = ctx.command_path if ctx is not None else (prog_name or "pickeval")
+            error_line(usage_line(err, path))
+            sys.exit(EXIT_USAGE)
+        except click_errors.ClickException as err:
+            error_line(" ".join(err.format_message().split()))
+            sys.exit(err.exit_code)
+        except typer.Abort:
+            error_line("aborted")
+            sys.exit(EXIT_FAILED)
+        sys.exit(code if isinstance(code, int) else 0)
+
 
 app = typer.Typer(
+    cls=PickevalGroup,
     name="pickeval",
     help="Logged data of multi-suction pick cells: simulate, ingest, features, evaluate.",
     no_args_is_help=True,

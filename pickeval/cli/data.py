@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from pickeval.cli._app import app, command, error_line, lake_app
-from pickeval.errors import EXIT_FAILED, EXIT_USAGE
+from pickeval.errors import EXIT_FAILED
 from pickeval.features.config import FeatureConfig
 
 # --- sim --------------------------------------------------------------------------------------------
@@ -46,38 +46,27 @@ def simulate_command(
     from pickeval.errors import ConfigError
     from pickeval.sim.config import CellConfig, load_cell_config
     from pickeval.sim.fleet import fleet_configs, simulate
-    from pickeval.sim.logwriter import FORMATS, LogWriterError
+    from pickeval.sim.logwriter import FORMATS
 
     if fmt not in FORMATS:
-        typer.echo(f"error: --format must be one of {', '.join(FORMATS)}, got {fmt!r}", err=True)
-        raise typer.Exit(EXIT_USAGE)
-    try:
-        options = {"policy": policy, "seed": seed}
-        overrides = {name: value for name, value in options.items() if value is not None}
-        configs = [
-            load_checked(
-                CellConfig, load_cell_config(c), overrides=overrides, overrides_origin="command line"
-            )
-            for c in config
-        ]
-        configs = fleet_configs(configs, cells=cells)
-    except (ConfigError, ValueError) as err:
-        typer.echo(f"error: {err}", err=True)
-        raise typer.Exit(EXIT_USAGE) from err
-    try:
-        with RichProgress(transient=True) as progress:
-            summaries = simulate(
-                configs,
-                out,
-                scenes=scenes,
-                fmt=fmt,
-                split_size_mb=split_size_mb,
-                workers=workers,
-                progress=progress,
-            )
-    except LogWriterError as err:
-        typer.echo(f"error: {err}", err=True)
-        raise typer.Exit(EXIT_FAILED) from err
+        raise ConfigError(f"--format {fmt!r}: choose one of {', '.join(FORMATS)}")
+    options = {"policy": policy, "seed": seed}
+    overrides = {name: value for name, value in options.items() if value is not None}
+    configs = [
+        load_checked(CellConfig, load_cell_config(c), overrides=overrides, overrides_origin="command line")
+        for c in config
+    ]
+    configs = fleet_configs(configs, cells=cells)
+    with RichProgress(transient=True) as progress:
+        summaries = simulate(
+            configs,
+            out,
+            scenes=scenes,
+            fmt=fmt,
+            split_size_mb=split_size_mb,
+            workers=workers,
+            progress=progress,
+        )
     print_cell_summaries(summaries, f"Simulated {len(configs)} cell(s) into {out}")
 
 
@@ -111,7 +100,7 @@ def inspect_command(
     else:
         print_log_reports(reports, Console())
     for err in errors:
-        typer.echo(str(err), err=True)
+        error_line(str(err))
     if errors:
         raise typer.Exit(EXIT_FAILED)
 
@@ -132,12 +121,8 @@ def export_command(
     """Export topics of logs to typed Parquet tables; several logs get one subfolder each."""
     from pickeval.logs.export import export_paths, parse_time
 
-    try:
-        start_ns = parse_time(start) if start else None
-        end_ns = parse_time(end) if end else None
-    except ValueError as err:
-        typer.echo(f"error: {err}", err=True)
-        raise typer.Exit(EXIT_USAGE) from err
+    start_ns = parse_time(start, option="--start") if start else None
+    end_ns = parse_time(end, option="--end") if end else None
     results, errors = export_paths(paths, topics, out, start_ns=start_ns, end_ns=end_ns)
     for result in results:
         for table in result.tables:
@@ -147,7 +132,7 @@ def export_command(
         for loss in result.losses:
             typer.echo(f"{result.source}: {loss.kind}: {loss.reason}", err=True)
     for line in errors:
-        typer.echo(str(line), err=True)
+        error_line(str(line))
     if errors:
         raise typer.Exit(EXIT_FAILED)
 
@@ -179,29 +164,24 @@ def ingest_command(
     from rich.console import Console
 
     from pickeval.cli.console import RichProgress, print_ingest_report
-    from pickeval.errors import ConfigError
+    from pickeval.errors import LogReadError
     from pickeval.ingest.pipeline import IngestOptions, ingest
     from pickeval.ingest.topic_map import default_topic_map, load_topic_map
     from pickeval.schemas.images import scene_codecs
 
     console = Console(stderr=True)
-    try:
-        tmap = load_topic_map(topic_map) if topic_map is not None else default_topic_map()
-        scene_codecs(codec)  # refuse a bad setting before any work starts
-        options = IngestOptions(topic_map=tmap, workers=workers, engine=engine, force=force, codec=codec)
-    except (ConfigError, ValueError) as err:
-        console.print(f"error: {err}", highlight=False, markup=False)
-        raise typer.Exit(EXIT_USAGE) from err
+    tmap = load_topic_map(topic_map) if topic_map is not None else default_topic_map()
+    scene_codecs(codec)  # refuse a bad setting before any work starts
+    options = IngestOptions(topic_map=tmap, workers=workers, engine=engine, force=force, codec=codec)
     with RichProgress(console) as progress:
         report = ingest(paths, lake, options=options, progress=progress)
     print_ingest_report(report, console)
     for line in report.skipped_paths:
         console.print(line, highlight=False, markup=False)
     if not report.results:
-        console.print(
-            f"error: no logs found under {', '.join(map(str, paths))}", highlight=False, markup=False
-        )
-        raise typer.Exit(EXIT_FAILED)
+        found = ", ".join(map(str, paths))
+        msg = f"no logs found under {found}; pass .bag, .db3 or .mcap logs or folders holding them"
+        raise LogReadError(msg)
     if report.nothing_read:
         raise typer.Exit(EXIT_FAILED)
 
@@ -277,8 +257,7 @@ def features_command(
         typer.echo(feature_table_markdown())
         return
     if lake is None:
-        typer.echo("error: --lake is required: the lake folder that `pickeval ingest` wrote", err=True)
-        raise typer.Exit(EXIT_USAGE)
+        raise ConfigError("--lake is required: the lake folder that `pickeval ingest` wrote")
     # Only the options given on the command line override the file (or the defaults).
     options = {
         "crop_size": crop_size,
@@ -288,11 +267,7 @@ def features_command(
         "global_view": global_view,
     }
     overrides = {name: value for name, value in options.items() if value is not None}
-    try:
-        settings = load_feature_config(config, overrides=overrides, overrides_origin="command line")
-    except ConfigError as err:
-        typer.echo(f"error: {err}", err=True)
-        raise typer.Exit(EXIT_USAGE) from err
+    settings = load_feature_config(config, overrides=overrides, overrides_origin="command line")
     with RichProgress(transient=True) as progress:
         report = compute_features(lake, settings, progress=progress, force=force, engine=Engine.parse(engine))
     for line in report.lines():
@@ -319,6 +294,7 @@ def sql(
     nor write files; --out writes the result outside the lake."""
     import duckdb
 
+    from pickeval.errors import ConfigError
     from pickeval.sql import connect_sql, export_query
 
     try:
@@ -329,9 +305,8 @@ def sql(
         result = connect_sql(lake).sql(query)
         if result is not None:
             result.show(max_width=200)
-    except duckdb.Error as err:
-        error_line(str(err).splitlines()[0] if str(err) else type(err).__name__)
-        raise typer.Exit(EXIT_USAGE) from err
+    except duckdb.Error as err:  # DuckDB's own exceptions: the query is the user's to fix
+        raise ConfigError(str(err).splitlines()[0] if str(err) else type(err).__name__) from err
 
 
 # --- lake -------------------------------------------------------------------------------------------

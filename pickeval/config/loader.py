@@ -74,8 +74,10 @@ class _Context:
     @property
     def label(self) -> str:
         """The prefix of a cross-field error, which may involve both the file and the overrides."""
-        if self.override_paths:
+        if self.override_paths and self.origin:
             return f"{self.origin} with {self.overrides_origin}: "
+        if self.override_paths:  # a checked replace of an instance: only the overrides can be wrong
+            return f"{self.overrides_origin}: "
         return f"{self.origin}: " if self.origin else ""
 
 
@@ -107,8 +109,7 @@ def load_config(
         data = read_toml(Path(source))
         origin = origin or str(source)
     elif isinstance(source, cls):
-        data = to_dict(source)
-        origin = origin or cls.__name__
+        data = to_dict(source)  # the messages name the overrides' origin, never the class
     elif isinstance(source, Mapping):
         data = source
         origin = origin or "<mapping>"
@@ -203,7 +204,7 @@ def _build(cls: type, data: Mapping[str, object], prefix: str, context: _Context
     except ConfigError as err:
         raise ConfigError(f"{context.label}{err}") from err
     except ValueError as err:  # a stray ValueError of a __post_init__ is still a bad setting
-        raise ConfigError(f"{context.label}{prefix or cls.__name__}: {err}") from err
+        raise ConfigError(f"{context.label}{prefix + ': ' if prefix else ''}{err}") from err
 
 
 def check_fields(config: object) -> None:

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from pickeval._version import __version__
-from pickeval.errors import ModelError
+from pickeval.errors import ModelError, ModelNotFoundError
 
 __all__ = [
     "CHECKPOINT_FORMAT_VERSION",
@@ -121,7 +121,7 @@ def read_checkpoint(path: Path | str) -> CheckpointMeta:
     meta_path = folder / METADATA_FILE
     if not meta_path.is_file():
         msg = f"{folder}: no {METADATA_FILE}; pass a checkpoint folder written by `pickeval train`"
-        raise ModelError(msg)
+        raise ModelNotFoundError(msg)
     try:
         data = json.loads(meta_path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:

@@ -16,7 +16,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from pickeval.errors import ModelError
+from pickeval.errors import ModelError, ModelNotFoundError
 from pickeval.lake import Lake
 from pickeval.lake.results import read_result, write_partitioned
 from pickeval.models.builtin import BUILTIN_MODELS
@@ -64,7 +64,7 @@ def load_model(ref: ModelRef | Model) -> Model:
     folder = Path(ref)
     if not folder.is_dir():
         msg = f"model {str(ref)!r}: neither a built-in ({', '.join(BUILTIN_MODELS)}) nor a checkpoint folder"
-        raise ModelError(msg)
+        raise ModelNotFoundError(msg)
     kind = read_checkpoint(folder).kind
     if kind == "shallow":
         from pickeval.models.shallow import ShallowModel

@@ -21,7 +21,7 @@ import numpy as np
 import pyarrow.compute as pc
 
 from pickeval.config import Range, check_fields, dumps_toml, load_config, loads_config
-from pickeval.errors import ConfigError, ModelError
+from pickeval.errors import ConfigError, ModelError, OutputExistsError
 from pickeval.features.registry import FEATURE_NAMES, FEATURE_SET_VERSION, FEATURES_SCHEMA
 from pickeval.lake import Lake
 from pickeval.metrics import brier_score_loss, log_loss, roc_auc_score
@@ -229,7 +229,7 @@ class ShallowModel:
         folder = Path(out)
         if (folder / "pickeval-model.json").exists() or (folder.exists() and any(folder.iterdir())):
             msg = f"{folder}: not empty; pass a new folder for the checkpoint (--out)"
-            raise ModelError(msg)
+            raise OutputExistsError(msg)
         folder.mkdir(parents=True, exist_ok=True)
         self._booster.save_model(str(folder / WEIGHTS_FILE))
         self.meta = write_checkpoint(folder, self.meta, [WEIGHTS_FILE])
@@ -276,6 +276,10 @@ def train_shallow(
     """Train the shallow model on ``split`` of ``lake`` and save its checkpoint to ``out``."""
     store = lake if isinstance(lake, Lake) else Lake(lake)
     settings = config if isinstance(config, ShallowConfig) else load_shallow_config(config)
+    folder = Path(out)
+    if folder.exists() and (not folder.is_dir() or any(folder.iterdir())):  # refuse before training
+        msg = f"{folder}: not empty; pass a new folder for the checkpoint (--out)"
+        raise OutputExistsError(msg)
     model = ShallowModel.fit(store, split=split, config=settings)
     model.save(out)
     return model

@@ -50,7 +50,7 @@ def parse_instant(text: str, *, field: str) -> int:
     try:
         value = datetime.fromisoformat(text)
     except ValueError as err:
-        msg = f"SplitRule.{field} = {text!r} is not an ISO 8601 date or time, e.g. 2026-03-04T12:00"
+        msg = f"{field} = {text!r} is not an ISO 8601 date or time, e.g. 2026-03-04T12:00"
         raise ConfigError(msg) from err
     if value.tzinfo is None:
         value = value.replace(tzinfo=UTC)
@@ -73,14 +73,11 @@ class SplitRule:
     def __post_init__(self) -> None:
         check_fields(self)
         if abs(self.train + self.validation + self.test - 1.0) > 1e-9:
-            msg = (
-                f"SplitRule shares train {self.train} + validation {self.validation} + test {self.test} "
-                "must sum to 1"
-            )
+            msg = f"shares train {self.train} + validation {self.validation} + test {self.test} must sum to 1"
             raise ConfigError(msg)
         if self.strategy == "time":
             if not self.test_from:
-                msg = "SplitRule.test_from is required by strategy 'time' (e.g. --test-from 2026-03-05)"
+                msg = "strategy 'time' needs test_from, where the test period starts (--test-from 2026-03-05)"
                 raise ConfigError(msg)
             test_ns = parse_instant(self.test_from, field="test_from")
             if (
@@ -88,16 +85,17 @@ class SplitRule:
                 and parse_instant(self.validation_from, field="validation_from") > test_ns
             ):
                 msg = (
-                    f"SplitRule.validation_from {self.validation_from} lies after test_from {self.test_from}"
+                    f"validation_from {self.validation_from} lies after test_from {self.test_from}; "
+                    "the validation period comes first"
                 )
                 raise ConfigError(msg)
         if self.strategy == "cell":
             if not self.test_cells:
-                msg = "SplitRule.test_cells is required by strategy 'cell' (e.g. --test-cells item-cell-2)"
+                msg = "strategy 'cell' needs test_cells, the cells held out (--test-cells item-cell-2)"
                 raise ConfigError(msg)
             both = set(self.test_cells) & set(self.validation_cells)
             if both:
-                msg = f"SplitRule: cells {sorted(both)} are both test and validation cells"
+                msg = f"cells {sorted(both)} are both test_cells and validation_cells; name each cell once"
                 raise ConfigError(msg)
 
     def canonical(self) -> str:
@@ -126,12 +124,12 @@ class SplitRule:
     def _tote_keys(self, cells: list[str], tote_ids: Sequence[str | None] | None) -> list[str]:
         if tote_ids is None or len(tote_ids) != len(cells):
             given = "none" if tote_ids is None else str(len(tote_ids))
-            msg = f"SplitRule strategy 'tote' needs a tote id per pick: {len(cells)} picks, {given} tote ids"
+            msg = f"strategy 'tote' needs a tote id per pick: {len(cells)} picks, {given} tote ids"
             raise ConfigError(msg)
         missing = sum(1 for t in tote_ids if not t)
         if missing:
             msg = (
-                f"SplitRule strategy 'tote': {missing} of {len(cells)} picks have no tote id; "
+                f"strategy 'tote': {missing} of {len(cells)} picks have no tote id; "
                 "use --strategy block for logs that do not name their totes"
             )
             raise ConfigError(msg)

@@ -52,8 +52,8 @@ def test_inspect_exit_1_and_one_stderr_line_per_unreadable_path(tmp_path: Path) 
     assert result.exit_code == 1
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 2
-    assert lines[0].startswith(f"{empty}: empty file")
-    assert lines[1].startswith(f"{missing}: no such file")
+    assert lines[0].startswith(f"error: {empty}: empty file")
+    assert lines[1].startswith(f"error: {missing}: no such file")
     assert "Traceback" not in result.output
     assert [r["format"] for r in json.loads(result.stdout)] == ["mcap"]
 

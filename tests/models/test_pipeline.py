@@ -79,9 +79,9 @@ def test_predict_is_a_no_op_the_second_time(lake_copy: Path, shallow_checkpoint:
     assert set(Lake(lake_copy).partitions("predictions")) <= set(picks)
 
 
-def test_bad_model_names_fail_with_exit_code_1(lake_copy: Path) -> None:
+def test_bad_model_names_are_usage_errors(lake_copy: Path) -> None:
     result = runner.invoke(app, ["predict", "--lake", str(lake_copy), "--model", "no-such-model"])
-    assert result.exit_code == 1 and "neither a built-in" in result.output
+    assert result.exit_code == 2 and "neither a built-in" in result.output
 
 
 class _BrokenModel:

@@ -23,7 +23,7 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from pickeval.config import loads_config
-from pickeval.errors import ConfigError, ModelError
+from pickeval.errors import ConfigError, ModelError, OutputExistsError
 from pickeval.features.crops import CROP_SET_VERSION
 from pickeval.features.registry import FEATURE_SET_VERSION
 from pickeval.models.checkpoint import CheckpointMeta, read_checkpoint, write_checkpoint
@@ -135,7 +135,7 @@ class DeepModel:
         folder = Path(out)
         if folder.exists() and any(folder.iterdir()):
             msg = f"{folder}: not empty; pass a new folder for the checkpoint (--out)"
-            raise ModelError(msg)
+            raise OutputExistsError(msg)
         folder.mkdir(parents=True, exist_ok=True)
         state = {k: v.detach().cpu().contiguous() for k, v in self.net.state_dict().items()}
         save_file(state, str(folder / WEIGHTS_FILE))

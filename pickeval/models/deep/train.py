@@ -15,7 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
-from pickeval.errors import ConfigError
+from pickeval.errors import ConfigError, OutputExistsError
 from pickeval.lake import Lake
 from pickeval.models.deep.config import DeepConfig, load_deep_config
 from pickeval.models.deep.finetune import finetune
@@ -37,7 +37,7 @@ def _config(config: DeepConfig | Path | str | None) -> DeepConfig:
 def _check_out(out: Path) -> None:
     if out.exists() and any(out.iterdir()):
         msg = f"{out}: not empty; pass a new folder for the checkpoint (--out)"
-        raise ConfigError(msg)
+        raise OutputExistsError(msg)
 
 
 def pretrain_deep(
