@@ -29,13 +29,13 @@ import pyarrow as pa
 
 from pickeval.engine import NULL_PROGRESS, Engine, Progress
 from pickeval.engine import run as run_tasks
-from pickeval.errors import LogReadError
+from pickeval.errors import ConfigError, LogReadError, PickevalError
 from pickeval.ingest import quarantine as q
 from pickeval.ingest.association import SceneAssembler
 from pickeval.ingest.commit import LakeCommitter
 from pickeval.ingest.results import SKIPPED, SourceResult, SourceTask
 from pickeval.ingest.topic_map import ATTEMPT, CANDIDATES, OUTCOME, SEGMENTS, TopicMap, default_topic_map
-from pickeval.lake.layout import STAGING, PartitionValueError, encode_value
+from pickeval.lake.layout import LOCK_FILE, MANIFEST_FILE, STAGING, PartitionValueError, encode_value
 from pickeval.lake.manifest import FAILED, HELD, OK, PARTIAL, content_hash
 from pickeval.lake.parquet import PartWriter
 from pickeval.lake.store import Lake
@@ -63,7 +63,7 @@ class IngestOptions:
     def __post_init__(self) -> None:
         if self.workers < 1:
             msg = f"workers must be at least 1, got {self.workers}"
-            raise ValueError(msg)
+            raise ConfigError(msg)
         object.__setattr__(self, "engine", Engine.parse(self.engine))  # EngineError names the engines
         scene_codecs(self.codec)  # raises ValueError naming the unknown codec or column
 
@@ -342,7 +342,38 @@ def ingest(
 
     ``progress`` counts sources committed; each source gets a child bar of its messages read."""
     options = options or IngestOptions()
+    created = not Path(lake).exists()
     store = Lake(lake, create=True)
+    try:
+        report = _ingest_locked(store, paths, options, progress)
+    finally:
+        if created:
+            _remove_if_unused(store)
+    return report
+
+
+def _remove_if_unused(store: Lake) -> None:
+    """Remove the lake folder this ingest created when nothing was committed to it: a mistyped log
+    path must not leave a new empty lake behind. Only the files an ingest writes before its first
+    commit are removed; anything else keeps the folder."""
+    ours = {LOCK_FILE, MANIFEST_FILE, STAGING}
+    try:
+        if not {p.name for p in store.path.iterdir()} <= ours or store.committed_sources():
+            return
+        for name in ours:
+            target = store.path / name
+            if target.is_dir():
+                shutil.rmtree(target)
+            else:
+                target.unlink(missing_ok=True)
+        store.path.rmdir()
+    except (OSError, PickevalError):  # the folder is left as it is; the report says what happened
+        return
+
+
+def _ingest_locked(
+    store: Lake, paths: Sequence[Path | str], options: IngestOptions, progress: Progress
+) -> IngestReport:
     lake = store.path
     report = IngestReport()
     with store.lock("pickeval ingest"):

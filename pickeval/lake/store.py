@@ -41,10 +41,32 @@ if TYPE_CHECKING:
 
 KNOWN_SCHEMAS = {**TABLES, **RESULT_TABLES}
 """The tables whose schema the lake layer knows (features and crops have theirs in `pickeval.features`)."""
-WRITTEN_BY = {
+WRITTEN_BY: dict[str, str] = {
+    **dict.fromkeys(TABLES, "run `pickeval ingest LOGS --lake LAKE`"),
     "features": "run `pickeval features --lake LAKE`",
-    "crops": "run `pickeval features --lake LAKE`",
+    "crops": "run `pickeval features --lake LAKE --crops`",
+    "splits": "run `pickeval split --lake LAKE`",
+    "predictions": "run `pickeval predict --lake LAKE --model MODEL` (or `pickeval evaluate`)",
+    "evaluations": "run `pickeval evaluate --lake LAKE --models MODEL`",
+    "checkpoints": "run `pickeval reeval --lake LAKE --checkpoints DIR`",
 }
+"""Every table of a lake and how it is written, for the messages of a reader."""
+
+
+def _known_schema(lake: Path, name: str) -> pa.Schema:
+    """The schema of table ``name`` when this layer knows it (ingest and result tables); a `LakeError`
+    naming the tables otherwise. The feature tables' columns depend on the feature set: their layer
+    passes the schema."""
+    if name in KNOWN_SCHEMAS:
+        return KNOWN_SCHEMAS[name]
+    if name in WRITTEN_BY:
+        msg = (
+            f"{lake}: table {name!r} has the columns of its feature set: read it through pickeval.features "
+            "or the SQL view of that name (`pickeval sql`)"
+        )
+        raise LakeError(msg)
+    msg = f"{lake}: no table {name!r}; the tables are {', '.join(WRITTEN_BY)}"
+    raise LakeError(msg)
 
 
 class Lake:
@@ -113,10 +135,16 @@ class Lake:
         """Committed rows of table ``name`` with its partition columns.
 
         ``columns`` selects columns; ``partitions`` restricts the read to those partitions;
-        ``filter`` is a pyarrow expression applied to the rows read; ``schema`` types a table that is
-        not one of the ingest tables (features, crops, predictions); ``files`` keeps the data files
-        for which it holds (files of another feature set may lack columns of this one).
+        ``filter`` is a pyarrow expression applied to the rows read; ``schema`` types a table whose
+        schema the lake does not know (features, crops); ``files`` keeps the data files for which it
+        holds (files of another feature set may lack columns of this one). Without ``schema``, a result
+        table not written yet and an unknown name are a `LakeError` that says what to run.
         """
+        if schema is None:
+            schema = _known_schema(self.path, name)
+            if name in RESULT_TABLES and not layout.partition_folders(self.path, name):
+                msg = f"{self.path}: table {name!r} is not written yet; {WRITTEN_BY[name]} to write it"
+                raise LakeError(msg)
         paths = self.files(name, partitions=partitions)
         if files is not None:
             paths = [p for p in paths if files(p)]
