@@ -74,7 +74,7 @@ def _check_outcomes(outcomes: ArrayLike) -> NDArray[np.intp]:
         unknown_names = sorted({n for n in names if n not in by_name})
         if unknown_names:
             msg = f"outcomes holds unknown names {unknown_names[:5]}; valid names are {list(by_name)}"
-            raise ValueError(msg)
+            raise MetricError(msg)
         codes = np.array([by_name[n] for n in names], dtype=np.intp)
     if codes.ndim != 1 or not np.issubdtype(codes.dtype, np.integer):
         msg = (

@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pickeval.errors import MetricError
+
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
 
@@ -25,14 +27,14 @@ def _p_values(p_values: ArrayLike, n_tests: int | None) -> tuple[NDArray[np.floa
     p = np.asarray(p_values, dtype=np.float64)
     if p.ndim != 1:
         msg = f"p_values must be one-dimensional, got shape {p.shape}"
-        raise ValueError(msg)
+        raise MetricError(msg)
     if np.isnan(p).any() or (p < 0).any() or (p > 1).any():
         msg = "p_values must lie in [0, 1] (drop the comparisons without a p-value first)"
-        raise ValueError(msg)
+        raise MetricError(msg)
     m = p.size if n_tests is None else n_tests
     if m < p.size:
         msg = f"n_tests={n_tests} is smaller than the {p.size} p-values given"
-        raise ValueError(msg)
+        raise MetricError(msg)
     return p, m
 
 
@@ -59,5 +61,5 @@ def holm_reject(p_values: ArrayLike, *, alpha: float = 0.05, n_tests: int | None
     """Which hypotheses Holm's procedure rejects at family-wise level ``alpha``."""
     if not (0.0 < alpha < 1.0) or not math.isfinite(alpha):
         msg = f"alpha must lie in (0, 1), got {alpha}"
-        raise ValueError(msg)
+        raise MetricError(msg)
     return holm_adjust(p_values, n_tests=n_tests) <= alpha

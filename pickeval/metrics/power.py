@@ -25,6 +25,8 @@ import math
 from dataclasses import dataclass
 from statistics import NormalDist
 
+from pickeval.errors import MetricError
+
 __all__ = [
     "ALTERNATIVES",
     "BinormalPair",
@@ -49,14 +51,14 @@ _NULL_VARIANCE_ONE_AUC = 0.0792  # Obuchowski 2004: the per-case variance of an 
 def _check_level(name: str, value: float) -> float:
     if not (0.0 < value < 1.0) or not math.isfinite(value):
         msg = f"{name} must lie in (0, 1), got {value}"
-        raise ValueError(msg)
+        raise MetricError(msg)
     return value
 
 
 def _z_alpha(sig_level: float, alternative: str) -> float:
     if alternative not in ALTERNATIVES:
         msg = f"alternative {alternative!r}: choose one of {', '.join(ALTERNATIVES)}"
-        raise ValueError(msg)
+        raise MetricError(msg)
     level = _check_level("sig_level", sig_level)
     return _NORMAL.inv_cdf(1.0 - (level / 2.0 if alternative == "two_sided" else level))
 
@@ -69,7 +71,7 @@ def _level_of(z_alpha: float, alternative: str) -> float:
 def _positive(name: str, value: float) -> float:
     if not (value > 0.0) or not math.isfinite(value):
         msg = f"{name} must be a positive number, got {value}"
-        raise ValueError(msg)
+        raise MetricError(msg)
     return value
 
 
@@ -87,7 +89,7 @@ class PairVariance:
         _positive("n_cases", self.n_cases)
         if self.reference < 0 or self.other < 0:
             msg = f"variances must not be negative, got {self.reference} and {self.other}"
-            raise ValueError(msg)
+            raise MetricError(msg)
 
     @property
     def null(self) -> float:
@@ -103,7 +105,7 @@ class PairVariance:
 def _need_variance(variance: PairVariance) -> None:
     if variance.alternative <= 0.0:
         msg = "the difference of the two AUCs has no variance (the scores rank the picks alike)"
-        raise ValueError(msg)
+        raise MetricError(msg)
 
 
 def paired_power(
@@ -153,7 +155,7 @@ def paired_sig_level(
     _need_variance(variance)
     if variance.null <= 0.0:
         msg = "the null variance of the difference is zero: no level can be solved for"
-        raise ValueError(msg)
+        raise MetricError(msg)
     z_beta = _NORMAL.inv_cdf(_check_level("power", power))
     z_alpha = (
         math.sqrt(variance.n_cases * difference**2) - z_beta * math.sqrt(variance.alternative)
@@ -190,7 +192,7 @@ def obuchowski_auc_variance(auc: float, kappa: float) -> float:
 def _one_auc_parts(auc: float, kappa: float) -> tuple[float, float, float]:
     if not 0.5 < auc < 1.0:
         msg = f"auc must lie in (0.5, 1) for a test against chance, got {auc}"
-        raise ValueError(msg)
+        raise MetricError(msg)
     return _NULL_VARIANCE_ONE_AUC * (1.0 + 1.0 / kappa), obuchowski_auc_variance(auc, kappa), auc - 0.5
 
 
@@ -246,7 +248,7 @@ def detectable_auc(
     low, high = 0.5 + 1e-12, 1.0 - 1e-12
     if excess(high) > 0.0:
         msg = f"{n_cases:g} cases are too few to tell any AUC below 1 from chance at this power"
-        raise ValueError(msg)
+        raise MetricError(msg)
     while high - low > tolerance:  # excess falls as the AUC grows
         middle = (low + high) / 2.0
         if excess(middle) > 0.0:
