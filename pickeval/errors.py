@@ -11,14 +11,13 @@ anything else escaping pickeval is a bug. The families say who has to act:
 - `DecodeError`: a message of the log contract holds values pickeval cannot turn into rows.
 - `EngineError`: the executor cannot run (an unknown engine, Ray missing).
 - `SimError`: the synthetic cell cannot write its logs.
-- `ModelError`: a model or checkpoint cannot be used (tampered, another format or feature set);
-  `ModelNotFoundError` when the name given is no model at all (a usage error).
-- `MetricError`: a metric cannot be computed from the arrays given (one class only, lengths differ);
-  it is a `ValueError` too, the face scikit-learn's metrics show.
-- `ReportError`: a report cannot be built or written.
+- `ModelError`: a model or checkpoint cannot be used (tampered, another format or feature set).
 
-A refusal that is the caller's to fix (a wrong option, a name that is not there, an output folder
-that is not empty) is a `ConfigError` as well as a member of its layer's family, so that it exits 2.
+Layers name their own members of a family beside the code that raises them (`pickeval.metrics.errors.
+MetricError`, a `ValueError` too, the face scikit-learn's metrics show; `pickeval.reports.errors.
+ReportError`). A refusal that is the caller's to fix (a wrong option, a model name that is not there,
+an output folder that is not empty) is a `ConfigError` as well as a member of its layer's family, so
+that it exits 2.
 
 The CLI maps the families to exit codes in one place (`EXIT_CODES`).
 """
@@ -38,12 +37,8 @@ __all__ = [
     "LakeError",
     "LakeLockedError",
     "LogReadError",
-    "MetricError",
     "ModelError",
-    "ModelNotFoundError",
-    "OutputExistsError",
     "PickevalError",
-    "ReportError",
     "SimError",
     "exit_code",
 ]
@@ -97,22 +92,6 @@ class SimError(PickevalError):
 
 class ModelError(PickevalError):
     """A model cannot be trained, loaded or applied; the message names the checkpoint and the fix."""
-
-
-class ModelNotFoundError(ModelError, ConfigError):
-    """The model named is neither a built-in nor a checkpoint folder: fix the name or the path."""
-
-
-class OutputExistsError(ConfigError):
-    """An output folder given (``--out``) is not empty: pickeval never writes over earlier results."""
-
-
-class MetricError(PickevalError, ValueError):
-    """A metric cannot be computed from the arrays given; a `ValueError` too, like scikit-learn's."""
-
-
-class ReportError(PickevalError):
-    """A report cannot be built or written; the message names the file or the run and the fix."""
 
 
 _EXIT_CODES: tuple[tuple[type[PickevalError], int], ...] = (

@@ -17,16 +17,16 @@ from pickeval.errors import (
     EXIT_USAGE,
     ConfigError,
     LakeError,
-    MetricError,
     ModelError,
-    ModelNotFoundError,
     PickevalError,
-    ReportError,
     exit_code,
 )
 from pickeval.lake import Lake
 from pickeval.metrics import roc_auc_score
+from pickeval.metrics.errors import MetricError
 from pickeval.models import predict
+from pickeval.models.checkpoint import ModelNotFoundError, OutputExistsError
+from pickeval.reports.errors import ReportError
 from pickeval.reports.write import ReportWriteError
 
 PACKAGE = Path(pickeval.__file__).parent
@@ -112,8 +112,8 @@ def test_metric_errors_keep_the_scikit_learn_face() -> None:
 
 
 def test_usage_refusals_of_a_layer_exit_with_usage() -> None:
-    assert exit_code(ModelNotFoundError("x")) == EXIT_USAGE
-    assert isinstance(ModelNotFoundError("x"), ModelError)
+    for usage in (ModelNotFoundError("x"), OutputExistsError("x")):
+        assert exit_code(usage) == EXIT_USAGE and isinstance(usage, ModelError)
     assert exit_code(ModelError("x")) == EXIT_FAILED
     assert exit_code(ReportWriteError("x")) == EXIT_FAILED
 

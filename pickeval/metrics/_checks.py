@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pickeval.errors import MetricError
+from pickeval.metrics.errors import MetricError
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray

@@ -23,9 +23,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pickeval.errors import MetricError
 from pickeval.metrics._checks import binary_labels, confidence_level, finite_scores, group_codes
 from pickeval.metrics.bootstrap import BootstrapInterval, IntervalMethod, check_method, summarise
+from pickeval.metrics.errors import MetricError
 from pickeval.metrics.ranking import midranks
 from pickeval.metrics.resample import block_counts, check_replicates, iter_blocks
 

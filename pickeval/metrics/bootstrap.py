@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from pickeval.errors import MetricError
 from pickeval.metrics._checks import confidence_level, group_codes
+from pickeval.metrics.errors import MetricError
 from pickeval.metrics.resample import check_replicates, scene_resample_counts
 
 if TYPE_CHECKING:

@@ -19,8 +19,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pickeval.errors import MetricError
 from pickeval.metrics._checks import confidence_level, finite_scores, group_codes
+from pickeval.metrics.errors import MetricError
 from pickeval.metrics.operating import acceptance_thresholds
 from pickeval.metrics.resample import block_counts, check_replicates, iter_blocks
 from pickeval.schemas.outcomes import FAILURE_CODES, Outcome

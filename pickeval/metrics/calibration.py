@@ -6,8 +6,8 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from pickeval.errors import MetricError
 from pickeval.metrics._checks import binary_labels, probabilities
+from pickeval.metrics.errors import MetricError
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray

@@ -20,9 +20,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pickeval.errors import MetricError
 from pickeval.metrics._checks import binary_labels, confidence_level, finite_scores, group_codes
 from pickeval.metrics.bootstrap import GroupedPicks
+from pickeval.metrics.errors import MetricError
 from pickeval.metrics.resample import check_replicates, scene_resample_counts
 
 if TYPE_CHECKING:

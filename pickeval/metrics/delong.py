@@ -19,8 +19,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pickeval.errors import MetricError
 from pickeval.metrics._checks import binary_labels, confidence_level, finite_scores
+from pickeval.metrics.errors import MetricError
 from pickeval.metrics.ranking import midranks
 
 if TYPE_CHECKING:

@@ -13,8 +13,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pickeval.errors import MetricError
 from pickeval.metrics._checks import binary_labels, finite_scores
+from pickeval.metrics.errors import MetricError
 from pickeval.metrics.ranking import _counts_at_thresholds
 
 if TYPE_CHECKING:

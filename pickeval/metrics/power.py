@@ -25,7 +25,7 @@ import math
 from dataclasses import dataclass
 from statistics import NormalDist
 
-from pickeval.errors import MetricError
+from pickeval.metrics.errors import MetricError
 
 __all__ = [
     "ALTERNATIVES",

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pickeval.errors import MetricError
+from pickeval.metrics.errors import MetricError
 
 if TYPE_CHECKING:
     from collections.abc import Iterator

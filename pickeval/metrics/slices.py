@@ -11,9 +11,9 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from pickeval.errors import MetricError
 from pickeval.metrics._checks import binary_labels, confidence_level, finite_scores
 from pickeval.metrics.delong import delong
+from pickeval.metrics.errors import MetricError
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike

@@ -17,15 +17,27 @@ from pathlib import Path
 from typing import Any
 
 from pickeval._version import __version__
-from pickeval.errors import ModelError, ModelNotFoundError
+from pickeval.errors import ConfigError, ModelError
 
 __all__ = [
     "CHECKPOINT_FORMAT_VERSION",
     "METADATA_FILE",
     "CheckpointMeta",
+    "ModelNotFoundError",
+    "OutputExistsError",
     "read_checkpoint",
     "write_checkpoint",
 ]
+
+
+class ModelNotFoundError(ModelError, ConfigError):
+    """The model named is neither a built-in nor a checkpoint folder: fix the name or the path (exit 2)."""
+
+
+class OutputExistsError(ModelError, ConfigError):
+    """The folder given for a new checkpoint (``--out``) is not empty: pickeval never writes over
+    earlier results (exit 2)."""
+
 
 METADATA_FILE = "pickeval-model.json"
 CHECKPOINT_FORMAT_VERSION = 1

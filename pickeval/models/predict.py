@@ -16,11 +16,11 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from pickeval.errors import ModelError, ModelNotFoundError
+from pickeval.errors import ModelError
 from pickeval.lake import Lake
 from pickeval.lake.results import read_result, write_partitioned
 from pickeval.models.builtin import BUILTIN_MODELS
-from pickeval.models.checkpoint import read_checkpoint
+from pickeval.models.checkpoint import ModelNotFoundError, read_checkpoint
 from pickeval.schemas.results import PREDICTIONS
 from pickeval.schemas.tabular import Tabular
 from pickeval.splits import read_split

@@ -21,11 +21,11 @@ import numpy as np
 import pyarrow.compute as pc
 
 from pickeval.config import Range, check_fields, dumps_toml, load_config, loads_config
-from pickeval.errors import ConfigError, ModelError, OutputExistsError
+from pickeval.errors import ConfigError, ModelError
 from pickeval.features.registry import FEATURE_NAMES, FEATURE_SET_VERSION, FEATURES_SCHEMA
 from pickeval.lake import Lake
 from pickeval.metrics import brier_score_loss, log_loss, roc_auc_score
-from pickeval.models.checkpoint import CheckpointMeta, read_checkpoint, write_checkpoint
+from pickeval.models.checkpoint import CheckpointMeta, OutputExistsError, read_checkpoint, write_checkpoint
 from pickeval.models.contract import FeatureMatrix, ModelInfo, check_inputs, feature_matrix, labels_of
 from pickeval.splits import read_split
 

@@ -6,7 +6,8 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from pickeval.errors import ConfigError, ReportError
+from pickeval.errors import ConfigError
+from pickeval.reports.errors import ReportError
 from pickeval.reports.html import render_html
 from pickeval.reports.markdown import render_markdown
 

@@ -77,7 +77,7 @@ class SplitRule:
             raise ConfigError(msg)
         if self.strategy == "time":
             if not self.test_from:
-                msg = "strategy 'time' needs test_from, where the test period starts (--test-from 2026-03-05)"
+                msg = "test_from is required by strategy 'time' (--test-from 2026-03-05)"
                 raise ConfigError(msg)
             test_ns = parse_instant(self.test_from, field="test_from")
             if (
@@ -91,11 +91,11 @@ class SplitRule:
                 raise ConfigError(msg)
         if self.strategy == "cell":
             if not self.test_cells:
-                msg = "strategy 'cell' needs test_cells, the cells held out (--test-cells item-cell-2)"
+                msg = "test_cells is required by strategy 'cell' (--test-cells item-cell-2)"
                 raise ConfigError(msg)
             both = set(self.test_cells) & set(self.validation_cells)
             if both:
-                msg = f"cells {sorted(both)} are both test_cells and validation_cells; name each cell once"
+                msg = f"cells {sorted(both)} are both test and validation cells; name each cell once"
                 raise ConfigError(msg)
 
     def canonical(self) -> str:

@@ -23,10 +23,10 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from pickeval.config import loads_config
-from pickeval.errors import ConfigError, ModelError, OutputExistsError
+from pickeval.errors import ConfigError, ModelError
 from pickeval.features.crops import CROP_SET_VERSION
 from pickeval.features.registry import FEATURE_SET_VERSION
-from pickeval.models.checkpoint import CheckpointMeta, read_checkpoint, write_checkpoint
+from pickeval.models.checkpoint import CheckpointMeta, OutputExistsError, read_checkpoint, write_checkpoint
 from pickeval.models.contract import ModelInfo
 from pickeval.models.deep.config import DeepConfig
 from pickeval.models.deep.data import CropSelection, PickStream, loader, usable_picks

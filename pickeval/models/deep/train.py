@@ -15,8 +15,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
-from pickeval.errors import ConfigError, OutputExistsError
+from pickeval.errors import ConfigError
 from pickeval.lake import Lake
+from pickeval.models.checkpoint import OutputExistsError
 from pickeval.models.deep.config import DeepConfig, load_deep_config
 from pickeval.models.deep.finetune import finetune
 
