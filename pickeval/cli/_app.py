@@ -153,7 +153,8 @@ def command(fn: Callable[_P, _R]) -> Callable[_P, _R]:
             error_line(str(err))
             raise typer.Exit(exit_code(err)) from err
         except KeyboardInterrupt as err:
-            error_line("interrupted; what was committed before stays committed")
+            # A stop that knows what it kept (a reeval pass stopped by SIGTERM) says so itself.
+            error_line(str(err) or "interrupted; what was committed before stays committed")
             raise typer.Exit(EXIT_INTERRUPTED) from err
 
     return run

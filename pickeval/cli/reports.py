@@ -51,7 +51,9 @@ def report_command(
 
 
 def _seconds(text: str) -> float:
-    """``90``, ``90s``, ``10m``, ``2h`` as seconds."""
+    """``90``, ``90s``, ``10m``, ``2h`` as seconds: finite and positive."""
+    import math
+
     from pickeval.errors import ConfigError
 
     units = {"s": 1.0, "m": 60.0, "h": 3600.0}
@@ -60,8 +62,8 @@ def _seconds(text: str) -> float:
         value = float(number) * units[unit]
     except ValueError as err:
         raise ConfigError(f"--interval {text!r}: give a duration such as 90s, 10m or 1h") from err
-    if value <= 0:
-        raise ConfigError(f"--interval {text!r}: must be positive")
+    if not math.isfinite(value) or value <= 0 or value > 366 * 86400:
+        raise ConfigError(f"--interval {text!r}: give a positive duration of at most a year, such as 10m")
     return value
 
 
@@ -86,21 +88,29 @@ def reeval_command(
     ] = "local",
     workers: Annotated[int, typer.Option("--workers", min=1, help="Checkpoints scored at once.")] = 1,
     replicates: Annotated[int, typer.Option("--replicates", min=2, help="Bootstrap replicates.")] = 1000,
+    retry_failed: Annotated[
+        bool,
+        typer.Option("--retry-failed", help="Evaluate again the checkpoints recorded as failed."),
+    ] = False,
     watch_: Annotated[
         bool, typer.Option("--watch", help="Run again every --interval until stopped.")
     ] = False,
     interval: Annotated[str, typer.Option("--interval", help="With --watch: 90s, 10m, 1h.")] = "10m",
-    as_json: Annotated[bool, typer.Option("--json", help="One JSON object per pass on stdout.")] = False,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="One JSON object per pass on stdout, with the standings.")
+    ] = False,
 ) -> None:
     """Evaluate every new checkpoint once on the frozen test picks and rebuild the leaderboard.
 
     Exit codes: 0 every new checkpoint evaluated (or nothing new), 1 some checkpoint failed (recorded
-    with its error; the others went on), 2 bad usage, 3 another reeval is running on this lake."""
+    with its error; the others went on) or a lake-side problem deferred one to the next pass, 2 bad
+    usage, 3 the lake is locked (another reeval, an ingest, features), 130 stopped by SIGTERM or
+    Ctrl-C (what was recorded stays recorded)."""
     import json
 
     from pickeval.engine import Engine
     from pickeval.evaluate import EvaluationOptions
-    from pickeval.reeval import ReevalResult, reevaluate, watch
+    from pickeval.reeval import ReevalResult, WatchLog, reevaluate, watch
 
     options: dict[str, Any] = {
         "split": split,
@@ -109,29 +119,39 @@ def reeval_command(
         "engine": Engine.parse(engine),
         "workers": workers,
         "options": EvaluationOptions(n_replicates=replicates),
+        "retry_failed": retry_failed,
     }
-    log = None if as_json else typer.echo
 
-    def report(result: ReevalResult) -> None:
-        if as_json:
-            typer.echo(json.dumps(result.to_json(), allow_nan=False, default=str))
-        else:
-            for line in result.lines()[len(result.outcomes) :]:
-                typer.echo(line)
+    def as_object(result: ReevalResult) -> None:
+        typer.echo(json.dumps(result.to_json(), allow_nan=False, default=str))
 
     if watch_:
         seconds = _seconds(interval)
-        typer.echo(f"watching {checkpoints} every {interval}; Ctrl-C stops", err=True)
+        passes = WatchLog(lambda line: typer.echo(line, err=as_json))
+        passes.say(f"watching {checkpoints} every {interval}; Ctrl-C or SIGTERM stops")
+
+        def on_pass(result: ReevalResult) -> None:
+            passes.finished(result)
+            if as_json:
+                as_object(result)
+
         watch(
             lake,
             checkpoints,
             interval_s=seconds,
-            on_pass=report,
-            on_locked=lambda err: typer.echo(f"skipped a pass: {err}", err=True),
-            log=log,
+            on_pass=on_pass,
+            on_locked=passes.skipped,
+            log=passes.checkpoint,
             **options,
         )
         return
-    result = reevaluate(lake, checkpoints, log=log, **options)
-    report(result)
+    result = reevaluate(lake, checkpoints, log=None if as_json else typer.echo, **options)
+    if as_json:
+        as_object(result)
+    else:
+        for outcome in result.outcomes:
+            if not outcome.new:
+                typer.echo(outcome.line())
+        for line in result.lines()[len(result.outcomes) :]:
+            typer.echo(line)
     raise typer.Exit(result.exit_code)

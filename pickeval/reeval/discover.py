@@ -4,6 +4,11 @@ A checkpoint is a folder holding ``pickeval-model.json`` (shallow, deep, any kin
 is a sha256 over the relative path and sha256 of every file in it, so a checkpoint moved elsewhere
 keeps its id and one whose weights changed gets a new one, even where the metadata file cannot be
 read (a damaged checkpoint is still recorded, once).
+
+Some checkpoint folders hold no model to score: the pretraining stage of the deep model
+(``<out>.pretrain`` of `train deep`, the ``pretrain-*`` folders of an ablation) is an encoder without a
+classifier head. They are found, named by their path and skipped with the reason, never hashed,
+recorded or failed.
 """
 
 from __future__ import annotations
@@ -19,7 +24,16 @@ from pickeval.models.checkpoint import METADATA_FILE, file_sha256
 if TYPE_CHECKING:
     from pathlib import Path
 
-__all__ = ["FoundCheckpoint", "describe", "find_checkpoints", "folder_digest"]
+__all__ = ["NOT_SCORABLE", "FoundCheckpoint", "describe", "find_checkpoints", "folder_digest"]
+
+# Kinds of checkpoint that are not models of pick success, and why (the kind strings as their writers
+# stamp them: `pickeval.models.deep.finetune.PRETRAIN_KIND`, read here without importing torch).
+NOT_SCORABLE = {
+    "deep-pretrain": (
+        "a pretraining checkpoint (the encoder `train deep` finetunes from), not a model of pick "
+        "success; not scored"
+    ),
+}
 
 
 @dataclass(frozen=True)
@@ -28,6 +42,7 @@ class FoundCheckpoint:
     checkpoint_id: str
     created: datetime  # when pickeval-model.json was written (its modification time)
     error: str = ""  # why the folder could not be read ('' when it could)
+    skipped: str = ""  # why the folder is not scored ('' when it is): see NOT_SCORABLE
 
 
 def folder_digest(folder: Path) -> str:
@@ -50,6 +65,11 @@ def find_checkpoints(root: Path) -> list[FoundCheckpoint]:
         if any(part.startswith(".") for part in folder.relative_to(root).parts):
             continue
         created = datetime.fromtimestamp(meta.stat().st_mtime, UTC).replace(microsecond=0)
+        kind = describe(folder)[0]
+        if kind in NOT_SCORABLE:
+            digest = hashlib.sha256(f"not scorable:{folder.resolve()}".encode()).hexdigest()
+            found.append(FoundCheckpoint(folder, digest, created, skipped=NOT_SCORABLE[kind]))
+            continue
         try:
             found.append(FoundCheckpoint(folder, folder_digest(folder), created))
         except OSError as err:
@@ -65,7 +85,7 @@ def describe(folder: Path) -> tuple[str, str]:
     its checks ('' where the file cannot be read)."""
     try:
         data = json.loads((folder / METADATA_FILE).read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError):
         return "", ""
     if not isinstance(data, dict):
         return "", ""

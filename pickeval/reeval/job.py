@@ -7,6 +7,16 @@ passes never overlap: a pass holds the re-evaluation lock of the lake for its wh
 second one fails at once with `LakeLockedError` (exit code 3). A broken checkpoint is recorded as
 failed with its error while the others go on.
 
+A lake-side problem never condemns a checkpoint: a pass that finds the lake's writer lock held (an
+ingest, `features --force`) is skipped with `LakeLockedError` before anything is scored, a split
+whose test role cannot be evaluated refuses the pass, and a checkpoint that a damaged lake file or
+missing inputs kept from its evaluation is *deferred*: listed with the cause, not recorded, tried
+again next pass. Only what lies in the checkpoint's own files (damaged, tampered, another feature
+set, bad scores) records it as failed, until its files change or ``retry_failed`` asks again.
+
+SIGTERM or SIGINT stop a pass between checkpoints (`pickeval.reeval.interrupts`): what was recorded
+stays recorded, the rest is evaluated next pass, and :class:`PassInterrupted` says so in one line.
+
 Scoring runs through the executor (`pickeval.engine`): here, in a pool of processes, or as Ray tasks
 (``engine="ray"``); the scores come back to this process, which writes predictions and evaluations.
 """
@@ -14,107 +24,40 @@ Scoring runs through the executor (`pickeval.engine`): here, in a pool of proces
 from __future__ import annotations
 
 import contextlib
-from dataclasses import asdict, dataclass, field
+from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import pyarrow as pa
-
 from pickeval import engine as executor
-from pickeval.errors import EXIT_FAILED, EXIT_OK, ConfigError, LakeLockedError, PickevalError
+from pickeval.errors import ConfigError, LakeError, LakeLockedError, PickevalError
 from pickeval.lake import Lake
 from pickeval.lake.lock import lake_lock
 from pickeval.models.checkpoint import METADATA_FILE
 from pickeval.reeval.discover import FoundCheckpoint, describe, find_checkpoints
-from pickeval.reeval.registry import EVALUATED, FAILED, CheckpointRecord, read_registry, record
+from pickeval.reeval.interrupts import PassInterrupted, deferred, stoppable
+from pickeval.reeval.outcome import CheckpointOutcome, ReevalResult
+from pickeval.reeval.registry import (
+    DEFERRED,
+    EVALUATED,
+    FAILED,
+    SKIPPED,
+    CheckpointRecord,
+    read_registry,
+    record,
+)
 from pickeval.reeval.scoring import ScoredModel, ScoreResult, ScoreTask, score_checkpoint
-from pickeval.schemas.tabular import Tabular
+from pickeval.reeval.standings import Standing, read_standings
 
 if TYPE_CHECKING:
     from collections.abc import Callable
 
     from pickeval.evaluate import EvaluationOptions, EvaluationRun
 
-__all__ = ["REEVAL_LOCK", "CheckpointOutcome", "ReevalResult", "reevaluate", "watch", "write_leaderboard"]
+__all__ = ["LEADERBOARD", "REEVAL_LOCK", "reevaluate", "write_leaderboard"]
 
 REEVAL_LOCK = ".pickeval-reeval.lock"
 LEADERBOARD = "leaderboard"
-
-
-@dataclass(frozen=True)
-class CheckpointOutcome:
-    record: CheckpointRecord
-    new: bool  # evaluated (or failed) by this pass
-    auc: float | None = None
-    baseline_auc: float | None = None
-
-    def line(self) -> str:
-        r = self.record
-        name = f"{r.name or '?'} {r.checkpoint_id[:12]} ({r.path})"
-        if not self.new:
-            return f"up to date  {name}: {r.status} on {r.recorded_at:%Y-%m-%d %H:%M}"
-        if r.status == FAILED:
-            return f"failed      {name}: {r.error}"
-        versus = f" vs baseline {self.baseline_auc:.3f}" if self.baseline_auc is not None else ""
-        auc = f"AUC {self.auc:.3f}{versus}" if self.auc is not None else "evaluated"
-        return f"evaluated   {name}: {auc}, run {r.run_id}"
-
-
-@dataclass(frozen=True)
-class ReevalResult(Tabular):
-    lake: Path
-    split: str
-    outcomes: tuple[CheckpointOutcome, ...]
-    leaderboard: tuple[Path, ...] = ()
-    warnings: tuple[str, ...] = field(default=())
-
-    def to_arrow(self) -> pa.Table:
-        """One row per checkpoint found: its registry record, whether this pass evaluated it, its AUC."""
-        return pa.Table.from_pylist(
-            [
-                {**asdict(o.record), "new": o.new, "auc": o.auc, "baseline_auc": o.baseline_auc}
-                for o in self.outcomes
-            ]
-        )
-
-    @property
-    def new(self) -> list[CheckpointOutcome]:
-        return [o for o in self.outcomes if o.new]
-
-    @property
-    def failed(self) -> list[CheckpointOutcome]:
-        return [o for o in self.new if o.record.status == FAILED]
-
-    @property
-    def exit_code(self) -> int:
-        """0: every new checkpoint evaluated (or nothing new); 1: some failed this pass."""
-        return EXIT_FAILED if self.failed else EXIT_OK
-
-    def lines(self) -> list[str]:
-        lines = [o.line() for o in self.outcomes]
-        if not self.new:
-            lines.append(
-                f"nothing new: {len(self.outcomes)} checkpoints already in the registry; nothing written"
-            )
-        else:
-            done = len(self.new) - len(self.failed)
-            known = len(self.outcomes) - len(self.new)
-            lines.append(f"{done} evaluated, {len(self.failed)} failed, {known} up to date")
-        lines += [f"leaderboard: {p}" for p in self.leaderboard]
-        lines += [f"warning: {w}" for w in self.warnings]
-        return lines
-
-    def to_json(self) -> dict[str, Any]:
-        return {
-            "lake": str(self.lake),
-            "split": self.split,
-            "nothing_new": not self.new,
-            "exit_code": self.exit_code,
-            "checkpoints": [{**o.record.to_json(), "new": o.new, "auc": o.auc} for o in self.outcomes],
-            "leaderboard": [str(p) for p in self.leaderboard],
-            "warnings": list(self.warnings),
-        }
 
 
 def _frozen_split(lake: Lake, split: str | None) -> str:
@@ -136,23 +79,90 @@ def _frozen_split(lake: Lake, split: str | None) -> str:
     return str(names[0])
 
 
-def _failed(
-    found: FoundCheckpoint, now: datetime, error: str, split: str, result: ScoreResult | None
-) -> CheckpointRecord:
-    info = result.info if result is not None else None
-    kind, name = (info.kind, info.name) if info else describe(found.path)
+def _test_picks(lake: Lake, split: str) -> int:
+    """The number of test picks of ``split``; `ConfigError` when the pass could evaluate nothing on
+    them (none, or not both outcomes): a lake-side cause, so no checkpoint is recorded against it."""
+    from pickeval.models.contract import labels_of
+    from pickeval.splits import read_split
+
+    ids = [str(p) for p in read_split(lake, split, role="test").column("pick_id").to_pylist()]
+    labels = labels_of(lake, ids)[0]
+    if labels.size < 4 or labels.all() or not labels.any():
+        msg = (
+            f"--split {split!r}: its test role holds {labels.size} picks ({int(labels.sum())} successes), "
+            "too few to evaluate a checkpoint on; this pass is skipped and nothing recorded (extend the "
+            "split with `pickeval split` or pass another --split)"
+        )
+        raise ConfigError(msg)
+    return int(labels.size)
+
+
+def _writer_free(lake: Lake) -> None:
+    """`LakeLockedError` when another run (an ingest, `features --force`) holds the lake's writer
+    lock: the pass is skipped before a checkpoint is scored on a lake that is changing."""
+    try:
+        with lake_lock(lake.path, "pickeval reeval (checking the lake is free)"):
+            pass
+    except LakeLockedError as err:
+        msg = f"{err}; this pass is skipped, nothing recorded (the next pass retries)"
+        raise LakeLockedError(msg) from err
+
+
+def _leaderboard_folder(root: Path, out: Path | None) -> Path:
+    """Where the leaderboard goes: never into a checkpoint folder, whose content id a written file
+    would change every pass."""
+    if out is None:
+        return root.parent if (root / METADATA_FILE).exists() else root
+    for folder in (out.resolve(), *out.resolve().parents):
+        if (folder / METADATA_FILE).exists():
+            msg = (
+                f"--out {out}: inside the checkpoint folder {folder}, whose content id the leaderboard "
+                "would change on every pass; pass a folder outside it"
+            )
+            raise ConfigError(msg)
+    return out
+
+
+def _record_of(found: FoundCheckpoint, status: str, error: str, split: str) -> CheckpointRecord:
+    kind, name = describe(found.path)
     return CheckpointRecord(
         checkpoint_id=found.checkpoint_id,
         path=str(found.path),
         created=found.created,
-        recorded_at=now,
-        status=FAILED,
-        model_id=info.model_id if info else "",
+        recorded_at=datetime.now(UTC),
+        status=status,
         kind=kind,
         name=name,
         error=error,
         split=split,
     )
+
+
+def _failed(found: FoundCheckpoint, error: str, split: str, result: ScoreResult | None) -> CheckpointRecord:
+    info = result.info if result is not None else None
+    if info is None:
+        return _record_of(found, FAILED, error, split)
+    return CheckpointRecord(
+        checkpoint_id=found.checkpoint_id,
+        path=str(found.path),
+        created=found.created,
+        recorded_at=datetime.now(UTC),
+        status=FAILED,
+        model_id=info.model_id,
+        kind=info.kind,
+        name=info.name,
+        error=error,
+        split=split,
+    )
+
+
+def _deferred(
+    found: FoundCheckpoint, error: str, split: str, result: ScoreResult | None
+) -> CheckpointOutcome:
+    """A checkpoint a lake-side problem kept from its evaluation: listed, never recorded."""
+    rec = replace(_failed(found, "", split, result), status=DEFERRED)
+    why = f"lake-side, not held against the checkpoint; retried next pass: {error}"
+    return CheckpointOutcome(replace(rec, error=why), new=True)
 
 
 def _evaluate(
@@ -181,6 +191,24 @@ def write_leaderboard(lake: Lake, out: Path) -> tuple[Path, ...]:
     return html, markdown
 
 
+def _refresh_leaderboard(
+    lake: Lake, folder: Path, standings: list[Standing], *, changed: bool
+) -> tuple[tuple[Path, ...], bool]:
+    """The leaderboard files and whether this pass rebuilt them: after a pass that recorded
+    something, or when they are missing or older than the newest record (a pass stopped before it
+    wrote them); none while the registry is empty."""
+    html, markdown = folder / f"{LEADERBOARD}.html", folder / f"{LEADERBOARD}.md"
+    if not standings:
+        return (), False
+    newest = max(s.recorded_at for s in standings).timestamp()
+    current = (
+        html.exists() and markdown.exists() and min(html.stat().st_mtime, markdown.stat().st_mtime) >= newest
+    )
+    if current and not changed:
+        return (html, markdown), False
+    return write_leaderboard(lake, folder), True
+
+
 def reevaluate(
     lake: Lake | Path | str,
     checkpoints: Path | str,
@@ -191,52 +219,114 @@ def reevaluate(
     engine: executor.Engine | str = executor.Engine.LOCAL,
     workers: int = 1,
     options: EvaluationOptions | None = None,
-    log: Any = None,
+    retry_failed: bool = False,
+    log: Callable[[str], Any] | None = None,
 ) -> ReevalResult:
     """One pass over the checkpoints under ``checkpoints``; the leaderboard goes to ``out`` (default:
-    ``checkpoints``, or the folder above it when it is itself a checkpoint). ``log`` (a callable
-    taking a line) hears one line per checkpoint as it is done."""
+    ``checkpoints``, or the folder above it when it is itself a checkpoint). ``retry_failed``
+    evaluates again the checkpoints recorded as failed. ``log`` (a callable taking a line) hears one
+    line per checkpoint this pass evaluates, fails or defers, as it is done."""
     store = lake if isinstance(lake, Lake) else Lake(lake)
     root = Path(checkpoints)
     if not root.is_dir():
         msg = f"--checkpoints {root}: no such folder"
         raise ConfigError(msg)
+    board = _leaderboard_folder(root, out)
     say = log if log is not None else (lambda line: None)
-    with lake_lock(store.path, "pickeval reeval", name=REEVAL_LOCK):
+    with stoppable(), lake_lock(store.path, "pickeval reeval", name=REEVAL_LOCK):
         frozen = _frozen_split(store, split)
         registry = read_registry(store)
-        found = find_checkpoints(root)
-        known = [f for f in found if f.checkpoint_id in registry]
-        new = [f for f in found if f.checkpoint_id not in registry]
-        outcomes: dict[str, CheckpointOutcome] = {}
-        for f in known:
-            outcomes[f.checkpoint_id] = CheckpointOutcome(registry[f.checkpoint_id], new=False)
-        if not new:
-            for f in known:
-                say(outcomes[f.checkpoint_id].line())
-            return ReevalResult(store.path, frozen, tuple(outcomes[f.checkpoint_id] for f in found))
-        readable = [f for f in new if not f.error]
-        for f in new:
-            if f.error:
-                rec = _failed(f, datetime.now(UTC), f.error, frozen, None)
-                record(store, [rec])
-                outcomes[f.checkpoint_id] = CheckpointOutcome(rec, new=True)
-                say(outcomes[f.checkpoint_id].line())
-        tasks = [ScoreTask(str(store.path), str(f.path), f.checkpoint_id, frozen) for f in readable]
-        with contextlib.closing(
-            executor.run(score_checkpoint, tasks, workers=workers, engine=engine)
-        ) as results:
-            for f, result in zip(readable, results, strict=True):
-                outcomes[f.checkpoint_id] = _settle(
-                    store, f, result, baseline=baseline, split=frozen, options=options
+        groups: dict[str, list[FoundCheckpoint]] = {}
+        for f in find_checkpoints(root):
+            groups.setdefault(f.checkpoint_id, []).append(f)
+        todo = [
+            found[0]
+            for cid, found in groups.items()
+            if not found[0].skipped
+            and (cid not in registry or (retry_failed and registry[cid].status == FAILED))
+        ]
+        settled: dict[str, CheckpointOutcome] = {}
+        if todo:
+            _writer_free(store)
+            _test_picks(store, frozen)
+            try:
+                _settle_all(
+                    store,
+                    todo,
+                    settled,
+                    say,
+                    baseline=baseline,
+                    split=frozen,
+                    options=options,
+                    engine=engine,
+                    workers=workers,
                 )
-                say(outcomes[f.checkpoint_id].line())
-        for f in known:
-            say(outcomes[f.checkpoint_id].line())
-        # Never into a checkpoint folder: a file written there would change its content id.
-        default_out = root.parent if (root / METADATA_FILE).exists() else root
-        written = write_leaderboard(store, out if out is not None else default_out)
-    return ReevalResult(store.path, frozen, tuple(outcomes[f.checkpoint_id] for f in found), written)
+            except PassInterrupted as err:
+                msg = (
+                    f"{err.signal_name}: the pass stopped after {len(settled)} of {len(todo)} new "
+                    "checkpoints; what was recorded stays recorded, the rest are evaluated next pass"
+                )
+                raise PassInterrupted(err.signum, msg) from None
+        standings = read_standings(store)
+        by_id = {s.checkpoint_id: s for s in standings}
+        outcomes = []
+        for cid, found in groups.items():
+            paths = tuple(str(f.path) for f in found)
+            if found[0].skipped:
+                rec = _record_of(found[0], SKIPPED, found[0].skipped, frozen)
+                outcomes.append(CheckpointOutcome(rec, new=False, paths=paths))
+            elif cid in settled:
+                outcomes.append(replace(settled[cid], paths=paths))
+            else:
+                stand = by_id.get(cid)
+                auc, base = (stand.auc, stand.baseline_auc) if stand is not None else (None, None)
+                outcomes.append(
+                    CheckpointOutcome(registry[cid], new=False, auc=auc, baseline_auc=base, paths=paths)
+                )
+        recorded = any(o.status != DEFERRED for o in settled.values())
+        written, rebuilt = _refresh_leaderboard(store, board, standings, changed=recorded)
+    return ReevalResult(
+        store.path, frozen, tuple(outcomes), written, standings=tuple(standings), rebuilt=rebuilt
+    )
+
+
+def _settle_all(
+    store: Lake,
+    todo: list[FoundCheckpoint],
+    settled: dict[str, CheckpointOutcome],
+    say: Callable[[str], Any],
+    *,
+    baseline: str,
+    split: str,
+    options: EvaluationOptions | None,
+    engine: executor.Engine | str,
+    workers: int,
+) -> None:
+    """Score and settle every checkpoint of ``todo`` into ``settled`` (filled as each is done, so a
+    stopped pass knows how far it got)."""
+    for f in todo:
+        if f.error:
+            with deferred():
+                rec = _failed(f, f.error, split, None)
+                record(store, [rec])
+                settled[f.checkpoint_id] = CheckpointOutcome(rec, new=True)
+            say(settled[f.checkpoint_id].line())
+    readable = [f for f in todo if not f.error]
+    tasks = [ScoreTask(str(store.path), str(f.path), f.checkpoint_id, split) for f in readable]
+    with contextlib.closing(executor.run(score_checkpoint, tasks, workers=workers, engine=engine)) as results:
+        for f, result in zip(readable, results, strict=True):
+            with deferred():
+                settled[f.checkpoint_id] = _settle(
+                    store,
+                    f,
+                    result,
+                    baseline=baseline,
+                    split=split,
+                    options=options,
+                    done=len(settled),
+                    total=len(todo),
+                )
+            say(settled[f.checkpoint_id].line())
 
 
 def _settle(
@@ -247,16 +337,28 @@ def _settle(
     baseline: str,
     split: str,
     options: EvaluationOptions | None,
+    done: int,
+    total: int,
 ) -> CheckpointOutcome:
-    """Evaluate one scored checkpoint and record it, or record its failure."""
+    """Evaluate one scored checkpoint and record it, record its failure, or defer it (lake-side)."""
     if result.error or result.info is None:
-        rec = _failed(found, datetime.now(UTC), result.error or "no model info", split, result)
+        if result.lake_side:
+            return _deferred(found, result.error, split, result)
+        rec = _failed(found, result.error or "no model info", split, result)
         record(lake, [rec])
         return CheckpointOutcome(rec, new=True)
     try:
         run = _evaluate(lake, result, baseline=baseline, split=split, options=options)
+    except LakeLockedError as err:
+        msg = (
+            f"{err}; the pass stopped after {done} of {total} new checkpoints, nothing recorded for "
+            f"{found.path} (the next pass retries it)"
+        )
+        raise LakeLockedError(msg) from err
+    except LakeError as err:
+        return _deferred(found, str(err), split, result)
     except PickevalError as err:
-        rec = _failed(found, datetime.now(UTC), str(err), split, result)
+        rec = _failed(found, str(err), split, result)
         record(lake, [rec])
         return CheckpointOutcome(rec, new=True)
     info = result.info
@@ -276,35 +378,3 @@ def _settle(
     auc = run.metric(info.model_id, "auc", method="scene_bootstrap").value
     base = run.metric(run.baseline.model_id, "auc", method="scene_bootstrap").value
     return CheckpointOutcome(rec, new=True, auc=auc, baseline_auc=base)
-
-
-def watch(
-    lake: Lake | Path | str,
-    checkpoints: Path | str,
-    *,
-    interval_s: float,
-    passes: int | None = None,
-    on_pass: Callable[[ReevalResult], None] | None = None,
-    on_locked: Callable[[LakeLockedError], None] | None = None,
-    **options: Any,
-) -> None:
-    """Run `reevaluate` every ``interval_s`` seconds, ``passes`` times or until interrupted. A pass
-    that finds another pass running is skipped (``on_locked`` hears it); ``on_pass`` hears every
-    finished pass."""
-    import time
-
-    done = 0
-    while passes is None or done < passes:
-        started = time.monotonic()
-        try:
-            result = reevaluate(lake, checkpoints, **options)
-        except LakeLockedError as err:
-            if on_locked is not None:
-                on_locked(err)
-        else:
-            if on_pass is not None:
-                on_pass(result)
-        done += 1
-        if passes is not None and done >= passes:
-            return
-        time.sleep(max(0.0, interval_s - (time.monotonic() - started)))

@@ -16,10 +16,14 @@ if TYPE_CHECKING:
 
     from pickeval.lake import Lake
 
-__all__ = ["EVALUATED", "FAILED", "CheckpointRecord", "read_registry", "record"]
+__all__ = ["DEFERRED", "EVALUATED", "FAILED", "SKIPPED", "CheckpointRecord", "read_registry", "record"]
 
 EVALUATED = "evaluated"
 FAILED = "failed"
+# Statuses of a pass's outcome that are never stored: a folder that is not a scorable model, and a
+# checkpoint a lake-side problem kept from being evaluated (it is tried again next pass).
+SKIPPED = "skipped"
+DEFERRED = "deferred"
 
 
 @dataclass(frozen=True)
@@ -28,7 +32,7 @@ class CheckpointRecord:
     path: str
     created: datetime
     recorded_at: datetime
-    status: str  # EVALUATED or FAILED
+    status: str  # EVALUATED or FAILED (SKIPPED, DEFERRED: outcomes of a pass, never stored)
     model_id: str = ""
     kind: str = ""
     name: str = ""

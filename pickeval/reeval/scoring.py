@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pickeval.engine import NULL_PROGRESS
-from pickeval.errors import PickevalError
+from pickeval.errors import LakeError, PickevalError
 from pickeval.models.predict import score_problem
 
 if TYPE_CHECKING:
@@ -42,6 +42,7 @@ class ScoreResult:
     pick_ids: list[str] = field(default_factory=list)
     scores: list[float] = field(default_factory=list)
     error: str = ""
+    lake_side: bool = False  # the error lies in the lake (a damaged file, missing inputs), not the checkpoint
 
 
 def check_scores(info: ModelInfo, asked: Sequence[str], ids: Sequence[str], scores: object) -> str:
@@ -76,11 +77,12 @@ def score_checkpoint(task: ScoreTask, *, progress: Progress = NULL_PROGRESS) -> 
         ids, scores = model.predict(lake, asked)
         problem = check_scores(info, asked, ids, scores)
         if problem:
-            return ScoreResult(task.checkpoint_id, info, error=problem)
+            # Nothing scored at all: the test picks' inputs are missing from the lake.
+            return ScoreResult(task.checkpoint_id, info, error=problem, lake_side=not len(ids))
         values = np.asarray(scores, np.float64)
         return ScoreResult(task.checkpoint_id, info, list(ids), values.tolist())
     except PickevalError as err:
-        return ScoreResult(task.checkpoint_id, info, error=str(err))
+        return ScoreResult(task.checkpoint_id, info, error=str(err), lake_side=isinstance(err, LakeError))
     except Exception as err:  # a broken checkpoint may fail anywhere in its kind's loader
         return ScoreResult(task.checkpoint_id, info, error=f"{task.path}: {type(err).__name__}: {err}")
     finally:
