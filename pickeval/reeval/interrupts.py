@@ -31,7 +31,9 @@ class PassInterrupted(KeyboardInterrupt):
     def __init__(self, signum: int, message: str = "") -> None:
         self.signum = signum
         self.signal_name = signal.Signals(signum).name
-        super().__init__(message or f"stopped by {self.signal_name}")
+        self.told = bool(message)  # whether the message says where the pass stood
+        # Outside a write (writes defer the signal), so nothing was half-written.
+        super().__init__(message or f"{self.signal_name}: stopped; nothing was being written")
 
 
 class _Guard:

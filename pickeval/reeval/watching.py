@@ -9,7 +9,7 @@ from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Any
 
 from pickeval.errors import LakeError
-from pickeval.reeval.interrupts import stoppable
+from pickeval.reeval.interrupts import PassInterrupted, stoppable
 from pickeval.reeval.job import reevaluate
 
 if TYPE_CHECKING:
@@ -94,17 +94,23 @@ def watch(
     ``on_pass`` hears every finished pass."""
     done = 0
     with stoppable():
-        while passes is None or done < passes:
-            started = time.monotonic()
-            try:
-                result = reevaluate(lake, checkpoints, **options)
-            except LakeError as err:  # locked, or a damaged lake file: the next pass tries again
-                if on_locked is not None:
-                    on_locked(err)
-            else:
-                if on_pass is not None:
-                    on_pass(result)
-            done += 1
-            if passes is not None and done >= passes:
-                return
-            time.sleep(max(0.0, interval_s - (time.monotonic() - started)))
+        try:
+            while passes is None or done < passes:
+                started = time.monotonic()
+                try:
+                    result = reevaluate(lake, checkpoints, **options)
+                except LakeError as err:  # locked, or a damaged lake file: the next pass tries again
+                    if on_locked is not None:
+                        on_locked(err)
+                else:
+                    if on_pass is not None:
+                        on_pass(result)
+                done += 1
+                if passes is not None and done >= passes:
+                    return
+                time.sleep(max(0.0, interval_s - (time.monotonic() - started)))
+        except PassInterrupted as err:
+            if err.told:
+                raise
+            msg = f"{err.signal_name}: stopped after {done} complete passes; nothing was being written"
+            raise PassInterrupted(err.signum, msg) from None
