@@ -100,12 +100,13 @@ def watch(
                 try:
                     result = reevaluate(lake, checkpoints, **options)
                 except LakeError as err:  # locked, or a damaged lake file: the next pass tries again
+                    done += 1
                     if on_locked is not None:
                         on_locked(err)
                 else:
+                    done += 1
                     if on_pass is not None:
                         on_pass(result)
-                done += 1
                 if passes is not None and done >= passes:
                     return
                 time.sleep(max(0.0, interval_s - (time.monotonic() - started)))
