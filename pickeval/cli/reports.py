@@ -16,9 +16,11 @@ from pickeval.cli._app import app, command
 def report_command(
     lake: Annotated[Path, typer.Option("--lake", help="The lake folder.")],
     models: Annotated[list[str], typer.Option("--models", help="Checkpoint folders or picker / oracle.")],
-    out: Annotated[Path, typer.Option("--out", help="The report file (.html, or .md with --format md).")],
+    out: Annotated[Path, typer.Option("--out", help="The report file: .html, .md or .pdf (by Chromium).")],
     baseline: Annotated[str, typer.Option("--baseline", help="The model compared against.")] = "picker",
-    fmt: Annotated[str, typer.Option("--format", help="html (one self-contained file) or md.")] = "html",
+    fmt: Annotated[
+        str | None, typer.Option("--format", help="html, md or pdf (default: by the suffix of --out).")
+    ] = None,
     figures: Annotated[
         Path | None, typer.Option("--figures", help="Also write every figure as a PNG file into this folder.")
     ] = None,

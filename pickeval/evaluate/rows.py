@@ -146,6 +146,8 @@ def model_rows(
     rows = [
         at.row(model_id, "auc", d.auc, d.low, d.high, "delong"),
         at.row(model_id, "auc", boot.estimate, boot.low, boot.high, "scene_bootstrap"),
+        # DeLong's variances, so that a report can compute the power of a comparison from stored rows
+        at.row(model_id, "auc_variance", d.variance, method="delong"),
         at.row(model_id, "average_precision", average_precision_score(y, scores)),
     ]
     if probability:
@@ -230,6 +232,7 @@ def pair_rows(
     rows = [
         at.row(model_id, "auc_difference", test.difference, test.low, test.high, "delong_paired"),
         at.row(model_id, "delong_p", test.p_value, method="delong_paired"),
+        at.row(model_id, "auc_difference_variance", test.variance, method="delong_paired"),
         at.row(model_id, "auc_difference", boot.estimate, boot.low, boot.high, "scene_bootstrap_paired"),
     ]
     breakdown = failure_breakdown(

@@ -54,8 +54,9 @@ __all__ = [
 ]
 
 DEFAULT_OPERATING_ACCEPTANCE = 0.8
-ROWS_VERSION = 2
-"""Which rows a run stores (2: curves with bands); part of the run id, so a lake evaluated by an older
+ROWS_VERSION = 3
+"""Which rows a run stores (2: curves with bands; 3: DeLong's variances, for the power of a
+comparison); part of the run id, so a lake evaluated by an older
 pickeval gets the new rows on the next run instead of finding the old run stored."""
 Share = Annotated[float, Range(0, 1)]
 

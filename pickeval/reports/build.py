@@ -10,9 +10,10 @@ import pyarrow.compute as pc
 from pickeval.errors import ConfigError
 from pickeval.lake import Lake
 from pickeval.lake.results import read_result
-from pickeval.reports.cards import ModelCard, model_card
-from pickeval.reports.content import Report, Section, Table
+from pickeval.reports.cards import ModelCard, card_section, model_card
+from pickeval.reports.content import Report, Section
 from pickeval.reports.numbers import interval, num, p_value, signed
+from pickeval.reports.scores import RunScores, read_run_scores
 from pickeval.reports.sections import (
     breakdown_section,
     confusion_section,
@@ -23,6 +24,7 @@ from pickeval.reports.sections import (
 from pickeval.reports.slices import slice_section
 from pickeval.reports.stored import RunRows
 from pickeval.reports.summary import data_fingerprint, data_summary
+from pickeval.reports.verdict import verdict_lines, verdict_section
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -61,31 +63,6 @@ def _display_names(cards: Sequence[ModelCard]) -> dict[str, str]:
     return {c.model_id: c.name if names.count(c.name) == 1 else f"{c.name} {c.model_id[:8]}" for c in cards}
 
 
-def _card_section(cards: Sequence[ModelCard], names: dict[str, str], fingerprint: str) -> Section:
-    tables, blocks = [], []
-    for card in cards:
-        facts = [("kind", card.kind), ("model id (checkpoint content hash)", card.model_id)]
-        if card.description:
-            facts.append(("what it is", card.description))
-        if card.path:
-            trained_here = "yes" if card.training_fingerprint == fingerprint else "no (other or older data)"
-            facts += [
-                ("checkpoint", card.path),
-                ("trained on split", card.split),
-                ("training data fingerprint", card.training_fingerprint[:16]),
-                ("trained on this lake's data as it is now", trained_here),
-                ("feature set version", str(card.feature_set_version)),
-                ("crop set version", str(card.crop_set_version)),
-                ("pickeval version", card.pickeval_version),
-            ]
-            facts += [(f"validation {k}", num(v, 4)) for k, v in sorted(card.validation.items())]
-        title = f"Model card: {names[card.model_id]}"
-        tables.append(Table(title, ("field", "value"), tuple(facts), numeric=False))
-        if card.config:
-            blocks.append((f"{names[card.model_id]} config", card.config.strip()))
-    return Section("Model cards", tables=tuple(tables), blocks=tuple(blocks))
-
-
 def _headline(rows: RunRows, models: Sequence[str]) -> tuple[str, ...]:
     lines = []
     base = rows.get(rows.baseline_id, "auc", method="scene_bootstrap")
@@ -102,6 +79,7 @@ def _headline(rows: RunRows, models: Sequence[str]) -> tuple[str, ...]:
             line += f" (95% {interval(diff.low, diff.high, style='signed')})" if diff else ""
             line += f", DeLong p {p_value(p)}"
         lines.append(line)
+    lines[:0] = verdict_lines(rows, models)
     if base is not None:
         lines.insert(0, f"{base.n} test picks ({base.n_success} successes, {base.n_failure} failures)")
     return tuple(lines)
@@ -114,8 +92,10 @@ def report_from_rows(
     data: Section | None = None,
     fingerprint: str = "",
     title: str = "Model comparison",
+    scores: RunScores | None = None,
 ) -> Report:
-    """The report of the stored rows of one run, for the models of ``cards`` (baseline included)."""
+    """The report of the stored rows of one run, for the models of ``cards`` (baseline included);
+    ``scores``, the stored scores of the run's picks, for the figures that need one score a pick."""
     names = _display_names(cards)
     missing = [c.model_id for c in cards if c.model_id not in rows.names]
     if missing:
@@ -129,13 +109,14 @@ def report_from_rows(
         f"{rows.names[rows.baseline_id]}; operating acceptance {operating_acceptance(rows):.0%}."
     )
     sections: list[Section | None] = [
+        verdict_section(rows, order),
         data,
         model_section(rows, order),
-        curves_section(rows, order),
+        curves_section(rows, order, scores),
         confusion_section(rows, order),
         breakdown_section(rows, order),
         slice_section(rows, order),
-        _card_section([next(c for c in cards if c.model_id == m) for m in order], rows.names, fingerprint),
+        card_section([next(c for c in cards if c.model_id == m) for m in order], rows.names, fingerprint),
     ]
     return Report(
         title, subtitle, tuple(s for s in sections if s is not None), headline=_headline(rows, order)
@@ -170,4 +151,5 @@ def build_report(
         cards,
         data=data_summary(store),
         fingerprint=data_fingerprint(store.committed_sources()),
+        scores=read_run_scores(store, rows, [c.model_id for c in cards]),
     )

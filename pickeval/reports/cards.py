@@ -5,11 +5,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pickeval.models.builtin import BUILTIN_MODELS
 from pickeval.models.checkpoint import read_checkpoint
+from pickeval.reports.content import Section, Table
+from pickeval.reports.numbers import num
 
-__all__ = ["ModelCard", "model_card"]
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+__all__ = ["ModelCard", "card_section", "model_card"]
 
 _BUILTIN_TEXT = {
     "picker": "the engineered picker's own score (the cell's deployed ranking; not a probability)",
@@ -52,3 +58,38 @@ def model_card(ref: str | Path) -> ModelCard:
         config=meta.config_toml,
         validation=dict(meta.validation),
     )
+
+
+def _value(value: float) -> str:
+    """A validation figure: counts as integers, the rest with four digits."""
+    return str(round(value)) if float(value).is_integer() else num(value, 4)
+
+
+def card_section(cards: Sequence[ModelCard], names: dict[str, str], fingerprint: str) -> Section:
+    """One table of facts per model, and its training config in full."""
+    tables, blocks = [], []
+    for card in cards:
+        facts = [("kind", card.kind), ("model id (checkpoint content hash)", card.model_id)]
+        if card.description:
+            facts.append(("what it is", card.description))
+        if card.path:
+            trained_here = "yes" if card.training_fingerprint == fingerprint else "no (other or older data)"
+            facts += [
+                ("checkpoint", card.path),
+                ("trained on split", card.split),
+                ("training data fingerprint", card.training_fingerprint[:16]),
+                ("trained on this lake's data as it is now", trained_here),
+                ("feature set version", _version(card.feature_set_version)),
+                ("crop set version", _version(card.crop_set_version)),
+                ("pickeval version", card.pickeval_version),
+            ]
+            facts += [(f"validation {k}", _value(v)) for k, v in sorted(card.validation.items())]
+        title = f"Model card: {names[card.model_id]}"
+        tables.append(Table(title, ("field", "value"), tuple(facts), numeric=False))
+        if card.config:
+            blocks.append((f"{names[card.model_id]} config", card.config.strip()))
+    return Section("Model cards", tables=tuple(tables), blocks=tuple(blocks))
+
+
+def _version(value: int | None) -> str:
+    return "none (the model reads no crops)" if value is None else str(value)

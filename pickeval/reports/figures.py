@@ -19,15 +19,19 @@ if TYPE_CHECKING:
     from collections.abc import Sequence
 
     from matplotlib.axes import Axes
+    from numpy.typing import NDArray
 
+    from pickeval.reports.scores import RunScores
     from pickeval.reports.stored import RunRows
 
 __all__ = [
     "breakdown_figure",
     "calibration_figure",
     "confusion_figure",
-    "curve_figure",
+    "failure_pr_figure",
+    "histogram_figure",
     "leaderboard_figure",
+    "roc_figure",
     "save",
 ]
 
@@ -75,77 +79,226 @@ def _band(
     ax.fill_between(x, lo, hi, color=colour, alpha=0.15, linewidth=0, step=None)
 
 
-def curve_figure(rows: RunRows, models: Sequence[str], *, kind: str) -> Figure:
-    """ROC (``kind`` "roc") or precision-recall ("pr") curves of ``models`` with their bands."""
-    metric, column = ("roc.tpr", "fpr") if kind == "roc" else ("pr.precision", "recall")
-    figure = _figure(4.6, 3.8)
-    ax = figure.add_subplot()
-    for k, mid in enumerate(models):
-        series = rows.series(mid, metric, column)
-        if not series:
-            continue
-        x = [float(r.slice_value) for r in series]
-        colour = COLOURS[k % len(COLOURS)]
-        _band(ax, x, [r.low for r in series], [r.high for r in series], colour)
-        auc = (
-            rows.value(mid, "auc", method="delong") if kind == "roc" else rows.value(mid, "average_precision")
-        )
-        label = f"{rows.names.get(mid, mid)} ({'AUC' if kind == 'roc' else 'AP'} {auc:.3f})" if auc else mid
-        _line(ax, x, [r.value for r in series], color=colour, label=label, linewidth=1.6)
-    if kind == "roc":
+def _panels(count: int, *, width: float = 3.3, height: float = 3.0) -> list[Axes]:
+    columns = min(count, 3)
+    lines = -(-count // columns)
+    figure = _figure(width * columns + 0.3, height * lines)
+    axes = list(figure.subplots(lines, columns, squeeze=False).ravel())
+    for ax in axes[count:]:
+        ax.set_visible(False)
+    return axes[:count]
+
+
+def roc_figure(rows: RunRows, models: Sequence[str]) -> Figure:
+    """ROC curves with their bands: one panel per model, each beside the baseline (grey), so the
+    bands stay readable however many models are compared."""
+    base = rows.baseline_id
+    compared = [m for m in models if m != base] or [base]
+    axes = _panels(len(compared))
+    for ax, mid in zip(axes, compared, strict=True):
+        for k, drawn in enumerate(models):
+            if drawn not in (base, mid):
+                continue
+            series = rows.series(drawn, "roc.tpr", "fpr")
+            if not series:
+                continue
+            x = [float(r.slice_value) for r in series]
+            colour = COLOURS[k % len(COLOURS)]
+            _band(ax, x, [r.low for r in series], [r.high for r in series], colour)
+            auc = rows.value(drawn, "auc", method="delong")
+            label = rows.names.get(drawn, drawn) + (f" (AUC {auc:.3f})" if auc is not None else "")
+            _line(ax, x, [r.value for r in series], color=colour, label=label, linewidth=1.4)
         ax.plot([0, 1], [0, 1], color="#999999", linewidth=0.8, linestyle=":")
         ax.set(
-            xlabel="false-positive rate (failures accepted)", ylabel="true-positive rate (successes accepted)"
+            xlim=(0, 1), ylim=(0, 1.01), xlabel="failures accepted (FPR)", ylabel="successes accepted (TPR)"
         )
-    else:
-        base = next((rows.get(m, "auc", method="delong") for m in models), None)
-        if base is not None and base.n:
-            ax.axhline(base.n_success / base.n, color="#999999", linewidth=0.8, linestyle=":")
-        ax.set(xlabel="recall (successes accepted)", ylabel="precision (accepted that succeed)")
-    ax.set(xlim=(0, 1), ylim=(0, 1.01))
-    ax.grid(alpha=0.3)
-    ax.legend(loc="lower right" if kind == "roc" else "lower left", fontsize=8)
-    title = "ROC curves" if kind == "roc" else "Precision-recall curves"
-    caption = f"{title} on the evaluated picks; shaded: 95% scene-bootstrap band."
-    return save(figure, kind, caption)
+        ax.set_title(f"{rows.names.get(mid, mid)} vs {rows.names.get(base, base)}", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right", fontsize=7)
+    figure = axes[0].get_figure()
+    assert isinstance(figure, MplFigure)
+    return save(
+        figure, "roc", "ROC curves, each model beside the baseline (grey); shaded: 95% scene-bootstrap band."
+    )
 
 
-def calibration_figure(rows: RunRows, models: Sequence[str]) -> Figure | None:
-    """Observed success rate against mean predicted probability, per bin, for probability models."""
-    drawn = [m for m in models if rows.series(m, "calibration.observed", "probability_bin")]
-    if not drawn:
-        return None
+def _failure_precision(
+    tpr: Sequence[float | None], recall: NDArray[np.float64], n_fail: int, n_succ: int
+) -> list[float]:
+    t = np.array([np.nan if v is None else v for v in tpr], np.float64)
+    caught, wrong = n_fail * recall, n_succ * (1.0 - t)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(caught + wrong > 0, caught / (caught + wrong), np.nan).tolist()  # type: ignore[no-any-return]
+
+
+def failure_pr_figure(rows: RunRows, models: Sequence[str]) -> Figure | None:
+    """Precision-recall with the failure as the positive class: of the picks a model rejects, the
+    share that would have failed, against the share of all failures it rejects. Derived from the
+    stored ROC curve: rejecting below a threshold catches N(1 - FPR) failures and P(1 - TPR) successes."""
     figure = _figure(4.6, 3.8)
     ax = figure.add_subplot()
-    ax.plot([0, 1], [0, 1], color="#999999", linewidth=0.8, linestyle=":", label="calibrated")
-    for mid in drawn:
+    drawn = False
+    for k, mid in enumerate(models):
+        series = rows.series(mid, "roc.tpr", "fpr")
+        first = rows.get(mid, "auc", method="delong")
+        if not series or first is None or not first.n_failure:
+            continue
+        n_fail, n_succ = first.n_failure, first.n_success
+        fpr = np.array([float(r.slice_value) for r in series])
+        recall = 1.0 - fpr
+        colour = COLOURS[k % len(COLOURS)]
+
+        # a higher TPR rejects fewer successes: the TPR band's high end is the precision's
+        _band(
+            ax,
+            recall.tolist(),
+            _failure_precision([r.high for r in series], recall, n_fail, n_succ),
+            _failure_precision([r.low for r in series], recall, n_fail, n_succ),
+            colour,
+        )
+        ax.plot(
+            recall,
+            _failure_precision([r.value for r in series], recall, n_fail, n_succ),
+            color=colour,
+            linewidth=1.4,
+            label=rows.names.get(mid, mid),
+        )
+        drawn = True
+    if not drawn:
+        return None
+    base = rows.get(rows.baseline_id, "auc", method="delong")
+    if base is not None and base.n:
+        ax.axhline(base.n_failure / base.n, color="#999999", linewidth=0.8, linestyle=":", label="chance")
+    ax.set(
+        xlim=(0, 1),
+        ylim=(0, 1.01),
+        xlabel="recall: share of failures rejected",
+        ylabel="precision: rejected picks that fail",
+    )
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=7)
+    return save(
+        figure,
+        "pr",
+        "Precision-recall with the failure as the positive class (derived from the stored ROC curves; "
+        "shaded: 95% scene-bootstrap band; dotted: the failure share, what rejecting at random achieves).",
+    )
+
+
+def calibration_figure(
+    rows: RunRows, models: Sequence[str], scores: RunScores | None = None
+) -> Figure | None:
+    """Observed success rate against mean predicted probability in quantile bins (equal numbers of
+    picks a bin, so the rare low probabilities get bins of their own), with each bin's count."""
+    probability = [m for m in models if rows.value(m, "brier") is not None]
+    if scores is None or not probability:
+        return None
+    figure = _figure(4.8, 4.0)
+    ax = figure.add_subplot()
+    lowest = 1.0
+    n_bins = max(2, min(10, scores.labels.size // 40))
+    for mid in probability:
         k = list(models).index(mid)
-        observed = rows.series(mid, "calibration.observed", "probability_bin")
-        predicted = {
-            r.slice_value: r.value for r in rows.series(mid, "calibration.predicted", "probability_bin")
-        }
-        x = np.array([_nan(predicted.get(r.slice_value)) for r in observed], np.float64)
-        y = np.array([np.nan if r.value is None else r.value for r in observed], np.float64)
-        lo = np.array([np.nan if r.low is None else r.low for r in observed], np.float64)
-        hi = np.array([np.nan if r.high is None else r.high for r in observed], np.float64)
-        ece = rows.value(mid, "ece")
-        label = f"{rows.names.get(mid, mid)} (ECE {ece:.3f})" if ece is not None else rows.names.get(mid, mid)
+        p = scores.scores[mid]
+        edges = np.unique(np.quantile(p, np.linspace(0.0, 1.0, n_bins + 1)))
+        index = np.clip(np.searchsorted(edges, p, side="right") - 1, 0, edges.size - 2)
+        xs, ys, lo, hi, counts = [], [], [], [], []
+        for b in range(edges.size - 1):
+            members = index == b
+            n = int(members.sum())
+            if not n:
+                continue
+            rate = float(scores.labels[members].mean())
+            low, high = _wilson(rate, n)
+            xs.append(float(p[members].mean()))
+            ys.append(rate)
+            lo.append(low)
+            hi.append(high)
+            counts.append((n, n - int(scores.labels[members].sum())))
+        colour = COLOURS[k % len(COLOURS)]
         ax.errorbar(
-            x,
-            y,
-            yerr=np.vstack([np.maximum(y - lo, 0), np.maximum(hi - y, 0)]),
+            xs,
+            ys,
+            yerr=np.vstack([np.maximum(np.array(ys) - lo, 0), np.maximum(np.array(hi) - ys, 0)]),
             marker="o",
             markersize=3,
             capsize=2,
             linewidth=1.2,
-            color=COLOURS[k % len(COLOURS)],
-            label=label,
+            color=colour,
+            label=f"{rows.names.get(mid, mid)} ({len(xs)} bins)",
         )
-    ax.set(xlim=(0, 1), ylim=(0, 1.01), xlabel="mean predicted probability", ylabel="observed success rate")
+        for x, y, (n, failures) in zip(xs, ys, counts, strict=True):
+            ax.annotate(
+                f"{n} ({failures} f)",
+                (x, y),
+                textcoords="offset points",
+                xytext=(4, -9),
+                fontsize=6,
+                color=colour,
+            )
+        lowest = min(lowest, *xs, *lo)
+    start = max(0.0, np.floor(lowest * 10) / 10 - 0.05)
+    ax.plot([start, 1], [start, 1], color="#999999", linewidth=0.8, linestyle=":", label="calibrated")
+    ax.set(
+        xlim=(start, 1.0),
+        ylim=(start, 1.01),
+        xlabel="mean predicted success probability",
+        ylabel="observed success rate",
+    )
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper left", fontsize=8)
+    ax.legend(loc="upper left", fontsize=7)
     return save(
-        figure, "calibration", "Reliability: observed success rate per probability bin (bars: 95% band)."
+        figure,
+        "calibration",
+        "Reliability in quantile bins (equal picks a bin); labels: picks (failures) a bin; "
+        "bars: 95% Wilson interval.",
+    )
+
+
+def _wilson(rate: float, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    centre = (rate + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(rate * (1 - rate) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return float(centre - half), float(centre + half)
+
+
+def histogram_figure(rows: RunRows, models: Sequence[str], scores: RunScores | None) -> Figure | None:
+    """Each model's scores of successful and of failed picks (densities on shared bins)."""
+    if scores is None:
+        return None
+    axes = _panels(len(models), width=3.0, height=2.5)
+    failed = ~scores.labels
+    for k, (ax, mid) in enumerate(zip(axes, models, strict=True)):
+        s = scores.scores[mid]
+        low, high = np.quantile(s, [0.005, 0.995])
+        bins: list[float] = np.linspace(low, high if high > low else low + 1.0, 31).tolist()
+        clipped = np.clip(s, bins[0], bins[-1])
+        ax.hist(
+            clipped[~failed],
+            bins=bins,
+            density=True,
+            color=COLOURS[k % len(COLOURS)],
+            alpha=0.45,
+            label=f"success ({int((~failed).sum())})",
+        )
+        ax.hist(
+            clipped[failed],
+            bins=bins,
+            density=True,
+            histtype="step",
+            color="#d62728",
+            linewidth=1.4,
+            label=f"failure ({int(failed.sum())})",
+        )
+        ax.set_title(rows.names.get(mid, mid), fontsize=9)
+        ax.set_xlabel("score", fontsize=8)
+        ax.set_yticks([])
+        ax.legend(fontsize=7, loc="upper left")
+    figure = axes[0].get_figure()
+    assert isinstance(figure, MplFigure)
+    return save(
+        figure,
+        "histograms",
+        "Scores of successful and failed picks per model (densities; 0.5% tails clipped).",
     )
 
 

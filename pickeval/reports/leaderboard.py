@@ -4,20 +4,26 @@ intervals, newest first, the best marked, the failed ones with their error; read
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 import pyarrow.compute as pc
 
 from pickeval.lake.results import read_result
+from pickeval.metrics.multiple import holm_adjust
 from pickeval.reports.content import Report, Section, Table
 from pickeval.reports.figures import leaderboard_figure
 from pickeval.reports.numbers import interval, num, p_value, signed
 from pickeval.reports.stored import RunRows
+from pickeval.reports.verdict import VERDICT_LEVEL
 
 if TYPE_CHECKING:
-    from pickeval.lake import Lake
+    from collections.abc import Sequence
 
-__all__ = ["leaderboard_report", "newest_records"]
+    from pickeval.lake import Lake
+    from pickeval.reports.stored import Stored
+
+__all__ = ["best_checkpoint", "leaderboard_report", "newest_records"]
 
 
 def newest_records(lake: Lake) -> list[dict[str, Any]]:
@@ -41,6 +47,40 @@ def _runs(lake: Lake, run_ids: set[str]) -> dict[str, RunRows]:
     return found
 
 
+_RULE = f"DeLong's paired test, Holm-corrected over the checkpoints evaluated, level {VERDICT_LEVEL:g}"
+
+
+def best_checkpoint(
+    entries: Sequence[tuple[dict[str, Any], RunRows | None, Stored | None]],
+) -> tuple[int | None, str]:
+    """The entry marked best, and the sentence that says why (or why none is): a checkpoint is best
+    only when it is significantly better than the baseline, and then the one of highest AUC."""
+    tested = []
+    for k, (r, run, auc) in enumerate(entries):
+        if run is None or auc is None or auc.value is None:
+            continue
+        p = run.value(r["model_id"], "delong_p", method="delong_paired")
+        diff = run.value(r["model_id"], "auc_difference", method="delong_paired")
+        if p is not None and diff is not None and math.isfinite(p):
+            tested.append((k, p, diff, auc.value))
+    if not tested:
+        return None, ""
+    adjusted = holm_adjust([t[1] for t in tested])
+    better = [
+        (t[3], t[0])
+        for t, q in zip(tested, adjusted.tolist(), strict=True)
+        if q <= VERDICT_LEVEL and t[2] > 0
+    ]
+    worse = sum(1 for t, q in zip(tested, adjusted.tolist(), strict=True) if q <= VERDICT_LEVEL and t[2] < 0)
+    n = len(tested)
+    if better:
+        return max(better)[1], f"better than the baseline by {_RULE}, {len(better)} of {n} are"
+    line = f"no checkpoint is distinguishable from the baseline as better ({_RULE}, {n} compared)"
+    if worse:
+        line += f"; {worse} significantly worse"
+    return None, line
+
+
 def leaderboard_report(lake: Lake) -> Report:
     records = newest_records(lake)
     runs = _runs(lake, {r["run_id"] for r in records if r["status"] == "evaluated" and r["run_id"]})
@@ -49,8 +89,7 @@ def leaderboard_report(lake: Lake) -> Report:
         run = runs.get(r["run_id"] or "")
         auc = run.get(r["model_id"], "auc", method="scene_bootstrap") if run else None
         entries.append((r, run, auc))
-    scored = [(e[2].value, k) for k, e in enumerate(entries) if e[2] is not None and e[2].value is not None]
-    best = max(scored)[1] if scored else None
+    best, verdict_line = best_checkpoint(entries)
     table_rows, flags, points = [], [], []
     baseline_names = set()
     for k, (r, run, auc) in enumerate(entries):
@@ -112,8 +151,8 @@ def leaderboard_report(lake: Lake) -> Report:
         tuple(table_rows),
         flags=tuple(flags),
         note="Each checkpoint is evaluated once on the test picks of the split, beside the baseline on the "
-        "same picks; ★ marks the highest AUC. Failed checkpoints keep their error until a changed file "
-        "gives them a new id.",
+        f"same picks; ★ marks the highest AUC among the checkpoints better than the baseline ({_RULE}). "
+        "Failed checkpoints keep their error until a changed file gives them a new id.",
     )
     figure = leaderboard_figure(list(reversed(points)))
     evaluated = sum(1 for r in records if r["status"] == "evaluated")
@@ -124,6 +163,11 @@ def leaderboard_report(lake: Lake) -> Report:
     headline: tuple[str, ...] = ()
     if best is not None:
         top = table_rows[best]
-        headline = (f"best: {top[1].replace(' ★ best', '')}, AUC {top[4]} (95% {top[5]}), ΔAUC {top[7]}",)
+        headline = (
+            f"best: {top[1].replace(' ★ best', '')}, AUC {top[4]} (95% {top[5]}), ΔAUC {top[7]} "
+            f"(p {top[9]}; {verdict_line})",
+        )
+    elif verdict_line:
+        headline = (verdict_line,)
     section = Section("Leaderboard", tables=(table,), figures=(figure,) if figure else ())
     return Report("Checkpoint leaderboard", subtitle, (section,), headline=headline)

@@ -13,6 +13,7 @@ from pickeval.reports.numbers import count, interval, num, p_value, percent, sig
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
+    from pickeval.reports.scores import RunScores
     from pickeval.reports.stored import RunRows, Stored
 
 __all__ = [
@@ -75,18 +76,28 @@ def model_section(rows: RunRows, models: Sequence[str]) -> Section:
             "p (DeLong)",
         ),
         tuple(table_rows),
-        note="PR AUC is average precision with success as the positive class; Brier and ECE "
-        "(10 uniform bins) only for models that output probabilities.",
+        note="PR AUC is average precision with success as the positive class (the figure below takes the "
+        "failure as positive); Brier and ECE (10 uniform bins) only for models that output probabilities.",
     )
     return Section("Models", paragraphs=(f"Evaluated on {picks}.",) if picks else (), tables=(table,))
 
 
-def curves_section(rows: RunRows, models: Sequence[str]) -> Section:
-    drawn = [figures.curve_figure(rows, models, kind="roc"), figures.curve_figure(rows, models, kind="pr")]
-    calibration = figures.calibration_figure(rows, models)
-    if calibration is not None:
-        drawn.append(calibration)
-    return Section("Curves", figures=tuple(drawn))
+def curves_section(rows: RunRows, models: Sequence[str], scores: RunScores | None = None) -> Section:
+    """ROC, precision-recall for failures, score histograms and calibration (the last two from the
+    stored scores of the run's picks, left out when they cannot be read)."""
+    drawn = [
+        figures.roc_figure(rows, models),
+        figures.failure_pr_figure(rows, models),
+        figures.histogram_figure(rows, models, scores),
+        figures.calibration_figure(rows, models, scores),
+    ]
+    paragraphs: tuple[str, ...] = ()
+    if scores is None:
+        paragraphs = (
+            "Score histograms and calibration need the stored scores of the run's picks, which "
+            "the predictions table no longer gives; they are left out.",
+        )
+    return Section("Curves", paragraphs=paragraphs, figures=tuple(f for f in drawn if f is not None))
 
 
 def confusion_section(rows: RunRows, models: Sequence[str]) -> Section:
@@ -135,13 +146,13 @@ def failure_codes(rows: RunRows) -> list[str]:
     return [c for c in order if c in found] + sorted(found - set(order))
 
 
-def _grid_value(rows: RunRows, acceptance: float) -> str:
+def grid_value(rows: RunRows, acceptance: float) -> str:
     values = rows.slice_values("acceptance")
     return min(values, key=lambda v: abs(float(v) - acceptance)) if values else ""
 
 
 @dataclass(frozen=True)
-class _CodeAt:
+class CodeAt:
     """One failure code at one acceptance rate: counts, rates and the change against the baseline."""
 
     model_n: int
@@ -165,7 +176,7 @@ class _CodeAt:
         )
 
 
-def _code_at(rows: RunRows, mid: str, code: str, at: str) -> _CodeAt:
+def code_at(rows: RunRows, mid: str, code: str, at: str) -> CodeAt:
     where = {"slice_column": "acceptance", "slice_value": at}
     base = rows.baseline_id
     first = rows.get(mid, "auc", method="delong")
@@ -175,7 +186,7 @@ def _code_at(rows: RunRows, mid: str, code: str, at: str) -> _CodeAt:
     accepted_base = (rows.value(base, "realised_acceptance", **where) or 0.0) * n_picks
     model_rate = rows.get(mid, f"failure_rate.{code}", **where)
     base_rate = rows.get(base, f"failure_rate.{code}", **where)
-    return _CodeAt(
+    return CodeAt(
         round((model_rate.value or 0.0) * accepted_model) if model_rate else 0,
         round((base_rate.value or 0.0) * accepted_base) if base_rate else 0,
         model_rate,
@@ -188,7 +199,7 @@ def _operating_table(rows: RunRows, mid: str, codes: Sequence[str], at: str, acc
     base = rows.baseline_id
     table_rows = []
     for code in codes:
-        c = _code_at(rows, mid, code, at)
+        c = code_at(rows, mid, code, at)
         m, b = c.model_rate, c.base_rate
         table_rows.append(
             (
@@ -213,7 +224,7 @@ def _operating_table(rows: RunRows, mid: str, codes: Sequence[str], at: str, acc
 def _change_grid(rows: RunRows, mid: str, codes: Sequence[str]) -> Table:
     table_rows = []
     for value in rows.slice_values("acceptance"):
-        cells = [_code_at(rows, mid, code, value).change_text() for code in codes]
+        cells = [code_at(rows, mid, code, value).change_text() for code in codes]
         table_rows.append((percent(float(value), 0), *cells))
     return Table(
         f"Relative change in failures against {rows.names[rows.baseline_id]} across acceptance rates: "
@@ -231,7 +242,7 @@ def breakdown_section(rows: RunRows, models: Sequence[str]) -> Section | None:
     if not compared or not codes:
         return None
     acceptance = operating_acceptance(rows)
-    at = _grid_value(rows, acceptance)
+    at = grid_value(rows, acceptance)
     base = rows.baseline_id
     tables = [_operating_table(rows, mid, codes, at, acceptance) for mid in compared]
     grid_rows = []

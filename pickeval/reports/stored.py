@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -110,8 +111,17 @@ class RunRows:
         return sorted({column for (_, _, column, _) in self._rows if column})
 
 
+_FIRST_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+
+
 def _order(value: str) -> tuple[int, float, str]:
+    """Numbers, and bins named by numbers (``[0.05, 0.2)``, ``>= 0.5``, ``12.5-40``), in numeric
+    order by their first number; other labels after them, alphabetically."""
     try:
         return (0, float(value), value)
     except ValueError:
-        return (1, 0.0, value)
+        pass
+    found = _FIRST_NUMBER.search(value)
+    if found is not None and not value[: found.start()].strip("[(>=<≥ "):
+        return (0, float(found.group()), value)
+    return (1, 0.0, value)

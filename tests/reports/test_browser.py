@@ -32,7 +32,7 @@ def test_chromium_shows_every_figure_and_logs_no_error(
     write_report(report, page)
     check = open_page(page)
     assert check.title == report.title
-    assert len(check.images) == len(report.figures) == 5
+    assert len(check.images) == len(report.figures) == 6
     assert check.images_loaded, check.images
     assert check.errors == []
     assert check.screenshot.startswith(b"\x89PNG") and len(check.screenshot) > 50_000

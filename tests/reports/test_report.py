@@ -30,7 +30,16 @@ if TYPE_CHECKING:
     from pickeval.reports import Report, Table
 
 runner = CliRunner()
-SECTIONS = ["Data", "Models", "Curves", "Operating point", "Failure breakdown", "Slices", "Model cards"]
+SECTIONS = [
+    "Verdict",
+    "Data",
+    "Models",
+    "Curves",
+    "Operating point",
+    "Failure breakdown",
+    "Slices",
+    "Model cards",
+]
 
 
 def _table(report: Report, title: str) -> Table:
@@ -64,12 +73,20 @@ def test_a_report_of_one_model_holds_every_section_with_the_stored_numbers(
         assert models.rows[k][2] == f"{boot.low:.3f}–{boot.high:.3f}"
     assert _column(models, "p (DeLong)")[1] == f"{run.metric(shallow, 'delong_p').value:.2g}"
     assert _column(models, "Brier")[0] == "n/a"  # the picker's score is no probability
-    assert {f.name for f in report.figures} == {"roc", "pr", "calibration", "confusion", "breakdown"}
+    assert {f.name for f in report.figures} == {
+        "roc",
+        "pr",
+        "histograms",
+        "calibration",
+        "confusion",
+        "breakdown",
+    }
     lake_table = _table(report, "Lake")
     assert _facts(lake_table)["picks"] == "300" and _facts(lake_table)["cells"] == "2"
     splits = _table(report, "Split sizes")
     assert sum(int(n) for n in _column(splits, "picks")) == 300
     assert report.headline[0].startswith(f"{run.n} test picks")
+    assert report.headline[1].startswith("shallow is ")  # the verdict, in words, comes next
     card = _table(report, "Model card: shallow")
     assert _facts(card)["model id (checkpoint content hash)"] == shallow
     assert _facts(card)["trained on this lake's data as it is now"] == "yes"
@@ -202,7 +219,7 @@ def test_the_html_page_is_self_contained(
     page = render_html(build_report(lake, [shallow_checkpoint]))
     assert "<script" not in page and "http://" not in page.replace("http://www.w3.org", "")
     sources = re.findall(r'<img src="([^"]+)"', page)
-    assert len(sources) == 5 and all(s.startswith("data:image/svg+xml;base64,") for s in sources)
+    assert len(sources) == 6 and all(s.startswith("data:image/svg+xml;base64,") for s in sources)
     assert "@media print" in page
 
 
@@ -218,12 +235,15 @@ def test_the_report_command_writes_the_page_and_prints_the_headline(
     assert result.exit_code == 0, result.output
     assert f"report: {out}" in result.output and "ΔAUC" in result.output
     assert out.read_text().startswith("<!DOCTYPE html>")
-    assert len(list((tmp_path / "png").glob("*.png"))) == 5
+    assert len(list((tmp_path / "png").glob("*.png"))) == 6
     markdown = runner.invoke(app, [*args, "--out", str(tmp_path / "r.md"), "--format", "md"])
     assert markdown.exit_code == 0, markdown.output
     assert (tmp_path / "r.md").read_text().startswith("# Model comparison")
-    wrong = runner.invoke(app, [*args, "--out", str(tmp_path / "r.pdf"), "--format", "pdf"])
-    assert wrong.exit_code == 2 and "--format 'pdf'" in wrong.output
+    wrong = runner.invoke(app, [*args, "--out", str(tmp_path / "r.pdf"), "--format", "md"])
+    assert wrong.exit_code == 2 and "cannot hold --format md" in wrong.output
+    assert not (tmp_path / "r.pdf").exists()
+    unknown = runner.invoke(app, [*args, "--out", str(tmp_path / "r.txt"), "--format", "docx"])
+    assert unknown.exit_code == 2 and "--format 'docx'" in unknown.output
 
 
 def _rows(records: list[dict[str, object]]) -> RunRows:
@@ -247,13 +267,13 @@ def _rows(records: list[dict[str, object]]) -> RunRows:
 
 def test_slices_worse_than_the_baseline_come_first_and_small_ones_last() -> None:
     records: list[dict[str, object]] = []
-    for value, diff in (("a", 0.1), ("b", -0.2), ("d", -0.05)):
+    for value, diff, p in (("a", 0.1, 0.03), ("b", -0.2, 0.001), ("d", -0.05, 0.4)):
         where = {"slice_column": "cell_id", "slice_value": value}
         records += [
             {**where, "model_id": "picker", "model_name": "picker", "metric": "auc", "value": 0.7},
             {**where, "model_id": "m", "model_name": "m", "metric": "auc", "value": 0.7 + diff},
             {**where, "model_id": "m", "model_name": "m", "metric": "auc_difference", "value": diff},
-            {**where, "model_id": "m", "model_name": "m", "metric": "delong_p", "value": 0.03},
+            {**where, "model_id": "m", "model_name": "m", "metric": "delong_p", "value": p},
         ]
     small = {
         "slice_column": "cell_id",
@@ -269,7 +289,11 @@ def test_slices_worse_than_the_baseline_come_first_and_small_ones_last() -> None
     section = slice_section(_rows(records), ["picker", "m"])
     assert section is not None
     (table,) = section.tables
-    assert [row[0] for row in table.rows] == ["b", "d", "a", "c"]
-    assert table.flags == ("worse", "worse", "", "small")
-    assert table.rows[0][-1] == "m worse than baseline (p 0.03)" and table.rows[0][-2] == "-0.200"
-    assert table.rows[3][4] == "small" and table.rows[3][2:4] == ("20", "2")
+    # only b's drop is significant (Holm over the three slices: 0.003, 0.06, 0.4): d is lower, unflagged
+    assert [row[0] for row in table.rows] == ["b", "a", "d", "too few (1)"]
+    assert table.flags == ("worse", "", "", "small")
+    assert (
+        table.rows[0][-1] == "m worse than baseline (Holm-adjusted p 0.003)" and table.rows[0][-2] == "-0.200"
+    )
+    assert table.rows[2][-2] == "-0.050" and table.rows[2][-1] == ""
+    assert table.rows[3][-1] == "c (20/2)"  # the small slices folded into one line

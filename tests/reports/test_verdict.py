@@ -1,0 +1,169 @@
+"""The verdict on a run with real branches (tests/reports/_synthetic.py): better, worse and not
+distinguishable in words with Holm's correction, relative changes with intervals, the power
+sentence computed from the stored variances, slices flagged worse only when significant."""
+
+from __future__ import annotations
+
+import re
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pytest
+
+from pickeval.metrics.delong import delong_covariance, delong_test
+from pickeval.metrics.multiple import holm_adjust
+from pickeval.metrics.power import PairVariance, detectable_difference
+from pickeval.reports import RunRows, report_from_rows
+from pickeval.reports.html import render_html
+from pickeval.reports.slices import slice_section
+from pickeval.reports.verdict import verdict_lines, verdicts
+
+from ._synthetic import BASELINE, BETTER, SAME, WORSE, synthetic_run, synthetic_table
+
+if TYPE_CHECKING:
+    from pickeval.reports import Report, Table
+    from pickeval.reports.cards import ModelCard
+    from pickeval.reports.scores import RunScores
+
+MODELS = [BASELINE, BETTER, WORSE, SAME]
+
+
+@pytest.fixture(scope="module")
+def run() -> tuple[RunRows, list[ModelCard], RunScores]:
+    return synthetic_run()
+
+
+@pytest.fixture(scope="module")
+def report(run: tuple[RunRows, list[ModelCard], RunScores]) -> Report:
+    rows, cards, scores = run
+    return report_from_rows(rows, cards, scores=scores)
+
+
+def _table(report: Report, title: str) -> Table:
+    return next(t for s in report.sections for t in s.tables if t.title.startswith(title))
+
+
+def test_each_model_gets_its_word_with_holm_over_the_models_compared(
+    run: tuple[RunRows, list[ModelCard], RunScores],
+) -> None:
+    rows, _, scores = run
+    found = {v.model_id: v for v in verdicts(rows, MODELS)}
+    assert {m: v.word for m, v in found.items()} == {
+        BETTER: "better",
+        WORSE: "worse",
+        SAME: "not distinguishable",
+    }
+    # the p-values are DeLong's on the stored picks; Holm's adjustment over the three
+    raw = [delong_test(scores.labels, scores.scores[m], scores.scores[BASELINE]).p_value for m in found]
+    assert [v.p for v in found.values()] == pytest.approx(raw, rel=1e-12)
+    assert [v.p_holm for v in found.values()] == pytest.approx(holm_adjust(raw).tolist(), rel=1e-12)
+    assert all(v.n_compared == 3 for v in found.values())
+
+
+def test_the_detectable_difference_is_pprocs_formula_on_the_stored_variances(
+    run: tuple[RunRows, list[ModelCard], RunScores],
+) -> None:
+    rows, _, scores = run
+    same = next(v for v in verdicts(rows, MODELS) if v.model_id == SAME)
+    cov = delong_covariance(
+        scores.labels, np.stack((scores.scores[BASELINE], scores.scores[SAME]))
+    ).covariance
+    expected = detectable_difference(
+        PairVariance(cov[0, 0], cov[1, 1], cov[0, 1], n_cases=100), sig_level=0.05 / 3, power=0.8
+    )
+    assert same.detectable == pytest.approx(expected, rel=1e-9)
+    assert same.power is not None and same.power < 0.8  # the twin's tiny difference: low power
+
+
+def test_the_first_screen_says_it_in_words(
+    report: Report, run: tuple[RunRows, list[ModelCard], RunScores]
+) -> None:
+    failures = int((~run[2].labels).sum())
+    assert report.sections[0].title == "Verdict"
+    text = "\n".join(report.sections[0].paragraphs)
+    assert re.search(r"shallow is better than picker: ΔAUC \+0\.\d{3} \(95% scene bootstrap \+", text)
+    assert "negated picker is worse than picker: ΔAUC -0." in text
+    assert "picker twin is not distinguishable from picker" in text
+    assert "DeLong's paired test, Holm-corrected over 3 models, level 0.05" in text
+    power = re.findall(
+        r"With (\d+) test failures \((\d+) successes\), only an AUC difference above (0\.\d{3})", text
+    )
+    assert len(power) == 3 and all(p[:2] == (str(failures), str(1200 - failures)) for p in power)
+    # at the operating point, the expensive codes with their relative change and interval
+    worse_line = next(
+        line for line in text.splitlines() if line.startswith("At 80% acceptance negated picker")
+    )
+    assert re.search(r"multipick \+\d+% \(95% \+\d+%–\+\d+%\)", worse_line), worse_line
+    assert "failures against" in worse_line
+    table = _table(report, "Against picker")
+    assert [r[1] for r in table.rows] == ["better", "worse", "not distinguishable"]
+    assert table.flags == ("best", "worse", "")
+    assert report.headline[1 : 1 + len(text.splitlines())] == tuple(text.splitlines())
+
+
+def test_no_model_better_says_none_is_distinguishable(
+    run: tuple[RunRows, list[ModelCard], RunScores],
+) -> None:
+    rows, _, _ = run
+    lines = verdict_lines(rows, [BASELINE, SAME])
+    assert lines[0] == "No model is distinguishable from the baseline picker."
+    # one model compared: no correction, and the power at the plain level
+    assert "Holm" not in lines[1] and "level 0.05" in lines[3]
+
+
+def test_slices_are_flagged_worse_only_when_significant_and_small_ones_fold(
+    run: tuple[RunRows, list[ModelCard], RunScores],
+) -> None:
+    rows, _, _ = run
+    section = slice_section(rows, MODELS)
+    assert section is not None
+    (table,) = section.tables
+    # the negated picker is worse everywhere; in the hard slice shallow's score says nothing
+    assert [r[0] for r in table.rows] == ["hard", "easy", "too few (2)"]
+    assert table.flags == ("worse", "worse", "small")
+    assert table.rows[0][-1].startswith("negated picker worse than baseline (Holm-adjusted p")
+    assert table.rows[-1][-1].startswith("tiny-a (") and "tiny-b (" in table.rows[-1][-1]
+    shallow = table.columns.index("ΔAUC shallow")
+    assert float(table.rows[0][shallow]) < -0.1
+    # shallow is below the baseline only in the hard slice, and flagged there; the twin never
+    assert float(table.rows[1][shallow]) > 0
+    assert all("twin" not in row[-1] for row in table.rows)
+    assert slice_section(rows, [BASELINE, SAME]) is not None
+    (twin_only,) = slice_section(rows, [BASELINE, SAME]).tables  # type: ignore[union-attr]
+    assert set(twin_only.flags) <= {"", "small"}
+    (shallow_only,) = slice_section(rows, [BASELINE, BETTER]).tables  # type: ignore[union-attr]
+    assert shallow_only.flags == ("worse", "", "small") and shallow_only.rows[0][0] == "hard"
+
+
+def test_the_relative_changes_really_run(report: Report) -> None:
+    changes = _table(report, "Relative change in failures against picker across acceptance rates: negated")
+    cells = [c for row in changes.rows for c in row[1:]]
+    with_interval = [c for c in cells if re.fullmatch(r"[-+]\d+% \(.+\)", c)]
+    assert len(with_interval) > 20
+    # the negated picker accepts the baseline's rejects: more failures of every code at 50% acceptance
+    half = next(row for row in changes.rows if row[0] == "50%")
+    codes = dict(zip(changes.columns[1:], half[1:], strict=True))
+    assert all(codes[c].startswith("+") for c in ("multipick", "mispick", "amnesty", "drop_in_tote"))
+    assert codes["damage"] == "too few (0)"  # no such failure in the run
+
+
+def test_figures_made_for_rare_failures(report: Report) -> None:
+    names = [f.name for f in report.figures]
+    assert names[:4] == ["roc", "pr", "histograms", "calibration"]
+    pr = next(f for f in report.figures if f.name == "pr")
+    assert "failure as the positive class" in pr.caption
+    calibration = next(f for f in report.figures if f.name == "calibration").svg.decode()
+    assert "quantile" in next(f for f in report.figures if f.name == "calibration").caption
+    assert re.search(r"\d+ \(\d+ f\)", calibration)  # each bin's count written beside it
+    page = render_html(report)
+    assert page.count('<tr class="worse">') >= 2  # the verdict row and the hard slice
+
+
+def test_power_is_not_invented_for_runs_without_variances() -> None:
+    table = synthetic_table(n_replicates=20)
+    older = RunRows(table.filter(pc.invert(pc.is_in(table["metric"], pa.array(["auc_variance"])))))
+    (verdict,) = [v for v in verdicts(older, MODELS) if v.model_id == BETTER]
+    assert verdict.detectable is None and verdict.power is None and verdict.word == "better"
+    assert "stores no DeLong variances" in verdict_lines(older, MODELS)[2]
