@@ -87,6 +87,21 @@ def test_no_bare_builtin_error_outside_the_allow_list() -> None:
     assert not stale, f"allow-list entries without their raise any more: {stale}"
 
 
+def test_no_command_maps_errors_to_exit_codes_by_hand() -> None:
+    """The one decorator of ``cli/_app.py`` turns families into exit codes; a command that catches an
+    error only to print it and raise ``typer.Exit`` would give it a second, diverging mapping."""
+    by_hand = []
+    for path in sorted((PACKAGE / "cli").glob("*.py")):
+        if path.name == "_app.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ExceptHandler):
+                for inner in ast.walk(node):
+                    if isinstance(inner, ast.Raise) and "Exit" in ast.unparse(inner.exc or inner):
+                        by_hand.append(f"{path.name}:{inner.lineno}")
+    assert not by_hand, f"raise a PickevalError family error instead of typer.Exit in: {by_hand}"
+
+
 def test_every_error_class_of_the_package_is_in_a_family() -> None:
     bases: dict[str, list[str]] = {}
     for path in PACKAGE.rglob("*.py"):
@@ -173,6 +188,22 @@ def test_hand_checked_options_are_one_line(tmp_path: Path) -> None:
     line = _one_line(["export", str(tmp_path), "--topics", "/a", "--out", str(tmp_path), "--start", "x"], 2)
     assert line.startswith("error: --start 'x' is not ISO 8601")
     assert _one_line(["features"], EXIT_USAGE).startswith("error: --lake is required")
+
+
+def test_an_unwritable_export_folder_is_one_line(tmp_path: Path) -> None:
+    logs = tmp_path / "logs"
+    args = ["simulate", "--config", "item-cell.toml", "--scenes", "1", "--out", str(logs)]
+    assert runner.invoke(app, args).exit_code == 0
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    out = blocker / "export"
+    line = _one_line(["export", str(logs), "--topics", "/picking/attempt", "--out", str(out)], EXIT_FAILED)
+    assert line.startswith(f"error: {out}: cannot create the output folder (") and "--out" in line
+
+
+def test_a_role_without_its_split_is_refused(tmp_path: Path) -> None:
+    line = _one_line(["predict", "--lake", str(tmp_path), "--model", "picker", "--role", "test"], EXIT_USAGE)
+    assert line.startswith("error: --role test: a role belongs to a split; give --split too")
 
 
 def test_model_not_found_and_output_not_empty_are_usage_errors(sim_lake: Path, tmp_path: Path) -> None:

@@ -212,7 +212,11 @@ def export_log(
     end_ns: int | None = None,
 ) -> LogExport:
     """Write one Parquet table per topic of ``path`` into ``out_dir``; raises ``LogReadError``."""
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        msg = f"{out_dir}: cannot create the output folder ({err.strerror or err}); pass a writable --out"
+        raise ExportError(msg) from err
     with open_log(path) as source:
         result = LogExport(source.path, source.format)
         wanted = [t for t in dict.fromkeys(topics) if t in source.topics]

@@ -16,7 +16,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from pickeval.errors import ModelError
+from pickeval.errors import ConfigError, ModelError
 from pickeval.lake import Lake
 from pickeval.lake.results import read_result, write_partitioned
 from pickeval.models.builtin import BUILTIN_MODELS
@@ -115,6 +115,9 @@ def predict(
     role: str | None = None,
 ) -> PredictionReport:
     """Score every pick of ``lake`` (or of ``split``, one ``role`` of it) not yet scored by ``model``."""
+    if role is not None and split is None:
+        msg = f"--role {role}: a role belongs to a split; give --split too (`pickeval split` made them)"
+        raise ConfigError(msg)
     store = lake if isinstance(lake, Lake) else Lake(lake)
     loaded = load_model(model)
     info = loaded.info

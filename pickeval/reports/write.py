@@ -29,14 +29,14 @@ class ReportWriteError(ReportError):
     """A report file cannot be written."""
 
 
-def _atomic(path: Path, data: bytes) -> None:
+def _atomic(path: Path, data: bytes, *, option: str = "--out") -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp.write_bytes(data)
         tmp.replace(path)
     except OSError as err:
-        msg = f"{path}: cannot be written ({err.strerror or err}); pass a writable --out"
+        msg = f"{path}: cannot be written ({err.strerror or err}); pass a writable {option}"
         raise ReportWriteError(msg) from err
 
 
@@ -102,7 +102,7 @@ def write_report(
     written = []
     if figures is not None:
         for figure in report.figures:
-            _atomic(figures / f"{figure.name}.png", figure.png())
+            _atomic(figures / f"{figure.name}.png", figure.png(), option="--figures")
             written.append(figures / f"{figure.name}.png")
     if fmt == "html":
         data = render_html(report).encode()
