@@ -78,8 +78,8 @@ def test_the_tour_runs_in_an_empty_folder_and_leaves_what_it_says(tour: tuple[Pa
     assert (folder / "models" / "leaderboard.html").is_file()
     reeval = next(r for r in ran if r.command.startswith("pickeval reeval "))
     passed = json.loads(reeval.stdout)
-    shallow = [c for c in passed["checkpoints"] if c["path"].endswith("shallow")]
-    assert [c["status"] for c in shallow] == ["evaluated"], passed
+    deep = {"models/deep": "evaluated", "models/deep.pretrain": "skipped"} if TORCH else {}
+    assert {c["path"]: c["status"] for c in passed["checkpoints"]} == {"models/shallow": "evaluated", **deep}
 
 
 def test_the_readme_tours_every_command() -> None:
