@@ -201,6 +201,19 @@ def test_an_unwritable_export_folder_is_one_line(tmp_path: Path) -> None:
     assert line.startswith(f"error: {out}: cannot create the output folder (") and "--out" in line
 
 
+def test_unwritable_output_folders_are_refused_before_the_work(sim_lake: Path, tmp_path: Path) -> None:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    args = ["simulate", "--config", "item-cell.toml", "--scenes", "1", "--out", str(blocker / "logs")]
+    result = runner.invoke(app, args)
+    assert result.exit_code == EXIT_FAILED and "Traceback" not in result.output
+    assert result.stderr.strip().splitlines()[-1].startswith(f"error: {blocker / 'logs'}/item-cell")
+    out = blocker / "model"
+    args = ["train", "shallow", "--lake", str(sim_lake), "--split", "default", "--out", str(out)]
+    line = _one_line(args, EXIT_FAILED)
+    assert line.startswith(f"error: {out}: cannot be created in {blocker} (") and "writable --out" in line
+
+
 def test_a_role_without_its_split_is_refused(tmp_path: Path) -> None:
     line = _one_line(["predict", "--lake", str(tmp_path), "--model", "picker", "--role", "test"], EXIT_USAGE)
     assert line.startswith("error: --role test: a role belongs to a split; give --split too")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,7 @@ __all__ = [
     "CheckpointMeta",
     "ModelNotFoundError",
     "OutputExistsError",
+    "check_new_checkpoint_folder",
     "read_checkpoint",
     "write_checkpoint",
 ]
@@ -37,6 +39,25 @@ class ModelNotFoundError(ModelError, ConfigError):
 class OutputExistsError(ModelError, ConfigError):
     """The folder given for a new checkpoint (``--out``) is not empty: pickeval never writes over
     earlier results (exit 2)."""
+
+
+def check_new_checkpoint_folder(out: Path | str) -> Path:
+    """``out`` as the folder of a new checkpoint, checked before any training starts: refused when it
+    is not empty (`OutputExistsError`) or cannot be made (`ModelError`), so no work is lost to it.
+    Nothing is created here: a run that fails leaves no folder behind."""
+    folder = Path(out)
+    if folder.exists() and (not folder.is_dir() or any(folder.iterdir())):
+        msg = f"{folder}: not empty; pass a new folder for the checkpoint (--out)"
+        raise OutputExistsError(msg)
+    parent = folder
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    try:  # a real probe: permission bits say nothing for root or on read-only and virtual file systems
+        tempfile.TemporaryDirectory(dir=parent, prefix=".pickeval-probe-").cleanup()
+    except OSError as err:
+        msg = f"{folder}: cannot be created in {parent} ({err.strerror or err}); pass a writable --out"
+        raise ModelError(msg) from err
+    return folder
 
 
 METADATA_FILE = "pickeval-model.json"

@@ -25,7 +25,13 @@ from pickeval.errors import ConfigError, ModelError
 from pickeval.features.registry import FEATURE_NAMES, FEATURE_SET_VERSION, FEATURES_SCHEMA
 from pickeval.lake import Lake
 from pickeval.metrics import brier_score_loss, log_loss, roc_auc_score
-from pickeval.models.checkpoint import CheckpointMeta, OutputExistsError, read_checkpoint, write_checkpoint
+from pickeval.models.checkpoint import (
+    CheckpointMeta,
+    OutputExistsError,
+    check_new_checkpoint_folder,
+    read_checkpoint,
+    write_checkpoint,
+)
 from pickeval.models.contract import FeatureMatrix, ModelInfo, check_inputs, feature_matrix, labels_of
 from pickeval.splits import read_split
 
@@ -276,10 +282,7 @@ def train_shallow(
     """Train the shallow model on ``split`` of ``lake`` and save its checkpoint to ``out``."""
     store = lake if isinstance(lake, Lake) else Lake(lake)
     settings = config if isinstance(config, ShallowConfig) else load_shallow_config(config)
-    folder = Path(out)
-    if folder.exists() and (not folder.is_dir() or any(folder.iterdir())):  # refuse before training
-        msg = f"{folder}: not empty; pass a new folder for the checkpoint (--out)"
-        raise OutputExistsError(msg)
+    folder = check_new_checkpoint_folder(out)  # refused before training, not after it
     model = ShallowModel.fit(store, split=split, config=settings)
-    model.save(out)
+    model.save(folder)
     return model

@@ -156,7 +156,11 @@ def write_cell_log(
         msg = f"split_size_mb must be positive, got {split_size_mb}"
         raise LogWriterError(msg)
     folder = out / config.cell_id
-    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        msg = f"{folder}: cannot create the log folder ({err.strerror or err}); pass a writable --out"
+        raise LogWriterError(msg) from err
     result = WrittenLog(cell_id=config.cell_id)
     log: _SplitLog | None = None
     factory: MessageFactory | None = None

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Literal
 
 from pickeval.errors import ConfigError
 from pickeval.lake import Lake
-from pickeval.models.checkpoint import OutputExistsError
+from pickeval.models.checkpoint import check_new_checkpoint_folder
 from pickeval.models.deep.config import DeepConfig, load_deep_config
 from pickeval.models.deep.finetune import finetune
 
@@ -36,9 +36,7 @@ def _config(config: DeepConfig | Path | str | None) -> DeepConfig:
 
 
 def _check_out(out: Path) -> None:
-    if out.exists() and any(out.iterdir()):
-        msg = f"{out}: not empty; pass a new folder for the checkpoint (--out)"
-        raise OutputExistsError(msg)
+    check_new_checkpoint_folder(out)  # refused (not empty, not writable) before any training starts
 
 
 def pretrain_deep(
