@@ -27,6 +27,7 @@ from pickeval.errors import (
     ModelError,
     exit_code,
 )
+from pickeval.schemas.version import FORMAT_VERSION_KEY
 from tests.support.examples import PAGES, ROOT, examples, run_examples
 from tests.test_layers import PACKAGE, RULE
 
@@ -164,3 +165,52 @@ def test_the_library_example_runs_as_printed(tmp_path: Path) -> None:
     out = tmp_path / "out"
     assert (out / "report.html").is_file() and (out / "models" / "leaderboard.html").is_file()
     assert "picker" in ran.stdout and "oracle" in ran.stdout
+
+
+def test_the_benchmarks_page_names_what_make_bench_runs() -> None:
+    makefile = (ROOT / "Makefile").read_text()
+    target = makefile[makefile.index("\nbench:") :].split("\n\n")[0]
+    run_by_make = re.findall(r"bench/(\w+\.py)", target)
+    page = _text(ROOT / "docs" / "benchmarks.md")
+    listed = page[page.index("`make bench` runs") :].split(";")[0]
+    assert re.findall(r"`(\w+\.py)`", listed) == run_by_make
+    scripts = sorted(p.name for p in (ROOT / "bench").glob("*.py") if not p.name.startswith("_"))
+    assert [name for name in scripts if name not in page] == []
+
+
+def _resolves(dotted: str) -> bool:
+    """Whether ``pickeval.a.b`` names a module, or a name in one, of this pickeval."""
+    parts = dotted.split(".")
+    for k in range(len(parts), 0, -1):
+        try:
+            found: object = importlib.import_module(".".join(parts[:k]))
+        except ImportError:
+            continue
+        try:
+            for name in parts[k:]:
+                found = getattr(found, name)
+        except AttributeError:
+            return False
+        return True
+    return False
+
+
+def _points_at_nothing(token: str) -> bool:
+    """A path of the checkout that does not exist, or a dotted pickeval name that does not resolve."""
+    if re.fullmatch(r"(pickeval|tests|bench|docs)/[\w/.\-]*", token):
+        return not (ROOT / token.rstrip("/")).exists()
+    match = re.fullmatch(r"(pickeval(?:\.\w+)+)(\(.*\))?", token)
+    if match is None or match.group(1) == FORMAT_VERSION_KEY.decode():  # a key in each file's metadata
+        return False
+    return not _resolves(match.group(1))
+
+
+def test_every_path_and_name_the_pages_give_exists() -> None:
+    """A moved module or a renamed function leaves no page pointing at nothing."""
+    stale = [
+        f"{page}: {token}"
+        for page in PAGES
+        for token in re.findall(r"`([^`\s]+)`", (ROOT / page).read_text())
+        if _points_at_nothing(token)
+    ]
+    assert not stale, stale
