@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from matplotlib.figure import Figure as MplFigure
 
+from pickeval.metrics.ranking import average_precision_score, precision_recall_curve
 from pickeval.reports.content import Figure
 
 if TYPE_CHECKING:
@@ -131,12 +132,23 @@ def _failure_precision(
         return np.where(caught + wrong > 0, caught / (caught + wrong), np.nan).tolist()  # type: ignore[no-any-return]
 
 
-def failure_pr_figure(rows: RunRows, models: Sequence[str]) -> Figure | None:
+def failure_pr_figure(rows: RunRows, models: Sequence[str], scores: RunScores | None = None) -> Figure | None:
     """Precision-recall with the failure as the positive class: of the picks a model rejects, the
-    share that would have failed, against the share of all failures it rejects. Derived from the
-    stored ROC curve: rejecting below a threshold catches N(1 - FPR) failures and P(1 - TPR) successes."""
+    share that would have failed, against the share of all failures it rejects. From the stored
+    scores when given (exact steps, average precision for failures in the legend), else derived from
+    the stored ROC curve: rejecting below a threshold catches N(1 - FPR) failures and P(1 - TPR)
+    successes (with the baseline's band)."""
     figure = _figure(4.6, 3.8)
     ax = figure.add_subplot()
+    if scores is not None:
+        failed = ~scores.labels
+        for k, mid in enumerate(models):
+            precision, recall, _ = precision_recall_curve(failed, -scores.scores[mid])
+            ap = average_precision_score(failed, -scores.scores[mid])
+            label = f"{rows.names.get(mid, mid)} (AP {ap:.3f})"
+            colour = COLOURS[k % len(COLOURS)]
+            ax.step(recall, precision, where="post", color=colour, linewidth=1.4, label=label)
+        return _finish_pr(rows, figure, ax, "from the stored scores of the run's picks")
     drawn = False
     for k, mid in enumerate(models):
         series = rows.series(mid, "roc.tpr", "fpr")
@@ -148,14 +160,16 @@ def failure_pr_figure(rows: RunRows, models: Sequence[str]) -> Figure | None:
         recall = 1.0 - fpr
         colour = COLOURS[k % len(COLOURS)]
 
-        # a higher TPR rejects fewer successes: the TPR band's high end is the precision's
-        _band(
-            ax,
-            recall.tolist(),
-            _failure_precision([r.high for r in series], recall, n_fail, n_succ),
-            _failure_precision([r.low for r in series], recall, n_fail, n_succ),
-            colour,
-        )
+        # a higher TPR rejects fewer successes: the TPR band's high end is the precision's; one band
+        # (the baseline's), as several overlapping bands hide each other
+        if mid == rows.baseline_id:
+            _band(
+                ax,
+                recall.tolist(),
+                _failure_precision([r.high for r in series], recall, n_fail, n_succ),
+                _failure_precision([r.low for r in series], recall, n_fail, n_succ),
+                colour,
+            )
         ax.plot(
             recall,
             _failure_precision([r.value for r in series], recall, n_fail, n_succ),
@@ -166,6 +180,10 @@ def failure_pr_figure(rows: RunRows, models: Sequence[str]) -> Figure | None:
         drawn = True
     if not drawn:
         return None
+    return _finish_pr(rows, figure, ax, "derived from the stored ROC curves; shaded: the baseline's 95% band")
+
+
+def _finish_pr(rows: RunRows, figure: MplFigure, ax: Axes, source: str) -> Figure:
     base = rows.get(rows.baseline_id, "auc", method="delong")
     if base is not None and base.n:
         ax.axhline(base.n_failure / base.n, color="#999999", linewidth=0.8, linestyle=":", label="chance")
@@ -180,8 +198,8 @@ def failure_pr_figure(rows: RunRows, models: Sequence[str]) -> Figure | None:
     return save(
         figure,
         "pr",
-        "Precision-recall with the failure as the positive class (derived from the stored ROC curves; "
-        "shaded: 95% scene-bootstrap band; dotted: the failure share, what rejecting at random achieves).",
+        f"Precision-recall with the failure as the positive class ({source}; dotted: the failure share, "
+        "what rejecting at random achieves).",
     )
 
 
@@ -193,17 +211,17 @@ def calibration_figure(
     probability = [m for m in models if rows.value(m, "brier") is not None]
     if scores is None or not probability:
         return None
-    figure = _figure(4.8, 4.0)
-    ax = figure.add_subplot()
-    lowest = 1.0
-    n_bins = max(2, min(10, scores.labels.size // 40))
-    for mid in probability:
+    # one panel per model, each zoomed to its own probabilities: near-certain models crowd into a
+    # sliver of a shared [0, 1] square
+    axes = _panels(len(probability), width=3.3, height=3.1)
+    n_bins = max(3, min(10, scores.labels.size // 20))  # about 20 picks a bin at least
+    for ax, mid in zip(axes, probability, strict=True):
         k = list(models).index(mid)
         p = scores.scores[mid]
         edges = np.unique(np.quantile(p, np.linspace(0.0, 1.0, n_bins + 1)))
-        index = np.clip(np.searchsorted(edges, p, side="right") - 1, 0, edges.size - 2)
+        index = np.clip(np.searchsorted(edges, p, side="right") - 1, 0, max(edges.size - 2, 0))
         xs, ys, lo, hi, counts = [], [], [], [], []
-        for b in range(edges.size - 1):
+        for b in range(max(edges.size - 1, 1)):
             members = index == b
             n = int(members.sum())
             if not n:
@@ -225,33 +243,31 @@ def calibration_figure(
             capsize=2,
             linewidth=1.2,
             color=colour,
-            label=f"{rows.names.get(mid, mid)} ({len(xs)} bins)",
         )
-        for x, y, (n, failures) in zip(xs, ys, counts, strict=True):
+        for j, (x, y, (n, failures)) in enumerate(zip(xs, ys, counts, strict=True)):
             ax.annotate(
                 f"{n} ({failures} f)",
                 (x, y),
                 textcoords="offset points",
-                xytext=(4, -9),
+                xytext=(4, -10 if j % 2 else 5),
                 fontsize=6,
                 color=colour,
             )
-        lowest = min(lowest, *xs, *lo)
-    start = max(0.0, np.floor(lowest * 10) / 10 - 0.05)
-    ax.plot([start, 1], [start, 1], color="#999999", linewidth=0.8, linestyle=":", label="calibrated")
-    ax.set(
-        xlim=(start, 1.0),
-        ylim=(start, 1.01),
-        xlabel="mean predicted success probability",
-        ylabel="observed success rate",
-    )
-    ax.grid(alpha=0.3)
-    ax.legend(loc="upper left", fontsize=7)
+        spread = max(max(xs) - min(xs), 0.02)
+        x0, x1 = max(0.0, min(xs) - 0.15 * spread), min(1.01, max(xs) + 0.15 * spread)
+        y0 = max(0.0, min(*lo, x0) - 0.02)
+        ax.plot([0, 1], [0, 1], color="#999999", linewidth=0.8, linestyle=":")
+        ax.set(xlim=(x0, x1), ylim=(y0, 1.005), xlabel="mean predicted success probability")
+        ax.set_ylabel("observed success rate", fontsize=8)
+        ax.set_title(f"{rows.names.get(mid, mid)} ({len(xs)} bins)", fontsize=9)
+        ax.grid(alpha=0.3)
+    figure = axes[0].get_figure()
+    assert isinstance(figure, MplFigure)
     return save(
         figure,
         "calibration",
-        "Reliability in quantile bins (equal picks a bin); labels: picks (failures) a bin; "
-        "bars: 95% Wilson interval.",
+        "Reliability in quantile bins (equal picks a bin), each model on its own scale; labels: picks "
+        "(failures) a bin; bars: 95% Wilson interval; dotted: calibrated.",
     )
 
 

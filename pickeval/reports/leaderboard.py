@@ -74,7 +74,8 @@ def best_checkpoint(
     worse = sum(1 for t, q in zip(tested, adjusted.tolist(), strict=True) if q <= VERDICT_LEVEL and t[2] < 0)
     n = len(tested)
     if better:
-        return max(better)[1], f"better than the baseline by {_RULE}, {len(better)} of {n} are"
+        line = f"{len(better)} of {n} checkpoints significantly better than the baseline ({_RULE})"
+        return max(better)[1], line
     line = f"no checkpoint is distinguishable from the baseline as better ({_RULE}, {n} compared)"
     if worse:
         line += f"; {worse} significantly worse"

@@ -87,7 +87,7 @@ def curves_section(rows: RunRows, models: Sequence[str], scores: RunScores | Non
     stored scores of the run's picks, left out when they cannot be read)."""
     drawn = [
         figures.roc_figure(rows, models),
-        figures.failure_pr_figure(rows, models),
+        figures.failure_pr_figure(rows, models, scores),
         figures.histogram_figure(rows, models, scores),
         figures.calibration_figure(rows, models, scores),
     ]
@@ -197,9 +197,12 @@ def code_at(rows: RunRows, mid: str, code: str, at: str) -> CodeAt:
 
 def _operating_table(rows: RunRows, mid: str, codes: Sequence[str], at: str, acceptance: float) -> Table:
     base = rows.baseline_id
-    table_rows = []
+    table_rows, few, flags = [], [], []
     for code in codes:
         c = code_at(rows, mid, code, at)
+        if c.few:
+            few.append(f"{code} {c.model_n} vs {c.base_n}")
+            continue
         m, b = c.model_rate, c.base_rate
         table_rows.append(
             (
@@ -207,32 +210,58 @@ def _operating_table(rows: RunRows, mid: str, codes: Sequence[str], at: str, acc
                 f"{c.model_n} ({percent(m.value if m else None, 2)})",
                 interval(m.low, m.high, style="rate", digits=4) if m else "n/a",
                 f"{c.base_n} ({percent(b.value if b else None, 2)})",
-                "" if c.few else percent(c.change.value if c.change else None, 0, sign=True),
-                f"too few ({c.model_n + c.base_n})"
-                if c.few
-                else (interval(c.change.low, c.change.high, style="percent") if c.change else "n/a"),
+                percent(c.change.value if c.change else None, 0, sign=True),
+                interval(c.change.low, c.change.high, style="percent") if c.change else "n/a",
             )
         )
+        flags.append("")
+    if few:
+        # One line for the codes too rare to compare: a row each would be a screen of "too few".
+        table_rows.append((f"too few ({len(few)})", "", "", "", "", "; ".join(few)))
+        flags.append("small")
     return Table(
         f"Failures among accepted picks at {percent(float(at) if at else acceptance, 0)} acceptance: "
         f"{rows.names[mid]} vs {rows.names[base]}",
         ("failure", rows.names[mid], "95% interval", rows.names[base], "relative change", "95% interval"),
         tuple(table_rows),
+        flags=tuple(flags),
+        note=f"Codes with fewer than {MIN_FAILURES_FOR_INTERVAL} accepted failures (model and baseline "
+        "together) share the last line, with the counts of each (model vs baseline).",
     )
 
 
 def _change_grid(rows: RunRows, mid: str, codes: Sequence[str]) -> Table:
-    table_rows = []
-    for value in rows.slice_values("acceptance"):
-        cells = [code_at(rows, mid, code, value).change_text() for code in codes]
-        table_rows.append((percent(float(value), 0), *cells))
+    values = rows.slice_values("acceptance")
+    grid = {(v, code): code_at(rows, mid, code, v) for v in values for code in codes}
+    kept = [code for code in codes if any(not grid[(v, code)].few for v in values)]
+    rare = [code for code in codes if code not in kept]
+    table_rows, folded = [], []
+    for value in values:
+        if kept and any(not grid[(value, code)].few for code in kept):
+            cells = [grid[(value, code)].change_text() for code in kept]
+            table_rows.append((percent(float(value), 0), *cells))
+        else:
+            folded.append(percent(float(value), 0))
+    flags = [""] * len(table_rows)
+    if folded:
+        span = folded[0] if len(folded) == 1 else f"{folded[0]} to {folded[-1]} ({len(folded)} rates)"
+        cells = ["too few"] * len(kept) if kept else ["too few for every code"]
+        table_rows.append((span, *cells))
+        flags.append("small")
+    note = (
+        f"Change (95% scene-bootstrap interval); 'too few' where model and baseline together have fewer "
+        f"than {MIN_FAILURES_FOR_INTERVAL} such failures among accepted picks."
+    )
+    if rare:
+        most = max(grid[(v, code)].model_n + grid[(v, code)].base_n for v in values for code in rare)
+        note += f" Too few at every rate (at most {most} failures), left out: {', '.join(rare)}."
     return Table(
         f"Relative change in failures against {rows.names[rows.baseline_id]} across acceptance rates: "
         f"{rows.names[mid]}",
-        ("acceptance", *codes),
+        ("acceptance", *kept) if kept else ("acceptance", "change"),
         tuple(table_rows),
-        note=f"Change (95% scene-bootstrap interval); 'too few' where model and baseline together have "
-        f"fewer than {MIN_FAILURES_FOR_INTERVAL} such failures among accepted picks.",
+        flags=tuple(flags),
+        note=note,
     )
 
 

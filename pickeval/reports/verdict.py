@@ -19,7 +19,7 @@ import numpy as np
 from pickeval.metrics.multiple import holm_adjust
 from pickeval.metrics.power import PairVariance, detectable_difference, paired_power
 from pickeval.reports.content import Section, Table
-from pickeval.reports.numbers import count, interval, num, p_value, percent, signed
+from pickeval.reports.numbers import count, num, p_value, percent, signed
 from pickeval.reports.sections import OPERATING_POINT, code_at, grid_value, operating_acceptance
 
 if TYPE_CHECKING:
@@ -118,47 +118,65 @@ def verdicts(rows: RunRows, models: Sequence[str], *, level: float = VERDICT_LEV
     return found
 
 
-def _level_text(verdict: Verdict, level: float) -> str:
-    corrected = f", Holm-corrected over {verdict.n_compared} models" if verdict.n_compared > 1 else ""
+def _span(low: str, high: str) -> str:
+    """An interval in words: "-40% to -6%" reads where "-40%–-6%" does not."""
+    return "n/a" if "n/a" in (low, high) else f"{low} to {high}"
+
+
+def _difference(value: float | None) -> str:
+    """Two significant digits: 0.12, and 0.003 where a pair of near-identical scores allows it."""
+    return "n/a" if value is None or not math.isfinite(value) else f"{value:.2g}"
+
+
+def _level_text(n_compared: int, level: float) -> str:
+    corrected = f", Holm-corrected over {n_compared} models" if n_compared > 1 else ""
     return f"{TEST_NAME}{corrected}, level {level:g}"
 
 
-def verdict_sentence(rows: RunRows, verdict: Verdict, *, level: float = VERDICT_LEVEL) -> str:
-    """``shallow is better than picker: ΔAUC +0.05 (95% ...); DeLong's paired test p 0.004 ...``."""
+def _head(rows: RunRows, verdict: Verdict) -> str:
     name, base = rows.names[verdict.model_id], rows.names[rows.baseline_id]
     if verdict.word == "not distinguishable":
-        head = f"{name} is not distinguishable from {base}"
-    elif verdict.word == "not tested":
-        head = f"{name} was not tested against {base}"
-    else:
-        head = f"{name} is {verdict.word} than {base}"
+        return f"{name} is not distinguishable from {base}"
+    if verdict.word == "not tested":
+        return f"{name} was not tested against {base}"
+    return f"{name} is {verdict.word} than {base}"
+
+
+def verdict_sentence(rows: RunRows, verdict: Verdict) -> str:
+    """``shallow is better than picker: ΔAUC +0.050 (95% +0.010–+0.090), p 0.004 (Holm 0.012)``."""
     p = f"p {p_value(verdict.p)}"
     if verdict.n_compared > 1:
-        p += f", Holm-adjusted {p_value(verdict.p_holm)}"
+        p += f" (Holm {p_value(verdict.p_holm)})"
     return (
-        f"{head}: ΔAUC {signed(verdict.difference)} (95% scene bootstrap "
-        f"{interval(verdict.low, verdict.high, style='signed')}); {_level_text(verdict, level)}: {p}."
+        f"{_head(rows, verdict)}: ΔAUC {signed(verdict.difference)} "
+        f"(95% {_span(signed(verdict.low), signed(verdict.high))}), {p}"
     )
 
 
-def power_sentence(rows: RunRows, verdict: Verdict, *, level: float = VERDICT_LEVEL) -> str:
+def power_sentence(rows: RunRows, found: Sequence[Verdict], *, level: float = VERDICT_LEVEL) -> str:
     """``with 18 test failures only an AUC difference above 0.12 would be seen 80 % of the time``."""
     base = rows.get(rows.baseline_id, "auc", method="delong")
-    failures = base.n_failure if base else 0
-    successes = base.n_success if base else 0
-    if verdict.detectable is None:
+    failures, successes = (base.n_failure, base.n_success) if base else (0, 0)
+    known = [v for v in found if v.detectable is not None]
+    if not known:
         return (
-            f"Power against {rows.names[verdict.model_id]}: this run stores no DeLong variances "
-            "(evaluated by an older pickeval); run `pickeval evaluate` again to state it."
+            "The power of the comparison cannot be stated: this run stores no DeLong variances "
+            "(evaluated by an older pickeval); run `pickeval evaluate` again."
         )
-    strictest = level / max(verdict.n_compared, 1)
-    seen = f"{percent(verdict.power, 0)}" if verdict.power is not None else "n/a"
+    smallest = min(known, key=lambda v: v.detectable or 0.0)
+    largest = max(known, key=lambda v: v.detectable or 0.0)
+    if len(known) == 1 or _difference(smallest.detectable) == _difference(largest.detectable):
+        above = _difference(smallest.detectable)
+    else:
+        above = (
+            f"{_difference(smallest.detectable)} ({rows.names[smallest.model_id]}) to "
+            f"{_difference(largest.detectable)} ({rows.names[largest.model_id]})"
+        )
+    strictest = level / max(found[0].n_compared, 1)
     return (
-        f"With {failures} test failures ({successes} successes), only an AUC difference above "
-        f"{num(verdict.detectable, 3)} between {rows.names[verdict.model_id]} and "
-        f"{rows.names[rows.baseline_id]} would be seen {TARGET_POWER:.0%} of the time (level "
-        f"{strictest:.3g}, two-sided; power as pROC's power.roc.test computes it from DeLong's variances); "
-        f"the observed {signed(verdict.difference)} would be seen {seen} of the time."
+        f"With {failures} test failures ({successes} successes), only an AUC difference above {above} "
+        f"would be seen {TARGET_POWER:.0%} of the time (two-sided level {strictest:.3g}; Obuchowski & "
+        "McClish's formula with DeLong's variances, as pROC's power.roc.test)."
     )
 
 
@@ -166,50 +184,59 @@ def _change(model_n: float, base_n: float) -> str:
     return "n/a" if base_n <= 0 else percent((model_n - base_n) / base_n, 0, sign=True)
 
 
-def operating_sentence(rows: RunRows, mid: str) -> str:
-    """Failures accepted at the operating point, and the change of each headline failure code."""
-    acceptance = operating_acceptance(rows)
-    base = rows.baseline_id
+def failures_accepted(rows: RunRows, mid: str) -> str:
+    """``5 vs 4 (+25%)``: failures accepted at the operating point by the model and the baseline."""
     model_fp = rows.value(mid, f"{OPERATING_POINT}.fp")
-    base_fp = rows.value(base, f"{OPERATING_POINT}.fp")
-    text = f"At {percent(acceptance, 0)} acceptance {rows.names[mid]} accepts {count(model_fp)} failures"
-    text += f" against {count(base_fp)} for {rows.names[base]}"
+    base_fp = rows.value(rows.baseline_id, f"{OPERATING_POINT}.fp")
+    text = f"{count(model_fp)} vs {count(base_fp)}"
     if model_fp is not None and base_fp is not None:
         text += f" ({_change(model_fp, base_fp)})"
-    at = grid_value(rows, acceptance)
-    parts = []
-    for code in HEADLINE_CODES:
-        c = code_at(rows, mid, code, at)
-        if c.model_rate is None and c.base_rate is None:
-            continue
-        if c.few:
-            parts.append(f"{code} too few to tell ({c.model_n + c.base_n} in all)")
-        elif c.change is None or c.change.value is None:
-            parts.append(f"{code} n/a")
-        else:
-            change = c.change
-            parts.append(
-                f"{code} {percent(change.value, 0, sign=True)} "
-                f"(95% {interval(change.low, change.high, style='percent', digits=2)})"
-            )
-    return text + ("; " + ", ".join(parts) if parts else "") + "."
+    return text
+
+
+def code_change(rows: RunRows, mid: str, code: str) -> str:
+    """The relative change of ``code`` among accepted picks at the operating point, with its
+    interval; "none" where neither model accepts one, "too few to tell" under the run's minimum."""
+    c = code_at(rows, mid, code, grid_value(rows, operating_acceptance(rows)))
+    if c.model_n + c.base_n == 0:
+        return "none"
+    if c.few:
+        return f"too few to tell ({c.model_n} vs {c.base_n})"
+    if c.change is None or c.change.value is None:
+        return "n/a"
+    change = c.change
+    band = _span(percent(change.low, 0, sign=True), percent(change.high, 0, sign=True))
+    return f"{percent(change.value, 0, sign=True)} (95% {band})"
+
+
+def operating_sentence(rows: RunRows, mid: str) -> str:
+    """Failures accepted at the operating point, and the change of each headline failure code."""
+    parts = ", ".join(f"{code} {code_change(rows, mid, code)}" for code in HEADLINE_CODES)
+    return (
+        f"at {percent(operating_acceptance(rows), 0)} acceptance, failures accepted "
+        f"{failures_accepted(rows, mid)}; {parts}"
+    )
 
 
 def verdict_lines(rows: RunRows, models: Sequence[str], *, level: float = VERDICT_LEVEL) -> list[str]:
-    """The first screen in a few lines: one verdict per model, its operating point and its power."""
-    lines = []
+    """The first screen in a few lines: the rule, one verdict per model with its operating point,
+    and the power of the comparison."""
     found = verdicts(rows, models, level=level)
-    for verdict in found:
-        lines.append(verdict_sentence(rows, verdict, level=level))
-        lines.append(operating_sentence(rows, verdict.model_id))
-        lines.append(power_sentence(rows, verdict, level=level))
-    if found and all(v.word == "not distinguishable" for v in found):
-        lines.insert(0, f"No model is distinguishable from the baseline {rows.names[rows.baseline_id]}.")
+    if not found:
+        return []
+    rule = _level_text(found[0].n_compared, level)
+    if all(v.word == "not distinguishable" for v in found):
+        first = f"No model is distinguishable from the baseline {rows.names[rows.baseline_id]} ({rule})."
+    else:
+        first = f"Against the baseline {rows.names[rows.baseline_id]} ({rule}):"
+    lines = [first]
+    lines += [f"{verdict_sentence(rows, v)}; {operating_sentence(rows, v.model_id)}." for v in found]
+    lines.append(power_sentence(rows, found, level=level))
     return lines
 
 
 def verdict_section(rows: RunRows, models: Sequence[str], *, level: float = VERDICT_LEVEL) -> Section | None:
-    """The report's first section: the verdict table and the sentences behind it."""
+    """The report's first section: per model, the verdict and what it rests on, in one table."""
     found = verdicts(rows, models, level=level)
     if not found:
         return None
@@ -220,14 +247,17 @@ def verdict_section(rows: RunRows, models: Sequence[str], *, level: float = VERD
                 rows.names[v.model_id],
                 v.word,
                 signed(v.difference),
-                interval(v.low, v.high, style="signed"),
+                _span(signed(v.low), signed(v.high)),
                 p_value(v.p),
                 p_value(v.p_holm),
+                failures_accepted(rows, v.model_id),
+                *(code_change(rows, v.model_id, code) for code in HEADLINE_CODES),
                 num(v.detectable, 3),
                 percent(v.power, 0),
             )
         )
         flags.append({"better": "best", "worse": "worse"}.get(v.word, ""))
+    acceptance = percent(operating_acceptance(rows), 0)
     table = Table(
         f"Against {rows.names[rows.baseline_id]}",
         (
@@ -237,15 +267,18 @@ def verdict_section(rows: RunRows, models: Sequence[str], *, level: float = VERD
             "95% (paired scene bootstrap)",
             "p (DeLong)",
             "p (Holm)",
+            f"failures accepted at {acceptance}",
+            *HEADLINE_CODES,
             f"detectable ΔAUC ({TARGET_POWER:.0%} power)",
             "power for the observed ΔAUC",
         ),
         tuple(table_rows),
         flags=tuple(flags),
-        note=f"Verdict: {_level_text(found[0], level)} (family-wise, two-sided). 'Detectable' is the "
-        f"smallest AUC difference this test set would show {TARGET_POWER:.0%} of the time at the level "
-        "of the first Holm step (Obuchowski & McClish's formula with DeLong's variances, as pROC's "
+        note=f"Verdict: {_level_text(found[0].n_compared, level)} (family-wise, two-sided). Failure "
+        f"codes: relative change among accepted picks at {acceptance} acceptance with its 95% "
+        "scene-bootstrap interval. 'Detectable': the smallest AUC difference this test set would show "
+        f"{TARGET_POWER:.0%} of the time at the level of the first Holm step (Obuchowski & McClish's "
+        "formula with DeLong's variances, as pROC's "
         "power.roc.test).",
     )
-    paragraphs = tuple(verdict_lines(rows, models, level=level))
-    return Section("Verdict", paragraphs=paragraphs, tables=(table,))
+    return Section("Verdict", tables=(table,))

@@ -29,7 +29,9 @@ def _entry(rows: RunRows, mid: str) -> tuple[dict[str, Any], RunRows, Any]:
 def test_the_best_is_significantly_better_not_merely_highest(rows: RunRows) -> None:
     entries = [_entry(rows, m) for m in (SAME, BETTER, WORSE)]
     best, line = best_checkpoint(entries)
-    assert best == 1 and "1 of 3 are" in line and "Holm-corrected" in line
+    assert (
+        best == 1 and line.startswith("1 of 3 checkpoints significantly better") and "Holm-corrected" in line
+    )
 
 
 def test_a_highest_auc_that_is_not_significant_is_not_starred(rows: RunRows) -> None:

@@ -86,7 +86,9 @@ def test_a_report_of_one_model_holds_every_section_with_the_stored_numbers(
     splits = _table(report, "Split sizes")
     assert sum(int(n) for n in _column(splits, "picks")) == 300
     assert report.headline[0].startswith(f"{run.n} test picks")
-    assert report.headline[1].startswith("shallow is ")  # the verdict, in words, comes next
+    # the verdict, in words, comes next: the rule, then the model's line
+    assert report.headline[1].startswith(("Against the baseline picker (", "No model is distinguishable"))
+    assert report.headline[2].startswith("shallow is ")
     card = _table(report, "Model card: shallow")
     assert _facts(card)["model id (checkpoint content hash)"] == shallow
     assert _facts(card)["trained on this lake's data as it is now"] == "yes"
@@ -108,25 +110,25 @@ def test_a_report_of_two_models_shows_their_operating_points_and_failures(
         assert sum(v or 0.0 for v in stored) == run.n
     failures = [t for s in report.sections for t in s.tables if t.title.startswith("Failures among")]
     assert [t.title.split(": ")[1] for t in failures] == ["shallow vs picker", "oracle vs picker"]
-    assert {r[0] for r in failures[0].rows} == {
-        "multipick",
-        "mispick",
-        "amnesty",
-        "drop_in_tote",
-        "no_pick",
-        "damage",
-    }
+    # every code is listed: with a row of its own, or among the codes too rare to compare
+    codes = ("multipick", "mispick", "amnesty", "drop_in_tote", "no_pick", "damage")
+    for table in failures:
+        own = [r[0] for k, r in enumerate(table.rows) if table.flag(k) != "small"]
+        folded = "; ".join(r[-1] for k, r in enumerate(table.rows) if table.flag(k) == "small")
+        assert all(c in own or re.search(rf"\b{c} \d+ vs \d+", folded) for c in codes), table.rows
+        assert sum(table.flag(k) == "small" for k in range(len(table.rows))) <= 1  # one line at most
     grid = _table(report, "Failure rate among accepted picks across acceptance rates")
     assert grid.columns == ("acceptance", "picker", "shallow", "oracle") and len(grid.rows) >= 20
     changes = [t for s in report.sections for t in s.tables if t.title.startswith("Relative change")]
     assert [t.title.rsplit(": ", 1)[1] for t in changes] == ["shallow", "oracle"]
     for table in changes:
-        assert len(table.rows) == len(grid.rows) and set(table.columns[1:]) == {
-            r[0] for r in failures[0].rows
-        }
-        # a change is printed with its interval, or said to rest on too few failures
+        # a rate of its own where some code has enough failures; the others share one line
+        assert sum(table.flag(k) == "small" for k in range(len(table.rows))) <= 1
+        assert len(table.rows) <= len(grid.rows)
         assert all(
-            re.fullmatch(r"too few \(\d+\)|[-+]\d+% \(.+\)|n/a", c) for row in table.rows for c in row[1:]
+            re.fullmatch(r"too few( \(\d+\)| for every code)?|[-+]\d+% \(.+\)|n/a", c)
+            for row in table.rows
+            for c in row[1:]
         )
 
 

@@ -81,26 +81,39 @@ def test_the_first_screen_says_it_in_words(
     report: Report, run: tuple[RunRows, list[ModelCard], RunScores]
 ) -> None:
     failures = int((~run[2].labels).sum())
+    lines = report.headline
+    assert lines[0] == f"1200 test picks ({1200 - failures} successes, {failures} failures)"
+    assert (
+        lines[1]
+        == "Against the baseline picker (DeLong's paired test, Holm-corrected over 3 models, level 0.05):"
+    )
+    assert re.match(
+        r"shallow is better than picker: ΔAUC \+0\.\d{3} \(95% \+0\.\d{3} to \+0\.\d{3}\), p ", lines[2]
+    )
+    assert lines[3].startswith("negated picker is worse than picker: ΔAUC -0.")
+    assert lines[4].startswith("picker twin is not distinguishable from picker: ΔAUC ")
+    # at the operating point: failures accepted, and the expensive codes with change and interval
+    assert re.search(r"at 80% acceptance, failures accepted \d+ vs \d+ \(\+\d+%\)", lines[3])
+    assert re.search(r"multipick \+\d+% \(95% \+\d+% to \+\d+%\)", lines[3]), lines[3]
+    assert re.search(r"multipick -\d+% \(95% -\d+% to [-+]\d+%\)", lines[2]), lines[2]
+    # the power of the comparison, in one sentence
+    power = re.fullmatch(
+        r"With (\d+) test failures \((\d+) successes\), only an AUC difference above (0\.00\d+) \(picker "
+        r"twin\) to (0\.\d\d) \(negated picker\) would be seen 80% of the time \(two-sided level 0\.0167;"
+        r" .*pROC's power\.roc\.test\)\.",
+        lines[5],
+    )
+    assert power is not None, lines[5]
+    assert power.groups()[:2] == (str(failures), str(1200 - failures))
+    # the first section: the same verdicts in a table, with the codes in their own columns
     assert report.sections[0].title == "Verdict"
-    text = "\n".join(report.sections[0].paragraphs)
-    assert re.search(r"shallow is better than picker: ΔAUC \+0\.\d{3} \(95% scene bootstrap \+", text)
-    assert "negated picker is worse than picker: ΔAUC -0." in text
-    assert "picker twin is not distinguishable from picker" in text
-    assert "DeLong's paired test, Holm-corrected over 3 models, level 0.05" in text
-    power = re.findall(
-        r"With (\d+) test failures \((\d+) successes\), only an AUC difference above (0\.\d{3})", text
-    )
-    assert len(power) == 3 and all(p[:2] == (str(failures), str(1200 - failures)) for p in power)
-    # at the operating point, the expensive codes with their relative change and interval
-    worse_line = next(
-        line for line in text.splitlines() if line.startswith("At 80% acceptance negated picker")
-    )
-    assert re.search(r"multipick \+\d+% \(95% \+\d+%–\+\d+%\)", worse_line), worse_line
-    assert "failures against" in worse_line
     table = _table(report, "Against picker")
     assert [r[1] for r in table.rows] == ["better", "worse", "not distinguishable"]
     assert table.flags == ("best", "worse", "")
-    assert report.headline[1 : 1 + len(text.splitlines())] == tuple(text.splitlines())
+    for code in ("multipick", "mispick", "amnesty"):
+        cells = [row[table.columns.index(code)] for row in table.rows]
+        assert all(re.fullmatch(r"[-+]\d+% \(95% .+\)", c) for c in cells), cells
+    assert "vs" in table.rows[1][table.columns.index("failures accepted at 80%")]
 
 
 def test_no_model_better_says_none_is_distinguishable(
@@ -108,9 +121,11 @@ def test_no_model_better_says_none_is_distinguishable(
 ) -> None:
     rows, _, _ = run
     lines = verdict_lines(rows, [BASELINE, SAME])
-    assert lines[0] == "No model is distinguishable from the baseline picker."
+    assert (
+        lines[0] == "No model is distinguishable from the baseline picker (DeLong's paired test, level 0.05)."
+    )
     # one model compared: no correction, and the power at the plain level
-    assert "Holm" not in lines[1] and "level 0.05" in lines[3]
+    assert "Holm" not in lines[1] and "two-sided level 0.05;" in lines[2]
 
 
 def test_slices_are_flagged_worse_only_when_significant_and_small_ones_fold(
@@ -146,7 +161,8 @@ def test_the_relative_changes_really_run(report: Report) -> None:
     half = next(row for row in changes.rows if row[0] == "50%")
     codes = dict(zip(changes.columns[1:], half[1:], strict=True))
     assert all(codes[c].startswith("+") for c in ("multipick", "mispick", "amnesty", "drop_in_tote"))
-    assert codes["damage"] == "too few (0)"  # no such failure in the run
+    # codes no pick of the run failed with get no column, only a word in the note
+    assert "damage" not in changes.columns and changes.note.endswith("left out: no_pick, damage.")
 
 
 def test_figures_made_for_rare_failures(report: Report) -> None:
@@ -166,4 +182,4 @@ def test_power_is_not_invented_for_runs_without_variances() -> None:
     older = RunRows(table.filter(pc.invert(pc.is_in(table["metric"], pa.array(["auc_variance"])))))
     (verdict,) = [v for v in verdicts(older, MODELS) if v.model_id == BETTER]
     assert verdict.detectable is None and verdict.power is None and verdict.word == "better"
-    assert "stores no DeLong variances" in verdict_lines(older, MODELS)[2]
+    assert "stores no DeLong variances" in verdict_lines(older, MODELS)[-1]

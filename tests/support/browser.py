@@ -32,6 +32,13 @@ _IMAGES = (
 )
 
 
+_FIRST_SCREEN = (
+    "Array.from(document.body.querySelectorAll('h1,h2,h3,p,li,th,td,figcaption'))"
+    ".filter(e => { const r = e.getBoundingClientRect(); return r.bottom > 0 && r.top < innerHeight; })"
+    ".map(e => e.innerText).join('\\n')"
+)
+
+
 def chromium_path() -> str | None:
     for name in ("chromium", "chromium-browser", "google-chrome"):
         found = shutil.which(name)
@@ -45,6 +52,7 @@ class PageCheck:
     images: list[dict[str, Any]] = field(default_factory=list)
     errors: list[str] = field(default_factory=list)  # exceptions, console errors, failed loads
     title: str = ""
+    first_screen: str = ""  # the visible text of the first viewport, as a reader sees it on opening
     screenshot: bytes = b""
     pdf: bytes = b""
 
@@ -180,6 +188,8 @@ def open_page(page: Path, *, width: int = 1200, height: int = 900, timeout: floa
             check.images = json.loads(value["result"]["value"])
             title = pipe.call("Runtime.evaluate", session, expression="document.title", returnByValue=True)
             check.title = str(title["result"]["value"])
+            screen = pipe.call("Runtime.evaluate", session, expression=_FIRST_SCREEN, returnByValue=True)
+            check.first_screen = str(screen["result"]["value"])
             shot = pipe.call("Page.captureScreenshot", session, format="png", captureBeyondViewport=True)
             check.screenshot = base64.b64decode(shot["data"])
             check.pdf = base64.b64decode(pipe.call("Page.printToPDF", session)["data"])
