@@ -8,10 +8,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import typer
 from typer.testing import CliRunner
 
 import pickeval
 from pickeval.cli import app
+from pickeval.cli._app import command
 from pickeval.errors import (
     EXIT_FAILED,
     EXIT_USAGE,
@@ -164,6 +166,19 @@ def test_missing_options_and_commands_are_one_line() -> None:
     assert _one_line(["evaluate"], EXIT_USAGE).startswith("error: --lake: missing option")
     assert _one_line(["inspect"], EXIT_USAGE).startswith("error: PATHS: missing argument")
     assert "evaluate" in _one_line(["evaluat"], EXIT_USAGE)
+
+
+def test_a_message_quoting_several_lines_is_still_one_line() -> None:
+    tool = typer.Typer()
+
+    @tool.command()
+    @command
+    def fail() -> None:
+        raise ModelError("m: cannot be loaded (native error:\n  at frame 1\n\n  at frame 2); retrain it")
+
+    result = runner.invoke(tool, [])
+    assert result.exit_code == EXIT_FAILED
+    assert result.stderr == "error: m: cannot be loaded (native error: at frame 1 at frame 2); retrain it\n"
 
 
 def test_inspect_of_a_missing_file_says_error(tmp_path: Path) -> None:

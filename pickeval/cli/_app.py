@@ -138,8 +138,11 @@ _R = TypeVar("_R")
 
 
 def error_line(text: str) -> None:
-    """One line on stderr, printed literally: paths may hold brackets that rich would read as markup."""
-    typer.echo(f"error: {text}", err=True)
+    """One line on stderr, printed literally: paths may hold brackets that rich would read as markup.
+    A message that quotes a library's several-line text (a parser's, a native library's) is joined
+    into one line, so that a log line or an alert holds all of it."""
+    joined = " ".join(part.strip() for part in text.splitlines() if part.strip())
+    typer.echo(f"error: {joined}", err=True)
 
 
 def command(fn: Callable[_P, _R]) -> Callable[_P, _R]:
