@@ -21,6 +21,7 @@ import pyarrow.compute as pc
 
 from pickeval.errors import ModelError
 from pickeval.models.contract import ModelInfo
+from pickeval.models.training_picks import TrainingPicks
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -55,6 +56,10 @@ class PickerModel:
     def info(self) -> ModelInfo:
         return ModelInfo(model_id="picker", name="picker", kind="picker", score_kind="ranking")
 
+    @property
+    def training_picks(self) -> TrainingPicks:
+        return TrainingPicks()  # learned from no picks
+
     def fit(self, lake: Lake, *, split: str) -> PickerModel:
         """Nothing to learn: the picker is what the cell runs."""
         del lake, split
@@ -71,6 +76,10 @@ class OracleModel:
     @property
     def info(self) -> ModelInfo:
         return ModelInfo(model_id="oracle", name="oracle", kind="oracle", score_kind="probability")
+
+    @property
+    def training_picks(self) -> TrainingPicks:
+        return TrainingPicks()  # the simulator's own probability: learned from no picks
 
     def predict(self, lake: Lake, pick_ids: Sequence[str]) -> tuple[list[str], NDArray[np.float64]]:
         if not lake.files("sim_truth"):

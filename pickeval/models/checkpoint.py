@@ -3,9 +3,11 @@
 ``pickeval-model.json`` holds the model's kind, its config (TOML text from `dumps_toml`, read back by
 `loads_config`), feature set and crop set versions, the split it was trained on, the training-data
 fingerprint (the manifest's committed source ids), validation metrics, the pickeval version, the
-sha256 of every weight file and a content hash over all of that. Loading reads JSON and the weight
-format's own parser; nothing is unpickled and no code runs. A changed weight file or a changed field
-makes the hashes disagree, and the checkpoint is refused.
+sha256 of every weight file and a content hash over all of that. Beside the weights,
+``training-picks.parquet`` lists the picks the model was fitted and early-stopped on
+(`pickeval.models.training_picks`); it is hashed like a weight file, so it cannot be changed either.
+Loading reads JSON and the weight format's own parser; nothing is unpickled and no code runs. A
+changed weight file or a changed field makes the hashes disagree, and the checkpoint is refused.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from typing import Any
 
 from pickeval._version import __version__
 from pickeval.errors import ConfigError, ModelError
+from pickeval.models.training_picks import TrainingPicks, read_training_picks, write_training_picks
 
 __all__ = [
     "CHECKPOINT_FORMAT_VERSION",
@@ -28,6 +31,7 @@ __all__ = [
     "OutputExistsError",
     "check_new_checkpoint_folder",
     "read_checkpoint",
+    "read_checkpoint_training_picks",
     "write_checkpoint",
 ]
 
@@ -121,10 +125,20 @@ def file_sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def write_checkpoint(out: Path, meta: CheckpointMeta, weight_files: list[str]) -> CheckpointMeta:
-    """Hash the weight files already written in ``out`` and write ``pickeval-model.json`` last, so a
-    directory without it is an unfinished checkpoint. Returns the metadata with its hashes."""
-    files = {name: file_sha256(out / name) for name in weight_files}
+def write_checkpoint(
+    out: Path,
+    meta: CheckpointMeta,
+    weight_files: list[str],
+    *,
+    training_picks: TrainingPicks | None = None,
+) -> CheckpointMeta:
+    """Hash the weight files already written in ``out`` (and ``training_picks``, written here) and
+    write ``pickeval-model.json`` last, so a directory without it is an unfinished checkpoint.
+    Returns the metadata with its hashes."""
+    names = list(weight_files)
+    if training_picks is not None:
+        names.append(write_training_picks(out, training_picks))
+    files = {name: file_sha256(out / name) for name in names}
     stamped = CheckpointMeta(**{**meta.__dict__, "files": files, "content_hash": ""})
     final = CheckpointMeta(**{**stamped.__dict__, "content_hash": stamped.computed_hash()})
     stored = {**final.body(), "run": final.run, "content_hash": final.content_hash}
@@ -205,3 +219,8 @@ def read_checkpoint(path: Path | str) -> CheckpointMeta:
         )
         raise ModelError(msg)
     return meta
+
+
+def read_checkpoint_training_picks(path: Path | str) -> TrainingPicks:
+    """The checked training picks of checkpoint directory ``path`` (unknown when it recorded none)."""
+    return read_training_picks(path, read_checkpoint(path).files)

@@ -7,7 +7,8 @@ success by the same factor, and the prediction divides it back out (a shift of t
 logarithm), so scores are probabilities again and the ranking is untouched. Training stops early when
 the validation AUC has not improved for ``early_stopping_rounds`` rounds, and keeps the best round.
 
-The checkpoint holds ``model.json`` (XGBoost's JSON model format) and ``pickeval-model.json``.
+The checkpoint holds ``model.json`` (XGBoost's JSON model format), ``training-picks.parquet`` (the
+picks it was fitted and early-stopped on) and ``pickeval-model.json``.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from pickeval.models.checkpoint import (
     write_checkpoint,
 )
 from pickeval.models.contract import FeatureMatrix, ModelInfo, check_inputs, feature_matrix, labels_of
+from pickeval.models.training_picks import TrainingPicks, read_training_picks
 from pickeval.splits import read_split
 
 if TYPE_CHECKING:
@@ -124,10 +126,17 @@ def _sigmoid(x: NDArray[np.float64]) -> NDArray[np.float64]:
 class ShallowModel:
     """A trained shallow model; `fit` trains one, `load` reads a checkpoint."""
 
-    def __init__(self, booster: xgb.Booster, meta: CheckpointMeta, config: ShallowConfig) -> None:
+    def __init__(
+        self,
+        booster: xgb.Booster,
+        meta: CheckpointMeta,
+        config: ShallowConfig,
+        training_picks: TrainingPicks,
+    ) -> None:
         self._booster = booster
         self.meta = meta
         self.config = config
+        self.training_picks = training_picks  # fitted on / early-stopped on; unknown for old checkpoints
 
     @property
     def info(self) -> ModelInfo:
@@ -192,7 +201,7 @@ class ShallowModel:
                 "features": list(train_x.names),
             },
         )
-        model = cls(booster, meta, config)
+        model = cls(booster, meta, config, TrainingPicks.of(train_x.pick_ids, val_x.pick_ids))
         val_p = model._probabilities(val_x)
         metrics = {
             "auc": roc_auc_score(val_y, val_p),
@@ -238,7 +247,7 @@ class ShallowModel:
             raise OutputExistsError(msg)
         folder.mkdir(parents=True, exist_ok=True)
         self._booster.save_model(str(folder / WEIGHTS_FILE))
-        self.meta = write_checkpoint(folder, self.meta, [WEIGHTS_FILE])
+        self.meta = write_checkpoint(folder, self.meta, [WEIGHTS_FILE], training_picks=self.training_picks)
         return self.meta
 
     @classmethod
@@ -269,7 +278,7 @@ class ShallowModel:
             msg = f"{folder / WEIGHTS_FILE}: XGBoost cannot read it ({str(err).splitlines()[0]}); retrain"
             raise ModelError(msg) from err
         booster.set_param({"nthread": config.threads})
-        return cls(booster, meta, config)
+        return cls(booster, meta, config, read_training_picks(folder, meta.files))
 
 
 def train_shallow(

@@ -16,6 +16,7 @@ from pickeval.lake import Lake
 from pickeval.models import ShallowModel, read_checkpoint
 from pickeval.models.checkpoint import METADATA_FILE, CheckpointMeta, write_checkpoint
 from pickeval.models.shallow import ShallowConfig
+from pickeval.models.training_picks import TRAINING_PICKS_FILE
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -47,7 +48,12 @@ def test_metadata_records_what_the_issue_asks(shallow_checkpoint: Path, sim_lake
     assert sorted(data["training_data"]["sources"]) == sorted(Lake(sim_lake).manifest.committed_ids())
     assert {"auc", "log_loss", "brier", "n"} <= set(data["validation"])
     assert data["pickeval_version"] and len(data["content_hash"]) == 64
-    assert sorted(p.name for p in shallow_checkpoint.iterdir()) == ["model.json", METADATA_FILE]
+    assert sorted(p.name for p in shallow_checkpoint.iterdir()) == [
+        "model.json",
+        METADATA_FILE,
+        TRAINING_PICKS_FILE,
+    ]
+    assert set(data["files"]) == {"model.json", TRAINING_PICKS_FILE}
     # The config round-trips through the one config loader.
     meta = read_checkpoint(shallow_checkpoint)
     model = ShallowModel.load(shallow_checkpoint)

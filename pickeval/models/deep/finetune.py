@@ -49,6 +49,7 @@ from pickeval.models.deep.training import (
     set_threads,
 )
 from pickeval.models.deep.weights import load_multimae
+from pickeval.models.training_picks import TrainingPicks
 from pickeval.splits import read_split
 
 if TYPE_CHECKING:
@@ -349,7 +350,7 @@ def finetune(
             "train_seconds": round(time.monotonic() - started, 1),  # of the run that finished it
         },
     )
-    model = DeepModel(net, meta, config)
+    model = DeepModel(net, meta, config, TrainingPicks.of(train_ids, val_ids))
     val_p = model.probabilities(
         evaluate_logits(net, val_stream, device, bf16=config.bf16, workers=config.workers)
     )

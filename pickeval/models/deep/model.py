@@ -33,6 +33,7 @@ from pickeval.models.deep.data import CropSelection, PickStream, loader, usable_
 from pickeval.models.deep.inputs import PickFeatures, pick_feature_names, pick_features
 from pickeval.models.deep.net import PickSuccessNet, build_encoder, encoder_config
 from pickeval.models.deep.training import autocast, pick_device, set_threads
+from pickeval.models.training_picks import TrainingPicks, read_training_picks
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -65,10 +66,17 @@ def _sigmoid(x: NDArray[np.float64]) -> NDArray[np.float64]:
 class DeepModel:
     """A trained deep model; `load` reads a checkpoint folder, `save` writes one."""
 
-    def __init__(self, net: PickSuccessNet, meta: CheckpointMeta, config: DeepConfig) -> None:
+    def __init__(
+        self,
+        net: PickSuccessNet,
+        meta: CheckpointMeta,
+        config: DeepConfig,
+        training_picks: TrainingPicks,
+    ) -> None:
         self.net = net
         self.meta = meta
         self.config = config
+        self.training_picks = training_picks  # fitted on / early-stopped on; unknown for old checkpoints
         self.device = pick_device(config.device)
         self.net.to(self.device).eval()
 
@@ -141,7 +149,7 @@ class DeepModel:
         save_file(state, str(folder / WEIGHTS_FILE))
         shapes = {k: list(v.shape) for k, v in sorted(state.items())}
         meta = CheckpointMeta(**{**self.meta.__dict__, "extra": {**self.meta.extra, "shapes": shapes}})
-        self.meta = write_checkpoint(folder, meta, [WEIGHTS_FILE])
+        self.meta = write_checkpoint(folder, meta, [WEIGHTS_FILE], training_picks=self.training_picks)
         return self.meta
 
     @classmethod
@@ -174,7 +182,7 @@ class DeepModel:
         state = load_file(str(folder / WEIGHTS_FILE))
         check_fits(net.state_dict(), state, where=folder / WEIGHTS_FILE, fix=retrain)
         net.load_state_dict(state, strict=True)
-        return cls(net, meta, config)
+        return cls(net, meta, config, read_training_picks(folder, meta.files))
 
 
 def check_fits(expected: dict[str, Any], state: dict[str, torch.Tensor], *, where: Path, fix: str) -> None:
