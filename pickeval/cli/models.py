@@ -130,16 +130,32 @@ def evaluate_command(
         list[str] | None, typer.Option("--slice", help="Extra slice: a column of the pick_features view.")
     ] = None,
     replicates: Annotated[int, typer.Option("--replicates", min=1, help="Bootstrap replicates.")] = 1000,
+    seed: Annotated[
+        int,
+        typer.Option(
+            "--seed", help="Bootstrap seed (stored with the run; each model's draws derive from it)."
+        ),
+    ] = 0,
+    allow_overlap: Annotated[
+        bool,
+        typer.Option(
+            "--allow-overlap",
+            help="Evaluate even a model that saw some evaluated picks in training (flagged on every page).",
+        ),
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output on stdout.")] = False,
 ) -> None:
-    """Every metric of every model on the same picks, stored in the `evaluations` table."""
+    """Every metric of every model on the same picks, stored in the `evaluations` table.
+
+    A model evaluated on picks it was fitted or early-stopped on is refused (exit 2) unless
+    --allow-overlap; then the summary's first line, the JSON (`overlap`) and the stored run say so."""
     import json
 
     from pickeval.config import load_config
     from pickeval.evaluate.run import EvaluationOptions, evaluate_models
 
     defaults = EvaluationOptions()
-    overrides: dict[str, object] = {"n_replicates": replicates}
+    overrides: dict[str, object] = {"n_replicates": replicates, "seed": seed}
     if acceptance is not None:
         overrides["acceptance"] = acceptance
     if baseline_threshold is not None:
@@ -147,7 +163,9 @@ def evaluate_command(
     if slices:
         overrides["slices"] = (*defaults.slices, *slices)
     options = load_config(EvaluationOptions, defaults, overrides=overrides, overrides_origin="command line")
-    run = evaluate_models(lake, models, baseline=baseline, split=split, role=role, options=options)
+    run = evaluate_models(
+        lake, models, baseline=baseline, split=split, role=role, options=options, allow_overlap=allow_overlap
+    )
     if as_json:
         typer.echo(json.dumps(run.to_json(), indent=2, allow_nan=False, default=str))
         return

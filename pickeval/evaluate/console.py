@@ -7,6 +7,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from pickeval.evaluate.overlap import OVERLAP_WARNING
+
 if TYPE_CHECKING:
     from pickeval.evaluate.run import EvaluationRun
 
@@ -31,9 +33,12 @@ def _count(rate: float, accepted: float) -> int:
 
 def summary_lines(run: EvaluationRun) -> list[str]:
     """AUC with intervals per model, DeLong's p against the baseline, and the failure breakdown at the
-    baseline's operating acceptance."""
+    baseline's operating acceptance; an allowed train/test overlap first."""
     where = f"split {run.split} / {run.role}" if run.split else "all picks (no split)"
+    # An allowed train/test overlap comes first: every number below is optimistic for that model.
+    flagged = [w for w in run.warnings if w.startswith(OVERLAP_WARNING)]
     lines = [
+        *(f"warning: {w}" for w in flagged),
         f"evaluation {run.run_id} on {where}: {run.n} picks ({run.n_success} successes, {run.n_failure} "
         f"failures), baseline {run.baseline.name}" + ("" if run.stored else " (already stored)"),
         "",
@@ -78,5 +83,5 @@ def summary_lines(run: EvaluationRun) -> list[str]:
             model_text = f"{model_n} ({_f(model_rate, '.2%')})"
             base_text = f"{base_n} ({_f(base_rate, '.2%')})"
             lines.append(f"  {code:<14} {model_text:>16} {base_text:>16} {verdict:>8} {interval:>18}")
-    lines += [f"warning: {w}" for w in run.warnings]
+    lines += [f"warning: {w}" for w in run.warnings if w not in flagged]
     return lines

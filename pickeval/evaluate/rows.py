@@ -3,6 +3,7 @@ table: one `MetricRow` per number, with its interval, the picks it was computed 
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
@@ -30,12 +31,53 @@ __all__ = [
     "MetricRow",
     "Picks",
     "Where",
+    "bootstrap_seed",
     "breakdown_rows",
     "curve_rows",
     "model_rows",
+    "overlap_rows",
     "pair_rows",
+    "setting_rows",
     "slice_rows",
 ]
+
+SETTING = "setting."
+"""Prefix of the rows that store a run's settings (``setting.seed``, ``setting.n_replicates``, ...)."""
+OVERLAP = "training_overlap."
+"""Prefix of the rows that store how many evaluated picks a model learned from."""
+
+
+def bootstrap_seed(seed: int, *model_ids: str) -> int:
+    """The seed of the bootstrap stream of one model (or one model against the baseline): derived from
+    the run's ``seed`` and the model ids only, so a model's intervals do not depend on which other
+    models share the run, nor on their order."""
+    digest = hashlib.sha256("\n".join([str(seed), *model_ids]).encode()).digest()
+    return int.from_bytes(digest[:8], "big")
+
+
+def setting_rows(model_id: str, settings: dict[str, float], at: Where) -> list[MetricRow]:
+    """One ``setting.<name>`` row per numeric setting of the run (under the baseline's id): the seed,
+    replicates and confidence every interval of the run was computed with, stored beside them."""
+    return [at.row(model_id, f"{SETTING}{name}", float(v), method="setting") for name, v in settings.items()]
+
+
+def overlap_rows(
+    model_id: str, *, fitted: int | None, early_stopping: int | None, at: Where
+) -> list[MetricRow]:
+    """How many of the evaluated picks ``model_id`` was fitted and early-stopped on (None, method
+    ``unknown``: its checkpoint recorded no training picks)."""
+    method = "recorded" if fitted is not None and early_stopping is not None else "unknown"
+    seen = None if fitted is None or early_stopping is None else fitted + early_stopping
+    return [
+        at.row(model_id, f"{OVERLAP}seen", None if seen is None else float(seen), method=method),
+        at.row(model_id, f"{OVERLAP}fitted", None if fitted is None else float(fitted), method=method),
+        at.row(
+            model_id,
+            f"{OVERLAP}early_stopping",
+            None if early_stopping is None else float(early_stopping),
+            method=method,
+        ),
+    ]
 
 
 @dataclass(frozen=True)

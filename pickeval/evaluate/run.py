@@ -12,8 +12,15 @@ every one of them and its acceptance on the log is 100 %, where no model can dif
 rate is therefore a setting: ``acceptance`` (a share), or ``baseline_threshold`` (the score the cell
 runs the picker at; the rate is the share of picks scoring at or above it); by default 0.8.
 
+`evaluate_predictions` is the same evaluation from scores already computed (stored predictions, or
+a worker's): `evaluate_models` loads, predicts and calls it. Both refuse a model that learned from an
+evaluated pick (`pickeval.evaluate.overlap`), unless the overlap is allowed and then said.
+
 A run's id is a hash of everything it depends on (models, picks, scores, options), so running the
-same evaluation again finds its rows stored and writes nothing.
+same evaluation again finds its rows stored and writes nothing. Its settings (bootstrap seed,
+replicates, confidence, operating acceptance) are stored as ``setting.*`` rows beside its numbers, and
+each model's bootstrap draws come from a seed derived from the run's seed and its own id: the same
+picks, scores and settings give the same intervals in every run, whichever models share it.
 """
 
 from __future__ import annotations
@@ -30,17 +37,34 @@ import pyarrow.compute as pc
 
 from pickeval.config import Range, check_fields
 from pickeval.errors import ConfigError, ModelError
-from pickeval.evaluate.rows import MetricRow, Picks, breakdown_rows, model_rows, pair_rows, slice_rows
+from pickeval.evaluate.overlap import Overlap, check_overlap, overlap_warnings
+from pickeval.evaluate.rows import (
+    MetricRow,
+    Picks,
+    bootstrap_seed,
+    breakdown_rows,
+    model_rows,
+    overlap_rows,
+    pair_rows,
+    setting_rows,
+    slice_rows,
+)
 from pickeval.evaluate.slicing import DEFAULT_SLICES, slice_labels
 from pickeval.lake import Lake
 from pickeval.lake.results import read_result, write_partitioned
-from pickeval.metrics.breakdown import DEFAULT_ACCEPTANCE_GRID, FailureBreakdown
+from pickeval.metrics.breakdown import DEFAULT_ACCEPTANCE_GRID, FailureBreakdown, failure_breakdown
+from pickeval.models.contract import labels_of
+from pickeval.models.predict import load_model, predict, scores_of, store_scores
+from pickeval.models.training_picks import TrainingPicks, training_picks_of
 from pickeval.schemas.results import ALL_CELLS, EVALUATIONS
 from pickeval.schemas.tabular import Tabular
+from pickeval.splits import read_split
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Mapping, Sequence
     from pathlib import Path
+
+    from numpy.typing import NDArray
 
     from pickeval.models.contract import Model, ModelInfo
     from pickeval.models.predict import ModelRef
@@ -49,15 +73,19 @@ __all__ = [
     "DEFAULT_OPERATING_ACCEPTANCE",
     "EvaluationOptions",
     "EvaluationRun",
+    "ModelScores",
     "evaluate_models",
+    "evaluate_predictions",
     "read_run",
+    "stored_scores",
 ]
 
 DEFAULT_OPERATING_ACCEPTANCE = 0.8
-ROWS_VERSION = 3
+ROWS_VERSION = 4
 """Which rows a run stores (2: curves with bands; 3: DeLong's variances, for the power of a
-comparison); part of the run id, so a lake evaluated by an older
-pickeval gets the new rows on the next run instead of finding the old run stored."""
+comparison; 4: settings and training overlap rows, a bootstrap stream per model); part of the run id,
+so a lake evaluated by an older pickeval gets the new rows on the next run instead of finding the old
+run stored."""
 Share = Annotated[float, Range(0, 1)]
 
 
@@ -101,6 +129,9 @@ class EvaluationRun(Tabular):
     rows: tuple[MetricRow, ...]
     breakdowns: dict[str, FailureBreakdown] = field(repr=False)
     warnings: tuple[str, ...] = ()
+    # Models that saw evaluated picks in training (allowed) or recorded no training picks.
+    overlaps: tuple[Overlap, ...] = ()
+    options: EvaluationOptions = field(default_factory=lambda: EvaluationOptions())
     stored: bool = False  # False when the same run was stored before (nothing written)
 
     def metric(
@@ -163,15 +194,27 @@ class EvaluationRun(Tabular):
             "n_success": self.n_success,
             "n_failure": self.n_failure,
             "acceptance": self.acceptance,
+            "settings": asdict(self.options),
             "warnings": list(self.warnings),
+            "overlap": [o.to_json() for o in self.overlaps],
             "rows": [asdict(r) for r in self.rows],
         }
 
 
-def _resolve_split(split: str | None, models: Sequence[Model]) -> str | None:
+@dataclass(frozen=True)
+class ModelScores:
+    """One model's scores of picks, as `evaluate_predictions` takes them: its identity, pick id ->
+    score (stored predictions, or computed by a worker) and the picks it learned from."""
+
+    info: ModelInfo
+    scores: Mapping[str, float]
+    training_picks: TrainingPicks = field(default_factory=TrainingPicks.unknown)
+
+
+def _resolve_split(split: str | None, models: Sequence[ModelInfo]) -> str | None:
     if split is not None:
         return split
-    trained = {m.info.split for m in models if m.info.split is not None}
+    trained = {m.split for m in models if m.split is not None}
     if len(trained) > 1:
         msg = f"the models were trained on different splits ({', '.join(sorted(trained))}); pass --split"
         raise ConfigError(msg)
@@ -179,8 +222,6 @@ def _resolve_split(split: str | None, models: Sequence[Model]) -> str | None:
 
 
 def _members(lake: Lake, split: str | None, role: str) -> list[str]:
-    from pickeval.splits import read_split
-
     rows = lake.table("picks", columns=["pick_id"]) if split is None else read_split(lake, split, role=role)
     return [str(p) for p in rows.column("pick_id").to_pylist()]
 
@@ -197,36 +238,89 @@ def evaluate_models(
     split: str | None = None,
     role: str = "test",
     options: EvaluationOptions | None = None,
+    allow_overlap: bool = False,
     store: bool = True,
 ) -> EvaluationRun:
     """Evaluate ``models`` beside ``baseline`` on the ``role`` picks of ``split`` (default: the split the
-    checkpoints were trained on; all picks when only built-ins are named and no split is given)."""
-    from pickeval.models.contract import labels_of
-    from pickeval.models.predict import load_model, predict, scores_of
-
+    checkpoints were trained on; all picks when only built-ins are named and no split is given): load
+    them, score the picks they have no stored prediction for, and `evaluate_predictions`.
+    `TrainTestOverlapError` when a model learned from an evaluated pick, unless ``allow_overlap``."""
     lake = lake if isinstance(lake, Lake) else Lake(lake)
-    options = options or EvaluationOptions()
     base = load_model(baseline)
     loaded = [base] + [m for m in map(load_model, models) if m.info.model_id != base.info.model_id]
-    split = _resolve_split(split, loaded)
-    warnings = [
-        f"{m.info.name} was trained on split {m.info.split!r}, evaluated on {split!r}: its training "
-        "picks may be among the evaluated ones"
-        for m in loaded
-        if m.info.split is not None and m.info.split != split
-    ]
+    split = _resolve_split(split, [m.info for m in loaded])
+    members = _members(lake, split, role if split is not None else "all")
+    # Refused before any scoring: a model trained on these picks is not scored on them.
+    check_overlap(
+        [(m.info, training_picks_of(m)) for m in loaded],
+        members,
+        role=role if split is not None else "all",
+        allow_overlap=allow_overlap,
+    )
+    scored = [stored_scores(lake, m, members, store=store) for m in loaded]
+    return evaluate_predictions(
+        lake,
+        scored[1:],
+        baseline=scored[0],
+        split=split,
+        role=role,
+        members=members,
+        options=options,
+        allow_overlap=allow_overlap,
+        store=store,
+    )
+
+
+def stored_scores(
+    lake: Lake, model: ModelRef | Model, pick_ids: Sequence[str], *, store: bool = True
+) -> ModelScores:
+    """The scores of ``model`` for ``pick_ids``: from the ``predictions`` table, after scoring the
+    picks it has no row for (``store`` False: scored here, nothing written)."""
+    loaded = load_model(model)
+    if store:
+        predict(lake, loaded, pick_ids=pick_ids)
+        scores = scores_of(lake, loaded.info.model_id, pick_ids)
+    else:
+        ids, values = loaded.predict(lake, pick_ids)
+        scores = dict(zip(ids, np.asarray(values, np.float64).tolist(), strict=True))
+    return ModelScores(loaded.info, scores, training_picks_of(loaded))
+
+
+def evaluate_predictions(
+    lake: Lake | Path | str,
+    models: Sequence[ModelScores],
+    *,
+    baseline: ModelScores,
+    split: str | None,
+    role: str = "test",
+    members: Sequence[str] | None = None,
+    options: EvaluationOptions | None = None,
+    allow_overlap: bool = False,
+    store: bool = True,
+) -> EvaluationRun:
+    """Evaluate scores already computed (``models`` beside ``baseline``) on the ``role`` picks of
+    ``split`` (``members``: those picks, when the caller has read them; all picks for no split). With
+    ``store``, scores the ``predictions`` table lacks are written, then the run's rows. Every model is
+    evaluated on the picks all of them scored."""
+    lake = lake if isinstance(lake, Lake) else Lake(lake)
+    options = options or EvaluationOptions()
+    role = role if split is not None else "all"
+    everyone = [baseline] + [m for m in models if m.info.model_id != baseline.info.model_id]
+    picks_asked = list(members) if members is not None else _members(lake, split, role)
+    warnings = []
     if role != "test" and split is not None:
         warnings.append(f"evaluated on the {role!r} role: the test role is the honest one for a claim")
-    members = _members(lake, split, role if split is not None else "all")
-    scores: dict[str, dict[str, float]] = {}
-    for model in loaded:
-        predict(lake, model, split=split, role=role if split is not None else None)
-        scores[model.info.model_id] = scores_of(lake, model.info.model_id, members)
-    common = [p for p in members if all(p in s for s in scores.values())]
-    for model in loaded:
-        missing = len(members) - len(scores[model.info.model_id])
+    common = [p for p in picks_asked if all(p in m.scores for m in everyone)]
+    for model in everyone:
+        missing = sum(p not in model.scores for p in picks_asked)
         if missing:
-            warnings.append(f"{model.info.name} has no score for {missing} of {len(members)} picks; left out")
+            warnings.append(
+                f"{model.info.name} has no score for {missing} of {len(picks_asked)} picks; left out"
+            )
+    overlaps = check_overlap(
+        [(m.info, m.training_picks) for m in everyone], common, role=role, allow_overlap=allow_overlap
+    )
+    warnings = overlap_warnings(overlaps) + warnings
     labels, outcomes, scenes = labels_of(lake, common)
     if labels.size < 4 or labels.all() or not labels.any():
         msg = (
@@ -235,17 +329,17 @@ def evaluate_models(
         )
         raise ModelError(msg)
     picks = Picks(common, labels, outcomes, np.array(scenes, dtype=str))
-    arrays = {mid: np.array([s[p] for p in common], np.float64) for mid, s in scores.items()}
-    base_scores = arrays[base.info.model_id]
+    arrays = {m.info.model_id: np.array([m.scores[p] for p in common], np.float64) for m in everyone}
+    base_id = baseline.info.model_id
+    base_scores = arrays[base_id]
     if options.baseline_threshold is not None:
         acceptance = float(np.mean(base_scores >= options.baseline_threshold))
     else:
         acceptance = options.acceptance if options.acceptance is not None else DEFAULT_OPERATING_ACCEPTANCE
-    grid = np.unique(np.round(np.array([*options.acceptance_grid, acceptance]), 10))
     run_id = _digest(
         {
             "rows_version": ROWS_VERSION,
-            "models": [m.info.model_id for m in loaded],
+            "models": [m.info.model_id for m in everyone],
             "split": split,
             "role": role,
             "options": asdict(options),
@@ -253,10 +347,83 @@ def evaluate_models(
             "picks": _digest(common),
         }
     )[:16]
+    rows, breakdowns = _rows(lake, everyone, arrays, picks, acceptance=acceptance, options=options)
+    stored_rows = [
+        *rows,
+        *setting_rows(base_id, _settings(options, acceptance, allow_overlap), picks.counts),
+        *(
+            r
+            for o in overlaps
+            for r in overlap_rows(
+                o.model_id,
+                fitted=o.n_fitted if o.known else None,
+                early_stopping=o.n_early_stopping if o.known else None,
+                at=picks.counts,
+            )
+        ),
+    ]
+    run = EvaluationRun(
+        run_id=run_id,
+        created_at=datetime.now(UTC).replace(microsecond=0),
+        split=split or "",
+        role=role,
+        baseline=baseline.info,
+        models=tuple(m.info for m in everyone),
+        acceptance=acceptance,
+        rows=tuple(stored_rows),
+        breakdowns=breakdowns,
+        warnings=tuple(warnings),
+        overlaps=tuple(o for o in overlaps if o.n_seen or not o.known),
+        options=options,
+        n=picks.counts.n,
+        n_success=picks.counts.n_success,
+        n_failure=picks.counts.n_failure,
+    )
+    if not store:
+        return run
+    with lake.lock("pickeval evaluate"):
+        for model in everyone:
+            store_scores(lake, model.info, {p: model.scores[p] for p in picks_asked if p in model.scores})
+        if read_result(lake, "evaluations", filter=pc.field("run_id") == run_id).num_rows:
+            return run
+        write_partitioned(lake, "evaluations", run.table(), prefix=f"eval-{run_id}", key="metric")
+    return EvaluationRun(**{**run.__dict__, "stored": True})
+
+
+def _settings(options: EvaluationOptions, acceptance: float, allow_overlap: bool) -> dict[str, float]:
+    """The numeric settings every number of a run depends on, stored as ``setting.*`` rows."""
+    return {
+        "seed": float(options.seed),
+        "n_replicates": float(options.n_replicates),
+        "confidence": options.confidence,
+        "acceptance": acceptance,
+        "max_fpr": options.max_fpr,
+        "min_positives": float(options.min_positives),
+        "min_negatives": float(options.min_negatives),
+        "allow_overlap": float(allow_overlap),
+    }
+
+
+def _rows(
+    lake: Lake,
+    everyone: Sequence[ModelScores],
+    arrays: dict[str, NDArray[np.float64]],
+    picks: Picks,
+    *,
+    acceptance: float,
+    options: EvaluationOptions,
+) -> tuple[list[MetricRow], dict[str, FailureBreakdown]]:
+    """The metric rows and the failure breakdown of each model against the baseline. Each model's
+    bootstrap draws come from a seed derived from the run's seed and its own id (and the baseline's,
+    for paired numbers): the same picks, scores and settings give the same numbers whichever other
+    models share the run."""
+    base_id = everyone[0].info.model_id
+    base_scores = arrays[base_id]
+    grid = np.unique(np.round(np.array([*options.acceptance_grid, acceptance]), 10))
     rows: list[MetricRow] = []
     breakdowns: dict[str, FailureBreakdown] = {}
-    labels_by_slice = slice_labels(lake, common, options.slices)
-    for model in loaded:
+    labels_by_slice = slice_labels(lake, picks.pick_ids, options.slices)
+    for model in everyone:
         mid = model.info.model_id
         rows += model_rows(
             mid,
@@ -266,10 +433,10 @@ def evaluate_models(
             acceptance=acceptance,
             max_fpr=options.max_fpr,
             n_replicates=options.n_replicates,
-            seed=options.seed,
+            seed=bootstrap_seed(options.seed, mid),
             confidence=options.confidence,
         )
-        is_base = mid == base.info.model_id
+        is_base = mid == base_id
         if not is_base:
             pair, breakdowns[mid] = pair_rows(
                 mid,
@@ -278,7 +445,7 @@ def evaluate_models(
                 picks,
                 acceptance_grid=grid,
                 n_replicates=options.n_replicates,
-                seed=options.seed,
+                seed=bootstrap_seed(options.seed, mid, base_id),
                 confidence=options.confidence,
             )
             rows += pair
@@ -295,30 +462,19 @@ def evaluate_models(
                 confidence=options.confidence,
             )
     if breakdowns:
-        first = next(iter(breakdowns.values()))
-        rows += breakdown_rows(base.info.model_id, first, picks.counts, side="baseline")
-    run = EvaluationRun(
-        run_id=run_id,
-        created_at=datetime.now(UTC).replace(microsecond=0),
-        split=split or "",
-        role=role if split is not None else "all",
-        baseline=base.info,
-        models=tuple(m.info for m in loaded),
-        acceptance=acceptance,
-        rows=tuple(rows),
-        breakdowns=breakdowns,
-        warnings=tuple(warnings),
-        n=picks.counts.n,
-        n_success=picks.counts.n_success,
-        n_failure=picks.counts.n_failure,
-    )
-    if not store:
-        return run
-    with lake.lock("pickeval evaluate"):
-        if read_result(lake, "evaluations", filter=pc.field("run_id") == run_id).num_rows:
-            return run
-        write_partitioned(lake, "evaluations", run.table(), prefix=f"eval-{run_id}", key="metric")
-    return EvaluationRun(**{**run.__dict__, "stored": True})
+        # The baseline's own rates from its own stream, not from the first model's pairing.
+        own = failure_breakdown(
+            picks.outcomes,
+            base_scores,
+            base_scores,
+            groups=picks.scenes,
+            acceptance=grid,
+            n_replicates=options.n_replicates,
+            seed=bootstrap_seed(options.seed, base_id),
+            confidence=options.confidence,
+        )
+        rows += breakdown_rows(base_id, own, picks.counts, side="baseline")
+    return rows, breakdowns
 
 
 def read_run(lake: Lake | Path | str, run_id: str) -> pa.Table:

@@ -26,11 +26,21 @@ from pickeval.schemas.tabular import Tabular
 from pickeval.splits import read_split
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Mapping, Sequence
+
+    from numpy.typing import NDArray
 
     from pickeval.models.contract import Model, ModelInfo
 
-__all__ = ["ModelRef", "PredictionReport", "load_model", "predict", "read_predictions"]
+__all__ = [
+    "ModelRef",
+    "PredictionReport",
+    "load_model",
+    "predict",
+    "read_predictions",
+    "scores_of",
+    "store_scores",
+]
 
 ModelRef = str | Path
 
@@ -113,8 +123,10 @@ def predict(
     *,
     split: str | None = None,
     role: str | None = None,
+    pick_ids: Sequence[str] | None = None,
 ) -> PredictionReport:
-    """Score every pick of ``lake`` (or of ``split``, one ``role`` of it) not yet scored by ``model``."""
+    """Score every pick of ``lake`` (or of ``split``, one ``role`` of it, or only ``pick_ids``) not yet
+    scored by ``model``."""
     if role is not None and split is None:
         msg = f"--role {role}: a role belongs to a split; give --split too (`pickeval split` made them)"
         raise ConfigError(msg)
@@ -122,33 +134,56 @@ def predict(
     loaded = load_model(model)
     info = loaded.info
     with store.lock("pickeval predict"):
-        picks = store.table("picks", columns=["pick_id", "scene_id", "cell_id", "date"])
-        if split is not None:
+        picks = store.table("picks", columns=["pick_id"])
+        if pick_ids is not None:
+            picks = picks.filter(pc.is_in(picks["pick_id"], pa.array(list(pick_ids), pa.string())))
+        elif split is not None:
             members = read_split(store, split, role=role).column("pick_id")
             picks = picks.filter(pc.is_in(picks["pick_id"], members))
         done = read_predictions(store, info.model_id).column("pick_id")
         todo = picks.filter(pc.invert(pc.is_in(picks["pick_id"], done)))
         if todo.num_rows == 0:
             return PredictionReport(info.model_id, info.name, 0, picks.num_rows, 0)
-        ids, scores = loaded.predict(store, todo.column("pick_id").to_pylist())
-        problem = score_problem(info, todo.column("pick_id").to_pylist(), ids, scores)
+        asked = todo.column("pick_id").to_pylist()
+        ids, scores = loaded.predict(store, asked)
+        problem = score_problem(info, asked, ids, scores)
         if problem:
             raise ModelError(problem)
-        scored = pa.table({"pick_id": pa.array(ids, pa.string()), "score": pa.array(scores, pa.float64())})
-        rows = todo.join(scored, "pick_id", join_type="inner")
-        n = rows.num_rows
-        rows = rows.append_column("model_id", pa.array([info.model_id] * n, pa.string()))
-        rows = rows.append_column("model_name", pa.array([info.name] * n, pa.string()))
-        rows = rows.append_column("model_kind", pa.array([info.kind] * n, pa.string()))
-        if n:
-            write_partitioned(
-                store,
-                "predictions",
-                rows.select(PREDICTIONS.names),
-                prefix=f"pred-{info.model_id[:16]}",
-                key="pick_id",
-            )
+        n = _write_scores(store, info, ids, np.asarray(scores, np.float64))
     return PredictionReport(info.model_id, info.name, n, picks.num_rows - todo.num_rows, todo.num_rows - n)
+
+
+def _write_scores(lake: Lake, info: ModelInfo, ids: Sequence[str], scores: NDArray[np.float64]) -> int:
+    """Write the scores of picks ``ids`` of the lake (the caller holds its lock); returns the rows."""
+    picks = lake.table("picks", columns=["pick_id", "scene_id", "cell_id", "date"])
+    scored = pa.table({"pick_id": pa.array(list(ids), pa.string()), "score": pa.array(scores, pa.float64())})
+    rows = picks.join(scored, "pick_id", join_type="inner")
+    n = int(rows.num_rows)
+    rows = rows.append_column("model_id", pa.array([info.model_id] * n, pa.string()))
+    rows = rows.append_column("model_name", pa.array([info.name] * n, pa.string()))
+    rows = rows.append_column("model_kind", pa.array([info.kind] * n, pa.string()))
+    if n:
+        write_partitioned(
+            lake,
+            "predictions",
+            rows.select(PREDICTIONS.names),
+            prefix=f"pred-{info.model_id[:16]}",
+            key="pick_id",
+        )
+    return n
+
+
+def store_scores(lake: Lake, info: ModelInfo, scores: Mapping[str, float]) -> int:
+    """Write those of ``scores`` (pick id -> score, computed elsewhere: a worker) that the
+    ``predictions`` table lacks; the caller holds the lake's lock. Returns the rows written;
+    `ModelError` when the scores cannot be stored (see `score_problem`)."""
+    done = set(read_predictions(lake, info.model_id).column("pick_id").to_pylist())
+    ids = [p for p in scores if p not in done]
+    values = np.array([scores[p] for p in ids], np.float64)
+    problem = score_problem(info, ids, ids, values)
+    if problem:
+        raise ModelError(problem)
+    return _write_scores(lake, info, ids, values) if ids else 0
 
 
 def scores_of(lake: Lake, model_id: str, pick_ids: Sequence[str]) -> dict[str, float]:
