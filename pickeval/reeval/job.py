@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pickeval import engine as executor
-from pickeval.errors import ConfigError, LakeError, LakeLockedError, PickevalError
+from pickeval.errors import ConfigError, LakeError, LakeLockedError, ModelError, PickevalError
 from pickeval.lake import Lake
 from pickeval.lake.lock import lake_lock
 from pickeval.models.checkpoint import METADATA_FILE
@@ -46,11 +46,11 @@ from pickeval.reeval.registry import (
     read_registry,
     record,
 )
-from pickeval.reeval.scoring import ScoredModel, ScoreResult, ScoreTask, score_checkpoint
+from pickeval.reeval.scoring import ScoreResult, ScoreTask, score_checkpoint
 from pickeval.reeval.standings import Standing, read_standings
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
+    from collections.abc import Callable, Sequence
 
     from pickeval.evaluate import EvaluationOptions, EvaluationRun
 
@@ -79,9 +79,10 @@ def _frozen_split(lake: Lake, split: str | None) -> str:
     return str(names[0])
 
 
-def _test_picks(lake: Lake, split: str) -> int:
-    """The number of test picks of ``split``; `ConfigError` when the pass could evaluate nothing on
-    them (none, or not both outcomes): a lake-side cause, so no checkpoint is recorded against it."""
+def _test_picks(lake: Lake, split: str) -> tuple[str, ...]:
+    """The test picks of ``split`` (read once per pass: for the workers and the evaluation);
+    `ConfigError` when the pass could evaluate nothing on them (none, or not both outcomes): a
+    lake-side cause, so no checkpoint is recorded against it."""
     from pickeval.models.contract import labels_of
     from pickeval.splits import read_split
 
@@ -94,7 +95,7 @@ def _test_picks(lake: Lake, split: str) -> int:
             "split with `pickeval split` or pass another --split)"
         )
         raise ConfigError(msg)
-    return int(labels.size)
+    return tuple(ids)
 
 
 def _writer_free(lake: Lake) -> None:
@@ -171,13 +172,26 @@ def _evaluate(
     *,
     baseline: str,
     split: str,
+    members: Sequence[str],
     options: EvaluationOptions | None,
 ) -> EvaluationRun:
-    from pickeval.evaluate import evaluate_models
+    from pickeval.evaluate import TrainTestOverlapError, evaluate_predictions, stored_scores
 
-    assert result.info is not None
-    model = ScoredModel(result.info, result.pick_ids, result.scores)
-    return evaluate_models(lake, [model], baseline=baseline, split=split, role="test", options=options)
+    try:
+        return evaluate_predictions(
+            lake,
+            [result.model_scores()],
+            baseline=stored_scores(lake, baseline, members),
+            split=split,
+            role="test",
+            members=members,
+            options=options,
+        )
+    except TrainTestOverlapError as err:
+        # The one overlap rule: a model that learned from frozen test picks is not comparable on them.
+        seen = "; ".join(o.sentence() for o in err.overlaps)
+        msg = f"not comparable: {seen}; retrain it on a split whose test picks it was not trained on"
+        raise ModelError(msg) from err
 
 
 def write_leaderboard(lake: Lake, out: Path) -> tuple[Path, ...]:
@@ -248,7 +262,7 @@ def reevaluate(
         settled: dict[str, CheckpointOutcome] = {}
         if todo:
             _writer_free(store)
-            _test_picks(store, frozen)
+            members = _test_picks(store, frozen)
             try:
                 _settle_all(
                     store,
@@ -257,6 +271,7 @@ def reevaluate(
                     say,
                     baseline=baseline,
                     split=frozen,
+                    members=members,
                     options=options,
                     engine=engine,
                     workers=workers,
@@ -298,6 +313,7 @@ def _settle_all(
     *,
     baseline: str,
     split: str,
+    members: tuple[str, ...],
     options: EvaluationOptions | None,
     engine: executor.Engine | str,
     workers: int,
@@ -312,7 +328,9 @@ def _settle_all(
                 settled[f.checkpoint_id] = CheckpointOutcome(rec, new=True)
             say(settled[f.checkpoint_id].line())
     readable = [f for f in todo if not f.error]
-    tasks = [ScoreTask(str(store.path), str(f.path), f.checkpoint_id, split) for f in readable]
+    tasks = [
+        ScoreTask(str(store.path), str(f.path), f.checkpoint_id, split, pick_ids=members) for f in readable
+    ]
     with contextlib.closing(executor.run(score_checkpoint, tasks, workers=workers, engine=engine)) as results:
         for f, result in zip(readable, results, strict=True):
             with deferred():
@@ -322,6 +340,7 @@ def _settle_all(
                     result,
                     baseline=baseline,
                     split=split,
+                    members=members,
                     options=options,
                     done=len(settled),
                     total=len(todo),
@@ -336,6 +355,7 @@ def _settle(
     *,
     baseline: str,
     split: str,
+    members: Sequence[str],
     options: EvaluationOptions | None,
     done: int,
     total: int,
@@ -348,7 +368,7 @@ def _settle(
         record(lake, [rec])
         return CheckpointOutcome(rec, new=True)
     try:
-        run = _evaluate(lake, result, baseline=baseline, split=split, options=options)
+        run = _evaluate(lake, result, baseline=baseline, split=split, members=members, options=options)
     except LakeLockedError as err:
         msg = (
             f"{err}; the pass stopped after {done} of {total} new checkpoints, nothing recorded for "
