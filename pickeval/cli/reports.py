@@ -31,19 +31,23 @@ def report_command(
         str | None,
         typer.Option("--run", help="The evaluation run to report (default: the newest that fits)."),
     ] = None,
-    replicates: Annotated[
-        int, typer.Option("--replicates", min=2, help="Bootstrap replicates, when a new evaluation runs.")
-    ] = 1000,
+    allow_overlap: Annotated[
+        bool,
+        typer.Option(
+            "--allow-overlap", help="Report a run in which a model saw evaluated picks in training (flagged)."
+        ),
+    ] = False,
 ) -> None:
     """A comparison report of MODELS against the baseline, from the `evaluations` table.
 
-    The newest stored evaluation run holding every model is reported (`pickeval evaluate` writes
-    them); without one, the evaluation runs first."""
-    from pickeval.evaluate import EvaluationOptions
+    The stored evaluation run of exactly these models is reported (else the newest holding them all);
+    `pickeval evaluate` writes them. A report never evaluates: without a stored run it names the
+    command to run (exit 2)."""
     from pickeval.reports import build_report, write_report
 
-    options = EvaluationOptions(n_replicates=replicates)
-    report = build_report(lake, models, baseline=baseline, split=split, options=options, run_id=run_id)
+    report = build_report(
+        lake, models, baseline=baseline, split=split, run_id=run_id, allow_overlap=allow_overlap
+    )
     written = write_report(report, out, fmt=fmt, figures=figures)
     typer.echo(f"report: {out}")
     for line in report.headline:

@@ -1,5 +1,10 @@
-"""A comparison report from the ``evaluations`` table: find (or run) the evaluation of the named
-models against the baseline, then turn its stored rows into a `Report`."""
+"""A comparison report from the ``evaluations`` table: find the stored evaluation run of the named
+models against the baseline, then turn its rows into a `Report`.
+
+A report never evaluates: without a stored run holding the models it refuses and names the
+`pickeval evaluate` command to run. It applies the evaluation's overlap rule
+(`pickeval.evaluate.overlap`) to the run it reports: a run in which a model was scored on picks it
+learned from is reported only when the overlap is allowed, and then its headline says so first."""
 
 from __future__ import annotations
 
@@ -8,6 +13,9 @@ from typing import TYPE_CHECKING
 import pyarrow.compute as pc
 
 from pickeval.errors import ConfigError
+from pickeval.evaluate import read_run
+from pickeval.evaluate.overlap import Overlap, TrainTestOverlapError, overlap_warnings
+from pickeval.evaluate.rows import OVERLAP, SETTING
 from pickeval.lake import Lake
 from pickeval.lake.results import read_result
 from pickeval.reports.cards import ModelCard, card_section, model_card
@@ -30,16 +38,15 @@ if TYPE_CHECKING:
     from collections.abc import Sequence
     from pathlib import Path
 
-    from pickeval.evaluate import EvaluationOptions
-
 __all__ = ["build_report", "find_run", "report_from_rows"]
 
 
 def find_run(
     lake: Lake, model_ids: Sequence[str], baseline_id: str, *, split: str | None = None, role: str = "test"
 ) -> str | None:
-    """The newest stored run against ``baseline_id`` on ``role`` (of ``split``, when given) that holds
-    every model of ``model_ids``."""
+    """The stored run against ``baseline_id`` on ``role`` (of ``split``, when given) that holds every
+    model of ``model_ids``: one holding exactly those models first (its numbers are the ones
+    `pickeval evaluate` of them printed), then the newest holding more."""
     rows = read_result(lake, "evaluations", filter=pc.field("baseline_id") == baseline_id)
     rows = rows.filter(pc.field("role") == role).select(["run_id", "created_at", "model_id", "split"])
     runs: dict[str, tuple[object, set[str], str]] = {}
@@ -50,11 +57,69 @@ def find_run(
         entry[1].add(mid)
     wanted = {*model_ids, baseline_id}
     matching = [
-        (created, run_id)
+        (members == wanted, str(created), run_id)
         for run_id, (created, members, run_split) in runs.items()
         if wanted <= members and (split is None or run_split == split)
     ]
-    return max(matching, key=lambda m: (str(m[0]), m[1]))[1] if matching else None
+    return max(matching)[2] if matching else None
+
+
+def _evaluate_command(
+    lake: Lake, models: Sequence[str | Path], baseline: str | Path, split: str | None
+) -> str:
+    parts = ["pickeval evaluate", f"--lake {lake.path}", "--models", *map(str, models)]
+    if str(baseline) != "picker":
+        parts.append(f"--baseline {baseline}")
+    if split is not None:
+        parts.append(f"--split {split}")
+    return " ".join(parts)
+
+
+def _overlap_lines(rows: RunRows, cards: Sequence[ModelCard], *, allow_overlap: bool) -> tuple[str, ...]:
+    """The run's stored training overlap, as the headline's first lines; `TrainTestOverlapError` when
+    a model saw evaluated picks and ``allow_overlap`` is False."""
+    overlaps, unchecked = [], []
+    for card in cards:
+        seen = rows.get(card.model_id, f"{OVERLAP}seen")
+        if seen is None:
+            if card.path:  # a checkpoint in a run of an older pickeval: nobody checked its overlap
+                unchecked.append(card.name)
+            continue
+        known = seen.method != "unknown"
+        overlaps.append(
+            Overlap(
+                card.model_id,
+                card.name,
+                rows.role or "all",
+                seen.n,
+                n_fitted=int(rows.value(card.model_id, f"{OVERLAP}fitted") or 0),
+                n_early_stopping=int(rows.value(card.model_id, f"{OVERLAP}early_stopping") or 0),
+                known=known,
+            )
+        )
+    flagged = [o for o in overlaps if o.n_seen]
+    if flagged and not allow_overlap:
+        sentences = "; ".join(o.sentence() for o in flagged)
+        msg = (
+            f"evaluation run {rows.run_id}: {sentences}; report a run on a split it was not trained on, "
+            "or pass --allow-overlap"
+        )
+        raise TrainTestOverlapError(msg, flagged)
+    lines = overlap_warnings(overlaps)
+    if unchecked:
+        lines.append(
+            f"run {rows.run_id} predates the training-overlap check: whether {', '.join(unchecked)} saw "
+            "the evaluated picks in training is UNCHECKED; run `pickeval evaluate` again to check it"
+        )
+    return tuple(lines)
+
+
+def _settings_line(rows: RunRows) -> str:
+    seed = rows.value(rows.baseline_id, f"{SETTING}seed")
+    replicates = rows.value(rows.baseline_id, f"{SETTING}n_replicates")
+    if seed is None or replicates is None:
+        return " Bootstrap settings not stored (a run of an older pickeval)."
+    return f" Scene bootstrap: {int(replicates)} replicates, seed {int(seed)}."
 
 
 def _display_names(cards: Sequence[ModelCard]) -> dict[str, str]:
@@ -63,7 +128,7 @@ def _display_names(cards: Sequence[ModelCard]) -> dict[str, str]:
     return {c.model_id: c.name if names.count(c.name) == 1 else f"{c.name} {c.model_id[:8]}" for c in cards}
 
 
-def _headline(rows: RunRows, models: Sequence[str]) -> tuple[str, ...]:
+def _headline(rows: RunRows, models: Sequence[str], overlap: Sequence[str] = ()) -> tuple[str, ...]:
     lines = []
     base = rows.get(rows.baseline_id, "auc", method="scene_bootstrap")
     for mid in models:
@@ -82,7 +147,7 @@ def _headline(rows: RunRows, models: Sequence[str]) -> tuple[str, ...]:
     lines[:0] = verdict_lines(rows, models)
     if base is not None:
         lines.insert(0, f"{base.n} test picks ({base.n_success} successes, {base.n_failure} failures)")
-    return tuple(lines)
+    return (*overlap, *lines)
 
 
 def report_from_rows(
@@ -93,20 +158,24 @@ def report_from_rows(
     fingerprint: str = "",
     title: str = "Model comparison",
     scores: RunScores | None = None,
+    allow_overlap: bool = False,
 ) -> Report:
     """The report of the stored rows of one run, for the models of ``cards`` (baseline included);
-    ``scores``, the stored scores of the run's picks, for the figures that need one score a pick."""
+    ``scores``, the stored scores of the run's picks, for the figures that need one score a pick.
+    `TrainTestOverlapError` when a model was scored on picks it learned from, unless ``allow_overlap``."""
     names = _display_names(cards)
     missing = [c.model_id for c in cards if c.model_id not in rows.names]
     if missing:
         msg = f"evaluation run {rows.run_id} holds no rows of model(s) {', '.join(missing)}"
         raise ConfigError(msg)
+    overlap = _overlap_lines(rows, cards, allow_overlap=allow_overlap)
     rows.names.update(names)
     order = [rows.baseline_id] + [c.model_id for c in cards if c.model_id != rows.baseline_id]
     where = f"split {rows.split} / {rows.role}" if rows.split else "all picks"
     subtitle = (
         f"Evaluation run {rows.run_id} of {rows.created_at:%Y-%m-%d %H:%M} UTC on {where}; baseline "
         f"{rows.names[rows.baseline_id]}; operating acceptance {operating_acceptance(rows):.0%}."
+        + _settings_line(rows)
     )
     sections: list[Section | None] = [
         verdict_section(rows, order),
@@ -119,7 +188,7 @@ def report_from_rows(
         card_section([next(c for c in cards if c.model_id == m) for m in order], rows.names, fingerprint),
     ]
     return Report(
-        title, subtitle, tuple(s for s in sections if s is not None), headline=_headline(rows, order)
+        title, subtitle, tuple(s for s in sections if s is not None), headline=_headline(rows, order, overlap)
     )
 
 
@@ -130,21 +199,24 @@ def build_report(
     baseline: str | Path = "picker",
     split: str | None = None,
     role: str = "test",
-    options: EvaluationOptions | None = None,
     run_id: str | None = None,
+    allow_overlap: bool = False,
 ) -> Report:
-    """The comparison report of ``models`` against ``baseline``: from the newest stored evaluation run
-    holding them all (``run_id`` to name one), or from a new run when none is stored."""
-    from pickeval.evaluate import evaluate_models, read_run
-
+    """The comparison report of ``models`` against ``baseline`` from a stored evaluation run
+    (``run_id``, or the one `find_run` finds). It never evaluates: `ConfigError` naming the
+    `pickeval evaluate` command when no stored run holds them all."""
     store = lake if isinstance(lake, Lake) else Lake(lake)
     base_card = model_card(baseline)
     cards = [base_card] + [c for c in map(model_card, models) if c.model_id != base_card.model_id]
     if run_id is None:
         run_id = find_run(store, [c.model_id for c in cards], base_card.model_id, split=split, role=role)
     if run_id is None:
-        run = evaluate_models(store, list(models), baseline=baseline, split=split, role=role, options=options)
-        run_id = run.run_id
+        where = f" on split {split!r} / {role}" if split is not None else f" on the {role} role"
+        msg = (
+            f"{store.path}: no stored evaluation run holds {', '.join(c.name for c in cards)}{where}; "
+            f"a report never evaluates: run `{_evaluate_command(store, models, baseline, split)}` first"
+        )
+        raise ConfigError(msg)
     rows = RunRows(read_run(store, run_id))
     return report_from_rows(
         rows,
@@ -152,4 +224,5 @@ def build_report(
         data=data_summary(store),
         fingerprint=data_fingerprint(store.committed_sources()),
         scores=read_run_scores(store, rows, [c.model_id for c in cards]),
+        allow_overlap=allow_overlap,
     )
