@@ -24,6 +24,7 @@ from pickeval.models.deep.finetune import ENCODER_FILE, PRETRAIN_KIND, TrainingS
 from pickeval.models.deep.model import WEIGHTS_FILE, DeepModel, build_net
 from pickeval.models.deep.net import encoder_config
 from pickeval.models.deep.train import train_deep
+from pickeval.models.training_picks import TRAINING_PICKS_FILE
 from tests.models.deep.conftest import tiny_config
 
 if TYPE_CHECKING:
@@ -116,7 +117,8 @@ def test_a_checkpoint_of_another_version_or_shape_is_refused(tiny_checkpoint: Pa
     json_path = tiny_checkpoint / "pickeval-model.json"
     tampered = tmp_path / "tampered"
     tampered.mkdir()
-    (tampered / WEIGHTS_FILE).write_bytes((tiny_checkpoint / WEIGHTS_FILE).read_bytes())
+    for name in (WEIGHTS_FILE, TRAINING_PICKS_FILE):
+        (tampered / name).write_bytes((tiny_checkpoint / name).read_bytes())
     body = json.loads(json_path.read_text())
     body["extra"]["pos_weight"] = 1.0
     (tampered / "pickeval-model.json").write_text(json.dumps(body))
