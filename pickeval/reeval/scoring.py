@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pickeval.engine import NULL_PROGRESS
-from pickeval.errors import LakeError, PickevalError
+from pickeval.errors import LakeError, ModelError, PickevalError
 from pickeval.evaluate import ModelScores
 from pickeval.lake import Lake
 from pickeval.models.predict import load_model, score_problem
@@ -52,7 +52,7 @@ class ScoreResult:
         """The scores as `evaluate_predictions` takes them (a result without error only)."""
         if self.info is None:
             msg = f"checkpoint {self.checkpoint_id}: no scores to evaluate ({self.error or 'no model info'})"
-            raise ValueError(msg)
+            raise ModelError(msg)
         return ModelScores(self.info, dict(zip(self.pick_ids, self.scores, strict=True)), self.training_picks)
 
 
