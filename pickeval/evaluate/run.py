@@ -54,7 +54,7 @@ from pickeval.lake import Lake
 from pickeval.lake.results import read_result, write_partitioned
 from pickeval.metrics.breakdown import DEFAULT_ACCEPTANCE_GRID, FailureBreakdown, failure_breakdown
 from pickeval.models.contract import labels_of
-from pickeval.models.predict import load_model, predict, scores_of, store_scores
+from pickeval.models.predict import load_model, predict, score_problem, scores_of, store_scores
 from pickeval.models.training_picks import TrainingPicks, training_picks_of
 from pickeval.schemas.results import ALL_CELLS, EVALUATIONS
 from pickeval.schemas.tabular import Tabular
@@ -282,6 +282,9 @@ def stored_scores(
         scores = scores_of(lake, loaded.info.model_id, pick_ids)
     else:
         ids, values = loaded.predict(lake, pick_ids)
+        problem = score_problem(loaded.info, pick_ids, ids, values)
+        if problem:
+            raise ModelError(problem)
         scores = dict(zip(ids, np.asarray(values, np.float64).tolist(), strict=True))
     return ModelScores(loaded.info, scores, training_picks_of(loaded))
 
