@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import sys
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
 
 import typer
@@ -145,12 +146,40 @@ def error_line(text: str) -> None:
     typer.echo(f"error: {joined}", err=True)
 
 
+_CREATES_LAKE: set[Callable[..., object]] = set()
+
+
+def creates_lake(fn: Callable[_P, _R]) -> Callable[_P, _R]:
+    """Mark a command whose ``--lake`` may name a folder that is no lake yet (``ingest`` creates it);
+    put it below `command`."""
+    _CREATES_LAKE.add(fn)
+    return fn
+
+
+def _check_lake_option(value: object, *, creates: bool) -> None:
+    """Refuse a ``--lake`` that is not a lake (missing, a file, an empty or unrelated folder) before
+    the command runs, so that no command answers an empty result for a mistyped path; a command that
+    creates a lake refuses a file only."""
+    if not isinstance(value, Path):
+        return
+    from pickeval.lake.store import Lake, NotALakeError
+
+    if not creates:
+        Lake.open(value, origin="--lake")
+    elif value.exists() and not value.is_dir():
+        msg = f"--lake {value}: is a file, not a lake folder; give a lake folder or a new folder's path"
+        raise NotALakeError(msg)
+
+
 def command(fn: Callable[_P, _R]) -> Callable[_P, _R]:
-    """Map pickeval's error families to exit codes, in one place for every command."""
+    """Map pickeval's error families to exit codes, in one place for every command; a ``lake``
+    parameter (``--lake``) must name a lake unless the command `creates_lake`."""
+    creates = fn in _CREATES_LAKE
 
     @functools.wraps(fn)
     def run(*args: _P.args, **kwargs: _P.kwargs) -> _R:
         try:
+            _check_lake_option(kwargs.get("lake"), creates=creates)
             return fn(*args, **kwargs)
         except PickevalError as err:
             error_line(str(err))

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from pickeval.cli._app import app, command, error_line, lake_app
+from pickeval.cli._app import app, command, creates_lake, error_line, lake_app
 from pickeval.errors import EXIT_FAILED
 from pickeval.features.config import FeatureConfig
 
@@ -139,6 +139,7 @@ def export_command(
 
 @app.command("ingest")
 @command
+@creates_lake
 def ingest_command(
     paths: Annotated[
         list[Path], typer.Argument(help="Log files, bag directories, or folders searched for logs.")
@@ -277,11 +278,31 @@ def features_command(
 # --- sql --------------------------------------------------------------------------------------------
 
 
-@app.command()
+@app.command("sql", context_settings={"ignore_unknown_options": True})
 @command
-def sql(
-    query: Annotated[str, typer.Argument(help="DuckDB SQL over the lake's views and macros.")],
+def sql_command(
     lake: Annotated[Path, typer.Option("--lake", help="The lake folder.")],
+    query: Annotated[
+        list[str] | None,
+        typer.Argument(
+            help="DuckDB SQL over the lake's views and macros (one quoted argument), or - to read it from "
+            "stdin. Several statements run in order on one connection; the last one's result is printed.",
+            show_default=False,
+        ),
+    ] = None,
+    file: Annotated[
+        Path | None, typer.Option("--file", "-f", help="Read the SQL from this file (- for stdin).")
+    ] = None,
+    fmt: Annotated[str, typer.Option("--format", help="table, csv, json or markdown.")] = "table",
+    max_rows: Annotated[
+        int | None,
+        typer.Option(
+            "--max-rows",
+            min=0,
+            help="Rows printed (default: 100 for table and markdown, all for csv and "
+            "json; 0: all); a cut is said on stderr.",
+        ),
+    ] = None,
     out: Annotated[
         Path | None,
         typer.Option("--out", help="Write the result to this .parquet or .csv file (outside the lake)."),
@@ -290,23 +311,45 @@ def sql(
     """Query the lake with DuckDB, read-only (views and macros of the lake; --out exports).
 
     Views: picks, features, pick_features, pick_crops, splits, predictions, pick_predictions,
-    evaluations, ...; macros such as failure_rate_by_class(), roc_auc(...). A query can neither read
-    nor write files; --out writes the result outside the lake."""
-    import duckdb
+    evaluations, latest_run, run_predictions, ...; macros such as failure_rate_by_class(),
+    roc_auc(...), current_split(), run_model('shallow'). A query can neither read nor write files;
+    --out writes the result outside the lake. A query may start with a -- comment."""
+    import sys
 
     from pickeval.errors import ConfigError
-    from pickeval.sql import connect_sql, export_query
+    from pickeval.sql import connect_sql, export_query, read_script, render, run_script
+    from pickeval.sql.render import check_format
 
-    try:
-        if out is not None:
-            rows = export_query(lake, query, out)
-            typer.echo(f"{out}: {rows} rows")
-            return
-        result = connect_sql(lake).sql(query)
-        if result is not None:
-            result.show(max_width=200)
-    except duckdb.Error as err:  # DuckDB's own exceptions: the query is the user's to fix
-        raise ConfigError(str(err).splitlines()[0] if str(err) else type(err).__name__) from err
+    check_format(fmt)
+    # Unknown options reach here as text, so that a query may start with a -- comment: a word that
+    # looks like an option is refused as one.
+    for word in query or []:
+        if word.startswith("-") and word != "-" and not any(c.isspace() for c in word):
+            raise ConfigError(f"no such option: {word.split('=')[0]} (see pickeval sql --help)")
+    if query and len(query) > 1:
+        raise ConfigError(f"give the SQL as one quoted argument, got {len(query)} words: {' '.join(query)!r}")
+    if query and file is not None:
+        raise ConfigError(f"give the SQL once: as the argument or as --file {file}, not both")
+    if file is not None:
+        origin = "stdin" if str(file) == "-" else str(file)
+        text = sys.stdin.read() if str(file) == "-" else read_script(file)
+    elif query == ["-"]:
+        origin, text = "stdin", sys.stdin.read()
+    elif query:
+        origin, text = "the query", query[0]
+    else:
+        raise ConfigError("give the SQL: pickeval sql --lake LAKE 'QUERY', -f FILE, or - to read stdin")
+    if out is not None:
+        rows = export_query(lake, text, out, origin=origin)
+        typer.echo(f"{out}: {rows} rows")
+        return
+    result = run_script(connect_sql(lake), text, origin=origin)
+    if result is None:
+        return  # the last statement returns no rows (SET, CREATE VIEW, ...)
+    rendered = render(result, fmt=fmt, max_rows=max_rows, origin=origin)
+    typer.echo(rendered.text, nl=False)
+    if rendered.cut:
+        typer.echo(rendered.cut_note(), err=True)
 
 
 # --- lake -------------------------------------------------------------------------------------------

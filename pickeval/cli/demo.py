@@ -19,6 +19,8 @@ if TYPE_CHECKING:
 
 STEPS = 8
 DEMO_CROP_SIZE = 96  # px: the crops the demo computes, and those its deep model finetunes on
+DEMO_SPLIT = "demo-blocks"
+"""The demo's split (by blocks of time); the analysts' guide is tested on a lake with this split."""
 
 
 @dataclass(frozen=True)
@@ -166,7 +168,7 @@ def demo(
     connect_sql(lake_dir).sql("SELECT * FROM failure_rate_by_class()").show(max_width=200)
     # Consecutive scenes share a tote and its items: blocks of time, not single scenes, keep test
     # picks apart from the ones trained on (the honest default for a generalisation claim).
-    split_name = "demo-blocks"
+    split_name = DEMO_SPLIT
     split = make_split(
         lake,
         name=split_name,

@@ -22,7 +22,7 @@ from pickeval.lake.parquet import (
     write_atomic,
 )
 from pickeval.lake.reader import MissingColumnError
-from pickeval.lake.store import Lake
+from pickeval.lake.store import Lake, NotALakeError, is_lake
 
 __all__ = [
     "DamagedFileError",
@@ -32,6 +32,7 @@ __all__ = [
     "Manifest",
     "ManifestEntry",
     "MissingColumnError",
+    "NotALakeError",
     "PartWriter",
     "Partition",
     "PartitionValueError",
@@ -42,6 +43,7 @@ __all__ = [
     "content_hash",
     "encode_value",
     "index_images",
+    "is_lake",
     "iter_blobs",
     "lake_lock",
     "read_file",

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 
 import pyarrow.dataset as ds
 
-from pickeval.errors import LakeError
+from pickeval.errors import ConfigError, LakeError
 from pickeval.lake import layout
 from pickeval.lake.dataset import files_dataset
 from pickeval.lake.images import SceneImageIndex
@@ -69,14 +69,29 @@ def _known_schema(lake: Path, name: str) -> pa.Schema:
     raise LakeError(msg)
 
 
+LAKE_FOLDERS: tuple[str, ...] = tuple(WRITTEN_BY)
+"""Table folders of which any one (beside the manifest) makes a folder a lake: a lake written before
+its first manifest, or by the writers of features and results alone, is still a lake."""
+
+
+class NotALakeError(LakeError, ConfigError):
+    """The folder given as a lake is missing, a file, or holds no lake: bad usage (exit 2), since the
+    fix is a different path on the command line (or an ingest first)."""
+
+
+def is_lake(path: Path) -> bool:
+    """Whether ``path`` holds a lake: its manifest, or at least one of its table folders."""
+    return (path / layout.MANIFEST_FILE).is_file() or any((path / name).is_dir() for name in LAKE_FOLDERS)
+
+
 class Lake:
-    """A lake folder (see `pickeval.lake`)."""
+    """A lake folder (see `pickeval.lake`); `Lake.open` for a folder that must already be a lake."""
 
     def __init__(self, path: Path | str, *, create: bool = False) -> None:
         self.path = Path(path)
         if self.path.exists() and not self.path.is_dir():
             msg = f"{self.path}: is a file, not a lake folder; pass the folder that `pickeval ingest` wrote"
-            raise LakeError(msg)
+            raise NotALakeError(msg)
         if create:
             try:
                 self.path.mkdir(parents=True, exist_ok=True)
@@ -85,9 +100,29 @@ class Lake:
                 raise LakeError(msg) from err
         elif not self.path.is_dir():
             msg = f"{self.path}: no such lake folder; run `pickeval ingest LOGS --lake {self.path}` first"
-            raise LakeError(msg)
+            raise NotALakeError(msg)
         self._manifest: Manifest | None = None
         self._manifest_stamp: tuple[int, int] | None = None
+
+    @classmethod
+    def open(cls, path: Path | str, *, origin: str = "") -> Lake:
+        """The lake at ``path``, refused with `NotALakeError` when the folder is missing, a file, or
+        not a lake (an empty or unrelated folder would otherwise read as a lake without rows).
+
+        ``origin`` (e.g. ``"--lake"``) names where the path came from, first in the message.
+        """
+        where = f"{origin} {path}" if origin else str(path)
+        folder = Path(path)
+        fix = f"give the folder `pickeval ingest` wrote, or make one: `pickeval ingest LOGS --lake {path}`"
+        if not folder.exists():
+            msg = f"{where}: no such lake folder; {fix}"
+        elif not folder.is_dir():
+            msg = f"{where}: is a file, not a lake folder; {fix}"
+        elif not is_lake(folder):
+            msg = f"{where}: not a lake (no {layout.MANIFEST_FILE} and no table folder such as picks/); {fix}"
+        else:
+            return cls(folder)
+        raise NotALakeError(msg)
 
     def __repr__(self) -> str:
         return f"Lake({str(self.path)!r})"

@@ -44,6 +44,7 @@ from pickeval.lake.store import Lake
 from pickeval.schemas.classes import SEMANTIC_CLASSES
 from pickeval.schemas.lake import TABLES
 from pickeval.schemas.results import RESULT_TABLES
+from pickeval.sql.script import QueryError, run_script
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -63,7 +64,8 @@ BASE_VIEWS: dict[str, tuple[str, pa.Schema]] = {
 }
 """View name -> (lake table folder, schema used when the folder holds no file yet)."""
 
-SQL_FILES: tuple[str, ...] = ("views.sql", "macros.sql")
+SQL_FILES: tuple[str, ...] = ("views.sql", "macros.sql", "runs.sql")
+"""Installed in this order: the views, the macros, then what reads the newest evaluation run."""
 
 
 _READ_ONLY: dict[str, str | bool | int | float | list[str]] = {
@@ -90,7 +92,7 @@ def _sql_text(name: str) -> str:
 def view_statements(lake: Path | str) -> list[str]:
     """SQL creating the base views of ``lake``'s tables that hold committed files, for the DuckDB
     shell: each view lists its files, so it shows the lake as committed now."""
-    store = Lake(lake)
+    store = Lake.open(lake)
     out = []
     for view, (folder, _) in BASE_VIEWS.items():
         paths = store.files(folder)
@@ -106,7 +108,7 @@ def view_statements(lake: Path | str) -> list[str]:
 
 def install_views(con: duckdb.DuckDBPyConnection, lake: Path | str) -> None:
     """Create every view and macro of this module on ``con`` for ``lake``."""
-    store = Lake(lake)
+    store = Lake.open(lake)
     for view, (folder, schema) in BASE_VIEWS.items():
         dataset = _dataset(store, folder)
         # An empty view with the table's columns on a young lake, so that joins and macros bind.
@@ -135,10 +137,11 @@ def connect_sql(lake: Path | str, *, read_only: bool = True) -> duckdb.DuckDBPyC
     return con
 
 
-def export_query(lake: Path | str, query: str, out: Path) -> int:
-    """Run ``query`` on a read-only connection of ``lake`` and write its result to ``out`` (``.parquet``
-    or ``.csv``); returns the rows written. ``out`` must lie outside the lake."""
-    store = Lake(lake)
+def export_query(lake: Path | str, query: str, out: Path, *, origin: str = "the query") -> int:
+    """Run ``query`` (one or several statements, see `run_script`) on a read-only connection of ``lake``
+    and write the last one's result to ``out`` (``.parquet`` or ``.csv``); returns the rows written.
+    ``out`` must lie outside the lake."""
+    store = Lake.open(lake)
     target = out.resolve()
     if target.is_relative_to(store.path.resolve()):
         msg = f"--out {out}: lies inside the lake {store.path}; write results elsewhere"
@@ -146,11 +149,15 @@ def export_query(lake: Path | str, query: str, out: Path) -> int:
     if out.suffix not in (".parquet", ".csv"):
         msg = f"--out {out}: the file name must end in .parquet or .csv"
         raise ConfigError(msg)
-    result = connect_sql(store.path).sql(query)
+    result = run_script(connect_sql(store.path), query, origin=origin)
     if result is None:
-        msg = f"the query returns no rows to write to {out}: {query!r}"
+        msg = f"{origin}: its last statement returns no rows to write to {out}; end it with a query"
         raise ConfigError(msg)
-    table = result.to_arrow_table()
+    try:
+        table = result.to_arrow_table()
+    except duckdb.Error as err:
+        msg = f"{origin}: {str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__}"
+        raise QueryError(msg) from err
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
         if out.suffix == ".parquet":

@@ -14,6 +14,12 @@ if TYPE_CHECKING:
     from pathlib import Path
 
 
+def _young_lake(tmp_path: Path) -> Path:
+    """A lake that holds a table folder and no rows yet (a folder that is no lake is refused first)."""
+    (tmp_path / "lake" / "picks").mkdir(parents=True)
+    return tmp_path / "lake"
+
+
 @pytest.mark.parametrize(
     ("options", "fragment"),
     [
@@ -24,7 +30,7 @@ if TYPE_CHECKING:
     ],
 )
 def test_feature_options_are_checked(tmp_path: Path, options: list[str], fragment: str) -> None:
-    result = CliRunner().invoke(app, ["features", "--lake", str(tmp_path / "lake"), *options])
+    result = CliRunner().invoke(app, ["features", "--lake", str(_young_lake(tmp_path)), *options])
     assert result.exit_code == EXIT_USAGE
     assert fragment in " ".join(result.output.split())
 
@@ -33,7 +39,7 @@ def test_a_feature_option_overrides_a_bad_file_value_only_where_given(tmp_path: 
     config = tmp_path / "features.toml"
     config.write_text("crop_size = 96\npadding_px = 5000\n")
     result = CliRunner().invoke(
-        app, ["features", "--lake", str(tmp_path / "lake"), "--config", str(config), "--crop-size", "128"]
+        app, ["features", "--lake", str(_young_lake(tmp_path)), "--config", str(config), "--crop-size", "128"]
     )
     assert result.exit_code == EXIT_USAGE
     assert f"{config}: padding_px must be an integer in 0..1000, got 5000" in " ".join(result.output.split())

@@ -23,7 +23,7 @@ import pytest
 from typer.testing import CliRunner
 
 from pickeval.cli import app
-from pickeval.errors import EXIT_FAILED, EXIT_LOCKED, LakeLockedError
+from pickeval.errors import EXIT_FAILED, EXIT_LOCKED, EXIT_USAGE, LakeLockedError
 from pickeval.features import FeatureConfig, compute_features
 from pickeval.features.registry import FEATURE_SET_VERSION, FEATURES_SCHEMA
 from pickeval.lake import Lake
@@ -108,7 +108,7 @@ def test_a_lake_path_that_is_a_file_or_missing_gives_one_line(tmp_path: Path, co
             "check": ["lake", "check", "--lake", str(lake)],
         }[command]
         result = runner.invoke(app, args)
-        assert result.exit_code == EXIT_FAILED, result.output
+        assert result.exit_code == EXIT_USAGE, result.output  # a path that is no lake: bad usage
         assert str(lake) in _one_line_error(result.output)
 
 

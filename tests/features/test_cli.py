@@ -8,7 +8,7 @@ import pyarrow.dataset as ds
 from typer.testing import CliRunner
 
 from pickeval.cli import app
-from pickeval.errors import EXIT_FAILED, EXIT_USAGE
+from pickeval.errors import EXIT_USAGE
 
 from ._scenes import standard_scenes, write_lake
 
@@ -43,11 +43,12 @@ def test_config_file_and_options(tmp_path: Path) -> None:
 
 
 def test_errors_exit_non_zero(tmp_path: Path) -> None:
-    bad = runner.invoke(app, ["features", "--lake", str(tmp_path), "--crop-size", "3"])
+    lake = write_lake(tmp_path / "lake", standard_scenes())
+    bad = runner.invoke(app, ["features", "--lake", str(lake), "--crop-size", "3"])
     assert bad.exit_code == EXIT_USAGE
     assert "crop_size" in bad.output
     missing = runner.invoke(app, ["features", "--lake", str(tmp_path / "nowhere")])
-    assert missing.exit_code == EXIT_FAILED
+    assert missing.exit_code == EXIT_USAGE  # a path that is no lake is bad usage
     assert "no such lake folder" in missing.output
     assert runner.invoke(app, ["features"]).exit_code == EXIT_USAGE
 

@@ -80,17 +80,22 @@ def test_features_view_keeps_the_newest_feature_set(lake: Path) -> None:
     )
 
 
-def test_wilson_interval() -> None:
-    con = sql.connect_sql(Path(__file__).parent)
+def test_wilson_interval(lake: Path) -> None:
+    con = sql.connect_sql(lake)
     low, high = con.execute("SELECT wilson_low(0, 10), wilson_high(0, 10)").fetchone()  # type: ignore[misc]
     assert low == pytest.approx(0.0, abs=1e-12)
     assert high == pytest.approx(0.2775, abs=1e-3)
     assert con.execute("SELECT wilson_low(0, 0)").fetchone() == (None,)
 
 
-def test_missing_lake_folder() -> None:
+def test_missing_lake_folder_or_not_a_lake(tmp_path: Path) -> None:
     with pytest.raises(LakeError, match="no such lake folder"):
         sql.connect_sql(Path("/nonexistent/lake"))
+    with pytest.raises(LakeError, match="not a lake"):
+        sql.connect_sql(Path(__file__).parent)  # a folder, but no lake: never an empty answer
+    (tmp_path / "notes.txt").write_text("x")
+    with pytest.raises(LakeError, match="not a lake"):
+        sql.connect_sql(tmp_path)
 
 
 def test_joined_views_name_each_column_once(lake: Path) -> None:
