@@ -114,7 +114,12 @@ def predict_command(
 @command
 def evaluate_command(
     lake: Annotated[Path, typer.Option("--lake", help="The lake folder.")],
-    models: Annotated[list[str], typer.Option("--models", help="Checkpoint folders or picker / oracle.")],
+    models: Annotated[
+        list[str],
+        typer.Option(
+            "--models", help="A checkpoint folder, picker or oracle; once per model: --models A --models B."
+        ),
+    ],
     baseline: Annotated[str, typer.Option("--baseline", help="The model compared against.")] = "picker",
     split: Annotated[
         str | None, typer.Option("--split", help="Default: the split the checkpoints were trained on.")

@@ -15,7 +15,12 @@ from pickeval.cli._app import app, command
 @command
 def report_command(
     lake: Annotated[Path, typer.Option("--lake", help="The lake folder.")],
-    models: Annotated[list[str], typer.Option("--models", help="Checkpoint folders or picker / oracle.")],
+    models: Annotated[
+        list[str],
+        typer.Option(
+            "--models", help="A checkpoint folder, picker or oracle; once per model: --models A --models B."
+        ),
+    ],
     out: Annotated[Path, typer.Option("--out", help="The report file: .html, .md or .pdf (by Chromium).")],
     baseline: Annotated[str, typer.Option("--baseline", help="The model compared against.")] = "picker",
     fmt: Annotated[

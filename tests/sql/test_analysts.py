@@ -1,10 +1,8 @@
 """SQL for analysts: the AUC macros equal the Python AUC to 1e-12 (ties included), the acceptance
-and breakdown macros equal pickeval.evaluate, and every query of docs/analysts.md runs."""
+and breakdown macros equal pickeval.metrics (the guide's own blocks: tests/sql/test_guide.py)."""
 
 from __future__ import annotations
 
-import re
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -15,9 +13,9 @@ from pickeval.metrics import failure_breakdown, roc_auc_score, threshold_at_acce
 from pickeval.sql import connect_sql
 
 if TYPE_CHECKING:
-    from pickeval.evaluate.run import EvaluationRun
+    from pathlib import Path
 
-GUIDE = Path(__file__).resolve().parents[2] / "docs" / "analysts.md"
+    from pickeval.evaluate.run import EvaluationRun
 
 
 def _scores(n: int, *, seed: int, ties: int | None) -> pa.Table:
@@ -123,23 +121,3 @@ def test_acceptance_curve_and_breakdown_equal_pickeval_evaluate(
         assert abs(row[6] - python.baseline_rate.estimate[0, c]) <= 1e-12
         change = python.relative_change.estimate[0, c]
         assert (row[7] is None and np.isnan(change)) or abs(row[7] - change) <= 1e-12
-
-
-def _guide_queries() -> list[str]:
-    return re.findall(r"```sql\n(.*?)```", GUIDE.read_text(), flags=re.DOTALL)
-
-
-def test_the_guide_has_at_least_five_queries() -> None:
-    assert len(_guide_queries()) >= 6  # the model variable, then the queries
-
-
-def test_every_query_of_the_guide_runs(evaluated_lake: tuple[Path, EvaluationRun]) -> None:
-    lake, _ = evaluated_lake
-    con = connect_sql(lake)
-    results = []
-    for block in _guide_queries():
-        statements = [s.strip() for s in block.split(";") if s.strip()]
-        for statement in statements[:-1]:
-            con.execute(statement)
-        results.append(con.sql(statements[-1]).fetchall())
-    assert all(results[k] for k in (0, 1, 2, 4, 5, 7, 8, 9)), [len(r) for r in results]
