@@ -186,7 +186,14 @@ def test_inspect_of_a_missing_file_says_error(tmp_path: Path) -> None:
     assert _one_line(["inspect", str(missing)], EXIT_FAILED) == f"error: {missing}: no such file or directory"
 
 
+def _young_lake(tmp_path: Path) -> Path:
+    """A lake with a table folder and no rows yet: a folder that is no lake is refused before options."""
+    (tmp_path / "picks").mkdir()
+    return tmp_path
+
+
 def test_split_refusals_name_the_options_not_the_class(tmp_path: Path) -> None:
+    _young_lake(tmp_path)
     for args in (["--strategy", "time"], ["--strategy", "cell"], ["--shares", "0.5,0.5,0.5"]):
         line = _one_line(["split", "--lake", str(tmp_path), *args], EXIT_USAGE)
         assert "SplitRule" not in line and line.startswith("error: command line: ")
@@ -230,6 +237,7 @@ def test_unwritable_output_folders_are_refused_before_the_work(sim_lake: Path, t
 
 
 def test_a_role_without_its_split_is_refused(tmp_path: Path) -> None:
+    _young_lake(tmp_path)
     line = _one_line(["predict", "--lake", str(tmp_path), "--model", "picker", "--role", "test"], EXIT_USAGE)
     assert line.startswith("error: --role test: a role belongs to a split; give --split too")
 

@@ -8,7 +8,12 @@
   ``pick_features`` (picks with their outcome, features and target class name), ``pick_crops``;
 - the table ``semantic_classes`` (index -> name);
 - macros ``failure_rate_by_class()``, ``failure_rate_by_day()``, ``outcome_mix_by_class()``,
-  ``failure_rate_by_cups_on_target()`` and ``wilson_low(k, n)`` / ``wilson_high(k, n)``.
+  ``failure_rate_by_cups_on_target()`` and ``wilson_low(k, n)`` / ``wilson_high(k, n)``; the AUC,
+  acceptance and breakdown macros of the model layer (macros.sql);
+- the newest evaluation run (runs.sql): ``latest_run``, ``run_models``, ``run_predictions``,
+  ``current_split()`` and ``run_model(name)``, so that a query names no split and no model id.
+
+A folder that is not a lake is refused (`pickeval.lake.NotALakeError`), never shown as empty views.
 
 What the views show: the lake's committed rows as of ``connect`` (the files the manifest lists, every
 file's format version checked). A source committed later shows up in a new connection; part files an

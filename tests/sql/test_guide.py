@@ -129,8 +129,8 @@ def _doc_command_lines() -> list[tuple[str, str]]:
 
 
 def test_every_command_line_of_the_docs_parses() -> None:
-    """A command line shown in the docs parses as shown (``--models A B`` once did not: an option takes
-    one value, so the docs say ``--models A --models B``)."""
+    """A command line shown in the docs has no unknown option and no word too many (``--models A B``
+    had one: an option takes one value, so the docs say ``--models A --models B``)."""
     root = typer.main.get_command(app)
     lines = _doc_command_lines()
     assert any("--models" in line for _, line in lines)
@@ -143,6 +143,8 @@ def test_every_command_line_of_the_docs_parses() -> None:
             command = command.commands[words.pop(0)]
         try:
             command.make_context(" ".join(path), words)
-        except Exception as err:  # any parse error is the failure reported
-            if type(err).__name__ != "MissingParameter":  # a command named in passing, without options
+        except Exception as err:
+            # A value left out or a placeholder (`--config`, `--replicates N`) is prose; an option that
+            # does not exist, or a word too many, is a command line that fails as printed.
+            if type(err).__name__ == "NoSuchOption" or "unexpected extra argument" in str(err):
                 pytest.fail(f"{page}: {line!r} does not parse: {err}")
