@@ -172,10 +172,11 @@ def test_sigterm_between_checkpoints_stops_the_pass_and_keeps_what_was_recorded(
     _place(shallow_checkpoint, tree / "a")
     (_place(shallow_checkpoint, tree / "b") / "notes.txt").write_text("another checkpoint id")
     heard: list[str] = []
+    before = signal.getsignal(signal.SIGTERM)  # not always SIG_DFL: a Ray test earlier installs its own
     with pytest.raises(PassInterrupted) as stopped:
         reevaluate(lake_copy, tree, options=QUICK, log=lambda line: _signal_after_first(heard))
     assert str(stopped.value).startswith("SIGTERM: the pass stopped after 1 of 2 new checkpoints")
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handlers are given back
+    assert signal.getsignal(signal.SIGTERM) is before  # the handlers are given back
     registry = read_registry(Lake(lake_copy))
     assert [r.status for r in registry.values()] == [EVALUATED]
     assert not (tree / "leaderboard.html").exists()
