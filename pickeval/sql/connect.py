@@ -49,6 +49,7 @@ from pickeval.lake.store import Lake
 from pickeval.schemas.classes import SEMANTIC_CLASSES
 from pickeval.schemas.lake import TABLES
 from pickeval.schemas.results import RESULT_TABLES
+from pickeval.sql.render import csv_ready
 from pickeval.sql.script import QueryError, run_script
 
 if TYPE_CHECKING:
@@ -168,7 +169,7 @@ def export_query(lake: Path | str, query: str, out: Path, *, origin: str = "the 
         if out.suffix == ".parquet":
             pq.write_table(table, out)
         else:
-            pacsv.write_csv(table, out)
+            pacsv.write_csv(csv_ready(table), out)
     except OSError as err:
         msg = f"{out}: cannot be written ({err.strerror or err})"
         raise LakeError(msg) from err

@@ -15,16 +15,13 @@ import math
 from dataclasses import dataclass
 from datetime import date, datetime, time, timedelta
 from decimal import Decimal
-from typing import TYPE_CHECKING
 
 import duckdb
+import pyarrow as pa
 import pyarrow.csv as pacsv
 
 from pickeval.errors import ConfigError
 from pickeval.sql.script import QueryError
-
-if TYPE_CHECKING:
-    import pyarrow as pa
 
 FORMATS: tuple[str, ...] = ("table", "csv", "json", "markdown")
 DEFAULT_MAX_ROWS: dict[str, int | None] = {"table": 100, "markdown": 100, "csv": None, "json": None}
@@ -89,9 +86,25 @@ def _markdown(table: pa.Table) -> str:
     return "\n".join(lines) + "\n"
 
 
+def csv_ready(table: pa.Table) -> pa.Table:
+    """``table`` with the columns CSV cannot hold as text: lists, structs and maps as JSON, blobs as
+    base64 (Arrow's CSV writer refuses them)."""
+    for index, field in enumerate(table.schema):
+        kind = field.type
+        nested = pa.types.is_nested(kind)
+        if nested or pa.types.is_binary(kind) or pa.types.is_large_binary(kind):
+            values = table.column(index).to_pylist()
+            text = [
+                None if v is None else json.dumps(_json_value(v)) if nested else str(_json_value(v))
+                for v in values
+            ]
+            table = table.set_column(index, field.name, pa.array(text, pa.string()))
+    return table
+
+
 def _csv(table: pa.Table) -> str:
     sink = io.BytesIO()
-    pacsv.write_csv(table, sink)
+    pacsv.write_csv(csv_ready(table), sink)
     return sink.getvalue().decode("utf-8")
 
 

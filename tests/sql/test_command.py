@@ -119,3 +119,15 @@ def test_the_library_runs_and_renders_the_same(lake: Path) -> None:
     assert run_script(con, "SET VARIABLE x = 1") is None
     with pytest.raises(QueryError, match="statement 1 of 2"):
         run_script(con, "SELECT * FROM nowhere; SELECT 1")
+
+
+def test_csv_holds_lists_structs_and_blobs_as_text(lake: Path, tmp_path: Path) -> None:
+    query = "SELECT pick_id, cup_x, {'a': 1} AS s, 'ab'::BLOB AS b, NULL::INT[] AS e FROM picks ORDER BY 1"
+    code, out, _ = _sql(lake, query, "--format", "csv")
+    assert code == 0, out
+    rows = list(csv.DictReader(io.StringIO(out)))
+    assert len(rows) == SCENES and json.loads(rows[0]["s"]) == {"a": 1} and rows[0]["b"] == "YWI="
+    assert isinstance(json.loads(rows[0]["cup_x"]), list) and rows[0]["e"] == ""
+    exported = tmp_path / "picks.csv"
+    code, out, _ = _sql(lake, query, "--out", str(exported))
+    assert code == 0 and exported.read_text().count("\n") == SCENES + 1
