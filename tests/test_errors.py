@@ -281,6 +281,8 @@ def test_unknown_and_unwritten_tables_are_lake_errors(lake_copy: Path) -> None:
     lake = Lake(lake_copy)
     with pytest.raises(LakeError, match=r"no table 'pick'; the tables are scenes, .*predictions"):
         lake.table("pick")
+    with pytest.raises(LakeError, match=r"no table 'pick'; the tables are scenes, .*predictions"):
+        lake.scan("pick")
     with pytest.raises(LakeError, match=r"'predictions' is not written yet; run `pickeval predict"):
         lake.table("predictions")
     with pytest.raises(LakeError, match=r"'evaluations' is not written yet; run `pickeval evaluate"):

@@ -65,8 +65,11 @@ def _known_schema(lake: Path, name: str) -> pa.Schema:
             "or the SQL view of that name (`pickeval sql`)"
         )
         raise LakeError(msg)
-    msg = f"{lake}: no table {name!r}; the tables are {', '.join(WRITTEN_BY)}"
-    raise LakeError(msg)
+    raise _unknown_table(lake, name)
+
+
+def _unknown_table(lake: Path, name: str) -> LakeError:
+    return LakeError(f"{lake}: no table {name!r}; the tables are {', '.join(WRITTEN_BY)}")
 
 
 LAKE_FOLDERS: tuple[str, ...] = tuple(WRITTEN_BY)
@@ -192,15 +195,14 @@ class Lake:
         A table with no committed file yet is an empty dataset of ``schema`` (default: the lake's
         schema of ``name``); `LakeError` names the command that writes it when neither is known.
         """
+        if name not in WRITTEN_BY:
+            raise _unknown_table(self.path, name)
         paths = self.files(name)
         if paths:
             return files_dataset(paths, self.path / name)
         known = schema if schema is not None else KNOWN_SCHEMAS.get(name)
         if known is None:
-            msg = (
-                f"{self.path}: table {name!r} has no committed rows yet; "
-                f"{WRITTEN_BY.get(name, 'it is not a table of this lake')}"
-            )
+            msg = f"{self.path}: table {name!r} has no committed rows yet; {WRITTEN_BY[name]}"
             raise LakeError(msg)
         return ds.dataset(known.empty_table())
 
