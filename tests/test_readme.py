@@ -27,6 +27,7 @@ from pickeval.errors import (
     ModelError,
     exit_code,
 )
+from pickeval.models.checkpoint import ModelNotFoundError, OutputExistsError
 from pickeval.schemas.version import FORMAT_VERSION_KEY
 from tests.support.examples import PAGES, ROOT, examples, run_examples
 from tests.test_layers import PACKAGE, RULE
@@ -130,6 +131,7 @@ def test_the_exit_codes_are_the_ones_the_cli_gives() -> None:
     assert exit_code(LakeLockedError("x")) == EXIT_LOCKED
     for failed in (LogReadError("x"), LakeError("x"), FormatVersionError("x"), ModelError("x")):
         assert exit_code(failed) == EXIT_FAILED
+    assert exit_code(ModelNotFoundError("x")) == exit_code(OutputExistsError("x")) == EXIT_USAGE
     refused = CliRunner().invoke(
         app, ["simulate", "--config", "no-such-cell.toml", "--scenes", "1", "--out", "x"]
     )
