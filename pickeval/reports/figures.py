@@ -339,20 +339,40 @@ def confusion_figure(rows: RunRows, models: Sequence[str], *, point: str) -> Fig
 
 
 def breakdown_figure(
-    rows: RunRows, models: Sequence[str], codes: Sequence[str], acceptance: float
+    rows: RunRows,
+    models: Sequence[str],
+    codes: Sequence[str],
+    acceptance: float,
+    *,
+    enough: set[tuple[str, str, str]] | None = None,
 ) -> Figure | None:
-    """Relative change of each failure code against the baseline over the acceptance grid."""
+    """Relative change of each failure code against the baseline over the acceptance grid, drawn
+    only at the (model, code, acceptance) points of ``enough`` (all when None): a change resting on a
+    handful of failures is noise, and the tables say "too few" there. None when nothing is drawable."""
     compared = [m for m in models if m != rows.baseline_id]
-    if not compared or not codes:
+
+    def drawable(mid: str, code: str, value: str) -> bool:
+        return enough is None or (mid, code, value) in enough
+
+    shown = [
+        c for c in codes if any(drawable(m, c, v) for m in compared for v in rows.slice_values("acceptance"))
+    ]
+    if not compared or not shown:
         return None
-    columns = 3
-    lines = -(-len(codes) // columns)
-    figure = _figure(7.2, 2.3 * lines)
+    columns = min(3, len(shown))
+    lines = -(-len(shown) // columns)
+    figure = _figure(2.4 * columns + 0.3, 2.3 * lines)
     axes = figure.subplots(lines, columns, squeeze=False).ravel()
-    for ax, code in zip(axes, codes, strict=False):
+    for ax, code in zip(axes, shown, strict=False):
         for mid in compared:
             k = list(models).index(mid)
-            series = rows.series(mid, f"failure_rate_change.{code}", "acceptance")
+            series = [
+                r
+                for r in rows.series(mid, f"failure_rate_change.{code}", "acceptance")
+                if drawable(mid, code, r.slice_value)
+            ]
+            if not series:
+                continue
             x = [float(r.slice_value) for r in series]
             colour = COLOURS[k % len(COLOURS)]
             _band(ax, x, [r.low for r in series], [r.high for r in series], colour)
@@ -365,14 +385,17 @@ def breakdown_figure(
         ax.set_xlim(0.0, 1.0)  # the same grid in every panel, also where a code has no rate
         ax.set_ylim(-1.05, 2.0)
         ax.grid(alpha=0.3)
-    for ax in axes[len(codes) :]:
+    for ax in axes[len(shown) :]:
         ax.set_visible(False)
     axes[0].legend(fontsize=7, loc="upper right")
     figure.supxlabel("acceptance rate", fontsize=9)
     figure.supylabel("relative change vs baseline", fontsize=9)
+    left_out = [c for c in codes if c not in shown]
     caption = (
         "Failure rate among accepted picks relative to the baseline at the same acceptance, per failure code "
-        "(-100% = none left; shaded: 95% scene-bootstrap band; dotted: the operating acceptance)."
+        "(-100% = none left; shaded: 95% scene-bootstrap band; dotted: the operating acceptance); drawn "
+        "where model and baseline together accept enough failures of the code"
+        + (f" (never for {', '.join(left_out)})." if left_out else ".")
     )
     return save(figure, "breakdown", caption)
 

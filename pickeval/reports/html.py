@@ -45,6 +45,7 @@ pre { background: #f7f7f7; padding: .6rem; font-size: .8rem; overflow-x: auto; }
   table, figure, pre { page-break-inside: avoid; break-inside: avoid; }
   h2 { page-break-after: avoid; break-after: avoid; }
   .scroll { overflow: visible; }
+  pre { white-space: pre-wrap; overflow-wrap: anywhere; }  /* a config line is wrapped, never cut */
 }
 """
 

@@ -288,13 +288,26 @@ def breakdown_section(rows: RunRows, models: Sequence[str]) -> Section | None:
         )
     )
     tables += [_change_grid(rows, mid, codes) for mid in compared]
-    figure = figures.breakdown_figure(rows, models, codes, acceptance)
+    enough = {
+        (mid, code, value)
+        for mid in compared
+        for code in codes
+        for value in rows.slice_values("acceptance")
+        if not code_at(rows, mid, code, value).few
+    }
+    figure = figures.breakdown_figure(rows, models, codes, acceptance, enough=enough)
+    paragraphs = [
+        "The offline reading of a deployment table: at the same acceptance rate, which failures "
+        "each model lets through compared with the baseline (a relative change of -40% reads 40% fewer).",
+    ]
+    if figure is None:
+        paragraphs.append(
+            f"No failure code reaches {MIN_FAILURES_FOR_INTERVAL} accepted failures (model and baseline "
+            "together) at any acceptance rate, so no relative change is drawn."
+        )
     return Section(
         "Failure breakdown",
-        paragraphs=(
-            "The offline reading of a deployment table: at the same acceptance rate, which failures "
-            "each model lets through compared with the baseline (a relative change of -40% reads 40% fewer).",
-        ),
+        paragraphs=tuple(paragraphs),
         tables=tuple(tables),
         figures=(figure,) if figure is not None else (),
     )

@@ -84,6 +84,16 @@ def _slice_table(rows: RunRows, models: Sequence[str], column: str, level: float
         columns += [f"AUC {rows.names[mid]}", "95%"]
     columns += [f"ΔAUC {rows.names[m]}" for m in compared]
     columns.append("flag")
+    if small and not entries:
+        # No slice has an AUC: a grid of empty AUC columns would only hide the counts.
+        return Table(
+            SLICE_TITLES.get(column, column),
+            ("slices", "successes/failures of each"),
+            ((f"too few ({len(small)})", "; ".join(small)),),
+            flags=("small",),
+            numeric=False,
+            note="No slice has the run's minimum successes and failures for an AUC.",
+        )
     table_rows = [e[1] for e in entries]
     flags = [e[2] for e in entries]
     if small:

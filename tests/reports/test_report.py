@@ -73,14 +73,10 @@ def test_a_report_of_one_model_holds_every_section_with_the_stored_numbers(
         assert models.rows[k][2] == f"{boot.low:.3f}–{boot.high:.3f}"
     assert _column(models, "p (DeLong)")[1] == f"{run.metric(shallow, 'delong_p').value:.2g}"
     assert _column(models, "Brier")[0] == "n/a"  # the picker's score is no probability
-    assert {f.name for f in report.figures} == {
-        "roc",
-        "pr",
-        "histograms",
-        "calibration",
-        "confusion",
-        "breakdown",
-    }
+    # the breakdown figure only where some code has enough accepted failures for a change
+    names = {f.name for f in report.figures}
+    assert {"roc", "pr", "histograms", "calibration", "confusion"} <= names
+    assert names <= {"roc", "pr", "histograms", "calibration", "confusion", "breakdown"}
     lake_table = _table(report, "Lake")
     assert _facts(lake_table)["picks"] == "300" and _facts(lake_table)["cells"] == "2"
     splits = _table(report, "Split sizes")
@@ -218,10 +214,13 @@ def test_the_html_page_is_self_contained(
     shallow_checkpoint: Path,
 ) -> None:
     lake, _ = evaluated_lake
-    page = render_html(build_report(lake, [shallow_checkpoint]))
+    report = build_report(lake, [shallow_checkpoint])
+    page = render_html(report)
     assert "<script" not in page and "http://" not in page.replace("http://www.w3.org", "")
     sources = re.findall(r'<img src="([^"]+)"', page)
-    assert len(sources) == 6 and all(s.startswith("data:image/svg+xml;base64,") for s in sources)
+    assert len(sources) == len(report.figures) >= 5 and all(
+        s.startswith("data:image/svg+xml;base64,") for s in sources
+    )
     assert "@media print" in page
 
 
@@ -237,7 +236,8 @@ def test_the_report_command_writes_the_page_and_prints_the_headline(
     assert result.exit_code == 0, result.output
     assert f"report: {out}" in result.output and "ΔAUC" in result.output
     assert out.read_text().startswith("<!DOCTYPE html>")
-    assert len(list((tmp_path / "png").glob("*.png"))) == 6
+    assert len(list((tmp_path / "png").glob("*.png"))) >= 5
+    assert f"figures: {len(list((tmp_path / 'png').glob('*.png')))} PNG files" in result.output
     markdown = runner.invoke(app, [*args, "--out", str(tmp_path / "r.md"), "--format", "md"])
     assert markdown.exit_code == 0, markdown.output
     assert (tmp_path / "r.md").read_text().startswith("# Model comparison")
@@ -299,3 +299,17 @@ def test_slices_worse_than_the_baseline_come_first_and_small_ones_last() -> None
     )
     assert table.rows[2][-2] == "-0.050" and table.rows[2][-1] == ""
     assert table.rows[3][-1] == "c (20/2)"  # the small slices folded into one line
+
+
+def test_a_slice_table_without_any_auc_is_one_line_of_counts() -> None:
+    small = {"slice_column": "cell_id", "method": "too_small", "value": None, "n_failure": 2}
+    records: list[dict[str, object]] = [
+        {**small, "slice_value": v, "model_id": m, "model_name": m, "metric": "auc"}
+        for v in ("c1", "c2")
+        for m in ("picker", "m")
+    ]
+    section = slice_section(_rows(records), ["picker", "m"])
+    assert section is not None
+    (table,) = section.tables
+    assert table.columns == ("slices", "successes/failures of each") and table.flags == ("small",)
+    assert table.rows == (("too few (2)", "c1 (20/2); c2 (20/2)"),)

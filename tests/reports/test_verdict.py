@@ -173,6 +173,8 @@ def test_figures_made_for_rare_failures(report: Report) -> None:
     calibration = next(f for f in report.figures if f.name == "calibration").svg.decode()
     assert "quantile" in next(f for f in report.figures if f.name == "calibration").caption
     assert re.search(r"\d+ \(\d+ f\)", calibration)  # each bin's count written beside it
+    breakdown = next(f for f in report.figures if f.name == "breakdown")
+    assert breakdown.caption.endswith("(never for no_pick, damage).")  # no such failures: not drawn
     page = render_html(report)
     assert page.count('<tr class="worse">') >= 2  # the verdict row and the hard slice
 
