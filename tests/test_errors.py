@@ -201,6 +201,14 @@ def test_split_refusals_name_the_options_not_the_class(tmp_path: Path) -> None:
     assert "--test-from" in line
 
 
+def test_option_conflicts_name_the_options_not_the_class(tmp_path: Path) -> None:
+    lake = _young_lake(tmp_path)
+    args = ["evaluate", "--lake", str(lake), "--models", "picker", "--acceptance", "0.8"]
+    line = _one_line([*args, "--baseline-threshold", "0.5"], EXIT_USAGE)
+    assert line.startswith("error: command line: give acceptance (--acceptance) or baseline_threshold")
+    assert "EvaluationOptions" not in line and line.endswith("(--baseline-threshold), not both")
+
+
 def test_hand_checked_options_are_one_line(tmp_path: Path) -> None:
     line = _one_line(
         ["simulate", "--config", "item-cell.toml", "--scenes", "1", "--out", str(tmp_path), "--format", "x"],

@@ -105,10 +105,10 @@ class EvaluationOptions:
     def __post_init__(self) -> None:
         check_fields(self)
         if self.acceptance is not None and self.baseline_threshold is not None:
-            msg = "EvaluationOptions: give acceptance or baseline_threshold, not both"
+            msg = "give acceptance (--acceptance) or baseline_threshold (--baseline-threshold), not both"
             raise ConfigError(msg)
         if any(not 0.0 <= a <= 1.0 for a in self.acceptance_grid):
-            msg = f"EvaluationOptions.acceptance_grid: rates must lie in [0, 1], got {self.acceptance_grid}"
+            msg = f"acceptance_grid: rates must lie in [0, 1], got {self.acceptance_grid}"
             raise ConfigError(msg)
 
 

@@ -75,7 +75,7 @@ class ShallowConfig:
         except ModelError as err:
             raise ConfigError(f"ShallowConfig.features: {err}") from err
         if not self.features:
-            msg = "ShallowConfig.features is empty; list expert features (`pickeval features --list`)"
+            msg = "features is empty; list expert features (`pickeval features --list`)"
             raise ConfigError(msg)
 
     def xgb_params(self, scale_pos_weight: float) -> dict[str, Any]:
