@@ -185,3 +185,38 @@ def test_power_is_not_invented_for_runs_without_variances() -> None:
     (verdict,) = [v for v in verdicts(older, MODELS) if v.model_id == BETTER]
     assert verdict.detectable is None and verdict.power is None and verdict.word == "better"
     assert "stores no DeLong variances" in verdict_lines(older, MODELS)[-1]
+
+
+def test_relative_changes_print_the_stored_estimate_inside_its_interval(
+    run: tuple[RunRows, list[ModelCard], RunScores], report: Report
+) -> None:
+    rows, _, _ = run
+    number = r"([-+]\d+)%"
+    for mid, name in ((BETTER, "shallow"), (WORSE, "negated picker")):
+        table = _table(report, f"Failures among accepted picks at 80% acceptance: {name} vs picker")
+        for row in table.rows:
+            if row[0].startswith("too few"):
+                continue
+            stored = rows.get(
+                mid, f"failure_rate_change.{row[0]}", slice_column="acceptance", slice_value="0.8000"
+            )
+            assert stored is not None and stored.value is not None
+            assert stored.low is not None and stored.high is not None
+            estimate = re.fullmatch(number, row[4])
+            bounds = re.fullmatch(r"([-+]\d+\.\d)%–([-+]\d+\.\d)%", row[5])
+            assert estimate is not None and bounds is not None, row
+            assert int(estimate.group(1)) == round(stored.value * 100)
+            low, high = (float(b) for b in bounds.groups())
+            assert low <= stored.value * 100 <= high  # the interval around its estimate
+            assert low == pytest.approx(stored.low * 100, abs=0.05)
+            assert high == pytest.approx(stored.high * 100, abs=0.05)
+            # the negated picker lets more of every code through; shallow fewer multipicks
+            if mid == WORSE:
+                assert low > 0
+    verdict = _table(report, "Against picker")
+    for row in verdict.rows:
+        for code in ("multipick", "mispick", "amnesty"):
+            found = re.fullmatch(rf"{number} \(95% {number} to {number}\)", row[verdict.columns.index(code)])
+            assert found is not None
+            estimate, low, high = (int(g) for g in found.groups())
+            assert low <= estimate <= high
