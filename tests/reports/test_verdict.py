@@ -218,5 +218,5 @@ def test_relative_changes_print_the_stored_estimate_inside_its_interval(
         for code in ("multipick", "mispick", "amnesty"):
             found = re.fullmatch(rf"{number} \(95% {number} to {number}\)", row[verdict.columns.index(code)])
             assert found is not None
-            estimate, low, high = (int(g) for g in found.groups())
-            assert low <= estimate <= high
+            change, lowest, highest = (int(g) for g in found.groups())
+            assert lowest <= change <= highest
