@@ -45,15 +45,23 @@ from pickeval.errors import (
 
 if TYPE_CHECKING:
     from pickeval.engine import Engine, NullProgress, Progress
-    from pickeval.evaluate import EvaluationOptions, EvaluationRun, evaluate_models
+    from pickeval.evaluate import (
+        EvaluationOptions,
+        EvaluationRun,
+        TrainTestOverlapError,
+        evaluate_models,
+        evaluate_predictions,
+    )
     from pickeval.features import FeatureConfig, FeatureRunReport, compute_features
     from pickeval.ingest import IngestOptions, IngestReport, TopicMap, ingest, load_topic_map
     from pickeval.lake import Lake
     from pickeval.logs import inspect_logs, open_log
+    from pickeval.metrics.errors import MetricError
     from pickeval.models import ShallowConfig, predict, train_shallow
     from pickeval.models.deep import DeepConfig, train_deep
     from pickeval.reeval import ReevalResult, reevaluate
     from pickeval.reports import build_report, write_report
+    from pickeval.reports.errors import ReportError
     from pickeval.sim import CellConfig, fleet_configs, load_cell_config, simulate
     from pickeval.splits import SplitRule, make_split
     from pickeval.sql import connect_sql
@@ -68,11 +76,20 @@ _SOURCES: dict[str, tuple[str, ...]] = {
     "pickeval.splits": ("make_split", "SplitRule"),
     "pickeval.models": ("train_shallow", "predict", "ShallowConfig"),
     "pickeval.models.deep": ("train_deep", "DeepConfig"),
-    "pickeval.evaluate": ("evaluate_models", "EvaluationOptions", "EvaluationRun"),
+    "pickeval.evaluate": (
+        "evaluate_models",
+        "evaluate_predictions",
+        "EvaluationOptions",
+        "EvaluationRun",
+        "TrainTestOverlapError",
+    ),
     "pickeval.reports": ("build_report", "write_report"),
     "pickeval.reeval": ("reevaluate", "ReevalResult"),
     "pickeval.sql": ("connect_sql",),
     "pickeval.engine": ("Engine", "Progress", "NullProgress"),
+    # the error families of the layers above the bottom one, beside the code that raises them
+    "pickeval.metrics.errors": ("MetricError",),
+    "pickeval.reports.errors": ("ReportError",),
 }
 _LAZY: dict[str, str] = {name: module for module, names in _SOURCES.items() for name in names}
 
@@ -94,20 +111,24 @@ __all__ = [
     "LakeError",
     "LakeLockedError",
     "LogReadError",
+    "MetricError",
     "ModelError",
     "NullProgress",
     "PickevalError",
     "Progress",
     "ReevalResult",
+    "ReportError",
     "ShallowConfig",
     "SimError",
     "SplitRule",
     "TopicMap",
+    "TrainTestOverlapError",
     "__version__",
     "build_report",
     "compute_features",
     "connect_sql",
     "evaluate_models",
+    "evaluate_predictions",
     "fleet_configs",
     "ingest",
     "inspect_logs",

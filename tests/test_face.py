@@ -35,6 +35,7 @@ PIPELINE = (
     "train_deep",
     "predict",
     "evaluate_models",
+    "evaluate_predictions",
     "build_report",
     "write_report",
     "reevaluate",
