@@ -76,7 +76,7 @@ def best_checkpoint(
     if better:
         line = f"{len(better)} of {n} checkpoints significantly better than the baseline ({_RULE})"
         return max(better)[1], line
-    line = f"no checkpoint is distinguishable from the baseline as better ({_RULE}, {n} compared)"
+    line = f"No checkpoint is distinguishable from the baseline as better ({_RULE}, {n} compared)"
     if worse:
         line += f"; {worse} significantly worse"
     return None, line

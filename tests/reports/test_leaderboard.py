@@ -38,6 +38,6 @@ def test_a_highest_auc_that_is_not_significant_is_not_starred(rows: RunRows) -> 
     # the twin's AUC is above the baseline's or below it by chance: never "best"
     best, line = best_checkpoint([_entry(rows, SAME), _entry(rows, WORSE)])
     assert best is None
-    assert line.startswith("no checkpoint is distinguishable from the baseline as better")
+    assert line.startswith("No checkpoint is distinguishable from the baseline as better")
     assert line.endswith("1 significantly worse")
     assert best_checkpoint([]) == (None, "")
