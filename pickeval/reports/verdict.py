@@ -124,8 +124,11 @@ def _span(low: str, high: str) -> str:
 
 
 def _difference(value: float | None) -> str:
-    """Two significant digits: 0.12, and 0.003 where a pair of near-identical scores allows it."""
-    return "n/a" if value is None or not math.isfinite(value) else f"{value:.2g}"
+    """Two decimals (0.12, 0.50), and two significant digits below 0.01 (0.0033, where a pair of
+    near-identical scores allows it)."""
+    if value is None or not math.isfinite(value):
+        return "n/a"
+    return f"{value:.2f}" if value >= 0.01 else f"{value:.2g}"
 
 
 def _level_text(n_compared: int, level: float) -> str:
