@@ -10,7 +10,7 @@ import numpy as np
 from pickeval.evaluate.overlap import OVERLAP_WARNING
 
 if TYPE_CHECKING:
-    from pickeval.evaluate.run import EvaluationRun
+    from pickeval.evaluate.result import EvaluationRun
 
 __all__ = ["MIN_FAILURES_FOR_INTERVAL", "summary_lines"]
 

@@ -33,6 +33,7 @@ __all__ = [
     "Where",
     "bootstrap_seed",
     "breakdown_rows",
+    "coverage_rows",
     "curve_rows",
     "model_rows",
     "overlap_rows",
@@ -59,6 +60,16 @@ def setting_rows(model_id: str, settings: dict[str, float], at: Where) -> list[M
     """One ``setting.<name>`` row per numeric setting of the run (under the baseline's id): the seed,
     replicates and confidence every interval of the run was computed with, stored beside them."""
     return [at.row(model_id, f"{SETTING}{name}", float(v), method="setting") for name, v in settings.items()]
+
+
+def coverage_rows(model_id: str, *, scored: int, asked: int, at: Where) -> list[MetricRow]:
+    """How many of the ``asked`` picks of the role ``model_id`` scored (``picks.scored``, with
+    ``picks.asked`` beside it): the run's picks are those every model scored, so one model without
+    inputs for some picks shrinks them for all, and the report says so."""
+    return [
+        at.row(model_id, "picks.scored", float(scored), method="coverage"),
+        at.row(model_id, "picks.asked", float(asked), method="coverage"),
+    ]
 
 
 def overlap_rows(

@@ -114,12 +114,26 @@ def _overlap_lines(rows: RunRows, cards: Sequence[ModelCard], *, allow_overlap: 
     return tuple(lines)
 
 
-def _settings_line(rows: RunRows) -> str:
+def _settings_line(rows: RunRows, models: Sequence[str]) -> str:
+    """The settings and the picks every number of the run depends on, in words."""
     seed = rows.value(rows.baseline_id, f"{SETTING}seed")
     replicates = rows.value(rows.baseline_id, f"{SETTING}n_replicates")
     if seed is None or replicates is None:
         return " Bootstrap settings not stored (a run of an older pickeval)."
-    return f" Scene bootstrap: {int(replicates)} replicates, seed {int(seed)}."
+    line = f" Scene bootstrap: {int(replicates)} replicates, seed {int(seed)}."
+    asked = rows.value(rows.baseline_id, "picks.asked")
+    base = rows.get(rows.baseline_id, "auc", method="scene_bootstrap")
+    if asked is not None and base is not None and base.n < asked:
+        short = [
+            f"{rows.names[m]} {int(scored)}"
+            for m in models
+            if (scored := rows.value(m, "picks.scored")) is not None and scored < asked
+        ]
+        line += (
+            f" Every model is compared on the {base.n} of {int(asked)} picks all of them scored "
+            f"(scored: {', '.join(short)})."
+        )
+    return line
 
 
 def _display_names(cards: Sequence[ModelCard]) -> dict[str, str]:
@@ -175,7 +189,7 @@ def report_from_rows(
     subtitle = (
         f"Evaluation run {rows.run_id} of {rows.created_at:%Y-%m-%d %H:%M} UTC on {where}; baseline "
         f"{rows.names[rows.baseline_id]}; operating acceptance {operating_acceptance(rows):.0%}."
-        + _settings_line(rows)
+        + _settings_line(rows, order)
     )
     sections: list[Section | None] = [
         verdict_section(rows, order),

@@ -22,13 +22,18 @@ from pickeval.evaluate import (
 )
 from pickeval.lake import Lake
 from pickeval.lake.results import read_result
-from pickeval.models import load_model
-from pickeval.models.training_picks import training_picks_of
-from pickeval.reports import build_report, find_run
+from pickeval.models import ModelInfo, OracleModel, load_model
+from pickeval.models.training_picks import TrainingPicks, training_picks_of
+from pickeval.reports import RunRows, build_report, find_run, report_from_rows
+from pickeval.reports.cards import ModelCard, model_card
 from pickeval.splits import read_split
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
     from pathlib import Path
+
+    import numpy as np
+    from numpy.typing import NDArray
 
     from pickeval.evaluate import EvaluationRun
 
@@ -128,3 +133,24 @@ def test_a_report_never_evaluates(lake_copy: Path, shallow_checkpoint: Path, tmp
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     assert out.exists()
+
+
+class _HalfOracle:
+    """The oracle on every other pick only: a model without inputs for some picks."""
+
+    info = ModelInfo("half-oracle", "half", "oracle", "probability")
+    training_picks = TrainingPicks()
+
+    def predict(self, lake: Lake, pick_ids: Sequence[str]) -> tuple[list[str], NDArray[np.float64]]:
+        return OracleModel().predict(lake, list(pick_ids)[::2])
+
+
+def test_picks_a_model_could_not_score_shrink_the_run_and_the_report_says_so(lake_copy: Path) -> None:
+    run = evaluate_models(lake_copy, [_HalfOracle()], options=OPTIONS)
+    asked = run.metric("picker", "picks.asked").value
+    assert asked is not None and run.metric("half-oracle", "picks.scored").value == run.n < asked
+    assert run.metric("picker", "picks.scored").value == asked
+    rows = RunRows(read_run(lake_copy, run.run_id))
+    report = report_from_rows(rows, [model_card("picker"), ModelCard("half-oracle", "half", "oracle")])
+    expected = f"compared on the {run.n} of {int(asked)} picks all of them scored (scored: half {run.n})"
+    assert expected in report.subtitle
