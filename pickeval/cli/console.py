@@ -16,6 +16,8 @@ from rich.progress import Progress as RichBars
 from rich.table import Column, Table
 from rich.text import Text
 
+from pickeval.cli.progress_lines import LineProgress
+
 if TYPE_CHECKING:
     from types import TracebackType
 
@@ -57,18 +59,22 @@ class RichProgress:
 
     The display starts at the first bar that starts (so nothing is drawn for work that never
     begins) and ends with :meth:`stop` or the ``with`` block. ``transient`` bars vanish at the end.
+    On a console that is not a terminal (a log file, journald, a pipe), where bars would show nothing
+    until the end, every bar writes timestamped lines instead (:class:`LineProgress`).
     """
 
     def __init__(self, console: Console | None = None, *, transient: bool = False) -> None:
+        console = console or Console(stderr=True)
         self.bars = RichBars(
             _Label(),
             BarColumn(),
             MofNCompleteColumn(),
             TimeElapsedColumn(),
-            console=console or Console(stderr=True),
+            console=console,
             transient=transient,
         )
-        self._top = _Bar(self)
+        self.lines = None if console.is_terminal else LineProgress(console.file)
+        self._top: Progress = self.lines or _Bar(self)
         self._running = False
 
     def _task(self, description: str) -> TaskID:
@@ -90,6 +96,8 @@ class RichProgress:
         self._top.finish(detail)
 
     def child(self, description: str) -> Progress:
+        if self.lines is not None:
+            return self.lines.child(description)
         bar = _Bar(self)
         bar.task = self._task(description)
         return bar

@@ -83,9 +83,13 @@ def train_shallow_command(
     ] = None,
 ) -> None:
     """Train the shallow model (XGBoost on the expert features), early-stopped on validation AUC."""
+    from pickeval.cli.console import RichProgress
     from pickeval.models import load_shallow_config, train_shallow
 
-    model = train_shallow(lake, split=split, out=out, config=load_shallow_config(config))
+    with RichProgress(transient=True) as progress:
+        model = train_shallow(
+            lake, split=split, out=out, config=load_shallow_config(config), progress=progress
+        )
     meta = model.meta
     best = meta.extra["best_iteration"]
     typer.echo(f"{out}: model {meta.name} {meta.content_hash[:12]}, best round {best}")
@@ -156,6 +160,7 @@ def evaluate_command(
     --allow-overlap; then the summary's first line, the JSON (`overlap`) and the stored run say so."""
     import json
 
+    from pickeval.cli.console import RichProgress
     from pickeval.config import load_config
     from pickeval.evaluate.run import EvaluationOptions, evaluate_models
 
@@ -168,9 +173,17 @@ def evaluate_command(
     if slices:
         overrides["slices"] = (*defaults.slices, *slices)
     options = load_config(EvaluationOptions, defaults, overrides=overrides, overrides_origin="command line")
-    run = evaluate_models(
-        lake, models, baseline=baseline, split=split, role=role, options=options, allow_overlap=allow_overlap
-    )
+    with RichProgress(transient=True) as progress:
+        run = evaluate_models(
+            lake,
+            models,
+            baseline=baseline,
+            split=split,
+            role=role,
+            options=options,
+            allow_overlap=allow_overlap,
+            progress=progress,
+        )
     if as_json:
         typer.echo(json.dumps(run.to_json(), indent=2, allow_nan=False, default=str))
         return

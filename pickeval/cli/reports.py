@@ -48,11 +48,19 @@ def report_command(
     The stored evaluation run of exactly these models is reported (else the newest holding them all);
     `pickeval evaluate` writes them. A report never evaluates: without a stored run it names the
     command to run (exit 2)."""
+    from pickeval.cli.console import RichProgress
     from pickeval.reports import build_report, write_report
 
-    report = build_report(
-        lake, models, baseline=baseline, split=split, run_id=run_id, allow_overlap=allow_overlap
-    )
+    with RichProgress(transient=True) as progress:
+        report = build_report(
+            lake,
+            models,
+            baseline=baseline,
+            split=split,
+            run_id=run_id,
+            allow_overlap=allow_overlap,
+            progress=progress,
+        )
     written = write_report(report, out, fmt=fmt, figures=figures)
     typer.echo(f"report: {out}")
     for line in report.headline:

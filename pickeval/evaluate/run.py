@@ -35,6 +35,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from pickeval.engine import NULL_PROGRESS
 from pickeval.errors import ConfigError, ModelError
 from pickeval.evaluate.overlap import check_overlap, overlap_warnings
 from pickeval.evaluate.result import DEFAULT_OPERATING_ACCEPTANCE, EvaluationOptions, EvaluationRun
@@ -65,6 +66,7 @@ if TYPE_CHECKING:
 
     from numpy.typing import NDArray
 
+    from pickeval.engine import Progress
     from pickeval.models.contract import Model, ModelInfo
     from pickeval.models.predict import ModelRef
 
@@ -125,11 +127,13 @@ def evaluate_models(
     options: EvaluationOptions | None = None,
     allow_overlap: bool = False,
     store: bool = True,
+    progress: Progress | None = None,
 ) -> EvaluationRun:
     """Evaluate ``models`` beside ``baseline`` on the ``role`` picks of ``split`` (default: the split the
     checkpoints were trained on; all picks when only built-ins are named and no split is given): load
     them, score the picks they have no stored prediction for, and `evaluate_predictions`.
-    `TrainTestOverlapError` when a model learned from an evaluated pick, unless ``allow_overlap``."""
+    `TrainTestOverlapError` when a model learned from an evaluated pick, unless ``allow_overlap``.
+    ``progress`` hears each model scored, then the metrics."""
     lake = lake if isinstance(lake, Lake) else Lake(lake)
     base = load_model(baseline)
     loaded = [base] + [m for m in map(load_model, models) if m.info.model_id != base.info.model_id]
@@ -142,8 +146,13 @@ def evaluate_models(
         role=role if split is not None else "all",
         allow_overlap=allow_overlap,
     )
-    scored = [stored_scores(lake, m, members, store=store) for m in loaded]
-    return evaluate_predictions(
+    bar = progress if progress is not None else NULL_PROGRESS
+    bar.start(len(loaded) + 1, f"evaluate {len(loaded)} models on {len(members)} picks")
+    scored = []
+    for model in loaded:
+        scored.append(stored_scores(lake, model, members, store=store))
+        bar.advance(1, f"scored {model.info.name}")
+    run = evaluate_predictions(
         lake,
         scored[1:],
         baseline=scored[0],
@@ -154,6 +163,9 @@ def evaluate_models(
         allow_overlap=allow_overlap,
         store=store,
     )
+    bar.advance(1, "metrics")
+    bar.finish()
+    return run
 
 
 def stored_scores(

@@ -22,6 +22,7 @@ import numpy as np
 import pyarrow.compute as pc
 
 from pickeval.config import Range, check_fields, dumps_toml, load_config, loads_config
+from pickeval.engine import NULL_PROGRESS
 from pickeval.errors import ConfigError, ModelError
 from pickeval.features.registry import FEATURE_NAMES, FEATURE_SET_VERSION, FEATURES_SCHEMA
 from pickeval.lake import Lake
@@ -42,6 +43,8 @@ if TYPE_CHECKING:
 
     import xgboost as xgb
     from numpy.typing import NDArray
+
+    from pickeval.engine import Progress
 
 __all__ = ["ShallowConfig", "ShallowModel", "load_shallow_config", "train_shallow"]
 
@@ -151,8 +154,11 @@ class ShallowModel:
 
     # --- training -----------------------------------------------------------------------------------
     @classmethod
-    def fit(cls, lake: Lake, *, split: str, config: ShallowConfig | None = None) -> ShallowModel:
-        """Train on the ``train`` role of ``split``, stopping early on its ``validation`` role."""
+    def fit(
+        cls, lake: Lake, *, split: str, config: ShallowConfig | None = None, progress: Progress | None = None
+    ) -> ShallowModel:
+        """Train on the ``train`` role of ``split``, stopping early on its ``validation`` role;
+        ``progress`` hears every boosting round."""
         import xgboost as xgb
 
         config = config or ShallowConfig()
@@ -174,6 +180,8 @@ class ShallowModel:
         weight = (train_y.size - n_pos) / n_pos if config.class_balance == "scale_pos_weight" else 1.0
         dtrain = _dmatrix(train_x, train_y, config.threads)
         dval = _dmatrix(val_x, val_y, config.threads)
+        bar = progress if progress is not None else NULL_PROGRESS
+        bar.start(config.n_estimators, f"train {config.name} ({train_y.size} picks, rounds)")
         booster = xgb.train(
             config.xgb_params(weight),
             dtrain,
@@ -181,8 +189,10 @@ class ShallowModel:
             evals=[(dval, "validation")],
             early_stopping_rounds=config.early_stopping_rounds,
             verbose_eval=False,
+            callbacks=[_rounds(bar)],
         )
         best = int(booster.best_iteration)
+        bar.finish(f"best round {best + 1}")
         booster = booster[: best + 1]  # keep the best round only: what is saved is what was validated
         meta = CheckpointMeta(
             kind="shallow",
@@ -281,17 +291,31 @@ class ShallowModel:
         return cls(booster, meta, config, read_training_picks(folder, meta.files))
 
 
+def _rounds(bar: Progress) -> xgb.callback.TrainingCallback:
+    """An XGBoost callback telling ``bar`` of every round, with the validation metric."""
+    import xgboost as xgb
+
+    class Rounds(xgb.callback.TrainingCallback):
+        def after_iteration(self, model: Any, epoch: int, evals_log: Any) -> bool:
+            metrics = evals_log.get("validation", {})
+            bar.advance(1, ", ".join(f"validation {m} {float(v[-1]):.4f}" for m, v in metrics.items() if v))
+            return False  # never stops training: early stopping is XGBoost's
+
+    return Rounds()
+
+
 def train_shallow(
     lake: Lake | Path | str,
     *,
     split: str,
     out: Path | str,
     config: ShallowConfig | Path | str | None = None,
+    progress: Progress | None = None,
 ) -> ShallowModel:
     """Train the shallow model on ``split`` of ``lake`` and save its checkpoint to ``out``."""
     store = lake if isinstance(lake, Lake) else Lake(lake)
     settings = config if isinstance(config, ShallowConfig) else load_shallow_config(config)
     folder = check_new_checkpoint_folder(out)  # refused before training, not after it
-    model = ShallowModel.fit(store, split=split, config=settings)
+    model = ShallowModel.fit(store, split=split, config=settings, progress=progress)
     model.save(folder)
     return model

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 import pyarrow.compute as pc
 
+from pickeval.engine import NULL_PROGRESS
 from pickeval.errors import ConfigError
 from pickeval.evaluate import read_run
 from pickeval.evaluate.overlap import Overlap, TrainTestOverlapError, overlap_warnings
@@ -38,6 +39,7 @@ if TYPE_CHECKING:
     from collections.abc import Sequence
     from pathlib import Path
 
+    from pickeval.engine import Progress
 __all__ = ["build_report", "find_run", "report_from_rows"]
 
 
@@ -215,10 +217,11 @@ def build_report(
     role: str = "test",
     run_id: str | None = None,
     allow_overlap: bool = False,
+    progress: Progress | None = None,
 ) -> Report:
     """The comparison report of ``models`` against ``baseline`` from a stored evaluation run
     (``run_id``, or the one `find_run` finds). It never evaluates: `ConfigError` naming the
-    `pickeval evaluate` command when no stored run holds them all."""
+    `pickeval evaluate` command when no stored run holds them all. ``progress`` hears each step."""
     store = lake if isinstance(lake, Lake) else Lake(lake)
     base_card = model_card(baseline)
     cards = [base_card] + [c for c in map(model_card, models) if c.model_id != base_card.model_id]
@@ -231,12 +234,19 @@ def build_report(
             f"a report never evaluates: run `{_evaluate_command(store, models, baseline, split)}` first"
         )
         raise ConfigError(msg)
+    bar = progress if progress is not None else NULL_PROGRESS
+    bar.start(2, f"report of run {run_id}")  # once the run is known: a refusal stays one line
     rows = RunRows(read_run(store, run_id))
-    return report_from_rows(
+    scores = read_run_scores(store, rows, [c.model_id for c in cards])
+    bar.advance(1, "stored rows and scores read")
+    report = report_from_rows(
         rows,
         cards,
         data=data_summary(store),
         fingerprint=data_fingerprint(store.committed_sources()),
-        scores=read_run_scores(store, rows, [c.model_id for c in cards]),
+        scores=scores,
         allow_overlap=allow_overlap,
     )
+    bar.advance(1, f"{len(report.figures)} figures drawn")
+    bar.finish()
+    return report

@@ -120,7 +120,7 @@ def test_json_gives_the_standings_and_the_leaderboard_on_every_pass(
     assert first.exit_code == EXIT_OK, first.output
     second = runner.invoke(app, args)
     assert second.exit_code == EXIT_OK, second.output
-    before, after = json.loads(first.output), json.loads(second.output)
+    before, after = json.loads(first.stdout), json.loads(second.stdout)
     assert after["nothing_new"] is True and after["leaderboard_rebuilt"] is False
     assert after["leaderboard"] == before["leaderboard"] and len(after["leaderboard"]) == 2
     (entry,) = after["checkpoints"]

@@ -184,7 +184,7 @@ def test_a_concurrent_pass_is_refused_by_the_lock(
         app, ["reeval", "--lake", str(lake_copy), "--checkpoints", str(tree), "--json", "--replicates", "50"]
     )
     assert done.exit_code == EXIT_OK, done.output
-    payload = json.loads(done.output)
+    payload = json.loads(done.stdout)
     assert payload["nothing_new"] is False and payload["checkpoints"][0]["status"] == EVALUATED
 
 
