@@ -12,6 +12,7 @@ thread of a scheduler) the signals keep their handlers and the pass runs unguard
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import threading
 from typing import TYPE_CHECKING
@@ -35,14 +36,24 @@ class PassInterrupted(KeyboardInterrupt):
         # Outside a write (writes defer the signal), so nothing was half-written.
         super().__init__(message or f"{self.signal_name}: stopped; nothing was being written")
 
+    def __reduce__(self) -> tuple[type[PassInterrupted], tuple[int, str]]:
+        return (PassInterrupted, (self.signum, str(self)))
+
 
 class _Guard:
     def __init__(self) -> None:
         self.active = False
+        self.pid = os.getpid()
         self.deferring = 0
         self.pending: int | None = None
 
     def handle(self, signum: int, frame: FrameType | None) -> None:
+        if os.getpid() != self.pid:
+            # A forked scoring worker inherited the handler: it dies as it would have (the pass is
+            # the parent's to stop; it kills its workers).
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
         if self.deferring:
             self.pending = signum
             return
@@ -61,7 +72,7 @@ def stoppable() -> Iterator[None]:
     previous = {s: signal.getsignal(s) for s in _SIGNALS}
     for s in _SIGNALS:
         signal.signal(s, _GUARD.handle)
-    _GUARD.active = True
+    _GUARD.active, _GUARD.pid = True, os.getpid()
     try:
         yield
     finally:

@@ -58,9 +58,10 @@ def test_split_train_predict_evaluate_by_the_cli(lake_copy: Path, tmp_path: Path
     assert " 0 predictions written" in again
     out = _run("evaluate", "--lake", lake, "--models", str(ckpt), "--models", "oracle", "--replicates", "200")
     assert "baseline picker" in out and "p (DeLong)" in out and "failures among accepted picks" in out
-    report = json.loads(
-        _run("evaluate", "--lake", lake, "--models", str(ckpt), "--replicates", "200", "--json")
+    evaluated = runner.invoke(
+        app, ["evaluate", "--lake", lake, "--models", str(ckpt), "--replicates", "200", "--json"]
     )
+    report = json.loads(evaluated.stdout)  # the JSON alone: progress lines go to stderr
     assert report["split"] == "blocks" and report["role"] == "test" and report["rows"]
 
 

@@ -11,6 +11,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from dataclasses import replace
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING
@@ -38,6 +39,7 @@ from pickeval.reeval import (
     reevaluate,
 )
 from pickeval.reeval import job as reeval_job
+from pickeval.reeval.interrupts import stoppable
 from pickeval.reeval.registry import CheckpointRecord, record
 from pickeval.splits import SplitRule, make_split
 
@@ -203,6 +205,19 @@ def test_sigterm_while_a_checkpoint_is_recorded_waits_for_its_record(
         reevaluate(lake_copy, tree, options=QUICK)
     (entry,) = read_registry(Lake(lake_copy)).values()
     assert entry.status == EVALUATED and entry.run_id
+
+
+def test_a_forked_worker_dies_of_sigterm_as_it_would_without_the_guard() -> None:
+    with stoppable():
+        pid = os.fork()
+        if pid == 0:  # a scoring worker forked during a pass
+            try:
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(10)
+            finally:
+                os._exit(0)  # reached only if the signal became an exception in the worker
+        _, status = os.waitpid(pid, 0)
+    assert os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGTERM
 
 
 def _hold_lake(lake: str, held: Event, release: Event) -> None:
