@@ -126,22 +126,15 @@ def test_the_commands_print_progress_lines_when_not_on_a_terminal(sim_lake: Path
     assert trained.stdout.startswith(f"{out}: model shallow")  # the results stay on stdout, unstamped
     lake = tmp_path / "lake"
     copy_lake(sim_lake, lake, tables=(*COPIED, "splits"))
+    args = ["--lake", str(lake), "--models", str(out), "--replicates", "50"]
+    evaluated = runner.invoke(app, ["evaluate", *args])
+    assert evaluated.exit_code == 0, evaluated.output
+    steps = [re.sub(f"^{STAMP} ", "", line) for line in evaluated.stderr.splitlines()]
+    assert steps[0].startswith("evaluate 2 models on ") and steps[0].endswith(": started, 0/3")
+    assert steps[-1].startswith("evaluate 2 models on ") and ": finished 3/3" in steps[-1]
     md = tmp_path / "r.md"
-    args = [
-        "--lake",
-        str(lake),
-        "--models",
-        str(out),
-        "--out",
-        str(md),
-        "--format",
-        "md",
-        "--replicates",
-        "50",
-    ]
-    report = runner.invoke(app, ["report", *args])
+    report = runner.invoke(app, ["report", "--lake", str(lake), "--models", str(out), "--out", str(md)])
     assert report.exit_code == 0, report.output
     steps = [re.sub(f"^{STAMP} ", "", line) for line in report.stderr.splitlines()]
-    assert steps[0] == "report: started, 0/3"
-    assert any(s.startswith("evaluate 2 models on ") and ": finished 4/4" in s for s in steps)
-    assert steps[-1].startswith("report: finished 3/3")
+    assert steps[0].startswith("report of run ") and steps[0].endswith(": started, 0/2")
+    assert steps[-1].startswith("report of run ") and ": finished 2/2" in steps[-1]
