@@ -48,9 +48,11 @@ if TYPE_CHECKING:
     from pickeval.evaluate import (
         EvaluationOptions,
         EvaluationRun,
+        ModelScores,
         TrainTestOverlapError,
         evaluate_models,
         evaluate_predictions,
+        stored_scores,
     )
     from pickeval.features import FeatureConfig, FeatureRunReport, compute_features
     from pickeval.ingest import IngestOptions, IngestReport, TopicMap, ingest, load_topic_map
@@ -79,8 +81,10 @@ _SOURCES: dict[str, tuple[str, ...]] = {
     "pickeval.evaluate": (
         "evaluate_models",
         "evaluate_predictions",
+        "stored_scores",
         "EvaluationOptions",
         "EvaluationRun",
+        "ModelScores",
         "TrainTestOverlapError",
     ),
     "pickeval.reports": ("build_report", "write_report"),
@@ -113,6 +117,7 @@ __all__ = [
     "LogReadError",
     "MetricError",
     "ModelError",
+    "ModelScores",
     "NullProgress",
     "PickevalError",
     "Progress",
@@ -139,6 +144,7 @@ __all__ = [
     "predict",
     "reevaluate",
     "simulate",
+    "stored_scores",
     "train_deep",
     "train_shallow",
     "write_report",
