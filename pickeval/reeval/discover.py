@@ -3,7 +3,8 @@
 A checkpoint is a folder holding ``pickeval-model.json`` (shallow, deep, any kind). Its registry id
 is a sha256 over the relative path and sha256 of every file in it, so a checkpoint moved elsewhere
 keeps its id and one whose weights changed gets a new one, even where the metadata file cannot be
-read (a damaged checkpoint is still recorded, once).
+read (a damaged checkpoint is still recorded, once). A symbolic link to a checkpoint folder is one
+more path of it (found, and listed with the folder it points to as one checkpoint).
 
 Some checkpoint folders hold no model to score: the pretraining stage of the deep model
 (``<out>.pretrain`` of `train deep`, the ``pretrain-*`` folders of an ablation) is an encoder without a
@@ -15,14 +16,12 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from dataclasses import dataclass
 from datetime import UTC, datetime
-from typing import TYPE_CHECKING
+from pathlib import Path
 
 from pickeval.models.checkpoint import METADATA_FILE, file_sha256
-
-if TYPE_CHECKING:
-    from pathlib import Path
 
 __all__ = ["NOT_SCORABLE", "FoundCheckpoint", "describe", "find_checkpoints", "folder_digest"]
 
@@ -57,13 +56,30 @@ def folder_digest(folder: Path) -> str:
     return hashlib.sha256(json.dumps(entries, separators=(",", ":")).encode()).hexdigest()
 
 
+def _metadata_files(root: Path) -> list[Path]:
+    """Every ``pickeval-model.json`` under ``root``, hidden folders aside, through symbolic links to
+    folders too (a ``current -> v3`` link is a second path of ``v3``); a link back to a folder above
+    it is not followed, so a cycle ends."""
+    files = []
+    for top, folders, names in os.walk(root, followlinks=True):
+        here = Path(top)
+        inside = here.resolve()
+        folders[:] = sorted(
+            name
+            for name in folders
+            if not name.startswith(".")
+            and not ((here / name).is_symlink() and inside.is_relative_to((here / name).resolve()))
+        )
+        if METADATA_FILE in names:
+            files.append(here / METADATA_FILE)
+    return sorted(files)
+
+
 def find_checkpoints(root: Path) -> list[FoundCheckpoint]:
     """Every checkpoint folder under ``root`` (``root`` itself included), in path order."""
     found = []
-    for meta in sorted(root.rglob(METADATA_FILE)):
+    for meta in _metadata_files(root):
         folder = meta.parent
-        if any(part.startswith(".") for part in folder.relative_to(root).parts):
-            continue
         created = datetime.fromtimestamp(meta.stat().st_mtime, UTC).replace(microsecond=0)
         kind = describe(folder)[0]
         if kind in NOT_SCORABLE:

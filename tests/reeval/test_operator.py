@@ -34,6 +34,7 @@ from pickeval.reeval import (
     SKIPPED,
     PassInterrupted,
     WatchLog,
+    find_checkpoints,
     folder_digest,
     read_registry,
     reevaluate,
@@ -110,6 +111,19 @@ def test_a_copied_checkpoint_is_one_model_listed_once_under_each_of_its_paths(
     for path in (original, copy, third):
         assert line.count(str(path) + ",") + line.count(str(path) + ")") == 1
     assert known.where == (str(original), str(copy), str(third))
+
+
+def test_a_linked_checkpoint_folder_is_a_second_path_and_a_link_cycle_ends(
+    shallow_checkpoint: Path, tmp_path: Path
+) -> None:
+    runs = tmp_path / "runs"
+    v3 = _place(shallow_checkpoint, runs / "v3")
+    (runs / "current").symlink_to(v3, target_is_directory=True)
+    (runs / "deeper").mkdir()
+    (runs / "deeper" / "up").symlink_to(runs, target_is_directory=True)  # a cycle
+    found = find_checkpoints(runs)
+    assert [f.path for f in found] == [runs / "current", v3]
+    assert found[0].checkpoint_id == found[1].checkpoint_id == folder_digest(v3)
 
 
 def test_json_gives_the_standings_and_the_leaderboard_on_every_pass(
