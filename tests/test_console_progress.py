@@ -111,7 +111,7 @@ def test_shallow_training_reports_its_rounds(sim_lake: Path, tmp_path: Path) -> 
     lines = _lines(stream)
     best = model.meta.extra["best_iteration"]
     assert re.fullmatch(rf"{STAMP} train shallow \(\d+ picks, rounds\): started, 0/300", lines[0])
-    assert lines[-1].split(": ", 1)[1].startswith("finished ") and f"best round {best + 1}" in lines[-1]
+    assert lines[-1].split(": ", 1)[1].startswith("finished ") and f"best round {best}" in lines[-1]
 
 
 def test_the_commands_print_progress_lines_when_not_on_a_terminal(sim_lake: Path, tmp_path: Path) -> None:

@@ -192,7 +192,7 @@ class ShallowModel:
             callbacks=[_rounds(bar)],
         )
         best = int(booster.best_iteration)
-        bar.finish(f"best round {best + 1}")
+        bar.finish(f"best round {best}")  # numbered as `train shallow` prints it
         booster = booster[: best + 1]  # keep the best round only: what is saved is what was validated
         meta = CheckpointMeta(
             kind="shallow",
