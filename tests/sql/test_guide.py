@@ -23,7 +23,7 @@ import typer.main
 from typer.testing import CliRunner
 
 from pickeval.cli import app
-from pickeval.cli.demo import DEMO_SPLIT
+from pickeval.demo import FULL, QUICK
 from pickeval.evaluate.run import EvaluationOptions, evaluate_models
 from pickeval.lake import Lake
 from pickeval.models import train_shallow
@@ -33,6 +33,7 @@ from tests.support.model_lake import COPIED, FAST, copy_lake, shared
 GUIDE = Path(__file__).resolve().parents[2] / "docs" / "analysts.md"
 REPO = Path(__file__).resolve().parents[2]
 runner = CliRunner()
+DEMO_SPLIT = QUICK.split_name  # the quick demo's split by blocks; the full demo's is FULL.split_name
 
 
 def _blocks(language: str) -> list[str]:
@@ -73,7 +74,7 @@ def _mostly_values(rows: list[dict[str, object]]) -> bool:
 def test_the_guide_names_no_split_and_keeps_no_state_between_blocks() -> None:
     assert DEMO_SPLIT != "default"
     for block in _blocks("sql"):
-        assert "'default'" not in block and DEMO_SPLIT not in block, block
+        assert "'default'" not in block and DEMO_SPLIT not in block and FULL.split_name not in block, block
         assert "getvariable" not in block, block  # a variable does not survive between invocations
     assert len(_blocks("sql")) >= 10 and len(_blocks("sh")) >= 2
 
