@@ -108,7 +108,7 @@ def test_the_class_table_prints_percentages_of_three_digits() -> None:
 
 
 def test_the_full_size_is_the_smallest_with_the_planned_power() -> None:
-    """The full demo's size follows from the audit's numbers (README "The cell as a testbed")."""
+    """The full demo's size follows from the audit's numbers (docs/testbed.md)."""
     planned = FULL.power()
     assert planned.power is not None and planned.power >= 0.95
     smaller = FULL.with_scenes(FULL.scenes - 100).power()

@@ -2,7 +2,7 @@
 
 The full demo exists to show the toolkit deciding a comparison: the shallow model against the
 engineered picker, DeLong's paired test at level 0.01, on a split by totes. Its size follows from
-what the information audit measured on this cell (README "The cell as a testbed"), never from trying
+what the information audit measured on this cell (docs/testbed.md), never from trying
 runs until one decides:
 
 - on 2,520 test picks split by tote, with success : failure 9.6 : 1, the picker scored AUC 0.690
@@ -44,7 +44,7 @@ SCENE_STEP = 100  # the full demo's size is a multiple of this many scenes per c
 
 @dataclass(frozen=True)
 class AuditReference:
-    """What the information audit measured on the bundled item cell (README "The cell as a testbed",
+    """What the information audit measured on the bundled item cell (docs/testbed.md,
     ``bench/information_audit.py``: two cells of 4,100 scenes, a tote split 50 / 15 / 35)."""
 
     test_picks: int = 2520
