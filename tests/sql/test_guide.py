@@ -27,7 +27,7 @@ from pickeval.demo import FULL, QUICK
 from pickeval.evaluate.run import EvaluationOptions, evaluate_models
 from pickeval.lake import Lake
 from pickeval.models import train_shallow
-from pickeval.splits import SplitRule, make_split
+from pickeval.splits import make_split
 from tests.support.model_lake import COPIED, FAST, copy_lake, shared
 
 GUIDE = Path(__file__).resolve().parents[2] / "docs" / "analysts.md"
@@ -42,14 +42,13 @@ def _blocks(language: str) -> list[str]:
 
 @pytest.fixture(scope="session")
 def demo_like_lake(sim_lake: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A copy of the suite's lake split by blocks under the demo's split name, with a shallow model
-    and the oracle evaluated against the picker (the demo's steps 5 to 7, on fewer scenes)."""
+    """A copy of the suite's lake split by the quick demo's rule under its split name, with a shallow
+    model and the oracle evaluated against the picker (the demo's steps 5 to 7, on fewer scenes)."""
 
     def make() -> Path:
         root = tmp_path_factory.mktemp("demo-like")
         lake = copy_lake(sim_lake, root / "lake", tables=COPIED)
-        rule = SplitRule(strategy="block", block_minutes=3.0, train=0.6, validation=0.15, test=0.25)
-        make_split(Lake(lake), name=DEMO_SPLIT, rule=rule)
+        make_split(Lake(lake), name=DEMO_SPLIT, rule=QUICK.rule)
         checkpoint = root / "models" / "shallow"
         train_shallow(lake, split=DEMO_SPLIT, out=checkpoint, config=FAST)
         options = EvaluationOptions(n_replicates=100)
