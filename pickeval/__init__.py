@@ -17,6 +17,7 @@ under the same names as at their source)::
     lake = pickeval.Lake("out/lake")
     lake.scan("picks")                                             # committed rows, polars LazyFrame
     con = pickeval.connect_sql("out/lake")                         # DuckDB, read-only
+    pickeval.demo("demo-out").verdict.line()                       # the main job, its verdict in words
 
 Names are imported on first use, so ``import pickeval`` stays cheap (and the deep model's names need
 the ``deep`` extra only when used).
@@ -44,6 +45,7 @@ from pickeval.errors import (
 )
 
 if TYPE_CHECKING:
+    from pickeval.demo import DemoResult, demo
     from pickeval.engine import Engine, NullProgress, Progress
     from pickeval.evaluate import (
         EvaluationOptions,
@@ -90,6 +92,7 @@ _SOURCES: dict[str, tuple[str, ...]] = {
     "pickeval.reports": ("build_report", "write_report"),
     "pickeval.reeval": ("reevaluate", "ReevalResult"),
     "pickeval.sql": ("connect_sql",),
+    "pickeval.demo": ("demo", "DemoResult"),
     "pickeval.engine": ("Engine", "Progress", "NullProgress"),
     # the error families of the layers above the bottom one, beside the code that raises them
     "pickeval.metrics.errors": ("MetricError",),
@@ -102,6 +105,7 @@ __all__ = [
     "ConfigError",
     "DecodeError",
     "DeepConfig",
+    "DemoResult",
     "Engine",
     "EngineError",
     "EvaluationOptions",
@@ -132,6 +136,7 @@ __all__ = [
     "build_report",
     "compute_features",
     "connect_sql",
+    "demo",
     "evaluate_models",
     "evaluate_predictions",
     "fleet_configs",

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import sys
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -41,6 +42,7 @@ PIPELINE = (
     "reevaluate",
     "connect_sql",
     "Lake",
+    "demo",
 )
 
 
@@ -55,13 +57,16 @@ def test_every_name_of_the_face_is_its_sources_name(name: str) -> None:
 
 
 def test_a_face_name_that_is_a_subpackage_stays_the_function() -> None:
-    """``pickeval.ingest`` is the function even after its subpackage ``pickeval.ingest`` is imported."""
+    """``pickeval.ingest`` and ``pickeval.demo`` are the functions even after their subpackages of the
+    same names are imported."""
+    import pickeval.demo.run
     import pickeval.ingest.pipeline
     from pickeval.ingest import IngestOptions
 
     assert callable(pickeval.ingest) and pickeval.ingest.__name__ == "ingest"
     assert IngestOptions.__module__ == "pickeval.ingest.pipeline"
     assert inspect.ismodule(importlib.import_module("pickeval.ingest"))
+    assert pickeval.demo is sys.modules["pickeval.demo.run"].demo
 
 
 def test_the_face_holds_the_whole_pipeline_and_every_error_family() -> None:
