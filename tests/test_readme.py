@@ -149,7 +149,7 @@ def test_the_demo_is_described_as_the_code_runs_it() -> None:
     demo = _demo_module()
     readme, models = _text(README), _text(ROOT / "docs" / "models.md")
     words = {8: "eight", 9: "nine", 10: "ten", 7: "seven", 6: "six"}
-    assert f"prints {words.get(demo.STEPS, str(demo.STEPS))} numbered steps" in readme
+    assert f"then {words.get(demo.STEPS, str(demo.STEPS))} numbered steps" in readme
     assert f"--quick` runs the same path on {demo.QUICK.scenes} scenes per cell" in readme
     assert f"--quick` runs the same path on {demo.QUICK.scenes} scenes per cell" in models
     assert f"two item-picking cells ({demo.FULL.scenes} scenes each)" in models
