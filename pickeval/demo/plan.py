@@ -31,6 +31,7 @@ import math
 from dataclasses import dataclass, replace
 from statistics import NormalDist
 
+from pickeval.errors import ConfigError
 from pickeval.metrics.power import PairVariance, paired_power
 from pickeval.models import ShallowConfig
 from pickeval.splits import SplitRule
@@ -163,7 +164,7 @@ def smallest_plan(plan: DemoPlan, *, power: float = TARGET_POWER, audit: AuditRe
         if planned.power is not None and planned.power >= power:
             return sized
     msg = f"no fleet of up to {1000 * SCENE_STEP} scenes per cell reaches power {power}"
-    raise ValueError(msg)
+    raise ConfigError(msg)
 
 
 # The deep model on a shortened schedule, to keep the whole job within 10 minutes on two cores:

@@ -25,13 +25,22 @@ if TYPE_CHECKING:
 HOSTILE = ("a[/]b", "[red]x", "[bold]y[/bold]", "c[link=file:///etc]d")
 
 
-def _console() -> Console:
-    return Console(file=io.StringIO(), record=True, width=250, color_system=None)
+def _console(*, terminal: bool = True) -> Console:
+    """A recording console; ``terminal`` draws rich bars, otherwise progress is timestamped lines."""
+    return Console(file=io.StringIO(), record=True, width=250, color_system=None, force_terminal=terminal)
 
 
+def _drawn(console: Console) -> str:
+    """What a person sees: the recorded rich output on a terminal, the plain lines off one."""
+    file = console.file
+    assert isinstance(file, io.StringIO)
+    return console.export_text() if console.is_terminal else file.getvalue()
+
+
+@pytest.mark.parametrize("terminal", [True, False], ids=["bars", "lines"])
 @pytest.mark.parametrize("name", HOSTILE)
-def test_a_bar_shows_its_name_and_outcome_literally(name: str) -> None:
-    console = _console()
+def test_a_bar_shows_its_name_and_outcome_literally(name: str, terminal: bool) -> None:
+    console = _console(terminal=terminal)
     with RichProgress(console) as progress:
         progress.start(1, f"top {name}")
         bar = progress.child(f"/logs/{name}.bag")
@@ -39,9 +48,10 @@ def test_a_bar_shows_its_name_and_outcome_literally(name: str) -> None:
         bar.advance(10, f"detail {name}")
         bar.finish("failed")
         progress.advance(1, name)
-    text = console.export_text()
+    text = _drawn(console)
     assert f"top {name}" in text
-    assert f"/logs/{name}.bag failed" in text
+    drawn_outcome = f"/logs/{name}.bag failed" if terminal else f"/logs/{name}.bag: finished 10/10 failed"
+    assert drawn_outcome in text
 
 
 @pytest.mark.parametrize("name", HOSTILE)
@@ -76,4 +86,4 @@ def test_an_ingest_of_a_log_named_like_markup_draws_its_bar(tmp_path: Path) -> N
             [tmp_path], tmp_path / "lake", options=IngestOptions(topic_map=any_size_map()), progress=progress
         )
     assert [r.status for r in report.results] == ["ok"]
-    assert "logs[/]/[red]cell/a[/]b ok" in console.export_text()
+    assert "logs[/]/[red]cell/a[/]b ok" in _drawn(console)

@@ -70,10 +70,10 @@ def test_a_model_evaluated_on_a_lake_sharing_its_pick_ids_is_refused_or_flagged(
 
     allowed = runner.invoke(app, [*args, "--replicates", "50", "--allow-overlap"])
     assert allowed.exit_code == 0, allowed.output
-    first = allowed.output.splitlines()[0]
+    first = allowed.stdout.splitlines()[0]  # the summary's first line (progress goes to stderr)
     assert first.startswith("warning: OVERLAP: model shallow") and "optimistic" in first
     as_json = json.loads(
-        runner.invoke(app, [*args, "--replicates", "50", "--allow-overlap", "--json"]).output
+        runner.invoke(app, [*args, "--replicates", "50", "--allow-overlap", "--json"]).stdout
     )
     (overlap,) = as_json["overlap"]
     assert (overlap["n_fitted"], overlap["n_early_stopping"]) == (fitted, stopped)
@@ -91,7 +91,7 @@ def test_a_model_evaluated_on_a_lake_sharing_its_pick_ids_is_refused_or_flagged(
     assert no.exit_code == EXIT_USAGE and "--allow-overlap" in no.output and not out.exists()
     yes = runner.invoke(app, [*report, "--out", str(out), "--allow-overlap"])
     assert yes.exit_code == 0, yes.output
-    headline = yes.output.splitlines()[1]  # after "report: PATH"
+    headline = yes.stdout.splitlines()[1]  # after "report: PATH" (progress goes to stderr)
     assert "OVERLAP: model shallow" in headline and sentence in headline
     assert "OVERLAP: model shallow" in out.read_text()
 
