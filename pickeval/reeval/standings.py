@@ -10,11 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-import pyarrow.compute as pc
-
-from pickeval.lake.results import read_result
 from pickeval.reports.leaderboard import newest_records
-from pickeval.reports.stored import RunRows
+from pickeval.reports.stored import read_runs
 
 if TYPE_CHECKING:
     from datetime import datetime
@@ -71,23 +68,11 @@ class Standing:
         }
 
 
-def _runs(lake: Lake, run_ids: set[str]) -> dict[str, RunRows]:
-    if not run_ids:
-        return {}
-    rows = read_result(lake, "evaluations", filter=pc.field("run_id").isin(sorted(run_ids)))
-    runs = {}
-    for run_id in run_ids:
-        part = rows.filter(pc.equal(rows["run_id"], run_id))
-        if part.num_rows:
-            runs[run_id] = RunRows(part)
-    return runs
-
-
 def read_standings(lake: Lake) -> list[Standing]:
     """Every registered checkpoint, newest first, as the leaderboard lists them; ``best`` marks the
     highest stored AUC."""
     records = newest_records(lake)
-    runs = _runs(lake, {r["run_id"] for r in records if r["status"] == "evaluated" and r["run_id"]})
+    runs = read_runs(lake, {r["run_id"] for r in records if r["status"] == "evaluated" and r["run_id"]})
     standings = []
     for r in records:
         numbers: dict[str, Any] = {}

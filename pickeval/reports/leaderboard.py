@@ -7,14 +7,12 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
-import pyarrow.compute as pc
-
 from pickeval.lake.results import read_result
 from pickeval.metrics.multiple import holm_adjust
 from pickeval.reports.content import Report, Section, Table
 from pickeval.reports.figures import leaderboard_figure
 from pickeval.reports.numbers import interval, num, p_value, signed
-from pickeval.reports.stored import RunRows
+from pickeval.reports.stored import RunRows, read_runs
 from pickeval.reports.verdict import VERDICT_LEVEL
 
 if TYPE_CHECKING:
@@ -33,18 +31,6 @@ def newest_records(lake: Lake) -> list[dict[str, Any]]:
     for row in sorted(rows, key=lambda r: r["recorded_at"]):
         newest[row["checkpoint_id"]] = row
     return sorted(newest.values(), key=lambda r: (r["created"], r["path"]), reverse=True)
-
-
-def _runs(lake: Lake, run_ids: set[str]) -> dict[str, RunRows]:
-    if not run_ids:
-        return {}
-    rows = read_result(lake, "evaluations", filter=pc.field("run_id").isin(sorted(run_ids)))
-    found = {}
-    for run_id in run_ids:
-        part = rows.filter(pc.equal(rows["run_id"], run_id))
-        if part.num_rows:
-            found[run_id] = RunRows(part)
-    return found
 
 
 _RULE = f"DeLong's paired test, Holm-corrected over the checkpoints evaluated, level {VERDICT_LEVEL:g}"
@@ -84,7 +70,7 @@ def best_checkpoint(
 
 def leaderboard_report(lake: Lake) -> Report:
     records = newest_records(lake)
-    runs = _runs(lake, {r["run_id"] for r in records if r["status"] == "evaluated" and r["run_id"]})
+    runs = read_runs(lake, {r["run_id"] for r in records if r["status"] == "evaluated" and r["run_id"]})
     entries = []
     for r in records:
         run = runs.get(r["run_id"] or "")

@@ -6,6 +6,9 @@ import re
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+import pyarrow.compute as pc
+
+from pickeval.lake.results import read_result
 from pickeval.reports.errors import ReportError
 
 if TYPE_CHECKING:
@@ -13,7 +16,9 @@ if TYPE_CHECKING:
 
     import pyarrow as pa
 
-__all__ = ["RunRows", "Stored"]
+    from pickeval.lake import Lake
+
+__all__ = ["RunRows", "Stored", "read_runs"]
 
 
 @dataclass(frozen=True)
@@ -125,3 +130,16 @@ def _order(value: str) -> tuple[int, float, str]:
     if found is not None and not value[: found.start()].strip("[(>=<≥ "):
         return (0, float(found.group()), value)
     return (1, 0.0, value)
+
+
+def read_runs(lake: Lake, run_ids: set[str]) -> dict[str, RunRows]:
+    """The stored rows of each of ``run_ids`` found in the lake's ``evaluations`` table (one read)."""
+    if not run_ids:
+        return {}
+    rows = read_result(lake, "evaluations", filter=pc.field("run_id").isin(sorted(run_ids)))
+    found = {}
+    for run_id in run_ids:
+        part = rows.filter(pc.equal(rows["run_id"], run_id))
+        if part.num_rows:
+            found[run_id] = RunRows(part)
+    return found
