@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from pickeval.reports.leaderboard import newest_records
+from pickeval.reports.leaderboard import best_checkpoint, newest_records
 from pickeval.reports.stored import read_runs
 
 if TYPE_CHECKING:
@@ -69,15 +69,18 @@ class Standing:
 
 
 def read_standings(lake: Lake) -> list[Standing]:
-    """Every registered checkpoint, newest first, as the leaderboard lists them; ``best`` marks the
-    highest stored AUC."""
+    """Every registered checkpoint, newest first, as the leaderboard lists them; ``best`` marks the one
+    the leaderboard stars (significantly better than the baseline after Holm's correction, the highest
+    AUC of those), and none when no checkpoint is."""
     records = newest_records(lake)
     runs = read_runs(lake, {r["run_id"] for r in records if r["status"] == "evaluated" and r["run_id"]})
     standings = []
+    entries = []
     for r in records:
         numbers: dict[str, Any] = {}
         run = runs.get(r["run_id"] or "")
         auc = run.get(r["model_id"], "auc", method=_AUC) if run is not None else None
+        entries.append((r, run, auc))
         if run is not None and auc is not None:
             diff = run.get(r["model_id"], "auc_difference", method="scene_bootstrap_paired")
             numbers = {
@@ -105,8 +108,7 @@ def read_standings(lake: Lake) -> list[Standing]:
                 **numbers,
             )
         )
-    scored = [(s.auc, k) for k, s in enumerate(standings) if s.auc is not None]
-    if scored:
-        best = max(scored)[1]
+    best, _ = best_checkpoint(entries)
+    if best is not None:
         standings[best] = Standing(**{**standings[best].__dict__, "best": True})
     return standings

@@ -14,6 +14,7 @@ import sys
 import time
 from dataclasses import replace
 from datetime import UTC, datetime
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import pytest
@@ -46,7 +47,6 @@ from pickeval.splits import SplitRule, make_split
 
 if TYPE_CHECKING:
     from multiprocessing.synchronize import Event
-    from pathlib import Path
 
     from pickeval.reeval import ReevalResult
 
@@ -144,8 +144,16 @@ def test_json_gives_the_standings_and_the_leaderboard_on_every_pass(
     (standing,) = after["standings"]
     assert standing == before["standings"][0]
     low, high = standing["auc_interval"]
-    assert low < standing["auc"] < high and standing["status"] == EVALUATED and standing["best"] is True
+    assert low < standing["auc"] < high and standing["status"] == EVALUATED
     assert standing["baseline_auc"] is not None and standing["test_picks"] > 0
+    # best as the leaderboard stars it: significantly better than the baseline (one checkpoint: Holm = p)
+    decided = standing["delong_p"] <= 0.05 and standing["auc_difference"] > 0
+    assert standing["best"] is decided
+    (markdown,) = [path for path in after["leaderboard"] if path.endswith(".md")]
+    leaderboard = Path(markdown).read_text()
+    assert (
+        ("★" in leaderboard or "best" in leaderboard.lower()) if decided else "No checkpoint" in leaderboard
+    )
 
 
 def test_watch_stamps_every_line_and_repeats_nothing_that_did_not_change(
