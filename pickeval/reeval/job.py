@@ -53,6 +53,7 @@ if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
 
     from pickeval.evaluate import EvaluationOptions, EvaluationRun
+    from pickeval.models.contract import ModelInfo
 
 __all__ = ["LEADERBOARD", "REEVAL_LOCK", "reevaluate", "write_leaderboard"]
 
@@ -124,37 +125,34 @@ def _leaderboard_folder(root: Path, out: Path | None) -> Path:
     return out
 
 
-def _record_of(found: FoundCheckpoint, status: str, error: str, split: str) -> CheckpointRecord:
-    kind, name = describe(found.path)
+def _record_of(
+    found: FoundCheckpoint,
+    status: str,
+    error: str,
+    split: str,
+    *,
+    info: ModelInfo | None = None,
+    run_id: str = "",
+) -> CheckpointRecord:
+    """The registry row of ``found``: named by its loaded model where there is one, else by its folder."""
+    kind, name = (info.kind, info.name) if info is not None else describe(found.path)
     return CheckpointRecord(
         checkpoint_id=found.checkpoint_id,
         path=str(found.path),
         created=found.created,
         recorded_at=datetime.now(UTC),
         status=status,
+        model_id=info.model_id if info is not None else "",
         kind=kind,
         name=name,
         error=error,
+        run_id=run_id,
         split=split,
     )
 
 
 def _failed(found: FoundCheckpoint, error: str, split: str, result: ScoreResult | None) -> CheckpointRecord:
-    info = result.info if result is not None else None
-    if info is None:
-        return _record_of(found, FAILED, error, split)
-    return CheckpointRecord(
-        checkpoint_id=found.checkpoint_id,
-        path=str(found.path),
-        created=found.created,
-        recorded_at=datetime.now(UTC),
-        status=FAILED,
-        model_id=info.model_id,
-        kind=info.kind,
-        name=info.name,
-        error=error,
-        split=split,
-    )
+    return _record_of(found, FAILED, error, split, info=result.info if result is not None else None)
 
 
 def _deferred(
@@ -382,18 +380,7 @@ def _settle(
         record(lake, [rec])
         return CheckpointOutcome(rec, new=True)
     info = result.info
-    rec = CheckpointRecord(
-        checkpoint_id=found.checkpoint_id,
-        path=str(found.path),
-        created=found.created,
-        recorded_at=datetime.now(UTC),
-        status=EVALUATED,
-        model_id=info.model_id,
-        kind=info.kind,
-        name=info.name,
-        run_id=run.run_id,
-        split=split,
-    )
+    rec = _record_of(found, EVALUATED, "", split, info=info, run_id=run.run_id)
     record(lake, [rec])
     auc = run.metric(info.model_id, "auc", method="scene_bootstrap").value
     base = run.metric(run.baseline.model_id, "auc", method="scene_bootstrap").value
