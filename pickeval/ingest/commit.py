@@ -6,10 +6,12 @@ and never loses rows that were committed:
 1. scenes and picks another committed source already holds are cut from the staged files and
    quarantined as ``duplicate_scene`` / ``duplicate_pick`` (the first committed source keeps them;
    an earlier version of the same path, which this source replaces, owns nothing here);
-2. the staged files move into place with ``os.replace`` (each file appears whole or not at all; their
-   names carry the new source id, so the old version's files stay untouched);
-3. the manifest is written, atomically, with the new source committed and the earlier version of its
-   path superseded: this one rename is the commit point;
+2. the staged files move into place with `commit_rename` (each file fsynced, renamed, its folder
+   fsynced: it appears whole or not at all, and stays after a power cut; their names carry the new
+   source id, so the old version's files stay untouched);
+3. the manifest is written, atomically and durably, with the new source committed and the earlier
+   version of its path superseded: this one rename is the commit point, and it reaches the disk only
+   after every file it lists did;
 4. the superseded version's files are deleted.
 
 A kill before 3 leaves the new files as leftovers of a source the manifest does not list; a kill after
@@ -32,6 +34,7 @@ import pyarrow.compute as pc
 
 from pickeval._version import __version__
 from pickeval.ingest import quarantine as q
+from pickeval.lake.durable import commit_rename, make_folder
 from pickeval.lake.layout import STAGING, Partition, part_files, part_name, source_of, staged
 from pickeval.lake.manifest import COMMITTED, FAILED, HELD, PARTIAL, ManifestEntry
 from pickeval.lake.parquet import read_file, table_layout, write_atomic
@@ -135,8 +138,8 @@ class LakeCommitter:
             stale_own = self._index().get(sid, set()) - {self.lake / f for f in result.files}
             for relative in result.files:
                 target = self.lake / relative
-                target.parent.mkdir(parents=True, exist_ok=True)
-                staged(staging, relative).replace(target)
+                make_folder(target.parent)
+                commit_rename(staged(staging, relative), target)
                 self._index().setdefault(sid, set()).add(target)
             for entry in earlier:
                 self.manifest.supersede(entry.source_id, by=sid)

@@ -1,7 +1,8 @@
 """The manifest: one row per ingested source, keyed by the sha256 of its bytes.
 
 It is the commit record of the lake. A source's part files are moved into place first and its manifest
-row is written after them (atomically, temporary file then ``os.replace``), so a source is ingested
+row is written after them (temporary file, fsync, rename, fsync of the lake folder: `commit_rename`),
+so a source is ingested
 exactly when the manifest says so; part files of sources it does not list are leftovers of an
 interrupted ingest and are removed by the next one.
 
@@ -29,6 +30,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pickeval.errors import LakeError
+from pickeval.lake.durable import commit_rename
 from pickeval.lake.layout import MANIFEST_FILE
 from pickeval.lake.parquet import read_file
 from pickeval.schemas.lake import MANIFEST, with_format_version
@@ -146,13 +148,14 @@ class Manifest:
         return cls(entries)
 
     def save(self, lake: Path) -> None:
-        """Write the manifest atomically."""
+        """Write the manifest atomically and durably: the old one stays whole until the new one is on
+        disk, whatever stops the write (an error, a kill, a power cut)."""
         path = Path(lake) / MANIFEST_FILE
         tmp = path.with_name(f".{MANIFEST_FILE}.tmp")
         schema = with_format_version(MANIFEST)
         try:
             pq.write_table(pa.Table.from_pylist([e.row() for e in self.entries], schema=schema), tmp)
-            tmp.replace(path)
+            commit_rename(tmp, path)
         except OSError as err:
             tmp.unlink(missing_ok=True)
             msg = (

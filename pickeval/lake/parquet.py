@@ -1,8 +1,9 @@
 """Parquet files of the lake: how each table is laid out, the one atomic writer, and checked reads.
 
-Every file is written to a hidden temporary name and moved into place with ``os.replace``, so a reader
-sees a whole file or none. Every read goes through `open_file`, which checks the format version and
-turns a damaged file into a `DamagedFileError` naming the file and the repair command.
+Every file is written to a hidden temporary name and moved into place by `commit_rename` (fsync, rename,
+fsync of the folder), so a reader sees a whole file or none, after a kill or a power cut alike. Every
+read goes through `open_file`, which checks the format version and turns a damaged file into a
+`DamagedFileError` naming the file and the repair command.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pickeval.errors import LakeError
+from pickeval.lake.durable import commit_rename, make_folder
 from pickeval.lake.layout import Partition, part_name, staged
 from pickeval.schemas.lake import TABLES, file_schema
 from pickeval.schemas.version import FORMAT_VERSION_KEY, check_format_version
@@ -81,12 +83,13 @@ class LakeWriteError(LakeError):
 
 
 def write_atomic(rows: pa.Table, path: Path, layout: WriteLayout) -> None:
-    """Write ``rows`` to ``path`` through a hidden temporary file and a rename (`LakeWriteError`)."""
+    """Write ``rows`` to ``path`` through a hidden temporary file and a durable rename
+    (`commit_rename`); `LakeWriteError` when it cannot be written."""
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        make_folder(path.parent)
         pq.write_table(rows, tmp, row_group_size=layout.row_group_size, **layout.options(rows.column_names))
-        tmp.replace(path)
+        commit_rename(tmp, path)
     except OSError as err:
         msg = (
             f"{path}: cannot be written ({err.strerror or err}); the lake keeps its last committed "

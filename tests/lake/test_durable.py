@@ -1,0 +1,115 @@
+"""Every commit rename of the lake and of ingest is durable: the file is fsynced before the rename and
+its folder after, and the manifest (the commit point) reaches the disk after every file it lists."""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+import pyarrow as pa
+import pytest
+
+from pickeval.ingest.pipeline import IngestOptions, ingest
+from pickeval.lake import Lake
+from pickeval.lake.durable import make_folder
+from pickeval.lake.layout import MANIFEST_FILE, STAGING
+from pickeval.lake.manifest import Manifest, ManifestEntry
+from pickeval.lake.parquet import WriteLayout, write_atomic
+from pickeval.lake.results import write_partitioned
+from tests.support.cell_logs import any_size_map, write_cell_log
+
+pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="names fsynced descriptors via /proc")
+
+# ("fsync", path) and ("replace", source, target), in the order the calls were made
+Calls = list[tuple[str, ...]]
+
+
+@pytest.fixture
+def calls(monkeypatch: pytest.MonkeyPatch) -> Calls:
+    """Records every fsync (by the path of its descriptor) and every rename, then does it."""
+    made: Calls = []
+    fsync, rename = os.fsync, os.replace
+
+    def recording_fsync(fd: int) -> None:
+        made.append(("fsync", str(Path(f"/proc/self/fd/{fd}").readlink())))
+        fsync(fd)
+
+    def recording_replace(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> None:
+        made.append(("replace", os.fspath(src), os.fspath(dst)))
+        rename(src, dst)
+
+    monkeypatch.setattr(os, "fsync", recording_fsync)
+    monkeypatch.setattr(os, "replace", recording_replace)
+    return made
+
+
+def _commits(made: Calls) -> list[tuple[str, str]]:
+    return [(c[1], c[2]) for c in made if c[0] == "replace"]
+
+
+def _assert_durable(made: Calls, source: str, target: str) -> None:
+    """``source`` fsynced before it was renamed onto ``target``, ``target``'s folder fsynced after."""
+    at = made.index(("replace", source, target))
+    assert ("fsync", source) in made[:at], f"{source} renamed before it was fsynced: {made}"
+    assert ("fsync", str(Path(target).parent)) in made[at + 1 :], f"{target}'s folder not fsynced after"
+
+
+def test_the_manifest_is_fsynced_renamed_then_its_folder_fsynced(tmp_path: Path, calls: Calls) -> None:
+    Manifest([ManifestEntry("s1", "/logs/a", 1, "ros1", "ok")]).save(tmp_path)
+    ((tmp, target),) = _commits(calls)
+    assert target == str(tmp_path / MANIFEST_FILE)
+    assert Path(tmp).parent == tmp_path and Path(tmp).name.startswith(".")  # beside it: same file system
+    assert calls == [("fsync", tmp), ("replace", tmp, target), ("fsync", str(tmp_path))]
+
+
+def test_a_written_file_and_each_new_folder_are_durable(tmp_path: Path, calls: Calls) -> None:
+    path = tmp_path / "t" / "cell_id=c" / "date=d" / "f.parquet"
+    write_atomic(pa.table({"x": [1, 2]}), path, WriteLayout())
+    ((tmp, target),) = _commits(calls)
+    assert target == str(path)
+    _assert_durable(calls, tmp, target)
+    for new in (path.parent, path.parent.parent, path.parent.parent.parent):  # created, then made durable
+        assert ("fsync", str(new.parent)) in calls[: calls.index(("fsync", tmp))]
+
+
+def test_make_folder_fsyncs_only_the_parents_that_gained_a_folder(tmp_path: Path, calls: Calls) -> None:
+    (tmp_path / "a").mkdir()
+    make_folder(tmp_path / "a" / "b" / "c")
+    assert calls == [("fsync", str(tmp_path / "a")), ("fsync", str(tmp_path / "a" / "b"))]
+    calls.clear()
+    make_folder(tmp_path / "a" / "b" / "c")
+    assert calls == []
+
+
+def test_result_tables_are_committed_durably(tmp_path: Path, calls: Calls) -> None:
+    lake = Lake(tmp_path / "lake", create=True)
+    rows = pa.table(
+        {"split": ["s", "s"], "pick_id": ["p1", "p2"], "scene_id": ["a", "b"], "role": ["train", "test"],
+         "group_key": ["a", "b"], "rule": ["{}", "{}"], "cell_id": ["c", "c"],
+         "date": ["2026-01-01", "2026-01-02"]}
+    )  # fmt: skip
+    written = write_partitioned(lake, "splits", rows, prefix="split-s", key="pick_id")
+    assert sorted(target for _, target in _commits(calls)) == sorted(str(p) for p in written)
+    for tmp, target in _commits(calls):
+        _assert_durable(calls, tmp, target)
+
+
+def test_an_ingest_commits_every_part_file_durably_before_the_manifest(tmp_path: Path, calls: Calls) -> None:
+    write_cell_log(tmp_path / "logs" / "cell-a" / "bag", scenes=2)
+    calls.clear()  # the log writer's own renames
+    lake = tmp_path / "lake"
+    ingest([tmp_path / "logs"], lake, options=IngestOptions(topic_map=any_size_map(), workers=1))
+    commits = _commits(calls)
+    manifest = str(lake / MANIFEST_FILE)
+    parts = [(s, t) for s, t in commits if t != manifest]
+    assert {Path(t).relative_to(lake).parts[0] for _, t in parts} >= {"scenes", "scene_images", "picks"}
+    assert all(Path(s).is_relative_to(lake / STAGING) for s, _ in parts)  # staged in the lake
+    for source, target in commits:
+        _assert_durable(calls, source, target)
+    manifest_rename = calls.index(("replace", *next(c for c in commits if c[1] == manifest)))
+    for source, target in parts:  # each part's rename reached the disk before the manifest's began
+        at = calls.index(("replace", source, target))
+        synced = calls.index(("fsync", str(Path(target).parent)), at)
+        assert synced < manifest_rename, f"the manifest was renamed before {target} was on disk"
+    assert Lake(lake).table("picks").num_rows == 2
