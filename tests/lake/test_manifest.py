@@ -1,9 +1,12 @@
 from __future__ import annotations
 
+import errno
 import hashlib
+import os
 import shutil
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
@@ -57,7 +60,42 @@ def test_manifest_round_trips_and_replaces_rows_of_the_same_source(tmp_path: Pat
     assert loaded.committed("s1").counts == {"rows": {"picks": 4}}  # type: ignore[union-attr]
     assert loaded.committed_ids() == {"s1"}
     assert loaded.committed_at("/logs/a")[0].reader == "ros1"
-    assert not list(tmp_path.glob(".*.tmp"))  # written through a temporary file, then replaced
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def _entries(n: int) -> list[ManifestEntry]:
+    return [ManifestEntry(f"s{i}", f"/logs/{i}", i, "ros1", "ok", {"rows": {"picks": i}}) for i in range(n)]
+
+
+@pytest.mark.parametrize("stop", ["half-way-through-the-rows", "at-the-rename"])
+def test_a_manifest_write_that_fails_leaves_the_old_one_whole(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, stop: str
+) -> None:
+    """The write fails part-way (a full disk after half the rows, or just before the rename): the old
+    manifest is still the file on disk, whole and readable, and no temporary file is left."""
+    old = Manifest(_entries(4))
+    old.save(tmp_path)
+    before = (tmp_path / MANIFEST_FILE).read_bytes()
+    if stop == "half-way-through-the-rows":
+        write_rows = pq.ParquetWriter.write_table
+
+        def half_then_full(self: pq.ParquetWriter, table: pa.Table, *args: Any, **kwargs: Any) -> None:
+            write_rows(self, table.slice(0, table.num_rows // 2), *args, **kwargs)
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+        monkeypatch.setattr(pq.ParquetWriter, "write_table", half_then_full)
+    else:
+
+        def no_rename(src: object, dst: object) -> None:
+            raise OSError(errno.EIO, "Input/output error")
+
+        monkeypatch.setattr(os, "replace", no_rename)
+    with pytest.raises(LakeError, match=r"manifest\.parquet: the manifest cannot be written .*run again"):
+        Manifest(_entries(8)).save(tmp_path)
+    monkeypatch.undo()
+    assert (tmp_path / MANIFEST_FILE).read_bytes() == before
+    assert [e.row() for e in Manifest.load(tmp_path).entries] == [e.row() for e in old.entries]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [MANIFEST_FILE]  # no temporary file left
 
 
 def test_manifest_of_another_format_version_is_refused(tmp_path: Path) -> None:
