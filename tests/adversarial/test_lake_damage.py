@@ -13,8 +13,6 @@ Guarantees:
 from __future__ import annotations
 
 import shutil
-import subprocess
-import sys
 import time
 from typing import TYPE_CHECKING
 
@@ -30,9 +28,9 @@ from pickeval.lake import Lake
 from pickeval.lake.layout import DAMAGED, LOCK_FILE, MANIFEST_FILE, part_files
 from pickeval.schemas.version import FORMAT_VERSION_KEY
 from tests.support.cell_logs import START_NS, write_any_size_map, write_cell_log
+from tests.support.lock import lock_held_elsewhere
 
 if TYPE_CHECKING:
-    from collections.abc import Iterator
     from pathlib import Path
 
 runner = CliRunner()
@@ -137,25 +135,10 @@ def test_a_lake_of_another_format_version_gets_advice_that_works(tmp_path: Path,
     assert Lake(tmp_path / "new-lake").table("picks").num_rows == 3
 
 
-def _hold_lock(lake: Path) -> Iterator[subprocess.Popen[bytes]]:
-    script = (
-        "import sys, time; from pickeval.lake import Lake\n"
-        "with Lake(sys.argv[1]).lock('a test holding the lock'):\n"
-        "    print('held', flush=True); time.sleep(60)\n"
-    )
-    holder = subprocess.Popen([sys.executable, "-c", script, str(lake)], stdout=subprocess.PIPE)
-    try:
-        assert holder.stdout is not None and holder.stdout.readline() == b"held\n"
-        yield holder
-    finally:
-        holder.kill()
-        holder.wait()
-
-
 def test_a_second_writer_is_refused_with_exit_3(tmp_path: Path) -> None:
     logs, lake = _logs(tmp_path / "logs", sources=1), tmp_path / "lake"
     assert _ingest_cli(logs, lake, tmp_path)[0] == 0
-    for _ in _hold_lock(lake):
+    with lock_held_elsewhere(lake):
         code, output = _ingest_cli(logs, lake, tmp_path, "--force")
         assert code == EXIT_LOCKED
         assert "locked by a test holding the lock" in _one_line_error(output)
