@@ -1,4 +1,8 @@
-"""An ingest killed with SIGKILL at any moment leaves a lake that a rerun completes exactly."""
+"""An ingest killed with SIGKILL at any step of a commit leaves a lake that a rerun completes exactly.
+
+The run kills itself at a named step (`tests.ingest.kill_at`), so each case tests the same moment
+every time: while a source is staged, after its files moved but before its manifest row, with the new
+manifest written but not renamed, and after the first commit."""
 
 from __future__ import annotations
 
@@ -7,7 +11,7 @@ import signal
 import subprocess
 import sys
 import time
-from typing import TYPE_CHECKING
+from pathlib import Path
 
 import pytest
 
@@ -17,10 +21,6 @@ from pickeval.lake.layout import MANIFEST_FILE, STAGING, part_files, source_of
 from pickeval.lake.manifest import Manifest
 from pickeval.schemas.lake import TABLES
 from tests.support.cell_logs import START_NS, any_size_map, write_any_size_map, write_cell_log
-
-if TYPE_CHECKING:
-    from collections.abc import Callable
-    from pathlib import Path
 
 SOURCES, SCENES = 6, 6
 
@@ -36,50 +36,44 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return root
 
 
-def _start(logs: Path, lake: Path, tmp_path: Path) -> subprocess.Popen[bytes]:
+REPO = Path(__file__).resolve().parents[2]
+COMMITTED_AT = {"staged": 0, "parts-moved": 0, "manifest-renaming": 0, "first-commit": 1}
+"""Sources the manifest lists when the run is killed at each step of `tests.ingest.kill_at`."""
+
+
+def _killed_at(step: str, logs: Path, lake: Path, tmp_path: Path) -> None:
+    """Run ``pickeval ingest`` until it SIGKILLs itself and its workers at ``step``; wait until all
+    of them are gone, so the rerun cannot race a dying worker's writes."""
     topic_map = write_any_size_map(tmp_path / "any-size.toml")
-    command = [sys.executable, "-m", "pickeval.cli", "ingest", str(logs), "--lake", str(lake)]
+    command = [sys.executable, "-m", "tests.ingest.kill_at", step, "ingest", str(logs), "--lake", str(lake)]
     command += ["--topic-map", str(topic_map), "--workers", "2"]
-    return subprocess.Popen(
-        command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    process = subprocess.Popen(
+        command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True, cwd=REPO, env=env
     )
-
-
-def _kill_when(process: subprocess.Popen[bytes], ready: Callable[[], bool], *, timeout: float = 60.0) -> None:
-    deadline = time.monotonic() + timeout
-    while not ready():
-        if process.poll() is not None or time.monotonic() > deadline:
-            pytest.fail(f"ingest ended before the moment to kill it: {process.stderr.read()!r}")  # type: ignore[union-attr]
-        time.sleep(0.002)
-    os.killpg(process.pid, signal.SIGKILL)  # the ingest and its workers, as a power cut would
-    process.wait()
-    while True:  # until the workers are gone too: the rerun must not race a dying worker's writes
+    _, stderr = process.communicate(timeout=300)
+    assert process.returncode == -signal.SIGKILL, f"not killed at {step}: {stderr.decode()}"
+    deadline = time.monotonic() + 60
+    while True:
         try:
             os.killpg(process.pid, 0)
         except ProcessLookupError:
             return
+        assert time.monotonic() < deadline, "a killed run's worker is still alive after 60 s"
         time.sleep(0.01)
 
 
-def _staged(lake: Path) -> bool:
-    return any((lake / STAGING).rglob("*.parquet"))
-
-
-def _first_commit(lake: Path) -> bool:
-    return (lake / MANIFEST_FILE).exists()
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("moment", [_staged, _first_commit], ids=["while-reading", "after-a-commit"])
-def test_a_killed_ingest_is_completed_by_a_rerun(
-    logs: Path, tmp_path: Path, moment: Callable[[Path], bool]
-) -> None:
+@pytest.mark.parametrize("step", list(COMMITTED_AT))
+def test_a_killed_ingest_is_completed_by_a_rerun(logs: Path, tmp_path: Path, step: str) -> None:
     lake = tmp_path / "lake"
-    process = _start(logs, lake, tmp_path)
-    _kill_when(process, lambda: moment(lake))
-    assert process.returncode == -signal.SIGKILL
+    _killed_at(step, logs, lake, tmp_path)
     committed = Manifest.load(lake).committed_ids()
-    assert len(committed) < SOURCES, "the kill came too late to test anything"
+    assert len(committed) == COMMITTED_AT[step]
+    if step == "parts-moved":  # files of a source the manifest does not list: invisible, then removed
+        assert any(source_of(p) not in committed for t in TABLES for p in part_files(lake, t))
+    if step == "manifest-renaming":
+        assert list(lake.glob(f".{MANIFEST_FILE}*.tmp")), "the new manifest's temporary file"
     # whatever is visible to pickeval's readers is whole: committed sources only, each file readable
     for table in TABLES:
         Lake(lake).table(table)  # raises on a half-written file
