@@ -88,12 +88,27 @@ def test_export_writes_one_table_per_topic_with_the_reference_rows(
         assert schema.metadata[b"pickeval.msgtype"].decode() == expected[table.topic][0]
 
 
-def test_the_correction_agrees_with_the_other_copies_of_the_recording() -> None:
+RECORDING = "cruise-automation__rosbag.js/fixtures/example.bag"
+COPIES = (
+    "cruise-automation__rosbag.js/fixtures/example-bz2.bag",
+    "cruise-automation__rosbag.js/fixtures/example-lz4.bag",
+)
+
+
+def test_pickeval_reads_the_corrected_counts_from_every_copy_of_the_recording() -> None:
+    """The correction is what pickeval reads, from the plain bag and its bz2 and lz4 copies alike,
+    and what the bag's own index says; the reference readers' counts of the copies agree with it."""
     require_shared(CORPUS / "corpus.json")
     by_path = {e["path"]: e for e in ENTRIES}
-    for copy in (
-        "cruise-automation__rosbag.js/fixtures/example-bz2.bag",
-        "cruise-automation__rosbag.js/fixtures/example-lz4.bag",
-    ):
-        for topic, count in CORRECTED_COUNTS["cruise-automation__rosbag.js/fixtures/example.bag"].items():
-            assert by_path[copy]["expected_topics"][topic]["count"] == count
+    corrected = CORRECTED_COUNTS[RECORDING]
+    reports = {path: inspect_log(CORPUS / path, decode=True) for path in (RECORDING, *COPIES)}
+    for path, report in reports.items():
+        read = {t.topic: t.read for t in report.topics}
+        indexed = {t.topic: t.expected for t in report.topics}
+        assert {topic: read[topic] for topic in corrected} == corrected, path
+        assert report.count_source == "bag index"
+        assert {topic: indexed[topic] for topic in corrected} == corrected, path
+    seen = {path: {(t.topic, t.msgtype, t.read) for t in r.topics} for path, r in reports.items()}
+    assert seen[COPIES[0]] == seen[RECORDING] == seen[COPIES[1]]  # compression changes nothing read
+    for copy in COPIES:
+        assert {t: by_path[copy]["expected_topics"][t]["count"] for t in corrected} == corrected
