@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 from pickeval.ingest import commit
 from pickeval.lake import durable, manifest
+from pickeval.lake.layout import MANIFEST_FILE
 from pickeval.lake.parquet import PartWriter
 
 if TYPE_CHECKING:
@@ -46,7 +47,7 @@ def _before(owner: Any, name: str) -> None:
 
 
 def _manifest_rename_killed(tmp: Path, target: Path) -> None:
-    if target.name == manifest.MANIFEST_FILE:
+    if target.name == MANIFEST_FILE:
         _kill()  # the new manifest is written and fsynced under its temporary name, not renamed
     durable.commit_rename(tmp, target)
 
