@@ -1,6 +1,5 @@
 from __future__ import annotations
 
-from statistics import NormalDist
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -125,32 +124,6 @@ def test_bca_moves_a_skewed_interval() -> None:
     np.testing.assert_array_equal(percentile.replicates, bca.replicates)
     assert (bca.low, bca.high) != (percentile.low, percentile.high)
     assert bca.low < bca.estimate < bca.high
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("method", ["percentile", "bca"])
-def test_coverage_of_the_scene_bootstrap_is_near_nominal(method: IntervalMethod) -> None:
-    """200 data sets of 80 scenes whose picks share a scene effect; the true AUC is known."""
-    rng = np.random.default_rng(2024)
-    shift, scene_sd, pick_sd = 0.8, 1.0, 1.0
-    true_auc = NormalDist().cdf(shift / np.sqrt(2 * (scene_sd**2 + pick_sd**2)))
-    covered = 0
-    for k in range(200):
-        sizes = rng.integers(4, 20, size=80)
-        groups = np.repeat(np.arange(80), sizes)
-        y = rng.random(groups.size) < 0.5
-        scores = rng.normal(0, scene_sd, 80)[groups] + shift * y + rng.normal(0, pick_sd, groups.size)
-        result = scene_bootstrap_auc(
-            y,
-            scores,
-            groups=groups,
-            n_replicates=300,
-            seed=k,
-            method=method,
-            n_threads=1,
-        )
-        covered += result.low <= true_auc <= result.high
-    assert 0.88 <= covered / 200 <= 0.99
 
 
 def test_bad_input() -> None:

@@ -74,13 +74,23 @@ def test_rates_and_intervals_match_a_naive_loop(seed: int) -> None:
         np.testing.assert_allclose(
             result.model_rate.high[k], np.quantile(reps_model, 0.975, axis=0), atol=1e-12
         )
+        # The baseline's interval from the baseline's own replicates (the model's differ).
+        np.testing.assert_allclose(
+            result.baseline_rate.low[k], np.quantile(reps_base, 0.025, axis=0), atol=1e-12
+        )
+        np.testing.assert_allclose(
+            result.baseline_rate.high[k], np.quantile(reps_base, 0.975, axis=0), atol=1e-12
+        )
         with np.errstate(invalid="ignore", divide="ignore"):
             reps_change = reps_model / reps_base - 1
         reps_change[~np.isfinite(reps_change)] = np.nan
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # codes absent from every replicate
-            low = np.nanquantile(reps_change, 0.025, axis=0)
+            low, high = np.nanquantile(reps_change, [0.025, 0.975], axis=0)
         np.testing.assert_allclose(result.relative_change.low[k], low, atol=1e-12)
+        np.testing.assert_allclose(result.relative_change.high[k], high, atol=1e-12)
+    # Model and baseline differ where it is checked: equal intervals would hide a swapped source.
+    assert not np.allclose(result.model_rate.high[:-1], result.baseline_rate.high[:-1], equal_nan=True)
     assert np.all(result.model_acceptance >= np.array(grid) - 1e-12)
 
 
