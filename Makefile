@@ -8,7 +8,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-$(EXTRAS)
 DEMO_DIR ?= demo-out
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench clean mutation fuzz
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,21 @@ bench: $(STAMP)
 	$(BIN)/python bench/ingest_throughput.py
 	$(BIN)/python bench/features_throughput.py
 	$(BIN)/python bench/evaluate_speed.py
+
+# On demand, not in CI: both take minutes of both cores (run them niced on a shared machine).
+TESTING_STAMP := $(VENV)/.installed-testing
+$(TESTING_STAMP): pyproject.toml $(STAMP)
+	$(BIN)/pip install -qq -e '.[$(EXTRAS),mutation,fuzz]'
+	touch $(TESTING_STAMP)
+
+# mutmut on the metrics, the split rules and the manifest, each with its own tests; prints the table.
+mutation: $(TESTING_STAMP)
+	nice -n 19 $(BIN)/python tools/mutation.py --survivors
+
+# atheris on the MCAP, ROS 1 and ROS 2 readers and metadata.yaml, FUZZ_SECONDS per format.
+FUZZ_SECONDS ?= 60
+fuzz: $(TESTING_STAMP)
+	FUZZ_SECONDS=$(FUZZ_SECONDS) nice -n 19 $(BIN)/python fuzz/run.py
 
 clean:
 	rm -rf $(VENV) $(DEMO_DIR) .pytest_cache .mypy_cache .ruff_cache
