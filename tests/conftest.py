@@ -12,6 +12,9 @@ from pickeval.lake import Lake
 from pickeval.models import train_shallow
 from pickeval.splits import make_split
 from tests.support.model_lake import COPIED, FAST, build_lake, copy_lake, shared
+from tests.support.promised import pytest_make_collect_report, pytest_runtest_makereport
+
+__all__ = ["pytest_make_collect_report", "pytest_runtest_makereport"]  # CI fails a missing promise
 
 if TYPE_CHECKING:
     from pathlib import Path
