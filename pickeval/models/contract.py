@@ -162,17 +162,29 @@ def feature_matrix(
     feature_set_version: int = FEATURE_SET_VERSION,
 ) -> FeatureMatrix:
     """The expert features ``names`` of ``pick_ids`` (default: every pick with features) from rows of
-    ``feature_set_version``. Picks without such a row are left out (see ``FeatureMatrix.pick_ids``)."""
+    ``feature_set_version``. Picks without such a row, or whose row was computed from a source re-ingested
+    since with other content, are left out (see ``FeatureMatrix.pick_ids``)."""
     columns = check_inputs("features", list(names))
     rows = lake.table(
         "features",
-        columns=["pick_id", "feature_set_version", *columns],
+        columns=["pick_id", "feature_set_version", "source_id", *columns],
         schema=FEATURES_SCHEMA,
         filter=pc.field("feature_set_version") == feature_set_version,
         files=of_feature_set(feature_set_version),
     )
     if pick_ids is not None:
         rows = rows.filter(pc.is_in(rows["pick_id"], pa.array(list(pick_ids), pa.string())))
+    # A row computed from a source since re-ingested with other content is stale until `pickeval features`.
+    picks = lake.table("picks", columns=["pick_id", "source_id"])
+    sources = dict(
+        zip(picks.column("pick_id").to_pylist(), picks.column("source_id").to_pylist(), strict=True)
+    )
+    computed_from = rows.column("source_id").to_pylist()
+    current = [
+        s is None or sources.get(p, s) == s
+        for p, s in zip(rows.column("pick_id").to_pylist(), computed_from, strict=True)
+    ]
+    rows = rows.filter(pa.array(current, pa.bool_())).drop_columns(["source_id"])
     # One row per pick: a pick recomputed under the same version keeps its first row.
     ids = rows.column("pick_id").to_pylist()
     _, first = np.unique(np.array(ids, dtype=object), return_index=True)

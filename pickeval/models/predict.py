@@ -4,6 +4,11 @@
 writes them one file per partition (``pred-<model_id[:16]>-<digest>.parquet``): re-running is a no-op,
 and picks arriving later are scored by the next run. A model's ``model_id`` is its checkpoint's content
 hash, so a retrained model never mixes with the old one's rows.
+
+A prediction is keyed on its inputs as well: it records the ``source_id`` of the picks row it scored,
+as features do. A source re-ingested with other content keeps its pick ids but gets a new
+``source_id``, so its old predictions are stale: readers never see them (`read_predictions` returns
+current rows only), and the next write of the model removes them from its files.
 """
 
 from __future__ import annotations
@@ -18,6 +23,8 @@ import pyarrow.compute as pc
 
 from pickeval.errors import ConfigError, ModelError
 from pickeval.lake import Lake
+from pickeval.lake.layout import table_files
+from pickeval.lake.parquet import WriteLayout, read_file, write_atomic
 from pickeval.lake.results import read_result, write_partitioned
 from pickeval.models.builtin import BUILTIN_MODELS
 from pickeval.models.checkpoint import ModelNotFoundError, read_checkpoint
@@ -50,8 +57,9 @@ class PredictionReport(Tabular):
     model_id: str
     name: str
     written: int  # picks scored by this call
-    up_to_date: int  # picks that had a prediction already
-    unscored: int  # picks the model cannot score (no features row of its feature set)
+    up_to_date: int  # picks that had a current prediction already
+    unscored: int  # picks the model cannot score (no current features row of its feature set)
+    rescored: int = 0  # picks whose stored prediction was stale (their source was re-ingested)
 
     def to_arrow(self) -> pa.Table:
         """One row: the model and how many picks were scored, up to date or without inputs."""
@@ -62,6 +70,8 @@ class PredictionReport(Tabular):
             f"{self.name} ({self.model_id[:12]}): {self.written} predictions written, "
             f"{self.up_to_date} up to date"
         )
+        if self.rescored:
+            line += f" ({self.rescored} re-scored: their source was re-ingested with other content)"
         return [line + (f", {self.unscored} picks without inputs" if self.unscored else "")]
 
 
@@ -92,8 +102,61 @@ def load_model(ref: ModelRef | Model) -> Model:
 
 
 def read_predictions(lake: Lake | Path | str, model_id: str) -> pa.Table:
+    """The current predictions of ``model_id``: rows whose pick is in the lake with the source it was
+    scored from (a row of a re-ingested source, or of a writer that recorded none, is stale)."""
     store = lake if isinstance(lake, Lake) else Lake(lake)
-    return read_result(store, "predictions", filter=pc.field("model_id") == model_id)
+    rows = read_result(store, "predictions", filter=pc.field("model_id") == model_id)
+    return rows.filter(pa.array(_current_mask(rows, _pick_sources(store)), pa.bool_()))
+
+
+def _pick_sources(lake: Lake) -> dict[str, str]:
+    """Each pick of the lake -> the ``source_id`` of its picks row."""
+    picks = lake.table("picks", columns=["pick_id", "source_id"])
+    return dict(zip(picks.column("pick_id").to_pylist(), picks.column("source_id").to_pylist(), strict=True))
+
+
+def _current_mask(rows: pa.Table, sources: Mapping[str, str]) -> list[bool]:
+    ids = rows.column("pick_id").to_pylist()
+    scored_from = (
+        rows.column("source_id").to_pylist() if "source_id" in rows.column_names else [None] * len(ids)
+    )
+    return [s is not None and sources.get(p) == s for p, s in zip(ids, scored_from, strict=True)]
+
+
+def _stale_count(lake: Lake, model_id: str, pick_ids: Sequence[str]) -> int:
+    """How many of ``pick_ids`` have only stale rows of ``model_id`` (the caller knows they have no
+    current one)."""
+    rows = read_result(lake, "predictions", filter=pc.field("model_id") == model_id)
+    return len(set(rows.column("pick_id").to_pylist()) & set(pick_ids))
+
+
+def remove_stale_predictions(lake: Lake, model_id: str) -> int:
+    """Rewrite the prediction files of ``model_id`` without their stale rows (see `read_predictions`),
+    deleting those left empty; the caller holds the lake's lock. Returns the rows removed."""
+    sources = _pick_sources(lake)
+    removed = 0
+    for path in table_files(lake.path, "predictions"):
+        if not path.name.startswith(f"pred-{model_id[:16]}-"):
+            continue
+        rows = read_file(path)
+        keep = [
+            current or m != model_id
+            for current, m in zip(
+                _current_mask(rows, sources), rows.column("model_id").to_pylist(), strict=True
+            )
+        ]
+        if all(keep):
+            continue
+        removed += keep.count(False)
+        if any(keep):
+            write_atomic(rows.filter(pa.array(keep, pa.bool_())), path, _REWRITE_LAYOUT)
+        else:
+            path.unlink()
+    return removed
+
+
+# As `pickeval.lake.results` writes them: a rewritten file reads like a fresh one.
+_REWRITE_LAYOUT = WriteLayout(row_group_size=65_536, compression_level=3)
 
 
 def score_problem(info: ModelInfo, asked: Sequence[str], ids: Sequence[str], scores: object) -> str:
@@ -145,17 +208,22 @@ def predict(
         if todo.num_rows == 0:
             return PredictionReport(info.model_id, info.name, 0, picks.num_rows, 0)
         asked = todo.column("pick_id").to_pylist()
+        stale = _stale_count(store, info.model_id, asked)
+        if stale:
+            remove_stale_predictions(store, info.model_id)
         ids, scores = loaded.predict(store, asked)
         problem = score_problem(info, asked, ids, scores)
         if problem:
             raise ModelError(problem)
         n = _write_scores(store, info, ids, np.asarray(scores, np.float64))
-    return PredictionReport(info.model_id, info.name, n, picks.num_rows - todo.num_rows, todo.num_rows - n)
+    up_to_date = picks.num_rows - todo.num_rows
+    return PredictionReport(info.model_id, info.name, n, up_to_date, todo.num_rows - n, rescored=stale)
 
 
 def _write_scores(lake: Lake, info: ModelInfo, ids: Sequence[str], scores: NDArray[np.float64]) -> int:
-    """Write the scores of picks ``ids`` of the lake (the caller holds its lock); returns the rows."""
-    picks = lake.table("picks", columns=["pick_id", "scene_id", "cell_id", "date"])
+    """Write the scores of picks ``ids`` of the lake, each with the source of its picks row (the caller
+    holds the lake's lock); returns the rows written."""
+    picks = lake.table("picks", columns=["pick_id", "scene_id", "source_id", "cell_id", "date"])
     scored = pa.table({"pick_id": pa.array(list(ids), pa.string()), "score": pa.array(scores, pa.float64())})
     rows = picks.join(scored, "pick_id", join_type="inner")
     n = int(rows.num_rows)
@@ -179,6 +247,8 @@ def store_scores(lake: Lake, info: ModelInfo, scores: Mapping[str, float]) -> in
     `ModelError` when the scores cannot be stored (see `score_problem`)."""
     done = set(read_predictions(lake, info.model_id).column("pick_id").to_pylist())
     ids = [p for p in scores if p not in done]
+    if _stale_count(lake, info.model_id, ids):
+        remove_stale_predictions(lake, info.model_id)
     values = np.array([scores[p] for p in ids], np.float64)
     problem = score_problem(info, ids, ids, values)
     if problem:

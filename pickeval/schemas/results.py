@@ -50,6 +50,8 @@ PREDICTIONS = pa.schema(
         pa.field("pick_id", pa.string(), nullable=False),
         pa.field("scene_id", pa.string(), nullable=False),
         pa.field("score", pa.float64(), nullable=False),  # probability of success (picker: its score)
+        # The source of the picks row scored: a re-ingested source (new source_id) makes the row stale.
+        pa.field("source_id", pa.string()),
         *_PARTITION_FIELDS,
     ]
 )

@@ -1,0 +1,95 @@
+"""Issue 20, N7: a source re-ingested with other content under the same pick ids.
+
+The simulator writes one cell's log, which is ingested, featurised and scored; then the same source
+path is given a log of another seed (same cell, same attempt ids: the same pick ids, other picks) and
+ingested again. Stored predictions are keyed on the source of the picks row they scored, so the old
+ones are stale: `predict` re-scores those picks (never "up to date"), no reader sees the old scores,
+and a model whose inputs are stale too (features not yet recomputed) scores nothing until they are.
+"""
+
+from __future__ import annotations
+
+import shutil
+from dataclasses import replace
+from typing import TYPE_CHECKING
+
+from pickeval.features import FeatureConfig, compute_features
+from pickeval.ingest.pipeline import IngestOptions, ingest
+from pickeval.lake import Lake
+from pickeval.lake.results import read_result
+from pickeval.models.predict import load_model, predict, scores_of
+from pickeval.sim.config import load_cell_config
+from pickeval.sim.fleet import simulate
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+SCENES = 12
+
+
+def _simulate(out: Path, *, seed: int) -> Path:
+    """One cell's log of ``SCENES`` scenes under ``out``; the source folder it wrote."""
+    simulate([replace(load_cell_config("item-cell.toml"), seed=seed)], out, scenes=SCENES)
+    (source,) = (p for p in (out / "item-cell").iterdir() if p.is_dir())
+    return source
+
+
+def _ingest(logs: Path, lake: Path) -> None:
+    ingest([logs], lake, options=IngestOptions(workers=1))
+
+
+def _features(lake: Path) -> None:
+    compute_features(lake, FeatureConfig(compute_crops=False, workers=1))
+
+
+def _picks(lake: Path) -> dict[str, str]:
+    rows = Lake(lake).table("picks", columns=["pick_id", "source_id"])
+    return dict(zip(rows.column("pick_id").to_pylist(), rows.column("source_id").to_pylist(), strict=True))
+
+
+def _fresh(lake: Path, model: str | Path, ids: list[str]) -> dict[str, float]:
+    scored, values = load_model(model).predict(Lake(lake), ids)
+    return dict(zip(scored, values.tolist(), strict=True))
+
+
+def test_a_reingested_source_is_scored_anew(tmp_path: Path, shallow_checkpoint: Path) -> None:
+    logs, lake = tmp_path / "logs", tmp_path / "lake"
+    source = _simulate(logs, seed=7)
+    _ingest(logs, lake)
+    _features(lake)
+    shallow = load_model(shallow_checkpoint).info.model_id
+    for model in ("picker", shallow_checkpoint):
+        assert predict(lake, model).written == SCENES
+    before = _picks(lake)
+    ids = sorted(before)
+    old_picker = scores_of(Lake(lake), "picker", ids)
+
+    shutil.rmtree(source)
+    shutil.copytree(_simulate(tmp_path / "other", seed=0), source)  # the same path, other bytes
+    _ingest(logs, lake)
+    after = _picks(lake)
+    assert sorted(after) == ids  # the same pick ids ...
+    assert all(after[p] != before[p] for p in ids)  # ... from a new source
+
+    picker = predict(lake, "picker")
+    assert (picker.written, picker.up_to_date, picker.rescored) == (SCENES, 0, SCENES)
+    assert "re-scored" in picker.lines()[0]
+    stored = scores_of(Lake(lake), "picker", ids)
+    assert stored == _fresh(lake, "picker", ids)
+    assert stored != old_picker  # the new picks are other picks
+
+    # The shallow model's inputs are stale too until `pickeval features` runs: nothing is scored from
+    # them, and its old predictions are gone from every reader.
+    waiting = predict(lake, shallow_checkpoint)
+    assert (waiting.written, waiting.unscored, waiting.rescored) == (0, SCENES, SCENES)
+    assert scores_of(Lake(lake), shallow, ids) == {}
+    _features(lake)
+    redone = predict(lake, shallow_checkpoint)
+    assert (redone.written, redone.up_to_date) == (SCENES, 0)
+    assert scores_of(Lake(lake), shallow, ids) == _fresh(lake, shallow_checkpoint, ids)
+
+    # The stale rows left the files too: one row per model and pick, each of the pick's new source.
+    rows = read_result(Lake(lake), "predictions").to_pylist()
+    assert len(rows) == 2 * SCENES
+    assert all(r["source_id"] == after[r["pick_id"]] for r in rows)
+    assert predict(lake, "picker").up_to_date == SCENES
