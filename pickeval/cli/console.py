@@ -7,7 +7,6 @@ would otherwise raise ``MarkupError`` and one holding ``[red]`` would lose those
 
 from __future__ import annotations
 
-from collections import Counter
 from typing import TYPE_CHECKING
 
 from rich.console import Console
@@ -152,29 +151,18 @@ class _Bar:
 
 # --- reports ----------------------------------------------------------------------------------------
 def print_ingest_report(report: IngestReport, console: Console) -> None:
-    """One line per source that failed or read with losses, then the totals."""
+    """One line per source that failed, read with losses or was held back, then the totals."""
     for result in report.results:
         if result.status == "failed":
             line = Text.assemble(("failed", "red"), " ", result.message)
         elif result.status == "partial":
             line = Text.assemble(("partial", "yellow"), " ", f"{result.name}: {result.message}")
+        elif result.status == "held":
+            line = Text.assemble(("held", "yellow"), " ", f"{result.name}: {result.message}")
         else:
             continue
         console.print(line, highlight=False, soft_wrap=True)
-    statuses = Counter(r.status for r in report.results)
-    rows: Counter[str] = Counter()
-    for result in report.results:
-        if result.status not in ("failed", "skipped"):
-            rows.update(result.counts.get("rows", {}))
-    console.print(
-        f"{len(report.results)} sources: {statuses['ok'] + statuses['partial']} ingested "
-        f"({statuses['partial']} with losses), {statuses['skipped']} already in the lake, "
-        f"{statuses['failed']} failed; "
-        f"{rows['scenes']} scenes, {rows['picks']} picks, {rows['quarantine']} rows quarantined",
-        highlight=False,
-        markup=False,
-        soft_wrap=True,
-    )
+    console.print(report.summary(), highlight=False, markup=False, soft_wrap=True)
 
 
 def print_cell_summaries(summaries: list[CellSummary], title: str, console: Console | None = None) -> None:

@@ -25,15 +25,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import pyarrow as pa
-
 from pickeval.engine import NULL_PROGRESS, Engine, Progress
 from pickeval.engine import run as run_tasks
 from pickeval.errors import ConfigError, LogReadError, PickevalError
 from pickeval.ingest import quarantine as q
 from pickeval.ingest.association import SceneAssembler
 from pickeval.ingest.commit import LakeCommitter
-from pickeval.ingest.results import SKIPPED, SourceResult, SourceTask
+from pickeval.ingest.results import HELD_BACK_EARLIER, SKIPPED, IngestReport, SourceResult, SourceTask
 from pickeval.ingest.topic_map import ATTEMPT, CANDIDATES, OUTCOME, SEGMENTS, TopicMap, default_topic_map
 from pickeval.lake.layout import LOCK_FILE, MANIFEST_FILE, STAGING, PartitionValueError, encode_value
 from pickeval.lake.manifest import FAILED, HELD, OK, PARTIAL, content_hash
@@ -41,10 +39,11 @@ from pickeval.lake.parquet import PartWriter
 from pickeval.lake.store import Lake
 from pickeval.logs.reader import LogSource, open_log, search_logs
 from pickeval.schemas.images import AUTO, scene_codecs
-from pickeval.schemas.tabular import Tabular
 
 if TYPE_CHECKING:
     from collections.abc import Iterator, Sequence
+
+__all__ = ["IngestOptions", "IngestReport", "SourceResult", "group_sources", "ingest", "ingest_source"]
 
 _ROS1_SPLIT = re.compile(r"^(?P<prefix>.+)_(?P<index>\d+)\.bag$")
 _CELL_ROLES = (CANDIDATES, SEGMENTS, ATTEMPT, OUTCOME)
@@ -109,10 +108,7 @@ def ingest_source(task: SourceTask, *, progress: Progress = NULL_PROGRESS) -> So
             task.index, task.name, FAILED, f"{task.name}: cannot be read ({err.strerror or err})"
         )
     if source_id in task.held_ids:
-        message = (
-            "held back earlier: a damaged copy of a path whose complete rows are kept (--force replaces)"
-        )
-        return SourceResult(task.index, task.name, SKIPPED, message, source_id, size)
+        return SourceResult(task.index, task.name, SKIPPED, HELD_BACK_EARLIER, source_id, size)
     if source_id in task.known_ids:
         return SourceResult(task.index, task.name, SKIPPED, "already ingested", source_id, size)
     staging = task.staging / f"{source_id}-{uuid.uuid4().hex[:8]}"
@@ -279,58 +275,6 @@ def _cell_id(sources: list[LogSource], tmap: TopicMap, first_path: Path) -> str:
 
 
 # --- orchestration ----------------------------------------------------------------------------------
-INGEST_REPORT_SCHEMA = pa.schema(
-    [
-        ("source", pa.string()),
-        ("status", pa.string()),
-        ("message", pa.string()),
-        ("source_id", pa.string()),
-        ("size", pa.int64()),
-        ("reader", pa.string()),
-        ("cell_id", pa.string()),
-        ("scenes", pa.int64()),
-        ("picks", pa.int64()),
-        ("seconds", pa.float64()),
-    ]
-)
-
-
-@dataclass
-class IngestReport(Tabular):
-    results: list[SourceResult] = field(default_factory=list)
-    skipped_paths: list[str] = field(default_factory=list)  # "<path>: skipped: <reason>": not logs
-
-    def to_arrow(self) -> pa.Table:
-        """One row per source: its status, reader, counts of scenes and picks, time; skipped paths too."""
-        rows = [
-            {
-                "source": r.name,
-                "status": r.status,
-                "message": r.message,
-                "source_id": r.source_id,
-                "size": r.size,
-                "reader": r.reader,
-                "cell_id": r.cell_id,
-                "scenes": len(r.scene_ids),
-                "picks": len(r.pick_ids),
-                "seconds": r.seconds,
-            }
-            for r in self.results
-        ]
-        for line in self.skipped_paths:
-            path, _, reason = line.partition(": skipped: ")
-            rows.append({"source": path, "status": "skipped", "message": reason, "scenes": 0, "picks": 0})
-        return pa.Table.from_pylist(rows, schema=INGEST_REPORT_SCHEMA)
-
-    def by_status(self, status: str) -> list[SourceResult]:
-        return [r for r in self.results if r.status == status]
-
-    @property
-    def nothing_read(self) -> bool:
-        """True when no source could be read (none ingested, none already in the lake)."""
-        return not any(r.status != FAILED for r in self.results)
-
-
 def ingest(
     paths: Sequence[Path | str],
     lake: Path | str,

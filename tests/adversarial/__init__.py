@@ -21,5 +21,8 @@
 - test_logs_not_regular_files: FIFOs, devices, broken links and symlink loops named like logs.
 - test_engine_orphans: `kill -9` of the main process while pool workers run.
 - test_engine_markup: paths holding rich markup (`[/]`, `[red]`).
+- test_stale_predictions: a source re-ingested with other content under the same pick ids (stored
+  predictions and features of the old content).
+- test_stale_ingest_summary: a damaged copy held back, now and on every later run, in the summary.
 - test_config_values, test_config_overrides: config and topic-map values of the wrong type or range.
 """
