@@ -130,16 +130,25 @@ def complete_records(data: bytes) -> list[Record]:
     return records
 
 
+def _field(fields: dict[str, bytes], name: str, size: int) -> bytes:
+    """The first ``size`` bytes of a header field; a damaged header lacks it or holds fewer bytes."""
+    value = fields.get(name, b"")
+    if len(value) < size:
+        what = "is missing" if name not in fields else f"has {len(value)} bytes"
+        raise CorruptRecord(f"record header field {name!r} {what}, expected {size}")
+    return value[:size]
+
+
 def _uint32(fields: dict[str, bytes], name: str) -> int:
-    return int(_UINT32.unpack(fields[name][:4])[0])
+    return int(_UINT32.unpack(_field(fields, name, 4))[0])
 
 
 def _uint64(fields: dict[str, bytes], name: str) -> int:
-    return int(struct.unpack("<Q", fields[name][:8])[0])
+    return int(struct.unpack("<Q", _field(fields, name, 8))[0])
 
 
 def _time_ns(fields: dict[str, bytes]) -> int:
-    sec, nsec = struct.unpack("<II", fields["time"][:8])
+    sec, nsec = struct.unpack("<II", _field(fields, "time", 8))
     return int(sec) * 1_000_000_000 + int(nsec)
 
 
