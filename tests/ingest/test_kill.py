@@ -1,17 +1,12 @@
 """An ingest killed with SIGKILL at any step of a commit leaves a lake that a rerun completes exactly.
 
-The run kills itself at a named step (`tests.ingest.kill_at`), so each case tests the same moment
+The run kills itself at a named step (`tests.support.kill_at`), so each case tests the same moment
 every time: while a source is staged, after its files moved but before its manifest row, with the new
 manifest written but not renamed, and after the first commit."""
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-import sys
-import time
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 
@@ -21,6 +16,10 @@ from pickeval.lake.layout import MANIFEST_FILE, STAGING, part_files, source_of
 from pickeval.lake.manifest import Manifest
 from pickeval.schemas.lake import TABLES
 from tests.support.cell_logs import START_NS, any_size_map, write_any_size_map, write_cell_log
+from tests.support.kill_at import run_killed_at
+
+if TYPE_CHECKING:
+    from pathlib import Path
 
 SOURCES, SCENES = 6, 6
 
@@ -36,38 +35,18 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return root
 
 
-REPO = Path(__file__).resolve().parents[2]
 COMMITTED_AT = {"staged": 0, "parts-moved": 0, "manifest-renaming": 0, "first-commit": 1}
-"""Sources the manifest lists when the run is killed at each step of `tests.ingest.kill_at`."""
-
-
-def _killed_at(step: str, logs: Path, lake: Path, tmp_path: Path) -> None:
-    """Run ``pickeval ingest`` until it SIGKILLs itself and its workers at ``step``; wait until all
-    of them are gone, so the rerun cannot race a dying worker's writes."""
-    topic_map = write_any_size_map(tmp_path / "any-size.toml")
-    command = [sys.executable, "-m", "tests.ingest.kill_at", step, "ingest", str(logs), "--lake", str(lake)]
-    command += ["--topic-map", str(topic_map), "--workers", "2"]
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
-    process = subprocess.Popen(
-        command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True, cwd=REPO, env=env
-    )
-    _, stderr = process.communicate(timeout=300)
-    assert process.returncode == -signal.SIGKILL, f"not killed at {step}: {stderr.decode()}"
-    deadline = time.monotonic() + 60
-    while True:
-        try:
-            os.killpg(process.pid, 0)
-        except ProcessLookupError:
-            return
-        assert time.monotonic() < deadline, "a killed run's worker is still alive after 60 s"
-        time.sleep(0.01)
+"""Sources the manifest lists when the run is killed at each step of `tests.support.kill_at`."""
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("step", list(COMMITTED_AT))
 def test_a_killed_ingest_is_completed_by_a_rerun(logs: Path, tmp_path: Path, step: str) -> None:
     lake = tmp_path / "lake"
-    _killed_at(step, logs, lake, tmp_path)
+    topic_map = write_any_size_map(tmp_path / "any-size.toml")
+    run_killed_at(
+        step, ["ingest", str(logs), "--lake", str(lake), "--topic-map", str(topic_map), "--workers", "2"]
+    )
     committed = Manifest.load(lake).committed_ids()
     assert len(committed) == COMMITTED_AT[step]
     if step == "parts-moved":  # files of a source the manifest does not list: invisible, then removed
