@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import asdict
 from datetime import UTC, datetime
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
@@ -21,21 +21,31 @@ from pickeval.reports.scores import RunScores
 from pickeval.schemas.outcomes import Outcome
 from pickeval.schemas.results import ALL_CELLS, EVALUATIONS
 
-__all__ = ["BASELINE", "BETTER", "SAME", "WORSE", "synthetic_run", "synthetic_table"]
+if TYPE_CHECKING:
+    from numpy.typing import NDArray
+
+__all__ = ["BASELINE", "BETTER", "SAME", "WORSE", "synthetic_regions", "synthetic_run", "synthetic_table"]
 
 BASELINE, BETTER, WORSE, SAME = "base", "better", "worse", "same"
 N_PICKS, N_SCENES = 1200, 300
 
 
-def _build(n_replicates: int) -> tuple[pa.Table, list[ModelCard], RunScores]:
-    rng = np.random.default_rng(7)
+def synthetic_regions() -> NDArray[np.str_]:
+    """The run's slice column (``semantic_class``) per pick: "hard" is where the better model is worse
+    than the baseline; "tiny-*" are too small for an AUC."""
     index = np.arange(N_PICKS)
-    # a slice column: "hard" is where the better model is worse than the baseline; "tiny-*" are small
     region = np.full(N_PICKS, "easy", dtype="<U8")
     region[index % 10 == 0] = "tiny-a"
     region[index % 10 == 1] = "tiny-b"
-    hard = index % 10 == 9
-    region[hard] = "hard"
+    region[index % 10 == 9] = "hard"
+    return region
+
+
+def _build(n_replicates: int) -> tuple[pa.Table, list[ModelCard], RunScores]:
+    rng = np.random.default_rng(7)
+    index = np.arange(N_PICKS)
+    region = synthetic_regions()
+    hard = region == "hard"
     signal = rng.normal(size=N_PICKS)
     labels = signal + rng.normal(scale=0.6, size=N_PICKS) > np.quantile(signal, 0.25)
     tiny = (region == "tiny-a") | (region == "tiny-b")

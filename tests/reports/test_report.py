@@ -142,10 +142,9 @@ def test_a_report_of_three_models_names_two_models_of_one_kind_apart(
         rank = {"worse": 0, "": 1, "small": 2}
         order = [rank[table.flag(k)] for k in range(len(table.rows))]
         assert order == sorted(order)  # worse than the baseline first, small slices last
-        for k, row in enumerate(table.rows):
-            if table.flag(k) == "worse":
-                assert any(c.startswith("-") for c in row[-1 - 3 : -1])  # a negative ΔAUC
-                assert "worse than baseline" in row[-1]
+    # This small lake has no slice where a model is significantly worse; the rows of such slices are
+    # checked on runs that have them: test_report_numbers.py (the synthetic run) and the stored rows
+    # of test_slices_worse_than_the_baseline_come_first_and_small_ones_last.
 
 
 def test_a_report_needs_the_rows_of_its_models(evaluated_lake: tuple[Path, EvaluationRun]) -> None:
