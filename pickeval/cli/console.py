@@ -16,6 +16,7 @@ from rich.table import Column, Table
 from rich.text import Text
 
 from pickeval.cli.progress_lines import LineProgress
+from pickeval.config.plain_text import one_line
 
 if TYPE_CHECKING:
     from types import TracebackType
@@ -49,7 +50,9 @@ class _Label(ProgressColumn):
 
 
 def short(name: str, width: int = LABEL_WIDTH) -> str:
-    """``name``, its start cut to fit ``width`` (the end of a path says most)."""
+    """``name`` on one line (control characters escaped), its start cut to fit ``width`` (the end of
+    a path says most)."""
+    name = one_line(name)
     return name if len(name) <= width else "…" + name[-(width - 1) :]
 
 

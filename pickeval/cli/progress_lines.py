@@ -7,6 +7,9 @@ tenth of its total or ``every_s`` seconds went by without a line, and when it fi
     2026-12-22T01:02:03Z train shallow: started, 0/300
     2026-12-22T01:02:09Z train shallow: 30/300 validation logloss 0.241
     2026-12-22T01:03:40Z train shallow: finished 212/300 ok in 1 min 37 s
+
+A line is one line whatever the names in it hold: control characters (a newline in a model name, a
+terminal escape) are written as escapes (:func:`pickeval.config.plain_text.one_line`).
 """
 
 from __future__ import annotations
@@ -16,13 +19,17 @@ import time
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING
 
+import typer
+
+from pickeval.config.plain_text import one_line
+
 if TYPE_CHECKING:
     from collections.abc import Callable
     from typing import IO
 
     from pickeval.engine import Progress
 
-__all__ = ["EVERY_S", "LineProgress", "duration", "utc_stamp"]
+__all__ = ["EVERY_S", "LineProgress", "duration", "echo_line", "utc_stamp"]
 
 EVERY_S = 30.0  # the longest a running bar stays silent
 MIN_GAP_S = 1.0  # the shortest gap between two progress lines of one bar (start and finish aside)
@@ -31,6 +38,12 @@ MIN_GAP_S = 1.0  # the shortest gap between two progress lines of one bar (start
 def utc_stamp(moment: datetime | None = None) -> str:
     """``2026-12-22T01:02:03Z``: the time in UTC, to the second."""
     return (moment or datetime.now(UTC)).astimezone(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def echo_line(text: str, *, err: bool = False) -> None:
+    """Print ``text`` as one line (control characters escaped): the lines a command prints about
+    checkpoints and models, whose names may hold a newline, stay one line each in a log."""
+    typer.echo(one_line(text), err=err)
 
 
 def duration(seconds: float) -> str:
@@ -66,7 +79,7 @@ class LineProgress:
 
     def emit(self, text: str) -> None:
         with self._lock:
-            self.stream.write(f"{utc_stamp(self.now())} {text}\n")
+            self.stream.write(f"{utc_stamp(self.now())} {one_line(text)}\n")
             self.stream.flush()
 
     def start(self, total: int | None, description: str = "") -> None:

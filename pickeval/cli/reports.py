@@ -9,6 +9,7 @@ from typing import Annotated, Any
 import typer
 
 from pickeval.cli._app import app, command
+from pickeval.cli.progress_lines import echo_line
 
 
 @app.command("report")
@@ -64,7 +65,7 @@ def report_command(
     written = write_report(report, out, fmt=fmt, figures=figures)
     typer.echo(f"report: {out}")
     for line in report.headline:
-        typer.echo(f"  {line}")
+        echo_line(f"  {line}")
     if figures is not None:
         typer.echo(f"figures: {len(written) - 1} PNG files in {figures}")
 
@@ -146,7 +147,7 @@ def reeval_command(
 
     if watch_:
         seconds = _seconds(interval)
-        passes = WatchLog(lambda line: typer.echo(line, err=as_json))
+        passes = WatchLog(lambda line: echo_line(line, err=as_json))
         passes.say(f"watching {checkpoints} every {interval}; Ctrl-C or SIGTERM stops")
 
         def on_pass(result: ReevalResult) -> None:
@@ -164,13 +165,13 @@ def reeval_command(
             **options,
         )
         return
-    result = reevaluate(lake, checkpoints, log=None if as_json else typer.echo, **options)
+    result = reevaluate(lake, checkpoints, log=None if as_json else echo_line, **options)
     if as_json:
         as_object(result)
     else:
         for outcome in result.outcomes:
             if not outcome.new:
-                typer.echo(outcome.line())
+                echo_line(outcome.line())
         for line in result.lines()[len(result.outcomes) :]:
-            typer.echo(line)
+            echo_line(line)
     raise typer.Exit(result.exit_code)

@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pickeval.config import dumps_toml, read_toml
+from pickeval.config.plain_text import markdown_text
 from pickeval.errors import ConfigError
 from pickeval.lake import Lake
 from pickeval.models.checkpoint import METADATA_FILE, read_checkpoint
@@ -188,10 +189,12 @@ class AblationResult:
         return out
 
     def markdown(self) -> str:
+        # Plan and variant names are text from the plan's file: escaped, never code spans or columns.
         head = (
-            f"Ablations `{self.plan.name}`: test AUC on {self.run.n} picks of split `{self.run.split}` "
-            f"({self.run.n_failure} failures), 95 % scene-bootstrap interval, DeLong p against "
-            f"`{self.plan.default}`; evaluation run `{self.run.run_id}`.\n\n"
+            f"Ablations {markdown_text(self.plan.name)}: test AUC on {self.run.n} picks of split "
+            f"{markdown_text(self.run.split)} ({self.run.n_failure} failures), 95 % scene-bootstrap "
+            f"interval, DeLong p against {markdown_text(self.plan.default)}; evaluation run "
+            f"{markdown_text(self.run.run_id)}.\n\n"
         )
         lines = [
             "| axis | variant | test AUC | 95 % interval | DeLong p | finetuning s |",
@@ -202,7 +205,8 @@ class AblationResult:
             p = "(default)" if r["p"] is None else f"{r['p']:.3g}"
             secs = f"{r['seconds']:.0f}" if r["seconds"] is not None and r["seconds"] == r["seconds"] else "-"
             auc = f"{r['auc']:.3f}" if r["auc"] is not None else "-"
-            lines.append(f"| {r['axis']} | {r['variant']} | {auc} | {interval} | {p} | {secs} |")
+            axis, variant = markdown_text(str(r["axis"])), markdown_text(str(r["variant"]))
+            lines.append(f"| {axis} | {variant} | {auc} | {interval} | {p} | {secs} |")
         picker = self.run.metric("picker", "auc", method="delong")
         lines.append(f"| reference | engineered picker | {picker.value:.3f} | - | - | - |")
         return head + "\n".join(lines) + "\n"

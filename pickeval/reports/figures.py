@@ -1,8 +1,11 @@
 """Figures of a report, drawn with matplotlib's object API (no pyplot, no global backend state).
 
 Each figure is saved as SVG (text kept as text) for the HTML page, and as PNG for slides when a
-caller asks for it. Metadata carries no date and SVG ids are salted with a constant, so the same rows give the
-same bytes.
+caller asks for it. Every text of a figure is plain text: model names come from checkpoints anyone can
+write, and matplotlib would parse one holding two ``$`` as mathtext (``$\\undefinedcmd$`` raises
+while the figure is drawn) or hand it to LaTeX; `save` switches both off on every text it draws.
+Metadata carries no date and SVG ids are salted with a constant, so the same rows give the same
+bytes.
 """
 
 from __future__ import annotations
@@ -36,14 +39,32 @@ __all__ = [
     "save",
 ]
 
-_RC: dict[Any, Any] = {"svg.fonttype": "none", "svg.hashsalt": "pickeval", "font.size": 9.0}
+_RC: dict[Any, Any] = {
+    "svg.fonttype": "none",
+    "svg.hashsalt": "pickeval",
+    "font.size": 9.0,
+    # texts made while a figure is drawn (tick labels) are born plain; `_plain_text` does the others
+    "text.parse_math": False,
+    "text.usetex": False,
+}
 COLOURS = ("#4d4d4d", "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf")
 """The baseline in grey, the models after it."""
+
+
+def _plain_text(figure: MplFigure) -> None:
+    """Every text of ``figure`` (titles, labels, legends, annotations, tick labels) drawn as the
+    characters it holds: no mathtext between ``$`` signs, no LaTeX."""
+    from matplotlib.text import Text
+
+    for text in figure.findobj(Text):
+        text.set_parse_math(False)
+        text.set_usetex(False)
 
 
 def save(figure: MplFigure, name: str, caption: str) -> Figure:
     import matplotlib as mpl
 
+    _plain_text(figure)
     with mpl.rc_context(_RC):
         svg = io.BytesIO()
         figure.savefig(svg, format="svg", metadata={"Date": None})
