@@ -13,14 +13,42 @@ from typing import Any, cast
 
 from pickeval.errors import ConfigError
 
+MAX_TOML_DEPTH = 32
+"""The deepest nesting of arrays and tables a config may hold; pickeval's own need four."""
+
 
 def parse_toml(text: str, *, origin: str) -> dict[str, Any]:
-    """Parse TOML text; a syntax error names ``origin`` and the line (tomllib puts it in the message)."""
+    """Parse TOML text; a syntax error names ``origin`` and the line (tomllib puts it in the message).
+
+    Arrays or tables nested deeper than `MAX_TOML_DEPTH` are refused: tomllib recurses once per level
+    (100,000 ``[`` raise ``RecursionError``), and so would every reader of the values after it."""
+    too_deep = (
+        f"{origin}: arrays or tables nested more than {MAX_TOML_DEPTH} deep; "
+        "a config needs a few levels: flatten the value"
+    )
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         msg = f"{origin}: not valid TOML: {err}"
         raise ConfigError(msg) from err
+    except RecursionError as err:
+        raise ConfigError(too_deep) from err
+    if _depth(data) > MAX_TOML_DEPTH:
+        raise ConfigError(too_deep)
+    return data
+
+
+def _depth(value: object) -> int:
+    """How deep arrays and tables nest in ``value`` (the document's own table is 1, a scalar 0),
+    walked without recursion."""
+    deepest = 0
+    todo: list[tuple[object, int]] = [(value, 0)]
+    while todo:
+        item, level = todo.pop()
+        if isinstance(item, Mapping | list):
+            deepest = max(deepest, level + 1)
+            todo += [(v, level + 1) for v in (item.values() if isinstance(item, Mapping) else item)]
+    return deepest
 
 
 def read_toml(path: Path | str, *, what: str = "config file") -> dict[str, Any]:

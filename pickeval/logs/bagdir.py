@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 from pathlib import Path, PurePath
 from typing import Any
 
-from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
+from pickeval.config.yaml_text import load_yaml
 from pickeval.errors import LogReadError
 from pickeval.logs.msgtypes import normalise_msgtype
 from pickeval.logs.raw import LossKind, ReadLoss
@@ -95,7 +95,7 @@ def read_metadata(path: Path) -> BagMetadata:
     """Parse ``path`` (a metadata.yaml); raises :class:`MetadataError` naming the missing field, or the
     key whose value has the wrong type."""
     try:
-        document = YAML(typ="safe").load(path.read_text(encoding="utf-8"))
+        document = load_yaml(path.read_text(encoding="utf-8"))  # no aliases: no billion laughs
     except (OSError, YAMLError, UnicodeDecodeError) as err:
         raise MetadataError(f"metadata.yaml cannot be parsed: {str(err).splitlines()[0]}") from err
     info = _mapping(_get(document, "rosbag2_bagfile_information"), "rosbag2_bagfile_information")

@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING, Any
 
 from ruamel.yaml import YAML
 
+from pickeval.config.yaml_text import load_yaml
+
 if TYPE_CHECKING:
     from pathlib import Path
 
@@ -22,13 +24,14 @@ _KEY = "rosbag2_bagfile_information"
 def _yaml() -> YAML:
     yaml = YAML(typ="safe", pure=True)
     yaml.default_flow_style = False
+    yaml.representer.ignore_aliases = lambda _data: True  # pickeval's reader refuses aliases
     return yaml
 
 
 def adopt_split(split_dir: Path, bag_dir: Path, *, name: str) -> dict[str, Any]:
     """Move the storage file of the finished bag ``split_dir`` into ``bag_dir`` as ``name``; its metadata."""
     (storage,) = (p for p in split_dir.iterdir() if p.name != "metadata.yaml")
-    info = _yaml().load((split_dir / "metadata.yaml").read_text())[_KEY]
+    info = load_yaml((split_dir / "metadata.yaml").read_text())[_KEY]
     target = bag_dir / (name + storage.suffix)
     storage.rename(target)
     shutil.rmtree(split_dir)
