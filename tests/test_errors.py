@@ -150,7 +150,7 @@ def _one_line(args: list[str], code: int) -> str:
 @pytest.mark.parametrize(
     ("args", "line"),
     [
-        (["--replicates", "0"], "error: --replicates: 0 is below the minimum 1"),
+        (["--replicates", "1"], "error: --replicates: 1 is below the minimum 2"),
         (["--acceptance", "abc"], "error: --acceptance: 'abc' is not a number"),
         (["--replicates", "many"], "error: --replicates: 'many' is not a whole number"),
         (["--rol", "test"], "error: no such option --rol (did you mean "),

@@ -92,7 +92,7 @@ def ablate_command(
         typer.Option("--out", help="Folder for the checkpoints and the table (default: beside the plan)."),
     ] = None,
     replicates: Annotated[
-        int, typer.Option("--replicates", min=1, help="Scene-bootstrap replicates.")
+        int, typer.Option("--replicates", min=2, help="Scene-bootstrap replicates (at least 2).")
     ] = 1000,
 ) -> None:
     """Train every variant of a plan on the same split, evaluate them on its test picks, and write the

@@ -138,7 +138,9 @@ def evaluate_command(
     slices: Annotated[
         list[str] | None, typer.Option("--slice", help="Extra slice: a column of the pick_features view.")
     ] = None,
-    replicates: Annotated[int, typer.Option("--replicates", min=1, help="Bootstrap replicates.")] = 1000,
+    replicates: Annotated[
+        int, typer.Option("--replicates", min=2, help="Bootstrap replicates (at least 2).")
+    ] = 1000,
     seed: Annotated[
         int,
         typer.Option(

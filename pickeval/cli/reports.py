@@ -107,7 +107,9 @@ def reeval_command(
         str, typer.Option("--engine", help="local or ray: where checkpoints are scored.")
     ] = "local",
     workers: Annotated[int, typer.Option("--workers", min=1, help="Checkpoints scored at once.")] = 1,
-    replicates: Annotated[int, typer.Option("--replicates", min=2, help="Bootstrap replicates.")] = 1000,
+    replicates: Annotated[
+        int, typer.Option("--replicates", min=2, help="Bootstrap replicates (at least 2).")
+    ] = 1000,
     retry_failed: Annotated[
         bool,
         typer.Option("--retry-failed", help="Evaluate again the checkpoints recorded as failed."),

@@ -37,9 +37,7 @@ from typing import TYPE_CHECKING
 
 import duckdb
 import pyarrow as pa
-import pyarrow.csv as pacsv
 import pyarrow.dataset as ds
-import pyarrow.parquet as pq
 
 from pickeval.errors import ConfigError, LakeError
 from pickeval.features.crop_table import CROPS_SCHEMA
@@ -49,7 +47,7 @@ from pickeval.lake.store import Lake
 from pickeval.schemas.classes import SEMANTIC_CLASSES
 from pickeval.schemas.lake import TABLES
 from pickeval.schemas.results import RESULT_TABLES
-from pickeval.sql.render import csv_ready
+from pickeval.sql.render import write_csv, write_parquet
 from pickeval.sql.script import QueryError, run_script
 
 if TYPE_CHECKING:
@@ -164,14 +162,20 @@ def export_query(lake: Path | str, query: str, out: Path, *, origin: str = "the 
     except duckdb.Error as err:
         msg = f"{origin}: {str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__}"
         raise QueryError(msg) from err
-    out.parent.mkdir(parents=True, exist_ok=True)
+    # Written beside ``out`` and renamed over it: a refused column or a full disk leaves no file
+    # (nor a half one) where a reader expects the result.
+    tmp = out.with_name(f".{out.name}.tmp")
     try:
+        out.parent.mkdir(parents=True, exist_ok=True)
         if out.suffix == ".parquet":
-            pq.write_table(table, out)
+            write_parquet(table, str(tmp), option=f"--out {out}")
         else:
-            pacsv.write_csv(csv_ready(table), out)
+            write_csv(table, str(tmp), option=f"--out {out}")
+        tmp.replace(out)
     except OSError as err:
         msg = f"{out}: cannot be written ({err.strerror or err})"
         raise LakeError(msg) from err
+    finally:
+        tmp.unlink(missing_ok=True)
     rows: int = table.num_rows
     return rows

@@ -15,13 +15,18 @@ import math
 from dataclasses import dataclass
 from datetime import date, datetime, time, timedelta
 from decimal import Decimal
+from typing import TYPE_CHECKING
 
 import duckdb
 import pyarrow as pa
 import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
 
 from pickeval.errors import ConfigError
 from pickeval.sql.script import QueryError
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 FORMATS: tuple[str, ...] = ("table", "csv", "json", "markdown")
 DEFAULT_MAX_ROWS: dict[str, int | None] = {"table": 100, "markdown": 100, "csv": None, "json": None}
@@ -102,9 +107,55 @@ def csv_ready(table: pa.Table) -> pa.Table:
     return table
 
 
+def write_csv(table: pa.Table, sink: str | io.BytesIO, *, option: str) -> None:
+    """Write ``table`` as CSV to ``sink`` (a file name or a buffer), its nested and blob columns as
+    text (`csv_ready`). A column that CSV still cannot hold (an interval, ...) is refused naming it,
+    and ``option`` (``--format csv``, ``--out x.csv``) in one `ConfigError` line that says what can."""
+    ready = csv_ready(table)
+    try:
+        pacsv.write_csv(ready, sink)
+    except pa.ArrowException as err:
+        raise ConfigError(unwritable(ready, option, "CSV", _csv_writes)) from err
+
+
+def write_parquet(table: pa.Table, sink: str, *, option: str) -> None:
+    """Write ``table`` as Parquet to ``sink``; a column Parquet cannot hold is refused naming it."""
+    try:
+        pq.write_table(table, sink)
+    except pa.ArrowException as err:
+        raise ConfigError(unwritable(table, option, "Parquet", _parquet_writes)) from err
+
+
+def _csv_writes(table: pa.Table) -> bool:
+    try:
+        pacsv.write_csv(csv_ready(table), io.BytesIO())
+    except pa.ArrowException:
+        return False
+    return True
+
+
+def _parquet_writes(table: pa.Table) -> bool:
+    try:
+        pq.write_table(table, io.BytesIO())
+    except pa.ArrowException:
+        return False
+    return True
+
+
+def unwritable(table: pa.Table, option: str, kind: str, writes: Callable[[pa.Table], bool]) -> str:
+    """The refusal of a result ``kind`` cannot hold: it names the first column it cannot, and what can."""
+    for index, field in enumerate(table.schema):
+        if not writes(table.select([index])):
+            return (
+                f"{option}: column {field.name!r} is {field.type}, which {kind} cannot hold; cast it in "
+                f"the query (CAST({field.name} AS VARCHAR)) or print it with --format json"
+            )
+    return f"{option}: the result cannot be written as {kind}; print it with --format json"
+
+
 def _csv(table: pa.Table) -> str:
     sink = io.BytesIO()
-    pacsv.write_csv(csv_ready(table), sink)
+    write_csv(table, sink, option="--format csv")
     return sink.getvalue().decode("utf-8")
 
 
