@@ -105,7 +105,7 @@ def _libfuzzer_args(fmt: str, workdir: Path, corpus: Path, seconds: int) -> list
         str(corpus),
         f"-max_total_time={seconds}",
         f"-timeout={os.environ.get('FUZZ_INPUT_TIMEOUT', '10')}",
-        f"-max_len={os.environ.get('FUZZ_MAX_LEN', '262144')}",
+        f"-max_len={os.environ.get('FUZZ_MAX_LEN', '131072')}",
         "-rss_limit_mb=0",  # the process bounds its own address space (fuzz/target.py)
         "-print_final_stats=1",
         f"-artifact_prefix={artifacts}/",

@@ -9,6 +9,7 @@ survived: nothing would have noticed it. ``--survivors`` lists the survivors' na
 NAME`` in the target's folder prints a mutant's diff.
 
 Usage: python tools/mutation.py [--only metrics|splits|manifest ...] [--jobs N] [--workdir DIR] [--survivors]
+                                [--resume | --report-only]
 """
 
 from __future__ import annotations
@@ -32,6 +33,15 @@ DEFAULT_WORKDIR = Path(os.environ.get("MUTATION_DIR", "/tmp/pickeval-mutation"))
 # 37 is a type checker's catch, which this tool does not configure.
 KILLED_CODES = frozenset({1, 3, 24, 36, 37, 152, 255, -24, -9, -11})
 SURVIVED_CODES = frozenset({0, 5, 33})
+PYTEST_ARGS: tuple[str, ...] = (
+    "-q",
+    "-p",
+    "no:cacheprovider",
+    "-x",
+    "-o",
+    "tmp_path_retention_count=1000000",
+)
+PYTEST_ARGS += ("-o", "tmp_path_retention_policy=failed")
 
 
 @dataclass(frozen=True)
@@ -39,11 +49,25 @@ class Target:
     name: str
     mutate: tuple[str, ...]  # globs of files to mutate, relative to the checkout
     tests: tuple[str, ...]  # the tests that own them
+    # Tests left out by name (pytest -k): those on the suite's session lake (tests/conftest.py), which
+    # the simulator builds in a minute and which mutmut's forked sessions do not share reliably.
+    leave_out: tuple[str, ...] = ()
 
 
 TARGETS = (
     Target("metrics", ("pickeval/metrics/*",), ("tests/metrics",)),
-    Target("splits", ("pickeval/splits/*",), ("tests/splits",)),
+    Target(
+        "splits",
+        ("pickeval/splits/*",),
+        ("tests/splits",),
+        leave_out=(
+            "stored_split_never",
+            "new_picks_get",
+            "another_rule_under",
+            "unknown_split_names",
+            "simulated_lake_split_by_tote",
+        ),
+    ),
     Target(
         "manifest",
         ("pickeval/lake/manifest.py",),
@@ -75,7 +99,14 @@ def _setup_cfg(target: Target) -> str:
         + lines("source_paths", ("pickeval",))
         + lines("only_mutate", target.mutate)
         + lines("pytest_add_cli_args_test_selection", target.tests)
-        + lines("pytest_add_cli_args", ("-q", "-p", "no:cacheprovider", "-x"))
+        # Every mutant runs a new pytest session in a fork of the one that built the session fixtures
+        # (tests/conftest.py: the simulated lake, once): keep that session's temporary folders, which
+        # pytest would otherwise remove three sessions later, and drop those of passing tests.
+        + lines(
+            "pytest_add_cli_args",
+            PYTEST_ARGS
+            + (("-k", " and ".join(f"not {n}" for n in target.leave_out)) if target.leave_out else ()),
+        )
         + "use_git_change_detection=false\n"
     )
 
@@ -102,7 +133,7 @@ def prepare(target: Target, workdir: Path) -> Path:
     return repo
 
 
-def run_mutmut(repo: Path, *, jobs: int) -> int:
+def run_mutmut(repo: Path, *, jobs: int, names: tuple[str, ...] = ()) -> int:
     mutmut = Path(sys.executable).with_name("mutmut")
     if not mutmut.exists():
         raise SystemExit(f"{mutmut} not found: install the extra with pip install -e '.[mutation]'")
@@ -110,7 +141,7 @@ def run_mutmut(repo: Path, *, jobs: int) -> int:
     # finder, and the installed (unmutated) package would be imported instead.
     (repo / "mutants").mkdir(exist_ok=True)
     env = dict(os.environ, PYTHONPATH=str(repo / "mutants"), CI="")
-    cmd = ["nice", "-n", "19", str(mutmut), "run", "--max-children", str(jobs)]
+    cmd = ["nice", "-n", "19", str(mutmut), "run", "--max-children", str(jobs), *names]
     return subprocess.run(cmd, cwd=repo, env=env, check=False).returncode
 
 
@@ -161,6 +192,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workdir", type=Path, default=DEFAULT_WORKDIR)
     parser.add_argument("--survivors", action="store_true", help="list every surviving mutant")
     parser.add_argument("--report-only", action="store_true", help="read the last run's results, run nothing")
+    parser.add_argument(
+        "--resume", action="store_true", help="go on with the mutants the last run left unchecked"
+    )
+    parser.add_argument(
+        "--mutants",
+        action="append",
+        default=[],
+        metavar="GLOB",
+        help="check only these mutants (mutmut names, e.g. 'pickeval.metrics.resample.*'); implies --resume",
+    )
     args = parser.parse_args(argv)
     chosen = [t for t in TARGETS if not args.only or t.name in args.only]
     scores: list[ModuleScore] = []
@@ -168,8 +209,9 @@ def main(argv: list[str] | None = None) -> int:
         repo = args.workdir / target.name / "repo"
         if not args.report_only:
             print(f"mutation: {target.name} ({', '.join(target.mutate)}) with {', '.join(target.tests)}")
-            repo = prepare(target, args.workdir)
-            code = run_mutmut(repo, jobs=args.jobs)
+            if not ((args.resume or args.mutants) and repo.is_dir()):
+                repo = prepare(target, args.workdir)
+            code = run_mutmut(repo, jobs=args.jobs, names=tuple(args.mutants))
             if code != 0:
                 print(f"mutation: mutmut exited {code} for {target.name} (see {repo})", file=sys.stderr)
                 return 1

@@ -1,0 +1,137 @@
+"""Power formulas pinned where mutation testing (``make mutation``) found them unpinned: the published
+examples have b = 1 and kappa = 1, where ``b**2`` and ``b**3`` or ``* kappa`` and ``/ kappa`` agree.
+The binormal derivatives are checked against numerical derivatives of the binormal AUC, the partial
+area over the whole FPR range against the full area, and the refusals and defaults by name."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import astuple
+from statistics import NormalDist
+
+import pytest
+
+from pickeval.metrics.errors import MetricError
+from pickeval.metrics.power import (
+    BinormalPair,
+    PairVariance,
+    _f_g,
+    binormal_pair_variance,
+    detectable_auc,
+    detectable_difference,
+    one_auc_cases,
+    one_auc_power,
+    one_auc_sig_level,
+    paired_cases,
+    paired_power,
+    paired_sig_level,
+)
+
+PHI = NormalDist().cdf
+CURVES = [(1.2, 0.7), (0.8, 1.6), (2.1, 1.0), (-0.4, 2.3)]
+VARIANCE = PairVariance(reference=0.0021, other=0.0018, covariance=0.0009, n_cases=60)
+
+
+def _auc(a: float, b: float) -> float:
+    return PHI(a / math.sqrt(1.0 + b * b))
+
+
+@pytest.mark.parametrize(("a", "b"), CURVES)
+def test_the_full_area_derivatives_are_those_of_the_binormal_auc(a: float, b: float) -> None:
+    h = 1e-6
+    d_a = (_auc(a + h, b) - _auc(a - h, b)) / (2 * h)
+    d_b = (_auc(a, b + h) - _auc(a, b - h)) / (2 * h)
+    f, g = _f_g(a, b, None)
+    assert f == pytest.approx(d_a, rel=1e-6)
+    assert g == pytest.approx(d_b, rel=1e-6, abs=1e-12)
+
+
+@pytest.mark.parametrize(("a", "b"), CURVES)
+def test_a_partial_area_over_every_false_positive_rate_is_the_full_area(a: float, b: float) -> None:
+    """FPR from 0 to 1: the partial derivatives are the full ones, of opposite sign (pROC's bounds
+    order), so every variance and covariance is the full area's."""
+    f, g = _f_g(a, b, None)
+    assert _f_g(a, b, (0.0, 1.0)) == pytest.approx((-f, -g), rel=1e-12)
+    assert _f_g(a, b, (1.0, 0.0)) == pytest.approx((f, g), rel=1e-12)
+    full = BinormalPair(a, b, 1.5, 0.9, rn=0.4, ra=0.55)
+    whole = BinormalPair(a, b, 1.5, 0.9, rn=0.4, ra=0.55, fpr1=(0.0, 1.0), fpr2=(0.0, 1.0))
+    got, expected = (astuple(binormal_pair_variance(p, kappa=2.5)) for p in (whole, full))
+    assert got == pytest.approx(expected, rel=1e-12)
+
+
+def test_a_pair_with_no_variance_of_its_difference_is_refused_but_zero_variances_are_allowed() -> None:
+    PairVariance(reference=0.0, other=0.002, covariance=0.0, n_cases=10)
+    PairVariance(reference=0.002, other=0.0, covariance=0.0, n_cases=10)
+    with pytest.raises(MetricError, match=r"^variances must not be negative, got -0\.001 and 0\.002$"):
+        PairVariance(reference=-0.001, other=0.002, covariance=0.0, n_cases=10)
+    with pytest.raises(MetricError, match=r"^variances must not be negative, got 0\.002 and -0\.001$"):
+        PairVariance(reference=0.002, other=-0.001, covariance=0.0, n_cases=10)
+    with pytest.raises(MetricError, match=r"^n_cases must be a positive number, got 0$"):
+        PairVariance(reference=0.002, other=0.002, covariance=0.0, n_cases=0)
+    no_null = PairVariance(reference=0.001, other=0.003, covariance=0.001, n_cases=50)  # V0 = 0
+    with pytest.raises(MetricError, match=r"^the null variance of the difference is zero"):
+        paired_sig_level(0.05, no_null)
+    alike = PairVariance(reference=0.002, other=0.002, covariance=0.002, n_cases=50)
+    with pytest.raises(MetricError, match=r"^the difference of the two AUCs has no variance"):
+        paired_power(0.05, alike)
+
+
+def test_no_difference_needs_infinitely_many_cases() -> None:
+    assert paired_cases(0.0, VARIANCE) == math.inf
+    assert math.isfinite(paired_cases(0.01, VARIANCE))  # any other difference gives a finite count
+
+
+def test_a_one_sided_level_is_half_the_two_sided_one() -> None:
+    two = paired_sig_level(0.04, VARIANCE)
+    assert paired_sig_level(0.04, VARIANCE, alternative="one_sided") == pytest.approx(two / 2, rel=1e-12)
+    two = one_auc_sig_level(0.7, n_cases=40, n_controls=300)
+    one = one_auc_sig_level(0.7, n_cases=40, n_controls=300, alternative="one_sided")
+    assert one == pytest.approx(two / 2, rel=1e-12)
+
+
+def test_the_defaults_are_a_level_of_5_percent_and_a_power_of_80_percent() -> None:
+    v = VARIANCE
+    assert paired_cases(0.04, v) == paired_cases(0.04, v, sig_level=0.05, power=0.8)
+    assert paired_sig_level(0.04, v) == paired_sig_level(0.04, v, power=0.8)
+    assert detectable_difference(v) == detectable_difference(v, sig_level=0.05, power=0.8)
+    assert one_auc_cases(0.7, kappa=5.0) == one_auc_cases(0.7, kappa=5.0, sig_level=0.05, power=0.8)
+    n = 40.0
+    assert one_auc_sig_level(0.7, n_cases=n, n_controls=300) == one_auc_sig_level(
+        0.7, n_cases=n, n_controls=300, power=0.8
+    )
+    assert detectable_auc(n_cases=n, n_controls=300) == detectable_auc(
+        n_cases=n, n_controls=300, sig_level=0.05, power=0.8
+    )
+
+
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (lambda: paired_power(0.05, VARIANCE, n_cases=-1), "n_cases must be a positive number, got -1"),
+        (lambda: paired_cases(0.05, VARIANCE, power=1.0), "power must lie in (0, 1), got 1.0"),
+        (lambda: paired_sig_level(0.05, VARIANCE, power=0.0), "power must lie in (0, 1), got 0.0"),
+        (lambda: detectable_difference(VARIANCE, n_cases=0), "n_cases must be a positive number, got 0"),
+        (lambda: detectable_difference(VARIANCE, power=2.0), "power must lie in (0, 1), got 2.0"),
+        (lambda: one_auc_power(0.7, n_cases=0, n_controls=9), "n_cases must be a positive number, got 0"),
+        (lambda: one_auc_power(0.7, n_cases=9, n_controls=0), "n_controls must be a positive number, got 0"),
+        (lambda: one_auc_cases(0.7, kappa=0.0), "kappa must be a positive number, got 0.0"),
+        (lambda: one_auc_cases(0.7, kappa=1.0, power=1.5), "power must lie in (0, 1), got 1.5"),
+        (lambda: one_auc_sig_level(0.7, n_cases=0, n_controls=9), "n_cases must be a positive number, got 0"),
+        (
+            lambda: one_auc_sig_level(0.7, n_cases=9, n_controls=0),
+            "n_controls must be a positive number, got 0",
+        ),
+        (lambda: one_auc_sig_level(0.7, n_cases=9, n_controls=9, power=0), "power must lie in (0, 1), got 0"),
+        (lambda: detectable_auc(n_cases=0, n_controls=9), "n_cases must be a positive number, got 0"),
+        (lambda: detectable_auc(n_cases=9, n_controls=0), "n_controls must be a positive number, got 0"),
+        (lambda: detectable_auc(n_cases=9, n_controls=9, power=1), "power must lie in (0, 1), got 1"),
+        (
+            lambda: binormal_pair_variance(BinormalPair(1, 1, 1, 1, 0.5, 0.5), kappa=0),
+            "kappa must be a positive number, got 0",
+        ),
+    ],
+)
+def test_each_refusal_names_its_argument(call: object, message: str) -> None:
+    with pytest.raises(MetricError) as err:
+        call()  # type: ignore[operator]
+    assert str(err.value) == message
