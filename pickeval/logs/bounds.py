@@ -4,10 +4,12 @@ Two rules hold for every reader in :mod:`pickeval.logs`:
 
 - a length read from a file is compared with the bytes that are left (in the file, or in the enclosing
   record) before anything is allocated or read; a longer one is a truncated or corrupt record;
-- compressed bytes are inflated as a stream, never past a bound: the size the record itself declares
-  and a ceiling, :data:`DEFAULT_MAX_CHUNK_BYTES` unless the caller passes ``max_chunk_bytes`` to
-  :func:`pickeval.logs.reader.open_log`. A chunk that inflates beyond it is recorded as a loss, so a
-  few kilobytes of zstd cannot take a gigabyte of memory or minutes of CPU.
+- compressed bytes are inflated as a stream, never past a bound: the size the record itself declares,
+  a ceiling (:data:`DEFAULT_MAX_CHUNK_BYTES` unless the caller passes ``max_chunk_bytes`` to
+  :func:`pickeval.logs.reader.open_log`) and :data:`MAX_INFLATION_RATIO` times the compressed size
+  (beyond :data:`RATIO_FREE_BYTES`): `inflation_bound`. A chunk that inflates, or declares it
+  inflates, beyond it is recorded as a loss, so a few kilobytes of zstd cannot take a gigabyte of
+  memory or minutes of CPU.
 """
 
 from __future__ import annotations
@@ -30,6 +32,17 @@ Recorders write chunks of a few MiB; a chunk declaring more than this is refused
 without being inflated. Pass ``max_chunk_bytes`` to ``open_log`` to allow larger chunks.
 """
 
+MAX_INFLATION_RATIO = 1024
+"""The most bytes one compressed byte may inflate to, beyond the first :data:`RATIO_FREE_BYTES`.
+
+A recorder's chunks inflate 1.5 to 8 times (the simulated cell's images); zstd and bz2 reach 30,000
+times and more on runs of one byte, which is what a bomb is made of: 32 kB of zstd declaring 1 GiB
+(890 kB of MCAP took 440 s and 2.2 GB before this bound; now it is refused before it is inflated).
+"""
+RATIO_FREE_BYTES = 64 << 20
+"""What any compressed bytes may inflate to whatever their ratio (within the ceiling): a chunk of a
+recorder's size, even of blank images, is never refused for compressing too well."""
+
 _PIECE = 1 << 20  # inflate in 1 MiB pieces: memory follows what the data holds, not what it claims
 # The first piece asks for the whole bound at once (up to this size): a recorder's chunk of a few MiB
 # then inflates in one call into one buffer, with no pieces to join (on the simulated cell's zstd
@@ -51,10 +64,28 @@ def supported(compression: str) -> bool:
     return compression in _COMPRESSIONS
 
 
-def inflate(data: bytes | memoryview, compression: str, *, limit: int) -> bytes:
-    """``data`` decompressed, at most ``limit`` bytes of it.
+def inflation_bound(compressed: int, compression: str, *, limit: int) -> int:
+    """The most bytes ``compressed`` bytes of ``compression`` may inflate to: ``limit`` (a ceiling, or
+    the size a record declares), and no more than `MAX_INFLATION_RATIO` times ``compressed`` beyond
+    `RATIO_FREE_BYTES`. Stored bytes (``none``) are bounded by ``limit`` alone."""
+    if compression in ("", "none"):
+        return limit
+    return min(limit, max(RATIO_FREE_BYTES, MAX_INFLATION_RATIO * compressed))
 
-    Raises :class:`InflateLimitError` as soon as more than ``limit`` bytes come out, and
+
+def ratio_refusal(declared: int, compressed: int) -> str:
+    """Why a record declaring ``declared`` bytes from ``compressed`` ones is not inflated."""
+    return (
+        f"declares {declared} uncompressed bytes from {compressed} compressed ones, more than "
+        f"{MAX_INFLATION_RATIO} times as many (the most any compressed bytes may inflate to beyond "
+        f"{RATIO_FREE_BYTES} bytes); it was not inflated"
+    )
+
+
+def inflate(data: bytes | memoryview, compression: str, *, limit: int) -> bytes:
+    """``data`` decompressed, at most ``limit`` bytes of it and never more than `inflation_bound`.
+
+    Raises :class:`InflateLimitError` as soon as more than that comes out, and
     :class:`CorruptRecord` when the bytes do not decompress. A frame whose end is missing gives what
     decompresses of it (the records before a cut survive).
     """
@@ -62,6 +93,7 @@ def inflate(data: bytes | memoryview, compression: str, *, limit: int) -> bytes:
         if len(data) > limit:
             raise InflateLimitError(limit)
         return bytes(data)
+    limit = inflation_bound(len(data), compression, limit=limit)
     pieces: list[bytes] = []
     total = 0
     try:

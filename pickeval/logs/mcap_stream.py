@@ -28,7 +28,15 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, ChunkIndex, Message, Schema, Statistics
 from mcap.summary import Summary
 
-from pickeval.logs.bounds import DEFAULT_MAX_CHUNK_BYTES, InflateLimitError, inflate, read_at_most, supported
+from pickeval.logs.bounds import (
+    DEFAULT_MAX_CHUNK_BYTES,
+    InflateLimitError,
+    inflate,
+    inflation_bound,
+    ratio_refusal,
+    read_at_most,
+    supported,
+)
 from pickeval.logs.formats import MAGIC_MCAP
 from pickeval.logs.msgtypes import normalise_msgtype
 from pickeval.logs.ordering import Block, in_time_order
@@ -134,6 +142,10 @@ def chunk_records(body: bytes, offset: int, *, limit: int, cut: bool = False) ->
         # Records are views into the inflated chunk, not copies of it: a message's payload (an image
         # of a megabyte) is then never copied between the chunk and its deserialiser.
         for pos, opcode, record_body in iter_records(memoryview(data)):
+            if opcode == 0:
+                # MCAP reserves opcode 0 as invalid: zeros where records belong (64 MiB of them were
+                # 7 million empty records, 72 s of walking) end the chunk at the first.
+                raise CorruptRecord(f"the record at byte {pos} of its records has opcode 0x00 (invalid)")
             try:
                 record = _parse(opcode, record_body)
             except _DECODE_ERRORS as err:
@@ -173,13 +185,17 @@ def _chunk_data(body: bytes, offset: int, *, limit: int, cut: bool) -> tuple[str
             f"chunk at byte {offset} declares {declared} uncompressed bytes, more than the ceiling of "
             f"{limit} bytes (max_chunk_bytes); it was not inflated"
         )
+    if declared > inflation_bound(data_length, compression, limit=limit) and not cut:
+        raise CorruptRecord(f"chunk at byte {offset} {ratio_refusal(declared, data_length)}")
     try:
         data = inflate(memoryview(body)[start : start + data_length], compression, limit=min(declared, limit))
     except InflateLimitError as err:
-        if declared <= limit:
+        if declared <= err.limit:
             reason = f"chunk at byte {offset} declares {declared} uncompressed bytes but inflates beyond that"
-        else:
+        elif err.limit == limit:
             reason = f"chunk at byte {offset} inflates beyond the ceiling of {limit} bytes (max_chunk_bytes)"
+        else:  # a cut chunk, its declared size unchecked: the ratio to its compressed size bounds it
+            reason = f"chunk at byte {offset} inflates beyond its bound of {err.limit} bytes"
         raise CorruptRecord(f"{reason}; inflating stopped there") from err
     except CorruptRecord as err:
         raise CorruptRecord(f"chunk at byte {offset}: {err}") from err

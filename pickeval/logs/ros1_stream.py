@@ -14,7 +14,14 @@ from dataclasses import dataclass, field
 from io import BytesIO
 from typing import TYPE_CHECKING, BinaryIO
 
-from pickeval.logs.bounds import DEFAULT_MAX_CHUNK_BYTES, InflateLimitError, inflate, read_at_most
+from pickeval.logs.bounds import (
+    DEFAULT_MAX_CHUNK_BYTES,
+    InflateLimitError,
+    inflate,
+    inflation_bound,
+    ratio_refusal,
+    read_at_most,
+)
 from pickeval.logs.formats import MAGIC_ROS1
 from pickeval.logs.msgtypes import normalise_msgtype
 from pickeval.logs.ordering import Block, in_time_order
@@ -162,12 +169,14 @@ def decompress_chunk(record: Record, *, limit: int = DEFAULT_MAX_CHUNK_BYTES) ->
         raise CorruptRecord(
             f"chunk declares {declared} uncompressed bytes, more than the ceiling of {limit} bytes"
         )
+    if declared is not None and declared > inflation_bound(len(record.data), compression, limit=limit):
+        raise CorruptRecord(f"chunk {ratio_refusal(declared, len(record.data))}")
     bound = limit if declared is None else declared
     try:
         return inflate(record.data, compression, limit=bound)
     except InflateLimitError as err:
         says = f"declares {declared} uncompressed bytes but " if declared is not None else ""
-        raise CorruptRecord(f"chunk {says}inflates beyond {bound} bytes") from err
+        raise CorruptRecord(f"chunk {says}inflates beyond {err.limit} bytes") from err
 
 
 @dataclass
