@@ -29,6 +29,7 @@ import hashlib
 import json
 from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -62,7 +63,6 @@ from pickeval.splits import read_split
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
-    from pathlib import Path
 
     from numpy.typing import NDArray
 
@@ -117,6 +117,23 @@ def _digest(payload: object) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()
 
 
+def _label(ref: ModelRef | Model, model: Model) -> str:
+    return str(ref) if isinstance(ref, str | Path) else model.info.name
+
+
+def _refuse_twice(models: Sequence[tuple[str, str]]) -> None:
+    """`ConfigError` when two of ``models`` ((label, model id)) are one model: a name given twice, or
+    two copies of one checkpoint. Refused rather than merged, because a run stores its numbers by
+    model id: two names of one model would be one set of rows under whichever name came first."""
+    seen: dict[str, str] = {}
+    for label, model_id in models:
+        if model_id in seen:
+            first = f"{seen[model_id]} and {label}" if seen[model_id] != label else f"{label} twice"
+            msg = f"--models {first}: the same model (content hash {model_id[:12]}); name each model once"
+            raise ConfigError(msg)
+        seen[model_id] = label
+
+
 def evaluate_models(
     lake: Lake | Path | str,
     models: Sequence[ModelRef | Model],
@@ -136,7 +153,9 @@ def evaluate_models(
     ``progress`` hears each model scored, then the metrics."""
     lake = lake if isinstance(lake, Lake) else Lake(lake)
     base = load_model(baseline)
-    loaded = [base] + [m for m in map(load_model, models) if m.info.model_id != base.info.model_id]
+    named = [load_model(m) for m in models]
+    _refuse_twice([(_label(ref, m), m.info.model_id) for ref, m in zip(models, named, strict=True)])
+    loaded = [base] + [m for m in named if m.info.model_id != base.info.model_id]
     split = _resolve_split(split, [m.info for m in loaded])
     members = _members(lake, split, role if split is not None else "all")
     # Refused before any scoring: a model trained on these picks is not scored on them.
@@ -205,6 +224,7 @@ def evaluate_predictions(
     lake = lake if isinstance(lake, Lake) else Lake(lake)
     options = options or EvaluationOptions()
     role = role if split is not None else "all"
+    _refuse_twice([(m.info.name, m.info.model_id) for m in models])
     everyone = [baseline] + [m for m in models if m.info.model_id != baseline.info.model_id]
     picks_asked = list(members) if members is not None else _members(lake, split, role)
     warnings = []
