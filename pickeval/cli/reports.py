@@ -70,8 +70,8 @@ def report_command(
         typer.echo(f"figures: {len(written) - 1} PNG files in {figures}")
 
 
-def _seconds(text: str) -> float:
-    """``90``, ``90s``, ``10m``, ``2h`` as seconds: finite and positive."""
+def _seconds(text: str, *, option: str = "--interval", zero: bool = False) -> float:
+    """``90``, ``90s``, ``10m``, ``2h`` as seconds: finite and positive (or 0, where ``zero``)."""
     import math
 
     from pickeval.errors import ConfigError
@@ -81,9 +81,10 @@ def _seconds(text: str) -> float:
     try:
         value = float(number) * units[unit]
     except ValueError as err:
-        raise ConfigError(f"--interval {text!r}: give a duration such as 90s, 10m or 1h") from err
-    if not math.isfinite(value) or value <= 0 or value > 366 * 86400:
-        raise ConfigError(f"--interval {text!r}: give a positive duration of at most a year, such as 10m")
+        raise ConfigError(f"{option} {text!r}: give a duration such as 90s, 10m or 1h") from err
+    if not math.isfinite(value) or value < 0 or (value == 0 and not zero) or value > 366 * 86400:
+        least = "0 or more" if zero else "positive"
+        raise ConfigError(f"{option} {text!r}: give a {least} duration of at most a year, such as 10m")
     return value
 
 
@@ -118,6 +119,14 @@ def reeval_command(
         bool, typer.Option("--watch", help="Run again every --interval until stopped.")
     ] = False,
     interval: Annotated[str, typer.Option("--interval", help="With --watch: 90s, 10m, 1h.")] = "10m",
+    settle: Annotated[
+        str,
+        typer.Option(
+            "--settle",
+            help="A checkpoint folder whose files change within this wait is still being copied: "
+            "judged next pass (0 to judge at once).",
+        ),
+    ] = "1s",
     as_json: Annotated[
         bool, typer.Option("--json", help="One JSON object per pass on stdout, with the standings.")
     ] = False,
@@ -142,6 +151,7 @@ def reeval_command(
         "workers": workers,
         "options": EvaluationOptions(n_replicates=replicates),
         "retry_failed": retry_failed,
+        "settle_s": _seconds(settle, option="--settle", zero=True),
     }
 
     def as_object(result: ReevalResult) -> None:
@@ -162,7 +172,7 @@ def reeval_command(
             checkpoints,
             interval_s=seconds,
             on_pass=on_pass,
-            on_locked=passes.skipped,
+            on_error=passes.skipped,
             log=passes.checkpoint,
             **options,
         )

@@ -17,7 +17,16 @@ from pickeval.reeval.discover import NOT_SCORABLE, FoundCheckpoint, find_checkpo
 from pickeval.reeval.interrupts import PassInterrupted
 from pickeval.reeval.job import REEVAL_LOCK, reevaluate
 from pickeval.reeval.outcome import CheckpointOutcome, ReevalResult
-from pickeval.reeval.registry import DEFERRED, EVALUATED, FAILED, SKIPPED, CheckpointRecord, read_registry
+from pickeval.reeval.registry import (
+    DEFERRED,
+    EVALUATED,
+    FAILED,
+    SKIPPED,
+    WAITING,
+    CheckpointRecord,
+    pick_set_digest,
+    read_registry,
+)
 from pickeval.reeval.scoring import check_scores
 from pickeval.reeval.standings import Standing, read_standings
 from pickeval.reeval.watching import WatchLog, watch
@@ -29,6 +38,7 @@ __all__ = [
     "NOT_SCORABLE",
     "REEVAL_LOCK",
     "SKIPPED",
+    "WAITING",
     "CheckpointOutcome",
     "CheckpointRecord",
     "FoundCheckpoint",
@@ -39,6 +49,7 @@ __all__ = [
     "check_scores",
     "find_checkpoints",
     "folder_digest",
+    "pick_set_digest",
     "read_registry",
     "read_standings",
     "reevaluate",

@@ -10,6 +10,10 @@ Some checkpoint folders hold no model to score: the pretraining stage of the dee
 (``<out>.pretrain`` of `train deep`, the ``pretrain-*`` folders of an ablation) is an encoder without a
 classifier head. They are found, named by their path and skipped with the reason, never hashed,
 recorded or failed.
+
+Hashing is what a pass costs: a `DigestCache` lets a pass hash only the files whose size, mtime or
+inode changed. A folder still being copied is not judged: `unsettled` tells the folders whose files
+changed across a short wait, and a pass looks at them again next time.
 """
 
 from __future__ import annotations
@@ -17,13 +21,20 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import time
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pickeval.models.checkpoint import METADATA_FILE, file_sha256
 
-__all__ = ["NOT_SCORABLE", "FoundCheckpoint", "describe", "find_checkpoints", "folder_digest"]
+if TYPE_CHECKING:
+    from collections.abc import Iterator, Sequence
+
+    from pickeval.reeval.digests import DigestCache
+
+__all__ = ["NOT_SCORABLE", "FoundCheckpoint", "describe", "find_checkpoints", "folder_digest", "unsettled"]
 
 # Kinds of checkpoint that are not models of pick success, and why (the kind strings as their writers
 # stamp them: `pickeval.models.deep.finetune.PRETRAIN_KIND`, read here without importing torch).
@@ -44,16 +55,39 @@ class FoundCheckpoint:
     skipped: str = ""  # why the folder is not scored ('' when it is): see NOT_SCORABLE
 
 
-def folder_digest(folder: Path) -> str:
-    """sha256 over (relative path, sha256) of every file under ``folder``, hidden files aside
-    (a writer's temporary files); `OSError` when a file cannot be read."""
-    entries = []
+def _files(folder: Path) -> Iterator[tuple[str, Path]]:
+    """(relative name, path) of every file under ``folder``, hidden ones aside (a writer's temporary
+    files), in name order."""
     for path in sorted(folder.rglob("*")):
         relative = path.relative_to(folder)
         if any(part.startswith(".") for part in relative.parts) or not path.is_file():
             continue
-        entries.append([relative.as_posix(), file_sha256(path)])
+        yield relative.as_posix(), path
+
+
+def folder_digest(folder: Path, *, cache: DigestCache | None = None) -> str:
+    """sha256 over (relative path, sha256) of every file under ``folder``, hidden files aside;
+    ``cache`` hashes only the files it does not know unchanged. `OSError` when a file cannot be read."""
+    entries = [[name, cache.sha256(path) if cache else file_sha256(path)] for name, path in _files(folder)]
     return hashlib.sha256(json.dumps(entries, separators=(",", ":")).encode()).hexdigest()
+
+
+def _state(folder: Path) -> tuple[tuple[str, int, int], ...] | None:
+    """Name, size and mtime of every file of ``folder`` (None when it cannot be listed)."""
+    try:
+        return tuple((name, (st := path.stat()).st_size, st.st_mtime_ns) for name, path in _files(folder))
+    except OSError:
+        return None
+
+
+def unsettled(folders: Sequence[Path], *, wait_s: float) -> set[Path]:
+    """The folders whose files (names, sizes, mtimes) change across ``wait_s`` seconds: still being
+    written or copied, so not judged yet. One wait for all of them; none when ``wait_s`` is 0."""
+    if wait_s <= 0 or not folders:
+        return set()
+    before = {folder: _state(folder) for folder in folders}
+    time.sleep(wait_s)
+    return {folder for folder in folders if _state(folder) != before[folder]}
 
 
 def _metadata_files(root: Path) -> list[Path]:
@@ -75,8 +109,9 @@ def _metadata_files(root: Path) -> list[Path]:
     return sorted(files)
 
 
-def find_checkpoints(root: Path) -> list[FoundCheckpoint]:
-    """Every checkpoint folder under ``root`` (``root`` itself included), in path order."""
+def find_checkpoints(root: Path, *, cache: DigestCache | None = None) -> list[FoundCheckpoint]:
+    """Every checkpoint folder under ``root`` (``root`` itself included), in path order; ``cache``
+    spares hashing the files known unchanged."""
     found = []
     for meta in _metadata_files(root):
         folder = meta.parent
@@ -87,7 +122,7 @@ def find_checkpoints(root: Path) -> list[FoundCheckpoint]:
             found.append(FoundCheckpoint(folder, digest, created, skipped=NOT_SCORABLE[kind]))
             continue
         try:
-            found.append(FoundCheckpoint(folder, folder_digest(folder), created))
+            found.append(FoundCheckpoint(folder, folder_digest(folder, cache=cache), created))
         except OSError as err:
             # Unreadable: named by its path, so the same broken folder is recorded once.
             digest = hashlib.sha256(f"unreadable:{folder.resolve()}".encode()).hexdigest()

@@ -14,6 +14,14 @@ missing inputs kept from its evaluation is *deferred*: listed with the cause, no
 again next pass. Only what lies in the checkpoint's own files (damaged, tampered, another feature
 set, bad scores) records it as failed, until its files change or ``retry_failed`` asks again.
 
+Like is compared with like: every evaluation is recorded with the test set it was made on (a
+fingerprint of the sorted test pick ids, and their number). When the split's test set changes (the
+lake grew and the split was extended), the checkpoints evaluated on another are evaluated again on the
+current one; so is a checkpoint whose stored evaluation is gone (set aside by `pickeval lake repair`).
+A folder whose files change across a short wait (``settle_s``: still being copied) is not judged: it
+is listed as waiting and looked at next pass. Files are hashed only when their size, mtime or inode
+changed (`pickeval.reeval.digests`), so a pass with nothing new reads no checkpoint's bytes.
+
 SIGTERM or SIGINT stop a pass between checkpoints (`pickeval.reeval.interrupts`): what was recorded
 stays recorded, the rest is evaluated next pass, and :class:`PassInterrupted` says so in one line.
 
@@ -34,7 +42,8 @@ from pickeval.errors import ConfigError, LakeError, LakeLockedError, ModelError,
 from pickeval.lake import Lake
 from pickeval.lake.lock import lake_lock
 from pickeval.models.checkpoint import METADATA_FILE
-from pickeval.reeval.discover import FoundCheckpoint, describe, find_checkpoints
+from pickeval.reeval.digests import DIGEST_CACHE, DigestCache
+from pickeval.reeval.discover import FoundCheckpoint, describe, find_checkpoints, unsettled
 from pickeval.reeval.interrupts import PassInterrupted, deferred, stoppable
 from pickeval.reeval.outcome import CheckpointOutcome, ReevalResult
 from pickeval.reeval.registry import (
@@ -42,12 +51,15 @@ from pickeval.reeval.registry import (
     EVALUATED,
     FAILED,
     SKIPPED,
+    WAITING,
     CheckpointRecord,
+    pick_set_digest,
     read_registry,
     record,
 )
 from pickeval.reeval.scoring import ScoreResult, ScoreTask, score_checkpoint
 from pickeval.reeval.standings import Standing, read_standings
+from pickeval.schemas.results import EVALUATIONS
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -80,14 +92,19 @@ def _frozen_split(lake: Lake, split: str | None) -> str:
     return str(names[0])
 
 
-def _test_picks(lake: Lake, split: str) -> tuple[str, ...]:
-    """The test picks of ``split`` (read once per pass: for the workers and the evaluation);
-    `ConfigError` when the pass could evaluate nothing on them (none, or not both outcomes): a
-    lake-side cause, so no checkpoint is recorded against it."""
-    from pickeval.models.contract import labels_of
+def _test_ids(lake: Lake, split: str) -> tuple[str, ...]:
+    """The test picks of ``split`` (read once per pass: for the test set's fingerprint, the workers
+    and the evaluation)."""
     from pickeval.splits import read_split
 
-    ids = [str(p) for p in read_split(lake, split, role="test").column("pick_id").to_pylist()]
+    return tuple(str(p) for p in read_split(lake, split, role="test").column("pick_id").to_pylist())
+
+
+def _check_test_picks(lake: Lake, split: str, ids: Sequence[str]) -> None:
+    """`ConfigError` when the pass could evaluate nothing on the test picks ``ids`` (none, or not both
+    outcomes): a lake-side cause, so no checkpoint is recorded against it."""
+    from pickeval.models.contract import labels_of
+
     labels = labels_of(lake, ids)[0]
     if labels.size < 4 or labels.all() or not labels.any():
         msg = (
@@ -96,7 +113,27 @@ def _test_picks(lake: Lake, split: str) -> tuple[str, ...]:
             "split with `pickeval split` or pass another --split)"
         )
         raise ConfigError(msg)
-    return tuple(ids)
+
+
+def _evaluate_again(
+    lake: Lake, registry: dict[str, CheckpointRecord], test_set: str, test_picks: int
+) -> dict[str, str]:
+    """Why each evaluated checkpoint is evaluated again, by checkpoint id: its evaluation was made on
+    another test set than the current one, or its stored rows are gone (set aside by `lake repair`)."""
+    if not any(r.status == EVALUATED for r in registry.values()):
+        return {}
+    stored = set(lake.table("evaluations", columns=["run_id"], schema=EVALUATIONS).column(0).to_pylist())
+    again = {}
+    for cid, r in registry.items():
+        if r.status != EVALUATED:
+            continue
+        if not r.test_set:
+            again[cid] = "again: its test set was not recorded"
+        elif r.test_set != test_set:
+            again[cid] = f"again: the test set changed ({r.test_picks} -> {test_picks} picks)"
+        elif r.run_id not in stored:
+            again[cid] = f"again: its stored evaluation (run {r.run_id}) is gone from the lake"
+    return again
 
 
 def _writer_free(lake: Lake) -> None:
@@ -164,6 +201,12 @@ def _deferred(
     return CheckpointOutcome(replace(rec, error=why), new=True)
 
 
+def _waiting(found: FoundCheckpoint, split: str, settle_s: float) -> CheckpointOutcome:
+    """A folder still being written: listed, never recorded, judged next pass."""
+    why = f"its files changed within {settle_s:g} s (still being written or copied); judged next pass"
+    return CheckpointOutcome(replace(_record_of(found, WAITING, "", split), error=why), new=True)
+
+
 def _evaluate(
     lake: Lake,
     result: ScoreResult,
@@ -192,11 +235,13 @@ def _evaluate(
         raise ModelError(msg) from err
 
 
-def write_leaderboard(lake: Lake, out: Path) -> tuple[Path, ...]:
+def write_leaderboard(lake: Lake, out: Path, *, test_set: str | None = None) -> tuple[Path, ...]:
+    """``leaderboard.html`` and ``.md`` in ``out``, comparing the checkpoints evaluated on ``test_set``
+    (default: the test set of the newest evaluation)."""
     from pickeval.reports.leaderboard import leaderboard_report
     from pickeval.reports.write import write_report
 
-    report = leaderboard_report(lake)
+    report = leaderboard_report(lake, test_set=test_set)
     html, markdown = out / f"{LEADERBOARD}.html", out / f"{LEADERBOARD}.md"
     write_report(report, html)
     write_report(report, markdown, fmt="md")
@@ -204,7 +249,7 @@ def write_leaderboard(lake: Lake, out: Path) -> tuple[Path, ...]:
 
 
 def _refresh_leaderboard(
-    lake: Lake, folder: Path, standings: list[Standing], *, changed: bool
+    lake: Lake, folder: Path, standings: list[Standing], *, changed: bool, test_set: str
 ) -> tuple[tuple[Path, ...], bool]:
     """The leaderboard files and whether this pass rebuilt them: after a pass that recorded
     something, or when they are missing or older than the newest record (a pass stopped before it
@@ -218,7 +263,7 @@ def _refresh_leaderboard(
     )
     if current and not changed:
         return (html, markdown), False
-    return write_leaderboard(lake, folder), True
+    return write_leaderboard(lake, folder, test_set=test_set), True
 
 
 def reevaluate(
@@ -232,35 +277,52 @@ def reevaluate(
     workers: int = 1,
     options: EvaluationOptions | None = None,
     retry_failed: bool = False,
+    settle_s: float = 1.0,
     log: Callable[[str], Any] | None = None,
 ) -> ReevalResult:
     """One pass over the checkpoints under ``checkpoints``; the leaderboard goes to ``out`` (default:
     ``checkpoints``, or the folder above it when it is itself a checkpoint). ``retry_failed``
-    evaluates again the checkpoints recorded as failed. ``log`` (a callable taking a line) hears one
-    line per checkpoint this pass evaluates, fails or defers, as it is done."""
+    evaluates again the checkpoints recorded as failed. A checkpoint folder whose files change within
+    ``settle_s`` seconds is still being written: it waits for the next pass. ``log`` (a callable taking
+    a line) hears one line per checkpoint this pass evaluates, fails, defers or leaves waiting, as it
+    is done."""
     store = lake if isinstance(lake, Lake) else Lake(lake)
     root = Path(checkpoints)
     if not root.is_dir():
         msg = f"--checkpoints {root}: no such folder"
+        raise ConfigError(msg)
+    if not 0 <= settle_s <= 3600:
+        msg = f"--settle {settle_s!r}: give a wait of 0 to 3600 seconds (such as 2s)"
         raise ConfigError(msg)
     board = _leaderboard_folder(root, out)
     say = log if log is not None else (lambda line: None)
     with stoppable(), lake_lock(store.path, "pickeval reeval", name=REEVAL_LOCK):
         frozen = _frozen_split(store, split)
         registry = read_registry(store)
+        cache = DigestCache.load(store.path / DIGEST_CACHE)
         groups: dict[str, list[FoundCheckpoint]] = {}
-        for f in find_checkpoints(root):
+        for f in find_checkpoints(root, cache=cache):
             groups.setdefault(f.checkpoint_id, []).append(f)
+        cache.save()
+        members = _test_ids(store, frozen)
+        current = pick_set_digest(members)
+        again = _evaluate_again(store, registry, current, len(members))
         todo = [
             found[0]
             for cid, found in groups.items()
             if not found[0].skipped
-            and (cid not in registry or (retry_failed and registry[cid].status == FAILED))
+            and (cid not in registry or cid in again or (retry_failed and registry[cid].status == FAILED))
         ]
         settled: dict[str, CheckpointOutcome] = {}
+        busy = unsettled([f.path for f in todo], wait_s=settle_s)
+        for f in todo:
+            if f.path in busy:
+                settled[f.checkpoint_id] = _waiting(f, frozen, settle_s)
+                say(settled[f.checkpoint_id].line())
+        todo = [f for f in todo if f.path not in busy]
         if todo:
             _writer_free(store)
-            members = _test_picks(store, frozen)
+            _check_test_picks(store, frozen, members)
             try:
                 _settle_all(
                     store,
@@ -273,6 +335,7 @@ def reevaluate(
                     options=options,
                     engine=engine,
                     workers=workers,
+                    again=again,
                 )
             except PassInterrupted as err:
                 msg = (
@@ -280,7 +343,7 @@ def reevaluate(
                     "checkpoints; what was recorded stays recorded, the rest are evaluated next pass"
                 )
                 raise PassInterrupted(err.signum, msg) from None
-        standings = read_standings(store)
+        standings = read_standings(store, test_set=current)
         by_id = {s.checkpoint_id: s for s in standings}
         outcomes = []
         for cid, found in groups.items():
@@ -296,8 +359,8 @@ def reevaluate(
                 outcomes.append(
                     CheckpointOutcome(registry[cid], new=False, auc=auc, baseline_auc=base, paths=paths)
                 )
-        recorded = any(o.status != DEFERRED for o in settled.values())
-        written, rebuilt = _refresh_leaderboard(store, board, standings, changed=recorded)
+        recorded = any(o.status not in (DEFERRED, WAITING) for o in settled.values())
+        written, rebuilt = _refresh_leaderboard(store, board, standings, changed=recorded, test_set=current)
     return ReevalResult(
         store.path, frozen, tuple(outcomes), written, standings=tuple(standings), rebuilt=rebuilt
     )
@@ -315,9 +378,10 @@ def _settle_all(
     options: EvaluationOptions | None,
     engine: executor.Engine | str,
     workers: int,
+    again: dict[str, str],
 ) -> None:
     """Score and settle every checkpoint of ``todo`` into ``settled`` (filled as each is done, so a
-    stopped pass knows how far it got)."""
+    stopped pass knows how far it got); ``again`` says why an evaluated one is evaluated again."""
     for f in todo:
         if f.error:
             with deferred():
@@ -343,6 +407,8 @@ def _settle_all(
                     done=len(settled),
                     total=len(todo),
                 )
+                if f.checkpoint_id in again and settled[f.checkpoint_id].status == EVALUATED:
+                    settled[f.checkpoint_id] = replace(settled[f.checkpoint_id], note=again[f.checkpoint_id])
             say(settled[f.checkpoint_id].line())
 
 
@@ -380,7 +446,11 @@ def _settle(
         record(lake, [rec])
         return CheckpointOutcome(rec, new=True)
     info = result.info
-    rec = _record_of(found, EVALUATED, "", split, info=info, run_id=run.run_id)
+    rec = replace(
+        _record_of(found, EVALUATED, "", split, info=info, run_id=run.run_id),
+        test_set=pick_set_digest(members),
+        test_picks=len(members),
+    )
     record(lake, [rec])
     auc = run.metric(info.model_id, "auc", method="scene_bootstrap").value
     base = run.metric(run.baseline.model_id, "auc", method="scene_bootstrap").value

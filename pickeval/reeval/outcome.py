@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 import pyarrow as pa
 
 from pickeval.errors import EXIT_FAILED, EXIT_OK
-from pickeval.reeval.registry import DEFERRED, FAILED, SKIPPED, CheckpointRecord
+from pickeval.reeval.registry import DEFERRED, FAILED, SKIPPED, WAITING, CheckpointRecord
 from pickeval.schemas.tabular import Tabular
 
 if TYPE_CHECKING:
@@ -22,13 +22,15 @@ __all__ = ["CheckpointOutcome", "ReevalResult"]
 @dataclass(frozen=True)
 class CheckpointOutcome:
     """One checkpoint as this pass found it. ``paths``: every folder holding it now (a copy is the same
-    checkpoint: one outcome with two paths); ``new``: evaluated, failed or deferred by this pass."""
+    checkpoint: one outcome with two paths); ``new``: evaluated, failed, deferred or left waiting by
+    this pass; ``note``: why an evaluated checkpoint was evaluated again."""
 
     record: CheckpointRecord
     new: bool
     auc: float | None = None
     baseline_auc: float | None = None
     paths: tuple[str, ...] = ()
+    note: str = ""
 
     @property
     def status(self) -> str:
@@ -48,12 +50,15 @@ class CheckpointOutcome:
         auc = f"AUC {self.auc:.3f}{versus}" if self.auc is not None else ""
         if r.status == DEFERRED:
             return f"deferred    {name}: {r.error}"
+        if r.status == WAITING:
+            return f"waiting     {name}: {r.error}"
         if not self.new:
             since = f"{r.status} on {r.recorded_at:%Y-%m-%d %H:%M}"
             return f"up to date  {name}: {since}" + (f", {auc}" if auc else "")
         if r.status == FAILED:
             return f"failed      {name}: {r.error}"
-        return f"evaluated   {name}: {auc or 'no AUC stored'}, run {r.run_id}"
+        again = f" ({self.note})" if self.note else ""
+        return f"evaluated   {name}: {auc or 'no AUC stored'}, run {r.run_id}{again}"
 
 
 @dataclass(frozen=True)
@@ -98,13 +103,17 @@ class ReevalResult(Tabular):
         return [o for o in self.new if o.status == DEFERRED]
 
     @property
+    def waiting(self) -> list[CheckpointOutcome]:
+        return [o for o in self.new if o.status == WAITING]
+
+    @property
     def skipped(self) -> list[CheckpointOutcome]:
         return [o for o in self.outcomes if o.status == SKIPPED]
 
     @property
     def exit_code(self) -> int:
-        """0: every new checkpoint evaluated (or nothing new); 1: some failed, or a lake-side problem
-        deferred some to the next pass."""
+        """0: every new checkpoint evaluated (or nothing new, or still being written); 1: some failed,
+        or a lake-side problem deferred some to the next pass."""
         return EXIT_FAILED if self.failed or self.deferred else EXIT_OK
 
     def summary(self) -> str:
@@ -112,9 +121,11 @@ class ReevalResult(Tabular):
         skipped = f", {len(self.skipped)} skipped (not scorable)" if self.skipped else ""
         if not self.new:
             return f"nothing new: {len(known)} checkpoints already in the registry{skipped}; nothing written"
-        done = len(self.new) - len(self.failed) - len(self.deferred)
+        done = len(self.new) - len(self.failed) - len(self.deferred) - len(self.waiting)
         deferred = f", {len(self.deferred)} deferred to the next pass (lake-side)" if self.deferred else ""
-        return f"{done} evaluated, {len(self.failed)} failed{deferred}, {len(known)} up to date{skipped}"
+        waiting = f", {len(self.waiting)} still being written (judged next pass)" if self.waiting else ""
+        failed = f"{len(self.failed)} failed{deferred}{waiting}"
+        return f"{done} evaluated, {failed}, {len(known)} up to date{skipped}"
 
     def lines(self) -> list[str]:
         lines = [o.line() for o in self.outcomes]
@@ -137,6 +148,7 @@ class ReevalResult(Tabular):
                     "new": o.new,
                     "auc": o.auc,
                     "baseline_auc": o.baseline_auc,
+                    "note": o.note,
                 }
                 for o in self.outcomes
             ],

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from pickeval.reports.leaderboard import best_checkpoint, newest_records
+from pickeval.reports.leaderboard import best_checkpoint, current_test_set, newest_records
 from pickeval.reports.stored import read_runs
 
 if TYPE_CHECKING:
@@ -43,6 +43,8 @@ class Standing:
     auc_difference: float | None = None
     delong_p: float | None = None
     test_picks: int | None = None
+    test_set: str = ""  # the test set it was evaluated on (`pick_set_digest`)
+    comparable: bool = False  # evaluated on the current test set: compared, and may be best
     best: bool = False
 
     def to_json(self) -> dict[str, Any]:
@@ -64,15 +66,19 @@ class Standing:
             "auc_difference": self.auc_difference,
             "delong_p": self.delong_p,
             "test_picks": self.test_picks,
+            "test_set": self.test_set,
+            "comparable": self.comparable,
             "best": self.best,
         }
 
 
-def read_standings(lake: Lake) -> list[Standing]:
+def read_standings(lake: Lake, *, test_set: str | None = None) -> list[Standing]:
     """Every registered checkpoint, newest first, as the leaderboard lists them; ``best`` marks the one
     the leaderboard stars (significantly better than the baseline after Holm's correction, the highest
-    AUC of those), and none when no checkpoint is."""
+    AUC of those, among the checkpoints evaluated on ``test_set``: by default the test set of the
+    newest evaluation), and none when no checkpoint is."""
     records = newest_records(lake)
+    test_set = test_set if test_set is not None else current_test_set(records)
     runs = read_runs(lake, {r["run_id"] for r in records if r["status"] == "evaluated" and r["run_id"]})
     standings = []
     entries = []
@@ -91,6 +97,8 @@ def read_standings(lake: Lake) -> list[Standing]:
                 "auc_difference": diff.value if diff is not None else None,
                 "delong_p": run.value(r["model_id"], "delong_p", method="delong_paired"),
                 "test_picks": auc.n,
+                "test_set": r["test_set"] or "",
+                "comparable": test_set is None or r["test_set"] == test_set,
             }
         standings.append(
             Standing(
@@ -108,7 +116,7 @@ def read_standings(lake: Lake) -> list[Standing]:
                 **numbers,
             )
         )
-    best, _ = best_checkpoint(entries)
+    best, _ = best_checkpoint(entries, test_set=test_set)
     if best is not None:
         standings[best] = Standing(**{**standings[best].__dict__, "best": True})
     return standings

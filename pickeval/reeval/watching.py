@@ -1,14 +1,16 @@
 """Passes on an interval (`pickeval reeval --watch`), and their log as an operator reads it: every line
 stamped with the time, each checkpoint named when it changes (not every pass), one status line per
-pass."""
+pass. A watch outlives the errors of its passes (a lock held, a damaged lake file, a split not there
+yet, a bug): each is one line and the next pass runs; only SIGTERM or Ctrl-C end it."""
 
 from __future__ import annotations
 
+import math
 import time
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Any
 
-from pickeval.errors import LakeError
+from pickeval.errors import ConfigError, PickevalError
 from pickeval.reeval.interrupts import PassInterrupted, stoppable
 from pickeval.reeval.job import reevaluate
 
@@ -72,9 +74,12 @@ class WatchLog:
             self._warnings = result.warnings
         self.say(f"pass {self.passes}: {result.summary()}")
 
-    def skipped(self, error: LakeError) -> None:
+    def skipped(self, error: Exception) -> None:
+        """A pass that ended in ``error``: one line (a pickeval refusal as it reads, anything else with
+        its type), and the watch goes on."""
         self.passes += 1
-        self.say(f"pass {self.passes} skipped: {error}")
+        text = str(error) if isinstance(error, PickevalError) else f"{type(error).__name__}: {error}"
+        self.say(f"pass {self.passes} skipped: {' '.join(text.split())}")
 
 
 def watch(
@@ -84,14 +89,17 @@ def watch(
     interval_s: float,
     passes: int | None = None,
     on_pass: Callable[[ReevalResult], None] | None = None,
-    on_locked: Callable[[LakeError], None] | None = None,
+    on_error: Callable[[Exception], None] | None = None,
     **options: Any,
 ) -> None:
-    """Run `reevaluate` every ``interval_s`` seconds, ``passes`` times or until interrupted (SIGTERM
-    or SIGINT: :class:`~pickeval.reeval.interrupts.PassInterrupted`, between passes or between two
-    checkpoints of one). A pass that finds a lock held or the lake damaged is skipped (``on_locked``
-    hears it) and the next one runs; a bad setting (`ConfigError`) ends the watch;
-    ``on_pass`` hears every finished pass."""
+    """Run `reevaluate` every ``interval_s`` seconds (finite, positive), ``passes`` times or until
+    interrupted (SIGTERM or SIGINT: :class:`~pickeval.reeval.interrupts.PassInterrupted`, between
+    passes or between two checkpoints of one). A pass that ends in any error (a lock held, a damaged
+    lake, a split not made yet, a bug) is skipped, ``on_error`` hears it and the next one runs: an
+    unattended watch never ends on one bad pass. ``on_pass`` hears every finished pass."""
+    if not math.isfinite(interval_s) or interval_s <= 0:
+        msg = f"--interval {interval_s!r}: give a finite positive number of seconds, such as 600"
+        raise ConfigError(msg)
     done = 0
     with stoppable():
         try:
@@ -99,10 +107,10 @@ def watch(
                 started = time.monotonic()
                 try:
                     result = reevaluate(lake, checkpoints, **options)
-                except LakeError as err:  # locked, or a damaged lake file: the next pass tries again
+                except Exception as err:  # one bad pass never ends a watch; interrupts (BaseException) do
                     done += 1
-                    if on_locked is not None:
-                        on_locked(err)
+                    if on_error is not None:
+                        on_error(err)
                 else:
                     done += 1
                     if on_pass is not None:

@@ -1,32 +1,52 @@
 """The leaderboard of the checkpoint registry: every checkpoint over time against the baseline, with
 intervals, newest first, the best marked, the failed ones with their error; read from the
-``checkpoints`` and ``evaluations`` tables."""
+``checkpoints`` and ``evaluations`` tables.
+
+Numbers on different test picks are not comparable (a split extended after the lake grew gives the
+same weights another AUC): every evaluated row names its test set, and only the rows on the current
+one (the frozen test set of the split now) are compared and starred; a row on another is shown under
+its own test set."""
 
 from __future__ import annotations
 
 import math
 from typing import TYPE_CHECKING, Any
 
-from pickeval.lake.results import read_result
+import pyarrow as pa
+
+from pickeval.lake.parquet import open_file
 from pickeval.metrics.multiple import holm_adjust
 from pickeval.reports.content import Report, Section, Table
 from pickeval.reports.figures import leaderboard_figure
 from pickeval.reports.numbers import interval, num, p_value, signed
 from pickeval.reports.stored import RunRows, read_runs
 from pickeval.reports.verdict import VERDICT_LEVEL
+from pickeval.schemas.results import CHECKPOINTS
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
+    from pathlib import Path
 
     from pickeval.lake import Lake
     from pickeval.reports.stored import Stored
 
-__all__ = ["best_checkpoint", "leaderboard_report", "newest_records"]
+__all__ = ["best_checkpoint", "leaderboard_report", "newest_records", "test_set_label"]
+
+# Columns the registry gained after its first files were written: older files read them as null (their
+# rows name no test set, so they are compared with none and a pass evaluates them again).
+_ADDED = ("test_set", "test_picks")
+_OLDER = pa.schema([f for f in CHECKPOINTS if f.name not in _ADDED])
+
+
+def _has_added(path: Path) -> bool:
+    return set(_ADDED) <= set(open_file(path).schema_arrow.names)
 
 
 def newest_records(lake: Lake) -> list[dict[str, Any]]:
     """The newest row of every checkpoint of the ``checkpoints`` table, newest checkpoint first."""
-    rows = read_result(lake, "checkpoints").to_pylist()
+    current = lake.table("checkpoints", schema=CHECKPOINTS, files=_has_added)
+    older = lake.table("checkpoints", schema=_OLDER, files=lambda path: not _has_added(path))
+    rows = current.to_pylist() + [dict.fromkeys(_ADDED) | row for row in older.to_pylist()]
     newest: dict[str, dict[str, Any]] = {}
     for row in sorted(rows, key=lambda r: r["recorded_at"]):
         newest[row["checkpoint_id"]] = row
@@ -36,14 +56,30 @@ def newest_records(lake: Lake) -> list[dict[str, Any]]:
 _RULE = f"DeLong's paired test, Holm-corrected over the checkpoints evaluated, level {VERDICT_LEVEL:g}"
 
 
+def test_set_label(digest: str | None, picks: int | None) -> str:
+    """``68 picks (1a2b3c4d)``: a test set as a row shows it ('' when none was recorded)."""
+    return f"{picks or 0} picks ({digest[:8]})" if digest else ""
+
+
+def current_test_set(records: Sequence[dict[str, Any]]) -> str | None:
+    """The test set of the newest evaluated record: the one compared when the caller names none."""
+    evaluated = [r for r in records if r["status"] == "evaluated" and r.get("test_set")]
+    return str(max(evaluated, key=lambda r: r["recorded_at"])["test_set"]) if evaluated else None
+
+
 def best_checkpoint(
     entries: Sequence[tuple[dict[str, Any], RunRows | None, Stored | None]],
+    *,
+    test_set: str | None = None,
 ) -> tuple[int | None, str]:
     """The entry marked best, and the sentence that says why (or why none is): a checkpoint is best
-    only when it is significantly better than the baseline, and then the one of highest AUC."""
+    only when it is significantly better than the baseline, and then the one of highest AUC. With
+    ``test_set``, only the entries evaluated on that test set are compared."""
     tested = []
     for k, (r, run, auc) in enumerate(entries):
         if run is None or auc is None or auc.value is None:
+            continue
+        if test_set is not None and r.get("test_set") != test_set:
             continue
         p = run.value(r["model_id"], "delong_p", method="delong_paired")
         diff = run.value(r["model_id"], "auc_difference", method="delong_paired")
@@ -68,26 +104,35 @@ def best_checkpoint(
     return None, line
 
 
-def leaderboard_report(lake: Lake) -> Report:
+def leaderboard_report(lake: Lake, *, test_set: str | None = None) -> Report:
+    """The leaderboard; ``test_set`` (a `pick_set_digest`) is the set compared, by default the one of
+    the newest evaluated record."""
     records = newest_records(lake)
+    test_set = test_set if test_set is not None else current_test_set(records)
     runs = read_runs(lake, {r["run_id"] for r in records if r["status"] == "evaluated" and r["run_id"]})
     entries = []
     for r in records:
         run = runs.get(r["run_id"] or "")
         auc = run.get(r["model_id"], "auc", method="scene_bootstrap") if run else None
         entries.append((r, run, auc))
-    best, verdict_line = best_checkpoint(entries)
+    best, verdict_line = best_checkpoint(entries, test_set=test_set)
     table_rows, flags, points = [], [], []
     baseline_names = set()
+    other = 0
     for k, (r, run, auc) in enumerate(entries):
         short = (r["name"] or "?") + " " + r["checkpoint_id"][:8]
         created = f"{r['created']:%Y-%m-%d %H:%M}"
         if run is None or auc is None:
-            table_rows.append(
-                (created, short, r["kind"] or "", r["status"], "", "", "", "", "", "", "", r["error"] or "")
-            )
+            gone = "its stored evaluation is missing; the next reeval pass evaluates it again"
+            why = r["error"] or (gone if r["status"] == "evaluated" else "")
+            table_rows.append((created, short, r["kind"] or "", r["status"], "", "", "", "", "", "", "", why))
             flags.append("failed" if r["status"] == "failed" else "")
             continue
+        here = test_set is None or r.get("test_set") == test_set
+        picks = test_set_label(r.get("test_set"), r.get("test_picks")) or str(auc.n)
+        if not here:
+            other += 1
+            picks += ", another test set: not compared"
         base = run.get(run.baseline_id, "auc", method="scene_bootstrap")
         diff = run.get(r["model_id"], "auc_difference", method="scene_bootstrap_paired")
         p = run.value(r["model_id"], "delong_p", method="delong_paired")
@@ -104,11 +149,13 @@ def leaderboard_report(lake: Lake) -> Report:
                 signed(diff.value if diff else None),
                 interval(diff.low, diff.high, style="signed") if diff else "n/a",
                 p_value(p),
-                str(auc.n),
+                picks,
                 f"run {run.run_id}",
             )
         )
         flags.append("best" if k == best else "")
+        if not here:
+            continue  # the figure compares, so it holds the rows on the current test set only
         points.append(
             (
                 short,
@@ -132,13 +179,15 @@ def leaderboard_report(lake: Lake) -> Report:
             "ΔAUC vs baseline",
             "95% (paired bootstrap)",
             "p (DeLong)",
-            "test picks",
+            "test set",
             "run / error",
         ),
         tuple(table_rows),
         flags=tuple(flags),
-        note="Each checkpoint is evaluated once on the test picks of the split, beside the baseline on the "
-        f"same picks; ★ marks the highest AUC among the checkpoints better than the baseline ({_RULE}). "
+        note="Each checkpoint is evaluated on the test picks of the split, beside the baseline on the "
+        "same picks, and again when those picks change (a split extended after the lake grew); ★ marks "
+        f"the highest AUC among the checkpoints better than the baseline ({_RULE}) on the current test "
+        "set. A row on another test set (a checkpoint no longer in the tree) is shown, never compared. "
         "Failed checkpoints keep their error until a changed file gives them a new id.",
     )
     figure = leaderboard_figure(list(reversed(points)))
@@ -146,7 +195,10 @@ def leaderboard_report(lake: Lake) -> Report:
     failed = sum(1 for r in records if r["status"] == "failed")
     versus = ", ".join(sorted(baseline_names)) or "the baseline"
     subtitle = f"{len(records)} checkpoints in {lake.path} ({evaluated} evaluated, {failed} failed)"
-    subtitle += f" against {versus}."
+    subtitle += f" against {versus}"
+    subtitle += f", compared on the test set {test_set[:8]}." if test_set else "."
+    if other:
+        subtitle += f" {other} evaluated on another test set, shown but not compared."
     headline: tuple[str, ...] = ()
     if best is not None:
         top = table_rows[best]

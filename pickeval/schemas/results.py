@@ -92,6 +92,8 @@ CHECKPOINTS = pa.schema(
         pa.field("error", pa.string()),
         pa.field("run_id", pa.string()),  # the evaluation run, when evaluated
         pa.field("split", pa.string()),
+        pa.field("test_set", pa.string()),  # when evaluated: sha256 prefix over the sorted test pick ids
+        pa.field("test_picks", pa.int64()),  # ... and how many there were (rows compare on equal sets)
         *_PARTITION_FIELDS,
     ]
 )

@@ -225,7 +225,7 @@ def test_watch_runs_passes_and_the_command_checks_its_options(
     tree = tmp_path / "checkpoints"
     _place(shallow_checkpoint, tree / "shallow")
     passes: list[ReevalResult] = []
-    watch(lake_copy, tree, interval_s=0.0, passes=2, on_pass=passes.append, options=QUICK)
+    watch(lake_copy, tree, interval_s=0.01, passes=2, on_pass=passes.append, options=QUICK)
     assert [len(p.new) for p in passes] == [1, 0]
     bad = runner.invoke(
         app, ["reeval", "--lake", str(lake_copy), "--checkpoints", str(tree), "--watch", "--interval", "soon"]
