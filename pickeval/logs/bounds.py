@@ -73,13 +73,21 @@ def inflation_bound(compressed: int, compression: str, *, limit: int) -> int:
     return min(limit, max(RATIO_FREE_BYTES, MAX_INFLATION_RATIO * compressed))
 
 
-def ratio_refusal(declared: int, compressed: int) -> str:
-    """Why a record declaring ``declared`` bytes from ``compressed`` ones is not inflated."""
-    return (
-        f"declares {declared} uncompressed bytes from {compressed} compressed ones, more than "
-        f"{MAX_INFLATION_RATIO} times as many (the most any compressed bytes may inflate to beyond "
-        f"{RATIO_FREE_BYTES} bytes); it was not inflated"
-    )
+def declared_refusal(declared: int, compressed: int, compression: str, *, limit: int) -> str | None:
+    """Why a record declaring ``declared`` inflated bytes from ``compressed`` ones of ``compression``
+    is not inflated at all (more than the ceiling ``limit``, or than `inflation_bound`), or None."""
+    if declared > limit:
+        return (
+            f"declares {declared} uncompressed bytes, more than the ceiling of {limit} bytes "
+            "(max_chunk_bytes); it was not inflated"
+        )
+    if declared > inflation_bound(compressed, compression, limit=limit):
+        return (
+            f"declares {declared} uncompressed bytes from {compressed} compressed ones, more than "
+            f"{MAX_INFLATION_RATIO} times as many (the most any compressed bytes may inflate to beyond "
+            f"{RATIO_FREE_BYTES} bytes); it was not inflated"
+        )
+    return None
 
 
 def inflate(data: bytes | memoryview, compression: str, *, limit: int) -> bytes:

@@ -31,9 +31,8 @@ from mcap.summary import Summary
 from pickeval.logs.bounds import (
     DEFAULT_MAX_CHUNK_BYTES,
     InflateLimitError,
+    declared_refusal,
     inflate,
-    inflation_bound,
-    ratio_refusal,
     read_at_most,
     supported,
 )
@@ -180,13 +179,9 @@ def _chunk_data(body: bytes, offset: int, *, limit: int, cut: bool) -> tuple[str
         )
     if not supported(compression):
         raise CorruptRecord(f"chunk at byte {offset}: compression {compression!r} is not supported")
-    if declared > limit and not cut:
-        raise CorruptRecord(
-            f"chunk at byte {offset} declares {declared} uncompressed bytes, more than the ceiling of "
-            f"{limit} bytes (max_chunk_bytes); it was not inflated"
-        )
-    if declared > inflation_bound(data_length, compression, limit=limit) and not cut:
-        raise CorruptRecord(f"chunk at byte {offset} {ratio_refusal(declared, data_length)}")
+    refusal = None if cut else declared_refusal(declared, data_length, compression, limit=limit)
+    if refusal:
+        raise CorruptRecord(f"chunk at byte {offset} {refusal}")
     try:
         data = inflate(memoryview(body)[start : start + data_length], compression, limit=min(declared, limit))
     except InflateLimitError as err:

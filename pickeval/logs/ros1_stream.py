@@ -17,9 +17,8 @@ from typing import TYPE_CHECKING, BinaryIO
 from pickeval.logs.bounds import (
     DEFAULT_MAX_CHUNK_BYTES,
     InflateLimitError,
+    declared_refusal,
     inflate,
-    inflation_bound,
-    ratio_refusal,
     read_at_most,
 )
 from pickeval.logs.formats import MAGIC_ROS1
@@ -165,12 +164,11 @@ def decompress_chunk(record: Record, *, limit: int = DEFAULT_MAX_CHUNK_BYTES) ->
     if compression not in ("none", "bz2", "lz4"):
         raise CorruptRecord(f"chunk compression {compression!r} is not supported (none, bz2, lz4)")
     declared = _uint32(record.fields, "size") if "size" in record.fields else None
-    if declared is not None and declared > limit:
-        raise CorruptRecord(
-            f"chunk declares {declared} uncompressed bytes, more than the ceiling of {limit} bytes"
-        )
-    if declared is not None and declared > inflation_bound(len(record.data), compression, limit=limit):
-        raise CorruptRecord(f"chunk {ratio_refusal(declared, len(record.data))}")
+    refusal = (
+        None if declared is None else declared_refusal(declared, len(record.data), compression, limit=limit)
+    )
+    if refusal:
+        raise CorruptRecord(f"chunk {refusal}")
     bound = limit if declared is None else declared
     try:
         return inflate(record.data, compression, limit=bound)
