@@ -11,13 +11,16 @@
   (named, listed, set aside, re-ingested); a lake path that is a file or missing; a lake of another
   or a non-numeric format version.
 - test_logs_huge_lengths: MCAP and ROS 1 records declaring huge lengths (64 GB .. 2^64).
-- test_logs_zstd_bomb: zstd and lz4 bombs in MCAP chunks.
+- test_logs_zstd_bomb: zstd and lz4 bombs in MCAP chunks (a 32 kB frame declaring 1 GiB, in a child
+  whose peak RSS is bounded); chunks of zeros where records belong.
 - test_logs_ros1_bomb: lz4 and bz2 bombs in ROS 1 chunks, read by rosbags or by the scanner, declared
   honestly or not.
 - test_logs_split_bomb: a file-compressed split (`.mcap.zstd`) inflating past its bound or into the
   disk's last free space.
 - test_logs_corrupt_chunk: one corrupt chunk among many.
 - test_logs_bad_metadata: `metadata.yaml` of wrong types, not text, not a mapping.
+- test_logs_yaml_bomb: a 513-byte YAML alias bomb (billion laughs) and 5,000-deep nesting in
+  `metadata.yaml`.
 - test_logs_not_regular_files: FIFOs, devices, broken links and symlink loops named like logs.
 - test_engine_orphans: `kill -9` of the main process while pool workers run.
 - test_engine_markup: paths holding rich markup (`[/]`, `[red]`).
@@ -25,4 +28,8 @@
   predictions and features of the old content).
 - test_stale_ingest_summary: a damaged copy held back, now and on every later run, in the summary.
 - test_config_values, test_config_overrides: config and topic-map values of the wrong type or range.
+- test_text_names: model, variant and plan names that are markup (`$\\undefinedcmd$` mathtext,
+  `<script>`, `|`, backticks, newlines) in figures, HTML, Markdown, progress and reeval lines.
+- test_text_one_line_errors: `--config` / `--plan` TOML nested 100,000 deep, `--replicates 1`,
+  `sql --out x.csv` / `--format csv` of a column CSV or Parquet cannot hold.
 """
