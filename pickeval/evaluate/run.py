@@ -227,6 +227,16 @@ def evaluate_predictions(
     _refuse_twice([(m.info.name, m.info.model_id) for m in models])
     everyone = [baseline] + [m for m in models if m.info.model_id != baseline.info.model_id]
     picks_asked = list(members) if members is not None else _members(lake, split, role)
+    if not picks_asked:
+        where = (
+            f"split {split!r}: its {role} role holds no picks"
+            if split is not None
+            else "the lake holds no picks"
+        )
+        msg = (
+            f"{where}, so there is nothing to evaluate; pass a split whose {role} role holds picks (--split)"
+        )
+        raise ConfigError(msg)
     warnings = []
     if role != "test" and split is not None:
         warnings.append(f"evaluated on the {role!r} role: the test role is the honest one for a claim")

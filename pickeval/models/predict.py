@@ -174,7 +174,10 @@ def score_problem(info: ModelInfo, asked: Sequence[str], ids: Sequence[str], sco
         return f"{where}: scores for picks it was not asked for, or twice for one pick"
     if not np.isfinite(values).all():
         bad = int((~np.isfinite(values)).sum())
-        return f"{where}: {bad} NaN or infinite scores; the checkpoint is broken, retrain it"
+        return (
+            f"{where}: {bad} of {values.size} NaN or infinite scores; the checkpoint is broken, retrain it "
+            "(the model's own output: those picks had their inputs)"
+        )
     if info.score_kind == "probability" and values.size and (values.min() < 0 or values.max() > 1):
         return f"{where}: probabilities outside [0, 1]; the checkpoint is broken, retrain it"
     return ""
@@ -214,10 +217,17 @@ def predict(
         ids, scores = loaded.predict(store, asked)
         problem = score_problem(info, asked, ids, scores)
         if problem:
-            raise ModelError(problem)
+            raise ModelError(_checkpoint_named(model, problem))
         n = _write_scores(store, info, ids, np.asarray(scores, np.float64))
     up_to_date = picks.num_rows - todo.num_rows
     return PredictionReport(info.model_id, info.name, n, up_to_date, todo.num_rows - n, rescored=stale)
+
+
+def _checkpoint_named(model: ModelRef | Model, problem: str) -> str:
+    """``problem`` led by the checkpoint folder, when the model was named by one."""
+    if isinstance(model, str | Path) and str(model) not in BUILTIN_MODELS:
+        return f"checkpoint {model}: {problem}"
+    return problem
 
 
 def _write_scores(lake: Lake, info: ModelInfo, ids: Sequence[str], scores: NDArray[np.float64]) -> int:

@@ -85,6 +85,9 @@ def score_checkpoint(task: ScoreTask, *, progress: Progress = NULL_PROGRESS) -> 
             if task.pick_ids is not None
             else [str(p) for p in read_split(lake, task.split, role=task.role).column("pick_id").to_pylist()]
         )
+        if not asked:  # the lake's split, not the checkpoint: tried again next pass
+            msg = f"split {task.split!r}: its {task.role} role holds no picks; nothing to score"
+            return ScoreResult(task.checkpoint_id, info, error=msg, lake_side=True)
         ids, scores = model.predict(lake, asked)
         problem = check_scores(info, asked, ids, scores)
         if problem:

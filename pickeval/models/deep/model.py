@@ -100,8 +100,12 @@ class DeepModel:
         std = np.array(self.meta.extra["feature_std"], np.float32)
         return raw.standardised(mean, std)
 
-    def logits(self, lake: Lake, pick_ids: Sequence[str], scene_of: dict[str, str]) -> NDArray[np.float64]:
-        """Raw logits of ``pick_ids`` (each with a usable crops row, see `usable_picks`)."""
+    def logits(
+        self, lake: Lake, pick_ids: Sequence[str], scene_of: dict[str, str]
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """Raw logits of ``pick_ids`` (each with a usable crops row, see `usable_picks`) and which picks
+        reached the network: one whose crops could not be read has no input (and a NaN logit); a NaN
+        logit of one that did is the network's own."""
         settings = self.config.finetune
         features = self._standardise(pick_features(lake, pick_ids, max_cups=settings.max_cups))
         stream = PickStream(
@@ -115,6 +119,7 @@ class DeepModel:
             seed=self.config.seed,
         )
         out = np.full(len(pick_ids), np.nan)
+        fed = np.zeros(len(pick_ids), bool)
         self.net.eval()
         with torch.inference_mode():
             for batch in loader(stream, workers=self.config.workers):
@@ -122,7 +127,8 @@ class DeepModel:
                 with autocast(self.device, bf16=self.config.bf16):
                     logit = self.net(moved.images, moved.features)
                 out[batch.index.numpy()] = logit.float().cpu().numpy()
-        return out
+                fed[batch.index.numpy()] = True
+        return out, fed
 
     def probabilities(self, logits: NDArray[np.float64]) -> NDArray[np.float64]:
         return _sigmoid(logits - math.log(float(self.meta.extra.get("pos_weight", 1.0))))
@@ -133,10 +139,11 @@ class DeepModel:
         ids = [p for p in dict.fromkeys(pick_ids) if p in usable]
         if not ids:
             return [], np.empty(0, np.float64)
-        logits = self.logits(lake, ids, usable)
-        keep = np.isfinite(logits)
-        kept = [p for p, k in zip(ids, keep, strict=True) if k]
-        return kept, self.probabilities(logits[keep])
+        logits, fed = self.logits(lake, ids, usable)
+        # Picks without input are left out; a NaN the network gave is returned, for `predict` to refuse
+        # the checkpoint (it is broken) instead of reporting picks without inputs.
+        kept = [p for p, k in zip(ids, fed, strict=True) if k]
+        return kept, self.probabilities(logits[fed])
 
     # --- checkpoints --------------------------------------------------------------------------------
     def save(self, out: Path | str) -> CheckpointMeta:
