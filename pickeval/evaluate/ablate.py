@@ -20,8 +20,9 @@ A plan is a TOML file::
     axis = "token weighting"
     finetune.pooling = "mean"  # overrides of this variant, checked like a config file
 
-Variants with the same encoder, pretraining settings and seed share one in-domain pretraining
-(trained once, in ``<out>/pretrain-<digest>/``); ``finetune.init = "random"`` variants skip it. Every
+Variants with the same encoder, pretraining settings, seed and split share one in-domain pretraining
+(trained once, in ``<out>/pretrain-<digest>/``; one found there that saw the split's held-out scenes
+is refused); ``finetune.init = "random"`` variants skip it. Every
 variant's crops must be in the lake: the plan is refused before anything trains when one is not.
 Finished variants are reused when the plan runs again (their checkpoints hold their configs), and a
 killed variant resumes. The evaluation goes through the evaluation runner (its ``evaluations`` rows,
@@ -46,7 +47,7 @@ from pickeval.lake import Lake
 from pickeval.models.checkpoint import METADATA_FILE, read_checkpoint
 from pickeval.models.deep.config import DeepConfig, config_path, load_deep_config
 from pickeval.models.deep.data import CropSelection, crop_files
-from pickeval.models.deep.train import pretrain_deep, train_deep
+from pickeval.models.deep.train import check_pretraining, pretrain_deep, train_deep
 
 if TYPE_CHECKING:
     from pickeval.engine import Progress
@@ -151,9 +152,11 @@ def load_plan(path: Path | str) -> AblationPlan:
     )
 
 
-def _pretrain_key(config: DeepConfig) -> str:
+def _pretrain_key(config: DeepConfig, split: str) -> str:
+    # The split too: a pretraining sees its train role's scenes, which another split may hold out.
     payload = json.dumps(
-        [config.seed, dumps_toml(config.encoder), dumps_toml(config.pretrain), config.device], sort_keys=True
+        [config.seed, dumps_toml(config.encoder), dumps_toml(config.pretrain), config.device, split],
+        sort_keys=True,
     )
     return hashlib.sha256(payload.encode()).hexdigest()[:12]
 
@@ -246,8 +249,11 @@ def run_plan(
         pretrained: Path | None = None
         init = plan.init if variant.use_init else None
         if variant.config.finetune.init == "pretrained" and init is None:
-            pretrained = folder / f"pretrain-{_pretrain_key(variant.config)}"
-            if not (pretrained / METADATA_FILE).is_file():
+            pretrained = folder / f"pretrain-{_pretrain_key(variant.config, plan.split)}"
+            if (pretrained / METADATA_FILE).is_file():
+                fix = f"remove {pretrained} to pretrain again on split {plan.split!r}"
+                check_pretraining(store, pretrained, split=plan.split, fix=fix)
+            else:
                 pretrain_deep(
                     store, split=plan.split, out=pretrained, config=variant.config, progress=progress
                 )

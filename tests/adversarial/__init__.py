@@ -27,6 +27,10 @@
 - test_stale_predictions: a source re-ingested with other content under the same pick ids (stored
   predictions and features of the old content).
 - test_stale_ingest_summary: a damaged copy held back, now and on every later run, in the summary.
+- test_stale_diagnosis: a deep checkpoint whose weights give NaN scores; a split with an empty test
+  role.
+- test_stale_pretraining: `<out>.pretrain` and an ablation's `pretrain-*` pretrained on another split
+  whose train role holds this split's test scenes.
 - test_config_values, test_config_overrides: config and topic-map values of the wrong type or range.
 - test_text_names: model, variant and plan names that are markup (`$\\undefinedcmd$` mathtext,
   `<script>`, `|`, backticks, newlines) in figures, HTML, Markdown, progress and reeval lines.

@@ -30,7 +30,12 @@ from pickeval.errors import ConfigError, ModelError
 from pickeval.features.crops import CROP_SET_VERSION
 from pickeval.features.registry import FEATURE_SET_VERSION
 from pickeval.metrics import brier_score_loss, log_loss, roc_auc_score
-from pickeval.models.checkpoint import CheckpointMeta, file_sha256, read_checkpoint
+from pickeval.models.checkpoint import (
+    CheckpointMeta,
+    file_sha256,
+    read_checkpoint,
+    read_checkpoint_training_picks,
+)
 from pickeval.models.contract import labels_of
 from pickeval.models.deep.data import CropSelection, PickStream, loader, usable_picks
 from pickeval.models.deep.inputs import pick_feature_names, pick_features
@@ -350,7 +355,11 @@ def finetune(
             "train_seconds": round(time.monotonic() - started, 1),  # of the run that finished it
         },
     )
-    model = DeepModel(net, meta, config, TrainingPicks.of(train_ids, val_ids))
+    learned = TrainingPicks.of(train_ids, val_ids)
+    if pretrained is not None:  # the encoder learned from its pretraining's scenes: evaluate's overlap rule
+        seen = read_checkpoint_training_picks(pretrained)
+        learned = TrainingPicks.of([*train_ids, *seen.train], val_ids) if seen.known else learned
+    model = DeepModel(net, meta, config, learned)
     val_p = model.probabilities(
         evaluate_logits(net, val_stream, device, bf16=config.bf16, workers=config.workers)
     )

@@ -9,7 +9,10 @@ resumed pretraining draws the same masks as one never interrupted.
 
 The checkpoint (kind ``deep-pretrain``) holds ``encoder.safetensors`` (the encoder in the official
 MultiViT layout, no decoders: what `load_multimae` and ``--pretrained`` read) and its metadata: the
-modalities, the encoder's shape, the steps and the last losses.
+modalities, the encoder's shape, the steps and the last losses, the split (its name and a fingerprint
+of its test scenes) and, as its training picks, every pick of the scenes it saw: a finetuning on
+another split is refused when the encoder saw that split's held-out scenes
+(`pickeval.models.deep.train.check_pretraining`).
 """
 
 from __future__ import annotations
@@ -42,9 +45,11 @@ from pickeval.models.deep.training import (
     set_learning_rate,
     set_threads,
 )
+from pickeval.models.training_picks import TrainingPicks
 from pickeval.splits import read_split
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
     from pathlib import Path
 
     from pickeval.engine import Progress
@@ -54,12 +59,29 @@ if TYPE_CHECKING:
 __all__ = ["pretrain"]
 
 
-def train_scenes(lake: Lake, split: str) -> list[str]:
-    """The scenes of the picks of the train role of ``split``."""
-    members = read_split(lake, split).filter(pc.field("role") == "train").column("pick_id")
+def role_scenes(lake: Lake, split: str, role: str = "train") -> list[str]:
+    """The scenes of the picks of the ``role`` of ``split``."""
+    members = read_split(lake, split).filter(pc.field("role") == role).column("pick_id")
     picks = lake.table("picks", columns=["pick_id", "scene_id"])
     picks = picks.filter(pc.is_in(picks["pick_id"], pa.array(members.to_pylist(), pa.string())))
     return sorted(set(picks.column("scene_id").to_pylist()))
+
+
+def train_scenes(lake: Lake, split: str) -> list[str]:
+    """The scenes of the picks of the train role of ``split``."""
+    return role_scenes(lake, split, "train")
+
+
+def scene_picks(lake: Lake, scenes: Sequence[str]) -> list[str]:
+    """Every pick of ``scenes``: what a pretraining on them has seen."""
+    picks = lake.table("picks", columns=["pick_id", "scene_id"])
+    picks = picks.filter(pc.is_in(picks["scene_id"], pa.array(list(scenes), pa.string())))
+    return sorted(picks.column("pick_id").to_pylist())
+
+
+def scenes_fingerprint(scenes: Sequence[str]) -> str:
+    """16 hex digits naming a set of scenes."""
+    return hashlib.sha256("\n".join(sorted(scenes)).encode()).hexdigest()[:16]
 
 
 def pretrain(
@@ -174,9 +196,11 @@ def pretrain(
             "image_size": settings.image_size,
             "steps": counters["step"],
             "scenes": len(scenes),
+            "split_test_scenes": scenes_fingerprint(role_scenes(lake, split, "test")),
         },
         run={"device": device.type, "train_samples_per_s": round(timer.samples_per_s, 2)},
     )
-    written = write_checkpoint(out, meta, [ENCODER_FILE])
+    seen = TrainingPicks.of(scene_picks(lake, scenes), ())
+    written = write_checkpoint(out, meta, [ENCODER_FILE], training_picks=seen)
     resume.remove()
     return written
