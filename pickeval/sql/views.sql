@@ -36,13 +36,14 @@ CREATE OR REPLACE VIEW evaluations AS
 SELECT * EXCLUDE (cell_id, date)
 FROM evaluations_all;
 
--- One row per pick and model that scored it: the pick's outcome beside the model's score.
+-- One row per pick and model that scored it: the pick's outcome beside the model's score. Only the
+-- predictions of the pick as it is now: one scored from a source since re-ingested is stale.
 CREATE OR REPLACE VIEW pick_predictions AS
 SELECT
     p.pick_id, p.scene_id, p.cell_id, p.date, p.tote_id, p.attempt_stamp, p.outcome, p.outcome_code,
     p.label, c.class_name AS target_class,
     r.model_id, r.model_name, r.model_kind, r.score
 FROM picks AS p
-JOIN predictions AS r USING (pick_id)
-LEFT JOIN features AS f USING (pick_id)
+JOIN predictions AS r ON r.pick_id = p.pick_id AND r.source_id = p.source_id
+LEFT JOIN features AS f ON f.pick_id = p.pick_id
 LEFT JOIN semantic_classes AS c ON c.semantic_class = f.semantic_class;

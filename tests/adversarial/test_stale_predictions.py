@@ -20,6 +20,7 @@ from pickeval.lake.results import read_result
 from pickeval.models.predict import load_model, predict, scores_of
 from pickeval.sim.config import load_cell_config
 from pickeval.sim.fleet import simulate
+from pickeval.sql import connect_sql
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -47,6 +48,11 @@ def _picks(lake: Path) -> dict[str, str]:
     return dict(zip(rows.column("pick_id").to_pylist(), rows.column("source_id").to_pylist(), strict=True))
 
 
+def _sql_rows(lake: Path) -> int:
+    """The rows analysts see in the ``pick_predictions`` view."""
+    return int(connect_sql(lake).execute("SELECT count(*) FROM pick_predictions").fetchall()[0][0])
+
+
 def _fresh(lake: Path, model: str | Path, ids: list[str]) -> dict[str, float]:
     scored, values = load_model(model).predict(Lake(lake), ids)
     return dict(zip(scored, values.tolist(), strict=True))
@@ -63,6 +69,7 @@ def test_a_reingested_source_is_scored_anew(tmp_path: Path, shallow_checkpoint: 
     before = _picks(lake)
     ids = sorted(before)
     old_picker = scores_of(Lake(lake), "picker", ids)
+    assert _sql_rows(lake) == 2 * SCENES
 
     shutil.rmtree(source)
     shutil.copytree(_simulate(tmp_path / "other", seed=0), source)  # the same path, other bytes
@@ -70,6 +77,7 @@ def test_a_reingested_source_is_scored_anew(tmp_path: Path, shallow_checkpoint: 
     after = _picks(lake)
     assert sorted(after) == ids  # the same pick ids ...
     assert all(after[p] != before[p] for p in ids)  # ... from a new source
+    assert _sql_rows(lake) == 0  # no stale score for analysts either
 
     picker = predict(lake, "picker")
     assert (picker.written, picker.up_to_date, picker.rescored) == (SCENES, 0, SCENES)
@@ -90,6 +98,6 @@ def test_a_reingested_source_is_scored_anew(tmp_path: Path, shallow_checkpoint: 
 
     # The stale rows left the files too: one row per model and pick, each of the pick's new source.
     rows = read_result(Lake(lake), "predictions").to_pylist()
-    assert len(rows) == 2 * SCENES
+    assert len(rows) == 2 * SCENES == _sql_rows(lake)
     assert all(r["source_id"] == after[r["pick_id"]] for r in rows)
     assert predict(lake, "picker").up_to_date == SCENES
