@@ -13,6 +13,8 @@ import shutil
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
+import pytest
+
 from pickeval.features import FeatureConfig, compute_features
 from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.lake import Lake
@@ -21,6 +23,7 @@ from pickeval.models.predict import load_model, predict, scores_of
 from pickeval.sim.config import load_cell_config
 from pickeval.sim.fleet import simulate
 from pickeval.sql import connect_sql
+from tests.models.deep.conftest import CROP_SIZE, crops_lake, tiny_checkpoint  # noqa: F401  (fixtures)
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -39,8 +42,8 @@ def _ingest(logs: Path, lake: Path) -> None:
     ingest([logs], lake, options=IngestOptions(workers=1))
 
 
-def _features(lake: Path) -> None:
-    compute_features(lake, FeatureConfig(compute_crops=False, workers=1))
+def _features(lake: Path, *, crops: bool = False) -> None:
+    compute_features(lake, FeatureConfig(compute_crops=crops, crop_size=CROP_SIZE, workers=1))
 
 
 def _picks(lake: Path) -> dict[str, str]:
@@ -101,3 +104,24 @@ def test_a_reingested_source_is_scored_anew(tmp_path: Path, shallow_checkpoint: 
     assert len(rows) == 2 * SCENES == _sql_rows(lake)
     assert all(r["source_id"] == after[r["pick_id"]] for r in rows)
     assert predict(lake, "picker").up_to_date == SCENES
+
+
+def test_a_deep_model_waits_for_the_new_crops(tmp_path: Path, tiny_checkpoint: Path) -> None:  # noqa: F811
+    pytest.importorskip("torch")
+    logs, lake = tmp_path / "logs", tmp_path / "lake"
+    source = _simulate(logs, seed=7)
+    _ingest(logs, lake)
+    _features(lake, crops=True)
+    deep = load_model(tiny_checkpoint).info.model_id
+    assert predict(lake, tiny_checkpoint).written == SCENES
+    shutil.rmtree(source)
+    shutil.copytree(_simulate(tmp_path / "other", seed=0), source)
+    _ingest(logs, lake)
+    ids = sorted(_picks(lake))
+    # The crops in the lake were cut from the old source: no input for the deep model until recomputed.
+    waiting = predict(lake, tiny_checkpoint)
+    assert (waiting.written, waiting.unscored, waiting.rescored) == (0, SCENES, SCENES)
+    assert scores_of(Lake(lake), deep, ids) == {}
+    _features(lake, crops=True)
+    assert predict(lake, tiny_checkpoint).written == SCENES
+    assert scores_of(Lake(lake), deep, ids) == pytest.approx(_fresh(lake, tiny_checkpoint, ids))

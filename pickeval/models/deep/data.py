@@ -141,21 +141,30 @@ def _row_matches(row: dict[str, Any], selection: CropSelection) -> bool:
 
 
 def usable_picks(lake: Lake, selection: CropSelection, modalities: Sequence[str]) -> dict[str, str]:
-    """Pick id -> scene id of the picks with a crops row holding every image of ``modalities``.
+    """Pick id -> scene id of the picks with a current crops row (cut from the source the lake holds
+    now) holding every image of ``modalities``.
 
     Read from the key columns and ``crop_reason`` alone (no blob is read): a row has its semantic
     and pick-location images whenever it has a window, and lacks RGB or depth exactly when its
     reason says ``missing_rgb`` or ``missing_depth``."""
     check_inputs("crops", [CROP_COLUMN[m] for m in modalities])
     lacking = [f"missing_{m}" for m in modalities if m in ("rgb", "depth")]
+    picks = lake.table("picks", columns=["pick_id", "source_id"])
+    sources = dict(
+        zip(picks.column("pick_id").to_pylist(), picks.column("source_id").to_pylist(), strict=True)
+    )
     out: dict[str, str] = {}
     for path in crop_files(lake, selection):
         pf = open_file(path)
-        rows = read_row_groups(pf, path, range(pf.num_row_groups), [*KEY_READ, "crop_reason"]).to_pylist()
+        extra = ["crop_reason", *(["source_id"] if "source_id" in pf.schema_arrow.names else [])]
+        rows = read_row_groups(pf, path, range(pf.num_row_groups), [*KEY_READ, *extra]).to_pylist()
         for row in rows:
             reasons = (row["crop_reason"] or "").split(";")
             if row["window_side"] is None or any(r in reasons for r in lacking):
                 continue
+            cut_from = row.get("source_id")
+            if cut_from is not None and sources.get(row["pick_id"], cut_from) != cut_from:
+                continue  # cut from a source since re-ingested with other content: stale until `features`
             if _row_matches(row, selection):
                 out.setdefault(row["pick_id"], row["scene_id"])
     return out
