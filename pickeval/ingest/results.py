@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import pyarrow as pa
 
+from pickeval.config.plain_text import one_line
 from pickeval.lake.manifest import FAILED, HELD, OK, PARTIAL
 from pickeval.schemas.tabular import Tabular
 
@@ -134,7 +135,7 @@ class IngestReport(Tabular):
         rows: Counter[str] = Counter()
         for result in ingested:
             rows.update(result.counts.get("rows", {}))
-        named = "; ".join(f"{r.name}: {_why_held(r)}" for r in held)
+        named = "; ".join(f"{one_line(r.name)}: {_why_held(r)}" for r in held)  # a path may hold a newline
         line = (
             f"{len(self.results)} sources: {len(ingested)} ingested ({statuses[PARTIAL]} with losses), "
             f"{statuses[SKIPPED]} already in the lake, {len(held)} held{f' ({named})' if held else ''}, "
