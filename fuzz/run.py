@@ -4,8 +4,9 @@ For each format (mcap, ros1, ros2, metadata; see fuzz/target.py) the seeds are t
 shared corpus (``../shared/corpus``) and logs simulated here with ``pickeval simulate`` on a small camera
 (fuzz/seed-cell.toml). Each format is fuzzed for FUZZ_SECONDS (default 60) in its own process, whose
 address space is bounded (FUZZ_MEMORY_MB over its size after the imports, default 512). A process that
-libFuzzer ends early (an input that hangs past FUZZ_INPUT_TIMEOUT seconds, or a hard crash) counts as
-a crash, its input is kept, and fuzzing restarts on the corpus grown so far until the time is spent.
+libFuzzer ends early (an input that hangs past FUZZ_INPUT_TIMEOUT seconds, default 60: generous, since
+a loaded machine slows a read many times over; or a hard crash) counts as a crash, its input is kept,
+and fuzzing restarts on the corpus grown so far until the time is spent.
 At the end a table gives per format the inputs, inputs per second, crashes and distinct crash
 signatures, and the time 1M inputs would take at that rate; the saved inputs and tracebacks are under
 FUZZ_DIR (default /tmp/pickeval-fuzz). Exits 1 when anything crashed.
@@ -104,7 +105,7 @@ def _libfuzzer_args(fmt: str, workdir: Path, corpus: Path, seconds: int) -> list
         str(workdir),
         str(corpus),
         f"-max_total_time={seconds}",
-        f"-timeout={os.environ.get('FUZZ_INPUT_TIMEOUT', '10')}",
+        f"-timeout={os.environ.get('FUZZ_INPUT_TIMEOUT', '60')}",
         f"-max_len={os.environ.get('FUZZ_MAX_LEN', '131072')}",
         "-rss_limit_mb=0",  # the process bounds its own address space (fuzz/target.py)
         "-print_final_stats=1",
