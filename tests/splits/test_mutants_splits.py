@@ -1,0 +1,101 @@
+"""Split rules pinned where mutation testing (``make mutation``) found them unpinned: instants with
+fractions of a second and time zones, the tote rule's refusals word for word, the report's table, and
+the names of the stored splits."""
+
+from __future__ import annotations
+
+import time
+from datetime import UTC, datetime, timedelta, timezone
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pytest
+
+from pickeval.errors import ConfigError
+from pickeval.splits import SplitRule, list_splits, make_split
+from pickeval.splits.rule import parse_instant
+from pickeval.splits.store import SplitReport
+from tests.support.pick_lake import START_NS, LoggedScene, write_pick_lake
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
+    from pathlib import Path
+
+_NS = 1_000_000_000
+
+
+EPOCH = datetime(1970, 1, 1, tzinfo=UTC)
+
+
+def _ns(value: datetime) -> int:
+    return (value - EPOCH) // timedelta(microseconds=1) * 1000
+
+
+@pytest.fixture
+def local_zone_not_utc(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    """A naive instant must not be read in the machine's zone (CI's is UTC, which would hide it)."""
+    monkeypatch.setenv("TZ", "America/New_York")
+    time.tzset()
+    yield
+    monkeypatch.undo()
+    time.tzset()
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("2026-03-04", datetime(2026, 3, 4, tzinfo=UTC)),
+        ("2026-03-04T06:30:15.250000", datetime(2026, 3, 4, 6, 30, 15, 250000, tzinfo=UTC)),  # naive = UTC
+        ("2026-03-04T08:30:15.000001+02:00", datetime(2026, 3, 4, 6, 30, 15, 1, tzinfo=UTC)),
+        ("2026-03-04T01:00-05:00", datetime(2026, 3, 4, 1, 0, tzinfo=timezone(timedelta(hours=-5)))),
+    ],
+)
+@pytest.mark.usefixtures("local_zone_not_utc")
+def test_an_instant_is_exact_to_the_microsecond_in_any_zone(text: str, expected: datetime) -> None:
+    assert parse_instant(text, field="test_from") == _ns(expected)
+
+
+def test_a_time_rule_puts_a_pick_a_microsecond_after_test_from_in_test() -> None:
+    rule = SplitRule(strategy="time", test_from="2026-03-04T06:00:00.000001+00:00")
+    cut = _ns(datetime(2026, 3, 4, 6, 0, 0, 1, tzinfo=UTC))
+    stamps = np.array([cut - 1000, cut, cut + 1000], dtype=np.int64)  # 1 us before, at, after
+    roles, _ = rule.assign(["a", "b", "c"], ["cell"] * 3, stamps)
+    assert roles[1:].tolist() == [2, 2]
+    assert roles[0] != 2
+
+
+def test_the_tote_rule_says_how_many_tote_ids_it_was_given() -> None:
+    rule = SplitRule(strategy="tote")
+    stamps = np.zeros(3, np.int64)
+    with pytest.raises(ConfigError) as err:
+        rule.assign(["a", "b", "c"], ["c"] * 3, stamps)
+    assert str(err.value) == "strategy 'tote' needs a tote id per pick: 3 picks, none tote ids"
+    with pytest.raises(ConfigError) as err:
+        rule.assign(["a", "b", "c"], ["c"] * 3, stamps, tote_ids=["T1", "T2"])
+    assert str(err.value) == "strategy 'tote' needs a tote id per pick: 3 picks, 2 tote ids"
+    with pytest.raises(ConfigError) as err:
+        rule.assign(["a", "b", "c"], ["c"] * 3, stamps, tote_ids=["T1", "", "T2"])
+    assert str(err.value) == (
+        "strategy 'tote': 1 of 3 picks have no tote id; "
+        "use --strategy block for logs that do not name their totes"
+    )
+
+
+def test_a_report_table_has_a_row_per_role_with_zero_for_an_empty_one() -> None:
+    report = SplitReport(
+        "mine", SplitRule(strategy="block"), added=7, existing=0, roles={"train": 5, "test": 2}
+    )
+    assert report.to_arrow().to_pylist() == [
+        {"split": "mine", "strategy": "block", "role": "train", "picks": 5},
+        {"split": "mine", "strategy": "block", "role": "validation", "picks": 0},
+        {"split": "mine", "strategy": "block", "role": "test", "picks": 2},
+    ]
+
+
+def test_the_stored_splits_are_listed_by_name_once_each(tmp_path: Path) -> None:
+    lake = tmp_path / "lake"
+    write_pick_lake(lake, [LoggedScene("cell-a", START_NS + k * 60 * _NS, picks=2) for k in range(40)])
+    assert list_splits(lake) == []
+    make_split(lake, name="zeta")
+    make_split(lake, name="alpha", rule=SplitRule(strategy="block"))
+    assert list_splits(lake) == ["alpha", "zeta"]
