@@ -46,6 +46,7 @@ __all__ = [
     "check_inputs",
     "feature_matrix",
     "labels_of",
+    "pick_sources",
 ]
 
 INPUT_ALLOW_LIST: dict[str, tuple[str, ...]] = {
@@ -154,6 +155,13 @@ def check_inputs(table: str, columns: Sequence[str]) -> tuple[str, ...]:
     return tuple(columns)
 
 
+def pick_sources(lake: Lake) -> dict[str, str]:
+    """Each pick of the lake -> the ``source_id`` of its picks row. A row derived from a pick (its
+    features, crops, predictions) under another source was made from content the lake no longer holds."""
+    picks = lake.table("picks", columns=["pick_id", "source_id"])
+    return dict(zip(picks.column("pick_id").to_pylist(), picks.column("source_id").to_pylist(), strict=True))
+
+
 def feature_matrix(
     lake: Lake,
     pick_ids: Sequence[str] | None = None,
@@ -175,10 +183,7 @@ def feature_matrix(
     if pick_ids is not None:
         rows = rows.filter(pc.is_in(rows["pick_id"], pa.array(list(pick_ids), pa.string())))
     # A row computed from a source since re-ingested with other content is stale until `pickeval features`.
-    picks = lake.table("picks", columns=["pick_id", "source_id"])
-    sources = dict(
-        zip(picks.column("pick_id").to_pylist(), picks.column("source_id").to_pylist(), strict=True)
-    )
+    sources = pick_sources(lake)
     computed_from = rows.column("source_id").to_pylist()
     current = [
         s is None or sources.get(p, s) == s

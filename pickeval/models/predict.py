@@ -28,6 +28,7 @@ from pickeval.lake.parquet import WriteLayout, read_file, write_atomic
 from pickeval.lake.results import read_result, write_partitioned
 from pickeval.models.builtin import BUILTIN_MODELS
 from pickeval.models.checkpoint import ModelNotFoundError, read_checkpoint
+from pickeval.models.contract import pick_sources
 from pickeval.schemas.results import PREDICTIONS
 from pickeval.schemas.tabular import Tabular
 from pickeval.splits import read_split
@@ -106,13 +107,7 @@ def read_predictions(lake: Lake | Path | str, model_id: str) -> pa.Table:
     scored from (a row of a re-ingested source, or of a writer that recorded none, is stale)."""
     store = lake if isinstance(lake, Lake) else Lake(lake)
     rows = read_result(store, "predictions", filter=pc.field("model_id") == model_id)
-    return rows.filter(pa.array(_current_mask(rows, _pick_sources(store)), pa.bool_()))
-
-
-def _pick_sources(lake: Lake) -> dict[str, str]:
-    """Each pick of the lake -> the ``source_id`` of its picks row."""
-    picks = lake.table("picks", columns=["pick_id", "source_id"])
-    return dict(zip(picks.column("pick_id").to_pylist(), picks.column("source_id").to_pylist(), strict=True))
+    return rows.filter(pa.array(_current_mask(rows, pick_sources(store)), pa.bool_()))
 
 
 def _current_mask(rows: pa.Table, sources: Mapping[str, str]) -> list[bool]:
@@ -133,7 +128,7 @@ def _stale_count(lake: Lake, model_id: str, pick_ids: Sequence[str]) -> int:
 def remove_stale_predictions(lake: Lake, model_id: str) -> int:
     """Rewrite the prediction files of ``model_id`` without their stale rows (see `read_predictions`),
     deleting those left empty; the caller holds the lake's lock. Returns the rows removed."""
-    sources = _pick_sources(lake)
+    sources = pick_sources(lake)
     removed = 0
     for path in table_files(lake.path, "predictions"):
         if not path.name.startswith(f"pred-{model_id[:16]}-"):

@@ -41,7 +41,7 @@ from pickeval.features.scene import SceneObservation
 from pickeval.features.tasks import pick_from_row
 from pickeval.lake import Lake
 from pickeval.lake.parquet import open_file, read_row_groups
-from pickeval.models.contract import check_inputs
+from pickeval.models.contract import check_inputs, pick_sources
 from pickeval.models.deep.config import CROP_COLUMN
 from pickeval.models.deep.inputs import crop_arrays
 from pickeval.schemas.camera import Intrinsics
@@ -149,10 +149,7 @@ def usable_picks(lake: Lake, selection: CropSelection, modalities: Sequence[str]
     reason says ``missing_rgb`` or ``missing_depth``."""
     check_inputs("crops", [CROP_COLUMN[m] for m in modalities])
     lacking = [f"missing_{m}" for m in modalities if m in ("rgb", "depth")]
-    picks = lake.table("picks", columns=["pick_id", "source_id"])
-    sources = dict(
-        zip(picks.column("pick_id").to_pylist(), picks.column("source_id").to_pylist(), strict=True)
-    )
+    sources = pick_sources(lake)
     out: dict[str, str] = {}
     for path in crop_files(lake, selection):
         pf = open_file(path)
