@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-from pickeval.reports.leaderboard import best_checkpoint, current_test_set, newest_records
+from pickeval.reports.leaderboard import best_checkpoint, current_test_set, listed_records
 from pickeval.reports.stored import read_runs
 
 if TYPE_CHECKING:
@@ -77,7 +77,7 @@ def read_standings(lake: Lake, *, test_set: str | None = None) -> list[Standing]
     the leaderboard stars (significantly better than the baseline after Holm's correction, the highest
     AUC of those, among the checkpoints evaluated on ``test_set``: by default the test set of the
     newest evaluation), and none when no checkpoint is."""
-    records = newest_records(lake)
+    records = listed_records(lake)
     test_set = test_set if test_set is not None else current_test_set(records)
     runs = read_runs(lake, {r["run_id"] for r in records if r["status"] == "evaluated" and r["run_id"]})
     standings = []

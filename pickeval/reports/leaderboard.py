@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     from pickeval.lake import Lake
     from pickeval.reports.stored import Stored
 
-__all__ = ["best_checkpoint", "leaderboard_report", "newest_records", "test_set_label"]
+__all__ = ["best_checkpoint", "leaderboard_report", "listed_records", "newest_records", "test_set_label"]
 
 # Columns the registry gained after its first files were written: older files read them as null (their
 # rows name no test set, so they are compared with none and a pass evaluates them again).
@@ -54,6 +54,17 @@ def newest_records(lake: Lake) -> list[dict[str, Any]]:
 
 
 _RULE = f"DeLong's paired test, Holm-corrected over the checkpoints evaluated, level {VERDICT_LEVEL:g}"
+
+
+def listed_records(lake: Lake) -> list[dict[str, Any]]:
+    """The records the leaderboard lists: the newest of every checkpoint, less a failure that a later
+    record of the same folder superseded (a half-copied checkpoint failed, then the whole copy under
+    its own id): the failure of content no folder holds any more is history, not a standing."""
+    records = newest_records(lake)
+    latest: dict[str, Any] = {}
+    for r in records:
+        latest[r["path"]] = max(latest.get(r["path"], r["recorded_at"]), r["recorded_at"])
+    return [r for r in records if r["status"] != "failed" or r["recorded_at"] >= latest[r["path"]]]
 
 
 def test_set_label(digest: str | None, picks: int | None) -> str:
@@ -107,7 +118,7 @@ def best_checkpoint(
 def leaderboard_report(lake: Lake, *, test_set: str | None = None) -> Report:
     """The leaderboard; ``test_set`` (a `pick_set_digest`) is the set compared, by default the one of
     the newest evaluated record."""
-    records = newest_records(lake)
+    records = listed_records(lake)
     test_set = test_set if test_set is not None else current_test_set(records)
     runs = read_runs(lake, {r["run_id"] for r in records if r["status"] == "evaluated" and r["run_id"]})
     entries = []

@@ -94,3 +94,22 @@ def test_a_checkpoint_still_being_copied_waits_and_is_evaluated_once_complete(
     second = reevaluate(lake_copy, tree, options=QUICK, settle_s=0.01)
     assert [o.status for o in second.new] == [EVALUATED] and second.exit_code == EXIT_OK
     assert [r.status for r in read_registry(Lake(lake_copy)).values()] == [EVALUATED]
+
+
+def test_a_copy_judged_half_written_leaves_no_stale_failed_row_once_complete(
+    lake_copy: Path, shallow_checkpoint: Path, tmp_path: Path
+) -> None:
+    tree = tmp_path / "checkpoints"
+    folder = shutil.copytree(shallow_checkpoint, tree / "arriving")
+    weights = folder / "model.json"
+    whole = weights.read_bytes()
+    weights.write_bytes(whole[: len(whole) // 2])  # a copy that paused for longer than the wait
+    first = reevaluate(lake_copy, tree, options=QUICK, settle_s=0)
+    assert [o.status for o in first.new] == ["failed"]
+    weights.write_bytes(whole)
+    second = reevaluate(lake_copy, tree, options=QUICK, settle_s=0)
+    assert [o.status for o in second.new] == [EVALUATED]
+    assert sorted(r.status for r in read_registry(Lake(lake_copy)).values()) == ["evaluated", "failed"]
+    assert [s.status for s in second.standings] == [EVALUATED]  # the failure of content gone is history
+    markdown = (tree / "leaderboard.md").read_text()
+    assert "| evaluated |" in markdown and "| failed |" not in markdown
