@@ -61,12 +61,16 @@ class PredictionReport(Tabular):
     up_to_date: int  # picks that had a current prediction already
     unscored: int  # picks the model cannot score (no current features row of its feature set)
     rescored: int = 0  # picks whose stored prediction was stale (their source was re-ingested)
+    scope: str = ""  # the picks asked for, when not the whole lake: "split 'x'", "split 'x', role test"
 
     def to_arrow(self) -> pa.Table:
         """One row: the model and how many picks were scored, up to date or without inputs."""
         return pa.Table.from_pylist([asdict(self)])
 
     def lines(self) -> list[str]:
+        if self.written + self.up_to_date + self.unscored == 0:
+            where = self.scope or "the lake"
+            return [f"{self.name} ({self.model_id[:12]}): nothing to score: {where} holds no picks"]
         line = (
             f"{self.name} ({self.model_id[:12]}): {self.written} predictions written, "
             f"{self.up_to_date} up to date"
@@ -201,10 +205,13 @@ def predict(
         elif split is not None:
             members = read_split(store, split, role=role).column("pick_id")
             picks = picks.filter(pc.is_in(picks["pick_id"], members))
+        scope = "the picks asked for" if pick_ids is not None else ""
+        if split is not None and pick_ids is None:
+            scope = f"split {split!r}" + (f", role {role}," if role is not None else "")
         done = read_predictions(store, info.model_id).column("pick_id")
         todo = picks.filter(pc.invert(pc.is_in(picks["pick_id"], done)))
         if todo.num_rows == 0:
-            return PredictionReport(info.model_id, info.name, 0, picks.num_rows, 0)
+            return PredictionReport(info.model_id, info.name, 0, picks.num_rows, 0, scope=scope)
         asked = todo.column("pick_id").to_pylist()
         stale = _stale_count(store, info.model_id, asked)
         if stale:
@@ -215,7 +222,9 @@ def predict(
             raise ModelError(_checkpoint_named(model, problem))
         n = _write_scores(store, info, ids, np.asarray(scores, np.float64))
     up_to_date = picks.num_rows - todo.num_rows
-    return PredictionReport(info.model_id, info.name, n, up_to_date, todo.num_rows - n, rescored=stale)
+    return PredictionReport(
+        info.model_id, info.name, n, up_to_date, todo.num_rows - n, rescored=stale, scope=scope
+    )
 
 
 def _checkpoint_named(model: ModelRef | Model, problem: str) -> str:

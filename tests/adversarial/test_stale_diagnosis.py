@@ -60,6 +60,8 @@ def test_an_empty_test_role_is_named(lake_copy: Path, shallow_checkpoint: Path) 
         ConfigError, match=r"^split 'future': its test role holds no picks, so there is nothing"
     ):
         evaluate_models(lake_copy, ["oracle"], split="future", options=EvaluationOptions(n_replicates=20))
+    (line,) = predict(lake_copy, "picker", split="future", role="test").lines()
+    assert line == "picker (picker): nothing to score: split 'future', role test, holds no picks"
     task = ScoreTask(str(lake_copy), str(shallow_checkpoint), "c" * 64, "future", "test")
     result = score_checkpoint(task)
     assert result.lake_side  # the lake's split, not the checkpoint: never held against it
