@@ -3,7 +3,8 @@
 Each target (the pure metrics, the split rules, the lake manifest) is mutated by mutmut in a copy of
 the checkout of its own, with only its own tests selected, so one target's run never reads another's
 results and the checkout itself is never touched. At the end a table says, per module, how many
-mutants were made, killed and survived, and the score (killed / mutants). A mutant that makes its tests
+mutants were made, killed, survived and left unchecked by an interrupted run (other), and the score:
+killed / (killed + survived). A mutant that makes its tests
 time out or crash is counted killed: the tests did notice it. One that no selected test runs counts as
 survived: nothing would have noticed it. ``--survivors`` lists the survivors' names; ``mutmut show
 NAME`` in the target's folder prints a mutant's diff.
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -87,7 +89,9 @@ class ModuleScore:
 
     @property
     def score(self) -> float:
-        return self.killed / self.mutants if self.mutants else 1.0
+        """Killed among the mutants checked (an interrupted run leaves some unchecked: "other")."""
+        checked = self.killed + self.survived
+        return self.killed / checked if checked else math.nan
 
 
 def _setup_cfg(target: Target) -> str:
@@ -160,6 +164,10 @@ def collect(repo: Path) -> list[ModuleScore]:
     return scores
 
 
+def _percent(score: float) -> str:
+    return f"{score:>6.1%}" if math.isfinite(score) else f"{'-':>6}"
+
+
 def table(scores: list[ModuleScore]) -> str:
     width = max([len("module"), *(len(s.module) for s in scores)])
     head = f"{'module':<{width}}  {'mutants':>7}  {'killed':>6}  {'survived':>8}  {'other':>5}  {'score':>6}"
@@ -167,7 +175,7 @@ def table(scores: list[ModuleScore]) -> str:
     for s in scores:
         rows.append(
             f"{s.module:<{width}}  {s.mutants:>7}  {s.killed:>6}  {s.survived:>8}  {s.unchecked:>5}  "
-            f"{s.score:>6.1%}"
+            f"{_percent(s.score)}"
         )
     total = ModuleScore(
         "total",
@@ -180,7 +188,7 @@ def table(scores: list[ModuleScore]) -> str:
     rows += [
         "-" * len(head),
         f"{'total':<{width}}  {total.mutants:>7}  {total.killed:>6}  "
-        f"{total.survived:>8}  {total.unchecked:>5}  {total.score:>6.1%}",
+        f"{total.survived:>8}  {total.unchecked:>5}  {_percent(total.score)}",
     ]
     return "\n".join(rows)
 
