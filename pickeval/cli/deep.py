@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from pickeval.cli._app import app, command, train_app
+from pickeval.cli.progress_lines import echo_line
 from pickeval.errors import ConfigError
 
 
@@ -69,7 +70,7 @@ def train_deep_command(
         )
     if isinstance(result, DeepModel):
         meta = result.meta
-        typer.echo(f"{out}: model {meta.name} {meta.content_hash[:12]}, encoder from {meta.extra['init']}")
+        echo_line(f"{out}: model {meta.name} {meta.content_hash[:12]}, encoder from {meta.extra['init']}")
         typer.echo(
             f"validation: AUC {meta.validation['auc']:.3f}, log loss {meta.validation['log_loss']:.3f} "
             f"on {int(meta.validation['n'])} picks (best epoch {meta.extra['best_epoch'] + 1}, "

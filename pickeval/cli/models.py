@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from pickeval.cli._app import app, command, train_app
+from pickeval.cli.progress_lines import echo_line
 
 # --- models -----------------------------------------------------------------------------------------
 # (commands `split`, `train shallow`, `predict`, `evaluate`)
@@ -92,7 +93,7 @@ def train_shallow_command(
         )
     meta = model.meta
     best = meta.extra["best_iteration"]
-    typer.echo(f"{out}: model {meta.name} {meta.content_hash[:12]}, best round {best}")
+    echo_line(f"{out}: model {meta.name} {meta.content_hash[:12]}, best round {best}")
     typer.echo(
         f"validation: AUC {meta.validation['auc']:.3f}, log loss {meta.validation['log_loss']:.3f} "
         f"on {int(meta.validation['n'])} picks"
@@ -111,7 +112,7 @@ def predict_command(
     from pickeval.models import predict
 
     for line in predict(lake, model, split=split, role=role).lines():
-        typer.echo(line)
+        echo_line(line)
 
 
 @app.command("evaluate")
@@ -190,4 +191,4 @@ def evaluate_command(
         typer.echo(json.dumps(run.to_json(), indent=2, allow_nan=False, default=str))
         return
     for line in run.summary_lines():
-        typer.echo(line)
+        echo_line(line)  # model names on one line each

@@ -22,6 +22,7 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
+from pickeval.config.plain_text import markdown_text
 from pickeval.errors import ConfigError
 from pickeval.sql.script import QueryError
 
@@ -79,8 +80,8 @@ def _json_value(value: object) -> object:
 
 
 def _markdown_cell(value: object) -> str:
-    text = "NULL" if value is None else str(value)
-    return text.replace("\\", "\\\\").replace("|", "\\|").replace("\n", " ")
+    # a cell's text shows as itself: no HTML, no column, no line of its own (names are text)
+    return "NULL" if value is None else markdown_text(str(value))
 
 
 def _markdown(table: pa.Table) -> str:

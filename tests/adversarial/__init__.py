@@ -33,7 +33,8 @@
   whose train role holds this split's test scenes.
 - test_config_values, test_config_overrides: config and topic-map values of the wrong type or range.
 - test_text_names: model, variant and plan names that are markup (`$\\undefinedcmd$` mathtext,
-  `<script>`, `|`, backticks, newlines) in figures, HTML, Markdown, progress and reeval lines.
+  `<script>`, `|`, backticks, newlines) in figures, HTML, Markdown (reports, ablations, `sql --format
+  markdown`), progress, reeval and command lines.
 - test_text_one_line_errors: `--config` / `--plan` TOML nested 100,000 deep, `--replicates 1`,
   `sql --out x.csv` / `--format csv` of a column CSV or Parquet cannot hold.
 """

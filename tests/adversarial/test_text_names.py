@@ -15,6 +15,7 @@ from dataclasses import replace
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Any
 
+import duckdb
 import pyarrow as pa
 import pyarrow.compute as pc
 
@@ -26,6 +27,7 @@ from pickeval.reports import RunRows, report_from_rows, write_report
 from pickeval.reports.figures import leaderboard_figure
 from pickeval.reports.html import render_html
 from pickeval.reports.markdown import _fence, render_markdown
+from pickeval.sql import render
 from tests.reports._synthetic import BETTER, WORSE, synthetic_run, synthetic_table
 
 if TYPE_CHECKING:
@@ -150,3 +152,18 @@ def test_a_newline_in_a_name_never_splits_a_progress_line(capsys: pytest.Capture
     echo_line(f"failed      {NEWLINE} 0123: bad\r\n")
     assert capsys.readouterr().out == "failed      first\\nsecond 0123: bad\\r\\n\n"
     assert one_line("plain é") == "plain é"
+
+
+def test_sql_markdown_cells_are_text() -> None:
+    query = (
+        "SELECT '<img src=x onerror=alert(1)>' AS model_name, 'a|b' AS \"x|y\", "
+        "'one' || chr(10) || '`two`' AS n"
+    )
+    result = duckdb.sql(query)
+    assert result is not None
+    text = render(result, fmt="markdown").text
+    assert text.splitlines() == [
+        "| model_name | x\\|y | n |",
+        "|---|---|---|",
+        "| &lt;img src=x onerror=alert(1)&gt; | a\\|b | one \\`two\\` |",
+    ]
