@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from pickeval.errors import ConfigError
-from pickeval.splits import SplitRule, list_splits, make_split
+from pickeval.splits import SplitRule, list_splits, make_split, read_split, split_rule
 from pickeval.splits.rule import parse_instant
 from pickeval.splits.store import SplitReport
 from tests.support.pick_lake import START_NS, LoggedScene, write_pick_lake
@@ -92,10 +92,52 @@ def test_a_report_table_has_a_row_per_role_with_zero_for_an_empty_one() -> None:
     ]
 
 
-def test_the_stored_splits_are_listed_by_name_once_each(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("strategy", "hint"),
+    [
+        ("scene", ""),
+        ("block", " (shorter --block-minutes make more blocks)"),
+        ("tote", " (too few totes for the shares)"),
+    ],
+)
+def test_a_report_says_which_roles_are_empty_and_what_to_change(strategy: str, hint: str) -> None:
+    report = SplitReport("mine", SplitRule(strategy=strategy), added=3, existing=4, roles={"train": 7})  # type: ignore[arg-type]
+    assert report.lines() == [
+        f"split mine ({strategy}): 3 picks assigned, 4 kept",
+        "roles: train 7, validation 0, test 0",
+        f"warning: no picks in role(s) validation, test{hint}",
+    ]
+    full = SplitReport(
+        "mine", SplitRule(), added=3, existing=0, roles={"train": 1, "validation": 1, "test": 1}
+    )
+    assert full.lines() == [
+        "split mine (scene): 3 picks assigned, 0 kept",
+        "roles: train 1, validation 1, test 1",
+    ]
+
+
+def test_the_stored_splits_are_listed_read_by_role_and_keep_their_rule(tmp_path: Path) -> None:
     lake = tmp_path / "lake"
     write_pick_lake(lake, [LoggedScene("cell-a", START_NS + k * 60 * _NS, picks=2) for k in range(40)])
     assert list_splits(lake) == []
     make_split(lake, name="zeta")
-    make_split(lake, name="alpha", rule=SplitRule(strategy="block"))
+    block = SplitRule(strategy="block", block_minutes=5.0)
+    make_split(lake, name="alpha", rule=block)
     assert list_splits(lake) == ["alpha", "zeta"]
+    assert split_rule(lake, "alpha") == block
+    everything = read_split(lake, "zeta")
+    test = read_split(lake, "zeta", role="test")
+    assert set(test.column("role").to_pylist()) == {"test"}
+    assert test.num_rows == everything.column("role").to_pylist().count("test") > 0
+    with pytest.raises(ConfigError) as err:
+        read_split(lake, "alpha", role="holdout")
+    assert str(err.value) == "role 'holdout': must be one of train, validation, test"
+    with pytest.raises(ConfigError, match=r"no split 'beta' \(splits: alpha, zeta\)"):
+        read_split(lake, "beta")
+
+
+def test_a_split_of_one_pick_is_read(tmp_path: Path) -> None:
+    lake = tmp_path / "lake"
+    write_pick_lake(lake, [LoggedScene("cell-a", START_NS)])
+    make_split(lake, name="one")
+    assert read_split(lake, "one").num_rows == 1
