@@ -11,6 +11,7 @@ from pickeval.errors import ConfigError
 from pickeval.evaluate.run import EvaluationOptions, evaluate_models, read_run
 from pickeval.lake import Lake
 from pickeval.schemas.results import EVALUATIONS
+from tests.support.shared import in_ci
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -119,32 +120,42 @@ def test_built_ins_alone_evaluate_all_picks_and_unknown_slices_are_refused(sim_l
 
 @pytest.mark.slow
 @pytest.mark.skipif(
-    not os.environ.get("PICKEVAL_LONG_TESTS"),
-    reason="simulates 3000 scenes (minutes); set PICKEVAL_LONG_TESTS=1",
+    not (in_ci() or os.environ.get("PICKEVAL_LONG_TESTS")),
+    reason="simulates 2 x 2,500 scenes (minutes); runs in CI (CI=true) or with PICKEVAL_LONG_TESTS=1",
 )
-def test_on_a_few_thousand_picks_the_shallow_model_out_ranks_the_picker(tmp_path: Path) -> None:
-    """What is honestly true on 2 x 1500 scenes of the item cell (seeds as configured, not searched):
-    the shallow model ranks better than the picker on both a scene and a block split, the oracle better
-    still; DeLong's p is below 0.01 on the block split's test picks (938 picks), and was 0.13 on the
-    scene split's smaller test role (445 picks), which is reported rather than asserted."""
+def test_at_the_size_the_power_computation_gives_the_shallow_model_out_ranks_the_picker(
+    tmp_path: Path,
+) -> None:
+    """The shallow model beats the picker with DeLong p < 0.01 on a fleet sized by pickeval's own power
+    function (`pickeval.demo.FULL`: the fewest scenes whose expected test failures give DeLong at
+    p < 0.01 a power of 95 % or more for the audit's expected difference), the cells' seeds as
+    configured, a tote split 30 / 10 / 60.
+
+    A fast size was tried first, fixed before looking: 2 x 300 scenes on the same split gave 285 test
+    picks with 17 failures, shallow 0.804 against the picker's 0.689, p 0.08: not decided, as 17
+    failures cannot decide such a difference (the power function asks for about 270). Nothing of the
+    cell, the split or a seed was changed after either run."""
+    from pickeval.demo.plan import AUDIT, FULL
+    from pickeval.metrics.power import paired_cases
     from pickeval.models import train_shallow
-    from pickeval.splits import SplitRule, make_split
+    from pickeval.splits import make_split
     from tests.support.model_lake import build_lake
 
-    lake = build_lake(tmp_path, scenes=1500)
-    runs = {}
-    for name, rule in (("scenes", SplitRule()), ("blocks", SplitRule(strategy="block", block_minutes=60))):
-        make_split(lake, name=name, rule=rule)
-        train_shallow(lake, split=name, out=tmp_path / name)
-        runs[name] = evaluate_models(lake, [tmp_path / name, "oracle"], split=name)
-    for run in runs.values():
-        shallow = next(m.model_id for m in run.models if m.kind == "shallow")
-        aucs = {mid: _value(run.metric(mid, "auc", method="delong")) for mid in ("picker", shallow, "oracle")}
-        assert aucs["picker"] < aucs[shallow] < aucs["oracle"]
-    blocks = runs["blocks"]
-    shallow = next(m.model_id for m in blocks.models if m.kind == "shallow")
-    assert _value(blocks.metric(shallow, "delong_p")) < 0.01
-    mispick = blocks.metric(
+    planned = FULL.power()
+    assert planned.power is not None and planned.power >= 0.95 and planned.difference is not None
+    needed = paired_cases(planned.difference, AUDIT.variance(), sig_level=0.01, power=0.95)
+    assert planned.test_failures >= needed > 17  # the fast try's failures were far too few
+    lake = build_lake(tmp_path, scenes=FULL.scenes)
+    make_split(lake, name="sized", rule=FULL.rule)
+    train_shallow(lake, split="sized", out=tmp_path / "shallow")
+    run = evaluate_models(
+        lake, [tmp_path / "shallow", "oracle"], split="sized", options=EvaluationOptions(n_replicates=200)
+    )
+    shallow = next(m.model_id for m in run.models if m.kind == "shallow")
+    aucs = {mid: _value(run.metric(mid, "auc", method="delong")) for mid in ("picker", shallow, "oracle")}
+    assert aucs["picker"] < aucs[shallow] < aucs["oracle"]
+    assert _value(run.metric(shallow, "delong_p")) < 0.01
+    mispick = run.metric(
         shallow, "failure_rate_change.mispick", slice_column="acceptance", slice_value="0.8000"
     )
     assert mispick.value is not None and mispick.value < 0
