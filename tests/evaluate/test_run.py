@@ -133,8 +133,10 @@ def test_at_the_size_the_power_computation_gives_the_shallow_model_out_ranks_the
 
     A fast size was tried first, fixed before looking: 2 x 300 scenes on the same split gave 285 test
     picks with 17 failures, shallow 0.804 against the picker's 0.689, p 0.08: not decided, as 17
-    failures cannot decide such a difference (the power function asks for about 270). Nothing of the
-    cell, the split or a seed was changed after either run."""
+    failures cannot decide such a difference (the power function asks for about 270). At this size one
+    run gave 2,860 test picks with 276 failures, shallow 0.775 against 0.689, p 3.8e-08, the oracle
+    0.945, mispicks -78 % at 80 % acceptance (29 minutes to build on two busy cores, seconds to train
+    and evaluate). Nothing of the cell, the split or a seed was changed after either run."""
     from pickeval.demo.plan import AUDIT, FULL
     from pickeval.metrics.power import paired_cases
     from pickeval.models import train_shallow
