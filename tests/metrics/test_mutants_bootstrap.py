@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.stats import norm
+from scipy.stats import norm  # type: ignore[import-untyped]  # scipy comes with scikit-learn, no stubs
 
 from pickeval.metrics.bootstrap import bca_interval
 
