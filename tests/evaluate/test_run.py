@@ -11,7 +11,6 @@ from pickeval.errors import ConfigError
 from pickeval.evaluate.run import EvaluationOptions, evaluate_models, read_run
 from pickeval.lake import Lake
 from pickeval.schemas.results import EVALUATIONS
-from tests.support.shared import in_ci
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -120,8 +119,8 @@ def test_built_ins_alone_evaluate_all_picks_and_unknown_slices_are_refused(sim_l
 
 @pytest.mark.slow
 @pytest.mark.skipif(
-    not (in_ci() or os.environ.get("PICKEVAL_LONG_TESTS")),
-    reason="simulates 2 x 2,500 scenes (minutes); runs in CI (CI=true) or with PICKEVAL_LONG_TESTS=1",
+    not os.environ.get("PICKEVAL_LONG_TESTS"),
+    reason="simulates 2 x 2,500 scenes (6 to 30 minutes on two cores); runs with PICKEVAL_LONG_TESTS=1",
 )
 def test_at_the_size_the_power_computation_gives_the_shallow_model_out_ranks_the_picker(
     tmp_path: Path,
@@ -136,7 +135,10 @@ def test_at_the_size_the_power_computation_gives_the_shallow_model_out_ranks_the
     failures cannot decide such a difference (the power function asks for about 270). At this size one
     run gave 2,860 test picks with 276 failures, shallow 0.775 against 0.689, p 3.8e-08, the oracle
     0.945, mispicks -78 % at 80 % acceptance (29 minutes to build on two busy cores, seconds to train
-    and evaluate). Nothing of the cell, the split or a seed was changed after either run."""
+    and evaluate). Nothing of the cell, the split or a seed was changed after either run.
+
+    Not in CI: its build alone would take CI past its time budget on two cores, and no smaller fleet
+    can decide (the power function says so). `make demo` runs the same size and says its verdict."""
     from pickeval.demo.plan import AUDIT, FULL
     from pickeval.metrics.power import paired_cases
     from pickeval.models import train_shallow
