@@ -8,20 +8,32 @@ sha256 of every weight file and a content hash over all of that. Beside the weig
 (`pickeval.models.training_picks`); it is hashed like a weight file, so it cannot be changed either.
 Loading reads JSON and the weight format's own parser; nothing is unpickled and no code runs. A
 changed weight file or a changed field makes the hashes disagree, and the checkpoint is refused.
+
+Every weight file a kind reads must be listed and hashed (a loader names them: ``weights=``), and every
+listed file must lie in the folder: a symbolic link that leaves it is refused before a byte is read,
+and no message quotes a file's content. The hashes are plain sha256 anyone can recompute: they detect
+accidents (a damaged copy, a file changed by hand, weights swapped between folders), not attackers,
+who can rewrite a file and its hashes together; pickeval signs nothing. What a hostile checkpoint
+can still do is bounded by the checks of each format's loader (`pickeval.models.xgb_json`,
+`pickeval.models.safetensors_header`) and, in re-evaluation, by loading it in a child process.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import math
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pickeval._version import __version__
 from pickeval.errors import ConfigError, ModelError
 from pickeval.models.training_picks import TrainingPicks, read_training_picks, write_training_picks
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
 
 __all__ = [
     "CHECKPOINT_FORMAT_VERSION",
@@ -67,6 +79,9 @@ def check_new_checkpoint_folder(out: Path | str) -> Path:
 METADATA_FILE = "pickeval-model.json"
 CHECKPOINT_FORMAT_VERSION = 1
 """Bumped whenever pickeval-model.json changes incompatibly."""
+MAX_METADATA_BYTES = 64 << 20
+"""pickeval-model.json is text of a few kB (a deep model's tensor shapes: some 100 kB); larger is not
+one written by pickeval, and is refused before it is read."""
 
 
 @dataclass(frozen=True)
@@ -140,9 +155,13 @@ def write_checkpoint(
         names.append(write_training_picks(out, training_picks))
     files = {name: file_sha256(out / name) for name in names}
     stamped = CheckpointMeta(**{**meta.__dict__, "files": files, "content_hash": ""})
-    final = CheckpointMeta(**{**stamped.__dict__, "content_hash": stamped.computed_hash()})
-    stored = {**final.body(), "run": final.run, "content_hash": final.content_hash}
-    text = json.dumps(stored, indent=2, allow_nan=False)
+    try:
+        final = CheckpointMeta(**{**stamped.__dict__, "content_hash": stamped.computed_hash()})
+        stored = {**final.body(), "run": final.run, "content_hash": final.content_hash}
+        text = json.dumps(stored, indent=2, allow_nan=False)
+    except ValueError as err:  # NaN or infinity among the metrics: JSON has no such numbers
+        msg = f"{out / METADATA_FILE}: a field holds NaN or infinity ({err}); not written"
+        raise ModelError(msg) from err
     tmp = out / f".{METADATA_FILE}.tmp"
     try:
         tmp.write_text(text + "\n")
@@ -153,30 +172,85 @@ def write_checkpoint(
     return final
 
 
+def _damaged(where: Path, why: str) -> ModelError:
+    return ModelError(f"{where}: {why}; the checkpoint is damaged, retrain it")
+
+
 def _field(data: dict[str, Any], name: str, kind: type | tuple[type, ...], where: Path) -> Any:
     value = data.get(name)
-    if not isinstance(value, kind):
-        msg = f"{where}: field {name!r} is missing or not a {kind}; the checkpoint is damaged, retrain it"
-        raise ModelError(msg)
+    if not isinstance(value, kind) or isinstance(value, bool):
+        raise _damaged(where, f"field {name!r} is missing or not a {kind}")
     return value
 
 
-def read_checkpoint(path: Path | str) -> CheckpointMeta:
-    """The checked metadata of checkpoint directory ``path``: format version, every weight file's
-    sha256 and the content hash. `ModelError` naming the file and the fix otherwise."""
-    folder = Path(path)
+def _version(data: dict[str, Any], name: str, where: Path) -> int | None:
+    value = data.get(name)
+    if value is not None and (not isinstance(value, int) or isinstance(value, bool)):
+        raise _damaged(where, f"field {name!r} is not a version number")
+    return value
+
+
+def _strings(values: list[Any], name: str, where: Path) -> tuple[str, ...]:
+    if not all(isinstance(v, str) for v in values):
+        raise _damaged(where, f"field {name!r} holds entries that are not strings")
+    return tuple(values)
+
+
+def _metrics(values: dict[str, Any], where: Path) -> dict[str, float]:
+    bad = [
+        str(k)
+        for k, v in values.items()
+        if not isinstance(v, int | float) or isinstance(v, bool) or not math.isfinite(v)
+    ]
+    if bad:
+        raise _damaged(where, f"field 'validation' has entries that are not finite numbers ({bad[0]!r})")
+    return dict(values)  # as stored: the content hash covers them
+
+
+def _hashes(values: dict[str, Any], where: Path) -> dict[str, str]:
+    if not all(isinstance(v, str) and len(v) == 64 for v in values.values()):
+        raise _damaged(where, "field 'files' holds an entry that is not a sha256")
+    return dict(values)
+
+
+def _no_constant(name: str) -> Any:
+    msg = f"{name} is not a JSON number"
+    raise ValueError(msg)
+
+
+def _inside(folder: Path, path: Path) -> bool:
+    """Whether ``path``, its symbolic links followed, lies in ``folder`` (itself possibly a link)."""
+    return path.resolve().parent == folder.resolve()
+
+
+def _load_metadata(folder: Path) -> dict[str, Any]:
     meta_path = folder / METADATA_FILE
     if not meta_path.is_file():
         msg = f"{folder}: no {METADATA_FILE}; pass a checkpoint folder written by `pickeval train`"
         raise ModelNotFoundError(msg)
-    try:
-        data = json.loads(meta_path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        msg = f"{meta_path}: cannot be read as JSON ({err}); the checkpoint is damaged, retrain it"
-        raise ModelError(msg) from err
-    if not isinstance(data, dict):
-        msg = f"{meta_path}: not a JSON object; the checkpoint is damaged, retrain it"
+    if not _inside(folder, meta_path):
+        msg = f"{meta_path}: a symbolic link out of the checkpoint folder; refused (copy the file in)"
         raise ModelError(msg)
+    try:
+        if meta_path.stat().st_size > MAX_METADATA_BYTES:
+            raise _damaged(meta_path, f"larger than {MAX_METADATA_BYTES >> 20} MiB")
+        data = json.loads(meta_path.read_bytes(), parse_constant=_no_constant)
+    except (OSError, UnicodeDecodeError, ValueError) as err:  # JSONDecodeError is a ValueError
+        raise _damaged(meta_path, f"cannot be read as JSON ({err})") from err
+    except RecursionError as err:  # arrays nested thousands deep
+        raise _damaged(meta_path, "cannot be read as JSON (nested too deep)") from err
+    if not isinstance(data, dict):
+        raise _damaged(meta_path, "not a JSON object")
+    return data
+
+
+def read_checkpoint(path: Path | str, *, weights: Sequence[str] = ()) -> CheckpointMeta:
+    """The checked metadata of checkpoint directory ``path``: format version, the type of every
+    field, every weight file's sha256 and the content hash. ``weights`` are the files the caller's
+    kind reads: each must be listed (so hashed). `ModelError` naming the file and the fix otherwise."""
+    folder = Path(path)
+    meta_path = folder / METADATA_FILE
+    data = _load_metadata(folder)
     version = data.get("format_version")
     if version != CHECKPOINT_FORMAT_VERSION:
         msg = (
@@ -190,21 +264,34 @@ def read_checkpoint(path: Path | str) -> CheckpointMeta:
         kind=_field(data, "kind", str, meta_path),
         name=_field(data, "name", str, meta_path),
         config_toml=_field(data, "config", str, meta_path),
-        feature_set_version=data.get("feature_set_version"),
-        crop_set_version=data.get("crop_set_version"),
+        feature_set_version=_version(data, "feature_set_version", meta_path),
+        crop_set_version=_version(data, "crop_set_version", meta_path),
         split=_field(data, "split", str, meta_path),
-        training_sources=tuple(_field(training, "sources", list, meta_path)),
-        validation=_field(data, "validation", dict, meta_path),
-        files=_field(data, "files", dict, meta_path),
+        training_sources=_strings(_field(training, "sources", list, meta_path), "sources", meta_path),
+        validation=_metrics(_field(data, "validation", dict, meta_path), meta_path),
+        files=_hashes(_field(data, "files", dict, meta_path), meta_path),
         extra=_field(data, "extra", dict, meta_path),
         pickeval_version=_field(data, "pickeval_version", str, meta_path),
         content_hash=_field(data, "content_hash", str, meta_path),
         run=run if isinstance(run := data.get("run"), dict) else {},
     )
+    unlisted = [name for name in weights if name not in meta.files]
+    if unlisted:
+        msg = (
+            f"{meta_path}: the {meta.kind} weights {', '.join(unlisted)} are not listed in its 'files', "
+            "so nothing checks them. Refusing the checkpoint: retrain it or restore the original file"
+        )
+        raise ModelError(msg)
     for name, expected in meta.files.items():
         weight = folder / name
-        if Path(name).name != name or not weight.is_file():
+        if Path(name).name != name or name in {"", ".", ".."} or not weight.is_file():
             msg = f"{weight}: weight file missing; the checkpoint is incomplete, retrain it"
+            raise ModelError(msg)
+        if not _inside(folder, weight):
+            msg = (
+                f"{weight}: a symbolic link out of the checkpoint folder; refused, never read "
+                "(copy the file into the folder)"
+            )
             raise ModelError(msg)
         if file_sha256(weight) != expected:
             msg = (

@@ -36,6 +36,7 @@ from pickeval.models.checkpoint import (
 )
 from pickeval.models.contract import FeatureMatrix, ModelInfo, check_inputs, feature_matrix, labels_of
 from pickeval.models.training_picks import TrainingPicks, read_training_picks
+from pickeval.models.xgb_json import check_xgboost_model
 from pickeval.splits import read_split
 
 if TYPE_CHECKING:
@@ -266,7 +267,7 @@ class ShallowModel:
         import xgboost as xgb
 
         folder = Path(path)
-        meta = read_checkpoint(folder)
+        meta = read_checkpoint(folder, weights=[WEIGHTS_FILE])
         if meta.kind != "shallow":
             msg = f"{folder}: a {meta.kind!r} checkpoint, not a shallow one"
             raise ModelError(msg)
@@ -281,9 +282,11 @@ class ShallowModel:
             config = loads_config(ShallowConfig, meta.config_toml, origin=f"{folder}/pickeval-model.json")
         except ConfigError as err:
             raise ModelError(f"{folder}: its config no longer loads ({err}); retrain it") from err
+        retrain = f"retrain it (`pickeval train shallow --lake LAKE --split {meta.split} --out NEW_DIR`)"
+        raw = check_xgboost_model(folder / WEIGHTS_FILE, features=len(config.features), fix=retrain)
         booster = xgb.Booster()
         try:
-            booster.load_model(str(folder / WEIGHTS_FILE))
+            booster.load_model(raw)
         except xgb.core.XGBoostError as err:
             msg = f"{folder / WEIGHTS_FILE}: XGBoost cannot read it ({str(err).splitlines()[0]}); retrain"
             raise ModelError(msg) from err

@@ -102,7 +102,7 @@ def initial_net(
         raise ConfigError(msg)
     wanted = settings.scene_modalities
     if pretrained is not None:
-        meta = read_checkpoint(pretrained)
+        meta = read_checkpoint(pretrained, weights=[ENCODER_FILE])
         if meta.kind != PRETRAIN_KIND:
             msg = f"--pretrained {pretrained}: a {meta.kind!r} checkpoint, not a {PRETRAIN_KIND!r} one"
             raise ModelError(msg)
