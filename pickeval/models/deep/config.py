@@ -59,11 +59,11 @@ def _check_modalities(where: str, modalities: tuple[str, ...], allowed: tuple[st
 class EncoderSettings:
     """The MultiViT's shape (see `pickeval.models.deep.encoder.EncoderConfig`)."""
 
-    dim: Annotated[int, Range(8, 4096)] = 192
-    depth: Annotated[int, Range(1, 64)] = 4
+    dim: Annotated[int, Range(8, 1280)] = 192  # ViT-H; the bounds keep a network in memory
+    depth: Annotated[int, Range(1, 32)] = 4
     heads: Annotated[int, Range(1, 64)] = 3
     patch_size: Annotated[int, Range(2, 64)] = 16
-    mlp_ratio: Annotated[float, Range(0.5, 16)] = 4.0
+    mlp_ratio: Annotated[float, Range(0.5, 8)] = 4.0
     class_embed_dim: Annotated[int, Range(1, 1024)] = 64
     semseg_classes: Annotated[int, Range(2, 1024)] = SEMSEG_CLASSES
     num_global_tokens: Annotated[int, Range(1, 16)] = 1
@@ -80,7 +80,7 @@ class PretrainSettings:
     """In-domain MultiMAE pretraining on the lake's scene images."""
 
     modalities: tuple[str, ...] = SCENE_MODALITIES
-    image_size: Annotated[int, Range(16, 2048)] = 96
+    image_size: Annotated[int, Range(16, 1024)] = 96
     steps: Annotated[int, Range(1, 10_000_000)] = 400
     batch_size: Annotated[int, Range(1, 65_536)] = 32
     learning_rate: Annotated[float, Range(0, 1, min_open=True)] = 1e-3
@@ -88,7 +88,7 @@ class PretrainSettings:
     warmup_steps: Annotated[int, Range(0, 1_000_000)] = 20
     visible_share: Annotated[float, Range(0, 1, min_open=True, max_open=True)] = 1 / 6
     dirichlet_alpha: Annotated[float, Range(0, 100, min_open=True)] = 1.0
-    decoder_dim: Annotated[int, Range(8, 4096)] = 128
+    decoder_dim: Annotated[int, Range(8, 1280)] = 128
     decoder_depth: Annotated[int, Range(0, 32)] = 2  # blocks after each decoder's cross-attention
     decoder_heads: Annotated[int, Range(1, 64)] = 4
 
@@ -105,7 +105,7 @@ class FinetuneSettings:
     variant: Literal["local", "global"] = "local"  # which rows of the crops table
     crop_size: Annotated[int, Range(16, 2048)] = 96  # the crops rows read (`pickeval features --crop-size`)
     padding_px: Annotated[int, Range(0, 1000)] = 50  # local rows: the padding they were cut with
-    image_size: Annotated[int, Range(16, 2048)] = 96  # model input; crops are resized to it if different
+    image_size: Annotated[int, Range(16, 1024)] = 96  # model input; crops are resized to it if different
     pick_image: Literal["square", "cups"] = "square"  # which pick-location rows (features pick_image_cups)
     stacked: bool = False  # all visual modalities as channels of one image (the paper's cheaper variant)
     pooling: Literal["cross_attention", "mean"] = "cross_attention"

@@ -23,6 +23,7 @@ the epoch's first batches without training on them and so continues exactly wher
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -393,7 +394,9 @@ def _scene_facts(
 
 
 def loader(stream: PickStream, *, workers: int) -> DataLoader[PickBatch]:
-    """A DataLoader over ``stream`` (batches are made in the workers)."""
+    """A DataLoader over ``stream`` (batches are made in the workers), with at most one worker process
+    per core of this machine, whatever a config (or a checkpoint's) asks."""
+    workers = min(workers, os.cpu_count() or 1)
     return DataLoader(
         stream,
         batch_size=None,

@@ -124,7 +124,7 @@ class MultiViT(nn.Module):
         self.input_adapters = nn.ModuleDict({m: _adapter(m, config) for m in config.modalities})
         self.global_tokens = nn.Parameter(torch.zeros(1, config.num_global_tokens, config.dim))
         nn.init.trunc_normal_(self.global_tokens, std=0.02, a=-2.0, b=2.0)
-        rates = torch.linspace(0, config.drop_path_rate, config.depth).tolist()
+        rates = torch.linspace(0, config.drop_path_rate, config.depth, device="cpu").tolist()
         self.encoder = nn.Sequential(
             *(
                 Block(config.dim, config.heads, mlp_ratio=config.mlp_ratio, drop_path_rate=rate)

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from pickeval.config import loads_config
@@ -33,10 +34,11 @@ from pickeval.models.deep.data import CropSelection, PickStream, loader, usable_
 from pickeval.models.deep.inputs import PickFeatures, pick_feature_names, pick_features
 from pickeval.models.deep.net import PickSuccessNet, build_encoder, encoder_config
 from pickeval.models.deep.training import autocast, pick_device, set_threads
+from pickeval.models.safetensors_header import read_safetensors_header
 from pickeval.models.training_picks import TrainingPicks, read_training_picks
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Mapping, Sequence
 
     from numpy.typing import NDArray
 
@@ -163,7 +165,7 @@ class DeepModel:
     def load(cls, path: Path | str) -> DeepModel:
         """Read a checkpoint; `ModelError` when it is tampered, of another version, or does not fit."""
         folder = Path(path)
-        meta = read_checkpoint(folder)
+        meta = read_checkpoint(folder, weights=[WEIGHTS_FILE])
         if meta.kind != KIND:
             hint = " (a pretraining: finetune it with --pretrained)" if meta.kind == "deep-pretrain" else ""
             msg = f"{folder}: a {meta.kind!r} checkpoint, not a deep pick-success model{hint}"
@@ -185,21 +187,57 @@ class DeepModel:
             config = loads_config(DeepConfig, meta.config_toml, origin=f"{folder}/pickeval-model.json")
         except ConfigError as err:
             raise ModelError(f"{folder}: its config no longer loads ({err}); {retrain}") from err
+        weights = folder / WEIGHTS_FILE
+        header = read_safetensors_header(weights, fix=retrain)
+        with torch.device("meta"):  # the shapes the config builds, without memory or initialisation
+            skeleton = build_net(config).state_dict()
+        check_fits(
+            {k: tuple(v.shape) for k, v in skeleton.items()},
+            {k: shape for k, (_, shape) in header.items()},
+            where=weights,
+            fix=retrain,
+        )
+        check_standardisation(meta.extra, len(pick_feature_names(config.finetune.max_cups)), where=folder)
         net = build_net(config)
-        state = load_file(str(folder / WEIGHTS_FILE))
-        check_fits(net.state_dict(), state, where=folder / WEIGHTS_FILE, fix=retrain)
+        try:
+            state = load_file(str(weights))
+        except (SafetensorError, OSError, ValueError) as err:
+            msg = f"{weights}: not a readable safetensors file ({str(err).splitlines()[0]}); {retrain}"
+            raise ModelError(msg) from err
         net.load_state_dict(state, strict=True)
         return cls(net, meta, config, read_training_picks(folder, meta.files))
 
 
-def check_fits(expected: dict[str, Any], state: dict[str, torch.Tensor], *, where: Path, fix: str) -> None:
-    """`ModelError` listing the keys and shapes of ``state`` that differ from ``expected``."""
-    missing = sorted(expected.keys() - state.keys())
-    unexpected = sorted(state.keys() - expected.keys())
+def check_standardisation(extra: Mapping[str, Any], length: int, *, where: Path) -> None:
+    """`ModelError` unless ``extra`` holds ``feature_mean`` and ``feature_std`` of ``length`` finite
+    numbers (deviations positive): what `predict` standardises the pick features by."""
+    for name in ("feature_mean", "feature_std"):
+        values = extra.get(name)
+        if (
+            not isinstance(values, list)
+            or len(values) != length
+            or not all(
+                isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in values
+            )
+            or (name == "feature_std" and not all(v > 0 for v in values))
+        ):
+            msg = (
+                f"{where}/pickeval-model.json: extra.{name} is missing or not {length} finite numbers; "
+                "the checkpoint is damaged, retrain it"
+            )
+            raise ModelError(msg)
+
+
+def check_fits(
+    expected: Mapping[str, tuple[int, ...]], stored: Mapping[str, tuple[int, ...]], *, where: Path, fix: str
+) -> None:
+    """`ModelError` listing the keys and shapes of ``stored`` that differ from ``expected``."""
+    missing = sorted(expected.keys() - stored.keys())
+    unexpected = sorted(stored.keys() - expected.keys())
     shapes = [
-        f"{k} {tuple(state[k].shape)} vs {tuple(expected[k].shape)}"
-        for k in sorted(expected.keys() & state.keys())
-        if tuple(state[k].shape) != tuple(expected[k].shape)
+        f"{k} {stored[k]} vs {expected[k]}"
+        for k in sorted(expected.keys() & stored.keys())
+        if tuple(stored[k]) != tuple(expected[k])
     ]
     if missing or unexpected or shapes:
         parts = [
