@@ -57,7 +57,7 @@ from pickeval.reeval.registry import (
     read_registry,
     record,
 )
-from pickeval.reeval.scoring import ScoreResult, ScoreTask, score_checkpoint
+from pickeval.reeval.scoring import ScoreResult, ScoreTask, score_checkpoints
 from pickeval.reeval.standings import Standing, read_standings
 from pickeval.schemas.results import EVALUATIONS
 
@@ -393,7 +393,8 @@ def _settle_all(
     tasks = [
         ScoreTask(str(store.path), str(f.path), f.checkpoint_id, split, pick_ids=members) for f in readable
     ]
-    with contextlib.closing(executor.run(score_checkpoint, tasks, workers=workers, engine=engine)) as results:
+    # Each checkpoint is loaded in a child process: one that crashes its loader fails alone.
+    with contextlib.closing(score_checkpoints(tasks, workers=workers, engine=engine)) as results:
         for f, result in zip(readable, results, strict=True):
             with deferred():
                 settled[f.checkpoint_id] = _settle(
