@@ -213,9 +213,13 @@ def _hashes(values: dict[str, Any], where: Path) -> dict[str, str]:
     return dict(values)
 
 
+class _NotJsonNumber(ModelError):
+    """NaN or Infinity in the metadata (Python's JSON extension); becomes the `ModelError` naming it."""
+
+
 def _no_constant(name: str) -> Any:
     msg = f"{name} is not a JSON number"
-    raise ValueError(msg)
+    raise _NotJsonNumber(msg)
 
 
 def _inside(folder: Path, path: Path) -> bool:
@@ -235,7 +239,7 @@ def _load_metadata(folder: Path) -> dict[str, Any]:
         if meta_path.stat().st_size > MAX_METADATA_BYTES:
             raise _damaged(meta_path, f"larger than {MAX_METADATA_BYTES >> 20} MiB")
         data = json.loads(meta_path.read_bytes(), parse_constant=_no_constant)
-    except (OSError, UnicodeDecodeError, ValueError) as err:  # JSONDecodeError is a ValueError
+    except (OSError, ValueError, _NotJsonNumber) as err:  # JSONDecodeError is a ValueError
         raise _damaged(meta_path, f"cannot be read as JSON ({err})") from err
     except RecursionError as err:  # arrays nested thousands deep
         raise _damaged(meta_path, "cannot be read as JSON (nested too deep)") from err

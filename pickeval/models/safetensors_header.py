@@ -44,19 +44,23 @@ TensorInfo = tuple[str, tuple[int, ...]]
 """A tensor's dtype (safetensors' name) and shape."""
 
 
+class _Damaged(ModelError):
+    """One problem of the header, said in words; becomes the `ModelError` naming the file."""
+
+
 def _tensor(name: str, entry: Any, data_bytes: int) -> TensorInfo:
     if not isinstance(entry, dict):
         msg = f"tensor {name!r} is not described by an object"
-        raise ValueError(msg)
+        raise _Damaged(msg)
     dtype, shape, offsets = entry.get("dtype"), entry.get("shape"), entry.get("data_offsets")
     if dtype not in DTYPE_BYTES:
         msg = f"tensor {name!r} has dtype {dtype!r}"
-        raise ValueError(msg)
+        raise _Damaged(msg)
     if not isinstance(shape, list) or not all(
         isinstance(d, int) and not isinstance(d, bool) and d >= 0 for d in shape
     ):
         msg = f"tensor {name!r} has no valid shape"
-        raise ValueError(msg)
+        raise _Damaged(msg)
     if (
         not isinstance(offsets, list)
         or len(offsets) != 2
@@ -64,10 +68,10 @@ def _tensor(name: str, entry: Any, data_bytes: int) -> TensorInfo:
         or not 0 <= offsets[0] <= offsets[1] <= data_bytes
     ):
         msg = f"tensor {name!r} has byte range {offsets!r}, outside the file's {data_bytes} data bytes"
-        raise ValueError(msg)
+        raise _Damaged(msg)
     if offsets[1] - offsets[0] != math.prod(shape) * DTYPE_BYTES[dtype]:
         msg = f"tensor {name!r} of shape {shape} {dtype} does not fill its byte range {offsets}"
-        raise ValueError(msg)
+        raise _Damaged(msg)
     return dtype, tuple(shape)
 
 
@@ -80,15 +84,15 @@ def read_safetensors_header(path: Path, *, fix: str) -> dict[str, TensorInfo]:
             prefix = handle.read(8)
             if len(prefix) < 8:
                 msg = f"{size} bytes, shorter than the header length"
-                raise ValueError(msg)
+                raise _Damaged(msg)
             length = int.from_bytes(prefix, "little")
             if length > min(MAX_HEADER_BYTES, size - 8):
                 msg = f"header length {length} exceeds the file ({size} bytes) or {MAX_HEADER_BYTES} bytes"
-                raise ValueError(msg)
+                raise _Damaged(msg)
             header = json.loads(handle.read(length))
         if not isinstance(header, dict):
             msg = "the header is not a JSON object"
-            raise ValueError(msg)
+            raise _Damaged(msg)
         data_bytes = size - 8 - length
         tensors = {
             str(name): _tensor(str(name), entry, data_bytes)
@@ -101,7 +105,7 @@ def read_safetensors_header(path: Path, *, fix: str) -> dict[str, TensorInfo]:
     except RecursionError as err:
         msg = f"{path}: not a sound safetensors file (its header is nested too deep); {fix}"
         raise ModelError(msg) from err
-    except ValueError as err:  # UnicodeDecodeError and JSONDecodeError are ValueErrors
+    except (_Damaged, ValueError) as err:  # UnicodeDecodeError and JSONDecodeError are ValueErrors
         msg = f"{path}: not a sound safetensors file ({err}); {fix}"
         raise ModelError(msg) from err
     return tensors

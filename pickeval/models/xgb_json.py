@@ -43,8 +43,8 @@ _NODE_ARRAYS = (
 _CATEGORY_ARRAYS = ("categories_nodes", "categories_segments", "categories_sizes")
 
 
-class _Bad(Exception):
-    """One problem of the model, said in words; becomes the `ModelError`."""
+class _Bad(ModelError):
+    """One problem of the model, said in words; becomes the `ModelError` naming the file."""
 
 
 def _int(value: Any, what: str, low: int, high: int) -> int:

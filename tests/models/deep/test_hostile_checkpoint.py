@@ -12,16 +12,19 @@ from typing import TYPE_CHECKING, Any, cast
 
 import pytest
 
-torch = pytest.importorskip("torch", reason="torch is not installed")
+pytest.importorskip("torch", reason="torch is not installed")
 
-from pickeval.config import dumps_toml, loads_config  # noqa: E402
-from pickeval.errors import ModelError  # noqa: E402
-from pickeval.models.checkpoint import read_checkpoint  # noqa: E402
-from pickeval.models.deep import model as deep_model  # noqa: E402
-from pickeval.models.deep.config import DeepConfig, load_deep_config  # noqa: E402
-from pickeval.models.deep.data import loader  # noqa: E402
-from pickeval.models.deep.model import WEIGHTS_FILE, DeepModel  # noqa: E402
-from tests.adversarial._ckpt import placed, rehashed  # noqa: E402
+import torch
+from torch.utils.data import IterableDataset
+
+from pickeval.config import dumps_toml, loads_config
+from pickeval.errors import ModelError
+from pickeval.models.checkpoint import read_checkpoint
+from pickeval.models.deep import model as deep_model
+from pickeval.models.deep.config import DeepConfig, load_deep_config
+from pickeval.models.deep.data import loader
+from pickeval.models.deep.model import WEIGHTS_FILE, DeepModel
+from tests.adversarial._ckpt import placed, rehashed
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -116,7 +119,7 @@ def test_missing_or_broken_standardisation_is_refused_at_load(
 
 
 def test_dataloader_workers_are_bounded_by_the_machine(monkeypatch: pytest.MonkeyPatch) -> None:
-    class Empty(torch.utils.data.IterableDataset):  # type: ignore[type-arg]
+    class Empty(IterableDataset[Any]):
         def __iter__(self) -> Any:
             return iter(())
 
