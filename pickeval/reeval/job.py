@@ -25,8 +25,9 @@ changed (`pickeval.reeval.digests`), so a pass with nothing new reads no checkpo
 SIGTERM or SIGINT stop a pass between checkpoints (`pickeval.reeval.interrupts`): what was recorded
 stays recorded, the rest is evaluated next pass, and :class:`PassInterrupted` says so in one line.
 
-Scoring runs through the executor (`pickeval.engine`): here, in a pool of processes, or as Ray tasks
-(``engine="ray"``); the scores come back to this process, which writes predictions and evaluations.
+Each checkpoint is loaded and scored in a child process of its own (`pickeval.reeval.scoring`),
+``workers`` at a time, or as Ray tasks (``engine="ray"``): one that crashes its loader fails alone. The
+scores come back to this process, which writes predictions and evaluations.
 """
 
 from __future__ import annotations

@@ -35,6 +35,17 @@
 - test_text_names: model, variant and plan names that are markup (`$\\undefinedcmd$` mathtext,
   `<script>`, `|`, backticks, newlines) in figures, HTML, Markdown (reports, ablations, `sql --format
   markdown`), progress, reeval and command lines.
+- test_ckpt_files: `"files": {}` or a weight file left out of it (another `model.json` scored under
+  the original id); weight and metadata files that are symbolic links out of the folder.
+- test_ckpt_metadata: `pickeval-model.json` nested 100,000 deep, with NaN or Infinity, metrics,
+  sources, versions or hashes of the wrong type.
+- test_ckpt_xgb_json: an XGBoost `model.json` (hashes recomputed) with cyclic or out-of-range
+  children, a bad split index, short arrays, categories past the end, another feature count.
+- test_ckpt_child: a checkpoint whose loader kills its process (SIGSEGV, SIGKILL, an exit code, a
+  SIGTERM from outside) with one worker or two.
+- test_ckpt_one_pass: one reeval pass over every hostile checkpoint kind above and three good ones.
+- tests/models/deep/test_hostile_checkpoint: a damaged or lying safetensors header, a config that
+  sets the memory (dim 1024, depth 32) or passes the bounds, missing standardisation, `workers = 64`.
 - test_text_one_line_errors: `--config` / `--plan` TOML nested 100,000 deep, `--replicates 1`,
   `sql --out x.csv` / `--format csv` of a column CSV or Parquet cannot hold.
 """
