@@ -11,6 +11,7 @@ import pytest
 
 from pickeval.metrics import failure_breakdown
 from pickeval.metrics.errors import MetricError
+from pickeval.metrics.operating import acceptance_thresholds
 from pickeval.schemas.outcomes import OUTCOME_NAMES, Outcome
 
 
@@ -72,3 +73,34 @@ def test_outcomes_of_another_shape_are_refused() -> None:
 def test_the_default_is_a_thousand_replicates() -> None:
     outcomes, model, baseline, groups = _picks(2, n=60)
     assert failure_breakdown(outcomes, model, baseline, groups=groups, seed=1).n_replicates == 1000
+
+
+def test_the_result_carries_its_grid_thresholds_realised_shares_and_counts() -> None:
+    outcomes, model, baseline, groups = _picks(4)
+    grid = [0.2, 0.5, 1.0]
+    result = failure_breakdown(
+        outcomes, model, baseline, groups=groups, acceptance=grid, n_replicates=20, seed=2, confidence=0.9
+    )
+    np.testing.assert_array_equal(result.acceptance, grid)
+    np.testing.assert_array_equal(result.model_threshold, acceptance_thresholds(model, np.array(grid)))
+    np.testing.assert_array_equal(result.baseline_threshold, acceptance_thresholds(baseline, np.array(grid)))
+    for k in range(len(grid)):  # the share of picks each accepts, counted here
+        assert result.model_acceptance[k] == np.mean(model >= result.model_threshold[k])
+        assert result.baseline_acceptance[k] == np.mean(baseline >= result.baseline_threshold[k])
+    assert result.confidence == 0.9
+    assert result.n_groups == np.unique(groups).size == 100
+    assert result.n_replicates == 20
+
+
+def test_bad_scores_and_grids_are_refused_by_name() -> None:
+    outcomes, model, baseline, groups = _picks(5, n=30)
+    bad = model.copy()
+    bad[3] = np.nan
+    with pytest.raises(MetricError, match=r"^y_score contains NaN"):
+        failure_breakdown(outcomes, bad, baseline, groups=groups)
+    with pytest.raises(MetricError, match=r"^baseline_score contains NaN"):
+        failure_breakdown(outcomes, model, bad, groups=groups)
+    for grid in ([], [[0.2, 0.5]]):
+        with pytest.raises(MetricError) as err:
+            failure_breakdown(outcomes, model, baseline, groups=groups, acceptance=grid)
+        assert str(err.value) == "acceptance must be a non-empty one-dimensional grid of rates in [0, 1]"

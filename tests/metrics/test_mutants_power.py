@@ -135,3 +135,22 @@ def test_each_refusal_names_its_argument(call: object, message: str) -> None:
     with pytest.raises(MetricError) as err:
         call()  # type: ignore[operator]
     assert str(err.value) == message
+
+
+def test_the_covariance_is_the_same_with_the_curves_swapped() -> None:
+    """Formula 5 is symmetric in the two curves; with a1 != a2 and b1 != b2 a term that mixes their
+    indices breaks that."""
+    pair = BinormalPair(1.3, 0.6, 0.7, 1.8, rn=0.35, ra=0.6)
+    swapped = BinormalPair(0.7, 1.8, 1.3, 0.6, rn=0.35, ra=0.6)
+    one, other = (binormal_pair_variance(p, kappa=3.0) for p in (pair, swapped))
+    assert one.covariance == pytest.approx(other.covariance, rel=1e-12)
+    assert (one.reference, one.other) == pytest.approx((other.other, other.reference), rel=1e-12)
+
+
+def test_cases_short_of_an_auc_of_one_by_less_than_one_are_too_few() -> None:
+    kappa = 4.0
+    needed = one_auc_cases(1.0 - 1e-12, kappa=kappa)
+    n = needed - 0.5  # half a case short: no AUC below 1 is told from chance
+    with pytest.raises(MetricError, match="cases are too few to tell any AUC below 1 from chance"):
+        detectable_auc(n_cases=n, n_controls=kappa * n)
+    assert detectable_auc(n_cases=needed + 0.5, n_controls=kappa * (needed + 0.5)) < 1.0
