@@ -27,7 +27,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from pickeval.models.checkpoint import METADATA_FILE, file_sha256
+from pickeval.models.checkpoint import MAX_METADATA_BYTES, METADATA_FILE, file_sha256
 
 if TYPE_CHECKING:
     from collections.abc import Iterator, Sequence
@@ -134,8 +134,13 @@ def find_checkpoints(root: Path, *, cache: DigestCache | None = None) -> list[Fo
 def describe(folder: Path) -> tuple[str, str]:
     """(kind, name) as the metadata file states them, unchecked: for naming a checkpoint that failed
     its checks ('' where the file cannot be read)."""
+    path = folder / METADATA_FILE
     try:
-        data = json.loads((folder / METADATA_FILE).read_text())
+        # A regular file of bounded size only: a link to /dev/zero or a FIFO never ends, a huge file
+        # would be read whole (the checks of `read_checkpoint` refuse both, later, in a child process).
+        if not path.is_file() or path.stat().st_size > MAX_METADATA_BYTES:
+            return "", ""
+        data = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError):
         return "", ""
     if not isinstance(data, dict):

@@ -6,6 +6,8 @@ strings), and in a reeval pass it fails its own checkpoint while the others are 
 from __future__ import annotations
 
 import json
+import os
+import threading
 from typing import TYPE_CHECKING, Any
 
 import pytest
@@ -13,9 +15,10 @@ import pytest
 from pickeval.errors import EXIT_FAILED, EXIT_OK, ModelError
 from pickeval.evaluate import EvaluationOptions
 from pickeval.models import read_checkpoint
-from pickeval.models.checkpoint import METADATA_FILE
+from pickeval.models.checkpoint import MAX_METADATA_BYTES, METADATA_FILE
 from pickeval.models.predict import load_model
 from pickeval.reeval import EVALUATED, FAILED, reevaluate
+from pickeval.reeval.discover import describe
 from tests.adversarial._ckpt import placed
 
 if TYPE_CHECKING:
@@ -89,3 +92,29 @@ def test_one_pass_fails_each_hostile_checkpoint_alone_and_the_next_pass_is_quiet
     assert first.exit_code == EXIT_FAILED
     again = reevaluate(lake_copy, tree, options=QUICK)
     assert not again.new and again.exit_code == EXIT_OK
+
+
+def test_metadata_that_never_ends_is_not_read_while_checkpoints_are_found(tmp_path: Path) -> None:
+    folder = tmp_path / "checkpoints" / "fifo"
+    folder.mkdir(parents=True)
+    os.mkfifo(folder / METADATA_FILE)  # as /dev/zero would, reading it never ends
+    found: list[tuple[str, str]] = []
+    reader = threading.Thread(target=lambda: found.append(describe(folder)), daemon=True)
+    reader.start()
+    reader.join(20)
+    if reader.is_alive():  # unblock the reader before failing: a writer that closes at once
+        os.close(os.open(folder / METADATA_FILE, os.O_WRONLY | os.O_NONBLOCK))
+        reader.join(5)
+        pytest.fail("describe() opened the FIFO and waited for a writer")
+    assert found == [("", "")]
+    with pytest.raises(ModelError, match=r"no pickeval-model\.json"):
+        read_checkpoint(folder)
+
+
+def test_metadata_past_the_size_bound_is_refused(shallow_checkpoint: Path, tmp_path: Path) -> None:
+    folder = placed(shallow_checkpoint, tmp_path / "huge")
+    path = folder / METADATA_FILE
+    path.write_text(path.read_text() + " " * (MAX_METADATA_BYTES + 1))  # valid JSON, padded
+    with pytest.raises(ModelError, match="larger than 64 MiB"):
+        read_checkpoint(folder)
+    assert describe(folder) == ("", "")
