@@ -141,3 +141,35 @@ def test_a_split_of_one_pick_is_read(tmp_path: Path) -> None:
     write_pick_lake(lake, [LoggedScene("cell-a", START_NS)])
     make_split(lake, name="one")
     assert read_split(lake, "one").num_rows == 1
+
+
+def test_a_report_counts_the_roles_of_its_own_split_only(tmp_path: Path) -> None:
+    lake = tmp_path / "lake"
+    write_pick_lake(lake, [LoggedScene("cell-a", START_NS + k * 60 * _NS, picks=2) for k in range(40)])
+    first = make_split(lake)  # the default name
+    second = make_split(lake, name="other", rule=SplitRule(salt="another draw"))
+    assert list_splits(lake) == ["default", "other"]
+    for report, name in ((first, "default"), (second, "other")):
+        roles = read_split(lake, name).column("role").to_pylist()
+        assert report.name == name
+        assert report.added == 80
+        assert report.roles == {role: roles.count(role) for role in ("train", "validation", "test")}
+    again = make_split(lake, name="other", rule=SplitRule(salt="another draw"))
+    assert (again.added, again.existing, again.roles) == (0, 80, second.roles)
+
+
+def test_another_rule_under_a_name_and_a_bad_name_are_refused_word_for_word(tmp_path: Path) -> None:
+    lake = tmp_path / "lake"
+    write_pick_lake(lake, [LoggedScene("cell-a", START_NS + k * 60 * _NS) for k in range(10)])
+    make_split(lake, name="mine")
+    with pytest.raises(ConfigError) as err:
+        make_split(lake, name="mine", rule=SplitRule(strategy="block"))
+    assert str(err.value) == (
+        f"split 'mine' exists with another rule ({SplitRule().canonical()}); a split never moves "
+        "its picks: choose a new --name for the new rule"
+    )
+    with pytest.raises(ConfigError) as err:
+        make_split(lake, name="../escape")
+    assert str(err.value) == (
+        "split name '../escape': use 1-64 letters, digits, '-' or '_', starting with a letter or digit"
+    )
