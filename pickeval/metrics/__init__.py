@@ -28,6 +28,13 @@ from pickeval.metrics.delong import (
     delong_covariance,
     delong_test,
 )
+from pickeval.metrics.off_policy import (
+    ESTIMATORS,
+    OffPolicyEstimate,
+    OffPolicyEvaluation,
+    argmax_target,
+    off_policy_estimates,
+)
 from pickeval.metrics.operating import (
     OperatingPoint,
     confusion_at,
@@ -46,14 +53,18 @@ from pickeval.metrics.slices import SliceMetrics, slice_metrics
 
 __all__ = [
     "DEFAULT_ACCEPTANCE_GRID",
+    "ESTIMATORS",
     "AucCovariance",
     "BootstrapInterval",
     "DelongResult",
     "DelongTestResult",
     "FailureBreakdown",
+    "OffPolicyEstimate",
+    "OffPolicyEvaluation",
     "OperatingPoint",
     "RatesWithInterval",
     "SliceMetrics",
+    "argmax_target",
     "average_precision_score",
     "brier_score_loss",
     "calibration_curve",
@@ -64,6 +75,7 @@ __all__ = [
     "expected_calibration_error",
     "failure_breakdown",
     "log_loss",
+    "off_policy_estimates",
     "precision_recall_curve",
     "roc_auc_score",
     "roc_curve",
