@@ -16,6 +16,8 @@ import numpy as np
 from pickeval.metrics.errors import MetricError
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from numpy.typing import ArrayLike, NDArray
 
 # Target probabilities of a scene must sum to 1 within this (float32-stored probabilities sum to 1 +- 1e-6).
@@ -38,6 +40,12 @@ class LoggedBandit:
     @property
     def n_candidates(self) -> int:
         return int(self.offsets[-1])
+
+
+def _refuse_first(bad: NDArray[np.bool_], message: Callable[[int], str]) -> None:
+    """Refuse with the message about the first scene flagged in ``bad``, if any."""
+    if bad.any():
+        raise MetricError(message(int(np.flatnonzero(bad)[0])))
 
 
 def _one_dimensional(values: ArrayLike, name: str, what: str) -> NDArray[np.generic]:
@@ -71,10 +79,9 @@ def check_offsets(scene_offsets: ArrayLike) -> NDArray[np.int64]:
         )
         raise MetricError(msg)
     sizes = np.diff(offsets)
-    if (sizes < 1).any():
-        scene = int(np.flatnonzero(sizes < 1)[0])
-        msg = f"scene_offsets must increase strictly: scene {scene} has {int(sizes[scene])} candidates"
-        raise MetricError(msg)
+    _refuse_first(
+        sizes < 1, lambda s: f"scene_offsets must increase strictly: scene {s} has {sizes[s]} candidates"
+    )
     return offsets
 
 
@@ -104,14 +111,13 @@ def check_target(target_prob: ArrayLike, offsets: NDArray[np.int64]) -> NDArray[
         )
         raise MetricError(msg)
     sums = np.add.reduceat(prob, offsets[:-1])
-    off = np.abs(sums - 1.0) > _SUM_TOLERANCE
-    if off.any():
-        scene = int(np.flatnonzero(off)[0])
-        msg = (
-            f"target_prob of scene {scene} sums to {sums[scene]:.6g}, not 1; a target policy chooses one "
+    _refuse_first(
+        np.abs(sums - 1.0) > _SUM_TOLERANCE,
+        lambda s: (
+            f"target_prob of scene {s} sums to {sums[s]:.6g}, not 1; a target policy chooses one "
             "candidate of each scene (a deterministic target puts 1 on its choice)"
-        )
-        raise MetricError(msg)
+        ),
+    )
     return prob
 
 
@@ -130,23 +136,22 @@ def check_logged(
         )
         raise MetricError(msg)
     action = action.astype(np.int64, copy=False)
-    outside = (action < 0) | (action >= np.diff(offsets))
-    if outside.any():
-        scene = int(np.flatnonzero(outside)[0])
-        msg = (
-            f"logged_action of scene {scene} is {int(action[scene])} but the scene has "
-            f"{int(offsets[scene + 1] - offsets[scene])} candidates; pass the index within the scene"
-        )
-        raise MetricError(msg)
+    sizes = np.diff(offsets)
+    _refuse_first(
+        (action < 0) | (action >= sizes),
+        lambda s: (
+            f"logged_action of scene {s} is {action[s]} but the scene has {sizes[s]} candidates; "
+            "pass the index within the scene"
+        ),
+    )
     p = _per_scene_floats(propensity, n_scenes, "propensity")
-    bad = ~((p > 0.0) & (p <= 1.0))  # NaN fails both comparisons
-    if bad.any():
-        scene = int(np.flatnonzero(bad)[0])
-        msg = (
-            f"propensity of scene {scene} is {p[scene]}, outside (0, 1]; every logged choice needs the "
+    _refuse_first(
+        ~((p > 0.0) & (p <= 1.0)),  # NaN fails both comparisons
+        lambda s: (
+            f"propensity of scene {s} is {p[s]}, outside (0, 1]; every logged choice needs the "
             "probability the logging policy gave it (a choice of probability 0 cannot have been logged)"
-        )
-        raise MetricError(msg)
+        ),
+    )
     if (p == 1.0).all():
         msg = (
             "no support: the logging policy chose deterministically (every propensity is 1); "
