@@ -78,6 +78,7 @@ __all__ = [
     "evaluate_models",
     "evaluate_predictions",
     "read_run",
+    "refuse_same_model_twice",
     "stored_scores",
 ]
 
@@ -121,7 +122,7 @@ def _label(ref: ModelRef | Model, model: Model) -> str:
     return str(ref) if isinstance(ref, str | Path) else model.info.name
 
 
-def _refuse_twice(models: Sequence[tuple[str, str]]) -> None:
+def refuse_same_model_twice(models: Sequence[tuple[str, str]]) -> None:
     """`ConfigError` when two of ``models`` ((label, model id)) are one model: a name given twice, or
     two copies of one checkpoint. Refused rather than merged, because a run stores its numbers by
     model id: two names of one model would be one set of rows under whichever name came first."""
@@ -154,7 +155,7 @@ def evaluate_models(
     lake = lake if isinstance(lake, Lake) else Lake(lake)
     base = load_model(baseline)
     named = [load_model(m) for m in models]
-    _refuse_twice([(_label(ref, m), m.info.model_id) for ref, m in zip(models, named, strict=True)])
+    refuse_same_model_twice([(_label(ref, m), m.info.model_id) for ref, m in zip(models, named, strict=True)])
     loaded = [base] + [m for m in named if m.info.model_id != base.info.model_id]
     split = _resolve_split(split, [m.info for m in loaded])
     members = _members(lake, split, role if split is not None else "all")
@@ -224,7 +225,7 @@ def evaluate_predictions(
     lake = lake if isinstance(lake, Lake) else Lake(lake)
     options = options or EvaluationOptions()
     role = role if split is not None else "all"
-    _refuse_twice([(m.info.name, m.info.model_id) for m in models])
+    refuse_same_model_twice([(m.info.name, m.info.model_id) for m in models])
     everyone = [baseline] + [m for m in models if m.info.model_id != baseline.info.model_id]
     picks_asked = list(members) if members is not None else _members(lake, split, role)
     if not picks_asked:

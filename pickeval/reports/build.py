@@ -17,6 +17,7 @@ from pickeval.errors import ConfigError
 from pickeval.evaluate import read_run
 from pickeval.evaluate.overlap import Overlap, TrainTestOverlapError, overlap_warnings
 from pickeval.evaluate.rows import OVERLAP, SETTING
+from pickeval.evaluate.run import refuse_same_model_twice
 from pickeval.lake import Lake
 from pickeval.lake.results import read_result
 from pickeval.reports.cards import ModelCard, card_section, model_card
@@ -224,7 +225,9 @@ def build_report(
     `pickeval evaluate` command when no stored run holds them all. ``progress`` hears each step."""
     store = lake if isinstance(lake, Lake) else Lake(lake)
     base_card = model_card(baseline)
-    cards = [base_card] + [c for c in map(model_card, models) if c.model_id != base_card.model_id]
+    named = [model_card(m) for m in models]
+    refuse_same_model_twice([(str(ref), card.model_id) for ref, card in zip(models, named, strict=True)])
+    cards = [base_card] + [c for c in named if c.model_id != base_card.model_id]
     if run_id is None:
         run_id = find_run(store, [c.model_id for c in cards], base_card.model_id, split=split, role=role)
     if run_id is None:

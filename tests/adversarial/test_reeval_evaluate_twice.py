@@ -1,6 +1,7 @@
 """Issue 20, N21: `evaluate --models A --models A` (or two copies of one checkpoint) stored every metric
 twice. It is refused with one line before anything is scored, because a run's rows are keyed by model
-id: two names of one model would leave one set of rows under whichever name came first.
+id: two names of one model would leave one set of rows under whichever name came first. The report
+refuses it the same way (it would draw one model twice under two names).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from pickeval.errors import EXIT_USAGE, ConfigError
 from pickeval.evaluate import EvaluationOptions, evaluate_models
 from pickeval.lake import Lake
 from pickeval.lake.results import read_result
+from pickeval.reports import build_report
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -47,3 +49,19 @@ def test_one_model_named_twice_is_refused_before_anything_is_stored(
     rows = read_result(Lake(lake_copy), "evaluations").to_pylist()
     keys = [(r["model_id"], r["metric"], r["method"], r["slice_column"], r["slice_value"]) for r in rows]
     assert once.stored and len(keys) == len(set(keys))  # every metric stored once
+
+
+def test_the_report_refuses_one_model_named_twice(
+    lake_copy: Path, shallow_checkpoint: Path, tmp_path: Path
+) -> None:
+    copy = shutil.copytree(shallow_checkpoint, tmp_path / "copy-of-shallow")
+    run = evaluate_models(lake_copy, [shallow_checkpoint], options=QUICK)
+    with pytest.raises(ConfigError, match="the same model"):
+        build_report(lake_copy, [shallow_checkpoint, copy], run_id=run.run_id)
+    out = tmp_path / "report.md"
+    args = ["report", "--lake", str(lake_copy), "--out", str(out), "--format", "md"]
+    refused = runner.invoke(
+        app, [*args, "--models", str(shallow_checkpoint), "--models", str(shallow_checkpoint)]
+    )
+    assert refused.exit_code == EXIT_USAGE and "the same model" in refused.output and not out.exists()
+    assert build_report(lake_copy, [shallow_checkpoint], run_id=run.run_id).sections
