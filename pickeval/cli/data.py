@@ -32,7 +32,19 @@ def simulate_command(
         int, typer.Option("--cells", min=1, help="Cells per config, each with its own cell_id.")
     ] = 1,
     policy: Annotated[
-        str | None, typer.Option("--policy", help="Override the policy: standard or random.")
+        str | None,
+        typer.Option(
+            "--policy",
+            help="Override the policy: standard, random (alias uniform), epsilon-greedy or softmax.",
+        ),
+    ] = None,
+    epsilon: Annotated[
+        float | None,
+        typer.Option("--epsilon", help="epsilon-greedy: the share of uniformly drawn picks (0 .. 1)."),
+    ] = None,
+    temperature: Annotated[
+        float | None,
+        typer.Option("--temperature", help="softmax: the temperature over the picker's scores (> 0)."),
     ] = None,
     seed: Annotated[int | None, typer.Option("--seed", help="Override the seed of every config.")] = None,
     split_size_mb: Annotated[
@@ -50,12 +62,27 @@ def simulate_command(
 
     if fmt not in FORMATS:
         raise ConfigError(f"--format {fmt!r}: choose one of {', '.join(FORMATS)}")
-    options = {"policy": policy, "seed": seed}
+    options = {
+        "policy": policy,
+        "seed": seed,
+        "policy_epsilon": epsilon,
+        "policy_temperature": temperature,
+    }
     overrides = {name: value for name, value in options.items() if value is not None}
     configs = [
         load_checked(CellConfig, load_cell_config(c), overrides=overrides, overrides_origin="command line")
         for c in config
     ]
+    for option, value, owner in (
+        ("--epsilon", epsilon, "epsilon-greedy"),
+        ("--temperature", temperature, "softmax"),
+    ):
+        misread = [cfg.cell_id for cfg in configs if value is not None and cfg.policy != owner]
+        if misread:
+            raise ConfigError(
+                f"{option} is read by policy {owner} only, and cell {misread[0]} runs another; "
+                f"add --policy {owner} or drop {option}"
+            )
     configs = fleet_configs(configs, cells=cells)
     with RichProgress(transient=True) as progress:
         summaries = simulate(

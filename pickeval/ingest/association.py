@@ -240,7 +240,8 @@ class SceneAssembler:
         if set(capture.stamps) <= {CAMERA_INFO}:
             return  # a lone (latched) camera_info only updates the intrinsics
         stamp = capture.stamps.get(COLOR, min(capture.stamps.values()))
-        scene = SceneKey(stamp, scene_key(self._cell_id, stamp), q.utc_date(stamp))
+        count = len(capture.candidates) if capture.candidates is not None else None
+        scene = SceneKey(stamp, scene_key(self._cell_id, stamp), q.utc_date(stamp), count)
         if self._first_size is None and capture.sizes:
             self._first_size = next(iter(capture.sizes.values()))
         expected = self._expected_size(capture)

@@ -8,13 +8,16 @@ source is known (:meth:`PickLinker.link`); what cannot be linked becomes a `Quar
 from __future__ import annotations
 
 import bisect
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
+from pickeval.errors import DecodeError
 from pickeval.ingest import decode
 from pickeval.ingest import quarantine as q
 from pickeval.schemas.lake import pick_key
 from pickeval.schemas.outcomes import Outcome
+from pickeval.schemas.policies import PROPENSITY_LOGGED, PROPENSITY_UNIFORM_BY_POLICY, UNIFORM_POLICIES
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -40,6 +43,7 @@ class SceneKey:
     stamp_ns: int
     scene_id: str
     date: str
+    candidate_count: int | None = None  # the candidates its log listed; None: it listed none
 
 
 @dataclass
@@ -57,7 +61,8 @@ def attempt_values(message: Any) -> dict[str, Any]:
     """The columns of a ``PickAttempt``; ``scene_stamp_ns`` links it and is not a column.
 
     ``tote_id`` came in format 3: logs of recorders without the field, and cells that leave it empty
-    (they do not know the tote), give a null.
+    (they do not know the tote), give a null. ``propensity`` and the policy's parameters came in format
+    4: absent or NaN give a null (`propensity_columns` then reads a uniform policy's as 1/K).
     """
     return {
         "scene_stamp_ns": decode.stamp_ns(decode.field(message, "scene_stamp")),
@@ -68,7 +73,37 @@ def attempt_values(message: Any) -> dict[str, Any]:
         "cup_y": decode.float_list(decode.field(message, "cup_y")),
         "cup_radius": float(decode.field(message, "cup_radius")),
         "tote_id": _optional_text(message, "tote_id"),
+        "propensity": _propensity(message),
+        "policy_epsilon": _optional_finite(message, "policy_epsilon"),
+        "policy_temperature": _optional_finite(message, "policy_temperature"),
     }
+
+
+def _optional_finite(message: Any, name: str) -> float | None:
+    """A float field that older logs lack; absent and NaN (the cell has no value) both read as null."""
+    value = _optional_number(message, name)
+    return value if value is not None and math.isfinite(value) else None
+
+
+def _propensity(message: Any) -> float | None:
+    """The logged propensity (format 4), null where not logged; a probability of an executed choice
+    lies in (0, 1], anything else is a malformed attempt."""
+    value = _optional_finite(message, "propensity")
+    if value is not None and not 0.0 < value <= 1.0:
+        msg = f"PickAttempt.propensity is {value!r}: the probability of an executed choice lies in (0, 1]"
+        raise DecodeError(msg)
+    return value
+
+
+def propensity_columns(values: dict[str, Any], candidate_count: int | None) -> dict[str, Any]:
+    """``propensity`` and ``propensity_source`` of a pick (see `pickeval.schemas.policies`): as logged,
+    else 1/K for a uniform policy over the K candidates its scene logged, else null."""
+    logged = values["propensity"]
+    if logged is not None:
+        return {"propensity": logged, "propensity_source": PROPENSITY_LOGGED}
+    if values["policy"] in UNIFORM_POLICIES and candidate_count:
+        return {"propensity": 1.0 / candidate_count, "propensity_source": PROPENSITY_UNIFORM_BY_POLICY}
+    return {"propensity": None, "propensity_source": None}
 
 
 def outcome_values(message: Any) -> dict[str, Any]:
@@ -245,6 +280,7 @@ class PickLinker:
         pick_id = pick_key(self._cell_id, attempt.attempt_id)
         part = {"cell_id": self._cell_id, "date": scene.date}
         pick = {k: v for k, v in values.items() if k != "scene_stamp_ns"}
+        pick.update(propensity_columns(values, scene.candidate_count))
         self._emit(
             "picks",
             {

@@ -117,6 +117,14 @@ PICKS = pa.schema(
         # The tote presented at the station (format 3): an identifier for grouping, never a model input;
         # null where the cell's logs do not name it.
         pa.field("tote_id", pa.string()),
+        # The logging policy's probability of executing this candidate among its scene's (format 4), for
+        # off-policy evaluation; `propensity_source` says where it came from (PROPENSITY_SOURCES), and
+        # both are null where neither the log nor the policy tells it. The parameters of the policy that
+        # has them (null otherwise). Never model inputs.
+        pa.field("propensity", pa.float64()),
+        pa.field("propensity_source", pa.string()),
+        pa.field("policy_epsilon", pa.float64()),
+        pa.field("policy_temperature", pa.float64()),
         pa.field("outcome", pa.int16()),
         pa.field("outcome_code", pa.string()),
         pa.field("label", pa.bool_()),  # outcome == success

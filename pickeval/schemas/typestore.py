@@ -23,7 +23,10 @@ ROS1_STORE = Stores.ROS1_NOETIC
 ROS2_STORE = Stores.ROS2_HUMBLE
 
 ADDED_FIELDS: dict[str, tuple[tuple[str, ...], ...]] = {
-    f"{PACKAGE}/msg/PickAttempt": (("tote_id",),),  # lake format 3
+    f"{PACKAGE}/msg/PickAttempt": (
+        ("tote_id",),  # lake format 3
+        ("propensity", "policy_epsilon", "policy_temperature"),  # lake format 4
+    ),
     f"{PACKAGE}/msg/SimTruth": (
         # lake format 2: the target's hidden properties
         (

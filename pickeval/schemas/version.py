@@ -6,13 +6,15 @@ from pickeval.errors import FormatVersionError
 
 __all__ = ["FORMAT_VERSION", "FORMAT_VERSION_KEY", "FormatVersionError", "check_format_version"]
 
-FORMAT_VERSION = 3
+FORMAT_VERSION = 4
 """Bumped whenever a lake table changes incompatibly; every Parquet file records it in its metadata.
 
 2: ``sim_truth`` records the target's hidden properties (porosity, wrap, mass, centre of mass,
 compliance, fragility, fill) and ``p_success_benign``.
 3: ``picks`` records ``tote_id``, the tote presented at the station (``PickAttempt.tote_id``);
-``sim_truth`` records ``p_rider``, the probability that an item resting on the target rides along."""
+``sim_truth`` records ``p_rider``, the probability that an item resting on the target rides along.
+4: ``picks`` records the logging policy's ``propensity`` of the executed candidate, where it came from
+(``propensity_source``) and the policy's parameters (``policy_epsilon``, ``policy_temperature``)."""
 
 FORMAT_VERSION_KEY = b"pickeval.format_version"
 

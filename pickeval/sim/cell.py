@@ -45,6 +45,7 @@ class Scene:
     segmentation: Segmentation
     candidates: list[Candidate]
     executed: Candidate | None
+    propensity: float  # the policy's probability of executing `executed` among `candidates`; nan: none
     attempt_id: int
     attempt_ns: int
     outcome_ns: int
@@ -161,7 +162,14 @@ class PickCell:
             per_segment=cfg.candidates_per_segment,
             avoid=list(self._failed_at),
         )
-        executed = choose(candidates, cfg.policy, self._rng_picker)
+        choice = choose(
+            candidates,
+            cfg.policy,
+            self._rng_picker,
+            epsilon=cfg.policy_epsilon,
+            temperature=cfg.policy_temperature,
+        )
+        executed = choice.candidate if choice is not None else None
         self._attempt_id += 1
         attempt_ns = stamp + int(self._rng_clock.uniform(0.25, 0.45) * NS)  # planning latency
         outcome: Outcome | None = None
@@ -215,6 +223,7 @@ class PickCell:
             segmentation=seg,
             candidates=candidates,
             executed=executed,
+            propensity=choice.propensity if choice is not None else float("nan"),
             attempt_id=self._attempt_id,
             attempt_ns=attempt_ns,
             outcome_ns=outcome_ns,

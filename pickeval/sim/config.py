@@ -36,8 +36,11 @@ __all__ = [
     "load_cell_config",
 ]
 
-Policy = Literal["standard", "random"]
-"""How the picker chooses among the candidates: the best score, or a uniformly drawn one."""
+Policy = Literal["standard", "random", "uniform", "epsilon-greedy", "softmax"]
+"""How the picker chooses among the candidates: the best score (``standard``), a uniformly drawn one
+(``random``, or its alias ``uniform``), the best but a uniformly drawn one with probability
+``policy_epsilon`` (``epsilon-greedy``), or one drawn with weights ``exp(score / policy_temperature)``
+(``softmax``). Each logs the propensity of its choice (`pickeval.sim.picker.choose`)."""
 POLICIES: tuple[str, ...] = get_args(Policy)
 Variant = Literal["retail", "packages"]
 """Retail items, or shipping parcels (heavier, looser bags)."""
@@ -216,6 +219,9 @@ class CellConfig:
     cell_id: str = "cell-a"
     seed: Annotated[int, Range(0, 2**63 - 1)] = 0
     policy: Policy = "standard"
+    policy_epsilon: Share = 0.1  # epsilon-greedy only: the share of uniformly drawn picks
+    # softmax only: the temperature over the picker's scores (which spread over about 0.1 .. 1)
+    policy_temperature: Annotated[float, Range(0, 100, min_open=True)] = 0.1
     candidates_per_segment: Annotated[int, Range(1, 64)] = 3
     camera: CameraConfig = field(default_factory=CameraConfig)
     tote: ToteConfig = field(default_factory=ToteConfig)

@@ -28,6 +28,7 @@ TF_TOPIC = "/tf"
 TF_STATIC_TOPIC = "/tf_static"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 HEARTBEAT_TOPIC = "/cell/heartbeat"
+NAN = float("nan")  # a float field the cell has no value for (a policy parameter of another policy)
 
 TOPIC_TYPES: dict[str, str] = {
     COLOR_TOPIC: "sensor_msgs/msg/Image",
@@ -259,6 +260,9 @@ class MessageFactory:
                         cup_y=cups[:, 1].copy(),
                         cup_radius=cfg.gripper.cup_radius_m,
                         tote_id=scene.tote_id,
+                        propensity=scene.propensity,
+                        policy_epsilon=cfg.policy_epsilon if cfg.policy == "epsilon-greedy" else NAN,
+                        policy_temperature=cfg.policy_temperature if cfg.policy == "softmax" else NAN,
                     ),
                 )
             )

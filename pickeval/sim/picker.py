@@ -10,9 +10,20 @@ segment's best point. Its hand-made score::
     score = 0.35 * cups_on / n_cups + 0.25 * exp(-ring_rms / 2 mm) + 0.2 * height / max_height
           + 0.1 * confidence + 0.1 * interior - 0.3 * (1 - valid_depth_share)
 
-less ``AVOID_PENALTY`` on an item that just failed, is what the deployed cell ranks by; the
-``standard`` policy executes the best candidate, the ``random``
-policy a uniformly drawn one.
+less ``AVOID_PENALTY`` on an item that just failed, is what the deployed cell ranks by.
+
+`choose` executes one candidate by the cell's policy and returns the probability with which the policy
+chose it among the K candidates (its propensity, logged for off-policy evaluation):
+
+- ``standard``: the best score (the first in proposal order on a tie); propensity 1 (deterministic).
+- ``random`` and its alias ``uniform``: a uniformly drawn candidate; propensity 1/K.
+- ``epsilon-greedy``: with probability epsilon a uniformly drawn candidate, else the best score (ties
+  as ``standard``); propensity ``(1 - epsilon) * [best] + epsilon / K``.
+- ``softmax``: candidate i with weight ``exp(score_i / temperature)``; propensity its normalised weight.
+
+The exploring policies rank by the score as logged (float32), so the propensities can be recomputed
+exactly from the ``candidates`` table. Every draw comes from the picker's random stream: a seed
+reproduces a log.
 """
 
 from __future__ import annotations
@@ -212,10 +223,58 @@ def propose(
     return out
 
 
-def choose(candidates: list[Candidate], policy: str, rng: np.random.Generator) -> Candidate | None:
-    """The candidate a policy executes: the best score (``standard``) or a random one (``random``)."""
+@dataclass(frozen=True)
+class Choice:
+    """The executed candidate and the probability with which the policy chose it."""
+
+    candidate: Candidate
+    propensity: float
+
+
+def policy_probabilities(
+    scores: np.ndarray, policy: str, *, epsilon: float, temperature: float
+) -> np.ndarray:
+    """The probability of each candidate under an exploring policy, from the scores as logged."""
+    k = scores.size
+    if policy in ("random", "uniform"):
+        return np.full(k, 1.0 / k)
+    if policy == "epsilon-greedy":
+        probabilities = np.full(k, epsilon / k)
+        probabilities[int(np.argmax(scores))] += 1.0 - epsilon
+        return probabilities
+    if policy == "softmax":
+        weights = np.exp((scores - scores.max()) / temperature)  # shifted: no overflow, same ratios
+        return np.asarray(weights / weights.sum(), dtype=np.float64)
+    msg = f"policy {policy!r} has no probabilities here; standard is deterministic"
+    raise ValueError(msg)
+
+
+def choose(
+    candidates: list[Candidate],
+    policy: str,
+    rng: np.random.Generator,
+    *,
+    epsilon: float = 0.1,
+    temperature: float = 0.1,
+) -> Choice | None:
+    """The candidate a policy executes, with its propensity (see the module's notes); None without any.
+
+    ``standard`` draws nothing and ``random`` one integer, as before propensities were logged, so their
+    logs of a seed stay the same.
+    """
     if not candidates:
         return None
-    if policy == "random":
-        return candidates[int(rng.integers(len(candidates)))]
-    return max(candidates, key=lambda c: c.score)
+    k = len(candidates)
+    if policy == "standard":
+        return Choice(max(candidates, key=lambda c: c.score), 1.0)
+    if policy in ("random", "uniform"):
+        return Choice(candidates[int(rng.integers(k))], 1.0 / k)
+    logged = np.array([c.score for c in candidates], dtype=np.float32).astype(np.float64)
+    probabilities = policy_probabilities(logged, policy, epsilon=epsilon, temperature=temperature)
+    if policy == "epsilon-greedy":
+        explore = rng.random() < epsilon
+        index = int(rng.integers(k)) if explore else int(np.argmax(logged))
+    else:
+        cumulative = np.cumsum(probabilities)
+        index = min(int(np.searchsorted(cumulative, rng.random() * cumulative[-1], side="right")), k - 1)
+    return Choice(candidates[index], float(probabilities[index]))

@@ -63,6 +63,7 @@ class Run:
             header=M.header(log_ns), cell_id="cell-x", attempt_id=attempt_id, scene_stamp=M.time(scene_stamp),
             policy="standard", candidate=M.candidate(0, 0), cup_x=np.zeros(2, np.float32),
             cup_y=np.zeros(2, np.float32), cup_radius=0.01, tote_id="",
+            propensity=1.0, policy_epsilon=float("nan"), policy_temperature=float("nan"),
         )  # fmt: skip
         self.add("attempt", msg, log_ns)
 

@@ -87,7 +87,10 @@ def test_unknown_ros_version_is_refused() -> None:
 @pytest.mark.parametrize("ros_version", [1, 2])
 def test_added_fields_are_the_last_ones_and_the_earlier_revision_lacks_them(ros_version: int) -> None:
     current = typestore_for(ros_version)
-    assert ADDED_FIELDS["pickeval_msgs/msg/PickAttempt"] == (("tote_id",),)
+    assert ADDED_FIELDS["pickeval_msgs/msg/PickAttempt"] == (
+        ("tote_id",),
+        ("propensity", "policy_epsilon", "policy_temperature"),
+    )
     assert ADDED_FIELDS["pickeval_msgs/msg/SimTruth"][-1] == ("p_rider",)
     assert EARLIER_REVISIONS == 2
     for back in range(1, EARLIER_REVISIONS + 1):

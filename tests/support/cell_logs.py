@@ -91,18 +91,34 @@ def scene_arrays(index: int, width: int, height: int) -> dict[str, np.ndarray]:
 @cache
 def format_2_typestore(ros_version: int) -> Typestore:
     """The store of a recorder of lake format 2: ``pickeval_msgs`` as they were before
-    ``PickAttempt.tote_id`` and ``SimTruth.p_rider``, so its logs embed (and its ROS 1 md5sums hash)
-    the older definitions."""
+    ``PickAttempt.tote_id`` (and the propensity fields of format 4) and ``SimTruth.p_rider``, so its
+    logs embed (and its ROS 1 md5sums hash) the older definitions."""
     store = get_typestore(ROS1_STORE if ros_version == 1 else ROS2_STORE)
-    later = {"PickAttempt": ["string", "tote_id"], "SimTruth": ["float32", "p_rider"]}
+    later = {
+        "PickAttempt": [
+            ["string", "tote_id"],
+            ["float64", "propensity"],
+            ["float64", "policy_epsilon"],
+            ["float64", "policy_temperature"],
+        ],
+        "SimTruth": [["float32", "p_rider"]],
+    }
     types = {}
     for name, text in msg_definitions().items():
         added = later.get(name.rsplit("/", 1)[-1])
         if added is not None:
-            text = "\n".join(line for line in text.splitlines() if line.split("#")[0].split() != added)
+            text = "\n".join(line for line in text.splitlines() if line.split("#")[0].split() not in added)
         types.update(get_types_from_msg(text, name))
     store.register(types)
     return store
+
+
+UNKNOWN_POLICY_SIDE: dict[str, Any] = {
+    "propensity": float("nan"),
+    "policy_epsilon": float("nan"),
+    "policy_temperature": float("nan"),
+}
+"""The format 4 fields of ``PickAttempt`` of a cell that knows none of them (they read as nulls)."""
 
 
 class _Messages:
@@ -203,6 +219,7 @@ def write_cell_log(
     noise: bool = True,
     faults: Faults = Faults(),
     tote_ids: bool = True,
+    policy: str = "standard",
 ) -> CellLog:
     """Write a log of ``scenes`` captures, one attempt each, to ``path`` in format ``fmt``.
 
@@ -270,12 +287,13 @@ def write_cell_log(
                 cell_id=cell_id,
                 attempt_id=attempt_id,
                 scene_stamp=m.time(scene_stamp),
-                policy="standard",
+                policy=policy,
                 candidate=candidates[i % CANDIDATES_PER_SCENE],
                 cup_x=np.array([0.0, 0.02, 0.04], np.float32),
                 cup_y=np.zeros(3, np.float32),
                 cup_radius=0.01,
-                **({"tote_id": tote} if tote_ids else {}),
+                # Fields of later formats; a standard cell that logs no propensity (NaN: null).
+                **({"tote_id": tote, **UNKNOWN_POLICY_SIDE} if tote_ids else {}),
             ),
         )
         code = i % 7

@@ -78,6 +78,9 @@ def make_attempt(store: Any, attempt_id: int, ns: int, *, ros1: bool = False) ->
         cup_y=np.array([0.0, -0.02], dtype=np.float32),
         cup_radius=0.01,
         tote_id="cell-a-T00001",
+        propensity=1.0,
+        policy_epsilon=float("nan"),
+        policy_temperature=float("nan"),
     )
 
 
