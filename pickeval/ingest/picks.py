@@ -85,14 +85,20 @@ def _optional_finite(message: Any, name: str) -> float | None:
     return value if value is not None and math.isfinite(value) else None
 
 
+PROPENSITY_ROUNDING = 1e-6
+"""How far past 1 a logged propensity may lie and read as 1: a cell that sums float32 weights."""
+
+
 def _propensity(message: Any) -> float | None:
     """The logged propensity (format 4), null where not logged; a probability of an executed choice
     lies in (0, 1], anything else is a malformed attempt."""
     value = _optional_finite(message, "propensity")
-    if value is not None and not 0.0 < value <= 1.0:
+    if value is None:
+        return None
+    if not 0.0 < value <= 1.0 + PROPENSITY_ROUNDING:
         msg = f"PickAttempt.propensity is {value!r}: the probability of an executed choice lies in (0, 1]"
         raise DecodeError(msg)
-    return value
+    return min(value, 1.0)
 
 
 def propensity_columns(values: dict[str, Any], candidate_count: int | None) -> dict[str, Any]:

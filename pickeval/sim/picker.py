@@ -34,7 +34,9 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
+from pickeval.errors import ConfigError
 from pickeval.schemas.gripper import cup_pixels, cup_radius_pixels
+from pickeval.sim.config import POLICIES
 from pickeval.sim.pixels import sample_nearest
 
 if TYPE_CHECKING:
@@ -234,8 +236,10 @@ class Choice:
 def policy_probabilities(
     scores: np.ndarray, policy: str, *, epsilon: float, temperature: float
 ) -> np.ndarray:
-    """The probability of each candidate under an exploring policy, from the scores as logged."""
+    """The probability of each candidate under a policy, from the scores as logged."""
     k = scores.size
+    if policy == "standard":
+        return np.asarray(np.eye(k)[int(np.argmax(scores))], dtype=np.float64)
     if policy in ("random", "uniform"):
         return np.full(k, 1.0 / k)
     if policy == "epsilon-greedy":
@@ -245,8 +249,8 @@ def policy_probabilities(
     if policy == "softmax":
         weights = np.exp((scores - scores.max()) / temperature)  # shifted: no overflow, same ratios
         return np.asarray(weights / weights.sum(), dtype=np.float64)
-    msg = f"policy {policy!r} has no probabilities here; standard is deterministic"
-    raise ValueError(msg)
+    msg = f"policy {policy!r} is not a policy of the cell; choose one of {', '.join(POLICIES)}"
+    raise ConfigError(msg)
 
 
 def choose(
@@ -277,4 +281,4 @@ def choose(
     else:
         cumulative = np.cumsum(probabilities)
         index = min(int(np.searchsorted(cumulative, rng.random() * cumulative[-1], side="right")), k - 1)
-    return Choice(candidates[index], float(probabilities[index]))
+    return Choice(candidates[index], min(float(probabilities[index]), 1.0))

@@ -48,7 +48,11 @@ def test_a_feature_option_overrides_a_bad_file_value_only_where_given(tmp_path: 
 @pytest.mark.parametrize(
     ("options", "fragment"),
     [
-        (["--policy", "greedy"], 'command line: policy must be one of standard, random, got "greedy"'),
+        (
+            ["--policy", "greedy"],
+            "command line: policy must be one of standard, random, uniform, epsilon-greedy, softmax, "
+            'got "greedy"',
+        ),
         (["--seed", "-1"], "command line: seed must be an integer in 0..9223372036854775807, got -1"),
     ],
 )

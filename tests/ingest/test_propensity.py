@@ -69,6 +69,7 @@ def test_propensity_columns_of_a_logged_and_of_an_unknown_choice() -> None:
     values = attempt_values(replace(message, propensity=0.25, policy="softmax", policy_temperature=0.5))
     assert (values["propensity"], values["policy_temperature"], values["policy_epsilon"]) == (0.25, 0.5, None)
     assert propensity_columns(values, 7) == {"propensity": 0.25, "propensity_source": "logged"}
+    assert attempt_values(replace(message, propensity=1.0000001))["propensity"] == 1.0  # float32 sums
     unknown = attempt_values(replace(message, propensity=float("nan"), policy="random"))
     assert propensity_columns(unknown, 4) == {"propensity": 0.25, "propensity_source": "uniform-by-policy"}
     assert propensity_columns(unknown, None) == {"propensity": None, "propensity_source": None}

@@ -146,3 +146,10 @@ def test_policy_parameters_are_checked_in_toml_and_on_the_command_line(tmp_path:
     ingest([tmp_path / "logs"], tmp_path / "lake", options=IngestOptions(workers=1))
     picks = Lake(tmp_path / "lake").table("picks", columns=["policy", "policy_epsilon"]).to_pylist()
     assert picks == [{"policy": "epsilon-greedy", "policy_epsilon": 0.4}] * 2
+
+
+def test_an_unknown_policy_is_refused_by_name() -> None:
+    with pytest.raises(
+        ConfigError, match=r"policy 'greedy' is not a policy of the cell; choose one of standard"
+    ):
+        choose(_candidates([0.1, 0.2]), "greedy", np.random.default_rng(0))
