@@ -14,7 +14,9 @@ compliance, fragility, fill) and ``p_success_benign``.
 3: ``picks`` records ``tote_id``, the tote presented at the station (``PickAttempt.tote_id``);
 ``sim_truth`` records ``p_rider``, the probability that an item resting on the target rides along.
 4: ``picks`` records the logging policy's ``propensity`` of the executed candidate, where it came from
-(``propensity_source``) and the policy's parameters (``policy_epsilon``, ``policy_temperature``)."""
+(``propensity_source``) and the policy's parameters (``policy_epsilon``, ``policy_temperature``);
+``predictions`` records the ``source_id`` of the picks row it scored (a re-ingested source is
+re-scored); ``checkpoints`` records the ``test_set`` and ``test_picks`` each evaluation ran on."""
 
 FORMAT_VERSION_KEY = b"pickeval.format_version"
 
