@@ -200,6 +200,13 @@ def test_switch_and_shrinkage_run_from_dm_to_dr() -> None:
     assert at_zero["switch_dr"] == pytest.approx(full["dm"], abs=1e-15)
     assert at_zero["dr_shrinkage"] == pytest.approx(full["dm"], abs=1e-15)
     assert full["dr"] != pytest.approx(full["dm"])
+    # A weight equal to tau keeps its correction: uniform logging over 2, weights 0 and 2.
+    n = 40
+    args = (np.arange(n + 1) * 2, np.tile([0, 1], n // 2), np.full(n, 0.5), np.tile([1.0, 0.0], n // 2))
+    options = {"groups": np.arange(n), "reward_model": np.full(2 * n, 0.3), "n_replicates": 2}
+    dr = off_policy_estimates(*args, np.tile([1.0, 0.0], n), **options)  # type: ignore[arg-type]
+    at_tau = off_policy_estimates(*args, np.tile([1.0, 0.0], n), switch_tau=2.0, **options)  # type: ignore[arg-type]
+    assert at_tau["switch_dr"].estimate == dr["dr"].estimate != dr["dm"].estimate
 
 
 def test_too_few_matches_and_wide_intervals_are_stated() -> None:
@@ -266,6 +273,12 @@ def _refusal(**changes: object) -> str:
         ({"propensity": [0.5, math.nan]}, "propensity of scene 1 is nan, outside (0, 1]"),
         ({"propensity": [1.0, 1.0]}, "no support: the logging policy chose deterministically"),
         ({"reward": [1.0, math.nan]}, "reward contains NaN; drop the scenes without an outcome"),
+        ({"reward": [1.0, math.inf]}, "reward contains infinite values; drop the scenes without an outcome"),
+        ({"propensity": ["a", "b"]}, "propensity must hold numbers, got dtype <U1"),
+        (
+            {"logged_action": [0.5, 1.0]},
+            "logged_action must hold integer candidate indices within each scene",
+        ),
         ({"scene_offsets": [0, 2, 6]}, "target_prob has 5 values but scene_offsets ends at 6 candidates"),
         ({"scene_offsets": [1, 2, 5]}, "scene_offsets must start at 0"),
         ({"scene_offsets": [0, 2, 2, 5]}, "scene_offsets must increase strictly: scene 1 has 0 candidates"),
@@ -273,7 +286,16 @@ def _refusal(**changes: object) -> str:
         ({"logged_action": [1]}, "logged_action has 1 values but scene_offsets describes 2 scenes"),
         ({"reward": [1.0, 0.0, 1.0]}, "reward has 3 values but scene_offsets gives 2 scenes"),
         ({"target_prob": [0.5, 1.0, 1.0, 0.0, 0.0]}, "target_prob of scene 0 sums to 1.5, not 1"),
-        ({"target_prob": [-0.5, 1.5, 1.0, 0.0, 0.0]}, "target_prob has values outside [0, 1]"),
+        (
+            {"target_prob": [0.0, 1.0, -0.1, 0.6, 0.5]},
+            "target_prob has values outside [0, 1] (min -0.1, max 1.0)",
+        ),
+        (
+            {"target_prob": [0.0, 1.0, 1.5, 0.0, 0.0]},
+            "target_prob has values outside [0, 1] (min 0.0, max 1.5)",
+        ),
+        ({"reward_model": [0.2, 0.3, 0.4, 0.5, -math.inf]}, "reward_model contains infinite values"),
+        ({"estimators": []}, "estimators is empty; choose from ['ips', 'snips', 'dm', 'dr', 'switch_dr'"),
         ({"reward_model": [0.2, math.nan, 0.4, 0.5, 0.6]}, "reward_model contains NaN"),
         ({"reward_model": None}, "reward_model is missing but ['dm', 'dr', 'dr_shrinkage', 'switch_dr']"),
         ({"groups": [0, 1, 2]}, "groups has shape (3,) for 2 scenes; pass one tote id per scene"),
@@ -284,6 +306,28 @@ def _refusal(**changes: object) -> str:
 )
 def test_refusals_name_the_field_and_the_fix(changes: dict[str, object], expected: str) -> None:
     assert expected in _refusal(**changes)
+
+
+def test_a_deterministic_log_is_refused_in_one_line() -> None:
+    assert _refusal(propensity=[1.0, 1.0]) == (
+        "no support: the logging policy chose deterministically (every propensity is 1); "
+        "log an exploration policy (uniform, epsilon-greedy, softmax) to estimate another policy"
+    )
+
+
+def test_argmax_target_refuses_unscored_candidates() -> None:
+    with pytest.raises(MetricError, match=r"^scores contains NaN; score every candidate before estimating$"):
+        argmax_target([0.1, math.nan], [0, 2])
+
+
+def test_the_defaults_are_stated_in_the_result() -> None:
+    b = _bandit(9, n_scenes=100)
+    result = off_policy_estimates(
+        b.offsets, b.logged, b.propensity, b.reward, b.target, groups=b.groups, reward_model=b.model
+    )
+    assert (result.n_replicates, result.min_matches, result.max_interval_width) == (1000, 10, 0.2)
+    assert result.switch_tau == result.shrinkage_lambda == math.inf
+    assert result["dr"].replicates.size == 1000
 
 
 def test_ips_and_snips_need_no_reward_model() -> None:
