@@ -223,7 +223,8 @@ def test_too_few_matches_and_wide_intervals_are_stated() -> None:
     )
     width = ok["ips"].high - ok["ips"].low
     wide = off_policy_estimates(*args, max_interval_width=width * 0.99, **common)  # type: ignore[arg-type]
-    assert wide["ips"].status == "too_few" and "exceeds max_interval_width" in wide["ips"].reason
+    assert wide["ips"].status == "too_few"
+    assert wide["ips"].reason == f"interval width {width:.3g} exceeds max_interval_width={width * 0.99}"
     assert wide["ips"].estimate == ok["ips"].estimate  # the numbers are kept for diagnosis
 
 
@@ -301,6 +302,10 @@ def _refusal(**changes: object) -> str:
         ({"groups": [0, 1, 2]}, "groups has shape (3,) for 2 scenes; pass one tote id per scene"),
         ({"estimators": ["ips", "magic"]}, "estimators holds 'magic'; choose from"),
         ({"switch_tau": -1.0}, "switch_tau must be >= 0"),
+        (
+            {"shrinkage_lambda": math.nan},
+            "shrinkage_lambda must be >= 0 (math.inf keeps every correction), got nan",
+        ),
         ({"max_interval_width": 0.0}, "max_interval_width must be > 0"),
     ],
 )
@@ -328,6 +333,19 @@ def test_the_defaults_are_stated_in_the_result() -> None:
     assert (result.n_replicates, result.min_matches, result.max_interval_width) == (1000, 10, 0.2)
     assert result.switch_tau == result.shrinkage_lambda == math.inf
     assert result["dr"].replicates.size == 1000
+    assert (result.n_scenes, result.n_groups, result.confidence) == (100, 10, 0.95)
+
+
+def test_small_weights_of_a_stochastic_target_count_as_matches() -> None:
+    # Target probability 0.3 on every logged candidate, propensity 0.5: every weight is 0.6.
+    n = 20
+    result = off_policy_estimates(
+        np.arange(n + 1) * 2, np.zeros(n, dtype=np.int64), np.full(n, 0.5), np.ones(n),
+        np.tile([0.3, 0.7], n), groups=np.arange(n), estimators=["ips"], n_replicates=2,
+    )  # fmt: skip
+    assert result["ips"].matches == n
+    assert result["ips"].effective_sample_size == pytest.approx(n)
+    assert result["ips"].estimate == pytest.approx(0.6)
 
 
 def test_ips_and_snips_need_no_reward_model() -> None:
