@@ -15,7 +15,7 @@ import pyarrow as pa
 
 from pickeval.evaluate.rows import MetricRow, Picks, breakdown_rows, model_rows, pair_rows, slice_rows
 from pickeval.metrics.breakdown import DEFAULT_ACCEPTANCE_GRID
-from pickeval.reports import RunRows
+from pickeval.reports import RunRows, report_from_rows
 from pickeval.reports.cards import ModelCard
 from pickeval.reports.scores import RunScores
 from pickeval.schemas.outcomes import Outcome
@@ -24,7 +24,19 @@ from pickeval.schemas.results import ALL_CELLS, EVALUATIONS
 if TYPE_CHECKING:
     from numpy.typing import NDArray
 
-__all__ = ["BASELINE", "BETTER", "SAME", "WORSE", "synthetic_regions", "synthetic_run", "synthetic_table"]
+    from pickeval.reports import Report, Table
+
+__all__ = [
+    "BASELINE",
+    "BETTER",
+    "SAME",
+    "WORSE",
+    "synthetic_regions",
+    "synthetic_report",
+    "synthetic_run",
+    "synthetic_table",
+    "table_titled",
+]
 
 BASELINE, BETTER, WORSE, SAME = "base", "better", "worse", "same"
 N_PICKS, N_SCENES = 1200, 300
@@ -119,3 +131,14 @@ def synthetic_table(*, n_replicates: int = 60) -> pa.Table:
 def synthetic_run(*, n_replicates: int = 60) -> tuple[RunRows, list[ModelCard], RunScores]:
     table, cards, scores = _build(n_replicates)
     return RunRows(table), cards, scores
+
+
+def synthetic_report(run: tuple[RunRows, list[ModelCard], RunScores]) -> Report:
+    """The report of ``run`` (`synthetic_run`), built from its rows as `pickeval report` builds one."""
+    rows, cards, scores = run
+    return report_from_rows(rows, cards, scores=scores)
+
+
+def table_titled(report: Report, title: str) -> Table:
+    """The first table of ``report`` whose title starts with ``title``."""
+    return next(t for s in report.sections for t in s.tables if t.title.startswith(title))

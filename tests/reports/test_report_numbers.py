@@ -17,17 +17,24 @@ import numpy as np
 import pytest
 from sklearn.metrics import roc_auc_score
 
-from pickeval.reports import report_from_rows
 from pickeval.reports.numbers import percent
 from pickeval.reports.sections import MIN_FAILURES_FOR_INTERVAL
 from pickeval.schemas.outcomes import Outcome
 
-from ._synthetic import BASELINE, BETTER, WORSE, synthetic_regions, synthetic_run
+from ._synthetic import (
+    BASELINE,
+    BETTER,
+    WORSE,
+    synthetic_regions,
+    synthetic_report,
+    synthetic_run,
+    table_titled,
+)
 
 if TYPE_CHECKING:
     from numpy.typing import NDArray
 
-    from pickeval.reports import Report, RunRows, Table
+    from pickeval.reports import Report, RunRows
     from pickeval.reports.cards import ModelCard
     from pickeval.reports.scores import RunScores
 
@@ -42,12 +49,7 @@ def run() -> tuple[RunRows, list[ModelCard], RunScores]:
 
 @pytest.fixture(scope="module")
 def report(run: tuple[RunRows, list[ModelCard], RunScores]) -> Report:
-    rows, cards, scores = run
-    return report_from_rows(rows, cards, scores=scores)
-
-
-def _table(report: Report, title: str) -> Table:
-    return next(t for s in report.sections for t in s.tables if t.title.startswith(title))
+    return synthetic_report(run)
 
 
 def _accepted_failures(
@@ -64,7 +66,7 @@ def test_every_relative_change_cell_is_its_stored_number_or_too_few_by_a_naive_c
     run: tuple[RunRows, list[ModelCard], RunScores], report: Report, model: str
 ) -> None:
     rows, _, scores = run
-    table = _table(
+    table = table_titled(
         report, f"Relative change in failures against picker across acceptance rates: {NAMES[model]}"
     )
     value_of = {percent(float(v), 0): v for v in rows.slice_values("acceptance")}
@@ -102,7 +104,7 @@ def test_every_relative_change_cell_is_its_stored_number_or_too_few_by_a_naive_c
 def test_the_negated_picker_lets_more_failures_through_and_shallow_fewer(report: Report) -> None:
     """The direction of a change is the model's against the baseline's, not the other way round."""
     for model, sign in ((WORSE, 1), (BETTER, -1)):
-        table = _table(
+        table = table_titled(
             report, f"Relative change in failures against picker across acceptance rates: {NAMES[model]}"
         )
         half = dict(zip(table.columns[1:], next(r for r in table.rows if r[0] == "50%")[1:], strict=True))
@@ -124,7 +126,7 @@ def test_slice_aucs_and_worse_first_ordering_match_an_independent_computation(
 ) -> None:
     _, _, scores = run
     region = synthetic_regions()
-    table = _table(report, "Target class")
+    table = table_titled(report, "Target class")
     worse = [k for k in range(len(table.rows)) if table.flag(k) == "worse"]
     assert len(worse) >= 2  # the hard slice (shallow and the negated picker) and the easy one
     rank = {"worse": 0, "": 1, "small": 2}

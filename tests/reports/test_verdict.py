@@ -15,15 +15,24 @@ import pytest
 from pickeval.metrics.delong import delong_covariance, delong_test
 from pickeval.metrics.multiple import holm_adjust
 from pickeval.metrics.power import PairVariance, detectable_difference
-from pickeval.reports import RunRows, report_from_rows
+from pickeval.reports import RunRows
 from pickeval.reports.html import render_html
 from pickeval.reports.slices import slice_section
 from pickeval.reports.verdict import verdict_lines, verdicts
 
-from ._synthetic import BASELINE, BETTER, SAME, WORSE, synthetic_run, synthetic_table
+from ._synthetic import (
+    BASELINE,
+    BETTER,
+    SAME,
+    WORSE,
+    synthetic_report,
+    synthetic_run,
+    synthetic_table,
+    table_titled,
+)
 
 if TYPE_CHECKING:
-    from pickeval.reports import Report, Table
+    from pickeval.reports import Report
     from pickeval.reports.cards import ModelCard
     from pickeval.reports.scores import RunScores
 
@@ -37,12 +46,7 @@ def run() -> tuple[RunRows, list[ModelCard], RunScores]:
 
 @pytest.fixture(scope="module")
 def report(run: tuple[RunRows, list[ModelCard], RunScores]) -> Report:
-    rows, cards, scores = run
-    return report_from_rows(rows, cards, scores=scores)
-
-
-def _table(report: Report, title: str) -> Table:
-    return next(t for s in report.sections for t in s.tables if t.title.startswith(title))
+    return synthetic_report(run)
 
 
 def test_each_model_gets_its_word_with_holm_over_the_models_compared(
@@ -107,7 +111,7 @@ def test_the_first_screen_says_it_in_words(
     assert power.groups()[:2] == (str(failures), str(1200 - failures))
     # the first section: the same verdicts in a table, with the codes in their own columns
     assert report.sections[0].title == "Verdict"
-    table = _table(report, "Against picker")
+    table = table_titled(report, "Against picker")
     assert [r[1] for r in table.rows] == ["better", "worse", "not distinguishable"]
     assert table.flags == ("best", "worse", "")
     for code in ("multipick", "mispick", "amnesty"):
@@ -153,7 +157,9 @@ def test_slices_are_flagged_worse_only_when_significant_and_small_ones_fold(
 
 
 def test_the_relative_changes_really_run(report: Report) -> None:
-    changes = _table(report, "Relative change in failures against picker across acceptance rates: negated")
+    changes = table_titled(
+        report, "Relative change in failures against picker across acceptance rates: negated"
+    )
     cells = [c for row in changes.rows for c in row[1:]]
     with_interval = [c for c in cells if re.fullmatch(r"[-+]\d+% \(.+\)", c)]
     assert len(with_interval) > 20
@@ -193,7 +199,7 @@ def test_relative_changes_print_the_stored_estimate_inside_its_interval(
     rows, _, _ = run
     number = r"([-+]\d+)%"
     for mid, name in ((BETTER, "shallow"), (WORSE, "negated picker")):
-        table = _table(report, f"Failures among accepted picks at 80% acceptance: {name} vs picker")
+        table = table_titled(report, f"Failures among accepted picks at 80% acceptance: {name} vs picker")
         for row in table.rows:
             if row[0].startswith("too few"):
                 continue
@@ -213,7 +219,7 @@ def test_relative_changes_print_the_stored_estimate_inside_its_interval(
             # the negated picker lets more of every code through; shallow fewer multipicks
             if mid == WORSE:
                 assert low > 0
-    verdict = _table(report, "Against picker")
+    verdict = table_titled(report, "Against picker")
     for row in verdict.rows:
         for code in ("multipick", "mispick", "amnesty"):
             found = re.fullmatch(rf"{number} \(95% {number} to {number}\)", row[verdict.columns.index(code)])
