@@ -150,7 +150,7 @@ def test_a_verdict_says_better_worse_or_not_distinguishable() -> None:
     assert _verdict(0.1, 0.01).outcome == "not distinguishable"  # at the level: not below it
     line = _verdict(0.1, 2e-6).line()
     assert line.startswith("verdict: shallow is better than the picker: AUC 0.800 vs 0.700")
-    assert "difference +0.100 (95% +0.050 to +0.150), DeLong p 2.0e-06 < 0.01" in line
+    assert "difference +0.100 (95% DeLong interval +0.050 to +0.150), DeLong p 2.0e-06 < 0.01" in line
     assert "on 3,000 test picks (280 failures; the planned comparison, sized for power 96%)" in line
 
 

@@ -55,7 +55,8 @@ class Verdict:
             kind = f"the planned comparison, sized for power {self.planned_power:.0%}"
         return (
             f"verdict: {said}: AUC {self.auc:.3f} vs {self.baseline_auc:.3f}, difference "
-            f"{self.difference:+.3f} (95% {self.low:+.3f} to {self.high:+.3f}), DeLong p {_p(self.p_value)} "
+            f"{self.difference:+.3f} (95% DeLong interval {self.low:+.3f} to {self.high:+.3f}), "
+            f"DeLong p {_p(self.p_value)} "
             f"{compared} {self.level:g}, on {self.test_picks:,} test picks ({self.test_failures:,} failures; "
             f"{kind})"
         )
