@@ -20,7 +20,13 @@ from pickeval.metrics.multiple import holm_adjust
 from pickeval.metrics.power import PairVariance, detectable_difference, paired_power
 from pickeval.reports.content import Section, Table
 from pickeval.reports.numbers import count, num, p_value, percent, signed
-from pickeval.reports.sections import OPERATING_POINT, code_at, grid_value, operating_acceptance
+from pickeval.reports.sections import (
+    MIN_FAILURES_FOR_INTERVAL,
+    OPERATING_POINT,
+    code_at,
+    grid_value,
+    operating_acceptance,
+)
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -43,6 +49,7 @@ TARGET_POWER = 0.8
 HEADLINE_CODES = ("multipick", "mispick", "amnesty")
 """The failure codes of the first screen: the ones a deployment is judged by."""
 TEST_NAME = "DeLong's paired test"
+BOOTSTRAP_NAME = "paired scene bootstrap"
 
 
 @dataclass(frozen=True)
@@ -146,13 +153,15 @@ def _head(rows: RunRows, verdict: Verdict) -> str:
 
 
 def verdict_sentence(rows: RunRows, verdict: Verdict) -> str:
-    """``shallow is better than picker: ΔAUC +0.050 (95% +0.010–+0.090), p 0.004 (Holm 0.012)``."""
+    """``shallow is better than picker: ΔAUC +0.050 (95% paired scene bootstrap +0.010 to +0.090),
+    p 0.004 (Holm 0.012)``: the interval is named, since the terminal's verdict gives DeLong's for the
+    same difference and two unnamed 95% intervals of one ΔAUC read as a contradiction."""
     p = f"p {p_value(verdict.p)}"
     if verdict.n_compared > 1:
         p += f" (Holm {p_value(verdict.p_holm)})"
     return (
         f"{_head(rows, verdict)}: ΔAUC {signed(verdict.difference)} "
-        f"(95% {_span(signed(verdict.low), signed(verdict.high))}), {p}"
+        f"(95% {BOOTSTRAP_NAME} {_span(signed(verdict.low), signed(verdict.high))}), {p}"
     )
 
 
@@ -188,12 +197,17 @@ def _change(model_n: float, base_n: float) -> str:
 
 
 def failures_accepted(rows: RunRows, mid: str) -> str:
-    """``5 vs 4 (+25%)``: failures accepted at the operating point by the model and the baseline."""
+    """``25 vs 20 (+25%)``: failures accepted at the operating point by the model and the baseline.
+    Under MIN_FAILURES_FOR_INTERVAL together, ``5 vs 4 (too few to tell)``: the rule of the failure
+    codes, since a relative change of a handful of failures is noise printed as a percentage."""
     model_fp = rows.value(mid, f"{OPERATING_POINT}.fp")
     base_fp = rows.value(rows.baseline_id, f"{OPERATING_POINT}.fp")
     text = f"{count(model_fp)} vs {count(base_fp)}"
     if model_fp is not None and base_fp is not None:
-        text += f" ({_change(model_fp, base_fp)})"
+        if model_fp + base_fp < MIN_FAILURES_FOR_INTERVAL:
+            text += " (too few to tell)"
+        else:
+            text += f" ({_change(model_fp, base_fp)})"
     return text
 
 

@@ -18,7 +18,7 @@ from pickeval.metrics.power import PairVariance, detectable_difference
 from pickeval.reports import RunRows
 from pickeval.reports.html import render_html
 from pickeval.reports.slices import slice_section
-from pickeval.reports.verdict import verdict_lines, verdicts
+from pickeval.reports.verdict import failures_accepted, verdict_lines, verdicts
 
 from ._synthetic import (
     BASELINE,
@@ -92,7 +92,8 @@ def test_the_first_screen_says_it_in_words(
         == "Against the baseline picker (DeLong's paired test, Holm-corrected over 3 models, level 0.05):"
     )
     assert re.match(
-        r"shallow is better than picker: ΔAUC \+0\.\d{3} \(95% \+0\.\d{3} to \+0\.\d{3}\), p ", lines[2]
+        r"shallow is better than picker: ΔAUC \+0\.\d{3} \(95% paired scene bootstrap \+0\.\d{3} to \+0\.\d{3}\), p ",
+        lines[2],
     )
     assert lines[3].startswith("negated picker is worse than picker: ΔAUC -0.")
     assert lines[4].startswith("picker twin is not distinguishable from picker: ΔAUC ")
@@ -226,3 +227,25 @@ def test_relative_changes_print_the_stored_estimate_inside_its_interval(
             assert found is not None
             change, lowest, highest = (int(g) for g in found.groups())
             assert lowest <= change <= highest
+
+
+def _with_operating_fp(table: pa.Table, fp: dict[str, float]) -> RunRows:
+    """The synthetic run's rows with the failures accepted at the operating point replaced."""
+    records = table.to_pylist()
+    for record in records:
+        if record["metric"] == "at_baseline_acceptance.fp" and record["model_id"] in fp:
+            record["value"] = fp[record["model_id"]]
+    return RunRows(pa.Table.from_pylist(records, schema=table.schema))
+
+
+def test_failures_accepted_under_the_minimum_are_too_few_to_tell_not_a_percentage() -> None:
+    table = synthetic_table()
+    few = _with_operating_fp(table, {BASELINE: 4.0, BETTER: 5.0})
+    assert failures_accepted(few, BETTER) == "5 vs 4 (too few to tell)"
+    # ten together (the failure codes' minimum) gets its change
+    enough = _with_operating_fp(table, {BASELINE: 4.0, BETTER: 6.0})
+    assert failures_accepted(enough, BETTER) == "6 vs 4 (+50%)"
+    lines = verdict_lines(few, MODELS)
+    better_line = next(line for line in lines if line.startswith(f"{few.names[BETTER]} is"))
+    assert "failures accepted 5 vs 4 (too few to tell)" in better_line
+    assert "+25%" not in better_line
