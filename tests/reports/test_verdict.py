@@ -92,7 +92,8 @@ def test_the_first_screen_says_it_in_words(
         == "Against the baseline picker (DeLong's paired test, Holm-corrected over 3 models, level 0.05):"
     )
     assert re.match(
-        r"shallow is better than picker: ΔAUC \+0\.\d{3} \(95% paired scene bootstrap \+0\.\d{3} to \+0\.\d{3}\), p ",
+        r"shallow is better than picker: ΔAUC \+0\.\d{3} "
+        r"\(95% paired scene bootstrap \+0\.\d{3} to \+0\.\d{3}\), p ",
         lines[2],
     )
     assert lines[3].startswith("negated picker is worse than picker: ΔAUC -0.")
