@@ -47,6 +47,8 @@ WRITTEN_BY: dict[str, str] = {
     "crops": "run `pickeval features --lake LAKE --crops`",
     "splits": "run `pickeval split --lake LAKE`",
     "predictions": "run `pickeval predict --lake LAKE --model MODEL` (or `pickeval evaluate`)",
+    "candidate_features": "run `pickeval features --lake LAKE --candidates`",
+    "candidate_predictions": "run `pickeval predict --lake LAKE --model MODEL --candidates`",
     "evaluations": "run `pickeval evaluate --lake LAKE --models MODEL`",
     "checkpoints": "run `pickeval reeval --lake LAKE --checkpoints DIR`",
 }

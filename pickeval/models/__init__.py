@@ -13,6 +13,7 @@ enter a model.
 from __future__ import annotations
 
 from pickeval.models.builtin import BUILTIN_MODELS, OracleModel, PickerModel
+from pickeval.models.candidate_store import read_candidate_predictions
 from pickeval.models.checkpoint import CHECKPOINT_FORMAT_VERSION, CheckpointMeta, read_checkpoint
 from pickeval.models.contract import (
     GROUP_ID_COLUMNS,
@@ -50,6 +51,7 @@ __all__ = [
     "load_model",
     "load_shallow_config",
     "predict",
+    "read_candidate_predictions",
     "read_checkpoint",
     "read_predictions",
     "train_shallow",

@@ -1,5 +1,5 @@
 """Arrow schemas of the tables that models and evaluations write: ``splits``, ``predictions``,
-``evaluations``, and the checkpoint registry ``checkpoints``.
+``candidate_predictions``, ``evaluations``, and the checkpoint registry ``checkpoints``.
 
 They live in the lake beside the ingest tables, hive-partitioned by ``cell_id`` and ``date`` like them,
 but no ingest writes them: their files are named ``split-*``, ``pred-*`` and ``eval-*`` (never
@@ -15,6 +15,7 @@ from pickeval.schemas.lake import PARTITION_COLUMNS, with_format_version
 
 __all__ = [
     "ALL_CELLS",
+    "CANDIDATE_PREDICTIONS",
     "CHECKPOINTS",
     "EVALUATIONS",
     "PREDICTIONS",
@@ -55,6 +56,23 @@ PREDICTIONS = pa.schema(
         *_PARTITION_FIELDS,
     ]
 )
+
+CANDIDATE_PREDICTIONS = pa.schema(
+    [
+        pa.field("model_id", pa.string(), nullable=False),
+        pa.field("model_name", pa.string()),
+        pa.field("model_kind", pa.string()),
+        # The candidate scored: a row of the `candidates` table, keyed by (scene_id, candidate_index).
+        pa.field("candidate_index", pa.int32(), nullable=False),
+        pa.field("scene_id", pa.string(), nullable=False),
+        pa.field("score", pa.float64(), nullable=False),  # probability of success (picker: its score)
+        # The source of the scene's rows (scenes.source_id): a re-ingested source makes the row stale.
+        pa.field("source_id", pa.string()),
+        *_PARTITION_FIELDS,
+    ]
+)
+"""The ``PREDICTIONS`` columns for every logged candidate of a scene (``pickeval predict
+--candidates``), ``candidate_index`` in place of ``pick_id``; files are named ``cpred-*``."""
 
 EVALUATIONS = pa.schema(
     [
@@ -103,6 +121,7 @@ its state. Rows sit in the partition ``cell_id=_all``, ``date`` = the day of the
 RESULT_TABLES: dict[str, pa.Schema] = {
     "splits": SPLITS,
     "predictions": PREDICTIONS,
+    "candidate_predictions": CANDIDATE_PREDICTIONS,
     "evaluations": EVALUATIONS,
     "checkpoints": CHECKPOINTS,
 }
