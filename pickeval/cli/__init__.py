@@ -6,12 +6,12 @@ One module per group of commands registers on the one tree of ``_app``; exit cod
 
 from __future__ import annotations
 
-from pickeval.cli import data, deep, demo, models, reports
+from pickeval.cli import data, deep, demo, models, policy, reports
 from pickeval.cli._app import app
 
 __all__ = ["app", "main"]
 
-_COMMAND_MODULES = (data, deep, demo, models, reports)  # imported for their registrations
+_COMMAND_MODULES = (data, deep, demo, models, policy, reports)  # imported for their registrations
 
 
 def main() -> None:

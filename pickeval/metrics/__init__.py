@@ -28,6 +28,14 @@ from pickeval.metrics.delong import (
     delong_covariance,
     delong_test,
 )
+from pickeval.metrics.exploration import (
+    ExplorationSize,
+    epsilon_greedy_ess_per_scene,
+    epsilon_greedy_probabilities,
+    ess_per_scene,
+    exploration_power,
+    exploration_size,
+)
 from pickeval.metrics.off_policy import (
     ESTIMATORS,
     OffPolicyEstimate,
@@ -58,6 +66,7 @@ __all__ = [
     "BootstrapInterval",
     "DelongResult",
     "DelongTestResult",
+    "ExplorationSize",
     "FailureBreakdown",
     "OffPolicyEstimate",
     "OffPolicyEvaluation",
@@ -72,7 +81,12 @@ __all__ = [
     "delong",
     "delong_covariance",
     "delong_test",
+    "epsilon_greedy_ess_per_scene",
+    "epsilon_greedy_probabilities",
+    "ess_per_scene",
     "expected_calibration_error",
+    "exploration_power",
+    "exploration_size",
     "failure_breakdown",
     "log_loss",
     "off_policy_estimates",

@@ -1,0 +1,104 @@
+"""Commands of off-policy evaluation: `exploration-size` (and `policy-eval`)."""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated
+
+import typer
+
+from pickeval.cli._app import app, command
+
+
+def _count(value: float) -> str:
+    return (
+        "never (the reference's own noise hides the change)" if math.isinf(value) else f"{math.ceil(value):,}"
+    )
+
+
+@app.command("exploration-size")
+@command
+def exploration_size_command(
+    rate: Annotated[
+        float, typer.Option("--rate", help="The reference rate (e.g. the picker's mispick rate).")
+    ],
+    change: Annotated[
+        float, typer.Option("--change", help="The change to see: target minus reference (a rate difference).")
+    ],
+    relative: Annotated[
+        bool, typer.Option("--relative", help="Read --change as a share of --rate (-0.38: 38 % fewer).")
+    ] = False,
+    ess_per_scene: Annotated[
+        float | None,
+        typer.Option("--ess-per-scene", help="A log's effective sample size over its scenes (policy-eval)."),
+    ] = None,
+    epsilon: Annotated[
+        float | None,
+        typer.Option("--epsilon", help="Epsilon-greedy exploration around the picker (1: uniform)."),
+    ] = None,
+    candidates: Annotated[
+        float, typer.Option("--candidates", help="Candidates per scene (--epsilon).")
+    ] = 20.0,
+    agreement: Annotated[
+        float, typer.Option("--agreement", help="Share of scenes where the target picks the picker's choice.")
+    ] = 0.0,
+    alpha: Annotated[float, typer.Option("--alpha", help="Significance level of the test.")] = 0.05,
+    power: Annotated[float, typer.Option("--power", help="The power wanted.")] = 0.8,
+    one_sided: Annotated[bool, typer.Option("--one-sided", help="A one-sided test.")] = False,
+    estimator: Annotated[str, typer.Option("--estimator", help="snips (default) or ips.")] = "snips",
+    reference_picks: Annotated[
+        float | None,
+        typer.Option("--reference-picks", help="Picks the reference rate was measured on (default: known)."),
+    ] = None,
+) -> None:
+    """How many logged scenes (and exploration picks) it takes to see a change of a rate.
+
+    One logged scene is worth --ess-per-scene scenes of the target (the effective sample size
+    `policy-eval` reports over the scenes it read), or, for a deterministic target under epsilon-greedy
+    logging, 1 / (a / (1 - e + e / K) + (1 - a) K / e) with a = --agreement and K = --candidates. The
+    test is the report's: the estimate's interval excludes the reference rate."""
+    from pickeval.errors import ConfigError
+    from pickeval.metrics import exploration_size
+    from pickeval.metrics.errors import MetricError
+    from pickeval.metrics.exploration import SIZE_ESTIMATORS, epsilon_greedy_ess_per_scene
+
+    if (ess_per_scene is None) == (epsilon is None):
+        msg = "--ess-per-scene or --epsilon: give exactly one (what a logged scene is worth for the target)"
+        raise ConfigError(msg)
+    chosen = next((e for e in SIZE_ESTIMATORS if e == estimator), None)
+    if chosen is None:
+        msg = f"--estimator {estimator!r}: choose one of {', '.join(SIZE_ESTIMATORS)}"
+        raise ConfigError(msg)
+    absolute = change * rate if relative else change
+    try:
+        if epsilon is not None:
+            ratio = epsilon_greedy_ess_per_scene(epsilon, candidates=candidates, agreement=agreement)
+            share, source = (
+                epsilon,
+                f"epsilon {epsilon:g}, {candidates:g} candidates, agreement {agreement:g}",
+            )
+        else:
+            ratio, share, source = float(ess_per_scene or 0.0), 1.0, "as given"
+        size = exploration_size(
+            rate,
+            absolute,
+            ess_per_scene=ratio,
+            sig_level=alpha,
+            power=power,
+            alternative="one_sided" if one_sided else "two_sided",
+            estimator=chosen,
+            exploring_share=share,
+            reference_picks=math.inf if reference_picks is None else reference_picks,
+        )
+    except MetricError as err:  # every value here is an option: the user's to fix
+        raise ConfigError(f"exploration-size: {err}") from err
+    sided = "one-sided" if one_sided else "two-sided"
+    typer.echo(
+        f"rate {size.reference_rate:.4g} -> {size.target_rate:.4g} (change {size.change:+.4g}), "
+        f"{sided} alpha {size.sig_level:g}, power {size.power:g}, {size.estimator.upper()} interval"
+    )
+    typer.echo(f"one logged scene is worth {size.ess_per_scene:.4g} scenes of the target ({source})")
+    typer.echo(f"effective sample size needed: {_count(size.effective_sample_size)}")
+    typer.echo(f"logged scenes needed: {_count(size.scenes)}")
+    if epsilon is not None:
+        typer.echo(f"exploration picks among them (epsilon {epsilon:g}): {_count(size.exploration_picks)}")
