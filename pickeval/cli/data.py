@@ -270,6 +270,15 @@ def features_command(
         ),
     ] = False,
     engine: Annotated[str, typer.Option("--engine", help="local (process pool) or ray.")] = "local",
+    candidates: Annotated[
+        bool,
+        typer.Option(
+            "--candidates",
+            help="Also compute the candidate_features table: the expert features of every logged "
+            "candidate of each scene (no crops), for scoring every candidate (`pickeval predict "
+            "--candidates`).",
+        ),
+    ] = False,
 ) -> None:
     """Expert features and crops of every executed pick not yet computed (incremental).
 
@@ -300,6 +309,15 @@ def features_command(
         report = compute_features(lake, settings, progress=progress, force=force, engine=Engine.parse(engine))
     for line in report.lines():
         typer.echo(line)
+    if candidates:
+        from pickeval.features.candidates import compute_candidate_features
+
+        with RichProgress(transient=True) as progress:
+            more = compute_candidate_features(
+                lake, settings, progress=progress, force=force, engine=Engine.parse(engine)
+            )
+        for line in more.lines():
+            typer.echo(line)
 
 
 # --- sql --------------------------------------------------------------------------------------------

@@ -16,6 +16,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from pickeval.features.candidates import scene_sources
 from pickeval.lake import Lake
 from pickeval.lake.layout import table_files
 from pickeval.lake.parquet import WriteLayout, read_file, write_atomic
@@ -33,19 +34,10 @@ if TYPE_CHECKING:
 __all__ = [
     "read_candidate_predictions",
     "remove_stale_candidate_predictions",
-    "scene_sources",
     "write_candidate_scores",
 ]
 
 TABLE = "candidate_predictions"
-
-
-def scene_sources(lake: Lake) -> dict[str, str]:
-    """Each scene of the lake -> the ``source_id`` of its scenes row."""
-    scenes = lake.table("scenes", columns=["scene_id", "source_id"])
-    return dict(
-        zip(scenes.column("scene_id").to_pylist(), scenes.column("source_id").to_pylist(), strict=True)
-    )
 
 
 def _current_mask(rows: pa.Table, sources: Mapping[str, str]) -> NDArray[np.bool_]:

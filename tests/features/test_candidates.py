@@ -1,0 +1,145 @@
+"""``candidate_features``: the expert features of every logged candidate, computed like ``features``."""
+
+from __future__ import annotations
+
+import math
+import shutil
+from typing import TYPE_CHECKING
+
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+import pytest
+from typer.testing import CliRunner
+
+from pickeval.cli import app
+from pickeval.features import compute_features
+from pickeval.features.candidates import (
+    CANDIDATE_FEATURES_SCHEMA,
+    candidate_features_file_schema,
+    compute_candidate_features,
+)
+from pickeval.features.config import FeatureConfig
+from pickeval.features.registry import FEATURE_NAMES, FEATURE_SET_VERSION, FEATURES_SCHEMA
+from pickeval.ingest.pipeline import IngestOptions, ingest
+from pickeval.lake import Lake
+from pickeval.lake.parquet import WriteLayout, write_atomic
+from pickeval.sim.config import load_cell_config
+from pickeval.sim.fleet import fleet_configs, simulate
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+CONFIG = FeatureConfig(compute_crops=False, batch_picks=4)
+
+
+@pytest.fixture(scope="module")
+def small_lake(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Ten simulated scenes of one cell, ingested, with the executed picks' features."""
+    root = tmp_path_factory.mktemp("candidates")
+    simulate(fleet_configs([load_cell_config("item-cell.toml")], cells=1), root / "logs", scenes=10)
+    ingest([root / "logs"], root / "lake", options=IngestOptions(workers=1))
+    compute_features(root / "lake", CONFIG)
+    return root / "lake"
+
+
+@pytest.fixture
+def lake(small_lake: Path, tmp_path: Path) -> Path:
+    return shutil.copytree(small_lake, tmp_path / "lake")
+
+
+def _rows(lake: Path) -> pa.Table:
+    return Lake(lake).table("candidate_features", schema=CANDIDATE_FEATURES_SCHEMA)
+
+
+def _files(lake: Path) -> dict[str, int]:
+    return {str(p): p.stat().st_mtime_ns for p in (lake / "candidate_features").rglob("*.parquet")}
+
+
+def _same(a: object, b: object) -> bool:
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return a == b
+
+
+def test_every_candidate_once_and_the_executed_one_as_its_pick(lake: Path) -> None:
+    report = compute_candidate_features(lake, CONFIG)
+    candidates = Lake(lake).table("candidates", columns=["scene_id", "candidate_index"])
+    rows = _rows(lake)
+    assert report.result.rows == rows.num_rows == candidates.num_rows > 10 * 5
+    keys = set(zip(rows["scene_id"].to_pylist(), rows["candidate_index"].to_pylist(), strict=True))
+    assert len(keys) == rows.num_rows
+    assert keys == set(
+        zip(candidates["scene_id"].to_pylist(), candidates["candidate_index"].to_pylist(), strict=True)
+    )
+    assert rows.schema.names[:2] == ["scene_id", "candidate_index"]
+    assert set(FEATURE_NAMES) <= set(rows.schema.names)
+    # The executed candidate gets exactly the features of its pick: one code path for both.
+    picks = Lake(lake).table("picks", columns=["pick_id", "scene_id", "candidate_index"])
+    features = Lake(lake).table("features", schema=FEATURES_SCHEMA)
+    by_pick = {r["pick_id"]: r for r in features.to_pylist()}
+    by_key = {(r["scene_id"], r["candidate_index"]): r for r in rows.to_pylist()}
+    compared = 0
+    for pick in picks.to_pylist():
+        candidate = by_key[(pick["scene_id"], pick["candidate_index"])]
+        expected = by_pick[pick["pick_id"]]
+        differ = [n for n in (*FEATURE_NAMES, "nan_reason") if not _same(candidate[n], expected[n])]
+        assert differ == [], pick["pick_id"]
+        compared += 1
+    assert compared == picks.num_rows == 10
+    # Other candidates of a scene differ from the executed one (not one row copied twenty times).
+    assert len(set(rows["centroid_distance_px"].to_pylist())) > 20
+
+
+def test_a_rerun_is_a_no_op_and_a_lost_file_is_recomputed_alone(lake: Path) -> None:
+    first = compute_candidate_features(lake, CONFIG)
+    assert len(first.result.files) >= 3  # four scenes a task
+    files = _files(lake)
+    again = compute_candidate_features(lake, CONFIG)
+    assert (again.result.rows, again.up_to_date) == (0, first.result.rows)
+    assert _files(lake) == files
+    lost = first.result.files[0]
+    n = pq.read_metadata(lost).num_rows
+    lost.unlink()
+    third = compute_candidate_features(lake, CONFIG)
+    assert (third.result.rows, third.up_to_date) == (n, first.result.rows - n)
+    assert _rows(lake).num_rows == first.result.rows
+
+
+def test_stale_and_duplicate_rows_are_removed_and_recomputed(lake: Path) -> None:
+    first = compute_candidate_features(lake, CONFIG)
+    path = first.result.files[0]
+    table = pq.read_table(path)
+    n = table.num_rows
+    # Rows computed from a source the lake no longer holds (the scene re-ingested with other bytes).
+    stale = table.set_column(
+        table.schema.get_field_index("source_id"), "source_id", pa.array(["f" * 64] * n, pa.string())
+    )
+    write_atomic(stale.cast(candidate_features_file_schema()), path, WriteLayout())
+    # A second copy of another file: what two runs computing the same scenes leave.
+    other = first.result.files[1]
+    copied = pq.read_metadata(other).num_rows
+    shutil.copy(other, other.with_name(f"part-cf{FEATURE_SET_VERSION}-{'0' * 16}.parquet"))
+    assert _rows(lake).num_rows == first.result.rows + copied
+    again = compute_candidate_features(lake, CONFIG)
+    assert again.result.rows == n
+    assert again.removed.rows == n + copied
+    rows_now = _rows(lake)
+    keys = list(zip(rows_now["scene_id"].to_pylist(), rows_now["candidate_index"].to_pylist(), strict=True))
+    assert len(keys) == len(set(keys)) == first.result.rows
+    assert "f" * 64 not in rows_now["source_id"].to_pylist()
+
+
+def test_force_recomputes_every_row(lake: Path) -> None:
+    first = compute_candidate_features(lake, CONFIG)
+    forced = compute_candidate_features(lake, CONFIG, force=True)
+    assert forced.result.rows == forced.removed.rows == first.result.rows
+    assert _rows(lake).num_rows == first.result.rows
+
+
+def test_the_cli_flag(lake: Path) -> None:
+    result = CliRunner().invoke(app, ["features", "--lake", str(lake), "--no-crops", "--candidates"])
+    assert result.exit_code == 0, result.output
+    assert "candidate features: " in result.output and "computed" in result.output
+    scenes = pc.unique(_rows(lake)["scene_id"])
+    assert len(scenes) == 10
