@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -102,3 +103,85 @@ def exploration_size_command(
     typer.echo(f"logged scenes needed: {_count(size.scenes)}")
     if epsilon is not None:
         typer.echo(f"exploration picks among them (epsilon {epsilon:g}): {_count(size.exploration_picks)}")
+
+
+@app.command("policy-eval")
+@command
+def policy_eval_command(
+    lake: Annotated[Path, typer.Option("--lake", help="The lake folder (an exploration log).")],
+    models: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--models", help="A checkpoint folder or oracle; once per model (the picker is always in)."
+        ),
+    ] = None,
+    rule: Annotated[
+        str, typer.Option("--rule", help="argmax (its top-scored candidate) or threshold (none below it).")
+    ] = "argmax",
+    threshold: Annotated[
+        float | None,
+        typer.Option("--threshold", help="--rule threshold: the score below which it picks nothing."),
+    ] = None,
+    reward_model: Annotated[
+        str | None,
+        typer.Option("--reward-model", help="The model DM and DR use (default: each target's own scores)."),
+    ] = None,
+    estimators: Annotated[
+        str, typer.Option("--estimators", help="Comma-separated: ips,snips,dm,dr,switch_dr,dr_shrinkage.")
+    ] = "ips,snips,dm,dr,switch_dr,dr_shrinkage",
+    show: Annotated[
+        str, typer.Option("--show", help="The estimators printed (all are stored).")
+    ] = "snips,dr",
+    replicates: Annotated[int, typer.Option("--replicates", min=2, help="Tote-bootstrap replicates.")] = 1000,
+    seed: Annotated[int, typer.Option("--seed", help="Bootstrap seed (stored with the run).")] = 0,
+    confidence: Annotated[float, typer.Option("--confidence", help="Interval confidence.")] = 0.95,
+    min_matches: Annotated[
+        int, typer.Option("--min-matches", help="Fewer matching scenes: too few to tell.")
+    ] = 10,
+    max_width: Annotated[
+        float,
+        typer.Option(
+            "--max-width", help="A wider interval is too few to tell (so is one wider than the logged rate)."
+        ),
+    ] = 0.2,
+    store: Annotated[
+        bool, typer.Option("--store/--no-store", help="Store the rows in policy_evaluations.")
+    ] = True,
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output on stdout.")] = False,
+) -> None:
+    """Each model as the cell's picker, estimated from the exploration log: success and every failure
+    code's rate by IPS, SNIPS, DM, DR, switch-DR and DR-shrinkage with tote-bootstrap intervals, beside
+    the logging policy's observed rates and the engineered picker, stored in `policy_evaluations`.
+
+    The models' candidate scores come from `pickeval predict --candidates`. A deterministic log (every
+    propensity 1) is refused. Under --rule threshold the rates are those of the picks the target makes,
+    on the scenes it picks in; what a skipped scene leads to has no logged support and is not estimated."""
+    import json
+
+    from pickeval.config import load_config
+    from pickeval.evaluate.policy_eval import PolicyEvalOptions, evaluate_policies
+
+    overrides: dict[str, object] = {
+        "rule": rule,
+        "estimators": tuple(e.strip() for e in estimators.split(",") if e.strip()),
+        "n_replicates": replicates,
+        "seed": seed,
+        "confidence": confidence,
+        "min_matches": min_matches,
+        "max_interval_width": max_width,
+    }
+    if threshold is not None:
+        overrides["threshold"] = threshold
+    options = load_config(
+        PolicyEvalOptions, PolicyEvalOptions(), overrides=overrides, overrides_origin="command line"
+    )
+    run = evaluate_policies(lake, models or [], options=options, reward_model=reward_model, store=store)
+    if as_json:
+        typer.echo(json.dumps(run.to_json(), indent=2, allow_nan=False, default=str))
+        return
+    for line in run.lines(estimators=tuple(e.strip() for e in show.split(",") if e.strip())):
+        typer.echo(line)
+    typer.echo(
+        "how much exploration a decision needs: pickeval exploration-size --ess-per-scene "
+        "(a target's ESS per scene) --rate R --change C"
+    )

@@ -51,6 +51,7 @@ WRITTEN_BY: dict[str, str] = {
     "candidate_predictions": "run `pickeval predict --lake LAKE --model MODEL --candidates`",
     "evaluations": "run `pickeval evaluate --lake LAKE --models MODEL`",
     "checkpoints": "run `pickeval reeval --lake LAKE --checkpoints DIR`",
+    "policy_evaluations": "run `pickeval policy-eval --lake LAKE --models MODEL`",
 }
 """Every table of a lake and how it is written, for the messages of a reader."""
 

@@ -18,6 +18,7 @@ __all__ = [
     "CANDIDATE_PREDICTIONS",
     "CHECKPOINTS",
     "EVALUATIONS",
+    "POLICY_EVALUATIONS",
     "PREDICTIONS",
     "RESULT_TABLES",
     "ROLES",
@@ -118,12 +119,51 @@ CHECKPOINTS = pa.schema(
 """The checkpoint registry of `pickeval reeval`: one row per attempt; a checkpoint's newest row is
 its state. Rows sit in the partition ``cell_id=_all``, ``date`` = the day of the attempt."""
 
+POLICY_EVALUATIONS = pa.schema(
+    [
+        pa.field("run_id", pa.string(), nullable=False),
+        pa.field("created_at", pa.timestamp("us", tz="UTC")),
+        pa.field("model_id", pa.string(), nullable=False),  # the target, or 'logging' for the log's own rates
+        pa.field("model_name", pa.string()),
+        pa.field("model_kind", pa.string()),
+        pa.field("role", pa.string(), nullable=False),  # target or logging
+        pa.field("rule", pa.string()),  # argmax or threshold
+        pa.field("threshold", pa.float64()),  # the threshold rule's score below which it picks nothing
+        pa.field("rate", pa.string(), nullable=False),  # success or a failure code
+        pa.field("estimator", pa.string(), nullable=False),  # ips, snips, dm, dr, ... or observed
+        pa.field("estimate", pa.float64()),
+        pa.field("low", pa.float64()),
+        pa.field("high", pa.float64()),
+        pa.field("status", pa.string(), nullable=False),  # ok, too_few or not_estimated
+        pa.field("reason", pa.string()),  # why too_few or not_estimated ('' when ok)
+        pa.field("truth", pa.float64()),  # the one-step truth where the cell logs candidate_truth
+        pa.field("effective_sample_size", pa.float64()),
+        pa.field("matches", pa.int64()),
+        pa.field("n_scenes", pa.int64()),  # the logged scenes the estimate read
+        pa.field("n_groups", pa.int64()),  # the totes the bootstrap resampled
+        pa.field("accepted_share", pa.float64()),  # share of scenes the target picks in (threshold)
+        pa.field("reward_model_id", pa.string()),  # the predictions DM and the DR family used
+        pa.field("confidence", pa.float64()),
+        pa.field("n_replicates", pa.int64()),
+        pa.field("seed", pa.int64()),
+        pa.field("logging_policies", pa.string()),  # the policies of the logged picks, comma-separated
+        pa.field("source_set", pa.string()),  # sha256 prefix over the sorted committed source ids read
+        pa.field("n_sources", pa.int64()),
+        *_PARTITION_FIELDS,
+    ]
+)
+"""Off-policy estimates of each model as the picker (`pickeval policy-eval`): one row per run, target,
+rate and estimator, beside the logging policy's observed rates (``role = 'logging'``, estimator
+``observed``). Rows sit in the partition ``cell_id=_all``, ``date`` = the day of the run; files are
+named ``peval-*``."""
+
 RESULT_TABLES: dict[str, pa.Schema] = {
     "splits": SPLITS,
     "predictions": PREDICTIONS,
     "candidate_predictions": CANDIDATE_PREDICTIONS,
     "evaluations": EVALUATIONS,
     "checkpoints": CHECKPOINTS,
+    "policy_evaluations": POLICY_EVALUATIONS,
 }
 
 

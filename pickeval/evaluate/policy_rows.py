@@ -1,0 +1,212 @@
+"""What a policy evaluation stores and prints: one row per target, rate and estimator.
+
+``status`` says how to read a row: ``ok`` (the interval says something), ``too_few`` (its numbers are
+kept for diagnosis, but the interval says nothing: "too few to tell") and ``not_estimated`` (the log
+cannot answer it at all, with the reason). Printed and reported values never show a ``too_few`` or
+``not_estimated`` number alone.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Any
+
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from pickeval.errors import ConfigError
+from pickeval.lake.results import read_result
+from pickeval.schemas.results import ALL_CELLS, POLICY_EVALUATIONS
+from pickeval.schemas.tabular import Tabular
+
+if TYPE_CHECKING:
+    from datetime import datetime
+
+    from pickeval.lake import Lake
+
+__all__ = ["PolicyEvaluationRun", "PolicyRow", "read_policy_run", "shown_value"]
+
+TABLE = "policy_evaluations"
+LOGGING_ID = "logging"
+"""The ``model_id`` of the logging policy's own observed rates."""
+
+
+@dataclass(frozen=True)
+class PolicyRow:
+    """One estimate (or observed rate) of one policy's rate, as the table stores it."""
+
+    model_id: str
+    model_name: str
+    model_kind: str
+    role: str  # target or logging
+    rate: str
+    estimator: str
+    estimate: float
+    low: float
+    high: float
+    status: str  # ok, too_few, not_estimated
+    reason: str
+    truth: float | None
+    effective_sample_size: float
+    matches: int
+    n_scenes: int
+    n_groups: int
+    accepted_share: float | None
+    reward_model_id: str | None
+
+
+def shown_value(
+    estimate: float, low: float, high: float, status: str, reason: str, *, why: bool = True
+) -> str:
+    """A rate as a person reads it: ``0.945 [0.931, 0.958]``, or that (and, with ``why``, why) it
+    cannot be told."""
+    if status == "not_estimated":
+        return f"not estimated ({reason})" if why else "not estimated"
+    if status == "too_few" or not all(math.isfinite(v) for v in (estimate, low, high)):
+        return f"too few to tell ({reason})" if reason and why else "too few to tell"
+    return f"{estimate:.4f} [{low:.4f}, {high:.4f}]"
+
+
+@dataclass(frozen=True)
+class PolicyEvaluationRun(Tabular):
+    """The result of `evaluate_policies`: the rows as stored, and what the run read."""
+
+    run_id: str
+    created_at: datetime
+    rule: str
+    threshold: float | None
+    confidence: float
+    n_replicates: int
+    seed: int
+    rows: tuple[PolicyRow, ...]
+    logging_policies: tuple[str, ...]
+    source_set: str
+    n_sources: int
+    n_scenes: int
+    notes: tuple[str, ...] = ()
+    stored: bool = False  # False when the same run was stored before, or storing was not asked
+
+    def to_arrow(self) -> pa.Table:
+        return self.table()
+
+    def table(self) -> pa.Table:
+        """The rows as the ``policy_evaluations`` table holds them."""
+        records = [
+            {
+                **asdict(r),
+                "run_id": self.run_id,
+                "created_at": self.created_at,
+                "rule": self.rule,
+                "threshold": self.threshold,
+                "confidence": self.confidence,
+                "n_replicates": self.n_replicates,
+                "seed": self.seed,
+                "logging_policies": ",".join(self.logging_policies),
+                "source_set": self.source_set,
+                "n_sources": self.n_sources,
+                "cell_id": ALL_CELLS,
+                "date": self.created_at.date().isoformat(),
+            }
+            for r in self.rows
+        ]
+        return pa.Table.from_pylist(records, schema=POLICY_EVALUATIONS)
+
+    def row(self, model_id: str, rate: str, estimator: str) -> PolicyRow:
+        for r in self.rows:
+            if (r.model_id, r.rate, r.estimator) == (model_id, rate, estimator):
+                return r
+        msg = f"policy run {self.run_id}: no {estimator} estimate of {rate} for {model_id}"
+        raise KeyError(msg)
+
+    def lines(self, *, estimators: tuple[str, ...] = ("snips", "dr")) -> list[str]:
+        """The console summary: per target and rate the chosen estimators beside the logged rate and
+        the truth; every estimator is in the stored rows (`pickeval sql`: ``policy_estimates``)."""
+        rule = self.rule if self.threshold is None else f"{self.rule} {self.threshold:g}"
+        out = [
+            f"policy-eval {self.run_id}: {self.n_scenes} logged scenes of {self.n_sources} sources "
+            f"(logging policy {', '.join(self.logging_policies) or 'unnamed'}), rule {rule}, "
+            f"{self.confidence:.0%} tote-bootstrap intervals of {self.n_replicates} replicates"
+        ]
+        out += [f"note: {n}" for n in self.notes]
+        logged = {r.rate: r for r in self.rows if r.role == "logging"}
+        targets = list(dict.fromkeys((r.model_id, r.model_name) for r in self.rows if r.role == "target"))
+        for model_id, name in targets:
+            own = [r for r in self.rows if r.model_id == model_id]
+            out += _target_lines(name, own, logged, estimators)
+        out.append("stored" if self.stored else "not stored (stored before, or --no-store)")
+        return out
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "run_id": self.run_id,
+            "created_at": self.created_at.isoformat(),
+            "rule": self.rule,
+            "threshold": self.threshold,
+            "logging_policies": list(self.logging_policies),
+            "source_set": self.source_set,
+            "n_sources": self.n_sources,
+            "n_scenes": self.n_scenes,
+            "notes": list(self.notes),
+            "rows": [{k: _json_number(v) for k, v in asdict(r).items()} for r in self.rows],
+        }
+
+
+def _json_number(value: object) -> object:
+    return None if isinstance(value, float) and not math.isfinite(value) else value
+
+
+def _target_lines(
+    name: str, own: list[PolicyRow], logged: dict[str, PolicyRow], estimators: tuple[str, ...]
+) -> list[str]:
+    """One target's lines: its support, then per rate the estimators beside the truth and the log."""
+    first = own[0]
+    accepted = "" if first.accepted_share is None else f", picks in {first.accepted_share:.1%} of scenes"
+    ess = max((r.effective_sample_size for r in own), default=0.0)
+    per_scene = f" ({ess / first.n_scenes:.4f} per scene)" if first.n_scenes else ""
+    matches = max((r.matches for r in own), default=0)
+    out = [
+        f"{name} as the picker: {first.n_scenes} scenes, ESS {ess:.1f}{per_scene}, "
+        f"{matches} matches{accepted}"
+    ]
+    # An estimator the log cannot give for any rate of this target is said once, not on every rate.
+    never = {}
+    for estimator in estimators:
+        reasons = {r.reason for r in own if r.estimator == estimator}
+        if all(r.status == "not_estimated" for r in own if r.estimator == estimator) and len(reasons) == 1:
+            never[estimator] = reasons.pop()
+    for estimator, reason in never.items():
+        out.append(f"  {estimator}: not estimated ({reason})")
+    for rate in dict.fromkeys(r.rate for r in own):
+        parts = [
+            f"{r.estimator} {shown_value(r.estimate, r.low, r.high, r.status, r.reason, why=False)}"
+            for r in own
+            if r.rate == rate and r.estimator in estimators and r.estimator not in never
+        ]
+        truth = next((r.truth for r in own if r.rate == rate and r.truth is not None), None)
+        if truth is not None:
+            parts.append(f"truth {truth:.4f}")
+        if rate in logged:
+            g = logged[rate]
+            parts.append(f"logged {shown_value(g.estimate, g.low, g.high, g.status, g.reason, why=False)}")
+        out.append(f"  {rate}: " + "; ".join(parts))
+    return out
+
+
+def read_policy_run(lake: Lake, run_id: str | None = None) -> pa.Table:
+    """The stored rows of policy run ``run_id`` (default: the newest run)."""
+    rows = (
+        read_result(lake, TABLE)
+        if run_id is None
+        else read_result(lake, TABLE, filter=pc.field("run_id") == run_id)
+    )
+    if rows.num_rows == 0:
+        what = "no policy evaluation yet" if run_id is None else f"no policy evaluation run {run_id!r}"
+        msg = f"{lake.path}: {what}; run `pickeval policy-eval --lake LAKE --models MODEL`"
+        raise ConfigError(msg)
+    if run_id is None:
+        newest = pc.max(rows["created_at"]).as_py()
+        latest = rows.filter(pc.equal(rows["created_at"], newest))
+        run = sorted(set(latest["run_id"].to_pylist()))[-1]
+        rows = rows.filter(pc.equal(rows["run_id"], run))
+    return rows

@@ -1,0 +1,181 @@
+"""`evaluate_policies`: each model as the picker, from a hand-built exploration log with known truth."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pytest
+
+from pickeval.errors import ConfigError
+from pickeval.evaluate.policy_eval import PolicyEvalOptions, evaluate_policies
+from pickeval.evaluate.policy_inputs import RATES, PolicyEvaluationError
+from pickeval.evaluate.policy_rows import read_policy_run, shown_value
+from pickeval.lake import Lake
+from pickeval.metrics import ESTIMATORS, argmax_target
+from pickeval.schemas.outcomes import Outcome
+from tests.evaluate._bandit_lake import BanditLog, scorer, write_bandit_lake, write_scores
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+FAST = PolicyEvalOptions(n_replicates=200)
+GOOD = scorer("good")
+
+
+def _good_scores(log: BanditLog, seed: int = 1) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return np.clip(log.p_success + rng.normal(0.0, 0.05, log.p_success.size), 0.0, 1.0)
+
+
+def _truth(log: BanditLog, scores: np.ndarray, outcome: Outcome) -> float:
+    chosen = argmax_target(scores, log.offsets)
+    return float(np.add.reduceat(chosen * log.p_outcome[:, outcome], log.offsets[:-1]).mean())
+
+
+@pytest.fixture(scope="module")
+def logged(tmp_path_factory: pytest.TempPathFactory) -> BanditLog:
+    log = write_bandit_lake(tmp_path_factory.mktemp("bandit") / "lake", scenes=1500, epsilon=0.5)
+    write_scores(log, GOOD, _good_scores(log))
+    return log
+
+
+def test_every_target_rate_and_estimator_is_a_row_beside_the_logged_rates(logged: BanditLog) -> None:
+    run = evaluate_policies(logged.root, [GOOD], options=FAST, store=False)  # type: ignore[list-item]
+    targets = {(r.model_id, r.rate, r.estimator) for r in run.rows if r.role == "target"}
+    assert targets == {
+        (m, rate, e) for m in ("picker", GOOD.info.model_id) for rate in RATES for e in ESTIMATORS
+    }
+    observed = {r.rate: r for r in run.rows if r.role == "logging"}
+    assert set(observed) == set(RATES)
+    codes = np.array([o.code_name for o in Outcome], dtype=object)[logged.outcome]
+    for rate, row in observed.items():
+        assert row.estimate == pytest.approx(float(np.mean(codes == rate)))
+        assert row.n_groups == 1500 // 5  # totes of five scenes
+    ids = sorted(Lake(logged.root).committed_sources())
+    assert run.source_set == hashlib.sha256("\n".join(ids).encode()).hexdigest()[:16]
+    assert run.logging_policies == ("epsilon-greedy",)
+
+
+def test_ips_is_the_weighted_mean_of_the_logged_outcomes_by_hand(logged: BanditLog) -> None:
+    """The wiring: which candidate was logged, its propensity and the reward reach the estimator."""
+    run = evaluate_policies(logged.root, [GOOD], options=FAST, store=False)  # type: ignore[list-item]
+    target = argmax_target(_good_scores(logged), logged.offsets)
+    w = target[logged.offsets[:-1] + logged.logged] / logged.propensity
+    for outcome in (Outcome.SUCCESS, Outcome.MISPICK):
+        reward = (logged.outcome == outcome).astype(float)
+        row = run.row(GOOD.info.model_id, outcome.code_name, "ips")
+        assert row.estimate == pytest.approx(float(np.mean(w * reward)), rel=1e-12)
+        assert row.matches == int(np.count_nonzero(w))
+        assert row.effective_sample_size == pytest.approx(float(w.sum() ** 2 / (w * w).sum()))
+
+
+def test_snips_and_dr_intervals_of_a_good_model_hold_its_one_step_truth(logged: BanditLog) -> None:
+    run = evaluate_policies(logged.root, [GOOD], options=FAST, store=False)  # type: ignore[list-item]
+    truth = _truth(logged, _good_scores(logged), Outcome.SUCCESS)
+    for estimator in ("snips", "dr"):
+        row = run.row(GOOD.info.model_id, "success", estimator)
+        assert row.status == "ok"
+        assert row.low <= truth <= row.high, (estimator, row, truth)
+    picker = run.row("picker", "success", "snips")
+    assert picker.low <= _truth(logged, logged.picker_score, Outcome.SUCCESS) <= picker.high
+
+
+def test_the_picker_has_no_direct_method_without_a_reward_model_and_one_with_it(logged: BanditLog) -> None:
+    plain = evaluate_policies(logged.root, [], options=FAST, store=False)
+    for estimator in ("dm", "dr", "switch_dr", "dr_shrinkage"):
+        row = plain.row("picker", "success", estimator)
+        assert (row.status, row.reason) == (
+            "not_estimated",
+            "picker's score is no probability; pass --reward-model",
+        )
+        assert shown_value(row.estimate, row.low, row.high, row.status, row.reason).startswith(
+            "not estimated"
+        )
+    assert plain.row("picker", "success", "ips").status == "ok"
+    helped = evaluate_policies(logged.root, [], options=FAST, reward_model=GOOD, store=False)  # type: ignore[arg-type]
+    dr = helped.row("picker", "success", "dr")
+    assert dr.status == "ok" and dr.reward_model_id == GOOD.info.model_id
+
+
+def test_a_run_is_stored_once_and_read_back(tmp_path: Path) -> None:
+    log = write_bandit_lake(tmp_path / "lake", scenes=300, epsilon=1.0)
+    first = evaluate_policies(log.root, [], options=FAST)
+    assert first.stored
+    again = evaluate_policies(log.root, [], options=FAST)
+    assert not again.stored and again.run_id == first.run_id
+    rows = read_policy_run(Lake(log.root))
+    assert rows.num_rows == len(first.rows)
+    assert set(rows["run_id"].to_pylist()) == {first.run_id}
+    assert set(rows["source_set"].to_pylist()) == {first.source_set}
+    other = evaluate_policies(log.root, [], options=PolicyEvalOptions(n_replicates=200, seed=5))
+    assert other.stored and other.run_id != first.run_id
+
+
+def test_the_threshold_rule_estimates_the_picks_it_makes_on_the_scenes_it_picks_in(logged: BanditLog) -> None:
+    options = PolicyEvalOptions(n_replicates=200, rule="threshold", threshold=0.85)
+    run = evaluate_policies(logged.root, [GOOD], options=options, store=False)  # type: ignore[list-item]
+    scores = _good_scores(logged)
+    top = np.maximum.reduceat(scores, logged.offsets[:-1])
+    picks_here = top >= 0.85
+    row = run.row(GOOD.info.model_id, "success", "ips")
+    assert row.accepted_share == pytest.approx(float(picks_here.mean()))
+    assert row.n_scenes == int(picks_here.sum())
+    target = argmax_target(scores, logged.offsets)
+    w = (target[logged.offsets[:-1] + logged.logged] / logged.propensity)[picks_here]
+    reward = (logged.outcome == Outcome.SUCCESS)[picks_here]
+    assert row.estimate == pytest.approx(float(np.mean(w * reward)), rel=1e-12)
+    assert any("what a skipped scene leads to has no logged support" in n for n in run.notes)
+
+
+def test_a_scene_the_model_did_not_score_is_left_out_and_said(tmp_path: Path) -> None:
+    log = write_bandit_lake(tmp_path / "lake", scenes=200, epsilon=0.5)
+    write_scores(log, GOOD, _good_scores(log), skip=30)
+    run = evaluate_policies(log.root, [GOOD], options=FAST, store=False)  # type: ignore[list-item]
+    assert run.row(GOOD.info.model_id, "success", "snips").n_scenes == 170
+    assert run.row("picker", "success", "snips").n_scenes == 200
+    assert "good: 30 scenes without every candidate scored left out" in run.notes
+
+
+def test_a_small_log_says_too_few_to_tell_and_never_prints_the_number(tmp_path: Path) -> None:
+    log = write_bandit_lake(tmp_path / "lake", scenes=60, epsilon=0.3)
+    write_scores(log, GOOD, _good_scores(log))
+    run = evaluate_policies(log.root, [GOOD], options=FAST, store=False)  # type: ignore[list-item]
+    few = [r for r in run.rows if r.status == "too_few"]
+    assert {r.rate for r in few} >= {"amnesty", "damage"}
+    printed = "\n".join(run.lines(estimators=ESTIMATORS))
+    for r in few:
+        if math.isfinite(r.estimate) and r.role == "target":
+            assert f"{r.estimate:.4f} [{r.low:.4f}" not in printed
+    assert "too few to tell" in printed
+
+
+def test_a_deterministic_log_is_refused_in_one_line(tmp_path: Path) -> None:
+    log = write_bandit_lake(tmp_path / "lake", scenes=50, epsilon=0.0)
+    with pytest.raises(
+        PolicyEvaluationError, match="no support: the logging policy chose deterministically"
+    ) as err:
+        evaluate_policies(log.root, [], options=FAST)
+    assert "\n" not in str(err.value) and "policy standard" in str(err.value)
+
+
+def test_a_model_without_candidate_predictions_is_refused_naming_the_command(tmp_path: Path) -> None:
+    log = write_bandit_lake(tmp_path / "lake", scenes=50, epsilon=0.5)
+    with pytest.raises(PolicyEvaluationError, match="--model good --candidates` first"):
+        evaluate_policies(log.root, [GOOD], options=FAST)  # type: ignore[list-item]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"rule": "threshold"}, "--threshold goes with --rule threshold"),
+        ({"threshold": 0.5}, "--threshold goes with --rule threshold"),
+        ({"rule": "softmax"}, 'rule must be one of argmax, threshold, got "softmax"'),
+        ({"estimators": ("ips", "magic")}, "--estimators ips,magic: choose from"),
+    ],
+)
+def test_options_that_ask_nothing_are_refused(kwargs: dict[str, object], message: str) -> None:
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(")):
+        PolicyEvalOptions(**kwargs)  # type: ignore[arg-type]
