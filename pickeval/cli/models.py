@@ -107,11 +107,26 @@ def predict_command(
     model: Annotated[str, typer.Option("--model", help="Checkpoint folder, or picker / oracle.")],
     split: Annotated[str | None, typer.Option("--split", help="Score only the picks of this split.")] = None,
     role: Annotated[str | None, typer.Option("--role", help="Of the split, only this role.")] = None,
+    candidates: Annotated[
+        bool,
+        typer.Option(
+            "--candidates",
+            help="Score every logged candidate of each scene (of the split's scenes) into the "
+            "candidate_predictions table instead: picker (its logged score), shallow (needs `pickeval "
+            "features --candidates`), oracle (needs the cell's candidate_truth); deep is refused.",
+        ),
+    ] = False,
 ) -> None:
     """Write the model's scores of the lake's picks to the `predictions` table (new picks only)."""
-    from pickeval.models import predict
+    if candidates:
+        from pickeval.models.predict_candidates import predict_candidates
 
-    for line in predict(lake, model, split=split, role=role).lines():
+        lines = predict_candidates(lake, model, split=split, role=role).lines()
+    else:
+        from pickeval.models import predict
+
+        lines = predict(lake, model, split=split, role=role).lines()
+    for line in lines:
         echo_line(line)
 
 

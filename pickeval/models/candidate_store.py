@@ -32,6 +32,7 @@ if TYPE_CHECKING:
     from pickeval.models.contract import ModelInfo
 
 __all__ = [
+    "current_mask",
     "read_candidate_predictions",
     "remove_stale_candidate_predictions",
     "write_candidate_scores",
@@ -40,7 +41,7 @@ __all__ = [
 TABLE = "candidate_predictions"
 
 
-def _current_mask(rows: pa.Table, sources: Mapping[str, str]) -> NDArray[np.bool_]:
+def current_mask(rows: pa.Table, sources: Mapping[str, str]) -> NDArray[np.bool_]:
     """Rows whose scene is in the lake with the source they were scored from."""
     scenes = rows.column("scene_id").to_pylist()
     scored_from = rows.column("source_id").to_pylist()
@@ -56,7 +57,7 @@ def read_candidate_predictions(lake: Lake | Path | str, *, model_id: str) -> pa.
     a writer that recorded none, is stale and never returned."""
     store = lake if isinstance(lake, Lake) else Lake(lake)
     rows = read_result(store, TABLE, filter=pc.field("model_id") == model_id)
-    return rows.filter(pa.array(_current_mask(rows, scene_sources(store)), pa.bool_()))
+    return rows.filter(pa.array(current_mask(rows, scene_sources(store)), pa.bool_()))
 
 
 # As `pickeval.lake.results` writes them: a rewritten file reads like a fresh one.
@@ -77,7 +78,7 @@ def remove_stale_candidate_predictions(lake: Lake, model_id: str) -> int:
             continue
         rows = read_file(path)
         other_model = np.array([m != model_id for m in rows.column("model_id").to_pylist()], dtype=bool)
-        keep = _current_mask(rows, sources) | other_model
+        keep = current_mask(rows, sources) | other_model
         if keep.all():
             continue
         removed += int((~keep).sum())

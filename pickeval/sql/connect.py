@@ -5,6 +5,8 @@
 - one view per lake table: ``scenes``, ``segments``, ``candidates``, ``picks``, ``quarantine``, and
   ``features_all`` / ``crops_all`` (every feature set and crop setting written);
 - ``features`` (the newest feature set per pick), ``crop_windows`` (crop rows without blobs),
+  ``candidate_features`` and ``candidate_predictions`` (every logged candidate's features and scores,
+  current rows only: a scene re-ingested with other content shows none until recomputed),
   ``pick_features`` (picks with their outcome, features and target class name), ``pick_crops``;
 - the table ``semantic_classes`` (index -> name);
 - macros ``failure_rate_by_class()``, ``failure_rate_by_day()``, ``outcome_mix_by_class()``,
@@ -40,6 +42,7 @@ import pyarrow as pa
 import pyarrow.dataset as ds
 
 from pickeval.errors import ConfigError, LakeError
+from pickeval.features.candidates import CANDIDATE_FEATURES_SCHEMA
 from pickeval.features.crop_table import CROPS_SCHEMA
 from pickeval.features.registry import FEATURES_SCHEMA
 from pickeval.lake.dataset import files_dataset
@@ -65,6 +68,8 @@ BASE_VIEWS: dict[str, tuple[str, pa.Schema]] = {
     "splits": ("splits", RESULT_TABLES["splits"]),
     "evaluations_all": ("evaluations", RESULT_TABLES["evaluations"]),
     "checkpoints": ("checkpoints", RESULT_TABLES["checkpoints"]),
+    "candidate_features_all": ("candidate_features", CANDIDATE_FEATURES_SCHEMA),
+    "candidate_predictions_all": ("candidate_predictions", RESULT_TABLES["candidate_predictions"]),
 }
 """View name -> (lake table folder, schema used when the folder holds no file yet)."""
 

@@ -47,3 +47,24 @@ FROM picks AS p
 JOIN predictions AS r ON r.pick_id = p.pick_id AND r.source_id = p.source_id
 LEFT JOIN features AS f ON f.pick_id = p.pick_id
 LEFT JOIN semantic_classes AS c ON c.semantic_class = f.semantic_class;
+
+-- Expert features of every logged candidate (`pickeval features --candidates`), newest feature set per
+-- candidate, computed from its scene as the lake holds it now (rows of a re-ingested source are stale).
+CREATE OR REPLACE VIEW candidate_features AS
+SELECT f.*
+FROM candidate_features_all AS f
+JOIN scenes AS s ON s.scene_id = f.scene_id AND s.source_id = f.source_id
+QUALIFY row_number() OVER (
+    PARTITION BY f.scene_id, f.candidate_index ORDER BY f.feature_set_version DESC
+) = 1;
+
+-- One row per logged candidate and model that scored it (`pickeval predict --candidates`), with the
+-- candidate's pose and logged picker score; current rows only, as in pick_predictions.
+CREATE OR REPLACE VIEW candidate_predictions AS
+SELECT
+    c.scene_id, c.candidate_index, c.cell_id, c.date, c.target_instance_id, c.pixel_u, c.pixel_v,
+    c.score AS picker_score, r.model_id, r.model_name, r.model_kind, r.score
+FROM candidates AS c
+JOIN scenes AS s ON s.scene_id = c.scene_id
+JOIN candidate_predictions_all AS r
+    ON r.scene_id = c.scene_id AND r.candidate_index = c.candidate_index AND r.source_id = s.source_id;

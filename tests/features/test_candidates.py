@@ -13,39 +13,27 @@ import pytest
 from typer.testing import CliRunner
 
 from pickeval.cli import app
-from pickeval.features import compute_features
 from pickeval.features.candidates import (
     CANDIDATE_FEATURES_SCHEMA,
     candidate_features_file_schema,
     compute_candidate_features,
 )
-from pickeval.features.config import FeatureConfig
 from pickeval.features.registry import FEATURE_NAMES, FEATURE_SET_VERSION, FEATURES_SCHEMA
-from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.lake import Lake
 from pickeval.lake.parquet import WriteLayout, write_atomic
-from pickeval.sim.config import load_cell_config
-from pickeval.sim.fleet import fleet_configs, simulate
+from tests.support.candidate_lake import CANDIDATE_CONFIG, CANDIDATE_SCENES, build_candidate_lake
+from tests.support.model_lake import shared
 
 if TYPE_CHECKING:
     from pathlib import Path
 
-CONFIG = FeatureConfig(compute_crops=False, batch_picks=4)
-
-
-@pytest.fixture(scope="module")
-def small_lake(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Ten simulated scenes of one cell, ingested, with the executed picks' features."""
-    root = tmp_path_factory.mktemp("candidates")
-    simulate(fleet_configs([load_cell_config("item-cell.toml")], cells=1), root / "logs", scenes=10)
-    ingest([root / "logs"], root / "lake", options=IngestOptions(workers=1))
-    compute_features(root / "lake", CONFIG)
-    return root / "lake"
+CONFIG = CANDIDATE_CONFIG
 
 
 @pytest.fixture
-def lake(small_lake: Path, tmp_path: Path) -> Path:
-    return shutil.copytree(small_lake, tmp_path / "lake")
+def lake(tmp_path_factory: pytest.TempPathFactory, tmp_path: Path) -> Path:
+    built = shared("candidates", lambda: build_candidate_lake(tmp_path_factory.mktemp("candidates")))
+    return shutil.copytree(built, tmp_path / "lake")
 
 
 def _rows(lake: Path) -> pa.Table:
@@ -66,7 +54,7 @@ def test_every_candidate_once_and_the_executed_one_as_its_pick(lake: Path) -> No
     report = compute_candidate_features(lake, CONFIG)
     candidates = Lake(lake).table("candidates", columns=["scene_id", "candidate_index"])
     rows = _rows(lake)
-    assert report.result.rows == rows.num_rows == candidates.num_rows > 10 * 5
+    assert report.result.rows == rows.num_rows == candidates.num_rows > CANDIDATE_SCENES * 5
     keys = set(zip(rows["scene_id"].to_pylist(), rows["candidate_index"].to_pylist(), strict=True))
     assert len(keys) == rows.num_rows
     assert keys == set(
@@ -86,7 +74,7 @@ def test_every_candidate_once_and_the_executed_one_as_its_pick(lake: Path) -> No
         differ = [n for n in (*FEATURE_NAMES, "nan_reason") if not _same(candidate[n], expected[n])]
         assert differ == [], pick["pick_id"]
         compared += 1
-    assert compared == picks.num_rows == 10
+    assert compared == picks.num_rows == CANDIDATE_SCENES
     # Other candidates of a scene differ from the executed one (not one row copied twenty times).
     assert len(set(rows["centroid_distance_px"].to_pylist())) > 20
 
@@ -142,4 +130,4 @@ def test_the_cli_flag(lake: Path) -> None:
     assert result.exit_code == 0, result.output
     assert "candidate features: " in result.output and "computed" in result.output
     scenes = pc.unique(_rows(lake)["scene_id"])
-    assert len(scenes) == 10
+    assert len(scenes) == CANDIDATE_SCENES

@@ -2,21 +2,36 @@
 
 from __future__ import annotations
 
+import shutil
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
+import pyarrow.parquet as pq
+import pytest
+from typer.testing import CliRunner
 
+from pickeval.cli import app
+from pickeval.errors import ModelError
+from pickeval.features.candidates import compute_candidate_features
 from pickeval.lake import Lake
+from pickeval.lake.parquet import WriteLayout, write_atomic
 from pickeval.lake.results import read_result, write_partitioned
+from pickeval.models import predict, read_predictions
 from pickeval.models.candidate_store import (
     read_candidate_predictions,
     remove_stale_candidate_predictions,
     write_candidate_scores,
 )
 from pickeval.models.contract import ModelInfo
+from pickeval.models.predict_candidates import predict_candidates
+from pickeval.schemas.lake import with_format_version
 from pickeval.schemas.results import CANDIDATE_PREDICTIONS, PREDICTIONS
+from pickeval.sql import connect_sql
+from tests.support.candidate_lake import CANDIDATE_CONFIG, CANDIDATE_SCENES, build_candidate_lake
+from tests.support.model_lake import shared
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -72,3 +87,162 @@ def test_written_scores_read_back_and_a_stale_source_is_never_read(lake_copy: Pa
     with lake.lock("test"):
         assert remove_stale_candidate_predictions(lake, INFO.model_id) == 1
     assert read_result(lake, "candidate_predictions").num_rows == some.num_rows
+
+
+@pytest.fixture
+def candidate_lake(tmp_path_factory: pytest.TempPathFactory, tmp_path: Path) -> Path:
+    built = shared("candidates", lambda: build_candidate_lake(tmp_path_factory.mktemp("candidates")))
+    return shutil.copytree(built, tmp_path / "lake")
+
+
+def _by_key(rows: pa.Table, column: str = "score") -> dict[tuple[str, int], float]:
+    return {
+        (s, i): v
+        for s, i, v in zip(
+            *(rows.column(c).to_pylist() for c in ("scene_id", "candidate_index", column)), strict=True
+        )
+    }
+
+
+def _executed(lake: Path, pick_scores: dict[str, float]) -> dict[tuple[str, int], float]:
+    """Scores of picks by their executed candidate's key."""
+    picks = Lake(lake).table("picks", columns=["pick_id", "scene_id", "candidate_index"]).to_pylist()
+    return {
+        (p["scene_id"], p["candidate_index"]): pick_scores[p["pick_id"]]
+        for p in picks
+        if p["pick_id"] in pick_scores
+    }
+
+
+def test_the_picker_scores_every_candidate_with_its_logged_score(candidate_lake: Path) -> None:
+    report = predict_candidates(candidate_lake, "picker")
+    candidates = Lake(candidate_lake).table("candidates", columns=["scene_id", "candidate_index", "score"])
+    assert (report.written, report.up_to_date, report.unscored) == (candidates.num_rows, 0, 0)
+    rows = read_candidate_predictions(candidate_lake, model_id="picker")
+    assert _by_key(rows) == pytest.approx(_by_key(candidates))
+    assert set(rows.column("model_kind").to_pylist()) == {"picker"}
+    again = predict_candidates(candidate_lake, "picker")
+    assert (again.written, again.up_to_date) == (0, candidates.num_rows)
+    # The executed candidate scores as its pick does.
+    predict(candidate_lake, "picker")
+    picks = read_predictions(candidate_lake, "picker")
+    executed = _executed(
+        candidate_lake, dict(zip(picks["pick_id"].to_pylist(), picks["score"].to_pylist(), strict=True))
+    )
+    assert executed and {k: _by_key(rows)[k] for k in executed} == pytest.approx(executed)
+
+
+def test_shallow_scores_candidates_from_their_features_as_it_scores_picks(
+    candidate_lake: Path, shallow_checkpoint: Path
+) -> None:
+    with pytest.raises(ModelError, match=r"run `pickeval features --lake .* --candidates`"):
+        predict_candidates(candidate_lake, shallow_checkpoint)
+    compute_candidate_features(candidate_lake, CANDIDATE_CONFIG)
+    report = predict_candidates(candidate_lake, shallow_checkpoint)
+    n = Lake(candidate_lake).table("candidates", columns=["scene_id"]).num_rows
+    assert (report.written, report.unscored) == (n, 0)
+    rows = read_candidate_predictions(candidate_lake, model_id=report.model_id)
+    scores = rows.column("score").to_numpy()
+    assert ((scores >= 0) & (scores <= 1)).all() and np.unique(scores).size > 1
+    # The same features through the same allow-list: the executed candidate's score is its pick's.
+    picked = predict(candidate_lake, shallow_checkpoint)
+    assert picked.written == CANDIDATE_SCENES
+    picks = read_predictions(candidate_lake, report.model_id)
+    executed = _executed(
+        candidate_lake, dict(zip(picks["pick_id"].to_pylist(), picks["score"].to_pylist(), strict=True))
+    )
+    assert len(executed) == CANDIDATE_SCENES
+    assert {k: _by_key(rows)[k] for k in executed} == pytest.approx(executed, abs=1e-6)
+
+
+def test_a_re_ingested_scene_is_scored_again(candidate_lake: Path) -> None:
+    first = predict_candidates(candidate_lake, "picker")
+    path = next((candidate_lake / "candidate_predictions").rglob("cpred-*.parquet"))
+    rows = pq.read_table(path)
+    # Scored from a source the lake no longer holds: what a scene re-ingested with other content leaves.
+    old = rows.set_column(
+        rows.schema.get_field_index("source_id"), "source_id", pa.array(["f" * 64] * rows.num_rows)
+    )
+    write_atomic(old, path, WriteLayout())
+    assert read_candidate_predictions(candidate_lake, model_id="picker").num_rows == 0
+    again = predict_candidates(candidate_lake, "picker")
+    assert (again.written, again.rescored, again.up_to_date) == (first.written, first.written, 0)
+    assert "re-scored" in again.lines()[0]
+    assert read_result(Lake(candidate_lake), "candidate_predictions").num_rows == first.written
+
+
+def test_the_oracle_reads_the_cells_candidate_truth(candidate_lake: Path) -> None:
+    with pytest.raises(ModelError, match="no candidate_truth table") as refused:
+        predict_candidates(candidate_lake, "oracle")
+    assert "\n" not in str(refused.value)
+    lake = Lake(candidate_lake)
+    candidates = lake.table("candidates", columns=["scene_id", "candidate_index", "cell_id", "date"])
+    truth = np.linspace(0.0, 1.0, candidates.num_rows).astype(np.float32)
+    truth[0] = np.nan  # a candidate whose truth the cell did not give stays unscored
+    part = lake.partitions("candidates")[0]
+    table = pa.table(
+        {
+            "scene_id": candidates["scene_id"],
+            "candidate_index": candidates["candidate_index"],
+            "p_success": pa.array(truth, pa.float32(), from_pandas=True),
+        }
+    )
+    table = table.replace_schema_metadata(with_format_version(table.schema).metadata)
+    write_atomic(table, part.path(lake.path, "candidate_truth") / "truth-0.parquet", WriteLayout())
+    report = predict_candidates(candidate_lake, "oracle")
+    assert (report.written, report.unscored) == (candidates.num_rows - 1, 1)
+    rows = read_candidate_predictions(candidate_lake, model_id="oracle")
+    expected = dict(
+        zip(
+            zip(candidates["scene_id"].to_pylist(), candidates["candidate_index"].to_pylist(), strict=True),
+            truth.tolist(),
+            strict=True,
+        )
+    )
+    assert _by_key(rows) == pytest.approx({k: v for k, v in expected.items() if not np.isnan(v)}, abs=1e-6)
+
+
+@dataclass(frozen=True)
+class _DeepLike:
+    @property
+    def info(self) -> ModelInfo:
+        return ModelInfo(model_id="d" * 64, name="deep-one", kind="deep", score_kind="probability")
+
+
+def test_a_deep_model_is_refused_in_one_line_naming_the_way_out(candidate_lake: Path) -> None:
+    with pytest.raises(ModelError, match="crops of candidates are not built") as refused:
+        predict_candidates(candidate_lake, _DeepLike())  # type: ignore[arg-type]
+    assert "\n" not in str(refused.value) and "without --candidates" in str(refused.value)
+
+
+def test_the_cli_flag(candidate_lake: Path) -> None:
+    result = CliRunner().invoke(
+        app, ["predict", "--lake", str(candidate_lake), "--model", "picker", "--candidates"]
+    )
+    assert result.exit_code == 0, result.output
+    assert "candidate predictions written" in result.output
+    refused = CliRunner().invoke(
+        app, ["predict", "--lake", str(candidate_lake), "--model", "oracle", "--candidates"]
+    )
+    assert refused.exit_code == 1 and "no candidate_truth table" in refused.output
+
+
+def test_the_sql_views_show_current_candidate_rows(candidate_lake: Path) -> None:
+    con = connect_sql(candidate_lake)
+    assert con.execute("SELECT count(*) FROM candidate_predictions").fetchall() == [(0,)]
+    written = predict_candidates(candidate_lake, "picker").written
+    compute_candidate_features(candidate_lake, CANDIDATE_CONFIG)
+    con = connect_sql(candidate_lake)
+    query = "SELECT count(*), count(DISTINCT (scene_id, candidate_index)) FROM candidate_features"
+    assert con.execute(query).fetchall() == [(written, written)]
+    same = "SELECT count(*) FROM candidate_predictions WHERE model_id = 'picker' AND score = picker_score"
+    assert con.execute(same).fetchall() == [(written,)]
+    # A re-ingested scene's rows (scored from another source) are not shown.
+    path = next((candidate_lake / "candidate_predictions").rglob("cpred-*.parquet"))
+    rows = pq.read_table(path)
+    old = rows.set_column(
+        rows.schema.get_field_index("source_id"), "source_id", pa.array(["f" * 64] * rows.num_rows)
+    )
+    write_atomic(old, path, WriteLayout())
+    shown = connect_sql(candidate_lake).execute("SELECT count(*) FROM candidate_predictions").fetchall()
+    assert shown == [(written - rows.num_rows,)]
