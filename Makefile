@@ -19,8 +19,11 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/pickeval demo --out $(DEMO_DIR)
 
+# The suite on every core (pytest-xdist); tests that must not share a worker's time carry an
+# xdist_group (tests/support/workers.py). TEST_WORKERS=0 runs it in one process.
+TEST_WORKERS ?= auto
 test: $(STAMP)
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q -n $(TEST_WORKERS) --dist loadgroup
 
 lint: $(STAMP)
 	$(BIN)/ruff check pickeval tests bench

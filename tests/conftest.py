@@ -1,5 +1,6 @@
 """Session fixtures of the whole suite: one simulated lake (built once), a split and a trained shallow
-model on it, and one evaluated copy; `shared` keeps it one lake and one model per session."""
+model on it, and one evaluated copy; `shared` keeps it one lake and one model per test run, however
+many xdist workers run it (`tests.support.once`)."""
 
 from __future__ import annotations
 
@@ -12,12 +13,21 @@ from pickeval.lake import Lake
 from pickeval.models import train_shallow
 from pickeval.splits import make_split
 from tests.support.model_lake import COPIED, FAST, build_lake, copy_lake, shared
+from tests.support.once import run_folder, use_run_folder
 from tests.support.promised import pytest_make_collect_report, pytest_runtest_makereport
+from tests.support.workers import pytest_collection_modifyitems
 
-__all__ = ["pytest_make_collect_report", "pytest_runtest_makereport"]  # CI fails a missing promise
+# CI fails a missing promise; xdist's workers get their groups
+__all__ = ["pytest_collection_modifyitems", "pytest_make_collect_report", "pytest_runtest_makereport"]
 
 if TYPE_CHECKING:
     from pathlib import Path
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _built_once_per_run(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """Before any session fixture builds: `shared` builds go to the run's folder, seen by every worker."""
+    use_run_folder(run_folder(tmp_path_factory))
 
 
 @pytest.fixture(scope="session")
@@ -54,15 +64,9 @@ def evaluated_lake(
 ) -> tuple[Path, EvaluationRun]:
     """A copy of the base lake with predictions of shallow, picker and oracle and one stored run."""
 
-    def make() -> Path:
+    def make() -> tuple[Path, EvaluationRun]:
         lake = copy_lake(sim_lake, tmp_path_factory.mktemp("evaluated") / "lake", tables=(*COPIED, "splits"))
-        _RUNS[str(lake)] = evaluate_models(
-            lake, [shallow_checkpoint, "oracle"], options=EvaluationOptions(n_replicates=200)
-        )
-        return lake
+        options = EvaluationOptions(n_replicates=200)
+        return lake, evaluate_models(lake, [shallow_checkpoint, "oracle"], options=options)
 
-    lake = shared("evaluated", make)
-    return lake, _RUNS[str(lake)]
-
-
-_RUNS: dict[str, EvaluationRun] = {}
+    return shared("evaluated", make)

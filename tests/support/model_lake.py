@@ -11,9 +11,11 @@ from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.models import ShallowConfig
 from pickeval.sim.config import CellConfig, load_cell_config
 from pickeval.sim.fleet import fleet_configs, simulate
+from tests.support.once import shared
+
+__all__ = ["COPIED", "FAST", "SCENES_PER_CELL", "build_lake", "copy_lake", "shared"]
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
     from pathlib import Path
 
 SCENES_PER_CELL = 150
@@ -50,14 +52,3 @@ def copy_lake(lake: Path, out: Path, *, tables: tuple[str, ...] = COPIED) -> Pat
         elif source.is_file():
             shutil.copy2(source, out / name)
     return out
-
-
-_BUILT: dict[str, Path] = {}
-
-
-def shared(key: str, make: Callable[[], Path]) -> Path:
-    """Build once per test session, whichever test module asks first (fixtures imported into several
-    modules would otherwise build one lake each)."""
-    if key not in _BUILT:
-        _BUILT[key] = make()
-    return _BUILT[key]
