@@ -40,6 +40,7 @@ if TYPE_CHECKING:
 
     from pickeval.features.config import FeatureConfig
     from pickeval.features.scene import Pick, SceneContext, SceneObservation
+    from pickeval.features.target import TargetRegion
     from pickeval.schemas.camera import Intrinsics
 
 NAN = float("nan")
@@ -105,10 +106,14 @@ def pick_features(
         row.fail("empty_segment")
     pick = _with_pick_depth(pick, depth, intr)
     if region is not None and instances is not None:
-        row.update(item.shape_features(region, pick, intr))
+        # What depends on the target alone is computed once per target of the scene: a scene's
+        # candidates (pickeval.features.candidates) share their targets.
+        shape = ctx.once("shape", target, lambda: item.segment_shape(region))
+        row.update(item.shape_features(shape, pick, intr))
         if depth is not None:
-            row.update(item.height_features(region, ctx, target))
-            row.update({"occlusion_share": item.occlusion_share(region, instances, ctx, target, config)})
+            row.update(
+                ctx.once("segment", target, lambda: _segment_features(region, instances, ctx, target, config))
+            )
             if math.isnan(row.values["segment_height_m"]):
                 row.fail("no_depth_on_segment")
 
@@ -127,6 +132,16 @@ def pick_features(
         row.update(_placement(pick, ctx, intr))
     _cup_features(row, pick, depth, instances, intr, config)
     return row
+
+
+def _segment_features(
+    region: TargetRegion, instances: np.ndarray, ctx: SceneContext, target: int, config: FeatureConfig
+) -> dict[str, float]:
+    """Heights and occlusion of the target segment: the same for every pick on it."""
+    return {
+        **item.height_features(region, ctx, target),
+        "occlusion_share": item.occlusion_share(region, instances, ctx, target, config),
+    }
 
 
 def _with_pick_depth(pick: Pick, depth: np.ndarray | None, intr: Intrinsics) -> Pick:

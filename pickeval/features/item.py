@@ -6,6 +6,7 @@ with the item, not with the image.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import TYPE_CHECKING
 
@@ -23,7 +24,16 @@ if TYPE_CHECKING:
 NAN = float("nan")
 
 
-def shape_features(region: TargetRegion, pick: Pick, intr: Intrinsics) -> dict[str, float]:
+@dataclass(frozen=True)
+class SegmentShape:
+    """What the shape features know of the target segment alone (the same for every pick on it)."""
+
+    values: dict[str, float]  # area, box, aspect ratio, solidity, components
+    centroid_u: float
+    centroid_v: float
+
+
+def segment_shape(region: TargetRegion) -> SegmentShape:
     mask = region.mask
     area = region.area
     # The outer contours hold every extreme pixel: hull and min-area rectangle need no more.
@@ -36,16 +46,25 @@ def shape_features(region: TargetRegion, pick: Pick, intr: Intrinsics) -> dict[s
     cv2.fillConvexPoly(hull_mask, hull, 1)
     components, _ = cv2.connectedComponents(mask, connectivity=8)
     moments = cv2.moments(mask, binaryImage=True)
-    cx = region.x0 + moments["m10"] / moments["m00"]
-    cy = region.y0 + moments["m01"] / moments["m00"]
-    distance = float(np.hypot(pick.pixel_u - cx, pick.pixel_v - cy))
-    out = {
+    values = {
         "segment_area_px": float(area),
         "bbox_width_px": float(region.x1 - region.x0),
         "bbox_height_px": float(region.y1 - region.y0),
         "aspect_ratio": float(long_side / short_side),
         "solidity": float(min(area / max(int(np.count_nonzero(hull_mask)), 1), 1.0)),
         "segment_components": float(components - 1),
+    }
+    return SegmentShape(
+        values, region.x0 + moments["m10"] / moments["m00"], region.y0 + moments["m01"] / moments["m00"]
+    )
+
+
+def shape_features(shape: SegmentShape, pick: Pick, intr: Intrinsics) -> dict[str, float]:
+    """The target's shape features with those of the pick on it (centroid distance, area at its depth)."""
+    area = shape.values["segment_area_px"]
+    distance = float(np.hypot(pick.pixel_u - shape.centroid_u, pick.pixel_v - shape.centroid_v))
+    out = {
+        **shape.values,
         "centroid_distance_px": distance,
         "centroid_distance_norm": distance / float(np.sqrt(area / np.pi)),
     }

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
@@ -19,13 +19,15 @@ from pickeval.features.tote import ToteRect, estimate_floor
 from pickeval.schemas.images import ImageCodecError, decode_image
 
 if TYPE_CHECKING:
-    from collections.abc import Mapping
+    from collections.abc import Callable, Mapping
 
     import pyarrow as pa
 
     from pickeval.features.config import FeatureConfig
     from pickeval.features.target import TargetRegion
     from pickeval.schemas.camera import Intrinsics
+
+T = TypeVar("T")
 
 _RANK_GRID = 4  # mean heights of the other segments, for the height rank, from a 4-px grid
 
@@ -148,6 +150,7 @@ class SceneContext:
     instance_mean_height: np.ndarray | None  # metres per instance id, from a 4-px grid; NaN unknown
     instances: np.ndarray | None = None
     _regions: dict[int, TargetRegion | None] = field(default_factory=dict, repr=False)
+    _per_target: dict[tuple[str, int], Any] = field(default_factory=dict, repr=False)
 
     def target_region(self, instance_id: int) -> TargetRegion | None:
         """The segment's bounding box and mask (``None`` when absent), located once per scene: the
@@ -156,6 +159,15 @@ class SceneContext:
             found = locate_target(self.instances, instance_id) if self.instances is not None else None
             self._regions[instance_id] = found
         return self._regions[instance_id]
+
+    def once(self, name: str, instance_id: int, compute: Callable[[], T]) -> T:
+        """``compute()`` for segment ``instance_id``, computed on the first call of ``name`` for it and
+        kept for the scene: what depends on the target alone is shared by every pick on it."""
+        key = (name, instance_id)
+        if key not in self._per_target:
+            self._per_target[key] = compute()
+        value: T = self._per_target[key]
+        return value
 
     def heights(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
         """Heights above the floor in metres over a window (NaN invalid); needs depth."""
