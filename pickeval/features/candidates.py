@@ -35,7 +35,7 @@ from pickeval.engine import NULL_PROGRESS, Engine, Progress
 from pickeval.engine import run as run_tasks
 from pickeval.errors import LakeError
 from pickeval.features import registry
-from pickeval.features.pipeline import _opencv_threads, _SceneReader
+from pickeval.features.pipeline import PICK_COLUMNS, _opencv_threads, _SceneReader
 from pickeval.features.prune import PruneCounts, remove_stale, scan_partition
 from pickeval.features.scene import SceneContext, SceneObservation
 from pickeval.features.tasks import (
@@ -49,7 +49,7 @@ from pickeval.features.tasks import (
 from pickeval.lake.images import ImageLocation, iter_blobs
 from pickeval.lake.parquet import write_atomic
 from pickeval.lake.store import Lake
-from pickeval.schemas.lake import PARTITION_COLUMNS, with_format_version
+from pickeval.schemas.lake import CANDIDATES, PARTITION_COLUMNS, with_format_version
 from pickeval.schemas.tabular import Tabular
 
 if TYPE_CHECKING:
@@ -74,19 +74,9 @@ __all__ = [
 
 TABLE = "candidate_features"
 CANDIDATE_KEY_COLUMNS: tuple[str, ...] = ("scene_id", "candidate_index", "feature_set_version")
-CANDIDATE_COLUMNS: tuple[str, ...] = (
-    "scene_id",
-    "candidate_index",
-    "target_instance_id",
-    "pixel_u",
-    "pixel_v",
-    "z",
-    "approach_x",
-    "approach_y",
-    "approach_z",
-    "wrist_rotation",
-    "cup_mask",
-    "score",
+# The candidate's own columns that a pick row has too (what `pick_from_row` reads), and its index.
+CANDIDATE_COLUMNS: tuple[str, ...] = tuple(
+    name for name in CANDIDATES.names if name in PICK_COLUMNS or name == "candidate_index"
 )
 _GRIPPER_COLUMNS = ("scene_id", "cup_x", "cup_y", "cup_radius", "cell_id")
 _FILE_PREFIX = "part-cf"

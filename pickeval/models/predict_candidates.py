@@ -18,7 +18,7 @@ unscored and is counted.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -38,9 +38,8 @@ from pickeval.models.candidate_store import (
     write_candidate_scores,
 )
 from pickeval.models.contract import FeatureMatrix, check_inputs
-from pickeval.models.predict import _checkpoint_named, load_model, score_problem
+from pickeval.models.predict import PredictionReport, _checkpoint_named, load_model, score_problem
 from pickeval.schemas.lake import PARTITION_COLUMNS
-from pickeval.schemas.tabular import Tabular
 from pickeval.splits import read_split
 
 if TYPE_CHECKING:
@@ -67,18 +66,8 @@ _TRUTH_SCHEMA = pa.schema(
 
 
 @dataclass(frozen=True)
-class CandidatePredictionReport(Tabular):
-    model_id: str
-    name: str
-    written: int  # candidates scored by this call
-    up_to_date: int  # candidates that had a current prediction already
-    unscored: int  # candidates the model cannot score (no current input of its kind)
-    rescored: int = 0  # candidates whose stored prediction was stale (their scene was re-ingested)
-    scope: str = ""
-
-    def to_arrow(self) -> pa.Table:
-        """One row: the model and how many candidates were scored, up to date or without inputs."""
-        return pa.Table.from_pylist([asdict(self)])
+class CandidatePredictionReport(PredictionReport):
+    """A `PredictionReport` counting candidates: written, up to date, without inputs, re-scored."""
 
     def lines(self) -> list[str]:
         where = self.scope or "the lake"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import shutil
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import pyarrow as pa
@@ -131,3 +132,13 @@ def test_the_cli_flag(lake: Path) -> None:
     assert "candidate features: " in result.output and "computed" in result.output
     scenes = pc.unique(_rows(lake)["scene_id"])
     assert len(scenes) == CANDIDATE_SCENES
+
+
+def test_two_workers_compute_what_one_does(lake: Path, tmp_path: Path) -> None:
+    other = shutil.copytree(lake, tmp_path / "other")
+    compute_candidate_features(lake, CONFIG)
+    compute_candidate_features(other, replace(CONFIG, workers=2))
+    order = [("scene_id", "ascending"), ("candidate_index", "ascending")]
+    one, two = (_rows(p).drop_columns(["cell_id", "date"]).sort_by(order) for p in (lake, other))
+    assert one.num_rows == two.num_rows > 0
+    assert one.equals(two)
