@@ -47,6 +47,14 @@ def simulate_command(
         typer.Option("--temperature", help="softmax: the temperature over the picker's scores (> 0)."),
     ] = None,
     seed: Annotated[int | None, typer.Option("--seed", help="Override the seed of every config.")] = None,
+    candidate_truth: Annotated[
+        bool,
+        typer.Option(
+            "--candidate-truth",
+            help="Also log every candidate's true outcome probabilities (/sim/candidate_truth, the lake's "
+            "candidate_truth table; config key candidate_truth). About a quarter slower.",
+        ),
+    ] = False,
     split_size_mb: Annotated[
         float, typer.Option("--split-size-mb", help="Start a new bag past this size.")
     ] = 512.0,
@@ -67,6 +75,7 @@ def simulate_command(
         "seed": seed,
         "policy_epsilon": epsilon,
         "policy_temperature": temperature,
+        "candidate_truth": True if candidate_truth else None,
     }
     overrides = {name: value for name, value in options.items() if value is not None}
     configs = [

@@ -4,7 +4,8 @@
   capture stamp in ``header.stamp``; those within ``association_tolerance`` of the first one form a
   scene, whose stamp is the colour image's (else the earliest member's).
 - An attempt links to the scene whose stamp is within the tolerance of its ``scene_stamp``, an outcome
-  and the hidden physics (``sim_truth``) to the attempt with their ``attempt_id``.
+  and the hidden physics (``sim_truth``) to the attempt with their ``attempt_id``; the per-candidate
+  truth (``candidate_truth``) to its scene by ``scene_stamp`` too.
 - Everything that does not fit (orphans, duplicates, images of the wrong size or encoding, late
   messages) becomes a `QuarantineRecord`.
 
@@ -30,10 +31,12 @@ from typing import TYPE_CHECKING, Any
 from pickeval.errors import DecodeError
 from pickeval.ingest import decode
 from pickeval.ingest import quarantine as q
+from pickeval.ingest.candidate_truth import CandidateTruthLinker
 from pickeval.ingest.picks import Message, PickLinker, SceneKey
 from pickeval.ingest.topic_map import (
     ATTEMPT,
     CAMERA_INFO,
+    CANDIDATE_TRUTH,
     CANDIDATES,
     COLOR,
     DEPTH,
@@ -122,6 +125,13 @@ class SceneAssembler:
             emit=self._emit,
             quarantine=self.summary.quarantined.append,
         )
+        self._candidate_truths = CandidateTruthLinker(
+            cell_id=cell_id,
+            tolerance_ns=self._tolerance,
+            accept=self._check_cell,
+            emit=self._emit,
+            quarantine=self.summary.quarantined.append,
+        )
 
     # --- intake -------------------------------------------------------------------------------------
     def add(self, role: str, item: Message) -> None:
@@ -136,6 +146,8 @@ class SceneAssembler:
                 self._picks.add_outcome(item)
             elif role == SIM_TRUTH:
                 self._picks.add_truth(item)
+            elif role == CANDIDATE_TRUTH:
+                self._candidate_truths.add(item)
         except DecodeError as err:
             kind = q.BAD_IMAGE if role in IMAGE_ROLES else q.BAD_MESSAGE
             self._quarantine(kind, f"{role}: {err}", item)
@@ -319,4 +331,5 @@ class SceneAssembler:
         """Write the open captures, link attempts, outcomes and truths; return the summary."""
         self._flush_older_than(2**63 - 1)
         self.summary.pick_ids += self._picks.link(self._scenes)
+        self._candidate_truths.link(self._scenes)
         return self.summary

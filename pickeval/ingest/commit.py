@@ -47,7 +47,7 @@ if TYPE_CHECKING:
     from pickeval.ingest.results import SourceResult
     from pickeval.lake.manifest import Manifest
 
-_SCENE_TABLES = ("scenes", "scene_images", "segments", "candidates")
+_SCENE_TABLES = ("scenes", "scene_images", "segments", "candidates", "candidate_truth")
 _PICK_TABLES = ("picks", "sim_truth")
 
 

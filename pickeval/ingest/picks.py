@@ -176,6 +176,18 @@ def truth_values(message: Any) -> dict[str, Any]:
     }
 
 
+def scene_near(
+    stamp: int, scenes: list[SceneKey], stamps: list[int], *, tolerance_ns: int
+) -> SceneKey | None:
+    """The scene (of ``scenes``, sorted by ``stamps``) whose capture stamp is within ``tolerance_ns`` of
+    ``stamp``, the scene a message naming that stamp belongs to; None when there is none."""
+    i = bisect.bisect_left(stamps, stamp)
+    for j in (i, i - 1, i + 1):
+        if 0 <= j < len(stamps) and abs(stamps[j] - stamp) <= tolerance_ns:
+            return scenes[j]
+    return None
+
+
 class PickLinker:
     """Collects the attempts, outcomes and truths of one source and links them to its scenes.
 
@@ -248,19 +260,12 @@ class PickLinker:
             self._quarantine_linked(q.ORPHAN_SIM_TRUTH, reason, truth)
         return pick_ids
 
-    def _scene_near(self, stamp: int, scenes: list[SceneKey], stamps: list[int]) -> SceneKey | None:
-        i = bisect.bisect_left(stamps, stamp)
-        for j in (i, i - 1, i + 1):
-            if 0 <= j < len(stamps) and abs(stamps[j] - stamp) <= self._tolerance:
-                return scenes[j]
-        return None
-
     def _quarantine_linked(self, kind: str, reason: str, linked: _Linked) -> None:
         self._quarantine(q.QuarantineRecord(kind, reason, linked.topic, linked.stamp_ns, linked.offset))
 
     def _link_attempt(self, attempt: _Linked, scenes: list[SceneKey], stamps: list[int]) -> str | None:
         values = attempt.values
-        scene = self._scene_near(values["scene_stamp_ns"], scenes, stamps)
+        scene = scene_near(values["scene_stamp_ns"], scenes, stamps, tolerance_ns=self._tolerance)
         if scene is None:
             wanted = values["scene_stamp_ns"]
             reason = f"attempt {attempt.attempt_id}: no scene with capture stamp {wanted} in this source"

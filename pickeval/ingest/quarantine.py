@@ -16,6 +16,7 @@ ORPHAN_ATTEMPT = "orphan_attempt"  # an attempt whose scene_stamp matches no sce
 ORPHAN_OUTCOME = "orphan_outcome"  # an outcome whose attempt_id matches no attempt
 MISSING_OUTCOME = "missing_outcome"  # an attempt that never got an outcome
 ORPHAN_SIM_TRUTH = "orphan_sim_truth"  # hidden physics of an attempt that did not become a pick
+ORPHAN_CANDIDATE_TRUTH = "orphan_candidate_truth"  # per-candidate truth of no scene (or candidate) here
 DUPLICATE = "duplicate"  # a second message for the same capture and role, attempt or outcome
 DUPLICATE_SCENE = "duplicate_scene"  # a scene (cell, stamp) already ingested from another source
 DUPLICATE_PICK = "duplicate_pick"  # a pick (cell, attempt) already ingested from another source
@@ -30,8 +31,9 @@ UNREADABLE_FILE = "unreadable_file"  # a file of the source that could not be op
 
 DATA_KINDS = frozenset(
     {
-        ORPHAN_ATTEMPT, ORPHAN_OUTCOME, MISSING_OUTCOME, ORPHAN_SIM_TRUTH, DUPLICATE, DUPLICATE_SCENE,
-        DUPLICATE_PICK, LATE_MESSAGE, BAD_IMAGE, BAD_MESSAGE, BAD_OUTCOME, WRONG_TYPE, CELL_MISMATCH,
+        ORPHAN_ATTEMPT, ORPHAN_OUTCOME, MISSING_OUTCOME, ORPHAN_SIM_TRUTH, ORPHAN_CANDIDATE_TRUTH, DUPLICATE,
+        DUPLICATE_SCENE, DUPLICATE_PICK, LATE_MESSAGE, BAD_IMAGE, BAD_MESSAGE, BAD_OUTCOME, WRONG_TYPE,
+        CELL_MISMATCH,
     }
 )  # fmt: skip
 """Kinds that come from the data itself; any other kind is a damaged log (the source is ``partial``)."""

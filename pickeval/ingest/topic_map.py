@@ -33,12 +33,13 @@ if TYPE_CHECKING:
     from collections.abc import Mapping
 
 COLOR, DEPTH, CAMERA_INFO, INSTANCES = "color", "depth", "camera_info", "instances"
-SEGMENTS, CANDIDATES, ATTEMPT, OUTCOME, SIM_TRUTH = (
+SEGMENTS, CANDIDATES, ATTEMPT, OUTCOME, SIM_TRUTH, CANDIDATE_TRUTH = (
     "segments",
     "candidates",
     "attempt",
     "outcome",
     "sim_truth",
+    "candidate_truth",
 )
 
 IMAGE_ROLES: tuple[str, ...] = (COLOR, DEPTH, INSTANCES)
@@ -57,6 +58,7 @@ _MSGTYPES: dict[str, str] = {
     ATTEMPT: "pickeval_msgs/msg/PickAttempt",
     OUTCOME: "pickeval_msgs/msg/PickOutcome",
     SIM_TRUTH: "pickeval_msgs/msg/SimTruth",
+    CANDIDATE_TRUTH: "pickeval_msgs/msg/CandidateTruth",
 }
 ROLES: tuple[str, ...] = tuple(_MSGTYPES)
 
@@ -111,6 +113,7 @@ class RoleTables:
     attempt: TopicRole | None = None
     outcome: TopicRole | None = None
     sim_truth: TopicRole | None = None
+    candidate_truth: TopicRole | None = None
 
 
 Pixels = Annotated[int, Range(1, 16384)]

@@ -3,8 +3,9 @@
 Inputs come from an allow-list, never from "every column but the label": the expert features of the
 ``features`` table (`FEATURE_NAMES`) and, for the deep models, the ``crops`` table. Columns that reveal
 the outcome (``duration``, ``outcome_stamp``, ``lifted_instance_ids``, ``outcome``, ``outcome_code``,
-``label``, anything of ``sim_truth``) are not on it, and asking for one raises `ModelError`; so are the
-identifiers of a group of picks (``tote_id``), which a split groups by and a model would only memorise.
+``label``, anything of ``sim_truth`` or ``candidate_truth``) are not on it, and asking for one raises
+`ModelError`; so are the identifiers of a group of picks (``tote_id``), which a split groups by and a
+model would only memorise.
 A features file carrying an extra column is read for the allowed columns only. Labels are read separately
 (`labels_of`), for the training target and the metrics, and never join the inputs.
 """
@@ -26,7 +27,7 @@ from pickeval.features.registry import (
     FEATURES_SCHEMA,
     of_feature_set,
 )
-from pickeval.schemas.lake import PARTITION_COLUMNS, SIM_TRUTH
+from pickeval.schemas.lake import CANDIDATE_TRUTH, PARTITION_COLUMNS, SIM_TRUTH
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -85,6 +86,7 @@ INPUT_ALLOW_LIST: dict[str, tuple[str, ...]] = {
 OUTCOME_COLUMNS: frozenset[str] = frozenset(
     {"duration", "outcome_stamp", "lifted_instance_ids", "outcome", "outcome_code", "label"}
     | (set(SIM_TRUTH.names) - {"pick_id", "attempt_id", *PARTITION_COLUMNS})
+    | (set(CANDIDATE_TRUTH.names) - {"scene_id", "candidate_index", *PARTITION_COLUMNS})
 )
 """Columns that reveal what happened: never a model input, whatever the allow-list says."""
 

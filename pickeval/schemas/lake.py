@@ -17,6 +17,7 @@ import hashlib
 import pyarrow as pa
 
 from pickeval.errors import LakeError
+from pickeval.schemas.outcomes import FAILURE_CODES
 from pickeval.schemas.version import FORMAT_VERSION, FORMAT_VERSION_KEY
 
 PARTITION_COLUMNS: tuple[str, ...] = ("cell_id", "date")
@@ -167,6 +168,21 @@ SIM_TRUTH = pa.schema(
     ]
 )
 
+CANDIDATE_TRUTH_CODES: tuple[str, ...] = tuple(o.code_name for o in FAILURE_CODES)
+"""The failure codes whose probability ``candidate_truth`` carries (``p_<code>``), in `Outcome` order."""
+
+CANDIDATE_TRUTH = pa.schema(
+    [
+        pa.field("scene_id", pa.string(), nullable=False),
+        pa.field("candidate_index", pa.int32(), nullable=False),  # as in ``candidates``
+        # The outcome distribution had this candidate been executed (synthetic cells only, optional:
+        # ``CandidateTruth`` messages); a code the cell does not give reads null. Never a model input.
+        pa.field("p_success", pa.float32()),
+        *(pa.field(f"p_{code}", pa.float32()) for code in CANDIDATE_TRUTH_CODES),
+        *_PARTITION_FIELDS,
+    ]
+)
+
 QUARANTINE = pa.schema(
     [
         pa.field("source_id", pa.string(), nullable=False),
@@ -201,6 +217,7 @@ TABLES: dict[str, pa.Schema] = {
     "candidates": CANDIDATES,
     "picks": PICKS,
     "sim_truth": SIM_TRUTH,
+    "candidate_truth": CANDIDATE_TRUTH,
     "quarantine": QUARANTINE,
 }
 """The partitioned tables; the manifest is a single unpartitioned table."""

@@ -16,11 +16,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pickeval.schemas.gripper import active_cups
+from pickeval.errors import SimError
 from pickeval.schemas.outcomes import Outcome
+from pickeval.sim.candidate_truth import CandidateTruth, candidate_truth, pose_of
 from pickeval.sim.catalogue import Catalogue
-from pickeval.sim.physics import GripperPose, PickPhysics, benign, evaluate_pick, sample_outcome
-from pickeval.sim.picker import Candidate, choose, propose
+from pickeval.sim.physics import PickPhysics, benign, evaluate_pick, sample_outcome
+from pickeval.sim.picker import Candidate, Choice, choose, propose
+from pickeval.sim.policy import SceneView
 from pickeval.sim.sensors import Segmentation, render_depth, render_rgb, segment, skip_rgb
 from pickeval.sim.tote import Tote, ToteGeometry, ToteRender
 
@@ -29,6 +31,7 @@ if TYPE_CHECKING:
 
     from pickeval.sim.catalogue import Item
     from pickeval.sim.config import CellConfig
+    from pickeval.sim.policy import ScenePolicy
 
 NS = 1_000_000_000
 DAY_NS = 86_400 * NS
@@ -60,6 +63,8 @@ class Scene:
     refilled: bool
     items_in_tote: int
     tote_id: str  # the tote presented at the station, as a cell's barcode reader would name it
+    policy: str = ""  # the policy that chose, as PickAttempt logs it: the config's, or a ScenePolicy's name
+    candidate_truth: CandidateTruth | None = None  # every candidate's outcome distribution, when logged
 
 
 class Clock:
@@ -93,18 +98,33 @@ class Clock:
 
 
 class PickCell:
-    """One cell: ``for scene in cell.run(n)`` yields scenes in time order; same config, same scenes."""
+    """One cell: ``for scene in cell.run(n)`` yields scenes in time order; same config, same scenes.
 
-    def __init__(self, config: CellConfig, *, render_colour: bool = True) -> None:
+    ``policy`` replaces the configured policy by a picker from outside the cell (`ScenePolicy`, e.g. a
+    model: `pickeval.loop`). Random streams: items, sensors, the candidates' proposals, physics, clock,
+    and one for the policy's own draws (epsilon-greedy, softmax, a `ScenePolicy`), so that every policy
+    run with one seed is shown the same totes and the same first scene. ``random`` keeps drawing from
+    the proposals' stream, as before the policy stream existed, so its logs of a seed stay the same.
+    """
+
+    def __init__(
+        self, config: CellConfig, *, render_colour: bool = True, policy: ScenePolicy | None = None
+    ) -> None:
         # Without colour the cell runs about a third faster; the picker and the physics never look at it,
         # and the sensor stream is advanced as if it had rendered, so every other output is the same.
         self.config = config
         self.render_colour = render_colour
+        self.policy = policy
         root = np.random.SeedSequence([config.seed, _cell_entropy(config.cell_id)])
-        streams = root.spawn(5)
-        self._rng_items, self._rng_sensors, self._rng_picker, self._rng_physics, self._rng_clock = (
-            np.random.default_rng(s) for s in streams
-        )
+        streams = root.spawn(6)  # the first five are those of spawn(5): older seeds draw what they drew
+        (
+            self._rng_items,
+            self._rng_sensors,
+            self._rng_picker,
+            self._rng_physics,
+            self._rng_clock,
+            self._rng_policy,
+        ) = (np.random.default_rng(s) for s in streams)
         self.catalogue = Catalogue(
             config.catalogue.mix, variant=config.catalogue.variant, rng=self._rng_items
         )
@@ -162,13 +182,19 @@ class PickCell:
             per_segment=cfg.candidates_per_segment,
             avoid=list(self._failed_at),
         )
-        choice = choose(
-            candidates,
-            cfg.policy,
-            self._rng_picker,
-            epsilon=cfg.policy_epsilon,
-            temperature=cfg.policy_temperature,
-        )
+        targets = [_target_uid(seg, truth, c.target_instance_id) for c in candidates]
+        truth_of: CandidateTruth | None = None
+        if cfg.candidate_truth or (self.policy is not None and self.policy.reads_truth):
+            truth_of = candidate_truth(
+                candidates,
+                targets,
+                truth=truth,
+                items=items,
+                camera=cfg.camera,
+                gripper=cfg.gripper,
+                physics_rng=self._rng_physics,
+            )
+        choice, policy_name = self._choose(index, candidates, rgb, depth, seg, truth_of)
         executed = choice.candidate if choice is not None else None
         self._attempt_id += 1
         attempt_ns = stamp + int(self._rng_clock.uniform(0.25, 0.45) * NS)  # planning latency
@@ -181,17 +207,13 @@ class PickCell:
         target_uid = 0
         duration = 0.0
         if executed is not None:
-            k = int(np.flatnonzero(seg.segment_ids == executed.target_instance_id)[0])
-            uids = seg.true_uids[k]
-            target_uid = max(uids, key=lambda u: truth.footprint_px.get(u, 0))
+            found = targets[executed.index]
+            if found is None:
+                msg = f"scene {index}: candidate {executed.index} lies on a segment that covers no item"
+                raise SimError(msg)
+            target_uid = found
             target = items[target_uid]
-            pose = GripperPose(
-                pixel_u=executed.pixel_u,
-                pixel_v=executed.pixel_v,
-                wrist_rotation=executed.wrist_rotation,
-                approach=executed.approach,
-                active=active_cups(executed.cup_mask, len(cfg.gripper.cups)),
-            )
+            pose = pose_of(executed, len(cfg.gripper.cups))
             physics = evaluate_pick(
                 truth, items, target_uid, pose, camera=cfg.camera, gripper=cfg.gripper, rng=self._rng_physics
             )
@@ -238,7 +260,54 @@ class PickCell:
             refilled=refilled,
             items_in_tote=len(items),
             tote_id=tote_id(cfg.cell_id, self._totes),
+            policy=policy_name,
+            candidate_truth=truth_of if cfg.candidate_truth else None,
         )
+
+    def _choose(
+        self,
+        index: int,
+        candidates: list[Candidate],
+        rgb: np.ndarray,
+        depth: np.ndarray,
+        seg: Segmentation,
+        truth_of: CandidateTruth | None,
+    ) -> tuple[Choice | None, str]:
+        """The executed candidate by the configured policy or the `ScenePolicy`, and the policy's name."""
+        cfg = self.config
+        if self.policy is None:
+            # random draws from the proposals' stream as it always did; the exploring ones from their own.
+            rng = self._rng_picker if cfg.policy in ("random", "uniform") else self._rng_policy
+            choice = choose(
+                candidates, cfg.policy, rng, epsilon=cfg.policy_epsilon, temperature=cfg.policy_temperature
+            )
+            return choice, cfg.policy
+        view = SceneView(
+            index=index,
+            rgb=rgb,
+            depth_mm=depth,
+            instances=seg.instances,
+            segment_ids=seg.segment_ids,
+            segment_class=seg.segment_class,
+            segment_confidence=seg.segment_confidence,
+            camera=cfg.camera.intrinsics,
+            cups=cfg.gripper.cups,
+            cup_radius_m=cfg.gripper.cup_radius_m,
+            candidates=tuple(candidates),
+            truth=truth_of if self.policy.reads_truth else None,
+        )
+        choice = self.policy.choose(view, self._rng_policy)
+        name = self.policy.name
+        if choice is None:
+            return None, name
+        chosen = choice.candidate
+        if not (0 <= chosen.index < len(candidates) and candidates[chosen.index] == chosen):
+            msg = f"policy {name}: scene {index}: it chose a candidate that is not one of the scene's"
+            raise SimError(msg)
+        if not 0.0 < choice.propensity <= 1.0:
+            msg = f"policy {name}: scene {index}: propensity {choice.propensity!r} is not in (0, 1]"
+            raise SimError(msg)
+        return choice, name
 
     def _apply(self, outcome: Outcome, target: int, lifted: list[int]) -> None:
         """Change the tote after an attempt."""
@@ -266,6 +335,16 @@ def _cell_entropy(cell_id: str) -> int:
     """The whole cell id as 128 bits of seed entropy, so ids sharing a prefix (``item-cell``,
     ``item-cell-1``) draw different scenes from the same ``seed``."""
     return int.from_bytes(hashlib.blake2b(cell_id.encode(), digest_size=16).digest(), "little")
+
+
+def _target_uid(seg: Segmentation, truth: ToteRender, instance_id: int) -> int | None:
+    """The item a pick on segment ``instance_id`` targets: of the items behind the segment (several
+    for a merged one), the one with the largest footprint; None where the segment covers none."""
+    found = np.flatnonzero(seg.segment_ids == instance_id)
+    uids = seg.true_uids[int(found[0])] if found.size else []
+    if not uids:
+        return None
+    return max(uids, key=lambda u: truth.footprint_px.get(u, 0))
 
 
 def _instance_ids(seg: Segmentation, truth: ToteRender, uids: list[int]) -> list[int]:

@@ -223,6 +223,10 @@ class CellConfig:
     # softmax only: the temperature over the picker's scores (which spread over about 0.1 .. 1)
     policy_temperature: Annotated[float, Range(0, 100, min_open=True)] = 0.1
     candidates_per_segment: Annotated[int, Range(1, 64)] = 3
+    # Log every candidate's outcome distribution per scene (CandidateTruth on /sim/candidate_truth): the
+    # exact one-step truth of any policy as the picker. Off by default: it evaluates the physics once
+    # per candidate (about 20 a scene) instead of once a scene.
+    candidate_truth: bool = False
     camera: CameraConfig = field(default_factory=CameraConfig)
     tote: ToteConfig = field(default_factory=ToteConfig)
     gripper: GripperConfig = field(default_factory=GripperConfig)

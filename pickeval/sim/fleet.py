@@ -22,6 +22,7 @@ if TYPE_CHECKING:
 
     from pickeval.sim.cell import Scene
     from pickeval.sim.config import CellConfig
+    from pickeval.sim.policy import ScenePolicy
 
 
 @dataclass
@@ -75,12 +76,14 @@ class CellTask:
     scenes: int
     fmt: str
     split_size_mb: float
+    policy: ScenePolicy | None = None  # instead of the config's policy (it must be picklable for a worker)
 
 
 def simulate_cell(task: CellTask, *, progress: Progress = NULL_PROGRESS) -> CellSummary:
     """Run one cell and write its logs; ``progress`` advances by one per scene written."""
     cfg = task.config
-    summary = CellSummary(cell_id=cfg.cell_id, policy=cfg.policy, catalogue=cfg.catalogue.name)
+    policy = task.policy.name if task.policy is not None else cfg.policy
+    summary = CellSummary(cell_id=cfg.cell_id, policy=policy, catalogue=cfg.catalogue.name)
 
     def record(scene: Scene) -> None:
         summary.scenes += 1
@@ -91,7 +94,7 @@ def simulate_cell(task: CellTask, *, progress: Progress = NULL_PROGRESS) -> Cell
         progress.advance(1, cfg.cell_id)
 
     summary.log = write_cell_log(
-        PickCell(cfg).run(task.scenes),
+        PickCell(cfg, policy=task.policy).run(task.scenes),
         task.out,
         config=cfg,
         fmt=task.fmt,
@@ -111,13 +114,15 @@ def simulate(
     workers: int = 1,
     engine: Engine = Engine.LOCAL,
     progress: Progress = NULL_PROGRESS,
+    policy: ScenePolicy | None = None,
 ) -> list[CellSummary]:
     """Run every cell for ``scenes`` scenes and write its logs under ``out/<cell_id>/``; summaries in
-    the order of ``configs``. ``progress`` counts scenes of all cells."""
+    the order of ``configs``. ``progress`` counts scenes of all cells. ``policy`` picks in every cell
+    instead of the configs' policies (the closed loop, `pickeval.loop`)."""
     if scenes < 1:
         msg = f"scenes must be at least 1, got {scenes}"
         raise ConfigError(msg)
-    tasks = [CellTask(cfg, out, scenes, fmt, split_size_mb) for cfg in configs]
+    tasks = [CellTask(cfg, out, scenes, fmt, split_size_mb, policy) for cfg in configs]
     progress.start(len(tasks) * scenes, "simulate")
     summaries = list(run_tasks(simulate_cell, tasks, workers=workers, engine=engine, progress=progress))
     progress.finish()

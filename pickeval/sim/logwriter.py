@@ -22,7 +22,7 @@ from pickeval.schemas.formats import WRITABLE_FORMATS, LogFormat
 from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
 from pickeval.sim.bag_splits import adopt_split, merged_metadata, write_metadata
 from pickeval.sim.cell import NS, Scene
-from pickeval.sim.messages import TOPIC_TYPES, MessageFactory, Record
+from pickeval.sim.messages import TOPIC_TYPES, MessageFactory, Record, logged_topics
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterable
@@ -50,7 +50,7 @@ class WrittenLog:
 class _Bag:
     """One open bag of either ROS version, with a connection per topic."""
 
-    def __init__(self, path: Path, fmt: str, cell_id: str) -> None:
+    def __init__(self, path: Path, fmt: str, cell_id: str, topics: dict[str, str]) -> None:
         self.path = path
         self.ros1 = fmt == LogFormat.ROS1
         self.store = ros1_typestore() if self.ros1 else ros2_typestore()
@@ -67,7 +67,7 @@ class _Bag:
         self.writer.open()
         self.connections = {
             topic: self.writer.add_connection(topic, msgtype, typestore=self.store)
-            for topic, msgtype in TOPIC_TYPES.items()
+            for topic, msgtype in topics.items()
         }
         self.serialize: Callable[[Any, str], Any] = (
             self.store.serialize_ros1 if self.ros1 else self.store.serialize_cdr
@@ -95,8 +95,8 @@ class _SplitLog:
     ``<name>_0.mcap`` (or ``.db3``), ... and one metadata.yaml listing them all.
     """
 
-    def __init__(self, folder: Path, name: str, fmt: str, cell_id: str) -> None:
-        self.fmt, self.cell_id, self.name = fmt, cell_id, name
+    def __init__(self, folder: Path, name: str, fmt: str, cell_id: str, topics: dict[str, str]) -> None:
+        self.fmt, self.cell_id, self.name, self.topics = fmt, cell_id, name, topics
         self.ros1 = fmt == LogFormat.ROS1
         self.root = folder if self.ros1 else folder / name
         if (folder / name).exists() or (folder / f"{name}_0.bag").exists():
@@ -113,7 +113,7 @@ class _SplitLog:
         index = len(self.splits)
         path = self.root / (f"{self.name}_{index}.bag" if self.ros1 else f".split-{index}")
         self.splits.append(path)
-        self.current = _Bag(path, self.fmt, self.cell_id)
+        self.current = _Bag(path, self.fmt, self.cell_id, self.topics)
         return self.current
 
     def close_split(self) -> None:
@@ -173,7 +173,8 @@ def write_cell_log(
     try:
         for scene in scenes:
             if log is None:
-                log = _SplitLog(folder, _log_name(config.cell_id, scene.stamp_ns), fmt, config.cell_id)
+                name = _log_name(config.cell_id, scene.stamp_ns)
+                log = _SplitLog(folder, name, fmt, config.cell_id, logged_topics(config))
             if log.current is not None and log.current.bytes >= limit:
                 log.close_split()
             bag = log.current

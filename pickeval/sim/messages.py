@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pickeval.schemas.gripper import active_cups
+from pickeval.schemas.outcomes import Outcome
 from pickeval.sim.cell import NS, Scene
 
 if TYPE_CHECKING:
@@ -24,6 +25,7 @@ CANDIDATES_TOPIC = "/picking/candidates"
 ATTEMPT_TOPIC = "/picking/attempt"
 OUTCOME_TOPIC = "/picking/outcome"
 TRUTH_TOPIC = "/sim/truth"
+CANDIDATE_TRUTH_TOPIC = "/sim/candidate_truth"
 TF_TOPIC = "/tf"
 TF_STATIC_TOPIC = "/tf_static"
 DIAGNOSTICS_TOPIC = "/diagnostics"
@@ -40,11 +42,21 @@ TOPIC_TYPES: dict[str, str] = {
     ATTEMPT_TOPIC: "pickeval_msgs/msg/PickAttempt",
     OUTCOME_TOPIC: "pickeval_msgs/msg/PickOutcome",
     TRUTH_TOPIC: "pickeval_msgs/msg/SimTruth",
+    CANDIDATE_TRUTH_TOPIC: "pickeval_msgs/msg/CandidateTruth",
     TF_TOPIC: "tf2_msgs/msg/TFMessage",
     TF_STATIC_TOPIC: "tf2_msgs/msg/TFMessage",
     DIAGNOSTICS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
     HEARTBEAT_TOPIC: "std_msgs/msg/Header",
 }
+
+
+def logged_topics(config: CellConfig) -> dict[str, str]:
+    """The topics (and their types) a cell of ``config`` writes: the per-candidate truth only when it
+    logs it, so a log without it has no empty connection."""
+    if config.candidate_truth:
+        return dict(TOPIC_TYPES)
+    return {t: m for t, m in TOPIC_TYPES.items() if t != CANDIDATE_TRUTH_TOPIC}
+
 
 CAMERA_FRAME = "camera_color_optical_frame"
 # Log-time latencies after the capture stamp: the camera driver, the perception, the picker.
@@ -203,6 +215,24 @@ class MessageFactory:
             p_rider=scene.physics.p_rider if scene.physics is not None else float("nan"),
         )
 
+    def candidate_truth(self, scene: Scene) -> Record:
+        """Every candidate's outcome distribution (``CandidateTruth``), logged with the candidates."""
+        assert scene.candidate_truth is not None
+        s = scene.stamp_ns
+        probabilities = scene.candidate_truth.probabilities.astype(np.float32)
+        columns = {f"p_{o.code_name}": probabilities[:, int(o)].copy() for o in Outcome}
+        return Record(
+            CANDIDATE_TRUTH_TOPIC,
+            s + PLANNER_LATENCY_NS,
+            self.t["pickeval_msgs/msg/CandidateTruth"](
+                header=self.header(s),
+                cell_id=self.cfg.cell_id,
+                scene_stamp=self.time(s),
+                candidate_index=np.array([c.index for c in scene.candidates], dtype=np.uint32),
+                **columns,
+            ),
+        )
+
     def scene_records(self, scene: Scene) -> list[Record]:
         """Every message of one scene, in log-time order."""
         t = self.t
@@ -242,9 +272,12 @@ class MessageFactory:
         ]
         if scene.index % 10 == 0:
             records.append(self.diagnostics(s + 1_000_000, scene))
+        if scene.candidate_truth is not None:
+            records.append(self.candidate_truth(scene))
         executed = scene.executed
         if executed is not None and scene.outcome is not None and scene.physics is not None:
             cups = np.asarray(cfg.gripper.cups, dtype=np.float32)
+            policy = scene.policy or cfg.policy
             records.append(
                 Record(
                     ATTEMPT_TOPIC,
@@ -254,15 +287,15 @@ class MessageFactory:
                         cell_id=cfg.cell_id,
                         attempt_id=scene.attempt_id,
                         scene_stamp=self.time(s),
-                        policy=cfg.policy,
+                        policy=scene.policy or cfg.policy,
                         candidate=self.candidate(executed),
                         cup_x=cups[:, 0].copy(),
                         cup_y=cups[:, 1].copy(),
                         cup_radius=cfg.gripper.cup_radius_m,
                         tote_id=scene.tote_id,
                         propensity=scene.propensity,
-                        policy_epsilon=cfg.policy_epsilon if cfg.policy == "epsilon-greedy" else NAN,
-                        policy_temperature=cfg.policy_temperature if cfg.policy == "softmax" else NAN,
+                        policy_epsilon=cfg.policy_epsilon if policy == "epsilon-greedy" else NAN,
+                        policy_temperature=cfg.policy_temperature if policy == "softmax" else NAN,
                     ),
                 )
             )

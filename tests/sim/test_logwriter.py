@@ -15,13 +15,13 @@ from pickeval.schemas.typestore import ros1_typestore, ros2_typestore
 from pickeval.sim.cell import PickCell
 from pickeval.sim.config import CellConfig
 from pickeval.sim.logwriter import LogWriterError, write_cell_log
-from pickeval.sim.messages import TOPIC_TYPES
+from pickeval.sim.messages import CANDIDATE_TRUTH_TOPIC, TOPIC_TYPES
 
 if TYPE_CHECKING:
     from pathlib import Path
 
 SCENES = 4
-CONFIG = replace(CellConfig(cell_id="cell-t"), seed=5)
+CONFIG = replace(CellConfig(cell_id="cell-t"), seed=5, candidate_truth=True)  # every topic of the contract
 
 
 def _write(
@@ -31,6 +31,14 @@ def _write(
     return write_cell_log(
         PickCell(cfg).run(scenes), out, config=cfg, fmt=fmt, split_size_mb=split_size_mb
     ).paths
+
+
+def test_a_cell_without_candidate_truth_writes_no_such_topic(tmp_path: Path) -> None:
+    cfg = replace(CONFIG, candidate_truth=False)
+    paths = write_cell_log(PickCell(cfg, render_colour=False).run(2), tmp_path, config=cfg).paths
+    with AnyReader(paths, default_typestore=ros2_typestore()) as reader:
+        topics = {c.topic for c in reader.connections}
+    assert topics == set(TOPIC_TYPES) - {CANDIDATE_TRUTH_TOPIC}
 
 
 def _read_all(paths: list[Path], fmt: str) -> list[tuple[str, int, bytes]]:
@@ -75,7 +83,7 @@ def test_mcap_opens_with_the_mcap_reader_with_zstd_chunks(tmp_path: Path) -> Non
         assert {ch.topic for ch in summary.channels.values()} == set(TOPIC_TYPES)
         assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
         total = sum(1 for _ in reader.iter_messages())
-    assert total == summary.statistics.message_count == 11 * SCENES + 2
+    assert total == summary.statistics.message_count == 12 * SCENES + 2  # 12 topics a scene with a pick
 
 
 def test_contract_messages_link_scene_attempt_outcome(tmp_path: Path) -> None:
