@@ -37,7 +37,9 @@ RULE: dict[str, set[str]] = {
     "evaluate": {"models", "splits", "metrics", "sql"},
     "reports": {"evaluate"},
     "reeval": {"evaluate", "reports"},
-    "demo": {"reeval", "ingest", "sim", "logs"},  # the main job, as a function: every layer below the CLI
+    "loop": {"sim", "models"},  # the closed loop: a model as the cell's picker
+    # the main job, as a function: every layer below the CLI
+    "demo": {"reeval", "ingest", "sim", "logs", "loop"},
     "cli": {"demo"},
     "pickeval": {"cli"},  # the package's __init__: the library face, imported lazily
 }

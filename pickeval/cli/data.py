@@ -35,8 +35,21 @@ def simulate_command(
         str | None,
         typer.Option(
             "--policy",
-            help="Override the policy: standard, random (alias uniform), epsilon-greedy or softmax.",
+            help="Override the policy: standard, random (alias uniform), epsilon-greedy or softmax; or "
+            "model:CKPT (a checkpoint folder, model:picker or model:oracle) as the picker: the closed loop.",
         ),
+    ] = None,
+    rule: Annotated[
+        str | None,
+        typer.Option(
+            "--rule",
+            help="With --policy model:CKPT: argmax (the best score; the default) or threshold (no pick "
+            "below --threshold: the scene is logged without an attempt and the tote stays).",
+        ),
+    ] = None,
+    threshold: Annotated[
+        float | None,
+        typer.Option("--threshold", help="With --rule threshold: the least score that is picked."),
     ] = None,
     epsilon: Annotated[
         float | None,
@@ -64,14 +77,24 @@ def simulate_command(
     from pickeval.cli.console import RichProgress, print_cell_summaries
     from pickeval.config import load_config as load_checked
     from pickeval.errors import ConfigError
+    from pickeval.loop import load_policy, parse_policy
     from pickeval.sim.config import CellConfig, load_cell_config
     from pickeval.sim.fleet import fleet_configs, simulate
     from pickeval.sim.logwriter import FORMATS
 
     if fmt not in FORMATS:
         raise ConfigError(f"--format {fmt!r}: choose one of {', '.join(FORMATS)}")
+    model = parse_policy(policy) if policy is not None else None
+    if model is None and (rule is not None or threshold is not None):
+        option = "--rule" if rule is not None else "--threshold"
+        raise ConfigError(f"{option} is read with --policy model:CKPT only; add it or drop {option}")
+    if model is not None and (epsilon is not None or temperature is not None):
+        option = "--epsilon" if epsilon is not None else "--temperature"
+        raise ConfigError(
+            f"{option} is read by a policy of the cell, not by --policy {policy}; drop {option}"
+        )
     options = {
-        "policy": policy,
+        "policy": policy if model is None else None,
         "seed": seed,
         "policy_epsilon": epsilon,
         "policy_temperature": temperature,
@@ -93,6 +116,7 @@ def simulate_command(
                 f"add --policy {owner} or drop {option}"
             )
     configs = fleet_configs(configs, cells=cells)
+    picker = load_policy(model, rule=rule or "argmax", threshold=threshold) if model is not None else None
     with RichProgress(transient=True) as progress:
         summaries = simulate(
             configs,
@@ -102,6 +126,7 @@ def simulate_command(
             split_size_mb=split_size_mb,
             workers=workers,
             progress=progress,
+            policy=picker,
         )
     print_cell_summaries(summaries, f"Simulated {len(configs)} cell(s) into {out}")
 

@@ -231,6 +231,14 @@ class ShallowModel:
         weight = float(self.meta.extra.get("scale_pos_weight", 1.0))
         return _sigmoid(margin.astype(np.float64) - math.log(weight))
 
+    def probabilities(self, matrix: FeatureMatrix) -> NDArray[np.float64]:
+        """The probability of success of each row of ``matrix`` (columns ``config.features``), for inputs
+        that do not come from the lake (a candidate the closed loop scores, `pickeval.loop`)."""
+        if matrix.names != tuple(self.config.features):
+            msg = f"model {self.meta.name} reads {len(self.config.features)} features in its own order"
+            raise ModelError(msg)
+        return self._probabilities(matrix)
+
     def predict(self, lake: Lake, pick_ids: Sequence[str]) -> tuple[list[str], NDArray[np.float64]]:
         self._check_lake(lake)
         matrix = feature_matrix(lake, pick_ids, names=self.config.features)
