@@ -26,7 +26,8 @@ from pickeval.features.config import FeatureConfig
 from pickeval.features.depth import depth_to_mm
 from pickeval.features.expert import pick_features
 from pickeval.features.registry import FEATURE_NAMES
-from pickeval.features.scene import Pick, SceneContext, SceneObservation
+from pickeval.features.scene import SceneContext, SceneObservation
+from pickeval.features.tasks import pick_from_row
 from pickeval.models.builtin import BUILTIN_MODELS
 from pickeval.models.checkpoint import read_checkpoint
 from pickeval.models.contract import FeatureMatrix
@@ -35,6 +36,7 @@ from pickeval.models.shallow import ShallowModel
 if TYPE_CHECKING:
     from numpy.typing import NDArray
 
+    from pickeval.features.scene import Pick
     from pickeval.sim.policy import SceneView
 
 __all__ = [
@@ -79,25 +81,29 @@ def scene_observation(view: SceneView) -> SceneObservation:
 
 
 def candidate_picks(view: SceneView) -> list[Pick]:
-    """Each candidate as the ``picks`` row of its execution would read (`features.tasks.pick_from_row`)."""
+    """Each candidate as the ``picks`` row of its execution reads, through the lake path's own reader
+    of such a row (`pickeval.features.tasks.pick_from_row`): the log's float32 values."""
     cups = np.asarray(view.cups, dtype=np.float32).astype(np.float64)
     scene_id = scene_id_of(view)
     return [
-        Pick(
-            pick_id=f"{scene_id}/{c.index}",
-            scene_id=scene_id,
-            target_instance_id=c.target_instance_id,
-            pixel_u=_f32(c.pixel_u),
-            pixel_v=_f32(c.pixel_v),
-            z=_f32(c.point[2]),
-            approach=(_f32(c.approach[0]), _f32(c.approach[1]), _f32(c.approach[2])),
-            wrist_rotation=_f32(c.wrist_rotation),
-            cup_mask=c.cup_mask,
-            gripper_cups=cups.shape[0],
-            cup_x=cups[:, 0].copy(),
-            cup_y=cups[:, 1].copy(),
-            cup_radius=_f32(view.cup_radius_m),
-            score=_f32(c.score),
+        pick_from_row(
+            {
+                "pick_id": f"{scene_id}/{c.index}",
+                "scene_id": scene_id,
+                "target_instance_id": c.target_instance_id,
+                "pixel_u": _f32(c.pixel_u),
+                "pixel_v": _f32(c.pixel_v),
+                "z": _f32(c.point[2]),
+                "approach_x": _f32(c.approach[0]),
+                "approach_y": _f32(c.approach[1]),
+                "approach_z": _f32(c.approach[2]),
+                "wrist_rotation": _f32(c.wrist_rotation),
+                "cup_mask": c.cup_mask,
+                "score": _f32(c.score),
+                "cup_x": cups[:, 0].tolist(),
+                "cup_y": cups[:, 1].tolist(),
+                "cup_radius": _f32(view.cup_radius_m),
+            }
         )
         for c in view.candidates
     ]
