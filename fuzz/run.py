@@ -7,15 +7,17 @@ address space is bounded (FUZZ_MEMORY_MB over its size after the imports, defaul
 libFuzzer ends early (an input that hangs past FUZZ_INPUT_TIMEOUT seconds, default 60: generous, since
 a loaded machine slows a read many times over; or a hard crash) counts as a crash, its input is kept,
 and fuzzing restarts on the corpus grown so far until the time is spent.
-At the end a table gives per format the inputs, inputs per second, crashes and distinct crash
-signatures, and the time 1M inputs would take at that rate; the saved inputs and tracebacks are under
-FUZZ_DIR (default /tmp/pickeval-fuzz). Exits 1 when anything crashed.
+At the end a table gives per format the inputs, inputs per second, inputs per CPU second of the
+harness (on a shared machine wall time measures the others' load too), crashes and distinct crash
+signatures, and the time 1M inputs would take at the CPU rate on a core of its own; the saved inputs
+and tracebacks are under FUZZ_DIR (default /tmp/pickeval-fuzz). Exits 1 when anything crashed.
 
 Usage: python fuzz/run.py [FORMAT ...]
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import re
@@ -28,6 +30,9 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT / "fuzz"), str(ROOT)]  # fuzz/ is not a package; this checkout's pickeval
+from seeds import REDUCERS  # noqa: E402
+
 CORPUS = ROOT.parent / "shared" / "corpus"
 FORMATS = ("mcap", "ros1", "ros2", "metadata")
 DONE = re.compile(r"Done (\d+) runs in (\d+) second")
@@ -37,13 +42,20 @@ def _env() -> dict[str, str]:
     return dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 
 
-def simulate_seeds(out: Path) -> Path:
-    """Three scenes of the small seed cell in each format pickeval writes."""
+SEED_CELL = ROOT / "fuzz" / "seed-cell.toml"
+SEED_SCENES = 2
+
+
+def simulate_seeds(root: Path) -> Path:
+    """Two scenes of the small seed cell in each format pickeval writes, under a folder named by the
+    seed cell's hash (so an edited seed cell simulates again)."""
+    digest = hashlib.sha256(SEED_CELL.read_bytes() + str(SEED_SCENES).encode()).hexdigest()[:12]
+    out = root / f"simulated-{digest}"
     pickeval = Path(sys.executable).with_name("pickeval")
     for fmt in ("ros2-mcap", "ros2-sqlite3", "ros1"):
         if (out / fmt).exists():
             continue
-        cmd = [str(pickeval), "simulate", "--config", str(ROOT / "fuzz" / "seed-cell.toml"), "--scenes", "3"]
+        cmd = [str(pickeval), "simulate", "--config", str(SEED_CELL), "--scenes", str(SEED_SCENES)]
         cmd += ["--out", str(out / fmt), "--format", fmt]
         subprocess.run(cmd, check=True, env=_env(), stdout=subprocess.DEVNULL)
     return out
@@ -59,7 +71,7 @@ def _only_dir(root: Path, pattern: str) -> Path:
 
 
 def prepare(fmt: str, workdir: Path, sim: Path) -> tuple[Path, int]:
-    """The working corpus (seeded) and, for the bag directory formats, the fixed half of the bag."""
+    """The working corpus (seeded) and, for the metadata format, the fixed half of the bag."""
     corpus = workdir / "corpus"
     corpus.mkdir(parents=True, exist_ok=True)
     if fmt == "mcap":
@@ -68,16 +80,22 @@ def prepare(fmt: str, workdir: Path, sim: Path) -> tuple[Path, int]:
         seeds = _corpus_files("*.bag") + list(sim.rglob("*.bag"))
     elif fmt == "ros2":
         seeds = _corpus_files("*.db3") + list((sim / "ros2-sqlite3").rglob("*.db3"))
-        fixed = _only_dir(sim / "ros2-sqlite3", "*.db3")
     else:
         seeds = _corpus_files("metadata.yaml") + list(sim.rglob("metadata.yaml"))
-        fixed = _only_dir(sim / "ros2-mcap", "*.mcap")
-    if fmt in ("ros2", "metadata"):
         shutil.rmtree(workdir / "fixed", ignore_errors=True)
-        shutil.copytree(fixed, workdir / "fixed")
+        (workdir / "fixed").mkdir(parents=True)
+        for storage in _only_dir(sim / "ros2-mcap", "*.mcap").glob("*.mcap"):
+            shutil.copy2(storage, workdir / "fixed" / storage.name)
+    # A seed of many messages a topic is fuzzed as its cut (fuzz/seeds.py): the same structure, read
+    # 20 to 170 times faster. FUZZ_FULL_SEEDS=1 adds the full files as well.
+    reduce = REDUCERS.get(fmt)
+    full = os.environ.get("FUZZ_FULL_SEEDS") == "1"
     for i, seed in enumerate(seeds):
-        if seed.stat().st_size:
-            shutil.copy2(seed, corpus / f"seed-{i:03d}-{seed.name}")
+        if not seed.stat().st_size:
+            continue
+        if reduce is not None and reduce(seed, corpus / f"seed-{i:03d}-cut-{seed.name}") and not full:
+            continue
+        shutil.copy2(seed, corpus / f"seed-{i:03d}-{seed.name}")
     return corpus, len(seeds)
 
 
@@ -89,6 +107,7 @@ class FormatRun:
     signatures: tuple[str, ...]  # distinct crashes: exception type and innermost pickeval frame
     ended_early: tuple[str, ...]  # libFuzzer stopped the process: a hang or a hard crash
     peak_mib: float
+    cpu_rate: float  # inputs per CPU second of the harness (the processes' own counters)
 
     @property
     def rate(self) -> float:
@@ -117,6 +136,7 @@ def _libfuzzer_args(fmt: str, workdir: Path, corpus: Path, seconds: int) -> list
 def fuzz_one(fmt: str, workdir: Path, corpus: Path, seconds: int) -> FormatRun:
     deadline = time.monotonic() + seconds
     inputs = 0
+    counted, cpu, peak = 0, 0.0, 0.0
     ended_early: list[str] = []
     while (left := int(deadline - time.monotonic())) >= 1:
         log = workdir / f"libfuzzer-{len(ended_early)}.log"
@@ -125,7 +145,12 @@ def fuzz_one(fmt: str, workdir: Path, corpus: Path, seconds: int) -> FormatRun:
             proc = subprocess.run(args, env=_env(), stdout=out, stderr=subprocess.STDOUT, check=False)
         text = log.read_text(errors="replace")
         done = DONE.search(text)
-        inputs += int(done.group(1)) if done else int(_stats(workdir).get("inputs", 0))
+        stats = _stats(workdir)
+        inputs += int(done.group(1)) if done else int(stats.get("inputs", 0))
+        counted += int(stats.get("inputs", 0))
+        cpu += float(stats.get("cpu_seconds", 0.0))
+        peak = max(peak, float(stats.get("max_rss_mib", 0.0)))
+        (workdir / "stats.json").unlink(missing_ok=True)
         for line in text.splitlines():
             if line.startswith(f"fuzz {fmt}: new crash"):
                 print(line, flush=True)
@@ -136,9 +161,9 @@ def fuzz_one(fmt: str, workdir: Path, corpus: Path, seconds: int) -> FormatRun:
             )
             ended_early.append(f"exit {proc.returncode}: {reason}")
             print(f"fuzz {fmt}: the process ended early ({ended_early[-1]}); restarting", flush=True)
-    stats = _stats(workdir)
     signatures = tuple(p.read_text().splitlines()[0] for p in sorted((workdir / "crashes").glob("*.txt")))
-    return FormatRun(fmt, inputs, seconds, signatures, tuple(ended_early), float(stats.get("max_rss_mib", 0)))
+    cpu_rate = counted / cpu if cpu else 0.0
+    return FormatRun(fmt, inputs, seconds, signatures, tuple(ended_early), peak, cpu_rate)
 
 
 def _stats(workdir: Path) -> dict[str, Any]:
@@ -147,19 +172,20 @@ def _stats(workdir: Path) -> dict[str, Any]:
 
 
 def table(runs: list[FormatRun]) -> str:
-    head = ("format", "inputs", "inputs/s", "crashes", "ended early", "peak MiB", "1M inputs")
-    rows = [f"{head[0]:<9} " + " ".join(f"{h:>11}" for h in head[1:])]
+    head = ("format", "inputs", "inputs/s", "per CPU s", "crashes", "ended early", "peak MiB", "1M on 1 core")
+    rows = [f"{head[0]:<9} " + " ".join(f"{h:>12}" for h in head[1:])]
     for r in runs:
-        million = f"{1e6 / r.rate / 3600:.1f} h" if r.rate else "-"
+        million = f"{1e6 / r.cpu_rate / 3600:.1f} h" if r.cpu_rate else "-"
         cells = (
             r.inputs,
             f"{r.rate:.1f}",
+            f"{r.cpu_rate:.1f}",
             len(r.signatures),
             len(r.ended_early),
             f"{r.peak_mib:.0f}",
             million,
         )
-        rows.append(f"{r.fmt:<9} " + " ".join(f"{c:>11}" for c in cells))
+        rows.append(f"{r.fmt:<9} " + " ".join(f"{c:>12}" for c in cells))
     return "\n".join(rows)
 
 
@@ -173,7 +199,7 @@ def main(argv: list[str]) -> int:
     root = Path(os.environ.get("FUZZ_DIR", "/tmp/pickeval-fuzz"))
     if not CORPUS.is_dir():
         print(f"fuzz: {CORPUS} not found: only simulated logs seed the fuzzer", file=sys.stderr)
-    sim = simulate_seeds(root / "simulated")
+    sim = simulate_seeds(root)
     runs = []
     for fmt in formats:
         workdir = root / fmt

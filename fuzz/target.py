@@ -2,17 +2,21 @@
 
 Usage: python fuzz/target.py FORMAT WORKDIR [libFuzzer arguments...]
 
-FORMAT is ``mcap`` (an MCAP file), ``ros1`` (a .bag), ``ros2`` (a rosbag2 directory whose sqlite3
-storage file is the input, beside a fixed metadata.yaml) or ``metadata`` (a rosbag2 directory whose
-metadata.yaml is the input, beside a fixed MCAP storage file). Each input is written to a file under
-WORKDIR and read the way ``pickeval ingest`` reads a log: opened, every message decoded, its losses and
-counts read. A :class:`~pickeval.errors.PickevalError` is the reader's refusal and is fine; any other
-exception is a crash: its first input and traceback are saved per signature (exception type and the
-innermost frame) under WORKDIR/crashes and fuzzing goes on. The process bounds its own address space
-(RLIMIT_AS) at its size after the imports plus FUZZ_MEMORY_MB, so an input that makes a reader allocate
-without bound ends as a MemoryError crash rather than as a machine out of memory. Counters are written
-to WORKDIR/stats.json about twice a second (libFuzzer ends the process without running Python's exit
-handlers).
+FORMAT is ``mcap`` (an MCAP file), ``ros1`` (a .bag), ``ros2`` (a rosbag2 sqlite3 storage file, read
+on its own as ``pickeval ingest`` reads a lone ``.db3``) or ``metadata`` (a rosbag2 directory whose
+metadata.yaml is the input, beside a fixed MCAP storage file). Each input is written to a file in
+memory (/dev/shm) and read the way ``pickeval ingest`` reads a log: opened, every message decoded, its
+losses and counts read. A :class:`~pickeval.errors.PickevalError` is the reader's refusal and is fine;
+any other exception is a crash: its first input and traceback are saved per signature (exception type
+and the innermost frame) under WORKDIR/crashes and fuzzing goes on. The process bounds its own address
+space (RLIMIT_AS) at its size after the imports plus FUZZ_MEMORY_MB, so an input that makes a reader
+allocate without bound ends as a MemoryError crash rather than as a machine out of memory. Counters are
+written to WORKDIR/stats.json about twice a second (libFuzzer ends the process without running Python's
+exit handlers).
+
+The parsing code (``pickeval.logs``, ``mcap``, ``rosbags``) is instrumented for coverage unless
+FUZZ_INSTRUMENT=0, which measures what the harness itself costs an input: libFuzzer then mutates the
+seeds blind.
 """
 
 from __future__ import annotations
@@ -30,9 +34,15 @@ from pathlib import Path
 
 import atheris  # type: ignore[import-untyped]
 
-with atheris.instrument_imports(include=["pickeval.logs", "mcap", "rosbags"]):
+# Only the code that parses an input is instrumented: the coverage libFuzzer steers by, and each
+# instrumented line costs every input that runs it.
+PARSERS = ["pickeval.logs", "mcap", "rosbags"]
+with (
+    atheris.instrument_imports(include=PARSERS)
+    if os.environ.get("FUZZ_INSTRUMENT", "1") != "0"
+    else contextlib.nullcontext()
+):
     from pickeval.errors import PickevalError
-    from pickeval.logs.bagdir import read_metadata
     from pickeval.logs.reader import open_log
 
 # The adversarial suite's bound: chunks may inflate to 8 MiB (tests/adversarial/test_logs_zstd_bomb.py),
@@ -57,26 +67,26 @@ class Harness:
         elif fmt == "ros1":
             self.input = self.scratch / "input.bag"
             self.log = self.input
+        elif fmt == "ros2":
+            # Read on its own: in a bag directory, parsing a fixed metadata.yaml (pure-Python YAML)
+            # took 80 % of each input's time; the metadata format fuzzes that file against storage.
+            self.input = self.scratch / "input.db3"
+            self.log = self.input
         else:
             bag = self.scratch / "bag"
             shutil.copytree(fixed, bag)
             self.log = bag
-            if fmt == "ros2":
-                (self.input,) = bag.glob("*.db3")
-            else:
-                self.input = bag / "metadata.yaml"
+            self.input = bag / "metadata.yaml"
         self.inputs = 0
         self.crashes = 0
         self.signatures: dict[str, int] = {}
         self.started = time.monotonic()
+        self.cpu_started = time.process_time()
         self.last_write = 0.0
 
     def read(self) -> None:
-        if self.fmt == "metadata":
-            # a refusal is fine, and the directory is still opened: a bag whose metadata.yaml is
-            # unusable is read from its storage files
-            with contextlib.suppress(PickevalError):
-                read_metadata(self.input)
+        # open_log parses a bag directory's metadata.yaml itself (an unusable one is a loss and the
+        # storage files are read without it), so the metadata format needs no call of its own.
         with open_log(self.log, max_chunk_bytes=CEILING, max_split_bytes=CEILING) as src:
             for _ in src.messages():
                 pass
@@ -115,6 +125,8 @@ class Harness:
             "format": self.fmt,
             "inputs": self.inputs,
             "seconds": now - self.started,
+            # CPU time after the imports: on a shared machine wall time says how busy the others are
+            "cpu_seconds": time.process_time() - self.cpu_started,
             "crashes": self.crashes,
             "signatures": self.signatures,
             "max_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
