@@ -25,7 +25,7 @@ if TYPE_CHECKING:
 
     from pickeval.lake import Lake
 
-__all__ = ["PolicyEvaluationRun", "PolicyRow", "read_policy_run", "shown_value"]
+__all__ = ["PolicyEvaluationRun", "PolicyRow", "read_policy_run", "rows_of", "shown_value"]
 
 TABLE = "policy_evaluations"
 LOGGING_ID = "logging"
@@ -150,6 +150,13 @@ class PolicyEvaluationRun(Tabular):
             "notes": list(self.notes),
             "rows": [{k: _json_number(v) for k, v in asdict(r).items()} for r in self.rows],
         }
+
+
+def rows_of(table: pa.Table) -> list[PolicyRow]:
+    """The stored rows of ``table`` (``policy_evaluations`` columns) as `PolicyRow` objects."""
+    names = list(PolicyRow.__dataclass_fields__)
+    columns = {name: table.column(name).to_pylist() for name in names}
+    return [PolicyRow(**{name: columns[name][k] for name in names}) for k in range(table.num_rows)]
 
 
 def _json_number(value: object) -> object:

@@ -20,6 +20,7 @@ from pickeval.evaluate.rows import OVERLAP, SETTING
 from pickeval.evaluate.run import refuse_same_model_twice
 from pickeval.lake import Lake
 from pickeval.lake.results import read_result
+from pickeval.reports.as_picker import as_picker_section
 from pickeval.reports.cards import ModelCard, card_section, model_card
 from pickeval.reports.content import Report, Section
 from pickeval.reports.numbers import interval, num, p_value, signed
@@ -176,6 +177,7 @@ def report_from_rows(
     title: str = "Model comparison",
     scores: RunScores | None = None,
     allow_overlap: bool = False,
+    as_picker: Section | None = None,
 ) -> Report:
     """The report of the stored rows of one run, for the models of ``cards`` (baseline included);
     ``scores``, the stored scores of the run's picks, for the figures that need one score a pick.
@@ -201,6 +203,7 @@ def report_from_rows(
         curves_section(rows, order, scores),
         confusion_section(rows, order),
         breakdown_section(rows, order),
+        as_picker,
         slice_section(rows, order),
         card_section([next(c for c in cards if c.model_id == m) for m in order], rows.names, fingerprint),
     ]
@@ -249,6 +252,7 @@ def build_report(
         fingerprint=data_fingerprint(store.committed_sources()),
         scores=scores,
         allow_overlap=allow_overlap,
+        as_picker=as_picker_section(store, [c.model_id for c in cards], _display_names(cards)),
     )
     bar.advance(1, f"{len(report.figures)} figures drawn")
     bar.finish()

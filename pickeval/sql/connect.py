@@ -13,7 +13,9 @@
   ``failure_rate_by_cups_on_target()`` and ``wilson_low(k, n)`` / ``wilson_high(k, n)``; the AUC,
   acceptance and breakdown macros of the model layer (macros.sql);
 - the newest evaluation run (runs.sql): ``latest_run``, ``run_models``, ``run_predictions``,
-  ``current_split()`` and ``run_model(name)``, so that a query names no split and no model id.
+  ``current_split()`` and ``run_model(name)``, so that a query names no split and no model id;
+- the off-policy estimates (policy.sql): ``policy_evaluations``, ``latest_policy_run``,
+  ``policy_estimates`` (the newest run as a person reads it) and ``policy_vs_logging(chosen)``.
 
 A folder that is not a lake is refused (`pickeval.lake.NotALakeError`), never shown as empty views.
 
@@ -70,11 +72,13 @@ BASE_VIEWS: dict[str, tuple[str, pa.Schema]] = {
     "checkpoints": ("checkpoints", RESULT_TABLES["checkpoints"]),
     "candidate_features_all": ("candidate_features", CANDIDATE_FEATURES_SCHEMA),
     "candidate_predictions_all": ("candidate_predictions", RESULT_TABLES["candidate_predictions"]),
+    "policy_evaluations_all": ("policy_evaluations", RESULT_TABLES["policy_evaluations"]),
 }
 """View name -> (lake table folder, schema used when the folder holds no file yet)."""
 
-SQL_FILES: tuple[str, ...] = ("views.sql", "macros.sql", "runs.sql")
-"""Installed in this order: the views, the macros, then what reads the newest evaluation run."""
+SQL_FILES: tuple[str, ...] = ("views.sql", "macros.sql", "runs.sql", "policy.sql")
+"""Installed in this order: the views, the macros, what reads the newest evaluation run, then the
+off-policy estimates of `pickeval policy-eval`."""
 
 
 _READ_ONLY: dict[str, str | bool | int | float | list[str]] = {

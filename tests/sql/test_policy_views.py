@@ -1,0 +1,50 @@
+"""The policy-eval views: the newest run's estimates as a person reads them, empty on a young lake."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from pickeval import sql
+from pickeval.evaluate.policy_eval import PolicyEvalOptions, evaluate_policies
+from tests.evaluate._bandit_lake import write_bandit_lake
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+
+def test_policy_views_are_empty_before_any_run(tmp_path: Path) -> None:
+    log = write_bandit_lake(tmp_path / "lake", scenes=30, epsilon=1.0)
+    con = sql.connect_sql(log.root)
+    assert con.execute("SELECT count(*) FROM policy_estimates").fetchone() == (0,)
+    assert con.execute("SELECT count(*) FROM policy_vs_logging()").fetchone() == (0,)
+
+
+def test_policy_estimates_show_the_newest_run_and_never_a_number_the_log_cannot_support(
+    tmp_path: Path,
+) -> None:
+    log = write_bandit_lake(tmp_path / "lake", scenes=300, epsilon=1.0)
+    evaluate_policies(log.root, [], options=PolicyEvalOptions(n_replicates=50, seed=1))
+    newest = evaluate_policies(log.root, [], options=PolicyEvalOptions(n_replicates=50, seed=2))
+    con = sql.connect_sql(log.root)
+    assert con.execute("SELECT run_id, n_targets, logging_policies FROM latest_policy_run").fetchall() == [
+        (newest.run_id, 1, "uniform")
+    ]
+    rows = con.execute("SELECT role, rate, estimator, status, shown, reason FROM policy_estimates").fetchall()
+    assert len(rows) == len(newest.rows)
+    for role, rate, estimator, status, shown, reason in rows:
+        stored = newest.row("picker" if role == "target" else "logging", rate, estimator)
+        if status == "ok":
+            assert shown == f"{stored.estimate:.4f} [{stored.low:.4f}, {stored.high:.4f}]"
+        else:
+            assert shown in ("too few to tell", "not estimated") and reason == stored.reason
+    side = con.execute("SELECT model_name, rate, estimate, logged FROM policy_vs_logging('ips')").fetchall()
+    assert {r[1] for r in side} == {
+        "success",
+        "no_pick",
+        "drop_in_tote",
+        "amnesty",
+        "multipick",
+        "mispick",
+        "damage",
+    }
+    assert all(r[0] == "picker" for r in side)
