@@ -138,6 +138,10 @@ def policy_eval_command(
     min_matches: Annotated[
         int, typer.Option("--min-matches", help="Fewer matching scenes: too few to tell.")
     ] = 10,
+    min_events: Annotated[
+        int,
+        typer.Option("--min-events", help="Fewer matching scenes with (or without) the outcome: too few."),
+    ] = 5,
     max_width: Annotated[
         float,
         typer.Option(
@@ -168,6 +172,7 @@ def policy_eval_command(
         "seed": seed,
         "confidence": confidence,
         "min_matches": min_matches,
+        "min_events": min_events,
         "max_interval_width": max_width,
     }
     if threshold is not None:

@@ -15,7 +15,7 @@
 - the newest evaluation run (runs.sql): ``latest_run``, ``run_models``, ``run_predictions``,
   ``current_split()`` and ``run_model(name)``, so that a query names no split and no model id;
 - the off-policy estimates (policy.sql): ``policy_evaluations``, ``latest_policy_run``,
-  ``policy_estimates`` (the newest run as a person reads it) and ``policy_vs_logging(chosen)``.
+  ``policy_estimates`` (the newest run as a person reads it) and ``policy_vs_logging``.
 
 A folder that is not a lake is refused (`pickeval.lake.NotALakeError`), never shown as empty views.
 

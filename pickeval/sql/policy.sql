@@ -50,18 +50,20 @@ SELECT
 FROM policy_evaluations AS e
 JOIN latest_policy_run USING (run_id);
 
--- Each target's estimate of each rate beside the logging policy's observed rate in the newest run
--- (one estimator: 'snips' by default). Example: FROM policy_vs_logging('dr') WHERE rate = 'mispick'.
-CREATE OR REPLACE MACRO policy_vs_logging(chosen := 'snips') AS TABLE
+-- Each target's estimate of each rate, by each estimator, beside the logging policy's observed rate
+-- in the newest run. Example: SELECT * FROM policy_vs_logging WHERE estimator = 'dr' AND rate = 'mispick'.
+CREATE OR REPLACE VIEW policy_vs_logging AS
 SELECT
     t.model_name,
     t.rate,
+    t.estimator,
     t.shown AS estimate,
     t.truth,
     g.shown AS logged,
     t.effective_sample_size,
-    t.matches
+    t.matches,
+    t.reason
 FROM policy_estimates AS t
 JOIN policy_estimates AS g ON g.role = 'logging' AND g.rate = t.rate
-WHERE t.role = 'target' AND t.estimator = chosen
-ORDER BY t.model_name, t.rate;
+WHERE t.role = 'target'
+ORDER BY t.model_name, t.rate, t.estimator;

@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[2]
 PAGES = tuple(
     ["README.md"]
     + [f"docs/{name}.md" for name in ("models", "deep-model", "testbed", "lake", "reliability")]
-    + [f"docs/{name}.md" for name in ("configuration", "benchmarks")]
+    + [f"docs/{name}.md" for name in ("configuration", "benchmarks", "off-policy")]
 )
 """The pages whose examples these tests run (docs/analysts.md and docs/scheduling.md have their own)."""
 
