@@ -31,6 +31,7 @@ import json
 import math
 from dataclasses import asdict, dataclass, replace
 from datetime import UTC, datetime
+from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Literal
 
 import numpy as np
@@ -57,7 +58,6 @@ from pickeval.models.predict import load_model
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
-    from pathlib import Path
 
     from numpy.typing import NDArray
 
@@ -98,6 +98,7 @@ class PolicyEvalOptions:
 @dataclass(frozen=True)
 class _Target:
     info: ModelInfo
+    label: str  # as the user named it (a checkpoint folder, or the model's name)
     scores: NDArray[np.float64]  # per logged candidate, NaN where unscored
     reward: NDArray[np.float64] | None  # success probabilities of the reward model, per candidate
     reward_id: str | None
@@ -107,34 +108,37 @@ class _Target:
 def _targets(
     lake: Lake, log: LoggedPicks, models: Sequence[ModelRef | Model], reward_model: ModelRef | None
 ) -> list[_Target]:
-    loaded = [load_model("picker")] + [load_model(m) for m in models]
+    named = [("picker", load_model("picker"))]
+    named += [
+        (str(m) if isinstance(m, str | Path) else load_model(m).info.name, load_model(m)) for m in models
+    ]
     seen: set[str] = set()
     infos = []
-    for model in loaded:
+    for label, model in named:
         if model.info.model_id not in seen:
             seen.add(model.info.model_id)
-            infos.append(model.info)
+            infos.append((label, model.info))
     shared = None if reward_model is None else load_model(reward_model).info
     if shared is not None and shared.score_kind != "probability":
         msg = f"--reward-model {reward_model}: its scores are no probabilities; name a probability model"
         raise ConfigError(msg)
     shared_scores = None if shared is None else candidate_scores(lake, log, shared.model_id)
     out = []
-    for info in infos:
+    for label, info in infos:
         scores = candidate_scores(lake, log, info.model_id)
         if np.isnan(scores).all():
             msg = (
-                f"{lake.path}: model {info.name} scored no logged candidate; run "
-                f"`pickeval predict --lake LAKE --model {info.name} --candidates` first"
+                f"{lake.path}: model {label} scored no logged candidate; run "
+                f"`pickeval predict --lake {lake.path} --model {label} --candidates` first"
             )
             raise PolicyEvaluationError(msg)
         if shared is not None:
-            out.append(_Target(info, scores, shared_scores, shared.model_id, ""))
+            out.append(_Target(info, label, scores, shared_scores, shared.model_id, ""))
         elif info.score_kind == "probability":
-            out.append(_Target(info, scores, scores, info.model_id, ""))
+            out.append(_Target(info, label, scores, scores, info.model_id, ""))
         else:
             reason = f"{info.name}'s score is no probability; pass --reward-model"
-            out.append(_Target(info, scores, None, None, reason))
+            out.append(_Target(info, label, scores, None, None, reason))
     return out
 
 

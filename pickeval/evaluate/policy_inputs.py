@@ -20,8 +20,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from pickeval.errors import PickevalError
-from pickeval.lake import layout
-from pickeval.lake.store import KNOWN_SCHEMAS
+from pickeval.lake.parquet import open_file
 from pickeval.models.candidate_store import read_candidate_predictions
 from pickeval.schemas.outcomes import FAILURE_CODES
 
@@ -188,8 +187,19 @@ def candidate_scores(lake: Lake, log: LoggedPicks, model_id: str) -> NDArray[np.
 
 def candidate_truth(lake: Lake, log: LoggedPicks) -> dict[str, NDArray[np.float64]] | None:
     """Per rate, the cell's probability of that outcome for each logged candidate (``candidate_truth``:
-    ``p_success``, ``p_<code>``); None where the lake holds no such table (a real cell)."""
-    if TRUTH_TABLE not in KNOWN_SCHEMAS or not layout.partition_folders(lake.path, TRUTH_TABLE):
+    ``p_success``, ``p_<code>``, those its files hold); None where the lake holds no such table (a
+    real cell)."""
+    files = lake.files(TRUTH_TABLE)
+    if not files:
         return None
-    rows = lake.table(TRUTH_TABLE)
-    return {rate: _aligned(log, rows, f"p_{rate}") for rate in RATES if f"p_{rate}" in rows.column_names}
+    held = set(open_file(files[0]).schema_arrow.names)
+    rates = [rate for rate in RATES if f"p_{rate}" in held]
+    schema = pa.schema(
+        [
+            ("scene_id", pa.string()),
+            ("candidate_index", pa.int64()),
+            *((f"p_{r}", pa.float64()) for r in rates),
+        ]
+    )
+    rows = lake.table(TRUTH_TABLE, schema=schema)
+    return {rate: _aligned(log, rows, f"p_{rate}") for rate in rates}

@@ -21,7 +21,7 @@ from pickeval.lake.manifest import Manifest, ManifestEntry
 from pickeval.lake.parquet import table_layout, write_atomic
 from pickeval.models.candidate_store import write_candidate_scores
 from pickeval.models.contract import ModelInfo
-from pickeval.schemas.lake import file_schema, pick_key, scene_key
+from pickeval.schemas.lake import file_schema, pick_key, scene_key, with_format_version
 from pickeval.schemas.outcomes import Outcome
 
 if TYPE_CHECKING:
@@ -60,8 +60,17 @@ class Scorer:
 
 
 def write_bandit_lake(
-    root: Path, *, scenes: int = 400, epsilon: float = 0.5, seed: int = 0, totes_of: int = 5, policy: str = ""
+    root: Path,
+    *,
+    scenes: int = 400,
+    epsilon: float = 0.5,
+    seed: int = 0,
+    totes_of: int = 5,
+    policy: str = "",
+    truth: bool = False,
 ) -> BanditLog:
+    """Write the log; ``truth``: the cell's ``candidate_truth`` too (every candidate's outcome
+    probabilities), as a synthetic cell logs it."""
     rng = np.random.default_rng(seed)
     sizes = rng.integers(3, 9, scenes)
     offsets = np.concatenate(([0], np.cumsum(sizes))).astype(np.int64)
@@ -85,6 +94,7 @@ def write_bandit_lake(
     name = policy or ("uniform" if epsilon == 1.0 else "standard" if epsilon == 0.0 else "epsilon-greedy")
     source = "b0"
     scene_rows, cand_rows, pick_rows = [], [], []
+    truth_rows: list[dict[str, object]] = []
     scene_ids = []
     for s in range(scenes):
         stamp_ns = START_NS + s * 10_000_000_000
@@ -95,6 +105,10 @@ def write_bandit_lake(
         for c in range(offsets[s + 1] - offsets[s]):
             cand_rows.append(
                 {"scene_id": sid, "candidate_index": c, "score": float(picker_score[offsets[s] + c])}
+            )
+            truth_rows.append(
+                {"scene_id": sid, "candidate_index": c}
+                | {f"p_{code}": float(p_outcome[offsets[s] + c, k]) for k, code in enumerate(CODES)}
             )
         pick_rows.append(
             {
@@ -119,6 +133,12 @@ def write_bandit_lake(
     for table, rows in (("scenes", scene_rows), ("candidates", cand_rows), ("picks", pick_rows)):
         body = pa.Table.from_pylist(rows, schema=file_schema(table))
         write_atomic(body, root / folder.folder(table) / part_name(source), table_layout(table))
+    if truth:
+        body = with_format_version(pa.Table.from_pylist(truth_rows).schema)
+        table = pa.Table.from_pylist(truth_rows, schema=body)
+        write_atomic(
+            table, root / folder.folder("candidate_truth") / part_name(source), table_layout("candidates")
+        )
     manifest = Manifest.load(root)
     manifest.record(ManifestEntry(source, f"{source}.mcap", 1, "mcap", "ok", {"rows": {"scenes": scenes}}))
     manifest.save(root)

@@ -100,6 +100,26 @@ def test_the_picker_has_no_direct_method_without_a_reward_model_and_one_with_it(
     assert dr.status == "ok" and dr.reward_model_id == GOOD.info.model_id
 
 
+def test_the_one_step_truth_is_the_mean_of_the_chosen_candidates_probability(tmp_path: Path) -> None:
+    log = write_bandit_lake(tmp_path / "lake", scenes=800, epsilon=0.5, truth=True)
+    scores = _good_scores(log)
+    write_scores(log, GOOD, scores)
+    run = evaluate_policies(log.root, [GOOD], options=FAST, store=False)  # type: ignore[list-item]
+    for outcome in (Outcome.SUCCESS, Outcome.MISPICK, Outcome.AMNESTY):
+        for mid, chosen in ((GOOD.info.model_id, scores), ("picker", log.picker_score)):
+            row = run.row(mid, outcome.code_name, "dr")
+            assert row.truth == pytest.approx(_truth(log, chosen, outcome), rel=1e-9)
+    assert all(r.truth is None for r in run.rows if r.role == "logging")
+    success = run.row(GOOD.info.model_id, "success", "snips")
+    assert success.low <= success.truth <= success.high  # type: ignore[operator]
+    assert f"truth {success.truth:.4f}" in "\n".join(run.lines())
+
+
+def test_without_candidate_truth_no_row_claims_one(logged: BanditLog) -> None:
+    run = evaluate_policies(logged.root, [GOOD], options=FAST, store=False)  # type: ignore[list-item]
+    assert all(r.truth is None for r in run.rows)
+
+
 def test_a_run_is_stored_once_and_read_back(tmp_path: Path) -> None:
     log = write_bandit_lake(tmp_path / "lake", scenes=300, epsilon=1.0)
     first = evaluate_policies(log.root, [], options=FAST)
