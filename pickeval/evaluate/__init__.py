@@ -3,11 +3,16 @@
 Above the models (it scores picks with them) and the pure metrics of `pickeval.metrics` (arrays
 only); `evaluate_models` (checkpoints and built-ins) and `evaluate_predictions` (scores already
 computed) are the entries. One overlap rule for every path: `pickeval.evaluate.overlap`.
+`evaluate_policies` estimates each model as the cell's picker from an exploration log
+(`pickeval.evaluate.policy_eval`).
 """
 
 from __future__ import annotations
 
 from pickeval.evaluate.overlap import Overlap, TrainTestOverlapError, check_overlap
+from pickeval.evaluate.policy_eval import PolicyEvalOptions, evaluate_policies
+from pickeval.evaluate.policy_inputs import PolicyEvaluationError
+from pickeval.evaluate.policy_rows import PolicyEvaluationRun, read_policy_run
 from pickeval.evaluate.rows import MetricRow
 from pickeval.evaluate.run import (
     EvaluationOptions,
@@ -25,10 +30,15 @@ __all__ = [
     "MetricRow",
     "ModelScores",
     "Overlap",
+    "PolicyEvalOptions",
+    "PolicyEvaluationError",
+    "PolicyEvaluationRun",
     "TrainTestOverlapError",
     "check_overlap",
     "evaluate_models",
+    "evaluate_policies",
     "evaluate_predictions",
+    "read_policy_run",
     "read_run",
     "stored_scores",
 ]

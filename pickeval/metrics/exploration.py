@@ -42,6 +42,7 @@ import numpy as np
 from pickeval.metrics.errors import MetricError
 from pickeval.metrics.off_policy import argmax_target
 from pickeval.metrics.off_policy_inputs import check_candidates, check_offsets, check_target
+from pickeval.metrics.power import _check_level, _z_alpha
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike, NDArray
@@ -58,7 +59,6 @@ __all__ = [
 
 SizeEstimator = Literal["snips", "ips"]
 SIZE_ESTIMATORS: tuple[SizeEstimator, ...] = ("snips", "ips")
-_ALTERNATIVES = ("two_sided", "one_sided")
 _NORMAL = NormalDist()
 # Past this many logged scenes a change is reported as not seeable (math.inf scenes).
 _MAX_SCENES = 1e15
@@ -89,26 +89,11 @@ class ExplorationSize:
     exploration_picks: float
 
 
-def _level(name: str, value: float) -> float:
-    if not 0.0 < value < 1.0:  # NaN fails too
-        msg = f"{name} must lie in (0, 1), got {value}"
-        raise MetricError(msg)
-    return float(value)
-
-
 def _rate(name: str, value: float) -> float:
     if not 0.0 <= value <= 1.0:
         msg = f"{name} must be a rate in [0, 1], got {value}"
         raise MetricError(msg)
     return float(value)
-
-
-def _z_alpha(sig_level: float, alternative: str) -> float:
-    if alternative not in _ALTERNATIVES:
-        msg = f"alternative {alternative!r}: choose one of {', '.join(_ALTERNATIVES)}"
-        raise MetricError(msg)
-    level = _level("sig_level", sig_level)
-    return _NORMAL.inv_cdf(1.0 - (level / 2.0 if alternative == "two_sided" else level))
 
 
 def _checked_share(ess_ratio: float, exploring_share: float) -> tuple[float, float]:
@@ -206,6 +191,31 @@ class _WaldTest:
         return _NORMAL.cdf(gap / spread)
 
 
+def _question(
+    reference_rate: float,
+    change: float,
+    *,
+    ess_per_scene: float,
+    exploring_share: float,
+    sig_level: float,
+    alternative: str,
+    estimator: str,
+    reference_picks: float,
+) -> tuple[_WaldTest, float]:
+    """The checked test of one question, and the exploring share."""
+    mu0, mu1 = _rates(reference_rate, change)
+    ratio, share = _checked_share(ess_per_scene, exploring_share)
+    test = _WaldTest(
+        mu0,
+        mu1,
+        ess_ratio=ratio,
+        estimator=estimator,
+        z_alpha=_z_alpha(sig_level, alternative),
+        n_ref=_reference_picks(reference_picks),
+    )
+    return test, share
+
+
 def exploration_size(
     reference_rate: float,
     change: float,
@@ -224,16 +234,16 @@ def exploration_size(
     evaluation's ``effective_sample_size / n_scenes``); ``reference_picks`` the picks the reference
     rate was measured on (``math.inf``: known). See the module's note for the test and the variance.
     """
-    mu0, mu1 = _rates(reference_rate, change)
-    ratio, share = _checked_share(ess_per_scene, exploring_share)
-    wanted = _level("power", power)
-    test = _WaldTest(
-        mu0,
-        mu1,
-        ess_ratio=ratio,
+    wanted = _check_level("power", power)
+    test, share = _question(
+        reference_rate,
+        change,
+        ess_per_scene=ess_per_scene,
+        exploring_share=exploring_share,
+        sig_level=sig_level,
+        alternative=alternative,
         estimator=estimator,
-        z_alpha=_z_alpha(sig_level, alternative),
-        n_ref=_reference_picks(reference_picks),
+        reference_picks=reference_picks,
     )
     # The power grows with the scenes: bracket the answer by doubling, then bisect (in log scenes).
     low, high = 1.0, 2.0
@@ -250,17 +260,17 @@ def exploration_size(
                 low, high = (middle, high) if test.power(middle) < wanted else (low, middle)
             scenes = high
     return ExplorationSize(
-        reference_rate=mu0,
-        target_rate=mu1,
+        reference_rate=test.mu0,
+        target_rate=test.mu1,
         change=float(change),
         sig_level=float(sig_level),
         power=wanted,
         alternative=alternative,
         estimator=estimator,
-        ess_per_scene=ratio,
+        ess_per_scene=test.ratio,
         exploring_share=share,
         reference_picks=float(reference_picks),
-        effective_sample_size=scenes * ratio,
+        effective_sample_size=scenes * test.ratio,
         scenes=scenes,
         exploration_picks=scenes * share,
     )
@@ -278,18 +288,18 @@ def exploration_power(
     reference_picks: float = math.inf,
 ) -> float:
     """The power of a log of ``scenes`` logged scenes to tell the change (the far tail ignored)."""
-    mu0, mu1 = _rates(reference_rate, change)
-    ratio, _ = _checked_share(ess_per_scene, 1.0)
     if not scenes > 0.0:
         msg = f"scenes must be > 0, got {scenes}"
         raise MetricError(msg)
-    test = _WaldTest(
-        mu0,
-        mu1,
-        ess_ratio=ratio,
+    test, _ = _question(
+        reference_rate,
+        change,
+        ess_per_scene=ess_per_scene,
+        exploring_share=1.0,
+        sig_level=sig_level,
+        alternative=alternative,
         estimator=estimator,
-        z_alpha=_z_alpha(sig_level, alternative),
-        n_ref=_reference_picks(reference_picks),
+        reference_picks=reference_picks,
     )
     return test.power(float(scenes))
 
