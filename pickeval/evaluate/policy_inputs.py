@@ -20,7 +20,6 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from pickeval.errors import PickevalError
-from pickeval.lake.parquet import open_file
 from pickeval.models.candidate_store import read_candidate_predictions
 from pickeval.schemas.outcomes import FAILURE_CODES
 
@@ -187,19 +186,9 @@ def candidate_scores(lake: Lake, log: LoggedPicks, model_id: str) -> NDArray[np.
 
 def candidate_truth(lake: Lake, log: LoggedPicks) -> dict[str, NDArray[np.float64]] | None:
     """Per rate, the cell's probability of that outcome for each logged candidate (``candidate_truth``:
-    ``p_success``, ``p_<code>``, those its files hold); None where the lake holds no such table (a
-    real cell)."""
-    files = lake.files(TRUTH_TABLE)
-    if not files:
+    ``p_success``, ``p_<code>``; NaN where the cell gives none); None where the lake holds no such
+    table (a real cell, or a synthetic one that did not log it)."""
+    if not lake.files(TRUTH_TABLE):
         return None
-    held = set(open_file(files[0]).schema_arrow.names)
-    rates = [rate for rate in RATES if f"p_{rate}" in held]
-    schema = pa.schema(
-        [
-            ("scene_id", pa.string()),
-            ("candidate_index", pa.int64()),
-            *((f"p_{r}", pa.float64()) for r in rates),
-        ]
-    )
-    rows = lake.table(TRUTH_TABLE, schema=schema)
-    return {rate: _aligned(log, rows, f"p_{rate}") for rate in rates}
+    rows = lake.table(TRUTH_TABLE)
+    return {rate: _aligned(log, rows, f"p_{rate}") for rate in RATES if f"p_{rate}" in rows.column_names}

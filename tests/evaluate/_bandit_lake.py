@@ -21,7 +21,7 @@ from pickeval.lake.manifest import Manifest, ManifestEntry
 from pickeval.lake.parquet import table_layout, write_atomic
 from pickeval.models.candidate_store import write_candidate_scores
 from pickeval.models.contract import ModelInfo
-from pickeval.schemas.lake import file_schema, pick_key, scene_key, with_format_version
+from pickeval.schemas.lake import file_schema, pick_key, scene_key
 from pickeval.schemas.outcomes import Outcome
 
 if TYPE_CHECKING:
@@ -130,15 +130,10 @@ def write_bandit_lake(
             }
         )
     folder = Partition(CELL, "2026-03-02")
-    for table, rows in (("scenes", scene_rows), ("candidates", cand_rows), ("picks", pick_rows)):
+    tables = [("scenes", scene_rows), ("candidates", cand_rows), ("picks", pick_rows)]
+    for table, rows in tables + ([("candidate_truth", truth_rows)] if truth else []):
         body = pa.Table.from_pylist(rows, schema=file_schema(table))
         write_atomic(body, root / folder.folder(table) / part_name(source), table_layout(table))
-    if truth:
-        body = with_format_version(pa.Table.from_pylist(truth_rows).schema)
-        table = pa.Table.from_pylist(truth_rows, schema=body)
-        write_atomic(
-            table, root / folder.folder("candidate_truth") / part_name(source), table_layout("candidates")
-        )
     manifest = Manifest.load(root)
     manifest.record(ManifestEntry(source, f"{source}.mcap", 1, "mcap", "ok", {"rows": {"scenes": scenes}}))
     manifest.save(root)

@@ -108,7 +108,7 @@ def test_the_one_step_truth_is_the_mean_of_the_chosen_candidates_probability(tmp
     for outcome in (Outcome.SUCCESS, Outcome.MISPICK, Outcome.AMNESTY):
         for mid, chosen in ((GOOD.info.model_id, scores), ("picker", log.picker_score)):
             row = run.row(mid, outcome.code_name, "dr")
-            assert row.truth == pytest.approx(_truth(log, chosen, outcome), rel=1e-9)
+            assert row.truth == pytest.approx(_truth(log, chosen, outcome), rel=1e-6)  # stored as float32
     assert all(r.truth is None for r in run.rows if r.role == "logging")
     success = run.row(GOOD.info.model_id, "success", "snips")
     assert success.low <= success.truth <= success.high  # type: ignore[operator]
