@@ -1,0 +1,73 @@
+"""How fast the ``pickeval`` command starts: ``--help`` and ``version`` against ``python -c pass``.
+
+    python bench/cli_start.py               # 15 rounds
+    python bench/cli_start.py --rounds 40
+
+Each round runs the three commands once, in turn, as new processes of this interpreter (``python -m
+pickeval.cli``: what the ``pickeval`` script runs), so a load on a shared machine spreads over all
+three. The table gives the fastest round (least disturbed) and the median, each command's time over
+the interpreter's own start (the ratio) and net of it, and the load average before and after.
+Goal: ``--help`` and ``version`` within 0.3 s (net of nothing: the wall time a user waits).
+
+The start is what a command imports before it can answer: the command tree (typer, click, rich for
+the help) and the modules that register commands. ``--help`` and ``version`` need none of the
+layers' numerics (numpy, pyarrow, OpenCV): the command modules import those inside the commands.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+GOAL_S = 0.3
+
+COMMANDS: dict[str, list[str]] = {
+    "python -c pass": [sys.executable, "-c", "pass"],
+    "pickeval --help": [sys.executable, "-m", "pickeval.cli", "--help"],
+    "pickeval version": [sys.executable, "-m", "pickeval.cli", "version"],
+}
+
+
+def start_seconds(command: list[str]) -> float:
+    """Wall seconds of one run of ``command`` to its exit; exits the bench if it fails."""
+    started = time.perf_counter()
+    done = subprocess.run(command, capture_output=True, check=False)
+    seconds = time.perf_counter() - started
+    if done.returncode != 0:
+        sys.exit(f"{' '.join(command)} failed ({done.returncode}): {done.stderr.decode()[-500:]}")
+    return seconds
+
+
+def load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--rounds", type=int, default=15)
+    args = parser.parse_args()
+    before = load()
+    times: dict[str, list[float]] = {name: [] for name in COMMANDS}
+    for command in COMMANDS.values():  # one untimed round: the page cache holds the files
+        start_seconds(command)
+    for _ in range(args.rounds):
+        for name, command in COMMANDS.items():
+            times[name].append(start_seconds(command))
+    bare = min(times["python -c pass"])
+    print(f"{args.rounds} rounds, load average before {before}, after {load()}")
+    print(f"{'command':<18} {'fastest s':>10} {'median s':>10} {'x python':>9} {'net s':>7}  goal")
+    for name, seconds in times.items():
+        fastest = min(seconds)
+        goal = "" if name.startswith("python") else ("ok" if fastest < GOAL_S else f"over {GOAL_S} s")
+        print(
+            f"{name:<18} {fastest:>10.3f} {statistics.median(seconds):>10.3f} {fastest / bare:>9.1f}"
+            f" {fastest - bare:>7.3f}  {goal}"
+        )
+
+
+if __name__ == "__main__":
+    main()
