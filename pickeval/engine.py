@@ -8,7 +8,8 @@ commits results (the ingest) commits the same thing for 1 or 8 workers. Engines:
 - ``local`` with more: a pool of forked processes (:func:`start_method`), bound to this process:
   they die with it, even on ``kill -9`` (:func:`_bind_to_parent`), never write to its terminal,
   run OpenCV on one thread, and are killed when the caller closes the results early;
-- ``ray``: Ray tasks, on the cluster named by ``RAY_ADDRESS`` or a local one.
+- ``ray``: Ray tasks, on the cluster named by ``RAY_ADDRESS`` (joined as it is, this process's
+  pickeval shipped to its workers: :func:`ray_init_options`) or on a local instance of ``workers`` CPUs.
 
 A :class:`Progress` is a bar: ``start(total, description)``, ``advance(n, detail)``, ``finish(detail)``,
 and ``child(description)`` for a bar of its own per part of the work (an ingest source). A task
@@ -24,12 +25,14 @@ import ctypes
 import multiprocessing
 import os
 import signal
+import socket
 import sys
 import threading
 import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from enum import StrEnum
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 from pickeval.errors import EngineError
@@ -338,6 +341,84 @@ def _ray_call(fn: Callable[..., R], task: Any, index: int) -> tuple[R, list[_Eve
         relay.flush()
 
 
+RAY_ADDRESS = "RAY_ADDRESS"
+"""The environment variable naming the Ray cluster to join (Ray's own; ``--ray-address`` sets it)."""
+
+RAY_NODE_NEEDS = (
+    "each Ray node needs the Python and Ray versions of this one and pickeval's dependencies "
+    "(pip install 'pickeval[ray]'); pickeval's own code is shipped with the tasks"
+)
+"""What a node of a joined cluster must have installed: the one line docs and errors quote."""
+
+_SHIPPED_EXCLUDES = ["__pycache__", "*.pyc"]
+
+
+def package_dir() -> Path:
+    """The folder of the pickeval package this process runs: what a joined cluster's workers get."""
+    return Path(__file__).resolve().parent
+
+
+def ray_address() -> str | None:
+    """The Ray cluster to join (``RAY_ADDRESS``), or None to start a local instance. ``local`` is
+    Ray's word for a new local instance too."""
+    address = os.environ.get(RAY_ADDRESS, "").strip()
+    return None if address in ("", "local") else address
+
+
+def ray_init_options(workers: int, address: str | None) -> dict[str, Any]:
+    """The ``ray.init`` arguments for ``workers`` tasks at once.
+
+    A local instance is started with ``workers`` CPUs. A cluster is joined as it is: its nodes say
+    how many CPUs they have (Ray refuses ``num_cpus`` when joining), and its workers run the code of
+    this process, shipped as a ``py_modules`` runtime environment, not whatever pickeval (if any) a
+    node has installed: a driver and workers of two versions would write two formats into one lake.
+    """
+    if address is None:
+        return {"num_cpus": workers, "include_dashboard": False, "log_to_driver": False}
+    shipped = {"py_modules": [str(package_dir())], "excludes": _SHIPPED_EXCLUDES}
+    return {"address": address, "runtime_env": shipped, "log_to_driver": False}
+
+
+JOIN_TIMEOUT_S = 5.0  # how long the head's port may take to answer before the address is refused
+
+
+def _unreachable(address: str) -> str | None:
+    """Why nothing answers at ``address`` (host:port or ray://host:port), or None when its port
+    takes a connection. Ray itself retries a dead address for minutes before it gives up."""
+    if address == "auto":  # Ray's word for the cluster started on this machine: Ray finds it
+        return None
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not host or not port.isdigit():
+        return "not host:port (head:6379) or ray://host:port"
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=JOIN_TIMEOUT_S).close()
+    except OSError as err:
+        return f"nothing answers at {host}:{port}: {err.strerror or err}"
+    return None
+
+
+def _init_ray(ray: Any, workers: int) -> None:
+    address = ray_address()
+    why = _unreachable(address) if address is not None else None
+    if why is not None:
+        msg = (
+            f"{RAY_ADDRESS}={address}: cannot join the Ray cluster there ({why}); start it "
+            f"(`ray start --head`), fix --ray-address / {RAY_ADDRESS}, or unset it for a local instance"
+        )
+        raise EngineError(msg)
+    try:
+        ray.init(**ray_init_options(workers, address))
+    except (ConnectionError, ValueError, RuntimeError) as err:
+        if address is None:
+            raise
+        reason = " ".join(str(err).split())[:300]
+        msg = (
+            f"{RAY_ADDRESS}={address}: cannot join the Ray cluster there ({reason}); start it "
+            f"(`ray start --head`), fix --ray-address / {RAY_ADDRESS}, or unset it for a local instance"
+        )
+        raise EngineError(msg) from err
+
+
 def _run_ray(
     fn: Callable[..., R], tasks: Sequence[T], bars: Sequence[Progress], workers: int
 ) -> Generator[R, None, None]:
@@ -349,7 +430,13 @@ def _run_ray(
     started_here = not ray.is_initialized()
     if started_here:
         # Joins the cluster named by RAY_ADDRESS when set, else starts a local one with `workers` CPUs.
-        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
+        _init_ray(ray, workers)
+    yield from _ray_results(ray, fn, tasks, bars, started_here=started_here)
+
+
+def _ray_results(
+    ray: Any, fn: Callable[..., R], tasks: Sequence[T], bars: Sequence[Progress], *, started_here: bool
+) -> Generator[R, None, None]:
     refs: list[Any] = []
     completed = False
     try:

@@ -199,3 +199,34 @@ def test_a_failed_commit_stops_the_ingest_workers_at_once(
     with pytest.raises(OSError, match="No space left"):
         ingest([tmp_path / "logs"], tmp_path / "lake", options=options)
     assert _live_children() <= before  # no worker left reading the other sources
+
+
+def test_a_ray_address_without_the_ray_engine_is_a_usage_error(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from pickeval.cli import app
+
+    command = ["ingest", str(tmp_path), "--lake", str(tmp_path / "lake"), "--ray-address", "127.0.0.1:6379"]
+    done = CliRunner().invoke(app, command)
+    assert done.exit_code == 2
+    assert done.output.strip() == (
+        "error: --ray-address 127.0.0.1:6379: only the Ray engine joins a cluster; add --engine ray"
+    )
+    assert "RAY_ADDRESS" not in os.environ
+
+
+def test_ray_is_joined_as_the_cluster_is_and_started_with_the_workers_asked_for(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.delenv(engine.RAY_ADDRESS, raising=False)
+    assert engine.ray_address() is None
+    assert engine.ray_init_options(3, None)["num_cpus"] == 3
+    monkeypatch.setenv(engine.RAY_ADDRESS, "local")  # Ray's word for a new local instance
+    assert engine.ray_address() is None
+    monkeypatch.setenv(engine.RAY_ADDRESS, " head:6379 ")
+    assert engine.ray_address() == "head:6379"
+    joined = engine.ray_init_options(3, "head:6379")
+    assert joined["address"] == "head:6379"
+    assert "num_cpus" not in joined  # Ray refuses it when joining a cluster
+    assert joined["runtime_env"]["py_modules"] == [str(engine.package_dir())]
+    assert (engine.package_dir() / "engine.py").is_file()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import functools
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ParamSpec, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, ParamSpec, TypeVar
 
 import typer
 from typer.core import TyperGroup
@@ -19,6 +19,8 @@ except ImportError:  # pragma: no cover - older typer runs on click itself
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
+
+    from pickeval.engine import Engine
 
 
 def _option_name(param: Any) -> str:
@@ -195,3 +197,34 @@ def command(fn: Callable[_P, _R]) -> Callable[_P, _R]:
 @app.callback()
 def _root() -> None:
     """Logged data of multi-suction pick cells: simulate, ingest, features, evaluate."""
+
+
+RayAddress = Annotated[
+    str | None,
+    typer.Option(
+        "--ray-address",
+        help="With --engine ray: the Ray cluster to join (host:6379, ray://host:10001); "
+        "default: RAY_ADDRESS, else a local Ray instance.",
+    ),
+]
+"""The ``--ray-address`` option of every command that takes ``--engine``."""
+
+
+def engine_choice(engine: str, ray_address: str | None) -> Engine:
+    """The engine ``--engine`` names; a ``--ray-address`` becomes this process's ``RAY_ADDRESS``,
+    which the Ray engine joins (a library caller sets the variable, as for any Ray program)."""
+    import os
+
+    from pickeval.engine import RAY_ADDRESS, Engine
+    from pickeval.errors import EngineError
+
+    kind = Engine.parse(engine)
+    if ray_address is not None:
+        if kind is not Engine.RAY:
+            msg = f"--ray-address {ray_address}: only the Ray engine joins a cluster; add --engine ray"
+            raise EngineError(msg)
+        if not ray_address.strip():
+            msg = "--ray-address: empty; give host:port of the cluster's head (or leave the option out)"
+            raise EngineError(msg)
+        os.environ[RAY_ADDRESS] = ray_address.strip()
+    return kind

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from pickeval.cli._app import app, command, creates_lake, error_line, lake_app
+from pickeval.cli._app import RayAddress, app, command, creates_lake, engine_choice, error_line, lake_app
 from pickeval.errors import EXIT_FAILED
 from pickeval.features.config import FeatureConfig
 
@@ -212,6 +212,7 @@ def ingest_command(
     ] = None,
     workers: Annotated[int, typer.Option("--workers", min=1, help="Sources read in parallel.")] = 2,
     engine: Annotated[str, typer.Option("--engine", help="local (process pool) or ray.")] = "local",
+    ray_address: RayAddress = None,
     force: Annotated[bool, typer.Option("--force", help="Re-ingest sources already in the lake.")] = False,
     codec: Annotated[
         str,
@@ -234,7 +235,8 @@ def ingest_command(
     console = Console(stderr=True)
     tmap = load_topic_map(topic_map) if topic_map is not None else default_topic_map()
     scene_codecs(codec)  # refuse a bad setting before any work starts
-    options = IngestOptions(topic_map=tmap, workers=workers, engine=engine, force=force, codec=codec)
+    kind = engine_choice(engine, ray_address)
+    options = IngestOptions(topic_map=tmap, workers=workers, engine=kind, force=force, codec=codec)
     with RichProgress(console) as progress:
         report = ingest(paths, lake, options=options, progress=progress)
     print_ingest_report(report, console)
@@ -313,13 +315,13 @@ def features_command(
             "--candidates`).",
         ),
     ] = False,
+    ray_address: RayAddress = None,
 ) -> None:
     """Expert features and crops of every executed pick not yet computed (incremental).
 
     Rows whose pick is gone, or whose source was re-ingested with other bytes, are removed first and
     recomputed where the pick remains."""
     from pickeval.cli.console import RichProgress
-    from pickeval.engine import Engine
     from pickeval.errors import ConfigError
     from pickeval.features import compute_features, load_feature_config
     from pickeval.features.registry import feature_table_markdown
@@ -339,17 +341,16 @@ def features_command(
     }
     overrides = {name: value for name, value in options.items() if value is not None}
     settings = load_feature_config(config, overrides=overrides, overrides_origin="command line")
+    kind = engine_choice(engine, ray_address)
     with RichProgress(transient=True) as progress:
-        report = compute_features(lake, settings, progress=progress, force=force, engine=Engine.parse(engine))
+        report = compute_features(lake, settings, progress=progress, force=force, engine=kind)
     for line in report.lines():
         typer.echo(line)
     if candidates:
         from pickeval.features.candidates import compute_candidate_features
 
         with RichProgress(transient=True) as progress:
-            more = compute_candidate_features(
-                lake, settings, progress=progress, force=force, engine=Engine.parse(engine)
-            )
+            more = compute_candidate_features(lake, settings, progress=progress, force=force, engine=kind)
         for line in more.lines():
             typer.echo(line)
 

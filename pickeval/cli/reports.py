@@ -8,7 +8,7 @@ from typing import Annotated, Any
 
 import typer
 
-from pickeval.cli._app import app, command
+from pickeval.cli._app import RayAddress, app, command, engine_choice
 from pickeval.cli.progress_lines import echo_line
 
 
@@ -107,6 +107,7 @@ def reeval_command(
     engine: Annotated[
         str, typer.Option("--engine", help="local or ray: where checkpoints are scored.")
     ] = "local",
+    ray_address: RayAddress = None,
     workers: Annotated[int, typer.Option("--workers", min=1, help="Checkpoints scored at once.")] = 1,
     replicates: Annotated[
         int, typer.Option("--replicates", min=2, help="Bootstrap replicates (at least 2).")
@@ -139,7 +140,6 @@ def reeval_command(
     Ctrl-C (what was recorded stays recorded)."""
     import json
 
-    from pickeval.engine import Engine
     from pickeval.evaluate import EvaluationOptions
     from pickeval.reeval import ReevalResult, WatchLog, reevaluate, watch
 
@@ -147,7 +147,7 @@ def reeval_command(
         "split": split,
         "baseline": baseline,
         "out": out,
-        "engine": Engine.parse(engine),
+        "engine": engine_choice(engine, ray_address),
         "workers": workers,
         "options": EvaluationOptions(n_replicates=replicates),
         "retry_failed": retry_failed,

@@ -1,0 +1,219 @@
+"""The Ray engine on a real two-node cluster on this machine: it joins the cluster (`RAY_ADDRESS`,
+``--ray-address``) instead of starting an instance, its tasks run on both nodes with the pickeval of
+the driver shipped to them, and an ingest and a features run there give the rows of one process.
+
+The nodes are ``ray start --block`` processes of this module's own (a head and a second node with a
+temp dir of its own), stopped by their pids in the fixture's teardown, whatever the tests did: a
+plain ``ray stop`` would stop every Ray node of the machine, other runs' included. Their environment
+has no ``PYTHONPATH`` and their working folder holds no pickeval, so a task can only import the
+installed pickeval or the one the driver ships.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import pyarrow as pa
+import pytest
+
+from pickeval import engine
+from pickeval.engine import RAY_ADDRESS, package_dir, ray_available
+from pickeval.errors import EngineError
+from pickeval.features.registry import FEATURES_SCHEMA
+from pickeval.lake import Lake
+from pickeval.sim.config import load_cell_config
+from pickeval.sim.fleet import fleet_configs, simulate
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
+
+    from pickeval.engine import Progress
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.xdist_group("ray"),
+    pytest.mark.skipif(not ray_available(), reason="Ray is not installed (pip install 'pickeval[ray]')"),
+]
+
+REPO = Path(__file__).resolve().parents[1]
+START_S = 180  # a node comes up in 10-20 s on a quiet machine; a loaded one may need much longer
+STOP_S = 30
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+def _node_env() -> dict[str, str]:
+    """This environment without what would let a node's workers import the checkout."""
+    return {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", RAY_ADDRESS)}
+
+
+class Cluster:
+    """A head and a second node, each a ``ray start --block`` process of its own temp dir."""
+
+    def __init__(self, base: Path) -> None:
+        self.base = base
+        self.address = f"127.0.0.1:{_free_port()}"
+        self.nodes: list[subprocess.Popen[bytes]] = []
+        self.temp_dirs = [base / "head", base / "node"]
+
+    def start(self) -> None:
+        ray = str(Path(sys.executable).with_name("ray"))
+        common = ["--num-cpus=1", "--block", "--disable-usage-stats"]
+        head = [
+            ray,
+            "start",
+            "--head",
+            f"--port={self.address.rsplit(':', 1)[1]}",
+            "--include-dashboard=false",
+        ]
+        second = [ray, "start", f"--address={self.address}"]
+        for command, temp in zip((head, second), self.temp_dirs, strict=True):
+            log = (self.base / f"{temp.name}.log").open("wb")
+            self.nodes.append(
+                subprocess.Popen(
+                    [*command, *common, f"--temp-dir={temp}"],
+                    cwd=self.base,
+                    env=_node_env(),
+                    stdout=log,
+                    stderr=subprocess.STDOUT,
+                    start_new_session=True,
+                )
+            )
+            self._wait_up(temp)
+
+    def _wait_up(self, temp: Path) -> None:
+        # `ray start` writes the cluster's address into its temp dir once the node has registered.
+        deadline = time.monotonic() + START_S
+        while not (temp / "ray_current_cluster").exists():
+            node = self.nodes[-1]
+            if node.poll() is not None or time.monotonic() > deadline:
+                tail = (self.base / f"{temp.name}.log").read_text(errors="replace")[-2000:]
+                pytest.fail(f"the Ray node of {temp} did not come up (exit {node.poll()}): {tail}")
+            time.sleep(0.5)
+
+    def stop(self) -> None:
+        """Stop the nodes this cluster started, by pid: SIGTERM lets `ray start --block` stop its
+        own processes; one that does not end in time is killed with its session."""
+        for node in reversed(self.nodes):
+            if node.poll() is None:
+                node.send_signal(signal.SIGTERM)
+        for node in reversed(self.nodes):
+            try:
+                node.wait(timeout=STOP_S)
+            except subprocess.TimeoutExpired:
+                os.killpg(node.pid, signal.SIGKILL)
+                node.wait(timeout=STOP_S)
+
+
+@pytest.fixture(scope="module")
+def cluster() -> Iterator[Cluster]:
+    # A short base path: Ray's unix sockets live under the temp dir, and a socket path has 107 bytes.
+    base = Path(tempfile.mkdtemp(prefix="pkray-"))
+    running = Cluster(base)
+    try:
+        running.start()
+        yield running
+    finally:
+        running.stop()
+        shutil.rmtree(base, ignore_errors=True)
+
+
+def _where(task: int, *, progress: Progress) -> tuple[str, str]:
+    # Imported here: this function travels by value, and pickeval's module type does not.
+    import ray
+
+    import pickeval
+
+    time.sleep(1.0)  # long enough that the one CPU of the first node is busy when the next task comes
+    return pickeval.__file__, ray.get_runtime_context().get_node_id()
+
+
+def test_tasks_join_the_cluster_run_on_both_nodes_and_import_the_shipped_pickeval(
+    cluster: Cluster, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    import ray
+
+    # `_where` lives in this test module, which the nodes cannot import: it travels by value.
+    pickler: Any = ray.cloudpickle
+    pickler.register_pickle_by_value(sys.modules[__name__])
+    monkeypatch.setenv(RAY_ADDRESS, cluster.address)
+    monkeypatch.chdir(tmp_path)  # Ray puts the driver's folder on the workers' path: not the checkout
+    try:
+        # 4 workers on a cluster of 2 CPUs: with num_cpus passed, Ray would refuse to join.
+        found = list(engine.run(_where, [0, 1, 2, 3], engine="ray", workers=4))
+    finally:
+        pickler.unregister_pickle_by_value(sys.modules[__name__])
+    assert not ray.is_initialized()  # the driver left the cluster it joined
+    files = [Path(file) for file, _ in found]
+    assert len({node for _, node in found}) == 2
+    assert all(package_dir() not in file.parents for file in files), files
+    shipped = [t / "session_latest" / "runtime_resources" / "py_modules_files" for t in cluster.temp_dirs]
+    assert all(any(root.resolve() in file.resolve().parents for root in shipped) for file in files), files
+
+
+def test_an_address_where_no_cluster_answers_is_one_engine_error_at_once(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setenv(RAY_ADDRESS, f"127.0.0.1:{_free_port()}")
+    with pytest.raises(
+        EngineError, match=r"RAY_ADDRESS=127\.0\.0\.1:\d+: cannot join the Ray cluster"
+    ) as err:
+        list(engine.run(_where, [0], engine="ray"))
+    # Said by the check before ray.init: Ray alone would retry the dead port for minutes.
+    assert "nothing answers at 127.0.0.1:" in str(err.value) and "\n" not in str(err.value)
+    monkeypatch.setenv(RAY_ADDRESS, "head-without-port")
+    with pytest.raises(EngineError, match=r"not host:port \(head:6379\) or ray://host:port"):
+        list(engine.run(_where, [0], engine="ray"))
+
+
+def _cli(*args: str, cwd: Path) -> None:
+    env = {**_node_env(), "PYTHONPATH": str(REPO)}
+    done = subprocess.run(
+        [sys.executable, "-m", "pickeval.cli", *args],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+
+
+def _rows(lake: Path, table: str) -> list[str]:
+    """The rows of ``table`` in a stable order, without the times of the run that wrote them."""
+    schema = FEATURES_SCHEMA if table == "features" else None
+    rows = Lake(lake).table(table, schema=schema)
+    kept = [name for name in rows.column_names if not name.endswith("_at")]
+    # Nanosecond stamps as integers: Python's datetime holds microseconds only.
+    columns = [c.cast(pa.int64()) if pa.types.is_timestamp(c.type) else c for c in rows.select(kept).columns]
+    return sorted(repr(row) for row in pa.table(columns, names=kept).to_pylist())
+
+
+def test_ingest_and_features_on_the_cluster_give_the_rows_of_one_process(
+    cluster: Cluster, tmp_path: Path
+) -> None:
+    logs = tmp_path / "logs"
+    simulate(fleet_configs([load_cell_config("item-cell.toml")], cells=2), logs, scenes=3)
+    here, there = tmp_path / "one-process", tmp_path / "cluster"
+    _cli("ingest", str(logs), "--lake", str(here), "--workers", "1", cwd=tmp_path)
+    _cli("features", "--lake", str(here), "--workers", "1", "--no-crops", cwd=tmp_path)
+    ray_options = ("--engine", "ray", "--ray-address", cluster.address, "--workers", "2")
+    _cli("ingest", str(logs), "--lake", str(there), *ray_options, cwd=tmp_path)
+    _cli("features", "--lake", str(there), "--no-crops", *ray_options, cwd=tmp_path)
+    for table in ("scenes", "scene_images", "segments", "candidates", "picks", "sim_truth", "features"):
+        rows = _rows(there, table)
+        assert rows, table
+        assert rows == _rows(here, table), table
