@@ -1,4 +1,5 @@
-"""Ingest throughput on simulated logs: a user's rosbags loop vs ``pickeval ingest`` on 1 and 2 workers.
+"""Ingest throughput on simulated logs: a user's rosbags loop vs ``pickeval ingest`` on 1 and 2 workers,
+on every source and on one 400-scene source alone.
 
     python bench/ingest_throughput.py                 # simulates 2 cells x 400 scenes (ros2-mcap)
     python bench/ingest_throughput.py --scenes 80     # a quick, smaller run
@@ -16,6 +17,12 @@ runs two CPU-bound processes than one, measured in the same rounds: the ceiling 
 Steps take turns, round after round, so a load on a shared machine spreads over all of them; the
 table gives the fastest round (least disturbed) and the range, and the load average before and after.
 Goals: (b) <= 2x (a), and the 2 workers of (c) at least 90% of (s).
+
+(d) is (b) on the first source alone (one cell's 400 scenes), against (a1), the loop over that one log:
+the figure of one source, which no second source's reading overlaps with the first's commit. (e) is
+the ``pickeval ingest`` command on that source, a process of its own, and (v) the ``pickeval version``
+command in the same round: (e) - (v) is the command net of the command line's start. When (d)/(a1)
+exceeds 2.0 the bench prints where (d)'s time goes (a profile, by own time).
 
 One worker is not one core: the scene-image blobs encode on a thread of their own beside the reading
 (zstd and lz4 release the GIL), so (b) keeps about 1.25 cores busy, and the wall-time ratio (b)/(c)
@@ -94,7 +101,8 @@ def timed(fn: object, *args: object, **kwargs: object) -> tuple[float, object]:
 def ingest(
     logs_dir: Path, lake: Path, workers: int, *, codec: str = AUTO, profile: bool = False
 ) -> tuple[float, float, str]:
-    """Wall seconds, CPU seconds and (with ``profile``) the profile of one ingest into a fresh lake."""
+    """Wall seconds, CPU seconds and (with ``profile``) the profile of one ingest into a fresh lake;
+    ``logs_dir`` is a folder of logs or one log."""
     shutil.rmtree(lake, ignore_errors=True)
     # The lake the step before wrote is on disk before this one starts: its write-back would
     # otherwise take CPU from this step (both cores, on two workers) at a time that depends on the order.
@@ -188,6 +196,19 @@ def scene_load_ms(lake: Path, samples: int = 20) -> tuple[float, float]:
     return cold * 1e3, warm * 1e3
 
 
+def command_seconds(args: list[str], lake: Path | None = None) -> float:
+    """Wall seconds of one ``pickeval`` command, a process of its own (into a fresh ``lake``)."""
+    if lake is not None:
+        shutil.rmtree(lake, ignore_errors=True)
+        os.sync()
+    started = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "pickeval.cli", *args], capture_output=True, check=False)
+    seconds = time.perf_counter() - started
+    if done.returncode != 0:
+        sys.exit(f"`pickeval {' '.join(args)}` failed ({done.returncode}): {done.stderr.decode()[-500:]}")
+    return seconds
+
+
 def load_average() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
@@ -229,6 +250,7 @@ def main() -> None:
         # Rounds of every step in turn, the fastest of each counting: the machine may be shared, the
         # minimum is the least disturbed run, and taking turns spreads any disturbance over all steps.
         steps: dict[str, list[float]] = {"a": [], "c": [], **{f"b:{codec}": [] for codec in args.codecs}}
+        steps |= {"a1": [], "d": [], "e": [], "v": []}
         cpus: dict[str, list[float]] = {name: [] for name in steps}
         spins: list[tuple[float, float]] = []
         messages = 0
@@ -246,16 +268,32 @@ def main() -> None:
                 seconds, cpu, _ = ingest(logs_dir, work / "lake2", 2, codec=args.codecs[0])
                 steps["c"].append(seconds)
                 cpus["c"].append(cpu)
+                cpu = cpu_seconds()
+                steps["a1"].append(timed(bare_read, logs[:1], stores)[0])
+                cpus["a1"].append(cpu_seconds() - cpu)
+                seconds, cpu, _ = ingest(logs[0], work / "lake3", 1, codec=args.codecs[0])
+                steps["d"].append(seconds)
+                cpus["d"].append(cpu)
+                lake3 = work / "lake3"
+                one = [str(logs[0]), "--lake", str(lake3), "--workers", "1", "--codec", args.codecs[0]]
+                steps["e"].append(command_seconds(["ingest", *one], lake3))
+                steps["v"].append(command_seconds(["version"]))
                 spins += [spin_times(pool) for _ in range(3)]
         load_after = load_average()
         best = {name: min(times) for name, times in steps.items()}
-        least_cpu = {name: min(times) for name, times in cpus.items()}  # the least disturbed, as above
+        least_cpu = {
+            name: min(times) for name, times in cpus.items() if times
+        }  # the least disturbed, as above
         a, b, c = best["a"], best[f"b:{args.codecs[0]}"], best["c"]
         b_cpu = least_cpu[f"b:{args.codecs[0]}"]
         # Each the fastest of its runs, as for the steps: a ratio of two disturbed runs can exceed 2.
         ceiling, ratios = two_process_ratio(spins)
         ingest(logs_dir, work / "lake1", 1, codec=args.codecs[0])  # the lake read back below
         scenes = Lake(work / "lake1").table("scenes", columns=["scene_id"]).num_rows
+        ingest(logs[0], work / "lake3", 1, codec=args.codecs[0])
+        one_scenes = Lake(work / "lake3").table("scenes", columns=["scene_id"]).num_rows
+        one_mb = sum(f.stat().st_size for f in source_files(logs[0])) / 1e6
+        a1, d, e, v = best["a1"], best["d"], best["e"], best["v"]
 
         print(f"{len(logs)} logs, {size_mb:.1f} MB, {messages} messages, {scenes} scenes; "
               f"fastest of {args.repeat} rounds")  # fmt: skip
@@ -279,6 +317,23 @@ def main() -> None:
         print(f"goals: (b)/(a) <= 2.00 -> {'met' if b / a <= 2 else 'missed'}; "
               f"(b) CPU / (c) >= 90% of (s) -> {speedup / ceiling:.0%}, "
               f"{'met' if speedup >= 0.9 * ceiling else 'missed'}")  # fmt: skip
+        print(f"\none source alone: {logs[0].name}, {one_mb:.1f} MB, {one_scenes} scenes")
+        single = [
+            ("(a1) user's AnyReader loop", "a1", "", one_scenes),
+            ("(d) ingest, 1 worker", "d", f"(d)/(a1) = {d / a1:.2f}x time", one_scenes),
+            ("(e) `pickeval ingest`, 1 worker", "e", f"(e)/(a1) = {e / a1:.2f}x time", one_scenes),
+            ("(v) `pickeval version`", "v", "the command line's start", 0),
+        ]
+        for name, key, ratio, count in single:
+            seconds = best[key]
+            per_scene = f"{seconds / count * 1e3:>10.2f}" if count else f"{'':>10}"
+            cpu_text = f"{least_cpu[key]:>8.2f}" if key in ("a1", "d") else f"{'':>8}"
+            print(f"{name:<38}{seconds:>8.2f}{spread(steps[key]):>12}{cpu_text}{per_scene}{'':>8}  {ratio}")
+        print(f"(e) net of the start ((e) - (v)): {e - v:.2f} s = {(e - v) / a1:.2f}x (a1); "
+              f"goal (d)/(a1) <= 2.00 -> {'met' if d / a1 <= 2 else 'missed'}")  # fmt: skip
+        if d / a1 > 2:
+            where = ingest(logs[0], work / "lake3", 1, codec=args.codecs[0], profile=True)[2]
+            print("\nwhere (d)'s time goes, by own time:\n" + where)
         print_codec_table(codec_rows(work / "lake1"))
         cold, warm = scene_load_ms(work / "lake1")
         print(

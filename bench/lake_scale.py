@@ -1,0 +1,170 @@
+"""The measured figures behind docs/scale.md: bytes per pick, ingest seconds per source, and what a
+Delta commit, checkpoint, snapshot open and vacuum cost on pickeval-written Parquet files.
+
+    python bench/lake_scale.py                # one cell of 400 scenes, 40 Delta commits
+    python bench/lake_scale.py --scenes 100 --commits 20
+
+1. Simulates one cell (``--scenes``), ingests it into a fresh lake on one worker (timed, in this
+   process, after imports) and computes the expert features and the crops (timed).
+2. Bytes per pick: every table's committed files over the picks of the lake (all attempts, and the
+   executed ones: those with an outcome).
+3. Delta: the ``picks`` files this ingest wrote are committed into a Delta table with ``deltalake``
+   (delta-rs) as add actions, without rewriting them: one table creation, then ``--commits`` appends
+   of one write-once copy of a part file each (what one source's commit to one table is). Each
+   commit's wall time; then a checkpoint, the open of the table's latest snapshot with and without
+   it, and a vacuum dry run (the listing that vacuum does), each timed on this table of
+   ``--commits`` files.
+
+The figures are from this machine and the load average printed beside them; docs/scale.md says
+which of its numbers come from here and which are arithmetic on them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+from deltalake import DeltaTable, Schema
+from deltalake.transaction import AddAction, create_table_with_add_actions
+
+from pickeval.features import FeatureConfig, compute_features
+from pickeval.ingest.pipeline import IngestOptions, ingest
+from pickeval.lake import Lake
+from pickeval.sim.config import load_cell_config
+from pickeval.sim.fleet import fleet_configs, simulate
+
+
+def load_average() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def timed(fn: object, *args: object, **kwargs: object) -> float:
+    started = time.perf_counter()
+    fn(*args, **kwargs)  # type: ignore[operator]
+    return time.perf_counter() - started
+
+
+def table_bytes(lake: Path) -> dict[str, int]:
+    """Bytes of every table folder's Parquet files (committed or not: a fresh lake has no others)."""
+    sizes: dict[str, int] = {}
+    for folder in sorted(p for p in lake.iterdir() if p.is_dir() and not p.name.startswith(("_", "."))):
+        sizes[folder.name] = sum(f.stat().st_size for f in folder.rglob("*.parquet"))
+    return {name: size for name, size in sizes.items() if size}
+
+
+def add_action(root: Path, file: Path) -> AddAction:
+    """The Delta add action of one Parquet file below ``root``, with its row count as statistics."""
+    rows = pq.ParquetFile(file).metadata.num_rows
+    relative = file.relative_to(root)
+    partitions = dict(part.split("=", 1) for part in relative.parts[:-1] if "=" in part)
+    stat = file.stat()
+    return AddAction(
+        str(relative.as_posix()),
+        stat.st_size,
+        partitions,
+        int(stat.st_mtime * 1000),
+        True,
+        json.dumps({"numRecords": rows}),
+    )
+
+
+def delta_figures(lake: Path, work: Path, commits: int) -> dict[str, float]:
+    """Milliseconds of a Delta commit of pickeval's ``picks`` files, a checkpoint, a snapshot open
+    with and without one, and a vacuum dry run, on a table of ``commits`` + 1 commits."""
+    source = lake / "picks"
+    files = sorted(source.rglob("*.parquet"))
+    table = work / "delta-picks"
+    shutil.copytree(source, table)
+    first = sorted(table.rglob("*.parquet"))
+    schema = pq.read_schema(first[0])
+    partition_by = [part.split("=", 1)[0] for part in first[0].relative_to(table).parts[:-1]]
+    arrow = schema
+    for name in partition_by:  # the partition columns live in the paths, as in a hive layout
+        if arrow.get_field_index(name) < 0:
+            arrow = arrow.append(pa.field(name, pa.string()))
+    create_table_with_add_actions(
+        str(table), Schema.from_arrow(arrow), [add_action(table, f) for f in first], partition_by=partition_by
+    )
+    dt = DeltaTable(str(table))
+    commit_ms: list[float] = []
+    template = first[0]
+    for i in range(commits):
+        copy = template.with_name(f"part-{i:05d}-{os.urandom(4).hex()}.parquet")  # write-once names
+        shutil.copy2(template, copy)
+        action = add_action(table, copy)
+        commit_ms.append(
+            1e3 * timed(dt.create_write_transaction, [action], "append", arrow, partition_by=partition_by)
+        )
+    open_ms = 1e3 * min(timed(DeltaTable, str(table)) for _ in range(5))
+    checkpoint_ms = 1e3 * timed(DeltaTable(str(table)).create_checkpoint)
+    open_checkpointed_ms = 1e3 * min(timed(DeltaTable, str(table)) for _ in range(5))
+    vacuum_ms = 1e3 * timed(
+        DeltaTable(str(table)).vacuum, retention_hours=0, enforce_retention_duration=False
+    )
+    return {
+        "files": float(len(files)),
+        "commit_median_ms": statistics.median(commit_ms),
+        "commit_p90_ms": sorted(commit_ms)[int(0.9 * (len(commit_ms) - 1))],
+        "open_ms": open_ms,
+        "checkpoint_ms": checkpoint_ms,
+        "open_checkpointed_ms": open_checkpointed_ms,
+        "vacuum_dry_run_ms": vacuum_ms,
+        "table_files": float(len(first) + commits),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scenes", type=int, default=400, help="scenes of the one simulated cell")
+    parser.add_argument("--commits", type=int, default=40, help="Delta appends timed")
+    args = parser.parse_args()
+    work = Path(tempfile.mkdtemp(prefix="pickeval-scale-"))
+    try:
+        before = load_average()
+        simulate(
+            fleet_configs([load_cell_config("item-cell.toml")], cells=1), work / "logs", scenes=args.scenes
+        )
+        lake = work / "lake"
+        ingest_s = timed(ingest, [work / "logs"], lake, options=IngestOptions(workers=1))
+        features_s = timed(compute_features, lake, FeatureConfig(workers=1))
+        picks = Lake(lake).table("picks", columns=["outcome"])
+        executed = picks.num_rows - picks["outcome"].null_count
+        scenes = Lake(lake).table("scenes", columns=["scene_id"]).num_rows
+        sizes = table_bytes(lake)
+        delta = delta_figures(lake, work, args.commits)
+        print(f"one cell, {scenes} scenes, {picks.num_rows} picks ({executed} executed); load {before}")
+        print(f"ingest, 1 worker: {ingest_s:.2f} s = {ingest_s / scenes * 1e3:.1f} ms per scene")
+        print(
+            f"features and crops, 1 worker: {features_s:.2f} s = "
+            f"{features_s / max(executed, 1) * 1e3:.1f} ms per executed pick"
+        )
+        print(f"{'table':<16}{'bytes':>12}{'bytes/pick':>12}")
+        for name, size in sizes.items():
+            print(f"{name:<16}{size:>12,}{size / picks.num_rows:>12,.0f}")
+        total = sum(sizes.values())
+        print(
+            f"{'all':<16}{total:>12,}{total / picks.num_rows:>12,.0f}"
+            f"   ({total / max(executed, 1):,.0f} per executed pick)"
+        )
+        print(
+            "Delta (deltalake), table picks: commit of one part file "
+            f"{delta['commit_median_ms']:.1f} ms median, "
+            f"{delta['commit_p90_ms']:.1f} ms p90 over {args.commits} appends; on {delta['table_files']:.0f} "
+            f"files: open {delta['open_ms']:.1f} ms, checkpoint {delta['checkpoint_ms']:.1f} ms, open after "
+            f"it {delta['open_checkpointed_ms']:.1f} ms, vacuum dry run {delta['vacuum_dry_run_ms']:.1f} ms"
+        )
+        print(f"load average after: {load_average()}")
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
