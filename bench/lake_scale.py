@@ -3,6 +3,7 @@ Delta commit, checkpoint, snapshot open and vacuum cost on pickeval-written Parq
 
     python bench/lake_scale.py                # one cell of 400 scenes, 40 Delta commits
     python bench/lake_scale.py --scenes 100 --commits 20
+    python bench/lake_scale.py --log-only --live-files 20000 100000   # step 4 alone
 
 1. Simulates one cell (``--scenes``), ingests it into a fresh lake on one worker (timed, in this
    process, after imports) and computes the expert features and the crops (timed).
@@ -14,6 +15,11 @@ Delta commit, checkpoint, snapshot open and vacuum cost on pickeval-written Parq
    commit's wall time; then a checkpoint, the open of the table's latest snapshot with and without
    it, and a vacuum dry run (the listing that vacuum does), each timed on this table of
    ``--commits`` files.
+
+4. A Delta log of many live files, as a table of a fleet's lake has after months: one table of
+   ``--live-files`` add actions (written in commits of 1,000; the data files themselves are absent:
+   a checkpoint, a snapshot open and a vacuum's comparison read the log only). Its checkpoint, and
+   the open of its snapshot with and without the checkpoint.
 
 The figures are from this machine and the load average printed beside them; docs/scale.md says
 which of its numbers come from here and which are arithmetic on them.
@@ -121,13 +127,65 @@ def delta_figures(lake: Path, work: Path, commits: int) -> dict[str, float]:
     }
 
 
+def log_figures(work: Path, live_files: int) -> dict[str, float]:
+    """Milliseconds of a checkpoint and a snapshot open, on a log of ``live_files`` add actions."""
+    table = work / f"delta-log-{live_files}"
+    schema = pa.schema([pa.field("pick_id", pa.string()), pa.field("day", pa.string())])
+    batch = 1_000
+
+    def actions(start: int) -> list[AddAction]:
+        count = min(batch, live_files - start)
+        return [
+            AddAction(f"day={(start + i) // 2400:05d}/part-{start + i:08d}.parquet", 50_000,
+                      {"day": f"{(start + i) // 2400:05d}"}, 1_767_268_800_000, True, '{"numRecords": 100}')
+            for i in range(count)
+        ]  # fmt: skip
+
+    create_table_with_add_actions(str(table), Schema.from_arrow(schema), actions(0), partition_by=["day"])
+    dt = DeltaTable(str(table))
+    for start in range(batch, live_files, batch):
+        dt.create_write_transaction(actions(start), "append", schema, partition_by=["day"])
+    commits = (live_files + batch - 1) // batch
+    open_ms = 1e3 * min(timed(DeltaTable, str(table)) for _ in range(3))
+    checkpoint_ms = 1e3 * timed(DeltaTable(str(table)).create_checkpoint)
+    open_checkpointed_ms = 1e3 * min(timed(DeltaTable, str(table)) for _ in range(3))
+    files_ms = 1e3 * timed(lambda: DeltaTable(str(table)).file_uris())
+    checkpoint_bytes = sum(f.stat().st_size for f in (table / "_delta_log").glob("*.checkpoint*.parquet"))
+    return {
+        "commits": float(commits),
+        "open_ms": open_ms,
+        "checkpoint_ms": checkpoint_ms,
+        "open_checkpointed_ms": open_checkpointed_ms,
+        "file_list_ms": files_ms,
+        "checkpoint_bytes": float(checkpoint_bytes),
+    }
+
+
+def print_log_figures(work: Path, sizes: list[int]) -> None:
+    for live in sizes:
+        f = log_figures(work, live)
+        print(
+            f"Delta log of {live:,} live files in {f['commits']:.0f} commits: checkpoint "
+            f"{f['checkpoint_ms']:.0f} ms ({f['checkpoint_bytes'] / 1e6:.1f} MB); snapshot open "
+            f"{f['open_ms']:.0f} ms from the JSON log, {f['open_checkpointed_ms']:.0f} ms from the "
+            f"checkpoint; its file list {f['file_list_ms']:.0f} ms"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenes", type=int, default=400, help="scenes of the one simulated cell")
     parser.add_argument("--commits", type=int, default=40, help="Delta appends timed")
+    parser.add_argument("--live-files", type=int, nargs="+", default=[20_000], help="add actions of step 4")
+    parser.add_argument("--log-only", action="store_true", help="step 4 only")
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="pickeval-scale-"))
     try:
+        if args.log_only:
+            print(f"load average before: {load_average()}")
+            print_log_figures(work, args.live_files)
+            print(f"load average after: {load_average()}")
+            return
         before = load_average()
         simulate(
             fleet_configs([load_cell_config("item-cell.toml")], cells=1), work / "logs", scenes=args.scenes
@@ -161,6 +219,7 @@ def main() -> None:
             f"files: open {delta['open_ms']:.1f} ms, checkpoint {delta['checkpoint_ms']:.1f} ms, open after "
             f"it {delta['open_checkpointed_ms']:.1f} ms, vacuum dry run {delta['vacuum_dry_run_ms']:.1f} ms"
         )
+        print_log_figures(work, args.live_files)
         print(f"load average after: {load_average()}")
     finally:
         shutil.rmtree(work, ignore_errors=True)
