@@ -52,6 +52,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from _machine import cpu_seconds, spin, spin_times, two_process_ratio
+from cli_start import start_seconds
 from rosbags.highlevel import AnyReader
 
 from pickeval.ingest.pipeline import IngestOptions
@@ -201,12 +202,7 @@ def command_seconds(args: list[str], lake: Path | None = None) -> float:
     if lake is not None:
         shutil.rmtree(lake, ignore_errors=True)
         os.sync()
-    started = time.perf_counter()
-    done = subprocess.run([sys.executable, "-m", "pickeval.cli", *args], capture_output=True, check=False)
-    seconds = time.perf_counter() - started
-    if done.returncode != 0:
-        sys.exit(f"`pickeval {' '.join(args)}` failed ({done.returncode}): {done.stderr.decode()[-500:]}")
-    return seconds
+    return start_seconds([sys.executable, "-m", "pickeval.cli", *args])
 
 
 def load_average() -> str:

@@ -39,7 +39,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 from deltalake import DeltaTable, Schema
-from deltalake.transaction import AddAction, create_table_with_add_actions
+from deltalake.transaction import AddAction, RemoveAction, create_table_with_add_actions
 
 from pickeval.features import FeatureConfig, compute_features
 from pickeval.ingest.pipeline import IngestOptions, ingest
@@ -144,7 +144,8 @@ def log_figures(work: Path, live_files: int) -> dict[str, float]:
     create_table_with_add_actions(str(table), Schema.from_arrow(schema), actions(0), partition_by=["day"])
     dt = DeltaTable(str(table))
     for start in range(batch, live_files, batch):
-        dt.create_write_transaction(actions(start), "append", schema, partition_by=["day"])
+        appended: list[AddAction | RemoveAction] = list(actions(start))
+        dt.create_write_transaction(appended, "append", schema, partition_by=["day"])
     commits = (live_files + batch - 1) // batch
     open_ms = 1e3 * min(timed(DeltaTable, str(table)) for _ in range(3))
     checkpoint_ms = 1e3 * timed(DeltaTable(str(table)).create_checkpoint)

@@ -65,13 +65,10 @@ _LAZY: dict[str, str] = {name: module for module, names in _SOURCES.items() for 
 
 
 def __getattr__(name: str) -> Any:
-    try:
-        module = _LAZY[name]
-    except KeyError:
-        msg = f"module 'pickeval.features' has no attribute {name!r}"
-        raise AttributeError(msg) from None
-    value = getattr(importlib.import_module(f"pickeval.features.{module}"), name)
-    globals()[name] = value
+    if name not in _LAZY:
+        msg = f"module {__name__!r} has no attribute {name!r}"
+        raise AttributeError(msg)
+    globals()[name] = value = getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
     return value
 
 
