@@ -23,6 +23,7 @@ from pickeval.features.registry import FEATURE_NAMES, FEATURE_SET_VERSION, FEATU
 from pickeval.lake import Lake
 from pickeval.lake.parquet import WriteLayout, write_atomic
 from tests.support.candidate_lake import CANDIDATE_CONFIG, CANDIDATE_SCENES, build_candidate_lake
+from tests.support.kill_at import run_killed_at
 from tests.support.model_lake import shared
 
 if TYPE_CHECKING:
@@ -142,3 +143,22 @@ def test_two_workers_compute_what_one_does(lake: Path, tmp_path: Path) -> None:
     one, two = (_rows(p).drop_columns(["cell_id", "date"]).sort_by(order) for p in (lake, other))
     assert one.num_rows == two.num_rows > 0
     assert one.equals(two)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("step", ["candidate-features-renaming", "first-candidate-features-file"])
+def test_a_killed_run_is_completed_by_a_rerun_without_duplicate_keys(
+    lake: Path, tmp_path: Path, step: str
+) -> None:
+    never_killed = shutil.copytree(lake, tmp_path / "never-killed")
+    compute_candidate_features(never_killed, CONFIG)
+    settings = tmp_path / "features.toml"
+    settings.write_text(f"[features]\nbatch_picks = {CONFIG.batch_picks}\ncompute_crops = false\n")
+    run_killed_at(step, ["features", "--lake", str(lake), "--config", str(settings), "--candidates"])
+    left = _rows(lake).num_rows  # whole files or none: readable
+    assert (left == 0) == (step == "candidate-features-renaming")
+    report = compute_candidate_features(lake, CONFIG)
+    order = [("scene_id", "ascending"), ("candidate_index", "ascending")]
+    want, got = (_rows(p).sort_by(order) for p in (never_killed, lake))
+    assert report.result.rows == want.num_rows - left  # only what the killed run did not commit
+    assert got.equals(want)  # one row per candidate, none twice, the same values

@@ -90,6 +90,14 @@ STEPS: dict[str, Callable[[], None]] = {
     "first-features-file": lambda: setattr(
         parquet, "commit_rename", _file_rename_killed("features", after=True)
     ),
+    # pickeval features --candidates: the first batch's candidate features file written, not renamed
+    "candidate-features-renaming": lambda: setattr(
+        parquet, "commit_rename", _file_rename_killed("candidate_features", after=False)
+    ),
+    # pickeval features --candidates: the first batch's candidate features file in place, no other
+    "first-candidate-features-file": lambda: setattr(
+        parquet, "commit_rename", _file_rename_killed("candidate_features", after=True)
+    ),
 }
 """Where the run is killed: an ingest's steps in the order it reaches them, then a feature run's."""
 
