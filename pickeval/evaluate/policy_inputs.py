@@ -116,10 +116,24 @@ def read_logged_picks(lake: Lake) -> LoggedPicks:
     scene_ids, starts = np.unique(cand_scene, return_index=True)
     offsets = np.append(starts, cand_scene.size).astype(np.int64)
     # Each pick's executed candidate: its position within its scene's candidates.
-    where = {(s, int(i)): k for k, (s, i) in enumerate(zip(cand_scene, cand_index, strict=True))}
-    pick_scene = picks["scene_id"].to_pylist()
-    pick_index = picks["candidate_index"].to_pylist()
-    flat = np.array([where.get((s, i), -1) for s, i in zip(pick_scene, pick_index, strict=True)], np.int64)
+    positions = pa.table(
+        {
+            "scene_id": candidates["scene_id"].cast(pa.string()),
+            "candidate_index": candidates["candidate_index"].cast(pa.int64()),
+            "position": pa.array(np.arange(candidates.num_rows), pa.int64()),
+        }
+    )
+    keyed = picks.append_column("row", pa.array(np.arange(picks.num_rows), pa.int64()))
+    keyed = keyed.set_column(
+        keyed.schema.get_field_index("candidate_index"),
+        "candidate_index",
+        keyed["candidate_index"].cast(pa.int64()),
+    )
+    joined = keyed.select(["scene_id", "candidate_index", "row"]).join(
+        positions, ["scene_id", "candidate_index"], join_type="inner"
+    )
+    flat = np.full(picks.num_rows, -1, np.int64)
+    flat[joined["row"].to_numpy()] = joined["position"].to_numpy()
     found = flat >= 0
     if not found.all():
         notes.append(f"{int((~found).sum())} picks whose candidate the scene did not log are left out")

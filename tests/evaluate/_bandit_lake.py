@@ -68,9 +68,12 @@ def write_bandit_lake(
     totes_of: int = 5,
     policy: str = "",
     truth: bool = False,
+    unlogged: int = 0,
+    repeated: int = 0,
 ) -> BanditLog:
     """Write the log; ``truth``: the cell's ``candidate_truth`` too (every candidate's outcome
-    probabilities), as a synthetic cell logs it."""
+    probabilities), as a synthetic cell logs it; ``unlogged``: the first scenes' picks carry no
+    propensity (an older recorder); ``repeated``: the last scenes get a second pick."""
     rng = np.random.default_rng(seed)
     sizes = rng.integers(3, 9, scenes)
     offsets = np.concatenate(([0], np.cumsum(sizes))).astype(np.int64)
@@ -120,8 +123,8 @@ def write_bandit_lake(
                 "score": float(picker_score[offsets[s] + logged[s]]),
                 "tote_id": f"T{s // totes_of}",
                 "policy": name,
-                "propensity": float(propensity[s]),
-                "propensity_source": "logged",
+                "propensity": None if s < unlogged else float(propensity[s]),
+                "propensity_source": None if s < unlogged else "logged",
                 "policy_epsilon": epsilon,
                 "outcome": int(outcome[s]),
                 "outcome_code": CODES[outcome[s]],
@@ -129,6 +132,8 @@ def write_bandit_lake(
                 "source_id": source,
             }
         )
+    for s in range(scenes - repeated, scenes):
+        pick_rows.append(pick_rows[s] | {"pick_id": pick_key(CELL, 10_000 + s), "attempt_id": 10_000 + s})
     folder = Partition(CELL, "2026-03-02")
     tables = [("scenes", scene_rows), ("candidates", cand_rows), ("picks", pick_rows)]
     for table, rows in tables + ([("candidate_truth", truth_rows)] if truth else []):

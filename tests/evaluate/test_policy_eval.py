@@ -159,6 +159,24 @@ def test_a_scene_the_model_did_not_score_is_left_out_and_said(tmp_path: Path) ->
     assert "good: 30 scenes without every candidate scored left out" in run.notes
 
 
+def test_picks_without_propensity_and_a_second_pick_of_a_scene_are_left_out_and_said(tmp_path: Path) -> None:
+    log = write_bandit_lake(tmp_path / "lake", scenes=120, epsilon=0.5, unlogged=20, repeated=7)
+    run = evaluate_policies(log.root, [], options=FAST, store=False)
+    assert run.n_scenes == 100
+    assert "20 of 127 picks carry no propensity and are left out" in run.notes
+    assert "7 later picks of a scene already picked from are left out" in run.notes
+    row = run.row("picker", "success", "ips")
+    target = argmax_target(log.picker_score, log.offsets)
+    w = (target[log.offsets[:-1] + log.logged] / log.propensity)[20:]
+    assert row.estimate == pytest.approx(float(np.mean(w * (log.outcome == Outcome.SUCCESS)[20:])), rel=1e-12)
+
+
+def test_a_log_without_any_propensity_is_refused(tmp_path: Path) -> None:
+    log = write_bandit_lake(tmp_path / "lake", scenes=30, epsilon=0.5, unlogged=30)
+    with pytest.raises(PolicyEvaluationError, match="no pick carries a propensity"):
+        evaluate_policies(log.root, [], options=FAST)
+
+
 def test_a_small_log_says_too_few_to_tell_and_never_prints_the_number(tmp_path: Path) -> None:
     log = write_bandit_lake(tmp_path / "lake", scenes=60, epsilon=0.3)
     write_scores(log, GOOD, _good_scores(log))
