@@ -187,6 +187,6 @@ def policy_eval_command(
     for line in run.lines(estimators=tuple(e.strip() for e in show.split(",") if e.strip())):
         typer.echo(line)
     typer.echo(
-        "how much exploration a decision needs: pickeval exploration-size --ess-per-scene "
-        "(a target's ESS per scene) --rate R --change C"
+        "other changes and powers: pickeval exploration-size --ess-per-scene (a target's ESS per scene) "
+        "--rate R --change C"
     )

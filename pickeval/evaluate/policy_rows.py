@@ -17,6 +17,7 @@ import pyarrow.compute as pc
 
 from pickeval.errors import ConfigError
 from pickeval.lake.results import read_result
+from pickeval.metrics.exploration import exploration_size
 from pickeval.schemas.results import ALL_CELLS, POLICY_EVALUATIONS
 from pickeval.schemas.tabular import Tabular
 
@@ -197,7 +198,29 @@ def _target_lines(
             g = logged[rate]
             parts.append(f"logged {shown_value(g.estimate, g.low, g.high, g.status, g.reason, why=False)}")
         out.append(f"  {rate}: " + "; ".join(parts))
+    needed = _exploration_needed(ess / first.n_scenes if first.n_scenes else 0.0, logged)
+    if needed:
+        out.append(f"  logged scenes like these to see a {HALVING:.0%} fall with 80% power (SNIPS): {needed}")
     return out
+
+
+HALVING = 0.5
+"""The change `lines` sizes the exploration for: a fall of each failure code's logged rate by half."""
+
+
+def _exploration_needed(ess_per_scene: float, logged: dict[str, PolicyRow]) -> str:
+    """For each failure code the log saw, the logged scenes of the same make-up (ESS per scene) that a
+    fall of its rate by half needs (`pickeval.metrics.exploration_size`, two-sided alpha 0.05; the
+    logged rate taken as known: it is measured on every scene, the target's on its matches)."""
+    if not 0.0 < ess_per_scene <= 1.0:
+        return ""
+    parts = []
+    for rate, row in logged.items():
+        if rate == "success" or not 0.0 < row.estimate < 1.0:
+            continue
+        size = exploration_size(row.estimate, -HALVING * row.estimate, ess_per_scene=ess_per_scene)
+        parts.append(f"{rate} {math.ceil(size.scenes):,}" if math.isfinite(size.scenes) else f"{rate} never")
+    return ", ".join(parts)
 
 
 def read_policy_run(lake: Lake, run_id: str | None = None) -> pa.Table:

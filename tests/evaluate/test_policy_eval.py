@@ -14,7 +14,7 @@ from pickeval.evaluate.policy_eval import PolicyEvalOptions, evaluate_policies
 from pickeval.evaluate.policy_inputs import RATES, PolicyEvaluationError
 from pickeval.evaluate.policy_rows import read_policy_run, shown_value
 from pickeval.lake import Lake
-from pickeval.metrics import ESTIMATORS, argmax_target
+from pickeval.metrics import ESTIMATORS, argmax_target, exploration_size
 from pickeval.schemas.outcomes import Outcome
 from tests.evaluate._bandit_lake import BanditLog, scorer, write_bandit_lake, write_scores
 
@@ -57,6 +57,17 @@ def test_every_target_rate_and_estimator_is_a_row_beside_the_logged_rates(logged
     ids = sorted(Lake(logged.root).committed_sources())
     assert run.source_set == hashlib.sha256("\n".join(ids).encode()).hexdigest()[:16]
     assert run.logging_policies == ("epsilon-greedy",)
+
+
+def test_the_summary_sizes_the_exploration_a_halving_of_each_code_needs(logged: BanditLog) -> None:
+    run = evaluate_policies(logged.root, [GOOD], options=FAST, store=False)  # type: ignore[list-item]
+    row = run.row(GOOD.info.model_id, "mispick", "snips")
+    observed = run.row("logging", "mispick", "observed").estimate
+    size = exploration_size(observed, -0.5 * observed, ess_per_scene=row.effective_sample_size / row.n_scenes)
+    lines = run.lines()
+    start = lines.index(next(line for line in lines if line.startswith("good as the picker")))
+    sized = next(line for line in lines[start:] if "to see a 50% fall with 80% power" in line)
+    assert f"mispick {math.ceil(size.scenes):,}" in sized
 
 
 def test_ips_is_the_weighted_mean_of_the_logged_outcomes_by_hand(logged: BanditLog) -> None:
