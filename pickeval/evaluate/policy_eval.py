@@ -178,8 +178,9 @@ class _Evaluator:
     ) -> tuple[str, str]:
         """``too_few`` also where the matching scenes hold fewer than ``min_events`` with the outcome
         (or without it): the bootstrap of a handful of picks, [0, 0] for a code never seen; and where
-        the interval is wider than the rate the log observes: it cannot tell a halving of the rate
-        from a doubling (an absolute width means nothing for a rare code)."""
+        the interval is wider than the rate the log observes (or, above 0.5, than its complement): it
+        cannot tell a halving of the rate from a doubling (an absolute width means nothing for a rare
+        code, nor for the few failures a high success rate leaves)."""
         if status != "ok":
             return status, reason
         low, high = interval
@@ -192,11 +193,14 @@ class _Evaluator:
                 "too_few",
                 f"{fewest} of {matched} matching scenes {side} {rate}, fewer than min_events={minimum}",
             )
-        scale = self.logged_rate[rate]
-        if high - low > scale:
+        logged = self.logged_rate[rate]
+        if high - low > min(logged, 1.0 - logged):
+            # A rate near 1 (success) is read by its complement, the failures it leaves.
+            what = f"the logged {rate} rate {logged:.3g}"
+            if logged > 0.5:
+                what = f"1 - the logged {rate} rate ({1.0 - logged:.3g})"
             reason = (
-                f"interval width {high - low:.3g} exceeds the logged {rate} rate {scale:.3g}: "
-                "it cannot tell a halving from a doubling"
+                f"interval width {high - low:.3g} exceeds {what}: it cannot tell a halving from a doubling"
             )
             return "too_few", reason
         return status, reason

@@ -83,9 +83,10 @@ def as_picker_section(lake: Lake, model_ids: Sequence[str], names: dict[str, str
         rule += ": rates per pick the model makes, on the scenes it picks in"
     n_scenes = next(r.n_scenes for r in rows if r.role == "logging")
     note = (
-        "Each estimate with its tote-bootstrap interval (low–high in brackets) where the interval says "
-        "something; too few to tell where fewer scenes match the model's choice than the run's minimum, "
-        "fewer than its minimum of them hold the outcome, or the interval is wider than the logged rate."
+        "Each estimate with its tote-bootstrap interval (in brackets) where the interval says something; "
+        "too few to tell where fewer scenes match the model's choice than the run's minimum, fewer than "
+        "its minimum of them hold the outcome, or the interval is wider than the logged rate (above one "
+        "half: than its complement)."
     )
     paragraph = (
         f"What each model would do as the cell's picker, estimated off-policy from the exploration log "

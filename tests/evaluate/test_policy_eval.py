@@ -188,6 +188,19 @@ def test_a_log_without_any_propensity_is_refused(tmp_path: Path) -> None:
         evaluate_policies(log.root, [], options=FAST)
 
 
+def test_no_interval_wider_than_the_logged_rate_or_its_complement_reads_ok(logged: BanditLog) -> None:
+    run = evaluate_policies(logged.root, [GOOD], options=FAST, store=False)  # type: ignore[list-item]
+    rate = {r.rate: r.estimate for r in run.rows if r.role == "logging"}
+    judged = [r for r in run.rows if r.role == "target" and r.status != "not_estimated"]
+    for r in judged:
+        scale = min(rate[r.rate], 1.0 - rate[r.rate])
+        if r.status == "ok":
+            assert r.high - r.low <= scale, r
+        elif "exceeds" in r.reason and "max_interval_width" not in r.reason:
+            assert r.high - r.low > scale, r
+    assert any("cannot tell a halving from a doubling" in r.reason for r in judged)
+
+
 def test_a_small_log_says_too_few_to_tell_and_never_prints_the_number(tmp_path: Path) -> None:
     log = write_bandit_lake(tmp_path / "lake", scenes=60, epsilon=0.3)
     write_scores(log, GOOD, _good_scores(log))
