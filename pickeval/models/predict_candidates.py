@@ -39,7 +39,6 @@ from pickeval.models.candidate_store import (
 )
 from pickeval.models.contract import FeatureMatrix, check_inputs
 from pickeval.models.predict import PredictionReport, _checkpoint_named, load_model, score_problem
-from pickeval.schemas.lake import PARTITION_COLUMNS
 from pickeval.splits import read_split
 
 if TYPE_CHECKING:
@@ -54,15 +53,6 @@ if TYPE_CHECKING:
 __all__ = ["CandidatePredictionReport", "candidate_feature_matrix", "predict_candidates"]
 
 _KEY = ("scene_id", "candidate_index")
-_TRUTH_SCHEMA = pa.schema(
-    [
-        pa.field("scene_id", pa.string(), nullable=False),
-        pa.field("candidate_index", pa.int32(), nullable=False),
-        pa.field("p_success", pa.float32()),
-        pa.field(PARTITION_COLUMNS[0], pa.string(), nullable=False),
-        pa.field(PARTITION_COLUMNS[1], pa.string()),
-    ]
-)
 
 
 @dataclass(frozen=True)
@@ -123,10 +113,11 @@ def _truth(lake: Lake) -> pa.Table:
     if not lake.files("candidate_truth"):
         msg = (
             f"{lake.path}: no candidate_truth table; the oracle scores candidates only in a lake of a "
-            "synthetic cell that logs each candidate's truth (simulate with candidate truth on, then ingest)"
+            "synthetic cell that logs each candidate's truth: `pickeval simulate --candidate-truth` "
+            "(config key candidate_truth), then `pickeval ingest`"
         )
         raise ModelError(msg)
-    rows = lake.table("candidate_truth", columns=[*_KEY, "p_success"], schema=_TRUTH_SCHEMA)
+    rows = lake.table("candidate_truth", columns=[*_KEY, "p_success"])
     return rows.filter(pc.is_valid(rows["p_success"]))
 
 

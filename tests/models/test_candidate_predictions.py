@@ -27,7 +27,6 @@ from pickeval.models.candidate_store import (
 )
 from pickeval.models.contract import ModelInfo
 from pickeval.models.predict_candidates import predict_candidates
-from pickeval.schemas.lake import with_format_version
 from pickeval.schemas.results import CANDIDATE_PREDICTIONS, PREDICTIONS
 from pickeval.sql import connect_sql
 from tests.support.candidate_lake import CANDIDATE_CONFIG, CANDIDATE_SCENES, build_candidate_lake
@@ -171,35 +170,23 @@ def test_a_re_ingested_scene_is_scored_again(candidate_lake: Path) -> None:
     assert read_result(Lake(candidate_lake), "candidate_predictions").num_rows == first.written
 
 
-def test_the_oracle_reads_the_cells_candidate_truth(candidate_lake: Path) -> None:
+def test_the_oracle_scores_candidates_with_the_cells_truth(candidate_lake: Path) -> None:
+    lake = Lake(candidate_lake)
+    truth = lake.table("candidate_truth", columns=["scene_id", "candidate_index", "p_success"])
+    candidates = lake.table("candidates", columns=["scene_id"])
+    assert truth.num_rows == candidates.num_rows
+    report = predict_candidates(candidate_lake, "oracle")
+    assert (report.written, report.unscored) == (truth.num_rows, 0)
+    rows = read_candidate_predictions(candidate_lake, model_id="oracle")
+    assert _by_key(rows) == pytest.approx(_by_key(truth, "p_success"), abs=1e-6)
+    assert set(rows.column("model_kind").to_pylist()) == {"oracle"}
+
+
+def test_the_oracle_is_refused_in_one_line_where_the_cell_logged_no_truth(candidate_lake: Path) -> None:
+    shutil.rmtree(candidate_lake / "candidate_truth")
     with pytest.raises(ModelError, match="no candidate_truth table") as refused:
         predict_candidates(candidate_lake, "oracle")
-    assert "\n" not in str(refused.value)
-    lake = Lake(candidate_lake)
-    candidates = lake.table("candidates", columns=["scene_id", "candidate_index", "cell_id", "date"])
-    truth = np.linspace(0.0, 1.0, candidates.num_rows).astype(np.float32)
-    truth[0] = np.nan  # a candidate whose truth the cell did not give stays unscored
-    part = lake.partitions("candidates")[0]
-    table = pa.table(
-        {
-            "scene_id": candidates["scene_id"],
-            "candidate_index": candidates["candidate_index"],
-            "p_success": pa.array(truth, pa.float32(), from_pandas=True),
-        }
-    )
-    table = table.replace_schema_metadata(with_format_version(table.schema).metadata)
-    write_atomic(table, part.path(lake.path, "candidate_truth") / "truth-0.parquet", WriteLayout())
-    report = predict_candidates(candidate_lake, "oracle")
-    assert (report.written, report.unscored) == (candidates.num_rows - 1, 1)
-    rows = read_candidate_predictions(candidate_lake, model_id="oracle")
-    expected = dict(
-        zip(
-            zip(candidates["scene_id"].to_pylist(), candidates["candidate_index"].to_pylist(), strict=True),
-            truth.tolist(),
-            strict=True,
-        )
-    )
-    assert _by_key(rows) == pytest.approx({k: v for k, v in expected.items() if not np.isnan(v)}, abs=1e-6)
+    assert "\n" not in str(refused.value) and "pickeval simulate --candidate-truth" in str(refused.value)
 
 
 @dataclass(frozen=True)
@@ -221,6 +208,7 @@ def test_the_cli_flag(candidate_lake: Path) -> None:
     )
     assert result.exit_code == 0, result.output
     assert "candidate predictions written" in result.output
+    shutil.rmtree(candidate_lake / "candidate_truth")
     refused = CliRunner().invoke(
         app, ["predict", "--lake", str(candidate_lake), "--model", "oracle", "--candidates"]
     )

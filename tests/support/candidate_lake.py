@@ -1,7 +1,9 @@
-"""A small simulated lake with scene images, for the candidate features and candidate predictions."""
+"""A small simulated lake with scene images and candidate truth, for the candidate features and
+candidate predictions."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 from pickeval.features import FeatureConfig, compute_features
@@ -19,9 +21,9 @@ CANDIDATE_CONFIG = FeatureConfig(compute_crops=False, batch_picks=4)
 
 def build_candidate_lake(root: Path) -> Path:
     """``CANDIDATE_SCENES`` simulated scenes of one cell, ingested, with the executed picks' features."""
-    simulate(
-        fleet_configs([load_cell_config("item-cell.toml")], cells=1), root / "logs", scenes=CANDIDATE_SCENES
-    )
+    # The cell logs every candidate's truth too: the oracle scores candidates from it.
+    cells = fleet_configs([load_cell_config("item-cell.toml")], cells=1)
+    simulate([replace(c, candidate_truth=True) for c in cells], root / "logs", scenes=CANDIDATE_SCENES)
     ingest([root / "logs"], root / "lake", options=IngestOptions(workers=1))
     compute_features(root / "lake", CANDIDATE_CONFIG)
     return root / "lake"
