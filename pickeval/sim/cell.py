@@ -282,20 +282,8 @@ class PickCell:
                 candidates, cfg.policy, rng, epsilon=cfg.policy_epsilon, temperature=cfg.policy_temperature
             )
             return choice, cfg.policy
-        view = SceneView(
-            index=index,
-            rgb=rgb,
-            depth_mm=depth,
-            instances=seg.instances,
-            segment_ids=seg.segment_ids,
-            segment_class=seg.segment_class,
-            segment_confidence=seg.segment_confidence,
-            camera=cfg.camera.intrinsics,
-            cups=cfg.gripper.cups,
-            cup_radius_m=cfg.gripper.cup_radius_m,
-            candidates=tuple(candidates),
-            truth=truth_of if self.policy.reads_truth else None,
-        )
+        truth_seen = truth_of if self.policy.reads_truth else None
+        view = _view(index, rgb, depth, seg, candidates, cfg, truth_seen)
         choice = self.policy.choose(view, self._rng_policy)
         name = self.policy.name
         if choice is None:
@@ -323,6 +311,37 @@ class PickCell:
     def _nudge(self, uid: int) -> None:
         # A failed suction attempt pushes the item a little.
         self.tote.nudge(uid, float(self._rng_items.normal(0, 2.0)), float(self._rng_items.normal(0, 2.0)))
+
+
+def scene_view(scene: Scene, config: CellConfig, *, truth: CandidateTruth | None = None) -> SceneView:
+    """``scene`` as a `ScenePolicy` is shown it (e.g. to ask what a model would have chosen in a scene
+    another policy picked in); ``truth`` only for a policy that reads it."""
+    return _view(scene.index, scene.rgb, scene.depth_mm, scene.segmentation, scene.candidates, config, truth)
+
+
+def _view(
+    index: int,
+    rgb: np.ndarray,
+    depth: np.ndarray,
+    seg: Segmentation,
+    candidates: list[Candidate],
+    config: CellConfig,
+    truth: CandidateTruth | None,
+) -> SceneView:
+    return SceneView(
+        index=index,
+        rgb=rgb,
+        depth_mm=depth,
+        instances=seg.instances,
+        segment_ids=seg.segment_ids,
+        segment_class=seg.segment_class,
+        segment_confidence=seg.segment_confidence,
+        camera=config.camera.intrinsics,
+        cups=config.gripper.cups,
+        cup_radius_m=config.gripper.cup_radius_m,
+        candidates=tuple(candidates),
+        truth=truth,
+    )
 
 
 def tote_id(cell_id: str, number: int) -> str:
