@@ -125,8 +125,6 @@ class CandidateScorer(Protocol):
     """Scores the candidates of one scene; higher is better (NaN: cannot score it)."""
 
     @property
-    def name(self) -> str: ...
-    @property
     def reads_truth(self) -> bool: ...
     def scores(self, view: SceneView) -> NDArray[np.float64]: ...
 
@@ -135,7 +133,6 @@ class CandidateScorer(Protocol):
 class PickerScorer:
     """The engineered picker's score, as logged (float32): its argmax is the standard policy."""
 
-    name: str = "picker"
     reads_truth: bool = False
 
     def scores(self, view: SceneView) -> NDArray[np.float64]:
@@ -146,7 +143,6 @@ class PickerScorer:
 class OracleScorer:
     """The cell's true success probability of every candidate."""
 
-    name: str = "oracle"
     reads_truth: bool = True
 
     def scores(self, view: SceneView) -> NDArray[np.float64]:
@@ -163,10 +159,6 @@ class ShallowScorer:
     model: ShallowModel
     feature_config: FeatureConfig = field(default_factory=FeatureConfig)
     reads_truth: bool = False
-
-    @property
-    def name(self) -> str:
-        return self.model.meta.name
 
     def scores(self, view: SceneView) -> NDArray[np.float64]:
         matrix = candidate_features(view, self.feature_config)
