@@ -295,6 +295,10 @@ def features_command(
     global_view: Annotated[
         bool | None, typer.Option("--global-view", help="Also crop the whole scene, for the ablation.")
     ] = None,
+    native_view: Annotated[
+        bool | None,
+        typer.Option("--native-view", help="Also crop the camera's own pixels at the pick (not resampled)."),
+    ] = None,
     list_features: Annotated[
         bool, typer.Option("--list", help="Print the expert features (name, unit, meaning, notes) and exit.")
     ] = False,
@@ -338,6 +342,7 @@ def features_command(
         "workers": workers,
         "compute_crops": crops,
         "global_view": global_view,
+        "native_view": native_view,
     }
     overrides = {name: value for name, value in options.items() if value is not None}
     settings = load_feature_config(config, overrides=overrides, overrides_origin="command line")

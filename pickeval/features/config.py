@@ -36,6 +36,9 @@ class FeatureConfig:
     crop_size: Annotated[int, Range(16, 2048)] = 224  # side of the square crops in px (96/128 on CPU)
     padding_px: Annotated[int, Range(0, 1000)] = 50  # around the target's bounding box, native res.
     global_view: bool = False  # also store the whole scene (variant 'global'), for the ablation
+    # Also store crop_size px of the camera's own pixels at the pick point (variant 'native'): the
+    # fine texture the local crop's shrinking averages away.
+    native_view: bool = False
     pick_square_px: Annotated[int, Range(1, 2048)] = 5  # side of the pick-location square, crop px
     # The pick-location image: a square at the pick point (the paper's form, the default), or with the
     # active cups' footprints drawn too (value 128), for the ablation (see pickeval.features.crops).
@@ -87,7 +90,15 @@ class FeatureConfig:
 
     def crop_params(self) -> dict[str, Any]:
         """The settings that change crop contents (recorded in the file metadata)."""
-        names = ("crop_size", "padding_px", "global_view", "pick_square_px", "pick_image_cups", "codec")
+        names = (
+            "crop_size",
+            "padding_px",
+            "global_view",
+            "native_view",
+            "pick_square_px",
+            "pick_image_cups",
+            "codec",
+        )
         values = asdict(self)
         return {name: values[name] for name in names}
 

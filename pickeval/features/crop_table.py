@@ -2,8 +2,9 @@
 
 Columns: ``pick_id``, ``scene_id``, ``source_id`` (of the picks row), ``crop_set_version``; ``variant``
 (``local``: the target's window, ``global``: the whole scene letterboxed to a square, for the
-ablation); ``crop_size``; ``padding_px``
-(``0`` for global rows, where it does not apply); the window at native resolution (``window_x0``,
+ablation, ``native``: the camera's own pixels around the pick point, not resampled, see
+:func:`pickeval.features.crops.native_window`); ``crop_size``; ``padding_px``
+(``0`` for global and native rows, where it does not apply); the window at native resolution (``window_x0``,
 ``window_y0``, ``window_side``; see :mod:`pickeval.features.crops` for the mapping); ``floor_depth_mm``
 (for :func:`pickeval.features.depth.normalise_depth`); the blobs ``rgb``, ``depth``, ``semantic``,
 ``pick_location`` (decode with :func:`pickeval.schemas.images.decode_image`); ``crop_reason``: why
@@ -28,6 +29,7 @@ from pickeval.features.crops import (
     NativeSample,
     global_window,
     make_crops,
+    native_window,
     square_window,
 )
 from pickeval.features.target import locate_target
@@ -42,8 +44,8 @@ if TYPE_CHECKING:
 
 CROP_SET_VERSION_KEY = b"pickeval.crop_set_version"
 MODALITIES: tuple[str, ...] = ("rgb", "depth", "semantic", "pick_location")
-LOCAL, GLOBAL = "local", "global"
-VARIANTS: tuple[str, ...] = (LOCAL, GLOBAL)
+LOCAL, GLOBAL, NATIVE = "local", "global", "native"
+VARIANTS: tuple[str, ...] = (LOCAL, GLOBAL, NATIVE)
 KEY_COLUMNS: tuple[str, ...] = ("pick_id", "crop_set_version", "variant", "crop_size", "padding_px")
 
 CROPS_FILE_SCHEMA: pa.Schema = pa.schema(
@@ -110,7 +112,7 @@ def crop_key(variant: str, config: FeatureConfig) -> tuple[int, str, int, int]:
 def wanted_variants(config: FeatureConfig) -> tuple[str, ...]:
     if not config.compute_crops:
         return ()
-    return (LOCAL, GLOBAL) if config.global_view else (LOCAL,)
+    return (LOCAL, *((GLOBAL,) if config.global_view else ()), *((NATIVE,) if config.native_view else ()))
 
 
 @dataclass(frozen=True)
@@ -181,6 +183,8 @@ def crop_rows(
     for variant in variants:
         if variant == LOCAL:
             window = square_window(sample.target_box, padding_px=config.padding_px)
+        elif variant == NATIVE:
+            window = native_window(sample.pick_uv, config.crop_size)
         else:
             height, width = sample.instances.shape
             window = global_window(width, height)

@@ -35,6 +35,11 @@ The form is recorded in each crops file's metadata (``pickeval.crop_params``), n
 
 The local window is the target's bounding box plus ``padding_px`` on every side, made square around the
 box centre (the shorter side grows). The global variant is the whole scene letterboxed to a square.
+The native variant (:func:`native_window`) is a ``crop_size`` square of the camera's own pixels centred
+on the pick point: its side equals the crop size, so no modality is resampled (crop pixel ``j`` is
+native pixel ``x0 + j``) and the fine texture the local crop's shrinking averages away is kept. Where
+it reaches past the image border the pixels are ``0`` as everywhere; :func:`inside_mask` says which
+pixels lie inside the image, so a model can tell padding from black.
 """
 
 from __future__ import annotations
@@ -105,6 +110,25 @@ def global_window(width: int, height: int) -> CropWindow:
     return CropWindow(x0=(width - side) // 2, y0=(height - side) // 2, side=side)
 
 
+def native_window(pick_uv: tuple[float, float], crop_size: int) -> CropWindow:
+    """The ``crop_size`` square of native pixels centred on the pick point (the pixel holding it lands
+    at crop pixel ``crop_size // 2``)."""
+    u, v = round(pick_uv[0]), round(pick_uv[1])
+    return CropWindow(x0=u - crop_size // 2, y0=v - crop_size // 2, side=crop_size)
+
+
+def inside_mask(window: CropWindow, crop_size: int, width: int, height: int) -> np.ndarray:
+    """``uint8`` ``crop_size`` square: ``1`` where the crop pixel samples a pixel of the
+    ``width x height`` image, ``0`` where the window reaches past its border (padding)."""
+    sampling = NearestSampling.of(window, crop_size, (height, width))
+    mask = np.ones((crop_size, crop_size), dtype=np.uint8)
+    if sampling.rows_out is not None:
+        mask[sampling.rows_out] = 0
+    if sampling.cols_out is not None:
+        mask[:, sampling.cols_out] = 0
+    return mask
+
+
 def _sample_indices(
     start: int, side: int, crop_size: int, limit: int
 ) -> tuple[np.ndarray, np.ndarray | None]:
@@ -161,6 +185,8 @@ def crop_area(image: np.ndarray, window: CropWindow, crop_size: int) -> np.ndarr
             region[iy0 - window.y0 : iy1 - window.y0, ix0 - window.x0 : ix1 - window.x0] = image[
                 iy0:iy1, ix0:ix1
             ]
+    if window.side == crop_size:  # the native view: the camera's own pixels, never resampled
+        return np.ascontiguousarray(region)
     # Area averaging where the window shrinks by 2x or more (against aliasing); bilinear below, where
     # it looks the same and costs a fifth.
     interpolation = cv2.INTER_AREA if window.side >= 2 * crop_size else cv2.INTER_LINEAR
