@@ -1,4 +1,5 @@
-"""Commands of the deep model: ``train deep`` and ``ablate``. torch is imported only when one runs."""
+"""Commands of the deep models: ``train deep``, ``train fused`` and ``ablate``. torch is imported only
+when one runs."""
 
 from __future__ import annotations
 
@@ -21,31 +22,60 @@ def _need_torch() -> None:
         raise ConfigError(msg) from err
 
 
+_LAKE_HELP = "The lake folder (with features and crops)."
+_CONFIG_HELP = (
+    "tiny, cpu-small, base, fused-cpu-small, or a TOML file (fields at top level or in a deep table)."
+)
+_STAGE_HELP = "pretrain, finetune, or auto (pretrain first when needed)."
+_INIT_HELP = "MultiMAE weights (.safetensors or a torch state dict)."
+_PRETRAINED_HELP = "A `--stage pretrain` checkpoint to finetune."
+
+
 @train_app.command("deep")
 @command
 def train_deep_command(
-    lake: Annotated[Path, typer.Option("--lake", help="The lake folder (with features and crops).")],
+    lake: Annotated[Path, typer.Option("--lake", help=_LAKE_HELP)],
     split: Annotated[str, typer.Option("--split", help="The split to train on (`pickeval split`).")],
     out: Annotated[Path, typer.Option("--out", help="New folder for the checkpoint.")],
-    config: Annotated[
-        str,
-        typer.Option(
-            "--config", help="tiny, cpu-small, base, or a TOML file (fields at top level or in a deep table)."
-        ),
-    ] = "cpu-small",
-    stage: Annotated[
-        str, typer.Option("--stage", help="pretrain, finetune, or auto (pretrain first when needed).")
-    ] = "auto",
-    init: Annotated[
-        Path | None, typer.Option("--init", help="MultiMAE weights (.safetensors or a torch state dict).")
-    ] = None,
-    pretrained: Annotated[
-        Path | None, typer.Option("--pretrained", help="A `--stage pretrain` checkpoint to finetune.")
-    ] = None,
+    config: Annotated[str, typer.Option("--config", help=_CONFIG_HELP)] = "cpu-small",
+    stage: Annotated[str, typer.Option("--stage", help=_STAGE_HELP)] = "auto",
+    init: Annotated[Path | None, typer.Option("--init", help=_INIT_HELP)] = None,
+    pretrained: Annotated[Path | None, typer.Option("--pretrained", help=_PRETRAINED_HELP)] = None,
 ) -> None:
     """Train the deep model: in-domain MultiMAE pretraining and/or the pick-success finetuning.
 
     A killed run continues where it stopped when started again with the same arguments."""
+    _train("deep", lake, split, out, config, stage, init, pretrained)
+
+
+@train_app.command("fused")
+@command
+def train_fused_command(
+    lake: Annotated[Path, typer.Option("--lake", help=_LAKE_HELP)],
+    split: Annotated[str, typer.Option("--split", help="The split to train on (`pickeval split`).")],
+    out: Annotated[Path, typer.Option("--out", help="New folder for the checkpoint.")],
+    config: Annotated[str, typer.Option("--config", help=_CONFIG_HELP)] = "fused-cpu-small",
+    stage: Annotated[str, typer.Option("--stage", help=_STAGE_HELP)] = "auto",
+    init: Annotated[Path | None, typer.Option("--init", help=_INIT_HELP)] = None,
+    pretrained: Annotated[Path | None, typer.Option("--pretrained", help=_PRETRAINED_HELP)] = None,
+) -> None:
+    """Train the fused model: the deep network with the shallow model's expert features in its head
+    (any deep config, made fused; its [fused] table says which features).
+
+    A killed run continues where it stopped when started again with the same arguments."""
+    _train("fused", lake, split, out, config, stage, init, pretrained)
+
+
+def _train(
+    kind: str,
+    lake: Path,
+    split: str,
+    out: Path,
+    config: str,
+    stage: str,
+    init: Path | None,
+    pretrained: Path | None,
+) -> None:
     if stage not in ("auto", "pretrain", "finetune"):
         raise ConfigError(f"--stage {stage!r}: give pretrain, finetune or auto")
     _need_torch()
@@ -54,11 +84,14 @@ def train_deep_command(
     from pickeval.cli.console import RichProgress
     from pickeval.models.deep.config import load_deep_config
     from pickeval.models.deep.model import DeepModel
-    from pickeval.models.deep.train import train_deep
+    from pickeval.models.deep.train import train_deep, train_fused
 
     settings = load_deep_config(config)
+    if kind == "deep" and settings.kind == "fused":
+        msg = f"--config {config}: a fused model's config (kind = 'fused'); train it with `train fused`"
+        raise ConfigError(msg)
     with RichProgress(Console(stderr=True), transient=True) as progress:
-        result = train_deep(
+        result = (train_fused if kind == "fused" else train_deep)(
             lake,
             split=split,
             out=out,

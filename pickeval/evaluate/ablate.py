@@ -46,7 +46,7 @@ from pickeval.errors import ConfigError
 from pickeval.lake import Lake
 from pickeval.models.checkpoint import METADATA_FILE, read_checkpoint
 from pickeval.models.deep.config import DeepConfig, config_path, load_deep_config
-from pickeval.models.deep.data import CropSelection, crop_files
+from pickeval.models.deep.data import crop_files, selections
 from pickeval.models.deep.train import check_pretraining, pretrain_deep, train_deep
 
 if TYPE_CHECKING:
@@ -235,7 +235,8 @@ def run_plan(
     store = lake if isinstance(lake, Lake) else Lake(lake)
     folder = Path(out)
     for variant in plan.variants:  # every variant's crops, before anything trains
-        crop_files(store, CropSelection.of(variant.config.finetune))
+        for selection, _ in selections(variant.config.finetune):
+            crop_files(store, selection)
     folder.mkdir(parents=True, exist_ok=True)
     checkpoints: dict[str, Path] = {}
     for variant in plan.variants:

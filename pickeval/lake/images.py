@@ -144,6 +144,15 @@ class SceneImageIndex:
             self._files[path] = (pf, group_of)
         return self._files[path]
 
+    def location(self, scene_id: str) -> tuple[Path, int] | None:
+        """The file and row group holding the images of ``scene_id`` (``None``: not in the lake);
+        scenes of one row group cost one read together."""
+        path = self._file_of.get(scene_id)
+        if path is None or not path.exists():
+            return None
+        group = self._open(path)[1].get(scene_id)
+        return None if group is None else (path, group)
+
     def load(self, scene_ids: Iterable[str]) -> dict[str, SceneImages]:
         """Decoded images of ``scene_ids``; scenes without images in the lake are absent."""
         by_file: dict[Path, set[str]] = {}

@@ -95,7 +95,7 @@ def load_model(ref: ModelRef | Model) -> Model:
         from pickeval.models.shallow import ShallowModel
 
         return ShallowModel.load(folder)
-    if kind == "deep":
+    if kind in ("deep", "fused"):  # the fused model is the deep network with expert features
         try:
             from pickeval.models.deep.model import DeepModel
         except ImportError as err:

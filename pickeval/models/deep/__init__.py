@@ -13,6 +13,7 @@ torch, so the rest of pickeval works without it.
 Training and using the pick-success model (`train_deep`, `DeepModel`; ablations: `pickeval.evaluate.ablate`):
 
 >>> model = train_deep(lake, split="default", out="ckpt/deep", config="cpu-small")  # pretrain + finetune
+>>> fused = train_fused(lake, split="default", out="ckpt/fused")  # + expert features (fused-cpu-small)
 >>> predict(lake, "ckpt/deep")                      # pickeval.models.predict, as for any checkpoint
 """
 
@@ -44,7 +45,7 @@ from pickeval.models.deep.pretrain import (
     save_encoder,
 )
 from pickeval.models.deep.scenes import SceneCropConfig, ScenePretrainData
-from pickeval.models.deep.train import pretrain_deep, train_deep
+from pickeval.models.deep.train import pretrain_deep, train_deep, train_fused
 from pickeval.models.deep.weights import load_multimae, read_state_dict
 
 __all__ = [
@@ -72,5 +73,6 @@ __all__ = [
     "save_encoder",
     "standardise_depth",
     "train_deep",
+    "train_fused",
     "visible_budget",
 ]

@@ -1,14 +1,17 @@
 """``DeepConfig``: every knob of the deep model (encoder, pretraining, finetuning, execution).
 
 A TOML file holds the fields at top level or under ``[deep]``, with the tables ``[encoder]``,
-``[pretrain]`` and ``[finetune]``; the shipped configs (`CONFIG_NAMES`: ``tiny``, ``cpu-small``,
-``base``) live in ``pickeval/models/deep/configs/``. `load_deep_config` takes a shipped name or a
-path, with dotted overrides (``{"finetune.pooling": "mean"}``) checked like the file, which is how an
-ablation plan varies one thing at a time.
+``[pretrain]``, ``[finetune]`` and ``[fused]``; the shipped configs (`CONFIG_NAMES`: ``tiny``,
+``cpu-small``, ``base``, ``fused-cpu-small``) live in ``pickeval/models/deep/configs/``.
+`load_deep_config` takes a shipped name or a path, with dotted overrides
+(``{"finetune.pooling": "mean"}``) checked like the file, which is how an ablation plan varies one
+thing at a time.
 
-Modality names are the encoder's: ``rgb``, ``depth``, ``semseg`` (the crops' ``semantic`` map) and
-``pick_location``. The pick-location image is a finetuning input only (pretraining sees scenes, which
-have no pick), so it never has to be among the pretrained modalities.
+Modality names are the encoder's: ``rgb``, ``depth``, ``semseg`` (the crops' ``semantic`` map),
+``pick_location`` and ``native`` (the camera's own RGB pixels at the pick point, the crops' ``native``
+rows, with an inside-the-image mask). The pick-location image and the native view are finetuning
+inputs only (pretraining sees scenes, which have no pick), so they never have to be among the
+pretrained modalities; the native view's patch projection starts from the pretrained RGB one.
 """
 
 from __future__ import annotations
@@ -19,7 +22,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Literal
 
 from pickeval.config import Range, check_fields, load_config
-from pickeval.errors import ConfigError
+from pickeval.errors import ConfigError, ModelError
+from pickeval.features.registry import FEATURE_NAMES
+from pickeval.models.contract import check_inputs
 from pickeval.schemas.classes import SEMANTIC_CLASSES
 
 if TYPE_CHECKING:
@@ -32,19 +37,22 @@ __all__ = [
     "DeepConfig",
     "EncoderSettings",
     "FinetuneSettings",
+    "FusedSettings",
     "PretrainSettings",
     "load_deep_config",
 ]
 
-VISUAL_MODALITIES: tuple[str, ...] = ("rgb", "depth", "semseg", "pick_location")
+VISUAL_MODALITIES: tuple[str, ...] = ("rgb", "depth", "semseg", "pick_location", "native")
+PICK_MODALITIES: tuple[str, ...] = ("pick_location", "native")  # exist only around a pick
 SCENE_MODALITIES: tuple[str, ...] = ("rgb", "depth", "semseg")  # what a scene (pretraining) has
 CROP_COLUMN: dict[str, str] = {
     "rgb": "rgb",
     "depth": "depth",
     "semseg": "semantic",
     "pick_location": "pick_location",
+    "native": "rgb",  # of the crops' native rows
 }
-CONFIG_NAMES: tuple[str, ...] = ("tiny", "cpu-small", "base")
+CONFIG_NAMES: tuple[str, ...] = ("tiny", "cpu-small", "base", "fused-cpu-small")
 SEMSEG_CLASSES = len(SEMANTIC_CLASSES) + 1  # crops store class + 1, 0 background
 
 
@@ -116,6 +124,10 @@ class FinetuneSettings:
     encoder: Literal["finetune", "frozen"] = "finetune"
     init: Literal["pretrained", "random"] = "pretrained"  # "pretrained": in-domain or --init weights
     augment: bool = True
+    # The data path as built for speed: augmentation reads the scene images a row group at a time
+    # (the order shuffled by row group, then within), crops normalised in numpy. false: as before
+    # (scattered scene reads, torch per crop), for `bench/deep_train_speed.py`'s comparison.
+    fast_data: bool = True
     epochs: Annotated[int, Range(1, 10_000)] = 10
     max_steps: Annotated[int, Range(0, 10_000_000)] = 0  # 0: no cap beyond the epochs
     batch_size: Annotated[int, Range(1, 65_536)] = 32
@@ -131,19 +143,50 @@ class FinetuneSettings:
         if self.variant == "global" and self.augment:
             msg = "finetune.augment = true needs finetune.variant = 'local' (the global view is not shifted)"
             raise ConfigError(msg)
+        if "native" in self.modalities and self.crop_size != self.image_size:
+            msg = (
+                f"finetune.modalities has 'native', whose pixels are never resampled: set "
+                f"finetune.image_size = finetune.crop_size ({self.crop_size}), not {self.image_size}"
+            )
+            raise ConfigError(msg)
+        if "native" in self.modalities and self.stacked:
+            msg = "finetune.stacked = true stacks one window's images: drop 'native' from finetune.modalities"
+            raise ConfigError(msg)
 
     @property
     def scene_modalities(self) -> tuple[str, ...]:
-        return tuple(m for m in self.modalities if m != "pick_location")
+        return tuple(m for m in self.modalities if m not in PICK_MODALITIES)
+
+
+@dataclass(frozen=True)
+class FusedSettings:
+    """The fused model's expert features (``kind = "fused"``): the shallow model's inputs, checked
+    against the same allow-list, into the head beside the encoder's pooled tokens."""
+
+    features: tuple[str, ...] = FEATURE_NAMES  # the shallow model's default: every expert feature
+    embed_dim: Annotated[int, Range(4, 4096)] = 64  # width of the expert features' MLP
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+        try:
+            check_inputs("features", self.features)
+        except ModelError as err:
+            raise ConfigError(f"fused.features: {err}") from err
+        if not self.features:
+            msg = "fused.features is empty; list expert features (`pickeval features --list`)"
+            raise ConfigError(msg)
 
 
 @dataclass(frozen=True)
 class DeepConfig:
     name: str = "deep"
+    # "deep": pixels and the pick's geometry; "fused": the expert features too (`pickeval train fused`).
+    kind: Literal["deep", "fused"] = "deep"
     seed: int = 0  # fixed, reported; never searched to make the model win
     encoder: EncoderSettings = field(default_factory=EncoderSettings)
     pretrain: PretrainSettings = field(default_factory=PretrainSettings)
     finetune: FinetuneSettings = field(default_factory=FinetuneSettings)
+    fused: FusedSettings = field(default_factory=FusedSettings)
     device: Literal["auto", "cpu", "cuda", "mps"] = "auto"
     bf16: bool = True  # autocast on CUDA only
     compile: bool = True  # torch.compile on CUDA only

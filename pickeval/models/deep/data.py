@@ -35,8 +35,15 @@ from torch.utils.data import DataLoader, IterableDataset, get_worker_info
 from pickeval.errors import ModelError
 from pickeval.features.augment import augmented_crops
 from pickeval.features.config import FeatureConfig
-from pickeval.features.crop_table import LOCAL, decode_crop_row, native_sample
-from pickeval.features.crops import CROP_SET_VERSION
+from pickeval.features.crop_table import LOCAL, NATIVE, decode_crop_row, native_sample
+from pickeval.features.crops import (
+    CROP_SET_VERSION,
+    CropSet,
+    NativeSample,
+    inside_mask,
+    make_crops,
+    native_window,
+)
 from pickeval.features.depth import depth_to_mm
 from pickeval.features.scene import SceneObservation
 from pickeval.features.tasks import pick_from_row
@@ -44,19 +51,29 @@ from pickeval.lake import Lake
 from pickeval.lake.parquet import open_file, read_row_groups
 from pickeval.models.contract import check_inputs, pick_sources
 from pickeval.models.deep.config import CROP_COLUMN
-from pickeval.models.deep.inputs import crop_arrays
+from pickeval.models.deep.inputs import crop_arrays, native_input
 from pickeval.schemas.camera import Intrinsics
 
 if TYPE_CHECKING:
-    from collections.abc import Iterator, Sequence
+    from collections.abc import Iterable, Iterator, Sequence
     from pathlib import Path
 
     from numpy.typing import NDArray
 
     from pickeval.features.scene import Pick
+    from pickeval.lake.images import SceneImageIndex
     from pickeval.models.deep.config import FinetuneSettings
 
-__all__ = ["CropSelection", "PickBatch", "PickStream", "crop_files", "loader", "usable_picks"]
+__all__ = [
+    "CropSelection",
+    "PickBatch",
+    "PickStream",
+    "crop_files",
+    "loader",
+    "selections",
+    "usable_for",
+    "usable_picks",
+]
 
 CROP_PARAMS_KEY = b"pickeval.crop_params"
 SHUFFLE_BUFFER = 256
@@ -85,9 +102,16 @@ class CropSelection:
         padding = settings.padding_px if settings.variant == LOCAL else 0
         return cls(settings.variant, settings.crop_size, padding, settings.pick_image == "cups")
 
+    @classmethod
+    def native_of(cls, settings: FinetuneSettings) -> CropSelection:
+        """The native-view rows beside the main ones (same crop size: the native view's side)."""
+        return cls(NATIVE, settings.crop_size, 0, settings.pick_image == "cups")
+
     def describe(self) -> str:
         image = "cup-footprint" if self.pick_image_cups else "square"
-        where = f"padding {self.padding_px} px" if self.variant == LOCAL else "global view"
+        where = {LOCAL: f"padding {self.padding_px} px", NATIVE: "native view"}.get(
+            self.variant, "global view"
+        )
         return f"{self.variant} crops of {self.crop_size} px, {where}, {image} pick image"
 
     def features_command(self) -> str:
@@ -95,10 +119,20 @@ class CropSelection:
         if self.variant == LOCAL:
             options.append(f"padding_px = {self.padding_px}")
         else:
-            options.append("global_view = true")
+            options.append(f"{self.variant}_view = true")
         if self.pick_image_cups:
             options.append("pick_image_cups = true")
         return f"`pickeval features` with a features config of {', '.join(options)}"
+
+
+def selections(settings: FinetuneSettings) -> list[tuple[CropSelection, tuple[str, ...]]]:
+    """The crops rows a model of ``settings`` reads, each with the modalities taken from them: the main
+    variant's, and the native view's when ``native`` is a modality."""
+    main = tuple(m for m in settings.modalities if m != "native")
+    out = [(CropSelection.of(settings), main)]
+    if "native" in settings.modalities:
+        out.append((CropSelection.native_of(settings), ("native",)))
+    return out
 
 
 def _params(path: Path) -> dict[str, Any]:
@@ -115,7 +149,7 @@ def crop_files(lake: Lake, selection: CropSelection) -> list[Path]:
             continue
         if selection.variant == LOCAL and params.get("padding_px") != selection.padding_px:
             continue
-        if selection.variant != LOCAL and not params.get("global_view"):
+        if selection.variant != LOCAL and not params.get(f"{selection.variant}_view"):
             continue
         if bool(params.get("pick_image_cups")) != selection.pick_image_cups:
             continue
@@ -149,7 +183,7 @@ def usable_picks(lake: Lake, selection: CropSelection, modalities: Sequence[str]
     and pick-location images whenever it has a window, and lacks RGB or depth exactly when its
     reason says ``missing_rgb`` or ``missing_depth``."""
     check_inputs("crops", [CROP_COLUMN[m] for m in modalities])
-    lacking = [f"missing_{m}" for m in modalities if m in ("rgb", "depth")]
+    lacking = sorted({f"missing_{CROP_COLUMN[m]}" for m in modalities if CROP_COLUMN[m] in ("rgb", "depth")})
     sources = pick_sources(lake)
     out: dict[str, str] = {}
     for path in crop_files(lake, selection):
@@ -166,6 +200,12 @@ def usable_picks(lake: Lake, selection: CropSelection, modalities: Sequence[str]
             if _row_matches(row, selection):
                 out.setdefault(row["pick_id"], row["scene_id"])
     return out
+
+
+def usable_for(lake: Lake, settings: FinetuneSettings) -> dict[str, str]:
+    """Pick id -> scene id of the picks with every crops row a model of ``settings`` reads."""
+    found = [usable_picks(lake, selection, modalities) for selection, modalities in selections(settings)]
+    return {p: s for p, s in found[0].items() if all(p in other for other in found[1:])}
 
 
 @dataclass
@@ -236,6 +276,21 @@ class PickStream(IterableDataset[PickBatch]):
     def _rng(self, *key: int) -> np.random.Generator:
         return np.random.default_rng([self.seed, self.epoch, *key])
 
+    def _row_group_chunks(self, scenes: list[str], images: SceneImageIndex) -> list[list[str]]:
+        """The scenes in chunks of one scene-images row group each (one read decodes only scenes it
+        needs; scattered scenes read a row group of 8 for each): the chunks shuffled, and the scenes
+        within each (training), then sharded among the workers chunk by chunk."""
+        groups: dict[tuple[Path, int] | None, list[str]] = {}
+        for scene_id in scenes:
+            groups.setdefault(images.location(scene_id), []).append(scene_id)
+        chunks = [
+            g[k : k + SCENES_PER_READ] for g in groups.values() for k in range(0, len(g), SCENES_PER_READ)
+        ]
+        if self.train:
+            rng = self._rng(3)
+            chunks = [[c[k] for k in rng.permutation(len(c))] for c in chunks]
+        return self._shard(chunks)
+
     def _shard(self, items: list[Any]) -> list[Any]:
         info = get_worker_info()
         if self.train:
@@ -272,11 +327,16 @@ class PickStream(IterableDataset[PickBatch]):
     # --- the crops table ----------------------------------------------------------------------------
     def _from_table(self) -> Iterator[Sample]:
         lake = Lake(self.lake_path)
-        modalities = self.settings.modalities
+        (main, modalities), *beside = selections(self.settings)
         blobs = sorted({CROP_COLUMN[m] for m in modalities} | {"semantic", "pick_location"})
         columns = [*KEY_READ, "window_x0", "window_y0", *blobs]
+        natives = (
+            NativeRows(lake, beside[0][0], self.index.keys(), fast=self.settings.fast_data)
+            if beside
+            else None
+        )
         seen: set[str] = set()
-        for path in self._shard(crop_files(lake, self.selection)):
+        for path in self._shard(crop_files(lake, main)):
             pf = open_file(path)
             for group in range(pf.num_row_groups):
                 rows = read_row_groups(pf, path, [group], columns)
@@ -285,16 +345,29 @@ class PickStream(IterableDataset[PickBatch]):
                     continue
                 for row in rows.to_pylist():
                     pid = row["pick_id"]
-                    if pid not in self.index or pid in seen or not _row_matches(row, self.selection):
+                    if pid not in self.index or pid in seen or not _row_matches(row, main):
                         continue
                     crops = decode_crop_row(row)
-                    arrays = None if crops is None else self._arrays(crops)
+                    native = natives.input(pid, self.scene_of[pid]) if natives is not None else None
+                    arrays = None if crops is None else self._arrays(crops, native)
                     if arrays is not None:
                         seen.add(pid)
                         yield arrays, self.index[pid]
 
-    def _arrays(self, crops: Any) -> dict[str, NDArray[np.generic]] | None:
-        return crop_arrays(crops, self.settings.modalities, image_size=self.settings.image_size)
+    def _arrays(
+        self, crops: CropSet, native: NDArray[np.float32] | None = None
+    ) -> dict[str, NDArray[np.generic]] | None:
+        """The inputs in the config's modality order; ``None`` when one is missing."""
+        modalities = self.settings.modalities
+        main = crop_arrays(
+            crops,
+            [m for m in modalities if m != "native"],
+            image_size=self.settings.image_size,
+            fast=self.settings.fast_data,
+        )
+        if main is None or ("native" in modalities and native is None):
+            return None
+        return {m: native if m == "native" else main[m] for m in modalities}  # type: ignore[misc]
 
     # --- native scenes, augmented -------------------------------------------------------------------
     def _augmented(self) -> Iterator[Sample]:
@@ -302,16 +375,20 @@ class PickStream(IterableDataset[PickBatch]):
         by_scene: dict[str, list[str]] = {}
         for pid in self.pick_ids:
             by_scene.setdefault(self.scene_of[pid], []).append(pid)
-        scenes = self._shard(sorted(by_scene))
+        images = lake.scene_images()
+        if self.settings.fast_data:
+            chunks = self._row_group_chunks(sorted(by_scene), images)
+        else:
+            scattered = self._shard(sorted(by_scene))
+            chunks = [scattered[k : k + SCENES_PER_READ] for k in range(0, len(scattered), SCENES_PER_READ)]
+        scenes = [s for chunk in chunks for s in chunk]
         if not scenes:
             return
         wanted = {p for s in scenes for p in by_scene[s]}
         picks = _picks(lake, wanted)
         intrinsics, segments = _scene_facts(lake, set(scenes))
-        images = lake.scene_images()
         feature_config = FeatureConfig(crop_size=self.settings.crop_size)
-        for start in range(0, len(scenes), SCENES_PER_READ):
-            chunk = scenes[start : start + SCENES_PER_READ]
+        for chunk in chunks:
             loaded = images.load(chunk)
             for scene_id in chunk:
                 scene = loaded.get(scene_id)
@@ -338,9 +415,77 @@ class PickStream(IterableDataset[PickBatch]):
                         pick_square_px=feature_config.pick_square_px,
                         draw_cups=self.selection.pick_image_cups,
                     )
-                    arrays = self._arrays(crops)
+                    native = None
+                    if "native" in self.settings.modalities:  # never shifted: the pick's own pixels
+                        native = cut_native(sample, self.settings.crop_size, fast=self.settings.fast_data)
+                    arrays = self._arrays(crops, native)
                     if arrays is not None:
                         yield arrays, self.index[pid]
+
+
+def cut_native(sample: NativeSample, size: int, *, fast: bool = False) -> NDArray[np.float32] | None:
+    """The ``native`` input of a pick cut from its scene: as the crops table's native row holds it."""
+    window = native_window(sample.pick_uv, size)
+    crops = make_crops(sample, window, size, pick_square_px=1, draw_cups=False)
+    height, width = sample.instances.shape
+    return native_input(crops, inside_mask(window, size, width, height), fast=fast)
+
+
+class NativeRows:
+    """The native-view inputs of some picks, read by pick from the row group that holds its row (an
+    index built from the key columns), so a native row need not lie in the file of its local row (a
+    lake that gained the native view later). The last row group read is kept: rows cut together lie
+    together."""
+
+    COLUMNS = (*KEY_READ, "window_x0", "window_y0", "rgb", "semantic", "pick_location")
+
+    def __init__(
+        self, lake: Lake, selection: CropSelection, wanted: Iterable[str], *, fast: bool = False
+    ) -> None:
+        self.selection = selection
+        self.fast = fast
+        wanted = set(wanted)
+        self.where: dict[str, tuple[Path, int]] = {}
+        for path in crop_files(lake, selection):
+            pf = open_file(path)
+            sizes = [pf.metadata.row_group(g).num_rows for g in range(pf.num_row_groups)]
+            keys = read_row_groups(pf, path, range(pf.num_row_groups), KEY_READ).to_pylist()
+            for row, group in zip(keys, np.repeat(np.arange(len(sizes)), sizes).tolist(), strict=True):
+                pid = row["pick_id"]
+                if pid in wanted and row["window_side"] is not None and _row_matches(row, selection):
+                    self.where.setdefault(pid, (path, int(group)))
+        self.sizes = _scene_sizes(lake)
+        self._held: tuple[Path, int] | None = None
+        self._rows: dict[str, dict[str, Any]] = {}
+
+    def input(self, pick_id: str, scene_id: str) -> NDArray[np.float32] | None:
+        at = self.where.get(pick_id)
+        if at is None or scene_id not in self.sizes:
+            return None
+        if at != self._held:
+            path, group = at
+            rows = read_row_groups(open_file(path), path, [group], self.COLUMNS).to_pylist()
+            self._rows = {r["pick_id"]: r for r in rows if _row_matches(r, self.selection)}
+            self._held = at
+        crops = decode_crop_row(self._rows[pick_id])
+        if crops is None:
+            return None
+        width, height = self.sizes[scene_id]
+        return native_input(
+            crops, inside_mask(crops.window, self.selection.crop_size, width, height), fast=self.fast
+        )
+
+
+def _scene_sizes(lake: Lake) -> dict[str, tuple[int, int]]:
+    """Scene id -> the camera image's (width, height)."""
+    table = lake.table("scenes", columns=["scene_id", "width", "height"])
+    return {
+        s: (int(w), int(h))
+        for s, w, h in zip(
+            *(table.column(c).to_pylist() for c in ("scene_id", "width", "height")), strict=True
+        )
+        if w and h
+    }
 
 
 def hash_scene(scene_id: str) -> int:

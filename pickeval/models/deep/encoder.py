@@ -31,10 +31,12 @@ from pickeval.schemas.classes import SEMANTIC_CLASSES
 if TYPE_CHECKING:
     from collections.abc import Mapping
 
-Modality = Literal["rgb", "depth", "semseg", "pick_location"]
+Modality = Literal["rgb", "depth", "semseg", "pick_location", "native"]
 MODALITIES: tuple[Modality, ...] = get_args(Modality)
-IMAGE_CHANNELS: dict[str, int] = {"rgb": 3, "depth": 1, "pick_location": 1}
-"""Channels of the float image modalities; ``semseg`` is an integer class map."""
+IMAGE_CHANNELS: dict[str, int] = {"rgb": 3, "depth": 1, "pick_location": 1, "native": 4}
+"""Channels of the float image modalities; ``semseg`` is an integer class map. ``native`` is the
+camera's own RGB at the pick (not resampled) and a fourth channel saying which pixels lie inside the
+image (1) or are the border's padding (0)."""
 SEMSEG_CLASSES = len(SEMANTIC_CLASSES) + 1
 """Labels of the lake's semantic maps: 0 background or unknown, ``i + 1`` for class ``i``."""
 

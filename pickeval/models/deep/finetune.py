@@ -37,8 +37,9 @@ from pickeval.models.checkpoint import (
     read_checkpoint_training_picks,
 )
 from pickeval.models.contract import labels_of
-from pickeval.models.deep.data import CropSelection, PickStream, loader, usable_picks
-from pickeval.models.deep.inputs import pick_feature_names, pick_features
+from pickeval.models.deep.config import PICK_MODALITIES
+from pickeval.models.deep.data import CropSelection, PickStream, loader, usable_for
+from pickeval.models.deep.inputs import model_feature_names, model_features, model_parts
 from pickeval.models.deep.model import DeepModel, build_net
 from pickeval.models.deep.net import PickSuccessNet, StackedViT, encoder_config
 from pickeval.models.deep.training import (
@@ -65,6 +66,7 @@ if TYPE_CHECKING:
     from pickeval.engine import Progress
     from pickeval.lake import Lake
     from pickeval.models.deep.config import DeepConfig
+    from pickeval.models.deep.encoder import MultiViT
 
 __all__ = ["ENCODER_FILE", "PRETRAIN_KIND", "TrainingStopped", "finetune"]
 
@@ -133,16 +135,33 @@ def initial_net(
             msg = f"{label}: no input adapter for {', '.join(absent)}; pretrain with it or drop it"
             raise ModelError(msg)
         return net, label
-    fresh_ok = ("pick_location",) if "pick_location" in settings.modalities else ()
+    fresh_ok = tuple(m for m in PICK_MODALITIES if m in settings.modalities)
     source: Any = state if state else init
     net.encoder = load_multimae(
         source,
         encoder_config(config, settings.modalities, settings.image_size),
         fresh_modalities=fresh_ok,
     )
+    if "native" in settings.modalities:
+        native_from_rgb(net.encoder, state if state else _read_init(init))
     if settings.encoder == "frozen":
         net.encoder.requires_grad_(False)
     return net, label
+
+
+def native_from_rgb(encoder: MultiViT, state: dict[str, torch.Tensor]) -> bool:
+    """Start the native view's patch projection from the pretrained RGB one: the same camera's RGB at
+    its own scale, so the pretrained filters apply; the inside-mask channel starts at zero, so at first
+    the padding reads as black. Returns whether RGB weights were there (else it stays fresh)."""
+    weight, bias = state.get("input_adapters.rgb.proj.weight"), state.get("input_adapters.rgb.proj.bias")
+    if weight is None or bias is None:
+        return False
+    own = encoder.adapter("native").state_dict()
+    own["proj.weight"] = torch.cat([weight, torch.zeros_like(weight[:, :1])], dim=1)
+    own["proj.bias"] = bias
+    encoder.adapter("native").load_state_dict(own)
+    encoder.load_notes = (*encoder.load_notes, "native: patch projection from the RGB adapter")
+    return True
 
 
 def _read_init(init: Path | None) -> dict[str, torch.Tensor]:
@@ -200,7 +219,7 @@ def finetune(
     set_threads(config.threads)
     device = pick_device(config.device)
     selection = CropSelection.of(settings)
-    usable = usable_picks(lake, selection, settings.modalities)
+    usable = usable_for(lake, settings)
     data: dict[str, tuple[list[str], NDArray[np.bool_]]] = {}
     for role in ("train", "validation"):
         ids = _role_ids(lake, split, role, usable)
@@ -208,10 +227,11 @@ def finetune(
         _check_labels(split, role, labels, selection)
         data[role] = (ids, labels)
     (train_ids, train_y), (val_ids, val_y) = data["train"], data["validation"]
-    raw_train = pick_features(lake, train_ids, max_cups=settings.max_cups)
+    raw_train = model_features(lake, train_ids, config)
     mean, std = raw_train.statistics()
-    train_x = raw_train.standardised(mean, std)
-    val_x = pick_features(lake, val_ids, max_cups=settings.max_cups).standardised(mean, std)
+    parts = model_parts(config)
+    train_x = raw_train.standardised(mean, std, parts=parts)
+    val_x = model_features(lake, val_ids, config).standardised(mean, std, parts=parts)
     n_pos = int(train_y.sum())
     pos_weight = (train_y.size - n_pos) / n_pos if settings.class_balance == "pos_weight" else 1.0
 
@@ -320,7 +340,7 @@ def finetune(
     assert best_state is not None
     net.load_state_dict(best_state)
     meta = CheckpointMeta(
-        kind="deep",
+        kind=config.kind,
         name=config.name,
         config_toml=dumps_toml(config),
         feature_set_version=FEATURE_SET_VERSION,
@@ -340,7 +360,7 @@ def finetune(
             },
             "init": init_label,
             "pos_weight": pos_weight,
-            "feature_names": list(pick_feature_names(settings.max_cups)),
+            "feature_names": list(model_feature_names(config)),
             "feature_mean": mean.tolist(),
             "feature_std": std.tolist(),
             "n_train": len(train_ids),

@@ -30,8 +30,14 @@ from pickeval.features.registry import FEATURE_SET_VERSION
 from pickeval.models.checkpoint import CheckpointMeta, OutputExistsError, read_checkpoint, write_checkpoint
 from pickeval.models.contract import ModelInfo
 from pickeval.models.deep.config import DeepConfig
-from pickeval.models.deep.data import CropSelection, PickStream, loader, usable_picks
-from pickeval.models.deep.inputs import PickFeatures, pick_feature_names, pick_features
+from pickeval.models.deep.data import CropSelection, PickStream, loader, usable_for
+from pickeval.models.deep.inputs import (
+    PickFeatures,
+    expert_width,
+    model_feature_names,
+    model_features,
+    model_parts,
+)
 from pickeval.models.deep.net import PickSuccessNet, build_encoder, encoder_config
 from pickeval.models.deep.training import autocast, pick_device, set_threads
 from pickeval.models.safetensors_header import read_safetensors_header
@@ -44,9 +50,10 @@ if TYPE_CHECKING:
 
     from pickeval.lake import Lake
 
-__all__ = ["KIND", "WEIGHTS_FILE", "DeepModel", "build_net"]
+__all__ = ["KIND", "KINDS", "WEIGHTS_FILE", "DeepModel", "build_net"]
 
 KIND = "deep"
+KINDS = ("deep", "fused")  # the fused model is this network with the expert features in its head
 WEIGHTS_FILE = "model.safetensors"
 
 
@@ -56,8 +63,13 @@ def build_net(config: DeepConfig) -> PickSuccessNet:
     encoder = build_encoder(
         encoder_config(config, settings.modalities, settings.image_size), stacked=settings.stacked
     )
-    feature_dim = 2 * len(pick_feature_names(settings.max_cups))
-    return PickSuccessNet(encoder, feature_dim=feature_dim, settings=settings)
+    return PickSuccessNet(
+        encoder,
+        feature_dim=2 * len(model_feature_names(config)),
+        settings=settings,
+        expert_dim=expert_width(config),
+        expert_embed_dim=config.fused.embed_dim,
+    )
 
 
 def _sigmoid(x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -87,7 +99,7 @@ class DeepModel:
         return ModelInfo(
             model_id=self.meta.content_hash,
             name=self.meta.name,
-            kind=KIND,
+            kind=self.config.kind,
             score_kind="probability",
             feature_set_version=self.meta.feature_set_version,
             split=self.meta.split,
@@ -100,7 +112,7 @@ class DeepModel:
     def _standardise(self, raw: PickFeatures) -> NDArray[np.float32]:
         mean = np.array(self.meta.extra["feature_mean"], np.float32)
         std = np.array(self.meta.extra["feature_std"], np.float32)
-        return raw.standardised(mean, std)
+        return raw.standardised(mean, std, parts=model_parts(self.config))
 
     def logits(
         self, lake: Lake, pick_ids: Sequence[str], scene_of: dict[str, str]
@@ -109,7 +121,7 @@ class DeepModel:
         reached the network: one whose crops could not be read has no input (and a NaN logit); a NaN
         logit of one that did is the network's own."""
         settings = self.config.finetune
-        features = self._standardise(pick_features(lake, pick_ids, max_cups=settings.max_cups))
+        features = self._standardise(model_features(lake, pick_ids, self.config))
         stream = PickStream(
             lake.path,
             pick_ids,
@@ -137,7 +149,7 @@ class DeepModel:
 
     def predict(self, lake: Lake, pick_ids: Sequence[str]) -> tuple[list[str], NDArray[np.float64]]:
         set_threads(self.config.threads)
-        usable = usable_picks(lake, self.selection, self.config.finetune.modalities)
+        usable = usable_for(lake, self.config.finetune)
         ids = [p for p in dict.fromkeys(pick_ids) if p in usable]
         if not ids:
             return [], np.empty(0, np.float64)
@@ -166,11 +178,11 @@ class DeepModel:
         """Read a checkpoint; `ModelError` when it is tampered, of another version, or does not fit."""
         folder = Path(path)
         meta = read_checkpoint(folder, weights=[WEIGHTS_FILE])
-        if meta.kind != KIND:
+        if meta.kind not in KINDS:
             hint = " (a pretraining: finetune it with --pretrained)" if meta.kind == "deep-pretrain" else ""
             msg = f"{folder}: a {meta.kind!r} checkpoint, not a deep pick-success model{hint}"
             raise ModelError(msg)
-        retrain = f"retrain it (`pickeval train deep --lake LAKE --split {meta.split} --out NEW_DIR`)"
+        retrain = f"retrain it (`pickeval train {meta.kind} --lake LAKE --split {meta.split} --out NEW_DIR`)"
         if meta.feature_set_version != FEATURE_SET_VERSION:
             msg = (
                 f"{folder}: trained on feature set v{meta.feature_set_version}, this pickeval computes "
@@ -187,6 +199,9 @@ class DeepModel:
             config = loads_config(DeepConfig, meta.config_toml, origin=f"{folder}/pickeval-model.json")
         except ConfigError as err:
             raise ModelError(f"{folder}: its config no longer loads ({err}); {retrain}") from err
+        if config.kind != meta.kind:
+            msg = f"{folder}: a {meta.kind!r} checkpoint whose config says kind = {config.kind!r}; {retrain}"
+            raise ModelError(msg)
         weights = folder / WEIGHTS_FILE
         header = read_safetensors_header(weights, fix=retrain)
         with torch.device("meta"):  # the shapes the config builds, without memory or initialisation
@@ -197,7 +212,7 @@ class DeepModel:
             where=weights,
             fix=retrain,
         )
-        check_standardisation(meta.extra, len(pick_feature_names(config.finetune.max_cups)), where=folder)
+        check_standardisation(meta.extra, len(model_feature_names(config)), where=folder)
         net = build_net(config)
         try:
             state = load_file(str(weights))

@@ -5,6 +5,9 @@
   encoder's patch tokens (the global tokens excluded) with single- or multi-head attention; with
   ``mean`` the patch tokens are averaged.
 - The pooled vector (layer-normed) and the pick embedding, concatenated, go through an MLP to one logit.
+- The fused model (``expert_dim > 0``): the last ``expert_dim`` entries of the feature vector are the
+  expert features; they go through an MLP of their own into the head beside the other two, and never
+  into the query (the query says where the pick is; the features say what the pixels hold there).
 
 The encoder is MultiMAE's `MultiViT` with one adapter per modality, or `StackedViT`: every visual
 modality as channels of one image through one patch projection (a third of the tokens for three
@@ -142,14 +145,30 @@ class PickSuccessNet(nn.Module):
     """Encoder + pick embedding + token weighting + head: one success logit per pick."""
 
     def __init__(
-        self, encoder: MultiViT | StackedViT, *, feature_dim: int, settings: FinetuneSettings
+        self,
+        encoder: MultiViT | StackedViT,
+        *,
+        feature_dim: int,
+        settings: FinetuneSettings,
+        expert_dim: int = 0,
+        expert_embed_dim: int = 64,
     ) -> None:
         super().__init__()
         self.encoder = encoder
         self.frozen = settings.encoder == "frozen"
+        self.expert_dim = expert_dim
         dim = encoder.config.dim
+        self.expert_embed: nn.Sequential | None = (
+            nn.Sequential(
+                nn.Linear(expert_dim, expert_embed_dim),
+                nn.GELU(),
+                nn.Linear(expert_embed_dim, expert_embed_dim),
+            )
+            if expert_dim
+            else None
+        )
         self.pick_embed = nn.Sequential(
-            nn.Linear(feature_dim, settings.pick_embed_dim),
+            nn.Linear(feature_dim - expert_dim, settings.pick_embed_dim),
             nn.GELU(),
             nn.Linear(settings.pick_embed_dim, settings.pick_embed_dim),
         )
@@ -160,7 +179,9 @@ class PickSuccessNet(nn.Module):
         )
         self.pooled_norm = nn.LayerNorm(dim, eps=1e-6)
         self.head = nn.Sequential(
-            nn.Linear(dim + settings.pick_embed_dim, settings.head_hidden),
+            nn.Linear(
+                dim + settings.pick_embed_dim + (expert_embed_dim if expert_dim else 0), settings.head_hidden
+            ),
             nn.GELU(),
             nn.Linear(settings.head_hidden, 1),
         )
@@ -180,7 +201,11 @@ class PickSuccessNet(nn.Module):
         else:
             tokens = self.encoder(images)
         patches = tokens[:, : tokens.shape[1] - self.encoder.num_global_tokens]
-        embedding = self.pick_embed(features)
+        pick = features[:, : features.shape[1] - self.expert_dim]
+        embedding = self.pick_embed(pick)
         pooled = self.pool(patches, embedding) if self.pool is not None else patches.mean(dim=1)
-        logit: torch.Tensor = self.head(torch.cat([self.pooled_norm(pooled), embedding], dim=1))
+        parts = [self.pooled_norm(pooled), embedding]
+        if self.expert_embed is not None:
+            parts.append(self.expert_embed(features[:, features.shape[1] - self.expert_dim :]))
+        logit: torch.Tensor = self.head(torch.cat(parts, dim=1))
         return logit.squeeze(1)

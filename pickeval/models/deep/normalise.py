@@ -13,10 +13,11 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import numpy as np
 import torch
 
 if TYPE_CHECKING:
-    import numpy as np
+    from numpy.typing import NDArray
 
 RGB_MEAN = (0.485, 0.456, 0.406)
 RGB_STD = (0.229, 0.224, 0.225)
@@ -65,3 +66,41 @@ def standardise_depth(
     out = (batch.to(torch.float32) - mean.view(shape)) / scale.view(shape)
     out = torch.where(mask, out, torch.zeros_like(out))
     return out[0] if single else out
+
+
+def standardise_depth_mm(depth_mm: NDArray[np.uint16], *, trim: float = DEPTH_TRIM) -> NDArray[np.float32]:
+    """`standardise_depth` of one ``(H, W)`` image of integer millimetres (``0`` invalid), in numpy:
+    the same truncated statistics from a sort of the integers (a radix sort, several times faster
+    than torch's float sort of one small image, which the data workers did per crop); equal to it
+    up to float32 rounding of the sums. Returns ``(1, H, W)``."""
+    valid = depth_mm > 0
+    ordered = np.sort(depth_mm[valid])
+    n = ordered.size
+    out = np.zeros((1, *depth_mm.shape), np.float32)
+    if n == 0:
+        return out
+    lo = int(np.floor(np.float32(n) * np.float32(trim)))
+    hi = int(np.floor(np.float32(n) * np.float32(1.0 - trim)))
+    hi = max(hi, min(lo + 1, n))
+    middle = ordered[lo:hi].astype(np.float32)
+    count = max(middle.size, 1)
+    mean = np.float32(middle.sum(dtype=np.float64) / count)
+    var = np.float32(np.square(middle - mean, dtype=np.float32).sum(dtype=np.float64) / max(count - 1, 1))
+    scale = np.sqrt(var + np.float32(_EPS))
+    out[0][valid] = (depth_mm[valid].astype(np.float32) - mean) / scale
+    return out
+
+
+_RGB_LUT: NDArray[np.float32] | None = None
+
+
+def normalise_rgb_lut(rgb: NDArray[np.uint8]) -> NDArray[np.float32]:
+    """`normalise_rgb` of one ``(H, W, 3)`` uint8 image by table lookup: the 256 values of each channel
+    normalised once (by `normalise_rgb` itself, so the result is the same to the bit), then gathered;
+    a fraction of the float arithmetic per crop. Returns ``(3, H, W)``."""
+    global _RGB_LUT
+    if _RGB_LUT is None:
+        ramp = np.repeat(np.arange(256, dtype=np.uint8)[:, None, None], 3, axis=2)  # (256, 1, 3)
+        _RGB_LUT = np.ascontiguousarray(normalise_rgb(ramp).numpy()[:, :, 0])  # (3, 256)
+    lut = _RGB_LUT
+    return np.stack([lut[c][rgb[:, :, c]] for c in range(3)])

@@ -16,6 +16,7 @@ train role holds them would carry the held-out scenes into the model (`check_pre
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
@@ -37,7 +38,7 @@ if TYPE_CHECKING:
     from pickeval.models.checkpoint import CheckpointMeta
     from pickeval.models.deep.model import DeepModel
 
-__all__ = ["Stage", "check_pretraining", "pretrain_deep", "train_deep"]
+__all__ = ["Stage", "check_pretraining", "pretrain_deep", "train_deep", "train_fused"]
 
 Stage = Literal["auto", "pretrain", "finetune"]
 
@@ -160,3 +161,32 @@ def train_deep(
     model.save(folder)
     resume.remove()
     return model
+
+
+def train_fused(
+    lake: Lake | Path | str,
+    *,
+    split: str,
+    out: Path | str,
+    config: DeepConfig | Path | str | None = None,
+    stage: Stage = "auto",
+    init: Path | str | None = None,
+    pretrained: Path | str | None = None,
+    progress: Progress | None = None,
+    stop_after_steps: int | None = None,
+) -> DeepModel | CheckpointMeta:
+    """Train the fused model (``kind = "fused"``: the deep network with the shallow model's expert
+    features in its head) as `train_deep` does; any deep config (default ``fused-cpu-small``) is made
+    fused, with its ``[fused]`` settings."""
+    settings = load_deep_config(config or "fused-cpu-small") if not isinstance(config, DeepConfig) else config
+    return train_deep(
+        lake,
+        split=split,
+        out=out,
+        config=dataclasses.replace(settings, kind="fused"),
+        stage=stage,
+        init=init,
+        pretrained=pretrained,
+        progress=progress,
+        stop_after_steps=stop_after_steps,
+    )

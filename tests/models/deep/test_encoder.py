@@ -11,7 +11,7 @@ pytest.importorskip("torch")
 import torch
 
 from pickeval.errors import ConfigError, ModelError
-from pickeval.models.deep import MODALITIES, EncoderConfig, Modality, MultiViT
+from pickeval.models.deep import IMAGE_CHANNELS, MODALITIES, EncoderConfig, Modality, MultiViT
 from pickeval.models.deep.adapters import SemSegInputAdapter
 from tests.models.deep._official import official_sincos
 
@@ -27,7 +27,7 @@ def inputs_for(
         if m == "semseg":
             out[m] = torch.randint(0, 10, (batch, size // 4, size // 4), generator=g)
         else:
-            out[m] = torch.randn(batch, 3 if m == "rgb" else 1, size, size, generator=g)
+            out[m] = torch.randn(batch, IMAGE_CHANNELS[m], size, size, generator=g)
     return out
 
 
