@@ -31,39 +31,37 @@ _INIT_HELP = "MultiMAE weights (.safetensors or a torch state dict)."
 _PRETRAINED_HELP = "A `--stage pretrain` checkpoint to finetune."
 
 
-@train_app.command("deep")
-@command
-def train_deep_command(
-    lake: Annotated[Path, typer.Option("--lake", help=_LAKE_HELP)],
-    split: Annotated[str, typer.Option("--split", help="The split to train on (`pickeval split`).")],
-    out: Annotated[Path, typer.Option("--out", help="New folder for the checkpoint.")],
-    config: Annotated[str, typer.Option("--config", help=_CONFIG_HELP)] = "cpu-small",
-    stage: Annotated[str, typer.Option("--stage", help=_STAGE_HELP)] = "auto",
-    init: Annotated[Path | None, typer.Option("--init", help=_INIT_HELP)] = None,
-    pretrained: Annotated[Path | None, typer.Option("--pretrained", help=_PRETRAINED_HELP)] = None,
-) -> None:
-    """Train the deep model: in-domain MultiMAE pretraining and/or the pick-success finetuning.
+def _train_command(kind: str, default_config: str, doc: str) -> None:
+    """Register ``pickeval train KIND``: the deep and the fused model take the same options."""
 
-    A killed run continues where it stopped when started again with the same arguments."""
-    _train("deep", lake, split, out, config, stage, init, pretrained)
+    def train_command(
+        lake: Annotated[Path, typer.Option("--lake", help=_LAKE_HELP)],
+        split: Annotated[str, typer.Option("--split", help="The split to train on (`pickeval split`).")],
+        out: Annotated[Path, typer.Option("--out", help="New folder for the checkpoint.")],
+        config: Annotated[str, typer.Option("--config", help=_CONFIG_HELP)] = default_config,
+        stage: Annotated[str, typer.Option("--stage", help=_STAGE_HELP)] = "auto",
+        init: Annotated[Path | None, typer.Option("--init", help=_INIT_HELP)] = None,
+        pretrained: Annotated[Path | None, typer.Option("--pretrained", help=_PRETRAINED_HELP)] = None,
+    ) -> None:
+        _train(kind, lake, split, out, config, stage, init, pretrained)
+
+    train_command.__doc__ = doc
+    train_command.__name__ = f"train_{kind}_command"
+    train_app.command(kind)(command(train_command))
 
 
-@train_app.command("fused")
-@command
-def train_fused_command(
-    lake: Annotated[Path, typer.Option("--lake", help=_LAKE_HELP)],
-    split: Annotated[str, typer.Option("--split", help="The split to train on (`pickeval split`).")],
-    out: Annotated[Path, typer.Option("--out", help="New folder for the checkpoint.")],
-    config: Annotated[str, typer.Option("--config", help=_CONFIG_HELP)] = "fused-cpu-small",
-    stage: Annotated[str, typer.Option("--stage", help=_STAGE_HELP)] = "auto",
-    init: Annotated[Path | None, typer.Option("--init", help=_INIT_HELP)] = None,
-    pretrained: Annotated[Path | None, typer.Option("--pretrained", help=_PRETRAINED_HELP)] = None,
-) -> None:
-    """Train the fused model: the deep network with the shallow model's expert features in its head
-    (any deep config, made fused; its [fused] table says which features).
-
-    A killed run continues where it stopped when started again with the same arguments."""
-    _train("fused", lake, split, out, config, stage, init, pretrained)
+_RESUMES = "A killed run continues where it stopped when started again with the same arguments."
+_train_command(
+    "deep",
+    "cpu-small",
+    f"Train the deep model: in-domain MultiMAE pretraining and/or the pick-success finetuning.\n\n{_RESUMES}",
+)
+_train_command(
+    "fused",
+    "fused-cpu-small",
+    "Train the fused model: the deep network with the shallow model's expert features in its head "
+    f"(any deep config, made fused; its fused.features say which).\n\n{_RESUMES}",
+)
 
 
 def _train(

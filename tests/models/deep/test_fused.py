@@ -32,6 +32,7 @@ from pickeval.models.deep.model import WEIGHTS_FILE, DeepModel, build_net
 from pickeval.models.deep.train import train_deep, train_fused
 from pickeval.models.shallow import ShallowConfig
 from tests.models.deep.conftest import tiny_config
+from tests.models.deep.test_deep_cli import TINY_RANDOM
 from tests.models.deep.test_finetune import _rewrite
 from tests.support.model_lake import COPIED, copy_lake
 
@@ -119,29 +120,10 @@ def test_a_deep_config_named_to_train_deep_stays_deep(crops_lake: Path, tmp_path
     assert isinstance(model, DeepModel) and model.info.kind == "deep" and model.net.expert_embed is None
 
 
-TINY_FUSED = """
-[deep]
-name = "fused-cli"
-kind = "fused"
-checkpoint_every_s = 0.0
-[deep.encoder]
-dim = 32
-depth = 1
-heads = 2
-patch_size = 8
-class_embed_dim = 8
-[deep.finetune]
-init = "random"
-crop_size = 32
-image_size = 32
-pick_embed_dim = 16
-head_hidden = 16
-epochs = 1
-batch_size = 32
-augment = false
-[deep.fused]
-embed_dim = 16
-"""
+TINY_FUSED = (
+    TINY_RANDOM.replace('name = "deep-cli"', 'name = "fused-cli"\nkind = "fused"')
+    + "[deep.fused]\nembed_dim = 16\n"
+)
 
 
 def test_train_fused_then_predict_evaluate_report_and_reeval(
