@@ -148,9 +148,9 @@ def _scores(lake: Lake, model: Model, todo: pa.Table) -> tuple[pa.Table, NDArray
             )
             raise ModelError(msg)
         return found, model._probabilities(matrix)
-    if kind == "deep":
+    if kind in ("deep", "fused"):
         msg = (
-            f"{model.info.name} ({model.info.model_id[:12]}): a deep model reads crops, and crops of "
+            f"{model.info.name} ({model.info.model_id[:12]}): a {kind} model reads crops, and crops of "
             "candidates are not built; score candidates with a shallow checkpoint, picker or oracle, "
             "and this model's executed picks with `pickeval predict` without --candidates"
         )
