@@ -156,3 +156,12 @@ def test_train_fused_then_predict_evaluate_report_and_reeval(
     assert result.exit_code == 0, result.output
     (entry,) = json.loads(result.stdout)["checkpoints"]
     assert entry["auc"] is not None
+
+
+def test_the_shipped_fused_config_is_cpu_small_with_the_native_view() -> None:
+    from pickeval.models.deep.config import load_deep_config
+
+    fused, small = load_deep_config("fused-cpu-small"), load_deep_config("cpu-small")
+    assert fused.kind == "fused" and "native" in fused.finetune.modalities
+    assert fused.encoder == small.encoder and fused.pretrain == small.pretrain
+    assert fused.finetune.crop_size == fused.finetune.image_size == small.finetune.image_size
