@@ -187,9 +187,9 @@ def load_scorer(ref: str | Path, *, feature_config: FeatureConfig | None = None)
     kind = read_checkpoint(folder).kind
     if kind == "shallow":
         return ShallowScorer(ShallowModel.load(folder), feature_config or FeatureConfig())
-    if kind == "deep":
+    if kind in ("deep", "fused"):
         msg = (
-            f"--policy model:{folder}: a deep checkpoint cannot pick in the cell yet (it needs crops of "
+            f"--policy model:{folder}: a {kind} checkpoint cannot pick in the cell yet (it needs crops of "
             "every candidate, which the closed loop does not compute); run a shallow checkpoint, picker "
             "or oracle"
         )

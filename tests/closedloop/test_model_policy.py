@@ -130,6 +130,14 @@ def test_closed_loop_refusals_are_one_line(tmp_path: Path) -> None:
     with pytest.raises(ClosedLoopModelError, match=r"a deep checkpoint cannot pick in the cell yet") as err:
         load_scorer(deep)
     assert "\n" not in str(err.value)
+    fused = tmp_path / "fused"  # the deep network with expert features: crops too
+    fused.mkdir()
+    (fused / "weights.safetensors").write_bytes(b"0")
+    write_checkpoint(
+        fused, CheckpointMeta("fused", "fused", "", None, 1, "default", (), {}), ["weights.safetensors"]
+    )
+    with pytest.raises(ClosedLoopModelError, match=r"a fused checkpoint cannot pick in the cell yet"):
+        load_scorer(fused)
 
 
 def test_simulate_runs_a_checkpoint_as_the_picker(tmp_path: Path, shallow_checkpoint: Path) -> None:
