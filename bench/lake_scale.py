@@ -11,10 +11,10 @@ Delta commit, checkpoint, snapshot open and vacuum cost on pickeval-written Parq
    executed ones: those with an outcome).
 3. Delta: the ``picks`` files this ingest wrote are committed into a Delta table with ``deltalake``
    (delta-rs) as add actions, without rewriting them: one table creation, then ``--commits`` appends
-   of one write-once copy of a part file each (what one source's commit to one table is). Each
-   commit's wall time; then a checkpoint, the open of the table's latest snapshot with and without
-   it, and a vacuum dry run (the listing that vacuum does), each timed on this table of
-   ``--commits`` files.
+   of one write-once copy of a part file each (what one source's commit to one table is), each on
+   the table's latest snapshot. Each commit's wall time, and the load of the latest version before
+   it; then a checkpoint, the open of the table's latest snapshot with and without it, and a vacuum
+   dry run (the listing that vacuum does), each timed on this table of ``--commits`` files.
 
 4. A Delta log of many live files, as a table of a fleet's lake has after months: one table of
    ``--live-files`` add actions (written in commits of 1,000; the data files themselves are absent:
@@ -101,11 +101,15 @@ def delta_figures(lake: Path, work: Path, commits: int) -> dict[str, float]:
     )
     dt = DeltaTable(str(table))
     commit_ms: list[float] = []
+    update_ms: list[float] = []
     template = first[0]
     for i in range(commits):
         copy = template.with_name(f"part-{i:05d}-{os.urandom(4).hex()}.parquet")  # write-once names
         shutil.copy2(template, copy)
         action = add_action(table, copy)
+        # A driver commits on its latest snapshot: a table object left at an old version would make
+        # delta-rs check the commit against every commit since, which is not what a commit costs.
+        update_ms.append(1e3 * timed(dt.update_incremental))
         commit_ms.append(
             1e3 * timed(dt.create_write_transaction, [action], "append", arrow, partition_by=partition_by)
         )
@@ -119,6 +123,7 @@ def delta_figures(lake: Path, work: Path, commits: int) -> dict[str, float]:
         "files": float(len(files)),
         "commit_median_ms": statistics.median(commit_ms),
         "commit_p90_ms": sorted(commit_ms)[int(0.9 * (len(commit_ms) - 1))],
+        "update_median_ms": statistics.median(update_ms),
         "open_ms": open_ms,
         "checkpoint_ms": checkpoint_ms,
         "open_checkpointed_ms": open_checkpointed_ms,
@@ -144,6 +149,7 @@ def log_figures(work: Path, live_files: int) -> dict[str, float]:
     create_table_with_add_actions(str(table), Schema.from_arrow(schema), actions(0), partition_by=["day"])
     dt = DeltaTable(str(table))
     for start in range(batch, live_files, batch):
+        dt.update_incremental()  # commit on the latest snapshot, as a driver does
         appended: list[AddAction | RemoveAction] = list(actions(start))
         dt.create_write_transaction(appended, "append", schema, partition_by=["day"])
     commits = (live_files + batch - 1) // batch
@@ -215,7 +221,8 @@ def main() -> None:
         )
         print(
             "Delta (deltalake), table picks: commit of one part file "
-            f"{delta['commit_median_ms']:.1f} ms median, "
+            f"{delta['commit_median_ms']:.1f} ms median (after {delta['update_median_ms']:.1f} ms to load "
+            "the latest version), "
             f"{delta['commit_p90_ms']:.1f} ms p90 over {args.commits} appends; on {delta['table_files']:.0f} "
             f"files: open {delta['open_ms']:.1f} ms, checkpoint {delta['checkpoint_ms']:.1f} ms, open after "
             f"it {delta['open_checkpointed_ms']:.1f} ms, vacuum dry run {delta['vacuum_dry_run_ms']:.1f} ms"
