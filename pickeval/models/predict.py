@@ -182,6 +182,13 @@ def score_problem(info: ModelInfo, asked: Sequence[str], ids: Sequence[str], sco
     return ""
 
 
+def check_role(split: str | None, role: str | None) -> None:
+    """Refuse a role without its split (`ConfigError`)."""
+    if role is not None and split is None:
+        msg = f"--role {role}: a role belongs to a split; give --split too (`pickeval split` made them)"
+        raise ConfigError(msg)
+
+
 def predict(
     lake: Lake | Path | str,
     model: ModelRef | Model,
@@ -192,9 +199,7 @@ def predict(
 ) -> PredictionReport:
     """Score every pick of ``lake`` (or of ``split``, one ``role`` of it, or only ``pick_ids``) not yet
     scored by ``model``."""
-    if role is not None and split is None:
-        msg = f"--role {role}: a role belongs to a split; give --split too (`pickeval split` made them)"
-        raise ConfigError(msg)
+    check_role(split, role)
     store = lake if isinstance(lake, Lake) else Lake(lake)
     loaded = load_model(model)
     info = loaded.info

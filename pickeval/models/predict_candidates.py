@@ -25,7 +25,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from pickeval.errors import ConfigError, ModelError
+from pickeval.errors import ModelError
 from pickeval.features.candidates import CANDIDATE_FEATURES_SCHEMA, of_candidate_feature_set, scene_sources
 from pickeval.features.registry import FEATURE_SET_VERSION
 from pickeval.lake import Lake
@@ -38,7 +38,13 @@ from pickeval.models.candidate_store import (
     write_candidate_scores,
 )
 from pickeval.models.contract import FeatureMatrix, check_inputs
-from pickeval.models.predict import PredictionReport, _checkpoint_named, load_model, score_problem
+from pickeval.models.predict import (
+    PredictionReport,
+    _checkpoint_named,
+    check_role,
+    load_model,
+    score_problem,
+)
 from pickeval.splits import read_split
 
 if TYPE_CHECKING:
@@ -168,9 +174,7 @@ def predict_candidates(
 ) -> CandidatePredictionReport:
     """Score every candidate of ``lake`` (or of the scenes of ``split``, one ``role`` of it) not yet
     scored by ``model`` into ``candidate_predictions``; see the module docstring."""
-    if role is not None and split is None:
-        msg = f"--role {role}: a role belongs to a split; give --split too (`pickeval split` made them)"
-        raise ConfigError(msg)
+    check_role(split, role)
     store = lake if isinstance(lake, Lake) else Lake(lake)
     loaded = load_model(model)
     info = loaded.info

@@ -14,7 +14,7 @@ import pytest
 from typer.testing import CliRunner
 
 from pickeval.cli import app
-from pickeval.errors import ModelError
+from pickeval.errors import ConfigError, ModelError
 from pickeval.features.candidates import compute_candidate_features
 from pickeval.lake import Lake
 from pickeval.lake.parquet import WriteLayout, write_atomic
@@ -234,3 +234,8 @@ def test_the_sql_views_show_current_candidate_rows(candidate_lake: Path) -> None
     write_atomic(old, path, WriteLayout())
     shown = connect_sql(candidate_lake).execute("SELECT count(*) FROM candidate_predictions").fetchall()
     assert shown == [(written - rows.num_rows,)]
+
+
+def test_a_role_without_its_split_is_refused(candidate_lake: Path) -> None:
+    with pytest.raises(ConfigError, match="give --split too"):
+        predict_candidates(candidate_lake, "picker", role="test")
