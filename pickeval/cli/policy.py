@@ -126,6 +126,13 @@ def policy_eval_command(
         str | None,
         typer.Option("--reward-model", help="The model DM and DR use (default: each target's own scores)."),
     ] = None,
+    split: Annotated[
+        str | None, typer.Option("--split", help="Default: the split the models were trained on (else all).")
+    ] = None,
+    role: Annotated[str, typer.Option("--role", help="The split's role whose scenes are read.")] = "test",
+    allow_overlap: Annotated[
+        bool, typer.Option("--allow-overlap", help="Estimate a model on scenes it learned from (flagged).")
+    ] = False,
     estimators: Annotated[
         str, typer.Option("--estimators", help="Comma-separated: ips,snips,dm,dr,switch_dr,dr_shrinkage.")
     ] = "ips,snips,dm,dr,switch_dr,dr_shrinkage",
@@ -157,8 +164,10 @@ def policy_eval_command(
     code's rate by IPS, SNIPS, DM, DR, switch-DR and DR-shrinkage with tote-bootstrap intervals, beside
     the logging policy's observed rates and the engineered picker, stored in `policy_evaluations`.
 
-    The models' candidate scores come from `pickeval predict --candidates`. A deterministic log (every
-    propensity 1) is refused. Under --rule threshold the rates are those of the picks the target makes,
+    The models' candidate scores come from `pickeval predict --candidates`; the scenes are the test
+    role of the split the models were trained on (--split, --role), and a model that learned from one
+    of them is refused (exit 2) unless --allow-overlap. A deterministic log (every propensity 1) is
+    refused. Under --rule threshold the rates are those of the picks the target makes,
     on the scenes it picks in; what a skipped scene leads to has no logged support and is not estimated."""
     import json
 
@@ -180,7 +189,16 @@ def policy_eval_command(
     options = load_config(
         PolicyEvalOptions, PolicyEvalOptions(), overrides=overrides, overrides_origin="command line"
     )
-    run = evaluate_policies(lake, models or [], options=options, reward_model=reward_model, store=store)
+    run = evaluate_policies(
+        lake,
+        models or [],
+        options=options,
+        reward_model=reward_model,
+        split=split,
+        role=role,
+        allow_overlap=allow_overlap,
+        store=store,
+    )
     if as_json:
         typer.echo(json.dumps(run.to_json(), indent=2, allow_nan=False, default=str))
         return

@@ -39,6 +39,7 @@ import pyarrow.compute as pc
 
 from pickeval.config import Range, check_fields
 from pickeval.errors import ConfigError
+from pickeval.evaluate.overlap import check_overlap, overlap_warnings
 from pickeval.evaluate.policy_inputs import (
     RATES,
     LoggedPicks,
@@ -49,12 +50,14 @@ from pickeval.evaluate.policy_inputs import (
 )
 from pickeval.evaluate.policy_rows import LOGGING_ID, TABLE, PolicyEvaluationRun, PolicyRow
 from pickeval.evaluate.rows import bootstrap_seed
+from pickeval.evaluate.run import _members, _resolve_split
 from pickeval.lake import Lake
 from pickeval.lake.results import read_result, write_partitioned
 from pickeval.metrics.bootstrap import scene_bootstrap
 from pickeval.metrics.errors import MetricError
 from pickeval.metrics.off_policy import ESTIMATORS, argmax_target, off_policy_estimates
 from pickeval.models.predict import load_model
+from pickeval.models.training_picks import training_picks_of
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -106,21 +109,17 @@ class _Target:
 
 
 def _targets(
-    lake: Lake, log: LoggedPicks, models: Sequence[ModelRef | Model], reward_model: ModelRef | None
+    lake: Lake, log: LoggedPicks, named: Sequence[tuple[str, Model]], reward_model: Model | None
 ) -> list[_Target]:
-    named = [("picker", load_model("picker"))]
-    named += [
-        (str(m) if isinstance(m, str | Path) else load_model(m).info.name, load_model(m)) for m in models
-    ]
     seen: set[str] = set()
     infos = []
     for label, model in named:
         if model.info.model_id not in seen:
             seen.add(model.info.model_id)
             infos.append((label, model.info))
-    shared = None if reward_model is None else load_model(reward_model).info
+    shared = None if reward_model is None else reward_model.info
     if shared is not None and shared.score_kind != "probability":
-        msg = f"--reward-model {reward_model}: its scores are no probabilities; name a probability model"
+        msg = f"--reward-model {shared.name}: its scores are no probabilities; name a probability model"
         raise ConfigError(msg)
     shared_scores = None if shared is None else candidate_scores(lake, log, shared.model_id)
     out = []
@@ -381,8 +380,11 @@ def _mean(values: NDArray[np.generic], _unused: NDArray[np.generic]) -> float:
     return float(np.asarray(values, dtype=np.float64).mean())
 
 
-def _run_id(targets: Sequence[_Target], log: LoggedPicks, options: PolicyEvalOptions) -> str:
+def _run_id(
+    targets: Sequence[_Target], log: LoggedPicks, options: PolicyEvalOptions, *, scope: tuple[str, str]
+) -> str:
     payload = {
+        "scope": list(scope),
         "version": POLICY_ROWS_VERSION,
         "targets": [t.info.model_id for t in targets],
         "reward": [t.reward_id for t in targets],
@@ -398,16 +400,37 @@ def evaluate_policies(
     models: Sequence[ModelRef | Model],
     *,
     options: PolicyEvalOptions | None = None,
-    reward_model: ModelRef | None = None,
+    reward_model: ModelRef | Model | None = None,
+    split: str | None = None,
+    role: str = "test",
+    allow_overlap: bool = False,
     store: bool = True,
 ) -> PolicyEvaluationRun:
     """Estimate each of ``models`` (and the engineered picker) as the cell's picker from the lake's
     exploration log, store the rows in ``policy_evaluations`` (unless ``store`` is False) and return
-    them. `PolicyEvaluationError` for a log without propensities or logged deterministically, and
-    for a model that scored no logged candidate (``pickeval predict --candidates`` writes them)."""
+    them. The scenes are those of the ``role`` picks of ``split`` (default: the split the models
+    were trained on; every logged scene when none was); `TrainTestOverlapError` when a model (or the
+    reward model) learned from one of them, unless ``allow_overlap``. `PolicyEvaluationError` for a
+    log without propensities or logged deterministically, and for a model that scored no logged
+    candidate (``pickeval predict --candidates`` writes them)."""
     lake = lake if isinstance(lake, Lake) else Lake(lake)
     options = options or PolicyEvalOptions()
-    log = read_logged_picks(lake)
+    named = [("picker", load_model("picker"))]
+    named += [
+        (str(m) if isinstance(m, str | Path) else load_model(m).info.name, load_model(m)) for m in models
+    ]
+    reward = None if reward_model is None else load_model(reward_model)
+    learners = [m for _, m in named] + ([reward] if reward is not None else [])
+    split = _resolve_split(split, [m.info for m in learners])
+    members = _members(lake, split, role if split is not None else "all")
+    # As in every evaluation: a model that learned from a logged pick is not estimated on it.
+    overlaps = check_overlap(
+        [(m.info, training_picks_of(m)) for m in learners],
+        members,
+        role=role if split is not None else "all",
+        allow_overlap=allow_overlap,
+    )
+    log = read_logged_picks(lake, pick_ids=members)
     if (log.propensity == 1.0).all():
         msg = (
             f"{lake.path}: no support: the logging policy chose deterministically (every propensity is 1, "
@@ -415,9 +438,9 @@ def evaluate_policies(
             "epsilon-greedy, softmax) to estimate another policy"
         )
         raise PolicyEvaluationError(msg)
-    targets = _targets(lake, log, models, reward_model)
+    targets = _targets(lake, log, named, reward)
     evaluator = _Evaluator(log, candidate_truth(lake, log), options)
-    rows, notes = evaluator.logging_rows(), list(log.notes)
+    rows, notes = evaluator.logging_rows(), [*overlap_warnings(overlaps), *log.notes]
     for target in targets:
         target_rows, target_notes = evaluator.target_rows(target)
         rows += target_rows
@@ -427,12 +450,14 @@ def evaluate_policies(
             "threshold rule: rates are per pick the target makes, on the scenes it picks in; what a skipped "
             "scene leads to has no logged support and is not estimated"
         )
-    run_id = _run_id(targets, log, options)
+    run_id = _run_id(targets, log, options, scope=(split or "", role if split is not None else "all"))
     run = PolicyEvaluationRun(
         run_id=run_id,
         created_at=datetime.now(UTC).replace(microsecond=0),
         rule=options.rule,
         threshold=options.threshold,
+        split=split or "",
+        split_role=role if split is not None else "all",
         confidence=options.confidence,
         n_replicates=options.n_replicates,
         seed=options.seed,

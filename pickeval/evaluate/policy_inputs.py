@@ -24,6 +24,8 @@ from pickeval.models.candidate_store import read_candidate_predictions
 from pickeval.schemas.outcomes import FAILURE_CODES
 
 if TYPE_CHECKING:
+    from collections.abc import Collection
+
     from numpy.typing import NDArray
 
     from pickeval.lake import Lake
@@ -77,11 +79,13 @@ def _source_set(lake: Lake) -> tuple[str, int]:
     return hashlib.sha256("\n".join(ids).encode()).hexdigest()[:16], len(ids)
 
 
-def read_logged_picks(lake: Lake) -> LoggedPicks:
-    """The logged bandit of ``lake``; `PolicyEvaluationError` when no pick carries a propensity."""
+def read_logged_picks(lake: Lake, *, pick_ids: Collection[str] | None = None) -> LoggedPicks:
+    """The logged bandit of ``lake`` (of the picks ``pick_ids`` only, when given: a split's role);
+    `PolicyEvaluationError` when no pick carries a propensity."""
     picks = lake.table(
         "picks",
         columns=[
+            "pick_id",
             "scene_id",
             "candidate_index",
             "propensity",
@@ -91,6 +95,8 @@ def read_logged_picks(lake: Lake) -> LoggedPicks:
             "attempt_id",
         ],
     )
+    if pick_ids is not None:
+        picks = picks.filter(pc.is_in(picks["pick_id"], pa.array(sorted(pick_ids), pa.string())))
     n_picks = picks.num_rows
     picks = picks.filter(pc.is_valid(picks["propensity"]))
     notes = []

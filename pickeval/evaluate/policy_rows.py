@@ -77,6 +77,8 @@ class PolicyEvaluationRun(Tabular):
     created_at: datetime
     rule: str
     threshold: float | None
+    split: str  # the split whose role's scenes were read ('' for every logged scene)
+    split_role: str  # that role, or 'all'
     confidence: float
     n_replicates: int
     seed: int
@@ -100,6 +102,8 @@ class PolicyEvaluationRun(Tabular):
                 "created_at": self.created_at,
                 "rule": self.rule,
                 "threshold": self.threshold,
+                "split": self.split,
+                "split_role": self.split_role,
                 "confidence": self.confidence,
                 "n_replicates": self.n_replicates,
                 "seed": self.seed,
@@ -124,8 +128,9 @@ class PolicyEvaluationRun(Tabular):
         """The console summary: per target and rate the chosen estimators beside the logged rate and
         the truth; every estimator is in the stored rows (`pickeval sql`: ``policy_estimates``)."""
         rule = self.rule if self.threshold is None else f"{self.rule} {self.threshold:g}"
+        scope = f" ({self.split} / {self.split_role})" if self.split else ""
         out = [
-            f"policy-eval {self.run_id}: {self.n_scenes} logged scenes of {self.n_sources} sources "
+            f"policy-eval {self.run_id}: {self.n_scenes} logged scenes{scope} of {self.n_sources} sources "
             f"(logging policy {', '.join(self.logging_policies) or 'unnamed'}), rule {rule}, "
             f"{self.confidence:.0%} tote-bootstrap intervals of {self.n_replicates} replicates"
         ]
@@ -144,6 +149,8 @@ class PolicyEvaluationRun(Tabular):
             "created_at": self.created_at.isoformat(),
             "rule": self.rule,
             "threshold": self.threshold,
+            "split": self.split,
+            "split_role": self.split_role,
             "logging_policies": list(self.logging_policies),
             "source_set": self.source_set,
             "n_sources": self.n_sources,

@@ -129,6 +129,8 @@ POLICY_EVALUATIONS = pa.schema(
         pa.field("role", pa.string(), nullable=False),  # target or logging
         pa.field("rule", pa.string()),  # argmax or threshold
         pa.field("threshold", pa.float64()),  # the threshold rule's score below which it picks nothing
+        pa.field("split", pa.string()),  # the split whose role's scenes were read ('' for all)
+        pa.field("split_role", pa.string()),  # that role (test), or 'all'
         pa.field("rate", pa.string(), nullable=False),  # success or a failure code
         pa.field("estimator", pa.string(), nullable=False),  # ips, snips, dm, dr, ... or observed
         pa.field("estimate", pa.float64()),

@@ -8,7 +8,7 @@ any scorer through the models layer's writer.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING
 
@@ -21,6 +21,7 @@ from pickeval.lake.manifest import Manifest, ManifestEntry
 from pickeval.lake.parquet import table_layout, write_atomic
 from pickeval.models.candidate_store import write_candidate_scores
 from pickeval.models.contract import ModelInfo
+from pickeval.models.training_picks import TrainingPicks
 from pickeval.schemas.lake import file_schema, pick_key, scene_key
 from pickeval.schemas.outcomes import Outcome
 
@@ -54,9 +55,11 @@ class BanditLog:
 
 @dataclass(frozen=True)
 class Scorer:
-    """A stand-in model: its info, for scores written into ``candidate_predictions``."""
+    """A stand-in model: its info, for scores written into ``candidate_predictions``, and the picks it
+    learned from (none, as the built-ins: unless a test says otherwise)."""
 
     info: ModelInfo
+    training_picks: TrainingPicks = field(default_factory=TrainingPicks)
 
 
 def write_bandit_lake(
@@ -156,5 +159,13 @@ def write_scores(log: BanditLog, scorer: Scorer, scores: NDArray[np.float64], *,
     write_candidate_scores(Lake(log.root), scorer.info, table, scores[keep])
 
 
-def scorer(name: str, *, kind: str = "shallow", score_kind: str = "probability") -> Scorer:
-    return Scorer(ModelInfo(model_id=f"id-{name}", name=name, kind=kind, score_kind=score_kind))  # type: ignore[arg-type]
+def scorer(
+    name: str,
+    *,
+    kind: str = "shallow",
+    score_kind: str = "probability",
+    split: str | None = None,
+    trained_on: frozenset[str] = frozenset(),
+) -> Scorer:
+    info = ModelInfo(model_id=f"id-{name}", name=name, kind=kind, score_kind=score_kind, split=split)  # type: ignore[arg-type]
+    return Scorer(info, TrainingPicks(train=trained_on))

@@ -10,12 +10,14 @@ import numpy as np
 import pytest
 
 from pickeval.errors import ConfigError
+from pickeval.evaluate.overlap import TrainTestOverlapError
 from pickeval.evaluate.policy_eval import PolicyEvalOptions, evaluate_policies
 from pickeval.evaluate.policy_inputs import RATES, PolicyEvaluationError
 from pickeval.evaluate.policy_rows import read_policy_run, shown_value
 from pickeval.lake import Lake
 from pickeval.metrics import ESTIMATORS, argmax_target, exploration_size
 from pickeval.schemas.outcomes import Outcome
+from pickeval.splits import make_split, read_split
 from tests.evaluate._bandit_lake import BanditLog, scorer, write_bandit_lake, write_scores
 
 if TYPE_CHECKING:
@@ -129,6 +131,38 @@ def test_the_one_step_truth_is_the_mean_of_the_chosen_candidates_probability(tmp
 def test_without_candidate_truth_no_row_claims_one(logged: BanditLog) -> None:
     run = evaluate_policies(logged.root, [GOOD], options=FAST, store=False)  # type: ignore[list-item]
     assert all(r.truth is None for r in run.rows)
+
+
+def test_a_model_trained_on_a_split_is_estimated_on_its_test_scenes_only(tmp_path: Path) -> None:
+    log = write_bandit_lake(tmp_path / "lake", scenes=300, epsilon=0.5)
+    lake = Lake(log.root)
+    make_split(lake, name="s")
+    roles = read_split(lake, "s")
+    train = frozenset(
+        p
+        for p, r in zip(roles["pick_id"].to_pylist(), roles["role"].to_pylist(), strict=True)
+        if r == "train"
+    )
+    test = [
+        p for p, r in zip(roles["pick_id"].to_pylist(), roles["role"].to_pylist(), strict=True) if r == "test"
+    ]
+    model = scorer("fitted", split="s", trained_on=train)
+    write_scores(log, model, _good_scores(log))
+    run = evaluate_policies(log.root, [model], options=FAST, store=False)  # type: ignore[list-item]
+    assert (run.split, run.split_role, run.n_scenes) == ("s", "test", len(test))
+    assert run.row(model.info.model_id, "success", "ips").n_scenes == len(test)
+    assert "(s / test)" in run.lines()[0]
+
+
+def test_a_model_that_learned_from_a_logged_pick_is_refused_unless_allowed(tmp_path: Path) -> None:
+    log = write_bandit_lake(tmp_path / "lake", scenes=100, epsilon=0.5)
+    picks = Lake(log.root).table("picks", columns=["pick_id"])["pick_id"].to_pylist()
+    model = scorer("leaky", trained_on=frozenset(picks[:10]))
+    write_scores(log, model, _good_scores(log))
+    with pytest.raises(TrainTestOverlapError, match="leaky"):
+        evaluate_policies(log.root, [model], options=FAST, store=False)  # type: ignore[list-item]
+    allowed = evaluate_policies(log.root, [model], options=FAST, store=False, allow_overlap=True)  # type: ignore[list-item]
+    assert any("optimistic" in note for note in allowed.notes)
 
 
 def test_a_run_is_stored_once_and_read_back(tmp_path: Path) -> None:
