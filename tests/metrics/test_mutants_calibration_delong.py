@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.stats import norm
+from scipy.stats import norm  # type: ignore[import-untyped]  # scipy comes with scikit-learn, no stubs
 from sklearn.calibration import calibration_curve as sk_calibration_curve
 
 from pickeval.metrics.calibration import (
