@@ -51,8 +51,9 @@ class Target:
     name: str
     mutate: tuple[str, ...]  # globs of files to mutate, relative to the checkout
     tests: tuple[str, ...]  # the tests that own them
-    # Tests left out by name (pytest -k): those on the suite's session lake (tests/conftest.py), which
-    # the simulator builds in a minute and which mutmut's forked sessions do not share reliably.
+    # Tests left out by their full names (pytest -k matches substrings: a part of a name would leave
+    # out every test whose name contains it): those on the suite's session lake (tests/conftest.py),
+    # which the simulator builds in a minute and which mutmut's forked sessions do not share reliably.
     leave_out: tuple[str, ...] = ()
 
 
@@ -63,11 +64,11 @@ TARGETS = (
         ("pickeval/splits/*",),
         ("tests/splits",),
         leave_out=(
-            "stored_split_never",
-            "new_picks_get",
-            "another_rule_under",
-            "unknown_split_names",
-            "simulated_lake_split_by_tote",
+            "test_a_stored_split_never_straddles_scenes_and_is_stable",
+            "test_new_picks_get_a_role_by_the_same_rule_and_old_ones_stay",
+            "test_another_rule_under_an_existing_name_is_refused",
+            "test_unknown_split_names_the_ones_there_are",
+            "test_a_simulated_lake_split_by_tote_never_straddles_a_tote",
         ),
     ),
     Target(
