@@ -173,7 +173,14 @@ class _Evaluator:
         self.logged_rate = {rate: float(log.reward(rate).mean()) for rate in RATES}
 
     def judged(
-        self, rate: str, status: str, reason: str, interval: tuple[float, float], events: tuple[int, int]
+        self,
+        rate: str,
+        status: str,
+        reason: str,
+        interval: tuple[float, float],
+        events: tuple[int, int],
+        *,
+        scenes: str = "matching scenes",
     ) -> tuple[str, str]:
         """``too_few`` also where the matching scenes hold fewer than ``min_events`` with the outcome
         (or without it): the bootstrap of a handful of picks, [0, 0] for a code never seen; and where
@@ -190,7 +197,7 @@ class _Evaluator:
             minimum = self.options.min_events
             return (
                 "too_few",
-                f"{fewest} of {matched} matching scenes {side} {rate}, fewer than min_events={minimum}",
+                f"{fewest} of {matched} {scenes} {side} {rate}, fewer than min_events={minimum}",
             )
         logged = self.logged_rate[rate]
         if high - low > min(logged, 1.0 - logged):
@@ -349,7 +356,12 @@ class _Evaluator:
             )
             events = (int(np.count_nonzero(reward)), log.n_scenes)
             status, reason = self.judged(
-                rate, "too_few" if reason else "ok", reason, (interval.low, interval.high), events
+                rate,
+                "too_few" if reason else "ok",
+                reason,
+                (interval.low, interval.high),
+                events,
+                scenes="logged scenes",
             )
             rows.append(
                 PolicyRow(

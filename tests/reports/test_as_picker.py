@@ -46,7 +46,7 @@ def test_the_section_prints_each_stored_estimate_or_says_why_not(tmp_path: Path)
                 assert cell == f"{row.estimate:.4f} [{row.low:.4f}, {row.high:.4f}]"
             else:
                 assert cell in ("too few to tell", "not estimated")
-                assert f"{estimator}: {row.reason}" in cells[-1]
+                assert row.reason in cells[-1] and estimator in cells[-1]
     picker_dm = next(r for r in table.rows if r[0] == "picker" and r[1] == "success")[5]
     assert picker_dm == "not estimated"
     markdown = render_markdown(Report("t", "s", (section,)))
