@@ -70,7 +70,8 @@ class Cluster:
         self.temp_dirs = [base / "head", base / "node"]
 
     def start(self) -> None:
-        ray = str(Path(sys.executable).with_name("ray"))
+        # The `ray` script of this interpreter's environment, else the first on PATH.
+        ray = shutil.which("ray", path=str(Path(sys.executable).parent)) or shutil.which("ray") or "ray"
         common = ["--num-cpus=1", "--block", "--disable-usage-stats"]
         head = [
             ray,
