@@ -80,11 +80,11 @@ def main() -> None:
     print(
         f"{'command':<18} {'fastest s':>10} {'median s':>10} {'x python':>9} {'net s':>7} {'CPU s':>7}  goal"
     )
-    for name, seconds in times.items():
-        fastest = min(seconds)
+    for name, runs in times.items():
+        fastest = min(runs)
         goal = "" if name.startswith("python") else ("ok" if fastest < GOAL_S else f"over {GOAL_S} s")
         print(
-            f"{name:<18} {fastest:>10.3f} {statistics.median(seconds):>10.3f} {fastest / bare:>9.1f}"
+            f"{name:<18} {fastest:>10.3f} {statistics.median(runs):>10.3f} {fastest / bare:>9.1f}"
             f" {fastest - bare:>7.3f} {min(cpus[name]):>7.3f}  {goal}"
         )
     # On a loaded machine the wall time waits for a core; the CPU time is what the start costs.
