@@ -37,14 +37,10 @@ COMMANDS: dict[str, list[str]] = {
 }
 
 
-def start_seconds(command: list[str]) -> float:
-    """Wall seconds of one run of ``command`` to its exit; exits the bench if it fails."""
-    return start_times(command)[0]
-
-
 def start_times(command: list[str]) -> tuple[float, float]:
-    """Wall and CPU seconds (user + system) of one run of ``command``, from a folder that holds no
-    pickeval (``python -m`` would import a checkout in the working folder before the one configured)."""
+    """Wall and CPU seconds (user + system) of one run of ``command`` to its exit (the bench exits if
+    it fails), from a folder that holds no pickeval (``python -m`` would import a checkout in the
+    working folder before the one configured)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
     done = subprocess.run(command, capture_output=True, check=False, cwd=tempfile.gettempdir())

@@ -52,7 +52,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from _machine import cpu_seconds, spin, spin_times, two_process_ratio
-from cli_start import start_seconds
+from cli_start import start_times
 from rosbags.highlevel import AnyReader
 
 from pickeval.ingest.pipeline import IngestOptions
@@ -197,12 +197,12 @@ def scene_load_ms(lake: Path, samples: int = 20) -> tuple[float, float]:
     return cold * 1e3, warm * 1e3
 
 
-def command_seconds(args: list[str], lake: Path | None = None) -> float:
-    """Wall seconds of one ``pickeval`` command, a process of its own (into a fresh ``lake``)."""
+def command_seconds(args: list[str], lake: Path | None = None) -> tuple[float, float]:
+    """Wall and CPU seconds of one ``pickeval`` command, a process of its own (into a fresh ``lake``)."""
     if lake is not None:
         shutil.rmtree(lake, ignore_errors=True)
         os.sync()
-    return start_seconds([sys.executable, "-m", "pickeval.cli", *args])
+    return start_times([sys.executable, "-m", "pickeval.cli", *args])
 
 
 def load_average() -> str:
@@ -272,8 +272,10 @@ def main() -> None:
                 cpus["d"].append(cpu)
                 lake3 = work / "lake3"
                 one = [str(logs[0]), "--lake", str(lake3), "--workers", "1", "--codec", args.codecs[0]]
-                steps["e"].append(command_seconds(["ingest", *one], lake3))
-                steps["v"].append(command_seconds(["version"]))
+                for key, command, fresh in (("e", ["ingest", *one], lake3), ("v", ["version"], None)):
+                    seconds, cpu = command_seconds(command, fresh)
+                    steps[key].append(seconds)
+                    cpus[key].append(cpu)
                 spins += [spin_times(pool) for _ in range(3)]
         load_after = load_average()
         best = {name: min(times) for name, times in steps.items()}
@@ -323,9 +325,12 @@ def main() -> None:
         for name, key, ratio, count in single:
             seconds = best[key]
             per_scene = f"{seconds / count * 1e3:>10.2f}" if count else f"{'':>10}"
-            cpu_text = f"{least_cpu[key]:>8.2f}" if key in ("a1", "d") else f"{'':>8}"
+            cpu_text = f"{least_cpu[key]:>8.2f}"
             print(f"{name:<38}{seconds:>8.2f}{spread(steps[key]):>12}{cpu_text}{per_scene}{'':>8}  {ratio}")
+        e_cpu = least_cpu["e"] - least_cpu["v"]
         print(f"(e) net of the start ((e) - (v)): {e - v:.2f} s = {(e - v) / a1:.2f}x (a1); "
+              f"CPU {e_cpu:.2f} s "
+              f"= {e_cpu / least_cpu['a1']:.2f}x (a1)'s, (d) {least_cpu['d'] / least_cpu['a1']:.2f}x; "
               f"goal (d)/(a1) <= 2.00 -> {'met' if d / a1 <= 2 else 'missed'}")  # fmt: skip
         if d / a1 > 2:
             where = ingest(logs[0], work / "lake3", 1, codec=args.codecs[0], profile=True)[2]

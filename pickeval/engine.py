@@ -419,6 +419,22 @@ def _init_ray(ray: Any, workers: int) -> None:
         raise EngineError(msg) from err
 
 
+def _ray_result(ray: Any, ref: Any) -> Any:
+    """The result of the task of ``ref``; a node that cannot run pickeval's code is an
+    :class:`EngineError` that says what each node needs (any other failure is the task's own)."""
+    try:
+        return ray.get(ref)
+    except ImportError as err:  # Ray raises the task's error as an instance of its own type too
+        cause = getattr(err, "cause", err)
+        module = getattr(cause, "name", None) or "a module"
+        msg = f"a Ray task could not import {module}: {RAY_NODE_NEEDS}"
+        raise EngineError(msg) from err
+    except ray.exceptions.RuntimeEnvSetupError as err:
+        reason = " ".join(str(err).split())[:200]
+        msg = f"Ray could not set up pickeval's code on a node ({reason}): {RAY_NODE_NEEDS}"
+        raise EngineError(msg) from err
+
+
 def _run_ray(
     fn: Callable[..., R], tasks: Sequence[T], bars: Sequence[Progress], workers: int
 ) -> Generator[R, None, None]:
@@ -450,7 +466,7 @@ def _ray_results(
                 ready, pending = ray.wait(pending, num_returns=1)
                 for ref in ready:
                     # A task's progress comes back with its result: replayed as each task ends.
-                    result, task_events = ray.get(ref)
+                    result, task_events = _ray_result(ray, ref)
                     for event in task_events:
                         _deliver(bars, event)
                     finished[index_of[ref]] = result

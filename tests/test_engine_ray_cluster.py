@@ -26,7 +26,7 @@ import pyarrow as pa
 import pytest
 
 from pickeval import engine
-from pickeval.engine import RAY_ADDRESS, package_dir, ray_available
+from pickeval.engine import RAY_ADDRESS, RAY_NODE_NEEDS, package_dir, ray_available
 from pickeval.errors import EngineError
 from pickeval.features.registry import FEATURES_SCHEMA
 from pickeval.lake import Lake
@@ -163,6 +163,29 @@ def test_tasks_join_the_cluster_run_on_both_nodes_and_import_the_shipped_pickeva
     assert all(package_dir() not in file.parents for file in files), files
     shipped = [t / "session_latest" / "runtime_resources" / "py_modules_files" for t in cluster.temp_dirs]
     assert all(any(root.resolve() in file.resolve().parents for root in shipped) for file in files), files
+
+
+def _needs_what_no_node_has(task: int, *, progress: Progress) -> None:
+    import pickeval_plugin_no_node_has  # type: ignore[import-not-found]  # noqa: F401
+
+
+def test_a_node_without_a_dependency_is_one_engine_error_saying_what_each_node_needs(
+    cluster: Cluster, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    import ray
+
+    pickler: Any = ray.cloudpickle
+    pickler.register_pickle_by_value(sys.modules[__name__])
+    monkeypatch.setenv(RAY_ADDRESS, cluster.address)
+    monkeypatch.chdir(tmp_path)
+    try:
+        with pytest.raises(EngineError) as err:
+            list(engine.run(_needs_what_no_node_has, [0], engine="ray"))
+    finally:
+        pickler.unregister_pickle_by_value(sys.modules[__name__])
+    text = str(err.value)
+    assert text == f"a Ray task could not import pickeval_plugin_no_node_has: {RAY_NODE_NEEDS}"
+    assert not ray.is_initialized()
 
 
 def test_an_address_where_no_cluster_answers_is_one_engine_error_at_once(
