@@ -116,7 +116,9 @@ def simulate_command(
                 f"add --policy {owner} or drop {option}"
             )
     configs = fleet_configs(configs, cells=cells)
-    picker = load_policy(model, rule=rule or "argmax", threshold=threshold) if model is not None else None
+    picker = None
+    if model is not None:
+        picker = load_policy(model, rule=rule or "argmax", threshold=threshold, workers=workers)
     with RichProgress(transient=True) as progress:
         summaries = simulate(
             configs,

@@ -114,9 +114,17 @@ def load_policy(
     rule: str = "argmax",
     threshold: float | None = None,
     feature_config: FeatureConfig | None = None,
+    workers: int = 1,
 ) -> ModelPolicy:
     """The policy of ``model`` by ``rule``, its model loaded now: one that cannot pick in the cell is
-    refused before any cell runs."""
+    refused before any cell runs. A checkpoint picks in cells run one after the other in this process
+    (``workers`` 1): cells in forked workers with a loaded shallow checkpoint were seen to stall."""
+    if workers > 1 and checkpoint_folder(model) is not None:
+        msg = (
+            f"--workers {workers}: a checkpoint as the picker runs its cells one after the other in this "
+            "process; drop --workers (model:picker and model:oracle run on workers)"
+        )
+        raise ConfigError(msg)
     policy = ModelPolicy(model, rule=rule, threshold=threshold, feature_config=feature_config)
     policy.scorer  # noqa: B018  (loads it)
     return policy

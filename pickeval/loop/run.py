@@ -43,7 +43,9 @@ def simulate_closed_loop(
     """Run every cell for ``scenes`` scenes with ``model`` (a checkpoint folder, ``picker`` or
     ``oracle``) as its picker by ``rule``; logs under ``out/<cell_id>/``, summaries in config order.
     The configs' ``policy`` and its parameters are not read."""
-    policy = load_policy(model, rule=rule, threshold=threshold, feature_config=feature_config)
+    policy = load_policy(
+        model, rule=rule, threshold=threshold, feature_config=feature_config, workers=workers
+    )
     return simulate(
         configs,
         out,
