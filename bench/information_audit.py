@@ -76,7 +76,7 @@ LAKE_COLUMNS = ("porosity", "wrap", "mass_kg", "com_x_m", "com_y_m", "compliance
 
 def build_lake(out: Path, *, scenes: int, reuse: bool) -> Lake:
     lake_path = out / "lake"
-    if reuse and (lake_path / "manifest.parquet").exists():
+    if reuse and (lake_path / "manifest").is_dir():
         # Features of the current feature set, for picks whose rows carry an older one.
         compute_features(lake_path, FeatureConfig(crop_size=96, workers=2))
         return Lake(lake_path)

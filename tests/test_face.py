@@ -102,7 +102,7 @@ def test_lake_scan_ignores_files_the_manifest_does_not_commit(sim_lake: Path, tm
 
 
 def test_a_table_without_rows_scans_empty_or_says_what_writes_it(sim_lake: Path, tmp_path: Path) -> None:
-    lake = Lake(copy_lake(sim_lake, tmp_path / "lake", tables=("picks", "manifest.parquet")))
+    lake = Lake(copy_lake(sim_lake, tmp_path / "lake", tables=("picks", "manifest")))
     assert lake.scan("predictions").collect().height == 0
     assert "model_id" in lake.scan("predictions").collect_schema().names()
     with pytest.raises(errors.LakeError, match="pickeval features"):

@@ -489,11 +489,38 @@ def lake_repair(
     typer.echo(f"{report.files_checked} files checked, {len(report.damaged)} damaged and set aside")
 
 
+@lake_app.command("migrate")
+@command
+def lake_migrate(lake: Annotated[Path, typer.Option("--lake", help="The lake folder.")]) -> None:
+    """Convert a lake of format 4 to Delta tables in place (no data file is rewritten)."""
+    from pickeval.lake import Lake
+    from pickeval.lake.migrate import FORMAT4_MANIFEST, migrate_lake
+
+    store = Lake(lake)
+    with store.lock("pickeval lake migrate"):
+        report = migrate_lake(store.path)
+    if report.already:
+        typer.echo(f"{lake}: already lake format 5 (Delta tables); nothing to do")
+        return
+    for table, files in sorted(report.files.items()):
+        typer.echo(f"{table}: {files} files committed")
+    if report.left_out:
+        typer.echo(
+            f"{report.left_out} files of uncommitted sources left out (`pickeval lake vacuum` removes them)"
+        )
+    typer.echo(
+        f"{report.sources} sources carried over; the old manifest is kept as {lake / FORMAT4_MANIFEST}"
+    )
+
+
 @app.command()
 @command
 def version() -> None:
     """Print pickeval's version and the lake format version."""
     from pickeval._version import __version__
     from pickeval.schemas import FORMAT_VERSION
+    from pickeval.schemas.version import LAKE_FORMAT_VERSION
 
-    typer.echo(f"pickeval {__version__} (lake format_version {FORMAT_VERSION})")
+    typer.echo(
+        f"pickeval {__version__} (lake format {LAKE_FORMAT_VERSION}, file format_version {FORMAT_VERSION})"
+    )

@@ -1,22 +1,20 @@
-"""Committing one source's staged part files into the lake.
+"""Committing one source's staged part files into the lake: one transaction per source.
 
-Order of a commit, chosen so that an ingest killed at any point leaves a lake the next run completes
-and never loses rows that were committed:
+Order of a commit, chosen so that an ingest killed at any point leaves a lake whose snapshot is whole,
+which the next run completes and which never loses rows that were committed:
 
 1. scenes and picks another committed source already holds are cut from the staged files and
    quarantined as ``duplicate_scene`` / ``duplicate_pick`` (the first committed source keeps them;
    an earlier version of the same path, which this source replaces, owns nothing here);
-2. the staged files move into place with `commit_rename` (each file fsynced, renamed, its folder
-   fsynced: it appears whole or not at all, and stays after a power cut; their names carry the new
-   source id, so the old version's files stay untouched);
-3. the manifest is written, atomically and durably, with the new source committed and the earlier
-   version of its path superseded: this one rename is the commit point, and it reaches the disk only
-   after every file it lists did;
-4. the superseded version's files are deleted.
+2. the staged files move into their table folders with `commit_rename` (each file fsynced, renamed,
+   its folder fsynced; their names carry the new source id, so the old version's files stay);
+3. one lake transaction (`pickeval.lake.transaction`) adds them, removes the files of the earlier
+   version of the same path, and records the source in the manifest (the earlier one superseded):
+   one Delta commit per table, then the manifest's, the commit point.
 
-A kill before 3 leaves the new files as leftovers of a source the manifest does not list; a kill after
-3 leaves the old files as leftovers of a superseded source. Either way readers, who follow the
-manifest, see one whole version, and `remove_leftovers` deletes the other before the next run.
+A kill before the manifest's commit leaves files that no snapshot lists (and table commits that the
+next transaction rolls back): readers, who read snapshots, see one whole version. A replaced
+version's files stay on disk for older snapshots until ``pickeval lake vacuum``.
 
 A damaged read (``partial``) of a path whose committed version holds more scenes does not replace it:
 the good rows stay, and the damaged file is recorded as ``held`` (``--force`` replaces all the same).
@@ -35,17 +33,22 @@ import pyarrow.compute as pc
 from pickeval._version import __version__
 from pickeval.ingest import quarantine as q
 from pickeval.lake.durable import commit_rename, make_folder
-from pickeval.lake.layout import STAGING, Partition, part_files, part_name, source_of, staged
-from pickeval.lake.manifest import COMMITTED, FAILED, HELD, PARTIAL, ManifestEntry
+from pickeval.lake.layout import STAGING, Partition, part_name, source_of, staged
+from pickeval.lake.manifest import COMMITTED, FAILED, HELD, PARTIAL, Manifest, ManifestEntry
 from pickeval.lake.parquet import read_file, table_layout, write_atomic
-from pickeval.lake.reader import committed_files, read_files
+from pickeval.lake.reader import read_files
+from pickeval.lake.snapshot import read_snapshot
+from pickeval.lake.transaction import transaction
 from pickeval.schemas.lake import TABLES, file_schema
 
 if TYPE_CHECKING:
     from pathlib import Path
 
     from pickeval.ingest.results import SourceResult
-    from pickeval.lake.manifest import Manifest
+    from pickeval.lake.snapshot import Snapshot
+
+APP_ID = "pickeval ingest"
+"""The application id of an ingest's commits in the tables' Delta logs."""
 
 _SCENE_TABLES = ("scenes", "scene_images", "segments", "candidates", "candidate_truth")
 _PICK_TABLES = ("picks", "sim_truth")
@@ -54,33 +57,31 @@ _PICK_TABLES = ("picks", "sim_truth")
 class LakeCommitter:
     """Commits finished sources into ``lake`` and keeps its manifest; one per ingest run."""
 
-    def __init__(self, lake: Path, manifest: Manifest, *, force: bool = False) -> None:
+    def __init__(self, lake: Path, manifest: Manifest | None = None, *, force: bool = False) -> None:
         self.lake = lake
-        self.manifest = manifest
+        self._snapshot: Snapshot = read_snapshot(lake)
+        self.manifest = manifest if manifest is not None else self._snapshot.manifest
         self.force = force
         self._scene_owner: dict[str, str] | None = None
         self._pick_owner: dict[str, str] | None = None
         self._committed_now: dict[str, str] = {}  # source id -> path, committed in this run
-        # Part files per source id, from one walk of the lake: a commit then touches only its own
-        # files instead of walking every partition of every table again.
+        # Committed part files per source id, from the snapshot's file lists once: a commit then
+        # touches only its own files instead of listing every table again.
         self._files: dict[str, set[Path]] | None = None
 
     def _index(self) -> dict[str, set[Path]]:
         if self._files is None:
             self._files = {}
             for table in TABLES:
-                for path in part_files(self.lake, table):
+                for path in self._snapshot.files(table):
                     self._files.setdefault(source_of(path) or "", set()).add(path)
         return self._files
 
     def remove_leftovers(self) -> None:
-        """Delete staging folders and part files of sources the manifest does not list as ingested."""
+        """Delete staging folders and half-written files. Part files that no snapshot lists (a killed
+        run's) are left to ``pickeval lake vacuum``: only the Delta logs tell them from the files of
+        older snapshots, and the next ingest of their source writes them again anyway."""
         shutil.rmtree(self.lake / STAGING, ignore_errors=True)
-        committed = self.manifest.committed_ids()
-        index = self._index()
-        for source_id in [s for s in index if s not in committed]:
-            for path in index.pop(source_id):
-                path.unlink()
         for table in TABLES:
             for tmp in (self.lake / table).glob("cell_id=*/date=*/.part-*.tmp"):
                 tmp.unlink()
@@ -91,13 +92,8 @@ class LakeCommitter:
     # --- ownership of scenes and picks, for de-duplication ------------------------------------------
     def _owners(self) -> tuple[dict[str, str], dict[str, str]]:
         if self._scene_owner is None or self._pick_owner is None:
-            committed = self.manifest.committed_ids()
-            scenes = read_files(
-                committed_files(self.lake, "scenes", committed), "scenes", columns=["scene_id", "source_id"]
-            )
-            picks = read_files(
-                committed_files(self.lake, "picks", committed), "picks", columns=["pick_id", "source_id"]
-            )
+            scenes = read_files(self._snapshot.files("scenes"), "scenes", columns=["scene_id", "source_id"])
+            picks = read_files(self._snapshot.files("picks"), "picks", columns=["pick_id", "source_id"])
             self._scene_owner = dict(zip(*(scenes[c].to_pylist() for c in scenes.column_names), strict=True))
             self._pick_owner = dict(zip(*(picks[c].to_pylist() for c in picks.column_names), strict=True))
         return self._scene_owner, self._pick_owner
@@ -107,10 +103,6 @@ class LakeCommitter:
             if owners is not None:
                 for key in [k for k, v in owners.items() if v == source_id]:
                     del owners[key]
-
-    def _delete_source(self, source_id: str) -> None:
-        for path in self._index().pop(source_id, set()):
-            path.unlink(missing_ok=True)
 
     # --- commit -------------------------------------------------------------------------------------
     def commit(self, result: SourceResult) -> SourceResult:
@@ -135,20 +127,25 @@ class LakeCommitter:
             for entry in earlier:
                 self._forget(entry.source_id)  # the replaced version owns no scene this one brings
             result = self._drop_duplicates(result)
-            stale_own = self._index().get(sid, set()) - {self.lake / f for f in result.files}
-            for relative in result.files:
-                target = self.lake / relative
-                make_folder(target.parent)
-                commit_rename(staged(staging, relative), target)
-                self._index().setdefault(sid, set()).add(target)
+            targets = [self.lake / relative for relative in result.files]
+            stale_own = self._index().get(sid, set()) - set(targets)
+            replaced = [p for e in earlier for p in self._index().get(e.source_id, set())]
+            with transaction(self.lake, app_id=APP_ID) as tx:
+                for relative, target in zip(result.files, targets, strict=True):
+                    make_folder(target.parent)
+                    commit_rename(staged(staging, relative), target)
+                    tx.add(relative.parts[0], [target])
+                # the earlier version's files, and a forced re-ingest's that it no longer writes
+                for path in sorted({*replaced, *stale_own}):
+                    tx.remove(path.relative_to(self.lake).parts[0], [path])
+                for entry in earlier:
+                    tx.manifest.supersede(entry.source_id, by=sid)
+                tx.manifest.record(self._entry(result))
+            self._committed(tx.manifest, tx.snapshot)
+            index = self._index()
             for entry in earlier:
-                self.manifest.supersede(entry.source_id, by=sid)
-            self._record(result)  # the commit point
-            for entry in earlier:
-                self._delete_source(entry.source_id)
-            for path in stale_own:  # a forced re-ingest that no longer writes some partition
-                path.unlink(missing_ok=True)
-                self._index()[sid].discard(path)
+                index.pop(entry.source_id, None)
+            index[sid] = set(targets)
         finally:
             shutil.rmtree(staging, ignore_errors=True)
         scene_owner, pick_owner = self._owners()
@@ -174,8 +171,20 @@ class LakeCommitter:
         return replace(result, status=HELD, message=message, files=(), scene_ids=(), pick_ids=())
 
     def _record(self, result: SourceResult) -> None:
+        """Record a source that adds no files (failed, held back) in the manifest: its own commit."""
+        with transaction(self.lake, app_id=APP_ID) as tx:
+            tx.manifest.record(self._entry(result))
+        self._committed(tx.manifest, tx.snapshot)
+
+    def _committed(self, manifest: Manifest, snapshot: Snapshot | None) -> None:
+        self.manifest = manifest
+        if snapshot is not None:
+            self._snapshot = snapshot
+
+    @staticmethod
+    def _entry(result: SourceResult) -> ManifestEntry:
         assert result.source_id is not None
-        entry = ManifestEntry(
+        return ManifestEntry(
             source_id=result.source_id,
             path=result.name,
             size=result.size,
@@ -185,8 +194,6 @@ class LakeCommitter:
             message=result.message,
             pickeval_version=__version__,
         )
-        self.manifest.record(entry)
-        self.manifest.save(self.lake)
 
     def _drop_duplicates(self, result: SourceResult) -> SourceResult:
         """Cut scenes and picks that another source holds from the staged files; quarantine them."""

@@ -33,10 +33,12 @@ from pickeval.ingest.association import SceneAssembler
 from pickeval.ingest.commit import LakeCommitter
 from pickeval.ingest.results import HELD_BACK_EARLIER, SKIPPED, IngestReport, SourceResult, SourceTask
 from pickeval.ingest.topic_map import ATTEMPT, CANDIDATES, OUTCOME, SEGMENTS, TopicMap, default_topic_map
-from pickeval.lake.layout import LOCK_FILE, MANIFEST_FILE, STAGING, PartitionValueError, encode_value
+from pickeval.lake.layout import LOCK_FILE, STAGING, PartitionValueError, encode_value
 from pickeval.lake.manifest import FAILED, HELD, OK, PARTIAL, content_hash
 from pickeval.lake.parquet import PartWriter
+from pickeval.lake.snapshot import MANIFEST_TABLE
 from pickeval.lake.store import Lake
+from pickeval.lake.transaction import PENDING_FILE
 from pickeval.logs.reader import LogSource, open_log, search_logs
 from pickeval.schemas.images import AUTO, scene_codecs
 
@@ -300,7 +302,7 @@ def _remove_if_unused(store: Lake) -> None:
     """Remove the lake folder this ingest created when nothing was committed to it: a mistyped log
     path must not leave a new empty lake behind. Only the files an ingest writes before its first
     commit are removed; anything else keeps the folder."""
-    ours = {LOCK_FILE, MANIFEST_FILE, STAGING}
+    ours = {LOCK_FILE, MANIFEST_TABLE, PENDING_FILE, STAGING}
     try:
         if not {p.name for p in store.path.iterdir()} <= ours or store.committed_sources():
             return

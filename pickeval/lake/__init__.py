@@ -1,10 +1,11 @@
 """The lake on disk: the one place that knows its folders, files and commit record.
 
-``<lake>/<table>/cell_id=<cell>/date=<day>/<file>.parquet`` plus ``<lake>/manifest.parquet`` (the commit
-record: a source's rows are in the lake exactly when the manifest lists it as committed) and
-``<lake>/.pickeval.lock`` (one writer at a time). Every layer reads and writes through this package:
-`Lake` for reading committed rows and scene images, `PartWriter` and `write_atomic` for writing,
-`Manifest` for the commit record, `lake_lock` for the writer lock.
+``<lake>/<table>/cell_id=<cell>/date=<day>/<file>.parquet``, each table a Delta table
+(``<table>/_delta_log``), plus the manifest, a Delta table too (``<lake>/manifest/``: the sources, and
+the version of every table at each lake version) and ``<lake>/.pickeval.lock`` (one writer at a time).
+Every layer reads and writes through this package: `Lake` for reading a snapshot's rows and scene
+images, `PartWriter` and `write_atomic` for writing files, `Lake.transaction` (`Transaction`) for
+committing them, `Manifest` for the sources, `lake_lock` for the writer lock.
 """
 
 from __future__ import annotations
@@ -22,7 +23,9 @@ from pickeval.lake.parquet import (
     write_atomic,
 )
 from pickeval.lake.reader import MissingColumnError
+from pickeval.lake.snapshot import NoSuchSnapshotError, Snapshot
 from pickeval.lake.store import Lake, NotALakeError, is_lake
+from pickeval.lake.transaction import Transaction
 
 __all__ = [
     "DamagedFileError",
@@ -32,13 +35,16 @@ __all__ = [
     "Manifest",
     "ManifestEntry",
     "MissingColumnError",
+    "NoSuchSnapshotError",
     "NotALakeError",
     "PartWriter",
     "Partition",
     "PartitionValueError",
     "SceneImageIndex",
     "SceneImages",
+    "Snapshot",
     "SourceStatus",
+    "Transaction",
     "WriteLayout",
     "content_hash",
     "encode_value",

@@ -1,12 +1,15 @@
 """Finding damaged lake files, and setting them aside (``pickeval lake check`` / ``repair``).
 
-A damaged file is one pickeval cannot read back: a truncated or overwritten Parquet file, a file of
-another format version, a data page that does not decode (``deep`` reads every page, not only the
-footers). ``repair`` moves each damaged file to ``<lake>/_damaged/<its lake path>`` (nothing is
-deleted) and, for an ingest part file, marks its source ``damaged`` in the manifest: the source's
-other files are then no longer committed, and the caller re-ingests the source from the path the
-manifest recorded, where it still exists. A damaged ``features`` or ``crops`` file costs only the
-rows in it: the next ``pickeval features`` computes them again.
+What is checked is what the latest snapshot reads: every table's Delta log at the version the
+manifest recorded, and every data file it lists. A damaged file is one pickeval cannot read back: a
+truncated or overwritten Parquet file, a file of another format version, a data page that does not
+decode (``deep`` reads every page, not only the footers), or a file the log lists that is missing. A
+table whose log cannot be read at its recorded version is named with its log folder.
+``repair`` moves each damaged file to ``<lake>/_damaged/<its lake path>`` (nothing is deleted) and
+commits one transaction: the damaged files, and every other file of an ingested source one of them
+belonged to, leave their tables, and those sources are marked ``damaged`` in the manifest; the caller
+re-ingests them from the paths the manifest recorded, where they still exist. A damaged ``features``
+or ``crops`` file costs only the rows in it: the next ``pickeval features`` computes them again.
 """
 
 from __future__ import annotations
@@ -16,10 +19,13 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from pickeval.errors import LakeError
-from pickeval.lake.layout import DAMAGED, MANIFEST_FILE, STAGING, partition_folders, source_of
-from pickeval.lake.manifest import COMMITTED, Manifest
+from pickeval.lake import delta
+from pickeval.lake.layout import DAMAGED, partition_folders, source_of
+from pickeval.lake.manifest import COMMITTED
 from pickeval.lake.manifest import DAMAGED as DAMAGED_STATUS
 from pickeval.lake.parquet import open_file
+from pickeval.lake.snapshot import MANIFEST_TABLE, Snapshot, read_snapshot
+from pickeval.lake.transaction import transaction
 
 
 @dataclass(frozen=True)
@@ -42,15 +48,14 @@ class LakeCheckReport:
         return not self.damaged
 
 
-def _tables(lake: Path) -> list[str]:
-    return sorted(
-        p.name
-        for p in lake.iterdir()
-        if p.is_dir() and not p.name.startswith((".", "_")) and p.name != STAGING
-    )
+def _tables(lake: Path, snapshot: Snapshot) -> list[str]:
+    on_disk = {p.name for p in lake.iterdir() if p.is_dir() and not p.name.startswith((".", "_"))}
+    return sorted((on_disk | set(snapshot.table_versions)) - {MANIFEST_TABLE})
 
 
 def _problem(path: Path, *, deep: bool) -> str | None:
+    if not path.is_file():
+        return f"{path}: missing, though the table's Delta log lists it"
     try:
         pf = open_file(path)
         if deep:
@@ -63,58 +68,91 @@ def _problem(path: Path, *, deep: bool) -> str | None:
     return None
 
 
+def _files(lake: Path, snapshot: Snapshot, table: str, report: LakeCheckReport) -> list[Path]:
+    """The files the snapshot lists for ``table``; a log that cannot be read is reported instead."""
+    if table in snapshot.table_versions and (lake / table).is_dir():
+        try:
+            return snapshot.files(table)
+        except delta.DamagedLogError as err:
+            reason = str(err).partition("; run `pickeval lake check")[0]
+            report.damaged.append(DamagedFile(Path(table) / delta.LOG_FOLDER, reason, None))
+            return []
+    if delta.has_log(lake / table):
+        return []  # committed by no snapshot yet: nothing reads it
+    return [  # a table written without a Delta log: every data file counts
+        p
+        for folder in partition_folders(lake, table)
+        for p in sorted(folder.iterdir())
+        if p.suffix == ".parquet" and not p.name.startswith((".", "_"))
+    ]
+
+
 def check_lake(lake: Path, *, deep: bool = False) -> LakeCheckReport:
-    """Every data file of every table, and the manifest, read back (footers; all pages with ``deep``)."""
+    """Every table's log and every file of the latest snapshot read back (footers; all pages with
+    ``deep``); the manifest's log and file too."""
     report = LakeCheckReport()
-    manifest_path = lake / MANIFEST_FILE
-    if manifest_path.exists():
-        report.files_checked += 1
-        problem = _problem(manifest_path, deep=True)
-        if problem is not None:
-            report.damaged.append(DamagedFile(manifest_path.relative_to(lake), problem, None))
-    for table in _tables(lake):
-        for folder in partition_folders(lake, table):
-            for path in sorted(p for p in folder.iterdir() if p.suffix == ".parquet"):
-                if path.name.startswith((".", "_")):
-                    continue
-                report.files_checked += 1
-                problem = _problem(path, deep=deep)
-                if problem is not None:
-                    report.damaged.append(DamagedFile(path.relative_to(lake), problem, source_of(path)))
+    try:
+        snapshot = read_snapshot(lake)
+    except delta.DamagedLogError as err:
+        reason = str(err).partition("; run `pickeval lake check")[0]
+        report.damaged.append(DamagedFile(Path(MANIFEST_TABLE) / delta.LOG_FOLDER, reason, None))
+        return report
+    except LakeError as err:  # the manifest's file
+        report.damaged.append(DamagedFile(Path(MANIFEST_TABLE), str(err), None))
+        return report
+    report.files_checked += snapshot.version is not None
+    for table in _tables(lake, snapshot):
+        for path in _files(lake, snapshot, table, report):
+            report.files_checked += 1
+            problem = _problem(path, deep=deep)
+            if problem is not None:
+                report.damaged.append(DamagedFile(path.relative_to(lake), problem, source_of(path)))
     return report
 
 
 def repair_lake(lake: Path, *, deep: bool = False) -> LakeCheckReport:
-    """Set damaged files aside and mark their sources damaged; call with the lake's lock held.
+    """Set damaged files aside, drop them and their sources' files from the lake, mark those sources
+    damaged; call with the lake's lock held.
 
-    The manifest itself cannot be repaired in place: a damaged manifest raises `LakeError` with the
-    way out (a new lake from the logs).
+    A damaged manifest or Delta log cannot be repaired in place: it raises `LakeError` with the way
+    out (a new lake from the logs).
     """
     report = check_lake(lake, deep=deep)
-    if any(d.path == Path(MANIFEST_FILE) for d in report.damaged):
+    logs = [d for d in report.damaged if d.path.name == delta.LOG_FOLDER or d.path == Path(MANIFEST_TABLE)]
+    if logs:
         msg = (
-            f"{lake / MANIFEST_FILE}: the manifest is damaged, so the lake's commit record is lost; "
+            f"{lake / logs[0].path}: {logs[0].reason}; the commit record of that table is lost: "
             "re-ingest the logs into a new lake (`pickeval ingest LOGS --lake NEW_LAKE`)"
         )
         raise LakeError(msg)
-    manifest = Manifest.load(lake)
+    if not report.damaged:
+        return report
+    snapshot = read_snapshot(lake)
     damaged_sources = {d.source_id for d in report.damaged if d.source_id is not None}
-    for item in report.damaged:
-        target = lake / DAMAGED / item.path
-        target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.move(lake / item.path, target)
-        report.moved.append(target)
-    entries = []
-    for entry in manifest.entries:
-        if entry.source_id in damaged_sources and entry.status in COMMITTED:
-            reason = f"part files found damaged and moved to {DAMAGED}/; re-ingest {entry.path}"
-            entries.append(replace(entry, status=DAMAGED_STATUS, message=reason))
-            found = report.sources_to_reingest if _source_exists(entry.path) else report.sources_missing
-            found[entry.source_id] = entry.path
-        else:
-            entries.append(entry)
-    if damaged_sources:
-        Manifest(entries).save(lake)
+    with transaction(lake, app_id="pickeval lake repair") as tx:
+        for table in sorted(snapshot.table_versions):
+            if table == MANIFEST_TABLE or not (lake / table).is_dir():
+                continue
+            damaged_here = {lake / d.path for d in report.damaged if d.path.parts[0] == table}
+            gone = [p for p in snapshot.files(table) if p in damaged_here or source_of(p) in damaged_sources]
+            if gone:
+                tx.remove(table, gone)
+        for item in report.damaged:
+            if (lake / item.path).exists():
+                target = lake / DAMAGED / item.path
+                target.parent.mkdir(parents=True, exist_ok=True)
+                shutil.move(lake / item.path, target)
+                report.moved.append(target)
+        entries = []
+        for entry in tx.manifest.entries:
+            if entry.source_id in damaged_sources and entry.status in COMMITTED:
+                reason = f"part files found damaged and moved to {DAMAGED}/; re-ingest {entry.path}"
+                entries.append(replace(entry, status=DAMAGED_STATUS, message=reason))
+                found = report.sources_to_reingest if _source_exists(entry.path) else report.sources_missing
+                found[entry.source_id] = entry.path
+            else:
+                entries.append(entry)
+        tx.manifest.entries = entries
     return report
 
 

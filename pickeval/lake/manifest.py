@@ -1,10 +1,8 @@
 """The manifest: one row per ingested source, keyed by the sha256 of its bytes.
 
-It is the commit record of the lake. A source's part files are moved into place first and its manifest
-row is written after them (temporary file, fsync, rename, fsync of the lake folder: `commit_rename`),
-so a source is ingested
-exactly when the manifest says so; part files of sources it does not list are leftovers of an
-interrupted ingest and are removed by the next one.
+It is the lake's record of its sources, committed last in every transaction
+(`pickeval.lake.transaction`), as one file of the manifest's Delta table: a source is ingested exactly
+when the snapshot's manifest says so, and its files are exactly the ones the snapshot's tables list.
 
 Statuses (`SourceStatus`): ``ok``; ``partial`` (read with losses, e.g. a truncated file; what was read
 is in the lake and the losses are in quarantine); ``failed`` (nothing could be read; no rows);
@@ -26,17 +24,12 @@ from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import pyarrow as pa
-import pyarrow.parquet as pq
-
 from pickeval.errors import LakeError
-from pickeval.lake.durable import commit_rename
-from pickeval.lake.layout import MANIFEST_FILE
-from pickeval.lake.parquet import read_file
-from pickeval.schemas.lake import MANIFEST, with_format_version
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
+
+    import pyarrow as pa
 
 
 class SourceStatus(StrEnum):
@@ -136,33 +129,28 @@ class Manifest:
         self.entries: list[ManifestEntry] = list(entries)
 
     @classmethod
-    def load(cls, lake: Path) -> Manifest:
-        path = Path(lake) / MANIFEST_FILE
-        if not path.exists():
-            return cls()
-        table = read_file(path)
+    def from_table(cls, table: pa.Table) -> Manifest:
+        """The manifest from the rows of its file."""
         entries = []
         for row in table.to_pylist():
             row["counts"] = json.loads(row["counts"] or "{}")
             entries.append(ManifestEntry(**row))
         return cls(entries)
 
-    def save(self, lake: Path) -> None:
-        """Write the manifest atomically and durably: the old one stays whole until the new one is on
-        disk, whatever stops the write (an error, a kill, a power cut)."""
-        path = Path(lake) / MANIFEST_FILE
-        tmp = path.with_name(f".{MANIFEST_FILE}.tmp")
-        schema = with_format_version(MANIFEST)
-        try:
-            pq.write_table(pa.Table.from_pylist([e.row() for e in self.entries], schema=schema), tmp)
-            commit_rename(tmp, path)
-        except OSError as err:
-            tmp.unlink(missing_ok=True)
-            msg = (
-                f"{path}: the manifest cannot be written ({err.strerror or err}); the lake keeps its "
-                "last committed state: free space (or fix permissions) and run again"
-            )
-            raise LakeError(msg) from err
+    @classmethod
+    def load(cls, lake: Path) -> Manifest:
+        """The manifest of the lake's latest snapshot."""
+        from pickeval.lake.snapshot import read_snapshot  # the snapshot reads manifests: no cycle at import
+
+        return read_snapshot(Path(lake)).manifest
+
+    def save(self, lake: Path, *, app_id: str = "pickeval manifest") -> None:
+        """Commit these entries as the lake's manifest (a transaction that changes no table). The caller
+        holds the lake's lock."""
+        from pickeval.lake.transaction import transaction  # commits import manifests: no cycle at import
+
+        with transaction(Path(lake), app_id=app_id) as tx:
+            tx.manifest.entries = list(self.entries)
 
     def committed_ids(self) -> set[str]:
         """Source ids whose rows are in the lake."""

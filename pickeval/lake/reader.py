@@ -1,9 +1,7 @@
-"""Reading committed rows of lake tables, with their partition columns.
+"""Reading rows of lake files, with their partition columns from the files' folders.
 
-The manifest is the commit record: a part file of a source it does not list as committed is a
-leftover of an interrupted run, or of a source replaced by a newer version, and is never read. Tables
-that no ingest writes (``features``, ``crops``, ``predictions``, ...) have no source in their file
-names: every data file of theirs is committed, since it was moved into place whole.
+Which files belong to the lake is the snapshot's to say (`pickeval.lake.snapshot`); this module reads
+the ones it is given.
 """
 
 from __future__ import annotations
@@ -13,36 +11,17 @@ from typing import TYPE_CHECKING
 import pyarrow as pa
 
 from pickeval.errors import LakeError
-from pickeval.lake.layout import Partition, data_files, partition_folders, source_of
+from pickeval.lake.layout import Partition
 from pickeval.lake.parquet import open_file, read_file
 from pickeval.schemas.lake import PARTITION_COLUMNS, TABLES
 
 if TYPE_CHECKING:
-    from collections.abc import Collection, Sequence
+    from collections.abc import Sequence
     from pathlib import Path
 
 
 class MissingColumnError(LakeError):
     """A lake file lacks a column a reader needs (written by an older pickeval)."""
-
-
-def committed_files(
-    lake: Path, table: str, committed: Collection[str], *, partitions: Collection[Partition] | None = None
-) -> list[Path]:
-    """The data files of ``table`` that belong to the lake's committed state, sorted.
-
-    Part files (``part-<source_id>.parquet``) count when their source is in ``committed``; other data
-    files (tables written by features and models) always count.
-    """
-    out = []
-    for folder in partition_folders(lake, table):
-        if partitions is not None and Partition.of_file(folder / "x") not in partitions:
-            continue
-        for path in data_files(folder):
-            source = source_of(path)
-            if source is None or source in committed:
-                out.append(path)
-    return out
 
 
 def read_files(

@@ -5,14 +5,16 @@
 >>> lake.partitions("picks")
 [Partition(cell_id='item-cell-1', date='2026-03-02'), ...]
 >>> lake.scan("picks").group_by("cell_id").agg(pl.col("label").mean()).collect()  # polars, lazily
->>> with lake.lock("pickeval features"):
-...     ...                                                    # one writer at a time
+>>> with lake.lock("pickeval features"), lake.transaction(app_id="pickeval features") as tx:
+...     tx.add("features", files)                              # one writer at a time, one commit
 
-The manifest is re-read whenever it changed on disk, so a long-lived `Lake` sees later commits.
+Every read goes through one snapshot (`pickeval.lake.snapshot`): the latest, re-read whenever a commit
+happened, so a long-lived `Lake` sees later commits; or the one of ``as_of`` (time travel).
 """
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -23,20 +25,22 @@ from pickeval.lake import layout
 from pickeval.lake.dataset import files_dataset
 from pickeval.lake.images import SceneImageIndex
 from pickeval.lake.lock import lake_lock
-from pickeval.lake.manifest import Manifest
-from pickeval.lake.reader import committed_files, read_files
+from pickeval.lake.reader import read_files
+from pickeval.lake.snapshot import MANIFEST_TABLE, Snapshot, manifest_log_stamp, read_snapshot
+from pickeval.lake.transaction import transaction
 from pickeval.schemas.lake import TABLES
 from pickeval.schemas.results import RESULT_TABLES
 
 if TYPE_CHECKING:
-    import contextlib
-    from collections.abc import Callable, Collection, Sequence
+    from collections.abc import Callable, Collection, Iterator, Sequence
 
     import polars as pl
     import pyarrow as pa
     import pyarrow.compute as pc
 
     from pickeval.lake.layout import Partition
+    from pickeval.lake.manifest import Manifest
+    from pickeval.lake.transaction import Transaction
 
 
 KNOWN_SCHEMAS = {**TABLES, **RESULT_TABLES}
@@ -86,14 +90,19 @@ class NotALakeError(LakeError, ConfigError):
 
 
 def is_lake(path: Path) -> bool:
-    """Whether ``path`` holds a lake: its manifest, or at least one of its table folders."""
-    return (path / layout.MANIFEST_FILE).is_file() or any((path / name).is_dir() for name in LAKE_FOLDERS)
+    """Whether ``path`` holds a lake: its manifest (of this or an older format), or at least one of its
+    table folders."""
+    return (
+        (path / MANIFEST_TABLE).is_dir()
+        or (path / layout.MANIFEST_FILE).is_file()
+        or any((path / name).is_dir() for name in LAKE_FOLDERS)
+    )
 
 
 class Lake:
     """A lake folder (see `pickeval.lake`); `Lake.open` for a folder that must already be a lake."""
 
-    def __init__(self, path: Path | str, *, create: bool = False) -> None:
+    def __init__(self, path: Path | str, *, create: bool = False, as_of: int | None = None) -> None:
         self.path = Path(path)
         if self.path.exists() and not self.path.is_dir():
             msg = f"{self.path}: is a file, not a lake folder; pass the folder that `pickeval ingest` wrote"
@@ -107,11 +116,14 @@ class Lake:
         elif not self.path.is_dir():
             msg = f"{self.path}: no such lake folder; run `pickeval ingest LOGS --lake {self.path}` first"
             raise NotALakeError(msg)
-        self._manifest: Manifest | None = None
-        self._manifest_stamp: tuple[int, int] | None = None
+        self.as_of = as_of
+        self._snapshot: Snapshot | None = None
+        self._stamp: int | None = None
+        if as_of is not None:
+            self._snapshot = read_snapshot(self.path, as_of)
 
     @classmethod
-    def open(cls, path: Path | str, *, origin: str = "") -> Lake:
+    def open(cls, path: Path | str, *, origin: str = "", as_of: int | None = None) -> Lake:
         """The lake at ``path``, refused with `NotALakeError` when the folder is missing, a file, or
         not a lake (an empty or unrelated folder would otherwise read as a lake without rows).
 
@@ -125,31 +137,48 @@ class Lake:
         elif not folder.is_dir():
             msg = f"{where}: is a file, not a lake folder; {fix}"
         elif not is_lake(folder):
-            msg = f"{where}: not a lake (no {layout.MANIFEST_FILE} and no table folder such as picks/); {fix}"
+            msg = f"{where}: not a lake (no {MANIFEST_TABLE}/ and no table folder such as picks/); {fix}"
         else:
-            return cls(folder)
+            return cls(folder, as_of=as_of)
         raise NotALakeError(msg)
 
     def __repr__(self) -> str:
         return f"Lake({str(self.path)!r})"
 
     # --- the commit record ----------------------------------------------------------------------------
+    def snapshot(self) -> Snapshot:
+        """The snapshot every read of this `Lake` goes through: ``as_of``'s, or the latest (re-read
+        when a commit happened since)."""
+        if self.as_of is not None and self._snapshot is not None:
+            return self._snapshot
+        stamp = manifest_log_stamp(self.path)
+        if self._snapshot is None or stamp != self._stamp:
+            self._snapshot = read_snapshot(self.path)
+            self._stamp = stamp
+        return self._snapshot
+
+    @property
+    def version(self) -> int | None:
+        """The version (of the manifest) that this lake's reads see; None before the first commit."""
+        return self.snapshot().version
+
     @property
     def manifest(self) -> Manifest:
-        """The manifest as on disk now (re-read when the file changed)."""
-        path = self.path / layout.MANIFEST_FILE
-        try:
-            stat = path.stat()
-            stamp: tuple[int, int] | None = (stat.st_mtime_ns, stat.st_size)
-        except FileNotFoundError:
-            stamp = None
-        if self._manifest is None or stamp != self._manifest_stamp:
-            self._manifest = Manifest.load(self.path)
-            self._manifest_stamp = stamp
-        return self._manifest
+        """The manifest of the snapshot read."""
+        return self.snapshot().manifest
 
     def committed_sources(self) -> set[str]:
         return self.manifest.committed_ids()
+
+    @contextlib.contextmanager
+    def transaction(self, *, app_id: str) -> Iterator[Transaction]:
+        """A transaction on the latest snapshot (`pickeval.lake.transaction`); hold `lock` around it."""
+        if self.as_of is not None:
+            msg = f"{self.path}: a lake read as of version {self.as_of} is read-only; open it without as_of"
+            raise LakeError(msg)
+        with transaction(self.path, app_id=app_id) as tx:
+            yield tx
+        self._snapshot = None
 
     def lock(self, purpose: str) -> contextlib.AbstractContextManager[None]:
         """The lake's writer lock (`LakeLockedError` when another run holds it)."""
@@ -157,11 +186,18 @@ class Lake:
 
     # --- reading ----------------------------------------------------------------------------------------
     def partitions(self, table: str) -> list[Partition]:
-        return layout.partitions(self.path, table)
+        """The partitions that hold committed files of ``table``, sorted."""
+        root = self.path / table
+        return sorted({layout.Partition.of_file(p.relative_to(root)) for p in self.snapshot().files(table)})
 
     def files(self, table: str, *, partitions: Collection[Partition] | None = None) -> list[Path]:
-        """The committed data files of ``table``."""
-        return committed_files(self.path, table, self.committed_sources(), partitions=partitions)
+        """The committed data files of ``table`` (in ``partitions`` only, when given)."""
+        files = self.snapshot().files(table)
+        if partitions is None:
+            return list(files)
+        root = self.path / table
+        wanted = set(partitions)
+        return [p for p in files if layout.Partition.of_file(p.relative_to(root)) in wanted]
 
     def table(
         self,
@@ -183,7 +219,7 @@ class Lake:
         """
         if schema is None:
             schema = _known_schema(self.path, name)
-            if name in RESULT_TABLES and not layout.partition_folders(self.path, name):
+            if name in RESULT_TABLES and not self.snapshot().has_table(name):
                 msg = f"{self.path}: table {name!r} is not written yet; {WRITTEN_BY[name]} to write it"
                 raise LakeError(msg)
         paths = self.files(name, partitions=partitions)

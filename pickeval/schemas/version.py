@@ -4,7 +4,15 @@ from __future__ import annotations
 
 from pickeval.errors import FormatVersionError
 
-__all__ = ["FORMAT_VERSION", "FORMAT_VERSION_KEY", "FormatVersionError", "check_format_version"]
+__all__ = [
+    "FORMAT_VERSION",
+    "FORMAT_VERSION_KEY",
+    "LAKE_FORMAT_KEY",
+    "LAKE_FORMAT_VERSION",
+    "FormatVersionError",
+    "check_format_version",
+    "check_lake_format",
+]
 
 FORMAT_VERSION = 4
 """Bumped whenever a lake table changes incompatibly; every Parquet file records it in its metadata.
@@ -19,6 +27,35 @@ compliance, fragility, fill) and ``p_success_benign``.
 re-scored); ``checkpoints`` records the ``test_set`` and ``test_picks`` each evaluation ran on."""
 
 FORMAT_VERSION_KEY = b"pickeval.format_version"
+
+LAKE_FORMAT_VERSION = 5
+"""Version of the lake's layout around the files (the files' columns are `FORMAT_VERSION`'s).
+
+4: hive-partitioned Parquet, ``manifest.parquet`` as the commit record, leftovers told apart by name.
+5: every table is a Delta table (``<table>/_delta_log``) and the manifest too (``manifest/``): a
+commit is one Delta commit per table, then the manifest's, which records every table's version. A
+format-4 lake becomes one with `pickeval lake migrate`, which rewrites no data file."""
+LAKE_FORMAT_KEY = b"pickeval.lake_format_version"
+
+
+def check_lake_format(found: int | str | bytes | None, *, where: str) -> None:
+    """Raise a `FormatVersionError` saying how to migrate when ``found`` is not `LAKE_FORMAT_VERSION`."""
+    if isinstance(found, bytes):
+        found = found.decode(errors="replace")
+    if found is not None and str(found) == str(LAKE_FORMAT_VERSION):
+        return
+    if found is None or str(found) == "4":
+        msg = (
+            f"{where}: a lake of format 4 (manifest.parquet), this pickeval reads lake format "
+            f"{LAKE_FORMAT_VERSION} (Delta tables); convert it in place with "
+            "`pickeval lake migrate --lake LAKE` (no data file is rewritten)"
+        )
+    else:
+        msg = (
+            f"{where}: lake format {found}, this pickeval reads {LAKE_FORMAT_VERSION}; read it with the "
+            "pickeval release that wrote it, or re-ingest its logs into a new lake"
+        )
+    raise FormatVersionError(msg)
 
 
 def check_format_version(found: int | str | bytes | None, *, where: str) -> None:

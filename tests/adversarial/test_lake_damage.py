@@ -25,7 +25,8 @@ from pickeval.errors import EXIT_FAILED, EXIT_LOCKED, EXIT_USAGE, LakeLockedErro
 from pickeval.features import FeatureConfig, compute_features
 from pickeval.features.registry import FEATURE_SET_VERSION, FEATURES_SCHEMA
 from pickeval.lake import Lake
-from pickeval.lake.layout import DAMAGED, LOCK_FILE, MANIFEST_FILE, part_files
+from pickeval.lake.layout import DAMAGED, LOCK_FILE, part_files
+from pickeval.lake.snapshot import manifest_file
 from pickeval.schemas.version import FORMAT_VERSION_KEY
 from tests.support.cell_logs import START_NS, write_any_size_map, write_cell_log
 from tests.support.lock import lock_held_elsewhere
@@ -121,7 +122,7 @@ def _stamp_version(path: Path, version: bytes) -> None:
 def test_a_lake_of_another_format_version_gets_advice_that_works(tmp_path: Path, version: bytes) -> None:
     logs, lake = _logs(tmp_path / "logs", sources=1), tmp_path / "lake"
     assert _ingest_cli(logs, lake, tmp_path)[0] == 0
-    _stamp_version(lake / MANIFEST_FILE, version)
+    _stamp_version(manifest_file(lake), version)
     for args in (
         ["ingest", str(logs), "--lake", str(lake), "--force"],
         ["features", "--lake", str(lake)],

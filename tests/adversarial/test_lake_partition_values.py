@@ -17,7 +17,9 @@ import pytest
 from pickeval import sql
 from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.lake import Lake
+from pickeval.lake.delta import LOG_FOLDER
 from pickeval.lake.layout import decode_value, encode_value
+from pickeval.lake.snapshot import MANIFEST_TABLE
 from tests.support.cell_logs import START_NS, any_size_map, write_cell_log
 
 if TYPE_CHECKING:
@@ -64,7 +66,7 @@ def test_every_reader_sees_the_original_id_and_nothing_leaves_the_lake(tmp_path:
     assert _outside_files(tmp_path, lake) == []
     # every partition folder sits exactly two levels below its table folder
     for path in lake.rglob("*.parquet"):
-        if path.parent != lake:
+        if path.parent.name not in (MANIFEST_TABLE, LOG_FOLDER):  # the manifest, Delta checkpoints
             assert path.parent.parent.parent.parent == lake, path
     store = Lake(lake)
     assert set(store.table("scenes")["cell_id"].to_pylist()) == {cell_id}

@@ -20,9 +20,8 @@ from typing import TYPE_CHECKING
 
 import pytest
 
-from pickeval.ingest import commit
 from pickeval.ingest.pipeline import IngestOptions, ingest
-from pickeval.lake import Lake, Manifest
+from pickeval.lake import Lake, Manifest, transaction
 from pickeval.lake.manifest import HELD, OK, SUPERSEDED
 from pickeval.schemas.lake import scene_key
 from tests.support.cell_logs import START_NS, any_size_map, write_cell_log
@@ -98,18 +97,20 @@ def test_an_interrupted_replacement_loses_nothing(
     old = _scenes(lake)
     assert len(old) == 4
     with monkeypatch.context() as patch:
-        if point == "before-the-manifest":
+        if point == "before-the-manifest":  # every table committed, the manifest not
 
-            def killed_record(self: commit.LakeCommitter, result: object) -> None:
+            def killed_manifest(*_: object) -> None:
                 raise _Killed
 
-            patch.setattr(commit.LakeCommitter, "_record", killed_record)
-        else:
+            patch.setattr(transaction.Transaction, "_commit_manifest", killed_manifest)
+        else:  # the manifest committed, nothing after it done
+            made = transaction.Transaction.commit
 
-            def killed_delete(self: commit.LakeCommitter, source_id: str) -> None:
+            def killed_after(self: transaction.Transaction) -> object:
+                made(self)
                 raise _Killed
 
-            patch.setattr(commit.LakeCommitter, "_delete_source", killed_delete)
+            patch.setattr(transaction.Transaction, "commit", killed_after)
         with pytest.raises(_Killed):
             ingest([logs], lake, options=OPTIONS)
     # Readers see one whole version, never a mix and never nothing.

@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING
 from pickeval.ingest.pipeline import IngestOptions, IngestReport, ingest
 from pickeval.lake import Lake
 from pickeval.lake.manifest import Manifest
-from pickeval.schemas.lake import scene_key
+from pickeval.schemas.lake import TABLES, scene_key
 from tests.support.cell_logs import START_NS, any_size_map, write_cell_log
 
 if TYPE_CHECKING:
@@ -21,8 +21,9 @@ def _ingest(logs: Path, lake: Path, **changes: object) -> IngestReport:
 
 
 def _files(lake: Path) -> dict[str, int]:
-    """Every Parquet file of the lake with its modification time."""
-    return {str(p.relative_to(lake)): p.stat().st_mtime_ns for p in lake.rglob("*.parquet")}
+    """Every data file of the lake's snapshot with its modification time."""
+    store = Lake(lake)
+    return {str(p.relative_to(lake)): p.stat().st_mtime_ns for t in TABLES for p in store.files(t)}
 
 
 def _count(lake: Path, table: str) -> int:
@@ -68,6 +69,7 @@ def test_a_changed_source_replaces_its_own_rows(tmp_path: Path) -> None:
     old = write_cell_log(bag, scenes=4)
     _ingest(logs, lake)
     old_sid = Manifest.load(lake).committed_at(str(bag))[0].source_id
+    before = Lake(lake).version
     shutil.rmtree(bag)
     new = write_cell_log(bag, scenes=3, start_ns=START_NS + 5 * 10**9)  # same path, other bytes
     report = _ingest(logs, lake)
@@ -79,7 +81,10 @@ def test_a_changed_source_replaces_its_own_rows(tmp_path: Path) -> None:
     assert not from_bag & {scene_key("cell-t", s) for s in old.scene_stamps}
     assert _count(lake, "scenes") == 3 + 2
     assert _count(lake, "picks") == 3 + 2
-    assert not [p for p in lake.rglob(f"part-{old_sid}.parquet")]  # the old version's files are gone
+    # the old version's files are out of the lake's snapshot, and still read by the snapshot before
+    assert not [p for t in TABLES for p in Lake(lake).files(t) if p.name == f"part-{old_sid}.parquet"]
+    earlier = Lake(lake, as_of=before).table("scenes")
+    assert set(earlier["scene_id"].to_pylist()) >= {scene_key("cell-t", s) for s in old.scene_stamps}
     statuses = {e.source_id: e.status for e in Manifest.load(lake).entries}
     assert statuses[old_sid] == "superseded"
 

@@ -1,8 +1,11 @@
 """An ingest killed with SIGKILL at any step of a commit leaves a lake that a rerun completes exactly.
 
 The run kills itself at a named step (`tests.support.kill_at`), so each case tests the same moment
-every time: while a source is staged, after its files moved but before its manifest row, with the new
-manifest written but not renamed, and after the first commit."""
+every time: while a source is staged, after its files moved but before any commit, after its first
+table's Delta commit, with every table committed but not the manifest, and after the first commit. Readers
+of single tables outside pickeval (polars, pyarrow through delta-rs) see each table as of its own latest
+commit; pickeval's readers see the manifest's snapshot, which a rerun's rollback makes every table agree
+with again."""
 
 from __future__ import annotations
 
@@ -12,8 +15,11 @@ import pytest
 
 from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.lake import Lake
-from pickeval.lake.layout import MANIFEST_FILE, STAGING, part_files, source_of
+from pickeval.lake.delta import has_log
+from pickeval.lake.layout import STAGING, part_files, source_of
 from pickeval.lake.manifest import Manifest
+from pickeval.lake.snapshot import MANIFEST_TABLE
+from pickeval.lake.transaction import PENDING_FILE
 from pickeval.schemas.lake import TABLES
 from tests.support.cell_logs import START_NS, any_size_map, write_any_size_map, write_cell_log
 from tests.support.kill_at import run_killed_at
@@ -35,7 +41,13 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return root
 
 
-COMMITTED_AT = {"staged": 0, "parts-moved": 0, "manifest-renaming": 0, "first-commit": 1}
+COMMITTED_AT = {
+    "staged": 0,
+    "parts-moved": 0,
+    "table-committed": 0,
+    "manifest-committing": 0,
+    "first-commit": 1,
+}
 """Sources the manifest lists when the run is killed at each step of `tests.support.kill_at`."""
 
 
@@ -49,10 +61,12 @@ def test_a_killed_ingest_is_completed_by_a_rerun(logs: Path, tmp_path: Path, ste
     )
     committed = Manifest.load(lake).committed_ids()
     assert len(committed) == COMMITTED_AT[step]
-    if step == "parts-moved":  # files of a source the manifest does not list: invisible, then removed
+    if step in ("parts-moved", "table-committed", "manifest-committing"):  # files no snapshot lists
         assert any(source_of(p) not in committed for t in TABLES for p in part_files(lake, t))
-    if step == "manifest-renaming":
-        assert list(lake.glob(f".{MANIFEST_FILE}*.tmp")), "the new manifest's temporary file"
+        assert (lake / PENDING_FILE).exists() == (step != "parts-moved")
+    if step == "manifest-committing":  # the manifest's first file, which no commit lists
+        assert len(list((lake / MANIFEST_TABLE).glob("manifest-*.parquet"))) == 1
+        assert not has_log(lake / MANIFEST_TABLE)
     # whatever is visible to pickeval's readers is whole: committed sources only, each file readable
     for table in TABLES:
         Lake(lake).table(table)  # raises on a half-written file
@@ -74,7 +88,7 @@ def test_a_killed_ingest_is_completed_by_a_rerun(logs: Path, tmp_path: Path, ste
     assert Lake(lake).table("quarantine").num_rows == 0
     final = Manifest.load(lake).committed_ids()
     assert len(final) == SOURCES
-    assert not (lake / STAGING).exists()
+    assert not (lake / STAGING).exists() and not (lake / PENDING_FILE).exists()
     for table in TABLES:  # no leftover file of an uncommitted source
         assert {source_of(p) for p in part_files(lake, table)} <= final
     assert not list(lake.rglob("*.tmp"))

@@ -1,5 +1,6 @@
 """Every commit rename of the lake and of ingest is durable: the file is fsynced before the rename and
-its folder after, and the manifest (the commit point) reaches the disk after every file it lists."""
+its folder after; every Delta commit is fsynced, each table's after the files it adds and the
+manifest's (the commit point) after every table's it records."""
 
 from __future__ import annotations
 
@@ -12,11 +13,14 @@ import pytest
 
 from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.lake import Lake
+from pickeval.lake.delta import LOG_FOLDER, log_entry
 from pickeval.lake.durable import make_folder
-from pickeval.lake.layout import MANIFEST_FILE, STAGING
+from pickeval.lake.layout import STAGING
 from pickeval.lake.manifest import Manifest, ManifestEntry
 from pickeval.lake.parquet import WriteLayout, write_atomic
 from pickeval.lake.results import write_partitioned
+from pickeval.lake.snapshot import MANIFEST_TABLE
+from pickeval.lake.transaction import PENDING_FILE
 from tests.support.cell_logs import any_size_map, write_cell_log
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="names fsynced descriptors via /proc")
@@ -55,12 +59,18 @@ def _assert_durable(made: Calls, source: str, target: str) -> None:
     assert ("fsync", str(Path(target).parent)) in made[at + 1 :], f"{target}'s folder not fsynced after"
 
 
-def test_the_manifest_is_fsynced_renamed_then_its_folder_fsynced(tmp_path: Path, calls: Calls) -> None:
+def test_the_manifest_file_is_durable_before_its_commit_and_the_commit_after(
+    tmp_path: Path, calls: Calls
+) -> None:
     Manifest([ManifestEntry("s1", "/logs/a", 1, "ros1", "ok")]).save(tmp_path)
-    ((tmp, target),) = _commits(calls)
-    assert target == str(tmp_path / MANIFEST_FILE)
-    assert Path(tmp).parent == tmp_path and Path(tmp).name.startswith(".")  # beside it: same file system
-    assert calls == [("fsync", tmp), ("replace", tmp, target), ("fsync", str(tmp_path))]
+    manifest = tmp_path / MANIFEST_TABLE
+    ((tmp, target),) = [c for c in _commits(calls) if Path(c[1]).parent == manifest]
+    assert Path(tmp).parent == manifest and Path(tmp).name.startswith(".")  # beside it: same file system
+    _assert_durable(calls, tmp, target)
+    entry = ("fsync", str(log_entry(manifest, 0)))
+    assert calls.index(entry) > calls.index(("fsync", str(manifest)))  # the commit after its file
+    assert calls[calls.index(entry) + 1] == ("fsync", str(manifest / LOG_FOLDER))
+    assert not (tmp_path / PENDING_FILE).exists()
 
 
 def test_a_written_file_and_each_new_folder_are_durable(tmp_path: Path, calls: Calls) -> None:
@@ -101,15 +111,15 @@ def test_an_ingest_commits_every_part_file_durably_before_the_manifest(tmp_path:
     lake = tmp_path / "lake"
     ingest([tmp_path / "logs"], lake, options=IngestOptions(topic_map=any_size_map(), workers=1))
     commits = _commits(calls)
-    manifest = str(lake / MANIFEST_FILE)
-    parts = [(s, t) for s, t in commits if t != manifest]
+    parts = [(s, t) for s, t in commits if Path(s).is_relative_to(lake / STAGING)]
     assert {Path(t).relative_to(lake).parts[0] for _, t in parts} >= {"scenes", "scene_images", "picks"}
-    assert all(Path(s).is_relative_to(lake / STAGING) for s, _ in parts)  # staged in the lake
     for source, target in commits:
         _assert_durable(calls, source, target)
-    manifest_rename = calls.index(("replace", *next(c for c in commits if c[1] == manifest)))
-    for source, target in parts:  # each part's rename reached the disk before the manifest's began
+    manifest_commit = calls.index(("fsync", str(log_entry(lake / MANIFEST_TABLE, 0))))
+    for source, target in parts:  # each part's rename reached the disk before its table's commit
         at = calls.index(("replace", source, target))
         synced = calls.index(("fsync", str(Path(target).parent)), at)
-        assert synced < manifest_rename, f"the manifest was renamed before {target} was on disk"
+        table = Path(target).relative_to(lake).parts[0]
+        table_commit = calls.index(("fsync", str(log_entry(lake / table, 0))))
+        assert synced < table_commit < manifest_commit, f"{target} was not on disk before the commits"
     assert Lake(lake).table("picks").num_rows == 2

@@ -11,12 +11,12 @@ import pyarrow.parquet as pq
 import pytest
 
 from pickeval.errors import LakeError
-from pickeval.lake.layout import MANIFEST_FILE
 from pickeval.lake.manifest import (
     Manifest,
     ManifestEntry,
     content_hash,
 )
+from pickeval.lake.snapshot import manifest_file
 from pickeval.schemas.version import FORMAT_VERSION_KEY, FormatVersionError
 
 if TYPE_CHECKING:
@@ -75,7 +75,9 @@ def test_a_manifest_write_that_fails_leaves_the_old_one_whole(
     manifest is still the file on disk, whole and readable, and no temporary file is left."""
     old = Manifest(_entries(4))
     old.save(tmp_path)
-    before = (tmp_path / MANIFEST_FILE).read_bytes()
+    path = manifest_file(tmp_path)
+    before = path.read_bytes()
+    listing = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
     if stop == "half-way-through-the-rows":
         write_rows = pq.ParquetWriter.write_table
 
@@ -90,18 +92,20 @@ def test_a_manifest_write_that_fails_leaves_the_old_one_whole(
             raise OSError(errno.EIO, "Input/output error")
 
         monkeypatch.setattr(os, "replace", no_rename)
-    with pytest.raises(LakeError, match=r"manifest\.parquet: the manifest cannot be written .*run again"):
+    with pytest.raises(LakeError, match=r"manifest-00000001-\w+\.parquet: cannot be written .*run again"):
         Manifest(_entries(8)).save(tmp_path)
     monkeypatch.undo()
-    assert (tmp_path / MANIFEST_FILE).read_bytes() == before
+    assert manifest_file(tmp_path) == path and path.read_bytes() == before
     assert [e.row() for e in Manifest.load(tmp_path).entries] == [e.row() for e in old.entries]
-    assert sorted(p.name for p in tmp_path.iterdir()) == [MANIFEST_FILE]  # no temporary file left
+    # no temporary file, no new file, no commit left
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == listing
 
 
 def test_manifest_of_another_format_version_is_refused(tmp_path: Path) -> None:
     Manifest([ManifestEntry("s1", "/a", 1, "ros1", "ok")]).save(tmp_path)
-    table = pq.read_table(tmp_path / MANIFEST_FILE)
-    pq.write_table(table.replace_schema_metadata({FORMAT_VERSION_KEY: b"0"}), tmp_path / MANIFEST_FILE)
+    path = manifest_file(tmp_path)
+    table = pq.read_table(path)
+    pq.write_table(table.replace_schema_metadata({FORMAT_VERSION_KEY: b"0"}), path)
     with pytest.raises(FormatVersionError, match="format_version 0"):
         Manifest.load(tmp_path)
 

@@ -16,9 +16,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from pickeval.errors import LakeError
-from pickeval.lake.layout import MANIFEST_FILE
 from pickeval.lake.manifest import Manifest, ManifestEntry, SourceStatus, content_hash, source_files
-from pickeval.schemas.lake import MANIFEST, with_format_version
+from pickeval.lake.snapshot import manifest_file
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -44,14 +43,16 @@ def test_every_field_survives_the_round_trip(tmp_path: Path) -> None:
 def test_counts_are_stored_as_canonical_json(tmp_path: Path) -> None:
     """Sorted keys: the same counts give the same bytes, whatever order the ingest filled them in."""
     Manifest([_entry("s1", "/a", "ok", counts={"zeta": 1, "alpha": {"b": 2, "a": 1}})]).save(tmp_path)
-    (text,) = pq.read_table(tmp_path / MANIFEST_FILE).column("counts").to_pylist()
+    (text,) = pq.read_table(manifest_file(tmp_path)).column("counts").to_pylist()
     assert text == '{"alpha": {"a": 1, "b": 2}, "zeta": 1}'
 
 
 def test_a_manifest_row_without_counts_loads_as_empty_counts(tmp_path: Path) -> None:
+    Manifest([_entry("s1", "/a", "failed")]).save(tmp_path)
     row = _entry("s1", "/a", "failed").row() | {"counts": None}
-    table = pa.Table.from_pylist([row], schema=with_format_version(MANIFEST))
-    pq.write_table(table, tmp_path / MANIFEST_FILE)
+    path = manifest_file(tmp_path)
+    table = pa.Table.from_pylist([row], schema=pq.read_schema(path))  # its lake metadata kept
+    pq.write_table(table, path)
     (loaded,) = Manifest.load(tmp_path).entries
     assert loaded.counts == {}
 
@@ -91,15 +92,13 @@ def test_a_superseded_row_says_by_which_source() -> None:
 
 
 def test_a_failed_write_is_a_lake_error_naming_the_cause(tmp_path: Path) -> None:
-    lake = tmp_path / "no-such-lake"  # the temporary file cannot even be created: nothing to remove
+    lake = tmp_path / "no-such-lake"  # nothing is created: a typo must not make a lake
     with pytest.raises(LakeError) as err:
         Manifest([_entry("s1", "/a", "ok")]).save(lake)
-    cause = err.value.__cause__
-    assert isinstance(cause, OSError)
     assert str(err.value) == (
-        f"{lake / MANIFEST_FILE}: the manifest cannot be written ({cause.strerror}); the lake keeps its "
-        "last committed state: free space (or fix permissions) and run again"
+        f"{lake}: no such lake folder; create it first (`Lake(path, create=True)`, or `pickeval ingest`)"
     )
+    assert not lake.exists()
 
 
 def test_a_bag_directory_hashes_each_relative_name_then_its_bytes(tmp_path: Path) -> None:
@@ -143,5 +142,5 @@ def test_a_fifo_is_refused_with_its_path(tmp_path: Path) -> None:
 def test_counts_load_as_the_json_that_was_stored(tmp_path: Path) -> None:
     counts = {"rows": {"picks": 2}, "losses": [1, 2]}
     Manifest([_entry("s1", "/a", "ok", counts=counts)]).save(tmp_path)
-    (text,) = pq.read_table(tmp_path / MANIFEST_FILE).column("counts").to_pylist()
+    (text,) = pq.read_table(manifest_file(tmp_path)).column("counts").to_pylist()
     assert json.loads(text) == counts == Manifest.load(tmp_path).entries[0].counts

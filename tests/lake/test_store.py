@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import datetime
+import shutil
 from typing import TYPE_CHECKING
 
 import duckdb
@@ -10,8 +11,7 @@ import pytest
 
 from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.lake import Lake, PartWriter
-from pickeval.lake.layout import part_files, staged
-from pickeval.lake.reader import committed_files
+from pickeval.lake.layout import part_files, part_name, staged
 from pickeval.schemas.images import AUTO_CODECS, blob_codec, codecs_label, encode_image, scene_codecs
 from pickeval.schemas.lake import file_schema, scene_key
 from pickeval.schemas.version import FORMAT_VERSION, FORMAT_VERSION_KEY, FormatVersionError
@@ -77,7 +77,13 @@ def test_read_table_adds_partition_columns_and_skips_uncommitted_files(lake: Log
     assert set(scenes["cell_id"].to_pylist()) == {"cell-t"}
     assert set(scenes["date"].to_pylist()) == {"2026-01-01"}
     assert Lake(path).table("picks", columns=["pick_id", "label"]).column_names == ["pick_id", "label"]
-    assert committed_files(path, "scenes", committed=[]) == []  # no committed source: nothing read
+    (committed,) = part_files(path, "scenes")
+    stray = committed.with_name(part_name("ab" * 32))
+    shutil.copy(committed, stray)  # a file no commit lists: never read
+    try:
+        assert Lake(path).table("scenes").num_rows == len(images)
+    finally:
+        stray.unlink()
 
 
 def test_duckdb_reads_the_lake_without_pickeval(lake: LoggedLake) -> None:

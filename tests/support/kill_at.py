@@ -18,10 +18,9 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from pickeval.ingest import commit
-from pickeval.lake import durable, manifest, parquet
-from pickeval.lake.layout import MANIFEST_FILE
+from pickeval.lake import delta, durable, parquet, transaction
 from pickeval.lake.parquet import PartWriter
+from pickeval.lake.snapshot import MANIFEST_TABLE
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence
@@ -53,10 +52,13 @@ def _before(owner: Any, name: str) -> None:
     setattr(owner, name, kill_instead)
 
 
-def _manifest_rename_killed(tmp: Path, target: Path) -> None:
-    if target.name == MANIFEST_FILE:
-        _kill()  # the new manifest is written and fsynced under its temporary name, not renamed
-    durable.commit_rename(tmp, target)
+def _manifest_commit_killed(root: Path, *args: Any, **kwargs: Any) -> int:
+    if root.name == MANIFEST_TABLE:
+        _kill()  # every table committed and the manifest's new file written, its Delta commit not made
+    return commit(root, *args, **kwargs)
+
+
+commit = delta.commit
 
 
 def _file_rename_killed(table: str, *, after: bool) -> Callable[[Path, Path], None]:
@@ -76,12 +78,14 @@ def _file_rename_killed(table: str, *, after: bool) -> Callable[[Path, Path], No
 STEPS: dict[str, Callable[[], None]] = {
     # a worker has staged a whole source (its part files closed in _staging/); nothing committed yet
     "staged": lambda: _after(PartWriter, "close"),
-    # the first source's part files are moved into the lake, its manifest row is not written
-    "parts-moved": lambda: _before(commit.LakeCommitter, "_record"),
-    # the manifest with the first source is on disk under its temporary name, the rename is not done
-    "manifest-renaming": lambda: setattr(manifest, "commit_rename", _manifest_rename_killed),
-    # the first source is committed (its manifest renamed into place), the others are not
-    "first-commit": lambda: _after(manifest.Manifest, "save"),
+    # the first source's part files are moved into the lake, no table commit is made
+    "parts-moved": lambda: _before(transaction.Transaction, "commit"),
+    # the first source's first table is committed (its Delta log), the other tables and the manifest not
+    "table-committed": lambda: _after(transaction.Transaction, "_commit_table"),
+    # the first source's tables are all committed, the manifest's commit is not made
+    "manifest-committing": lambda: setattr(delta, "commit", _manifest_commit_killed),
+    # the first source is committed (the manifest's commit made), the others are not
+    "first-commit": lambda: _after(transaction.Transaction, "commit"),
     # pickeval features: the first batch's features file written, not renamed into place
     "features-renaming": lambda: setattr(
         parquet, "commit_rename", _file_rename_killed("features", after=False)

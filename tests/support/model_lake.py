@@ -22,7 +22,7 @@ SCENES_PER_CELL = 150
 # Tables a test lake copy needs; the scene images (most of the bytes) stay behind.
 # Less patience keeps training quick on the small lake; the defaults are meant for real lakes.
 FAST = ShallowConfig(early_stopping_rounds=20, n_estimators=300, learning_rate=0.1)
-COPIED = ("picks", "scenes", "segments", "candidates", "sim_truth", "features", "manifest.parquet")
+COPIED = ("picks", "scenes", "segments", "candidates", "sim_truth", "features", "manifest")
 
 
 def _simulate(args: tuple[CellConfig, Path, int]) -> int:

@@ -2,8 +2,8 @@
 
 The simulated lakes log one attempt per scene, so a test that picks of one scene never straddle
 split roles cannot fail on them. Here each scene holds as many picks as asked, at a chosen capture
-time and cell, written with the lake's own writer (`write_atomic`) and committed in its manifest,
-one source per cell as the ingest would.
+time and cell, written with the lake's own writer (`write_atomic`) and committed in one lake
+transaction, one source per cell as the ingest would.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import pyarrow as pa
 from pickeval.lake.layout import Partition, part_name
 from pickeval.lake.manifest import Manifest, ManifestEntry
 from pickeval.lake.parquet import table_layout, write_atomic
+from pickeval.lake.transaction import transaction
 from pickeval.schemas.lake import file_schema, pick_key, scene_key
 
 if TYPE_CHECKING:
@@ -51,7 +52,9 @@ def write_pick_lake(root: Path, scenes: Sequence[LoggedScene], *, tag: str = "a"
     """
     cells = sorted({s.cell_id for s in scenes})
     scene_of: dict[str, str] = {}
+    root.mkdir(parents=True, exist_ok=True)
     manifest = Manifest.load(root)
+    written: dict[str, list[Path]] = {}
     for c, cell in enumerate(cells):
         source = f"{tag}{c:x}"
         rows: dict[tuple[str, str], dict[str, list[dict[str, object]]]] = {}
@@ -86,7 +89,11 @@ def write_pick_lake(root: Path, scenes: Sequence[LoggedScene], *, tag: str = "a"
                 folder = root / Partition(cell_id, date).folder(name)
                 table = pa.Table.from_pylist(table_rows, schema=file_schema(name))
                 write_atomic(table, folder / part_name(source), table_layout(name))
+                written.setdefault(name, []).append(folder / part_name(source))
         counts = {"rows": {"scenes": sum(len(t["scenes"]) for t in rows.values())}}
         manifest.record(ManifestEntry(source, f"{source}.mcap", 1, "mcap", "ok", counts))
-    manifest.save(root)
+    with transaction(root, app_id="tests pick lake") as tx:
+        for name, files in written.items():
+            tx.add(name, files)
+        tx.manifest.entries = manifest.entries
     return scene_of

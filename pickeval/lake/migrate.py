@@ -1,0 +1,66 @@
+"""``pickeval lake migrate``: a lake of format 4 becomes one of format 5 without rewriting a data file.
+
+Format 4's commit record is ``manifest.parquet``: an ingest part file (``part-<source_id>.parquet``)
+is committed when the manifest lists its source as committed. Migration commits exactly those files
+into new Delta logs, in one lake transaction with the old manifest's rows as the new manifest, then
+moves ``manifest.parquet`` aside to ``_format4-manifest.parquet`` (kept: nothing is deleted). A kill
+before the transaction leaves the format-4 lake as it was; a kill after it leaves a format-5 lake with
+the old file beside it, which nothing reads. Files of uncommitted sources (leftovers of a killed
+format-4 ingest) are not committed: ``pickeval lake vacuum`` removes them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+from pickeval.errors import LakeError
+from pickeval.lake import delta, layout
+from pickeval.lake.manifest import Manifest
+from pickeval.lake.parquet import read_file
+from pickeval.lake.snapshot import MANIFEST_TABLE
+from pickeval.lake.transaction import transaction
+from pickeval.schemas.lake import TABLES, file_schema
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+__all__ = ["FORMAT4_MANIFEST", "MigrationReport", "migrate_lake"]
+
+FORMAT4_MANIFEST = "_format4-manifest.parquet"
+"""Where the format-4 manifest is kept after a migration (hidden from readers by its underscore)."""
+
+
+@dataclass
+class MigrationReport:
+    already: bool = False  # the lake was of format 5 already: nothing done
+    sources: int = 0  # manifest rows carried over
+    files: dict[str, int] = field(default_factory=dict)  # table -> files committed
+    left_out: int = 0  # part files of uncommitted sources, left to vacuum
+
+
+def migrate_lake(lake: Path) -> MigrationReport:
+    """Convert the format-4 lake at ``lake`` in place (see the module docstring); call with the lake's
+    lock held."""
+    report = MigrationReport()
+    old = lake / layout.MANIFEST_FILE
+    if delta.has_log(lake / MANIFEST_TABLE):
+        report.already = True
+        return report
+    if not old.is_file():
+        msg = f"{lake}: no {layout.MANIFEST_FILE} to migrate; give a lake that pickeval ingest wrote"
+        raise LakeError(msg)
+    manifest = Manifest.from_table(read_file(old))
+    committed = manifest.committed_ids()
+    with transaction(lake, app_id="pickeval lake migrate", migrating=True) as tx:
+        for table in TABLES:
+            files = layout.part_files(lake, table)
+            kept = [p for p in files if layout.source_of(p) in committed]
+            report.left_out += len(files) - len(kept)
+            if kept:
+                tx.add(table, kept, schema=file_schema(table))
+                report.files[table] = len(kept)
+        tx.manifest.entries = list(manifest.entries)
+        report.sources = len(manifest.entries)
+    old.replace(lake / FORMAT4_MANIFEST)
+    return report

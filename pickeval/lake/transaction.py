@@ -1,0 +1,232 @@
+"""The one way anything is committed to a lake: a transaction of file adds and removes.
+
+>>> with lake.transaction(app_id="pickeval ingest") as tx:
+...     tx.add("picks", [path_of_a_finished_file])
+...     tx.remove("picks", [path_of_a_replaced_file])
+...     tx.manifest.record(entry)
+
+The writer writes its Parquet files first, whole, under names no committed file has; the transaction
+then commits them: one Delta commit per table changed, then one of the manifest (`pickeval.lake.snapshot`)
+recording every table's new version. Order and what a kill leaves:
+
+1. ``<lake>/_pending.json`` is written (durably): the tables about to be committed;
+2. each table's Delta commit (an engine reading that table alone sees it from now on);
+3. the manifest's Delta commit: the commit point for pickeval's readers, who read snapshots;
+4. the pending note is deleted.
+
+A kill before 3 leaves table commits that no manifest records: the next transaction finds the note and
+rolls those tables back (a Delta commit that restores their files as the manifest recorded them)
+before it commits anything, so a snapshot is always whole. A kill after 3 leaves only the note.
+Removed files stay on disk for older snapshots until ``pickeval lake vacuum``. Writers hold the lake's
+lock (`Lake.lock`): one transaction at a time.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import uuid
+from typing import TYPE_CHECKING
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from pickeval._version import __version__
+from pickeval.errors import LakeError
+from pickeval.lake import delta
+from pickeval.lake.durable import commit_rename, make_folder
+from pickeval.lake.manifest import Manifest
+from pickeval.lake.parquet import WriteLayout, write_atomic
+from pickeval.lake.snapshot import MANIFEST_TABLE, TABLE_VERSIONS_KEY, Snapshot, read_snapshot
+from pickeval.schemas.lake import MANIFEST, with_format_version
+from pickeval.schemas.version import LAKE_FORMAT_KEY, LAKE_FORMAT_VERSION
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable, Iterator
+    from pathlib import Path
+
+    from deltalake.transaction import AddAction, RemoveAction
+
+__all__ = ["PENDING_FILE", "Transaction", "recover", "transaction"]
+
+PENDING_FILE = "_pending.json"
+_MANIFEST_LAYOUT = WriteLayout(compression_level=3)
+
+
+class Transaction:
+    """Adds and removes of files per table, and the manifest's new rows, committed together by
+    `transaction` (see the module docstring)."""
+
+    def __init__(self, lake: Path, base: Snapshot, *, app_id: str) -> None:
+        self.lake = lake
+        self.base = base
+        self.app_id = app_id
+        self.manifest = Manifest(list(base.manifest.entries))
+        self._adds: dict[str, list[Path]] = {}
+        self._removes: dict[str, list[Path]] = {}
+        self._schemas: dict[str, pa.Schema] = {}
+        self._manifest_path: Path | None = None
+        self.snapshot: Snapshot | None = None
+        """The snapshot committed, once `commit` returned."""
+
+    @property
+    def version(self) -> int:
+        """The lake version this transaction makes."""
+        return 0 if self.base.version is None else self.base.version + 1
+
+    def add(self, table: str, files: Iterable[Path], *, schema: pa.Schema | None = None) -> None:
+        """Commit the finished files ``files`` (inside ``<lake>/<table>/``) to ``table``; ``schema``
+        (default: the first file's) is the table's when this commit creates it."""
+        root = self.lake / table
+        for path in files:
+            if not path.is_relative_to(root) or not path.is_file():
+                msg = f"{path}: not a file of table {table!r} ({root}); write it there before adding it"
+                raise LakeError(msg)
+            self._adds.setdefault(table, []).append(path)
+            if table not in self._schemas:
+                self._schemas[table] = schema if schema is not None else pq.read_schema(path)
+
+    def remove(self, table: str, files: Iterable[Path]) -> None:
+        """Drop ``files`` (committed files of ``table``) from the table; they stay on disk for older
+        snapshots until a vacuum."""
+        committed = set(self.base.files(table))
+        for path in files:
+            if path not in committed:
+                msg = f"{path}: not a committed file of table {table!r}; only committed files are removed"
+                raise LakeError(msg)
+            self._removes.setdefault(table, []).append(path)
+
+    def changed_tables(self) -> list[str]:
+        return sorted(set(self._adds) | set(self._removes))
+
+    def commit(self) -> Snapshot:
+        """Commit every table changed, then the manifest; returns the new snapshot (the base one when
+        nothing changed)."""
+        tables = self.changed_tables()
+        if not tables and self.manifest.entries == self.base.manifest.entries:
+            return self.base
+        pending = self.lake / PENDING_FILE
+        if tables:  # a commit of the manifest alone is one Delta commit: nothing to roll back
+            _write_note(pending, {"base": self.base.version, "tables": tables, "app_id": self.app_id})
+        versions = dict(self.base.table_versions)
+        metadata = {"pickeval.operation": self.app_id, "pickeval.lake_version": self.version}
+        for table in tables:
+            versions[table] = self._commit_table(table, metadata)
+        self._commit_manifest(versions, metadata)
+        pending.unlink(missing_ok=True)
+        return Snapshot(self.lake, self.version, versions, self.manifest, manifest_path=self._manifest_path)
+
+    def _commit_table(self, table: str, metadata: dict[str, object]) -> int:
+        root = self.lake / table
+        actions: list[AddAction | RemoveAction] = [
+            delta.add_action(root, p, partitioned=True) for p in self._adds.get(table, [])
+        ]
+        actions += [delta.remove_action(root, p, partitioned=True) for p in self._removes.get(table, [])]
+        schema = self._schemas.get(table)
+        if schema is None:  # removes only: the table's schema stays
+            schema = pa.schema(delta.latest_table(root).schema().to_arrow())
+        return delta.commit(
+            root,
+            actions,
+            schema=schema,
+            partitioned=True,
+            app_id=self.app_id,
+            app_version=self.version,
+            metadata=metadata,
+        )
+
+    def _commit_manifest(self, versions: dict[str, int], metadata: dict[str, object]) -> None:
+        root = self.lake / MANIFEST_TABLE
+        schema = with_format_version(MANIFEST)
+        schema = schema.with_metadata(
+            {
+                **(schema.metadata or {}),
+                LAKE_FORMAT_KEY: str(LAKE_FORMAT_VERSION).encode(),
+                TABLE_VERSIONS_KEY: json.dumps(versions, sort_keys=True).encode(),
+                b"pickeval.version": __version__.encode(),
+            }
+        )
+        rows = pa.Table.from_pylist([e.row() for e in self.manifest.entries], schema=schema)
+        path = root / f"manifest-{self.version:08d}-{uuid.uuid4().hex[:8]}.parquet"
+        write_atomic(rows, path, _MANIFEST_LAYOUT)
+        self._manifest_path = path
+        actions: list[AddAction | RemoveAction] = [delta.add_action(root, path, partitioned=False)]
+        if self.base.manifest_path is not None:
+            actions.append(delta.remove_action(root, self.base.manifest_path, partitioned=False))
+        made = delta.commit(
+            root,
+            actions,
+            schema=schema,
+            partitioned=False,
+            app_id=self.app_id,
+            app_version=self.version,
+            metadata=metadata,
+        )
+        if made != self.version:
+            msg = (
+                f"{root}: the manifest reached version {made}, {self.version} expected: another writer "
+                "committed at the same time; hold the lake's lock (`Lake.lock`) while committing"
+            )
+            raise LakeError(msg)
+
+
+def _write_note(path: Path, body: dict[str, object]) -> None:
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
+    make_folder(path.parent)
+    tmp.write_text(json.dumps(body))
+    commit_rename(tmp, path)
+
+
+def recover(lake: Path, snapshot: Snapshot) -> None:
+    """Roll back table commits of a transaction killed before its manifest commit (see the module
+    docstring); nothing to do when no pending note is left. Call with the lake's lock held."""
+    pending = lake / PENDING_FILE
+    if not pending.is_file():
+        return
+    try:
+        note = json.loads(pending.read_text())
+        tables = [str(t) for t in note["tables"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        tables = sorted(p.name for p in lake.iterdir() if delta.has_log(p) and p.name != MANIFEST_TABLE)
+    for table in tables:
+        root = lake / table
+        if not delta.has_log(root):
+            continue
+        latest = delta.open_table(root)
+        recorded = snapshot.table_versions.get(table)
+        if recorded is not None and latest.version() <= recorded:
+            continue
+        then = set(delta.relative_files(delta.open_table(root, recorded))) if recorded is not None else set()
+        now = set(delta.relative_files(latest))
+        actions: list[AddAction | RemoveAction] = [
+            delta.remove_action(root, root / rel, partitioned=True) for rel in sorted(now - then)
+        ]
+        actions += [delta.add_action(root, root / rel, partitioned=True) for rel in sorted(then - now)]
+        if actions:
+            delta.commit(
+                root,
+                actions,
+                schema=pa.schema(latest.schema().to_arrow()),
+                partitioned=True,
+                app_id="pickeval rollback",
+                app_version=latest.version() + 1,
+                metadata={"pickeval.operation": "rollback", "pickeval.rolled_back_to": recorded},
+            )
+    pending.unlink()
+
+
+@contextlib.contextmanager
+def transaction(lake: Path, *, app_id: str, migrating: bool = False) -> Iterator[Transaction]:
+    """A transaction on the lake's latest snapshot, committed when the block ends without an error
+    (nothing is committed when it raises). Hold the lake's lock around it. ``migrating``: the one
+    transaction of `pickeval.lake.migrate`, on a format-4 lake."""
+    if not lake.is_dir():
+        msg = (
+            f"{lake}: no such lake folder; create it first (`Lake(path, create=True)`, or `pickeval ingest`)"
+        )
+        raise LakeError(msg)
+    base = read_snapshot(lake, migrating=migrating)
+    recover(lake, base)
+    tx = Transaction(lake, base, app_id=app_id)
+    yield tx
+    tx.snapshot = tx.commit()
