@@ -55,6 +55,7 @@ from _machine import cpu_seconds, spin, spin_times, two_process_ratio
 from cli_start import start_times
 from rosbags.highlevel import AnyReader
 
+from pickeval.ingest.commit import LakeCommitter
 from pickeval.ingest.pipeline import IngestOptions
 from pickeval.ingest.pipeline import ingest as ingest_logs
 from pickeval.lake import Lake
@@ -97,6 +98,25 @@ def timed(fn: object, *args: object, **kwargs: object) -> tuple[float, object]:
     started = time.perf_counter()
     result = fn(*args, **kwargs)  # type: ignore[operator]
     return time.perf_counter() - started, result
+
+
+COMMIT_MS: list[float] = []
+"""Wall milliseconds of each source's commit (`LakeCommitter.commit`) in the 1-worker ingests."""
+
+
+def _timed_commits() -> None:
+    """Time every source's commit: the lake transaction (one Delta commit per table, then the
+    manifest's) that makes a staged source part of the lake."""
+    original = LakeCommitter.commit
+
+    def commit(self: LakeCommitter, result: object) -> object:
+        started = time.perf_counter()
+        try:
+            return original(self, result)  # type: ignore[arg-type]
+        finally:
+            COMMIT_MS.append((time.perf_counter() - started) * 1000)
+
+    LakeCommitter.commit = commit  # type: ignore[assignment,method-assign]
 
 
 def ingest(
@@ -230,6 +250,7 @@ def main() -> None:
         help="scene-image codec settings to time (b) with; the first is also used for (c)",
     )
     args = parser.parse_args()
+    _timed_commits()
 
     work = Path(tempfile.mkdtemp(prefix="pickeval-bench-"))
     ctx = multiprocessing.get_context("fork")
@@ -335,6 +356,10 @@ def main() -> None:
         if d / a1 > 2:
             where = ingest(logs[0], work / "lake3", 1, codec=args.codecs[0], profile=True)[2]
             print("\nwhere (d)'s time goes, by own time:\n" + where)
+        print(
+            f"commit per source: median {statistics.median(COMMIT_MS):.1f} ms, max {max(COMMIT_MS):.1f} ms "
+            f"over {len(COMMIT_MS)} commits (one lake transaction each)"
+        )
         print_codec_table(codec_rows(work / "lake1"))
         cold, warm = scene_load_ms(work / "lake1")
         print(

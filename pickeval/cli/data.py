@@ -394,6 +394,10 @@ def sql_command(
         Path | None,
         typer.Option("--out", help="Write the result to this .parquet or .csv file (outside the lake)."),
     ] = None,
+    as_of: Annotated[
+        int | None,
+        typer.Option("--as-of", min=0, help="Read the lake as of this version (`pickeval lake history`)."),
+    ] = None,
 ) -> None:
     """Query the lake with DuckDB, read-only (views and macros of the lake; --out exports).
 
@@ -427,10 +431,10 @@ def sql_command(
     else:
         raise ConfigError("give the SQL: pickeval sql --lake LAKE 'QUERY', -f FILE, or - to read stdin")
     if out is not None:
-        rows = export_query(lake, text, out, origin=origin)
+        rows = export_query(lake, text, out, origin=origin, as_of=as_of)
         typer.echo(f"{out}: {rows} rows")
         return
-    result = run_script(connect_sql(lake), text, origin=origin)
+    result = run_script(connect_sql(lake, as_of=as_of), text, origin=origin)
     if result is None:
         return  # the last statement returns no rows (SET, CREATE VIEW, ...)
     rendered = render(result, fmt=fmt, max_rows=max_rows, origin=origin)
@@ -511,6 +515,43 @@ def lake_migrate(lake: Annotated[Path, typer.Option("--lake", help="The lake fol
     typer.echo(
         f"{report.sources} sources carried over; the old manifest is kept as {lake / FORMAT4_MANIFEST}"
     )
+
+
+@lake_app.command("vacuum")
+@command
+def lake_vacuum(
+    lake: Annotated[Path, typer.Option("--lake", help="The lake folder.")],
+    retain: Annotated[
+        int, typer.Option("--retain", min=0, help="Keep the files of the snapshots of the last HOURS.")
+    ] = 168,
+    apply: Annotated[
+        bool, typer.Option("--apply", help="Delete the files (default: list them only).")
+    ] = False,
+) -> None:
+    """List (or with --apply delete) files that no snapshot of the last --retain hours needs."""
+    from pickeval.lake import Lake
+    from pickeval.lake.vacuum import vacuum_lake
+
+    store = Lake.open(lake, origin="--lake")
+    with store.lock("pickeval lake vacuum"):
+        report = vacuum_lake(store.path, retain_hours=retain, apply=apply)
+    for table, files in report.files.items():
+        for name in files:
+            typer.echo(f"{'would delete' if report.dry_run else 'deleted'}: {table}/{name}")
+    verb = "to delete (dry run: run again with --apply)" if report.dry_run else "deleted"
+    typer.echo(f"{report.count} files {verb}; snapshots of the last {retain} hours stay readable")
+
+
+@lake_app.command("history")
+@command
+def lake_history(lake: Annotated[Path, typer.Option("--lake", help="The lake folder.")]) -> None:
+    """The lake's versions, newest first: what `--as-of VERSION` reads."""
+    from pickeval.lake import Lake
+    from pickeval.lake.vacuum import history
+
+    store = Lake.open(lake, origin="--lake")
+    for item in history(store.path):
+        typer.echo(f"{item.version:>6}  {item.when:%Y-%m-%dT%H:%M:%SZ}  {item.operation}")
 
 
 @app.command()

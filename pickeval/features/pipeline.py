@@ -207,10 +207,12 @@ def _neighbour_days(part: Partition) -> list[Partition]:
 
 
 FEATURE_KEY_COLUMNS: tuple[str, ...] = ("pick_id", "feature_set_version")
+APP_ID = "pickeval features"
+"""The application id of the feature runs' commits in the Delta logs."""
 
 
 def _scan(
-    lake: Path, part: Partition, picks: dict[str, str], config: FeatureConfig, *, force: bool
+    lake: Lake, part: Partition, picks: dict[str, str], config: FeatureConfig, *, force: bool
 ) -> dict[str, list[FileRows]]:
     """The rows of ``features`` and ``crops`` of a partition, stale ones marked (see
     :mod:`pickeval.features.prune`); with ``force`` the rows of the current settings are stale too."""
@@ -218,8 +220,10 @@ def _scan(
     feature_drop = (lambda key: key[1] == registry.FEATURE_SET_VERSION) if force else None
     crop_drop = (lambda key: key[1:] in keys) if force else None
     return {
-        "features": scan_partition(lake, "features", part, FEATURE_KEY_COLUMNS, picks, drop=feature_drop),
-        "crops": scan_partition(lake, "crops", part, KEY_COLUMNS, picks, drop=crop_drop),
+        "features": scan_partition(
+            lake.files("features", partitions={part}), FEATURE_KEY_COLUMNS, picks, drop=feature_drop
+        ),
+        "crops": scan_partition(lake.files("crops", partitions={part}), KEY_COLUMNS, picks, drop=crop_drop),
     }
 
 
@@ -235,13 +239,22 @@ def prune(lake: Lake | Path, config: FeatureConfig, *, force: bool = False) -> d
     counts = {"features": PruneCounts(), "crops": PruneCounts()}
     layouts = {"features": FEATURE_LAYOUT, "crops": crop_layout(config)}
     found = {*lake.partitions("picks"), *lake.partitions("features"), *lake.partitions("crops")}
-    for part in sorted(found):
-        picks: dict[str, str] = {}
-        if part.path(lake.path, "picks").is_dir():
+    with lake.transaction(app_id=APP_ID) as tx:  # one commit: the rows go, their rewrites come
+        for part in sorted(found):
             picks = {p.pick_id: p.source_id for p in _committed_picks(lake, part)}
-        for table, files in _scan(lake.path, part, picks, config, force=force).items():
-            counts[table].add(remove_stale(files, layouts[table]))
+            for table, files in _scan(lake, part, picks, config, force=force).items():
+                change = remove_stale(files, layouts[table], lake=lake.path, table=table, part=part)
+                tx.remove(table, change.removed)
+                tx.add(table, change.added)
+                counts[table].add(change.counts)
     return counts
+
+
+def _commit(lake: Lake, result: TaskResult) -> None:
+    """Commit the files of one finished batch (the driver's part: workers only write files)."""
+    with lake.transaction(app_id=APP_ID) as tx:
+        for path in result.files:
+            tx.add(path.relative_to(lake.path).parts[0], [path])
 
 
 def plan(
@@ -258,7 +271,7 @@ def plan(
         picks = _committed_picks(lake, part)
         report.picks += len(picks)
         ids = {p.pick_id for p in picks}
-        rows = _scan(lake.path, part, {p.pick_id: p.source_id for p in picks}, config, force=force)
+        rows = _scan(lake, part, {p.pick_id: p.source_id for p in picks}, config, force=force)
         done_features = {
             str(pid)
             for f in rows["features"]
@@ -390,6 +403,7 @@ def _run_locked(
     results = run_tasks(_run_task, tasks, workers=config.workers, engine=engine, progress=progress)
     with _opencv_threads(1), contextlib.closing(results):
         for result in results:
+            _commit(lake, result)
             report.result.add(result)
             if on_task is not None:
                 on_task(result)

@@ -7,13 +7,14 @@ its pick's was computed from data the lake no longer holds, and a row whose pick
 Rows of files without a ``source_id`` column cannot show where they came from and count as stale.
 ``pickeval features --force`` also drops the rows of the current settings, to compute them anew.
 
-Two runs that computed the same pick (a run killed while its workers went on, or a lake copied
-together from two runs) leave two rows of one key: every row after the first of its key, in file
-order, is stale too, so the next run leaves one.
+Workers write their files under write-once names and only the driver commits them, one lake
+transaction a batch, so a killed run (or its workers that went on) leaves files no snapshot lists,
+never two committed rows of one key. A lake's rows put together by hand can still hold two: every row
+after the first of its key, in file order, is stale too, so the next run leaves one.
 
-Removing rows rewrites the file without them (or deletes it when none remain), atomically: a reader
-sees the old file or the new one. A run killed between pruning and writing only leaves picks without
-rows, which the next run computes.
+Removing rows writes a new file without them (or none when none remain) and returns both: the caller
+commits the removal of the old file and the addition of the new one in one transaction, so a reader
+sees the old rows or the new ones, and an older snapshot keeps its file.
 """
 
 from __future__ import annotations
@@ -24,8 +25,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pyarrow as pa
 
-from pickeval.lake.layout import data_files
-from pickeval.lake.parquet import open_file, read_file, write_atomic
+from pickeval.lake.parquet import open_file, read_file
+from pickeval.lake.transaction import write_new_file
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping, Sequence
@@ -63,17 +64,24 @@ class PruneCounts:
         self.files_removed += other.files_removed
 
 
+@dataclass
+class PruneChange:
+    """What pruning one partition's files means for the lake: files out, files in, the counts."""
+
+    removed: list[Path]
+    added: list[Path]
+    counts: PruneCounts
+
+
 def scan_partition(
-    lake: Path,
-    table: str,
-    part: Partition,
+    files: Sequence[Path],
     key_columns: Sequence[str],
     picks: Mapping[str, str],
     *,
     drop: Callable[[Key], bool] | None = None,
 ) -> list[FileRows]:
-    """The rows of ``table`` in ``part`` and which do not belong (see the module docstring); reads
-    only the key columns and ``source_id``.
+    """The rows of ``files`` (a table's committed files of one partition) and which do not belong
+    (see the module docstring); reads only the key columns and ``source_id``.
 
     ``key_columns`` start with ``pick_id``; ``picks`` maps each committed pick of the partition to its
     ``source_id`` (empty for a partition the picks table no longer has); ``drop`` marks further rows
@@ -81,7 +89,7 @@ def scan_partition(
     """
     found = []
     seen: set[Key] = set()
-    for path in data_files(part.path(lake, table)):
+    for path in files:
         names = set(open_file(path).schema_arrow.names)
         data = read_file(path, [c for c in (*key_columns, "source_id") if c in names])
         columns = [data.column(c).to_pylist() if c in names else [None] * data.num_rows for c in key_columns]
@@ -104,20 +112,24 @@ def scan_partition(
     return found
 
 
-def remove_stale(files: Sequence[FileRows], layout: WriteLayout) -> PruneCounts:
-    """Rewrite each file without its stale rows, or delete it when none remain."""
-    counts = PruneCounts()
+def remove_stale(
+    files: Sequence[FileRows], layout: WriteLayout, *, lake: Path, table: str, part: Partition
+) -> PruneChange:
+    """For each file with stale rows: the file out, and a new file of its other rows in (none when
+    none remain); the caller commits both in one transaction."""
+    change = PruneChange([], [], PruneCounts())
     for file in files:
         removed = sum(file.stale)
         if removed == 0:
             continue
-        counts.rows += removed
+        change.counts.rows += removed
+        change.removed.append(file.path)
         if removed == len(file.keys):
-            file.path.unlink()
-            counts.files_removed += 1
+            change.counts.files_removed += 1
             continue
         whole = read_file(file.path)  # the file alone: no partition columns from its path
         remaining = whole.filter(pa.array(np.logical_not(file.stale)))
-        write_atomic(remaining, file.path, layout)
-        counts.files_rewritten += 1
-    return counts
+        # the old name's stem first: readers tell feature sets apart by the name's prefix
+        change.added.append(write_new_file(lake, table, part, file.path.stem, remaining, layout))
+        change.counts.files_rewritten += 1
+    return change

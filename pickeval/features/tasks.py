@@ -21,7 +21,8 @@ from pickeval.features.crops import CROP_SET_VERSION
 from pickeval.features.expert import FeatureRow, features_table, pick_features
 from pickeval.features.scene import Pick, SceneContext, SceneObservation
 from pickeval.lake.images import ImageLocation, iter_blobs
-from pickeval.lake.parquet import WriteLayout, write_atomic
+from pickeval.lake.parquet import WriteLayout
+from pickeval.lake.transaction import write_new_file
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -204,8 +205,8 @@ def run_task(task: Task) -> TaskResult:
             features_table(feature_rows), b"pickeval.feature_params", config.feature_params()
         )
         digest = batch_digest([r.pick.pick_id for r in feature_rows])
-        path = part.path(task.lake, "features") / registry.feature_file_name(digest)
-        write_atomic(table, path, FEATURE_LAYOUT)
+        stem = registry.feature_file_name(digest).removesuffix(".parquet")
+        path = write_new_file(task.lake, "features", part, stem, table, FEATURE_LAYOUT)
         result.features = len(feature_rows)
         result.feature_reasons.update(
             reason for r in feature_rows for reason in (r.nan_reason or "").split(";") if reason
@@ -214,9 +215,8 @@ def run_task(task: Task) -> TaskResult:
     if crops:
         table = _with_params(crops_table(crops, config), b"pickeval.crop_params", config.crop_params())
         digest = batch_digest([f"{r.pick_id}/{r.variant}" for r in crops])
-        name = f"part-c{CROP_SET_VERSION}-s{config.crop_size}-p{config.padding_px}-{digest}.parquet"
-        path = part.path(task.lake, "crops") / name
-        write_atomic(table, path, crop_layout(config))
+        stem = f"part-c{CROP_SET_VERSION}-s{config.crop_size}-p{config.padding_px}-{digest}"
+        path = write_new_file(task.lake, "crops", part, stem, table, crop_layout(config))
         result.crops = len(crops)
         result.crop_reasons.update(reason for r in crops for reason in (r.reason or "").split(";") if reason)
         result.files.append(path)

@@ -6,8 +6,8 @@ which the next run completes and which never loses rows that were committed:
 1. scenes and picks another committed source already holds are cut from the staged files and
    quarantined as ``duplicate_scene`` / ``duplicate_pick`` (the first committed source keeps them;
    an earlier version of the same path, which this source replaces, owns nothing here);
-2. the staged files move into their table folders with `commit_rename` (each file fsynced, renamed,
-   its folder fsynced; their names carry the new source id, so the old version's files stay);
+2. the staged files move into their table folders (`Transaction.move_in`: each file fsynced,
+   renamed, its folder fsynced; their names carry the new source id, so the old version's files stay);
 3. one lake transaction (`pickeval.lake.transaction`) adds them, removes the files of the earlier
    version of the same path, and records the source in the manifest (the earlier one superseded):
    one Delta commit per table, then the manifest's, the commit point.
@@ -22,7 +22,6 @@ the good rows stay, and the damaged file is recorded as ``held`` (``--force`` re
 
 from __future__ import annotations
 
-import contextlib
 import shutil
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
@@ -32,13 +31,12 @@ import pyarrow.compute as pc
 
 from pickeval._version import __version__
 from pickeval.ingest import quarantine as q
-from pickeval.lake.durable import commit_rename, make_folder
 from pickeval.lake.layout import STAGING, Partition, part_name, source_of, staged
 from pickeval.lake.manifest import COMMITTED, FAILED, HELD, PARTIAL, Manifest, ManifestEntry
-from pickeval.lake.parquet import read_file, table_layout, write_atomic
+from pickeval.lake.parquet import read_file, rewrite_staged
 from pickeval.lake.reader import read_files
 from pickeval.lake.snapshot import read_snapshot
-from pickeval.lake.transaction import transaction
+from pickeval.lake.transaction import remove_temporaries, transaction
 from pickeval.schemas.lake import TABLES, file_schema
 
 if TYPE_CHECKING:
@@ -82,12 +80,7 @@ class LakeCommitter:
         run's) are left to ``pickeval lake vacuum``: only the Delta logs tell them from the files of
         older snapshots, and the next ingest of their source writes them again anyway."""
         shutil.rmtree(self.lake / STAGING, ignore_errors=True)
-        for table in TABLES:
-            for tmp in (self.lake / table).glob("cell_id=*/date=*/.part-*.tmp"):
-                tmp.unlink()
-            for folder in sorted((self.lake / table).glob("cell_id=*/date=*"), reverse=True):
-                with contextlib.suppress(OSError):  # only empty partition folders go
-                    folder.rmdir()
+        remove_temporaries(self.lake, TABLES)
 
     # --- ownership of scenes and picks, for de-duplication ------------------------------------------
     def _owners(self) -> tuple[dict[str, str], dict[str, str]]:
@@ -132,9 +125,7 @@ class LakeCommitter:
             replaced = [p for e in earlier for p in self._index().get(e.source_id, set())]
             with transaction(self.lake, app_id=APP_ID) as tx:
                 for relative, target in zip(result.files, targets, strict=True):
-                    make_folder(target.parent)
-                    commit_rename(staged(staging, relative), target)
-                    tx.add(relative.parts[0], [target])
+                    tx.move_in(relative.parts[0], staged(staging, relative), target)
                 # the earlier version's files, and a forced re-ingest's that it no longer writes
                 for path in sorted({*replaced, *stale_own}):
                     tx.remove(path.relative_to(self.lake).parts[0], [path])
@@ -223,9 +214,7 @@ class LakeCommitter:
             kept = rows_of_file.filter(pc.invert(drop))
             rows[table] = rows.get(table, 0) - (rows_of_file.num_rows - kept.num_rows)
             if kept.num_rows:
-                write_atomic(
-                    kept.replace_schema_metadata(file_schema(table).metadata), path, table_layout(table)
-                )
+                rewrite_staged(kept.replace_schema_metadata(file_schema(table).metadata), path, table)
             else:
                 path.unlink()
                 files.remove(relative)
@@ -288,5 +277,5 @@ class LakeCommitter:
                 table = new
             else:
                 table = pa.concat_tables([read_file(staged(result.staging, relative)).cast(schema), new])
-            write_atomic(table, staged(result.staging, relative), table_layout("quarantine"))
+            rewrite_staged(table, staged(result.staging, relative), "quarantine")
         return files

@@ -21,7 +21,7 @@ from urllib.parse import unquote
 
 import pyarrow as pa
 import pyarrow.parquet as pq
-from deltalake import DeltaTable, Schema
+from deltalake import DeltaTable, Field, Schema
 from deltalake.exceptions import DeltaError, TableNotFoundError
 from deltalake.transaction import (
     AddAction,
@@ -228,9 +228,15 @@ def commit(
         _sync_entry(root, 0)
         return 0
     table = latest_table(root)
+    known = _arrow_schema(table)
+    new = [f for f in schema if f.name not in known.names]
+    if new:  # files of a new feature set bring columns: the table gains them (older files read null)
+        table.alter.add_columns([Field.from_arrow(f.with_nullable(True)) for f in new])
+        table = latest_table(root)
+        _sync_entry(root, table.version())
+        known = _arrow_schema(table)
+    schema = known
     base = table.version()
-    if schema != _arrow_schema(table):
-        schema = pa.unify_schemas([_arrow_schema(table), schema], promote_options="permissive")
     for attempt in range(2):
         try:
             table.create_write_transaction(

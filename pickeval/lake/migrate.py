@@ -1,12 +1,13 @@
 """``pickeval lake migrate``: a lake of format 4 becomes one of format 5 without rewriting a data file.
 
 Format 4's commit record is ``manifest.parquet``: an ingest part file (``part-<source_id>.parquet``)
-is committed when the manifest lists its source as committed. Migration commits exactly those files
-into new Delta logs, in one lake transaction with the old manifest's rows as the new manifest, then
-moves ``manifest.parquet`` aside to ``_format4-manifest.parquet`` (kept: nothing is deleted). A kill
-before the transaction leaves the format-4 lake as it was; a kill after it leaves a format-5 lake with
-the old file beside it, which nothing reads. Files of uncommitted sources (leftovers of a killed
-format-4 ingest) are not committed: ``pickeval lake vacuum`` removes them.
+is committed when the manifest lists its source as committed, and every file of the feature and
+result tables is committed. Migration commits exactly those files into new Delta logs, in one lake
+transaction with the old manifest's rows as the new manifest, then moves ``manifest.parquet`` aside
+to ``_format4-manifest.parquet`` (kept: nothing is deleted). A kill before the transaction leaves the
+format-4 lake as it was; a kill after it leaves a format-5 lake with the old file beside it, which
+nothing reads. Files of uncommitted sources (leftovers of a killed format-4 ingest) are not
+committed: ``pickeval lake vacuum`` removes them.
 """
 
 from __future__ import annotations
@@ -39,6 +40,15 @@ class MigrationReport:
     left_out: int = 0  # part files of uncommitted sources, left to vacuum
 
 
+def _table_folders(lake: Path) -> list[str]:
+    """Every table folder of a format-4 lake (hidden ones, staging and damaged files aside)."""
+    return sorted(
+        p.name
+        for p in lake.iterdir()
+        if p.is_dir() and not p.name.startswith((".", "_")) and p.name != MANIFEST_TABLE
+    )
+
+
 def migrate_lake(lake: Path) -> MigrationReport:
     """Convert the format-4 lake at ``lake`` in place (see the module docstring); call with the lake's
     lock held."""
@@ -53,12 +63,14 @@ def migrate_lake(lake: Path) -> MigrationReport:
     manifest = Manifest.from_table(read_file(old))
     committed = manifest.committed_ids()
     with transaction(lake, app_id="pickeval lake migrate", migrating=True) as tx:
-        for table in TABLES:
-            files = layout.part_files(lake, table)
-            kept = [p for p in files if layout.source_of(p) in committed]
+        for table in _table_folders(lake):
+            files = layout.table_files(lake, table)
+            # an ingest's part file is committed when its source is; features and results were
+            # moved into place whole: every file of theirs is committed
+            kept = [p for p in files if layout.source_of(p) in committed] if table in TABLES else files
             report.left_out += len(files) - len(kept)
             if kept:
-                tx.add(table, kept, schema=file_schema(table))
+                tx.add(table, kept, schema=file_schema(table) if table in TABLES else None)
                 report.files[table] = len(kept)
         tx.manifest.entries = list(manifest.entries)
         report.sources = len(manifest.entries)

@@ -17,7 +17,7 @@ import pyarrow.parquet as pq
 
 from pickeval.errors import LakeError
 from pickeval.lake.durable import commit_rename, make_folder
-from pickeval.lake.layout import Partition, part_name, staged
+from pickeval.lake.layout import STAGING, Partition, part_name, staged
 from pickeval.schemas.lake import TABLES, file_schema
 from pickeval.schemas.version import FORMAT_VERSION_KEY, check_format_version
 
@@ -98,6 +98,15 @@ def write_atomic(rows: pa.Table, path: Path, layout: WriteLayout) -> None:
         raise LakeWriteError(msg) from err
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def rewrite_staged(rows: pa.Table, path: Path, table: str) -> None:
+    """Write ``rows`` over the staged (not yet committed) part file ``path`` of ``table``, in the
+    table's layout: the one rewrite the lake allows, since no snapshot lists a staged file."""
+    if STAGING not in path.parts:
+        msg = f"{path}: not a staged file; committed files are never rewritten (add a new one instead)"
+        raise LakeError(msg)
+    write_atomic(rows, path, table_layout(table))
 
 
 def _damaged(path: Path, err: BaseException) -> DamagedFileError:

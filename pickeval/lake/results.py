@@ -1,10 +1,9 @@
 """Writing and reading the result tables (``splits``, ``predictions``, ``evaluations``,
 ``checkpoints``) of a lake.
 
-Rows are written one file per partition through `write_atomic`, under a name that says what wrote it
-and a digest of its rows (``pred-<model>-<digest>.parquet``): a file appears whole or not at all, a
-re-run that has nothing new writes nothing, and no name can match an ingest part file
-(``part-<hex>.parquet``), so the lake reads every result file as committed.
+Rows are written one file per partition, under a write-once name that says what wrote it and a
+digest of its rows (``pred-<model>-<digest>-<token>.parquet``, never an ingest part file's name), and
+committed in one lake transaction: a reader sees all of a call's rows or none.
 """
 
 from __future__ import annotations
@@ -16,11 +15,13 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from pickeval.lake.layout import Partition
-from pickeval.lake.parquet import WriteLayout, write_atomic
+from pickeval.lake.parquet import WriteLayout
+from pickeval.lake.transaction import write_new_file
 from pickeval.schemas.lake import PARTITION_COLUMNS
 from pickeval.schemas.results import RESULT_TABLES, result_file_schema
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
     from pathlib import Path
 
     from pickeval.lake.store import Lake
@@ -35,22 +36,28 @@ def _digest(rows: pa.Table, key: str) -> str:
     return hashlib.blake2b("\n".join(ids).encode(), digest_size=8).hexdigest()
 
 
-def write_partitioned(lake: Lake, table: str, rows: pa.Table, *, prefix: str, key: str) -> list[Path]:
+def write_partitioned(
+    lake: Lake, table: str, rows: pa.Table, *, prefix: str, key: str, replaces: Sequence[Path] = ()
+) -> list[Path]:
     """Write ``rows`` of result table ``table`` (partition columns included) one file per partition,
-    named ``<prefix>-<digest of the key column>.parquet``; returns the files written. The caller holds
-    the lake's lock."""
+    named ``<prefix>-<digest of the key column>-<token>.parquet``, and commit them, with the removal
+    of ``replaces`` (committed files of the table), in one transaction; returns the files written.
+    The caller holds the lake's lock."""
     schema = RESULT_TABLES[table]
     rows = rows.select(schema.names).cast(schema)
     file_schema = result_file_schema(table)
-    written = []
-    partitions = rows.select(list(PARTITION_COLUMNS)).group_by(list(PARTITION_COLUMNS)).aggregate([])
-    for cell, day in zip(*(partitions.column(c).to_pylist() for c in PARTITION_COLUMNS), strict=True):
-        mask = pc.and_(pc.equal(rows["cell_id"], cell), pc.equal(rows["date"], day))
-        part = rows.filter(mask)
-        path = Partition(cell, day).path(lake.path, table) / f"{prefix}-{_digest(part, key)}.parquet"
-        body = part.drop_columns(list(PARTITION_COLUMNS)).cast(file_schema)
-        write_atomic(body, path, _LAYOUT)  # a failed write raises LakeWriteError with the path
-        written.append(path)
+    with lake.transaction(app_id=f"pickeval {table}") as tx:
+        written = []
+        partitions = rows.select(list(PARTITION_COLUMNS)).group_by(list(PARTITION_COLUMNS)).aggregate([])
+        for cell, day in zip(*(partitions.column(c).to_pylist() for c in PARTITION_COLUMNS), strict=True):
+            mask = pc.and_(pc.equal(rows["cell_id"], cell), pc.equal(rows["date"], day))
+            part = rows.filter(mask)
+            body = part.drop_columns(list(PARTITION_COLUMNS)).cast(file_schema)
+            # a failed write raises LakeWriteError with the path, and nothing is committed
+            stem = f"{prefix}-{_digest(part, key)}"
+            written.append(write_new_file(lake.path, table, Partition(cell, day), stem, body, _LAYOUT))
+        tx.add(table, written, schema=file_schema)
+        tx.remove(table, replaces)
     return written
 
 

@@ -22,7 +22,6 @@ from pickeval.errors import LakeError
 from pickeval.lake import delta, layout
 from pickeval.lake.manifest import Manifest
 from pickeval.lake.parquet import open_file
-from pickeval.schemas.lake import TABLES
 from pickeval.schemas.version import LAKE_FORMAT_KEY, check_lake_format
 
 if TYPE_CHECKING:
@@ -62,32 +61,21 @@ class Snapshot:
     _files: dict[str, list[Path]] = field(default_factory=dict, compare=False, repr=False)
 
     def has_table(self, table: str) -> bool:
-        """Whether ``table`` has rows in this snapshot, or (written without a Delta log) any file."""
-        if table in self.table_versions:
-            return True
-        unlogged = table not in TABLES and not delta.has_log(self.lake / table)
-        return unlogged and bool(layout.partition_folders(self.lake, table))
+        """Whether a commit of this snapshot wrote ``table``."""
+        return table in self.table_versions
 
     def files(self, table: str) -> list[Path]:
-        """The data files of ``table`` in this snapshot, sorted.
-
-        A table that no commit recorded is empty, its files (if any) not committed yet; a table folder
-        without a Delta log (written by a writer that does not commit yet) counts every data file.
-        """
-        if table in self._files:
-            return self._files[table]
-        files = self._read_files(table)
-        if table in self.table_versions or table in TABLES:  # an unlogged table changes uncommitted
-            self._files[table] = files
-        return files
+        """The data files of ``table`` in this snapshot, sorted; none for a table that no commit
+        recorded (its files, if any, are not committed)."""
+        if table not in self._files:
+            self._files[table] = self._read_files(table)
+        return self._files[table]
 
     def _read_files(self, table: str) -> list[Path]:
         root = self.lake / table
         version = self.table_versions.get(table)
         if version is None:
-            # an ingested table always commits; another without a log yet has no commit record
-            unlogged = table not in TABLES and not delta.has_log(root)
-            return layout.table_files(self.lake, table) if unlogged else []
+            return []
         if not root.is_dir():
             return []  # a copy of the lake without this table (e.g. without scene images)
         return sorted(root / rel for rel in delta.relative_files(delta.open_table(root, version)))

@@ -47,7 +47,17 @@ if TYPE_CHECKING:
 
     from deltalake.transaction import AddAction, RemoveAction
 
-__all__ = ["PENDING_FILE", "Transaction", "recover", "transaction"]
+    from pickeval.lake.layout import Partition
+
+__all__ = [
+    "PENDING_FILE",
+    "Transaction",
+    "new_file",
+    "recover",
+    "remove_temporaries",
+    "transaction",
+    "write_new_file",
+]
 
 PENDING_FILE = "_pending.json"
 _MANIFEST_LAYOUT = WriteLayout(compression_level=3)
@@ -76,15 +86,26 @@ class Transaction:
 
     def add(self, table: str, files: Iterable[Path], *, schema: pa.Schema | None = None) -> None:
         """Commit the finished files ``files`` (inside ``<lake>/<table>/``) to ``table``; ``schema``
-        (default: the first file's) is the table's when this commit creates it."""
+        (default: each file's own) gives the table its columns (new ones are added to it)."""
         root = self.lake / table
         for path in files:
             if not path.is_relative_to(root) or not path.is_file():
                 msg = f"{path}: not a file of table {table!r} ({root}); write it there before adding it"
                 raise LakeError(msg)
             self._adds.setdefault(table, []).append(path)
-            if table not in self._schemas:
-                self._schemas[table] = schema if schema is not None else pq.read_schema(path)
+            found = schema if schema is not None else pq.read_schema(path)
+            known = self._schemas.get(table)
+            if known is None:
+                self._schemas[table] = found
+            elif found.names != known.names:  # files of another feature set: the table holds both
+                self._schemas[table] = pa.unify_schemas([known, found], promote_options="permissive")
+
+    def move_in(self, table: str, staged: Path, target: Path) -> None:
+        """Move the finished file ``staged`` (in the lake's staging folder) to ``target`` in ``table``'s
+        folder, durably (`commit_rename`), and add it."""
+        make_folder(target.parent)
+        commit_rename(staged, target)
+        self.add(table, [target])
 
     def remove(self, table: str, files: Iterable[Path]) -> None:
         """Drop ``files`` (committed files of ``table``) from the table; they stay on disk for older
@@ -168,6 +189,35 @@ class Transaction:
                 "committed at the same time; hold the lake's lock (`Lake.lock`) while committing"
             )
             raise LakeError(msg)
+
+
+def new_file(lake: Path, table: str, partition: Partition, stem: str) -> Path:
+    """A write-once name for a new data file of ``table`` in ``partition``: ``<stem>-<token>.parquet``.
+
+    No file is ever written over: a file an older snapshot lists keeps its bytes until a vacuum, and
+    a file a killed run left is never the name of a new one."""
+    return partition.path(lake, table) / f"{stem}-{uuid.uuid4().hex[:12]}.parquet"
+
+
+def write_new_file(
+    lake: Path, table: str, partition: Partition, stem: str, rows: pa.Table, layout: WriteLayout
+) -> Path:
+    """Write ``rows`` as a new data file of ``table`` (`new_file`, `write_atomic`); nobody reads it
+    until a transaction adds it. Workers call this; the driver commits the paths they return."""
+    path = new_file(lake, table, partition, stem)
+    write_atomic(rows, path, layout)
+    return path
+
+
+def remove_temporaries(lake: Path, tables: Iterable[str]) -> None:
+    """Delete the hidden temporary files that a writer killed mid-write left in ``tables``' partition
+    folders (never read: hidden names), and partition folders left empty."""
+    for table in tables:
+        for tmp in (lake / table).glob("cell_id=*/date=*/.*.tmp"):
+            tmp.unlink(missing_ok=True)
+        for folder in sorted((lake / table).glob("cell_id=*/date=*"), reverse=True):
+            with contextlib.suppress(OSError):  # only empty partition folders go
+                folder.rmdir()
 
 
 def _write_note(path: Path, body: dict[str, object]) -> None:

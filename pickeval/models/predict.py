@@ -23,8 +23,7 @@ import pyarrow.compute as pc
 
 from pickeval.errors import ConfigError, ModelError
 from pickeval.lake import Lake
-from pickeval.lake.layout import table_files
-from pickeval.lake.parquet import WriteLayout, read_file, write_atomic
+from pickeval.lake.reader import read_files
 from pickeval.lake.results import read_result, write_partitioned
 from pickeval.models.builtin import BUILTIN_MODELS
 from pickeval.models.checkpoint import ModelNotFoundError, read_checkpoint
@@ -130,32 +129,27 @@ def _stale_count(lake: Lake, model_id: str, pick_ids: Sequence[str]) -> int:
 
 
 def remove_stale_predictions(lake: Lake, model_id: str) -> int:
-    """Rewrite the prediction files of ``model_id`` without their stale rows (see `read_predictions`),
-    deleting those left empty; the caller holds the lake's lock. Returns the rows removed."""
+    """Take the stale rows of ``model_id`` (see `read_predictions`) out of the lake: the files that
+    hold some leave it and their other rows come back in new files, in one transaction; the caller
+    holds the lake's lock. Returns the rows removed."""
     sources = pick_sources(lake)
-    removed = 0
-    for path in table_files(lake.path, "predictions"):
+    gone, kept, removed = [], [], 0
+    for path in lake.files("predictions"):
         if not path.name.startswith(f"pred-{model_id[:16]}-"):
             continue
-        rows = read_file(path)
-        keep = [
-            current or m != model_id
-            for current, m in zip(
-                _current_mask(rows, sources), rows.column("model_id").to_pylist(), strict=True
-            )
-        ]
-        if all(keep):
-            continue
-        removed += keep.count(False)
-        if any(keep):
-            write_atomic(rows.filter(pa.array(keep, pa.bool_())), path, _REWRITE_LAYOUT)
-        else:
-            path.unlink()
+        rows = read_files([path], "predictions", schema=PREDICTIONS)  # with its partition columns
+        models = rows.column("model_id").to_pylist()
+        current = _current_mask(rows, sources)
+        keep = [c or m != model_id for c, m in zip(current, models, strict=True)]
+        if not all(keep):
+            removed += keep.count(False)
+            gone.append(path)
+            kept.append(rows.filter(pa.array(keep, pa.bool_())))
+    if gone:
+        rest = pa.concat_tables(kept)
+        prefix = f"pred-{model_id[:16]}"
+        write_partitioned(lake, "predictions", rest, prefix=prefix, key="pick_id", replaces=gone)
     return removed
-
-
-# As `pickeval.lake.results` writes them: a rewritten file reads like a fresh one.
-_REWRITE_LAYOUT = WriteLayout(row_group_size=65_536, compression_level=3)
 
 
 def score_problem(info: ModelInfo, asked: Sequence[str], ids: Sequence[str], scores: object) -> str:

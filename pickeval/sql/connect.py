@@ -119,9 +119,10 @@ def view_statements(lake: Path | str) -> list[str]:
     return out
 
 
-def install_views(con: duckdb.DuckDBPyConnection, lake: Path | str) -> None:
-    """Create every view and macro of this module on ``con`` for ``lake``."""
-    store = Lake.open(lake)
+def install_views(con: duckdb.DuckDBPyConnection, lake: Path | str, *, as_of: int | None = None) -> None:
+    """Create every view and macro of this module on ``con`` for ``lake`` (its snapshot ``as_of``, default
+    the latest)."""
+    store = Lake.open(lake, as_of=as_of)
     for view, (folder, schema) in BASE_VIEWS.items():
         dataset = _dataset(store, folder)
         # An empty view with the table's columns on a young lake, so that joins and macros bind.
@@ -143,14 +144,19 @@ def install_views(con: duckdb.DuckDBPyConnection, lake: Path | str) -> None:
         con.execute(_sql_text(name))
 
 
-def connect_sql(lake: Path | str, *, read_only: bool = True) -> duckdb.DuckDBPyConnection:
-    """A DuckDB connection with the views and macros of ``lake`` (see the module docstring)."""
+def connect_sql(
+    lake: Path | str, *, read_only: bool = True, as_of: int | None = None
+) -> duckdb.DuckDBPyConnection:
+    """A DuckDB connection with the views and macros of ``lake`` (see the module docstring), as of lake
+    version ``as_of`` when given (time travel: `pickeval sql --as-of`)."""
     con = duckdb.connect(":memory:", config=_READ_ONLY if read_only else None)
-    install_views(con, lake)
+    install_views(con, lake, as_of=as_of)
     return con
 
 
-def export_query(lake: Path | str, query: str, out: Path, *, origin: str = "the query") -> int:
+def export_query(
+    lake: Path | str, query: str, out: Path, *, origin: str = "the query", as_of: int | None = None
+) -> int:
     """Run ``query`` (one or several statements, see `run_script`) on a read-only connection of ``lake``
     and write the last one's result to ``out`` (``.parquet`` or ``.csv``); returns the rows written.
     ``out`` must lie outside the lake."""
@@ -162,7 +168,7 @@ def export_query(lake: Path | str, query: str, out: Path, *, origin: str = "the 
     if out.suffix not in (".parquet", ".csv"):
         msg = f"--out {out}: the file name must end in .parquet or .csv"
         raise ConfigError(msg)
-    result = run_script(connect_sql(store.path), query, origin=origin)
+    result = run_script(connect_sql(store.path, as_of=as_of), query, origin=origin)
     if result is None:
         msg = f"{origin}: its last statement returns no rows to write to {out}; end it with a query"
         raise ConfigError(msg)

@@ -6,8 +6,8 @@ Guarantees:
   ``pickeval lake check`` lists it, ``pickeval lake repair`` sets it aside and re-ingests its source;
 - a lake path that is a file, or missing, or a lake of another format version gives one line with
   advice that works (followed here);
-- one writer at a time: a second ``ingest`` or ``features`` exits 3; features rows written twice
-  (a killed run's workers went on) are cut back to one by the next run.
+- one writer at a time: a second ``ingest`` or ``features`` exits 3; features files a killed run's
+  workers wrote after it died are never read (only the driver commits).
 """
 
 from __future__ import annotations
@@ -153,16 +153,16 @@ def test_a_second_writer_is_refused_with_exit_3(tmp_path: Path) -> None:
     assert (lake / LOCK_FILE).exists()
 
 
-def test_features_written_twice_are_cut_back_to_one_row_per_pick(tmp_path: Path) -> None:
+def test_features_a_killed_run_wrote_are_never_read(tmp_path: Path) -> None:
     logs, lake = _logs(tmp_path / "logs", sources=1), tmp_path / "lake"
     assert _ingest_cli(logs, lake, tmp_path)[0] == 0
     compute_features(lake, CONFIG)
-    # What a second run (or a killed run's orphaned workers) leaves: the same rows in another file.
-    (written,) = (lake / "features").rglob("*.parquet")
+    # What a killed run's orphaned workers leave: the same rows in another file, which no commit lists.
+    (written,) = Lake(lake).files("features")
     shutil.copy(written, written.with_name(f"part-f{FEATURE_SET_VERSION}-0000000000000000.parquet"))
-    assert len(list((lake / "features").rglob("*.parquet"))) == 2
+    assert len(list((lake / "features").glob("*/*/*.parquet"))) == 2
     report = compute_features(lake, CONFIG)
-    assert report.removed["features"].rows == 3
+    assert report.removed["features"].rows == 0 and report.result.features == 0
     rows = Lake(lake).table("features", schema=FEATURES_SCHEMA)
     assert sorted(rows["pick_id"].to_pylist()) == sorted(set(rows["pick_id"].to_pylist()))
     assert rows.num_rows == 3

@@ -19,8 +19,9 @@ from pickeval.features.config import FeatureConfig
 from pickeval.features.expert import FeatureRow, pick_features
 from pickeval.features.scene import Pick, SceneContext, SceneObservation
 from pickeval.lake.layout import Partition, part_name
-from pickeval.lake.manifest import Manifest, ManifestEntry
+from pickeval.lake.manifest import ManifestEntry
 from pickeval.lake.parquet import table_layout, write_atomic
+from pickeval.lake.transaction import transaction
 from pickeval.schemas.camera import Intrinsics
 from pickeval.schemas.images import DEFAULT_CODEC, encode_image
 from pickeval.schemas.lake import file_schema, pick_key, scene_key
@@ -344,14 +345,18 @@ def write_lake(
                     "source_id": source_id,
                 }
             )
+    written: dict[str, Path] = {}
     for name, rows in tables.items():
         folder = root / Partition(CELL_ID, date).folder(name)
         layout = (
             replace(table_layout(name), row_group_size=2) if name == "scene_images" else table_layout(name)
         )
         write_atomic(_table(name, rows), folder / part_name(tag), layout)
+        written[name] = folder / part_name(tag)
     if commit:
-        manifest = Manifest.load(root)
-        manifest.record(ManifestEntry(tag, f"{tag}.mcap", 1, "mcap", "ok", {"rows": {"scenes": len(scenes)}}))
-        manifest.save(root)
+        with transaction(root, app_id="tests scenes") as tx:
+            for name, path in written.items():
+                tx.add(name, [path])
+            entry = ManifestEntry(tag, f"{tag}.mcap", 1, "mcap", "ok", {"rows": {"scenes": len(scenes)}})
+            tx.manifest.record(entry)
     return root

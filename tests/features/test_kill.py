@@ -1,5 +1,9 @@
 """``pickeval features`` killed with SIGKILL at a named step (`tests.support.kill_at`): what it left is
-whole, and a rerun brings the lake to exactly the rows of a run that was never killed."""
+whole, and a rerun brings the lake to exactly the rows of a run that was never killed.
+
+Workers write files; the driver commits each batch's features and crops in one lake transaction. A
+kill anywhere before that transaction's manifest commit leaves no row of the batch in the snapshot
+(files written, even a table committed, are invisible to it), so no kill leaves two rows of one pick."""
 
 from __future__ import annotations
 
@@ -27,7 +31,13 @@ if TYPE_CHECKING:
 
 BATCH = 2  # picks per task and per file: the 7 picks of the standard scenes make 4 files
 SETTINGS = f"[features]\nbatch_picks = {BATCH}\ncrop_size = 32\npadding_px = 4\ncompute_crops = true\n"
-ROWS_AT = {"features-renaming": 0, "first-features-file": BATCH}
+ROWS_AT = {
+    "features-renaming": 0,  # the first batch's features file written, not renamed into place
+    "first-features-file": 0,  # ... in place, its crops not written, nothing committed
+    "table-committed": 0,  # the first batch's features table committed, its crops and manifest not
+    "manifest-committing": 0,  # both tables committed, the manifest not
+    "first-commit": BATCH,  # the first batch committed
+}
 """Committed feature rows when the run is killed at each step."""
 
 
@@ -47,7 +57,8 @@ def test_a_killed_feature_run_is_completed_by_a_rerun(tmp_path: Path, step: str)
     args = ["features", "--lake", str(lake), "--config", str(tmp_path / "features.toml"), "--workers", "1"]
     run_killed_at(step, args)
     assert _rows(lake, "features").num_rows == ROWS_AT[step]  # readable: whole files or none
-    assert _rows(lake, "crops").num_rows == 0  # a batch's crops are written after its features
+    crops = set(_rows(lake, "crops")["pick_id"].to_pylist())  # committed with their batch's features
+    assert crops <= set(_rows(lake, "features")["pick_id"].to_pylist())
 
     report = compute_features(lake, config)
     assert report.result.features == 7 - ROWS_AT[step]  # only what the killed run did not commit

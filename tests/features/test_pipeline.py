@@ -18,7 +18,9 @@ from pickeval.features import decode_crop_row, registry
 from pickeval.features.config import FeatureConfig
 from pickeval.features.pipeline import compute_features, plan
 from pickeval.features.registry import FEATURE_NAMES, FEATURE_SET_VERSION, FEATURE_SET_VERSION_KEY
+from pickeval.lake import Lake
 from pickeval.lake.layout import LOCK_FILE
+from pickeval.lake.transaction import transaction
 from pickeval.schemas.images import decode_image
 
 from ._scenes import CELL_ID, DATE, adjacent_boxes, edge_box, flat_box, standard_scenes, write_lake
@@ -150,17 +152,19 @@ def test_rows_of_the_previous_feature_set_are_recomputed(lake: Path) -> None:
     # The lake as the previous release left it: the same rows stamped with the older version, under
     # its file name, and with that release's occlusion_share (0 on eroded segments).
     old = FEATURE_SET_VERSION - 1
-    for path in list((lake / "features").rglob("*.parquet")):
+    renamed = {}
+    for path in Lake(lake).files("features"):
         table = pq.read_table(path, partitioning=None)
         column = table.schema.get_field_index("feature_set_version")
         table = table.set_column(column, "feature_set_version", pa.array([old] * table.num_rows, pa.int32()))
         column = table.schema.get_field_index("occlusion_share")
         table = table.set_column(column, "occlusion_share", pa.array([0.0] * table.num_rows, pa.float32()))
         meta = {**(table.schema.metadata or {}), FEATURE_SET_VERSION_KEY: str(old).encode()}
-        pq.write_table(
-            table.replace_schema_metadata(meta), path.with_name(f"part-f{old}-{path.name.split('-', 2)[2]}")
-        )
-        path.unlink()
+        renamed[path] = path.with_name(f"part-f{old}-{path.name.split('-', 2)[2]}")
+        pq.write_table(table.replace_schema_metadata(meta), renamed[path])
+    with transaction(lake, app_id="tests older release") as tx:
+        tx.remove("features", list(renamed))
+        tx.add("features", list(renamed.values()))
     _, tasks = plan(lake, config)
     assert sum(len(t.want_features) for t in tasks) == 7
     report = compute_features(lake, config)

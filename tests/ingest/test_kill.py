@@ -11,7 +11,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import polars as pl
 import pytest
+from deltalake import DeltaTable
 
 from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.lake import Lake
@@ -41,6 +43,17 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return root
 
 
+def _outside_rows(lake: Path, table: str) -> int:
+    """Rows of ``table`` as polars and pyarrow read its Delta table, without pickeval (both agree)."""
+    root = lake / table
+    if not has_log(root):
+        return 0
+    by_polars = int(pl.scan_delta(str(root)).select(pl.len()).collect().item())
+    by_pyarrow = DeltaTable(str(root)).to_pyarrow_dataset().to_table(columns=["source_id"]).num_rows
+    assert by_polars == by_pyarrow
+    return by_polars
+
+
 COMMITTED_AT = {
     "staged": 0,
     "parts-moved": 0,
@@ -67,6 +80,11 @@ def test_a_killed_ingest_is_completed_by_a_rerun(logs: Path, tmp_path: Path, ste
     if step == "manifest-committing":  # the manifest's first file, which no commit lists
         assert len(list((lake / MANIFEST_TABLE).glob("manifest-*.parquet"))) == 1
         assert not has_log(lake / MANIFEST_TABLE)
+    # An engine reading one Delta table sees that table's own latest commit, committed rows only: at
+    # "manifest-committing" the scenes of the first source are committed to their table (not to the
+    # lake's snapshot), before it nothing of that source, whatever files lie in the folder.
+    outside = SCENES * (len(committed) + (step == "manifest-committing"))
+    assert _outside_rows(lake, "scenes") == outside
     # whatever is visible to pickeval's readers is whole: committed sources only, each file readable
     for table in TABLES:
         Lake(lake).table(table)  # raises on a half-written file
@@ -86,6 +104,8 @@ def test_a_killed_ingest_is_completed_by_a_rerun(logs: Path, tmp_path: Path, ste
     assert Lake(lake).table("scene_images").num_rows == SOURCES * SCENES
     assert Lake(lake).table("candidates").num_rows == SOURCES * SCENES * 3
     assert Lake(lake).table("quarantine").num_rows == 0
+    assert _outside_rows(lake, "scenes") == SOURCES * SCENES  # the cut commit rolled back, none twice
+    assert _outside_rows(lake, "picks") == SOURCES * SCENES
     final = Manifest.load(lake).committed_ids()
     assert len(final) == SOURCES
     assert not (lake / STAGING).exists() and not (lake / PENDING_FILE).exists()

@@ -100,9 +100,14 @@ def test_result_tables_are_committed_durably(tmp_path: Path, calls: Calls) -> No
          "date": ["2026-01-01", "2026-01-02"]}
     )  # fmt: skip
     written = write_partitioned(lake, "splits", rows, prefix="split-s", key="pick_id")
-    assert sorted(target for _, target in _commits(calls)) == sorted(str(p) for p in written)
-    for tmp, target in _commits(calls):
+    files = [
+        (tmp, target) for tmp, target in _commits(calls) if Path(target).is_relative_to(lake.path / "splits")
+    ]
+    assert sorted(target for _, target in files) == sorted(str(p) for p in written)
+    for tmp, target in _commits(calls):  # the files, the pending note, the manifest's file
         _assert_durable(calls, tmp, target)
+    table_commit = calls.index(("fsync", str(log_entry(lake.path / "splits", 0))))
+    assert all(calls.index(("replace", *f)) < table_commit for f in files)  # the files before their commit
 
 
 def test_an_ingest_commits_every_part_file_durably_before_the_manifest(tmp_path: Path, calls: Calls) -> None:

@@ -117,6 +117,8 @@ def test_files_of_another_feature_set_are_not_read(lake_copy: Path) -> None:
     )
     older_name = feature_file_name(path.stem.split("-", 2)[2], version=FEATURE_SET_VERSION - 1)
     pq.write_table(older.replace_schema_metadata(table.schema.metadata), path.with_name(older_name))
+    with lake.transaction(app_id="tests older feature set") as tx:
+        tx.add("features", [path.with_name(older_name)])
     after = feature_matrix(lake)
     assert after.pick_ids == before.pick_ids
     np.testing.assert_array_equal(after.values, before.values)
