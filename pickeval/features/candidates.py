@@ -47,8 +47,8 @@ from pickeval.features.tasks import (
     pick_from_row,
 )
 from pickeval.lake.images import ImageLocation, iter_blobs
-from pickeval.lake.parquet import write_atomic
 from pickeval.lake.store import Lake
+from pickeval.lake.transaction import write_new_file
 from pickeval.schemas.lake import CANDIDATES, PARTITION_COLUMNS, with_format_version
 from pickeval.schemas.tabular import Tabular
 
@@ -73,6 +73,7 @@ __all__ = [
 ]
 
 TABLE = "candidate_features"
+APP_ID = "pickeval features --candidates"
 CANDIDATE_KEY_COLUMNS: tuple[str, ...] = ("scene_id", "candidate_index", "feature_set_version")
 # The candidate's own columns that a pick row has too (what `pick_from_row` reads), and its index.
 CANDIDATE_COLUMNS: tuple[str, ...] = tuple(
@@ -220,7 +221,8 @@ def _force_drop(force: bool) -> Callable[[tuple[object, ...]], bool] | None:
 
 def _scan(lake: Lake, part: Partition, sources: dict[str, str], *, force: bool) -> list[FileRows]:
     # `scan_partition` checks each row's source against its key's first column: here the scene.
-    return scan_partition(lake.path, TABLE, part, CANDIDATE_KEY_COLUMNS, sources, drop=_force_drop(force))
+    files = lake.files(TABLE, partitions={part})
+    return scan_partition(files, CANDIDATE_KEY_COLUMNS, sources, drop=_force_drop(force))
 
 
 def prune_candidates(lake: Lake, *, force: bool = False) -> PruneCounts:
@@ -228,8 +230,13 @@ def prune_candidates(lake: Lake, *, force: bool = False) -> PruneCounts:
     source, second rows of one key, and (``force``) the rows of the current feature set."""
     sources = scene_sources(lake)
     counts = PruneCounts()
-    for part in lake.partitions(TABLE):
-        counts.add(remove_stale(_scan(lake, part, sources, force=force), FEATURE_LAYOUT))
+    with lake.transaction(app_id=APP_ID) as tx:  # one commit: the rows go, their rewrites come
+        for part in lake.partitions(TABLE):
+            files = _scan(lake, part, sources, force=force)
+            change = remove_stale(files, FEATURE_LAYOUT, lake=lake.path, table=TABLE, part=part)
+            tx.remove(TABLE, change.removed)
+            tx.add(TABLE, change.added)
+            counts.add(change.counts)
     return counts
 
 
@@ -355,8 +362,8 @@ def run_candidate_task(task: CandidateTask, *, progress: Progress = NULL_PROGRES
     if rows:
         table = _with_params(candidate_table(rows), b"pickeval.feature_params", task.config.feature_params())
         digest = batch_digest([r.pick.pick_id for _, r in rows])
-        path = task.partition.path(task.lake, TABLE) / candidate_file_name(digest)
-        write_atomic(table, path, FEATURE_LAYOUT)
+        stem = candidate_file_name(digest).removesuffix(".parquet")
+        path = write_new_file(task.lake, TABLE, task.partition, stem, table, FEATURE_LAYOUT)
         result.rows = len(rows)
         result.reasons.update(reason for _, r in rows for reason in (r.nan_reason or "").split(";") if reason)
         result.files.append(path)
@@ -391,6 +398,7 @@ def compute_candidate_features(
         )
         with _opencv_threads(1), contextlib.closing(results):
             for result in results:
+                store.commit_files(result.files, app_id=APP_ID)  # the driver commits; workers only write
                 report.result.add(result)
         if total:
             progress.finish()

@@ -250,13 +250,6 @@ def prune(lake: Lake | Path, config: FeatureConfig, *, force: bool = False) -> d
     return counts
 
 
-def _commit(lake: Lake, result: TaskResult) -> None:
-    """Commit the files of one finished batch (the driver's part: workers only write files)."""
-    with lake.transaction(app_id=APP_ID) as tx:
-        for path in result.files:
-            tx.add(path.relative_to(lake.path).parts[0], [path])
-
-
 def plan(
     lake: Lake | Path, config: FeatureConfig, *, force: bool = False
 ) -> tuple[FeatureRunReport, list[Task]]:
@@ -403,7 +396,7 @@ def _run_locked(
     results = run_tasks(_run_task, tasks, workers=config.workers, engine=engine, progress=progress)
     with _opencv_threads(1), contextlib.closing(results):
         for result in results:
-            _commit(lake, result)
+            lake.commit_files(result.files, app_id=APP_ID)  # the driver commits; workers only write
             report.result.add(result)
             if on_task is not None:
                 on_task(result)

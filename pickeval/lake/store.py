@@ -184,6 +184,13 @@ class Lake:
         """The lake's writer lock (`LakeLockedError` when another run holds it)."""
         return lake_lock(self.path, purpose)
 
+    def commit_files(self, files: Sequence[Path], *, app_id: str) -> None:
+        """Commit finished files (each inside its table's folder, e.g. written by workers with
+        `write_new_file`) in one transaction; hold `lock` around it."""
+        with self.transaction(app_id=app_id) as tx:
+            for path in files:
+                tx.add(path.relative_to(self.path).parts[0], [path])
+
     # --- reading ----------------------------------------------------------------------------------------
     def partitions(self, table: str) -> list[Partition]:
         """The partitions that hold committed files of ``table``, sorted."""

@@ -18,8 +18,7 @@ import pyarrow.compute as pc
 
 from pickeval.features.candidates import scene_sources
 from pickeval.lake import Lake
-from pickeval.lake.layout import table_files
-from pickeval.lake.parquet import WriteLayout, read_file, write_atomic
+from pickeval.lake.reader import read_files
 from pickeval.lake.results import read_result, write_partitioned
 from pickeval.schemas.results import CANDIDATE_PREDICTIONS
 
@@ -60,32 +59,29 @@ def read_candidate_predictions(lake: Lake | Path | str, *, model_id: str) -> pa.
     return rows.filter(pa.array(current_mask(rows, scene_sources(store)), pa.bool_()))
 
 
-# As `pickeval.lake.results` writes them: a rewritten file reads like a fresh one.
-_REWRITE_LAYOUT = WriteLayout(row_group_size=65_536, compression_level=3)
-
-
 def _file_prefix(model_id: str) -> str:
     return f"cpred-{model_id[:16]}"
 
 
 def remove_stale_candidate_predictions(lake: Lake, model_id: str) -> int:
-    """Rewrite the files of ``model_id`` without their stale rows, deleting those left empty; the
-    caller holds the lake's lock. Returns the rows removed."""
+    """Take the stale rows of ``model_id`` out of the lake: the files that hold some leave it and their
+    other rows come back in new files, in one transaction; the caller holds the lake's lock. Returns
+    the rows removed."""
     sources = scene_sources(lake)
-    removed = 0
-    for path in table_files(lake.path, TABLE):
+    gone, kept, removed = [], [], 0
+    for path in lake.files(TABLE):
         if not path.name.startswith(_file_prefix(model_id) + "-"):
             continue
-        rows = read_file(path)
+        rows = read_files([path], TABLE, schema=CANDIDATE_PREDICTIONS)  # with its partition columns
         other_model = np.array([m != model_id for m in rows.column("model_id").to_pylist()], dtype=bool)
         keep = current_mask(rows, sources) | other_model
-        if keep.all():
-            continue
-        removed += int((~keep).sum())
-        if keep.any():
-            write_atomic(rows.filter(pa.array(keep, pa.bool_())), path, _REWRITE_LAYOUT)
-        else:
-            path.unlink()
+        if not keep.all():
+            removed += int((~keep).sum())
+            gone.append(path)
+            kept.append(rows.filter(pa.array(keep, pa.bool_())))
+    if gone:
+        rest = pa.concat_tables(kept)
+        write_partitioned(lake, TABLE, rest, prefix=_file_prefix(model_id), key="scene_id", replaces=gone)
     return removed
 
 

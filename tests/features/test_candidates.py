@@ -155,8 +155,8 @@ def test_a_killed_run_is_completed_by_a_rerun_without_duplicate_keys(
     settings = tmp_path / "features.toml"
     settings.write_text(f"[features]\nbatch_picks = {CONFIG.batch_picks}\ncompute_crops = false\n")
     run_killed_at(step, ["features", "--lake", str(lake), "--config", str(settings), "--candidates"])
-    left = _rows(lake).num_rows  # whole files or none: readable
-    assert (left == 0) == (step == "candidate-features-renaming")
+    left = _rows(lake).num_rows  # readable, and none: a file in place waits for the driver's commit
+    assert left == 0
     report = compute_candidate_features(lake, CONFIG)
     order = [("scene_id", "ascending"), ("candidate_index", "ascending")]
     want, got = (_rows(p).sort_by(order) for p in (never_killed, lake))
