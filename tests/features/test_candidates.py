@@ -21,6 +21,7 @@ from pickeval.features.candidates import (
 )
 from pickeval.features.registry import FEATURE_NAMES, FEATURE_SET_VERSION, FEATURES_SCHEMA
 from pickeval.lake import Lake
+from pickeval.lake.check import repair_lake
 from pickeval.lake.parquet import WriteLayout, write_atomic
 from tests.support.candidate_lake import CANDIDATE_CONFIG, CANDIDATE_SCENES, build_candidate_lake
 from tests.support.kill_at import run_killed_at
@@ -90,7 +91,8 @@ def test_a_rerun_is_a_no_op_and_a_lost_file_is_recomputed_alone(lake: Path) -> N
     assert _files(lake) == files
     lost = first.result.files[0]
     n = pq.read_metadata(lost).num_rows
-    lost.unlink()
+    lost.unlink()  # named by `lake check`, taken out of the lake by `lake repair`
+    assert [d.path for d in repair_lake(lake).damaged] == [lost.relative_to(lake)]
     third = compute_candidate_features(lake, CONFIG)
     assert (third.result.rows, third.up_to_date) == (n, first.result.rows - n)
     assert _rows(lake).num_rows == first.result.rows
@@ -109,7 +111,9 @@ def test_stale_and_duplicate_rows_are_removed_and_recomputed(lake: Path) -> None
     # A second copy of another file: what two runs computing the same scenes leave.
     other = first.result.files[1]
     copied = pq.read_metadata(other).num_rows
-    shutil.copy(other, other.with_name(f"part-cf{FEATURE_SET_VERSION}-{'0' * 16}.parquet"))
+    copy = shutil.copy(other, other.with_name(f"part-cf{FEATURE_SET_VERSION}-{'0' * 16}.parquet"))
+    with Lake(lake).transaction(app_id="tests two runs") as tx:  # a lake put together from two runs
+        tx.add("candidate_features", [copy])
     assert _rows(lake).num_rows == first.result.rows + copied
     again = compute_candidate_features(lake, CONFIG)
     assert again.result.rows == n

@@ -9,6 +9,8 @@ from typer.testing import CliRunner
 
 from pickeval.cli import app
 from pickeval.errors import EXIT_USAGE
+from pickeval.features import FEATURES_SCHEMA
+from pickeval.lake import Lake
 
 from ._scenes import standard_scenes, write_lake
 
@@ -68,7 +70,7 @@ def test_force_recomputes_every_row_of_the_settings(tmp_path: Path) -> None:
     assert "features: 7 computed, 0 up to date" in forced.output
     assert "crops: 7 computed, 0 up to date" in forced.output
     assert "features: 7 stale rows removed" in forced.output
-    features = ds.dataset(lake / "features", format="parquet", partitioning="hive").to_table()
-    assert features.num_rows == 7
+    # the lake's snapshot (the removed rows' file stays on disk for older snapshots until a vacuum)
+    assert Lake(lake).table("features", schema=FEATURES_SCHEMA).num_rows == 7
     again = runner.invoke(app, args)
     assert "features: 0 computed, 7 up to date" in again.output

@@ -5,10 +5,9 @@ from __future__ import annotations
 import shutil
 from typing import TYPE_CHECKING, Any
 
-import pyarrow.dataset as ds
-
 from pickeval.features import FeatureConfig, compute_features
 from pickeval.ingest.pipeline import IngestOptions, ingest
+from pickeval.lake import Lake
 from tests.support import cell_logs
 
 if TYPE_CHECKING:
@@ -18,9 +17,8 @@ CONFIG = FeatureConfig(crop_size=64, padding_px=10)
 
 
 def _rows(lake: Path, table: str) -> list[dict[str, Any]]:
-    rows: list[dict[str, Any]] = (
-        ds.dataset(lake / table, format="parquet", partitioning="hive").to_table().to_pylist()
-    )
+    # the lake's snapshot: a folder also holds the files older snapshots read, until a vacuum
+    rows: list[dict[str, Any]] = Lake(lake).dataset(table).to_table().to_pylist()
     return rows
 
 

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 import pytest
 
@@ -32,7 +32,7 @@ CONFIG = FeatureConfig(crop_size=96)
 
 
 def _table(lake: Path, name: str) -> pa.Table:
-    return ds.dataset(lake / name, format="parquet", partitioning="hive").to_table()
+    return Lake(lake).dataset(name).to_table()  # the snapshot: older snapshots' files stay on disk
 
 
 def _files(lake: Path) -> dict[str, float]:
@@ -202,8 +202,13 @@ def test_two_workers_give_the_same_rows(tmp_path: Path) -> None:
 
 def test_scene_in_another_date_partition_is_found(tmp_path: Path) -> None:
     lake = write_lake(tmp_path / "lake", [flat_box()], date="2026-03-01")
-    picks = lake / "picks" / f"cell_id={CELL_ID}"
-    (picks / "date=2026-03-01").rename(picks / "date=2026-03-02")
+    (old,) = Lake(lake).files("picks")  # the pick's row moves to the next day's partition
+    new = lake / "picks" / f"cell_id={CELL_ID}" / "date=2026-03-02" / old.name
+    new.parent.mkdir(parents=True)
+    shutil.copy(old, new)
+    with transaction(lake, app_id="tests another day") as tx:
+        tx.remove("picks", [old])
+        tx.add("picks", [new])
     compute_features(lake, CONFIG)
     (row,) = _table(lake, "features").to_pylist()
     assert row["date"] == "2026-03-02"
@@ -212,9 +217,9 @@ def test_scene_in_another_date_partition_is_found(tmp_path: Path) -> None:
 
 def test_pick_without_scene_is_recorded_not_fatal(tmp_path: Path) -> None:
     lake = write_lake(tmp_path / "lake", [flat_box()])
-    for table in ("scenes", "scene_images", "segments"):
-        for path in (lake / table).rglob("*.parquet"):
-            path.unlink()
+    with transaction(lake, app_id="tests no scene") as tx:
+        for table in ("scenes", "scene_images", "segments"):
+            tx.remove(table, Lake(lake).files(table))
     report = compute_features(lake, CONFIG)
     assert report.result.feature_reasons == {"missing_scene": 1}
     assert report.result.crop_reasons == {"missing_scene": 1}
@@ -246,11 +251,8 @@ def test_partition_columns_come_from_the_path(lake: Path) -> None:
 
 
 def test_only_committed_sources_are_read(tmp_path: Path) -> None:
-    from pickeval.lake.manifest import Manifest, ManifestEntry
-
     lake = write_lake(tmp_path / "lake", standard_scenes(), tag="a")
-    write_lake(lake, [flat_box(30), edge_box(31)], tag="b")  # part files of an interrupted ingest
-    Manifest([ManifestEntry(source_id="a", path="a.mcap", size=1, reader="mcap", status="ok")]).save(lake)
+    write_lake(lake, [flat_box(30), edge_box(31)], tag="b", commit=False)  # an interrupted ingest's
     report = compute_features(lake, CONFIG)
     assert report.picks == 7
     assert _table(lake, "features").num_rows == 7

@@ -96,17 +96,18 @@ def test_a_stored_split_never_straddles_scenes_and_is_stable(lake_copy: Path) ->
 def test_new_picks_get_a_role_by_the_same_rule_and_old_ones_stay(sim_lake: Path, tmp_path: Path) -> None:
     full = copy_lake(sim_lake, tmp_path / "full")
     young = copy_lake(sim_lake, tmp_path / "young")
-    # The young lake holds one cell only: the other cell's logs "arrive later".
-    later = sorted((young / "picks").glob("cell_id=*"))[-1]
-    for table in ("picks", "scenes"):
-        for folder in (young / table).glob(later.name):
-            moved = tmp_path / "later" / table
-            moved.parent.mkdir(parents=True, exist_ok=True)
-            folder.rename(moved)
+    # The young lake holds one cell only: the other cell's logs "arrive later" (committed again).
+    store = Lake(young)
+    later = sorted({p.cell_id for p in store.partitions("picks")})[-1]
+    arriving = {t: [p for p in store.files(t) if f"cell_id={later}" in p.parts] for t in ("picks", "scenes")}
+    with store.transaction(app_id="tests later logs") as tx:
+        for table, files in arriving.items():
+            tx.remove(table, files)
     make_split(young, name="grow", rule=SplitRule(strategy="block"))
     before = _roles(young, "grow")
-    for table in ("picks", "scenes"):
-        (tmp_path / "later" / table).rename(young / table / later.name)
+    with store.transaction(app_id="tests later logs") as tx:
+        for table, files in arriving.items():
+            tx.add(table, files)
     grown = make_split(young, name="grow", rule=SplitRule(strategy="block"))
     assert grown.added > 0 and grown.existing == len(before)
     after = _roles(young, "grow")
