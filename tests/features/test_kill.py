@@ -36,7 +36,7 @@ ROWS_AT = {
     "first-features-file": 0,  # ... in place, its crops not written, nothing committed
     "table-committed": 0,  # the first batch's features table committed, its crops and manifest not
     "manifest-committing": 0,  # both tables committed, the manifest not
-    "first-commit": BATCH,  # the first batch committed
+    "first-batch-committed": BATCH,  # the first batch committed
 }
 """Committed feature rows when the run is killed at each step."""
 

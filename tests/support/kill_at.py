@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from pickeval.lake import delta, durable, parquet, transaction
+from pickeval.lake import delta, durable, parquet, store, transaction
 from pickeval.lake.parquet import PartWriter
 from pickeval.lake.snapshot import MANIFEST_TABLE
 
@@ -86,6 +86,8 @@ STEPS: dict[str, Callable[[], None]] = {
     "manifest-committing": lambda: setattr(delta, "commit", _manifest_commit_killed),
     # the first source is committed (the manifest's commit made), the others are not
     "first-commit": lambda: _after(transaction.Transaction, "commit"),
+    # pickeval features: the first batch's files committed by the driver, the next batches' not
+    "first-batch-committed": lambda: _after(store.Lake, "commit_files"),
     # pickeval features: the first batch's features file written, not renamed into place
     "features-renaming": lambda: setattr(
         parquet, "commit_rename", _file_rename_killed("features", after=False)
