@@ -76,7 +76,7 @@ class Snapshot:
         version = self.table_versions.get(table)
         if version is None:
             return []
-        if not root.is_dir():
+        if not delta.has_log(root):
             return []  # a copy of the lake without this table (e.g. without scene images)
         return sorted(root / rel for rel in delta.relative_files(delta.open_table(root, version)))
 

@@ -2,7 +2,7 @@
 
 Each candidate has a true probability of every outcome; the cell logs the engineered score of each
 candidate and explores epsilon-greedily around it (epsilon 1: uniform, 0: standard). Written with the
-lake's own writers (`write_atomic`, the manifest) as the ingest would, and candidate predictions of
+lake's own writers (`write_atomic`, one lake transaction) as the ingest would, and candidate predictions of
 any scorer through the models layer's writer.
 """
 
@@ -17,8 +17,9 @@ import pyarrow as pa
 
 from pickeval.lake import Lake
 from pickeval.lake.layout import Partition, part_name
-from pickeval.lake.manifest import Manifest, ManifestEntry
+from pickeval.lake.manifest import ManifestEntry
 from pickeval.lake.parquet import table_layout, write_atomic
+from pickeval.lake.transaction import transaction
 from pickeval.models.candidate_store import write_candidate_scores
 from pickeval.models.contract import ModelInfo
 from pickeval.models.training_picks import TrainingPicks
@@ -139,12 +140,17 @@ def write_bandit_lake(
         pick_rows.append(pick_rows[s] | {"pick_id": pick_key(CELL, 10_000 + s), "attempt_id": 10_000 + s})
     folder = Partition(CELL, "2026-03-02")
     tables = [("scenes", scene_rows), ("candidates", cand_rows), ("picks", pick_rows)]
+    written = {}
     for table, rows in tables + ([("candidate_truth", truth_rows)] if truth else []):
         body = pa.Table.from_pylist(rows, schema=file_schema(table))
-        write_atomic(body, root / folder.folder(table) / part_name(source), table_layout(table))
-    manifest = Manifest.load(root)
-    manifest.record(ManifestEntry(source, f"{source}.mcap", 1, "mcap", "ok", {"rows": {"scenes": scenes}}))
-    manifest.save(root)
+        written[table] = root / folder.folder(table) / part_name(source)
+        write_atomic(body, written[table], table_layout(table))
+    with transaction(root, app_id="tests bandit lake") as tx:  # committed as the ingest commits a source
+        for table, path in written.items():
+            tx.add(table, [path])
+        tx.manifest.record(
+            ManifestEntry(source, f"{source}.mcap", 1, "mcap", "ok", {"rows": {"scenes": scenes}})
+        )
     return BanditLog(root, scene_ids, offsets, p_outcome, picker_score, logged, propensity, outcome)
 
 

@@ -111,7 +111,8 @@ def test_stale_and_duplicate_rows_are_removed_and_recomputed(lake: Path) -> None
     # A second copy of another file: what two runs computing the same scenes leave.
     other = first.result.files[1]
     copied = pq.read_metadata(other).num_rows
-    copy = shutil.copy(other, other.with_name(f"part-cf{FEATURE_SET_VERSION}-{'0' * 16}.parquet"))
+    copy = other.with_name(f"part-cf{FEATURE_SET_VERSION}-{'0' * 16}.parquet")
+    shutil.copy(other, copy)
     with Lake(lake).transaction(app_id="tests two runs") as tx:  # a lake put together from two runs
         tx.add("candidate_features", [copy])
     assert _rows(lake).num_rows == first.result.rows + copied

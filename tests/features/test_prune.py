@@ -5,11 +5,11 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
-import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 from pickeval.features.config import FeatureConfig
 from pickeval.features.pipeline import compute_features, plan
+from pickeval.lake import Lake
 from pickeval.lake.manifest import Manifest, ManifestEntry
 
 from ._scenes import DATE, edge_box, features_of, flat_box, standard_scenes, write_lake
@@ -23,7 +23,7 @@ CONFIG = FeatureConfig(crop_size=96)
 
 
 def _table(lake: Path, name: str) -> pa.Table:
-    return ds.dataset(lake / name, format="parquet", partitioning="hive").to_table()
+    return Lake(lake).dataset(name).to_table()  # the snapshot: older snapshots' files stay on disk
 
 
 def _manifest(lake: Path, **statuses: str) -> None:
@@ -35,9 +35,11 @@ def _manifest(lake: Path, **statuses: str) -> None:
 
 
 def _drop_source(lake: Path, tag: str) -> None:
-    """What the ingest does to the part files of a source it replaces."""
-    for path in lake.glob(f"*/cell_id=*/date=*/part-{tag}.parquet"):
-        path.unlink()
+    """What the ingest does to the part files of a source it replaces: takes them out of the lake."""
+    store = Lake(lake)
+    with store.transaction(app_id="tests replaced source") as tx:
+        for table in ("scenes", "scene_images", "segments", "candidates", "picks"):
+            tx.remove(table, [p for p in store.files(table) if p.name == f"part-{tag}.parquet"])
 
 
 def test_rows_of_a_replaced_source_are_recomputed_and_orphans_removed(tmp_path: Path) -> None:
@@ -75,7 +77,7 @@ def test_rows_of_a_replaced_source_are_recomputed_and_orphans_removed(tmp_path: 
     crops = _table(lake, "crops")
     assert sorted(crops["pick_id"].to_pylist()) == sorted(picks["pick_id"].to_pylist())
     # The rewritten file (beside the new one) keeps its settings and its small row groups.
-    files = sorted((lake / "crops").rglob("*.parquet"))
+    files = Lake(lake).files("crops")
     assert len(files) == 2
     for path in files:
         assert b"pickeval.crop_params" in (pq.read_schema(path).metadata or {})
@@ -97,7 +99,7 @@ def test_a_partition_without_picks_loses_its_rows(tmp_path: Path) -> None:
     _manifest(lake, a="superseded", b="ok")
     report = compute_features(lake, CONFIG)
     assert report.removed["features"].files_removed == report.removed["crops"].files_removed == 1
-    assert not any(gone.glob("*.parquet"))
+    assert not [p for p in Lake(lake).files("features") if gone in p.parents]
     assert set(_table(lake, "features")["date"].to_pylist()) == {DATE}
 
 
