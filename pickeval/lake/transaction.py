@@ -146,11 +146,23 @@ class Transaction:
         schema = self._schemas.get(table)
         if schema is None:  # removes only: the table's schema stays
             schema = pa.schema(delta.latest_table(root).schema().to_arrow())
+        return self._delta_commit(root, actions, schema, partitioned=True, metadata=metadata)
+
+    def _delta_commit(
+        self,
+        root: Path,
+        actions: list[AddAction | RemoveAction],
+        schema: pa.Schema,
+        *,
+        partitioned: bool,
+        metadata: dict[str, object],
+    ) -> int:
+        """One Delta commit of this transaction, carrying its application transaction id."""
         return delta.commit(
             root,
             actions,
             schema=schema,
-            partitioned=True,
+            partitioned=partitioned,
             app_id=self.app_id,
             app_version=self.version,
             metadata=metadata,
@@ -174,15 +186,7 @@ class Transaction:
         actions: list[AddAction | RemoveAction] = [delta.add_action(root, path, partitioned=False)]
         if self.base.manifest_path is not None:
             actions.append(delta.remove_action(root, self.base.manifest_path, partitioned=False))
-        made = delta.commit(
-            root,
-            actions,
-            schema=schema,
-            partitioned=False,
-            app_id=self.app_id,
-            app_version=self.version,
-            metadata=metadata,
-        )
+        made = self._delta_commit(root, actions, schema, partitioned=False, metadata=metadata)
         if made != self.version:
             msg = (
                 f"{root}: the manifest reached version {made}, {self.version} expected: another writer "
