@@ -11,7 +11,7 @@ its scene did not log, is quarantined as ``orphan_candidate_truth``, a second on
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -64,6 +64,7 @@ def truth_rows(message: Any) -> list[dict[str, Any]]:
     ]
 
 
+@dataclass(kw_only=True)
 class CandidateTruthLinker:
     """Collects the ``CandidateTruth`` messages of one source and links them to its scenes.
 
@@ -71,26 +72,17 @@ class CandidateTruthLinker:
     quarantine records to ``quarantine(record)``.
     """
 
-    def __init__(
-        self,
-        *,
-        cell_id: str,
-        tolerance_ns: int,
-        accept: Callable[[Any, Message], bool],
-        emit: Callable[[str, dict[str, Any]], None],
-        quarantine: Callable[[q.QuarantineRecord], None],
-    ) -> None:
-        self._cell_id = cell_id
-        self._tolerance = tolerance_ns
-        self._accept = accept
-        self._emit = emit
-        self._quarantine = quarantine
-        self._pending: list[_Pending] = []
+    cell_id: str
+    tolerance_ns: int
+    accept: Callable[[Any, Message], bool]
+    emit: Callable[[str, dict[str, Any]], None]
+    quarantine: Callable[[q.QuarantineRecord], None]
+    _pending: list[_Pending] = field(default_factory=list, init=False)
 
     def add(self, item: Message) -> None:
         message = item.message
         rows = truth_rows(message)
-        if self._accept(message, item):
+        if self.accept(message, item):
             scene_stamp = decode.stamp_ns(decode.field(message, "scene_stamp"))
             stamp = decode.header_stamp_ns(message)
             self._pending.append(_Pending(scene_stamp, item.topic, stamp, item.offset, rows))
@@ -101,7 +93,7 @@ class CandidateTruthLinker:
         stamps = [s.stamp_ns for s in scenes]
         linked: dict[str, _Pending] = {}
         for pending in self._pending:
-            scene = scene_near(pending.scene_stamp_ns, scenes, stamps, tolerance_ns=self._tolerance)
+            scene = scene_near(pending.scene_stamp_ns, scenes, stamps, tolerance_ns=self.tolerance_ns)
             if scene is None:
                 reason = (
                     f"candidate truth of capture stamp {pending.scene_stamp_ns}: no such scene in this source"
@@ -123,9 +115,9 @@ class CandidateTruthLinker:
                 self._record(q.ORPHAN_CANDIDATE_TRUTH, reason, pending)
                 continue
             linked[scene.scene_id] = pending
-            part = {"scene_id": scene.scene_id, "cell_id": self._cell_id, "date": scene.date}
+            part = {"scene_id": scene.scene_id, "cell_id": self.cell_id, "date": scene.date}
             for row in pending.rows:
-                self._emit("candidate_truth", {**part, **row})
+                self.emit("candidate_truth", {**part, **row})
 
     def _record(self, kind: str, reason: str, pending: _Pending) -> None:
-        self._quarantine(q.QuarantineRecord(kind, reason, pending.topic, pending.stamp_ns, pending.offset))
+        self.quarantine(q.QuarantineRecord(kind, reason, pending.topic, pending.stamp_ns, pending.offset))
