@@ -453,7 +453,7 @@ def _run_ray(
 def _ray_results(
     ray: Any, fn: Callable[..., R], tasks: Sequence[T], bars: Sequence[Progress], *, started_here: bool
 ) -> Generator[R, None, None]:
-    refs: list[Any] = []
+    pending: list[Any] = []  # the tasks not finished yet
     completed = False
     try:
         remote: Any = ray.remote(num_cpus=1, max_retries=0)(_ray_call)
@@ -476,8 +476,10 @@ def _ray_results(
         completed = True
     finally:
         if not completed:
-            for ref in refs:
-                with contextlib.suppress(Exception):  # one already finished cannot be cancelled
+            # Only the unfinished ones: a forced cancel of a task that has ended (one that failed)
+            # can abort this process in Ray's core worker ("complete task that was not pending").
+            for ref in pending:
+                with contextlib.suppress(Exception):  # one that ended meanwhile cannot be cancelled
                     ray.cancel(ref, force=True)
         if started_here:
             ray.shutdown()

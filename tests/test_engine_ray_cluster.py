@@ -11,6 +11,7 @@ installed pickeval or the one the driver ships.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -132,32 +133,55 @@ def cluster() -> Iterator[Cluster]:
         shutil.rmtree(base, ignore_errors=True)
 
 
-def _where(task: int, *, progress: Progress) -> tuple[str, str]:
-    # Imported here: this function travels by value, and pickeval's module type does not.
-    import ray
+# Each driver is a process of its own: Ray's core worker can abort a process that joins a second
+# time after a task of its first session failed (a check in its task manager).
+_DRIVER = """
+import json, sys, time
+from pickeval import engine
+from pickeval.errors import EngineError
 
-    import pickeval
-
+def where(task, *, progress):
+    import ray, pickeval
     time.sleep(1.0)  # long enough that the one CPU of the first node is busy when the next task comes
     return pickeval.__file__, ray.get_runtime_context().get_node_id()
 
+def needs_what_no_node_has(task, *, progress):
+    import pickeval_plugin_no_node_has
+
+fn = {"where": where, "needs": needs_what_no_node_has}[sys.argv[1]]
+try:  # 4 workers on a cluster of 2 CPUs: with num_cpus passed, Ray would refuse to join
+    out = list(engine.run(fn, list(range(int(sys.argv[2]))), engine="ray", workers=4))
+except EngineError as err:
+    out = {"error": str(err)}
+import ray
+print(json.dumps({"out": out, "still_joined": ray.is_initialized()}))
+"""
+
+
+def _drive(cluster: Cluster, task: str, count: int, folder: Path) -> Any:
+    """What a driver process that joins ``cluster`` by RAY_ADDRESS gets from ``count`` tasks; its
+    functions are in its ``__main__``, which Ray ships by value, and its folder holds no pickeval
+    (Ray puts the driver's folder on the workers' path)."""
+    env = {**_node_env(), "PYTHONPATH": str(REPO), RAY_ADDRESS: cluster.address}
+    done = subprocess.run(
+        [sys.executable, "-c", _DRIVER, task, str(count)],
+        cwd=folder,
+        env=env,
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert result["still_joined"] is False  # the driver left the cluster it joined
+    return result["out"]
+
 
 def test_tasks_join_the_cluster_run_on_both_nodes_and_import_the_shipped_pickeval(
-    cluster: Cluster, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+    cluster: Cluster, tmp_path: Path
 ) -> None:
-    import ray
-
-    # `_where` lives in this test module, which the nodes cannot import: it travels by value.
-    pickler: Any = ray.cloudpickle
-    pickler.register_pickle_by_value(sys.modules[__name__])
-    monkeypatch.setenv(RAY_ADDRESS, cluster.address)
-    monkeypatch.chdir(tmp_path)  # Ray puts the driver's folder on the workers' path: not the checkout
-    try:
-        # 4 workers on a cluster of 2 CPUs: with num_cpus passed, Ray would refuse to join.
-        found = list(engine.run(_where, [0, 1, 2, 3], engine="ray", workers=4))
-    finally:
-        pickler.unregister_pickle_by_value(sys.modules[__name__])
-    assert not ray.is_initialized()  # the driver left the cluster it joined
+    found = _drive(cluster, "where", 4, tmp_path)
     files = [Path(file) for file, _ in found]
     assert len({node for _, node in found}) == 2
     assert all(package_dir() not in file.parents for file in files), files
@@ -165,27 +189,15 @@ def test_tasks_join_the_cluster_run_on_both_nodes_and_import_the_shipped_pickeva
     assert all(any(root.resolve() in file.resolve().parents for root in shipped) for file in files), files
 
 
-def _needs_what_no_node_has(task: int, *, progress: Progress) -> None:
-    import pickeval_plugin_no_node_has  # type: ignore[import-not-found]  # noqa: F401
-
-
 def test_a_node_without_a_dependency_is_one_engine_error_saying_what_each_node_needs(
-    cluster: Cluster, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+    cluster: Cluster, tmp_path: Path
 ) -> None:
-    import ray
+    out = _drive(cluster, "needs", 1, tmp_path)
+    assert out == {"error": f"a Ray task could not import pickeval_plugin_no_node_has: {RAY_NODE_NEEDS}"}
 
-    pickler: Any = ray.cloudpickle
-    pickler.register_pickle_by_value(sys.modules[__name__])
-    monkeypatch.setenv(RAY_ADDRESS, cluster.address)
-    monkeypatch.chdir(tmp_path)
-    try:
-        with pytest.raises(EngineError) as err:
-            list(engine.run(_needs_what_no_node_has, [0], engine="ray"))
-    finally:
-        pickler.unregister_pickle_by_value(sys.modules[__name__])
-    text = str(err.value)
-    assert text == f"a Ray task could not import pickeval_plugin_no_node_has: {RAY_NODE_NEEDS}"
-    assert not ray.is_initialized()
+
+def _where(task: int, *, progress: Progress) -> None:
+    raise AssertionError("never runs: the address is refused before Ray starts")
 
 
 def test_an_address_where_no_cluster_answers_is_one_engine_error_at_once(
