@@ -2,6 +2,7 @@
 changes, measured in one run at the same settings.
 
     python bench/deep_train_speed.py [--lake LAKE] [--scenes 120] [--config cpu-small] [--steps 8]
+                                     [--samples 96] [--threads N] [--loop-only]
 
 Without ``--lake`` it simulates a lake of two item cells (``--scenes`` scenes each), ingests it,
 computes the features and the config's crops and a split (``default``); with one, it uses that lake's
@@ -16,7 +17,8 @@ augmentation on):
   (`torch.profiler`, the scaled-dot-product kernels);
 - the training loop end to end (the DataLoader with the config's workers, forward, backward, AdamW)
   for ``--steps`` steps after the first batch, before and after, in the same process; the ratio of
-  the two is the figure.
+  the two is the figure. ``--threads`` sets torch's threads for both (the config's ``threads``);
+  ``--loop-only`` skips the parts.
 
 Both loops see the same picks in the same order (same seed) and train the same network; the bench
 prints the machine's load beside the numbers, since the CPU is shared.
@@ -160,6 +162,27 @@ def train_loop(lake: Lake, config: DeepConfig, *, steps: int) -> tuple[int, floa
     return n, seconds
 
 
+def print_parts(lake: Lake, before: DeepConfig, after: DeepConfig, *, samples: int) -> None:
+    """The table of the parts, per sample and per batch."""
+    parts = {
+        (path, label): per_sample(_stream(lake, variant, augment=path == "augmented"), limit=samples)
+        for path in ("table", "augmented")
+        for label, variant in (("before", before), ("after", after))
+    }
+    collate_s, step_s, attention = step_parts(before, _stream(lake, before, augment=False))
+    batch = before.finetune.batch_size
+    print(f"{'part':<52} {'ms / sample':>11} {'ms / batch':>10}")
+    for name, seconds in (
+        ("crops table: read, decode, normalise (before)", parts["table", "before"]),
+        ("crops table: read, decode, normalise (after)", parts["table", "after"]),
+        ("augmented: scenes read + decoded, re-cut (before)", parts["augmented", "before"]),
+        ("augmented: scenes read + decoded, re-cut (after)", parts["augmented", "after"]),
+        ("collate a batch", collate_s / batch),
+        (f"forward + backward + AdamW (attention {100 * attention:.0f} %)", step_s / batch),
+    ):
+        print(f"{name:<52} {1000 * seconds:>11.2f} {1000 * seconds * batch:>10.0f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--lake", type=Path, default=None)
@@ -167,8 +190,12 @@ def main() -> None:
     parser.add_argument("--config", default="cpu-small")
     parser.add_argument("--steps", type=int, default=8)
     parser.add_argument("--samples", type=int, default=96, help="samples timed per data part")
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: the config's)")
+    parser.add_argument("--loop-only", action="store_true", help="the training loop alone, not the parts")
     args = parser.parse_args()
     config = load_deep_config(args.config)
+    if args.threads is not None:
+        config = load_deep_config(config, overrides={"threads": args.threads})
     set_threads(config.threads)
     with tempfile.TemporaryDirectory() as tmp:
         path = args.lake or build_lake(Path(tmp), scenes=args.scenes, crop_size=config.finetune.crop_size)
@@ -180,23 +207,8 @@ def main() -> None:
             f"batch {config.finetune.batch_size}, workers {config.workers}), torch {torch.__version__}, "
             f"{torch.get_num_threads()} threads, load {os.getloadavg()[0]:.1f}"
         )
-        parts = {
-            (path, label): per_sample(_stream(lake, variant, augment=path == "augmented"), limit=args.samples)
-            for path in ("table", "augmented")
-            for label, variant in (("before", before), ("after", after))
-        }
-        collate_s, step_s, attention = step_parts(before, _stream(lake, before, augment=False))
-        batch = config.finetune.batch_size
-        print(f"{'part':<52} {'ms / sample':>11} {'ms / batch':>10}")
-        for name, seconds in (
-            ("crops table: read, decode, normalise (before)", parts["table", "before"]),
-            ("crops table: read, decode, normalise (after)", parts["table", "after"]),
-            ("augmented: scenes read + decoded, re-cut (before)", parts["augmented", "before"]),
-            ("augmented: scenes read + decoded, re-cut (after)", parts["augmented", "after"]),
-            ("collate a batch", collate_s / batch),
-            (f"forward + backward + AdamW (attention {100 * attention:.0f} %)", step_s / batch),
-        ):
-            print(f"{name:<52} {1000 * seconds:>11.2f} {1000 * seconds * batch:>10.0f}")
+        if not args.loop_only:
+            print_parts(lake, before, after, samples=args.samples)
         # Alternated, twice, so that a change of the machine's load falls on both alike.
         totals = {"before": [0, 0.0], "after": [0, 0.0]}
         for _ in range(2):
