@@ -1,0 +1,105 @@
+"""`bench/off_policy_study.py` end to end at a tiny size: the table's shape, and each number read back
+from the lakes the study wrote (its stored `policy_evaluations` rows, the closed loop's picks)."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pytest
+
+from pickeval.evaluate.policy_rows import read_policy_run, rows_of
+from pickeval.lake import Lake
+
+if TYPE_CHECKING:
+    from types import ModuleType
+
+SCRIPT = Path(__file__).resolve().parents[2] / "bench" / "off_policy_study.py"
+SIZES = (30, 40)
+SEEDS = 2
+
+
+def _bench() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("off_policy_study", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses resolve the module's annotations through it
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory: pytest.TempPathFactory) -> tuple[ModuleType, Path, list[str]]:
+    bench = _bench()
+    root = tmp_path_factory.mktemp("study")
+    out = root / "study.md"
+    args = ["--sizes", ",".join(map(str, SIZES)), "--seeds", str(SEEDS), "--coverage-size", "30"]
+    args += ["--train-size", "60", "--replicates", "20", "--work", str(root / "w"), "--out", str(out)]
+    assert bench.main(args) == 0
+    return bench, root / "w", out.read_text().splitlines()
+
+
+def _rows(lines: list[str], heading: str) -> list[list[str]]:
+    """The body rows of the first table after ``heading``, split into cells."""
+    start = next(i for i, line in enumerate(lines) if line.startswith(heading))
+    table: list[list[str]] = []
+    for line in lines[start + 1 :]:
+        if table and not line.startswith("|"):
+            break
+        if line.startswith("|"):
+            table.append([c.strip() for c in line.strip("|").split("|")])
+    return table[2:]
+
+
+@pytest.mark.slow
+def test_the_study_table_has_a_row_per_log_target_and_rate_read_from_the_stored_rows(
+    study: tuple[ModuleType, Path, list[str]],
+) -> None:
+    bench, work, lines = study
+    body = _rows(lines, "### Estimates")
+    assert len(body) == len(SIZES) * len(bench.POLICIES) * 2 * len(bench.RATES)
+    assert {len(r) for r in body} == {4 + len(bench.ESTIMATORS) + 4}
+    for k, (policy, _) in enumerate(bench.POLICIES):
+        for scenes in SIZES:
+            stored = rows_of(read_policy_run(Lake(work / f"log-{k}-{scenes}" / "lake")))
+            for row in body:
+                if row[:2] != [policy, str(scenes)]:
+                    continue
+                target, rate = row[2], row[3]
+                own = {r.estimator: r for r in stored if bench.target_of(r) == target and r.rate == rate}
+                assert row[4 : 4 + len(bench.ESTIMATORS)] == [bench.cell(own[e]) for e in bench.ESTIMATORS]
+                truth = own["snips"].truth
+                assert truth is not None and row[4 + len(bench.ESTIMATORS)] == f"{truth:.4f}"
+                picks = Lake(work / f"loop-{target}-{scenes}" / "lake").table(
+                    "picks", columns=["outcome_code"]
+                )
+                observed = np.mean(np.array(picks["outcome_code"].to_pylist(), dtype=object) == rate)
+                assert row[5 + len(bench.ESTIMATORS)].startswith(f"{observed:.4f} [")
+
+
+@pytest.mark.slow
+def test_the_coverage_table_counts_the_stored_intervals_that_hold_the_truth(
+    study: tuple[ModuleType, Path, list[str]],
+) -> None:
+    bench, work, lines = study
+    body = _rows(lines, "### Coverage")
+    assert len(body) == len(bench.POLICIES) * 2 * len(bench.RATES)
+    for k, (policy, _) in enumerate(bench.POLICIES):
+        stored = [rows_of(read_policy_run(Lake(work / f"cov-{k}-{s}" / "lake"))) for s in range(SEEDS)]
+        for row in body:
+            if row[0] != policy:
+                continue
+            for estimator, shown in zip(bench.ESTIMATORS, row[3:], strict=True):
+                held = [
+                    r.low <= r.truth <= r.high
+                    for rows in stored
+                    for r in rows
+                    if bench.target_of(r) == row[1] and r.rate == row[2] and r.estimator == estimator
+                    if r.truth is not None and np.isfinite([r.low, r.high]).all()
+                ]
+                assert shown == (f"{sum(held) / len(held):.2f} ({sum(held)}/{len(held)})" if held else "n/e")
+    stages = _rows(lines, "### Run time")
+    assert [s[0] for s in stages][-1] == "total" and all(float(s[1]) >= 0 for s in stages)
