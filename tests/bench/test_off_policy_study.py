@@ -4,6 +4,7 @@ from the lakes the study wrote (its stored `policy_evaluations` rows, the closed
 from __future__ import annotations
 
 import importlib.util
+import itertools
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -17,8 +18,11 @@ from pickeval.lake import Lake
 if TYPE_CHECKING:
     from types import ModuleType
 
+    from pickeval.evaluate.policy_rows import PolicyRow
+
 SCRIPT = Path(__file__).resolve().parents[2] / "bench" / "off_policy_study.py"
 SIZES = (30, 40)
+Study = tuple["ModuleType", Path, list[str]]
 SEEDS = 2
 
 
@@ -32,7 +36,7 @@ def _bench() -> ModuleType:
 
 
 @pytest.fixture(scope="module")
-def study(tmp_path_factory: pytest.TempPathFactory) -> tuple[ModuleType, Path, list[str]]:
+def study(tmp_path_factory: pytest.TempPathFactory) -> Study:
     bench = _bench()
     root = tmp_path_factory.mktemp("study")
     out = root / "study.md"
@@ -54,41 +58,47 @@ def _rows(lines: list[str], heading: str) -> list[list[str]]:
     return table[2:]
 
 
+def _table(study: Study, heading: str) -> tuple[ModuleType, Path, list[list[str]]]:
+    """The study's script, its working folder and the body of its table under ``heading``."""
+    bench, work, lines = study
+    return bench, work, _rows(lines, heading)
+
+
+def _stored(work: Path, name: str) -> list[PolicyRow]:
+    """The stored rows of the policy run of the study's lake ``name``."""
+    return rows_of(read_policy_run(Lake(work / name / "lake")))
+
+
 @pytest.mark.slow
 def test_the_study_table_has_a_row_per_log_target_and_rate_read_from_the_stored_rows(
-    study: tuple[ModuleType, Path, list[str]],
+    study: Study,
 ) -> None:
-    bench, work, lines = study
-    body = _rows(lines, "### Estimates")
-    assert len(body) == len(SIZES) * len(bench.POLICIES) * 2 * len(bench.RATES)
+    bench, work, body = _table(study, "### Estimates")
     assert {len(r) for r in body} == {4 + len(bench.ESTIMATORS) + 4}
-    for k, (policy, _) in enumerate(bench.POLICIES):
-        for scenes in SIZES:
-            stored = rows_of(read_policy_run(Lake(work / f"log-{k}-{scenes}" / "lake")))
-            for row in body:
-                if row[:2] != [policy, str(scenes)]:
-                    continue
-                target, rate = row[2], row[3]
-                own = {r.estimator: r for r in stored if bench.target_of(r) == target and r.rate == rate}
-                assert row[4 : 4 + len(bench.ESTIMATORS)] == [bench.cell(own[e]) for e in bench.ESTIMATORS]
-                truth = own["snips"].truth
-                assert truth is not None and row[4 + len(bench.ESTIMATORS)] == f"{truth:.4f}"
-                picks = Lake(work / f"loop-{target}-{scenes}" / "lake").table(
-                    "picks", columns=["outcome_code"]
-                )
-                observed = np.mean(np.array(picks["outcome_code"].to_pylist(), dtype=object) == rate)
-                assert row[5 + len(bench.ESTIMATORS)].startswith(f"{observed:.4f} [")
+    assert len(body) == len(SIZES) * len(bench.POLICIES) * 2 * len(bench.RATES)
+    for (k, (policy, _)), scenes in itertools.product(enumerate(bench.POLICIES), SIZES):
+        stored = _stored(work, f"log-{k}-{scenes}")
+        for row in body:
+            if row[:2] != [policy, str(scenes)]:
+                continue
+            target, rate = row[2], row[3]
+            own = {r.estimator: r for r in stored if bench.target_of(r) == target and r.rate == rate}
+            assert row[4 : 4 + len(bench.ESTIMATORS)] == [bench.cell(own[e]) for e in bench.ESTIMATORS]
+            truth = own["snips"].truth
+            assert truth is not None and row[4 + len(bench.ESTIMATORS)] == f"{truth:.4f}"
+            picks = Lake(work / f"loop-{target}-{scenes}" / "lake").table("picks", columns=["outcome_code"])
+            observed = np.mean(np.array(picks["outcome_code"].to_pylist(), dtype=object) == rate)
+            assert row[5 + len(bench.ESTIMATORS)].startswith(f"{observed:.4f} [")
 
 
 @pytest.mark.slow
 def test_the_coverage_table_counts_the_stored_intervals_that_hold_the_truth(
-    study: tuple[ModuleType, Path, list[str]],
+    study: Study,
 ) -> None:
-    bench, work, lines = study
-    body = _rows(lines, "### Coverage")
+    bench, work, body = _table(study, "### Coverage")
     assert len(body) == len(bench.POLICIES) * 2 * len(bench.RATES)
     for k, (policy, _) in enumerate(bench.POLICIES):
-        stored = [rows_of(read_policy_run(Lake(work / f"cov-{k}-{s}" / "lake"))) for s in range(SEEDS)]
+        stored = [_stored(work, f"cov-{k}-{s}") for s in range(SEEDS)]
         for row in body:
             if row[0] != policy:
                 continue
@@ -101,5 +111,5 @@ def test_the_coverage_table_counts_the_stored_intervals_that_hold_the_truth(
                     if r.truth is not None and np.isfinite([r.low, r.high]).all()
                 ]
                 assert shown == (f"{sum(held) / len(held):.2f} ({sum(held)}/{len(held)})" if held else "n/e")
-    stages = _rows(lines, "### Run time")
+    stages = _rows(study[2], "### Run time")
     assert [s[0] for s in stages][-1] == "total" and all(float(s[1]) >= 0 for s in stages)
