@@ -231,7 +231,7 @@ def run_study(
         for k, (policy, options) in enumerate(POLICIES):
             rows = study.estimate(f"cov-{k}-{s}", coverage_size, COVERAGE_SEED + s, options, model)
             coverage[policy].append(rows)
-    study.stages["coverage (all its stages)"] = time.perf_counter() - started
+    study.stages["of which coverage (its logs and policy-eval)"] = time.perf_counter() - started
     total = time.perf_counter() - begun
     nominal_error = math.sqrt(CONFIDENCE * (1 - CONFIDENCE) / max(seeds, 1))
     out = [
