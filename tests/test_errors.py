@@ -46,6 +46,7 @@ ALLOWED: dict[tuple[str, str, str], str] = {
     ("config/toml_text.py", "to_dict", "TypeError"): "called with a non-dataclass by code",
     ("config/toml_text.py", "toml_value", "TypeError"): "configs hold only checked TOML values",
     ("engine.py", "run", "ValueError"): "callers pass one progress bar per task",
+    ("evaluate/policy_rows.py", "PolicyEvaluationRun.row", "KeyError"): "a lookup of the rows a run writes",
     ("evaluate/result.py", "EvaluationRun.metric", "KeyError"): "a lookup of metrics every run writes",
     ("features/crops.py", "square_window", "ValueError"): "boxes come from non-empty target masks",
     ("ingest/decode.py", "decode_image", "ValueError"): "roles come from the topic map's image bindings",
