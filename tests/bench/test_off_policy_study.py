@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 import itertools
+import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -33,6 +34,14 @@ def _bench() -> ModuleType:
     sys.modules[spec.name] = module  # dataclasses resolve the module's annotations through it
     spec.loader.exec_module(module)
     return module
+
+
+# The study drives every command of the off-policy path on several simulated lakes: 12 minutes at its
+# tiny size on two shared cores, most of CI's budget, so it runs on request as the sized demo test does.
+pytestmark = pytest.mark.skipif(
+    not os.environ.get("PICKEVAL_LONG_TESTS"),
+    reason="runs the off-policy study end to end (about 12 minutes); runs with PICKEVAL_LONG_TESTS=1",
+)
 
 
 @pytest.fixture(scope="module")
