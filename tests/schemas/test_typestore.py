@@ -26,6 +26,7 @@ NAMES = {
     "PickAttempt",
     "PickOutcome",
     "SimTruth",
+    "CandidateTruth",
 }
 
 

@@ -547,5 +547,5 @@ def loader(stream: PickStream, *, workers: int) -> DataLoader[PickBatch]:
         batch_size=None,
         num_workers=workers,
         persistent_workers=False,
-        multiprocessing_context="fork" if workers else None,
+        multiprocessing_context="forkserver" if workers else None,
     )

@@ -127,7 +127,7 @@ def pretrain(
         data,
         batch_size=settings.batch_size,
         num_workers=config.workers,
-        multiprocessing_context="fork" if config.workers else None,
+        multiprocessing_context="forkserver" if config.workers else None,
     )
     generator = torch.Generator(device="cpu").manual_seed(config.seed)
     fingerprint = hashlib.sha256(

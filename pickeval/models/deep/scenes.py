@@ -36,6 +36,7 @@ from pickeval.errors import ConfigError, LakeError
 from pickeval.features.pipeline import SEGMENT_COLUMNS, segments_by_scene
 from pickeval.features.scene import SceneObservation
 from pickeval.lake.images import ImageLocation, index_images, iter_blobs
+from pickeval.lake.reader import read_files
 from pickeval.lake.store import Lake
 from pickeval.models.deep.normalise import normalise_rgb, standardise_depth
 
@@ -175,6 +176,12 @@ class ScenePretrainData(IterableDataset[dict[str, torch.Tensor]]):
             msg = f"{self.lake_path}: no scene images{which} to pretrain on; ingest logs with images first"
             raise LakeError(msg)
         self.row_groups = tuple(groups)
+        # The snapshot is read here, in the parent: a DataLoader worker is forked, and delta-rs's
+        # runtime does not survive a fork (a worker that opened the lake panicked), so the workers
+        # read the segments files this snapshot names with plain Parquet reads.
+        self.segment_files = {
+            part: tuple(lake_.files("segments", partitions={part})) for part in {g.partition for g in groups}
+        }
 
     @property
     def scene_count(self) -> int:
@@ -198,7 +205,6 @@ class ScenePretrainData(IterableDataset[dict[str, torch.Tensor]]):
     def __iter__(self) -> Iterator[dict[str, torch.Tensor]]:
         info = get_worker_info()
         worker, workers = (info.id, info.num_workers) if info is not None else (0, 1)
-        lake = Lake(self.lake_path)
         segments: dict[Partition, dict[str, tuple[dict[int, int], dict[int, float]]]] = {}
         epoch = 0
         while self.epochs is None or epoch < self.epochs:
@@ -207,7 +213,8 @@ class ScenePretrainData(IterableDataset[dict[str, torch.Tensor]]):
                 if group.partition not in segments:
                     if len(segments) >= _SEGMENT_CACHE:
                         segments.pop(next(iter(segments)))
-                    table = lake.table("segments", columns=SEGMENT_COLUMNS, partitions={group.partition})
+                    files = self.segment_files[group.partition]
+                    table = read_files(files, "segments", columns=SEGMENT_COLUMNS)
                     segments[group.partition] = segments_by_scene(table)
                 yield from self._samples(group, segments[group.partition], rng)
             epoch += 1

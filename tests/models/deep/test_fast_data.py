@@ -15,7 +15,7 @@ import numpy as np
 from pickeval.features.crops import CropSet, CropWindow
 from pickeval.lake import Lake
 from pickeval.models.contract import labels_of
-from pickeval.models.deep.data import PickStream, usable_for
+from pickeval.models.deep.data import PickStream, loader, usable_for
 from pickeval.models.deep.inputs import crop_arrays, model_features
 from tests.models.deep.conftest import tiny_config
 
@@ -81,3 +81,14 @@ def test_row_group_chunks_read_each_group_once(crops_lake: Path) -> None:
     locations = [{images.location(s) for s in chunk} for chunk in chunks]
     assert all(len(where) == 1 for where in locations)  # one read each
     assert len({next(iter(w)) for w in locations}) == len(chunks)  # never the same group twice
+
+
+def test_a_worker_process_gives_the_batches_of_the_main_process(crops_lake: Path) -> None:
+    """The training loader's worker starts from a fork server, not a fork of a process that has read
+    the lake through delta-rs (whose runtime panics in such a child): a worker reads the same picks."""
+    lake = Lake(crops_lake)
+    lake.table("picks", columns=["pick_id"])  # the parent has used the Delta reader
+    alone = sorted(int(i) for batch in _stream(lake, fast=True) for i in batch.index)
+    worker = loader(_stream(lake, fast=True), workers=1)
+    assert worker.multiprocessing_context is not None
+    assert sorted(int(i) for batch in worker for i in batch.index) == alone

@@ -164,3 +164,17 @@ def test_every_partition_paints_its_own_segments(tmp_path: Path) -> None:
     assert data.scene_count == 3 and len({g.partition for g in data.row_groups}) == 2
     labels = [set(torch.unique(s["semseg"]).tolist()) for s in data]
     assert sorted(map(sorted, labels)) == [[0, 1], [0, 1, 4], [0, 1, 6]]
+
+
+def test_the_workers_read_no_delta_log(scene_lake: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A forked DataLoader worker must not open the lake: delta-rs's runtime panics in a forked child of
+    a process that used it. The dataset names its segments files in the parent; iterating it reads
+    them with plain Parquet reads, so a snapshot read during iteration is a failure here."""
+    data = ScenePretrainData(scene_lake, config=SMALL, seed=0)
+
+    def no_snapshot(*_args: object, **_kwargs: object) -> None:
+        raise AssertionError("the lake's snapshot was read while iterating")
+
+    monkeypatch.setattr("pickeval.lake.store.Lake.files", no_snapshot)
+    monkeypatch.setattr("pickeval.lake.store.Lake.table", no_snapshot)
+    assert sum(1 for _ in data) == 5
