@@ -42,9 +42,11 @@ $(TESTING_STAMP): pyproject.toml $(STAMP)
 	$(BIN)/pip install -qq -e '.[$(EXTRAS),mutation,fuzz]'
 	touch $(TESTING_STAMP)
 
-# mutmut on the metrics, the split rules and the manifest, each with its own tests; prints the table.
+# mutmut on the metrics, the split rules and the manifest, module by module with its own tests; prints
+# the table. MUTATION_ARGS="--recheck" reruns the last survivors, "--modules power --max-minutes 30" a part.
+MUTATION_ARGS ?=
 mutation: $(TESTING_STAMP)
-	nice -n 19 $(BIN)/python tools/mutation.py --survivors
+	nice -n 19 $(BIN)/python tools/mutation.py --survivors $(MUTATION_ARGS)
 
 # atheris on the MCAP, ROS 1 and ROS 2 readers and metadata.yaml, FUZZ_SECONDS per format.
 FUZZ_SECONDS ?= 60
