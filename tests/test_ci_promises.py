@@ -41,6 +41,7 @@ def test_the_suite_runs_the_hooks_that_fail_a_missing_promise(request: pytest.Fi
         ("torch is not installed", "torch"),
         ("the deep model's examples need the extra `deep` (torch, safetensors)", "torch"),
         ("Ray is not installed (pip install 'pickeval[ray]')", "ray"),
+        ("moto is not installed (pip install 'moto[server]')", "moto"),
         ("no chromium on PATH: `apt-get install chromium` (.ci/run installs it)", "chromium"),
         ("systemd-analyze is not installed here", None),
         ("reads /proc", None),

@@ -1,5 +1,6 @@
 """Dependencies that CI promises (``CI=true``, set by ``.ci/run``): headless Chromium, torch with
-safetensors (the deep extra) and Ray (the ray extra).
+safetensors (the deep extra), Ray (the ray extra) and moto's S3 server (``moto[server]``, for the
+lake on object storage).
 
 Elsewhere a test that needs one skips when it is missing. In CI a missing one must fail the run, not
 pass it green with a few skips: `pytest_runtest_makereport` (the suite's conftest uses it) turns a
@@ -17,6 +18,7 @@ import pytest
 
 from pickeval.engine import ray_available
 from tests.support.browser import chromium_path
+from tests.support.s3 import moto_available
 from tests.support.shared import in_ci
 
 if TYPE_CHECKING:
@@ -31,6 +33,7 @@ PROMISED: dict[str, tuple[Callable[[], bool], str]] = {
     "chromium": (lambda: chromium_path() is not None, "install the Debian package `chromium`"),
     "torch": (_importable("torch", "safetensors"), "pip install -e '.[deep]'"),
     "ray": (ray_available, "pip install -e '.[ray]'"),
+    "moto": (moto_available, "pip install 'moto[server]'"),
 }
 """Each promised dependency: whether it is here, and how to get it."""
 
@@ -38,6 +41,7 @@ _NAMED = {
     "chromium": re.compile(r"\bchrom(e|ium)\b", re.IGNORECASE),
     "torch": re.compile(r"\b(torch|safetensors)\b|extra `deep`", re.IGNORECASE),
     "ray": re.compile(r"\bray\b", re.IGNORECASE),
+    "moto": re.compile(r"\bmoto\b", re.IGNORECASE),
 }
 
 

@@ -1,9 +1,9 @@
 """How the suite's tests are dealt out to pytest-xdist's workers (``make test`` runs ``pytest -n auto
 --dist loadgroup``; the suite's conftest uses `pytest_collection_modifyitems`).
 
-- A test that needs Ray or Chromium (it says so in a ``skipif`` reason, as `tests.support.promised`
-  reads them) joins that dependency's group: one worker runs them one after another, so two local
-  Ray clusters or two browsers never start at once.
+- A test that needs Ray, Chromium or moto's S3 server (it says so in a ``skipif`` reason, as
+  `tests.support.promised` reads them) joins that dependency's group: one worker runs them one after
+  another, so two local Ray clusters or two browsers never start at once, and one S3 server serves all.
 - A test that uses a module- or class-scoped fixture joins its module's group: the fixture is built by
   one worker, once, as it would be without xdist, and the module's tests run in their order.
 - Under xdist, slow tests (``@pytest.mark.slow``) of no group go first, so that the last minutes of a
@@ -24,8 +24,9 @@ from tests.support.promised import promised_in
 if TYPE_CHECKING:
     from collections.abc import Iterator
 
-SERIAL = ("ray", "chromium")
-"""Promised dependencies whose tests run one at a time (torch's run side by side)."""
+SERIAL = ("ray", "chromium", "moto")
+"""Promised dependencies whose tests run one at a time (torch's run side by side); moto's share the
+run's one S3 server (`tests.support.s3`)."""
 
 
 def _skip_reasons(item: pytest.Item) -> Iterator[str]:
