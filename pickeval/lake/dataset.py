@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import pyarrow as pa
 import pyarrow.dataset as ds
 
+from pickeval.lake import storage
 from pickeval.lake.parquet import open_file
 from pickeval.schemas.lake import PARTITION_COLUMNS
 
@@ -32,10 +33,12 @@ def files_dataset(paths: Sequence[Path], base: Path) -> ds.Dataset:
     fields = [
         f for f in pa.unify_schemas(schemas, promote_options="permissive") if f.name not in PARTITION_COLUMNS
     ]
+    filesystem, base_dir = storage.location(base)
     return ds.dataset(
-        [str(p) for p in paths],
+        [storage.location(p)[1] for p in paths],
         schema=pa.schema([*fields, *PARTITIONING.schema]),
         format="parquet",
         partitioning=PARTITIONING,
-        partition_base_dir=str(base),
+        partition_base_dir=base_dir,
+        filesystem=filesystem,
     )

@@ -33,6 +33,7 @@ from deltalake.transaction import (
 )
 
 from pickeval.errors import LakeError
+from pickeval.lake import storage
 from pickeval.lake.durable import fsync_file, fsync_folder
 from pickeval.lake.layout import Partition
 from pickeval.schemas.lake import PARTITION_COLUMNS
@@ -68,7 +69,7 @@ class DamagedLogError(LakeError):
 
 def has_log(root: Path) -> bool:
     """Whether the table folder ``root`` holds a Delta log."""
-    return (root / LOG_FOLDER).is_dir()
+    return storage.is_dir(root / LOG_FOLDER)
 
 
 def delta_schema(schema: pa.Schema, *, partitioned: bool) -> pa.Schema:
@@ -90,7 +91,10 @@ a log from its last checkpoint again for every commit cost more than the commit 
 
 
 def _identity(root: Path) -> tuple[int, int, int]:
-    """Which log this is: a table removed and created again at the same path is another one."""
+    """Which log this is: a table removed and created again at the same path is another one (on S3,
+    where a prefix has no identity, the cached table's own update notices a log that went back)."""
+    if storage.is_remote(root):
+        return 0, 0, 0
     folder = (root / LOG_FOLDER).stat()
     try:
         first = log_entry(root, 0).stat().st_mtime_ns
@@ -124,7 +128,7 @@ def open_table(root: Path, version: int | None = None) -> DeltaTable:
     """The Delta table at ``root`` as of ``version`` (default: its latest); `DamagedLogError` naming
     the log and the repair when it cannot be read."""
     try:
-        return DeltaTable(str(root), version=version)
+        return DeltaTable(storage.uri(root), version=version, storage_options=storage.delta_options(root))
     except TableNotFoundError as err:
         msg = (
             f"{root / LOG_FOLDER}: no Delta log (version {version}) where the lake's manifest records one; "
@@ -166,13 +170,14 @@ def _partition_values(root: Path, path: Path, *, partitioned: bool) -> dict[str,
 def add_action(root: Path, path: Path, *, partitioned: bool) -> AddAction:
     """The add action of the finished file ``path`` inside the table folder ``root`` (its row count
     from the footer, so engines can count without opening it)."""
-    stat = path.stat()
-    rows = pq.read_metadata(path).num_rows
+    size, mtime_ns = storage.file_stat(path)
+    with storage.open_input(path) as handle:
+        rows = pq.read_metadata(handle).num_rows
     return AddAction(
         path=_relative(root, path),
-        size=stat.st_size,
+        size=size,
         partition_values=_partition_values(root, path, partitioned=partitioned),
-        modification_time=stat.st_mtime_ns // 1_000_000,
+        modification_time=mtime_ns // 1_000_000,
         data_change=True,
         stats=json.dumps({"numRecords": rows}),
     )
@@ -216,7 +221,7 @@ def commit(
             msg = f"{root}: cannot remove files from a table that has no Delta log yet"
             raise LakeError(msg)
         create_table_with_add_actions(
-            str(root),
+            storage.uri(root),
             Schema.from_arrow(schema),
             [a for a in actions if isinstance(a, AddAction)],
             mode="error",
@@ -224,6 +229,7 @@ def commit(
             configuration=_CONFIGURATION,
             commit_properties=properties,
             post_commithook_properties=hooks,
+            storage_options=storage.delta_options(root),
         )
         _sync_entry(root, 0)
         return 0
@@ -272,7 +278,10 @@ def log_entry(root: Path, version: int) -> Path:
 
 def _sync_entry(root: Path, version: int) -> None:
     """Make commit ``version`` durable: delta-rs renames the entry into place but does not fsync it,
-    and the manifest's commit must not reach the disk before the tables' commits it records."""
+    and the manifest's commit must not reach the disk before the tables' commits it records. An S3
+    PUT is durable when it returns."""
+    if storage.is_remote(root):
+        return
     fsync_file(log_entry(root, version))
     fsync_folder(root / LOG_FOLDER)
 

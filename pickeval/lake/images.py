@@ -15,6 +15,7 @@ import numpy as np
 import pyarrow as pa
 
 from pickeval.errors import LakeError
+from pickeval.lake import storage
 from pickeval.lake.parquet import IMAGE_BLOB_COLUMNS, open_file, read_row_groups
 from pickeval.schemas.images import decode_image
 
@@ -148,7 +149,7 @@ class SceneImageIndex:
         """The file and row group holding the images of ``scene_id`` (``None``: not in the lake);
         scenes of one row group cost one read together."""
         path = self._file_of.get(scene_id)
-        if path is None or not path.exists():
+        if path is None or not storage.exists(path):
             return None
         group = self._open(path)[1].get(scene_id)
         return None if group is None else (path, group)
@@ -158,7 +159,7 @@ class SceneImageIndex:
         by_file: dict[Path, set[str]] = {}
         for scene_id in scene_ids:
             path = self._file_of.get(scene_id)
-            if path is not None and path.exists():
+            if path is not None and storage.exists(path):
                 by_file.setdefault(path, set()).add(scene_id)
         out: dict[str, SceneImages] = {}
         for path, ids in by_file.items():

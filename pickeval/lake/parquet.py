@@ -16,6 +16,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pickeval.errors import LakeError
+from pickeval.lake import storage
 from pickeval.lake.durable import commit_rename, make_folder
 from pickeval.lake.layout import STAGING, Partition, part_name, staged
 from pickeval.schemas.lake import TABLES, file_schema
@@ -84,7 +85,11 @@ class LakeWriteError(LakeError):
 
 def write_atomic(rows: pa.Table, path: Path, layout: WriteLayout) -> None:
     """Write ``rows`` to ``path`` through a hidden temporary file and a durable rename
-    (`commit_rename`); `LakeWriteError` when it cannot be written."""
+    (`commit_rename`); `LakeWriteError` when it cannot be written. On S3, which has no rename, the
+    object is uploaded straight to ``path``: nobody sees it before the upload completed."""
+    if storage.is_remote(path):
+        _upload(rows, path, layout)
+        return
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:12]}.tmp")
     try:
         make_folder(path.parent)
@@ -98,6 +103,20 @@ def write_atomic(rows: pa.Table, path: Path, layout: WriteLayout) -> None:
         raise LakeWriteError(msg) from err
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def _upload(rows: pa.Table, path: Path, layout: WriteLayout) -> None:
+    try:
+        with storage.open_output(path) as sink:
+            pq.write_table(
+                rows, sink, row_group_size=layout.row_group_size, **layout.options(rows.column_names)
+            )
+    except OSError as err:
+        msg = (
+            f"{storage.uri(path)}: cannot be written ({err}); the lake keeps its last committed state: "
+            "check the bucket's permissions and run again"
+        )
+        raise LakeWriteError(msg) from err
 
 
 def rewrite_staged(rows: pa.Table, path: Path, table: str) -> None:
@@ -119,7 +138,10 @@ def _damaged(path: Path, err: BaseException) -> DamagedFileError:
 def open_file(path: Path, *, memory_map: bool = False) -> pq.ParquetFile:
     """A lake file opened for reading, its format version checked (`FormatVersionError`)."""
     try:
-        pf = pq.ParquetFile(path, memory_map=memory_map)
+        if storage.is_remote(path):
+            pf = pq.ParquetFile(storage.open_input(path))
+        else:
+            pf = pq.ParquetFile(path, memory_map=memory_map)
     except _READ_ERRORS as err:
         raise _damaged(path, err) from err
     check_format_version((pf.schema_arrow.metadata or {}).get(FORMAT_VERSION_KEY), where=str(path))

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from pickeval.errors import LakeError
-from pickeval.lake import delta, layout
+from pickeval.lake import delta, layout, storage
 from pickeval.lake.manifest import Manifest
 from pickeval.lake.parquet import open_file
 from pickeval.schemas.version import LAKE_FORMAT_KEY, check_lake_format
@@ -84,6 +84,8 @@ class Snapshot:
 def manifest_log_stamp(lake: Path) -> int:
     """A number that grows with every commit of the lake (the manifest log's entries), cheap to read:
     a long-lived reader re-reads its snapshot only when it changed."""
+    if storage.is_remote(lake):
+        return sum(1 for _ in storage.list_files(lake / MANIFEST_TABLE / delta.LOG_FOLDER)) or -1
     try:
         with os.scandir(lake / MANIFEST_TABLE / delta.LOG_FOLDER) as entries:
             return sum(1 for _ in entries)
@@ -116,7 +118,7 @@ def read_snapshot(lake: Path, version: int | None = None, *, migrating: bool = F
     """
     root = lake / MANIFEST_TABLE
     if not delta.has_log(root):
-        if (lake / layout.MANIFEST_FILE).exists() and not migrating:
+        if storage.exists(lake / layout.MANIFEST_FILE) and not migrating:
             check_lake_format(None, where=str(lake))
         if version is not None:
             msg = f"{lake}: no snapshot {version}: the lake has no commit yet"

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 import pyarrow.dataset as ds
 
 from pickeval.errors import ConfigError, LakeError
-from pickeval.lake import layout
+from pickeval.lake import layout, storage
 from pickeval.lake.dataset import files_dataset
 from pickeval.lake.images import SceneImageIndex
 from pickeval.lake.lock import lake_lock
@@ -93,17 +93,25 @@ def is_lake(path: Path) -> bool:
     """Whether ``path`` holds a lake: its manifest (of this or an older format), or at least one of its
     table folders."""
     return (
-        (path / MANIFEST_TABLE).is_dir()
-        or (path / layout.MANIFEST_FILE).is_file()
-        or any((path / name).is_dir() for name in LAKE_FOLDERS)
+        storage.is_dir(path / MANIFEST_TABLE)
+        or storage.is_file(path / layout.MANIFEST_FILE)
+        or any(storage.is_dir(path / name) for name in LAKE_FOLDERS)
     )
 
 
 class Lake:
-    """A lake folder (see `pickeval.lake`); `Lake.open` for a folder that must already be a lake."""
+    """A lake folder (see `pickeval.lake`), on local disk or S3 (``"s3://bucket/prefix"``, see
+    `pickeval.lake.storage`); `Lake.open` for a folder that must already be a lake."""
 
     def __init__(self, path: Path | str, *, create: bool = False, as_of: int | None = None) -> None:
         self.path = Path(path)
+        self.as_of = as_of
+        self._snapshot: Snapshot | None = None
+        self._stamp: int | None = None
+        if storage.is_remote(self.path):  # a prefix: nothing to create, nothing to tell a folder by
+            if as_of is not None:
+                self._snapshot = read_snapshot(self.path, as_of)
+            return
         if self.path.exists() and not self.path.is_dir():
             msg = f"{self.path}: is a file, not a lake folder; pass the folder that `pickeval ingest` wrote"
             raise NotALakeError(msg)
@@ -116,9 +124,6 @@ class Lake:
         elif not self.path.is_dir():
             msg = f"{self.path}: no such lake folder; run `pickeval ingest LOGS --lake {self.path}` first"
             raise NotALakeError(msg)
-        self.as_of = as_of
-        self._snapshot: Snapshot | None = None
-        self._stamp: int | None = None
         if as_of is not None:
             self._snapshot = read_snapshot(self.path, as_of)
 
@@ -129,10 +134,15 @@ class Lake:
 
         ``origin`` (e.g. ``"--lake"``) names where the path came from, first in the message.
         """
-        where = f"{origin} {path}" if origin else str(path)
         folder = Path(path)
-        fix = f"give the folder `pickeval ingest` wrote, or make one: `pickeval ingest LOGS --lake {path}`"
-        if not folder.exists():
+        shown = storage.uri(folder)
+        where = f"{origin} {shown}" if origin else shown
+        fix = f"give the folder `pickeval ingest` wrote, or make one: `pickeval ingest LOGS --lake {shown}`"
+        if storage.is_remote(folder):
+            if is_lake(folder):
+                return cls(folder, as_of=as_of)
+            msg = f"{where}: no lake under this prefix (no {MANIFEST_TABLE}/, no table such as picks/); {fix}"
+        elif not folder.exists():
             msg = f"{where}: no such lake folder; {fix}"
         elif not folder.is_dir():
             msg = f"{where}: is a file, not a lake folder; {fix}"
@@ -143,7 +153,7 @@ class Lake:
         raise NotALakeError(msg)
 
     def __repr__(self) -> str:
-        return f"Lake({str(self.path)!r})"
+        return f"Lake({storage.uri(self.path)!r})"
 
     # --- the commit record ----------------------------------------------------------------------------
     def snapshot(self) -> Snapshot:
