@@ -76,7 +76,9 @@ def bca_interval(
     share_below = min(max(below / n, 0.5 / n), 1.0 - 0.5 / n)
     z0 = normal.inv_cdf(share_below)
     jack = jackknife[np.isfinite(jackknife)]
-    deviations = jack.mean() - jack if jack.size else np.zeros(1)
+    # Equal leave-out estimates have no spread, but their float mean can differ from them in the
+    # last bit: deviations of 1e-16 alone would give an acceleration of 1 / (2 sqrt(n)).
+    deviations = jack.mean() - jack if jack.size and jack.min() != jack.max() else np.zeros(1)
     spread = float(np.sum(deviations**2))
     acceleration = float(np.sum(deviations**3)) / (6.0 * spread**1.5) if spread > 0.0 else 0.0
     alpha = 1.0 - confidence
