@@ -5,6 +5,7 @@ refusals word for word and the jackknife on groups of one class."""
 
 from __future__ import annotations
 
+import warnings
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -195,3 +196,20 @@ def test_grouped_midranks_of_nothing_and_of_ties_across_groups() -> None:
     codes = np.array([1, 0, 1, 1, 0, 1])
     # group 0: [1.0, 1.0] -> 1.5 each; group 1: [1.0, 1.0, 2.0, 0.0] -> 2.5, 2.5, 4, 1
     np.testing.assert_array_equal(grouped_midranks(values, codes), [2.5, 1.5, 2.5, 4.0, 1.5, 1.0])
+
+
+def test_scenes_of_one_class_give_nan_without_a_warning() -> None:
+    """NaN is the answer where leaving a scene out (or a replicate) removes a class: no RuntimeWarning
+    reaches the user of an evaluation for it."""
+    y, s1, s2, groups = small_case()
+    codes, n_groups = group_codes(groups, y.size)
+    y2 = np.array([True, True, False, False])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert np.isnan(_jackknife_aucs(y2, np.array([0.1, 0.2, 0.3, 0.4]), np.array([0, 0, 1, 1]), 2)).all()
+        _jackknife_aucs(y, s1, codes, n_groups)
+        scene_bootstrap_auc_difference(y, s1, s2, groups=groups, n_replicates=50, seed=0, method="bca")
+        two = np.array(["a", "a", "b", "b"])
+        s = np.array([0.9, 0.4, 0.5, 0.1])
+        got = scene_bootstrap_auc(y2, s, groups=two, n_replicates=40, seed=0, method="bca")
+    assert got.n_replicates < 40  # replicates that drew one scene twice have one class only
