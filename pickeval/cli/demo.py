@@ -101,7 +101,14 @@ def print_result(result: DemoResult) -> None:
 @command
 def demo_command(
     out: Annotated[
-        Path, typer.Option("--out", help="Working folder: logs/, lake/, models/ and the report go here.")
+        Path,
+        typer.Option(
+            "--out",
+            help=(
+                "Working folder: logs/, lake/, models/ and the report go here. New, empty, or an earlier "
+                "demo's of the same size; anything else is refused (exit 2), since its logs/ are replaced."
+            ),
+        ),
     ] = Path("demo-out"),
     scenes: Annotated[
         int | None,

@@ -8,15 +8,25 @@ parser) would take for pickeval's own.
 
 from __future__ import annotations
 
+import re
 import unicodedata
 
 __all__ = ["markdown_text", "one_line"]
 
-# Each character is replaced once (no escape is escaped again): entities for those that open HTML
-# (Markdown passes raw HTML through), a backslash for those that open Markdown syntax that hides or
-# changes text (code spans, table columns, links).
-_MARKDOWN = {"\\": "\\\\", "&": "&amp;", "<": "&lt;", ">": "&gt;"}
-_MARKDOWN.update({c: "\\" + c for c in "`|[]"})
+# Each character is replaced once (no escape is escaped again). A backslash for those that open
+# Markdown syntax that hides or changes text: code spans, table columns, links, emphasis (``_`` only at
+# a word's edge: inside a word, as in ``p_success``, it cannot open one), and a heading, list or quote
+# marker first on the line. An entity for the characters that open HTML (Markdown passes raw HTML
+# through), but only where they would: ``&`` before an entity's name, ``<`` before a tag's first
+# character. Elsewhere they are literal, so "p < 0.01" and "Obuchowski & McClish" read as written.
+_MARKDOWN = {"\\": "\\\\"}
+_MARKDOWN.update({c: "\\" + c for c in "`|[]*~"})
+_OPENS_SYNTAX = re.compile(
+    r"&(?=#?[A-Za-z0-9]+;)|<(?=[A-Za-z/!?])"  # an entity, a tag
+    r"|(?<![A-Za-z0-9])_|_(?![A-Za-z0-9])"  # emphasis at a word's edge
+    r"|^\s*(?:>|#(?=#{0,5}(?:\s|$))|[-+](?=\s|$)|\d{1,9}[.)](?=\s|$))"  # a quote, heading, list item
+)
+_ENTITIES = {"&": "&amp;", "<": "&lt;"}
 _SHORT_ESCAPES = {"\n": "\\n", "\r": "\\r", "\t": "\\t"}
 
 
@@ -29,9 +39,12 @@ def _is_control(char: str) -> bool:
 def markdown_text(text: str) -> str:
     """``text`` as Markdown that renders as exactly these characters, on one line (control
     characters become spaces): for table cells, headings and paragraphs built from names."""
+    opens_syntax = {m.end() - 1 for m in _OPENS_SYNTAX.finditer(text)}
     out = []
-    for char in text:
-        if char in _MARKDOWN:
+    for k, char in enumerate(text):
+        if k in opens_syntax:
+            out.append(_ENTITIES.get(char, "\\" + char))
+        elif char in _MARKDOWN:
             out.append(_MARKDOWN[char])
         elif _is_control(char):
             out.append(" ")

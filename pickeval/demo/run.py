@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, TypeAlias
 
 import pyarrow as pa
 
+from pickeval.demo.folder import claim_folder
 from pickeval.demo.plan import FULL, LEVEL, QUICK, DemoPlan
 from pickeval.demo.verdict import Verdict, verdicts_of
 from pickeval.engine import NULL_PROGRESS, Progress
@@ -223,7 +224,8 @@ def demo(
     planned power then no longer holds: `DemoPlan.power` says what the size gives); ``workers``
     (default: the cores this process may use) run the cells, the ingest and the features. Run again
     on the same folder: the same logs are simulated and skipped by the ingest, the models retrained,
-    and the same evaluation found stored."""
+    and the same evaluation found stored. Any other non-empty ``out`` is refused before the first
+    step (`pickeval.demo.folder`)."""
     started = time.monotonic()
     plan = plan_of(quick=quick, scenes=scenes)
     cores = workers if workers is not None else _cores()
@@ -231,6 +233,7 @@ def demo(
         msg = f"workers = {cores}: give at least 1"
         raise ConfigError(msg)
     out = Path(out)
+    claim_folder(out, plan)
     logs, lake_dir = out / "logs", out / "lake"
     tell = on_step or (lambda step: None)
 

@@ -35,7 +35,7 @@ from pickeval.reports.sections import (
 from pickeval.reports.slices import slice_section
 from pickeval.reports.stored import RunRows
 from pickeval.reports.summary import data_fingerprint, data_summary
-from pickeval.reports.verdict import verdict_lines, verdict_section
+from pickeval.reports.verdict import BOOTSTRAP_NAME, verdict_lines, verdict_section
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -152,14 +152,14 @@ def _headline(rows: RunRows, models: Sequence[str], overlap: Sequence[str] = ())
     for mid in models:
         boot = rows.get(mid, "auc", method="scene_bootstrap")
         line = f"{rows.names[mid]}: AUC {num(boot.value if boot else None)}"
-        line += f" (95% {interval(boot.low, boot.high)})" if boot else ""
+        line += f" (95% scene bootstrap {interval(boot.low, boot.high)})" if boot else ""
         if mid == rows.baseline_id:
             line += " baseline"
         else:
             diff = rows.get(mid, "auc_difference", method="scene_bootstrap_paired")
             p = rows.value(mid, "delong_p", method="delong_paired")
             line += f", ΔAUC {signed(diff.value if diff else None)} vs {rows.names[rows.baseline_id]}"
-            line += f" (95% {interval(diff.low, diff.high, style='signed')})" if diff else ""
+            line += f" (95% {BOOTSTRAP_NAME} {interval(diff.low, diff.high, style='signed')})" if diff else ""
             line += f", DeLong p {p_value(p)}"
         lines.append(line)
     lines[:0] = verdict_lines(rows, models)

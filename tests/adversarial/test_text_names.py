@@ -94,8 +94,8 @@ def test_markdown_shows_hostile_names_as_characters_in_their_column() -> None:
     report = report_from_rows(rows, cards, scores=scores)
     text = render_markdown(report)
     assert "<script" not in text and "<img" not in text  # onerror="..." is then mere text
-    assert '&lt;script&gt;alert(1)&lt;/script&gt;&lt;img src=x onerror="alert(2)"&gt;' in text
-    assert "left \\| right \\`code\\` &amp; more first second" in text
+    assert '&lt;script>alert(1)&lt;/script>&lt;img src=x onerror="alert(2)">' in text
+    assert "left \\| right \\`code\\` & more first second" in text
     assert "first\nsecond" not in text
     table = _markdown_rows(text, "model")
     assert len({len(r) for r in table}) == 1  # no name added a column
@@ -106,6 +106,12 @@ def test_markdown_shows_hostile_names_as_characters_in_their_column() -> None:
 
 
 def test_markdown_text_escapes_each_character_once() -> None:
+    # what opens HTML is escaped; what cannot is left as a reader expects it in a terminal
+    assert markdown_text("p < 0.01 & q > 0.2") == "p < 0.01 & q > 0.2"
+    tags = "&amp;copy; &amp;#65; &lt;b> &lt;/i> &lt;!-- &lt;?x"
+    assert markdown_text("&copy; &#65; <b> </i> <!-- <?x") == tags
+    assert markdown_text("> quoted") == "\\> quoted"
+    assert markdown_text("&amp;") == "&amp;amp;"  # an entity in a name shows as its characters
     assert markdown_text("a\\|b") == "a\\\\\\|b"  # a backslash, then a pipe: both shown
     assert markdown_text("[x](javascript:1)") == "\\[x\\](javascript:1)"
     assert markdown_text("x\r\n\x1b\u2028y") == "x    y"
@@ -136,7 +142,7 @@ def test_the_ablation_table_keeps_a_pipe_in_a_variant_name_in_its_column(tmp_pat
     text = result.markdown()
     table = _markdown_rows(text, "axis")
     assert [len(r) for r in table] == [6] * 5
-    assert table[3][:2] == ["a\\|b", "left \\| right &lt;b&gt;x&lt;/b&gt;"]
+    assert table[3][:2] == ["a\\|b", "left \\| right &lt;b>x&lt;/b>"]
     assert "plan \\`x\\`" in text and "<b>" not in text
 
 
@@ -165,5 +171,5 @@ def test_sql_markdown_cells_are_text() -> None:
     assert text.splitlines() == [
         "| model_name | x\\|y | n |",
         "|---|---|---|",
-        "| &lt;img src=x onerror=alert(1)&gt; | a\\|b | one \\`two\\` |",
+        "| &lt;img src=x onerror=alert(1)> | a\\|b | one \\`two\\` |",
     ]

@@ -85,6 +85,11 @@ def test_a_report_of_one_model_holds_every_section_with_the_stored_numbers(
     # the verdict, in words, comes next: the rule, then the model's line
     assert report.headline[1].startswith(("Against the baseline picker (", "No model is distinguishable"))
     assert report.headline[2].startswith("shallow is ")
+    # every interval of the headline names how it was made: the per-model AUC and the paired ΔAUC
+    picker_line = next(line for line in report.headline if line.startswith("picker: AUC"))
+    assert "(95% scene bootstrap " in picker_line and picker_line.endswith(" baseline")
+    shallow_line = next(line for line in report.headline if line.startswith("shallow: AUC"))
+    assert "(95% scene bootstrap " in shallow_line and "(95% paired scene bootstrap " in shallow_line
     card = _table(report, "Model card: shallow")
     assert _facts(card)["model id (checkpoint content hash)"] == shallow
     assert _facts(card)["trained on this lake's data as it is now"] == "yes"
