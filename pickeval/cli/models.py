@@ -170,9 +170,23 @@ def evaluate_command(
             help="Evaluate even a model that saw some evaluated picks in training (flagged on every page).",
         ),
     ] = False,
+    as_of: Annotated[
+        int | None,
+        typer.Option(
+            "--as-of",
+            min=0,
+            help="Read the lake as of this version (`pickeval lake history`); the run's rows are stored "
+            "in the latest lake with lake_version VERSION.",
+        ),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output on stdout.")] = False,
 ) -> None:
     """Every metric of every model on the same picks, stored in the `evaluations` table.
+
+    Every input is read at one lake version, stored with the rows (`lake_version`, in the summary and
+    in a report's header); --as-of VERSION reads that version again, so the same models give the
+    same numbers after new logs arrived. The rows always go to the latest lake (an old version is
+    never written to); predictions scored then are stored only while the picks table is unchanged.
 
     A model evaluated on picks it was fitted or early-stopped on is refused (exit 2) unless
     --allow-overlap; then the summary's first line, the JSON (`overlap`) and the stored run say so."""
@@ -181,6 +195,7 @@ def evaluate_command(
     from pickeval.cli.console import RichProgress
     from pickeval.config import load_config
     from pickeval.evaluate.run import EvaluationOptions, evaluate_models
+    from pickeval.lake import Lake
 
     defaults = EvaluationOptions()
     overrides: dict[str, object] = {"n_replicates": replicates, "seed": seed}
@@ -193,7 +208,7 @@ def evaluate_command(
     options = load_config(EvaluationOptions, defaults, overrides=overrides, overrides_origin="command line")
     with RichProgress(transient=True) as progress:
         run = evaluate_models(
-            lake,
+            lake if as_of is None else Lake.open(lake, origin="--lake", as_of=as_of),
             models,
             baseline=baseline,
             split=split,

@@ -43,12 +43,22 @@ def report_command(
             "--allow-overlap", help="Report a run in which a model saw evaluated picks in training (flagged)."
         ),
     ] = False,
+    as_of: Annotated[
+        int | None,
+        typer.Option(
+            "--as-of",
+            min=0,
+            help="Report a run that read this lake version (`pickeval evaluate --as-of VERSION` makes "
+            "one), its data section read at that version.",
+        ),
+    ] = None,
 ) -> None:
     """A comparison report of MODELS against the baseline, from the `evaluations` table.
 
     The stored evaluation run of exactly these models is reported (else the newest holding them all);
     `pickeval evaluate` writes them. A report never evaluates: without a stored run it names the
-    command to run (exit 2)."""
+    command to run (exit 2). Its header names the lake version the run read; its data section
+    shows the lake at that version."""
     from pickeval.cli.console import RichProgress
     from pickeval.reports import build_report, write_report
 
@@ -60,6 +70,7 @@ def report_command(
             split=split,
             run_id=run_id,
             allow_overlap=allow_overlap,
+            as_of=as_of,
             progress=progress,
         )
     written = write_report(report, out, fmt=fmt, figures=figures)

@@ -31,6 +31,10 @@ def _count(rate: float, accepted: float) -> int:
     return round(rate * accepted) if math.isfinite(rate) else 0
 
 
+def _version(version: int | None) -> str:
+    return "not recorded" if version is None else str(version)
+
+
 def summary_lines(run: EvaluationRun) -> list[str]:
     """AUC with intervals per model, DeLong's p against the baseline, and the failure breakdown at the
     baseline's operating acceptance; an allowed train/test overlap first."""
@@ -40,7 +44,8 @@ def summary_lines(run: EvaluationRun) -> list[str]:
     lines = [
         *(f"warning: {w}" for w in flagged),
         f"evaluation {run.run_id} on {where}: {run.n} picks ({run.n_success} successes, {run.n_failure} "
-        f"failures), baseline {run.baseline.name}" + ("" if run.stored else " (already stored)"),
+        f"failures), baseline {run.baseline.name}, lake version {_version(run.lake_version)}"
+        + ("" if run.stored else " (already stored)"),
         "",
         f"{'model':<16} {'AUC':>6} {'DeLong 95%':>15} {'bootstrap 95%':>15} {'dAUC':>7} {'p (DeLong)':>10}",
     ]

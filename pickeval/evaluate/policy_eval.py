@@ -40,6 +40,7 @@ import pyarrow.compute as pc
 from pickeval.config import Range, check_fields
 from pickeval.errors import ConfigError
 from pickeval.evaluate.overlap import check_overlap, overlap_warnings
+from pickeval.evaluate.pinned import latest, pinned
 from pickeval.evaluate.policy_inputs import (
     RATES,
     LoggedPicks,
@@ -425,7 +426,8 @@ def evaluate_policies(
     reward model) learned from one of them, unless ``allow_overlap``. `PolicyEvaluationError` for a
     log without propensities or logged deterministically, and for a model that scored no logged
     candidate (``pickeval predict --candidates`` writes them)."""
-    lake = lake if isinstance(lake, Lake) else Lake(lake)
+    given = lake if isinstance(lake, Lake) else Lake(lake)
+    lake = pinned(given)  # one snapshot for every read, recorded in the rows
     options = options or PolicyEvalOptions()
     named = [("picker", load_model("picker"))]
     named += [
@@ -479,11 +481,13 @@ def evaluate_policies(
         n_sources=log.n_sources,
         n_scenes=log.n_scenes,
         notes=tuple(notes),
+        lake_version=lake.version,
     )
     if not store:
         return run
-    with lake.lock("pickeval policy-eval"):
-        if read_result(lake, TABLE, filter=pc.field("run_id") == run_id).num_rows:
+    write = latest(given)
+    with write.lock("pickeval policy-eval"):
+        if read_result(write, TABLE, filter=pc.field("run_id") == run_id).num_rows:
             return run
-        write_partitioned(lake, TABLE, run.table(), prefix=f"peval-{run_id}", key="model_id")
+        write_partitioned(write, TABLE, run.table(), prefix=f"peval-{run_id}", key="model_id")
     return PolicyEvaluationRun(**{**run.__dict__, "stored": True})

@@ -89,6 +89,7 @@ class PolicyEvaluationRun(Tabular):
     n_scenes: int
     notes: tuple[str, ...] = ()
     stored: bool = False  # False when the same run was stored before, or storing was not asked
+    lake_version: int | None = None  # the lake snapshot the run read (None: not recorded)
 
     def to_arrow(self) -> pa.Table:
         return self.table()
@@ -110,6 +111,7 @@ class PolicyEvaluationRun(Tabular):
                 "logging_policies": ",".join(self.logging_policies),
                 "source_set": self.source_set,
                 "n_sources": self.n_sources,
+                "lake_version": self.lake_version,
                 "cell_id": ALL_CELLS,
                 "date": self.created_at.date().isoformat(),
             }
@@ -132,7 +134,8 @@ class PolicyEvaluationRun(Tabular):
         out = [
             f"policy-eval {self.run_id}: {self.n_scenes} logged scenes{scope} of {self.n_sources} sources "
             f"(logging policy {', '.join(self.logging_policies) or 'unnamed'}), rule {rule}, "
-            f"{self.confidence:.0%} tote-bootstrap intervals of {self.n_replicates} replicates"
+            f"{self.confidence:.0%} tote-bootstrap intervals of {self.n_replicates} replicates, lake version "
+            f"{'not recorded' if self.lake_version is None else self.lake_version}"
         ]
         out += [f"note: {n}" for n in self.notes]
         logged = {r.rate: r for r in self.rows if r.role == "logging"}
@@ -155,6 +158,7 @@ class PolicyEvaluationRun(Tabular):
             "source_set": self.source_set,
             "n_sources": self.n_sources,
             "n_scenes": self.n_scenes,
+            "lake_version": self.lake_version,
             "notes": list(self.notes),
             "rows": [{k: _json_number(v) for k, v in asdict(r).items()} for r in self.rows],
         }

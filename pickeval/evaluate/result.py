@@ -73,6 +73,8 @@ class EvaluationRun(Tabular):
     overlaps: tuple[Overlap, ...] = ()
     options: EvaluationOptions = field(default_factory=lambda: EvaluationOptions())
     stored: bool = False  # False when the same run was stored before (nothing written)
+    # The lake snapshot (manifest version) every input of the run was read at; None: not recorded.
+    lake_version: int | None = None
 
     def metric(
         self,
@@ -115,6 +117,7 @@ class EvaluationRun(Tabular):
                 "baseline_id": self.baseline.model_id,
                 "split": self.split,
                 "role": self.role,
+                "lake_version": self.lake_version,
                 "cell_id": ALL_CELLS,
                 "date": self.created_at.date().isoformat(),
             }
@@ -128,6 +131,7 @@ class EvaluationRun(Tabular):
             "created_at": self.created_at.isoformat(),
             "split": self.split,
             "role": self.role,
+            "lake_version": self.lake_version,
             "baseline": self.baseline.model_id,
             "models": [asdict(m) for m in self.models],
             "n": self.n,

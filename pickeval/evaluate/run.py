@@ -16,6 +16,12 @@ runs the picker at; the rate is the share of picks scoring at or above it); by d
 a worker's): `evaluate_models` loads, predicts and calls it. Both refuse a model that learned from an
 evaluated pick (`pickeval.evaluate.overlap`), unless the overlap is allowed and then said.
 
+Every read of a run goes through one lake snapshot (`pickeval.evaluate.pinned`): the version it
+read before writing anything is stored with its rows (``lake_version``), and a lake opened ``as_of``
+that version (``pickeval evaluate --as-of``) reads the same picks, splits, features and predictions
+again, so the numbers come back the same after new logs arrived. The rows are committed to the latest
+lake whatever the version read.
+
 A run's id is a hash of everything it depends on (models, picks, scores, options), so running the
 same evaluation again finds its rows stored and writes nothing. Its settings (bootstrap seed,
 replicates, confidence, operating acceptance) are stored as ``setting.*`` rows beside its numbers, and
@@ -39,6 +45,7 @@ import pyarrow.compute as pc
 from pickeval.engine import NULL_PROGRESS
 from pickeval.errors import ConfigError, ModelError
 from pickeval.evaluate.overlap import check_overlap, overlap_warnings
+from pickeval.evaluate.pinned import latest, picks_unchanged, pinned
 from pickeval.evaluate.result import DEFAULT_OPERATING_ACCEPTANCE, EvaluationOptions, EvaluationRun
 from pickeval.evaluate.rows import (
     MetricRow,
@@ -57,7 +64,7 @@ from pickeval.lake import Lake
 from pickeval.lake.results import read_result, write_partitioned
 from pickeval.metrics.breakdown import FailureBreakdown, failure_breakdown
 from pickeval.models.contract import labels_of
-from pickeval.models.predict import load_model, predict, score_problem, scores_of, store_scores
+from pickeval.models.predict import load_model, score_problem, scores_of, store_scores
 from pickeval.models.training_picks import TrainingPicks, training_picks_of
 from pickeval.splits import read_split
 
@@ -152,7 +159,7 @@ def evaluate_models(
     them, score the picks they have no stored prediction for, and `evaluate_predictions`.
     `TrainTestOverlapError` when a model learned from an evaluated pick, unless ``allow_overlap``.
     ``progress`` hears each model scored, then the metrics."""
-    lake = lake if isinstance(lake, Lake) else Lake(lake)
+    lake = pinned(lake if isinstance(lake, Lake) else Lake(lake))
     base = load_model(baseline)
     named = [load_model(m) for m in models]
     refuse_same_model_twice([(_label(ref, m), m.info.model_id) for ref, m in zip(models, named, strict=True)])
@@ -170,7 +177,8 @@ def evaluate_models(
     bar.start(len(loaded) + 1, f"evaluate {len(loaded)} models on {len(members)} picks")
     scored = []
     for model in loaded:
-        scored.append(stored_scores(lake, model, members, store=store))
+        # Stored with the run's rows (`evaluate_predictions`), in one hold of the lock.
+        scored.append(stored_scores(lake, model, members, store=False))
         bar.advance(1, f"scored {model.info.name}")
     run = evaluate_predictions(
         lake,
@@ -191,18 +199,27 @@ def evaluate_models(
 def stored_scores(
     lake: Lake, model: ModelRef | Model, pick_ids: Sequence[str], *, store: bool = True
 ) -> ModelScores:
-    """The scores of ``model`` for ``pick_ids``: from the ``predictions`` table, after scoring the
-    picks it has no row for (``store`` False: scored here, nothing written)."""
+    """The scores of ``model`` for ``pick_ids``: those the ``predictions`` table holds, and the others
+    scored by the model, all read at one snapshot of ``lake`` (`pinned`). With ``store``, the scores
+    computed here are written to the latest lake (not when its picks changed since the snapshot)."""
     loaded = load_model(model)
-    if store:
-        predict(lake, loaded, pick_ids=pick_ids)
-        scores = scores_of(lake, loaded.info.model_id, pick_ids)
-    else:
-        ids, values = loaded.predict(lake, pick_ids)
-        problem = score_problem(loaded.info, pick_ids, ids, values)
-        if problem:
-            raise ModelError(problem)
-        scores = dict(zip(ids, np.asarray(values, np.float64).tolist(), strict=True))
+    read = pinned(lake)
+    scores = scores_of(read, loaded.info.model_id, pick_ids)
+    todo = [p for p in pick_ids if p not in scores]
+    if not todo:
+        return ModelScores(loaded.info, scores, training_picks_of(loaded))
+    ids, values = loaded.predict(read, todo)
+    problem = score_problem(loaded.info, todo, ids, values)
+    if problem:
+        where = f"checkpoint {model}: " if isinstance(model, str | Path) and Path(model).is_dir() else ""
+        raise ModelError(where + problem)
+    computed = dict(zip(ids, np.asarray(values, np.float64).tolist(), strict=True))
+    scores.update(computed)
+    if store and computed:
+        write = latest(lake)
+        with write.lock("pickeval evaluate"):
+            if picks_unchanged(read, write):
+                store_scores(write, loaded.info, computed)
     return ModelScores(loaded.info, scores, training_picks_of(loaded))
 
 
@@ -221,8 +238,10 @@ def evaluate_predictions(
     """Evaluate scores already computed (``models`` beside ``baseline``) on the ``role`` picks of
     ``split`` (``members``: those picks, when the caller has read them; all picks for no split). With
     ``store``, scores the ``predictions`` table lacks are written, then the run's rows. Every model is
-    evaluated on the picks all of them scored."""
-    lake = lake if isinstance(lake, Lake) else Lake(lake)
+    evaluated on the picks all of them scored. Every read is of one snapshot of ``lake`` (`pinned`;
+    ``lake``'s own when opened ``as_of``), recorded in the rows; they are committed to the latest lake."""
+    given = lake if isinstance(lake, Lake) else Lake(lake)
+    lake = pinned(given)
     options = options or EvaluationOptions()
     role = role if split is not None else "all"
     refuse_same_model_twice([(m.info.name, m.info.model_id) for m in models])
@@ -319,15 +338,20 @@ def evaluate_predictions(
         n=picks.counts.n,
         n_success=picks.counts.n_success,
         n_failure=picks.counts.n_failure,
+        lake_version=lake.version,
     )
     if not store:
         return run
-    with lake.lock("pickeval evaluate"):
-        for model in everyone:
-            store_scores(lake, model.info, {p: model.scores[p] for p in picks_asked if p in model.scores})
-        if read_result(lake, "evaluations", filter=pc.field("run_id") == run_id).num_rows:
+    write = latest(given)
+    with write.lock("pickeval evaluate"):
+        if picks_unchanged(lake, write):
+            for model in everyone:
+                store_scores(
+                    write, model.info, {p: model.scores[p] for p in picks_asked if p in model.scores}
+                )
+        if read_result(write, "evaluations", filter=pc.field("run_id") == run_id).num_rows:
             return run
-        write_partitioned(lake, "evaluations", run.table(), prefix=f"eval-{run_id}", key="metric")
+        write_partitioned(write, "evaluations", run.table(), prefix=f"eval-{run_id}", key="metric")
     return EvaluationRun(**{**run.__dict__, "stored": True})
 
 

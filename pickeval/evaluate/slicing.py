@@ -76,7 +76,7 @@ def slice_labels(lake: Lake, pick_ids: Sequence[str], names: Sequence[str]) -> d
 
     if not names:
         return {}
-    con = connect_sql(lake.path)
+    con = connect_sql(lake.path, as_of=lake.as_of)  # the snapshot the run reads
     available = {row[0] for row in con.sql("DESCRIBE pick_features").fetchall()}
     select: list[str] = []
     for name in names:

@@ -15,10 +15,10 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from pickeval.lake.layout import Partition
-from pickeval.lake.parquet import WriteLayout
+from pickeval.lake.parquet import WriteLayout, open_file
 from pickeval.lake.transaction import write_new_file
 from pickeval.schemas.lake import PARTITION_COLUMNS
-from pickeval.schemas.results import RESULT_TABLES, result_file_schema
+from pickeval.schemas.results import ADDED_COLUMNS, RESULT_TABLES, result_file_schema
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -62,5 +62,21 @@ def write_partitioned(
 
 
 def read_result(lake: Lake, table: str, *, filter: pc.Expression | None = None) -> pa.Table:
-    """Committed rows of result table ``table`` (an empty table of its schema when it has none)."""
-    return lake.table(table, schema=RESULT_TABLES[table], filter=filter)
+    """Committed rows of result table ``table`` (an empty table of its schema when it has none).
+
+    Files of an older pickeval that lack a column the table gained since (`ADDED_COLUMNS`) read it
+    as null."""
+    schema = RESULT_TABLES[table]
+    added = ADDED_COLUMNS.get(table, ())
+    if not added:
+        return lake.table(table, schema=schema, filter=filter)
+    older = {p for p in lake.files(table) if not set(added) <= set(open_file(p).schema_arrow.names)}
+    if not older:
+        return lake.table(table, schema=schema, filter=filter)
+    rows = lake.table(table, schema=schema, files=lambda p: p not in older)
+    kept = [f for f in schema if f.name not in added]
+    old = lake.table(table, schema=pa.schema(kept), files=lambda p: p in older)
+    for name in added:
+        old = old.append_column(schema.field(name), pa.nulls(old.num_rows, schema.field(name).type))
+    both = pa.concat_tables([rows, old.select(schema.names)])
+    return both.filter(filter) if filter is not None else both

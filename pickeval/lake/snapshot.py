@@ -18,7 +18,7 @@ import os
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-from pickeval.errors import LakeError
+from pickeval.errors import ConfigError, LakeError
 from pickeval.lake import delta, layout, storage
 from pickeval.lake.manifest import Manifest
 from pickeval.lake.parquet import open_file
@@ -45,8 +45,9 @@ MANIFEST_TABLE = "manifest"
 TABLE_VERSIONS_KEY = b"pickeval.table_versions"
 
 
-class NoSuchSnapshotError(LakeError):
-    """A version asked for (``--as-of``) that the lake does not have (any more)."""
+class NoSuchSnapshotError(LakeError, ConfigError):
+    """A version asked for (``--as-of``) that the lake does not have (any more): bad usage (exit 2),
+    since the fix is another version (`pickeval lake history` lists them)."""
 
 
 @dataclass(frozen=True)

@@ -13,9 +13,10 @@ from typing import TYPE_CHECKING
 import pyarrow.compute as pc
 
 from pickeval.engine import NULL_PROGRESS
-from pickeval.errors import ConfigError
+from pickeval.errors import ConfigError, LakeError
 from pickeval.evaluate import read_run
 from pickeval.evaluate.overlap import Overlap, TrainTestOverlapError, overlap_warnings
+from pickeval.evaluate.pinned import latest
 from pickeval.evaluate.rows import OVERLAP, SETTING
 from pickeval.evaluate.run import refuse_same_model_twice
 from pickeval.lake import Lake
@@ -44,15 +45,28 @@ if TYPE_CHECKING:
     from pickeval.engine import Progress
 __all__ = ["build_report", "find_run", "report_from_rows"]
 
+REPORTED_TABLES = ("picks", "scenes", "quarantine", "features", "splits")
+"""The tables a report reads at its run's snapshot (the data section, the run's picks and labels)."""
+
 
 def find_run(
-    lake: Lake, model_ids: Sequence[str], baseline_id: str, *, split: str | None = None, role: str = "test"
+    lake: Lake,
+    model_ids: Sequence[str],
+    baseline_id: str,
+    *,
+    split: str | None = None,
+    role: str = "test",
+    lake_version: int | None = None,
 ) -> str | None:
-    """The stored run against ``baseline_id`` on ``role`` (of ``split``, when given) that holds every
-    model of ``model_ids``: one holding exactly those models first (its numbers are the ones
-    `pickeval evaluate` of them printed), then the newest holding more."""
+    """The stored run against ``baseline_id`` on ``role`` (of ``split``, when given; of the runs that
+    read lake version ``lake_version``, when given) that holds every model of ``model_ids``: one
+    holding exactly those models first (its numbers are the ones `pickeval evaluate` of them
+    printed), then the newest holding more."""
     rows = read_result(lake, "evaluations", filter=pc.field("baseline_id") == baseline_id)
-    rows = rows.filter(pc.field("role") == role).select(["run_id", "created_at", "model_id", "split"])
+    rows = rows.filter(pc.field("role") == role)
+    if lake_version is not None:
+        rows = rows.filter(pc.field("lake_version") == lake_version)
+    rows = rows.select(["run_id", "created_at", "model_id", "split"])
     runs: dict[str, tuple[object, set[str], str]] = {}
     for run_id, created, mid, run_split in zip(
         *(rows.column(c).to_pylist() for c in rows.column_names), strict=True
@@ -69,14 +83,44 @@ def find_run(
 
 
 def _evaluate_command(
-    lake: Lake, models: Sequence[str | Path], baseline: str | Path, split: str | None
+    lake: Lake, models: Sequence[str | Path], baseline: str | Path, split: str | None, as_of: int | None
 ) -> str:
     parts = ["pickeval evaluate", f"--lake {lake.path}", "--models", *map(str, models)]
     if str(baseline) != "picker":
         parts.append(f"--baseline {baseline}")
     if split is not None:
         parts.append(f"--split {split}")
+    if as_of is not None:
+        parts.append(f"--as-of {as_of}")
     return " ".join(parts)
+
+
+def _lake_line(rows: RunRows, data: Lake | None) -> str:
+    """Which lake snapshot the run's numbers came from, and whether the data section shows it."""
+    if rows.lake_version is None:
+        return (
+            " Lake version not recorded (a run of an older pickeval); the data section shows the latest lake."
+        )
+    if data is None or data.as_of != rows.lake_version:
+        return (
+            f" Lake version {rows.lake_version} (no longer readable: vacuumed); the data section shows the "
+            "latest lake."
+        )
+    return f" Lake version {rows.lake_version}."
+
+
+def _run_snapshot(store: Lake, version: int | None) -> Lake:
+    """The lake as the run read it (its recorded version), else the latest (not recorded, or the
+    files of the tables a report reads vacuumed since)."""
+    if version is None:
+        return store
+    try:
+        then = Lake(store.path, as_of=version)
+        snapshot = then.snapshot()
+        whole = all(p.is_file() for table in REPORTED_TABLES for p in snapshot.files(table))
+    except LakeError:
+        return store
+    return then if whole else store
 
 
 def _overlap_lines(rows: RunRows, cards: Sequence[ModelCard], *, allow_overlap: bool) -> tuple[str, ...]:
@@ -178,10 +222,12 @@ def report_from_rows(
     scores: RunScores | None = None,
     allow_overlap: bool = False,
     as_picker: Section | None = None,
+    snapshot: Lake | None = None,
 ) -> Report:
     """The report of the stored rows of one run, for the models of ``cards`` (baseline included);
     ``scores``, the stored scores of the run's picks, for the figures that need one score a pick.
-    `TrainTestOverlapError` when a model was scored on picks it learned from, unless ``allow_overlap``."""
+    `TrainTestOverlapError` when a model was scored on picks it learned from, unless ``allow_overlap``.
+    ``snapshot``: the lake as ``data`` was read (the subtitle names its version against the run's)."""
     names = _display_names(cards)
     missing = [c.model_id for c in cards if c.model_id not in rows.names]
     if missing:
@@ -194,6 +240,7 @@ def report_from_rows(
     subtitle = (
         f"Evaluation run {rows.run_id} of {rows.created_at:%Y-%m-%d %H:%M} UTC on {where}; baseline "
         f"{rows.names[rows.baseline_id]}; operating acceptance {operating_acceptance(rows):.0%}."
+        + _lake_line(rows, snapshot)
         + _settings_line(rows, order)
     )
     sections: list[Section | None] = [
@@ -221,38 +268,54 @@ def build_report(
     role: str = "test",
     run_id: str | None = None,
     allow_overlap: bool = False,
+    as_of: int | None = None,
     progress: Progress | None = None,
 ) -> Report:
     """The comparison report of ``models`` against ``baseline`` from a stored evaluation run
-    (``run_id``, or the one `find_run` finds). It never evaluates: `ConfigError` naming the
-    `pickeval evaluate` command when no stored run holds them all. ``progress`` hears each step."""
-    store = lake if isinstance(lake, Lake) else Lake(lake)
+    (``run_id``, or the one `find_run` finds; with ``as_of``, one that read that lake version). It
+    never evaluates: `ConfigError` naming the `pickeval evaluate` command when no stored run holds
+    them all. The runs are read from the latest lake; the data section, the fingerprint and the
+    run's picks from the snapshot the run read (its ``lake_version``). ``progress`` hears each step."""
+    given = lake if isinstance(lake, Lake) else Lake(lake)
+    as_of = given.as_of if as_of is None else as_of
+    store = latest(given)  # where every run's rows are, whichever version it read
     base_card = model_card(baseline)
     named = [model_card(m) for m in models]
     refuse_same_model_twice([(str(ref), card.model_id) for ref, card in zip(models, named, strict=True)])
     cards = [base_card] + [c for c in named if c.model_id != base_card.model_id]
+    if as_of is not None and given.as_of != as_of:
+        Lake(store.path, as_of=as_of)  # a version the lake lacks is refused, naming the latest
     if run_id is None:
-        run_id = find_run(store, [c.model_id for c in cards], base_card.model_id, split=split, role=role)
+        ids = [c.model_id for c in cards]
+        run_id = find_run(store, ids, base_card.model_id, split=split, role=role, lake_version=as_of)
     if run_id is None:
         where = f" on split {split!r} / {role}" if split is not None else f" on the {role} role"
+        where += f" read at lake version {as_of}" if as_of is not None else ""
+        command = _evaluate_command(store, models, baseline, split, as_of)
         msg = (
             f"{store.path}: no stored evaluation run holds {', '.join(c.name for c in cards)}{where}; "
-            f"a report never evaluates: run `{_evaluate_command(store, models, baseline, split)}` first"
+            f"a report never evaluates: run `{command}` first"
         )
         raise ConfigError(msg)
     bar = progress if progress is not None else NULL_PROGRESS
     bar.start(2, f"report of run {run_id}")  # once the run is known: a refusal stays one line
     rows = RunRows(read_run(store, run_id))
-    scores = read_run_scores(store, rows, [c.model_id for c in cards])
+    if as_of is not None and rows.lake_version != as_of:
+        read = "no recorded version" if rows.lake_version is None else f"lake version {rows.lake_version}"
+        msg = f"--run {run_id} --as-of {as_of}: the run read {read}; drop --as-of or give a run read at it"
+        raise ConfigError(msg)
+    data = _run_snapshot(store, rows.lake_version)
+    scores = read_run_scores(data, rows, [c.model_id for c in cards], predictions=store)
     bar.advance(1, "stored rows and scores read")
     report = report_from_rows(
         rows,
         cards,
-        data=data_summary(store),
-        fingerprint=data_fingerprint(store.committed_sources()),
+        data=data_summary(data),
+        fingerprint=data_fingerprint(data.committed_sources()),
         scores=scores,
         allow_overlap=allow_overlap,
         as_picker=as_picker_section(store, [c.model_id for c in cards], _display_names(cards)),
+        snapshot=data,
     )
     bar.advance(1, f"{len(report.figures)} figures drawn")
     bar.finish()

@@ -34,14 +34,21 @@ class RunScores:
     scores: dict[str, NDArray[np.float64]]
 
 
-def read_run_scores(lake: Lake, rows: RunRows, models: Sequence[str]) -> RunScores | None:
+def read_run_scores(
+    lake: Lake, rows: RunRows, models: Sequence[str], *, predictions: Lake | None = None
+) -> RunScores | None:
     """The stored scores of ``models`` on the picks of ``rows``' run, or None where the stored
-    predictions no longer give the run's picks (then the figures that need them are left out)."""
+    predictions no longer give the run's picks (then the figures that need them are left out).
+
+    The picks, split and labels come from ``lake`` (the snapshot the run read); the scores from
+    ``predictions`` (default ``lake``): a run stores the predictions it scored after the snapshot it
+    read, so they are found in the latest lake."""
+    scored = predictions if predictions is not None else lake
     if rows.split:
         members = [str(p) for p in read_split(lake, rows.split, role=rows.role).column("pick_id").to_pylist()]
     else:
         members = [str(p) for p in lake.table("picks", columns=["pick_id"]).column("pick_id").to_pylist()]
-    found = {mid: scores_of(lake, mid, members) for mid in models}
+    found = {mid: scores_of(scored, mid, members) for mid in models}
     common = [p for p in members if all(p in s for s in found.values())]
     base = rows.get(rows.baseline_id, "auc", method="delong")
     if not common or base is None or len(common) != base.n:

@@ -53,6 +53,9 @@ class RunRows:
         self.split: str = first["split"] or ""
         self.role: str = first["role"] or ""
         self.baseline_id: str = first["baseline_id"] or ""
+        # The lake snapshot the run read; None in the rows of an older pickeval (or hand-made rows).
+        version = first.get("lake_version")
+        self.lake_version: int | None = None if version is None else int(version)
         self.names: dict[str, str] = {}
         self._rows: dict[tuple[str, str, str, str], list[Stored]] = {}
         for r in records:

@@ -23,9 +23,10 @@ def data_fingerprint(sources: set[str] | frozenset[str]) -> str:
 
 
 def data_summary(lake: Lake) -> Section:
+    """What ``lake`` holds at the snapshot it reads (``as_of``: the report's run's)."""
     from pickeval.sql import connect_sql
 
-    con = connect_sql(lake.path)
+    con = connect_sql(lake.path, as_of=lake.as_of)
     cells, first, last, days, scenes, picks, success = con.sql(
         "SELECT count(DISTINCT cell_id), min(date)::VARCHAR, max(date)::VARCHAR, count(DISTINCT date), "
         "count(DISTINCT scene_id), count(*), avg(label::INTEGER) FROM picks"

@@ -14,6 +14,7 @@ import pyarrow as pa
 from pickeval.schemas.lake import PARTITION_COLUMNS, with_format_version
 
 __all__ = [
+    "ADDED_COLUMNS",
     "ALL_CELLS",
     "CANDIDATE_PREDICTIONS",
     "CHECKPOINTS",
@@ -94,6 +95,8 @@ EVALUATIONS = pa.schema(
         pa.field("n_success", pa.int64()),
         pa.field("n_failure", pa.int64()),
         pa.field("method", pa.string()),
+        # The lake snapshot (manifest version) the run read; null in rows of an older pickeval.
+        pa.field("lake_version", pa.int64()),
         *_PARTITION_FIELDS,
     ]
 )
@@ -151,6 +154,7 @@ POLICY_EVALUATIONS = pa.schema(
         pa.field("logging_policies", pa.string()),  # the policies of the logged picks, comma-separated
         pa.field("source_set", pa.string()),  # sha256 prefix over the sorted committed source ids read
         pa.field("n_sources", pa.int64()),
+        pa.field("lake_version", pa.int64()),  # the snapshot the run read, as in ``evaluations``
         *_PARTITION_FIELDS,
     ]
 )
@@ -158,6 +162,14 @@ POLICY_EVALUATIONS = pa.schema(
 rate and estimator, beside the logging policy's observed rates (``role = 'logging'``, estimator
 ``observed``). Rows sit in the partition ``cell_id=_all``, ``date`` = the day of the run; files are
 named ``peval-*``."""
+
+ADDED_COLUMNS: dict[str, tuple[str, ...]] = {
+    "evaluations": ("lake_version",),
+    "policy_evaluations": ("lake_version",),
+}
+"""Nullable columns a table gained after its files were first written: a file of an older pickeval
+lacks them and reads them as null (`pickeval.lake.results.read_result`), so no format bump and no
+migration; the reader says what null means (a run of an older pickeval: lake version not recorded)."""
 
 RESULT_TABLES: dict[str, pa.Schema] = {
     "splits": SPLITS,

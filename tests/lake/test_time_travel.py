@@ -32,7 +32,7 @@ def test_sql_as_of_reads_that_snapshot_and_history_names_the_versions(tmp_path: 
     old = runner.invoke(app, [*count, "--as-of", "0"])
     assert old.exit_code == 0 and old.output.split() == ['"n"', "2"]
     missing = runner.invoke(app, [*count, "--as-of", "7"])
-    assert missing.exit_code == 1 and "no snapshot 7; the lake's latest is 1" in missing.output
+    assert missing.exit_code == 2 and "no snapshot 7; the lake's latest is 1" in missing.output
     listed = runner.invoke(app, ["lake", "history", "--lake", str(lake)])
     assert [line.split()[0] for line in listed.output.splitlines()] == ["1", "0"]
     assert all(line.endswith("tests pick lake") for line in listed.output.splitlines())
