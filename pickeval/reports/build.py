@@ -45,9 +45,6 @@ if TYPE_CHECKING:
     from pickeval.engine import Progress
 __all__ = ["build_report", "find_run", "report_from_rows"]
 
-REPORTED_TABLES = ("picks", "scenes", "quarantine", "features", "splits")
-"""The tables a report reads at its run's snapshot (the data section, the run's picks and labels)."""
-
 
 def find_run(
     lake: Lake,
@@ -110,17 +107,16 @@ def _lake_line(rows: RunRows, data: Lake | None) -> str:
 
 
 def _run_snapshot(store: Lake, version: int | None) -> Lake:
-    """The lake as the run read it (its recorded version), else the latest (not recorded, or the
-    files of the tables a report reads vacuumed since)."""
+    """The lake as the run read it (its recorded version), else the latest (not recorded, or
+    vacuumed since). Reading the snapshot opens its manifest file, which the commit after it
+    removed: a vacuum deletes a removed file once its removal is older than the retention, so while
+    that file is there, every data file the snapshot lists (removed later, if at all) is too."""
     if version is None:
         return store
     try:
-        then = Lake(store.path, as_of=version)
-        snapshot = then.snapshot()
-        whole = all(p.is_file() for table in REPORTED_TABLES for p in snapshot.files(table))
+        return Lake(store.path, as_of=version)
     except LakeError:
         return store
-    return then if whole else store
 
 
 def _overlap_lines(rows: RunRows, cards: Sequence[ModelCard], *, allow_overlap: bool) -> tuple[str, ...]:

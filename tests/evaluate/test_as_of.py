@@ -55,7 +55,7 @@ def _more_logs(lake: Path, tmp_path: Path) -> None:
 
 def _picks_line(report: Report) -> str:
     (overview,) = [t for s in report.sections for t in s.tables if t.title == "Lake"]
-    return dict(overview.rows)["picks"]
+    return next(value for name, value in overview.rows if name == "picks")
 
 
 def test_evaluate_as_of_the_recorded_version_gives_the_same_numbers_after_new_logs(
@@ -154,3 +154,18 @@ def test_cli_evaluate_as_of_a_version_the_lake_lacks_is_bad_usage(lake_copy: Pat
     report = runner.invoke(app, ["report", "--lake", str(lake_copy), "--models", "oracle", "--out", str(out)])
     assert report.exit_code == 0, report.output
     assert f"Lake version {latest}." in out.read_text()
+
+
+def test_a_report_of_a_run_whose_snapshot_was_vacuumed_says_it_shows_the_latest_lake(
+    evaluated_lake: tuple[Path, EvaluationRun], shallow_checkpoint: Path, tmp_path: Path
+) -> None:
+    import shutil
+
+    lake = tmp_path / "lake"
+    shutil.copytree(evaluated_lake[0], lake)
+    run = evaluated_lake[1]
+    assert f"Lake version {run.lake_version}." in build_report(lake, [shallow_checkpoint, "oracle"]).subtitle
+    vacuum = ["lake", "vacuum", "--lake", str(lake), "--retain", "0", "--apply"]
+    assert runner.invoke(app, vacuum).exit_code == 0
+    report = build_report(lake, [shallow_checkpoint, "oracle"])
+    assert f"Lake version {run.lake_version} (no longer readable: vacuumed)" in report.subtitle
