@@ -19,6 +19,7 @@ import statistics
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pyarrow as pa
 
@@ -29,14 +30,20 @@ from pickeval.lake.parquet import WriteLayout, write_atomic
 from pickeval.lake.snapshot import read_snapshot
 from pickeval.schemas.lake import with_format_version
 
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
 TABLES = ("scenes", "scene_images", "segments", "candidates", "picks", "sim_truth")
 SCHEMA = with_format_version(
     pa.schema([pa.field("scene_id", pa.string()), pa.field("source_id", pa.string())])
 )
 
 
-def commit_source(lake: Lake, index: int, replaces: str | None) -> float:
-    """Write and commit source ``index``'s files; the commit's wall seconds."""
+def commit_source(
+    lake: Lake, index: int, replaces: str | None, *, written: Callable[[], None] | None = None
+) -> float:
+    """Write and commit source ``index``'s files; the commit's wall seconds (``written`` is called
+    once the files are written, just before the commit starts)."""
     source = f"{index:064x}"
     files = {}
     for table in TABLES:
@@ -45,6 +52,8 @@ def commit_source(lake: Lake, index: int, replaces: str | None) -> float:
             pa.table({"scene_id": [f"s{index}"], "source_id": [source]}, schema=SCHEMA), path, WriteLayout()
         )
         files[table] = path
+    if written is not None:
+        written()
     started = time.perf_counter()
     with lake.transaction(app_id="bench") as tx:
         for table, path in files.items():

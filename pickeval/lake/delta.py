@@ -55,6 +55,8 @@ __all__ = [
     "open_table",
     "relative_files",
     "remove_action",
+    "sync_entries",
+    "table_at",
 ]
 
 LOG_FOLDER = "_delta_log"
@@ -103,8 +105,10 @@ def _identity(root: Path) -> tuple[int, int, int]:
     return folder.st_dev, folder.st_ino, first
 
 
-def latest_table(root: Path) -> DeltaTable:
-    """The Delta table at ``root`` at its latest version (see `_LATEST`)."""
+def latest_table(root: Path, *, known_version: int | None = None) -> DeltaTable:
+    """The Delta table at ``root`` at its latest version (see `_LATEST`). ``known_version``: the
+    version the caller read as the latest moments ago, holding the lake's lock; a cached table at
+    it is taken as it is, without listing the log again (`commit` checks the version it makes)."""
     key = str(root)
     try:
         identity = _identity(root)
@@ -112,6 +116,8 @@ def latest_table(root: Path) -> DeltaTable:
         return open_table(root)  # no log: the error names it
     cached = _LATEST.get(key)
     if cached is not None and cached[0] == identity:
+        if known_version is not None and cached[1].version() == known_version:
+            return cached[1]
         try:
             cached[1].update_incremental()
         except (DeltaError, OSError):  # damaged since: open it afresh, which names the damage
@@ -122,6 +128,27 @@ def latest_table(root: Path) -> DeltaTable:
     table = open_table(root)
     _LATEST[key] = (identity, table)
     return table
+
+
+def table_at(root: Path, version: int) -> DeltaTable:
+    """The Delta table at ``root`` as of ``version``: the cached latest table when it is at that
+    version (a commit brings it there anyway; opening the log afresh cost more than a commit),
+    else the log read at that version. On S3, where a prefix has no identity to tell a log made
+    again at the same place, the log is read at that version."""
+    if storage.is_remote(root):
+        return open_table(root, version)
+    cached = _LATEST.get(str(root))
+    try:
+        same = cached is not None and cached[0] == _identity(root)
+    except FileNotFoundError:
+        same = False
+    if cached is not None and same and cached[1].version() == version:
+        return cached[1]
+    if cached is None or not same or cached[1].version() < version:
+        latest = latest_table(root)
+        if latest.version() == version:
+            return latest
+    return open_table(root, version)
 
 
 def open_table(root: Path, version: int | None = None) -> DeltaTable:
@@ -167,12 +194,13 @@ def _partition_values(root: Path, path: Path, *, partitioned: bool) -> dict[str,
     return {"cell_id": partition.cell_id, "date": partition.date}
 
 
-def add_action(root: Path, path: Path, *, partitioned: bool) -> AddAction:
+def add_action(root: Path, path: Path, *, partitioned: bool, rows: int | None = None) -> AddAction:
     """The add action of the finished file ``path`` inside the table folder ``root`` (its row count
-    from the footer, so engines can count without opening it)."""
+    ``rows``, default from the footer, so engines can count without opening it)."""
     size, mtime_ns = storage.file_stat(path)
-    with storage.open_input(path) as handle:
-        rows = pq.read_metadata(handle).num_rows
+    if rows is None:
+        with storage.open_input(path) as handle:
+            rows = pq.read_metadata(handle).num_rows
     return AddAction(
         path=_relative(root, path),
         size=size,
@@ -203,12 +231,15 @@ def commit(
     app_id: str,
     app_version: int,
     metadata: Mapping[str, Any],
+    known_version: int | None = None,
+    sync: bool = True,
 ) -> int:
     """One Delta commit of ``actions`` to the table at ``root``; returns the table's new version.
 
     The commit carries the application transaction ``(app_id, app_version)``: when the write raised
     although it reached the log (a lost reply of the storage), the retry finds it there and does not
-    commit twice.
+    commit twice. ``known_version``: see `latest_table`. ``sync`` False leaves the new log entry's
+    fsync to the caller (`sync_entries`, one batch before the manifest's commit).
     """
     schema = delta_schema(schema, partitioned=partitioned)
     properties = CommitProperties(
@@ -231,9 +262,10 @@ def commit(
             post_commithook_properties=hooks,
             storage_options=storage.delta_options(root),
         )
-        _sync_entry(root, 0)
+        if sync:
+            _sync_entry(root, 0)
         return 0
-    table = latest_table(root)
+    table = latest_table(root, known_version=known_version)
     known = _arrow_schema(table)
     new = [f for f in schema if f.name not in known.names]
     if new:  # files of a new feature set bring columns: the table gains them (older files read null)
@@ -255,8 +287,10 @@ def commit(
             )
             # One writer at a time (the lake's lock): the commit made is the next version. The cached
             # table catches up on its next use.
-            _sync_entry(root, base + 1)
-            return base + 1
+            made = base + 1 if known_version is None else _made(root, base + 1, app_id, app_version)
+            if sync:
+                _sync_entry(root, made)
+            return made
         except (DeltaError, OSError) as err:
             _LATEST.pop(str(root), None)
             table = open_table(root)
@@ -274,6 +308,36 @@ def commit(
 def log_entry(root: Path, version: int) -> Path:
     """The JSON file of commit ``version`` in the table's log."""
     return root / LOG_FOLDER / f"{version:020d}.json"
+
+
+def _made(root: Path, first: int, app_id: str, app_version: int) -> int:
+    """The version of this commit, from ``first`` on: a table taken as current (``known_version``)
+    that another writer had moved on puts it later (delta-rs commits an append after the others);
+    `LakeError` when no entry holds its transaction."""
+    version = first
+    while storage.is_file(entry := log_entry(root, version)):
+        lines = storage.read_bytes(entry).decode().splitlines()
+        txns = [json.loads(line).get("txn") or {} for line in lines if '"txn"' in line]
+        if any(t.get("appId") == app_id and t.get("version") == app_version for t in txns):
+            return version
+        version += 1
+    _LATEST.pop(str(root), None)
+    msg = (
+        f"{root}: the commit of {app_id!r} is in no log entry from {first} on; run `pickeval lake "
+        "check --lake LAKE`, then run again"
+    )
+    raise LakeError(msg)
+
+
+def sync_entries(entries: Sequence[tuple[Path, int]]) -> None:
+    """Make the commits ``(table folder, version)`` durable in one batch: every entry's data, then
+    every log folder, so that the file system writes its journal once for all of them (an S3 PUT
+    is durable when it returns)."""
+    entries = [(root, version) for root, version in entries if not storage.is_remote(root)]
+    for root, version in entries:
+        fsync_file(log_entry(root, version))
+    for folder in dict.fromkeys(root / LOG_FOLDER for root, _ in entries):
+        fsync_folder(folder)
 
 
 def _sync_entry(root: Path, version: int) -> None:

@@ -79,7 +79,7 @@ class Snapshot:
             return []
         if not delta.has_log(root):
             return []  # a copy of the lake without this table (e.g. without scene images)
-        return sorted(root / rel for rel in delta.relative_files(delta.open_table(root, version)))
+        return sorted(root / rel for rel in delta.relative_files(delta.table_at(root, version)))
 
 
 def manifest_log_stamp(lake: Path) -> int:

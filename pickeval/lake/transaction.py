@@ -75,6 +75,7 @@ class Transaction:
         self._adds: dict[str, list[Path]] = {}
         self._removes: dict[str, list[Path]] = {}
         self._schemas: dict[str, pa.Schema] = {}
+        self._rows: dict[Path, int] = {}  # each added file's row count, from its one footer read
         self._manifest_path: Path | None = None
         self.snapshot: Snapshot | None = None
         """The snapshot committed, once `commit` returned."""
@@ -93,7 +94,9 @@ class Transaction:
                 msg = f"{path}: not a file of table {table!r} ({root}); write it there before adding it"
                 raise LakeError(msg)
             self._adds.setdefault(table, []).append(path)
-            found = schema if schema is not None else pq.read_schema(path)
+            footer = pq.read_metadata(path)
+            self._rows[path] = footer.num_rows
+            found = schema if schema is not None else footer.schema.to_arrow_schema()
             known = self._schemas.get(table)
             if known is None:
                 self._schemas[table] = found
@@ -133,6 +136,8 @@ class Transaction:
         metadata = {"pickeval.operation": self.app_id, "pickeval.lake_version": self.version}
         for table in tables:
             versions[table] = self._commit_table(table, metadata)
+        # The tables' commits reach the disk before the manifest's, in one batch of fsyncs.
+        delta.sync_entries([(self.lake / t, versions[t]) for t in tables])
         self._commit_manifest(versions, metadata)
         pending.unlink(missing_ok=True)
         return Snapshot(self.lake, self.version, versions, self.manifest, manifest_path=self._manifest_path)
@@ -140,13 +145,18 @@ class Transaction:
     def _commit_table(self, table: str, metadata: dict[str, object]) -> int:
         root = self.lake / table
         actions: list[AddAction | RemoveAction] = [
-            delta.add_action(root, p, partitioned=True) for p in self._adds.get(table, [])
+            delta.add_action(root, p, partitioned=True, rows=self._rows[p]) for p in self._adds.get(table, [])
         ]
         actions += [delta.remove_action(root, p, partitioned=True) for p in self._removes.get(table, [])]
+        # The version the base snapshot read: a table cached there (its files listed for a remove)
+        # needs no second read of its log.
+        known = self.base.table_versions.get(table)
         schema = self._schemas.get(table)
         if schema is None:  # removes only: the table's schema stays
-            schema = pa.schema(delta.latest_table(root).schema().to_arrow())
-        return self._delta_commit(root, actions, schema, partitioned=True, metadata=metadata)
+            schema = pa.schema(delta.latest_table(root, known_version=known).schema().to_arrow())
+        return self._delta_commit(
+            root, actions, schema, partitioned=True, metadata=metadata, known_version=known, sync=False
+        )
 
     def _delta_commit(
         self,
@@ -156,6 +166,8 @@ class Transaction:
         *,
         partitioned: bool,
         metadata: dict[str, object],
+        known_version: int | None,
+        sync: bool = True,
     ) -> int:
         """One Delta commit of this transaction, carrying its application transaction id."""
         return delta.commit(
@@ -166,6 +178,8 @@ class Transaction:
             app_id=self.app_id,
             app_version=self.version,
             metadata=metadata,
+            known_version=known_version,
+            sync=sync,
         )
 
     def _commit_manifest(self, versions: dict[str, int], metadata: dict[str, object]) -> None:
@@ -186,7 +200,10 @@ class Transaction:
         actions: list[AddAction | RemoveAction] = [delta.add_action(root, path, partitioned=False)]
         if self.base.manifest_path is not None:
             actions.append(delta.remove_action(root, self.base.manifest_path, partitioned=False))
-        made = self._delta_commit(root, actions, schema, partitioned=False, metadata=metadata)
+        # The base snapshot read the manifest's log at its latest, under the lock, moments ago.
+        made = self._delta_commit(
+            root, actions, schema, partitioned=False, metadata=metadata, known_version=self.base.version
+        )
         if made != self.version:
             msg = (
                 f"{root}: the manifest reached version {made}, {self.version} expected: another writer "
