@@ -130,7 +130,7 @@ class PickCell:
         )
         self.tote = Tote(ToteGeometry.from_config(config.tote, config.camera), config.camera)
         self.clock = Clock(config, self._rng_clock)
-        self._attempt_id = 0
+        self._attempt_id = first_attempt_id(config.seed) - 1
         self._failed_at: deque[tuple[float, float]] = deque(maxlen=6)
         self._scenes_in_tote = 0
         self._totes = 1  # totes this cell has presented, the current one included
@@ -342,6 +342,21 @@ def _view(
         candidates=tuple(candidates),
         truth=truth,
     )
+
+
+ATTEMPTS_PER_RUN = 2**32
+"""The size of a seed's block of attempt ids (``first_attempt_id``): a run counts up to one less."""
+
+
+def first_attempt_id(seed: int) -> int:
+    """The first attempt id of a run of ``seed``: the seed (modulo 2**31) in the high 32 bits.
+
+    PickAttempt's ``attempt_id`` is unique per cell, and the lake keys a pick by ``(cell_id,
+    attempt_id)``: runs of one cell with different seeds are different picks, so their ids must differ,
+    or a model trained on one run's lake is refused on another's as if it had seen its picks. The same
+    seed draws the same scenes, so it keeps the same ids (and that overlap is refused). Seed 0 counts
+    from 1 as before; the ids come from no random stream, so every scene stays as it was drawn."""
+    return (seed % 2**31) * ATTEMPTS_PER_RUN + 1
 
 
 def tote_id(cell_id: str, number: int) -> str:
