@@ -82,11 +82,16 @@ def check_overlap(
     role: str,
     allow_overlap: bool,
 ) -> tuple[Overlap, ...]:
-    """The overlap of each model's training picks with the evaluated ``picks``;
-    `TrainTestOverlapError` (one line) when any model saw one of them and ``allow_overlap`` is False."""
+    """The overlap of each model's training picks with the evaluated ``picks`` (a model named twice,
+    e.g. a target that is also the reward model, once); `TrainTestOverlapError` (one line) when any
+    model saw one of them and ``allow_overlap`` is False."""
     evaluated = frozenset(picks)
     found = []
+    named: set[str] = set()
     for info, training in models:
+        if info.model_id in named:
+            continue
+        named.add(info.model_id)
         if not training.known:
             found.append(Overlap(info.model_id, info.name, role, len(evaluated), known=False))
             continue
