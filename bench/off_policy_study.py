@@ -9,7 +9,8 @@ process so that each costs no interpreter start:
 1. the target model: a `standard` lake of ``item-cell`` (seed ``TRAIN_SEED``), its features, a
    scene split and ``pickeval train shallow``;
 2. per logging policy (uniform, epsilon-greedy 0.1 and 0.3) and size: ``pickeval simulate --policy
-   ... --candidate-truth --seed LOG_SEED``, ingest, ``features --candidates``, ``predict
+   ... --candidate-truth --seed LOG_SEED``, ingest, ``features --candidates``, a split of the model's
+   split name whose test role is the whole log (``split --shares 0,0,1``), ``predict
    --candidates`` of the shallow model, ``policy-eval`` with the shallow model as the reward model
    (so the picker gets DM and DR too);
 3. per target and size, the closed loop: ``simulate --policy model:picker`` / ``model:CKPT`` on the
@@ -53,6 +54,7 @@ LOG_SEED = 22
 COVERAGE_SEED = 2_200
 BOOTSTRAP_SEED = 0
 CONFIDENCE = 0.95
+TRAIN_SPLIT = "default"
 POLICIES: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("uniform", ("--policy", "uniform")),
     ("epsilon-greedy 0.1", ("--policy", "epsilon-greedy", "--epsilon", "0.1")),
@@ -97,9 +99,9 @@ class Study:
         started = time.perf_counter()
         lake = self.lake_of("train", scenes, TRAIN_SEED, ("--policy", "standard"), truth=False)
         self.cli("features", "--lake", str(lake), "--no-crops")
-        self.cli("split", "--lake", str(lake))
+        self.cli("split", "--lake", str(lake), "--name", TRAIN_SPLIT)
         checkpoint = self.work / "train" / "shallow"
-        self.cli("train", "shallow", "--lake", str(lake), "--split", "default", "--out", str(checkpoint))
+        self.cli("train", "shallow", "--lake", str(lake), "--split", TRAIN_SPLIT, "--out", str(checkpoint))
         self.timed("train the shallow target", started)
         return checkpoint
 
@@ -110,6 +112,9 @@ class Study:
         started = time.perf_counter()
         lake = self.lake_of(name, scenes, seed, policy, truth=True)
         self.cli("features", "--lake", str(lake), "--no-crops", "--candidates")
+        # policy-eval reads the test role of the split the model was trained on: the log is a run of
+        # its own seed, none of whose picks the model learned from, so all of it is that role.
+        self.cli("split", "--lake", str(lake), "--name", TRAIN_SPLIT, "--shares", "0,0,1")
         self.cli("predict", "--lake", str(lake), "--model", str(model), "--candidates")
         self.timed("exploration logs", started)
         started = time.perf_counter()

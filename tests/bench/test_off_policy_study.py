@@ -101,6 +101,21 @@ def test_the_study_table_has_a_row_per_log_target_and_rate_read_from_the_stored_
 
 
 @pytest.mark.slow
+def test_each_estimate_reads_the_whole_log_as_the_test_role_of_the_model_s_split(study: Study) -> None:
+    # The log is a run of its own seed: the model learned from none of its picks (policy-eval would
+    # refuse it otherwise; the study never allows an overlap), so every logged scene is read.
+    bench, work, _ = study
+    for (k, _policy), scenes in itertools.product(enumerate(bench.POLICIES), SIZES):
+        lake = Lake(work / f"log-{k}-{scenes}" / "lake")
+        stored = read_policy_run(lake)
+        assert set(stored["split"].to_pylist()) == {bench.TRAIN_SPLIT}
+        assert set(stored["split_role"].to_pylist()) == {"test"}
+        logged = set(lake.table("picks", columns=["scene_id"]).column("scene_id").to_pylist())
+        logging = [r for r in stored.to_pylist() if r["role"] == "logging"]
+        assert logging and {r["n_scenes"] for r in logging} == {len(logged)}
+
+
+@pytest.mark.slow
 def test_the_coverage_table_counts_the_stored_intervals_that_hold_the_truth(
     study: Study,
 ) -> None:
