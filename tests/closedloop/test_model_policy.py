@@ -20,7 +20,7 @@ from pickeval.loop import ClosedLoopModelError, ModelPolicy, candidate_features,
 from pickeval.models import feature_matrix, read_predictions
 from pickeval.models.checkpoint import CheckpointMeta, read_checkpoint, write_checkpoint
 from pickeval.models.predict import predict
-from pickeval.sim.cell import PickCell
+from pickeval.sim.cell import PickCell, first_attempt_id
 from pickeval.sim.config import CellConfig
 from pickeval.sim.logwriter import write_cell_log
 
@@ -82,7 +82,7 @@ def test_the_executed_candidates_features_and_score_are_the_lake_paths(
     model_id = read_checkpoint(shallow_checkpoint).content_hash
     scores = {r["pick_id"]: r["score"] for r in read_predictions(lake, model_id).to_pylist()}
     for pick_id, (attempt, index) in attempt_of.items():
-        view, loop_scores = policy.seen[attempt - 1]  # attempts count scenes from 1
+        view, loop_scores = policy.seen[attempt - first_attempt_id(CONFIG.seed)]  # one attempt a scene
         assert index == int(np.argmax(loop_scores))  # the argmax was executed
         loop_row = candidate_features(view, FeatureConfig()).values[index]
         lake_row = by_pick[pick_id]
