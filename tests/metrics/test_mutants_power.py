@@ -9,7 +9,10 @@ import math
 from dataclasses import astuple
 from statistics import NormalDist
 
+import numpy as np
 import pytest
+from scipy import integrate  # type: ignore[import-untyped]  # scipy comes with scikit-learn, no stubs
+from scipy.stats import norm  # type: ignore[import-untyped]
 
 from pickeval.metrics.errors import MetricError
 from pickeval.metrics.power import (
@@ -154,3 +157,65 @@ def test_cases_short_of_an_auc_of_one_by_less_than_one_are_too_few() -> None:
     with pytest.raises(MetricError, match="cases are too few to tell any AUC below 1 from chance"):
         detectable_auc(n_cases=n, n_controls=kappa * n)
     assert detectable_auc(n_cases=needed + 0.5, n_controls=kappa * (needed + 0.5)) < 1.0
+
+
+def _partial_area(a: float, b: float, low: float, high: float) -> float:
+    """The binormal partial AUC, TPR = Phi(a + b Phi^-1(FPR)) integrated over FPR in [low, high]."""
+    value, _ = integrate.quad(lambda t: norm.cdf(a + b * norm.ppf(t)), low, high, epsabs=1e-13, epsrel=1e-12)
+    return float(value)
+
+
+@pytest.mark.parametrize(
+    ("a", "b", "fpr"), [(1.2, 0.6, (0.0, 0.3)), (0.8, 1.7, (0.1, 0.4)), (2.0, 2.5, (0.05, 0.2))]
+)
+def test_the_partial_area_derivatives_are_those_of_the_integrated_curve(
+    a: float, b: float, fpr: tuple[float, float]
+) -> None:
+    """Against numerical derivatives of the partial area by quadrature (scipy): bounds given high
+    first (pROC's order) give the derivatives themselves, low first both of opposite sign."""
+    h = 1e-5
+    d_a = (_partial_area(a + h, b, *fpr) - _partial_area(a - h, b, *fpr)) / (2 * h)
+    d_b = (_partial_area(a, b + h, *fpr) - _partial_area(a, b - h, *fpr)) / (2 * h)
+    assert _f_g(a, b, (fpr[1], fpr[0])) == pytest.approx((d_a, d_b), rel=1e-7)
+    assert _f_g(a, b, fpr) == pytest.approx((-d_a, -d_b), rel=1e-7)
+
+
+def _estimates(
+    rng: np.random.Generator, pair: BinormalPair, *, n: int, kappa: float, sims: int
+) -> np.ndarray:
+    """(a1, b1, a2, b2) estimated from simulated scores, per simulation: controls N(0, 1) and cases
+    N(a / b, 1 / b^2) for each test, the two tests' scores correlated rn among controls and ra among
+    cases; a = (mean of cases - mean of controls) / sd of cases, b = sd of controls / sd of cases."""
+
+    def pairs(count: int, rho: float) -> np.ndarray:
+        cov = np.array([[1.0, rho], [rho, 1.0]])
+        return rng.multivariate_normal(np.zeros(2), cov, size=(sims, count))
+
+    controls = pairs(round(kappa * n), pair.rn)
+    cases = pairs(n, pair.ra)
+    out = []
+    for k, (a, b) in enumerate(((pair.a1, pair.b1), (pair.a2, pair.b2))):
+        y = a / b + cases[:, :, k] / b
+        x = controls[:, :, k]
+        sd_y = y.std(axis=1, ddof=1)
+        out += [(y.mean(axis=1) - x.mean(axis=1)) / sd_y, x.std(axis=1, ddof=1) / sd_y]
+    return np.stack(out, axis=1)
+
+
+def test_the_binormal_variances_are_the_delta_method_of_estimated_a_and_b() -> None:
+    """Obuchowski & McClish's formulas 4 and 5 as the delta method over a and b estimated from
+    normal scores, their (co)variances per case measured by simulation, the derivatives f and g
+    those checked above: var = f^2 V(a) + g^2 V(b) (the formula has no a-b term of one curve),
+    cov = f1 f2 C(a1, a2) + g1 g2 C(b1, b2) + f1 g2 C(a1, b2) + f2 g1 C(a2, b1). With b far from 1
+    and kappa far from 1, b^2 / kappa is not b^2 kappa nor b^3 / kappa."""
+    pair = BinormalPair(a1=1.3, b1=1.8, a2=0.9, b2=0.55, rn=0.35, ra=0.6)
+    kappa, n = 2.5, 400
+    est = _estimates(np.random.default_rng(11), pair, n=n, kappa=kappa, sims=6000)
+    c = np.cov(est, rowvar=False) * n  # per-case (co)variances of a1, b1, a2, b2
+    f1, g1 = _f_g(pair.a1, pair.b1, None)
+    f2, g2 = _f_g(pair.a2, pair.b2, None)
+    got = binormal_pair_variance(pair, kappa=kappa)
+    assert got.reference == pytest.approx(f1**2 * c[0, 0] + g1**2 * c[1, 1], rel=0.06)
+    assert got.other == pytest.approx(f2**2 * c[2, 2] + g2**2 * c[3, 3], rel=0.06)
+    cov = f1 * f2 * c[0, 2] + g1 * g2 * c[1, 3] + f1 * g2 * c[0, 3] + f2 * g1 * c[2, 1]
+    assert got.covariance == pytest.approx(cov, rel=0.06)
