@@ -396,6 +396,9 @@ def _run_module(target: Target, module: str, args: argparse.Namespace, budget_s:
             return "no survivors to recheck"
         _copy_checkout(repo)
         (repo / "setup.cfg").write_text(setup_cfg(module, selection))
+        # mutmut traces only new tests for which functions they call: a test changed since would
+        # keep its old record and not be run for the functions it now covers. Trace them all again.
+        (repo / "mutants" / "mutmut-stats.json").unlink(missing_ok=True)
     elif not ((args.resume or names) and repo.is_dir()):
         repo = prepare(target, module, args.workdir)
     code = run_mutmut(repo, jobs=args.jobs, names=names, budget_s=budget_s)

@@ -60,6 +60,10 @@ def test_each_label_refusal_names_the_argument_and_the_fix() -> None:
     assert refusal(binary_labels, [0.0, np.nan, 1.0], name="y") == (
         "y contains NaN; drop the picks without a label"
     )
+    # NaN among float32 labels too is named as NaN, not as a value other than 0 and 1
+    assert refusal(binary_labels, np.array([0.0, np.nan, 1.0], dtype=np.float32)) == (
+        "y_true contains NaN; drop the picks without a label"
+    )
     assert refusal(binary_labels, [0, 1, 2, 3, 4, 5, 6]) == (
         "y_true must hold only 0 (failure) and 1 (success), found values [0, 1, 2, 3, 4]"
     )
