@@ -110,6 +110,12 @@ def test_picks_of_a_multiset_of_groups_are_each_group_s_picks_as_often_as_counte
     naive = [i for g, c in enumerate(counts) for _ in range(c) for i in np.flatnonzero(codes == g)]
     np.testing.assert_array_equal(picks.picks_of(counts), naive)
     assert picks.picks_of(np.zeros(5, dtype=np.int64)).size == 0
+    # Within a group the picks keep their order, also where numpy's default sort would not (past
+    # 16 elements): the same seed gives the same replicates, bit for bit, on any numpy.
+    many = np.random.default_rng(0).integers(0, 4, size=300)
+    counts = np.array([1, 2, 0, 1])
+    naive = [i for g, c in enumerate(counts) for _ in range(c) for i in np.flatnonzero(many == g)]
+    np.testing.assert_array_equal(GroupedPicks(many, 4).picks_of(counts), naive)
 
 
 def test_a_bca_jackknife_over_blocks_leaves_out_contiguous_blocks_of_sorted_groups() -> None:
@@ -165,3 +171,21 @@ def test_block_counts_are_int32_rows_of_g_draws_and_reach_the_last_group() -> No
     assert stacked[:, 2].max() == 3  # every draw on the last group happens too
     assert block_counts(seeds[0], 3, 5).shape == (5, 3)
     np.testing.assert_array_equal(block_counts(seeds[0], 3, 5), rows[0][:5])
+
+
+def test_a_jackknife_of_one_block_calls_the_metric_on_no_empty_data() -> None:
+    """max_jackknife_groups=1 leaves every pick out at once: NaN, no acceleration, and the metric
+    (which may refuse no picks, as scikit-learn's do) is not called on nothing."""
+    values = np.random.default_rng(1).random(20)
+    groups = np.arange(20) // 4
+
+    def mean(v: np.ndarray, _s: np.ndarray) -> float:
+        assert v.size > 0, "the metric was called on no picks"
+        return float(np.mean(v.astype(np.float64)))
+
+    got = scene_bootstrap(
+        mean, values, values, groups=groups, n_replicates=50, seed=2, method="bca", max_jackknife_groups=1
+    )
+    assert (got.low, got.high) == pytest.approx(
+        bca_interval(got.estimate, got.replicates, np.array([np.nan]), 0.95), abs=1e-15
+    )
