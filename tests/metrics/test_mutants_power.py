@@ -22,6 +22,7 @@ from pickeval.metrics.power import (
     binormal_pair_variance,
     detectable_auc,
     detectable_difference,
+    obuchowski_auc_variance,
     one_auc_cases,
     one_auc_power,
     one_auc_sig_level,
@@ -219,3 +220,29 @@ def test_the_binormal_variances_are_the_delta_method_of_estimated_a_and_b() -> N
     assert got.other == pytest.approx(f2**2 * c[2, 2] + g2**2 * c[3, 3], rel=0.06)
     cov = f1 * f2 * c[0, 2] + g1 * g2 * c[1, 3] + f1 * g2 * c[0, 3] + f2 * g1 * c[2, 1]
     assert got.covariance == pytest.approx(cov, rel=0.06)
+
+
+@pytest.mark.parametrize("auc", [0.5, 1.0, 1.5, 0.2])
+def test_an_auc_outside_the_open_range_is_refused_word_for_word(auc: float) -> None:
+    with pytest.raises(MetricError) as refused:
+        one_auc_cases(auc, kappa=1.0)
+    assert str(refused.value) == f"auc must lie in (0.5, 1) for a test against chance, got {auc}"
+
+
+def test_the_alternative_and_the_level_are_named_in_their_refusals() -> None:
+    with pytest.raises(MetricError) as refused:
+        one_auc_cases(0.7, kappa=1.0, alternative="both")
+    assert str(refused.value) == "alternative 'both': choose one of two_sided, one_sided"
+    with pytest.raises(MetricError) as refused:
+        one_auc_cases(0.7, kappa=1.0, sig_level=1.5)
+    assert str(refused.value) == "sig_level must lie in (0, 1), got 1.5"
+
+
+def test_the_one_auc_variance_names_kappa_and_is_finite_at_an_auc_of_one() -> None:
+    with pytest.raises(MetricError) as refused:
+        obuchowski_auc_variance(0.8, -2.0)
+    assert str(refused.value) == "kappa must be a positive number, got -2.0"
+    # Clipped just below 1, where the normal quantile is finite (8.2): the variance of a perfect AUC.
+    a = NormalDist().inv_cdf(1.0 - 1e-16) * 1.414
+    expected = 0.0099 * math.exp(-(a**2) / 2.0) * ((5.0 * a**2 + 8.0) + (a**2 + 8.0) / 2.0)
+    assert obuchowski_auc_variance(1.0, 2.0) == pytest.approx(expected, rel=1e-12)
