@@ -259,7 +259,7 @@ def cost_lines(points: Sequence[Point], sizes: Sequence[int], *, train_share: fl
         top = max(mine, key=lambda p: p.n_train)
         rate = top.train_cpu_s / top.n_train
         pre = top.pretrain_cpu_s or 0.0
-        said = ", ".join(f"{s:,} picks about {(rate * s + pre) / 3600:.1f} CPU h" for s in left)
+        said = ", ".join(f"{s:,} picks about {_duration(rate * s + pre)} of CPU" for s in left)
         extra = f" plus its pretraining's {pre:.0f} CPU s" if pre else ""
         lines.append(
             f"{kind}: not run at {', '.join(f'{s:,}' for s in left)}; at the measured "
@@ -269,12 +269,21 @@ def cost_lines(points: Sequence[Point], sizes: Sequence[int], *, train_share: fl
     return lines
 
 
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
 def draw(
     points: Sequence[Point], ceiling: tuple[float, float, float], picker: float, out: Path
 ) -> list[Path]:
     """Test AUC with its interval against training picks (log x), a line per kind, the ceiling and the
     picker beside; saved as PNG and SVG next to ``out``."""
     from matplotlib.figure import Figure
+    from matplotlib.ticker import NullFormatter
 
     figure = Figure(figsize=(5.5, 3.8))
     ax = figure.add_subplot()
@@ -293,6 +302,10 @@ def draw(
         ax.errorbar(x, y, yerr=err, color=colour, marker="o", capsize=3, label=kind)
     ax.set_xscale("log")
     ax.set_xlim(*span)
+    # The measured sizes as the ticks: log-scale minor labels (2x10^2 ...) overlap at these spans.
+    ticks = sorted(set(xs))
+    ax.set_xticks(ticks, [f"{n:,}" for n in ticks])
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("training picks (log scale)")
     ax.set_ylabel("test AUC (95 % scene-bootstrap interval)")
     ax.legend(fontsize=8, loc="lower right")

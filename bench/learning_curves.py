@@ -111,6 +111,7 @@ class Curves:
     def timed(self, name: str, out: Path, *args: str) -> dict[str, float]:
         """Train ``out`` with ``pickeval ARGS`` (or reuse it, with the timing its first run recorded)."""
         if (out / METADATA_FILE).is_file() and name in self.timings:
+            self.commands.append("(trained by an earlier run, its timing kept) pickeval " + " ".join(args))
             return self.timings[name]
         cpu, wall = cpu_seconds(), time.perf_counter()
         self.cli(*args)
