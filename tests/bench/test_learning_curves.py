@@ -8,7 +8,9 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
+import multiprocessing
 import sys
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -148,6 +150,25 @@ def test_the_figure_is_written(run: Run, tmp_path: Path) -> None:
     png, svg = (Path(p) for p in figure)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "training picks (log scale)" in svg.read_text()
+
+
+def _burn(seconds: float) -> None:
+    started = time.process_time()
+    while time.process_time() - started < seconds:
+        pass
+
+
+def test_a_fork_server_child_s_cpu_time_is_counted_once_the_server_is_stopped() -> None:
+    """The DataLoader workers of a deep training are children of the fork server, not of the run:
+    their CPU time reaches the run's count only when the server is stopped and reaped."""
+    bench = _load("learning_curves")
+    machine = _load("_machine")
+    before = machine.cpu_seconds()
+    child = multiprocessing.get_context("forkserver").Process(target=_burn, args=(0.5,))
+    child.start()
+    child.join()
+    bench._stop_fork_server()
+    assert machine.cpu_seconds() - before >= 0.45
 
 
 # --- the arithmetic, on cases built here ------------------------------------------------------------
