@@ -158,6 +158,15 @@ def policy_eval_command(
     store: Annotated[
         bool, typer.Option("--store/--no-store", help="Store the rows in policy_evaluations.")
     ] = True,
+    as_of: Annotated[
+        int | None,
+        typer.Option(
+            "--as-of",
+            min=0,
+            help="Read the lake as of this version (`pickeval lake history`); the rows are stored in the "
+            "latest lake with lake_version VERSION.",
+        ),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable output on stdout.")] = False,
 ) -> None:
     """Each model as the cell's picker, estimated from the exploration log: success and every failure
@@ -167,12 +176,14 @@ def policy_eval_command(
     The models' candidate scores come from `pickeval predict --candidates`; the scenes are the test
     role of the split the models were trained on (--split, --role), and a model that learned from one
     of them is refused (exit 2) unless --allow-overlap. A deterministic log (every propensity 1) is
-    refused. Under --rule threshold the rates are those of the picks the target makes,
+    refused. Every input is read at one lake version, stored with the rows (`lake_version`); --as-of
+    reads that version again. Under --rule threshold the rates are those of the picks the target makes,
     on the scenes it picks in; what a skipped scene leads to has no logged support and is not estimated."""
     import json
 
     from pickeval.config import load_config
     from pickeval.evaluate.policy_eval import PolicyEvalOptions, evaluate_policies
+    from pickeval.lake import Lake
 
     overrides: dict[str, object] = {
         "rule": rule,
@@ -190,7 +201,7 @@ def policy_eval_command(
         PolicyEvalOptions, PolicyEvalOptions(), overrides=overrides, overrides_origin="command line"
     )
     run = evaluate_policies(
-        lake,
+        lake if as_of is None else Lake.open(lake, origin="--lake", as_of=as_of),
         models or [],
         options=options,
         reward_model=reward_model,

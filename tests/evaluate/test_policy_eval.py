@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
+from typer.testing import CliRunner
 
+from pickeval.cli import app
 from pickeval.errors import ConfigError
 from pickeval.evaluate.overlap import TrainTestOverlapError
 from pickeval.evaluate.policy_eval import PolicyEvalOptions, evaluate_policies
@@ -23,6 +26,7 @@ from tests.evaluate._bandit_lake import BanditLog, scorer, write_bandit_lake, wr
 if TYPE_CHECKING:
     from pathlib import Path
 
+runner = CliRunner()
 FAST = PolicyEvalOptions(n_replicates=200)
 GOOD = scorer("good")
 
@@ -177,6 +181,26 @@ def test_a_run_is_stored_once_and_read_back(tmp_path: Path) -> None:
     assert set(rows["source_set"].to_pylist()) == {first.source_set}
     other = evaluate_policies(log.root, [], options=PolicyEvalOptions(n_replicates=200, seed=5))
     assert other.stored and other.run_id != first.run_id
+
+
+def test_a_run_records_the_lake_version_it_read_and_as_of_it_reads_it_again(tmp_path: Path) -> None:
+    log = write_bandit_lake(tmp_path / "lake", scenes=300, epsilon=1.0)
+    read_at = Lake(log.root).version
+    assert read_at is not None
+    first = evaluate_policies(log.root, [], options=FAST)
+    assert first.lake_version == read_at and Lake(log.root).version == read_at + 1  # its rows
+    rows = read_policy_run(Lake(log.root), first.run_id)
+    assert set(rows["lake_version"].to_pylist()) == {read_at}
+    seeded = ["--replicates", "200", "--seed", "5", "--json"]
+    again = runner.invoke(app, ["policy-eval", "--lake", str(log.root), "--as-of", str(read_at), *seeded])
+    assert again.exit_code == 0, again.output
+    made = json.loads(again.output)
+    assert made["lake_version"] == read_at and made["run_id"] != first.run_id
+    # Stored in the latest lake, recorded at the version it read; the old snapshot is as it was.
+    stored = read_policy_run(Lake(log.root), made["run_id"])
+    assert set(stored["lake_version"].to_pylist()) == {read_at}
+    with pytest.raises(ConfigError, match="no policy evaluation yet"):
+        read_policy_run(Lake(log.root, as_of=read_at))
 
 
 def test_the_threshold_rule_estimates_the_picks_it_makes_on_the_scenes_it_picks_in(logged: BanditLog) -> None:
