@@ -256,8 +256,10 @@ class PickStream(IterableDataset[PickBatch]):
         train: bool,
         seed: int,
         epoch: int = 0,
+        as_of: int | None = None,
     ) -> None:
         self.lake_path = lake_path
+        self.as_of = as_of  # the lake version read (workers open the lake again)
         self.pick_ids = list(pick_ids)
         self.scene_of = scene_of
         self.features = features
@@ -326,7 +328,7 @@ class PickStream(IterableDataset[PickBatch]):
 
     # --- the crops table ----------------------------------------------------------------------------
     def _from_table(self) -> Iterator[Sample]:
-        lake = Lake(self.lake_path)
+        lake = Lake(self.lake_path, as_of=self.as_of)
         (main, modalities), *beside = selections(self.settings)
         blobs = sorted({CROP_COLUMN[m] for m in modalities} | {"semantic", "pick_location"})
         columns = [*KEY_READ, "window_x0", "window_y0", *blobs]
@@ -371,7 +373,7 @@ class PickStream(IterableDataset[PickBatch]):
 
     # --- native scenes, augmented -------------------------------------------------------------------
     def _augmented(self) -> Iterator[Sample]:
-        lake = Lake(self.lake_path)
+        lake = Lake(self.lake_path, as_of=self.as_of)
         by_scene: dict[str, list[str]] = {}
         for pid in self.pick_ids:
             by_scene.setdefault(self.scene_of[pid], []).append(pid)

@@ -131,6 +131,7 @@ class DeepModel:
             settings,
             train=False,
             seed=self.config.seed,
+            as_of=lake.as_of,  # an evaluation --as-of reads the crops of that snapshot
         )
         out = np.full(len(pick_ids), np.nan)
         fed = np.zeros(len(pick_ids), bool)
