@@ -23,7 +23,9 @@ STAGING = "_staging"
 DAMAGED = "_damaged"
 MANIFEST_FILE = "manifest.parquet"
 LOCK_FILE = ".pickeval.lock"
-PART_PATTERN = re.compile(r"^part-(?P<source_id>[0-9a-f]+)\.parquet$")
+PART_PATTERN = re.compile(r"^part-(?P<source_id>[0-9a-f]+)(-[0-9a-f]{12})?\.parquet$")
+"""An ingest part file: ``part-<source_id>.parquet``; on S3, where nothing is renamed into place,
+``part-<source_id>-<token>.parquet`` (a write-once name, `pickeval.lake.transaction.write_once`)."""
 
 MAX_PARTITION_VALUE = 128
 """Longest partition value accepted: encoded (up to 3 bytes a character) it stays under the 255-byte

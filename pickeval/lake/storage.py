@@ -22,17 +22,18 @@ import contextlib
 import functools
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import pyarrow.fs as pafs
 
-from pickeval.errors import LakeError
+from pickeval.errors import ConfigError, LakeError
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
 
 __all__ = [
     "S3_SCHEME",
+    "LocalOnlyError",
     "delta_options",
     "exists",
     "file_stat",
@@ -40,11 +41,15 @@ __all__ = [
     "is_file",
     "is_remote",
     "list_files",
+    "list_folders",
+    "local_only",
     "location",
     "open_input",
     "open_output",
+    "put_if_absent",
     "read_bytes",
     "remove",
+    "upload",
     "uri",
     "write_bytes",
 ]
@@ -116,6 +121,21 @@ def delta_options(path: Path) -> dict[str, str] | None:
     return options
 
 
+class LocalOnlyError(LakeError, ConfigError):
+    """A command that works on a lake on local disk only was given one on S3: bad usage (exit 2)."""
+
+
+def local_only(path: Path, command: str) -> None:
+    """Refuse ``command`` on a lake on S3 (`LocalOnlyError` naming the fix), for the housekeeping
+    commands that read a lake's folders file by file."""
+    if is_remote(path):
+        msg = (
+            f"--lake {uri(path)}: `{command}` reads the lake's folders file by file and works on local "
+            "disk only; copy the lake (`aws s3 sync`) and run it on the copy"
+        )
+        raise LocalOnlyError(msg)
+
+
 def _info(path: Path) -> pafs.FileInfo:
     fs, where = location(path)
     return fs.get_file_info(where)
@@ -160,6 +180,16 @@ def list_files(folder: Path, *, recursive: bool = False) -> Iterator[Path]:
             yield folder / Path(info.path).relative_to(where)
 
 
+def list_folders(folder: Path) -> list[Path]:
+    """The folders (S3: common prefixes) directly in ``folder``, sorted."""
+    if not is_remote(folder):
+        return sorted(p for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []
+    fs, where = location(folder)
+    selector = pafs.FileSelector(where, allow_not_found=True)
+    infos = fs.get_file_info(selector)
+    return sorted(folder / Path(i.path).name for i in infos if i.type == pafs.FileType.Directory)
+
+
 def open_input(path: Path) -> pafs.NativeFile:
     """``path`` opened for random-access reads."""
     fs, where = location(path)
@@ -184,6 +214,38 @@ def write_bytes(path: Path, data: bytes) -> None:
     """Write the whole object ``path`` (S3 only: a PUT is atomic; local files go through `durable`)."""
     with open_output(path) as handle:
         handle.write(data)
+
+
+def upload(local: Path, path: Path) -> None:
+    """Copy the finished local file ``local`` to the new object ``path`` (S3 only)."""
+    fs, where = location(path)
+    pafs.copy_files(str(local), where, source_filesystem=pafs.LocalFileSystem(), destination_filesystem=fs)
+
+
+@functools.cache
+def _boto_client(endpoint: str | None, region: str) -> Any:
+    try:
+        import boto3  # the `s3` extra: the one S3 call that pyarrow lacks, a conditional PUT
+    except ImportError as err:
+        msg = "committing to a lake on S3 needs boto3 (conditional writes): pip install 'pickeval[s3]'"
+        raise LakeError(msg) from err
+    return boto3.client("s3", endpoint_url=endpoint, region_name=region)
+
+
+def put_if_absent(path: Path, data: bytes) -> bool:
+    """Create the object ``path`` holding ``data`` unless it exists (S3's ``If-None-Match: *``);
+    whether this call created it. Of writers racing for one name, exactly one wins."""
+    bucket, _, key = _key(path).partition("/")
+    client = _boto_client(_endpoint(), _region())
+    try:
+        client.put_object(Bucket=bucket, Key=key, Body=data, IfNoneMatch="*")
+    except client.exceptions.ClientError as err:
+        status = err.response.get("ResponseMetadata", {}).get("HTTPStatusCode")
+        if status in (409, 412):  # 409: a concurrent conditional write of the same key is in progress
+            return False
+        msg = f"{uri(path)}: cannot be written ({err}); check the bucket's permissions and run again"
+        raise LakeError(msg) from err
+    return True
 
 
 def remove(path: Path) -> None:

@@ -272,10 +272,16 @@ class Lake:
     def scene_images(self) -> SceneImageIndex:
         """Decoded scene images on demand (one read of the scenes table now, blobs when asked)."""
         scenes = self.table("scenes", columns=["scene_id", "source_id", "cell_id", "date"])
+        root = self.path / "scene_images"
+        image_file = {  # (partition, source) -> the committed file (its name is the ingest's to choose)
+            (layout.Partition.of_file(p.relative_to(root)), layout.source_of(p)): p
+            for p in self.files("scene_images")
+        }
         files_of = {}
         for scene_id, source_id, cell, date in zip(
             *(scenes[c].to_pylist() for c in scenes.column_names), strict=True
         ):
             part = layout.Partition(cell, date)
-            files_of[scene_id] = part.path(self.path, "scene_images") / layout.part_name(source_id)
+            found = image_file.get((part, source_id))
+            files_of[scene_id] = found or part.path(self.path, "scene_images") / layout.part_name(source_id)
         return SceneImageIndex(files_of)

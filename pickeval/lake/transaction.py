@@ -19,12 +19,24 @@ rolls those tables back (a Delta commit that restores their files as the manifes
 before it commits anything, so a snapshot is always whole. A kill after 3 leaves only the note.
 Removed files stay on disk for older snapshots until ``pickeval lake vacuum``. Writers hold the lake's
 lock (`Lake.lock`): one transaction at a time.
+
+On S3 there is no lock to hold and no rename: the pending note is the lock. A transaction begins by
+creating the note with a conditional PUT (`storage.put_if_absent`; of writers racing for it exactly
+one wins), reads the latest snapshot only then, and deletes the note after its manifest commit. A
+writer that finds the note waits for it (`WAIT_S`) and then commits on the newer snapshot; a killed
+writer's note is taken over (its table commits rolled back as above, the note deleted): at once when
+it names a process of this machine that is gone, else once it is older than its lease (`LEASE_S`).
+So runs on many machines commit one after another, each on the snapshot the previous one made, and a
+table version that a manifest records never holds another run's commit.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import os
+import socket
+import time
 import uuid
 from typing import TYPE_CHECKING
 
@@ -32,8 +44,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pickeval._version import __version__
-from pickeval.errors import LakeError
-from pickeval.lake import delta
+from pickeval.errors import LakeError, LakeLockedError
+from pickeval.lake import delta, storage
 from pickeval.lake.durable import commit_rename, make_folder
 from pickeval.lake.manifest import Manifest
 from pickeval.lake.parquet import WriteLayout, write_atomic
@@ -60,6 +72,11 @@ __all__ = [
 ]
 
 PENDING_FILE = "_pending.json"
+LEASE_S = 300.0
+"""How long an S3 lake's pending note holds the lake: a transaction's commits take well under a
+second; a note older than this is a killed writer's and is taken over."""
+WAIT_S = 120.0
+"""How long a transaction on S3 waits for another run's pending note before `LakeLockedError`."""
 _MANIFEST_LAYOUT = WriteLayout(compression_level=3)
 
 
@@ -67,8 +84,11 @@ class Transaction:
     """Adds and removes of files per table, and the manifest's new rows, committed together by
     `transaction` (see the module docstring)."""
 
-    def __init__(self, lake: Path, base: Snapshot, *, app_id: str) -> None:
+    def __init__(
+        self, lake: Path, base: Snapshot, *, app_id: str, note: dict[str, object] | None = None
+    ) -> None:
         self.lake = lake
+        self._note = note  # on S3: the pending note this transaction created (`_claim`)
         self.base = base
         self.app_id = app_id
         self.manifest = Manifest(list(base.manifest.entries))
@@ -90,11 +110,11 @@ class Transaction:
         (default: each file's own) gives the table its columns (new ones are added to it)."""
         root = self.lake / table
         for path in files:
-            if not path.is_relative_to(root) or not path.is_file():
+            if not path.is_relative_to(root) or not storage.is_file(path):
                 msg = f"{path}: not a file of table {table!r} ({root}); write it there before adding it"
                 raise LakeError(msg)
             self._adds.setdefault(table, []).append(path)
-            footer = pq.read_metadata(path)
+            footer = _footer(path)
             self._rows[path] = footer.num_rows
             found = schema if schema is not None else footer.schema.to_arrow_schema()
             known = self._schemas.get(table)
@@ -103,12 +123,20 @@ class Transaction:
             elif found.names != known.names:  # files of another feature set: the table holds both
                 self._schemas[table] = pa.unify_schemas([known, found], promote_options="permissive")
 
-    def move_in(self, table: str, staged: Path, target: Path) -> None:
+    def move_in(self, table: str, staged: Path, target: Path) -> Path:
         """Move the finished file ``staged`` (in the lake's staging folder) to ``target`` in ``table``'s
-        folder, durably (`commit_rename`), and add it."""
-        make_folder(target.parent)
-        commit_rename(staged, target)
+        folder, durably (`commit_rename`), and add it; returns where it went.
+
+        On S3 the file is uploaded to a write-once name beside ``target`` (`write_once`): no upload
+        ever replaces an object that an older snapshot lists."""
+        if storage.is_remote(target):
+            target = write_once(target)
+            storage.upload(staged, target)
+        else:
+            make_folder(target.parent)
+            commit_rename(staged, target)
         self.add(table, [target])
+        return target
 
     def remove(self, table: str, files: Iterable[Path]) -> None:
         """Drop ``files`` (committed files of ``table``) from the table; they stay on disk for older
@@ -131,7 +159,8 @@ class Transaction:
             return self.base
         pending = self.lake / PENDING_FILE
         if tables:  # a commit of the manifest alone is one Delta commit: nothing to roll back
-            _write_note(pending, {"base": self.base.version, "tables": tables, "app_id": self.app_id})
+            claim = self._note if self._note is not None else _note_body(self.app_id)
+            _write_note(pending, {**claim, "base": self.base.version, "tables": tables})
         versions = dict(self.base.table_versions)
         metadata = {"pickeval.operation": self.app_id, "pickeval.lake_version": self.version}
         for table in tables:
@@ -139,7 +168,7 @@ class Transaction:
         # The tables' commits reach the disk before the manifest's, in one batch of fsyncs.
         delta.sync_entries([(self.lake / t, versions[t]) for t in tables])
         self._commit_manifest(versions, metadata)
-        pending.unlink(missing_ok=True)
+        storage.remove(pending)
         return Snapshot(self.lake, self.version, versions, self.manifest, manifest_path=self._manifest_path)
 
     def _commit_table(self, table: str, metadata: dict[str, object]) -> int:
@@ -212,6 +241,18 @@ class Transaction:
             raise LakeError(msg)
 
 
+def _footer(path: Path) -> pq.FileMetaData:
+    if not storage.is_remote(path):
+        return pq.read_metadata(path)
+    with storage.open_input(path) as handle:
+        return pq.read_metadata(handle)
+
+
+def write_once(path: Path) -> Path:
+    """``<stem>-<token>.parquet`` beside ``path``: a name no file ever had (see `new_file`)."""
+    return path.with_name(f"{path.stem}-{uuid.uuid4().hex[:12]}{path.suffix}")
+
+
 def new_file(lake: Path, table: str, partition: Partition, stem: str) -> Path:
     """A write-once name for a new data file of ``table`` in ``partition``: ``<stem>-<token>.parquet``.
 
@@ -232,7 +273,10 @@ def write_new_file(
 
 def remove_temporaries(lake: Path, tables: Iterable[str]) -> None:
     """Delete the hidden temporary files that a writer killed mid-write left in ``tables``' partition
-    folders (never read: hidden names), and partition folders left empty."""
+    folders (never read: hidden names), and partition folders left empty. On S3 nothing is left: an
+    upload cut short never becomes an object."""
+    if storage.is_remote(lake):
+        return
     for table in tables:
         for tmp in (lake / table).glob("cell_id=*/date=*/.*.tmp"):
             tmp.unlink(missing_ok=True)
@@ -241,7 +285,38 @@ def remove_temporaries(lake: Path, tables: Iterable[str]) -> None:
                 folder.rmdir()
 
 
+def _note_body(app_id: str) -> dict[str, object]:
+    return {
+        "app_id": app_id,
+        "token": uuid.uuid4().hex,
+        "expires": time.time() + LEASE_S,
+        "host": socket.gethostname(),
+        "pid": os.getpid(),
+    }
+
+
+def _abandoned(note: dict[str, object]) -> bool:
+    """Whether the writer of ``note`` is gone: its lease ran out, or it is a process of this machine
+    that no longer runs."""
+    expires = note.get("expires")
+    if not isinstance(expires, (int, float)) or expires < time.time():
+        return True
+    pid = note.get("pid")
+    if note.get("host") != socket.gethostname() or not isinstance(pid, int):
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:  # alive, someone else's
+        return False
+    return False
+
+
 def _write_note(path: Path, body: dict[str, object]) -> None:
+    if storage.is_remote(path):  # the note is this transaction's own (it created it: `_claim`)
+        storage.write_bytes(path, json.dumps(body).encode())
+        return
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
     make_folder(path.parent)
     tmp.write_text(json.dumps(body))
@@ -252,13 +327,15 @@ def recover(lake: Path, snapshot: Snapshot) -> None:
     """Roll back table commits of a transaction killed before its manifest commit (see the module
     docstring); nothing to do when no pending note is left. Call with the lake's lock held."""
     pending = lake / PENDING_FILE
-    if not pending.is_file():
+    if not storage.is_file(pending):
         return
     try:
-        note = json.loads(pending.read_text())
+        note = json.loads(storage.read_bytes(pending))
         tables = [str(t) for t in note["tables"]]
-    except (OSError, ValueError, KeyError, TypeError):
-        tables = sorted(p.name for p in lake.iterdir() if delta.has_log(p) and p.name != MANIFEST_TABLE)
+    except (OSError, ValueError, KeyError, TypeError):  # damaged, or a claim on S3 before any commit
+        tables = sorted(
+            p.name for p in storage.list_folders(lake) if delta.has_log(p) and p.name != MANIFEST_TABLE
+        )
     for table in tables:
         root = lake / table
         if not delta.has_log(root):
@@ -283,7 +360,55 @@ def recover(lake: Path, snapshot: Snapshot) -> None:
                 app_version=latest.version() + 1,
                 metadata={"pickeval.operation": "rollback", "pickeval.rolled_back_to": recorded},
             )
-    pending.unlink()
+    storage.remove(pending)
+
+
+def _read_note(path: Path) -> dict[str, object] | None:
+    """The pending note at ``path``; None when it is gone (or half-readable: taken as gone)."""
+    try:
+        note = json.loads(storage.read_bytes(path))
+    except (OSError, ValueError):
+        return None
+    return note if isinstance(note, dict) else None
+
+
+def _claim(lake: Path, app_id: str) -> dict[str, object]:
+    """Create an S3 lake's pending note (see the module docstring); returns its body."""
+    pending = lake / PENDING_FILE
+    deadline = time.monotonic() + WAIT_S
+    delay = 0.05
+    while True:
+        body = _note_body(app_id)
+        if storage.put_if_absent(pending, json.dumps(body).encode()):
+            return body
+        note = _read_note(pending)
+        if note is None:
+            continue  # deleted between our PUT and our read: try again at once
+        if _abandoned(note):
+            recover(lake, read_snapshot(lake))  # a killed writer's: roll back, delete the note
+            continue
+        if time.monotonic() > deadline:
+            msg = (
+                f"{storage.uri(lake)}: another run ({note.get('app_id', 'unknown')}) has been committing to "
+                f"the lake for over {WAIT_S:.0f} s; run again when it finished"
+            )
+            raise LakeLockedError(msg)
+        time.sleep(delay)
+        delay = min(delay * 2, 1.0)
+
+
+def _release(lake: Path, claim: dict[str, object]) -> None:
+    """After a transaction on S3: delete its note if it is still this one's. A transaction that
+    raised after its first table commit leaves its note (with its tables) expired instead, so that
+    the next writer rolls those commits back at once."""
+    pending = lake / PENDING_FILE
+    note = _read_note(pending)
+    if note is None or note.get("token") != claim["token"]:
+        return
+    if "tables" in note:
+        storage.write_bytes(pending, json.dumps({**note, "expires": 0}).encode())
+    else:
+        storage.remove(pending)
 
 
 @contextlib.contextmanager
@@ -291,6 +416,15 @@ def transaction(lake: Path, *, app_id: str, migrating: bool = False) -> Iterator
     """A transaction on the lake's latest snapshot, committed when the block ends without an error
     (nothing is committed when it raises). Hold the lake's lock around it. ``migrating``: the one
     transaction of `pickeval.lake.migrate`, on a format-4 lake."""
+    if storage.is_remote(lake):
+        claim = _claim(lake, app_id)
+        try:
+            tx = Transaction(lake, read_snapshot(lake, migrating=migrating), app_id=app_id, note=claim)
+            yield tx
+            tx.snapshot = tx.commit()
+        finally:
+            _release(lake, claim)
+        return
     if not lake.is_dir():
         msg = (
             f"{lake}: no such lake folder; create it first (`Lake(path, create=True)`, or `pickeval ingest`)"
