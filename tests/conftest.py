@@ -15,10 +15,17 @@ from pickeval.splits import make_split
 from tests.support.model_lake import COPIED, FAST, build_lake, copy_lake, shared
 from tests.support.once import run_folder, use_run_folder
 from tests.support.promised import pytest_make_collect_report, pytest_runtest_makereport
+from tests.support.s3 import s3_env, s3_server
 from tests.support.workers import pytest_collection_modifyitems
 
-# CI fails a missing promise; xdist's workers get their groups
-__all__ = ["pytest_collection_modifyitems", "pytest_make_collect_report", "pytest_runtest_makereport"]
+# CI fails a missing promise; xdist's workers get their groups; one S3 server for the run
+__all__ = [
+    "pytest_collection_modifyitems",
+    "pytest_make_collect_report",
+    "pytest_runtest_makereport",
+    "s3_env",
+    "s3_server",
+]
 
 if TYPE_CHECKING:
     from pathlib import Path

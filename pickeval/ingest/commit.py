@@ -31,6 +31,7 @@ import pyarrow.compute as pc
 
 from pickeval._version import __version__
 from pickeval.ingest import quarantine as q
+from pickeval.lake import storage
 from pickeval.lake.layout import STAGING, Partition, part_name, source_of, staged
 from pickeval.lake.manifest import COMMITTED, FAILED, HELD, PARTIAL, Manifest, ManifestEntry
 from pickeval.lake.parquet import read_file, rewrite_staged
@@ -44,6 +45,7 @@ if TYPE_CHECKING:
 
     from pickeval.ingest.results import SourceResult
     from pickeval.lake.snapshot import Snapshot
+    from pickeval.lake.transaction import Transaction
 
 APP_ID = "pickeval ingest"
 """The application id of an ingest's commits in the tables' Delta logs."""
@@ -79,7 +81,8 @@ class LakeCommitter:
         """Delete staging folders and half-written files. Part files that no snapshot lists (a killed
         run's) are left to ``pickeval lake vacuum``: only the Delta logs tell them from the files of
         older snapshots, and the next ingest of their source writes them again anyway."""
-        shutil.rmtree(self.lake / STAGING, ignore_errors=True)
+        if not storage.is_remote(self.lake):  # on S3 the staging folder is a temporary one of this run
+            shutil.rmtree(self.lake / STAGING, ignore_errors=True)
         remove_temporaries(self.lake, TABLES)
 
     # --- ownership of scenes and picks, for de-duplication ------------------------------------------
@@ -111,28 +114,21 @@ class LakeCommitter:
             if sid in self._committed_now:
                 message = f"same bytes as {self._committed_now[sid]}, ingested in this run"
                 return replace(result, status="skipped", message=message, files=())
-            earlier = [e for e in self.manifest.committed_at(result.name) if e.source_id != sid]
-            held = self._held_back(result, earlier)
-            if held is not None:
-                self._record(held)
-                return held
-            self._owners()  # loaded now, while the replaced version is still committed, then forgotten
-            for entry in earlier:
-                self._forget(entry.source_id)  # the replaced version owns no scene this one brings
-            result = self._drop_duplicates(result)
-            targets = [self.lake / relative for relative in result.files]
-            stale_own = self._index().get(sid, set()) - set(targets)
-            replaced = [p for e in earlier for p in self._index().get(e.source_id, set())]
             with transaction(self.lake, app_id=APP_ID) as tx:
-                for relative, target in zip(result.files, targets, strict=True):
-                    tx.move_in(relative.parts[0], staged(staging, relative), target)
-                # the earlier version's files, and a forced re-ingest's that it no longer writes
-                for path in sorted({*replaced, *stale_own}):
-                    tx.remove(path.relative_to(self.lake).parts[0], [path])
-                for entry in earlier:
-                    tx.manifest.supersede(entry.source_id, by=sid)
-                tx.manifest.record(self._entry(result))
+                self._catch_up(tx.base)
+                if not self.force and sid in self.manifest.committed_ids():
+                    message = "already in the lake: another run committed these bytes meanwhile"
+                    return replace(result, status="skipped", message=message, files=())
+                earlier = [e for e in self.manifest.committed_at(result.name) if e.source_id != sid]
+                held = self._held_back(result, earlier)
+                if held is not None:
+                    tx.manifest.record(self._entry(held))
+                    result = held
+                else:
+                    result, targets = self._add_source(tx, result, earlier)
             self._committed(tx.manifest, tx.snapshot)
+            if result.status == HELD:
+                return result
             index = self._index()
             for entry in earlier:
                 index.pop(entry.source_id, None)
@@ -144,6 +140,39 @@ class LakeCommitter:
         pick_owner.update(dict.fromkeys(result.pick_ids, sid))
         self._committed_now[sid] = result.name
         return result
+
+    def _catch_up(self, base: Snapshot) -> None:
+        """Start from ``base`` when another run committed since this one's last commit (a lake on S3,
+        where runs on many machines commit in turn): its sources, scenes and picks count."""
+        if base.version == self._snapshot.version:
+            return
+        self._snapshot, self.manifest = base, base.manifest
+        self._scene_owner = self._pick_owner = self._files = None
+
+    def _add_source(
+        self, tx: Transaction, result: SourceResult, earlier: list[ManifestEntry]
+    ) -> tuple[SourceResult, set[Path]]:
+        """Add the staged files of ``result`` in ``tx``, remove the version it replaces, and record it;
+        returns the result as committed and its files in the lake."""
+        assert result.staging is not None and result.source_id is not None
+        sid, staging = result.source_id, result.staging
+        self._owners()  # loaded now, while the replaced version is still committed, then forgotten
+        for entry in earlier:
+            self._forget(entry.source_id)  # the replaced version owns no scene this one brings
+        result = self._drop_duplicates(result)
+        targets = {
+            tx.move_in(relative.parts[0], staged(staging, relative), self.lake / relative)
+            for relative in result.files
+        }
+        # the earlier version's files, and a forced re-ingest's that it no longer writes
+        stale_own = self._index().get(sid, set()) - targets
+        replaced = [p for e in earlier for p in self._index().get(e.source_id, set())]
+        for path in sorted({*replaced, *stale_own}):
+            tx.remove(path.relative_to(self.lake).parts[0], [path])
+        for entry in earlier:
+            tx.manifest.supersede(entry.source_id, by=sid)
+        tx.manifest.record(self._entry(result))
+        return result, targets
 
     def _held_back(self, result: SourceResult, earlier: list[ManifestEntry]) -> SourceResult | None:
         """``result`` as ``held`` when it is a damaged read with fewer scenes than the version it would

@@ -17,11 +17,12 @@ from __future__ import annotations
 import contextlib
 import re
 import shutil
+import tempfile
 import time
 import uuid
 from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -31,8 +32,10 @@ from pickeval.errors import ConfigError, LogReadError, PickevalError
 from pickeval.ingest import quarantine as q
 from pickeval.ingest.association import SceneAssembler
 from pickeval.ingest.commit import LakeCommitter
+from pickeval.ingest.fetch import fetch_source, remove_copy, search_remote
 from pickeval.ingest.results import HELD_BACK_EARLIER, SKIPPED, IngestReport, SourceResult, SourceTask
 from pickeval.ingest.topic_map import ATTEMPT, CANDIDATES, OUTCOME, SEGMENTS, TopicMap, default_topic_map
+from pickeval.lake import storage
 from pickeval.lake.layout import LOCK_FILE, STAGING, PartitionValueError, encode_value
 from pickeval.lake.manifest import FAILED, HELD, OK, PARTIAL, content_hash
 from pickeval.lake.parquet import PartWriter
@@ -91,7 +94,7 @@ def group_sources(logs: Sequence[Path]) -> list[tuple[Path, ...]]:
 
 def source_name(paths: tuple[Path, ...]) -> str:
     if len(paths) == 1:
-        return str(paths[0])
+        return storage.uri(paths[0])
     match = _ROS1_SPLIT.match(paths[0].name)
     assert match is not None
     return str(paths[0].parent / f"{match['prefix']}_*.bag")
@@ -103,12 +106,27 @@ def ingest_source(task: SourceTask, *, progress: Progress = NULL_PROGRESS) -> So
 
     ``progress`` counts the contract messages read of those the log's index announces."""
     started = time.perf_counter()
+    fetched = task.staging / f"fetched-{uuid.uuid4().hex[:8]}"
     try:
-        source_id, size = content_hash(task.paths)
+        if any(storage.is_remote(p) for p in task.paths):  # fetched to local scratch, hashed meanwhile
+            local, source_id, size = fetch_source(task.paths, fetched)
+            task = replace(task, paths=local)
+        else:
+            source_id, size = content_hash(task.paths)
     except OSError as err:
+        remove_copy(fetched)
         return SourceResult(
             task.index, task.name, FAILED, f"{task.name}: cannot be read ({err.strerror or err})"
         )
+    try:
+        return _ingest_read(task, source_id, size, started, progress)
+    finally:
+        remove_copy(fetched)
+
+
+def _ingest_read(
+    task: SourceTask, source_id: str, size: int, started: float, progress: Progress
+) -> SourceResult:
     if source_id in task.held_ids:
         return SourceResult(task.index, task.name, SKIPPED, HELD_BACK_EARLIER, source_id, size)
     if source_id in task.known_ids:
@@ -288,7 +306,7 @@ def ingest(
 
     ``progress`` counts sources committed; each source gets a child bar of its messages read."""
     options = options or IngestOptions()
-    created = not Path(lake).exists()
+    created = not storage.is_remote(Path(lake)) and not Path(lake).exists()
     store = Lake(lake, create=True)
     try:
         report = _ingest_locked(store, paths, options, progress)
@@ -325,14 +343,18 @@ def _ingest_locked(
     with store.lock("pickeval ingest"):
         committer = LakeCommitter(lake, store.manifest, force=options.force)
         committer.remove_leftovers()
-        staging = lake / STAGING
+        # On S3 the sources are staged on this machine's disk and uploaded at their commit.
+        scratch = Path(tempfile.mkdtemp(prefix="pickeval-ingest-")) if storage.is_remote(lake) else lake
+        staging = scratch / STAGING
         # Skipped unread: sources already committed, and damaged copies already held back.
         held = {e.source_id for e in committer.manifest.entries if e.status == HELD}
         known = frozenset() if options.force else frozenset(committer.manifest.committed_ids())
         held_back = frozenset() if options.force else frozenset(held)
-        search = search_logs([Path(p) for p in paths])
+        wanted = [Path(p) for p in paths]
+        search = search_logs([p for p in wanted if not storage.is_remote(p)])
         report.skipped_paths = search.skipped_lines()
-        groups = group_sources(search.logs)
+        remote = [log for p in wanted if storage.is_remote(p) for log in search_remote(p)]
+        groups = group_sources(search.logs) + [(log,) for log in remote]
         tasks = [
             SourceTask(
                 i, group, source_name(group), staging, options.topic_map, options.codec, known, held_back
@@ -353,5 +375,5 @@ def _ingest_locked(
                 bars[committed.index].finish(committed.status)
                 progress.advance()
         progress.finish()
-        shutil.rmtree(staging, ignore_errors=True)
+        shutil.rmtree(staging if scratch == lake else scratch, ignore_errors=True)
     return report

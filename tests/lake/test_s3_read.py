@@ -20,9 +20,7 @@ from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.lake import Lake, NotALakeError, storage
 from pickeval.sql.connect import connect_sql
 from tests.support.cell_logs import START_NS, any_size_map, write_cell_log
-from tests.support.s3 import MOTO_MISSING, S3Env, moto_available, s3_env, s3_server, upload_tree
-
-__all__ = ["s3_env", "s3_server"]  # the fixtures this module uses
+from tests.support.s3 import MOTO_MISSING, S3Env, moto_available, upload_tree
 
 pytestmark = pytest.mark.skipif(not moto_available(), reason=MOTO_MISSING)
 

@@ -1,12 +1,13 @@
 """A real S3 API on loopback for the tests: ``moto_server`` (the ``moto[server]`` package), one per run.
 
 moto's in-process mock patches botocore only, so pyarrow's and delta-rs's S3 clients (C++ and Rust)
-need a server. The session fixture `s3_server` starts ``moto_server -H 127.0.0.1 -p PORT`` on a free
-port once per test run: every test that asks for it skips for want of moto (a reason that names moto,
-so CI, which promises it, fails instead: `tests.support.promised`) and joins xdist's ``moto`` group
-(`tests.support.workers`), so one worker runs them all against one server. `s3_env` gives each test
-a bucket of its own and an environment that points every S3 client at the server, with dummy
-credentials and no instance-metadata lookups: nothing but 127.0.0.1 is contacted.
+need a server. The session fixture `s3_server` (registered by the suite's conftest) starts
+``moto_server -H 127.0.0.1 -p PORT`` on a free port once per test run. A module that uses it marks
+itself ``skipif(not moto_available(), reason=MOTO_MISSING)``: a reason that names moto, so CI, which
+promises it, fails instead of skipping (`tests.support.promised`), and the module joins xdist's
+``moto`` group (`tests.support.workers`): one worker runs them all against one server. `s3_env` gives
+each test a bucket of its own and an environment that points every S3 client at the server, with
+dummy credentials and no instance-metadata lookups: nothing but 127.0.0.1 is contacted.
 """
 
 from __future__ import annotations
