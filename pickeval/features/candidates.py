@@ -46,6 +46,7 @@ from pickeval.features.tasks import (
     batch_digest,
     pick_from_row,
 )
+from pickeval.lake import storage
 from pickeval.lake.images import ImageLocation, iter_blobs
 from pickeval.lake.store import Lake
 from pickeval.lake.transaction import write_new_file
@@ -382,7 +383,7 @@ def compute_candidate_features(
     """Bring ``candidate_features`` of ``lake`` up to date (see the module docstring) on
     ``config.workers`` workers of ``engine``; holds the lake's lock."""
     store = lake if isinstance(lake, Lake) else Lake(lake)
-    if not (store.path / "candidates").is_dir():
+    if not storage.is_dir(store.path / "candidates"):
         msg = f"{store.path}: no candidates table; run `pickeval ingest LOGS --lake {store.path}` first"
         raise LakeError(msg)
     with store.lock("pickeval features --candidates"):

@@ -29,6 +29,7 @@ from pickeval.features.crop_table import KEY_COLUMNS, crop_key, wanted_variants
 from pickeval.features.crops import CROP_SET_VERSION
 from pickeval.features.prune import FileRows, PruneCounts, remove_stale, scan_partition
 from pickeval.features.tasks import FEATURE_LAYOUT, Task, TaskResult, crop_layout, pick_from_row, run_task
+from pickeval.lake import storage
 from pickeval.lake.images import ImageLocation, index_images
 from pickeval.lake.layout import Partition
 from pickeval.lake.store import Lake
@@ -188,7 +189,7 @@ class _SceneReader:
         if src.covers(scene_ids):
             return src
         for day in _neighbour_days(part):
-            if day.path(self.lake.path, "scenes").is_dir():
+            if storage.is_dir(day.path(self.lake.path, "scenes")):
                 src = src.merged(self._read(day))
         return src
 
@@ -369,7 +370,7 @@ def compute_features(
     of picks) run on ``config.workers`` workers of ``engine``, their results taken in plan order.
     Holds the lake's lock (`LakeLockedError` while another run writes the lake)."""
     store = lake if isinstance(lake, Lake) else Lake(lake)
-    if not (store.path / "picks").is_dir():
+    if not storage.is_dir(store.path / "picks"):
         msg = f"{store.path}: no picks table; run `pickeval ingest LOGS --lake {store.path}` first"
         raise LakeError(msg)
     with store.lock("pickeval features"):
