@@ -19,7 +19,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from pickeval.errors import LakeError
-from pickeval.lake import delta
+from pickeval.lake import delta, storage
 from pickeval.lake.layout import DAMAGED, partition_folders, source_of
 from pickeval.lake.manifest import COMMITTED
 from pickeval.lake.manifest import DAMAGED as DAMAGED_STATUS
@@ -90,6 +90,7 @@ def _files(lake: Path, snapshot: Snapshot, table: str, report: LakeCheckReport) 
 def check_lake(lake: Path, *, deep: bool = False) -> LakeCheckReport:
     """Every table's log and every file of the latest snapshot read back (footers; all pages with
     ``deep``); the manifest's log and file too."""
+    storage.local_only(lake, "pickeval lake check")
     report = LakeCheckReport()
     try:
         snapshot = read_snapshot(lake)
@@ -117,6 +118,7 @@ def repair_lake(lake: Path, *, deep: bool = False) -> LakeCheckReport:
     A damaged manifest or Delta log cannot be repaired in place: it raises `LakeError` with the way
     out (a new lake from the logs).
     """
+    storage.local_only(lake, "pickeval lake repair")
     report = check_lake(lake, deep=deep)
     logs = [d for d in report.damaged if d.path.name == delta.LOG_FOLDER or d.path == Path(MANIFEST_TABLE)]
     if logs:

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from pickeval.errors import LakeError
-from pickeval.lake import delta, layout
+from pickeval.lake import delta, layout, storage
 from pickeval.lake.manifest import Manifest
 from pickeval.lake.parquet import read_file
 from pickeval.lake.snapshot import MANIFEST_TABLE
@@ -52,6 +52,7 @@ def _table_folders(lake: Path) -> list[str]:
 def migrate_lake(lake: Path) -> MigrationReport:
     """Convert the format-4 lake at ``lake`` in place (see the module docstring); call with the lake's
     lock held."""
+    storage.local_only(lake, "pickeval lake migrate")
     report = MigrationReport()
     old = lake / layout.MANIFEST_FILE
     if delta.has_log(lake / MANIFEST_TABLE):

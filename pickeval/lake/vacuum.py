@@ -15,9 +15,9 @@ from datetime import UTC, datetime
 from typing import TYPE_CHECKING
 
 from pickeval.errors import ConfigError
-from pickeval.lake import delta
+from pickeval.lake import delta, storage
 from pickeval.lake.snapshot import MANIFEST_TABLE, read_snapshot
-from pickeval.lake.transaction import recover
+from pickeval.lake.transaction import recover, transaction
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -43,9 +43,18 @@ def vacuum_lake(lake: Path, *, retain_hours: int = DEFAULT_RETAIN_HOURS, apply: 
     if retain_hours < 0:
         msg = f"--retain {retain_hours}: hours must be 0 or more"
         raise ConfigError(msg)
+    if storage.is_remote(lake):
+        # No lock on S3: the transaction's pending note keeps commits out meanwhile (and takes over a
+        # killed writer's, rolling it back); it commits nothing.
+        with transaction(lake, app_id="pickeval lake vacuum"):
+            return _vacuum_tables(lake, retain_hours=retain_hours, apply=apply)
     recover(lake, read_snapshot(lake))
+    return _vacuum_tables(lake, retain_hours=retain_hours, apply=apply)
+
+
+def _vacuum_tables(lake: Path, *, retain_hours: int, apply: bool) -> VacuumReport:
     report = VacuumReport(dry_run=not apply)
-    for root in sorted(p for p in lake.iterdir() if delta.has_log(p)):
+    for root in sorted(p for p in storage.list_folders(lake) if delta.has_log(p)):
         table = delta.open_table(root)
         found = table.vacuum(
             retention_hours=retain_hours, dry_run=not apply, enforce_retention_duration=False, full=True
