@@ -98,3 +98,16 @@ def test_the_environment_points_every_client_at_loopback_only(s3_env: S3Env) -> 
     assert isinstance(filesystem, pafs.S3FileSystem)
     options = storage.delta_options(Path(s3_env.uri("x")))
     assert options is not None and options["AWS_ENDPOINT_URL"].startswith("http://127.0.0.1:")
+
+
+def test_housekeeping_on_s3_vacuums_and_refuses_the_file_by_file_commands(s3_lake: str) -> None:
+    vacuum = CliRunner().invoke(app, ["lake", "vacuum", "--lake", s3_lake, "--retain", "0"])
+    assert vacuum.exit_code == 0, vacuum.output
+    assert "0 files to delete (dry run" in vacuum.output  # the uploaded lake has no unreferenced file
+    history = CliRunner().invoke(app, ["lake", "history", "--lake", s3_lake])
+    assert history.exit_code == 0 and "pickeval ingest" in history.output
+    for command in ("check", "repair", "migrate"):
+        refused = CliRunner().invoke(app, ["lake", command, "--lake", s3_lake])
+        assert refused.exit_code == 2, (command, refused.output)
+        lines = refused.output.strip().splitlines()
+        assert len(lines) == 1 and "works on local disk only" in lines[0] and "aws s3 sync" in lines[0]
