@@ -54,6 +54,7 @@ __all__ = [
     "write_bytes",
 ]
 
+_UPLOAD_CHUNK = 8 << 20
 S3_SCHEME = "s3:"
 """The first part of a lake path on S3 (``Path("s3://bucket/key")`` keeps one slash)."""
 
@@ -217,9 +218,12 @@ def write_bytes(path: Path, data: bytes) -> None:
 
 
 def upload(local: Path, path: Path) -> None:
-    """Copy the finished local file ``local`` to the new object ``path`` (S3 only)."""
-    fs, where = location(path)
-    pafs.copy_files(str(local), where, source_filesystem=pafs.LocalFileSystem(), destination_filesystem=fs)
+    """Copy the finished local file ``local`` to the new object ``path`` (S3 only), as one stream:
+    no folder marker objects beside it (which pyarrow's ``copy_files`` makes, and a Delta vacuum
+    would list as files no commit references)."""
+    with local.open("rb") as source, open_output(path) as sink:
+        while chunk := source.read(_UPLOAD_CHUNK):
+            sink.write(chunk)
 
 
 @functools.cache

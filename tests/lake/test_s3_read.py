@@ -103,7 +103,9 @@ def test_the_environment_points_every_client_at_loopback_only(s3_env: S3Env) -> 
 def test_housekeeping_on_s3_vacuums_and_refuses_the_file_by_file_commands(s3_lake: str) -> None:
     vacuum = CliRunner().invoke(app, ["lake", "vacuum", "--lake", s3_lake, "--retain", "0"])
     assert vacuum.exit_code == 0, vacuum.output
-    assert "0 files to delete (dry run" in vacuum.output  # the uploaded lake has no unreferenced file
+    # the first manifest's file, which the second commit removed, is the one file no snapshot needs
+    assert "would delete: manifest/manifest-00000000-" in vacuum.output
+    assert "1 files to delete (dry run" in vacuum.output
     history = CliRunner().invoke(app, ["lake", "history", "--lake", s3_lake])
     assert history.exit_code == 0 and "pickeval ingest" in history.output
     for command in ("check", "repair", "migrate"):

@@ -151,12 +151,10 @@ def _create_bucket(server: S3Server, bucket: str) -> None:
 
 
 def upload_tree(folder: Path, uri: str) -> None:
-    """Copy the local ``folder`` to ``uri`` (``s3://bucket/prefix``) as it is, through pyarrow's S3
-    client (configured by the test's environment, `s3_env`)."""
-    filesystem, where = storage.location(Path(uri))
-    pafs.copy_files(
-        str(folder), where, source_filesystem=pafs.LocalFileSystem(), destination_filesystem=filesystem
-    )
+    """Copy the files of the local ``folder`` to ``uri`` (``s3://bucket/prefix``) as they are, one
+    object each (`storage.upload`: no folder markers), through the test's environment (`s3_env`)."""
+    for path in sorted(p for p in folder.rglob("*") if p.is_file()):
+        storage.upload(path, Path(uri) / path.relative_to(folder))
 
 
 @pytest.fixture
