@@ -15,8 +15,8 @@ survived: nothing would have noticed it. ``--survivors`` lists the unclassified 
 (``--all-survivors`` the classified ones too); ``mutmut show NAME`` in the module's folder prints a
 mutant's diff.
 
-``--recheck`` runs only the last run's survivors again, against the checkout's current tests and
-package: a new killing test is checked in minutes, not the hours of a full run. ``--max-minutes``
+``--recheck`` runs only the last run's unclassified survivors again, against the checkout's current
+tests and package: a new killing test is checked in minutes, not the hours of a full run. ``--max-minutes``
 stops the run (mutmut keeps every verdict reached) when the budget is spent; ``--resume`` goes on.
 
 Usage: python tools/mutation.py [--only metrics|splits|manifest ...] [--modules NAME ...]
@@ -380,7 +380,9 @@ def _names_for(module: str, globs: list[str]) -> tuple[str, ...]:
     return tuple(g for g in globs if g.startswith(prefix))
 
 
-def _run_module(target: Target, module: str, args: argparse.Namespace, budget_s: float | None) -> str:
+def _run_module(
+    target: Target, module: str, args: argparse.Namespace, budget_s: float | None, known: dict[str, str]
+) -> str:
     """Run (or recheck) one module; returns what happened, for the log."""
     repo = module_folder(args.workdir, target, module)
     selection = target.selection_of(module)
@@ -391,9 +393,12 @@ def _run_module(target: Target, module: str, args: argparse.Namespace, budget_s:
         if not repo.is_dir():
             return f"no earlier run in {repo} to recheck: run it without --recheck first"
         before = verdicts(repo)
-        names = tuple(sorted(k for k, c in before.items() if c in SURVIVED_CODES))
+        survivors = sorted(k for k, c in before.items() if c in SURVIVED_CODES)
+        # A survivor classified equivalent is known to pass every test: --all-survivors reruns it too.
+        names = tuple(k for k in survivors if args.all_survivors or k not in known)
         if not names:
-            return "no survivors to recheck"
+            return f"no survivors to recheck ({len(survivors)} classified equivalent)"
+        print(f"mutation: rechecking {len(names)} of {len(survivors)} survivors (the rest are classified)")
         _copy_checkout(repo)
         (repo / "setup.cfg").write_text(setup_cfg(module, selection))
         # mutmut traces only new tests for which functions they call: a test changed since would
@@ -430,7 +435,11 @@ def main(argv: list[str] | None = None) -> int:
         help="stop when this much time is spent (verdicts so far are kept; --resume goes on)",
     )
     parser.add_argument("--survivors", action="store_true", help="list the unclassified survivors")
-    parser.add_argument("--all-survivors", action="store_true", help="list every survivor and its class")
+    parser.add_argument(
+        "--all-survivors",
+        action="store_true",
+        help="list every survivor and its class; with --recheck, rerun the classified ones too",
+    )
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--report-only", action="store_true", help="read the last run's results, run nothing")
     mode.add_argument("--resume", action="store_true", help="go on with the mutants a run left unchecked")
@@ -463,7 +472,7 @@ def main(argv: list[str] | None = None) -> int:
             if budget is not None and budget <= 0:
                 print(f"mutation: {module} not run: the time budget is spent (--resume goes on)")
             else:
-                outcome = _run_module(target, module, args, budget)
+                outcome = _run_module(target, module, args, budget, known)
                 print(f"mutation: {module}: {outcome}", flush=True)
                 failed |= outcome.startswith(("mutmut exited", "no earlier run"))
         repo = module_folder(args.workdir, target, module)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import sys
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -122,3 +123,34 @@ def test_a_class_the_survivor_file_does_not_define_is_refused(
 
 def test_every_classified_survivor_names_a_defined_class(tool: ModuleType) -> None:
     assert all(isinstance(reason, str) for reason in tool.classified().values())
+
+
+@pytest.mark.parametrize("ignores_sigint", [False, True])
+def test_a_run_past_its_budget_is_stopped_and_reported(
+    tool: ModuleType, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, ignores_sigint: bool
+) -> None:
+    """The budget's SIGINT stops mutmut; one that ignores it is killed with its workers after the grace."""
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    fake = bin_dir / "mutmut"
+    trap = "trap '' INT\n" if ignores_sigint else ""
+    fake.write_text(f"#!/bin/sh\n{trap}sleep 30 &\nwait $!\nsleep 30\n")
+    fake.chmod(0o755)
+    monkeypatch.setattr(tool.sys, "executable", str(bin_dir / "python"))
+    monkeypatch.setattr(tool, "STOP_GRACE_S", 1)
+    started = time.monotonic()
+    assert tool.run_mutmut(tmp_path, jobs=1, names=(), budget_s=0.5) is None
+    assert time.monotonic() - started < 10
+
+
+def test_a_run_within_its_budget_returns_mutmut_s_status(
+    tool: ModuleType, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    fake = bin_dir / "mutmut"
+    fake.write_text('#!/bin/sh\n[ "$1" = run ] && [ "$PYTHONPATH" = "$PWD/mutants" ] && exit 3\nexit 9\n')
+    fake.chmod(0o755)
+    monkeypatch.setattr(tool.sys, "executable", str(bin_dir / "python"))
+    assert tool.run_mutmut(tmp_path, jobs=1, names=("a.b.x_f__mutmut_1",), budget_s=30) == 3
+    assert (tmp_path / "mutants").is_dir()
