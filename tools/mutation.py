@@ -27,6 +27,7 @@ Usage: python tools/mutation.py [--only metrics|splits|manifest ...] [--modules 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -268,11 +269,13 @@ def run_mutmut(repo: Path, *, jobs: int, names: tuple[str, ...], budget_s: float
         # On SIGINT mutmut stops its workers and keeps every verdict it has stored (one per mutant,
         # saved as it comes); the mutants it had not finished stay unchecked.
         proc.send_signal(signal.SIGINT)
-        try:
+        with contextlib.suppress(subprocess.TimeoutExpired):
             proc.wait(timeout=STOP_GRACE_S)
-        except subprocess.TimeoutExpired:
+        # Whatever of the run's session is left (mutmut ignoring the interrupt, a worker it left
+        # behind) goes with it.
+        with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        proc.wait()
         return None
 
 
