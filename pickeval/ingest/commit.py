@@ -31,10 +31,10 @@ import pyarrow.compute as pc
 
 from pickeval._version import __version__
 from pickeval.ingest import quarantine as q
+from pickeval.ingest.parts import SourceParts
 from pickeval.lake import storage
-from pickeval.lake.layout import STAGING, Partition, part_name, source_of, staged
+from pickeval.lake.layout import STAGING, Partition, part_name, source_of
 from pickeval.lake.manifest import COMMITTED, FAILED, HELD, PARTIAL, Manifest, ManifestEntry
-from pickeval.lake.parquet import read_file, rewrite_staged
 from pickeval.lake.reader import read_files
 from pickeval.lake.snapshot import read_snapshot
 from pickeval.lake.transaction import remove_temporaries, transaction
@@ -107,34 +107,37 @@ class LakeCommitter:
             if result.source_id is not None:
                 self._record(result)
             return result
-        if result.staging is None or result.source_id is None:
+        if (result.staging is None and not result.uploaded) or result.source_id is None:
             return result  # skipped: already in the lake
-        sid, staging = result.source_id, result.staging
+        sid, parts = result.source_id, SourceParts(self.lake, result)
         try:
             if sid in self._committed_now:
+                parts.discard()
                 message = f"same bytes as {self._committed_now[sid]}, ingested in this run"
-                return replace(result, status="skipped", message=message, files=())
+                return replace(result, status="skipped", message=message, files=(), uploaded=())
             with transaction(self.lake, app_id=APP_ID) as tx:
                 self._catch_up(tx.base)
                 if not self.force and sid in self.manifest.committed_ids():
+                    parts.discard()
                     message = "already in the lake: another run committed these bytes meanwhile"
-                    return replace(result, status="skipped", message=message, files=())
+                    return replace(result, status="skipped", message=message, files=(), uploaded=())
                 earlier = [e for e in self.manifest.committed_at(result.name) if e.source_id != sid]
                 held = self._held_back(result, earlier)
                 if held is not None:
                     tx.manifest.record(self._entry(held))
                     result = held
                 else:
-                    result, targets = self._add_source(tx, result, earlier)
+                    result, targets = self._add_source(tx, result, parts, earlier)
             self._committed(tx.manifest, tx.snapshot)
             if result.status == HELD:
+                parts.discard()
                 return result
             index = self._index()
             for entry in earlier:
                 index.pop(entry.source_id, None)
             index[sid] = set(targets)
         finally:
-            shutil.rmtree(staging, ignore_errors=True)
+            parts.remove_staging()
         scene_owner, pick_owner = self._owners()
         scene_owner.update(dict.fromkeys(result.scene_ids, sid))
         pick_owner.update(dict.fromkeys(result.pick_ids, sid))
@@ -150,20 +153,17 @@ class LakeCommitter:
         self._scene_owner = self._pick_owner = self._files = None
 
     def _add_source(
-        self, tx: Transaction, result: SourceResult, earlier: list[ManifestEntry]
+        self, tx: Transaction, result: SourceResult, parts: SourceParts, earlier: list[ManifestEntry]
     ) -> tuple[SourceResult, set[Path]]:
-        """Add the staged files of ``result`` in ``tx``, remove the version it replaces, and record it;
+        """Add the files of ``result`` in ``tx``, remove the version it replaces, and record it;
         returns the result as committed and its files in the lake."""
-        assert result.staging is not None and result.source_id is not None
-        sid, staging = result.source_id, result.staging
+        assert result.source_id is not None
+        sid = result.source_id
         self._owners()  # loaded now, while the replaced version is still committed, then forgotten
         for entry in earlier:
             self._forget(entry.source_id)  # the replaced version owns no scene this one brings
-        result = self._drop_duplicates(result)
-        targets = {
-            tx.move_in(relative.parts[0], staged(staging, relative), self.lake / relative)
-            for relative in result.files
-        }
+        result = self._drop_duplicates(result, parts)
+        targets = {parts.add_to(tx, relative) for relative in result.files}
         # the earlier version's files, and a forced re-ingest's that it no longer writes
         stale_own = self._index().get(sid, set()) - targets
         replaced = [p for e in earlier for p in self._index().get(e.source_id, set())]
@@ -215,9 +215,9 @@ class LakeCommitter:
             pickeval_version=__version__,
         )
 
-    def _drop_duplicates(self, result: SourceResult) -> SourceResult:
-        """Cut scenes and picks that another source holds from the staged files; quarantine them."""
-        assert result.staging is not None and result.source_id is not None
+    def _drop_duplicates(self, result: SourceResult, parts: SourceParts) -> SourceResult:
+        """Cut scenes and picks that another source holds from its files; quarantine them."""
+        assert result.source_id is not None
         scene_owner, pick_owner = self._owners()
         sid = result.source_id
         dup_scenes = {s: scene_owner[s] for s in result.scene_ids if scene_owner.get(s, sid) != sid}
@@ -229,25 +229,24 @@ class LakeCommitter:
         rows = dict(result.counts.get("rows", {}))
         for relative in list(files):
             table = relative.parts[0]
-            path = staged(result.staging, relative)
             if table in _SCENE_TABLES and dup_scenes:
                 key, dups = "scene_id", dup_scenes
             elif table in _PICK_TABLES and dup_picks:
                 key, dups = "pick_id", dup_picks
             else:
                 continue
-            rows_of_file = read_file(path)
+            rows_of_file = parts.read(relative)
             drop = pc.is_in(rows_of_file[key], pa.array(sorted(dups), pa.string()))
             if table in ("scenes", "picks"):
                 records += self._duplicate_records(result, relative, rows_of_file.filter(drop), dups)
             kept = rows_of_file.filter(pc.invert(drop))
             rows[table] = rows.get(table, 0) - (rows_of_file.num_rows - kept.num_rows)
             if kept.num_rows:
-                rewrite_staged(kept.replace_schema_metadata(file_schema(table).metadata), path, table)
+                parts.write(relative, kept.replace_schema_metadata(file_schema(table).metadata), table)
             else:
-                path.unlink()
+                parts.drop(relative)
                 files.remove(relative)
-        files = self._add_quarantine(result, files, records)
+        files = self._add_quarantine(result, parts, files, records)
         kinds = dict(result.counts.get("quarantine", {}))
         for record in records:
             kinds[record["kind"]] = kinds.get(record["kind"], 0) + 1
@@ -290,10 +289,10 @@ class LakeCommitter:
         return out
 
     def _add_quarantine(
-        self, result: SourceResult, files: list[Path], records: list[dict[str, Any]]
+        self, result: SourceResult, parts: SourceParts, files: list[Path], records: list[dict[str, Any]]
     ) -> list[Path]:
-        """Append quarantine rows to the staged quarantine files, one per partition."""
-        assert result.staging is not None and result.source_id is not None
+        """Append quarantine rows to the source's quarantine files, one per partition."""
+        assert result.source_id is not None
         schema = file_schema("quarantine")
         by_partition: dict[tuple[str, str], list[dict[str, Any]]] = {}
         for record in records:
@@ -305,6 +304,6 @@ class LakeCommitter:
                 files.append(relative)
                 table = new
             else:
-                table = pa.concat_tables([read_file(staged(result.staging, relative)).cast(schema), new])
-            rewrite_staged(table, staged(result.staging, relative), "quarantine")
+                table = pa.concat_tables([parts.read(relative).cast(schema), new])
+            parts.write(relative, table, "quarantine")
         return files

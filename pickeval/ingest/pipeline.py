@@ -35,6 +35,7 @@ from pickeval.ingest.commit import LakeCommitter
 from pickeval.ingest.fetch import fetch_source, remove_copy, search_remote
 from pickeval.ingest.results import HELD_BACK_EARLIER, SKIPPED, IngestReport, SourceResult, SourceTask
 from pickeval.ingest.topic_map import ATTEMPT, CANDIDATES, OUTCOME, SEGMENTS, TopicMap, default_topic_map
+from pickeval.ingest.upload import upload_parts
 from pickeval.lake import storage
 from pickeval.lake.layout import LOCK_FILE, STAGING, PartitionValueError, encode_value
 from pickeval.lake.manifest import FAILED, HELD, OK, PARTIAL, content_hash
@@ -119,7 +120,16 @@ def ingest_source(task: SourceTask, *, progress: Progress = NULL_PROGRESS) -> So
             task.index, task.name, FAILED, f"{task.name}: cannot be read ({err.strerror or err})"
         )
     try:
-        return _ingest_read(task, source_id, size, started, progress)
+        result = _ingest_read(task, source_id, size, started, progress)
+        staged_at = result.staging
+        if task.lake is not None and staged_at is not None:  # on S3: to the lake, from here
+            try:
+                result = upload_parts(result, task.lake)
+            except OSError as err:
+                shutil.rmtree(staged_at, ignore_errors=True)
+                reason = f"{task.name}: its part files cannot be uploaded to the lake ({err})"
+                return SourceResult(task.index, task.name, FAILED, reason, source_id, size)
+        return result
     finally:
         remove_copy(fetched)
 
@@ -355,9 +365,20 @@ def _ingest_locked(
         report.skipped_paths = search.skipped_lines()
         remote = [log for p in wanted if storage.is_remote(p) for log in search_remote(p)]
         groups = group_sources(search.logs) + [(log,) for log in remote]
+        # On S3 each worker uploads its part files itself (`upload_parts`): no path of this
+        # machine is shared with the workers, which may run on other nodes.
+        upload_to = lake if storage.is_remote(lake) else None
         tasks = [
             SourceTask(
-                i, group, source_name(group), staging, options.topic_map, options.codec, known, held_back
+                i,
+                group,
+                source_name(group),
+                staging,
+                options.topic_map,
+                options.codec,
+                known,
+                held_back,
+                upload_to,
             )
             for i, group in enumerate(groups)
         ]

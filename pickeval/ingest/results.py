@@ -48,6 +48,19 @@ class SourceTask:
     codec: str
     known_ids: frozenset[str]  # committed source ids to skip (empty with --force)
     held_ids: frozenset[str] = frozenset()  # damaged copies held back earlier, skipped too
+    lake: Path | None = None  # a lake on S3: the worker uploads its part files there (`uploaded`)
+
+
+@dataclass(frozen=True)
+class UploadedFile:
+    """A part file that a worker wrote to the lake's store (S3) under a write-once name, not
+    committed yet: what the driver's add action needs, so that its commit asks the store nothing."""
+
+    relative: Path  # the part file's lake-relative name as the source's writer made it (`files`)
+    path: Path  # where it is in the lake
+    size: int
+    rows: int
+    modified_ms: int
 
 
 @dataclass(frozen=True)
@@ -68,6 +81,7 @@ class SourceResult:
     pick_ids: tuple[str, ...] = ()
     counts: dict[str, Any] = field(default_factory=dict)
     seconds: float = 0.0
+    uploaded: tuple[UploadedFile, ...] = ()  # on S3: ``files`` as the worker uploaded them
 
 
 INGEST_REPORT_SCHEMA = pa.schema(

@@ -47,6 +47,7 @@ __all__ = [
     "LOG_FOLDER",
     "DamagedLogError",
     "add_action",
+    "add_action_of",
     "commit",
     "delta_schema",
     "has_log",
@@ -206,6 +207,21 @@ def add_action(root: Path, path: Path, *, partitioned: bool, rows: int | None = 
         size=size,
         partition_values=_partition_values(root, path, partitioned=partitioned),
         modification_time=mtime_ns // 1_000_000,
+        data_change=True,
+        stats=json.dumps({"numRecords": rows}),
+    )
+
+
+def add_action_of(
+    root: Path, path: Path, *, size: int, rows: int, modified_ms: int, partitioned: bool
+) -> AddAction:
+    """The add action of the file ``path`` whose size and row count its writer reported (a worker
+    that uploaded it to S3): no request to the store."""
+    return AddAction(
+        path=_relative(root, path),
+        size=size,
+        partition_values=_partition_values(root, path, partitioned=partitioned),
+        modification_time=modified_ms,
         data_change=True,
         stats=json.dumps({"numRecords": rows}),
     )

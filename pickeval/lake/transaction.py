@@ -93,6 +93,7 @@ class Transaction:
         self.app_id = app_id
         self.manifest = Manifest(list(base.manifest.entries))
         self._adds: dict[str, list[Path]] = {}
+        self._reported: dict[Path, AddAction] = {}  # files whose writer reported size and rows
         self._removes: dict[str, list[Path]] = {}
         self._schemas: dict[str, pa.Schema] = {}
         self._rows: dict[Path, int] = {}  # each added file's row count, from its one footer read
@@ -122,6 +123,25 @@ class Transaction:
                 self._schemas[table] = found
             elif found.names != known.names:  # files of another feature set: the table holds both
                 self._schemas[table] = pa.unify_schemas([known, found], promote_options="permissive")
+
+    def add_reported(
+        self, table: str, path: Path, *, size: int, rows: int, modified_ms: int, schema: pa.Schema
+    ) -> None:
+        """Commit the finished file ``path`` of ``table`` whose writer reported its size and rows (a
+        worker that uploaded it to S3): added without a request to the store."""
+        root = self.lake / table
+        if not path.is_relative_to(root):
+            msg = f"{path}: not a file of table {table!r} ({root}); write it there before adding it"
+            raise LakeError(msg)
+        self._reported[path] = delta.add_action_of(
+            root, path, size=size, rows=rows, modified_ms=modified_ms, partitioned=True
+        )
+        self._adds.setdefault(table, []).append(path)
+        known = self._schemas.get(table)
+        if known is None:
+            self._schemas[table] = schema
+        elif schema.names != known.names:
+            self._schemas[table] = pa.unify_schemas([known, schema], promote_options="permissive")
 
     def move_in(self, table: str, staged: Path, target: Path) -> Path:
         """Move the finished file ``staged`` (in the lake's staging folder) to ``target`` in ``table``'s
@@ -174,7 +194,8 @@ class Transaction:
     def _commit_table(self, table: str, metadata: dict[str, object]) -> int:
         root = self.lake / table
         actions: list[AddAction | RemoveAction] = [
-            delta.add_action(root, p, partitioned=True, rows=self._rows[p]) for p in self._adds.get(table, [])
+            self._reported.get(p) or delta.add_action(root, p, partitioned=True, rows=self._rows[p])
+            for p in self._adds.get(table, [])
         ]
         actions += [delta.remove_action(root, p, partitioned=True) for p in self._removes.get(table, [])]
         # The version the base snapshot read: a table cached there (its files listed for a remove)

@@ -87,7 +87,8 @@ def _cli(args: list[str]) -> subprocess.Popen[bytes]:
 
 def test_an_s3_lake_gets_the_rows_of_a_local_ingest(logs: Path, local_lake: Path, s3_env: S3Env) -> None:
     lake = s3_env.uri("lake")
-    report = ingest([logs], lake, options=IngestOptions(topic_map=any_size_map()))
+    Lake(lake, create=True).version  # noqa: B018  (this process has used its S3 client before forking)
+    report = ingest([logs], lake, options=IngestOptions(topic_map=any_size_map(), workers=2))
     assert [r.status for r in report.results] == ["ok"] * SOURCES
     _same_rows(local_lake, lake)
     assert Lake(lake).version == Lake(local_lake).version
