@@ -11,9 +11,9 @@ from typing import TYPE_CHECKING
 
 from pickeval.ingest.results import UploadedFile
 from pickeval.lake import storage
-from pickeval.lake.layout import staged
-from pickeval.lake.parquet import read_file, rewrite_staged, table_layout, write_atomic
-from pickeval.lake.transaction import write_once
+from pickeval.lake.layout import Partition, staged
+from pickeval.lake.parquet import read_file, rewrite_staged, table_layout
+from pickeval.lake.transaction import write_new_file
 from pickeval.schemas.lake import file_schema
 
 if TYPE_CHECKING:
@@ -54,8 +54,9 @@ class SourceParts:
             rewrite_staged(rows, staged(self.staging, relative), table)
             return
         old = self.uploaded.get(relative)
-        target = write_once(self.lake / relative)
-        write_atomic(rows, target, table_layout(table))
+        stem = relative.stem  # part-<source_id>: the new name is part-<source_id>-<token>
+        partition = Partition.of_file(relative)
+        target = write_new_file(self.lake, table, partition, stem, rows, table_layout(table))
         size, _ = storage.file_stat(target)
         now_ms = time.time_ns() // 1_000_000
         self.uploaded[relative] = UploadedFile(relative, target, size, rows.num_rows, now_ms)

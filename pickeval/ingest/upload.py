@@ -18,9 +18,8 @@ from typing import TYPE_CHECKING
 import pyarrow.parquet as pq
 
 from pickeval.ingest.results import UploadedFile
-from pickeval.lake import storage
 from pickeval.lake.layout import staged
-from pickeval.lake.transaction import write_once
+from pickeval.lake.transaction import upload_new_file
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -38,8 +37,7 @@ def upload_parts(result: SourceResult, lake: Path) -> SourceResult:
     uploaded = []
     for relative in result.files:
         local = staged(result.staging, relative)
-        target = write_once(lake / relative)
-        storage.upload(local, target)
+        target = upload_new_file(local, lake / relative)
         rows = pq.read_metadata(local).num_rows
         now_ms = time.time_ns() // 1_000_000
         uploaded.append(UploadedFile(relative, target, local.stat().st_size, rows, now_ms))

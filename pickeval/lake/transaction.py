@@ -68,6 +68,7 @@ __all__ = [
     "recover",
     "remove_temporaries",
     "transaction",
+    "upload_new_file",
     "write_new_file",
 ]
 
@@ -194,7 +195,9 @@ class Transaction:
     def _commit_table(self, table: str, metadata: dict[str, object]) -> int:
         root = self.lake / table
         actions: list[AddAction | RemoveAction] = [
-            self._reported.get(p) or delta.add_action(root, p, partitioned=True, rows=self._rows[p])
+            self._reported[p]
+            if p in self._reported
+            else delta.add_action(root, p, partitioned=True, rows=self._rows[p])
             for p in self._adds.get(table, [])
         ]
         actions += [delta.remove_action(root, p, partitioned=True) for p in self._removes.get(table, [])]
@@ -289,6 +292,15 @@ def write_new_file(
     until a transaction adds it. Workers call this; the driver commits the paths they return."""
     path = new_file(lake, table, partition, stem)
     write_atomic(rows, path, layout)
+    return path
+
+
+def upload_new_file(local: Path, target: Path) -> Path:
+    """Upload the finished local file ``local`` to a write-once name beside ``target`` in a lake on
+    S3 (`write_once`); returns where it went. Nobody reads it until a transaction adds it: workers
+    call this and return what the driver commits (`Transaction.add_reported`)."""
+    path = write_once(target)
+    storage.upload(local, path)
     return path
 
 

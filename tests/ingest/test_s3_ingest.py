@@ -185,10 +185,19 @@ def test_a_killed_ingest_on_s3_is_invisible_and_a_rerun_completes_it(
     assert not [p for p in _objects(lake) if p.name == PENDING_FILE]
 
 
-def _read(log: Path, staging: Path, index: int = 0) -> SourceResult:
-    """``log`` read into ``staging`` as an ingest's worker does, not committed yet."""
-    task = SourceTask(index, (log,), source_name((log,)), staging, any_size_map(), AUTO, frozenset())
-    return ingest_source(task)
+def _read(log: Path, staging: Path, lake: str) -> SourceResult:
+    """``log`` read as an ingest's worker does: staged in ``staging``, its part files uploaded to
+    ``lake`` and not committed yet."""
+    task = SourceTask(
+        0, (log,), source_name((log,)), staging, any_size_map(), AUTO, frozenset(), lake=Path(lake)
+    )
+    result = ingest_source(task)
+    assert result.staging is None and len(result.uploaded) == len(result.files) > 0
+    return result
+
+
+def _part_objects(lake: str) -> set[Path]:
+    return {p for p in _objects(lake) if PART_PATTERN.match(p.name)}
 
 
 def test_a_run_that_commits_after_another_sees_its_scenes(s3_env: S3Env, tmp_path: Path) -> None:
@@ -200,14 +209,16 @@ def test_a_run_that_commits_after_another_sees_its_scenes(s3_env: S3Env, tmp_pat
     store = Lake(lake, create=True)
     first, second = LakeCommitter(store.path), LakeCommitter(store.path)
     a, b = (
-        _read(tmp_path / "a-copy", tmp_path / "a" / STAGING),
-        _read(tmp_path / "b-copy.bag", tmp_path / "b" / STAGING),
+        _read(tmp_path / "a-copy", tmp_path / "a" / STAGING, lake),
+        _read(tmp_path / "b-copy.bag", tmp_path / "b" / STAGING, lake),
     )
     assert first.commit(a).status == "ok"
     committed = second.commit(b)
     assert committed.status == "ok" and committed.counts["quarantine"]["duplicate_scene"] == 4
     assert Lake(lake).table("scenes").num_rows == 4 and Lake(lake).table("picks").num_rows == 4
     assert len(Lake(lake).committed_sources()) == 2 and Lake(lake).version == 1
+    # the uploaded files that lost their duplicates were written anew, the old objects deleted
+    assert _part_objects(lake) == {p for t in TABLES for p in Lake(lake).files(t)}
 
 
 def test_a_run_that_commits_a_source_another_committed_meanwhile_skips_it(
@@ -218,14 +229,15 @@ def test_a_run_that_commits_a_source_another_committed_meanwhile_skips_it(
     store = Lake(lake, create=True)
     first, second = LakeCommitter(store.path), LakeCommitter(store.path)
     a, b = (
-        _read(tmp_path / "bag", tmp_path / "a" / STAGING),
-        _read(tmp_path / "bag", tmp_path / "b" / STAGING),
+        _read(tmp_path / "bag", tmp_path / "a" / STAGING, lake),
+        _read(tmp_path / "bag", tmp_path / "b" / STAGING, lake),
     )
     assert first.commit(a).status == "ok"
     again = second.commit(b)
     assert again.status == "skipped" and "already in the lake" in again.message
     assert Lake(lake).version == 0 and Lake(lake).table("picks").num_rows == 3
     assert not list((tmp_path / "b" / STAGING).iterdir())  # the staged copy is gone
+    assert _part_objects(lake) == {p for t in TABLES for p in Lake(lake).files(t)}  # its uploads too
 
 
 def test_logs_on_s3_ingest_to_the_rows_and_source_ids_of_local_ones(
