@@ -33,6 +33,7 @@ from pickeval.features.registry import FEATURES_SCHEMA
 from pickeval.lake import Lake
 from pickeval.sim.config import load_cell_config
 from pickeval.sim.fleet import fleet_configs, simulate
+from tests.support.s3 import MOTO_MISSING, S3Env, moto_available, upload_tree
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
@@ -64,8 +65,9 @@ def _node_env() -> dict[str, str]:
 class Cluster:
     """A head and a second node, each a ``ray start --block`` process of its own temp dir."""
 
-    def __init__(self, base: Path) -> None:
+    def __init__(self, base: Path, *, env: dict[str, str] | None = None) -> None:
         self.base = base
+        self.env = env or {}  # what the nodes' workers need beside this environment (an S3 server)
         self.address = f"127.0.0.1:{_free_port()}"
         self.nodes: list[subprocess.Popen[bytes]] = []
         self.temp_dirs = [base / "head", base / "node"]
@@ -88,7 +90,7 @@ class Cluster:
                 subprocess.Popen(
                     [*command, *common, f"--temp-dir={temp}"],
                     cwd=self.base,
-                    env=_node_env(),
+                    env={**_node_env(), **self.env},
                     stdout=log,
                     stderr=subprocess.STDOUT,
                     start_new_session=True,
@@ -121,10 +123,12 @@ class Cluster:
 
 
 @pytest.fixture(scope="module")
-def cluster() -> Iterator[Cluster]:
+def cluster(request: pytest.FixtureRequest) -> Iterator[Cluster]:
+    # The nodes' workers reach the run's S3 server (when moto is here) as the tests' processes do.
+    s3 = request.getfixturevalue("s3_server").env() if moto_available() else {}
     # A short base path: Ray's unix sockets live under the temp dir, and a socket path has 107 bytes.
     base = Path(tempfile.mkdtemp(prefix="pkray-"))
-    running = Cluster(base)
+    running = Cluster(base, env=s3)
     try:
         running.start()
         yield running
@@ -228,7 +232,7 @@ def _cli(*args: str, cwd: Path) -> None:
     assert done.returncode == 0, done.stderr[-3000:]
 
 
-def _rows(lake: Path, table: str) -> list[str]:
+def _rows(lake: Path | str, table: str) -> list[str]:
     """The rows of ``table`` in a stable order, without the times of the run that wrote them."""
     schema = FEATURES_SCHEMA if table == "features" else None
     rows = Lake(lake).table(table, schema=schema)
@@ -253,3 +257,23 @@ def test_ingest_and_features_on_the_cluster_give_the_rows_of_one_process(
         rows = _rows(there, table)
         assert rows, table
         assert rows == _rows(here, table), table
+
+
+@pytest.mark.skipif(not moto_available(), reason=MOTO_MISSING)
+def test_s3_logs_ingest_into_an_s3_lake_on_the_cluster_with_the_rows_of_one_process(
+    cluster: Cluster, tmp_path: Path, s3_env: S3Env
+) -> None:
+    """Each task fetches its log from S3, reads it on its node, uploads its part files to the lake
+    and returns their add actions; the driver commits. No local path is shared between the tasks."""
+    logs = tmp_path / "logs"
+    simulate(fleet_configs([load_cell_config("item-cell.toml")], cells=2), logs, scenes=3)
+    upload_tree(logs, s3_env.uri("logs"))
+    here, there = tmp_path / "one-process", s3_env.uri("lake")
+    _cli("ingest", str(logs), "--lake", str(here), "--workers", "1", cwd=tmp_path)
+    ray_options = ("--engine", "ray", "--ray-address", cluster.address, "--workers", "2")
+    _cli("ingest", s3_env.uri("logs"), "--lake", there, *ray_options, cwd=tmp_path)
+    for table in ("scenes", "scene_images", "segments", "candidates", "picks", "sim_truth"):
+        rows = _rows(there, table)
+        assert rows, table
+        assert rows == _rows(here, table), table
+    assert all(e.path.startswith(s3_env.uri("logs")) for e in Lake(there).manifest.entries)

@@ -107,6 +107,10 @@ def ingest_source(task: SourceTask, *, progress: Progress = NULL_PROGRESS) -> So
 
     ``progress`` counts the contract messages read of those the log's index announces."""
     started = time.perf_counter()
+    scratch = None
+    if task.lake is not None:  # on S3: this worker's own scratch, no path of the driver's machine
+        scratch = Path(tempfile.mkdtemp(prefix="pickeval-worker-"))
+        task = replace(task, staging=scratch / STAGING)
     fetched = task.staging / f"fetched-{uuid.uuid4().hex[:8]}"
     try:
         if any(storage.is_remote(p) for p in task.paths):  # fetched to local scratch, hashed meanwhile
@@ -115,7 +119,7 @@ def ingest_source(task: SourceTask, *, progress: Progress = NULL_PROGRESS) -> So
         else:
             source_id, size = content_hash(task.paths)
     except OSError as err:
-        remove_copy(fetched)
+        remove_copy(scratch or fetched)
         return SourceResult(
             task.index, task.name, FAILED, f"{task.name}: cannot be read ({err.strerror or err})"
         )
@@ -132,6 +136,8 @@ def ingest_source(task: SourceTask, *, progress: Progress = NULL_PROGRESS) -> So
         return result
     finally:
         remove_copy(fetched)
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
 
 
 def _ingest_read(

@@ -186,8 +186,8 @@ def test_a_killed_ingest_on_s3_is_invisible_and_a_rerun_completes_it(
 
 
 def _read(log: Path, staging: Path, lake: str) -> SourceResult:
-    """``log`` read as an ingest's worker does: staged in ``staging``, its part files uploaded to
-    ``lake`` and not committed yet."""
+    """``log`` read as an ingest's worker does for a lake on S3: staged in a scratch folder of its
+    own (not ``staging``, the driver's), its part files uploaded to ``lake``, nothing committed."""
     task = SourceTask(
         0, (log,), source_name((log,)), staging, any_size_map(), AUTO, frozenset(), lake=Path(lake)
     )
@@ -236,7 +236,7 @@ def test_a_run_that_commits_a_source_another_committed_meanwhile_skips_it(
     again = second.commit(b)
     assert again.status == "skipped" and "already in the lake" in again.message
     assert Lake(lake).version == 0 and Lake(lake).table("picks").num_rows == 3
-    assert not list((tmp_path / "b" / STAGING).iterdir())  # the staged copy is gone
+    assert not (tmp_path / "b").exists()  # the worker staged in a scratch folder of its own
     assert _part_objects(lake) == {p for t in TABLES for p in Lake(lake).files(t)}  # its uploads too
 
 
