@@ -82,6 +82,11 @@ class Target:
     mutate: tuple[str, ...]  # globs of files to mutate, relative to the checkout
     selection: Selection  # the tests that own them
     narrow: tuple[tuple[str, Selection], ...] = ()  # per module path, a narrower selection
+    # mutmut forks each mutant's test run from its main process by default. A test that opens a
+    # Delta table starts delta-rs's tokio runtime there, and in every forked child it panics
+    # ("Forked process detected"): each mutant fails at once and counts as killed. The lake's
+    # targets fork from a server process that runs no test.
+    isolation: str = "fork"
 
     def modules(self) -> tuple[str, ...]:
         """The files the globs name that hold a function (mutmut mutates only functions)."""
@@ -153,11 +158,13 @@ TARGETS = (
         "splits",
         ("pickeval/splits/*",),
         Selection(("tests/splits",), leave_out=_SESSION_LAKE_SPLIT_TESTS),
+        isolation="forkserver",
     ),
     Target(
         "manifest",
         ("pickeval/lake/manifest.py",),
         Selection(("tests/lake/test_manifest.py", "tests/lake/test_mutants_manifest.py")),
+        isolation="forkserver",
     ),
 )
 
@@ -203,7 +210,7 @@ def module_name(module: str) -> str:
     return module.removesuffix(".py").replace("/", ".")
 
 
-def setup_cfg(module: str, selection: Selection) -> str:
+def setup_cfg(module: str, selection: Selection, *, isolation: str = "fork") -> str:
     def lines(key: str, values: tuple[str, ...]) -> str:
         return f"{key}=\n" + "".join(f"    {v}\n" for v in values)
 
@@ -215,6 +222,7 @@ def setup_cfg(module: str, selection: Selection) -> str:
         + lines("pytest_add_cli_args_test_selection", selection.tests)
         + lines("pytest_add_cli_args", PYTEST_ARGS + leave_out)
         + "use_git_change_detection=false\n"
+        + f"process_isolation={isolation}\n"
     )
 
 
@@ -244,7 +252,8 @@ def prepare(target: Target, module: str, workdir: Path) -> Path:
         shutil.rmtree(repo.parent)
     repo.mkdir(parents=True)
     _copy_checkout(repo)
-    (repo / "setup.cfg").write_text(setup_cfg(module, target.selection_of(module)))
+    cfg = setup_cfg(module, target.selection_of(module), isolation=target.isolation)
+    (repo / "setup.cfg").write_text(cfg)
     if SHARED.exists():
         # tests/support/shared.py looks for shared/ beside the tests' root, which is repo/mutants
         (repo / "shared").symlink_to(SHARED, target_is_directory=True)
@@ -403,7 +412,7 @@ def _run_module(
             return f"no survivors to recheck ({len(survivors)} classified equivalent)"
         print(f"mutation: rechecking {len(names)} of {len(survivors)} survivors (the rest are classified)")
         _copy_checkout(repo)
-        (repo / "setup.cfg").write_text(setup_cfg(module, selection))
+        (repo / "setup.cfg").write_text(setup_cfg(module, selection, isolation=target.isolation))
         # mutmut traces only new tests for which functions they call: a test changed since would
         # keep its old record and not be run for the functions it now covers. Trace them all again.
         (repo / "mutants" / "mutmut-stats.json").unlink(missing_ok=True)
