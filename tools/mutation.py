@@ -292,11 +292,28 @@ def _metas(repo: Path) -> list[Path]:
     return sorted((repo / "mutants").rglob("*.py.meta"))
 
 
+def _load_meta(meta: Path) -> dict[str, object]:
+    """A mutmut result file; a run in progress rewrites it after every mutant, so a read can meet
+    it half written: read it again."""
+    for _ in range(20):
+        try:
+            data: dict[str, object] = json.loads(meta.read_text())
+            return data
+        except json.JSONDecodeError:
+            time.sleep(0.1)
+    raise SystemExit(f"{meta} is not a mutmut result file (not JSON)")
+
+
+def _codes(meta: Path) -> dict[str, int | None]:
+    codes: dict[str, int | None] = _load_meta(meta)["exit_code_by_key"]  # type: ignore[assignment]
+    return codes
+
+
 def verdicts(repo: Path) -> dict[str, int | None]:
     """Every mutant's stored exit code (None: not checked), over the folder's mutated files."""
     found: dict[str, int | None] = {}
     for meta in _metas(repo):
-        found.update(json.loads(meta.read_text())["exit_code_by_key"])
+        found.update(_codes(meta))
     return found
 
 
@@ -333,7 +350,7 @@ def collect(repo: Path, known: dict[str, str]) -> list[ModuleScore]:
     """Per mutated file, the verdicts mutmut stored in its ``.meta`` file."""
     scores = []
     for meta in _metas(repo):
-        codes: dict[str, int | None] = json.loads(meta.read_text())["exit_code_by_key"]
+        codes = _codes(meta)
         if not codes:
             continue
         module = str(meta.relative_to(repo / "mutants")).removesuffix(".meta")
