@@ -4,6 +4,9 @@ tests matching only the start of a message, or not the field a bad instant is re
 
 from __future__ import annotations
 
+import hashlib
+
+import numpy as np
 import pytest
 
 from pickeval.errors import ConfigError
@@ -53,3 +56,46 @@ def test_cells_named_twice_are_refused_word_for_word() -> None:
 def test_shares_not_summing_to_one_are_refused_word_for_word() -> None:
     message = _refusal(train=0.7, validation=0.2, test=0.2)
     assert message == "shares train 0.7 + validation 0.2 + test 0.2 must sum to 1"
+
+
+def _hashed_roles(salt: str, keys: list[str], train: float, validation: float) -> list[int]:
+    """The documented assignment, rebuilt: u = BLAKE2b-64 of "salt|key" (big-endian) / 2^64, then
+    train below the train share, validation below train + validation, test above."""
+    roles = []
+    for key in keys:
+        digest = hashlib.blake2b(f"{salt}|{key}".encode(), digest_size=8).digest()
+        u = int.from_bytes(digest, "big") / 2.0**64
+        roles.append(0 if u < train else 1 if u < train + validation else 2)
+    return roles
+
+
+def test_a_scene_rule_assigns_by_the_salted_hash_of_each_scene() -> None:
+    """A stored split is extended by the same rule: the hash is part of the format, so any change
+    to it would give the new picks of an old scene another role than the scene's."""
+    rule = SplitRule(strategy="scene", salt="s1")
+    scenes = [f"scene-{i}" for i in range(300)]
+    roles, keys = rule.assign(scenes, ["c"] * 300, np.zeros(300, dtype=np.int64))
+    assert keys == scenes
+    assert roles.tolist() == _hashed_roles("s1", scenes, 0.70, 0.15)
+    assert set(roles.tolist()) == {0, 1, 2}
+
+
+def test_a_block_rule_assigns_every_role_by_the_hash_of_its_cell_and_block() -> None:
+    rule = SplitRule(strategy="block", block_minutes=10.0, train=0.6, validation=0.2, test=0.2)
+    minute = 60 * 10**9
+    stamps = np.arange(400, dtype=np.int64) * 7 * minute  # a block every 10 minutes, 7 minutes apart
+    cells = ["east" if i % 2 else "west" for i in range(400)]
+    roles, keys = rule.assign([f"s{i}" for i in range(400)], cells, stamps)
+    assert keys == [f"{c}|block|{int(t) // (10 * minute)}" for c, t in zip(cells, stamps, strict=True)]
+    assert roles.tolist() == _hashed_roles(rule.salt, keys, 0.6, 0.2)
+    assert set(roles.tolist()) == {0, 1, 2}
+
+
+def test_the_canonical_form_is_compact_json_with_sorted_keys() -> None:
+    """Stored with every split row and compared when a split is extended: its spelling is part of
+    the lake's format."""
+    assert SplitRule().canonical() == (
+        '{"block_minutes":10.0,"salt":"pickeval-split-1","strategy":"scene","test":0.15,'
+        '"test_cells":[],"test_from":"","train":0.7,"validation":0.15,"validation_cells":[],'
+        '"validation_from":""}'
+    )
