@@ -99,3 +99,13 @@ def test_the_canonical_form_is_compact_json_with_sorted_keys() -> None:
         '"test_cells":[],"test_from":"","train":0.7,"validation":0.15,"validation_cells":[],'
         '"validation_from":""}'
     )
+
+
+def test_a_time_rule_that_tests_on_every_later_pick_puts_the_earlier_ones_in_train() -> None:
+    """Shares 0 / 0 / 1: no validation : train ratio to keep, so every pick before test_from trains."""
+    rule = SplitRule(strategy="time", train=0.0, validation=0.0, test=1.0, test_from="2026-03-04T12:00")
+    cut = SplitRule(strategy="time", test_from="2026-03-04T12:00")
+    stamps = np.array([0, 10**18, 2 * 10**18], dtype=np.int64)  # 1970, 2001, 2033
+    roles, _ = rule.assign(["a", "b", "c"], ["c1"] * 3, stamps)
+    assert roles.tolist() == [0, 0, 2]
+    assert cut.assign(["a", "b", "c"], ["c1"] * 3, stamps)[0].tolist()[2] == 2
