@@ -109,3 +109,13 @@ def test_a_time_rule_that_tests_on_every_later_pick_puts_the_earlier_ones_in_tra
     roles, _ = rule.assign(["a", "b", "c"], ["c1"] * 3, stamps)
     assert roles.tolist() == [0, 0, 2]
     assert cut.assign(["a", "b", "c"], ["c1"] * 3, stamps)[0].tolist()[2] == 2
+
+
+def test_a_cell_rule_names_the_cell_as_the_key_of_its_test_picks_and_the_block_of_the_others() -> None:
+    rule = SplitRule(strategy="cell", test_cells=("east",))
+    minute = 60 * 10**9
+    stamps = np.array([0, 25 * minute, 0, 25 * minute], dtype=np.int64)
+    roles, keys = rule.assign(["a", "b", "c", "d"], ["east", "east", "west", "west"], stamps)
+    assert roles.tolist()[:2] == [2, 2]
+    assert 2 not in roles.tolist()[2:]
+    assert keys == ["east", "east", "west|block|0", "west|block|2"]
