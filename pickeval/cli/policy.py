@@ -145,6 +145,12 @@ def policy_eval_command(
     min_matches: Annotated[
         int, typer.Option("--min-matches", help="Fewer matching scenes: too few to tell.")
     ] = 10,
+    min_ess: Annotated[
+        float,
+        typer.Option(
+            "--min-ess", min=0, help="Fewer scenes' worth of evidence in the importance weights: too few."
+        ),
+    ] = 30.0,
     min_events: Annotated[
         int,
         typer.Option("--min-events", help="Fewer matching scenes with (or without) the outcome: too few."),
@@ -192,6 +198,7 @@ def policy_eval_command(
         "seed": seed,
         "confidence": confidence,
         "min_matches": min_matches,
+        "min_effective_sample_size": min_ess,
         "min_events": min_events,
         "max_interval_width": max_width,
     }

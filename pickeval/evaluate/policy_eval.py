@@ -73,6 +73,12 @@ __all__ = ["PolicyEvalOptions", "evaluate_policies"]
 POLICY_ROWS_VERSION = 1
 """Which rows a policy run stores; part of the run id."""
 _NEEDS_REWARD_MODEL = ("dm", "dr", "switch_dr", "dr_shrinkage")
+DM_CAVEAT = (
+    "model-based: the interval resamples scenes with the reward model held fixed, so the model's own "
+    "error is not in it; read DR or SNIPS for a verdict"
+)
+"""The reason an ``ok`` direct-method row carries: its interval can be narrow and wrong (a reward
+model that scores every target alike gives a tight interval around its own mean)."""
 
 
 @dataclass(frozen=True)
@@ -84,6 +90,8 @@ class PolicyEvalOptions:
     seed: int = 0
     confidence: Annotated[float, Range(0, 1, min_open=True, max_open=True)] = 0.95
     min_matches: Annotated[int, Range(0, 1_000_000_000)] = 10  # fewer matching scenes: too few to tell
+    # Fewer scenes' worth of evidence in the importance weights: too few to tell (metrics.off_policy).
+    min_effective_sample_size: Annotated[float, Range(0, None)] = 30.0
     max_interval_width: Annotated[float, Range(0, None, min_open=True)] = 0.2  # wider: too few to tell
     # Fewer matching scenes with the outcome (or without it): a bootstrap of a handful of picks.
     min_events: Annotated[int, Range(0, 1_000_000_000)] = 5
@@ -306,6 +314,7 @@ class _Evaluator:
                 confidence=options.confidence,
                 min_matches=options.min_matches,
                 max_interval_width=options.max_interval_width,
+                min_effective_sample_size=options.min_effective_sample_size,
             )
         except MetricError as err:  # e.g. the scenes it picks in were all logged deterministically
             return [missing(e, str(err)) for e in wanted]
@@ -318,6 +327,8 @@ class _Evaluator:
                 continue
             e = result[estimator]
             status, reason = self.judged(rate, e.status, e.reason, (e.low, e.high), events)
+            if estimator == "dm" and status == "ok":
+                reason = DM_CAVEAT
             rows.append(
                 replace(
                     template,

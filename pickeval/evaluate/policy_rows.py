@@ -3,7 +3,8 @@
 ``status`` says how to read a row: ``ok`` (the interval says something), ``too_few`` (its numbers are
 kept for diagnosis, but the interval says nothing: "too few to tell") and ``not_estimated`` (the log
 cannot answer it at all, with the reason). Printed and reported values never show a ``too_few`` or
-``not_estimated`` number alone.
+``not_estimated`` number alone. An ``ok`` row may carry a caveat as its reason (the direct
+method's: its interval leaves out the reward model's error).
 """
 
 from __future__ import annotations
@@ -66,7 +67,8 @@ def shown_value(
         return f"not estimated ({reason})" if why else "not estimated"
     if status == "too_few" or not all(math.isfinite(v) for v in (estimate, low, high)):
         return f"too few to tell ({reason})" if reason and why else "too few to tell"
-    return f"{estimate:.4f} [{low:.4f}, {high:.4f}]"
+    shown = f"{estimate:.4f} [{low:.4f}, {high:.4f}]"
+    return f"{shown} ({reason})" if reason and why else shown
 
 
 @dataclass(frozen=True)

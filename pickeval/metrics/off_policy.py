@@ -20,8 +20,12 @@ being evaluated is a tuned estimator. Intervals come from a block bootstrap over
 consecutive scenes share a tote and its items), with the draws of :mod:`pickeval.metrics.resample`;
 every estimator is a ratio of per-scene sums, so all replicates are one matrix product of the draw
 counts with per-group sums. An estimate is ``too_few`` when fewer than ``min_matches`` scenes carry
-weight (for a deterministic target: where its choice is the logged one) or its interval is wider
+weight (for a deterministic target: where its choice is the logged one), when the weights' effective
+sample size is below ``min_effective_sample_size`` (120 matches whose weights make 11 scenes' worth
+of evidence give a bootstrap of 11 scenes, whatever the matches count), or its interval is wider
 than ``max_interval_width``: its numbers are kept for diagnosis, a report says "too few to tell".
+The default of 30 effective scenes is the usual floor below which a percentile bootstrap of a mean
+undercovers: a convention, not a value fitted to any study's numbers.
 """
 
 from __future__ import annotations
@@ -102,6 +106,7 @@ class OffPolicyEvaluation:
     shrinkage_lambda: float
     min_matches: int
     max_interval_width: float
+    min_effective_sample_size: float = 30.0
 
     def __getitem__(self, name: str) -> OffPolicyEstimate:
         for estimate in self.estimates:
@@ -217,6 +222,7 @@ def off_policy_estimates(
     confidence: float = 0.95,
     min_matches: int = 10,
     max_interval_width: float = 0.2,
+    min_effective_sample_size: float = 30.0,
 ) -> OffPolicyEvaluation:
     """The value of a target policy by each of ``estimators``, with block-bootstrap percentile intervals.
 
@@ -242,6 +248,9 @@ def off_policy_estimates(
     n_replicates = check_replicates(n_replicates)
     if min_matches < 0:
         msg = f"min_matches must be >= 0, got {min_matches}"
+        raise MetricError(msg)
+    if not min_effective_sample_size >= 0.0:
+        msg = f"min_effective_sample_size must be >= 0, got {min_effective_sample_size}"
         raise MetricError(msg)
     if not max_interval_width > 0.0:
         msg = f"max_interval_width must be > 0 (math.inf: never too wide), got {max_interval_width}"
@@ -271,6 +280,11 @@ def off_policy_estimates(
         reason = ""
         if matches < min_matches:
             reason = f"{matches} matching scenes, fewer than min_matches={min_matches}"
+        elif ess < min_effective_sample_size:
+            reason = (
+                f"effective sample size {ess:.3g} of {matches} matching scenes, fewer than "
+                f"min_effective_sample_size={min_effective_sample_size:g}"
+            )
         elif not math.isfinite(high - low):
             reason = f"only {finite.size} of {n_replicates} replicates gave a value"
         elif high - low > max_interval_width:
@@ -298,4 +312,5 @@ def off_policy_estimates(
         shrinkage_lambda=shrinkage_lambda,
         min_matches=min_matches,
         max_interval_width=max_interval_width,
+        min_effective_sample_size=min_effective_sample_size,
     )

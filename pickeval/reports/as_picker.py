@@ -70,11 +70,11 @@ def as_picker_section(lake: Lake, model_ids: Sequence[str], names: dict[str, str
             if has_truth:
                 row.append(num(first.truth, 4) if first.truth is not None else "not logged")
             row += [f"{first.effective_sample_size:.0f}", str(first.matches)]
-            # Why a cell says nothing: each distinct reason once, with the estimators that share it.
+            # Why a cell says nothing (or the caveat of one that does): each reason once, with its estimators.
             shared: dict[str, list[str]] = {}
             observed = logged.get(rate)
             for c in ([observed] if observed is not None else []) + cells:
-                if c.status != "ok" and c.reason:
+                if c.reason:  # why a cell says nothing, or the caveat of one that does
                     shared.setdefault(c.reason, []).append("logged" if c.role == "logging" else c.estimator)
             row.append("; ".join(f"{', '.join(who)}: {reason}" for reason, who in shared.items()))
             table_rows.append(tuple(row))

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from pickeval.cli import app
 from pickeval.errors import ConfigError
 from pickeval.evaluate.overlap import TrainTestOverlapError
-from pickeval.evaluate.policy_eval import PolicyEvalOptions, evaluate_policies
+from pickeval.evaluate.policy_eval import DM_CAVEAT, PolicyEvalOptions, evaluate_policies
 from pickeval.evaluate.policy_inputs import RATES, PolicyEvaluationError
 from pickeval.evaluate.policy_rows import read_policy_run, shown_value
 from pickeval.lake import Lake
@@ -115,6 +115,12 @@ def test_the_picker_has_no_direct_method_without_a_reward_model_and_one_with_it(
     helped = evaluate_policies(logged.root, [], options=FAST, reward_model=GOOD, store=False)  # type: ignore[arg-type]
     dr = helped.row("picker", "success", "dr")
     assert dr.status == "ok" and dr.reward_model_id == GOOD.info.model_id
+    # the direct method's interval holds the reward model fixed: a stated DM row says so wherever shown
+    dm = helped.row("picker", "success", "dm")
+    assert (dm.status, dm.reason) == ("ok", DM_CAVEAT) and dr.reason == ""
+    shown = shown_value(dm.estimate, dm.low, dm.high, dm.status, dm.reason)
+    assert shown.startswith(f"{dm.estimate:.4f} [") and shown.endswith(f"({DM_CAVEAT})")
+    assert shown_value(dm.estimate, dm.low, dm.high, dm.status, dm.reason, why=False).endswith("]")
 
 
 def test_the_one_step_truth_is_the_mean_of_the_chosen_candidates_probability(tmp_path: Path) -> None:

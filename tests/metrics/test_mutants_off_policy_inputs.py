@@ -140,7 +140,12 @@ def test_logged_choices_become_flat_indices_and_floats() -> None:
 
 
 def _one_match(
-    *, estimators: list[str], n_replicates: int = 20, min_matches: int = 10, max_interval_width: float = 0.2
+    *,
+    estimators: list[str],
+    n_replicates: int = 20,
+    min_matches: int = 10,
+    max_interval_width: float = 0.2,
+    min_effective_sample_size: float = 30.0,
 ) -> OffPolicyEvaluation:
     """Two scenes of two candidates; the target can agree with the log in scene 0 only, where the
     propensity is 0.5 and the target's probability 0.4: w = 0.8, so sum w^2 is below 1."""
@@ -156,6 +161,7 @@ def _one_match(
         seed=3,
         min_matches=min_matches,
         max_interval_width=max_interval_width,
+        min_effective_sample_size=min_effective_sample_size,
     )
 
 
@@ -169,7 +175,13 @@ def test_the_effective_sample_size_of_weights_below_one_is_kish_s() -> None:
 
 def test_two_replicates_are_enough_for_an_interval() -> None:
     """IPS divides by the scenes drawn, never zero: both replicates have a value."""
-    got = _one_match(estimators=["ips"], n_replicates=2, min_matches=0, max_interval_width=math.inf)["ips"]
+    got = _one_match(
+        estimators=["ips"],
+        n_replicates=2,
+        min_matches=0,
+        min_effective_sample_size=0.0,
+        max_interval_width=math.inf,
+    )["ips"]
     assert np.isfinite(got.replicates).all()
     assert got.replicates.size == 2
     assert (got.low, got.high) == pytest.approx(tuple(np.quantile(got.replicates, [0.025, 0.975])), abs=1e-15)

@@ -228,12 +228,40 @@ def test_too_few_matches_and_wide_intervals_are_stated() -> None:
     assert wide["ips"].estimate == ok["ips"].estimate  # the numbers are kept for diagnosis
 
 
+def test_many_matches_whose_weights_hold_little_evidence_are_too_few() -> None:
+    # 100 matched scenes logged at 1/2 (weight 2) and one at 1/1000 (weight 1000): 101 matches, but
+    # the weights hold (200 + 1000)^2 / (100 * 4 + 1000^2) = 1.44 scenes' worth of evidence.
+    n = 200
+    logged = np.zeros(n, dtype=np.int64)
+    propensity = np.full(n, 0.5)
+    propensity[0] = 0.001
+    target = np.tile([1.0, 0.0], n)
+    target[2 * 101 :] = np.tile([0.0, 1.0], n - 101)  # the target agrees with the log on 101 scenes
+    args = (np.arange(n + 1) * 2, logged, propensity, np.ones(n), target)
+    common = {"groups": np.arange(n), "n_replicates": 50, "seed": 1, "estimators": ["ips", "snips"]}
+    thin = off_policy_estimates(*args, max_interval_width=math.inf, **common)  # type: ignore[arg-type]
+    ess = 1200.0**2 / (100 * 4 + 1000.0**2)
+    assert thin["snips"].matches == 101 and thin["snips"].effective_sample_size == pytest.approx(ess)
+    assert {e.status for e in thin.estimates} == {"too_few"}
+    assert thin["snips"].reason == (
+        f"effective sample size {ess:.3g} of 101 matching scenes, fewer than min_effective_sample_size=30"
+    )
+    assert thin.min_effective_sample_size == 30.0
+    told = off_policy_estimates(*args, max_interval_width=math.inf, min_effective_sample_size=1.0, **common)  # type: ignore[arg-type]
+    assert told["snips"].status == "ok" and told["snips"].estimate == thin["snips"].estimate
+    # equal weights: the effective sample size is the matches count, and 101 >= 30 is stated
+    even = off_policy_estimates(*args[:2], np.full(n, 0.5), *args[3:], max_interval_width=math.inf, **common)  # type: ignore[arg-type]
+    assert even["snips"].effective_sample_size == pytest.approx(101) and even["snips"].status == "ok"
+    with pytest.raises(MetricError, match="min_effective_sample_size must be >= 0, got -1"):
+        off_policy_estimates(*args, min_effective_sample_size=-1.0, **common)  # type: ignore[arg-type]
+
+
 def test_a_target_the_log_never_chose_has_no_snips_estimate() -> None:
     n = 30
     result = off_policy_estimates(
         np.arange(n + 1) * 2, np.zeros(n, dtype=np.int64), np.full(n, 0.5), np.ones(n),
         np.tile([0.0, 1.0], n), groups=np.arange(n), estimators=["ips", "snips"], n_replicates=10,
-        min_matches=0,
+        min_matches=0, min_effective_sample_size=0.0,
     )  # fmt: skip
     assert result["ips"].estimate == 0.0 and result["ips"].effective_sample_size == 0.0
     assert math.isnan(result["snips"].estimate) and result["snips"].status == "too_few"
