@@ -200,20 +200,24 @@ def _part_objects(lake: str) -> set[Path]:
     return {p for p in _objects(lake) if PART_PATTERN.match(p.name)}
 
 
+def _second_of_two_commits(lake: str, log_a: Path, log_b: Path, tmp_path: Path) -> SourceResult:
+    """Two runs read their logs (each staging in a scratch folder of its own) before either commits;
+    the first commits, and what the second's commit gives is returned."""
+    store = Lake(lake, create=True)
+    first, second = LakeCommitter(store.path), LakeCommitter(store.path)
+    a = _read(log_a, tmp_path / "a" / STAGING, lake)
+    b = _read(log_b, tmp_path / "b" / STAGING, lake)
+    assert first.commit(a).status == "ok"
+    return second.commit(b)
+
+
 def test_a_run_that_commits_after_another_sees_its_scenes(s3_env: S3Env, tmp_path: Path) -> None:
     """Two runs read their sources before either commits (machines side by side): the later commit
     starts from the earlier one's snapshot, so the scenes both logs hold are kept once."""
     lake = s3_env.uri("lake")
     write_cell_log(tmp_path / "a-copy", scenes=4)  # same cell and stamps, other bytes (format)
     write_cell_log(tmp_path / "b-copy.bag", fmt="ros1", scenes=4)
-    store = Lake(lake, create=True)
-    first, second = LakeCommitter(store.path), LakeCommitter(store.path)
-    a, b = (
-        _read(tmp_path / "a-copy", tmp_path / "a" / STAGING, lake),
-        _read(tmp_path / "b-copy.bag", tmp_path / "b" / STAGING, lake),
-    )
-    assert first.commit(a).status == "ok"
-    committed = second.commit(b)
+    committed = _second_of_two_commits(lake, tmp_path / "a-copy", tmp_path / "b-copy.bag", tmp_path)
     assert committed.status == "ok" and committed.counts["quarantine"]["duplicate_scene"] == 4
     assert Lake(lake).table("scenes").num_rows == 4 and Lake(lake).table("picks").num_rows == 4
     assert len(Lake(lake).committed_sources()) == 2 and Lake(lake).version == 1
@@ -226,14 +230,7 @@ def test_a_run_that_commits_a_source_another_committed_meanwhile_skips_it(
 ) -> None:
     lake = s3_env.uri("lake")
     write_cell_log(tmp_path / "bag", scenes=3)
-    store = Lake(lake, create=True)
-    first, second = LakeCommitter(store.path), LakeCommitter(store.path)
-    a, b = (
-        _read(tmp_path / "bag", tmp_path / "a" / STAGING, lake),
-        _read(tmp_path / "bag", tmp_path / "b" / STAGING, lake),
-    )
-    assert first.commit(a).status == "ok"
-    again = second.commit(b)
+    again = _second_of_two_commits(lake, tmp_path / "bag", tmp_path / "bag", tmp_path)
     assert again.status == "skipped" and "already in the lake" in again.message
     assert Lake(lake).version == 0 and Lake(lake).table("picks").num_rows == 3
     assert not (tmp_path / "b").exists()  # the worker staged in a scratch folder of its own
