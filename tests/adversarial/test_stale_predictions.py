@@ -1,10 +1,11 @@
 """Issue 20, N7: a source re-ingested with other content under the same pick ids.
 
 The simulator writes one cell's log, which is ingested, featurised and scored; then the same source
-path is given a log of another seed (same cell, same attempt ids: the same pick ids, other picks) and
-ingested again. Stored predictions are keyed on the source of the picks row they scored, so the old
-ones are stale: `predict` re-scores those picks (never "up to date"), no reader sees the old scores,
-and a model whose inputs are stale too (features not yet recomputed) scores nothing until they are.
+path is given a log of another seed 2**31 away (same cell, same attempt ids: the same pick ids, other
+picks; `pickeval.sim.cell.first_attempt_id`) and ingested again. Stored predictions are keyed on the
+source of the picks row they scored, so the old ones are stale: `predict` re-scores those picks (never
+"up to date"), no reader sees the old scores, and a model whose inputs are stale too (features not yet
+recomputed) scores nothing until they are.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ if TYPE_CHECKING:
     from pathlib import Path
 
 SCENES = 12
+SEED = 7
+OTHER_SEED = SEED + 2**31  # other scenes under the same attempt ids: the seed's high bits are not in them
 
 
 def _simulate(out: Path, *, seed: int) -> Path:
@@ -63,7 +66,7 @@ def _fresh(lake: Path, model: str | Path, ids: list[str]) -> dict[str, float]:
 
 def test_a_reingested_source_is_scored_anew(tmp_path: Path, shallow_checkpoint: Path) -> None:
     logs, lake = tmp_path / "logs", tmp_path / "lake"
-    source = _simulate(logs, seed=7)
+    source = _simulate(logs, seed=SEED)
     _ingest(logs, lake)
     _features(lake)
     shallow = load_model(shallow_checkpoint).info.model_id
@@ -75,7 +78,7 @@ def test_a_reingested_source_is_scored_anew(tmp_path: Path, shallow_checkpoint: 
     assert _sql_rows(lake) == 2 * SCENES
 
     shutil.rmtree(source)
-    shutil.copytree(_simulate(tmp_path / "other", seed=0), source)  # the same path, other bytes
+    shutil.copytree(_simulate(tmp_path / "other", seed=OTHER_SEED), source)  # the same path, other bytes
     _ingest(logs, lake)
     after = _picks(lake)
     assert sorted(after) == ids  # the same pick ids ...
@@ -109,13 +112,13 @@ def test_a_reingested_source_is_scored_anew(tmp_path: Path, shallow_checkpoint: 
 def test_a_deep_model_waits_for_the_new_crops(tmp_path: Path, tiny_checkpoint: Path) -> None:  # noqa: F811
     pytest.importorskip("torch")
     logs, lake = tmp_path / "logs", tmp_path / "lake"
-    source = _simulate(logs, seed=7)
+    source = _simulate(logs, seed=SEED)
     _ingest(logs, lake)
     _features(lake, crops=True)
     deep = load_model(tiny_checkpoint).info.model_id
     assert predict(lake, tiny_checkpoint).written == SCENES
     shutil.rmtree(source)
-    shutil.copytree(_simulate(tmp_path / "other", seed=0), source)
+    shutil.copytree(_simulate(tmp_path / "other", seed=OTHER_SEED), source)
     _ingest(logs, lake)
     ids = sorted(_picks(lake))
     # The crops in the lake were cut from the old source: no input for the deep model until recomputed.

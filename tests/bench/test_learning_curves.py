@@ -131,7 +131,8 @@ def test_every_number_is_the_stored_rows_of_the_run(run: Run) -> None:
         if point["kind"] == "fused":
             p = stored.filter(pc.field("metric") == "delong_p")["value"][0].as_py()
             assert row[4] == f"{p:.3g}"
-            assert float(row[6]) > 0  # its pretraining's CPU seconds
+            # its pretraining's CPU seconds (a tiny pretraining on an idle machine rounds to "0")
+            assert point["pretrain_cpu_s"] > 0 and row[6] == f"{point['pretrain_cpu_s']:.0f}"
         assert float(row[5]) == pytest.approx(point["train_cpu_s"], abs=0.5) and point["train_cpu_s"] > 0
     oracle = read_result(lake, "evaluations", filter=pc.field("model_id") == "oracle")
     oracle = oracle.filter((pc.field("metric") == "auc") & (pc.field("method") == "delong"))
