@@ -263,13 +263,17 @@ def bundled_configs() -> list[str]:
 
 
 def load_cell_config(path: str | Path) -> CellConfig:
-    """Load a cell configuration from a TOML file, or by the name of a bundled one (``item-cell.toml``)."""
+    """Load a cell configuration from a TOML file, or by the name of a bundled one (``item-cell.toml``,
+    or ``item-cell`` as the model configurations are named)."""
     path = Path(path)
     if path.exists():
         return strict.load_config(CellConfig, path)
-    if path.name in bundled_configs() and len(path.parts) == 1:
-        text = (files("pickeval.sim") / "configs" / path.name).read_text(encoding="utf-8")
-        return strict.loads_config(CellConfig, text, origin=path.name)
+    if len(path.parts) == 1:
+        # A bare name that is not a file here: a bundled configuration, with or without its suffix.
+        name = path.name if path.name.endswith(".toml") else f"{path.name}.toml"
+        if name in bundled_configs():
+            text = (files("pickeval.sim") / "configs" / name).read_text(encoding="utf-8")
+            return strict.loads_config(CellConfig, text, origin=name)
     bundled = ", ".join(bundled_configs())
     msg = f"{path}: no such file, and no bundled configuration of that name (bundled: {bundled})"
     raise ConfigError(msg)

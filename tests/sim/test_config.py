@@ -21,6 +21,17 @@ def test_bundled_configs_load(name: str) -> None:
     assert len(cfg.gripper.cups) >= 6
 
 
+def test_bundled_config_by_its_bare_name() -> None:
+    assert load_cell_config("item-cell") == load_cell_config("item-cell.toml")
+
+
+def test_bare_name_prefers_a_file_of_that_name(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "item-cell").write_text("[camera]\nwidth = 0\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match="item-cell"):
+        load_cell_config("item-cell")
+
+
 def test_package_cell_has_only_parcels() -> None:
     cfg = load_cell_config("package-cell.toml")
     assert set(cfg.catalogue.mix) == {"box", "envelope", "poly_bag"}
