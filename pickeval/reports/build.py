@@ -24,7 +24,7 @@ from pickeval.lake.results import read_result
 from pickeval.reports.as_picker import as_picker_section
 from pickeval.reports.cards import ModelCard, card_section, model_card
 from pickeval.reports.content import Report, Section
-from pickeval.reports.numbers import interval, num, p_value, signed
+from pickeval.reports.numbers import interval, num, p_value, signed, span
 from pickeval.reports.scores import RunScores, read_run_scores
 from pickeval.reports.sections import (
     breakdown_section,
@@ -199,7 +199,7 @@ def _headline(rows: RunRows, models: Sequence[str], overlap: Sequence[str] = ())
             diff = rows.get(mid, "auc_difference", method="scene_bootstrap_paired")
             p = rows.value(mid, "delong_p", method="delong_paired")
             line += f", ΔAUC {signed(diff.value if diff else None)} vs {rows.names[rows.baseline_id]}"
-            line += f" (95% {BOOTSTRAP_NAME} {interval(diff.low, diff.high, style='signed')})" if diff else ""
+            line += f" (95% {BOOTSTRAP_NAME} {span(signed(diff.low), signed(diff.high))})" if diff else ""
             line += f", DeLong p {p_value(p)}"
         lines.append(line)
     lines[:0] = verdict_lines(rows, models)

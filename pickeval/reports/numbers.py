@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["count", "interval", "num", "p_value", "percent", "signed"]
+__all__ = ["count", "interval", "num", "p_value", "percent", "signed", "span"]
 
 DASH = "–"
 
@@ -38,6 +38,12 @@ def interval(low: float | None, high: float | None, *, style: str = "num", digit
         return f"{percent(low, digits - 2)}{DASH}{percent(high, digits - 2)}"
     fmt = signed if style == "signed" else num
     return f"{fmt(low, digits)}{DASH}{fmt(high, digits)}"
+
+
+def span(low: str, high: str) -> str:
+    """An interval of two formatted bounds in words: "-40% to -6%" reads where "-40%–-6%" does not;
+    every signed interval of a sentence (the headline, the verdicts) is written this way."""
+    return "n/a" if "n/a" in (low, high) else f"{low} to {high}"
 
 
 def p_value(value: float | None) -> str:

@@ -19,7 +19,7 @@ import numpy as np
 from pickeval.metrics.multiple import holm_adjust
 from pickeval.metrics.power import PairVariance, detectable_difference, paired_power
 from pickeval.reports.content import Section, Table
-from pickeval.reports.numbers import count, num, p_value, percent, signed
+from pickeval.reports.numbers import count, num, p_value, percent, signed, span
 from pickeval.reports.sections import (
     MIN_FAILURES_FOR_INTERVAL,
     OPERATING_POINT,
@@ -125,11 +125,6 @@ def verdicts(rows: RunRows, models: Sequence[str], *, level: float = VERDICT_LEV
     return found
 
 
-def _span(low: str, high: str) -> str:
-    """An interval in words: "-40% to -6%" reads where "-40%–-6%" does not."""
-    return "n/a" if "n/a" in (low, high) else f"{low} to {high}"
-
-
 def _difference(value: float | None) -> str:
     """Two decimals (0.12, 0.50), and two significant digits below 0.01 (0.0033, where a pair of
     near-identical scores allows it)."""
@@ -161,7 +156,7 @@ def verdict_sentence(rows: RunRows, verdict: Verdict) -> str:
         p += f" (Holm {p_value(verdict.p_holm)})"
     return (
         f"{_head(rows, verdict)}: ΔAUC {signed(verdict.difference)} "
-        f"(95% {BOOTSTRAP_NAME} {_span(signed(verdict.low), signed(verdict.high))}), {p}"
+        f"(95% {BOOTSTRAP_NAME} {span(signed(verdict.low), signed(verdict.high))}), {p}"
     )
 
 
@@ -222,7 +217,7 @@ def code_change(rows: RunRows, mid: str, code: str) -> str:
     if c.change is None or c.change.value is None:
         return "n/a"
     change = c.change
-    band = _span(percent(change.low, 0, sign=True), percent(change.high, 0, sign=True))
+    band = span(percent(change.low, 0, sign=True), percent(change.high, 0, sign=True))
     return f"{percent(change.value, 0, sign=True)} (95% {band})"
 
 
@@ -264,7 +259,7 @@ def verdict_section(rows: RunRows, models: Sequence[str], *, level: float = VERD
                 rows.names[v.model_id],
                 v.word,
                 signed(v.difference),
-                _span(signed(v.low), signed(v.high)),
+                span(signed(v.low), signed(v.high)),
                 p_value(v.p),
                 p_value(v.p_holm),
                 failures_accepted(rows, v.model_id),

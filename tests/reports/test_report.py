@@ -90,6 +90,11 @@ def test_a_report_of_one_model_holds_every_section_with_the_stored_numbers(
     assert "(95% scene bootstrap " in picker_line and picker_line.endswith(" baseline")
     shallow_line = next(line for line in report.headline if line.startswith("shallow: AUC"))
     assert "(95% scene bootstrap " in shallow_line and "(95% paired scene bootstrap " in shallow_line
+    # the ΔAUC interval reads as the verdict line writes it ("-0.216 to +0.236", never "-0.216–+0.236")
+    paired = re.search(r"\(95% paired scene bootstrap ([^)]*)\)", shallow_line)
+    assert paired is not None and re.fullmatch(r"[+-]\d\.\d{3} to [+-]\d\.\d{3}", paired.group(1))
+    verdict = next(line for line in report.headline if line.startswith("shallow is "))
+    assert paired.group(1) in verdict
     card = _table(report, "Model card: shallow")
     assert _facts(card)["model id (checkpoint content hash)"] == shallow
     assert _facts(card)["trained on this lake's data as it is now"] == "yes"
