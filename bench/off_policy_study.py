@@ -1,7 +1,10 @@
 """Issue 22's study: off-policy estimates from exploration logs beside the one-step truth and the closed loop.
 
     python bench/off_policy_study.py [--sizes 5000,20000] [--seeds 20] [--coverage-size 1000]
-        [--train-size 5000] [--replicates 1000] [--work DIR] [--out study.md]
+        [--train-size 5000] [--replicates 1000] [--policies NAMES] [--work DIR] [--out study.md]
+
+``--sizes ""`` runs the coverage alone; ``--policies "epsilon-greedy 0.3"`` keeps some logging
+policies (comma-separated names of ``POLICIES``).
 
 Every step is a `pickeval` command a user can run (listed in the table's settings), run in this
 process so that each costs no interpreter start:
@@ -214,8 +217,26 @@ def coverage_table(coverage: dict[str, list[list[PolicyRow]]]) -> list[str]:
     return lines
 
 
+def chosen_policies(names: str) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """The logging policies of ``POLICIES`` named in ``names`` (comma-separated; empty: all), in its order."""
+    wanted = [n.strip() for n in names.split(",") if n.strip()]
+    known = [name for name, _ in POLICIES]
+    unknown = [n for n in wanted if n not in known]
+    if unknown:
+        msg = f"--policies: no logging policy {', '.join(map(repr, unknown))}; known: {', '.join(known)}"
+        raise ValueError(msg)
+    return tuple(p for p in POLICIES if not wanted or p[0] in wanted)
+
+
 def run_study(
-    *, sizes: Sequence[int], seeds: int, coverage_size: int, train_size: int, replicates: int, work: Path
+    *,
+    sizes: Sequence[int],
+    seeds: int,
+    coverage_size: int,
+    train_size: int,
+    replicates: int,
+    work: Path,
+    policies: Sequence[tuple[str, tuple[str, ...]]] = POLICIES,
 ) -> list[str]:
     """Run every stage and return the Markdown of the study."""
     study = Study(work, replicates)
@@ -224,16 +245,16 @@ def run_study(
     runs: dict[tuple[str, int], list[PolicyRow]] = {}
     loops: dict[tuple[str, int], dict[str, tuple[float, float, float]]] = {}
     for scenes in sizes:
-        for k, (policy, options) in enumerate(POLICIES):
+        for k, (policy, options) in enumerate(policies):
             runs[(policy, scenes)] = study.estimate(f"log-{k}-{scenes}", scenes, LOG_SEED, options, model)
         loops[(PICKER, scenes)] = study.closed_loop(f"loop-picker-{scenes}", scenes, LOG_SEED, "model:picker")
         loops[(SHALLOW, scenes)] = study.closed_loop(
             f"loop-shallow-{scenes}", scenes, LOG_SEED, f"model:{model}"
         )
-    coverage: dict[str, list[list[PolicyRow]]] = {policy: [] for policy, _ in POLICIES}
+    coverage: dict[str, list[list[PolicyRow]]] = {policy: [] for policy, _ in policies}
     started = time.perf_counter()
     for s in range(seeds):
-        for k, (policy, options) in enumerate(POLICIES):
+        for k, (policy, options) in enumerate(policies):
             rows = study.estimate(f"cov-{k}-{s}", coverage_size, COVERAGE_SEED + s, options, model)
             coverage[policy].append(rows)
     study.stages["of which coverage (its logs and policy-eval)"] = time.perf_counter() - started
@@ -266,7 +287,7 @@ def run_study(
         "",
         f"Sizes {', '.join(map(str, sizes))}; training lake {train_size} `standard` scenes "
         f"(seed {TRAIN_SEED}); log seed {LOG_SEED}; bootstrap seed {BOOTSTRAP_SEED}; policies: "
-        + ", ".join(" ".join(options) for _, options in POLICIES)
+        + ", ".join(" ".join(options) for _, options in policies)
         + f"; {len(study.commands)} commands, the first of each kind:",
         "",
         *[f"    {c}" for c in {_kind(c): c for c in reversed(study.commands)}.values()],
@@ -297,7 +318,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--work", type=Path, default=Path("off-policy-study"), help="New folder for the lakes."
     )
     parser.add_argument("--out", type=Path, default=None, help="Write the Markdown table here too.")
+    parser.add_argument(
+        "--policies", default="", help="Logging policies to run, comma-separated names (default: all)."
+    )
     args = parser.parse_args(argv)
+    try:
+        policies = chosen_policies(args.policies)
+    except ValueError as err:
+        parser.error(str(err))
     sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     if args.work.exists() and any(args.work.iterdir()):
         parser.error(f"--work {args.work}: not empty; name a new folder (the study makes its own lakes)")
@@ -309,6 +337,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             train_size=args.train_size,
             replicates=args.replicates,
             work=args.work,
+            policies=policies,
         )
     )
     print(text)
