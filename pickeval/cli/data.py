@@ -455,13 +455,15 @@ def lake_check(
     """List the lake's damaged files (exit 1 when there are any)."""
     from pickeval.lake import Lake
     from pickeval.lake.check import check_lake
+    from pickeval.lake.storage import uri
 
     report = check_lake(Lake(lake).path, deep=deep)
     for item in report.damaged:
         typer.echo(f"damaged: {item.path}: {item.reason}")
     typer.echo(f"{report.files_checked} files checked, {len(report.damaged)} damaged")
     if report.damaged:
-        typer.echo(f"run `pickeval lake repair --lake {lake}` to set them aside and re-ingest their sources")
+        shown = uri(lake)
+        typer.echo(f"run `pickeval lake repair --lake {shown}` to set them aside and re-ingest their sources")
         raise typer.Exit(EXIT_FAILED)
 
 
@@ -478,12 +480,13 @@ def lake_repair(
     from pickeval.ingest.pipeline import ingest
     from pickeval.lake import Lake
     from pickeval.lake.check import repair_lake
+    from pickeval.lake.storage import uri
 
     store = Lake(lake)
-    with store.lock("pickeval lake repair"):
+    with store.lock("pickeval lake repair"):  # on S3 the repair's transaction holds the lake instead
         report = repair_lake(store.path, deep=deep)
     for moved in report.moved:
-        typer.echo(f"set aside: {moved}")
+        typer.echo(f"set aside: {uri(moved)}")
     for source_id, path in report.sources_missing.items():
         typer.echo(f"source {source_id[:12]} ({path}) no longer exists: its rows are gone from the lake")
     if reingest and report.sources_to_reingest:

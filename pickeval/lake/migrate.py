@@ -7,7 +7,9 @@ transaction with the old manifest's rows as the new manifest, then moves ``manif
 to ``_format4-manifest.parquet`` (kept: nothing is deleted). A kill before the transaction leaves the
 format-4 lake as it was; a kill after it leaves a format-5 lake with the old file beside it, which
 nothing reads. Files of uncommitted sources (leftovers of a killed format-4 ingest) are not
-committed: ``pickeval lake vacuum`` removes them.
+committed: ``pickeval lake vacuum`` removes them. A lake on S3 is of format 5 from its first commit
+(format 4 was local only): its migration is a no-op, and a copy of a format-4 lake on S3 is refused
+with the way (migrate on disk, then copy).
 """
 
 from __future__ import annotations
@@ -52,12 +54,21 @@ def _table_folders(lake: Path) -> list[str]:
 def migrate_lake(lake: Path) -> MigrationReport:
     """Convert the format-4 lake at ``lake`` in place (see the module docstring); call with the lake's
     lock held."""
-    storage.local_only(lake, "pickeval lake migrate")
     report = MigrationReport()
     old = lake / layout.MANIFEST_FILE
     if delta.has_log(lake / MANIFEST_TABLE):
         report.already = True
         return report
+    if storage.is_remote(lake):
+        # Format 4 predates lakes on S3: pickeval wrote it on local disk only (a copy is the one way
+        # onto S3), so it is migrated where it was written.
+        shown = storage.uri(lake)
+        msg = (
+            f"--lake {shown}: no lake of format 5 here, and lakes of format 4 were written on local disk "
+            f"only; migrate the local lake (`pickeval lake migrate --lake LOCAL`), then copy it "
+            f"(`aws s3 sync LOCAL {shown}`)"
+        )
+        raise storage.LocalOnlyError(msg)
     if not old.is_file():
         msg = f"{lake}: no {layout.MANIFEST_FILE} to migrate; give a lake that pickeval ingest wrote"
         raise LakeError(msg)

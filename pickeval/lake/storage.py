@@ -42,13 +42,16 @@ __all__ = [
     "is_remote",
     "list_files",
     "list_folders",
-    "local_only",
     "location",
+    "move",
     "open_input",
     "open_output",
     "put_if_absent",
+    "put_if_match",
     "read_bytes",
+    "read_tagged",
     "remove",
+    "remove_if_match",
     "upload",
     "uri",
     "write_bytes",
@@ -123,18 +126,8 @@ def delta_options(path: Path) -> dict[str, str] | None:
 
 
 class LocalOnlyError(LakeError, ConfigError):
-    """A command that works on a lake on local disk only was given one on S3: bad usage (exit 2)."""
-
-
-def local_only(path: Path, command: str) -> None:
-    """Refuse ``command`` on a lake on S3 (`LocalOnlyError` naming the fix), for the housekeeping
-    commands that read a lake's folders file by file."""
-    if is_remote(path):
-        msg = (
-            f"--lake {uri(path)}: `{command}` reads the lake's folders file by file and works on local "
-            "disk only; copy the lake (`aws s3 sync`) and run it on the copy"
-        )
-        raise LocalOnlyError(msg)
+    """A command that works on a lake on local disk only was given one on S3: bad usage (exit 2);
+    its message names the fix (the command run on a local copy)."""
 
 
 def _info(path: Path) -> pafs.FileInfo:
@@ -236,20 +229,91 @@ def _boto_client(endpoint: str | None, region: str) -> Any:
     return boto3.client("s3", endpoint_url=endpoint, region_name=region)
 
 
-def put_if_absent(path: Path, data: bytes) -> bool:
-    """Create the object ``path`` holding ``data`` unless it exists (S3's ``If-None-Match: *``);
-    whether this call created it. Of writers racing for one name, exactly one wins."""
+def _bucket_key(path: Path) -> tuple[str, str]:
     bucket, _, key = _key(path).partition("/")
+    return bucket, key
+
+
+def _status(err: Any) -> object:
+    return err.response.get("ResponseMetadata", {}).get("HTTPStatusCode")
+
+
+def _conditional_put(path: Path, data: bytes, **condition: str) -> str | None:
+    """PUT ``data`` at ``path`` under ``condition`` (``IfNoneMatch``/``IfMatch``); the new object's
+    ETag, or None when the condition failed (a 409 too: a concurrent conditional write of the same
+    key is in progress, and S3 lets one of them win)."""
+    bucket, key = _bucket_key(path)
     client = _boto_client(_endpoint(), _region())
     try:
-        client.put_object(Bucket=bucket, Key=key, Body=data, IfNoneMatch="*")
+        reply = client.put_object(Bucket=bucket, Key=key, Body=data, **condition)
     except client.exceptions.ClientError as err:
-        status = err.response.get("ResponseMetadata", {}).get("HTTPStatusCode")
-        if status in (409, 412):  # 409: a concurrent conditional write of the same key is in progress
-            return False
+        if _status(err) in (404, 409, 412):  # 404: an If-Match of an object deleted meanwhile
+            return None
         msg = f"{uri(path)}: cannot be written ({err}); check the bucket's permissions and run again"
         raise LakeError(msg) from err
+    return str(reply["ETag"])
+
+
+def put_if_absent(path: Path, data: bytes) -> str | None:
+    """Create the object ``path`` holding ``data`` unless it exists (S3's ``If-None-Match: *``);
+    the new object's ETag when this call created it, else None. Of writers racing for one name,
+    exactly one wins."""
+    return _conditional_put(path, data, IfNoneMatch="*")
+
+
+def put_if_match(path: Path, data: bytes, etag: str) -> str | None:
+    """Replace the object ``path`` by ``data`` if it still is the version ``etag`` (S3's
+    ``If-Match``); the new ETag, or None when another writer replaced or deleted it first. Of
+    writers racing to replace one version, exactly one wins."""
+    return _conditional_put(path, data, IfMatch=etag)
+
+
+def read_tagged(path: Path) -> tuple[bytes, str] | None:
+    """The bytes of the object ``path`` and their ETag (what `put_if_match` compares); None when
+    there is no such object."""
+    bucket, key = _bucket_key(path)
+    client = _boto_client(_endpoint(), _region())
+    try:
+        reply = client.get_object(Bucket=bucket, Key=key)
+    except client.exceptions.ClientError as err:
+        if _status(err) == 404:
+            return None
+        msg = f"{uri(path)}: cannot be read ({err}); check the bucket's permissions and run again"
+        raise LakeError(msg) from err
+    return bytes(reply["Body"].read()), str(reply["ETag"])
+
+
+def remove_if_match(path: Path, etag: str) -> bool:
+    """Delete the object ``path`` if it still is the version ``etag``; whether this call deleted it."""
+    bucket, key = _bucket_key(path)
+    client = _boto_client(_endpoint(), _region())
+    try:
+        client.delete_object(Bucket=bucket, Key=key, IfMatch=etag)
+    except client.exceptions.ClientError as err:
+        if _status(err) in (404, 409, 412):
+            return False
+        msg = f"{uri(path)}: cannot be deleted ({err}); check the bucket's permissions and run again"
+        raise LakeError(msg) from err
     return True
+
+
+def move(path: Path, target: Path) -> None:
+    """Move the file ``path`` to ``target`` within one store: a rename on disk (folders made);
+    on S3, which has no rename, a copy inside the bucket, then the delete of the original."""
+    if not is_remote(path):
+        target.parent.mkdir(parents=True, exist_ok=True)
+        path.replace(target)
+        return
+    # boto's calls, not pyarrow's: pyarrow leaves a folder marker object where a delete empties a
+    # prefix, which a Delta vacuum would list as a file no commit references.
+    (bucket, key), (target_bucket, target_key) = _bucket_key(path), _bucket_key(target)
+    client = _boto_client(_endpoint(), _region())
+    try:
+        client.copy_object(Bucket=target_bucket, Key=target_key, CopySource={"Bucket": bucket, "Key": key})
+        client.delete_object(Bucket=bucket, Key=key)
+    except client.exceptions.ClientError as err:
+        msg = f"{uri(path)}: cannot be moved to {uri(target)} ({err}); check the bucket's permissions"
+        raise LakeError(msg) from err
 
 
 def remove(path: Path) -> None:

@@ -23,11 +23,19 @@ lock (`Lake.lock`): one transaction at a time.
 On S3 there is no lock to hold and no rename: the pending note is the lock. A transaction begins by
 creating the note with a conditional PUT (`storage.put_if_absent`; of writers racing for it exactly
 one wins), reads the latest snapshot only then, and deletes the note after its manifest commit. A
-writer that finds the note waits for it (`WAIT_S`) and then commits on the newer snapshot; a killed
-writer's note is taken over (its table commits rolled back as above, the note deleted): at once when
-it names a process of this machine that is gone, else once it is older than its lease (`LEASE_S`).
-So runs on many machines commit one after another, each on the snapshot the previous one made, and a
-table version that a manifest records never holds another run's commit.
+writer that finds the note waits for it (``wait_s``, `WAIT_S`) and then commits on the newer
+snapshot. A killed writer's note is taken over: at once when it names a process of this machine that
+is gone, else once its lease ran out (``lease_s``, `LEASE_S`, written into the note by its writer).
+Taking over is itself a conditional write: the note is replaced by the taker's own only if it still
+is the version read (``If-Match`` its ETag), so of writers that find one expired note at once exactly
+one takes it over, rolls back the tables it names (as above) and goes on holding the lake; the others
+wait for that one. Every later rewrite and the delete of a note are conditional on its ETag too, so a
+writer whose note was taken over (one stalled past its lease) cannot overwrite or delete the new
+holder's: it stops with `LakeLockedError` before its first table commit. (A writer stalled past its
+lease *between* its table commits is the one case the lease cannot fence: keep ``lease_s`` far above
+a commit's duration, well under a second.) So runs on many machines commit one after another, each on
+the snapshot the previous one made, and a table version that a manifest records never holds another
+run's commit.
 """
 
 from __future__ import annotations
@@ -38,13 +46,14 @@ import os
 import socket
 import time
 import uuid
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pickeval._version import __version__
-from pickeval.errors import LakeError, LakeLockedError
+from pickeval.errors import ConfigError, LakeError, LakeLockedError
 from pickeval.lake import delta, storage
 from pickeval.lake.durable import commit_rename, make_folder
 from pickeval.lake.manifest import Manifest
@@ -85,11 +94,9 @@ class Transaction:
     """Adds and removes of files per table, and the manifest's new rows, committed together by
     `transaction` (see the module docstring)."""
 
-    def __init__(
-        self, lake: Path, base: Snapshot, *, app_id: str, note: dict[str, object] | None = None
-    ) -> None:
+    def __init__(self, lake: Path, base: Snapshot, *, app_id: str, note: _Note | None = None) -> None:
         self.lake = lake
-        self._note = note  # on S3: the pending note this transaction created (`_claim`)
+        self._note = note  # on S3: the pending note this transaction holds (`_claim`)
         self.base = base
         self.app_id = app_id
         self.manifest = Manifest(list(base.manifest.entries))
@@ -101,6 +108,15 @@ class Transaction:
         self._manifest_path: Path | None = None
         self.snapshot: Snapshot | None = None
         """The snapshot committed, once `commit` returned."""
+
+    @property
+    def took_over(self) -> str | None:
+        """On S3: the token of the abandoned note this transaction took over (whose table commits
+        it rolled back before its own); None when it found the lake free."""
+        if self._note is None:
+            return None
+        token = self._note.body.get("took_over")
+        return token if isinstance(token, str) else None
 
     @property
     def version(self) -> int:
@@ -180,8 +196,10 @@ class Transaction:
             return self.base
         pending = self.lake / PENDING_FILE
         if tables:  # a commit of the manifest alone is one Delta commit: nothing to roll back
-            claim = self._note if self._note is not None else _note_body(self.app_id)
-            _write_note(pending, {**claim, "base": self.base.version, "tables": tables})
+            if self._note is not None:  # S3: rewritten only while it is still this transaction's
+                self._note.rewrite({**self._note.body, "base": self.base.version, "tables": tables})
+            else:
+                _write_note(pending, {**_note_body(self.app_id), "base": self.base.version, "tables": tables})
         versions = dict(self.base.table_versions)
         metadata = {"pickeval.operation": self.app_id, "pickeval.lake_version": self.version}
         for table in tables:
@@ -189,7 +207,10 @@ class Transaction:
         # The tables' commits reach the disk before the manifest's, in one batch of fsyncs.
         delta.sync_entries([(self.lake / t, versions[t]) for t in tables])
         self._commit_manifest(versions, metadata)
-        storage.remove(pending)
+        if self._note is not None:
+            self._note.delete()
+        else:
+            storage.remove(pending)
         return Snapshot(self.lake, self.version, versions, self.manifest, manifest_path=self._manifest_path)
 
     def _commit_table(self, table: str, metadata: dict[str, object]) -> int:
@@ -318,19 +339,53 @@ def remove_temporaries(lake: Path, tables: Iterable[str]) -> None:
                 folder.rmdir()
 
 
-def _note_body(app_id: str) -> dict[str, object]:
+def _note_body(app_id: str, lease_s: float = LEASE_S) -> dict[str, object]:
     return {
         "app_id": app_id,
         "token": uuid.uuid4().hex,
-        "expires": time.time() + LEASE_S,
+        "expires": time.time() + lease_s,
         "host": socket.gethostname(),
         "pid": os.getpid(),
     }
 
 
-def _abandoned(note: dict[str, object]) -> bool:
+@dataclass
+class _Note:
+    """The pending note a transaction on S3 holds: its body and the ETag of the version it wrote
+    last; every rewrite and the delete are conditional on that ETag (see the module docstring)."""
+
+    path: Path
+    body: dict[str, object]
+    etag: str | None  # None once deleted
+
+    def rewrite(self, body: dict[str, object]) -> None:
+        etag = storage.put_if_match(self.path, _dumps(body), self.etag) if self.etag else None
+        if etag is None:
+            raise _lease_lost(self.path.parent, self.body)
+        self.body, self.etag = body, etag
+
+    def delete(self) -> None:
+        if self.etag is not None:
+            storage.remove_if_match(self.path, self.etag)
+            self.etag = None
+
+
+def _lease_lost(lake: Path, body: dict[str, object]) -> LakeLockedError:
+    expires = body.get("expires")
+    ago = time.time() - expires if isinstance(expires, (int, float)) else 0.0
+    msg = (
+        f"{storage.uri(lake)}: this run's pending note was taken over by another run (its lease ran out "
+        f"{max(ago, 0):.0f} s ago: a stalled run, or a clock far off); nothing of this run was "
+        "committed: run again"
+    )
+    return LakeLockedError(msg)
+
+
+def _abandoned(note: dict[str, object] | None) -> bool:
     """Whether the writer of ``note`` is gone: its lease ran out, or it is a process of this machine
-    that no longer runs."""
+    that no longer runs. A note that is no JSON object holds nothing: abandoned."""
+    if note is None:
+        return True
     expires = note.get("expires")
     if not isinstance(expires, (int, float)) or expires < time.time():
         return True
@@ -362,10 +417,25 @@ def recover(lake: Path, snapshot: Snapshot) -> None:
     pending = lake / PENDING_FILE
     if not storage.is_file(pending):
         return
-    try:
-        note = json.loads(storage.read_bytes(pending))
-        tables = [str(t) for t in note["tables"]]
-    except (OSError, ValueError, KeyError, TypeError):  # damaged, or a claim on S3 before any commit
+    _roll_back(lake, snapshot, _note_tables(_read_note(pending)))
+    storage.remove(pending)
+
+
+def _note_tables(note: dict[str, object] | None) -> list[str] | None:
+    """The tables a note says its writer commits; None when it cannot tell (a damaged note): every
+    table then. A note without tables is a claim on S3 that made no table commit yet."""
+    if note is None:
+        return None
+    tables = note.get("tables", [])
+    if not isinstance(tables, list):
+        return None
+    return [str(t) for t in tables]
+
+
+def _roll_back(lake: Path, snapshot: Snapshot, tables: list[str] | None) -> None:
+    """Commit, for each of ``tables`` (None: every table with a log) whose log went past the version
+    ``snapshot`` recorded, the files as they were at that version."""
+    if tables is None:
         tables = sorted(
             p.name for p in storage.list_folders(lake) if delta.has_log(p) and p.name != MANIFEST_TABLE
         )
@@ -393,7 +463,6 @@ def recover(lake: Path, snapshot: Snapshot) -> None:
                 app_version=latest.version() + 1,
                 metadata={"pickeval.operation": "rollback", "pickeval.rolled_back_to": recorded},
             )
-    storage.remove(pending)
 
 
 def _read_note(path: Path) -> dict[str, object] | None:
@@ -405,58 +474,119 @@ def _read_note(path: Path) -> dict[str, object] | None:
     return note if isinstance(note, dict) else None
 
 
-def _claim(lake: Path, app_id: str) -> dict[str, object]:
-    """Create an S3 lake's pending note (see the module docstring); returns its body."""
+def _read_tagged_note(path: Path) -> tuple[dict[str, object] | None, str] | None:
+    """An S3 lake's pending note and its ETag; None when there is none. A note that is no JSON object
+    comes as None with its ETag (`_abandoned`: taken over like a killed writer's)."""
+    found = storage.read_tagged(path)
+    if found is None:
+        return None
+    data, etag = found
+    try:
+        note = json.loads(data)
+    except ValueError:
+        return None, etag
+    return (note if isinstance(note, dict) else None), etag
+
+
+def _claim(lake: Path, app_id: str, *, lease_s: float, wait_s: float) -> _Note:
+    """Create an S3 lake's pending note, or take over an abandoned one (see the module docstring)."""
     pending = lake / PENDING_FILE
-    deadline = time.monotonic() + WAIT_S
+    deadline = time.monotonic() + wait_s
     delay = 0.05
     while True:
-        body = _note_body(app_id)
-        if storage.put_if_absent(pending, json.dumps(body).encode()):
-            return body
-        note = _read_note(pending)
-        if note is None:
+        body = _note_body(app_id, lease_s)
+        etag = storage.put_if_absent(pending, json.dumps(body).encode())
+        if etag is not None:
+            return _Note(pending, body, etag)
+        found = _read_tagged_note(pending)
+        if found is None:
             continue  # deleted between our PUT and our read: try again at once
+        note, their_etag = found
         if _abandoned(note):
-            recover(lake, read_snapshot(lake))  # a killed writer's: roll back, delete the note
-            continue
+            taken = _take_over(lake, note, their_etag, body)
+            if taken is not None:
+                return taken
+            continue  # another writer took it over first: its note is the one to wait for now
         if time.monotonic() > deadline:
+            holder = note.get("app_id", "unknown") if note is not None else "unknown"
             msg = (
-                f"{storage.uri(lake)}: another run ({note.get('app_id', 'unknown')}) has been committing to "
-                f"the lake for over {WAIT_S:.0f} s; run again when it finished"
+                f"{storage.uri(lake)}: another run ({holder}) has been committing to the lake for over "
+                f"{wait_s:.0f} s; run again when it finished"
             )
             raise LakeLockedError(msg)
         time.sleep(delay)
         delay = min(delay * 2, 1.0)
 
 
-def _release(lake: Path, claim: dict[str, object]) -> None:
+def _take_over(
+    lake: Path, note: dict[str, object] | None, etag: str, body: dict[str, object]
+) -> _Note | None:
+    """Replace the abandoned ``note`` (at version ``etag``) by this writer's ``body``, roll back the
+    tables it names, and hold the lake; None when another writer replaced it first.
+
+    The new note names those tables until the rollback is committed: a taker killed meanwhile leaves
+    them to the next one (a rollback made twice finds nothing left to do)."""
+    tables = _note_tables(note)
+    taking = {**body, "took_over": (note or {}).get("token"), "tables": tables}
+    pending = lake / PENDING_FILE
+    taken = storage.put_if_match(pending, _dumps(taking), etag)
+    if taken is None:
+        return None
+    mine = _Note(pending, taking, taken)
+    try:
+        _roll_back(lake, read_snapshot(lake), tables)
+    except BaseException:  # expired at once: the next writer tries again without waiting a lease
+        with contextlib.suppress(LakeLockedError):
+            mine.rewrite({**taking, "expires": 0})
+        raise
+    mine.rewrite({k: v for k, v in taking.items() if k != "tables"})
+    return mine
+
+
+def _dumps(body: dict[str, object]) -> bytes:
+    return json.dumps(body).encode()
+
+
+def _release(claim: _Note) -> None:
     """After a transaction on S3: delete its note if it is still this one's. A transaction that
     raised after its first table commit leaves its note (with its tables) expired instead, so that
     the next writer rolls those commits back at once."""
-    pending = lake / PENDING_FILE
-    note = _read_note(pending)
-    if note is None or note.get("token") != claim["token"]:
+    if claim.etag is None:
         return
-    if "tables" in note:
-        storage.write_bytes(pending, json.dumps({**note, "expires": 0}).encode())
+    if "tables" in claim.body:
+        with contextlib.suppress(LakeLockedError):  # taken over meanwhile: the taker rolls back
+            claim.rewrite({**claim.body, "expires": 0})
     else:
-        storage.remove(pending)
+        claim.delete()
 
 
 @contextlib.contextmanager
-def transaction(lake: Path, *, app_id: str, migrating: bool = False) -> Iterator[Transaction]:
+def transaction(
+    lake: Path,
+    *,
+    app_id: str,
+    migrating: bool = False,
+    lease_s: float = LEASE_S,
+    wait_s: float = WAIT_S,
+) -> Iterator[Transaction]:
     """A transaction on the lake's latest snapshot, committed when the block ends without an error
     (nothing is committed when it raises). Hold the lake's lock around it. ``migrating``: the one
-    transaction of `pickeval.lake.migrate`, on a format-4 lake."""
+    transaction of `pickeval.lake.migrate`, on a format-4 lake.
+
+    On S3 (see the module docstring): ``lease_s``, how long this transaction's pending note holds
+    the lake before a writer of another machine may take it over; ``wait_s``, how long to wait for
+    another run's note before `LakeLockedError`."""
     if storage.is_remote(lake):
-        claim = _claim(lake, app_id)
+        if not (lease_s > 0 and wait_s >= 0):
+            msg = f"lease_s={lease_s}, wait_s={wait_s}: the lease must be over 0 s and the wait 0 s or more"
+            raise ConfigError(msg)
+        claim = _claim(lake, app_id, lease_s=lease_s, wait_s=wait_s)
         try:
             tx = Transaction(lake, read_snapshot(lake, migrating=migrating), app_id=app_id, note=claim)
             yield tx
             tx.snapshot = tx.commit()
         finally:
-            _release(lake, claim)
+            _release(claim)
         return
     if not lake.is_dir():
         msg = (

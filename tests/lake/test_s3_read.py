@@ -100,7 +100,7 @@ def test_the_environment_points_every_client_at_loopback_only(s3_env: S3Env) -> 
     assert options is not None and options["AWS_ENDPOINT_URL"].startswith("http://127.0.0.1:")
 
 
-def test_housekeeping_on_s3_vacuums_and_refuses_the_file_by_file_commands(s3_lake: str) -> None:
+def test_housekeeping_on_s3_vacuums_lists_the_history_and_checks(s3_lake: str) -> None:
     vacuum = CliRunner().invoke(app, ["lake", "vacuum", "--lake", s3_lake, "--retain", "0"])
     assert vacuum.exit_code == 0, vacuum.output
     # the first manifest's file, which the second commit removed, is the one file no snapshot needs
@@ -108,8 +108,6 @@ def test_housekeeping_on_s3_vacuums_and_refuses_the_file_by_file_commands(s3_lak
     assert "1 files to delete (dry run" in vacuum.output
     history = CliRunner().invoke(app, ["lake", "history", "--lake", s3_lake])
     assert history.exit_code == 0 and "pickeval ingest" in history.output
-    for command in ("check", "repair", "migrate"):
-        refused = CliRunner().invoke(app, ["lake", command, "--lake", s3_lake])
-        assert refused.exit_code == 2, (command, refused.output)
-        lines = refused.output.strip().splitlines()
-        assert len(lines) == 1 and "works on local disk only" in lines[0] and "aws s3 sync" in lines[0]
+    check = CliRunner().invoke(app, ["lake", "check", "--lake", s3_lake, "--deep"])
+    assert check.exit_code == 0, check.output
+    assert check.output.strip().endswith("files checked, 0 damaged")
