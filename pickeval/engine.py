@@ -155,6 +155,7 @@ def run(
     workers: int = 1,
     engine: Engine | str = Engine.LOCAL,
     progress: Progress | Sequence[Progress] = NULL_PROGRESS,
+    spawn: bool = False,
 ) -> Generator[R, None, None]:
     """Yield ``fn(task, progress=bar)`` for every task, in the order of ``tasks``.
 
@@ -164,6 +165,9 @@ def run(
     A task's exception is raised here, with its traceback, when its result is due. Closing the
     generator early stops the workers, unfinished tasks included: a loop whose body may raise runs
     in ``with contextlib.closing(run(...))``, else the workers go on until the generator is freed.
+    ``spawn`` starts local workers as fresh interpreters instead of forks, for tasks whose libraries
+    do not survive a fork: an OpenMP runtime (XGBoost's) that ran in this process before the fork
+    leaves the child waiting forever on threads the fork did not copy.
     """
     kind = Engine.parse(engine)
     if workers < 1:
@@ -180,7 +184,7 @@ def run(
         return _run_ray(fn, tasks, bars, workers)
     if workers == 1 or len(tasks) <= 1:
         return _run_here(fn, tasks, bars)
-    return _run_pool(fn, tasks, bars, min(workers, len(tasks)))
+    return _run_pool(fn, tasks, bars, min(workers, len(tasks)), "spawn" if spawn else start_method())
 
 
 def _run_here(fn: Callable[..., R], tasks: Sequence[T], bars: Sequence[Progress]) -> Generator[R, None, None]:
@@ -266,9 +270,9 @@ def _single_threaded_opencv() -> None:
 
 
 def _run_pool(
-    fn: Callable[..., R], tasks: Sequence[T], bars: Sequence[Progress], workers: int
+    fn: Callable[..., R], tasks: Sequence[T], bars: Sequence[Progress], workers: int, method: str
 ) -> Generator[R, None, None]:
-    ctx = multiprocessing.get_context(start_method())
+    ctx = multiprocessing.get_context(method)
     events = ctx.SimpleQueue()
     pool = ProcessPoolExecutor(
         max_workers=workers,

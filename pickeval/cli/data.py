@@ -118,7 +118,7 @@ def simulate_command(
     configs = fleet_configs(configs, cells=cells)
     picker = None
     if model is not None:
-        picker = load_policy(model, rule=rule or "argmax", threshold=threshold, workers=workers)
+        picker = load_policy(model, rule=rule or "argmax", threshold=threshold)
     with RichProgress(transient=True) as progress:
         summaries = simulate(
             configs,
@@ -129,6 +129,7 @@ def simulate_command(
             workers=workers,
             progress=progress,
             policy=picker,
+            spawn=picker is not None and not picker.forks_safely,
         )
     print_cell_summaries(summaries, f"Simulated {len(configs)} cell(s) into {out}")
 

@@ -41,7 +41,7 @@ class ModelPolicy:
     """A checkpoint (or ``picker``, ``oracle``) choosing the cell's picks by ``rule``.
 
     Picklable for the workers of `pickeval.sim.simulate`: the model is loaded on first use in the
-    process that runs the cell.
+    process that runs the cell (spawned workers for a checkpoint: `forks_safely`).
     """
 
     def __init__(
@@ -75,6 +75,14 @@ class ModelPolicy:
     @property
     def reads_truth(self) -> bool:
         return self._reads_truth
+
+    @property
+    def forks_safely(self) -> bool:
+        """Whether a forked worker can load and run the model. A checkpoint cannot: XGBoost runs
+        OpenMP threads when it loads a booster, and a child forked after that (this process loads
+        the model to check it) waits forever on the parent's threads, which the fork did not copy.
+        Its cells run in spawned workers, which load the model themselves."""
+        return checkpoint_folder(self.model) is None
 
     @property
     def scorer(self) -> CandidateScorer:
@@ -114,17 +122,9 @@ def load_policy(
     rule: str = "argmax",
     threshold: float | None = None,
     feature_config: FeatureConfig | None = None,
-    workers: int = 1,
 ) -> ModelPolicy:
     """The policy of ``model`` by ``rule``, its model loaded now: one that cannot pick in the cell is
-    refused before any cell runs. A checkpoint picks in cells run one after the other in this process
-    (``workers`` 1): cells in forked workers with a loaded shallow checkpoint were seen to stall."""
-    if workers > 1 and checkpoint_folder(model) is not None:
-        msg = (
-            f"--workers {workers}: a checkpoint as the picker runs its cells one after the other in this "
-            "process; drop --workers (model:picker and model:oracle run on workers)"
-        )
-        raise ConfigError(msg)
+    refused before any cell runs."""
     policy = ModelPolicy(model, rule=rule, threshold=threshold, feature_config=feature_config)
     policy.scorer  # noqa: B018  (loads it)
     return policy

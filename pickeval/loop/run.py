@@ -42,10 +42,9 @@ def simulate_closed_loop(
 ) -> list[CellSummary]:
     """Run every cell for ``scenes`` scenes with ``model`` (a checkpoint folder, ``picker`` or
     ``oracle``) as its picker by ``rule``; logs under ``out/<cell_id>/``, summaries in config order.
-    The configs' ``policy`` and its parameters are not read."""
-    policy = load_policy(
-        model, rule=rule, threshold=threshold, feature_config=feature_config, workers=workers
-    )
+    The configs' ``policy`` and its parameters are not read. On ``workers`` above 1 a checkpoint's
+    cells run in spawned workers (`ModelPolicy.forks_safely`), each loading the model once."""
+    policy = load_policy(model, rule=rule, threshold=threshold, feature_config=feature_config)
     return simulate(
         configs,
         out,
@@ -56,4 +55,5 @@ def simulate_closed_loop(
         engine=engine,
         progress=progress,
         policy=policy,
+        spawn=not policy.forks_safely,
     )

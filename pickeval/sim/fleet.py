@@ -115,15 +115,19 @@ def simulate(
     engine: Engine = Engine.LOCAL,
     progress: Progress = NULL_PROGRESS,
     policy: ScenePolicy | None = None,
+    spawn: bool = False,
 ) -> list[CellSummary]:
     """Run every cell for ``scenes`` scenes and write its logs under ``out/<cell_id>/``; summaries in
     the order of ``configs``. ``progress`` counts scenes of all cells. ``policy`` picks in every cell
-    instead of the configs' policies (the closed loop, `pickeval.loop`)."""
+    instead of the configs' policies (the closed loop, `pickeval.loop`); ``spawn`` starts the workers as
+    fresh interpreters, for a policy whose model does not survive a fork (`pickeval.engine.run`)."""
     if scenes < 1:
         msg = f"scenes must be at least 1, got {scenes}"
         raise ConfigError(msg)
     tasks = [CellTask(cfg, out, scenes, fmt, split_size_mb, policy) for cfg in configs]
     progress.start(len(tasks) * scenes, "simulate")
-    summaries = list(run_tasks(simulate_cell, tasks, workers=workers, engine=engine, progress=progress))
+    summaries = list(
+        run_tasks(simulate_cell, tasks, workers=workers, engine=engine, progress=progress, spawn=spawn)
+    )
     progress.finish()
     return summaries

@@ -1,20 +1,21 @@
-"""A model policy travels to a worker process without its loaded model, and a logged scene can be shown
-to it afterwards (`scene_view`): what it would have chosen there."""
+"""A model policy travels to a worker process without its loaded model (a checkpoint's to a spawned one,
+where it loads it), and a logged scene can be shown to it afterwards (`scene_view`): what it would have
+chosen there."""
 
 from __future__ import annotations
 
+import os
 import pickle
+import subprocess
+import sys
 from typing import TYPE_CHECKING
 
 import numpy as np
-from typer.testing import CliRunner
 
-from pickeval.cli import app
-from pickeval.errors import EXIT_USAGE
 from pickeval.loop import ModelPolicy, load_policy
-from pickeval.models.checkpoint import CheckpointMeta, write_checkpoint
 from pickeval.sim.cell import PickCell, scene_view
 from pickeval.sim.config import CellConfig
+from tests.support.kill_at import REPO
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -37,18 +38,24 @@ def test_a_policy_pickles_without_its_model_and_chooses_alike() -> None:
     assert copy.choose(view, rng) == policy.choose(view, rng)
 
 
-def test_a_checkpoint_as_the_picker_is_refused_on_workers(tmp_path: Path) -> None:
-    folder = tmp_path / "shallow"
-    folder.mkdir()
-    (folder / "model.json").write_bytes(b"{}")
-    write_checkpoint(
-        folder, CheckpointMeta("shallow", "shallow", "", 1, None, "default", (), {}), ["model.json"]
-    )
-    base = ["simulate", "--config", "item-cell.toml", "--scenes", "1", "--out", str(tmp_path / "logs")]
-    refused = CliRunner().invoke(app, [*base, "--policy", f"model:{folder}", "--workers", "2"])
-    assert refused.exit_code == EXIT_USAGE
-    assert "--workers 2: a checkpoint as the picker runs its cells one after the other" in refused.output
-    assert load_policy("oracle", workers=2).name == "model:oracle"  # the built-ins run on workers
+def test_a_checkpoint_picks_on_two_workers_as_on_one(tmp_path: Path, shallow_checkpoint: Path) -> None:
+    """The command loads the checkpoint to check it before any cell runs, which starts XGBoost's
+    OpenMP threads; forked workers then waited forever in their own load of it. Run as a command with
+    a deadline, so that a stall fails instead of hanging the suite."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
+    trees = []
+    for workers in (1, 2):
+        out = tmp_path / f"workers-{workers}"
+        command = [sys.executable, "-m", "pickeval.cli", "simulate", "--config", "item-cell.toml"]
+        command += ["--cells", "2", "--scenes", "3", "--seed", "4", "--out", str(out)]
+        command += ["--policy", f"model:{shallow_checkpoint}", "--workers", str(workers)]
+        done = subprocess.run(command, capture_output=True, text=True, timeout=300, cwd=REPO, env=env)
+        assert done.returncode == 0, done.stderr
+        trees.append({p.relative_to(out): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()})
+    one, two = trees
+    assert len([p for p in one if p.suffix == ".mcap"]) == 2  # one log a cell
+    assert one == two
+    assert load_policy("oracle").forks_safely and not load_policy(shallow_checkpoint).forks_safely
 
 
 def test_a_logged_scene_shows_the_policy_what_the_cell_showed() -> None:
