@@ -1,6 +1,8 @@
 """The Ray engine on a real two-node cluster on this machine: it joins the cluster (`RAY_ADDRESS`,
 ``--ray-address``) instead of starting an instance, its tasks run on both nodes with the pickeval of
-the driver shipped to them, and an ingest and a features run there give the rows of one process.
+the driver shipped to them, and an ingest and a features run there give the rows of one process:
+on local disk, and with the logs and the lake on S3 (no path shared between the nodes). The lake of
+one process is made once for the module.
 
 The nodes are ``ray start --block`` processes of this module's own (a head and a second node with a
 temp dir of its own), stopped by their pids in the fixture's teardown, whatever the tests did: a
@@ -30,7 +32,7 @@ from pickeval import engine
 from pickeval.engine import RAY_ADDRESS, RAY_NODE_NEEDS, package_dir, ray_available
 from pickeval.errors import EngineError
 from pickeval.features.registry import FEATURES_SCHEMA
-from pickeval.lake import Lake
+from pickeval.lake import Lake, storage
 from pickeval.sim.config import load_cell_config
 from pickeval.sim.fleet import fleet_configs, simulate
 from tests.support.s3 import MOTO_MISSING, S3Env, moto_available, upload_tree
@@ -242,38 +244,56 @@ def _rows(lake: Path | str, table: str) -> list[str]:
     return sorted(repr(row) for row in pa.table(columns, names=kept).to_pylist())
 
 
-def test_ingest_and_features_on_the_cluster_give_the_rows_of_one_process(
-    cluster: Cluster, tmp_path: Path
-) -> None:
-    logs = tmp_path / "logs"
+TABLES = ("scenes", "scene_images", "segments", "candidates", "picks", "sim_truth", "features")
+RAY_WORKERS = 2
+
+
+@pytest.fixture(scope="module")
+def one_process(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A fleet's logs and the lake that one local process makes of them (ingest, then features): what
+    every run on the cluster is compared with, made once for the module."""
+    root = tmp_path_factory.mktemp("ray-one-process")
+    logs, here = root / "logs", root / "lake"
     simulate(fleet_configs([load_cell_config("item-cell.toml")], cells=2), logs, scenes=3)
-    here, there = tmp_path / "one-process", tmp_path / "cluster"
-    _cli("ingest", str(logs), "--lake", str(here), "--workers", "1", cwd=tmp_path)
-    _cli("features", "--lake", str(here), "--workers", "1", "--no-crops", cwd=tmp_path)
-    ray_options = ("--engine", "ray", "--ray-address", cluster.address, "--workers", "2")
-    _cli("ingest", str(logs), "--lake", str(there), *ray_options, cwd=tmp_path)
-    _cli("features", "--lake", str(there), "--no-crops", *ray_options, cwd=tmp_path)
-    for table in ("scenes", "scene_images", "segments", "candidates", "picks", "sim_truth", "features"):
+    _cli("ingest", str(logs), "--lake", str(here), "--workers", "1", cwd=root)
+    _cli("features", "--lake", str(here), "--workers", "1", "--no-crops", cwd=root)
+    return logs, here
+
+
+def _ray_options(cluster: Cluster) -> tuple[str, ...]:
+    return ("--engine", "ray", "--ray-address", cluster.address, "--workers", str(RAY_WORKERS))
+
+
+def test_ingest_and_features_on_the_cluster_give_the_rows_of_one_process(
+    cluster: Cluster, one_process: tuple[Path, Path], tmp_path: Path
+) -> None:
+    logs, here = one_process
+    there = tmp_path / "cluster"
+    _cli("ingest", str(logs), "--lake", str(there), *_ray_options(cluster), cwd=tmp_path)
+    _cli("features", "--lake", str(there), "--no-crops", *_ray_options(cluster), cwd=tmp_path)
+    for table in TABLES:
         rows = _rows(there, table)
         assert rows, table
         assert rows == _rows(here, table), table
 
 
 @pytest.mark.skipif(not moto_available(), reason=MOTO_MISSING)
-def test_s3_logs_ingest_into_an_s3_lake_on_the_cluster_with_the_rows_of_one_process(
-    cluster: Cluster, tmp_path: Path, s3_env: S3Env
+def test_s3_logs_ingest_and_features_on_the_cluster_over_an_s3_lake_give_the_rows_of_one_process(
+    cluster: Cluster, one_process: tuple[Path, Path], tmp_path: Path, s3_env: S3Env
 ) -> None:
-    """Each task fetches its log from S3, reads it on its node, uploads its part files to the lake
-    and returns their add actions; the driver commits. No local path is shared between the tasks."""
-    logs = tmp_path / "logs"
-    simulate(fleet_configs([load_cell_config("item-cell.toml")], cells=2), logs, scenes=3)
+    """Each ingest task fetches its log from S3, reads it on its node, uploads its part files to the
+    lake and returns their add actions; each features task reads its scenes' rows and images from
+    the S3 lake and uploads its files there; the driver commits both. No local path is shared
+    between the tasks: the logs and the lake are on S3, every node has a temp dir of its own."""
+    logs, here = one_process
     upload_tree(logs, s3_env.uri("logs"))
-    here, there = tmp_path / "one-process", s3_env.uri("lake")
-    _cli("ingest", str(logs), "--lake", str(here), "--workers", "1", cwd=tmp_path)
-    ray_options = ("--engine", "ray", "--ray-address", cluster.address, "--workers", "2")
-    _cli("ingest", s3_env.uri("logs"), "--lake", there, *ray_options, cwd=tmp_path)
-    for table in ("scenes", "scene_images", "segments", "candidates", "picks", "sim_truth"):
+    there = s3_env.uri("lake")
+    _cli("ingest", s3_env.uri("logs"), "--lake", there, *_ray_options(cluster), cwd=tmp_path)
+    _cli("features", "--lake", there, "--no-crops", *_ray_options(cluster), cwd=tmp_path)
+    for table in TABLES:
         rows = _rows(there, table)
         assert rows, table
         assert rows == _rows(here, table), table
-    assert all(e.path.startswith(s3_env.uri("logs")) for e in Lake(there).manifest.entries)
+    store = Lake(there)
+    assert all(e.path.startswith(s3_env.uri("logs")) for e in store.manifest.entries)
+    assert store.files("features") and all(storage.is_remote(p) for p in store.files("features"))
