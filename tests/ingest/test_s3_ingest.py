@@ -5,10 +5,8 @@ completes."""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import polars as pl
 import pytest
@@ -23,8 +21,12 @@ from pickeval.lake.transaction import PENDING_FILE
 from pickeval.schemas.images import AUTO
 from pickeval.schemas.lake import TABLES
 from tests.support.cell_logs import START_NS, any_size_map, write_any_size_map, write_cell_log
-from tests.support.kill_at import REPO, run_killed_at
+from tests.support.kill_at import run_killed_at
+from tests.support.processes import start_module
 from tests.support.s3 import MOTO_MISSING, S3Env, moto_available, upload_tree
+
+if TYPE_CHECKING:
+    import subprocess
 
 pytestmark = [pytest.mark.slow, pytest.mark.skipif(not moto_available(), reason=MOTO_MISSING)]
 
@@ -75,14 +77,7 @@ def _objects(lake: str) -> list[Path]:
 
 
 def _cli(args: list[str]) -> subprocess.Popen[bytes]:
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
-    return subprocess.Popen(
-        [sys.executable, "-m", "pickeval.cli", *args],
-        cwd=REPO,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-    )
+    return start_module("pickeval.cli", *args)
 
 
 def test_an_s3_lake_gets_the_rows_of_a_local_ingest(logs: Path, local_lake: Path, s3_env: S3Env) -> None:

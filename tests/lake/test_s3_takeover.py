@@ -12,10 +12,7 @@ takeover is fenced out: its note's rewrite is conditional too, so it stops befor
 from __future__ import annotations
 
 import json
-import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -26,46 +23,39 @@ import pytest
 from pickeval.lake import Lake, delta, storage
 from pickeval.lake.transaction import PENDING_FILE, transaction
 from tests.lake._note_writers import SCHEMA, data_file
+from tests.support.processes import start_module
 from tests.support.s3 import MOTO_MISSING, S3Env, moto_available
 
 if TYPE_CHECKING:
+    import subprocess
     from collections.abc import Callable
 
 pytestmark = [pytest.mark.slow, pytest.mark.skipif(not moto_available(), reason=MOTO_MISSING)]
 
-REPO = Path(__file__).resolve().parents[2]
 LEASE_S = 1.0
 START_S = 120  # a writer process imports pyarrow and delta-rs: seconds on a loaded machine
 
 
-def _start(*args: str) -> subprocess.Popen[str]:
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
-    return subprocess.Popen(
-        [sys.executable, "-m", "tests.lake._note_writers", *args],
-        cwd=REPO,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+def _start(*args: str) -> subprocess.Popen[bytes]:
+    return start_module("tests.lake._note_writers", *args)
 
 
-def _until(done: Callable[[], bool], what: str, process: subprocess.Popen[str]) -> None:
+def _until(done: Callable[[], bool], what: str, process: subprocess.Popen[bytes]) -> None:
     deadline = time.monotonic() + START_S
     while not done():
         if process.poll() is not None:
             _, err = process.communicate()
-            pytest.fail(f"{what}: the writer exited with {process.returncode}: {err[-3000:]}")
+            pytest.fail(f"{what}: the writer exited with {process.returncode}: {err.decode()[-3000:]}")
         assert time.monotonic() < deadline, f"{what}: not after {START_S} s"
         time.sleep(0.02)
 
 
-def _stopped(process: subprocess.Popen[str]) -> bool:
+def _stopped(process: subprocess.Popen[bytes]) -> bool:
     stat = Path(f"/proc/{process.pid}/stat").read_text()  # the state follows the parenthesised name
     return stat.rpartition(")")[2].split()[0] == "T"
 
 
-def _stall(lake: Path, step: str) -> tuple[subprocess.Popen[str], dict[str, object]]:
+def _stall(lake: Path, step: str) -> tuple[subprocess.Popen[bytes], dict[str, object]]:
     """A writer stopped at ``step`` holding the lake's note (lease `LEASE_S`), and its note."""
     process = _start("stall", storage.uri(lake), step, str(LEASE_S), "k")
     _until(lambda: _stopped(process), f"stall at {step}", process)
@@ -88,8 +78,8 @@ def _race(lake: Path, tmp_path: Path, count: int, note: dict[str, object]) -> li
     results = []
     for writer in writers:
         out, err = writer.communicate(timeout=300)
-        assert writer.returncode == 0, err[-3000:]
-        results.append(json.loads(out.strip().splitlines()[-1]))
+        assert writer.returncode == 0, err.decode()[-3000:]
+        results.append(json.loads(out.decode().strip().splitlines()[-1]))
     starts = [float(r["started"]) for r in results]
     assert max(starts) - min(starts) < 0.5  # they reached the lake together
     return results
@@ -147,8 +137,8 @@ def test_a_writer_that_resumes_after_its_note_was_taken_over_commits_nothing(
     finally:
         stalled.send_signal(signal.SIGCONT)
         out, err = stalled.communicate(timeout=300)
-    assert stalled.returncode == 0, err[-3000:]
-    refused = json.loads(out.strip().splitlines()[-1])["error"]
+    assert stalled.returncode == 0, err.decode()[-3000:]
+    refused = json.loads(out.decode().strip().splitlines()[-1])["error"]
     assert "pending note was taken over by another run" in refused and "nothing of this run" in refused
     assert [r["took_over"] for r in results if r["took_over"] is not None] == [note["token"]]
     assert Lake(lake).version == 2 and _ids(lake, "picks") == ["base", "w0", "w1"]
