@@ -72,6 +72,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "PENDING_FILE",
+    "UNREADABLE_NOTE",
     "Transaction",
     "new_file",
     "recover",
@@ -87,6 +88,8 @@ LEASE_S = 300.0
 second; a note older than this is a killed writer's and is taken over."""
 WAIT_S = 120.0
 """How long a transaction on S3 waits for another run's pending note before `LakeLockedError`."""
+UNREADABLE_NOTE = "an unreadable note"
+"""`Transaction.took_over` of a transaction that took over a note without a token (no JSON object)."""
 _MANIFEST_LAYOUT = WriteLayout(compression_level=3)
 
 
@@ -112,7 +115,8 @@ class Transaction:
     @property
     def took_over(self) -> str | None:
         """On S3: the token of the abandoned note this transaction took over (whose table commits
-        it rolled back before its own); None when it found the lake free."""
+        it rolled back before its own; `UNREADABLE_NOTE` for a note without one); None when it found
+        the lake free."""
         if self._note is None:
             return None
         token = self._note.body.get("took_over")
@@ -527,7 +531,8 @@ def _take_over(
     The new note names those tables until the rollback is committed: a taker killed meanwhile leaves
     them to the next one (a rollback made twice finds nothing left to do)."""
     tables = _note_tables(note)
-    taking = {**body, "took_over": (note or {}).get("token"), "tables": tables}
+    token = (note or {}).get("token")
+    taking = {**body, "took_over": token if isinstance(token, str) else UNREADABLE_NOTE, "tables": tables}
     pending = lake / PENDING_FILE
     taken = storage.put_if_match(pending, _dumps(taking), etag)
     if taken is None:

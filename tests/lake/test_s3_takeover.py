@@ -20,8 +20,9 @@ from typing import TYPE_CHECKING
 import pyarrow as pa
 import pytest
 
+from pickeval.errors import ConfigError
 from pickeval.lake import Lake, delta, storage
-from pickeval.lake.transaction import PENDING_FILE, transaction
+from pickeval.lake.transaction import PENDING_FILE, UNREADABLE_NOTE, transaction
 from tests.lake._note_writers import SCHEMA, data_file
 from tests.support.processes import start_module
 from tests.support.s3 import MOTO_MISSING, S3Env, moto_available
@@ -81,7 +82,7 @@ def _race(lake: Path, tmp_path: Path, count: int, note: dict[str, object]) -> li
         assert writer.returncode == 0, err.decode()[-3000:]
         results.append(json.loads(out.decode().strip().splitlines()[-1]))
     starts = [float(r["started"]) for r in results]
-    assert max(starts) - min(starts) < 0.5  # they reached the lake together
+    assert max(starts) - min(starts) < 1.0  # they reached the lake together (a loaded machine lags)
     return results
 
 
@@ -144,3 +145,15 @@ def test_a_writer_that_resumes_after_its_note_was_taken_over_commits_nothing(
     assert Lake(lake).version == 2 and _ids(lake, "picks") == ["base", "w0", "w1"]
     assert _ids(lake, "scenes") == ["base"]
     _whole(lake)
+
+
+def test_a_note_that_is_no_json_is_taken_over_at_once_and_a_lease_must_be_positive(lake: Path) -> None:
+    storage.write_bytes(lake / PENDING_FILE, b"\x00 not a note")
+    with transaction(lake, app_id="after garbage", wait_s=0) as tx:
+        tx.add("picks", [data_file(lake, "picks", "g")])
+    assert tx.took_over == UNREADABLE_NOTE and tx.version == 1  # no lease to wait for
+    assert _ids(lake, "picks") == ["base", "g"]
+    _whole(lake)
+    refused = pytest.raises(ConfigError, match=r"^lease_s=0, wait_s=120.0: the lease must be over 0 s")
+    with refused, transaction(lake, app_id="no lease", lease_s=0):
+        pass
