@@ -1,10 +1,10 @@
 """Mutation testing of the modules whose product is numbers: ``make mutation``.
 
-Each module of a target (the pure metrics, the split rules, the lake manifest) is mutated by mutmut
-in a copy of the checkout of its own, ``WORKDIR/<target>/<module>/repo``, with only the tests that
-cover it selected (the target's tests, or a narrower set for the modules whose every mutant would
-otherwise run minutes of tests), so one module's run never reads another's results, a run can stop
-after any module, and the checkout itself is never touched.
+Each module of a target (the pure metrics, the split rules, the lake manifest, the commit code) is
+mutated by mutmut in a copy of the checkout of its own, ``WORKDIR/<target>/<module>/repo``, with
+only the tests that cover it selected (the target's tests, or a narrower set for the modules whose
+every mutant would otherwise run minutes of tests), so one module's run never reads another's
+results, a run can stop after any module, and the checkout itself is never touched.
 
 At the end a table says, per module, how many mutants were made, killed, survived (split into the
 survivors classified equivalent or harmless in ``tools/mutation_survivors.toml`` and the rest, which
@@ -19,7 +19,7 @@ mutant's diff.
 tests and package: a new killing test is checked in minutes, not the hours of a full run. ``--max-minutes``
 stops the run (mutmut keeps every verdict reached) when the budget is spent; ``--resume`` goes on.
 
-Usage: python tools/mutation.py [--only metrics|splits|manifest ...] [--modules NAME ...]
+Usage: python tools/mutation.py [--only metrics|splits|manifest|commit ...] [--modules NAME ...]
                                 [--jobs N] [--workdir DIR] [--max-minutes M] [--survivors]
                                 [--resume | --recheck | --report-only] [--mutants GLOB ...]
 """
@@ -125,6 +125,20 @@ _SESSION_LAKE_SPLIT_TESTS = (
     "test_a_simulated_lake_split_by_tote_never_straddles_a_tote",
 )
 
+_COMMIT_TESTS = (
+    "tests/lake/test_transaction.py",
+    "tests/lake/test_mutants_transaction.py",
+    "tests/lake/test_mutants_transaction_s3.py",
+    "tests/lake/test_mutants_snapshot.py",
+    "tests/lake/test_commit_cost.py",
+    "tests/lake/test_durable.py",
+    "tests/lake/test_manifest.py",
+    "tests/lake/test_mutants_manifest.py",
+    "tests/lake/test_migrate.py",
+    "tests/lake/test_time_travel.py",
+    "tests/lake/test_check.py",
+)
+
 TARGETS = (
     Target(
         "metrics",
@@ -164,6 +178,17 @@ TARGETS = (
         "manifest",
         ("pickeval/lake/manifest.py",),
         Selection(("tests/lake/test_manifest.py", "tests/lake/test_mutants_manifest.py")),
+        isolation="forkserver",
+    ),
+    # The commit code since the lake's tables are Delta tables: the transaction (the pending note,
+    # the tables' commits, the manifest's commit, the rollback, the S3 claim) and the snapshot that
+    # reads the manifest table back. Every write of the lake runs them: only the lake's own tests
+    # on hand-built lakes run (a second apiece), and the S3 claim's on moto with small commits
+    # (tests/ingest/test_s3_ingest.py ingests for 85 s).
+    Target(
+        "commit",
+        ("pickeval/lake/transaction.py", "pickeval/lake/snapshot.py"),
+        Selection(_COMMIT_TESTS),
         isolation="forkserver",
     ),
 )

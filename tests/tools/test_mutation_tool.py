@@ -159,7 +159,12 @@ def test_a_run_within_its_budget_returns_mutmut_s_status(
 def test_the_lake_s_targets_fork_from_a_server_that_opened_no_delta_table(tool: ModuleType) -> None:
     """A forked child of a process that started delta-rs's runtime panics: every mutant would fail."""
     isolation = {t.name: t.isolation for t in tool.TARGETS}
-    assert isolation == {"metrics": "fork", "splits": "forkserver", "manifest": "forkserver"}
+    assert isolation == {
+        "metrics": "fork",
+        "splits": "forkserver",
+        "manifest": "forkserver",
+        "commit": "forkserver",
+    }
     splits = next(t for t in tool.TARGETS if t.name == "splits")
     cfg = tool.setup_cfg("pickeval/splits/rule.py", splits.selection, isolation=splits.isolation)
     assert cfg.endswith("process_isolation=forkserver\n")
