@@ -16,14 +16,21 @@ Each runs ``--repeat`` times and the fastest counts (the machine may be shared);
 before and after says whether it was. The ratio candidates/s over picks/s is what sharing a scene's
 work buys, and it holds on a loaded machine where the absolute rates do not. The goal: 2,000
 candidates/s per core.
-Run: ``python bench/candidate_features_speed.py [--scenes 200] [--lake LAKE] [--repeat 2]``.
+
+``--against TREE`` times another pickeval source tree's candidate path too (a baseline: ``git worktree
+add /tmp/base main``), on the same lake in the same run: each repeat runs this tree's and then that
+tree's, each in a fresh process of its own, so both meet the same load.
+Run: ``python bench/candidate_features_speed.py [--scenes 200] [--lake LAKE] [--repeat 2] [--against TREE]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -41,6 +48,7 @@ if TYPE_CHECKING:
 
 GOAL = 2000.0  # candidates/s per core
 CONFIG = FeatureConfig(compute_crops=False, workers=1)
+HERE = Path(__file__).resolve().parents[1]  # this pickeval source tree
 
 
 def build(root: Path, scenes: int) -> Path:
@@ -62,12 +70,40 @@ def fastest(run: Callable[[], int], repeat: int) -> tuple[float, float, int]:
     return best, best_cpu, rows
 
 
+def time_candidates_once(lake: Path) -> None:
+    """The candidate path once on ``lake`` (forced), in this process: JSON rows, wall and CPU seconds."""
+    start, start_cpu = time.perf_counter(), time.process_time()
+    rows = compute_candidate_features(lake, CONFIG, force=True).result.rows
+    wall, cpu = time.perf_counter() - start, time.process_time() - start_cpu
+    print(json.dumps({"rows": rows, "wall": wall, "cpu": cpu}))
+
+
+def time_trees(lake: Path, trees: list[Path], repeat: int) -> list[tuple[float, float, int]]:
+    """For each source tree, the shortest wall and CPU seconds of ``repeat`` runs of its candidate
+    path on ``lake``, each run a fresh process of that tree, the trees taking turns."""
+    best = [(float("inf"), float("inf"), 0) for _ in trees]
+    for _ in range(repeat):
+        for k, tree in enumerate(trees):
+            env = {**os.environ, "PYTHONPATH": str(tree)}
+            command = [sys.executable, str(Path(__file__).resolve()), "--time-candidates", str(lake)]
+            done = subprocess.run(command, env=env, cwd=tree, capture_output=True, text=True, check=True)
+            run = json.loads(done.stdout.strip().splitlines()[-1])
+            wall, cpu, _ = best[k]
+            best[k] = (min(wall, run["wall"]), min(cpu, run["cpu"]), int(run["rows"]))
+    return best
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=200)
     parser.add_argument("--lake", type=Path, help="time this lake (a copy of it) instead of simulating one")
     parser.add_argument("--repeat", type=int, default=2)
+    parser.add_argument("--against", type=Path, help="a baseline pickeval source tree, timed in the same run")
+    parser.add_argument("--time-candidates", type=Path, help=argparse.SUPPRESS)  # one run, for --against
     args = parser.parse_args()
+    if args.time_candidates is not None:
+        time_candidates_once(args.time_candidates)
+        return
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         if args.lake is not None:
@@ -85,6 +121,7 @@ def main() -> None:
         cand_s, cand_cpu, computed = fastest(
             lambda: compute_candidate_features(lake, CONFIG, force=True).result.rows, args.repeat
         )
+        trees = time_trees(lake, [HERE, args.against], args.repeat) if args.against is not None else []
         load_after = os.getloadavg()[0]
     pick_rate, cand_rate = picks / pick_s, computed / cand_s
     print(f"lake: {scenes} scenes, {candidates} candidates ({candidates / max(scenes, 1):.1f} a scene)")
@@ -97,6 +134,13 @@ def main() -> None:
         f"candidate features:     {computed} candidates in {cand_s:.2f} s = {cand_rate:.0f} candidates/s "
         f"({cand_cpu:.2f} CPU s: {cpu_cand_rate:.0f} candidates per CPU second)"
     )
+    for (wall, cpu, rows), tree in zip(trees, [HERE, args.against], strict=False):
+        print(
+            f"candidate features, {tree} in a process of its own: {rows} in {wall:.2f} s = "
+            f"{rows / wall:.0f} candidates/s ({cpu:.2f} CPU s: {rows / cpu:.0f} candidates per CPU second)"
+        )
+    if trees:
+        print(f"this tree against {args.against}: {trees[1][1] / trees[0][1]:.2f}x per CPU second")
     cpu_ratio = cpu_cand_rate / cpu_pick_rate
     print(f"ratio candidates/s over picks/s: {cand_rate / pick_rate:.2f} (per CPU second: {cpu_ratio:.2f})")
     # Per core: the CPU seconds, which a shared machine inflates less than the wall time.

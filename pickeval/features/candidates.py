@@ -2,10 +2,12 @@
 
 The executed pick is one of about twenty candidates the picker logged for a scene (``candidates``
 table). A model that is to act as the picker must score all of them, so each candidate gets the same
-expert features as an executed pick, by the same code (`pickeval.features.expert.pick_features` on the
-candidate as a `Pick`). The work a scene shares is done once per scene: decoding its depth and
-instance images, its segments, the tote floor and rectangle (`SceneContext`), and each target
-segment's region; a task holds whole scenes.
+expert features as an executed pick, by the same code (`pickeval.features.expert.scene_features` on
+the candidates as `Pick`s; `pick_features` is it for one pick). The work a scene shares is done once
+per scene: decoding its depth and instance images, its segments, the tote floor and rectangle
+(`SceneContext`), each target segment's region, shape, heights and occlusion; the windows around the
+pick points (surface, cup rings and footprints, neighbours) are read for all candidates of the scene
+at once; a task holds whole scenes.
 
 A candidate's gripper is the one of its scene's executed pick (the logged cup positions and radius);
 a scene without a pick takes those of another pick of its cell, and a cell without any pick leaves
@@ -35,6 +37,7 @@ from pickeval.engine import NULL_PROGRESS, Engine, Progress
 from pickeval.engine import run as run_tasks
 from pickeval.errors import LakeError
 from pickeval.features import registry
+from pickeval.features.expert import scene_features
 from pickeval.features.pipeline import PICK_COLUMNS, _opencv_threads, _SceneReader
 from pickeval.features.prune import PruneCounts, remove_stale, scan_partition
 from pickeval.features.scene import SceneContext, SceneObservation
@@ -335,9 +338,26 @@ def candidate_rows(task: CandidateTask) -> list[tuple[int, FeatureRow]]:
             ctx = SceneContext.from_observation(obs, config) if obs is not None else None
         except Exception as err:  # one bad scene gets NaN features and a reason, as in `features`
             failed = _error_reason(err)
-        for index, pick in task.candidates[scene_id]:
-            out.append((index, _guarded_features(pick, obs, ctx, config, failed)))
+        indices = [index for index, _ in task.candidates[scene_id]]
+        picks = [pick for _, pick in task.candidates[scene_id]]
+        out.extend(zip(indices, _scene_rows(picks, obs, ctx, config, failed), strict=True))
     return out
+
+
+def _scene_rows(
+    picks: list[Pick],
+    obs: SceneObservation | None,
+    ctx: SceneContext | None,
+    config: FeatureConfig,
+    failed: str | None,
+) -> list[FeatureRow]:
+    """The candidates' rows, computed for the scene at once; where that fails in an unforeseen way,
+    pick by pick, so that one bad candidate gets its "error:<exception>" and the others their
+    features (a pick's values do not depend on the others: the same either way)."""
+    if failed is None:
+        with contextlib.suppress(Exception):  # each pick's own failure is recorded below
+            return scene_features(picks, obs, ctx, config)
+    return [_guarded_features(pick, obs, ctx, config, failed) for pick in picks]
 
 
 def candidate_table(rows: list[tuple[int, FeatureRow]]) -> pa.Table:

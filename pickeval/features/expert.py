@@ -31,7 +31,8 @@ import numpy as np
 import pyarrow as pa
 
 from pickeval.features import cups, item, registry, surface
-from pickeval.features.geometry import OPTICAL_AXIS, angle_deg, unit_approach
+from pickeval.features.depth import height_m
+from pickeval.features.geometry import unit_approach, windows
 from pickeval.features.registry import FEATURE_NAMES
 from pickeval.features.stats import median
 
@@ -70,12 +71,42 @@ def pick_features(
     pick: Pick, obs: SceneObservation | None, ctx: SceneContext | None, config: FeatureConfig
 ) -> FeatureRow:
     """Every expert feature of ``pick``; never raises on bad inputs (see the module docstring)."""
+    return scene_features([pick], obs, ctx, config)[0]
+
+
+def scene_features(
+    picks: Sequence[Pick], obs: SceneObservation | None, ctx: SceneContext | None, config: FeatureConfig
+) -> list[FeatureRow]:
+    """Every expert feature of each of ``picks``, picks of the scene of ``obs``.
+
+    What is the pick's own alone (its target's shape, class, heights) is assembled pick by pick,
+    shared per target through ``ctx``; what reads windows of the images around the pick point
+    (neighbours, surface, placement, cup footprints and rings) is computed for all picks at once. A
+    pick's values never depend on the other picks: `pick_features` (one pick) and the scene's
+    candidates (`pickeval.features.candidates`) give a pick the same features, bit for bit."""
+    rows: list[FeatureRow] = []
+    located: list[tuple[FeatureRow, Pick, bool]] = []  # picks that reach the window features
+    for pick in picks:
+        row, ready, on_region = _pick_row(pick, obs, ctx, config)
+        rows.append(row)
+        if ready is not None:
+            located.append((row, ready, on_region))
+    if located:
+        assert obs is not None and ctx is not None and obs.intrinsics is not None
+        _window_features(located, obs, ctx, obs.intrinsics, config)
+    return rows
+
+
+def _pick_row(
+    pick: Pick, obs: SceneObservation | None, ctx: SceneContext | None, config: FeatureConfig
+) -> tuple[FeatureRow, Pick | None, bool]:
+    """The pick's row as far as it goes without windows of the images, the pick with a usable depth
+    if it goes on to them (else None), and whether its target segment was found."""
     row = FeatureRow(pick)
-    approach = unit_approach(pick.approach)
     row.update(
         {
             "picker_score": pick.score,
-            "approach_angle_deg": float(angle_deg(approach[None], OPTICAL_AXIS)[0]),
+            "approach_angle_deg": _axis_angle_deg(pick.approach),
             "wrist_rotation_rad": pick.wrist_rotation,
             "gripper_cups": float(pick.gripper_cups),
             "active_cups": float(cups.active_cup_indices(pick).size),
@@ -83,13 +114,13 @@ def pick_features(
     )
     if obs is None or ctx is None:
         row.fail("missing_scene")
-        return row
+        return row, None, False
     for problem in obs.problems:
         row.fail(problem)
     intr = obs.intrinsics
     if intr is None:
         row.fail("missing_intrinsics")
-        return row
+        return row, None, False
     depth, instances = obs.depth_mm, obs.instances
     if depth is None:
         row.fail("missing_depth")
@@ -119,19 +150,52 @@ def pick_features(
 
     if not (0 <= pick.pixel_u < intr.width and 0 <= pick.pixel_v < intr.height):
         row.fail("pick_outside_image")
-        return row
+        return row, None, False
     if not pick.z > 0:
         row.fail("invalid_pick_depth")
-        return row
+        return row, None, False
+    return row, pick, region is not None
+
+
+def _axis_angle_deg(approach: tuple[float, float, float]) -> float:
+    """Angle between the approach and the optical axis, as `angle_deg` measures it, in plain floats
+    (numpy's per-call cost on one vector is most of a pick's own work)."""
+    _, _, z = unit_approach(approach)
+    return math.degrees(math.acos(min(abs(z), 1.0)))
+
+
+def _window_features(
+    located: list[tuple[FeatureRow, Pick, bool]],
+    obs: SceneObservation,
+    ctx: SceneContext,
+    intr: Intrinsics,
+    config: FeatureConfig,
+) -> None:
+    """Neighbours, surface, placement and cup features of picks inside the image with a usable depth,
+    all at once; each row gets its values, and its reasons in the order `pick_features` reaches them."""
+    picks = [pick for _, pick, _ in located]
+    u = np.array([p.pixel_u for p in picks], dtype=np.float64)
+    v = np.array([p.pixel_v for p in picks], dtype=np.float64)
+    z = np.array([p.z for p in picks], dtype=np.float64)
+    # Python's round (half to even) per pick, as the pick pixel is rounded everywhere else.
+    cu = np.array([round(p.pixel_u) for p in picks], dtype=np.int64)
+    cv = np.array([round(p.pixel_v) for p in picks], dtype=np.int64)
+    targets = np.array([p.target_instance_id for p in picks], dtype=np.int64)
+    approach = np.array([unit_approach(p.approach) for p in picks], dtype=np.float64).reshape(-1, 3)
+    depth, instances = obs.depth_mm, obs.instances
+    columns: dict[str, np.ndarray] = {}
     if instances is not None:
-        row.update({"neighbours_in_radius": item.neighbours_in_radius(instances, pick, intr, config)})
+        columns["neighbours_in_radius"] = item.neighbours_in_radius(
+            instances, (u, v, z), targets, intr, config, top=obs.max_instance_id
+        )
     if depth is not None:
-        row.update(surface.surface_features(depth, instances, pick, intr, config))
-        if region is not None and math.isnan(row.values["surface_normal_angle_deg"]):
+        columns.update(surface.surface_features(depth, instances, (cu, cv), targets, approach, intr, config))
+        columns.update(_placement(depth, ctx, (cu, cv), picks, intr))
+    for i, (row, _, on_region) in enumerate(located):
+        row.update({name: float(values[i]) for name, values in columns.items()})
+        if depth is not None and on_region and math.isnan(row.values["surface_normal_angle_deg"]):
             row.fail("no_surface_at_pick")
-        row.update(_placement(pick, ctx, intr))
-    _cup_features(row, pick, depth, instances, intr, config)
-    return row
+    _cup_features(located, depth, instances, targets, approach, intr, config)
 
 
 def _segment_features(
@@ -158,38 +222,63 @@ def _with_pick_depth(pick: Pick, depth: np.ndarray | None, intr: Intrinsics) -> 
     return replace(pick, z=z)
 
 
-def _placement(pick: Pick, ctx: SceneContext, intr: Intrinsics) -> dict[str, float]:
+def _placement(
+    depth: np.ndarray,
+    ctx: SceneContext,
+    pixels: tuple[np.ndarray, np.ndarray],
+    picks: list[Pick],
+    intr: Intrinsics,
+) -> dict[str, np.ndarray]:
+    """Height of each pick point above the floor (the median of the valid heights of its 3 x 3 pixels)
+    and its distance to the tote wall."""
     assert ctx.tote is not None
-    cu, cv = round(pick.pixel_u), round(pick.pixel_v)
-    window = ctx.heights(max(cv - 1, 0), cv + 2, max(cu - 1, 0), cu + 2)
-    valid = window[np.isfinite(window)]
+    cu, cv = pixels
+    heights = height_m(windows(depth, cu, cv, 1).reshape(len(cu), -1), ctx.floor_mm)
+    # Sorted, the NaN (invalid and outside pixels) last: the median of a row's first `count` values
+    # is what `median` gives its valid heights.
+    ordered = np.sort(heights, axis=1)
+    count = np.isfinite(heights).sum(axis=1)
+    rows = np.arange(len(cu))
+    upper = ordered[rows, np.minimum(count // 2, 8)]
+    lower = ordered[rows, np.maximum(count // 2 - 1, 0)]
+    middle = np.where(count % 2 == 1, upper, (lower + upper) / np.float32(2.0)).astype(np.float64)
     # Where the depth has a hole at the pick pixel, the picker's own z still says how high it is.
-    pick_height = median(valid) if valid.size else (ctx.floor_mm / 1000.0 - pick.z)
-    wall_px = ctx.tote.wall_distance(pick.pixel_u, pick.pixel_v)
+    z = np.array([p.z for p in picks], dtype=np.float64)
+    pick_height = np.where(count > 0, middle, ctx.floor_mm / 1000.0 - z)
+    wall_px = np.array([ctx.tote.wall_distance(p.pixel_u, p.pixel_v) for p in picks], dtype=np.float64)
     return {
         "pick_height_m": pick_height,
         "wall_distance_px": wall_px,
-        "wall_distance_m": wall_px * pick.z / intr.fx,
+        "wall_distance_m": wall_px * z / intr.fx,
     }
 
 
 def _cup_features(
-    row: FeatureRow,
-    pick: Pick,
+    located: list[tuple[FeatureRow, Pick, bool]],
     depth: np.ndarray | None,
     instances: np.ndarray | None,
+    targets: np.ndarray,
+    approach: np.ndarray,
     intr: Intrinsics,
     config: FeatureConfig,
 ) -> None:
-    u, v, radius_px = cups.cup_centres(pick, pick.z, intr)
-    if u.size == 0 or not radius_px > 0:
-        row.fail("no_active_cups")
+    centres = [cups.cup_centres(pick, pick.z, intr) for _, pick, _ in located]
+    usable = [i for i, (u, _, radius_px) in enumerate(centres) if u.size and radius_px > 0]
+    for i, (row, _, _) in enumerate(located):
+        if i not in usable:
+            row.fail("no_active_cups")
+    if not usable:
         return
+    layout = cups.CupLayout.of([centres[i] for i in usable])
+    columns: dict[str, np.ndarray] = {}
     if instances is not None:
-        row.update(cups.footprint_features(instances, u, v, radius_px, pick.target_instance_id, config))
+        columns.update(cups.footprint_features(instances, layout, targets[usable], config))
     if depth is not None:
-        row.update(cups.ring_features(depth, u, v, radius_px, pick.approach, intr, config))
-        if math.isnan(row.values["cup_planarity_mean_mm"]):
+        columns.update(cups.ring_features(depth, layout, approach[usable], intr, config))
+    for k, i in enumerate(usable):
+        row = located[i][0]
+        row.update({name: float(values[k]) for name, values in columns.items()})
+        if depth is not None and math.isnan(row.values["cup_planarity_mean_mm"]):
             row.fail("no_ring_depth")
 
 

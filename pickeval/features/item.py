@@ -1,7 +1,8 @@
 """Item and placement features of the target segment: shape, class, height, occlusion, neighbours.
 
 Everything after locating the target works on a window around its bounding box, so the cost grows
-with the item, not with the image.
+with the item, not with the image. What depends on the pick point (neighbours) is computed for all
+picks of a scene at once.
 """
 
 from __future__ import annotations
@@ -13,7 +14,9 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from pickeval.features.stats import distinct, median
+from pickeval.features.depth import INVALID_DEPTH, height_m
+from pickeval.features.geometry import windows
+from pickeval.features.stats import median
 
 if TYPE_CHECKING:
     from pickeval.features.config import FeatureConfig
@@ -86,13 +89,14 @@ def class_features(obs: SceneObservation, target: int) -> dict[str, float]:
 
 def height_features(region: TargetRegion, ctx: SceneContext, target: int) -> dict[str, float]:
     """Valid-depth share, median height and height rank of the target."""
-    local = ctx.heights(region.y0, region.y1, region.x0, region.x1)
-    heights = local[region.mask.astype(bool)]
-    valid = np.isfinite(heights)
-    out = {"segment_valid_depth_share": np.count_nonzero(valid) / valid.size}
+    assert ctx.depth_mm is not None
+    # The target's depths first, then heights of its measured pixels alone (in the same order).
+    depth = ctx.depth_mm[region.y0 : region.y1, region.x0 : region.x1][region.mask.view(bool)]
+    heights = height_m(depth[depth != INVALID_DEPTH], ctx.floor_mm)
+    on_target = heights[np.isfinite(heights)]
+    out = {"segment_valid_depth_share": on_target.size / depth.size}
     mean = NAN
-    if valid.any():
-        on_target = heights[valid]
+    if on_target.size:
         out["segment_height_m"] = median(on_target)
         mean = float(on_target.mean())
     # The target's own mean uses all its pixels: a small target may fall between the grid samples.
@@ -156,15 +160,42 @@ def _disk(radius: int) -> np.ndarray:
     return disk
 
 
-def neighbours_in_radius(instances: np.ndarray, pick: Pick, intr: Intrinsics, config: FeatureConfig) -> float:
-    """Distinct other segments with a pixel within ``neighbour_radius_m`` of the pick point."""
-    radius = config.neighbour_radius_m * intr.fx / pick.z
+def neighbours_in_radius(
+    instances: np.ndarray,
+    pixels: tuple[np.ndarray, np.ndarray, np.ndarray],
+    targets: np.ndarray,
+    intr: Intrinsics,
+    config: FeatureConfig,
+    *,
+    top: int,
+) -> np.ndarray:
+    """Distinct other segments with a pixel within ``neighbour_radius_m`` of each pick point, for ``B``
+    picks of one scene: ``pixels`` their ``(u, v, z)`` (pixel coordinates and depth in metres),
+    ``targets`` their target ids, ``top`` the image's largest instance id. Integer counts of each
+    pick's own disk, the same for a pick alone as among its scene's candidates."""
+    u, v, z = pixels
+    radius = config.neighbour_radius_m * intr.fx / z
     height, width = instances.shape
-    r = int(np.ceil(radius))
-    cu, cv = round(pick.pixel_u), round(pick.pixel_v)
-    u0, u1 = max(cu - r, 0), min(cu + r + 1, width)
-    v0, v1 = max(cv - r, 0), min(cv + r + 1, height)
-    rows, cols = np.arange(v0, v1)[:, None], np.arange(u0, u1)[None, :]
-    disk = (cols - pick.pixel_u) ** 2 + (rows - pick.pixel_v) ** 2 <= radius * radius
-    ids = distinct(instances[v0:v1, u0:u1][disk])
-    return float(np.count_nonzero((ids != 0) & (ids != pick.target_instance_id)))
+    r = np.ceil(radius).astype(np.int64)
+    reach = int(r.max())
+    cu, cv = np.rint(u).astype(np.int64), np.rint(v).astype(np.int64)
+    offsets = np.arange(-reach, reach + 1)
+    rows, cols = cv[:, None] + offsets, cu[:, None] + offsets  # (B, S) each
+    # Rows and columns of each pick's own square window, inside the image; the disk's two terms.
+    row_ok = (np.abs(offsets) <= r[:, None]) & (rows >= 0) & (rows < height)
+    col_ok = (np.abs(offsets) <= r[:, None]) & (cols >= 0) & (cols < width)
+    dy2, dx2 = (rows - v[:, None]) ** 2, (cols - u[:, None]) ** 2
+    take = (
+        row_ok[:, :, None]
+        & col_ok[:, None, :]
+        & (dx2[:, None, :] + dy2[:, :, None] <= (radius * radius)[:, None, None])
+    )
+    labels = windows(instances, cu, cv, reach).astype(np.int64)
+    labels += (top + 1) * np.arange(len(u))[:, None, None]  # one id space a pick
+    seen = np.zeros((len(u), top + 1), dtype=bool)
+    seen.ravel()[labels[take]] = True
+    seen[:, 0] = False
+    inside = (targets >= 0) & (targets <= top)
+    seen[np.flatnonzero(inside), targets[inside]] = False
+    counts: np.ndarray = seen.sum(axis=1).astype(np.float64)
+    return counts

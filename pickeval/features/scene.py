@@ -179,8 +179,11 @@ class SceneContext:
         means = self.instance_mean_height
         if means is None or not np.isfinite(mean_height):
             return float("nan")
-        others = np.delete(means, [0, instance_id]) if instance_id < means.size else means[1:]
-        return float(1 + np.count_nonzero(others[np.isfinite(others)] > mean_height))
+        # The others: every id but the background and the segment itself (NaN, unknown, is never higher).
+        higher = int(np.count_nonzero(means[1:] > mean_height))
+        if 0 < instance_id < means.size and means[instance_id] > mean_height:
+            higher -= 1
+        return float(1 + higher)
 
     @classmethod
     def from_observation(cls, obs: SceneObservation, config: FeatureConfig) -> SceneContext:

@@ -2,10 +2,10 @@
 
 The scene is turned into what ingest would have written (`SceneObservation`, one `Pick` per candidate
 with the candidate's fields rounded to the float32 of the log) and the expert features come from
-`pickeval.features.expert.pick_features`, the very function ``pickeval features`` runs over the lake,
-with the scene's shared work (`SceneContext`) done once. So a candidate executed in the closed loop has
-the features, and the score, that ``pickeval features`` and ``pickeval predict`` give its pick after
-ingest.
+`pickeval.features.expert.scene_features`, the very code ``pickeval features`` runs over the lake
+(`pick_features` is it for one pick), with the scene's shared work (`SceneContext`) done once. So a
+candidate executed in the closed loop has the features, and the score, that ``pickeval features`` and
+``pickeval predict`` give its pick after ingest.
 
 Scorers by model kind: ``picker`` (the candidate's logged score: the standard policy), ``oracle`` (the
 cell's per-candidate ``p_success``: it reads the truth, as it does over the lake), ``shallow`` (the
@@ -24,7 +24,7 @@ import numpy as np
 from pickeval.errors import ConfigError, ModelError
 from pickeval.features.config import FeatureConfig
 from pickeval.features.depth import depth_to_mm
-from pickeval.features.expert import pick_features
+from pickeval.features.expert import scene_features
 from pickeval.features.registry import FEATURE_NAMES
 from pickeval.features.scene import SceneContext, SceneObservation
 from pickeval.features.tasks import pick_from_row
@@ -114,7 +114,7 @@ def candidate_features(view: SceneView, config: FeatureConfig) -> FeatureMatrix:
     obs = scene_observation(view)
     ctx = SceneContext.from_observation(obs, config)
     picks = candidate_picks(view)
-    rows = [pick_features(p, obs, ctx, config) for p in picks]
+    rows = scene_features(picks, obs, ctx, config)
     values = np.array([[r.values[n] for n in FEATURE_NAMES] for r in rows], dtype=np.float32)
     return FeatureMatrix(
         [p.pick_id for p in picks], values.reshape(len(rows), len(FEATURE_NAMES)), FEATURE_NAMES
