@@ -129,6 +129,7 @@ _COMMIT_TESTS = (
     "tests/lake/test_transaction.py",
     "tests/lake/test_mutants_transaction.py",
     "tests/lake/test_mutants_transaction_s3.py",
+    "tests/lake/test_s3_takeover.py",
     "tests/lake/test_mutants_snapshot.py",
     "tests/lake/test_commit_cost.py",
     "tests/lake/test_durable.py",
@@ -183,8 +184,8 @@ TARGETS = (
     # The commit code since the lake's tables are Delta tables: the transaction (the pending note,
     # the tables' commits, the manifest's commit, the rollback, the S3 claim) and the snapshot that
     # reads the manifest table back. Every write of the lake runs them: only the lake's own tests
-    # on hand-built lakes run (a second apiece), and the S3 claim's on moto with small commits
-    # (tests/ingest/test_s3_ingest.py ingests for 85 s).
+    # on hand-built lakes run (a second apiece), and the S3 claim's and take-over's on moto with
+    # small commits (tests/ingest/test_s3_ingest.py ingests for 85 s).
     Target(
         "commit",
         ("pickeval/lake/transaction.py", "pickeval/lake/snapshot.py"),

@@ -18,12 +18,11 @@ import pytest
 
 from pickeval.errors import LakeError, LakeLockedError
 from pickeval.lake import Lake, delta, storage
-from pickeval.lake import transaction as transaction_module
 from pickeval.lake.layout import PART_PATTERN
 from pickeval.lake.manifest import ManifestEntry
 from pickeval.lake.parquet import WriteLayout, write_atomic
 from pickeval.lake.snapshot import manifest_log_stamp
-from pickeval.lake.transaction import LEASE_S, PENDING_FILE, Transaction, upload_new_file
+from pickeval.lake.transaction import LEASE_S, PENDING_FILE, Transaction, transaction, upload_new_file
 from pickeval.schemas.lake import with_format_version
 from tests.support.s3 import MOTO_MISSING, S3Env, moto_available
 
@@ -121,15 +120,12 @@ def test_a_transaction_cut_after_its_table_commit_leaves_its_note_expired_for_th
     assert _note(lake) is None
 
 
-def test_a_live_writer_s_note_is_waited_for_then_refused_in_one_line(
-    lake: Lake, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_a_live_writer_s_note_is_waited_for_then_refused_in_one_line(lake: Lake) -> None:
     note = {"app_id": "pickeval ingest", "token": "t", "expires": time.time() + 600}
     note |= {"host": socket.gethostname(), "pid": os.getpid()}
     storage.write_bytes(lake.path / PENDING_FILE, json.dumps(note).encode())
-    monkeypatch.setattr(transaction_module, "WAIT_S", 1.5)
     started = time.monotonic()
-    with pytest.raises(LakeLockedError) as err, lake.transaction(app_id="tests waiting"):
+    with pytest.raises(LakeLockedError) as err, transaction(lake.path, app_id="tests waiting", wait_s=1.5):
         pass
     assert 1.5 <= time.monotonic() - started < 10
     assert str(err.value) == (
@@ -139,9 +135,11 @@ def test_a_live_writer_s_note_is_waited_for_then_refused_in_one_line(
     assert _note(lake) == note  # the other run's note is left as it is
     nameless = {k: v for k, v in note.items() if k != "app_id"}  # a note of another tool
     storage.write_bytes(lake.path / PENDING_FILE, json.dumps(nameless).encode())
-    monkeypatch.setattr(transaction_module, "WAIT_S", 0.2)
     nameless_refusal = r": another run \(unknown\) has been committing to the lake for over 0 s"
-    with pytest.raises(LakeLockedError, match=nameless_refusal), lake.transaction(app_id="tests waiting"):
+    with (
+        pytest.raises(LakeLockedError, match=nameless_refusal),
+        transaction(lake.path, app_id="tests waiting", wait_s=0.2),
+    ):
         pass
 
 
@@ -222,9 +220,9 @@ def test_a_note_gone_between_the_put_and_its_read_is_claimed_again_at_once(
     put = storage.put_if_absent
     tries: list[str] = []
 
-    def lost_once(path: Path, data: bytes) -> bool:
+    def lost_once(path: Path, data: bytes) -> str | None:
         tries.append(path.name)
-        return False if len(tries) == 1 else put(path, data)  # another run's note, deleted since
+        return None if len(tries) == 1 else put(path, data)  # another run's note, deleted since
 
     monkeypatch.setattr(storage, "put_if_absent", lost_once)
     started = time.monotonic()
