@@ -31,9 +31,11 @@ is the version read (``If-Match`` its ETag), so of writers that find one expired
 one takes it over, rolls back the tables it names (as above) and goes on holding the lake; the others
 wait for that one. Every later rewrite and the delete of a note are conditional on its ETag too, so a
 writer whose note was taken over (one stalled past its lease) cannot overwrite or delete the new
-holder's: it stops with `LakeLockedError` before its first table commit. (A writer stalled past its
-lease *between* its table commits is the one case the lease cannot fence: keep ``lease_s`` far above
-a commit's duration, well under a second.) So runs on many machines commit one after another, each on
+holder's; and before each of its commits a writer renews its lease once half of it is gone (a
+conditional rewrite: no request in the usual case), so one that stalled past its lease stops with
+`LakeLockedError` before its next commit, whose earlier table commits the taker rolled back. (What
+no lease fences is a stall inside one Delta commit's own request: keep ``lease_s`` far above a
+commit's duration, well under a second.) So runs on many machines commit one after another, each on
 the snapshot the previous one made, and a table version that a manifest records never holds another
 run's commit.
 """
@@ -207,15 +209,21 @@ class Transaction:
         versions = dict(self.base.table_versions)
         metadata = {"pickeval.operation": self.app_id, "pickeval.lake_version": self.version}
         for table in tables:
+            self._hold()
             versions[table] = self._commit_table(table, metadata)
         # The tables' commits reach the disk before the manifest's, in one batch of fsyncs.
         delta.sync_entries([(self.lake / t, versions[t]) for t in tables])
+        self._hold()
         self._commit_manifest(versions, metadata)
         if self._note is not None:
             self._note.delete()
         else:
             storage.remove(pending)
         return Snapshot(self.lake, self.version, versions, self.manifest, manifest_path=self._manifest_path)
+
+    def _hold(self) -> None:
+        if self._note is not None:
+            self._note.hold()
 
     def _commit_table(self, table: str, metadata: dict[str, object]) -> int:
         root = self.lake / table
@@ -361,12 +369,22 @@ class _Note:
     path: Path
     body: dict[str, object]
     etag: str | None  # None once deleted
+    lease_s: float
 
     def rewrite(self, body: dict[str, object]) -> None:
         etag = storage.put_if_match(self.path, _dumps(body), self.etag) if self.etag else None
         if etag is None:
             raise _lease_lost(self.path.parent, self.body)
         self.body, self.etag = body, etag
+
+    def hold(self) -> None:
+        """Before each commit: renew the lease once half of it is gone. The renewal is a conditional
+        rewrite, so a writer that stalled past its lease (a note taken over meanwhile) stops here,
+        before committing anything more; in the usual case this costs no request."""
+        expires = self.body.get("expires")
+        if isinstance(expires, (int, float)) and time.time() < expires - self.lease_s / 2:
+            return
+        self.rewrite({**self.body, "expires": time.time() + self.lease_s})
 
     def delete(self) -> None:
         if self.etag is not None:
@@ -501,13 +519,13 @@ def _claim(lake: Path, app_id: str, *, lease_s: float, wait_s: float) -> _Note:
         body = _note_body(app_id, lease_s)
         etag = storage.put_if_absent(pending, json.dumps(body).encode())
         if etag is not None:
-            return _Note(pending, body, etag)
+            return _Note(pending, body, etag, lease_s)
         found = _read_tagged_note(pending)
         if found is None:
             continue  # deleted between our PUT and our read: try again at once
         note, their_etag = found
         if _abandoned(note):
-            taken = _take_over(lake, note, their_etag, body)
+            taken = _take_over(lake, note, their_etag, body, lease_s=lease_s)
             if taken is not None:
                 return taken
             continue  # another writer took it over first: its note is the one to wait for now
@@ -523,7 +541,7 @@ def _claim(lake: Path, app_id: str, *, lease_s: float, wait_s: float) -> _Note:
 
 
 def _take_over(
-    lake: Path, note: dict[str, object] | None, etag: str, body: dict[str, object]
+    lake: Path, note: dict[str, object] | None, etag: str, body: dict[str, object], *, lease_s: float
 ) -> _Note | None:
     """Replace the abandoned ``note`` (at version ``etag``) by this writer's ``body``, roll back the
     tables it names, and hold the lake; None when another writer replaced it first.
@@ -537,7 +555,7 @@ def _take_over(
     taken = storage.put_if_match(pending, _dumps(taking), etag)
     if taken is None:
         return None
-    mine = _Note(pending, taking, taken)
+    mine = _Note(pending, taking, taken, lease_s)
     try:
         _roll_back(lake, read_snapshot(lake), tables)
     except BaseException:  # expired at once: the next writer tries again without waiting a lease

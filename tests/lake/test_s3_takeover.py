@@ -6,7 +6,8 @@ of their own processes then find its expired note in the same millisecond: exact
 (a conditional PUT on the note's ETag) and rolls back the stalled writer's unrecorded table commit;
 the others wait for the taker and commit one after another on the newer snapshots. No commit is
 lost or made twice, and the latest snapshot is whole. A stalled writer that resumes after the
-takeover is fenced out: its note's rewrite is conditional too, so it stops before committing.
+takeover is fenced out: it renews its lease before each commit, conditionally, so it stops there
+(before its first commit, or after one that the taker rolled back).
 """
 
 from __future__ import annotations
@@ -116,8 +117,11 @@ def test_writers_finding_one_expired_note_at_once_take_it_over_once_and_all_comm
         assert note["tables"] == ["picks", "scenes"] and delta.open_table(lake / "picks").version() == 1
         results = _race(lake, tmp_path, 3, note)
     finally:
-        stalled.kill()
-        stalled.wait()
+        stalled.send_signal(signal.SIGCONT)  # it wakes up before its second table's commit ...
+        out, err = stalled.communicate(timeout=300)
+    assert stalled.returncode == 0, err.decode()[-3000:]
+    # ... renews its lease there, finds its note taken over, and commits nothing more
+    assert "pending note was taken over" in json.loads(out.decode().strip().splitlines()[-1])["error"]
     assert [r["took_over"] for r in results if r["took_over"] is not None] == [note["token"]]
     assert sorted(int(str(r["version"])) for r in results) == [1, 2, 3]  # one after another
     store = Lake(lake)
