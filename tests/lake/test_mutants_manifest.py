@@ -14,10 +14,11 @@ from typing import TYPE_CHECKING
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from deltalake import DeltaTable
 
 from pickeval.errors import LakeError
 from pickeval.lake.manifest import Manifest, ManifestEntry, SourceStatus, content_hash, source_files
-from pickeval.lake.snapshot import manifest_file
+from pickeval.lake.snapshot import MANIFEST_TABLE, manifest_file
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -144,3 +145,13 @@ def test_counts_load_as_the_json_that_was_stored(tmp_path: Path) -> None:
     Manifest([_entry("s1", "/a", "ok", counts=counts)]).save(tmp_path)
     (text,) = pq.read_table(manifest_file(tmp_path)).column("counts").to_pylist()
     assert json.loads(text) == counts == Manifest.load(tmp_path).entries[0].counts
+
+
+def test_a_saved_manifest_is_a_commit_of_its_own_named_in_the_lake_s_history(tmp_path: Path) -> None:
+    lake = tmp_path / "lake"
+    lake.mkdir()
+    Manifest([_entry("a" * 64, "/logs/a.bag", "ok")]).save(lake)
+    Manifest([_entry("b" * 64, "/logs/b.bag", "failed")]).save(lake, app_id="pickeval repair")
+    history = sorted(DeltaTable(str(lake / MANIFEST_TABLE)).history(), key=lambda c: int(c["version"]))
+    assert [c["pickeval.operation"] for c in history] == ["pickeval manifest", "pickeval repair"]
+    assert [e.source_id for e in Manifest.load(lake).entries] == ["b" * 64]

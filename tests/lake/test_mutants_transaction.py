@@ -34,6 +34,7 @@ from pickeval.lake.transaction import (
     recover,
     remove_temporaries,
     transaction,
+    write_new_file,
 )
 from pickeval.schemas.lake import MANIFEST, with_format_version
 
@@ -347,13 +348,14 @@ def test_the_rollback_reads_only_the_tables_the_pending_note_names(
     assert [p.name for p in Lake(lake.path).files("picks")] == ["a.parquet"]
 
 
+@pytest.mark.parametrize("damaged", ["{not json", "[1, 2]", '{"tables": "picks"}'])
 def test_a_damaged_pending_note_still_rolls_back_every_table_ahead_of_the_manifest(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, damaged: str
 ) -> None:
     lake = Lake(tmp_path / "lake", create=True)
     _two_tables(lake)
     _cut_commit(lake, monkeypatch, "b")
-    (lake.path / PENDING_FILE).write_text("{not json")
+    (lake.path / PENDING_FILE).write_text(damaged)  # no JSON, no object, no list of tables
     with lake.transaction(app_id="tests next") as tx:
         tx.manifest.record(ManifestEntry("s1", "/logs/s1", 1, "mcap", "ok"))
     after = Lake(lake.path)
@@ -378,3 +380,13 @@ def test_a_note_naming_a_table_without_a_log_rolls_back_the_others(
     assert delta.relative_files(delta.open_table(lake.path / "picks")) == [
         "cell_id=c1/date=2026-03-02/a.parquet"
     ]
+
+
+def test_a_new_data_file_is_written_under_its_stem_and_read_back_whole(tmp_path: Path) -> None:
+    rows = pa.table({"pick_id": ["p1", "p2"]}, schema=SCHEMA)
+    path = write_new_file(
+        tmp_path, "predictions", Partition("c1", "2026-03-02"), "pred-m1-ab", rows, WriteLayout()
+    )
+    assert path.parent == Partition("c1", "2026-03-02").path(tmp_path, "predictions")
+    assert path.name.startswith("pred-m1-ab-") and len(path.name) == len("pred-m1-ab-") + 12 + len(".parquet")
+    assert pq.read_table(path).equals(rows)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -18,6 +19,7 @@ import pytest
 
 from pickeval.errors import LakeError, LakeLockedError
 from pickeval.lake import Lake, delta, storage
+from pickeval.lake import transaction as transaction_module
 from pickeval.lake.layout import PART_PATTERN
 from pickeval.lake.manifest import ManifestEntry
 from pickeval.lake.parquet import WriteLayout, write_atomic
@@ -29,15 +31,22 @@ from tests.support.s3 import MOTO_MISSING, S3Env, moto_available
 if TYPE_CHECKING:
     from pathlib import Path
 
+    from deltalake import DeltaTable
+
+    from pickeval.lake.snapshot import Snapshot
+
 pytestmark = pytest.mark.skipif(not moto_available(), reason=MOTO_MISSING)
 
 SCHEMA = with_format_version(pa.schema([pa.field("pick_id", pa.string())]))
 
 
-def _upload(lake: Lake, tmp_path: Path, name: str, ids: list[str]) -> Path:
-    local = tmp_path / f"{name}.parquet"
-    write_atomic(pa.table({"pick_id": ids}, schema=SCHEMA), local, WriteLayout())
-    return upload_new_file(local, lake.path / "picks" / "cell_id=c1" / "date=2026-03-02" / f"{name}.parquet")
+def _upload(
+    lake: Lake, tmp_path: Path, name: str, ids: list[str], *, schema: pa.Schema = SCHEMA, table: str = "picks"
+) -> Path:
+    local = tmp_path / f"{table}-{name}.parquet"
+    columns = {f.name: [1] * len(ids) for f in schema if f.name != "pick_id"}
+    write_atomic(pa.table({"pick_id": ids, **columns}, schema=schema), local, WriteLayout())
+    return upload_new_file(local, lake.path / table / "cell_id=c1" / "date=2026-03-02" / f"{name}.parquet")
 
 
 def _note(lake: Lake) -> dict[str, object] | None:
@@ -153,7 +162,71 @@ def test_a_killed_local_writer_s_note_is_taken_over_at_once(lake: Lake, tmp_path
         tx.add("picks", [_upload(lake, tmp_path, "a", ["p1"])])
     assert time.monotonic() - started < 10
     assert held is not None and held["app_id"] == "tests taking over" and held["token"] != "t"
+    assert tx.took_over == "t"  # the token of the note it took over
     assert Lake(lake.path).version == 0 and _note(lake) is None
+
+
+def test_a_take_over_names_the_tables_it_rolls_back_and_reads_only_those(
+    lake: Lake, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    with lake.transaction(app_id="tests") as tx:
+        tx.add("picks", [_upload(lake, tmp_path, "a", ["p1"])])
+        tx.add("scenes", [_upload(lake, tmp_path, "s", ["p1"], table="scenes")])
+
+    def cut(*_: object, **__: object) -> None:
+        raise RuntimeError("cut before the manifest's commit")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(Transaction, "_commit_manifest", cut)
+        with pytest.raises(RuntimeError, match="cut"), lake.transaction(app_id="tests cut") as tx:
+            tx.add("picks", [_upload(lake, tmp_path, "b", ["p2"])])
+    seen: list[tuple[object, list[str]]] = []
+    roll_back = transaction_module._roll_back
+    open_table = delta.open_table
+
+    def rolling_back(root: Path, snapshot: Snapshot, tables: list[str] | None) -> None:
+        note = _note(lake)
+        seen.append((None if note is None else note.get("tables"), []))
+        roll_back(root, snapshot, tables)
+
+    def spy(root: Path, version: int | None = None) -> DeltaTable:
+        if seen:
+            seen[-1][1].append(root.name)
+        return open_table(root, version)
+
+    monkeypatch.setattr(transaction_module, "_roll_back", rolling_back)
+    monkeypatch.setattr(delta, "open_table", spy)
+    with lake.transaction(app_id="tests next") as tx:
+        tx.manifest.record(ManifestEntry("s1", "/logs/a", 1, "mcap", "ok"))
+    # while it rolls back, the taker's note names the tables (a taker killed then leaves them to the next)
+    assert len(seen) == 1 and seen[0][0] == ["picks"] and set(seen[0][1]) == {"picks"}
+    assert [p.name for p in Lake(lake.path).files("picks")] == [p.name for p in tx.base.files("picks")]
+    assert len(Lake(lake.path).files("picks")) == 1
+
+
+def test_a_run_whose_note_was_taken_over_stops_before_its_first_table_commit_saying_when_its_lease_ran_out(
+    lake: Lake, tmp_path: Path
+) -> None:
+    for lease_s, pause_s, ago in ((600.0, 0.0, "0"), (0.2, 1.8, None)):
+        with (
+            pytest.raises(LakeLockedError) as err,
+            transaction(lake.path, app_id="tests stalled", lease_s=lease_s) as tx,
+        ):
+            tx.add("picks", [_upload(lake, tmp_path, "a", ["p1"])])
+            time.sleep(pause_s)
+            other = {"app_id": "other", "token": "theirs", "expires": time.time() + 600}
+            storage.write_bytes(lake.path / PENDING_FILE, json.dumps(other).encode())  # taken over
+        text = str(err.value)
+        found = re.fullmatch(
+            rf"{re.escape(storage.uri(lake.path))}: this run's pending note was taken over by another run "
+            r"\(its lease ran out (\d+) s ago: a stalled run, or a clock far off\); nothing of this run was "
+            r"committed: run again",
+            text,
+        )
+        assert found is not None, text
+        assert found[1] == ago if ago is not None else 1 <= int(found[1]) <= 30, text
+        assert _note(lake) == other and Lake(lake.path).version is None
+        storage.remove(lake.path / PENDING_FILE)
 
 
 def test_a_failed_transaction_leaves_a_note_that_is_no_longer_its_own_to_its_writer(lake: Lake) -> None:
@@ -175,12 +248,13 @@ def test_an_s3_lake_s_commit_stamp_counts_its_manifest_log_s_objects(lake: Lake)
 
 
 def test_a_reported_file_is_committed_with_what_its_writer_reported(lake: Lake, tmp_path: Path) -> None:
-    path = _upload(lake, tmp_path, "a", ["p1", "p2"])
+    narrow = SCHEMA.append(pa.field("x", pa.int32()))
+    wide = SCHEMA.append(pa.field("x", pa.int64())).append(pa.field("score", pa.float64()))
+    path = _upload(lake, tmp_path, "a", ["p1", "p2"], schema=narrow)
     size, _ = storage.file_stat(path)
-    wide = SCHEMA.append(pa.field("score", pa.float64()))
     with lake.transaction(app_id="tests reported") as tx:
-        tx.add_reported("picks", path, size=size, rows=2, modified_ms=1_700_000_000_123, schema=SCHEMA)
-        other = _upload(lake, tmp_path, "b", ["p3"])
+        tx.add_reported("picks", path, size=size, rows=2, modified_ms=1_700_000_000_123, schema=narrow)
+        other = _upload(lake, tmp_path, "b", ["p3"], schema=wide)
         tx.add_reported("picks", other, size=storage.file_stat(other)[0], rows=1, modified_ms=1, schema=wide)
     assert Lake(lake.path).files("picks") == sorted([path, other])
     entry = storage.read_bytes(delta.log_entry(lake.path / "picks", 0)).decode()
@@ -189,8 +263,15 @@ def test_a_reported_file_is_committed_with_what_its_writer_reported(lake: Lake, 
     assert (first["size"], first["modificationTime"]) == (size, 1_700_000_000_123)
     assert json.loads(first["stats"]) == {"numRecords": 2}
     assert first["partitionValues"] == {"cell_id": "c1", "date": "2026-03-02"}
-    names = pa.schema(delta.open_table(lake.path / "picks").schema().to_arrow()).names
-    assert names == ["pick_id", "score", "cell_id", "date"]  # the union of the reported schemas
+    fields = {f.name: f.type for f in pa.schema(delta.open_table(lake.path / "picks").schema().to_arrow())}
+    # the permissive union of the reported schemas: x widened to int64
+    assert fields == {
+        "pick_id": pa.string(),
+        "x": pa.int64(),
+        "score": pa.float64(),
+        "cell_id": pa.string(),
+        "date": pa.string(),
+    }
 
 
 def test_a_reported_file_outside_its_table_is_refused(lake: Lake, tmp_path: Path) -> None:
