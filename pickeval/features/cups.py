@@ -61,14 +61,36 @@ class CupLayout:
     starts: np.ndarray  # (B,)
 
     @classmethod
-    def of(cls, centres: Sequence[tuple[np.ndarray, np.ndarray, float]]) -> CupLayout:
-        sizes = np.array([len(u) for u, _, _ in centres], dtype=np.int64)
-        return cls(
-            u=np.concatenate([u for u, _, _ in centres]),
-            v=np.concatenate([v for _, v, _ in centres]),
-            radius=np.repeat(np.array([r for _, _, r in centres], dtype=np.float64), sizes),
+    def of(cls, picks: Sequence[Pick], intr: Intrinsics) -> tuple[CupLayout | None, list[int]]:
+        """The cups of those of ``picks`` (each with a positive depth ``z``) that have an active cup
+        and a footprint radius, and which picks those are. The centres are `cup_centres`' own
+        arithmetic, element by element, for all cups at once."""
+        active = [active_cup_indices(pick) for pick in picks]
+        radius = [cup_radius_pixels(pick.cup_radius, pick.z, fx=intr.fx) for pick in picks]
+        usable = [i for i, (cups, r) in enumerate(zip(active, radius, strict=True)) if cups.size and r > 0]
+        if not usable:
+            return None, usable
+        sizes = np.array([active[i].size for i in usable], dtype=np.int64)
+        chosen = [picks[i] for i in usable]
+
+        def each(values: list[float]) -> np.ndarray:
+            return np.repeat(np.array(values, dtype=np.float64), sizes)
+
+        # The angle's cosine and sine per pick as `cup_pixels` takes them (numpy on one value).
+        cos_r = each([float(np.cos(p.wrist_rotation)) for p in chosen])
+        sin_r = each([float(np.sin(p.wrist_rotation)) for p in chosen])
+        cx = np.concatenate([p.cup_x[active[i]] for i, p in zip(usable, chosen, strict=True)])
+        cy = np.concatenate([p.cup_y[active[i]] for i, p in zip(usable, chosen, strict=True)])
+        depth = each([p.z for p in chosen])
+        du = (cos_r * cx - sin_r * cy) * intr.fx / depth
+        dv = (sin_r * cx + cos_r * cy) * intr.fy / depth
+        layout = cls(
+            u=each([p.pixel_u for p in chosen]) + du,
+            v=each([p.pixel_v for p in chosen]) + dv,
+            radius=each([radius[i] for i in usable]),
             starts=np.concatenate([[0], np.cumsum(sizes)[:-1]]),
         )
+        return layout, usable
 
     @property
     def owner(self) -> np.ndarray:

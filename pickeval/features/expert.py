@@ -262,14 +262,11 @@ def _cup_features(
     intr: Intrinsics,
     config: FeatureConfig,
 ) -> None:
-    centres = [cups.cup_centres(pick, pick.z, intr) for _, pick, _ in located]
-    usable = [i for i, (u, _, radius_px) in enumerate(centres) if u.size and radius_px > 0]
-    for i, (row, _, _) in enumerate(located):
-        if i not in usable:
-            row.fail("no_active_cups")
-    if not usable:
+    layout, usable = cups.CupLayout.of([pick for _, pick, _ in located], intr)
+    for i in sorted(set(range(len(located))) - set(usable)):
+        located[i][0].fail("no_active_cups")
+    if layout is None:
         return
-    layout = cups.CupLayout.of([centres[i] for i in usable])
     columns: dict[str, np.ndarray] = {}
     if instances is not None:
         columns.update(cups.footprint_features(instances, layout, targets[usable], config))

@@ -92,12 +92,14 @@ def height_features(region: TargetRegion, ctx: SceneContext, target: int) -> dic
     assert ctx.depth_mm is not None
     # The target's depths first, then heights of its measured pixels alone (in the same order).
     depth = ctx.depth_mm[region.y0 : region.y1, region.x0 : region.x1][region.mask.view(bool)]
-    heights = height_m(depth[depth != INVALID_DEPTH], ctx.floor_mm)
-    on_target = heights[np.isfinite(heights)]
+    measured = depth[depth != INVALID_DEPTH]
+    # `height_m` of measured pixels (no invalid one to mark); all finite unless the floor is unknown.
+    heights = (np.float32(ctx.floor_mm) - measured.astype(np.float32)) / np.float32(1000.0)
+    on_target = heights if np.isfinite(ctx.floor_mm) else heights[:0]
     out = {"segment_valid_depth_share": on_target.size / depth.size}
     mean = NAN
     if on_target.size:
-        out["segment_height_m"] = median(on_target)
+        out["segment_height_m"] = _median_height(measured, ctx.floor_mm)
         mean = float(on_target.mean())
     # The target's own mean uses all its pixels: a small target may fall between the grid samples.
     rank = ctx.height_rank(target, mean)
@@ -106,6 +108,18 @@ def height_features(region: TargetRegion, ctx: SceneContext, target: int) -> dic
     if np.isfinite(rank):
         out["height_rank_norm"] = float((rank - 1.0) / (count - 1.0)) if count > 1 else 0.0
     return out
+
+
+def _median_height(measured: np.ndarray, floor_mm: float) -> float:
+    """`median` of the heights of ``measured`` (valid ``uint16`` depths), found by counting depths:
+    `height_m` falls as the depth grows, so the middle heights are the heights of the middle depths,
+    and a count over the target's few hundred millimetres costs less than sorting its pixels."""
+    low = int(measured.min())
+    cumulative = np.cumsum(np.bincount(measured - low))
+    half = measured.size // 2
+    ranks = [half] if measured.size % 2 else [half - 1, half]
+    middle = low + np.searchsorted(cumulative, ranks, side="right")
+    return median(height_m(middle.astype(np.uint16), floor_mm))
 
 
 def occlusion_share(
@@ -139,7 +153,7 @@ def occlusion_share(
         return 0.0
     disk = _disk(reach)
     # The target's highest surface within reach of each pixel is what a neighbour there is compared to.
-    target_heights = np.where(target_valid, heights, -np.inf).astype(np.float32)
+    target_heights = np.where(target_valid, heights, np.float32(-np.inf))
     reference = cv2.dilate(target_heights, disk, borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf)
     margin_m = np.float32(config.occlusion_margin_mm / 1000.0)
     with np.errstate(invalid="ignore"):

@@ -26,15 +26,24 @@ def median(values: np.ndarray) -> float:
     return float(np.mean(ordered[half - 1 : half + 1]))
 
 
+def _sortable(values: np.ndarray) -> np.ndarray:
+    """``values`` as a dtype numpy sorts with its vectorised kernels on every x86 CPU: those of 8- and
+    16-bit integers need AVX-512 (Ice Lake or later); elsewhere a ``uint16`` image sorts several times
+    slower than the same values as ``int32`` (the conversion included). The same order either way."""
+    if values.dtype.kind in "iu" and values.dtype.itemsize < 4:
+        return values.astype(np.int32)
+    return values
+
+
 def nearest_rank(values: np.ndarray, percentile: float) -> float:
     """The value at rank ``round(percentile / 100 * (n - 1))`` of the sorted non-empty ``values``."""
     rank = round(percentile / 100.0 * (values.size - 1))
-    return float(np.sort(values, axis=None)[rank])
+    return float(np.sort(_sortable(values), axis=None)[rank])
 
 
 def distinct(values: np.ndarray) -> np.ndarray:
-    """The distinct values of ``values`` (any shape), sorted."""
-    ordered = np.sort(values, axis=None)
+    """The distinct values of ``values`` (any shape), sorted (as ``int32`` for narrower integers)."""
+    ordered = np.sort(_sortable(values), axis=None)
     if ordered.size == 0:
         return ordered
     keep = np.empty(ordered.size, dtype=bool)

@@ -1,18 +1,19 @@
 """The expert features of one pick as they were computed before the scene's picks were batched: each
 window read and each plane and quadric fitted for one pick alone (``np.linalg.lstsq`` on its valid
 points). The reference that `pickeval.features.expert.scene_features` is checked against, value by
-value; the steps that did not change (target shape, occlusion, class) are the package's own."""
+value; the steps that did not change (target shape, occlusion, class, the ring's sample angles) are
+the package's own. The pick-by-pick flow of `reference_features` is a frozen copy of the old
+`pick_features` on purpose: the batched flow is checked against it, not against itself."""
 
 from __future__ import annotations
 
 import math
-from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pickeval.features import item
-from pickeval.features.cups import active_cup_indices, cup_centres
+from pickeval.features.cups import _ring_directions, active_cup_indices, cup_centres
 from pickeval.features.expert import FeatureRow, _with_pick_depth
 from pickeval.features.stats import distinct, median
 
@@ -180,15 +181,6 @@ def footprint_features(
         "cup_neighbour_share": float(share_neighbour),
         "cup_background_share": float(1.0 - share_target - share_neighbour),
     }
-
-
-@lru_cache(maxsize=8)
-def _ring_directions(samples: int) -> tuple[np.ndarray, np.ndarray]:
-    """Cosines and sines of the ring's sample angles, the same for every pick of a setting."""
-    angles = np.linspace(0.0, 2.0 * np.pi, samples, endpoint=False)
-    cos, sin = np.cos(angles), np.sin(angles)
-    cos.flags.writeable = sin.flags.writeable = False
-    return cos, sin
 
 
 def ring_features(

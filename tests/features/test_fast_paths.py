@@ -1,5 +1,5 @@
-"""The sort-based statistics and the Arrow blob helpers give exactly what the plain numpy and pyarrow
-calls they replace give."""
+"""The sort-based statistics, the median height by counting depths and the Arrow blob helpers give
+exactly what the plain numpy and pyarrow calls they replace give."""
 
 from __future__ import annotations
 
@@ -8,6 +8,8 @@ import pyarrow as pa
 import pytest
 
 from pickeval.features.crop_table import binary_column
+from pickeval.features.depth import height_m
+from pickeval.features.item import _median_height
 from pickeval.features.stats import distinct, median, nearest_rank
 from pickeval.lake.images import blob_buffers
 
@@ -60,3 +62,11 @@ def test_binary_column_equals_pyarrow_array() -> None:
     assert built.null_count == 2
     assert binary_column([b"x", b"yz"]).null_count == 0
     assert len(binary_column([])) == 0
+
+
+@pytest.mark.parametrize("size", [1, 2, 9, 10, 4097])
+def test_the_median_height_by_counting_depths_equals_the_sorted_median(size: int) -> None:
+    rng = np.random.default_rng(size)
+    for spread in (1, 40, 3000):  # ties, a target's millimetres, far outliers
+        depths = rng.integers(800, 800 + spread, size).astype(np.uint16)
+        assert _median_height(depths, 1203.0) == median(height_m(depths, 1203.0))
