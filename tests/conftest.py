@@ -12,14 +12,17 @@ from pickeval.evaluate.run import EvaluationOptions, EvaluationRun, evaluate_mod
 from pickeval.lake import Lake
 from pickeval.models import train_shallow
 from pickeval.splits import make_split
+from tests.support.lake_root import lake_root
 from tests.support.model_lake import COPIED, FAST, build_lake, copy_lake, shared
 from tests.support.once import run_folder, use_run_folder
 from tests.support.promised import pytest_make_collect_report, pytest_runtest_makereport
 from tests.support.s3 import s3_env, s3_server
 from tests.support.workers import pytest_collection_modifyitems
 
-# CI fails a missing promise; xdist's workers get their groups; one S3 server for the run
+# CI fails a missing promise; xdist's workers get their groups; one S3 server for the run; lakes
+# on local disk and on S3
 __all__ = [
+    "lake_root",
     "pytest_collection_modifyitems",
     "pytest_make_collect_report",
     "pytest_runtest_makereport",

@@ -109,6 +109,14 @@ class Lake:
         self._snapshot: Snapshot | None = None
         self._stamp: int | None = None
         if storage.is_remote(self.path):  # a prefix: nothing to create, nothing to tell a folder by
+            # S3 lets a prefix share its name with an object: a writer given an object's key (a
+            # mistyped --lake) would start a lake under it, so it is refused as a file on disk is.
+            if create and storage.is_file(self.path):
+                msg = (
+                    f"{storage.uri(self.path)}: is an object, not a lake prefix; pass the prefix that "
+                    "`pickeval ingest` wrote (or a new one)"
+                )
+                raise NotALakeError(msg)
             if as_of is not None:
                 self._snapshot = read_snapshot(self.path, as_of)
             return

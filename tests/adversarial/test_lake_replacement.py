@@ -11,6 +11,8 @@ Guarantees:
 - a damaged read never replaces more rows with fewer unless ``--force``: the good rows stay and the
   damaged file is recorded as ``held``;
 - a full disk fails the source with one line, the lake keeps what it had, and the next run reads it.
+
+Each on local disk and on S3 (`tests.support.lake_root`).
 """
 
 from __future__ import annotations
@@ -29,6 +31,8 @@ from tests.support.cell_logs import START_NS, any_size_map, write_cell_log
 if TYPE_CHECKING:
     from pathlib import Path
 
+    from tests.support.lake_root import LakeRoot
+
 OPTIONS = IngestOptions(topic_map=any_size_map())
 STAMP = START_NS + 987_654_321  # sub-second: nanosecond timestamps that Python cannot hold
 
@@ -42,8 +46,8 @@ def _count(lake: Path, table: str) -> int:
     return rows
 
 
-def test_the_same_scenes_from_two_recorders_are_kept_once(tmp_path: Path) -> None:
-    logs, lake = tmp_path / "logs", tmp_path / "lake"
+def test_the_same_scenes_from_two_recorders_are_kept_once(lake_root: LakeRoot) -> None:
+    logs, lake = lake_root.scratch / "logs", lake_root.lake
     mcap = write_cell_log(logs / "a-mcap" / "bag", scenes=4, start_ns=STAMP)
     write_cell_log(logs / "b-ros1" / "bag.bag", fmt="ros1", scenes=4, start_ns=STAMP)
     write_cell_log(logs / "c-later" / "bag", scenes=2, start_ns=STAMP + 10**12)
@@ -61,8 +65,8 @@ def test_the_same_scenes_from_two_recorders_are_kept_once(tmp_path: Path) -> Non
     assert [r.status for r in again.results] == ["skipped"] * 3
 
 
-def test_a_truncated_copy_beside_the_full_file_is_cut_to_nothing_new(tmp_path: Path) -> None:
-    logs, lake = tmp_path / "logs", tmp_path / "lake"
+def test_a_truncated_copy_beside_the_full_file_is_cut_to_nothing_new(lake_root: LakeRoot) -> None:
+    logs, lake = lake_root.scratch / "logs", lake_root.lake
     full = write_cell_log(logs / "full" / "bag", scenes=6, start_ns=STAMP)
     mcap = next((logs / "full" / "bag").glob("*.mcap"))
     cut = logs / "cut" / "copy.mcap"
@@ -78,9 +82,9 @@ class _Killed(BaseException):
     """Stands for a kill: nothing after the chosen point of the commit runs."""
 
 
-def _changed_in_place(tmp_path: Path) -> tuple[Path, Path, Path]:
+def _changed_in_place(root: LakeRoot) -> tuple[Path, Path, Path]:
     """A bag ingested, kept aside, then replaced in place by another recording of 3 other scenes."""
-    logs, lake, kept = tmp_path / "logs", tmp_path / "lake", tmp_path / "kept"
+    logs, lake, kept = root.scratch / "logs", root.lake, root.scratch / "kept"
     write_cell_log(logs / "cell" / "bag", scenes=4, start_ns=STAMP)
     ingest([logs], lake, options=OPTIONS)
     shutil.copytree(logs / "cell" / "bag", kept)
@@ -91,9 +95,9 @@ def _changed_in_place(tmp_path: Path) -> tuple[Path, Path, Path]:
 
 @pytest.mark.parametrize("point", ["before-the-manifest", "after-the-manifest"])
 def test_an_interrupted_replacement_loses_nothing(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, point: str
+    lake_root: LakeRoot, monkeypatch: pytest.MonkeyPatch, point: str
 ) -> None:
-    logs, lake, kept = _changed_in_place(tmp_path)
+    logs, lake, kept = _changed_in_place(lake_root)
     old = _scenes(lake)
     assert len(old) == 4
     with monkeypatch.context() as patch:
@@ -127,8 +131,8 @@ def test_an_interrupted_replacement_loses_nothing(
     assert [r.status for r in report.results] in (["ok"], ["skipped"])
 
 
-def test_a_damaged_copy_does_not_replace_the_good_rows(tmp_path: Path) -> None:
-    logs, lake = tmp_path / "logs", tmp_path / "lake"
+def test_a_damaged_copy_does_not_replace_the_good_rows(lake_root: LakeRoot) -> None:
+    logs, lake = lake_root.scratch / "logs", lake_root.lake
     write_cell_log(logs / "cell" / "bag", scenes=6, start_ns=STAMP)
     ingest([logs], lake, options=OPTIONS)
     good = _scenes(lake)
@@ -151,15 +155,15 @@ def test_a_damaged_copy_does_not_replace_the_good_rows(tmp_path: Path) -> None:
     assert SUPERSEDED in {e.status for e in Manifest.load(lake).entries}
 
 
-def test_a_split_file_ingested_alone_and_later_its_bag(tmp_path: Path) -> None:
+def test_a_split_file_ingested_alone_and_later_its_bag(lake_root: LakeRoot) -> None:
     from pickeval.sim import fleet_configs, load_cell_config, simulate
 
     (config,) = fleet_configs([load_cell_config("item-cell.toml")], cells=1)
-    simulate([config], tmp_path / "logs", scenes=8, split_size_mb=2.0)
-    (bag,) = (p for p in (tmp_path / "logs").rglob("metadata.yaml"))
+    simulate([config], lake_root.scratch / "logs", scenes=8, split_size_mb=2.0)
+    (bag,) = (p for p in (lake_root.scratch / "logs").rglob("metadata.yaml"))
     pieces = sorted(bag.parent.glob("*.mcap"))
     assert len(pieces) >= 2, "the bag was not split"
-    lake = tmp_path / "lake"
+    lake = lake_root.lake
     (alone,) = ingest([pieces[0]], lake).results
     assert alone.status in ("ok", "partial")
     first = _scenes(lake)
@@ -173,13 +177,13 @@ def test_a_split_file_ingested_alone_and_later_its_bag(tmp_path: Path) -> None:
 
 
 def test_a_full_disk_fails_the_source_with_one_line_and_keeps_the_lake(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    lake_root: LakeRoot, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     import errno
 
     from pickeval.lake import parquet
 
-    logs, lake = tmp_path / "logs", tmp_path / "lake"
+    logs, lake = lake_root.scratch / "logs", lake_root.lake
     write_cell_log(logs / "a" / "bag", scenes=3, start_ns=STAMP)
     ingest([logs], lake, options=OPTIONS)
     before = _scenes(lake)
@@ -188,13 +192,13 @@ def test_a_full_disk_fails_the_source_with_one_line_and_keeps_the_lake(
     def full(self: parquet.PartWriter, key: tuple[str, str, str]) -> None:
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(parquet.PartWriter, "_write", full)
-    report = ingest([logs], lake, options=OPTIONS)
+    with monkeypatch.context() as patch:  # (undo() would undo the S3 environment too)
+        patch.setattr(parquet.PartWriter, "_write", full)
+        report = ingest([logs], lake, options=OPTIONS)
     by_status = sorted((r.status, r.message) for r in report.results)
     assert by_status[0][0] == "failed" and "No space left on device" in by_status[0][1]
     assert "\n" not in by_status[0][1]
     assert _scenes(lake) == before
-    monkeypatch.undo()
     again = ingest([logs], lake, options=OPTIONS)  # space again: the failed source is read
     assert sorted(r.status for r in again.results) == ["ok", "skipped"]
     assert len(_scenes(lake)) == 6

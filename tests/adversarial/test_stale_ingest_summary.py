@@ -2,7 +2,8 @@
 
 A good source is ingested, then truncated in place: the damaged read is held back (the lake keeps the
 earlier rows), and the summary says so, names the source and why, and says that nothing was written,
-instead of reporting the damaged read's scenes and picks as if they had been ingested.
+instead of reporting the damaged read's scenes and picks as if they had been ingested. On local disk
+and on S3 (`tests.support.lake_root`).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from pickeval.lake.manifest import HELD
 from tests.support.cell_logs import START_NS, any_size_map, write_cell_log
 
 if TYPE_CHECKING:
-    from pathlib import Path
+    from tests.support.lake_root import LakeRoot
 
 OPTIONS = IngestOptions(topic_map=any_size_map())
 
@@ -30,8 +31,8 @@ def _printed(report: IngestReport) -> str:
     return console.export_text()
 
 
-def test_a_held_copy_is_counted_and_named(tmp_path: Path) -> None:
-    logs, lake = tmp_path / "logs", tmp_path / "lake"
+def test_a_held_copy_is_counted_and_named(lake_root: LakeRoot) -> None:
+    logs, lake = lake_root.scratch / "logs", lake_root.lake
     bag = logs / "cell" / "bag"
     write_cell_log(bag, scenes=6, start_ns=START_NS)
     write_cell_log(logs / "other" / "bag", scenes=2, start_ns=START_NS + 10**12)
