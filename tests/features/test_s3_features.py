@@ -1,6 +1,6 @@
 """Features, crops and a split on a lake on S3 (moto's server on loopback): the rows of the same run on
-disk, through the same write path (write-once files uploaded by the workers, committed by the driver),
-and a killed run that leaves nothing half-committed and that a rerun completes."""
+disk, through the same write path (write-once files uploaded by the workers, committed by the driver);
+a run killed at each step of its commit, on S3 as on disk: tests/features/test_kill.py."""
 
 from __future__ import annotations
 
@@ -12,7 +12,6 @@ import pytest
 from pickeval.features import CROPS_SCHEMA, FEATURES_SCHEMA, compute_features, load_feature_config
 from pickeval.lake import Lake, storage
 from pickeval.splits import make_split
-from tests.support.kill_at import run_killed_at
 from tests.support.s3 import MOTO_MISSING, S3Env, moto_available, upload_tree
 
 from ._scenes import standard_scenes, write_lake
@@ -70,17 +69,3 @@ def test_features_and_a_split_on_s3_are_those_on_disk(tmp_path: Path, s3_env: S3
     )
     again = compute_features(remote, config)  # up to date: nothing written again
     assert (again.result.features, len(again.result.files)) == (0, 0)
-
-
-@pytest.mark.parametrize(("step", "rows"), [("table-committed", 0), ("first-batch-committed", BATCH)])
-def test_a_killed_feature_run_on_s3_is_completed_by_a_rerun(
-    tmp_path: Path, s3_env: S3Env, step: str, rows: int
-) -> None:
-    config = _config(tmp_path)
-    local, remote = _lakes(tmp_path, s3_env)
-    compute_features(local, config)
-    args = ["features", "--lake", remote, "--config", str(tmp_path / "features.toml"), "--workers", "1"]
-    run_killed_at(step, args)
-    assert _rows(remote, "features").num_rows == rows  # whole batches only
-    compute_features(remote, config)
-    _same_rows(remote, local)

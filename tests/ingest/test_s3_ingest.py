@@ -1,7 +1,7 @@
 """Ingest into a lake on S3 (moto's server on loopback, `tests.support.s3`): the rows of a local
 ingest, write-once part names, runs at the same time that commit one after another through the
-pending note's conditional PUT, and a killed run whose files no reader sees and that a rerun
-completes."""
+pending note's conditional PUT (a run killed at each step of its commit, on S3 as on disk:
+tests/ingest/test_kill.py)."""
 
 from __future__ import annotations
 
@@ -21,7 +21,6 @@ from pickeval.lake.transaction import PENDING_FILE
 from pickeval.schemas.images import AUTO
 from pickeval.schemas.lake import TABLES
 from tests.support.cell_logs import START_NS, any_size_map, write_any_size_map, write_cell_log
-from tests.support.kill_at import run_killed_at
 from tests.support.processes import start_module
 from tests.support.s3 import MOTO_MISSING, S3Env, moto_available, upload_tree
 
@@ -149,35 +148,6 @@ def test_two_ingests_of_the_same_source_commit_it_once(logs: Path, s3_env: S3Env
     assert summaries[0].startswith("1 sources: 0 ingested") and "1 already in the lake" in summaries[0]
     assert summaries[1].startswith("1 sources: 1 ingested"), outputs
     assert sum("another run committed these bytes" in o for o in outputs) <= 1
-
-
-@pytest.mark.parametrize(
-    ("step", "committed"), [("parts-moved", 0), ("table-committed", 0), ("first-commit", 1)]
-)
-def test_a_killed_ingest_on_s3_is_invisible_and_a_rerun_completes_it(
-    logs: Path, local_lake: Path, s3_env: S3Env, tmp_path: Path, step: str, committed: int
-) -> None:
-    lake = s3_env.uri("lake")
-    topic_map = write_any_size_map(tmp_path / "any-size.toml")
-    run_killed_at(step, ["ingest", str(logs), "--lake", lake, "--topic-map", str(topic_map)])
-    assert any(p.name == PENDING_FILE for p in _objects(lake)) == (step != "first-commit")
-    uploaded = {p for p in _objects(lake) if PART_PATTERN.match(p.name)}
-    assert uploaded  # the first source's files are in the bucket ...
-    store = Lake(lake) if committed else None
-    seen = {p for t in TABLES for p in store.files(t)} if store is not None else set()
-    # ... and only a commit makes them visible: to pickeval's snapshot and to outside readers alike
-    assert _outside_rows(lake, "picks") == committed * SCENES
-    assert _outside_rows(lake, "scenes") == committed * SCENES
-    assert seen <= uploaded
-
-    report = ingest([logs], lake, options=IngestOptions(topic_map=any_size_map()))
-    assert sorted(r.status for r in report.results) == sorted(
-        ["ok"] * (SOURCES - committed) + ["skipped"] * committed
-    )
-    _same_rows(local_lake, lake)
-    for table in ("scenes", "picks"):
-        assert _outside_rows(lake, table) == Lake(local_lake).table(table).num_rows  # rolled back, none twice
-    assert not [p for p in _objects(lake) if p.name == PENDING_FILE]
 
 
 def _read(log: Path, staging: Path, lake: str) -> SourceResult:
