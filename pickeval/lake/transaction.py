@@ -590,7 +590,7 @@ def transaction(
     app_id: str,
     migrating: bool = False,
     lease_s: float = LEASE_S,
-    wait_s: float = WAIT_S,
+    wait_s: float | None = None,
 ) -> Iterator[Transaction]:
     """A transaction on the lake's latest snapshot, committed when the block ends without an error
     (nothing is committed when it raises). Hold the lake's lock around it. ``migrating``: the one
@@ -598,8 +598,9 @@ def transaction(
 
     On S3 (see the module docstring): ``lease_s``, how long this transaction's pending note holds
     the lake before a writer of another machine may take it over; ``wait_s``, how long to wait for
-    another run's note before `LakeLockedError`."""
+    another run's note before `LakeLockedError` (default: `WAIT_S`, read at the call)."""
     if storage.is_remote(lake):
+        wait_s = WAIT_S if wait_s is None else wait_s
         if not (lease_s > 0 and wait_s >= 0):
             msg = f"lease_s={lease_s}, wait_s={wait_s}: the lease must be over 0 s and the wait 0 s or more"
             raise ConfigError(msg)
