@@ -141,6 +141,21 @@ def _first_file_killed(table: str, *, after: bool) -> None:
     setattr(parquet, "_upload", _file_upload_killed(table, after=after))  # noqa: B010
 
 
+def _note_written_killed() -> None:
+    """Kill once the pending note names the tables about to be committed: written on local disk
+    (`_write_note`), rewritten on S3 (the note the transaction claimed, `_Note.rewrite`; not a
+    takeover's note nor a release's)."""
+    _after(transaction, "_write_note", _kill_in_nth)
+    original = transaction._Note.rewrite
+
+    def rewrite(self: transaction._Note, body: dict[str, object]) -> None:
+        original(self, body)
+        if "tables" in body and "took_over" not in body and body.get("expires") != 0:
+            _kill_in_nth()
+
+    transaction._Note.rewrite = rewrite  # type: ignore[method-assign]
+
+
 def _upload_cut(local: Path, path: Path) -> None:
     """`storage.upload` of an ingest's worker cut short at its first part file (`_cut`)."""
     sink = storage.open_output(path)
@@ -159,7 +174,7 @@ STEPS: dict[str, Callable[[], None]] = {
     # S3: the first transaction's pending note is claimed (a conditional PUT), its snapshot not read
     "note-claimed": lambda: _after(transaction, "_claim"),
     # the pending note names the tables about to be committed; none is committed
-    "note-written": lambda: _after(transaction, "_write_note", _kill_in_nth),
+    "note-written": lambda: _note_written_killed(),
     # the first source's first table is committed (its Delta log), the other tables and the manifest not
     "table-committed": lambda: _after(transaction.Transaction, "_commit_table", _kill_in_nth),
     # the first source's tables are all committed, the manifest's commit is not made
