@@ -94,10 +94,6 @@ def test_a_damaged_part_file_stops_ingest_and_features_naming_it(lake_root: Lake
 
 
 def test_a_damaged_part_file_is_listed_and_repaired(lake_root: LakeRoot) -> None:
-    if lake_root.remote:
-        pytest.skip(
-            "`pickeval lake check/repair` read a lake file by file on local disk only (LocalOnlyError)"
-        )
     lake = lake_root.lake
     picks = _damaged_picks(lake_root)
     check = runner.invoke(app, ["lake", "check", "--lake", lake_root.arg])
