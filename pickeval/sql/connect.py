@@ -47,6 +47,7 @@ from pickeval.errors import ConfigError, LakeError
 from pickeval.features.candidates import CANDIDATE_FEATURES_SCHEMA
 from pickeval.features.crop_table import CROPS_SCHEMA
 from pickeval.features.registry import FEATURES_SCHEMA
+from pickeval.lake import storage
 from pickeval.lake.dataset import files_dataset
 from pickeval.lake.store import Lake
 from pickeval.schemas.classes import SEMANTIC_CLASSES
@@ -160,6 +161,9 @@ def export_query(
     """Run ``query`` (one or several statements, see `run_script`) on a read-only connection of ``lake``
     and write the last one's result to ``out`` (``.parquet`` or ``.csv``); returns the rows written.
     ``out`` must lie outside the lake."""
+    if storage.is_remote(out):  # else a local folder named `s3:` would get the result
+        msg = f"--out {storage.uri(out)}: results are written to local disk only; give a local path"
+        raise ConfigError(msg)
     store = Lake.open(lake)
     target = out.resolve()
     if target.is_relative_to(store.path.resolve()):

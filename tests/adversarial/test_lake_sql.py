@@ -11,6 +11,7 @@ disk and on S3 (`tests.support.lake_root`; on S3 the hostile statements name ``s
 
 from __future__ import annotations
 
+from contextlib import chdir
 from typing import TYPE_CHECKING
 
 import duckdb
@@ -91,8 +92,15 @@ def test_results_are_exported_outside_the_lake_only(lake: Path, lake_root: LakeR
     csv = tmp_path / "picks.csv"
     assert sql.export_query(lake, "SELECT pick_id FROM picks", csv) == 4
     assert csv.read_text().count("\n") == 5
-    with pytest.raises(ConfigError, match="inside the lake"):
+    refusal = "local disk only" if lake_root.remote else "inside the lake"  # an S3 lake: both
+    with pytest.raises(ConfigError, match=refusal):
         sql.export_query(lake, "SELECT 1", lake / "picks" / "x.parquet")
+    # an object store is no place for --out (a local folder named `s3:` would get the file)
+    remote = "s3://somewhere/picks.parquet"
+    with chdir(tmp_path):
+        result = runner.invoke(app, ["sql", "SELECT 1", "--lake", lake_root.arg, "--out", remote])
+    assert result.exit_code == EXIT_USAGE and result.output.count("\n") == 1, result.output
+    assert "local disk only" in result.output and not (tmp_path / "s3:").exists()
 
 
 def test_views_show_committed_files_only(lake: Path, lake_root: LakeRoot) -> None:
