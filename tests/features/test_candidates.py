@@ -28,7 +28,12 @@ from tests.support.kill_at import run_killed_at
 from tests.support.model_lake import shared
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
     from pathlib import Path
+
+    from pickeval.features.config import FeatureConfig
+    from pickeval.features.expert import FeatureRow
+    from pickeval.features.scene import Pick, SceneContext, SceneObservation
 
 CONFIG = CANDIDATE_CONFIG
 
@@ -148,6 +153,47 @@ def test_two_workers_compute_what_one_does(lake: Path, tmp_path: Path) -> None:
     one, two = (_rows(p).drop_columns(["cell_id", "date"]).sort_by(order) for p in (lake, other))
     assert one.num_rows == two.num_rows > 0
     assert one.equals(two)
+
+
+def test_a_candidate_that_breaks_its_scenes_batch_fails_alone(
+    lake: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from pickeval.features import candidates, expert, tasks
+
+    clean = shutil.copytree(lake, tmp_path / "clean")
+    compute_candidate_features(clean, CONFIG)
+    bad = _rows(clean).sort_by([("scene_id", "ascending"), ("candidate_index", "ascending")]).slice(3, 1)
+    bad_id = f"{bad['scene_id'][0].as_py()}#{bad['candidate_index'][0].as_py()}"
+    real = expert.scene_features
+
+    def breaks_on_one(
+        picks: Sequence[Pick], obs: SceneObservation | None, ctx: SceneContext | None, config: FeatureConfig
+    ) -> list[FeatureRow]:
+        if any(p.pick_id == bad_id for p in picks):
+            raise ZeroDivisionError
+        return real(picks, obs, ctx, config)
+
+    def pick_alone(
+        pick: Pick, obs: SceneObservation | None, ctx: SceneContext | None, config: FeatureConfig
+    ) -> FeatureRow:
+        return breaks_on_one([pick], obs, ctx, config)[0]
+
+    # The batch of its scene and the candidate alone (the pick-by-pick retry) both fail on it.
+    monkeypatch.setattr(candidates, "scene_features", breaks_on_one)
+    monkeypatch.setattr(tasks, "pick_features", pick_alone)
+    report = compute_candidate_features(lake, CONFIG)
+    assert report.result.reasons["error:ZeroDivisionError"] == 1
+    order = [("scene_id", "ascending"), ("candidate_index", "ascending")]
+    got, want = (_rows(p).drop_columns(["cell_id", "date"]).sort_by(order).to_pylist() for p in (lake, clean))
+    differ = [
+        (g["scene_id"], g["candidate_index"])
+        for g, w in zip(got, want, strict=True)
+        if not all(_same(g[name], w[name]) for name in g)
+    ]
+    key = (bad["scene_id"][0].as_py(), bad["candidate_index"][0].as_py())
+    assert differ == [key]  # its scene's other candidates keep their features
+    (row,) = [g for g in got if (g["scene_id"], g["candidate_index"]) == key]
+    assert row["nan_reason"] == "error:ZeroDivisionError" and math.isnan(row["cups_on_target"])
 
 
 @pytest.mark.slow
