@@ -10,7 +10,8 @@ Guarantees:
   one whole version, and after the original file is restored a rerun brings back all its rows;
 - a damaged read never replaces more rows with fewer unless ``--force``: the good rows stay and the
   damaged file is recorded as ``held``;
-- a full disk fails the source with one line, the lake keeps what it had, and the next run reads it.
+- a full disk (on S3 also a bucket that refuses an upload) fails the source with one line, the lake
+  keeps what it had, and the next run reads it.
 
 Each on local disk and on S3 (`tests.support.lake_root`).
 """
@@ -24,6 +25,7 @@ import pytest
 
 from pickeval.ingest.pipeline import IngestOptions, ingest
 from pickeval.lake import Lake, Manifest, transaction
+from pickeval.lake import storage as lake_storage
 from pickeval.lake.manifest import HELD, OK, SUPERSEDED
 from pickeval.schemas.lake import scene_key
 from tests.support.cell_logs import START_NS, any_size_map, write_cell_log
@@ -176,7 +178,7 @@ def test_a_split_file_ingested_alone_and_later_its_bag(lake_root: LakeRoot) -> N
     assert kinds.count("duplicate_scene") == len(first)
 
 
-def test_a_full_disk_fails_the_source_with_one_line_and_keeps_the_lake(
+def test_a_full_disk_or_a_refused_upload_fails_the_source_with_one_line_and_keeps_the_lake(
     lake_root: LakeRoot, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     import errno
@@ -199,6 +201,17 @@ def test_a_full_disk_fails_the_source_with_one_line_and_keeps_the_lake(
     assert by_status[0][0] == "failed" and "No space left on device" in by_status[0][1]
     assert "\n" not in by_status[0][1]
     assert _scenes(lake) == before
+    if lake_root.remote:  # the bucket's own refusal: an upload denied (a policy, a quota)
+
+        def denied(local: Path, path: Path) -> None:
+            raise OSError(f"When uploading part for key '{path}': AWS Error ACCESS_DENIED: Access Denied")
+
+        with monkeypatch.context() as patch:
+            patch.setattr(lake_storage, "upload", denied)
+            (failed,) = (r for r in ingest([logs], lake, options=OPTIONS).results if r.status != "skipped")
+        assert failed.status == "failed" and "cannot be uploaded to the lake" in failed.message
+        assert "ACCESS_DENIED" in failed.message and "\n" not in failed.message
+        assert _scenes(lake) == before and lake_root.outside_rows("scenes") == len(before)
     again = ingest([logs], lake, options=OPTIONS)  # space again: the failed source is read
     assert sorted(r.status for r in again.results) == ["ok", "skipped"]
     assert len(_scenes(lake)) == 6
