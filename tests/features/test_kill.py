@@ -53,8 +53,19 @@ STEPS = {
 CASES = [(step, 1) for step in STEPS if step not in ("note-written", "manifest-committed")] + [
     (step, 2) for step in IN_COMMIT
 ]
-"""Every step; those inside a commit also (the two that change no table only) in the run's second
-transaction, after one batch committed whole."""
+"""Every step in the run's first transaction, and the steps inside a commit in its second too
+(note-written and manifest-committed in the second only), after one batch committed
+whole."""
+
+
+@pytest.fixture(scope="module")
+def never_killed(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The standard scenes' lake with the features of a run that was never killed."""
+    root = tmp_path_factory.mktemp("never-killed")
+    (root / "features.toml").write_text(SETTINGS)
+    lake = write_lake(root / "lake", standard_scenes())
+    compute_features(lake, load_feature_config(root / "features.toml"))
+    return lake
 
 
 def _rows(lake: Path, table: str) -> pa.Table:
@@ -64,14 +75,14 @@ def _rows(lake: Path, table: str) -> pa.Table:
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("step", "nth"), CASES)
-def test_a_killed_feature_run_is_completed_by_a_rerun(lake_root: LakeRoot, step: str, nth: int) -> None:
+def test_a_killed_feature_run_is_completed_by_a_rerun(
+    never_killed: Path, lake_root: LakeRoot, step: str, nth: int
+) -> None:
     if step in S3_ONLY and not lake_root.remote:
         pytest.skip(f"{step}: a step of a lake on S3 alone (`tests.support.kill_at.S3_ONLY`)")
     tmp_path, lake = lake_root.scratch, lake_root.lake
     (tmp_path / "features.toml").write_text(SETTINGS)
     config = load_feature_config(tmp_path / "features.toml")
-    never_killed = write_lake(tmp_path / "never-killed", standard_scenes())
-    compute_features(never_killed, config)
     if lake_root.remote:
         upload_tree(write_lake(tmp_path / "to-upload", standard_scenes()), lake_root.arg)
     else:

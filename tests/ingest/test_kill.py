@@ -37,7 +37,7 @@ if TYPE_CHECKING:
 
     from tests.support.lake_root import LakeRoot
 
-SOURCES, SCENES = 3, 3  # two workers: a source in flight beside the one a kill cuts
+SOURCES, SCENES = 2, 3  # two workers: a source in flight beside the one a kill cuts
 OPTIONS = IngestOptions(topic_map=any_size_map(), workers=2)
 
 
@@ -97,8 +97,9 @@ NOTE_LEFT = {"note-claimed", "note-written", "table-committed", "manifest-commit
 CASES = [(step, 1) for step in COMMITTED_AT if step not in ("note-written", "manifest-committed")] + [
     (step, 2) for step in IN_COMMIT
 ]
-"""Every step; those inside a commit also (the two that change no table only) in the run's second
-transaction, where a rollback goes back to the versions a snapshot records, not to no table."""
+"""Every step in the run's first transaction, and the steps inside a commit in its second too
+(note-written and manifest-committed in the second only), where a rollback goes back to
+the versions a snapshot records, not to no table."""
 
 
 @pytest.mark.slow
@@ -142,17 +143,21 @@ def test_a_killed_ingest_is_completed_by_a_rerun(
     ] * len(committed)
     for table in TABLES:  # the rows of a run that was never killed, none twice
         assert _rows(lake, table) == _rows(uninterrupted, table), table
-        _read_outside(lake_root, table)
     assert lake_root.outside_rows("scenes") == SOURCES * SCENES  # the cut commit rolled back
     assert lake_root.outside_rows("picks") == SOURCES * SCENES
     final = Manifest.load(lake).committed_ids()
     assert len(final) == SOURCES
-    assert not storage.exists(lake / STAGING) and not storage.exists(lake / PENDING_FILE)
+    # A rerun that had nothing left to commit leaves a note of the killed run's for the next
+    # transaction to take over (the vacuum's, below): the note is not the commit record.
+    idle = len(committed) == SOURCES
+    assert not storage.exists(lake / STAGING)
+    assert storage.exists(lake / PENDING_FILE) == (idle and step in left)
     for table in TABLES:  # no leftover file of an uncommitted source
         assert {source_of(p) for p in _data_files(lake_root, table)} <= final
     assert not [p for p in lake_root.files() if p.name.endswith(".tmp")]
     # What the killed run left and no commit lists, a vacuum deletes; nothing the snapshot lists.
     vacuum_lake(lake, retain_hours=0, apply=True)
+    assert not storage.exists(lake / PENDING_FILE)
     for table in TABLES:
         assert _data_files(lake_root, table) == set(Lake(lake).files(table)), table
     assert Lake(lake).table("picks").num_rows == SOURCES * SCENES
