@@ -193,7 +193,11 @@ def estimate_table(
     return lines
 
 
-def coverage_table(coverage: dict[str, list[list[PolicyRow]]]) -> list[str]:
+def coverage_table(coverage: dict[str, list[list[PolicyRow]]], *, stated_only: bool = False) -> list[str]:
+    """Per log, target, rate and estimator: how many seeds' intervals hold the one-step truth.
+
+    ``stated_only``: only the rows policy-eval states (status ``ok``), the rates a report shows; the
+    others it reads as too few to tell, and their intervals are not claims."""
     head = ["log", "target", "rate", *ESTIMATORS]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for policy, seeds in coverage.items():
@@ -210,11 +214,43 @@ def coverage_table(coverage: dict[str, list[list[PolicyRow]]]) -> list[str]:
                         ]
                         if row.truth is None or not (math.isfinite(row.low) and math.isfinite(row.high)):
                             continue
+                        if stated_only and row.status != "ok":
+                            continue
                         n += 1
                         held += int(row.low <= row.truth <= row.high)
                     cells.append(f"{held / n:.2f} ({held}/{n})" if n else "n/e")
                 lines.append(f"| {policy} | {target} | {rate} | " + " | ".join(cells) + " |")
     return lines
+
+
+def reread_coverage(
+    work: Path, policies: Sequence[tuple[str, tuple[str, ...]]]
+) -> dict[str, list[list[PolicyRow]]]:
+    """The coverage logs' stored rows of an earlier run's ``work`` folder (``cov-K-S``), per policy."""
+    coverage: dict[str, list[list[PolicyRow]]] = {}
+    for k, (policy, _) in enumerate(policies):
+        seeds = sorted(work.glob(f"cov-{k}-*"), key=lambda p: int(p.name.rsplit("-", 1)[1]))
+        coverage[policy] = [rows_of(read_policy_run(Lake(folder / "lake"))) for folder in seeds]
+    return coverage
+
+
+def coverage_section(
+    coverage: dict[str, list[list[PolicyRow]]], *, seeds: int, coverage_size: int
+) -> list[str]:
+    nominal_error = math.sqrt(CONFIDENCE * (1 - CONFIDENCE) / max(seeds, 1))
+    return [
+        f"### Coverage of the {CONFIDENCE:.0%} intervals of the one-step truth",
+        "",
+        f"{seeds} seeds ({COVERAGE_SEED} ..) of {coverage_size} scenes per log; share of seeds whose "
+        f"interval holds the truth (held/seeds with an interval); binomial error at the nominal rate: "
+        f"+/- {nominal_error:.3f} (one standard error over {seeds} seeds).",
+        "",
+        *coverage_table(coverage),
+        "",
+        "Of the rows policy-eval states (the others read too few to tell):",
+        "",
+        *coverage_table(coverage, stated_only=True),
+    ]
 
 
 def chosen_policies(names: str) -> tuple[tuple[str, tuple[str, ...]], ...]:
@@ -259,7 +295,6 @@ def run_study(
             coverage[policy].append(rows)
     study.stages["of which coverage (its logs and policy-eval)"] = time.perf_counter() - started
     total = time.perf_counter() - begun
-    nominal_error = math.sqrt(CONFIDENCE * (1 - CONFIDENCE) / max(seeds, 1))
     out = [
         "### Estimates beside the one-step truth and the closed loop",
         "",
@@ -270,13 +305,7 @@ def run_study(
         "",
         *estimate_table(runs, loops),
         "",
-        f"### Coverage of the {CONFIDENCE:.0%} intervals of the one-step truth",
-        "",
-        f"{seeds} seeds ({COVERAGE_SEED} ..) of {coverage_size} scenes per log; share of seeds whose "
-        f"interval holds the truth (held/seeds with an interval); binomial error at the nominal rate: "
-        f"+/- {nominal_error:.3f} (one standard error over {seeds} seeds).",
-        "",
-        *coverage_table(coverage),
+        *coverage_section(coverage, seeds=seeds, coverage_size=coverage_size),
         "",
         "### Run time and settings",
         "",
@@ -321,25 +350,39 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--policies", default="", help="Logging policies to run, comma-separated names (default: all)."
     )
+    parser.add_argument(
+        "--reread",
+        action="store_true",
+        help="Run nothing: print the coverage tables of an earlier run's --work from its stored rows.",
+    )
     args = parser.parse_args(argv)
     try:
         policies = chosen_policies(args.policies)
     except ValueError as err:
         parser.error(str(err))
     sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
-    if args.work.exists() and any(args.work.iterdir()):
+    if args.reread:
+        coverage = reread_coverage(args.work, policies)
+        found = {len(seeds) for seeds in coverage.values()}
+        if found != {args.seeds}:
+            parser.error(
+                f"--work {args.work}: {sorted(found)} coverage logs a policy, not --seeds {args.seeds}"
+            )
+        text = "\n".join(coverage_section(coverage, seeds=args.seeds, coverage_size=args.coverage_size))
+    elif args.work.exists() and any(args.work.iterdir()):
         parser.error(f"--work {args.work}: not empty; name a new folder (the study makes its own lakes)")
-    text = "\n".join(
-        run_study(
-            sizes=sizes,
-            seeds=args.seeds,
-            coverage_size=args.coverage_size,
-            train_size=args.train_size,
-            replicates=args.replicates,
-            work=args.work,
-            policies=policies,
+    else:
+        text = "\n".join(
+            run_study(
+                sizes=sizes,
+                seeds=args.seeds,
+                coverage_size=args.coverage_size,
+                train_size=args.train_size,
+                replicates=args.replicates,
+                work=args.work,
+                policies=policies,
+            )
         )
-    )
     print(text)
     if args.out is not None:
         args.out.write_text(text + "\n")
