@@ -311,8 +311,11 @@ def test_a_manifest_commit_racing_another_writer_is_refused_naming_the_lock(tmp_
     )
 
 
-def _cut_commit(lake: Lake, monkeypatch: pytest.MonkeyPatch, name: str) -> None:
-    """A transaction that commits ``picks`` and is cut before its manifest's commit."""
+def _cut_commit(
+    lake: Lake, monkeypatch: pytest.MonkeyPatch, name: str, *, table: str = "picks", replace: bool = False
+) -> None:
+    """A transaction that commits ``table`` (replacing its files when ``replace``) and is cut before
+    its manifest's commit."""
 
     def cut(*_: object, **__: object) -> None:
         raise OSError("power cut")
@@ -320,7 +323,9 @@ def _cut_commit(lake: Lake, monkeypatch: pytest.MonkeyPatch, name: str) -> None:
     with monkeypatch.context() as patch:
         patch.setattr(Transaction, "_commit_manifest", cut)
         with pytest.raises(OSError, match="power cut"), lake.transaction(app_id="tests cut") as tx:
-            tx.add("picks", [_file(lake, name)])
+            if replace:
+                tx.remove(table, tx.base.files(table))
+            tx.add(table, [_file(lake, name, table=table)])
 
 
 def _two_tables(lake: Lake) -> None:
@@ -354,13 +359,13 @@ def test_a_damaged_pending_note_still_rolls_back_every_table_ahead_of_the_manife
 ) -> None:
     lake = Lake(tmp_path / "lake", create=True)
     _two_tables(lake)
-    _cut_commit(lake, monkeypatch, "b")
+    _cut_commit(lake, monkeypatch, "b", table="scenes")  # picks, listed first, is up to date
     (lake.path / PENDING_FILE).write_text(damaged)  # no JSON, no object, no list of tables
     with lake.transaction(app_id="tests next") as tx:
         tx.manifest.record(ManifestEntry("s1", "/logs/s1", 1, "mcap", "ok"))
     after = Lake(lake.path)
-    assert [p.name for p in after.files("picks")] == ["a.parquet"]
-    assert delta.relative_files(delta.open_table(lake.path / "picks")) == [
+    assert [p.name for p in after.files("scenes")] == ["a.parquet"]
+    assert delta.relative_files(delta.open_table(lake.path / "scenes")) == [
         "cell_id=c1/date=2026-03-02/a.parquet"
     ]
     assert after.committed_sources() == {"s1"} and after.version == 1  # the manifest was not rolled back
@@ -390,3 +395,46 @@ def test_a_new_data_file_is_written_under_its_stem_and_read_back_whole(tmp_path:
     assert path.parent == Partition("c1", "2026-03-02").path(tmp_path, "predictions")
     assert path.name.startswith("pred-m1-ab-") and len(path.name) == len("pred-m1-ab-") + 12 + len(".parquet")
     assert pq.read_table(path).equals(rows)
+
+
+def test_a_rollback_restores_the_files_the_cut_one_removed_and_says_so_in_the_log(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    lake = Lake(tmp_path / "lake", create=True)
+    _two_tables(lake)
+    _cut_commit(lake, monkeypatch, "b", replace=True)  # a.parquet removed, b.parquet added: version 1
+    recover(lake.path, read_snapshot(lake.path))
+    root = lake.path / "picks"
+    table = delta.open_table(root)
+    assert table.version() == 2 and delta.relative_files(table) == ["cell_id=c1/date=2026-03-02/a.parquet"]
+    assert table.metadata().partition_columns == ["cell_id", "date"]
+    partition = {"cell_id": "c1", "date": "2026-03-02"}
+    (added,) = _log_actions(root, 2, "add")
+    (removed,) = _log_actions(root, 2, "remove")
+    assert (added["path"], added["partitionValues"]) == ("cell_id=c1/date=2026-03-02/a.parquet", partition)
+    assert (removed["path"], removed["partitionValues"]) == (
+        "cell_id=c1/date=2026-03-02/b.parquet",
+        partition,
+    )
+    (info,) = [c for c in DeltaTable(str(root)).history() if int(c["version"]) == 2]
+    assert (info["pickeval.operation"], info["pickeval.rolled_back_to"]) == ("rollback", 0)
+    assert DeltaTable(str(root)).transaction_version("pickeval rollback") == 2  # made once, if retried
+
+
+def test_a_note_without_tables_rolls_back_nothing_and_reads_no_table(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    lake = Lake(tmp_path / "lake", create=True)
+    _two_tables(lake)
+    (lake.path / PENDING_FILE).write_text(json.dumps({"app_id": "a claim", "token": "t"}))
+    opened: list[str] = []
+    open_table = delta.open_table
+
+    def spy(root: Path, version: int | None = None) -> DeltaTable:
+        opened.append(root.name)
+        return open_table(root, version)
+
+    snapshot = read_snapshot(lake.path)
+    monkeypatch.setattr(delta, "open_table", spy)
+    recover(lake.path, snapshot)
+    assert opened == [] and not (lake.path / PENDING_FILE).exists()

@@ -162,7 +162,8 @@ def test_a_killed_local_writer_s_note_is_taken_over_at_once(lake: Lake, tmp_path
         tx.add("picks", [_upload(lake, tmp_path, "a", ["p1"])])
     assert time.monotonic() - started < 10
     assert held is not None and held["app_id"] == "tests taking over" and held["token"] != "t"
-    assert tx.took_over == "t"  # the token of the note it took over
+    assert tx.took_over == "t" and held["took_over"] == "t"  # the token of the note it took over
+    assert "tables" not in held  # its rollback is committed: the note names no tables any more
     assert Lake(lake.path).version == 0 and _note(lake) is None
 
 
@@ -248,7 +249,7 @@ def test_an_s3_lake_s_commit_stamp_counts_its_manifest_log_s_objects(lake: Lake)
 
 
 def test_a_reported_file_is_committed_with_what_its_writer_reported(lake: Lake, tmp_path: Path) -> None:
-    narrow = SCHEMA.append(pa.field("x", pa.int32()))
+    narrow = SCHEMA.append(pa.field("x", pa.int32())).append(pa.field("first_only", pa.int64()))
     wide = SCHEMA.append(pa.field("x", pa.int64())).append(pa.field("score", pa.float64()))
     path = _upload(lake, tmp_path, "a", ["p1", "p2"], schema=narrow)
     size, _ = storage.file_stat(path)
@@ -268,6 +269,7 @@ def test_a_reported_file_is_committed_with_what_its_writer_reported(lake: Lake, 
     assert fields == {
         "pick_id": pa.string(),
         "x": pa.int64(),
+        "first_only": pa.int64(),
         "score": pa.float64(),
         "cell_id": pa.string(),
         "date": pa.string(),
@@ -313,3 +315,57 @@ def test_a_note_gone_between_the_put_and_its_read_is_claimed_again_at_once(
     assert tries == [PENDING_FILE, PENDING_FILE] and time.monotonic() - started < 5
     assert held is not None and held["app_id"] == "tests"
     assert Lake(lake.path).committed_sources() == {"s1"} and _note(lake) is None
+
+
+def _cut_on_s3(lake: Lake, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
+    """A transaction that commits ``picks`` and is cut before its manifest's commit; its token."""
+
+    def cut(*_: object, **__: object) -> None:
+        raise RuntimeError("cut before the manifest's commit")
+
+    with monkeypatch.context() as patch:
+        patch.setattr(Transaction, "_commit_manifest", cut)
+        with pytest.raises(RuntimeError, match="cut"), lake.transaction(app_id="tests cut") as tx:
+            tx.add("picks", [_upload(lake, tmp_path, "b", ["p2"])])
+    note = _note(lake)
+    assert note is not None
+    return str(note["token"])
+
+
+def test_a_take_over_whose_rollback_fails_leaves_its_note_expired_naming_the_tables(
+    lake: Lake, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    token = _cut_on_s3(lake, tmp_path, monkeypatch)
+
+    def failing(*_: object) -> None:
+        raise RuntimeError("rollback failed")
+
+    monkeypatch.setattr(transaction_module, "_roll_back", failing)
+    with pytest.raises(RuntimeError, match="rollback failed"), lake.transaction(app_id="tests taker"):
+        pass
+    left = _note(lake)
+    assert left is not None and left["expires"] == 0 and left["tables"] == ["picks"]
+    assert left["app_id"] == "tests taker" and left["took_over"] == token
+
+
+@pytest.mark.parametrize("then", ["commits", "fails"])
+def test_a_take_over_whose_note_is_taken_during_its_rollback_stops_and_leaves_it(
+    lake: Lake, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, then: str
+) -> None:
+    _cut_on_s3(lake, tmp_path, monkeypatch)
+    other = {"app_id": "other", "token": "theirs", "expires": time.time() + 600}
+    roll_back = transaction_module._roll_back
+
+    def overtaken(root: Path, snapshot: Snapshot, tables: list[str] | None) -> None:
+        roll_back(root, snapshot, tables)
+        storage.write_bytes(lake.path / PENDING_FILE, json.dumps(other).encode())
+        if then == "fails":
+            raise RuntimeError("rollback failed")
+
+    monkeypatch.setattr(transaction_module, "_roll_back", overtaken)
+    expected = LakeLockedError if then == "commits" else RuntimeError
+    with pytest.raises(expected) as err, lake.transaction(app_id="tests taker"):
+        pass
+    if then == "commits":
+        assert str(err.value).startswith(f"{storage.uri(lake.path)}: this run's pending note was taken over")
+    assert _note(lake) == other
