@@ -24,9 +24,21 @@ if TYPE_CHECKING:
 
     from pickeval.lake import Lake
 
-__all__ = ["AS_PICKER_ESTIMATORS", "as_picker_section"]
+__all__ = ["AS_PICKER_ESTIMATORS", "MODEL_BASED", "as_picker_section", "states_a_rate"]
 
 AS_PICKER_ESTIMATORS: tuple[str, ...] = ("ips", "snips", "dm", "dr")
+MODEL_BASED: tuple[str, ...] = ("dm",)
+"""Estimators whose interval holds their reward model fixed: a stated DM row is narrow and can be wrong
+(20 seeds of the off-policy study: it held the one-step truth in 1 of 43 stated rows), so it alone
+never makes a row's rate stated."""
+
+
+def states_a_rate(cells: Sequence[PolicyRow]) -> bool:
+    """Whether a row of the section states its rate: some estimator whose interval carries the log's
+    sampling (IPS, SNIPS, DR) is ``ok``; a row stated by DM alone is flagged small."""
+    return any(c.status == "ok" and c.estimator not in MODEL_BASED for c in cells)
+
+
 """The estimators the section prints (switch-DR and DR-shrinkage, at their default thresholds of
 infinity, equal DR; every estimator is in the table `policy_evaluations`)."""
 
@@ -78,7 +90,7 @@ def as_picker_section(lake: Lake, model_ids: Sequence[str], names: dict[str, str
                     shared.setdefault(c.reason, []).append("logged" if c.role == "logging" else c.estimator)
             row.append("; ".join(f"{', '.join(who)}: {reason}" for reason, who in shared.items()))
             table_rows.append(tuple(row))
-            flags.append("" if any(c.status == "ok" for c in cells) else "small")
+            flags.append("" if states_a_rate(cells) else "small")
     columns = ["model", "rate", "logged", *(e.upper().replace("_", "-") for e in AS_PICKER_ESTIMATORS)]
     columns += [*(["one-step truth"] if has_truth else []), "ESS", "matches", "why"]
     run = table.slice(0, 1).to_pylist()[0]

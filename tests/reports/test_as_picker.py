@@ -7,8 +7,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pickeval.evaluate.policy_eval import PolicyEvalOptions, evaluate_policies
+from pickeval.evaluate.policy_rows import PolicyRow
 from pickeval.lake import Lake
-from pickeval.reports.as_picker import AS_PICKER_ESTIMATORS, as_picker_section
+from pickeval.reports.as_picker import AS_PICKER_ESTIMATORS, as_picker_section, states_a_rate
 from pickeval.reports.content import Report
 from pickeval.reports.markdown import render_markdown
 from tests.evaluate._bandit_lake import scorer, write_bandit_lake, write_scores
@@ -51,3 +52,22 @@ def test_the_section_prints_each_stored_estimate_or_says_why_not(tmp_path: Path)
     assert picker_dm == "not estimated"
     markdown = render_markdown(Report("t", "s", (section,)))
     assert "## As the picker" in markdown and "good v1" in markdown
+
+
+def _cell(estimator: str, status: str) -> PolicyRow:
+    return PolicyRow(
+        model_id="m", model_name="m", model_kind="shallow", role="target", rate="success",
+        estimator=estimator, estimate=0.9, low=0.89, high=0.91, status=status, reason="", truth=None,
+        effective_sample_size=8.0, matches=40, n_scenes=400, n_groups=9, accepted_share=None,
+        reward_model_id="m",
+    )  # fmt: skip
+
+
+def test_a_row_stated_by_the_direct_method_alone_is_flagged_small() -> None:
+    # DM's interval holds its reward model fixed: narrow, passes the rules, and can be wrong; a row
+    # whose weighting estimators are all too few states nothing, whatever DM reads
+    dm_only = [_cell("ips", "too_few"), _cell("snips", "too_few"), _cell("dm", "ok"), _cell("dr", "too_few")]
+    assert not states_a_rate(dm_only)
+    assert states_a_rate([*dm_only[:3], _cell("dr", "ok")])
+    assert states_a_rate([_cell("snips", "ok")])
+    assert not states_a_rate([_cell("dm", "not_estimated"), _cell("snips", "not_estimated")])
