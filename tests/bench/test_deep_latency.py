@@ -3,26 +3,20 @@ run itself is `bench/gpu_check.sh`'s)."""
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import pytest
+
+from tests.bench._scripts import load_script
 
 if TYPE_CHECKING:
     from types import ModuleType
 
 torch = pytest.importorskip("torch")
 
-SCRIPT = Path(__file__).resolve().parents[2] / "bench" / "deep_latency.py"
-
 
 def _bench() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("deep_latency", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("deep_latency")
 
 
 TINY = ["--config", "tiny", "--sizes", "32", "--batch", "2", "--repeats", "1", "--device", "cpu"]

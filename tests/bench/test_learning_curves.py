@@ -5,11 +5,9 @@ here."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import multiprocessing
-import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -25,24 +23,16 @@ from pickeval.models.checkpoint import read_checkpoint, read_checkpoint_training
 from pickeval.models.contract import labels_of
 from pickeval.models.predict import scores_of
 from pickeval.splits import read_split
+from tests.bench._scripts import load_script
 
 if TYPE_CHECKING:
     from types import ModuleType
 
-BENCH = Path(__file__).resolve().parents[2] / "bench"
 SIZES = (40, 80)
 Run = tuple["ModuleType", Path, list[str], dict[str, object]]
 
 
-def _load(name: str) -> ModuleType:
-    if str(BENCH) not in sys.path:
-        sys.path.insert(0, str(BENCH))  # the scripts import their helpers (`_curves`, `_machine`) so
-    spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses resolve the module's annotations through it
-    spec.loader.exec_module(module)
-    return module
+_load = load_script
 
 
 @pytest.fixture(scope="module")

@@ -3,30 +3,22 @@ it wrote, by a loop over the candidates (no SQL)."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 from collections import defaultdict
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import pytest
 
 from pickeval.lake import Lake
+from tests.bench._scripts import load_script
 
 if TYPE_CHECKING:
+    from pathlib import Path
     from types import ModuleType
-
-SCRIPT = Path(__file__).resolve().parents[2] / "bench" / "logging_policy_states.py"
 
 
 def _bench() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("logging_policy_states", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses resolve the module's annotations through it
-    spec.loader.exec_module(module)
-    return module
+    return load_script("logging_policy_states")
 
 
 def _by_hand(lake: Path, trap: float) -> dict[str, float]:

@@ -3,10 +3,8 @@ from the lakes the study wrote (its stored `policy_evaluations` rows, the closed
 
 from __future__ import annotations
 
-import importlib.util
 import itertools
 import os
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -15,25 +13,20 @@ import pytest
 
 from pickeval.evaluate.policy_rows import read_policy_run, rows_of
 from pickeval.lake import Lake
+from tests.bench._scripts import load_script
 
 if TYPE_CHECKING:
     from types import ModuleType
 
     from pickeval.evaluate.policy_rows import PolicyRow
 
-SCRIPT = Path(__file__).resolve().parents[2] / "bench" / "off_policy_study.py"
 SIZES = (30, 40)
 Study = tuple["ModuleType", Path, list[str]]
 SEEDS = 2
 
 
 def _bench() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("off_policy_study", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses resolve the module's annotations through it
-    spec.loader.exec_module(module)
-    return module
+    return load_script("off_policy_study")
 
 
 # The study drives every command of the off-policy path on several simulated lakes: 12 minutes at its
