@@ -109,18 +109,12 @@ def test_a_transaction_that_raises_before_any_commit_deletes_its_note(lake: Lake
 def test_a_transaction_cut_after_its_table_commit_leaves_its_note_expired_for_the_next_to_roll_back(
     lake: Lake, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    def cut(*_: object, **__: object) -> None:
-        raise RuntimeError("cut before the manifest's commit")
-
-    with monkeypatch.context() as patch:
-        patch.setattr(Transaction, "_commit_manifest", cut)
-        with pytest.raises(RuntimeError, match="cut"), lake.transaction(app_id="tests cut") as tx:
-            tx.add("picks", [_upload(lake, tmp_path, "a", ["p1"])])
+    _cut_on_s3(lake, tmp_path, monkeypatch)
     left = _note(lake)
     assert left is not None and left["expires"] == 0 and left["tables"] == ["picks"]
     started = time.monotonic()
     with Lake(lake.path).transaction(app_id="tests next") as tx:
-        second = _upload(lake, tmp_path, "b", ["p2"])
+        second = _upload(lake, tmp_path, "c", ["p3"])
         tx.add("picks", [second])
     assert time.monotonic() - started < 10  # no wait for a note that says its writer is done
     after = Lake(lake.path)
