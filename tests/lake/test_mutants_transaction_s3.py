@@ -24,7 +24,14 @@ from pickeval.lake.layout import PART_PATTERN
 from pickeval.lake.manifest import ManifestEntry
 from pickeval.lake.parquet import WriteLayout, write_atomic
 from pickeval.lake.snapshot import manifest_log_stamp
-from pickeval.lake.transaction import LEASE_S, PENDING_FILE, Transaction, transaction, upload_new_file
+from pickeval.lake.transaction import (
+    LEASE_S,
+    PENDING_FILE,
+    UNREADABLE_NOTE,
+    Transaction,
+    transaction,
+    upload_new_file,
+)
 from pickeval.schemas.lake import with_format_version
 from tests.support.s3 import MOTO_MISSING, S3Env, moto_available
 
@@ -363,3 +370,36 @@ def test_a_take_over_whose_note_is_taken_during_its_rollback_stops_and_leaves_it
     if then == "commits":
         assert str(err.value).startswith(f"{storage.uri(lake.path)}: this run's pending note was taken over")
     assert _note(lake) == other
+
+
+def test_a_note_that_is_json_but_no_object_is_taken_over_at_once(lake: Lake) -> None:
+    storage.write_bytes(lake.path / PENDING_FILE, b"[1, 2]")
+    started = time.monotonic()
+    with lake.transaction(app_id="tests") as tx:
+        tx.manifest.record(ManifestEntry("s1", "/logs/a", 1, "mcap", "ok"))
+    assert time.monotonic() - started < 10 and tx.took_over == UNREADABLE_NOTE
+    assert Lake(lake.path).committed_sources() == {"s1"} and _note(lake) is None
+
+
+@pytest.mark.parametrize(("pause_s", "renewed"), [(1.0, False), (6.8, True)])
+def test_a_writer_renews_its_lease_before_a_commit_once_half_of_it_is_gone(
+    lake: Lake, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, pause_s: float, renewed: bool
+) -> None:
+    """A lease of 12 s: a commit 1 s in keeps the note as it is; one 7 s in (over half of it gone,
+    not yet two thirds) renews it first."""
+    seen: list[dict[str, object] | None] = []
+    commit_manifest = Transaction._commit_manifest
+
+    def manifest_commit_seeing_the_note(tx: Transaction, *args: object, **kwargs: object) -> None:
+        seen.append(_note(lake))
+        commit_manifest(tx, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(Transaction, "_commit_manifest", manifest_commit_seeing_the_note)
+    with transaction(lake.path, app_id="tests lease", lease_s=12.0) as tx:
+        held = _note(lake)
+        tx.add("picks", [_upload(lake, tmp_path, "a", ["p1"])])
+        time.sleep(pause_s)
+    assert held is not None and seen and seen[0] is not None
+    first, at_commit = float(held["expires"]), float(seen[0]["expires"])  # type: ignore[arg-type]
+    assert (at_commit > first) == renewed, (first, at_commit)
+    assert Lake(lake.path).version == 0 and _note(lake) is None
