@@ -403,3 +403,21 @@ def test_a_writer_renews_its_lease_before_a_commit_once_half_of_it_is_gone(
     first, at_commit = float(held["expires"]), float(seen[0]["expires"])  # type: ignore[arg-type]
     assert (at_commit > first) == renewed, (first, at_commit)
     assert Lake(lake.path).version == 0 and _note(lake) is None
+
+
+def test_a_writer_never_deletes_a_note_made_after_it_deleted_its_own(
+    lake: Lake, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    other = {"app_id": "next", "token": "theirs", "expires": time.time() + 600}
+    commit = Transaction.commit
+
+    def commit_then_another_claims(tx: Transaction) -> Snapshot:
+        made = commit(tx)  # deletes this writer's note
+        assert _note(lake) is None
+        storage.put_if_absent(lake.path / PENDING_FILE, json.dumps(other).encode())  # the next writer's
+        return made
+
+    monkeypatch.setattr(Transaction, "commit", commit_then_another_claims)
+    with lake.transaction(app_id="tests") as tx:
+        tx.manifest.record(ManifestEntry("s1", "/logs/a", 1, "mcap", "ok"))
+    assert _note(lake) == other
