@@ -64,6 +64,19 @@ def _note(lake: Lake) -> dict[str, object] | None:
     return note
 
 
+def _notes_at_manifest_commits(lake: Lake, monkeypatch: pytest.MonkeyPatch) -> list[dict[str, object] | None]:
+    """The pending note as each manifest commit of ``lake`` finds it, from now on."""
+    seen: list[dict[str, object] | None] = []
+    commit_manifest = Transaction._commit_manifest
+
+    def manifest_commit_seeing_the_note(tx: Transaction, *args: object, **kwargs: object) -> None:
+        seen.append(_note(lake))
+        commit_manifest(tx, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(Transaction, "_commit_manifest", manifest_commit_seeing_the_note)
+    return seen
+
+
 def _gone_pid() -> int:
     child = subprocess.Popen([sys.executable, "-c", "pass"])
     child.wait()
@@ -78,14 +91,7 @@ def lake(s3_env: S3Env) -> Lake:
 def test_a_transaction_holds_its_note_then_writes_its_tables_in_it_and_deletes_it(
     lake: Lake, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    seen: list[dict[str, object] | None] = []
-    commit_manifest = Transaction._commit_manifest
-
-    def manifest_commit_seeing_the_note(tx: Transaction, *args: object, **kwargs: object) -> None:
-        seen.append(_note(lake))
-        commit_manifest(tx, *args, **kwargs)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(Transaction, "_commit_manifest", manifest_commit_seeing_the_note)
+    seen = _notes_at_manifest_commits(lake, monkeypatch)
     before = time.time()
     with lake.transaction(app_id="tests one") as tx:
         held = _note(lake)
@@ -387,14 +393,7 @@ def test_a_writer_renews_its_lease_before_a_commit_once_half_of_it_is_gone(
 ) -> None:
     """A lease of 12 s: a commit 1 s in keeps the note as it is; one 7 s in (over half of it gone,
     not yet two thirds) renews it first."""
-    seen: list[dict[str, object] | None] = []
-    commit_manifest = Transaction._commit_manifest
-
-    def manifest_commit_seeing_the_note(tx: Transaction, *args: object, **kwargs: object) -> None:
-        seen.append(_note(lake))
-        commit_manifest(tx, *args, **kwargs)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(Transaction, "_commit_manifest", manifest_commit_seeing_the_note)
+    seen = _notes_at_manifest_commits(lake, monkeypatch)
     with transaction(lake.path, app_id="tests lease", lease_s=12.0) as tx:
         held = _note(lake)
         tx.add("picks", [_upload(lake, tmp_path, "a", ["p1"])])
