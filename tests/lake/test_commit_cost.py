@@ -5,7 +5,6 @@ current without listing its log again is checked to be so."""
 from __future__ import annotations
 
 import os
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import pyarrow as pa
@@ -15,8 +14,11 @@ from pickeval.lake import Lake, delta
 from pickeval.lake.manifest import ManifestEntry
 from pickeval.lake.parquet import WriteLayout, write_atomic
 from pickeval.schemas.lake import with_format_version
+from tests.lake._commit_events import record_commit_events
 
 if TYPE_CHECKING:
+    from pathlib import Path
+
     import pytest
 
 SCHEMA = with_format_version(pa.schema([pa.field("pick_id", pa.string())]))
@@ -71,21 +73,7 @@ def test_the_tables_log_entries_are_on_disk_before_the_manifests_commit(
 ) -> None:
     lake = Lake(tmp_path / "lake", create=True)
     _commit_source(lake, "a")
-    events: list[str] = []
-    fsync = os.fsync
-
-    def spy_fsync(fd: int) -> None:
-        events.append(f"fsync {Path(f'/proc/self/fd/{fd}').readlink()}")
-        fsync(fd)
-
-    original = DeltaTable.create_write_transaction
-
-    def spy_commit(self: DeltaTable, *args: Any, **kwargs: Any) -> None:
-        events.append(f"commit {self.table_uri}")
-        original(self, *args, **kwargs)
-
-    monkeypatch.setattr(os, "fsync", spy_fsync)
-    monkeypatch.setattr(DeltaTable, "create_write_transaction", spy_commit)
+    events = record_commit_events(monkeypatch)
     _commit_source(lake, "b")
     manifest = next(k for k, e in enumerate(events) if e.startswith("commit") and "manifest" in e)
     for table in TABLES:

@@ -37,6 +37,7 @@ from pickeval.lake.transaction import (
     write_new_file,
 )
 from pickeval.schemas.lake import MANIFEST, with_format_version
+from tests.lake._commit_events import record_commit_events
 
 SCHEMA = with_format_version(pa.schema([pa.field("pick_id", pa.string())]))
 
@@ -200,24 +201,10 @@ def test_each_table_s_log_entry_is_made_durable_once_in_one_batch_after_every_ta
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     lake = Lake(tmp_path / "lake", create=True)
-    events: list[str] = []
-    fsync = os.fsync
-
-    def spy_fsync(fd: int) -> None:
-        events.append(f"fsync {Path(f'/proc/self/fd/{fd}').readlink()}")
-        fsync(fd)
-
-    original = DeltaTable.create_write_transaction
-
-    def spy_commit(self: DeltaTable, *args: object, **kwargs: object) -> None:
-        events.append(f"commit {self.table_uri}")
-        original(self, *args, **kwargs)  # type: ignore[arg-type]
-
     with lake.transaction(app_id="tests") as tx:  # the tables' first commits create them
         tx.add("picks", [_file(lake, "a")])
         tx.add("scenes", [_file(lake, "a", table="scenes")])
-    monkeypatch.setattr(os, "fsync", spy_fsync)
-    monkeypatch.setattr(DeltaTable, "create_write_transaction", spy_commit)
+    events = record_commit_events(monkeypatch)
     with lake.transaction(app_id="tests") as tx:
         tx.add("picks", [_file(lake, "b")])
         tx.add("scenes", [_file(lake, "b", table="scenes")])
