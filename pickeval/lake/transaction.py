@@ -425,7 +425,7 @@ def _abandoned(note: dict[str, object] | None) -> bool:
 
 def _write_note(path: Path, body: dict[str, object]) -> None:
     if storage.is_remote(path):  # the note is this transaction's own (it created it: `_claim`)
-        storage.write_bytes(path, json.dumps(body).encode())
+        storage.write_bytes(path, _dumps(body))
         return
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
     make_folder(path.parent)
@@ -517,7 +517,7 @@ def _claim(lake: Path, app_id: str, *, lease_s: float, wait_s: float) -> _Note:
     delay = 0.05
     while True:
         body = _note_body(app_id, lease_s)
-        etag = storage.put_if_absent(pending, json.dumps(body).encode())
+        etag = storage.put_if_absent(pending, _dumps(body))
         if etag is not None:
             return _Note(pending, body, etag, lease_s)
         found = _read_tagged_note(pending)
