@@ -25,7 +25,7 @@ from pathlib import Path
 
 from pickeval.errors import LakeError
 from pickeval.lake import delta, storage
-from pickeval.lake.layout import DAMAGED, source_of
+from pickeval.lake.layout import DAMAGED, is_data_name, source_of
 from pickeval.lake.manifest import COMMITTED
 from pickeval.lake.manifest import DAMAGED as DAMAGED_STATUS
 from pickeval.lake.parquet import open_file
@@ -81,8 +81,7 @@ def _is_partition_file(root: Path, path: Path) -> bool:
         len(parts) == 3
         and parts[0].startswith("cell_id=")
         and parts[1].startswith("date=")
-        and parts[2].endswith(".parquet")
-        and not parts[2].startswith((".", "_"))
+        and is_data_name(parts[2])
     )
 
 

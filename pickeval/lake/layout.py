@@ -115,10 +115,15 @@ def staged(staging: Path, relative: Path) -> Path:
     return staging / "~".join(relative.parts)
 
 
+def is_data_name(name: str) -> bool:
+    """The name of a Parquet file readers take: hidden and temporary files (``.``/``_`` prefixes, as
+    pyarrow and Spark skip them) never are, so a writer's half-written file is never read."""
+    return name.endswith(".parquet") and not name.startswith((".", "_"))
+
+
 def is_data_file(path: Path) -> bool:
-    """A Parquet file readers take: hidden and temporary files (``.``/``_`` prefixes, as pyarrow and
-    Spark skip them) never are, so a writer's half-written file is never read."""
-    return path.suffix == ".parquet" and not path.name.startswith((".", "_")) and path.is_file()
+    """A Parquet file readers take, on local disk (see `is_data_name`)."""
+    return is_data_name(path.name) and path.is_file()
 
 
 def partition_folders(lake: Path, table: str) -> list[Path]:
